@@ -1,0 +1,20 @@
+# Numerical settings shared by every problem; a problem file may override any key under `config:`.
+optimal:
+  grid: 60              # intervals of the direct (multiple-shooting) transcription
+  rk_steps: 4           # RK4 substeps per direct interval
+  ipopt_tol: 1.0e-9
+  max_iter: 1000
+  refine: true          # multi-phase shooting on the switching times after the direct solve
+  refine_steps: 800     # RK4 steps over all bang-bang phases of the refinement (shared by length)
+  refine_tol: 1.0e-13
+  saturation_tol: 1.0e-3
+  max_transition: 2
+  verify_rtol: 1.0e-12
+simulate:
+  method: DOP853
+  rtol: 1.0e-11
+  atol: 1.0e-12
+  samples: 400
+report:
+  figures: true
+  html: true

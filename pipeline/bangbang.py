@@ -1,0 +1,178 @@
+"""Bang-bang structure: detection on the direct solution, and exact switch times by multi-phase
+shooting with the phase durations as the unknowns.
+
+Detection classifies each interval of each joint as +1 / -1 (torque at its limit) or interior.
+A short interior run between two bangs is a switch inside that run; its instant is placed where
+the run's torque integral is matched by a pure bang-bang (the direct method averages a switch
+over its interval). A long interior run is not a switch but a singular or constraint-free arc:
+the structure is then reported as not bang-bang and no refinement is forced on it.
+
+Refinement: phases are the intervals between consecutive switch instants (of any joint); phase j
+holds the constant torque sigma_j * Qmax. Unknowns tau_j >= 0; solve
+    min sum(tau)  s.t.  Phi_J(...Phi_1(x0; tau_1)...; tau_J) = xf
+with each phase integrated by RK4 over a fixed number of steps scaled by tau_j, so the result
+is exact to integrator tolerance, not to the grid.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from pipeline.ocp import DirectSolution, rk4_step
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Switching structure. ``signs[j]`` (n,) is the torque sign vector on phase j, ``durations``
+    (J,) their lengths (s); ``bang_bang`` False if an interior arc was found (``message`` says
+    where)."""
+
+    signs: np.ndarray
+    durations: np.ndarray
+    bang_bang: bool
+    message: str = ""
+
+    @property
+    def switch_instants(self) -> np.ndarray:
+        return np.cumsum(self.durations)[:-1]
+
+    def joint_switch_times(self) -> list[list[float]]:
+        """Per joint, the instants where its torque changes sign."""
+        t = np.concatenate([[0.0], np.cumsum(self.durations)])
+        out = []
+        for i in range(self.signs.shape[1]):
+            s = self.signs[:, i]
+            out.append([float(t[j + 1]) for j in range(len(s) - 1) if s[j + 1] != s[j]])
+        return out
+
+
+def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: int) -> Structure:
+    """Read the switching structure off a direct solution (see module docstring)."""
+    U = direct.U / np.asarray(limits)[None, :]
+    N, n = U.shape
+    h = direct.T / N
+    events: list[tuple[float, int]] = []  # (time, joint)
+    first = np.zeros(n)
+    problems = []
+    for i in range(n):
+        s = U[:, i]
+        cls = np.where(s > 1 - sat_tol, 1, np.where(s < -1 + sat_tol, -1, 0))
+        k = 0
+        runs = []
+        while k < N:
+            j = k
+            while j < N and cls[j] == cls[k]:
+                j += 1
+            runs.append((int(cls[k]), k, j))
+            k = j
+        bangs = [r for r in runs if r[0] != 0]
+        if not bangs:
+            problems.append(f"joint {i + 1}: never at its limit")
+            first[i] = 1.0
+            continue
+        first[i] = bangs[0][0]
+        for r, (c, a, b) in enumerate(runs):
+            if c != 0:
+                if r > 0 and runs[r - 1][0] == -c:  # a switch exactly on a grid point
+                    events.append((a * h, i))
+                continue
+            L = b - a
+            if L > max_transition:
+                problems.append(f"joint {i + 1}: interior arc over {L} intervals "
+                                f"(t = {a * h:.4g} ... {b * h:.4g} s)")
+                continue
+            before = runs[r - 1][0] if r > 0 else None
+            after = runs[r + 1][0] if r + 1 < len(runs) else None
+            mean = float(np.mean(s[a:b]))
+            t0, span = a * h, L * h
+            if before is not None and after is not None and before != after:
+                # one switch: before on [t0, ts], after on [ts, t0+span]
+                alpha = (mean - after) / (before - after)
+                events.append((t0 + alpha * span, i))
+            else:
+                # a short pulse of the opposite sign inside (or at the end of) the run
+                b0 = before if before is not None else after
+                w = span * (b0 - mean) / (2 * b0)
+                if w <= 1e-12 * direct.T:
+                    continue
+                if before is None:        # at the start: pulse on [0, w]
+                    first[i] = -b0
+                    events.append((t0 + w, i))
+                elif after is None:       # at the end: pulse on [T-w, T]
+                    events.append((t0 + span - w, i))
+                else:                     # centred where the deficit is
+                    c = t0 + span / 2
+                    events += [(c - w / 2, i), (c + w / 2, i)]
+    events.sort()
+    times = [0.0] + [e[0] for e in events] + [direct.T]
+    signs = [first.copy()]
+    for _, i in events:
+        nxt = signs[-1].copy()
+        nxt[i] = -nxt[i]
+        signs.append(nxt)
+    durations = np.maximum(np.diff(times), 0.0)
+    return Structure(np.array(signs), durations, not problems, "; ".join(problems))
+
+
+@dataclass(frozen=True)
+class Refined:
+    """Exact bang-bang optimum: ``structure`` with refined durations, its final-state residual
+    (RK4 shooting, inf-norm), iterations, wall time."""
+
+    structure: Structure
+    T: float
+    residual: float
+    iterations: int
+    status: str
+    wall_time: float
+    success: bool
+    dropped: list = field(default_factory=list)
+
+
+def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float) -> Refined:
+    """Multi-phase shooting on the phase durations (module docstring).
+
+    ``steps`` RK4 steps in all, shared among the phases in proportion to their guessed lengths
+    (at least 16 each), so the step is nearly uniform: RK4's global error ~ (T/steps)^4.
+    """
+    n, J = robot.nq, len(guess.durations)
+    limits = np.asarray(limits, float)
+    step = rk4_step(robot.fn.ode, 2 * n, n, 1)
+    share = guess.durations / max(guess.durations.sum(), 1e-300)
+    counts = [max(16, int(np.ceil(steps * w))) for w in share]
+    tau = ca.MX.sym("tau", J)
+    x = ca.DM(x0)
+    for j, m in enumerate(counts):
+        x = step.fold(m)(x, ca.repmat(ca.DM(guess.signs[j] * limits), 1, m), ca.repmat(tau[j] / m, 1, m))
+    g = x - ca.DM(xf)
+    nlp = {"x": tau, "f": ca.sum1(tau), "g": g}
+    # quasi-Newton Hessian: exact second derivatives through the folded RK4 cost more than they
+    # save on a problem with a handful of unknowns; convergence to tol is still reached.
+    opts = {"print_time": False,
+            "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": 300,
+                      "constr_viol_tol": tol, "acceptable_tol": 1e-10,
+                      "hessian_approximation": "limited-memory"}}
+    solver = ca.nlpsol("refine", "ipopt", nlp, opts)
+    tic = time.perf_counter()
+    sol = solver(x0=guess.durations, lbx=0, ubx=np.inf, lbg=0, ubg=0)
+    wall = time.perf_counter() - tic
+    st = solver.stats()
+    d = np.array(sol["x"]).ravel()
+    res = float(np.max(np.abs(np.array(sol["g"]))))
+    # phases that collapsed to zero length are removed; equal neighbours merged
+    keep = d > 1e-12 * max(d.sum(), 1e-300)
+    signs, durs = guess.signs[keep], d[keep]
+    ms, md = [signs[0]], [durs[0]]
+    for s_, d_ in zip(signs[1:], durs[1:]):
+        if np.array_equal(s_, ms[-1]):
+            md[-1] += d_
+        else:
+            ms.append(s_)
+            md.append(d_)
+    structure = Structure(np.array(ms), np.array(md), True)
+    return Refined(structure, float(d.sum()), res, int(st.get("iter_count", -1)), str(st.get("return_status")),
+                   wall, bool(st.get("success")) and res < 1e-8, dropped=[int(j) for j in np.where(~keep)[0]])

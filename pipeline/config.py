@@ -1,0 +1,54 @@
+"""Numerical settings: configs/default.yaml merged under a problem's ``config:`` overrides."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+DEFAULT_CONFIG = CONFIG_DIR / "default.yaml"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class OptimalConfig(_Strict):
+    grid: int = Field(60, ge=4, description="intervals of the direct transcription")
+    rk_steps: int = Field(4, ge=1, description="RK4 substeps per direct interval")
+    ipopt_tol: float = Field(1e-9, gt=0)
+    max_iter: int = Field(1000, ge=1)
+    refine: bool = True
+    refine_steps: int = Field(800, ge=16, description="RK4 steps in all phases of the refinement")
+    refine_tol: float = Field(1e-13, gt=0)
+    saturation_tol: float = Field(1e-3, gt=0, description="|u|/limit above 1 - tol counts as bang")
+    max_transition: int = Field(2, ge=1, description="longest non-bang run (intervals) accepted as one switch")
+    verify_rtol: float = Field(1e-12, gt=0, description="DOP853 rtol of the independent re-integration")
+
+
+class SimulateConfig(_Strict):
+    method: Literal["DOP853", "Radau", "RK45", "LSODA"] = "DOP853"
+    rtol: float = Field(1e-11, gt=0, le=1e-3)
+    atol: float = Field(1e-12, gt=0)
+    samples: int = Field(400, ge=10, description="output samples per run (plots, peaks)")
+
+
+class ReportConfig(_Strict):
+    figures: bool = True
+    html: bool = True
+
+
+class Config(_Strict):
+    optimal: OptimalConfig = OptimalConfig()
+    simulate: SimulateConfig = SimulateConfig()
+    report: ReportConfig = ReportConfig()
+
+
+def deep_merge(base: dict, over: dict) -> dict:
+    """``over`` wins; nested dicts are merged key by key."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out

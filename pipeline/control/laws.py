@@ -1,0 +1,81 @@
+"""Tracking laws, each using the NOMINAL model (the controller's belief), never the plant's:
+
+    ctc          Q = D(q) (qdd_d - kD ed - kP e) + H(q, qd) + G(q)                  (15.34)
+    pd           Q = -kD ed - kP e                                                   (15.93)
+    modified_pd  Q = D(q) qdd_d + C(q, qd) qd_d + G(q) - kD ed - kP e               (15.97)
+    pid          Q = Q_c(t) - kD ed - kP e - kI int(e) dt                            (15.91)
+
+with e = q - q_d (15.35). The chapter prints (15.91) with ``+ kI int(e)``; for e = q - q_d an
+integral term must enter with the sign of the proportional one to act against the error, so the
+law here uses ``- kI``. ``saturate`` clips Q to the torque limits (actuator saturation).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from pipeline.analysis.error_dynamics import error_matrix  # noqa: F401  (15.36), re-exported
+
+
+def gains_for(spec, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """kP, kD, kI vectors (n,): from omega, xi by (15.40)-(15.41), or given directly."""
+    vec = lambda v: np.full(n, float(v)) if np.isscalar(v) else np.asarray(v, float)  # noqa: E731
+    if spec.omega is not None:
+        w, z = vec(spec.omega), vec(spec.xi)
+        kP, kD = w**2, 2 * z * w
+    else:
+        kP, kD = vec(spec.kP), vec(spec.kD if spec.kD is not None else 0.0)
+    kI = vec(spec.kI) if spec.kI is not None else np.zeros(n)
+    return kP, kD, kI
+
+
+class TrackingController:
+    """Callback ``(t, q, qd, z, piece) -> (Q, zdot)`` for pipeline.simulate.
+
+    Parameters
+    ----------
+    law : str               one of the laws in the module docstring
+    model : Robot           the nominal model the controller uses
+    reference : Trajectory  the plan (dense), giving q_d, qd_d, qdd_d
+    schedule : TorqueSchedule or None   the plan's torques Q_c (feedforward of 'pid')
+    kP, kD, kI : (n,) gains
+    limits : (n,) or None   clip when saturate
+    """
+
+    def __init__(self, law, model, reference, schedule, kP, kD, kI, limits=None, saturate=False):
+        self.law, self.reference, self.schedule = law, reference, schedule
+        self.kP, self.kD, self.kI = (np.asarray(k, float) for k in (kP, kD, kI))
+        self.limits = None if limits is None else np.asarray(limits, float)
+        self.saturate = bool(saturate)
+        self.n_aux = model.nq if law == "pid" else 0
+        n = model.nq
+        q, qd, qdes, qddes, qdddes = (ca.SX.sym(s, n) for s in ("q", "qd", "q_d", "qd_d", "qdd_d"))
+        e, ed = q - qdes, qd - qddes
+        kP_, kD_ = ca.DM(self.kP), ca.DM(self.kD)
+        f = model.fn
+        if law == "ctc":
+            Q = ca.mtimes(f.D(q), qdddes - kD_ * ed - kP_ * e) + f.H(q, qd) + f.G(q)
+        elif law == "modified_pd":
+            Q = ca.mtimes(f.D(q), qdddes) + ca.mtimes(f.C(q, qd), qddes) + f.G(q) - kD_ * ed - kP_ * e
+        elif law in ("pd", "pid"):
+            Q = -kD_ * ed - kP_ * e
+        else:
+            raise ValueError(f"unknown law {law!r}")
+        self._Q = ca.Function(law, [q, qd, qdes, qddes, qdddes], [Q])
+
+    def __call__(self, t, q, qd, z, piece):
+        qdes, qddes, qdddes = self.reference.at(t, piece)
+        Q = np.array(self._Q(q, qd, qdes, qddes, qdddes)).ravel()
+        zdot = None
+        if self.law == "pid":
+            Q = Q + self.schedule(t, piece) - self.kI * z
+            zdot = q - qdes
+        if self.saturate and self.limits is not None:
+            Q = np.clip(Q, -self.limits, self.limits)
+        return Q, zdot
+
+
+def make_controller(spec, model, reference, schedule, limits) -> TrackingController:
+    kP, kD, kI = gains_for(spec, model.nq)
+    return TrackingController(spec.law, model, reference, schedule, kP, kD, kI, limits, spec.saturate)

@@ -1,0 +1,149 @@
+"""The one robot interface: D(q), H(q, qd), G(q), forward/inverse dynamics, end-effector position,
+and the same dynamics as CasADi expressions, all from one symbolic definition.
+
+Model equation (15.33):  Q = D(q) qdd + H(q, qd) + G(q),  with H holding Coriolis, centrifugal
+and viscous-damping terms. A perturbed plant is the same class with changed parameters
+(:meth:`Robot.with_params`), never a second hand-written model.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from typing import Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from pipeline.errors import ModelError
+
+
+class Robot:
+    """Base class of every model.
+
+    Subclasses define ``PARAMS`` (name -> default, ``None`` meaning required), ``JOINTS`` (tuple of
+    'revolute' / 'prismatic'), and implement :meth:`dynamics_sx` and optionally :meth:`ee_sx`.
+    Numeric methods take and return numpy arrays of shape ``(n,)`` or ``(n, n)``; SI units,
+    radians for revolute joints.
+    """
+
+    name: str = "robot"
+    PARAMS: Mapping[str, float | None] = {}
+    JOINTS: tuple[str, ...] = ()
+    JOINT_NAMES: tuple[str, ...] | None = None
+    DESCRIPTION: str = ""
+
+    def __init__(self, params: Mapping[str, float] | None = None):
+        given = dict(params or {})
+        unknown = sorted(set(given) - set(self.PARAMS))
+        if unknown:
+            raise ModelError(f"{self.name}: unknown parameter(s) {unknown}; known: {sorted(self.PARAMS)}")
+        merged = {k: v for k, v in self.PARAMS.items()}
+        merged.update(given)
+        missing = sorted(k for k, v in merged.items() if v is None)
+        if missing:
+            raise ModelError(f"{self.name}: missing parameter(s) {missing}")
+        self.params = {k: float(v) for k, v in self._derived(merged).items()}
+
+    # ---- subclass hooks -------------------------------------------------------------------
+    def _derived(self, p: dict) -> dict:
+        """Fill parameters whose default depends on others (e.g. I = m l^2)."""
+        return p
+
+    def dynamics_sx(self, q: ca.SX, qd: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """Return ``(D, H, G)`` as CasADi expressions: (n,n), (n,1), (n,1)."""
+        raise NotImplementedError
+
+    def ee_sx(self, q: ca.SX) -> ca.SX | None:
+        """End-effector position [x, y] (or None if the model has none)."""
+        return None
+
+    # ---- derived ---------------------------------------------------------------------------
+    @property
+    def nq(self) -> int:
+        return len(self.JOINTS)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.JOINT_NAMES or tuple(f"q{i + 1}" for i in range(self.nq))
+
+    def with_params(self, **changes: float) -> "Robot":
+        """The same model with some parameters changed (the perturbed plant)."""
+        p = dict(self._given_params())
+        p.update(changes)
+        return type(self)(p)
+
+    def _given_params(self) -> dict:
+        return dict(self.params)
+
+    @cached_property
+    def fn(self) -> "_Functions":
+        """Compiled CasADi functions, built once per model instance."""
+        return _Functions(self)
+
+    @property
+    def has_ee(self) -> bool:
+        return self.fn.ee is not None
+
+    # ---- numeric API -------------------------------------------------------------------------
+    def D(self, q: Sequence[float]) -> np.ndarray:
+        return np.array(self.fn.D(q)).reshape(self.nq, self.nq)
+
+    def H(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
+        return np.array(self.fn.H(q, qd)).reshape(self.nq)
+
+    def G(self, q: Sequence[float]) -> np.ndarray:
+        return np.array(self.fn.G(q)).reshape(self.nq)
+
+    def C(self, q, qd) -> np.ndarray:
+        """C(q, qd) with H = C qd (Christoffel form plus viscous damping)."""
+        return np.array(self.fn.C(q, qd)).reshape(self.nq, self.nq)
+
+    def forward_dynamics(self, q, qd, Q) -> np.ndarray:
+        """qdd = D^-1 (Q - H - G)."""
+        return np.array(self.fn.fd(q, qd, Q)).reshape(self.nq)
+
+    def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
+        """Q = D qdd + H + G  (15.33)."""
+        return np.array(self.fn.id(q, qd, qdd)).reshape(self.nq)
+
+    def ee(self, q) -> np.ndarray:
+        if self.fn.ee is None:
+            raise ModelError(f"{self.name} has no end-effector")
+        return np.array(self.fn.ee(q)).reshape(-1)
+
+    def describe(self) -> str:
+        ps = ", ".join(f"{k}={v:g}" for k, v in self.params.items())
+        return f"{self.name}({ps})"
+
+
+class _Functions:
+    """CasADi Functions of a model: D, H, G, fd, id, ode (state x = [q; qd]), ee."""
+
+    def __init__(self, robot: Robot):
+        n = robot.nq
+        q, qd, qdd, Q = (ca.SX.sym(s, n) for s in ("q", "qd", "qdd", "Q"))
+        D, H, G = robot.dynamics_sx(q, qd)
+        D = ca.SX(D)
+        H = ca.reshape(ca.SX(H), n, 1)
+        G = ca.reshape(ca.SX(G), n, 1)
+        acc = ca.solve(D, Q - H - G) if n > 1 else (Q - H - G) / D
+        self.D = ca.Function("D", [q], [D])
+        self.H = ca.Function("H", [q, qd], [H])
+        self.G = ca.Function("G", [q], [G])
+        self.fd = ca.Function("fd", [q, qd, Q], [acc])
+        self.id = ca.Function("id", [q, qd, qdd], [ca.mtimes(D, qdd) + H + G])
+        x = ca.vertcat(q, qd)
+        self.ode = ca.Function("ode", [x, Q], [ca.vertcat(qd, acc)], ["x", "u"], ["xdot"])
+        # C(q, qd) of (15.65) from the Christoffel symbols of D, plus the viscous terms of H, so
+        # that H = C qd holds exactly (used by the modified PD law (15.97)).
+        dD = [ca.jacobian(D, q[k]) if n == 1 else ca.reshape(ca.jacobian(ca.vec(D), q[k]), n, n)
+              for k in range(n)]
+        C = ca.SX.zeros(n, n)
+        for i in range(n):
+            for j in range(n):
+                C[i, j] = sum(0.5 * (dD[k][i, j] + dD[j][i, k] - dD[i][j, k]) * qd[k] for k in range(n))
+        C = C + ca.jacobian(H - ca.mtimes(C, qd), qd)
+        self.C = ca.Function("C", [q, qd], [C])
+        ee = robot.ee_sx(q)
+        self.ee = None if ee is None else ca.Function("ee", [q], [ee])
+        self.sym = dict(q=q, qd=qd, Q=Q, D=D, H=H, G=G, acc=acc)

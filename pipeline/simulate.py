@@ -1,0 +1,96 @@
+"""Plant integration with controller callbacks, restarting at every break.
+
+Integration is adaptive (scipy solve_ivp, DOP853 by default) and restarts at each break of the
+reference so that a jump of the torque is never smeared across a step.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from pipeline.errors import SolverError
+from pipeline.trajectory import Trajectory, sample_times
+
+
+class Controller(Protocol):
+    """``Q, zdot = controller(t, q, qd, z, piece)``; ``n_aux`` internal states z (e.g. an integral)."""
+
+    n_aux: int
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, z: np.ndarray, piece: int): ...
+
+
+def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, *, rtol: float,
+             atol: float, method: str = "DOP853", samples: int = 400, label: str = "") -> Trajectory:
+    """Integrate ``D(q) qdd + H + G = Q`` of ``plant`` from state ``x0 = [q0; qd0]``.
+
+    Parameters
+    ----------
+    plant : Robot
+    x0 : (2n,) initial state
+    breaks : (K+1,) restart instants 0 = t0 < ... < tK = T
+    controller : Controller
+    rtol, atol : integrator tolerances
+
+    Returns
+    -------
+    Trajectory with samples and an exact dense evaluator.
+    """
+    n = plant.nq
+    na = int(getattr(controller, "n_aux", 0))
+    fd = plant.fn.fd
+
+    def rhs(t, y, piece):
+        q, qd, z = y[:n], y[n:2 * n], y[2 * n:]
+        Q, zdot = controller(t, q, qd, z, piece)
+        qdd = np.array(fd(q, qd, Q)).reshape(n)
+        return np.concatenate([qd, qdd, zdot]) if na else np.concatenate([qd, qdd])
+
+    y = np.concatenate([np.asarray(x0, float), np.zeros(na)])
+    sols = []
+    for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])):
+        if b <= a:
+            continue
+        sol = solve_ivp(rhs, (a, b), y, method=method, rtol=rtol, atol=atol, dense_output=True, args=(k,))
+        if sol.status != 0:
+            raise SolverError(f"integration failed on [{a:.6g}, {b:.6g}] s: {sol.message}")
+        sols.append((k, a, b, sol.sol))
+        y = sol.y[:, -1]
+
+    def dense(t, piece):
+        for k, a, b, s in sols:
+            if k == piece:
+                yk = s(t)
+                q, qd = yk[:n], yk[n:2 * n]
+                Q, _ = controller(t, q, qd, yk[2 * n:], k)
+                return q, qd, np.array(fd(q, qd, Q)).reshape(n)
+        raise ValueError(f"no piece {piece}")
+
+    ts, qs, qds, qdds, Qs = [], [], [], [], []
+    for (k, a, b, s), tt in zip(sols, sample_times(np.array([a for _, a, _, _ in sols] + [sols[-1][2]]), samples)):
+        Y = s(tt)
+        for j, t in enumerate(tt):
+            q, qd = Y[:n, j], Y[n:2 * n, j]
+            Q, _ = controller(t, q, qd, Y[2 * n:, j], k)
+            ts.append(t); qs.append(q); qds.append(qd); Qs.append(np.asarray(Q, float))
+            qdds.append(np.array(fd(q, qd, Q)).reshape(n))
+    ee = None
+    if plant.has_ee:
+        ee = np.array(plant.fn.ee.map(len(ts))(np.array(qs).T)).T
+    return Trajectory(np.array(ts), np.array(qs), np.array(qds), np.array(qdds), np.array(Qs),
+                      np.asarray(breaks, float), dense, label, ee)
+
+
+class OpenLoop:
+    """Replays a TorqueSchedule unchanged (the open-loop command Q_c of (15.37))."""
+
+    n_aux = 0
+
+    def __init__(self, schedule):
+        self.schedule = schedule
+
+    def __call__(self, t, q, qd, z, piece):
+        return self.schedule(t, piece), None

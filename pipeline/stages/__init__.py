@@ -1,0 +1,1 @@
+"""Stages: plain functions ``run(problem, inputs, config) -> StageResult``, one module each."""

@@ -1,0 +1,67 @@
+"""Stage ``track``: closed-loop tracking of the plan on the perturbed plant.
+
+Each controller of the problem (computed torque (15.34), PD (15.93), modified PD (15.97), PID
+(15.91)), optionally saturated at the torque limits, uses the nominal model and tracks the plan
+from the same initial state. Reported per controller: errors at T*, maximum errors, peak torque,
+time spent at the limit, and the eigenvalues of the error-dynamics matrix (15.36).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from pipeline.control.laws import error_matrix, gains_for, make_controller
+from pipeline.errors import SolverError
+from pipeline.results import StageResult, failed, per_joint
+from pipeline.simulate import simulate
+from pipeline.stages.replay import error_curves, final_errors
+
+
+def run(problem, inputs: dict, config) -> StageResult:
+    tic = time.perf_counter()
+    opt = inputs["optimal"]
+    plan, schedule = opt.trajectories["plan"], opt.extras["schedule"]
+    sim, limits, n = config.simulate, problem.limits, problem.robot.nq
+    answers, summary, trajectories, errors, rows = {}, {}, {}, {}, []
+    for c in problem.spec.stages.track.controllers:
+        ctrl = make_controller(c, problem.robot, plan, schedule, limits)
+        label = f"{c.name}: {c.law}" + (" saturated" if c.saturate else "")
+        try:
+            traj = simulate(problem.plant, problem.x0, plan.breaks, ctrl, rtol=sim.rtol, atol=sim.atol,
+                            method=sim.method, samples=sim.samples, label=label)
+        except SolverError as exc:
+            return failed("track", f"{c.name}: {exc}", time.perf_counter() - tic)
+        errs = final_errors(traj, plan, problem.plant, problem.robot)
+        e = error_curves(traj, plan)
+        peak = np.max(np.abs(traj.Q), axis=0)
+        at_limit = None
+        if limits is not None:
+            sat = np.abs(traj.Q) >= limits[None, :] * (1 - 1e-9)
+            dt = np.gradient(traj.t)
+            at_limit = per_joint([float(np.sum(dt[sat[:, i]])) for i in range(n)])
+        kP, kD, kI = gains_for(c, n)
+        eig = np.linalg.eigvals(error_matrix(kP, kD))
+        eig = eig[np.lexsort((eig.imag, eig.real))]
+        entry = {**errs, "peak_torque": per_joint(peak), "max_abs_error_q": per_joint(np.max(np.abs(e), axis=0)),
+                 "time_at_limit_s": at_limit, "kP": per_joint(kP), "kD": per_joint(kD),
+                 "error_matrix_eigenvalues": [[float(z.real), float(z.imag)] for z in eig],
+                 "law": c.law, "saturate": c.saturate}
+        if c.law == "pid":
+            entry["kI"] = per_joint(kI)
+        summary[c.name] = entry
+        answers.update({f"{c.name}_{k}": entry[k] for k in ("final_error_q", "final_error_qd", "peak_torque")})
+        if "final_error_xy" in errs:
+            answers[f"{c.name}_final_error_xy"] = errs["final_error_xy"]
+        trajectories[c.name] = traj
+        errors[c.name] = e
+        rows.append([c.name, label, _fmt(errs["final_error_q"]), _fmt(errs["final_error_qd"]), _fmt(entry["peak_torque"]),
+                     _fmt(at_limit) if at_limit is not None else "-"])
+    tables = {"controllers": (["name", "law", "e(T*)", "ed(T*)", "peak |Q|", "time at limit [s]"], rows)}
+    return StageResult("track", "ok", "", time.perf_counter() - tic, answers, summary, tables, trajectories,
+                       {"errors": errors})
+
+
+def _fmt(v) -> str:
+    return ", ".join(f"{x:.4e}" for x in np.atleast_1d(v))

@@ -1,0 +1,92 @@
+"""One trajectory type shared by all stages, and the piecewise-constant torque schedule.
+
+Arrays are time-major: ``t`` has shape (N,), ``q, qd, qdd, Q`` have shape (N, n). Units are SI
+(rad, rad/s, rad/s^2, N m for revolute joints; m, m/s, m/s^2, N for prismatic ones).
+At a break (a switch instant) the sample time appears twice, once with the values just before
+and once just after, so plots and peak searches see the discontinuity of Q and qdd exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TorqueSchedule:
+    """Piecewise-constant torques: ``values[k]`` (shape (n,)) on ``[breaks[k], breaks[k+1])``.
+
+    ``breaks`` has shape (K+1,) with breaks[0] = 0 and breaks[-1] = T; ``values`` (K, n).
+    """
+
+    breaks: np.ndarray
+    values: np.ndarray
+
+    @property
+    def T(self) -> float:
+        return float(self.breaks[-1])
+
+    def piece(self, t: float) -> int:
+        k = int(np.searchsorted(self.breaks, t, side="right") - 1)
+        return min(max(k, 0), len(self.values) - 1)
+
+    def __call__(self, t: float, piece: int | None = None) -> np.ndarray:
+        return self.values[self.piece(t) if piece is None else piece]
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Sampled motion, optionally with an exact dense evaluator.
+
+    Attributes
+    ----------
+    t : (N,) s
+    q, qd, qdd : (N, n) joint positions, velocities, accelerations
+    Q : (N, n) joint torques/forces
+    breaks : (K+1,) instants that split the motion into smooth pieces (0 ... T)
+    dense : callable ``(t, piece) -> (q, qd, qdd)`` exact to integrator tolerance, or None
+    label : str, what this is ("plan", "open loop", "ctc" ...)
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    Q: np.ndarray
+    breaks: np.ndarray
+    dense: Callable | None = field(default=None, repr=False, compare=False)
+    label: str = ""
+    ee: np.ndarray | None = None  # (N, 2) end-effector path, if the robot has one
+
+    @property
+    def T(self) -> float:
+        return float(self.breaks[-1])
+
+    @property
+    def n(self) -> int:
+        return self.q.shape[1]
+
+    def final(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.q[-1], self.qd[-1]
+
+    def piece(self, t: float) -> int:
+        k = int(np.searchsorted(self.breaks, t, side="right") - 1)
+        return min(max(k, 0), len(self.breaks) - 2)
+
+    def at(self, t: float, piece: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, qd, qdd) at time t; ``piece`` picks the side of a break."""
+        if self.dense is None:
+            raise ValueError(f"trajectory {self.label!r} has no dense output")
+        return self.dense(t, self.piece(t) if piece is None else piece)
+
+
+def sample_times(breaks: np.ndarray, samples: int) -> list[np.ndarray]:
+    """Sample instants per piece, proportional to its length, both ends included."""
+    T = breaks[-1] - breaks[0]
+    out = []
+    for a, b in zip(breaks[:-1], breaks[1:]):
+        k = max(3, int(round(samples * (b - a) / T)) + 1)
+        out.append(np.linspace(a, b, k))
+    return out
