@@ -315,8 +315,9 @@ def check_exercise_03(m=1.0, c=1.0, k=4.0, xi=0.7, omega=10.0, beta=20.0, xd=1.0
     second = solve_ivp(lambda t, y: [y[1], -((c + kD) * y[1] + (k + kP + kI) * y[0]) / m],
                        (0, t_end), [-xd, 0.0], t_eval=t, method="DOP853",
                        rtol=1e-11, atol=1e-13).y[0]
-    match = _agrees(srt(correct), srt(sim_poles), 1e-8, 1e-8) and \
-        not _agrees(np.sort_complex(printed)[:1], np.sort_complex(sim_poles)[:1], 1e-6, 1e-6)
+    # the printed form has two poles, the closed loop three: compare as sorted tuples
+    printed_ok = len(printed) == len(sim_poles) and _agrees(srt(printed), srt(sim_poles), 1e-6, 1e-6)
+    match = _agrees(srt(correct), srt(sim_poles), 1e-8, 1e-8) and not printed_ok
     return [Misprint(
         "ex03_closed_loop", "exercise 3, closed-loop error equation",
         "m e'' + (c + kD) e' + (k + kP) e + kI e = 0",

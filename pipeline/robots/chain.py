@@ -351,9 +351,9 @@ class ChainRobot(Robot):
         self.JOINTS = tuple(kind for kind, _ in self._info)
         self.JOINT_NAMES = tuple(t.model.names[1:])
         super().__init__(params)
-        for k in self.PARAMS:
-            if k != "mass_scale" and self.params[k] < 0 or k == "mass_scale" and self.params[k] <= 0:
-                raise ModelError(f"{self.name}: parameter {k} must be >= 0, got {self.params[k]}")
+        for k, v in self.params.items():
+            if v < 0 or (k == "mass_scale" and v == 0):
+                raise ModelError(f"{self.name}: parameter {k} must be {'> 0' if k == 'mass_scale' else '>= 0'}, got {v}")
         # the same model, with this instance's masses and gravity
         model = t.model.copy()
         for i in range(1, model.njoints):

@@ -115,3 +115,163 @@ def test_mass_spring_errors_three_ways():
         assert ol[key][0] == pytest.approx(MP_MASS_SPRING["ol_" + key], rel=1e-9)
         assert ct[key][0] == pytest.approx(cte[key][0], rel=1e-9)
         assert ct[key][0] == pytest.approx(MP_MASS_SPRING["ctc_" + key], rel=1e-9)
+
+
+# ----------------------------------------------------------------------------------------
+# exercises 8 and 9: model derivations re-checked by a second route
+# ----------------------------------------------------------------------------------------
+from . import planar_2r, planar_pr  # noqa: E402
+
+
+def _cstep_jac(fun, q, h=1e-30):
+    """Jacobian of fun at q by the complex step (exact to round-off)."""
+    cols = []
+    for j in range(len(q)):
+        qc = np.asarray(q, complex).copy()
+        qc[j] += 1j * h
+        cols.append(np.asarray(fun(qc)).imag / h)
+    return np.array(cols).T
+
+
+def _lagrange_from_points(points, masses, g, q, qd):
+    """D = sum m J^T J, H_i = sum_jk (dD_ij/dq_k - 1/2 dD_jk/dq_i) qd_j qd_k, G = dV/dq."""
+    def D_of(qq):
+        D = 0
+        for pt, m in zip(points, masses):
+            J = _cstep_jac(pt, qq) if np.isrealobj(qq) else None
+            D = D + m * J.T @ J
+        return D
+
+    n = len(q)
+    D = D_of(np.asarray(q, float))
+    # derivative of D by central differences of the (complex-step-exact) D
+    h = 1e-6
+    dD = []
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = h
+        dD.append((D_of(q + e) - D_of(q - e)) / (2 * h))
+    dD = np.array(dD)  # dD[k] = dD/dq_k
+    H = np.array([sum((dD[k][i, j] - 0.5 * dD[i][j, k]) * qd[j] * qd[k]
+                      for j in range(n) for k in range(n)) for i in range(n)])
+    V = lambda qq: sum(m * g * pt(qq)[1] for pt, m in zip(points, masses))
+    G = _cstep_jac(lambda qq: np.array([V(qq)]), q)[0]
+    return D, H, G
+
+
+@pytest.mark.parametrize("which", ["2r", "pr"])
+def test_models_against_point_mass_lagrangian(which):
+    rng = np.random.default_rng(7)
+    if which == "2r":
+        m1, m2, l1, l2, g = 1.3, 0.7, 1.1, 0.9, 9.81
+        model = planar_2r.make_model(m1, m2, l1, l2, g)
+        pts = [lambda q: np.array([l1 * np.cos(q[0]), l1 * np.sin(q[0])]),
+               lambda q: np.array([l1 * np.cos(q[0]) + l2 * np.cos(q[0] + q[1]),
+                                   l1 * np.sin(q[0]) + l2 * np.sin(q[0] + q[1])])]
+    else:
+        m1, m2, l2, g = 1.3, 0.7, 0.9, 9.81
+        model = planar_pr.make_model(m1, m2, l2, g)
+        pts = [lambda q: np.array([q[0], 0 * q[0]]),
+               lambda q: np.array([q[0] + l2 * np.cos(q[1]), l2 * np.sin(q[1])])]
+    for _ in range(3):
+        q, qd = rng.normal(size=2), rng.normal(size=2)
+        D, H, G = _lagrange_from_points(pts, (m1, m2), g, q, qd)
+        np.testing.assert_allclose(model.D(q), D, rtol=0, atol=1e-12)  # complex step: exact
+        np.testing.assert_allclose(model.H(q, qd), H, rtol=0, atol=1e-8)  # central diff h=1e-6
+        np.testing.assert_allclose(model.G(q), G, rtol=0, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------------------
+# exercise 8: 2R time-optimal
+# ----------------------------------------------------------------------------------------
+def test_2r_time_optimal_boundary_and_cross_check():
+    r = planar_2r.time_optimal()
+    assert r["structure"] == "Q1: +-, Q2: +-+"
+    assert r["bc_residual"] < 1e-11  # fsolve with DOP853 1e-12
+    s = planar_2r.slsqp_cross_check()
+    assert s["valid"] and s["bc_residual"] < 1e-10
+    # square system (4 unknowns, 4 conditions): both solvers find the same point;
+    # accuracy limited by the 1e-12 integrator -> 1e-9 relative
+    p = r["switch_times_q1"] + r["switch_times_q2"] + [r["T_star"]]
+    np.testing.assert_allclose(s["p"], p, rtol=1e-9, atol=0)
+
+
+def test_2r_pmp():
+    v = planar_2r.pmp_verification()
+    assert v["linear_residual"] < 1e-12  # 4x4 system solved exactly (round-off)
+    assert v["H_max"] < 1e-9  # H = 0 along the whole arc; observed ~4e-12
+    assert v["sign_violation"] == [0.0, 0.0]  # u_i = -limit sign(phi_i) everywhere
+    assert min(v["min_margin"]) > 1e-4  # no extra zeros of phi_i away from the switches
+    assert min(abs(s) for s in v["switch_slopes"]) > 1e-3  # transversal switches
+
+
+# ----------------------------------------------------------------------------------------
+# exercise 9: PR time-optimal
+# ----------------------------------------------------------------------------------------
+def test_pr_time_optimal_three_ways():
+    r = planar_pr.time_optimal()
+    assert r["structure"] == "Q1: +-+-, Q2: +-"
+    assert r["bc_residual"] < 1e-11
+    s = planar_pr.slsqp_cross_check()
+    n = planar_pr.nested_cross_check()
+    # T is stationary at the optimum, so all methods agree on it to round-off level
+    assert s["T_star"] == pytest.approx(r["T_star"], rel=1e-12)
+    assert n["T_star"] == pytest.approx(r["T_star"], rel=1e-12)
+    # ...but a minimiser locates the flat direction only to ~sqrt(eps/T'') ~ 1e-7 relative
+    p = r["switch_times_q1"] + r["switch_times_q2"] + [r["T_star"]]
+    np.testing.assert_allclose(s["p"], p, rtol=1e-5, atol=0)
+    # the polynomial-fit stationary point of T(t_a) matches the PMP switch to ~1e-10
+    assert n["t_a"] == pytest.approx(r["switch_times_q1"][0], rel=1e-8)
+    assert n["curvature"] > 0  # a minimum, not a maximum, of T along the family
+
+
+def test_pr_pmp():
+    v = planar_pr.pmp_verification()
+    assert v["linear_residual"] < 1e-10  # 5 conditions, 4 unknowns: consistency imposed
+    assert v["H_max"] < 1e-9
+    assert v["sign_violation"] == [0.0, 0.0]
+    # the short slider pulse is weak: phi_1 only dips to ~1e-5 of its max -> looser margin
+    assert v["min_margin"][0] > 1e-6 and v["min_margin"][1] > 1e-4
+    assert min(abs(s) for s in v["switch_slopes"]) > 1e-5
+
+
+# ----------------------------------------------------------------------------------------
+# exercises 8 and 9: open loop / CTC re-integrated in absolute coordinates
+# ----------------------------------------------------------------------------------------
+def _ctc_absolute(mod, nominal, plant, omega=20.0, xi=1.0):
+    """CTC re-integrated in absolute coordinates [q_d, qd_d, q, qd] (DOP853, 1e-13/1e-14)."""
+    from scipy.integrate import solve_ivp
+    kP, kD = omega ** 2, 2 * xi * omega
+    z = np.r_[mod.X0, mod.X0]
+    for a, b, u in mod.nominal_segments():
+        def rhs(t, z, u=u):
+            xd, x = z[:4], z[4:]
+            ad = nominal.qdd(xd[:2], xd[2:], u)
+            Q = nominal.torque(x[:2], x[2:], ad - kD * (x[2:] - xd[2:]) - kP * (x[:2] - xd[:2]))
+            return np.r_[xd[2:], ad, x[2:], plant.qdd(x[:2], x[2:], Q)]
+        z = solve_ivp(rhs, (a, b), z, method="DOP853", rtol=1e-13, atol=1e-14).y[:, -1]
+    return z[4:6] - z[:2], z[6:] - z[2:4], z
+
+
+@pytest.mark.parametrize("which", ["2r", "pr"])
+def test_ctc_and_open_loop_second_integration(which):
+    if which == "2r":
+        mod, plant = planar_2r, planar_2r.make_model(1.1, 1.1)
+    else:
+        mod, plant = planar_pr, planar_pr.make_model(g=planar_pr.G_PLANT)
+    e, ed, z = _ctc_absolute(mod, mod.make_model(), plant)
+    c = mod.ctc_final_errors()
+    # error-coordinate integration (atol 1e-15 on errors) vs absolute coordinates
+    # (atol 1e-14 on states ~1): errors >= 4e-4 -> 1e-8 relative (observed ~1e-10)
+    np.testing.assert_allclose(c["q"], e, rtol=1e-8, atol=0)
+    np.testing.assert_allclose(c["qd"], ed, rtol=1e-8, atol=0)
+    # desired trajectory ends at the goal
+    np.testing.assert_allclose(z[:4], np.r_[mod.QF, 0, 0], rtol=0, atol=1e-10)
+    # the xy error is consistent with the joint errors
+    xy = mod.end_effector(z[:2] + e) - mod.end_effector(z[:2])
+    np.testing.assert_allclose(c["xy"], xy, rtol=1e-7, atol=1e-14)
+    ol = mod.open_loop_final_errors()
+    x = mod.simulate_open_loop(plant, mod.nominal_segments(), mod.X0)
+    np.testing.assert_allclose(ol["q"], x[:2] - mod.QF, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(
+        ol["xy"], mod.end_effector(x[:2]) - mod.end_effector(mod.QF), rtol=1e-12, atol=0)

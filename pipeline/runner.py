@@ -1,0 +1,146 @@
+"""Wires the stages of one problem and writes its results atomically.
+
+The wiring lives here only: ``replay`` and ``track`` consume ``optimal``; ``analysis`` stands
+alone. A stage whose input failed is reported as failed without running. Results go to a
+temporary folder beside the target, renamed into place when complete, so a failed or
+interrupted run never leaves a half-written report.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import platform
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Callable
+
+from pipeline.errors import PipelineError
+from pipeline.problem import LoadedProblem
+from pipeline.results import StageResult, failed, to_json
+
+STAGE_ORDER = ("optimal", "replay", "track", "analysis")
+DEPENDS = {"optimal": (), "replay": ("optimal",), "track": ("optimal",), "analysis": ()}
+PACKAGES = ("casadi", "pin", "toppra", "ruckig", "osqp", "numpy", "scipy", "pydantic", "PyYAML", "Jinja2",
+            "matplotlib")
+
+
+@dataclass
+class Run:
+    """Everything one problem produced: stage results in run order, merged answers, timing."""
+
+    problem: LoadedProblem
+    results: dict[str, StageResult] = field(default_factory=dict)
+    wall_time: float = 0.0
+    misprints: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(r.ok for r in self.results.values())
+
+    @property
+    def answers(self) -> dict:
+        out = {}
+        for r in self.results.values():
+            out.update(r.answers)
+        return out
+
+
+def run_problem(problem: LoadedProblem, progress: Callable[[str, str], None] | None = None) -> Run:
+    """Run the problem's stages in order; ``progress(stage, status_line)`` is told of each."""
+    tic = time.perf_counter()
+    run = Run(problem)
+    for name in STAGE_ORDER:
+        if getattr(problem.spec.stages, name) is None:
+            continue
+        missing = [d for d in DEPENDS[name] if d not in run.results or not run.results[d].ok]
+        if missing:
+            run.results[name] = failed(name, f"not run: needs stage(s) {', '.join(missing)}")
+            continue
+        if progress:
+            progress(name, "running")
+        mod = importlib.import_module(f"pipeline.stages.{name}")
+        t0 = time.perf_counter()
+        try:
+            res = mod.run(problem, {d: run.results[d] for d in DEPENDS[name]}, problem.config)
+        except PipelineError as exc:
+            res = failed(name, str(exc), time.perf_counter() - t0)
+        run.results[name] = res
+        if progress:
+            progress(name, f"{res.status} in {time.perf_counter() - t0:.2f} s" + (f": {res.message}" if res.message else ""))
+    run.misprints = _misprints(problem)
+    run.wall_time = time.perf_counter() - tic
+    return run
+
+
+def _misprints(problem) -> list:
+    try:
+        from pipeline.misprints import misprints_for
+    except ImportError:
+        return []
+    return list(misprints_for(problem.id))
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for p in PACKAGES:
+        try:
+            out[p] = metadata.version(p)
+        except metadata.PackageNotFoundError:
+            out[p] = None
+    try:
+        out["pipeline"] = metadata.version("robot-control-pipeline")
+    except metadata.PackageNotFoundError:
+        from pipeline import __version__
+
+        out["pipeline"] = __version__
+    return out
+
+
+def summary_dict(run: Run) -> dict:
+    """The summary.json contract of exercises.md plus provenance."""
+    p = run.problem
+    stages = {}
+    for name, r in run.results.items():
+        stages[name] = {"status": r.status, "message": r.message, "wall_time_s": r.wall_time, **r.summary}
+    return to_json({
+        "problem": p.id, "title": p.spec.title, "source": p.spec.source,
+        "assumptions": list(p.spec.assumptions), "notes": list(p.spec.notes),
+        "status": "ok" if run.ok else "failed",
+        "stages": stages, "answers": run.answers,
+        "misprints": [m.to_dict() for m in run.misprints],
+        "wall_time_s": run.wall_time,
+        "resolved": p.resolved, "versions": versions(), "input_hash": p.input_hash,
+        "robot": None if p.robot is None else p.robot.describe(),
+        "plant": None if p.plant is None else p.plant.describe(),
+    })
+
+
+def write_results(run: Run, out_dir: str | Path) -> Path:
+    """Write summary.json, report.md, report.html and figures into ``out_dir/<problem id>/``."""
+    from pipeline.report.render import render_report
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    final = out_dir / run.problem.id
+    tmp = Path(tempfile.mkdtemp(prefix=f".{run.problem.id}.", dir=out_dir))
+    tmp.chmod(0o755)
+    try:
+        summary = summary_dict(run)
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
+        render_report(run, summary, tmp)
+        if final.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{run.problem.id}.old.", dir=out_dir))
+            final.rename(old / "x")
+            tmp.rename(final)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return final

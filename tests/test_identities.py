@@ -1,0 +1,41 @@
+"""Identities that need no stored numbers: exact replay, exact tracking, closed-form error decay."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.control.laws import TrackingController
+from pipeline.simulate import OpenLoop, simulate
+
+
+def test_replay_on_nominal_plant_reaches_the_goal(ex06):
+    """The refined torques (found with RK4) replayed by DOP853 on the unperturbed plant."""
+    p = ex06.problem
+    sched = ex06.results["optimal"].extras["schedule"]
+    tr = simulate(p.robot.with_params(), p.x0, sched.breaks, OpenLoop(sched), rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(np.concatenate(tr.final()), p.xf, rtol=0, atol=1e-8)
+
+
+def test_ctc_with_exact_model_tracks_to_integrator_precision(ex06):
+    p = ex06.problem
+    plan = ex06.results["optimal"].trajectories["plan"]
+    sched = ex06.results["optimal"].extras["schedule"]
+    ctrl = TrackingController("ctc", p.robot, plan, sched, [400.0], [40.0], [0.0])
+    tr = simulate(p.robot.with_params(), p.x0, plan.breaks, ctrl, rtol=1e-12, atol=1e-13)
+    assert np.max(np.abs(tr.q - plan.q)) <= 1e-8
+    assert np.max(np.abs(tr.qd - plan.qd)) <= 1e-8
+
+
+@pytest.mark.parametrize("e0", [0.01, -0.02])
+def test_ctc_error_decays_as_critically_damped_closed_form(ex06, e0):
+    """(15.38) with kP = w^2, kD = 2w: e(t) = e0 (1 + w t) exp(-w t) from ed(0) = 0."""
+    p = ex06.problem
+    plan = ex06.results["optimal"].trajectories["plan"]
+    sched = ex06.results["optimal"].extras["schedule"]
+    w = 20.0
+    ctrl = TrackingController("ctc", p.robot, plan, sched, [w**2], [2 * w], [0.0])
+    x0 = p.x0 + np.array([e0, 0.0])
+    tr = simulate(p.robot.with_params(), x0, plan.breaks, ctrl, rtol=1e-12, atol=1e-13)
+    e = (tr.q - plan.q)[:, 0]
+    np.testing.assert_allclose(e, e0 * (1 + w * tr.t) * np.exp(-w * tr.t), rtol=0, atol=1e-9)
