@@ -5,7 +5,7 @@ optimal:
   ipopt_tol: 1.0e-9
   max_iter: 1000
   refine: true          # multi-phase shooting on the switching times after the direct solve
-  refine_steps: 800     # RK4 steps over all bang-bang phases of the refinement (shared by length)
+  refine_steps: 400     # RK6 steps over all bang-bang phases of the refinement (shared by length)
   refine_tol: 1.0e-13
   saturation_tol: 1.0e-3
   max_transition: 2

@@ -10,7 +10,7 @@ the structure is then reported as not bang-bang and no refinement is forced on i
 Refinement: phases are the intervals between consecutive switch instants (of any joint); phase j
 holds the constant torque sigma_j * Qmax. Unknowns tau_j >= 0; solve
     min sum(tau)  s.t.  Phi_J(...Phi_1(x0; tau_1)...; tau_J) = xf
-with each phase integrated by RK4 over a fixed number of steps scaled by tau_j, so the result
+with each phase integrated by RK6 over a fixed number of steps scaled by tau_j, so the result
 is exact to integrator tolerance, not to the grid.
 """
 
@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from pipeline.ocp import DirectSolution, rk4_step
+from pipeline.ocp import DirectSolution, rk_step
 
 
 @dataclass(frozen=True)
@@ -121,7 +121,7 @@ def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: in
 @dataclass(frozen=True)
 class Refined:
     """Exact bang-bang optimum: ``structure`` with refined durations, its final-state residual
-    (RK4 shooting, inf-norm), iterations, wall time."""
+    (RK6 shooting, inf-norm), iterations, wall time."""
 
     structure: Structure
     T: float
@@ -136,21 +136,21 @@ class Refined:
 def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float) -> Refined:
     """Multi-phase shooting on the phase durations (module docstring).
 
-    ``steps`` RK4 steps in all, shared among the phases in proportion to their guessed lengths
-    (at least 16 each), so the step is nearly uniform: RK4's global error ~ (T/steps)^4.
+    ``steps`` RK6 steps in all, shared among the phases in proportion to their guessed lengths
+    (at least 8 each), so the step is nearly uniform: the global error ~ (T/steps)^6.
     """
     n, J = robot.nq, len(guess.durations)
     limits = np.asarray(limits, float)
-    step = rk4_step(robot.fn.ode, 2 * n, n, 1)
+    step = rk_step(robot.fn.ode, 2 * n, n, 1, "rk6")
     share = guess.durations / max(guess.durations.sum(), 1e-300)
-    counts = [max(16, int(np.ceil(steps * w))) for w in share]
+    counts = [max(8, int(np.ceil(steps * w))) for w in share]
     tau = ca.MX.sym("tau", J)
     x = ca.DM(x0)
     for j, m in enumerate(counts):
         x = step.fold(m)(x, ca.repmat(ca.DM(guess.signs[j] * limits), 1, m), ca.repmat(tau[j] / m, 1, m))
     g = x - ca.DM(xf)
     nlp = {"x": tau, "f": ca.sum1(tau), "g": g}
-    # quasi-Newton Hessian: exact second derivatives through the folded RK4 cost more than they
+    # quasi-Newton Hessian: exact second derivatives through the folded RK6 cost more than they
     # save on a problem with a handful of unknowns; convergence to tol is still reached.
     opts = {"print_time": False,
             "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": 300,

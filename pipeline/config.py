@@ -21,7 +21,7 @@ class OptimalConfig(_Strict):
     ipopt_tol: float = Field(1e-9, gt=0)
     max_iter: int = Field(1000, ge=1)
     refine: bool = True
-    refine_steps: int = Field(800, ge=16, description="RK4 steps in all phases of the refinement")
+    refine_steps: int = Field(400, ge=16, description="RK6 steps in all phases of the refinement")
     refine_tol: float = Field(1e-13, gt=0)
     saturation_tol: float = Field(1e-3, gt=0, description="|u|/limit above 1 - tol counts as bang")
     max_transition: int = Field(2, ge=1, description="longest non-bang run (intervals) accepted as one switch")

@@ -33,18 +33,38 @@ class DirectSolution:
     success: bool
 
 
-def rk4_step(ode: ca.Function, nx: int, nu: int, M: int) -> ca.Function:
-    """``F(x, u, h)``: M classical RK4 substeps of ``x' = ode(x, u)`` over a time h."""
+# Butcher tableaus of the explicit schemes used here: classical RK4, and Butcher's 7-stage
+# sixth-order method (rational coefficients; order 6 verified by a convergence test in
+# tests/test_ocp.py). The refinement uses RK6 so that a few hundred steps reach ~1e-13.
+TABLEAUS = {
+    "rk4": ([[], [1 / 2], [0, 1 / 2], [0, 0, 1]], [1 / 6, 1 / 3, 1 / 3, 1 / 6]),
+    "rk6": ([[], [1 / 3], [0, 2 / 3], [1 / 12, 1 / 3, -1 / 12], [-1 / 16, 9 / 8, -3 / 16, -3 / 8],
+             [0, 9 / 8, -3 / 8, -3 / 4, 1 / 2], [9 / 44, -9 / 11, 63 / 44, 18 / 11, 0, -16 / 11]],
+            [11 / 120, 0, 27 / 40, 27 / 40, -4 / 15, -4 / 15, 11 / 120]),
+}
+
+
+def rk_step(ode: ca.Function, nx: int, nu: int, M: int, scheme: str = "rk4") -> ca.Function:
+    """``F(x, u, h)``: M explicit Runge-Kutta substeps of ``x' = ode(x, u)`` over a time h."""
+    A, b = TABLEAUS[scheme]
     x, u, h = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("h")
     dt = h / M
     xk = x
     for _ in range(M):
-        k1 = ode(xk, u)
-        k2 = ode(xk + dt / 2 * k1, u)
-        k3 = ode(xk + dt / 2 * k2, u)
-        k4 = ode(xk + dt * k3, u)
-        xk = xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        k = []
+        for i in range(len(b)):
+            xi = xk
+            for j, a in enumerate(A[i]):
+                if a:
+                    xi = xi + dt * a * k[j]
+            k.append(ode(xi, u))
+        xk = xk + dt * sum(bi * ki for bi, ki in zip(b, k) if bi)
     return ca.Function("F", [x, u, h], [xk])
+
+
+def rk4_step(ode: ca.Function, nx: int, nu: int, M: int) -> ca.Function:
+    """``F(x, u, h)``: M classical RK4 substeps (the direct transcription's integrator)."""
+    return rk_step(ode, nx, nu, M, "rk4")
 
 
 def time_estimate(robot, x0, xf, limits) -> float:

@@ -6,7 +6,7 @@
    if the structure is not bang-bang (an interior arc), the direct solution is kept and the
    report says so instead of forcing a wrong structure;
 4. the plan: the nominal model integrated under the resulting torque schedule (DOP853, restarting
-   at every switch), whose final state is checked against the goal (independent of the RK4 used
+   at every switch), whose final state is checked against the goal (independent of the Runge-Kutta schemes used
    in 1-3);
 5. the shortest admissible cubic, for comparison.
 """
@@ -84,7 +84,7 @@ def run(problem, inputs: dict, config) -> StageResult:
                                                 "durations": refined.structure.durations.tolist()},
         "refined": None if refined is None else {
             "T": refined.T, "iterations": refined.iterations, "status": refined.status,
-            "wall_time_s": refined.wall_time, "rk4_steps": cfg.refine_steps, "shooting_residual": refined.residual,
+            "wall_time_s": refined.wall_time, "rk6_steps": cfg.refine_steps, "shooting_residual": refined.residual,
             "T_direct_minus_refined": direct.T - refined.T},
         "verification": {"method": f"DOP853 rtol={cfg.verify_rtol:g}, restarted at each switch",
                          "final_state_residual_inf": float(np.max(np.abs(residual)))},

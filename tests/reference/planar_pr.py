@@ -30,6 +30,7 @@ Only numpy and scipy are used; nothing is imported from ``pipeline``.
 from __future__ import annotations
 
 import functools
+import warnings
 
 import numpy as np
 from scipy.optimize import fsolve
@@ -131,7 +132,9 @@ def nested_cross_check(delta=1e-4):
     def T_of(ta):
         def fun(rest):
             return final_state(model, np.r_[ta, rest], STRUCTURE, Q_LIM, X0) - XF
-        rest = fsolve(fun, p_opt[1:], xtol=1e-14)
+        with warnings.catch_warnings():  # "xtol too small": already at round-off level
+            warnings.simplefilter("ignore", RuntimeWarning)
+            rest = fsolve(fun, p_opt[1:], xtol=1e-14)
         assert np.max(np.abs(fun(rest))) < 1e-11
         return rest[-1]
 

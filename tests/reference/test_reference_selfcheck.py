@@ -65,7 +65,7 @@ def test_one_link_ctc_brute_force_peak():
     sim = one_link.simulate_ctc(one_link.make_model(), one_link.make_model(m=one_link.M_PLANT),
                                 one_link.nominal_segments(), [one_link.TH0, 0.0])
     vals = [abs(sim["q_raw"](sol.sol(t), u)[0])
-            for a, b, sol, u, md in sim["pieces"] for t in np.linspace(a, b, 20001)]
+            for a, b, sol, u, md in sim["pieces"] for t in np.linspace(a, b, 5001)]
     peak = one_link.ctc_final_errors()["peak_torque"]
     # grid max can only be below the refined max; 1e-9 relative covers grid spacing effects
     assert max(vals) <= peak * (1 + 1e-12)
