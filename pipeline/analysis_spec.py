@@ -10,15 +10,29 @@ from pipeline.problem import Quantity, Strict
 
 
 class SecondOrderItem(Strict):
-    """m x'' + c x' + k x = 0 from x(0)=x0, x'(0)=v0: roots, omega_n, xi, class, x(t_eval)."""
+    """m x'' + (c + kD) x' + (k + kP) x = 0 (15.13) from x(0)=x0, x'(0)=v0: roots, omega_n, xi,
+    damping class, x(t_eval)."""
     kind: Literal["second_order"]
     label: str = ""
     m: float = 1.0
     c: float
     k: float
+    kP: float = 0.0
+    kD: float = 0.0
     x0: float = 1.0
     v0: float = 0.0
     t_eval: float = 1.0
+
+
+class RealFormItem(Strict):
+    """Complex-root response written in real form (15.30)-(15.32) (Example 390)."""
+    kind: Literal["real_form"]
+    m: float = 1.0
+    c: float
+    k: float
+    x0: float = 1.0
+    v0: float = 0.0
+    t_end: float = Field(3.0, gt=0)
 
 
 class SteadyStateItem(Strict):
@@ -45,26 +59,51 @@ class PidPolesItem(Strict):
 
 
 class LinearizeItem(Strict):
-    """Jacobian of a named system at an operating point (exercise 4, Example 395)."""
+    """Jacobians by automatic differentiation at an operating point (15.79): exercise 4's system,
+    or the problem's own robot (x = [q; qd], u = Q) (Example 395)."""
     kind: Literal["linearize"]
-    system: Literal["exercise_04", "pendulum"]
+    system: Literal["exercise_04", "robot"]
     x0: list[Quantity] = [0.0, 0.0]
     u0: list[Quantity] | None = None
-    params: dict[str, float] = {}
 
 
 class ErrorDynamicsItem(Strict):
-    """Eigenvalues of (15.36) for gains kP, kD (or omega, xi)."""
+    """Eigenvalues of (15.36) for diagonal gains kP, kD; for one joint also the roots of
+    (15.46) against the printed (15.48)."""
     kind: Literal["error_dynamics"]
     kP: list[float]
     kD: list[float]
     label: str = ""
 
 
-AnalysisItem = Annotated[Union[SecondOrderItem, SteadyStateItem, PidPolesItem, LinearizeItem, ErrorDynamicsItem],
+class ControlLawItem(Strict):
+    """The problem robot's control law (15.67)-(15.68) expanded symbolically and evaluated at a
+    sample state (exercise 5)."""
+    kind: Literal["control_law"]
+    q: list[Quantity]
+    qd: list[Quantity]
+    qdd_d: list[Quantity]
+    e: list[Quantity]
+    ed: list[Quantity]
+    k: float = Field(gt=0)
+
+
+class TorqueQuestionItem(Strict):
+    """Exercise 10: do exactly applied torques make the arm follow the plan? Answered from the
+    replay stage's evidence (torque error zero, motion error not)."""
+    kind: Literal["torque_question"]
+    tolerance: float = Field(1e-6, gt=0)
+
+
+class SurveyItem(Strict):
+    """Example 391: the survey of robot control methods, as a table."""
+    kind: Literal["method_survey"]
+
+
+AnalysisItem = Annotated[Union[SecondOrderItem, RealFormItem, SteadyStateItem, PidPolesItem, LinearizeItem,
+                               ErrorDynamicsItem, ControlLawItem, TorqueQuestionItem, SurveyItem],
                          Field(discriminator="kind")]
 _ADAPTER = TypeAdapter(list[AnalysisItem])
-KINDS = ("second_order", "steady_state", "pid_pole_placement", "linearize", "error_dynamics")
 
 
 def parse_items(items: list[dict]) -> list:

@@ -16,7 +16,8 @@ class _Strict(BaseModel):
 
 
 class OptimalConfig(_Strict):
-    grid: int = Field(60, ge=4, description="intervals of the direct transcription")
+    grid: int = Field(30, ge=4, description="intervals of the direct transcription (structure search)")
+    multistart: int = Field(8, ge=1, le=64, description="initial guesses tried, best refined optimum kept")
     rk_steps: int = Field(4, ge=1, description="RK4 substeps per direct interval")
     ipopt_tol: float = Field(1e-9, gt=0)
     max_iter: int = Field(1000, ge=1)
@@ -26,6 +27,8 @@ class OptimalConfig(_Strict):
     saturation_tol: float = Field(1e-3, gt=0, description="|u|/limit above 1 - tol counts as bang")
     max_transition: int = Field(2, ge=1, description="longest non-bang run (intervals) accepted as one switch")
     verify_rtol: float = Field(1e-12, gt=0, description="DOP853 rtol of the independent re-integration")
+    pmp_check: bool = True
+    baseline_gridpoints: int = Field(200, ge=10, description="TOPP-RA grid of the baselines")
 
 
 class SimulateConfig(_Strict):

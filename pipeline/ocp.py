@@ -80,54 +80,102 @@ def time_estimate(robot, x0, xf, limits) -> float:
     return float(max(Ts))
 
 
+class DirectOCP:
+    """The transcribed NLP of one robot, grid and limits, built once and solved from any guess.
+
+    Boundary states and torque limits enter through the variable bounds, so one solver serves
+    every initial guess of a multi-start search.
+    """
+
+    def __init__(self, robot, limits, *, N: int, M: int, tol: float, max_iter: int):
+        n = robot.nq
+        self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
+        self.limits = np.asarray(limits, float)
+        F = rk4_step(robot.fn.ode, self.nx, n, M).map(N)
+        T = ca.MX.sym("T")
+        X = ca.MX.sym("X", self.nx, N + 1)
+        U = ca.MX.sym("U", n, N)
+        gaps = F(X[:, :-1], U, ca.repmat(T / N, 1, N)) - X[:, 1:]
+        nlp = {"x": ca.vertcat(T, ca.vec(X), ca.vec(U)), "f": T, "g": ca.vec(gaps)}
+        opts = {"expand": True, "print_time": False, "show_eval_warnings": False,
+                "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
+                          "acceptable_tol": tol * 10, "mu_strategy": "adaptive"}}
+        self.solver = ca.nlpsol("direct", "ipopt", nlp, opts)
+
+    def solve(self, x0, xf, T0: float, X_guess: np.ndarray, U_guess: np.ndarray) -> DirectSolution:
+        """Solve from a guess: ``X_guess`` (N+1, 2n), ``U_guess`` (N, n), ``T0`` s."""
+        N, nx, n, lim = self.N, self.nx, self.n, self.limits
+        w0 = np.concatenate([[T0], X_guess.ravel(), np.asarray(U_guess).ravel()])
+        lbx = np.concatenate([[1e-3 * T0], -np.inf * np.ones(nx * (N + 1)), np.tile(-lim, N)])
+        ubx = np.concatenate([[100 * T0], np.inf * np.ones(nx * (N + 1)), np.tile(lim, N)])
+        lbx[1:1 + nx] = ubx[1:1 + nx] = x0            # X[:, 0] = x0
+        lbx[1 + N * nx:1 + (N + 1) * nx] = ubx[1 + N * nx:1 + (N + 1) * nx] = xf  # X[:, N] = xf
+        tic = time.perf_counter()
+        try:
+            sol = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+        except RuntimeError as exc:  # CasADi raises on evaluation errors
+            raise SolverError(f"direct OCP: {exc}") from None
+        wall = time.perf_counter() - tic
+        st = self.solver.stats()
+        wv = np.array(sol["x"]).ravel()
+        T = float(wv[0])
+        Xs = wv[1:1 + nx * (N + 1)].reshape(N + 1, nx)
+        Us = wv[1 + nx * (N + 1):].reshape(N, n)
+        return DirectSolution(T, np.linspace(0, T, N + 1), Xs, Us, int(st.get("iter_count", -1)),
+                              str(st.get("return_status")), wall, bool(st.get("success")))
+
+
+def cubic_state_guess(x0, xf, N: int, T0: float) -> np.ndarray:
+    """States of the rest-to-rest cubic on the grid, shape (N+1, 2n)."""
+    n = len(x0) // 2
+    s = np.linspace(0, 1, N + 1)
+    dq = (xf[:n] - x0[:n])[None, :]
+    return np.hstack([x0[:n][None, :] + (3 * s**2 - 2 * s**3)[:, None] * dq,
+                      (6 * s - 6 * s**2)[:, None] * dq / T0])
+
+
+def initial_guesses(robot, x0, xf, limits, N: int, count: int) -> list[tuple[str, float, np.ndarray, np.ndarray]]:
+    """Distinct starting points for a multi-start search: ``(label, T0, X, U)``.
+
+    Per joint the torque guess is either the holding torque along the cubic ('G') or a
+    bang-bang sign pattern: accelerate towards the goal then brake for a joint that moves, and
+    both one-switch patterns for a joint that starts and ends at the same place (it must swing
+    out and back, the direction being what the search decides). Patterns are combined across
+    joints, the plain gravity guess first, up to ``count`` guesses.
+    """
+    import itertools
+
+    n = robot.nq
+    limits = np.asarray(limits, float)
+    T0 = 1.3 * time_estimate(robot, x0, xf, limits)
+    X = cubic_state_guess(x0, xf, N, T0)
+    G = np.clip(np.array([robot.G(X[k, :n]) for k in range(N)]), -limits, limits)
+    tm = (np.arange(N) + 0.5) / N
+    options = []
+    for i in range(n):
+        d = np.sign(xf[i] - x0[i])
+        pats = ["G"] + ([("+-" if d > 0 else "-+")] if d != 0 else ["+-", "-+"])
+        options.append(pats)
+    out = []
+    for combo in itertools.product(*options):
+        U = G.copy()
+        for i, p in enumerate(combo):
+            if p != "G":
+                seg = np.minimum((tm * len(p)).astype(int), len(p) - 1)
+                U[:, i] = [limits[i] * (1.0 if p[j] == "+" else -1.0) for j in seg]
+        out.append(("/".join(combo), T0, X, U))
+    return out[:count]
+
+
 def solve_direct(robot, x0, xf, limits, *, N: int, M: int, tol: float, max_iter: int,
                  T_guess: float | None = None, U_guess: np.ndarray | None = None,
                  X_guess: np.ndarray | None = None) -> DirectSolution:
-    """Solve the OCP by multiple shooting; see the module docstring."""
-    n = robot.nq
-    nx = 2 * n
-    limits = np.asarray(limits, float)
-    F = rk4_step(robot.fn.ode, nx, n, M).map(N)
-
-    T = ca.MX.sym("T")
-    X = ca.MX.sym("X", nx, N + 1)
-    U = ca.MX.sym("U", n, N)
-    gaps = F(X[:, :-1], U, ca.repmat(T / N, 1, N)) - X[:, 1:]
-    w = ca.vertcat(T, ca.vec(X), ca.vec(U))
-    nlp = {"x": w, "f": T, "g": ca.vec(gaps)}
-    opts = {"expand": True, "print_time": False,
-            "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
-                      "acceptable_tol": tol * 10, "mu_strategy": "adaptive"}}
-    solver = ca.nlpsol("direct", "ipopt", nlp, opts)
-
+    """One direct solve from the default guess (cubic states, holding torques)."""
+    ocp = DirectOCP(robot, limits, N=N, M=M, tol=tol, max_iter=max_iter)
     T0 = T_guess or 1.3 * time_estimate(robot, x0, xf, limits)
     if X_guess is None:
-        s = np.linspace(0, 1, N + 1)
-        blend = 3 * s**2 - 2 * s**3  # a rest-to-rest cubic as the state guess
-        q = x0[:n][None, :] + blend[:, None] * (xf[:n] - x0[:n])[None, :]
-        qd = (6 * s - 6 * s**2)[:, None] * (xf[:n] - x0[:n])[None, :] / T0
-        X_guess = np.hstack([q, qd])
+        X_guess = cubic_state_guess(x0, xf, N, T0)
     if U_guess is None:
-        U_guess = np.array([robot.G(X_guess[k, :n]) for k in range(N)])
-        U_guess = np.clip(U_guess, -limits, limits)
-    w0 = np.concatenate([[T0], X_guess.T.ravel(order="F"), np.asarray(U_guess).T.ravel(order="F")])
-
-    lbx = np.concatenate([[1e-3 * T0], -np.inf * np.ones(nx * (N + 1)), np.tile(-limits, N)])
-    ubx = np.concatenate([[100 * T0], np.inf * np.ones(nx * (N + 1)), np.tile(limits, N)])
-    # boundary states fixed through the bounds: columns 0 and N of X
-    for j in range(nx):
-        lbx[1 + j] = ubx[1 + j] = x0[j]
-        lbx[1 + N * nx + j] = ubx[1 + N * nx + j] = xf[j]
-    tic = time.perf_counter()
-    try:
-        sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
-    except RuntimeError as exc:  # CasADi raises on evaluation errors
-        raise SolverError(f"direct OCP: {exc}") from None
-    wall = time.perf_counter() - tic
-    stats = solver.stats()
-    wv = np.array(sol["x"]).ravel()
-    Tsol = float(wv[0])
-    Xs = wv[1:1 + nx * (N + 1)].reshape(N + 1, nx)
-    Us = wv[1 + nx * (N + 1):].reshape(N, n)
-    return DirectSolution(Tsol, np.linspace(0, Tsol, N + 1), Xs, Us, int(stats.get("iter_count", -1)),
-                          str(stats.get("return_status")), wall, bool(stats.get("success")))
+        U_guess = np.clip(np.array([robot.G(X_guess[k, :robot.nq]) for k in range(N)]),
+                          -np.asarray(limits), np.asarray(limits))
+    return ocp.solve(x0, xf, T0, X_guess, U_guess)

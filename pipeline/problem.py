@@ -55,7 +55,32 @@ class PerturbationSpec(Strict):
 class OptimalSpec(Strict):
     cubic: bool = True
     baselines: list[Literal["toppra", "ruckig"]] = []
-    initial_guesses: int = Field(1, ge=1, le=32)
+
+
+class SetpointSpec(Strict):
+    q: list[Quantity]
+    until: Annotated[float, Field(gt=0)]
+
+
+class ReferenceSpec(Strict):
+    """A given (not optimised) desired motion: a rest-to-rest cubic of the task, or a sequence
+    of constant set points (regulation)."""
+
+    kind: Literal["cubic", "setpoints"]
+    duration: Annotated[float, Field(gt=0)] | None = None
+    setpoints: list[SetpointSpec] | None = None
+
+    @model_validator(mode="after")
+    def _fields(self):
+        if self.kind == "cubic" and self.duration is None:
+            raise ValueError("kind 'cubic' needs a duration")
+        if self.kind == "setpoints":
+            if not self.setpoints:
+                raise ValueError("kind 'setpoints' needs a list of setpoints")
+            t = [sp.until for sp in self.setpoints]
+            if any(b <= a for a, b in zip(t, t[1:])):
+                raise ValueError(f"setpoints must have increasing 'until' times, got {t}")
+        return self
 
 
 class ReplaySpec(Strict):
@@ -64,7 +89,7 @@ class ReplaySpec(Strict):
 
 class ControllerSpec(Strict):
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
-    law: Literal["ctc", "pd", "modified_pd", "pid"]
+    law: Literal["ctc", "pd", "ff_pd", "modified_pd", "pid"]
     omega: Annotated[float, Field(gt=0)] | list[Annotated[float, Field(gt=0)]] | None = None
     xi: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
     kP: float | list[float] | None = None
@@ -89,10 +114,14 @@ class ControllerSpec(Strict):
 
 class TrackSpec(Strict):
     controllers: list[ControllerSpec] = Field(min_length=1)
+    plant: Literal["perturbed", "nominal"] = "perturbed"
+    initial_error: list[Quantity] | None = None
+    initial_error_qd: list[Quantity] | None = None
 
 
 class StagesSpec(Strict):
     optimal: OptimalSpec | None = None
+    reference: ReferenceSpec | None = None
     replay: ReplaySpec | None = None
     track: TrackSpec | None = None
     analysis: list[dict[str, Any]] | None = None
@@ -264,10 +293,29 @@ def load_problem(path: str | Path, config_path: str | Path | None = None) -> Loa
         faults.append(("task", "a task needs a robot"))
     if robot is not None and spec.task is not None:
         _check_task(spec, robot, faults)
-    if spec.stages.optimal is not None or spec.stages.replay is not None or spec.stages.track is not None:
+    st = spec.stages
+    if any(getattr(st, k) is not None for k in ("optimal", "reference", "replay", "track")):
         for need in ("robot", "task"):
             if getattr(spec, need) is None:
-                faults.append((need, "required by the stages optimal/replay/track"))
+                faults.append((need, "required by the stages optimal/reference/replay/track"))
+    if (st.replay is not None or st.track is not None) and (st.optimal is None) == (st.reference is None):
+        faults.append(("stages", "replay/track need exactly one plan: stages.optimal or stages.reference"))
+    if st.track is not None and robot is not None:
+        for k in ("initial_error", "initial_error_qd"):
+            v = getattr(st.track, k)
+            if v is not None and len(v) != robot.nq:
+                faults.append((f"stages.track.{k}", f"needs {robot.nq} value(s), one per joint (got {len(v)})"))
+        for i, c in enumerate(st.track.controllers):
+            for g in ("omega", "xi", "kP", "kD", "kI"):
+                v = getattr(c, g)
+                if isinstance(v, list) and len(v) != robot.nq:
+                    faults.append((f"stages.track.controllers[{i}].{g}", f"needs {robot.nq} value(s) (got {len(v)})"))
+            if c.saturate and spec.robot.torque_limits is None:
+                faults.append((f"stages.track.controllers[{i}].saturate", "needs robot.torque_limits"))
+    if st.reference is not None and st.reference.setpoints and robot is not None:
+        for i, sp in enumerate(st.reference.setpoints):
+            if len(sp.q) != robot.nq:
+                faults.append((f"stages.reference.setpoints[{i}].q", f"needs {robot.nq} value(s) (got {len(sp.q)})"))
         if spec.robot is not None and spec.robot.torque_limits is None and spec.stages.optimal is not None:
             faults.append(("robot.torque_limits", "required by the optimal stage"))
     if spec.stages.analysis is not None:
@@ -275,7 +323,7 @@ def load_problem(path: str | Path, config_path: str | Path | None = None) -> Loa
 
         faults += validate_items(spec.stages.analysis)
     if not any(getattr(spec.stages, s) is not None for s in StagesSpec.model_fields):
-        faults.append(("stages", "no stage to run (give optimal, replay, track or analysis)"))
+        faults.append(("stages", "no stage to run (give optimal, reference, replay, track or analysis)"))
     if faults:
         infeasible = all(m.startswith("infeasible") for _, m in faults)
         raise (InfeasibleError if infeasible else InputError)(str(path), faults)

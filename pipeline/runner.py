@@ -23,8 +23,10 @@ from pipeline.errors import PipelineError
 from pipeline.problem import LoadedProblem
 from pipeline.results import StageResult, failed, to_json
 
-STAGE_ORDER = ("optimal", "replay", "track", "analysis")
-DEPENDS = {"optimal": (), "replay": ("optimal",), "track": ("optimal",), "analysis": ()}
+STAGE_ORDER = ("optimal", "reference", "replay", "track", "analysis")
+# "plan" is whichever of optimal / reference the problem has (the schema allows exactly one)
+DEPENDS = {"optimal": (), "reference": (), "replay": ("plan",), "track": ("plan",), "analysis": ()}
+PLAN_PROVIDERS = ("optimal", "reference")
 PACKAGES = ("casadi", "pin", "toppra", "ruckig", "osqp", "numpy", "scipy", "pydantic", "PyYAML", "Jinja2",
             "matplotlib")
 
@@ -57,16 +59,23 @@ def run_problem(problem: LoadedProblem, progress: Callable[[str, str], None] | N
     for name in STAGE_ORDER:
         if getattr(problem.spec.stages, name) is None:
             continue
-        missing = [d for d in DEPENDS[name] if d not in run.results or not run.results[d].ok]
+        inputs = {}
+        for d in DEPENDS[name]:
+            src = next((p for p in PLAN_PROVIDERS if p in run.results), None) if d == "plan" else d
+            if src is not None and run.results[src].ok:
+                inputs[d] = run.results[src]
+        missing = [d for d in DEPENDS[name] if d not in inputs]
         if missing:
             run.results[name] = failed(name, f"not run: needs stage(s) {', '.join(missing)}")
             continue
+        if name == "analysis":  # analysis items may quote the evidence of earlier stages
+            inputs.update(run.results)
         if progress:
             progress(name, "running")
         mod = importlib.import_module(f"pipeline.stages.{name}")
         t0 = time.perf_counter()
         try:
-            res = mod.run(problem, {d: run.results[d] for d in DEPENDS[name]}, problem.config)
+            res = mod.run(problem, inputs, problem.config)
         except PipelineError as exc:
             res = failed(name, str(exc), time.perf_counter() - t0)
         run.results[name] = res

@@ -1,13 +1,15 @@
 """Tracking laws, each using the NOMINAL model (the controller's belief), never the plant's:
 
     ctc          Q = D(q) (qdd_d - kD ed - kP e) + H(q, qd) + G(q)                  (15.34)
-    pd           Q = -kD ed - kP e                                                   (15.93)
+    pd           Q = -kD ed - kP e                                                   (15.93), (15.9)
+    ff_pd        Q = Q_c(t) - kD ed - kP e                                (15.4), (15.8) sign-corrected
     modified_pd  Q = D(q) qdd_d + C(q, qd) qd_d + G(q) - kD ed - kP e               (15.97)
     pid          Q = Q_c(t) - kD ed - kP e - kI int(e) dt                            (15.91)
 
 with e = q - q_d (15.35). The chapter prints (15.91) with ``+ kI int(e)``; for e = q - q_d an
 integral term must enter with the sign of the proportional one to act against the error, so the
-law here uses ``- kI``. ``saturate`` clips Q to the torque limits (actuator saturation).
+law here uses ``- kI``. Likewise (15.4)/(15.8) print ``+ kD ed + kP e``, which with e = q - q_d
+is positive feedback (it pushes further when the arm lags); ``ff_pd`` uses the stabilising sign. ``saturate`` clips Q to the torque limits (actuator saturation).
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ class TrackingController:
             Q = ca.mtimes(f.D(q), qdddes - kD_ * ed - kP_ * e) + f.H(q, qd) + f.G(q)
         elif law == "modified_pd":
             Q = ca.mtimes(f.D(q), qdddes) + ca.mtimes(f.C(q, qd), qddes) + f.G(q) - kD_ * ed - kP_ * e
-        elif law in ("pd", "pid"):
+        elif law in ("pd", "pid", "ff_pd"):
             Q = -kD_ * ed - kP_ * e
         else:
             raise ValueError(f"unknown law {law!r}")
@@ -68,8 +70,10 @@ class TrackingController:
         qdes, qddes, qdddes = self.reference.at(t, piece)
         Q = np.array(self._Q(q, qd, qdes, qddes, qdddes)).ravel()
         zdot = None
+        if self.law in ("pid", "ff_pd"):
+            Q = Q + self.schedule(t, piece)
         if self.law == "pid":
-            Q = Q + self.schedule(t, piece) - self.kI * z
+            Q = Q - self.kI * z
             zdot = q - qdes
         if self.saturate and self.limits is not None:
             Q = np.clip(Q, -self.limits, self.limits)

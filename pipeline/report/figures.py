@@ -31,10 +31,18 @@ def _unit(kind: str, order: int) -> str:
     return base + ("" if order == 0 else "/s" if order == 1 else "/s^2")
 
 
+def _plan(results):
+    """The StageResult that provides the plan (optimal or reference), or None."""
+    for k in ("optimal", "reference"):
+        if k in results and results[k].ok:
+            return results[k]
+    return None
+
+
 def _runs(results) -> list[tuple[str, object, dict]]:
     out = []
-    if "optimal" in results and results["optimal"].ok:
-        out.append(("plan", results["optimal"].trajectories["plan"], STYLE["plan"]))
+    if _plan(results) is not None:
+        out.append(("plan", _plan(results).trajectories["plan"], STYLE["plan"]))
     if "replay" in results and results["replay"].ok:
         out.append(("open_loop", results["replay"].trajectories["open_loop"], STYLE["open_loop"]))
     if "track" in results and results["track"].ok:
@@ -48,7 +56,7 @@ def joint_paths(results, robot) -> str:
     runs = _runs(results)
     n = robot.nq
     fig, axes = plt.subplots(2, n, figsize=(5.2 * n, 5.0), squeeze=False, sharex=True)
-    cubic = results["optimal"].trajectories.get("cubic") if "optimal" in results else None
+    cubic = _plan(results).trajectories.get("cubic")
     for i in range(n):
         for row, attr in enumerate(("q", "qd")):
             ax = axes[row, i]
@@ -94,7 +102,7 @@ def errors(results, robot) -> str:
             curves.append((dict(color=PALETTE[k % len(PALETTE)], lw=1.0,
                                 label=results["track"].trajectories[name].label), e))
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.2), squeeze=False)
-    t = results["optimal"].trajectories["plan"].t
+    t = _plan(results).trajectories["plan"].t
     for i in range(n):
         ax = axes[0, i]
         for st, e in curves:
@@ -127,7 +135,7 @@ def all_figures(run) -> dict[str, tuple[str, str]]:
     """name -> (caption, svg) for every figure that the run's stages support."""
     res, p = run.results, run.problem
     out = {}
-    if "optimal" in res and res["optimal"].ok and p.robot is not None:
+    if _plan(res) is not None and p.robot is not None:
         out["paths"] = ("Desired and actual joint paths and velocities", joint_paths(res, p.robot))
         out["torques"] = ("Torques with the limits drawn", torques(res, p.robot, p.limits))
         if ("replay" in res and res["replay"].ok) or ("track" in res and res["track"].ok):
@@ -136,6 +144,20 @@ def all_figures(run) -> dict[str, tuple[str, str]]:
         if c:
             out["cartesian"] = ("End-effector path", c)
     if "analysis" in res and res["analysis"].ok:
-        for name, fig in res["analysis"].extras.get("figures", {}).items():
-            out[name] = fig
+        for k, c in enumerate(res["analysis"].extras.get("curves", [])):
+            out[f"analysis_{k + 1}"] = (c["title"], curve(c))
     return out
+
+
+def curve(c: dict) -> str:
+    """One analysis curve set: ``{'title', 'xlabel', 'ylabel', 'series': [(label, t, y, ls)], 'mark'}``."""
+    fig, ax = plt.subplots(figsize=(5.2, 3.0))
+    for k, (label, t, y, ls) in enumerate(c["series"]):
+        ax.plot(t, y, ls=ls, color=PALETTE[k % len(PALETTE)], lw=1.3, label=label)
+    if c.get("mark"):
+        ax.plot(*c["mark"], "ko", ms=4, label=f"x({c['mark'][0]:g}) = {c['mark'][1]:.6g}")
+    ax.set_xlabel(c["xlabel"])
+    ax.set_ylabel(c["ylabel"])
+    ax.set_title(c["title"])
+    ax.legend(fontsize=7)
+    return _svg(fig)

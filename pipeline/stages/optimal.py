@@ -1,14 +1,16 @@
 """Stage ``optimal``: time-optimal, torque-limited rest-to-rest motion with exact switch times.
 
-1. direct multiple shooting with free T (pipeline.ocp) -> grid-resolution optimum;
-2. bang-bang structure read off it (pipeline.bangbang.detect);
-3. multi-phase shooting on the phase durations (bangbang.refine) -> exact T* and switches;
-   if the structure is not bang-bang (an interior arc), the direct solution is kept and the
-   report says so instead of forcing a wrong structure;
-4. the plan: the nominal model integrated under the resulting torque schedule (DOP853, restarting
-   at every switch), whose final state is checked against the goal (independent of the Runge-Kutta schemes used
-   in 1-3);
-5. the shortest admissible cubic, for comparison.
+1. multi-start direct multiple shooting with free T on a coarse grid (pipeline.ocp): a coupled
+   arm has several local optima, so every initial torque pattern is solved;
+2. the bang-bang structure of each solution (pipeline.bangbang.detect), short pulses included;
+3. multi-phase shooting on the phase durations (bangbang.refine) per distinct structure -> exact
+   T and switches; the best verified one is kept. A structure that is not bang-bang (an interior
+   arc) is never forced: the direct solution is kept and the report says so;
+4. the plan: the nominal model integrated under the torque schedule (DOP853, restarting at every
+   switch), its final state checked against the goal, independently of the Runge-Kutta schemes;
+5. Pontryagin's necessary conditions checked on the result (pipeline.pmp); a pulse the
+   switching functions ask for but the structure lacks is inserted and the refinement repeated;
+6. the shortest admissible cubic and, on request, TOPP-RA / ruckig baselines.
 """
 
 from __future__ import annotations
@@ -17,10 +19,10 @@ import time
 
 import numpy as np
 
-from pipeline.bangbang import detect, refine
+from pipeline.bangbang import Structure, detect, refine
 from pipeline.cubic import cubic_min_time, cubic_states
 from pipeline.errors import SolverError
-from pipeline.ocp import solve_direct
+from pipeline.ocp import DirectOCP, initial_guesses
 from pipeline.results import StageResult, failed, per_joint
 from pipeline.simulate import OpenLoop, simulate
 from pipeline.trajectory import TorqueSchedule, Trajectory
@@ -32,54 +34,116 @@ def _switch_answers(n, per_joint_times) -> dict:
     return {f"switch_times_q{i + 1}": ts for i, ts in enumerate(per_joint_times)}
 
 
+def _pattern(signs: np.ndarray) -> str:
+    """'+-/+-+' : each joint's torque sign sequence."""
+    out = []
+    for i in range(signs.shape[1]):
+        s = [signs[0, i]] + [b for a, b in zip(signs[:-1, i], signs[1:, i]) if b != a]
+        out.append("".join("+" if v > 0 else "-" for v in s))
+    return "/".join(out)
+
+
+def _insert_pulses(structure: Structure, missed, width: float) -> Structure:
+    """Add a short opposite-sign pulse of joint i centred at t for each missed (i, t)."""
+    t_edges = np.concatenate([[0.0], np.cumsum(structure.durations)])
+    events = []  # (time, joint) of every switch, old and new
+    for j in range(1, len(structure.durations)):
+        for i in np.where(structure.signs[j] != structure.signs[j - 1])[0]:
+            events.append((t_edges[j], int(i)))
+    for i, t in missed:
+        events += [(max(t - width / 2, 0.0), int(i)), (min(t + width / 2, t_edges[-1]), int(i))]
+    events.sort()
+    times = [0.0] + [e[0] for e in events] + [t_edges[-1]]
+    signs = [structure.signs[0].copy()]
+    for _, i in events:
+        s = signs[-1].copy()
+        s[i] = -s[i]
+        signs.append(s)
+    return Structure(np.array(signs), np.maximum(np.diff(times), 0.0), True)
+
+
 def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
-    spec = problem.spec.stages.optimal
-    cfg = config.optimal
+    spec, cfg, sim = problem.spec.stages.optimal, config.optimal, config.simulate
     robot, limits, x0, xf, n = problem.robot, problem.limits, problem.x0, problem.xf, problem.robot.nq
     try:
-        direct = solve_direct(robot, x0, xf, limits, N=cfg.grid, M=cfg.rk_steps, tol=cfg.ipopt_tol,
-                              max_iter=cfg.max_iter)
-    except SolverError as exc:
-        return failed("optimal", str(exc), time.perf_counter() - tic)
-    if not direct.success:
-        return failed("optimal", f"direct OCP did not converge: IPOPT {direct.status} after "
-                                 f"{direct.iterations} iterations", time.perf_counter() - tic)
-    structure = detect(direct, limits, sat_tol=cfg.saturation_tol, max_transition=cfg.max_transition)
-    notes, refined = [], None
-    if structure.bang_bang and cfg.refine:
-        refined = refine(robot, x0, xf, limits, structure, steps=cfg.refine_steps, tol=cfg.refine_tol)
-        if not refined.success:
-            notes.append(f"refinement failed (IPOPT {refined.status}, residual {refined.residual:.2e}); "
-                         "kept the direct solution")
-            refined = None
-    elif not structure.bang_bang:
-        notes.append(f"not bang-bang: {structure.message}; kept the direct (grid) solution")
+        ocp = DirectOCP(robot, limits, N=cfg.grid, M=cfg.rk_steps, tol=cfg.ipopt_tol, max_iter=cfg.max_iter)
+    except (RuntimeError, SolverError) as exc:
+        return failed("optimal", f"could not build the direct OCP: {exc}", time.perf_counter() - tic)
+    starts, refined_by_pattern, notes = [], {}, []
+    for label, T0, X, U in initial_guesses(robot, x0, xf, limits, cfg.grid, cfg.multistart):
+        try:
+            d = ocp.solve(x0, xf, T0, X, U)
+        except SolverError as exc:
+            starts.append({"guess": label, "status": f"error: {exc}"})
+            continue
+        row = {"guess": label, "status": d.status, "iterations": d.iterations, "T_direct": d.T,
+               "wall_time_s": d.wall_time, "direct": d}
+        if d.success:
+            st = detect(d, limits, sat_tol=cfg.saturation_tol, max_transition=cfg.max_transition)
+            row.update(structure=st, pattern=_pattern(st.signs), bang_bang=st.bang_bang)
+            if st.bang_bang and cfg.refine:
+                key = row["pattern"]
+                if key not in refined_by_pattern:
+                    refined_by_pattern[key] = refine(robot, x0, xf, limits, st, steps=cfg.refine_steps,
+                                                     tol=cfg.refine_tol)
+                rf = refined_by_pattern[key]
+                row.update(T_refined=rf.T if rf.success else None, refined=rf)
+        starts.append(row)
+    good = [r for r in starts if r.get("direct") is not None and r["direct"].success]
+    if not good:
+        msgs = "; ".join(f"{r['guess']}: {r['status']}" for r in starts)
+        return failed("optimal", f"direct OCP did not converge from any of {len(starts)} guesses ({msgs})",
+                      time.perf_counter() - tic)
+    with_ref = [r for r in good if r.get("refined") is not None and r["refined"].success]
+    if with_ref:
+        best = min(with_ref, key=lambda r: r["refined"].T)
+        refined, direct, structure = best["refined"], best["direct"], best["structure"]
+    else:
+        best = min(good, key=lambda r: r["direct"].T)
+        refined, direct, structure = None, best["direct"], best["structure"]
+        notes.append(f"not bang-bang: {structure.message}; kept the direct (grid) solution"
+                     if not structure.bang_bang else "refinement failed; kept the direct (grid) solution")
+
+    pmp = None
+    if refined is not None and cfg.pmp_check:
+        from pipeline.pmp import verify_bang_bang
+
+        pmp = verify_bang_bang(robot, x0, refined.structure, limits, xf=xf, rtol=cfg.verify_rtol)
+        if pmp.missed_switches:
+            trial = refine(robot, x0, xf, limits, _insert_pulses(refined.structure, pmp.missed_switches,
+                                                                 1e-3 * refined.T),
+                           steps=cfg.refine_steps, tol=cfg.refine_tol)
+            if trial.success and trial.T < refined.T - 1e-12:
+                notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
+                             f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
+                refined = trial
+                pmp = verify_bang_bang(robot, x0, refined.structure, limits, xf=xf, rtol=cfg.verify_rtol)
 
     if refined is not None:
         final = refined.structure
         breaks = np.concatenate([[0.0], np.cumsum(final.durations)])
         schedule = TorqueSchedule(breaks, final.signs * limits[None, :])
-        T_star, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting"
+        T_star, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
     else:
         schedule = TorqueSchedule(direct.t, direct.U)
         T_star, method = direct.T, f"direct, N={cfg.grid}"
         switches = structure.joint_switch_times() if structure.bang_bang else [[] for _ in range(n)]
 
-    sim = config.simulate
     plan = simulate(robot, x0, schedule.breaks, OpenLoop(schedule), rtol=cfg.verify_rtol, atol=sim.atol * 1e-2,
                     method="DOP853", samples=sim.samples, label="plan (time-optimal)")
     residual = np.concatenate(plan.final()) - xf
-
     answers = {"T_star": T_star, **_switch_answers(n, switches)}
+    optima = sorted({r["pattern"]: r["refined"].T for r in with_ref}.items(), key=lambda kv: kv[1])
     summary = {
-        "method": method,
-        "T_star": T_star,
-        "direct": {"T": direct.T, "grid": cfg.grid, "rk_substeps": cfg.rk_steps, "iterations": direct.iterations,
+        "method": method, "T_star": T_star, "bang_bang": structure.bang_bang,
+        "structure_message": structure.message,
+        "pattern": _pattern(refined.structure.signs) if refined is not None else None,
+        "direct": {"T": direct.T, "grid": cfg.grid, "rk4_substeps": cfg.rk_steps, "iterations": direct.iterations,
                    "status": direct.status, "wall_time_s": direct.wall_time,
                    "switch_times_estimate": structure.joint_switch_times()},
-        "bang_bang": structure.bang_bang,
-        "structure_message": structure.message,
+        "multistart": [{k: v for k, v in r.items() if k not in ("direct", "structure", "refined")} for r in starts],
+        "local_optima": [{"pattern": p, "T": t} for p, t in optima],
         "phases": None if refined is None else {"signs": refined.structure.signs.tolist(),
                                                 "durations": refined.structure.durations.tolist()},
         "refined": None if refined is None else {
@@ -88,9 +152,17 @@ def run(problem, inputs: dict, config) -> StageResult:
             "T_direct_minus_refined": direct.T - refined.T},
         "verification": {"method": f"DOP853 rtol={cfg.verify_rtol:g}, restarted at each switch",
                          "final_state_residual_inf": float(np.max(np.abs(residual)))},
+        "pmp": None if pmp is None else {
+            "ok": pmp.ok, "message": pmp.message, "residual_switch": pmp.residual_switch,
+            "hamiltonian_max_dev": pmp.hamiltonian_max_dev, "sign_agreement": pmp.sign_agreement,
+            "missed_switches": pmp.missed_switches, "extra_switches": pmp.extra_switches,
+            "costate_final": pmp.costate_final, "condition_number": pmp.condition_number},
+        "plan_peak_torque": per_joint(np.max(np.abs(plan.Q), axis=0)),
     }
+    if pmp is not None and not pmp.ok:
+        notes.append(f"maximum-principle check not passed: {pmp.message}")
     trajectories = {"plan": plan}
-    extras = {"schedule": schedule, "direct": direct, "structure": structure, "refined": refined}
+    extras = {"schedule": schedule, "direct": direct, "structure": structure, "refined": refined, "pmp": pmp}
     if spec.cubic:
         try:
             Tc = cubic_min_time(robot, problem.q0, problem.qf, limits, T_star)
@@ -101,9 +173,20 @@ def run(problem, inputs: dict, config) -> StageResult:
             notes.append(f"cubic: {exc}")
     rows = [[robot.joint_names[i], ", ".join(f"{t:.10f}" for t in switches[i]) or "none",
              ", ".join(f"{t:.6f}" for t in structure.joint_switch_times()[i]) or "none"] for i in range(n)]
-    tables = {"switching": (["joint", "switch times (refined) [s]", "direct estimate [s]"], rows)}
-    per_joint_peak = np.max(np.abs(plan.Q), axis=0)
-    summary["plan_peak_torque"] = per_joint(per_joint_peak)
+    tables = {"switching": (["joint", "switch times (refined) [s]", f"direct estimate, N={cfg.grid} [s]"], rows)}
+    tables["multi-start"] = (["initial guess", "IPOPT status", "iterations", "T direct [s]", "structure",
+                              "T refined [s]"],
+                             [[r["guess"], r["status"], r.get("iterations", "-"), r.get("T_direct"),
+                               r.get("pattern", "-"), r.get("T_refined")] for r in starts])
+    if spec.baselines:
+        from pipeline.baselines import run_baselines, table
+
+        bl = run_baselines(robot, problem.q0, problem.qf, limits, plan, spec.baselines,
+                           gridpoints=cfg.baseline_gridpoints)
+        tables["baselines"] = table(bl, T_star, float(np.max(np.abs(plan.Q) / limits[None, :])),
+                                    "free path, bang-bang")
+        summary["baselines"] = [b.summary(T_star) for b in bl]
+        extras["baselines"] = bl
     return StageResult("optimal", "ok", "; ".join(notes), time.perf_counter() - tic, answers, summary,
                        tables, trajectories, extras)
 

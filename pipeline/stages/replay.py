@@ -35,7 +35,7 @@ def error_curves(run, plan) -> np.ndarray:
 
 def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
-    opt = inputs["optimal"]
+    opt = inputs["plan"]
     plan, schedule = opt.trajectories["plan"], opt.extras["schedule"]
     spec = problem.spec.stages.replay
     plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()

@@ -21,19 +21,26 @@ from pipeline.stages.replay import error_curves, final_errors
 
 def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
-    opt = inputs["optimal"]
+    opt = inputs["plan"]
     plan, schedule = opt.trajectories["plan"], opt.extras["schedule"]
+    spec = problem.spec.stages.track
     sim, limits, n = config.simulate, problem.limits, problem.robot.nq
-    answers, summary, trajectories, errors, rows = {}, {}, {}, {}, []
-    for c in problem.spec.stages.track.controllers:
+    plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()
+    x0 = problem.x0.copy()
+    if spec.initial_error is not None:
+        x0[:n] += np.asarray(spec.initial_error, float)
+    if spec.initial_error_qd is not None:
+        x0[n:] += np.asarray(spec.initial_error_qd, float)
+    answers, summary, trajectories, errors, rows = {}, {"plant": plant.describe(), "x0": x0}, {}, {}, []
+    for c in spec.controllers:
         ctrl = make_controller(c, problem.robot, plan, schedule, limits)
-        label = f"{c.name}: {c.law}" + (" saturated" if c.saturate else "")
+        label = f"{c.name} ({c.law}{', saturated' if c.saturate else ''})"
         try:
-            traj = simulate(problem.plant, problem.x0, plan.breaks, ctrl, rtol=sim.rtol, atol=sim.atol,
+            traj = simulate(plant, x0, plan.breaks, ctrl, rtol=sim.rtol, atol=sim.atol,
                             method=sim.method, samples=sim.samples, label=label)
         except SolverError as exc:
             return failed("track", f"{c.name}: {exc}", time.perf_counter() - tic)
-        errs = final_errors(traj, plan, problem.plant, problem.robot)
+        errs = final_errors(traj, plan, plant, problem.robot)
         e = error_curves(traj, plan)
         peak = np.max(np.abs(traj.Q), axis=0)
         at_limit = None

@@ -1,0 +1,356 @@
+"""Pontryagin's necessary conditions for a bang-bang time-optimal solution.
+
+Problem (free final time, autonomous)::
+
+    min T   s.t.  x' = f(x, u),  |u_i| <= umax_i,  x(0) = x0,  x(T) = xf
+
+with x = [q; qd], u = Q and f the robot model (15.33) in state form (``robot.fn.ode``).
+Normal case (lambda0 = 1)::
+
+    H(x, u, lambda) = 1 + lambda^T f(x, u)                         (Hamiltonian)
+    lambda'         = -(df/dx)^T lambda                             (costate)
+    phi_i(t)        = dH/du_i = lambda^T df/du_i                    (switching function)
+    u_i             = -umax_i sign(phi_i)                           (minimum of H; f affine in u)
+    H(t)            = 0 on [0, T]                                   (free T, autonomous)
+
+The final costate mu = lambda(T) is unknown (xf is fixed, so there is no transversality condition
+on lambda(T)). Along the given state the costate equation is linear, so
+
+    lambda(t) = Phi(t, T) mu,   dPhi/dt(t, T) = -(df/dx)^T(x(t), u(t)) Phi(t, T),  Phi(T, T) = I,
+
+with Phi integrated once, backwards, phase by phase. The conditions
+
+    phi_i(t_s) = (df/du_i)^T(x(t_s)) Phi(t_s, T) mu = 0      for every switch t_s of joint i,
+    H(T)       = 1 + f(x(T), u(T-))^T mu = 0
+
+are linear in mu and are solved by least squares (rows scaled to unit length, columns
+equilibrated). For the usual structures (#switches + 1 = 2n) the system is square, so the switch
+residual is zero by construction and the real tests are: H stays 0 on the whole interval,
+u_i = -umax_i sign(phi_i) everywhere (no missed pulse, no superfluous switch), the system is
+well-conditioned (a normal extremal), and, when ``xf`` is given, the schedule reaches the goal
+(any bang-bang schedule is an extremal for *some* endpoint; the endpoint is what singles out
+this problem).
+
+If the least-squares matrix is (nearly) singular, there is a nonzero mu with phi_i(t_s) = 0 and
+mu^T f(x(T)) = 0: an abnormal multiplier (lambda0 = 0). The check then reports the conditioning,
+tests the signs with that multiplier, and says so in the message instead of failing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from pipeline.errors import SolverError
+
+# ---- thresholds of PMPCheck.ok (documented in verify_bang_bang) ----------------------------------
+SWITCH_TOL = 1e-6        # max |phi_i(t_s)| / max_t |phi_i(t)|
+HAMILTONIAN_TOL = 1e-6   # max_t |H(t)|  (H is dimensionless: 1 + lambda^T f)
+SIGN_TOL = 1.0           # sign_agreement must be >= this (every grid point outside the windows)
+FINAL_STATE_TOL = 1e-6   # max |x(T) - xf| (SI units of the state), only when xf is given
+COND_LIMIT = 1e10        # condition number of the scaled least-squares matrix
+
+
+@dataclass(frozen=True)
+class PMPCheck:
+    """Result of :func:`verify_bang_bang`.
+
+    Attributes
+    ----------
+    costate_final : (2n,) mu = lambda(T) of the normal multiplier (lambda0 = 1); for a degenerate
+        (ill-conditioned) system, the unit-norm abnormal multiplier (lambda0 = 0) instead.
+    residual_switch : max over switches of |phi_i(t_s)| / max_t |phi_i(t)| (0 if no switches).
+    hamiltonian_max_dev : max over the time grid of |H(t)|; normal case H = 1 + lambda^T f, abnormal
+        case lambda^T f / max_t |lambda| |f|. Should be ~integrator tolerance.
+    sign_agreement : fraction of (grid time, joint) pairs, outside a window of +-``window`` s around
+        that joint's switches, where u_i == -umax_i sign(phi_i). 1.0 for an extremal.
+    missed_switches : (joint, t) with 0-based joint index: phi_i changes sign at ~t but the torque
+        of joint i does not switch there (a missed short pulse).
+    extra_switches : (joint, t): the torque of joint i switches at t but phi_i keeps its sign.
+    ok : all of: well-conditioned (normal extremal, unique mu), residual_switch <= SWITCH_TOL,
+        hamiltonian_max_dev <= HAMILTONIAN_TOL, sign_agreement >= SIGN_TOL, no missed or extra
+        switches, and final_state_error <= FINAL_STATE_TOL when xf was given.
+    message : one-line summary.
+    condition_number : of the row/column-scaled least-squares matrix (inf if underdetermined).
+    final_state_error : max |x(T) - xf| of the DOP853 replay, or None if xf was not given.
+    window : half-width (s) of the neighbourhoods around switches excluded from the sign test.
+    T : final time (s).
+    """
+
+    costate_final: np.ndarray
+    residual_switch: float
+    hamiltonian_max_dev: float
+    sign_agreement: float
+    missed_switches: list = field(default_factory=list)
+    extra_switches: list = field(default_factory=list)
+    ok: bool = False
+    message: str = ""
+    condition_number: float = float("nan")
+    final_state_error: float | None = None
+    window: float = 0.0
+    T: float = 0.0
+
+
+class _Functions:
+    """f, df/dx, df/du of ``robot.fn.ode`` as CasADi Functions (x (2n,), u (n,))."""
+
+    def __init__(self, robot):
+        n = robot.nq
+        try:
+            x, u = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n)
+            f = robot.fn.ode(x, u)
+        except (RuntimeError, NotImplementedError, TypeError):  # an MX-only model
+            x, u = ca.MX.sym("x", 2 * n), ca.MX.sym("u", n)
+            f = robot.fn.ode(x, u)
+        self.f = ca.Function("f", [x, u], [f])
+        self.A = ca.Function("A", [x, u], [ca.jacobian(f, x)])  # (2n, 2n)
+        self.B = ca.Function("B", [x, u], [ca.jacobian(f, u)])  # (2n, n)
+
+
+def _clean_phases(signs, durations):
+    """Drop zero-length phases and merge equal neighbours: (signs (J, n), durations (J,))."""
+    signs = np.atleast_2d(np.asarray(signs, float))
+    durations = np.asarray(durations, float).ravel()
+    if signs.shape[0] != durations.shape[0]:
+        raise ValueError(f"structure: {signs.shape[0]} sign rows but {durations.shape[0]} durations")
+    if np.any(durations < 0):
+        raise ValueError(f"structure: negative phase duration {durations.min():.3g} s")
+    keep = durations > 0
+    if not np.any(keep):
+        raise ValueError("structure: total duration is zero")
+    ms, md = [signs[keep][0]], [durations[keep][0]]
+    for s, d in zip(signs[keep][1:], durations[keep][1:]):
+        if np.array_equal(s, ms[-1]):
+            md[-1] += d
+        else:
+            ms.append(s)
+            md.append(d)
+    return np.array(ms), np.array(md)
+
+
+def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-12,
+                     grid: int = 2000) -> PMPCheck:
+    """Check Pontryagin's necessary conditions for a bang-bang time-optimal schedule.
+
+    Parameters
+    ----------
+    robot : Robot
+        The model; ``robot.fn.ode(x, u)`` gives xdot for x = [q; qd] (2n,), u = Q (n,).
+    x0 : (2n,) initial state [q0; qd0] (rad, rad/s or m, m/s).
+    structure : pipeline.bangbang.Structure
+        ``signs`` (J, n) torque sign per phase (+-1), ``durations`` (J,) phase lengths (s); the
+        switch times should be exact (``bangbang.refine``), not grid estimates.
+    limits : (n,) torque limits umax_i > 0 (N m or N).
+    xf : (2n,) goal state, optional. If given, the DOP853 replay must end there
+        (``final_state_error``); without it only the extremal conditions are checked, and a
+        schedule whose switches are wrong for *this* goal may still pass (it is an extremal for
+        the endpoint it reaches).
+    rtol : relative (and absolute) tolerance of DOP853 for the state and the transition matrix.
+    grid : number of uniformly spaced instants on [0, T] for the H, sign and zero-crossing tests.
+
+    Returns
+    -------
+    PMPCheck
+        ``ok`` is True iff: condition number <= COND_LIMIT (1e10) with at least 2n conditions
+        (unique normal multiplier), residual_switch <= SWITCH_TOL (1e-6), hamiltonian_max_dev
+        <= HAMILTONIAN_TOL (1e-6), sign_agreement >= SIGN_TOL (1.0), no missed or extra
+        switches, and final_state_error <= FINAL_STATE_TOL (1e-6) when xf is given.
+
+    Notes
+    -----
+    The sign test excludes +-window around each switch of the joint concerned, window =
+    max(2 T / (grid - 1), 1e-6 T), where a grid point may sit on the wrong side of an exact zero.
+    Short pulses between two grid points (a double zero of phi_i) are not resolved.
+    """
+    n = robot.nq
+    nx = 2 * n
+    x0 = np.asarray(x0, float).ravel()
+    limits = np.asarray(limits, float).ravel()
+    if x0.shape != (nx,):
+        raise ValueError(f"x0: expected shape ({nx},), got {x0.shape}")
+    if limits.shape != (n,) or np.any(limits <= 0):
+        raise ValueError(f"limits: expected {n} positive values, got {limits.tolist()}")
+    if grid < 10:
+        raise ValueError(f"grid: must be >= 10, got {grid}")
+    signs, durations = _clean_phases(structure.signs, structure.durations)
+    if signs.shape[1] != n:
+        raise ValueError(f"structure.signs: expected {n} columns, got {signs.shape[1]}")
+    fns = _Functions(robot)
+    breaks = np.concatenate([[0.0], np.cumsum(durations)])
+    T = float(breaks[-1])
+    J = len(durations)
+    U = signs * limits[None, :]                      # (J, n) torque on each phase
+    atol = rtol
+
+    def f(x, u):
+        return np.array(fns.f(x, u)).ravel()
+
+    # ---- state, forward, restarting at each switch:  x' = f(x, u_j) on [t_j, t_{j+1}] ----------
+    xs, x = [], x0.copy()
+    for j in range(J):
+        sol = solve_ivp(lambda t, y, u=U[j]: f(y, u), (breaks[j], breaks[j + 1]), x, method="DOP853",
+                        rtol=rtol, atol=atol, dense_output=True)
+        if sol.status != 0:
+            raise SolverError(f"pmp: state integration failed on phase {j}: {sol.message}")
+        xs.append(sol.sol)
+        x = sol.y[:, -1].copy()
+    xT = x
+    final_err = None if xf is None else float(np.max(np.abs(xT - np.asarray(xf, float).ravel())))
+
+    # ---- transition matrix, backward:  dPhi/dt = -A^T Phi,  Phi(T, T) = I -------------------
+    # Phi is continuous at the switches (lambda is), so each phase starts from the previous value.
+    Phis = [None] * J
+    P = np.eye(nx)
+    for j in reversed(range(J)):
+        def rhs(t, y, j=j):
+            A = np.array(fns.A(xs[j](t), U[j]))
+            return (-A.T @ y.reshape(nx, nx)).ravel()
+
+        sol = solve_ivp(rhs, (breaks[j + 1], breaks[j]), P.ravel(), method="DOP853", rtol=rtol,
+                        atol=atol, dense_output=True)
+        if sol.status != 0:
+            raise SolverError(f"pmp: costate integration failed on phase {j}: {sol.message}")
+        Phis[j] = sol.sol
+        P = sol.y[:, -1].reshape(nx, nx)
+
+    def phase_of(t):
+        return int(min(max(np.searchsorted(breaks, t, side="right") - 1, 0), J - 1))
+
+    def state(t, j=None):
+        """x(t), Phi(t, T), u(t) on phase j (default: the phase holding t, right-continuous)."""
+        j = phase_of(t) if j is None else j
+        return xs[j](t), Phis[j](t).reshape(nx, nx), U[j]
+
+    # switch instants per joint: (joint, t, phase ending at t)
+    switches = []
+    for j in range(J - 1):
+        for i in np.nonzero(signs[j + 1] != signs[j])[0]:
+            switches.append((int(i), float(breaks[j + 1]), j))
+
+    # ---- linear conditions on mu -----------------------------------------------------------
+    rows, rhs_ = [], []
+    for i, ts, j in switches:
+        xx, PP, uu = state(ts, j)                      # left limit; df/du depends on x only
+        B = np.array(fns.B(xx, uu))
+        rows.append(B[:, i] @ PP)                      # phi_i(t_s) = B_i^T Phi(t_s, T) mu = 0
+        rhs_.append(0.0)
+    rows.append(f(xT, U[-1]))                          # H(T) = 1 + f(x(T), u(T-))^T mu = 0
+    rhs_.append(-1.0)
+    A = np.array(rows)
+    b = np.array(rhs_)
+    rn = np.linalg.norm(A, axis=1)
+    rn[rn == 0] = 1.0
+    A, b = A / rn[:, None], b / rn
+    cn = np.linalg.norm(A, axis=0)
+    cn[cn == 0] = 1.0
+    As = A / cn[None, :]
+    sv = np.linalg.svd(As, compute_uv=False)
+    m_rows = As.shape[0]
+    cond = float(sv[0] / sv[-1]) if (m_rows >= nx and sv[-1] > 0) else float("inf")
+    y, *_ = np.linalg.lstsq(As, b, rcond=None)
+    mu = y / cn
+    normal = np.isfinite(cond) and cond <= COND_LIMIT
+    lam0 = 1.0
+    if not normal and m_rows >= nx:
+        # abnormal candidate: As v ~ 0  ->  phi_i(t_s) = 0 and mu^T f(x(T)) = 0 with lambda0 = 0
+        v = np.linalg.svd(As)[2][-1] / cn
+        mu, lam0 = v / np.linalg.norm(v), 0.0
+
+    # ---- phi and H on the grid ------------------------------------------------------------
+    tg = np.linspace(0.0, T, grid)
+    phi = np.empty((grid, n))
+    Hg = np.empty(grid)
+    Hs = np.empty(grid)    # scale of lambda^T f for the abnormal case
+    ug = np.empty((grid, n))
+
+    def eval_at(t, j=None):
+        xx, PP, uu = state(t, j)
+        lam = PP @ mu
+        fx = f(xx, uu)
+        return np.array(fns.B(xx, uu)).T @ lam, lam0 + lam @ fx, np.linalg.norm(lam) * np.linalg.norm(fx), uu
+
+    for k, t in enumerate(tg):
+        phi[k], Hg[k], Hs[k], ug[k] = eval_at(t)
+
+    # mu may flip sign for the abnormal multiplier: take the orientation the signs prefer
+    window = max(2.0 * T / (grid - 1), 1e-6 * T)
+    mask = np.ones((grid, n), bool)
+    for i, ts, _ in switches:
+        mask[np.abs(tg - ts) <= window, i] = False
+    agree = (np.sign(ug) == -np.sign(phi)) & mask
+    if lam0 == 0.0:
+        flipped = (np.sign(ug) == np.sign(phi)) & mask
+        if flipped.sum() > agree.sum():
+            mu, phi, agree = -mu, -phi, flipped
+    sign_agreement = float(agree.sum() / max(mask.sum(), 1))
+
+    scale = np.max(np.abs(phi), axis=0)
+    singular = [i for i in range(n) if scale[i] <= 1e-14 * max(np.max(scale), 1e-300)]
+    scale = np.where(scale > 0, scale, 1.0)
+    res_sw = 0.0
+    for i, ts, j in switches:
+        ph, *_ = eval_at(ts, j)
+        res_sw = max(res_sw, abs(ph[i]) / scale[i])
+    if lam0 == 1.0:
+        H_dev = float(np.max(np.abs(Hg)))
+    else:
+        H_dev = float(np.max(np.abs(Hg)) / max(np.max(Hs), 1e-300))
+
+    # ---- zero crossings of phi_i vs torque switches of joint i -----------------------------
+    sw_of = [[ts for ii, ts, _ in switches if ii == i] for i in range(n)]
+    missed = []
+    for i in range(n):
+        s = np.sign(phi[:, i])
+        for k in range(grid - 1):
+            if s[k] * s[k + 1] < 0:
+                tc = tg[k] + (tg[k + 1] - tg[k]) * phi[k, i] / (phi[k, i] - phi[k + 1, i])
+                if not any(abs(tc - ts) <= window for ts in sw_of[i]):
+                    missed.append((i, float(tc)))
+    extra = []
+    for i, ts, j in switches:
+        near = [abs(ts - o) for o in sw_of[i] if o != ts] + [ts, T - ts]
+        d = min(window, 0.25 * min(near))
+        before, *_ = eval_at(ts - d)
+        after, *_ = eval_at(ts + d)
+        if np.sign(before[i]) * np.sign(after[i]) >= 0:
+            extra.append((i, ts))
+
+    # ---- verdict ---------------------------------------------------------------------------
+    faults = []
+    if m_rows < nx:
+        faults.append(f"only {m_rows} conditions for {nx} costate unknowns: mu not unique, "
+                      "checked the minimum-norm member only (inconclusive)")
+    elif not normal:
+        faults.append(f"least squares ill-conditioned (cond {cond:.2e}): a nonzero abnormal multiplier "
+                      "(lambda0 = 0) fits the switch and H(T) conditions; signs checked with it")
+    if singular:
+        faults.append("phi vanishes identically for joint(s) "
+                      + ", ".join(str(i + 1) for i in singular) + " (singular arc?)")
+    if res_sw > SWITCH_TOL:
+        faults.append(f"phi(t_s) residual {res_sw:.2e} > {SWITCH_TOL:g}")
+    if H_dev > HAMILTONIAN_TOL:
+        faults.append(f"max |H| {H_dev:.2e} > {HAMILTONIAN_TOL:g}")
+    if sign_agreement < SIGN_TOL:
+        faults.append(f"u = -umax sign(phi) on only {100 * sign_agreement:.2f}% of the grid")
+    if missed:
+        faults.append("missed switches " + ", ".join(f"joint {i + 1} at ~{t:.6g} s" for i, t in missed))
+    if extra:
+        faults.append("switches without a sign change of phi " +
+                      ", ".join(f"joint {i + 1} at {t:.6g} s" for i, t in extra))
+    if final_err is not None and final_err > FINAL_STATE_TOL:
+        faults.append(f"final state misses the goal by {final_err:.2e} > {FINAL_STATE_TOL:g}")
+    ok = not faults
+
+    kind = "normal" if lam0 == 1.0 else "abnormal"
+    ends = "goal not checked" if final_err is None else f"|x(T)-xf| {final_err:.1e}"
+    summary = (f"{len(switches)} switch conditions + H(T)=0 for {nx} unknowns (cond {cond:.3g}), {kind} "
+               f"multiplier; max|phi(t_s)|/scale {res_sw:.1e}, max|H| {H_dev:.1e} on {grid} points, "
+               f"signs agree {100 * sign_agreement:.2f}% outside +-{window:.2g} s of switches, "
+               f"{len(missed)} missed / {len(extra)} extra switches, {ends}")
+    message = ("PMP verified: " if ok else "PMP check FAILED (" + "; ".join(faults) + "): ") + summary
+    return PMPCheck(costate_final=np.array(mu), residual_switch=float(res_sw), hamiltonian_max_dev=H_dev,
+                    sign_agreement=sign_agreement, missed_switches=missed, extra_switches=extra, ok=ok,
+                    message=message, condition_number=cond, final_state_error=final_err, window=window, T=T)

@@ -1,0 +1,73 @@
+"""Stage ``reference``: a given desired motion instead of an optimised one.
+
+``cubic``: the rest-to-rest cubic q0 + (qf - q0)(3 s^2 - 2 s^3), s = t/T, of the task.
+``setpoints``: constant set points held in turn (regulation, as in Examples 393, 395, 396).
+The feedforward Q_c(t) of (15.37) is the nominal inverse dynamics along it, so replay and
+track consume this stage exactly as they consume ``optimal``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from pipeline.cubic import cubic_states
+from pipeline.results import StageResult, per_joint
+from pipeline.trajectory import Trajectory, sample_times
+
+
+class Feedforward:
+    """Q_c(t) = D(q_d) qdd_d + H(q_d, qd_d) + G(q_d)  (15.37), along a dense reference."""
+
+    def __init__(self, robot, plan: Trajectory):
+        self.robot, self.plan, self.breaks = robot, plan, plan.breaks
+
+    def __call__(self, t, piece=None):
+        q, qd, qdd = self.plan.at(t, piece)
+        return self.robot.inverse_dynamics(q, qd, qdd)
+
+
+def _cubic(q0, qf, T):
+    def dense(t, piece):
+        q, qd, qdd = cubic_states(q0, qf, T, [min(max(t / T, 0.0), 1.0)])
+        return q[0], qd[0], qdd[0]
+
+    return np.array([0.0, T]), dense
+
+
+def _setpoints(sps):
+    breaks = np.array([0.0] + [sp.until for sp in sps])
+    qs = [np.asarray(sp.q, float) for sp in sps]
+
+    def dense(t, piece):
+        z = np.zeros_like(qs[0])
+        return qs[piece], z, z
+
+    return breaks, dense
+
+
+def run(problem, inputs: dict, config) -> StageResult:
+    tic = time.perf_counter()
+    spec, robot = problem.spec.stages.reference, problem.robot
+    if spec.kind == "cubic":
+        breaks, dense = _cubic(problem.q0, problem.qf, spec.duration)
+        label = f"cubic reference, T = {spec.duration:g} s"
+    else:
+        breaks, dense = _setpoints(spec.setpoints)
+        label = "set points " + ", ".join(f"{per_joint(sp.q)} until {sp.until:g} s" for sp in spec.setpoints)
+    ts, qs, qds, qdds = [], [], [], []
+    for k, tt in enumerate(sample_times(breaks, config.simulate.samples)):
+        for t in tt:
+            q, qd, qdd = dense(t, k)
+            ts.append(t); qs.append(q); qds.append(qd); qdds.append(qdd)
+    q, qd, qdd = np.array(qs), np.array(qds), np.array(qdds)
+    N = len(ts)
+    Q = np.array(robot.fn.id.map(N)(q.T, qd.T, qdd.T)).T
+    ee = np.array(robot.fn.ee.map(N)(q.T)).T if robot.has_ee else None
+    plan = Trajectory(np.array(ts), q, qd, qdd, Q, breaks, dense, label, ee)
+    summary = {"kind": spec.kind, "T": float(breaks[-1]), "feedforward_peak": per_joint(np.max(np.abs(Q), axis=0))}
+    if problem.limits is not None:
+        summary["feedforward_within_limits"] = bool(np.all(np.max(np.abs(Q), axis=0) <= problem.limits * (1 + 1e-9)))
+    return StageResult("reference", "ok", "", time.perf_counter() - tic, {}, summary,
+                       trajectories={"plan": plan}, extras={"schedule": Feedforward(robot, plan)})
