@@ -21,8 +21,11 @@ import pytest
 from pipeline import baselines as B
 from pipeline.robots.textbook import InvertedPendulum, Planar2R
 
-T_STAR_ONE_LINK = 0.2346790400383  # energy integral, tests/reference/one_link.time_optimal_energy
-T_STAR_2R = 0.40376550949          # optimal stage, multi-phase shooting (exercise 8)
+from tests.reference import one_link as _ref1, planar_2r as _ref2  # noqa: E402
+
+# independent references (scipy only): energy integral + quadrature, and shooting on the switch times
+T_STAR_ONE_LINK = _ref1.time_optimal()["T_star"]
+T_STAR_2R = _ref2.time_optimal()["T_star"]
 
 EX8_YAML = """\
 title: "Exercise 8 (baseline test): 2R, time-optimal"

@@ -50,13 +50,13 @@ def _real_form(it, ctx):
     co = la.free_response_coefficients(it.m, it.c, it.k, it.x0, it.v0)
     if co.form != "complex":
         raise PipelineError(f"real_form needs complex roots; this system is {co.form}")
-    l1, l2 = co.roots
+    l2, l1 = sorted(co.roots, key=lambda z: np.imag(z))  # l1 = a + bi (b > 0) pairs with C1 in (15.30)
     # C1, C2 of (15.30) from x(0) = x0, x'(0) = v0:  C1 + C2 = x0,  l1 C1 + l2 C2 = v0
     C1, C2 = np.linalg.solve(np.array([[1, 1], [l1, l2]], complex), np.array([it.x0, it.v0], complex))
     A, B = la.real_form_coefficients(C1, C2)
     t = np.linspace(0, it.t_end, 300)
     xc = np.real(C1 * np.exp(l1 * t) + C2 * np.exp(l2 * t))
-    a, b = np.real(l2), abs(np.imag(l2))
+    a, b = np.real(l1), np.imag(l1)
     xr = np.exp(a * t) * (np.real(A) * np.cos(b * t) + np.real(B) * np.sin(b * t))
     ctx["rows"].append(["real form (15.30)", f"roots {a:.6g} +/- {b:.6g}i", f"C1 = {C1:.6g}, C2 = {C2:.6g}",
                         f"A = {np.real(A):.6g}, B = {np.real(B):.6g}", f"max |complex - real form| = "
@@ -100,8 +100,8 @@ def _linearize(it, ctx):
             raise PipelineError("linearize: system 'robot' needs a robot")
         f, u0 = robot.fn.ode, (it.u0 if it.u0 is not None else [0.0] * robot.nq)
     lin = la.linearize(f, np.asarray(it.x0, float), None if u0 is None else np.asarray(u0, float))
-    st = la.eigen_stability(lin.A)
     A = np.where(np.abs(lin.A) < 1e-12, 0.0, lin.A)  # round-off such as cos(pi/2) ~ 6e-17
+    st = la.eigen_stability(A)
     ctx["rows"].append(["linearisation (15.79)", f"at x0 = {list(np.round(it.x0, 12))}", f"A = {A.tolist()}",
                         "eigenvalues " + "; ".join(f"{z.real:.6g}{z.imag:+.6g}i" for z in st.eigenvalues),
                         "asymptotically stable" if st.stable else ("marginal" if st.marginal else "unstable")])
