@@ -2,7 +2,8 @@
 optimal:
   grid: 30              # intervals of the direct (multiple-shooting) transcription: finds the structure
   multistart: 8         # initial guesses tried (torque sign patterns per joint); best refined optimum kept
-  rk_steps: 4           # RK4 substeps per direct interval
+  rk_steps: 1           # RK4 substeps per direct interval (the grid only has to reveal the structure)
+  hessian: limited-memory  # IPOPT Hessian of the direct NLP: L-BFGS builds 20x faster than exact here
   ipopt_tol: 1.0e-9
   max_iter: 1000
   refine: true          # multi-phase shooting on the switching times after the direct solve
@@ -14,9 +15,10 @@ optimal:
   pmp_check: true       # costates integrated backwards: switching functions, Hamiltonian, missed pulses
   baseline_gridpoints: 200
 simulate:
-  method: DOP853
-  rtol: 1.0e-11
-  atol: 1.0e-12
+  backend: casadi       # casadi: plant + plan + law as one CVODES ODE; scipy: DOP853 with Python callbacks
+  method: DOP853        # scipy backend's integrator
+  rtol: 1.0e-12         # both restart at every break of the plan (switch instants)
+  atol: 1.0e-13
   samples: 400
 report:
   figures: true

@@ -18,7 +18,8 @@ class _Strict(BaseModel):
 class OptimalConfig(_Strict):
     grid: int = Field(30, ge=4, description="intervals of the direct transcription (structure search)")
     multistart: int = Field(8, ge=1, le=64, description="initial guesses tried, best refined optimum kept")
-    rk_steps: int = Field(4, ge=1, description="RK4 substeps per direct interval")
+    rk_steps: int = Field(1, ge=1, description="RK4 substeps per direct interval")
+    hessian: Literal["limited-memory", "exact"] = "limited-memory"
     ipopt_tol: float = Field(1e-9, gt=0)
     max_iter: int = Field(1000, ge=1)
     refine: bool = True
@@ -32,9 +33,10 @@ class OptimalConfig(_Strict):
 
 
 class SimulateConfig(_Strict):
-    method: Literal["DOP853", "Radau", "RK45", "LSODA"] = "DOP853"
-    rtol: float = Field(1e-11, gt=0, le=1e-3)
-    atol: float = Field(1e-12, gt=0)
+    backend: Literal["casadi", "scipy"] = "casadi"
+    method: Literal["DOP853", "Radau", "RK45", "LSODA"] = Field("DOP853", description="scipy backend only")
+    rtol: float = Field(1e-12, gt=0, le=1e-3)
+    atol: float = Field(1e-13, gt=0)
     samples: int = Field(400, ge=10, description="output samples per run (plots, peaks)")
 
 

@@ -333,22 +333,310 @@ def check_exercise_03(m=1.0, c=1.0, k=4.0, xi=0.7, omega=10.0, beta=20.0, xd=1.0
                   "t_end": t_end})]
 
 
+# ---- helpers for the pole / stability checks -----------------------------------------------------
+def _sorted_poles(p) -> tuple:
+    """Poles sorted by real part, then imaginary part (complex kept only if some are complex)."""
+    p = np.asarray(p, complex)
+    p = p[np.lexsort((p.imag.round(9), p.real.round(9)))]
+    return tuple(p if np.any(np.abs(p.imag) > 1e-12) else p.real)
+
+
+def _quad_poles(coeffs) -> tuple:
+    """Roots of a0 s^2 + a1 s + a2 by the quadratic formula: exact for a double root, where
+    numpy.roots / eigvals scatter by ~sqrt(eps)."""
+    a0, a1, a2 = (float(np.real(c)) for c in coeffs)
+    disc = np.sqrt(complex(a1**2 - 4 * a0 * a2))
+    return _sorted_poles([(-a1 + disc) / (2 * a0), (-a1 - disc) / (2 * a0)])
+
+
+def _charpoly2(B) -> tuple:
+    """det(s I - B) = s^2 - tr(B) s + det(B) of a 2x2 matrix, from its entries (numpy.poly goes
+    through the eigenvalues and loses ~sqrt(eps) at a double root)."""
+    B = np.asarray(B, float)
+    return 1.0, -(B[0, 0] + B[1, 1]), B[0, 0] * B[1, 1] - B[0, 1] * B[1, 0]
+
+
+def _jacobian(rhs, s, at) -> np.ndarray:
+    """Numeric CasADi Jacobian d rhs / d s at ``at``."""
+    return np.array(ca.Function("J", [s], [ca.jacobian(rhs, s)])(at))
+
+
+def _max_re(p) -> float:
+    return float(np.max(np.real(np.asarray(p, complex))))
+
+
+# ---- (15.4), (15.8), (15.105): sign of the feedback terms (Example 387) ------------------------
+#: Example 387 data as chosen in problems/example_387.yaml (the text gives no numbers).
+EX387 = dict(m=1.0, c=1.0, k=4.0, kP=100.0, kD=20.0)
+
+
+def check_eq15_8(m=EX387["m"], c=EX387["c"], k=EX387["k"], kP=EX387["kP"], kD=EX387["kD"],
+                 e0=0.01, duration=2.0, t_end=1.0) -> list[Misprint]:
+    """(15.8) f = f_c + kD e' + kP e with e = x - x_d is positive feedback: with plant = model the
+    error obeys m e'' + (c - kD) e' + (k - kP) e = 0; f = f_c - kD e' - kP e gives
+    m e'' + (c + kD) e' + (k + kP) e = 0. (15.4) and (15.105) print the same signs.
+
+    Evidence: closed-loop poles = eigenvalues of the CasADi Jacobian of plant (15.6) + each law
+    (f_c from (15.7) on a cubic x_d), checked against the roots of the derived error polynomial
+    (quadratic formula); the slope df/dx of each law (the feedback principle after (15.5) wants
+    it negative); and the simulated error from e(0) = e0 along the cubic 0 -> 1 in ``duration``.
+    Reference: the stability condition stated after (15.39), all poles with Re < 0.
+    """
+    x, v = ca.SX.sym("x"), ca.SX.sym("v")
+    xd, vd, ad = ca.SX.sym("xd"), ca.SX.sym("vd"), ca.SX.sym("ad")
+    fc = m * ad + c * vd + k * xd                                            # (15.7)
+    e, ed = x - xd, v - vd
+    laws = {"printed": fc + kD * ed + kP * e, "correct": fc - kD * ed - kP * e}
+    s = ca.vertcat(x, v)
+    poles, derived, slope, e_end = {}, {}, {}, {}
+
+    def ref(t):  # cubic x_d = 3 tau^2 - 2 tau^3, tau = t / duration (its derivatives)
+        tau = min(t / duration, 1.0)
+        inside = t < duration
+        return (3 * tau**2 - 2 * tau**3, (6 * tau - 6 * tau**2) / duration * inside,
+                (6 - 12 * tau) / duration**2 * inside)
+
+    for name, f in laws.items():
+        rhs = ca.vertcat(v, (f - c * v - k * x) / m)                          # (15.6)
+        J = ca.Function("J", [s, xd, vd, ad], [ca.jacobian(rhs, s)])
+        A = np.array(J([0.3, -0.2], 0.7, 0.1, -0.4))   # any state and x_d: the loop is linear
+        poles[name] = _sorted_poles(np.linalg.eigvals(A))
+        sign = 1 if name == "printed" else -1
+        derived[name] = _quad_poles([m, c - sign * kD, k - sign * kP])
+        slope[name] = float(ca.Function("df", [x, v, xd, vd, ad], [ca.jacobian(f, x)])(0, 0, 0, 0, 0))
+        law = ca.Function("f", [x, v, xd, vd, ad], [f])
+
+        def rhs_num(t, y, law=law):
+            r = ref(t)
+            return [y[1], (float(law(y[0], y[1], *r)) - c * y[1] - k * y[0]) / m]
+
+        sol = solve_ivp(rhs_num, (0, t_end), [e0, 0.0], method="DOP853", rtol=1e-10, atol=1e-12)
+        e_end[name] = float(sol.y[0, -1] - ref(t_end)[0])
+    consistent = all(_agrees(poles[n], derived[n], 1e-9, 1e-9) for n in laws)
+    detected = bool(consistent and _max_re(poles["printed"]) > 0 > _max_re(poles["correct"])
+                    and slope["printed"] > 0 > slope["correct"]
+                    and abs(e_end["printed"]) > 100 * e0 > 100 * abs(e_end["correct"]))
+    return [Misprint(
+        "eq15_8_feedback_sign", "(15.4), (15.8), (15.105) feedback terms",
+        "f = f_c + kD e' + kP e,  e = x - x_d", "f = f_c - kD e' - kP e,  e = x - x_d",
+        _clean(poles["printed"]), _clean(poles["correct"]),
+        "stability condition after (15.39) (all poles Re < 0); poles = eigenvalues of the "
+        "casadi.jacobian of plant (15.6) + law, and a simulation", detected, None,
+        note=f"values are the closed-loop poles with plant = model, m = {m:g}, c = {c:g}, "
+        f"k = {k:g}, kP = {kP:g}, kD = {kD:g} (Example 387 data); the printed law gives "
+        "m e'' + (c - kD) e' + (k - kP) e = 0. (15.5) and (15.106) inherit the signs.",
+        evidence={"poles_from_derived_error_equation": {n: _clean(p) for n, p in derived.items()},
+                  "df_dx": slope, "e0": e0, "t_end": t_end,
+                  "e_simulated_at_t_end": {n: _clean(v) for n, v in e_end.items()}})]
+
+
+# ---- (15.91): sign of the integral term (Example 395) --------------------------------------------
+def check_eq15_91(params=EX395, xi=0.7, omega=10.0, beta=20.0, de0=-0.1, t_end=3.0) -> list[Misprint]:
+    """(15.91) Q = Q_c - kD e' - kP e + kI int(e), e = q - q_d: the integral enters with the
+    opposite sign of the P and D terms. Linearised at pi/2 (zero gravity stiffness) the closed
+    loop is I s^3 + (c + kD) s^2 + kP s - kI (printed), a root in the right half plane; with
+    - kI int(e) it is I s^3 + (c + kD) s^2 + kP s + kI.
+
+    Evidence: poles = eigenvalues of the CasADi Jacobian of the nonlinear pendulum (15.83)-(15.84)
+    under each law, state (x1, x2, int e), at (pi/2, 0, 0); checked against numpy.roots of the
+    cubic; and a nonlinear simulation from 0.1 rad below pi/2. Gains by pole placement
+    (exercise_03_gains with m = I, k = 0): kP = 26.6, kD = 2.37, kI = 140.
+    """
+    pend = Pendulum(dict(params))
+    p = pend.params
+    gains = exercise_03_gains(p["I"], p["c"], 0.0, xi, omega, beta)
+    kP, kD, kI = gains["kP"], gains["kD"], gains["kI"]
+    Qc = p["m"] * p["g"] * p["l"]                                            # (15.87)
+    s = ca.SX.sym("s", 3)
+    e, ed, z = s[0] - np.pi / 2, s[1], s[2]                                  # (15.92)
+    poles, cubic, e_end = {}, {}, {}
+    for name, sign in (("printed", +1), ("correct", -1)):
+        Q = Qc - kD * ed - kP * e + sign * kI * z
+        rhs = ca.vertcat(pend.fn.ode(s[:2], Q), e)
+        poles[name] = _sorted_poles(np.linalg.eigvals(_jacobian(rhs, s, [np.pi / 2, 0, 0])))
+        cubic[name] = _sorted_poles(np.roots([p["I"], p["c"] + kD, kP, -sign * kI]))
+        f = ca.Function("f", [s], [rhs])
+        sol = solve_ivp(lambda t, y, f=f: np.array(f(y)).ravel(), (0, t_end),
+                        [np.pi / 2 + de0, 0.0, 0.0], method="DOP853", rtol=1e-10, atol=1e-12)
+        e_end[name] = float(sol.y[0, -1] - np.pi / 2)
+    consistent = all(_agrees(poles[n], cubic[n], 1e-8, 1e-8) for n in poles)
+    detected = bool(consistent and _max_re(poles["printed"]) > 0 > _max_re(poles["correct"])
+                    and abs(e_end["printed"]) > abs(de0) > 1e3 * abs(e_end["correct"]))
+    return [Misprint(
+        "eq15_91_integral_sign", "(15.91) integral term",
+        "Q = Q_c - kD e' - kP e + kI int(e)", "Q = Q_c - kD e' - kP e - kI int(e)",
+        _clean(poles["printed"]), _clean(poles["correct"]),
+        "stability condition after (15.39) (all poles Re < 0); poles = eigenvalues of the "
+        "casadi.jacobian of (15.83)-(15.84) + law at (pi/2, 0), and a simulation", detected, None,
+        note=f"values are the closed-loop poles at the operating point (15.86)-(15.87) with the "
+        f"data (15.88), kP = {kP:.4g}, kD = {kD:.4g}, kI = {kI:.4g} (poles placed at -20, "
+        "-7 +- 7.14i).",
+        evidence={**{k_: _clean(v) for k_, v in gains.items()},
+                  "poles_from_cubic": {n: _clean(v) for n, v in cubic.items()},
+                  "initial_error": de0, "t_end": t_end,
+                  "e_simulated_at_t_end": {n: _clean(v) for n, v in e_end.items()}})]
+
+
+# ---- (15.96): sign of kP after substituting (15.93) into (15.95) (Example 396) -------------------
+def check_eq15_96(kP=100.0, kD=20.0, q_set=1.0, params=EX394,
+                  q2r=EX05_Q, qd2r=EX05_QD, q2r_set=(np.pi / 4, np.pi / 4)) -> list[Misprint]:
+    """(15.96) prints D q'' + C q' + G + kD (q' - q_d') - kP (q - q_d) = 0; (15.93) in (15.95)
+    gives + kP (q - q_d).
+
+    Evidence: (a) a unit mass with no gravity or spring (MassSpringDamper m = 1, c = k = 0) under
+    the law (15.93) at a set point: the true closed-loop poles (eigenvalues of the CasADi Jacobian,
+    the reference) against the poles of each form of (15.96); (b) on Example 396's 2R arm
+    (Example 394 data, gravity), the residual of each form of (15.96) with q'' from the arm's
+    forward dynamics under (15.93): the corrected form is satisfied, the printed one is off by
+    2 kP (q - q_d).
+    """
+    from pipeline.robots.textbook import MassSpringDamper
+
+    unit = MassSpringDamper(dict(m=1.0, c=0.0, k=0.0))
+    s = ca.SX.sym("s", 2)
+    Q = -kD * s[1] - kP * (s[0] - q_set)                                     # (15.93), q_d' = 0
+    A = _jacobian(unit.fn.ode(s, Q), s, [q_set, 0.0])
+    ref = _quad_poles(_charpoly2(A))
+    printed, correct = _quad_poles([1.0, kD, -kP]), _quad_poles([1.0, kD, kP])
+
+    arm = Planar2R(dict(params))
+    q, qd, qs = (np.asarray(v, float) for v in (q2r, qd2r, q2r_set))
+    Q2 = -kD * qd - kP * (q - qs)                                            # (15.93)
+    qdd = arm.forward_dynamics(q, qd, Q2)
+    lhs = arm.D(q) @ qdd + arm.C(q, qd) @ qd + arm.G(q) + kD * qd            # (15.95) + kD e'
+    resid = {"printed": lhs - kP * (q - qs), "correct": lhs + kP * (q - qs)}
+    detected = bool(_detected(printed, correct, ref)
+                    and _max_re(printed) > 0 > _max_re(correct)
+                    and np.abs(resid["correct"]).max() < 1e-9
+                    and np.abs(resid["printed"]).max() > 1e-3)
+    return [Misprint(
+        "eq15_96_kP_sign", "(15.96) proportional term",
+        "D q'' + C q' + G + kD (q' - q_d') - kP (q - q_d) = 0",
+        "D q'' + C q' + G + kD (q' - q_d') + kP (q - q_d) = 0",
+        _clean(printed), _clean(correct),
+        "eigenvalues of the casadi.jacobian of a unit mass under (15.93); residual on the 2R arm",
+        detected, _clean(ref),
+        note=f"values are the poles of each form for a unit mass without gravity, kP = {kP:g}, "
+        f"kD = {kD:g}: the printed form makes q_d unstable. On Example 396's arm the printed "
+        "form's residual is 2 kP (q - q_d).",
+        evidence={"2r_q": _clean(q), "2r_qd": _clean(qd), "2r_q_d": _clean(qs),
+                  "2r_residual": {n: _clean(r) for n, r in resid.items()},
+                  "2r_minus_2kP_e": _clean(-2 * kP * (q - qs))})]
+
+
+# ---- text after (15.41): the critically damped choice is xi_i = 1 --------------------------------
+def check_eq15_41_xi(omega=(20.0,), t_end=1.0) -> list[Misprint]:
+    """After (15.41) the text picks xi_i = 0 for a critically damped joint; xi_i = 1 is.
+
+    Evidence: the xi at which the two eigenvalues of each joint's block of (15.36) (with (15.40),
+    (15.41)) coincide, found by scipy brentq on the discriminant of det(s I - A) (the
+    reference); the eigenvalues for xi = 0 (purely imaginary: undamped) and xi = 1 (a double
+    real root -omega); and the simulated error of (15.38) with xi = 0, which does not decay.
+    """
+    from scipy.optimize import brentq
+
+    w = np.asarray(omega, float)
+    n = len(w)
+
+    def A_of(xi):                                                            # (15.36)
+        return np.block([[np.zeros((n, n)), np.eye(n)],
+                         [-np.diag(w**2), -np.diag(2 * xi * w)]])
+
+    def block_poly(xi, i):  # characteristic polynomial of joint i's 2x2 block of (15.36)
+        idx = [i, n + i]
+        return _charpoly2(A_of(xi)[np.ix_(idx, idx)])
+
+    def disc(xi, i):
+        _, a1, a2 = block_poly(xi, i)
+        return a1**2 - 4 * a2
+
+    xi_crit = [brentq(disc, 0.0, 10.0, args=(i,), xtol=1e-15, rtol=1e-15) for i in range(n)]
+    eig = {x: [_quad_poles(block_poly(x, i)) for i in range(n)] for x in (0.0, 1.0)}
+    eig_full = {x: _sorted_poles(np.linalg.eigvals(A_of(x))) for x in (0.0, 1.0)}
+    period = 2 * np.pi / w.min()
+    t_end = max(t_end, 2 * period)  # at least two periods of the slowest joint
+    sol = solve_ivp(lambda t, y: A_of(0.0) @ y, (0, t_end), np.r_[np.ones(n), np.zeros(n)],
+                    method="DOP853", rtol=1e-11, atol=1e-13, dense_output=True)
+    tail = sol.sol(np.linspace(t_end - period, t_end, 2001))[:n]
+    amp_ratio = float(np.abs(tail).max(axis=1).min())     # e(0) = 1: no decay means ~1
+    detected = bool(_detected(0.0, 1.0, xi_crit)
+                    and all(_max_re(p) == 0 for p in eig[0.0])
+                    and all(abs(disc(1.0, i)) <= 1e-12 * (2 * w[i]) ** 2      # double root
+                            and _agrees(np.real(eig[1.0][i]), -w[i]) for i in range(n))
+                    and amp_ratio > 0.999)
+    return [Misprint(
+        "eq15_41_critical_xi", "text after (15.41), critical damping",
+        "xi_i = 0 (critically damped)", "xi_i = 1 (critically damped)",
+        0.0, 1.0, "scipy brentq: xi where the eigenvalues of (15.36) coincide", detected,
+        _clean(xi_crit if n > 1 else xi_crit[0]),
+        note=f"omega = {tuple(w.tolist())}; xi = 0 gives eigenvalues +-i omega (an undamped, "
+        "never decaying error), xi = 1 the double eigenvalue -omega.",
+        evidence={"eigenvalues_xi_0": [_clean(p) for p in eig[0.0]],
+                  "eigenvalues_xi_1": [_clean(p) for p in eig[1.0]],
+                  "numpy_eigvals_xi_0": _clean(eig_full[0.0]),
+                  "numpy_eigvals_xi_1": _clean(eig_full[1.0]),
+                  "xi_0_error_amplitude_last_period_over_e0": _clean(amp_ratio),
+                  "t_end": float(t_end)})]
+
+
+# ---- (15.49): m lambda^2 against the monic (15.46) (Example 392) ---------------------------------
+def check_eq15_49(m_probe=2.0, c=0.5, k=4.0, kD=4.0, kP=3.0) -> list[Misprint]:
+    """(15.49) m l^2 + kD l + kP = 0 is not the characteristic equation of (15.46), which is
+    monic: the computed force law (15.44) cancels the mass. Identical only for m = 1.
+
+    Reference: eigenvalues of the CasADi Jacobian of plant (15.43) with mass ``m_probe`` under
+    (15.44) (plant = model), in the error state (e, e').
+    """
+    def poles(m):
+        x, v, xd, vd, ad = (ca.SX.sym(n_) for n_ in ("x", "v", "xd", "vd", "ad"))
+        e, ed = x - xd, v - vd
+        f = m * (ad - kD * ed - kP * e) + c * v + k * x                     # (15.44)
+        acc = (f - c * v - k * x) / m                                        # (15.43)
+        es, eds = ca.SX.sym("e"), ca.SX.sym("ed")
+        # error state: x = xd + e, v = vd + ed;  e'' = acc - ad
+        rhs = ca.substitute(ca.vertcat(v - vd, acc - ad), ca.vertcat(x, v),
+                            ca.vertcat(xd + es, vd + eds))
+        s = ca.vertcat(es, eds)
+        J = ca.Function("J", [s, xd, vd, ad], [ca.jacobian(rhs, s)])
+        A = np.array(J([0.1, 0.0], 0.5, 0.2, -0.3))
+        return _quad_poles(_charpoly2(A)), _quad_poles([m, kD, kP]), _quad_poles([1.0, kD, kP])
+
+    ref, printed, correct = poles(m_probe)
+    ref1, printed1, correct1 = poles(1.0)
+    detected = bool(_detected(printed, correct, ref) and _agrees(printed1, ref1)
+                    and _agrees(correct1, ref1))
+    return [Misprint(
+        "eq15_49_monic", "(15.49) characteristic equation",
+        "m lambda^2 + kD lambda + kP = 0", "lambda^2 + kD lambda + kP = 0",
+        _clean(printed), _clean(correct),
+        "eigenvalues of the casadi.jacobian of plant (15.43) under (15.44), error state",
+        detected, _clean(ref),
+        note=f"values are the roots at the probe m = {m_probe:g} (kD = {kD:g}, kP = {kP:g}); "
+        "for m = 1, as in our Example 392 data, both forms give the same roots.",
+        evidence={"m_probe": m_probe, "roots_at_m_1": {"printed": _clean(printed1),
+                  "correct": _clean(correct1), "reference": _clean(ref1)}})]
+
+
 # ---- registry -------------------------------------------------------------------------------------
 CHECKS = {
     "ex394_D11": check_ex394_D11, "ex394_D22": check_ex394_D22, "ex394_C12_C21": check_ex394_C,
     "eq15_48_roots": check_eq15_48, "ex395_jacobian": check_ex395_jacobian,
     "eq15_100_damping_sign": check_eq15_100, "ex02_rhs_sign": check_exercise_02,
-    "ex03_closed_loop": check_exercise_03,
+    "ex03_closed_loop": check_exercise_03, "eq15_8_feedback_sign": check_eq15_8,
+    "eq15_91_integral_sign": check_eq15_91, "eq15_96_kP_sign": check_eq15_96,
+    "eq15_41_critical_xi": check_eq15_41_xi, "eq15_49_monic": check_eq15_49,
 }
 """Check name -> function with default (chapter) data returning a list of Misprint."""
 
 _EX394 = ("ex394_D11", "ex394_D22", "ex394_C12_C21")
 PROBLEM_CHECKS = {
-    "example_392": ("eq15_48_roots",),
-    "example_394": _EX394,
+    "example_387": ("eq15_8_feedback_sign",),
+    "example_392": ("eq15_48_roots", "eq15_49_monic"),
+    "example_394": _EX394 + ("eq15_41_critical_xi",),  # gains (15.40)-(15.41), xi = 1
     "exercise_05": _EX394,            # uses the Example 394 form, corrected
-    "example_395": ("ex395_jacobian",),
-    "exercise_06": ("eq15_100_damping_sign",),
+    "example_395": ("ex395_jacobian", "eq15_91_integral_sign"),
+    "example_396": ("eq15_96_kP_sign",),
+    "exercise_06": ("eq15_100_damping_sign", "eq15_41_critical_xi"),
     "exercise_10": ("eq15_100_damping_sign",),  # the manipulator of (15.100), via exercise 6
     "exercise_02": ("ex02_rhs_sign",),
     "exercise_03": ("ex03_closed_loop",),

@@ -87,7 +87,7 @@ class DirectOCP:
     every initial guess of a multi-start search.
     """
 
-    def __init__(self, robot, limits, *, N: int, M: int, tol: float, max_iter: int):
+    def __init__(self, robot, limits, *, N: int, M: int, tol: float, max_iter: int, hessian: str = "limited-memory"):
         n = robot.nq
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
         self.limits = np.asarray(limits, float)
@@ -99,7 +99,8 @@ class DirectOCP:
         nlp = {"x": ca.vertcat(T, ca.vec(X), ca.vec(U)), "f": T, "g": ca.vec(gaps)}
         opts = {"expand": True, "print_time": False, "show_eval_warnings": False,
                 "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
-                          "acceptable_tol": tol * 10, "mu_strategy": "adaptive"}}
+                          "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
+                          "hessian_approximation": hessian}}
         self.solver = ca.nlpsol("direct", "ipopt", nlp, opts)
 
     def solve(self, x0, xf, T0: float, X_guess: np.ndarray, U_guess: np.ndarray) -> DirectSolution:
@@ -169,9 +170,9 @@ def initial_guesses(robot, x0, xf, limits, N: int, count: int) -> list[tuple[str
 
 def solve_direct(robot, x0, xf, limits, *, N: int, M: int, tol: float, max_iter: int,
                  T_guess: float | None = None, U_guess: np.ndarray | None = None,
-                 X_guess: np.ndarray | None = None) -> DirectSolution:
+                 X_guess: np.ndarray | None = None, hessian: str = "limited-memory") -> DirectSolution:
     """One direct solve from the default guess (cubic states, holding torques)."""
-    ocp = DirectOCP(robot, limits, N=N, M=M, tol=tol, max_iter=max_iter)
+    ocp = DirectOCP(robot, limits, N=N, M=M, tol=tol, max_iter=max_iter, hessian=hessian)
     T0 = T_guess or 1.3 * time_estimate(robot, x0, xf, limits)
     if X_guess is None:
         X_guess = cubic_state_guess(x0, xf, N, T0)

@@ -39,3 +39,20 @@ def test_ctc_error_decays_as_critically_damped_closed_form(ex06, e0):
     tr = simulate(p.robot.with_params(), x0, plan.breaks, ctrl, rtol=1e-12, atol=1e-13)
     e = (tr.q - plan.q)[:, 0]
     np.testing.assert_allclose(e, e0 * (1 + w * tr.t) * np.exp(-w * tr.t), rtol=0, atol=1e-9)
+
+
+def test_compiled_and_scipy_backends_agree(tmp_path):
+    """The CVODES closed loop (one CasADi ODE) and scipy DOP853 with Python callbacks share no
+    integration code; their answers for the 2R of exercise 8 agree to integrator tolerance."""
+    from tests.conftest import PROBLEMS, run_cached
+    from pipeline.problem import load_problem
+    from pipeline.runner import run_problem
+
+    text = (PROBLEMS / "exercise_08.yaml").read_text() + "config: {simulate: {backend: scipy}}\n"
+    f = tmp_path / "exercise_08.yaml"
+    f.write_text(text)
+    a_scipy = run_problem(load_problem(f)).answers
+    a_casadi = run_cached("exercise_08").answers
+    for k in ("open_loop_final_error_q", "open_loop_final_error_qd", "ctc_final_error_q", "ctc_final_error_qd",
+              "ctc_saturated_final_error_q", "ctc_saturated_final_error_qd", "open_loop_final_error_xy"):
+        np.testing.assert_allclose(a_casadi[k], a_scipy[k], rtol=1e-6, atol=1e-9, err_msg=k)

@@ -13,11 +13,14 @@ from pipeline.robots.pin_equivalents import pinocchio_equivalent
 from pipeline.robots.textbook import InvertedPendulum, Planar2R
 
 EXPECTED = {
-    "example_394": ["ex394_D11", "ex394_D22", "ex394_C12_C21"],
+    "example_387": ["eq15_8_feedback_sign"],
+    "example_392": ["eq15_48_roots", "eq15_49_monic"],
+    "example_394": ["ex394_D11", "ex394_D22", "ex394_C12_C21", "eq15_41_critical_xi"],
     "exercise_05": ["ex394_D11", "ex394_D22", "ex394_C12_C21"],
-    "example_392": ["eq15_48_roots"],
-    "example_395": ["ex395_A21", "ex395_A22"],
-    "exercise_06": ["eq15_100_damping_sign"],
+    "example_395": ["ex395_A21", "ex395_A22", "eq15_91_integral_sign"],
+    "example_396": ["eq15_96_kP_sign"],
+    "exercise_06": ["eq15_100_damping_sign", "eq15_41_critical_xi"],
+    "exercise_10": ["eq15_100_damping_sign"],
     "exercise_02": ["ex02_rhs_sign"],
     "exercise_03": ["ex03_closed_loop"],
 }
@@ -31,6 +34,16 @@ def test_problem_misprints_detected(problem):
         assert m.detected, m
         assert m.printed != m.correct and m.reference
         json.dumps(m.to_dict())  # JSON-ready for summary.json
+
+
+def test_every_check_is_mapped_and_every_problem_file_exists():
+    from pathlib import Path
+
+    problems = {p.stem for p in (Path(__file__).parents[1] / "problems").glob("*.yaml")}
+    assert set(mp.PROBLEM_CHECKS) <= problems
+    mapped = {c for checks in mp.PROBLEM_CHECKS.values() for c in checks}
+    assert mapped == set(mp.CHECKS)
+    assert len({m.id for m in mp.all_misprints()}) == len(mp.all_misprints())  # ids unique
 
 
 def test_unlisted_problem_has_none():
@@ -96,3 +109,88 @@ def test_corrected_one_link_closed_form_matches_pinocchio():
     for th, w in [(0.3, 1.0), (-0.8, 2.0), (np.pi / 4, -0.5)]:
         np.testing.assert_allclose(twin.inverse_dynamics([th], [w], [0.7]),
                                    tb.inverse_dynamics([th], [w], [0.7]), rtol=1e-10, atol=1e-10)
+
+
+# ---- the stability / sign misprints --------------------------------------------------------------
+def _srt(z):
+    return np.sort_complex(np.asarray(z, complex))
+
+
+def test_eq15_8_feedback_sign():
+    # Example 387 data m = 1, c = 1, k = 4, kP = 100, kD = 20. By hand: printed law ->
+    # e'' - 19 e' - 96 e = 0, roots (19 +- sqrt(745)) / 2; corrected -> e'' + 21 e' + 104 e = 0,
+    # roots -8, -13.
+    m = _one("eq15_8_feedback_sign")
+    np.testing.assert_allclose(_srt(m.printed_value), _srt([(19 - np.sqrt(745)) / 2,
+                                                            (19 + np.sqrt(745)) / 2]), rtol=1e-12)
+    np.testing.assert_allclose(_srt(m.correct_value), [-13.0, -8.0], rtol=1e-12)
+    assert max(np.real(m.printed_value)) > 0 > max(np.real(m.correct_value))
+    assert m.evidence["df_dx"] == pytest.approx({"printed": 100.0, "correct": -100.0}, rel=1e-12)
+    e_end = m.evidence["e_simulated_at_t_end"]  # from e(0) = 0.01: grows ~exp(23 t) / decays
+    assert abs(e_end["printed"]) > 1e6 and abs(e_end["correct"]) < 1e-4
+
+
+def test_eq15_91_integral_sign():
+    # Example 395: gains from pole placement with I = 0.07, c = 0.01, k = 0 (hand: 26.6, 2.37, 140);
+    # corrected cubic 0.07 s^3 + 2.38 s^2 + 26.6 s + 140 = 0.07 (s + 20)(s^2 + 14 s + 100).
+    m = _one("eq15_91_integral_sign")
+    assert (m.evidence["kP"], m.evidence["kD"], m.evidence["kI"]) == pytest.approx((26.6, 2.37, 140.0),
+                                                                                   rel=1e-12)
+    np.testing.assert_allclose(_srt(m.correct_value),
+                               _srt([-20, -7 - 1j * np.sqrt(51), -7 + 1j * np.sqrt(51)]), atol=1e-9)
+    # printed: p(s) = 0.07 s^3 + 2.38 s^2 + 26.6 s - 140 has p(0) = -140 < 0 < p(oo): a real root > 0
+    r = [z for z in np.asarray(m.printed_value, complex) if z.real > 0]
+    assert len(r) == 1 and abs(r[0].imag) < 1e-12
+    assert np.polyval([0.07, 2.38, 26.6, -140.0], r[0].real) == pytest.approx(0.0, abs=1e-9)
+    e_end = m.evidence["e_simulated_at_t_end"]  # nonlinear pendulum from 0.1 rad below pi/2, 3 s
+    assert abs(e_end["printed"]) > 1.0 and abs(e_end["correct"]) < 1e-6
+
+
+def test_eq15_96_kP_sign():
+    # unit mass, kP = 100, kD = 20: printed s^2 + 20 s - 100 -> -10 +- sqrt(200); corrected and
+    # reference (the simulated loop) s^2 + 20 s + 100 -> -10 (double).
+    m = _one("eq15_96_kP_sign")
+    np.testing.assert_allclose(_srt(m.printed_value), [-10 - np.sqrt(200), -10 + np.sqrt(200)], rtol=1e-12)
+    np.testing.assert_allclose(m.correct_value, (-10.0, -10.0), rtol=1e-12)
+    np.testing.assert_allclose(m.reference_value, (-10.0, -10.0), rtol=1e-12)
+    # 2R arm of Example 396: the printed form's residual is -2 kP (q - q_d) (hand algebra), the
+    # corrected one vanishes
+    ev = m.evidence
+    e = np.subtract(ev["2r_q"], ev["2r_q_d"])
+    np.testing.assert_allclose(ev["2r_residual"]["printed"], -200.0 * e, rtol=1e-10)
+    np.testing.assert_allclose(ev["2r_residual"]["correct"], 0.0, atol=1e-10)
+
+
+def test_eq15_41_critical_xi():
+    # omega = 20: xi = 0 -> s^2 + 400 = 0 (+-20 i, undamped); xi = 1 -> (s + 20)^2 (critical)
+    m = _one("eq15_41_critical_xi")
+    assert m.reference_value == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(_srt(m.evidence["eigenvalues_xi_0"][0]), [-20j, 20j], atol=1e-12)
+    np.testing.assert_allclose(m.evidence["eigenvalues_xi_1"][0], (-20.0, -20.0), rtol=1e-12)
+    assert m.evidence["xi_0_error_amplitude_last_period_over_e0"] == pytest.approx(1.0, abs=1e-3)
+    # the brent reference does not depend on omega or the number of joints
+    (m2,) = mp.check_eq15_41_xi(omega=(10.0, 3.3, 7.1))
+    assert m2.detected and m2.reference_value == pytest.approx((1.0, 1.0, 1.0), abs=1e-12)
+
+
+def test_eq15_49_monic():
+    # m = 2, kD = 4, kP = 3: printed 2 l^2 + 4 l + 3 -> -1 +- i / sqrt(2); (15.46) -> -1, -3
+    m = _one("eq15_49_monic")
+    np.testing.assert_allclose(_srt(m.printed_value), [-1 - 1j / np.sqrt(2), -1 + 1j / np.sqrt(2)],
+                               rtol=1e-12)
+    np.testing.assert_allclose(_srt(m.correct_value), [-3.0, -1.0], rtol=1e-12)
+    np.testing.assert_allclose(_srt(m.reference_value), [-3.0, -1.0], rtol=1e-12)
+    at1 = m.evidence["roots_at_m_1"]  # m = 1: the two forms coincide
+    np.testing.assert_allclose(_srt(at1["printed"]), _srt(at1["correct"]), rtol=1e-12)
+
+
+@pytest.mark.parametrize("check, kwargs", [
+    (mp.check_eq15_49, dict(m_probe=1.0)),           # m = 1: (15.49) equals (15.46)
+    (mp.check_eq15_8, dict(kP=0.0, kD=0.0)),         # no feedback: the sign is immaterial
+    (mp.check_eq15_96, dict(kP=0.0)),                # no P term: the sign is immaterial
+    (mp.check_eq15_91, dict(beta=0.0)),              # kI = I w^2 beta = 0: no integral term
+], ids=["eq15_49_m1", "eq15_8_no_gains", "eq15_96_no_kP", "eq15_91_no_kI"])
+def test_new_checks_not_detected_when_forms_coincide(check, kwargs):
+    # the verdict is computed: where printed and corrected forms agree, nothing is flagged
+    (m,) = check(**kwargs)
+    assert not m.detected

@@ -32,6 +32,21 @@ def gains_for(spec, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return kP, kD, kI
 
 
+def law_sx(law: str, model, q, qd, qdes, qddes, qdddes, kP, kD):
+    """The feedback part of a law as a CasADi expression (feedforward Q_c and the integral term
+    of 'pid' / 'ff_pd' are added by the caller, who knows the plan)."""
+    e, ed = q - qdes, qd - qddes
+    kP_, kD_ = ca.DM(np.asarray(kP, float)), ca.DM(np.asarray(kD, float))
+    f = model.fn
+    if law == "ctc":                                                                   # (15.34)
+        return ca.mtimes(f.D(q), qdddes - kD_ * ed - kP_ * e) + f.H(q, qd) + f.G(q)
+    if law == "modified_pd":                                                           # (15.97)
+        return ca.mtimes(f.D(q), qdddes) + ca.mtimes(f.C(q, qd), qddes) + f.G(q) - kD_ * ed - kP_ * e
+    if law in ("pd", "pid", "ff_pd"):                                                  # (15.93), (15.91)
+        return -kD_ * ed - kP_ * e
+    raise ValueError(f"unknown law {law!r}")
+
+
 class TrackingController:
     """Callback ``(t, q, qd, z, piece) -> (Q, zdot)`` for pipeline.simulate.
 
@@ -53,17 +68,7 @@ class TrackingController:
         self.n_aux = model.nq if law == "pid" else 0
         n = model.nq
         q, qd, qdes, qddes, qdddes = (ca.SX.sym(s, n) for s in ("q", "qd", "q_d", "qd_d", "qdd_d"))
-        e, ed = q - qdes, qd - qddes
-        kP_, kD_ = ca.DM(self.kP), ca.DM(self.kD)
-        f = model.fn
-        if law == "ctc":
-            Q = ca.mtimes(f.D(q), qdddes - kD_ * ed - kP_ * e) + f.H(q, qd) + f.G(q)
-        elif law == "modified_pd":
-            Q = ca.mtimes(f.D(q), qdddes) + ca.mtimes(f.C(q, qd), qddes) + f.G(q) - kD_ * ed - kP_ * e
-        elif law in ("pd", "pid", "ff_pd"):
-            Q = -kD_ * ed - kP_ * e
-        else:
-            raise ValueError(f"unknown law {law!r}")
+        Q = law_sx(law, model, q, qd, qdes, qddes, qdddes, self.kP, self.kD)
         self._Q = ca.Function(law, [q, qd, qdes, qddes, qdddes], [Q])
 
     def __call__(self, t, q, qd, z, piece):

@@ -24,7 +24,8 @@ from pipeline.cubic import cubic_min_time, cubic_states
 from pipeline.errors import SolverError
 from pipeline.ocp import DirectOCP, initial_guesses
 from pipeline.results import StageResult, failed, per_joint
-from pipeline.simulate import OpenLoop, simulate
+from pipeline.compiled import reference_from_schedule
+from pipeline.runs import run_law
 from pipeline.trajectory import TorqueSchedule, Trajectory
 
 
@@ -67,7 +68,8 @@ def run(problem, inputs: dict, config) -> StageResult:
     spec, cfg, sim = problem.spec.stages.optimal, config.optimal, config.simulate
     robot, limits, x0, xf, n = problem.robot, problem.limits, problem.x0, problem.xf, problem.robot.nq
     try:
-        ocp = DirectOCP(robot, limits, N=cfg.grid, M=cfg.rk_steps, tol=cfg.ipopt_tol, max_iter=cfg.max_iter)
+        ocp = DirectOCP(robot, limits, N=cfg.grid, M=cfg.rk_steps, tol=cfg.ipopt_tol, max_iter=cfg.max_iter,
+                        hessian=cfg.hessian)
     except (RuntimeError, SolverError) as exc:
         return failed("optimal", f"could not build the direct OCP: {exc}", time.perf_counter() - tic)
     starts, refined_by_pattern, notes = [], {}, []
@@ -130,8 +132,10 @@ def run(problem, inputs: dict, config) -> StageResult:
         T_star, method = direct.T, f"direct, N={cfg.grid}"
         switches = structure.joint_switch_times() if structure.bang_bang else [[] for _ in range(n)]
 
-    plan = simulate(robot, x0, schedule.breaks, OpenLoop(schedule), rtol=cfg.verify_rtol, atol=sim.atol * 1e-2,
-                    method="DOP853", samples=sim.samples, label="plan (time-optimal)")
+    reference = reference_from_schedule(robot, schedule, x0)
+    plan_in = {"reference": reference, "schedule": schedule, "trajectory": None}
+    plan = run_law(robot, robot, plan_in, law="open_loop", x0=x0, sim=sim, label="plan (time-optimal)",
+                   rtol=cfg.verify_rtol)
     residual = np.concatenate(plan.final()) - xf
     answers = {"T_star": T_star, **_switch_answers(n, switches)}
     optima = sorted({r["pattern"]: r["refined"].T for r in with_ref}.items(), key=lambda kv: kv[1])
@@ -150,7 +154,7 @@ def run(problem, inputs: dict, config) -> StageResult:
             "T": refined.T, "iterations": refined.iterations, "status": refined.status,
             "wall_time_s": refined.wall_time, "rk6_steps": cfg.refine_steps, "shooting_residual": refined.residual,
             "T_direct_minus_refined": direct.T - refined.T},
-        "verification": {"method": f"DOP853 rtol={cfg.verify_rtol:g}, restarted at each switch",
+        "verification": {"method": f"{sim.backend} integration rtol={cfg.verify_rtol:g}, restarted at each switch",
                          "final_state_residual_inf": float(np.max(np.abs(residual)))},
         "pmp": None if pmp is None else {
             "ok": pmp.ok, "message": pmp.message, "residual_switch": pmp.residual_switch,
@@ -162,7 +166,7 @@ def run(problem, inputs: dict, config) -> StageResult:
     if pmp is not None and not pmp.ok:
         notes.append(f"maximum-principle check not passed: {pmp.message}")
     trajectories = {"plan": plan}
-    extras = {"schedule": schedule, "direct": direct, "structure": structure, "refined": refined, "pmp": pmp}
+    extras = {"schedule": schedule, "reference": reference, "direct": direct, "structure": structure, "refined": refined, "pmp": pmp}
     if spec.cubic:
         try:
             Tc = cubic_min_time(robot, problem.q0, problem.qf, limits, T_star)

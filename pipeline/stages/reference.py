@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from pipeline.compiled import reference_from_cubic, reference_from_setpoints
 from pipeline.cubic import cubic_states
 from pipeline.results import StageResult, per_joint
 from pipeline.trajectory import Trajectory, sample_times
@@ -53,8 +54,10 @@ def run(problem, inputs: dict, config) -> StageResult:
     if spec.kind == "cubic":
         breaks, dense = _cubic(problem.q0, problem.qf, spec.duration)
         label = f"cubic reference, T = {spec.duration:g} s"
+        ref = reference_from_cubic(robot, problem.q0, problem.qf, spec.duration)
     else:
         breaks, dense = _setpoints(spec.setpoints)
+        ref = reference_from_setpoints(robot, breaks, [sp.q for sp in spec.setpoints])
         label = "set points " + ", ".join(f"{per_joint(sp.q)} until {sp.until:g} s" for sp in spec.setpoints)
     ts, qs, qds, qdds = [], [], [], []
     for k, tt in enumerate(sample_times(breaks, config.simulate.samples)):
@@ -70,4 +73,4 @@ def run(problem, inputs: dict, config) -> StageResult:
     if problem.limits is not None:
         summary["feedforward_within_limits"] = bool(np.all(np.max(np.abs(Q), axis=0) <= problem.limits * (1 + 1e-9)))
     return StageResult("reference", "ok", "", time.perf_counter() - tic, {}, summary,
-                       trajectories={"plan": plan}, extras={"schedule": Feedforward(robot, plan)})
+                       trajectories={"plan": plan}, extras={"schedule": Feedforward(robot, plan), "reference": ref})

@@ -12,17 +12,16 @@ import time
 
 import numpy as np
 
-from pipeline.control.laws import error_matrix, gains_for, make_controller
+from pipeline.control.laws import error_matrix, gains_for
 from pipeline.errors import SolverError
 from pipeline.results import StageResult, failed, per_joint
-from pipeline.simulate import simulate
-from pipeline.stages.replay import error_curves, final_errors
+from pipeline.runs import error_curves, final_errors, plan_of, run_law
 
 
 def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
-    opt = inputs["plan"]
-    plan, schedule = opt.trajectories["plan"], opt.extras["schedule"]
+    pl = plan_of(inputs["plan"])
+    plan = pl["trajectory"]
     spec = problem.spec.stages.track
     sim, limits, n = config.simulate, problem.limits, problem.robot.nq
     plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()
@@ -33,11 +32,11 @@ def run(problem, inputs: dict, config) -> StageResult:
         x0[n:] += np.asarray(spec.initial_error_qd, float)
     answers, summary, trajectories, errors, rows = {}, {"plant": plant.describe(), "x0": x0}, {}, {}, []
     for c in spec.controllers:
-        ctrl = make_controller(c, problem.robot, plan, schedule, limits)
         label = f"{c.name} ({c.law}{', saturated' if c.saturate else ''})"
+        kP, kD, kI = gains_for(c, n)
         try:
-            traj = simulate(plant, x0, plan.breaks, ctrl, rtol=sim.rtol, atol=sim.atol,
-                            method=sim.method, samples=sim.samples, label=label)
+            traj = run_law(plant, problem.robot, pl, law=c.law, x0=x0, sim=sim, label=label, gains=(kP, kD, kI),
+                           limits=limits, saturate=c.saturate)
         except SolverError as exc:
             return failed("track", f"{c.name}: {exc}", time.perf_counter() - tic)
         errs = final_errors(traj, plan, plant, problem.robot)
@@ -48,7 +47,6 @@ def run(problem, inputs: dict, config) -> StageResult:
             sat = np.abs(traj.Q) >= limits[None, :] * (1 - 1e-9)
             dt = np.gradient(traj.t)
             at_limit = per_joint([float(np.sum(dt[sat[:, i]])) for i in range(n)])
-        kP, kD, kI = gains_for(c, n)
         eig = np.linalg.eigvals(error_matrix(kP, kD))
         eig = eig[np.lexsort((eig.imag, eig.real))]
         entry = {**errs, "peak_torque": per_joint(peak), "max_abs_error_q": per_joint(np.max(np.abs(e), axis=0)),

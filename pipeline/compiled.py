@@ -1,0 +1,191 @@
+"""Compiled simulation: plan, plant and controller as one CasADi ODE, integrated by CVODES.
+
+The reference is carried as part of the state where it is itself an ODE solution (the plan of a
+torque schedule is the nominal model driven by it), or as an expression of time (cubic, set
+points); a piece k of the motion has its own parameter vector p_k (the schedule's torque, a set
+point). Each piece is integrated on its own (the integrator restarts at every break, so torque
+jumps are never smeared) in normalised time tau in [0, 1], t = a + h tau, so one integrator
+object serves every piece of the same sample count.
+
+This is the fast path of the stages; ``pipeline.simulate`` (scipy DOP853 with Python callbacks)
+is the general path and the independent cross-check used in tests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from pipeline.control.laws import law_sx
+from pipeline.errors import SolverError
+from pipeline.trajectory import Trajectory, sample_times
+
+
+@dataclass(frozen=True)
+class ReferenceModel:
+    """Desired motion as CasADi expressions.
+
+    ``nz`` reference states with initial value ``z0`` and ``zdot = ode(t, z, p)``;
+    ``desired(t, z, p) -> (q_d, qd_d, qdd_d)``; ``feedforward(t, z, p) -> Q_c`` (15.37);
+    ``params`` (K, np): p of each piece; ``breaks`` (K+1,).
+    """
+
+    nz: int
+    z0: np.ndarray
+    ode: ca.Function
+    desired: ca.Function
+    feedforward: ca.Function
+    params: np.ndarray
+    breaks: np.ndarray
+
+
+def _funcs(n, nz, npar, build):
+    t, z, p = ca.SX.sym("t"), ca.SX.sym("z", nz), ca.SX.sym("p", npar)
+    zdot, qd_, qdd_, qddd_, ff = build(t, z, p)
+    return (ca.Function("ref_ode", [t, z, p], [zdot]),
+            ca.Function("desired", [t, z, p], [qd_, qdd_, qddd_]),
+            ca.Function("feedforward", [t, z, p], [ff]))
+
+
+def reference_from_schedule(model, schedule, x0) -> ReferenceModel:
+    """Plan of a piecewise-constant torque schedule: the nominal model driven by it."""
+    n = model.nq
+
+    def build(t, z, p):
+        acc = model.fn.fd(z[:n], z[n:], p)
+        return ca.vertcat(z[n:], acc), z[:n], z[n:], acc, p
+
+    ode, des, ff = _funcs(n, 2 * n, n, build)
+    return ReferenceModel(2 * n, np.asarray(x0, float), ode, des, ff, np.asarray(schedule.values, float),
+                          np.asarray(schedule.breaks, float))
+
+
+def reference_from_cubic(model, q0, qf, T) -> ReferenceModel:
+    """q0 + (qf - q0)(3 s^2 - 2 s^3), s = t/T, with its inverse-dynamics feedforward."""
+    n = model.nq
+    q0, dq = ca.DM(np.asarray(q0, float)), ca.DM(np.asarray(qf, float) - np.asarray(q0, float))
+
+    def build(t, z, p):
+        s = t / T
+        q = q0 + dq * (3 * s**2 - 2 * s**3)
+        qd = dq * (6 * s - 6 * s**2) / T
+        qdd = dq * (6 - 12 * s) / T**2
+        return ca.SX(0, 1), q, qd, qdd, model.fn.id(q, qd, qdd)
+
+    ode, des, ff = _funcs(n, 0, 0, build)
+    return ReferenceModel(0, np.zeros(0), ode, des, ff, np.zeros((1, 0)), np.array([0.0, float(T)]))
+
+
+def reference_from_setpoints(model, breaks, qs) -> ReferenceModel:
+    """Constant set points q_k on [breaks[k], breaks[k+1]); feedforward G(q_k)."""
+    n = model.nq
+
+    def build(t, z, p):
+        zero = ca.SX.zeros(n)
+        return ca.SX(0, 1), p, zero, zero, model.fn.G(p)
+
+    ode, des, ff = _funcs(n, 0, n, build)
+    return ReferenceModel(0, np.zeros(0), ode, des, ff, np.asarray(qs, float), np.asarray(breaks, float))
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """State y = [q; qd (plant); z (reference); xi (integral of e, 'pid' only)];
+    ``rhs(t, y, p)`` and ``outputs(t, y, p) -> (Q, qdd, q_d, qd_d)``."""
+
+    n: int
+    nz: int
+    n_int: int
+    rhs: ca.Function
+    outputs: ca.Function
+
+
+def closed_loop(plant, model, ref: ReferenceModel, law: str, kP=None, kD=None, kI=None, limits=None,
+                saturate: bool = False) -> ClosedLoop:
+    """Plant under ``law`` ('open_loop' replays the feedforward, (15.37); others as in
+    pipeline.control.laws), the controller using ``model``."""
+    n = plant.nq
+    n_int = n if law == "pid" else 0
+    t = ca.SX.sym("t")
+    y = ca.SX.sym("y", 2 * n + ref.nz + n_int)
+    p = ca.SX.sym("p", ref.params.shape[1])
+    q, qd, z, xi = y[:n], y[n:2 * n], y[2 * n:2 * n + ref.nz], y[2 * n + ref.nz:]
+    qdes, qddes, qdddes = ref.desired(t, z, p)
+    ff = ref.feedforward(t, z, p)
+    if law == "open_loop":
+        Q = ff
+    else:
+        Q = law_sx(law, model, q, qd, qdes, qddes, qdddes, kP, kD)
+        if law in ("pid", "ff_pd"):
+            Q = Q + ff
+        if law == "pid":
+            Q = Q - ca.DM(np.asarray(kI, float)) * xi
+    if saturate and limits is not None:
+        lim = ca.DM(np.asarray(limits, float))
+        Q = ca.fmin(ca.fmax(Q, -lim), lim)
+    acc = plant.fn.fd(q, qd, Q)
+    parts = [qd, acc, ref.ode(t, z, p)] + ([q - qdes] if n_int else [])
+    rhs = ca.Function("rhs", [t, y, p], [ca.vertcat(*parts)])
+    out = ca.Function("out", [t, y, p], [Q, acc, qdes, qddes])
+    return ClosedLoop(n, ref.nz, n_int, rhs, out)
+
+
+@lru_cache(maxsize=256)
+def _integrator(rhs: ca.Function, m: int, rtol: float, atol: float) -> ca.Function:
+    """CVODES (Adams, for these non-stiff arms) on tau in [0, 1] with m output instants."""
+    ny, npar = rhs.size1_in(1), rhs.size1_in(2)
+    tau, y, p = ca.SX.sym("tau"), ca.SX.sym("y", ny), ca.SX.sym("p", npar + 2)
+    a, h = p[0], p[1]
+    dae = {"x": y, "p": p, "t": tau, "ode": h * rhs(a + h * tau, y, p[2:])}
+    grid = np.linspace(0.0, 1.0, m)
+    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
+            "nonlinear_solver_iteration": "functional", "max_num_steps": 200000}
+    return ca.integrator("I", "cvodes", dae, 0.0, grid[1:] if m > 1 else [1.0], opts)
+
+
+def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, samples: int,
+              label: str = "", robot_for_ee=None) -> tuple[Trajectory, np.ndarray]:
+    """Integrate piece by piece; returns the sampled Trajectory (dense: integrate from the
+    piece's start) and the final full state y(T)."""
+    n = cl.n
+    y = np.asarray(y0, float)
+    starts, T_, Y_, P_ = [], [], [], []
+    for k, tt in enumerate(sample_times(np.asarray(breaks, float), samples)):
+        a, b = float(breaks[k]), float(breaks[k + 1])
+        if b <= a:
+            continue
+        pk = np.asarray(params[k if len(params) > 1 else 0], float)
+        I = _integrator(cl.rhs, len(tt), rtol, atol)
+        try:
+            Yk = np.array(I(x0=y, p=np.concatenate([[a, b - a], pk]))["xf"])
+        except RuntimeError as exc:
+            raise SolverError(f"CVODES failed on [{a:.6g}, {b:.6g}] s: {exc}") from None
+        Yk = np.hstack([y[:, None], Yk])
+        starts.append((k, a, y.copy(), pk))
+        T_.append(tt); Y_.append(Yk); P_.append(np.repeat(pk[:, None], len(tt), axis=1))
+        y = Yk[:, -1]
+    t = np.concatenate(T_)
+    Y, Pm = np.hstack(Y_), np.hstack(P_)
+    N = len(t)
+    Q, acc, _, _ = (np.array(v) for v in cl.outputs.map(N)(t[None, :], Y, Pm))
+    q, qd = Y[:n].T, Y[n:2 * n].T
+    ee = None
+    if robot_for_ee is not None and robot_for_ee.has_ee:
+        ee = np.array(robot_for_ee.fn.ee.map(N)(q.T)).T
+
+    def dense(tq, piece):
+        for k, a, ys, pk in starts:
+            if k == piece:
+                if tq <= a:
+                    yq = ys
+                else:
+                    yq = np.array(_integrator(cl.rhs, 1, rtol, atol)(x0=ys, p=np.concatenate([[a, tq - a], pk]))["xf"]).ravel()
+                _, accq, _, _ = cl.outputs(tq, yq, pk)
+                return yq[:n], yq[n:2 * n], np.array(accq).ravel()
+        raise ValueError(f"no piece {piece}")
+
+    traj = Trajectory(t, q, qd, acc.T, Q.T, np.asarray(breaks, float), dense, label, ee)
+    return traj, y

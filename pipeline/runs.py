@@ -1,0 +1,67 @@
+"""One entry point for every simulated run of the stages (plan, open-loop replay, tracking),
+dispatching to the compiled CasADi/CVODES path or the scipy DOP853 path (``simulate.backend``).
+
+The two backends share no integration code: the scipy path calls the controller from Python
+(pipeline.simulate, pipeline.control.laws.TrackingController), the compiled path builds one
+CasADi ODE of plant + plan + law (pipeline.compiled). Tests run both and compare.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.compiled import closed_loop, integrate
+from pipeline.control.laws import TrackingController
+from pipeline.results import per_joint
+from pipeline.simulate import OpenLoop, simulate
+
+
+def run_law(plant, model, plan, *, law: str, x0, sim, label: str, gains=(None, None, None), limits=None,
+            saturate: bool = False, rtol: float | None = None):
+    """Simulate ``plant`` from ``x0`` under ``law`` tracking ``plan`` (a dict with 'reference'
+    (ReferenceModel), 'schedule' (callable Q_c) and 'trajectory' (dense plan)).
+
+    Returns a Trajectory sampled on the plan's pieces.
+    """
+    rtol = sim.rtol if rtol is None else rtol
+    ref = plan["reference"]
+    kP, kD, kI = gains
+    if sim.backend == "casadi":
+        cl = closed_loop(plant, model, ref, law, kP, kD, kI, limits, saturate)
+        y0 = np.concatenate([np.asarray(x0, float), ref.z0, np.zeros(cl.n_int)])
+        traj, _ = integrate(cl, y0, ref.breaks, ref.params, rtol=rtol, atol=sim.atol, samples=sim.samples,
+                            label=label, robot_for_ee=plant)
+        return traj
+    if law == "open_loop":
+        ctrl = OpenLoop(plan["schedule"])
+    else:
+        n = model.nq
+        ctrl = TrackingController(law, model, plan["trajectory"], plan["schedule"], kP, kD,
+                                  kI if kI is not None else np.zeros(n), limits, saturate)
+    return simulate(plant, x0, ref.breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
+                    samples=sim.samples, label=label)
+
+
+def plan_of(result) -> dict:
+    """The plan a plan-providing StageResult (optimal or reference) hands to replay and track."""
+    return {"trajectory": result.trajectories["plan"], "reference": result.extras["reference"],
+            "schedule": result.extras["schedule"]}
+
+
+def final_errors(run, plan, plant, model) -> dict:
+    """Errors at T of ``run`` against ``plan`` (actual - desired; both Trajectory on the same breaks)."""
+    q, qd = run.final()
+    qdes, qddes = plan.final()
+    out = {"final_error_q": per_joint(q - qdes), "final_error_qd": per_joint(qd - qddes)}
+    if plant.has_ee and plant.nq > 1:
+        out["final_error_xy"] = [float(v) for v in plant.ee(q) - model.ee(qdes)]
+    return out
+
+
+def error_curves(run, plan) -> np.ndarray:
+    """e(t) = q - q_d at the run's samples, shape (N, n)."""
+    if run.t.shape == plan.t.shape and np.allclose(run.t, plan.t, rtol=0, atol=1e-12):
+        return run.q - plan.q
+    return run.q - np.array([plan.at(t)[0] for t in run.t])
+
+
