@@ -4,10 +4,10 @@ optimal:
   multistart: 8         # initial guesses tried (torque sign patterns per joint); best refined optimum kept
   rk_steps: 1           # RK4 substeps per direct interval (the grid only has to reveal the structure)
   hessian: limited-memory  # IPOPT Hessian of the direct NLP: L-BFGS builds 20x faster than exact here
-  ipopt_tol: 1.0e-9
+  ipopt_tol: 1.0e-6     # the direct solution only has to reveal the structure
   max_iter: 1000
   refine: true          # multi-phase shooting on the switching times after the direct solve
-  refine_steps: 400     # RK6 steps over all bang-bang phases of the refinement (shared by length)
+  refine_steps: 64      # RK6 steps per bang-bang phase of the refinement (error ~ (tau/64)^6)
   refine_tol: 1.0e-13
   saturation_tol: 1.0e-3
   max_transition: 2

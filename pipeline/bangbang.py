@@ -133,21 +133,32 @@ class Refined:
     dropped: list = field(default_factory=list)
 
 
+def _phase_map(robot, steps: int) -> ca.Function:
+    """``Phi(x, u, tau)``: the state after tau seconds of constant torque u (RK6, ``steps``)."""
+    cache = robot.__dict__.setdefault("_phase_maps", {})
+    if steps not in cache:
+        n = robot.nq
+        step = rk_step(robot.fn.ode, 2 * n, n, 1, "rk6")
+        x, u, tau = ca.MX.sym("x", 2 * n), ca.MX.sym("u", n), ca.MX.sym("tau")
+        xf = step.fold(steps)(x, ca.repmat(u, 1, steps), ca.repmat(tau / steps, 1, steps))
+        cache[steps] = ca.Function("phase", [x, u, tau], [xf])
+    return cache[steps]
+
+
 def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float) -> Refined:
     """Multi-phase shooting on the phase durations (module docstring).
 
-    ``steps`` RK6 steps in all, shared among the phases in proportion to their guessed lengths
-    (at least 8 each), so the step is nearly uniform: the global error ~ (T/steps)^6.
+    Every phase is integrated by ``steps`` RK6 steps of length tau_j / steps (one CasADi
+    function, built once per model and reused for every phase and structure); the global error
+    is ~ (tau_j / steps)^6, below 1e-13 here for 64 steps.
     """
     n, J = robot.nq, len(guess.durations)
     limits = np.asarray(limits, float)
-    step = rk_step(robot.fn.ode, 2 * n, n, 1, "rk6")
-    share = guess.durations / max(guess.durations.sum(), 1e-300)
-    counts = [max(8, int(np.ceil(steps * w))) for w in share]
+    phase = _phase_map(robot, steps)
     tau = ca.MX.sym("tau", J)
     x = ca.DM(x0)
-    for j, m in enumerate(counts):
-        x = step.fold(m)(x, ca.repmat(ca.DM(guess.signs[j] * limits), 1, m), ca.repmat(tau[j] / m, 1, m))
+    for j in range(J):
+        x = phase(x, ca.DM(guess.signs[j] * limits), tau[j])
     g = x - ca.DM(xf)
     nlp = {"x": tau, "f": ca.sum1(tau), "g": g}
     # quasi-Newton Hessian: exact second derivatives through the folded RK6 cost more than they

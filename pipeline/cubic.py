@@ -3,13 +3,13 @@
 Path q(s) = q0 + (qf - q0)(3 s^2 - 2 s^3), s = t/T. Its torques come from inverse dynamics
 (15.33); the required peak max_s |Q_i(s; T)| / Qmax_i falls as T grows, and the shortest
 admissible T is where it equals 1 (bracketed, then brentq on a peak found by dense sampling plus
-a bounded 1-D maximisation around the sampled maximum).
+a zoomed rescan around the sampled maximum).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import brentq
 
 from pipeline.errors import SolverError
 
@@ -21,21 +21,20 @@ def cubic_states(q0, qf, T, s):
     return (q0 + dq * (3 * s**2 - 2 * s**3), dq * (6 * s - 6 * s**2) / T, dq * (6 - 12 * s) / T**2)
 
 
-def peak_ratio(robot, q0, qf, limits, T, samples=801) -> float:
-    """max over s and joints of |Q_i| / Qmax_i along the cubic of duration T."""
-    s = np.linspace(0, 1, samples)
-    q, qd, qdd = cubic_states(q0, qf, T, s)
+def peak_ratio(robot, q0, qf, limits, T, samples=801, zooms=3) -> float:
+    """max over s and joints of |Q_i| / Qmax_i along the cubic of duration T: a vectorised
+    scan, then ``zooms`` rescans of the cell around the maximum (each 400x finer)."""
     idf = robot.fn.id.map(samples)
-    R = np.abs(np.array(idf(q.T, qd.T, qdd.T))) / np.asarray(limits)[:, None]
-    i, k = np.unravel_index(np.argmax(R), R.shape)
-    lo, hi = s[max(k - 1, 0)], s[min(k + 1, samples - 1)]
-
-    def neg(si):
-        a, b, c = cubic_states(q0, qf, T, [si])
-        return -abs(float(np.array(robot.fn.id(a[0], b[0], c[0])).ravel()[i])) / limits[i]
-
-    best = -minimize_scalar(neg, bounds=(lo, hi), method="bounded", options={"xatol": 1e-13}).fun
-    return max(best, float(R[i, k]))
+    lo, hi, best = 0.0, 1.0, 0.0
+    for _ in range(zooms + 1):
+        s = np.linspace(lo, hi, samples)
+        q, qd, qdd = cubic_states(q0, qf, T, s)
+        R = np.abs(np.array(idf(q.T, qd.T, qdd.T))) / np.asarray(limits)[:, None]
+        i, k = np.unravel_index(np.argmax(R), R.shape)
+        best = max(best, float(R[i, k]))
+        h = s[1] - s[0]
+        lo, hi = max(s[k] - h, 0.0), min(s[k] + h, 1.0)
+    return best
 
 
 def cubic_min_time(robot, q0, qf, limits, T_hint: float) -> float:

@@ -420,8 +420,8 @@ def check_eq15_8(m=EX387["m"], c=EX387["c"], k=EX387["k"], kP=EX387["kP"], kD=EX
         "eq15_8_feedback_sign", "(15.4), (15.8), (15.105) feedback terms",
         "f = f_c + kD e' + kP e,  e = x - x_d", "f = f_c - kD e' - kP e,  e = x - x_d",
         _clean(poles["printed"]), _clean(poles["correct"]),
-        "stability condition after (15.39) (all poles Re < 0); poles = eigenvalues of the "
-        "casadi.jacobian of plant (15.6) + law, and a simulation", detected, None,
+        "stability after (15.39): poles of casadi.jacobian(plant (15.6) + law); simulation",
+        detected, None,
         note=f"values are the closed-loop poles with plant = model, m = {m:g}, c = {c:g}, "
         f"k = {k:g}, kP = {kP:g}, kD = {kD:g} (Example 387 data); the printed law gives "
         "m e'' + (c - kD) e' + (k - kP) e = 0. (15.5) and (15.106) inherit the signs.",
@@ -466,8 +466,8 @@ def check_eq15_91(params=EX395, xi=0.7, omega=10.0, beta=20.0, de0=-0.1, t_end=3
         "eq15_91_integral_sign", "(15.91) integral term",
         "Q = Q_c - kD e' - kP e + kI int(e)", "Q = Q_c - kD e' - kP e - kI int(e)",
         _clean(poles["printed"]), _clean(poles["correct"]),
-        "stability condition after (15.39) (all poles Re < 0); poles = eigenvalues of the "
-        "casadi.jacobian of (15.83)-(15.84) + law at (pi/2, 0), and a simulation", detected, None,
+        "stability after (15.39): poles of casadi.jacobian((15.83)-(15.84) + law); simulation",
+        detected, None,
         note=f"values are the closed-loop poles at the operating point (15.86)-(15.87) with the "
         f"data (15.88), kP = {kP:.4g}, kD = {kD:.4g}, kI = {kI:.4g} (poles placed at -20, "
         "-7 +- 7.14i).",

@@ -42,7 +42,6 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from pipeline.errors import SolverError
 
@@ -105,6 +104,7 @@ class _Functions:
         except (RuntimeError, NotImplementedError, TypeError):  # an MX-only model
             x, u = ca.MX.sym("x", 2 * n), ca.MX.sym("u", n)
             f = robot.fn.ode(x, u)
+        self.nx, self.nu = 2 * n, n
         self.f = ca.Function("f", [x, u], [f])
         self.A = ca.Function("A", [x, u], [ca.jacobian(f, x)])  # (2n, 2n)
         self.B = ca.Function("B", [x, u], [ca.jacobian(f, u)])  # (2n, n)
@@ -183,57 +183,53 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     T = float(breaks[-1])
     J = len(durations)
     U = signs * limits[None, :]                      # (J, n) torque on each phase
-    atol = rtol
+    atol = rtol * 1e-1
+    window = max(2.0 * T / (grid - 1), 1e-6 * T)
+    tg = np.linspace(0.0, T, grid)
 
     def f(x, u):
         return np.array(fns.f(x, u)).ravel()
 
-    # ---- state, forward, restarting at each switch:  x' = f(x, u_j) on [t_j, t_{j+1}] ----------
-    xs, x = [], x0.copy()
-    for j in range(J):
-        sol = solve_ivp(lambda t, y, u=U[j]: f(y, u), (breaks[j], breaks[j + 1]), x, method="DOP853",
-                        rtol=rtol, atol=atol, dense_output=True)
-        if sol.status != 0:
-            raise SolverError(f"pmp: state integration failed on phase {j}: {sol.message}")
-        xs.append(sol.sol)
-        x = sol.y[:, -1].copy()
-    xT = x
-    final_err = None if xf is None else float(np.max(np.abs(xT - np.asarray(xf, float).ravel())))
-
-    # ---- transition matrix, backward:  dPhi/dt = -A^T Phi,  Phi(T, T) = I -------------------
-    # Phi is continuous at the switches (lambda is), so each phase starts from the previous value.
-    Phis = [None] * J
-    P = np.eye(nx)
-    for j in reversed(range(J)):
-        def rhs(t, y, j=j):
-            A = np.array(fns.A(xs[j](t), U[j]))
-            return (-A.T @ y.reshape(nx, nx)).ravel()
-
-        sol = solve_ivp(rhs, (breaks[j + 1], breaks[j]), P.ravel(), method="DOP853", rtol=rtol,
-                        atol=atol, dense_output=True)
-        if sol.status != 0:
-            raise SolverError(f"pmp: costate integration failed on phase {j}: {sol.message}")
-        Phis[j] = sol.sol
-        P = sol.y[:, -1].reshape(nx, nx)
-
     def phase_of(t):
         return int(min(max(np.searchsorted(breaks, t, side="right") - 1, 0), J - 1))
-
-    def state(t, j=None):
-        """x(t), Phi(t, T), u(t) on phase j (default: the phase holding t, right-continuous)."""
-        j = phase_of(t) if j is None else j
-        return xs[j](t), Phis[j](t).reshape(nx, nx), U[j]
 
     # switch instants per joint: (joint, t, phase ending at t)
     switches = []
     for j in range(J - 1):
         for i in np.nonzero(signs[j + 1] != signs[j])[0]:
             switches.append((int(i), float(breaks[j + 1]), j))
+    sw_of = [[ts for ii, ts, _ in switches if ii == i] for i in range(n)]
+    probes = []  # (t, phase): both sides of every switch, for the extra-switch test
+    for i, ts, j in switches:
+        near = [abs(ts - o) for o in sw_of[i] if o != ts] + [ts, T - ts]
+        d = min(window, 0.25 * min(near))
+        probes += [(ts - d, j), (ts + d, j + 1)]
+
+    # ---- state, forward, restarting at each switch:  x' = f(x, u_j) on [t_j, t_{j+1}] ----------
+    # CVODES in normalised time (one CasADi integrator per phase), then the state and the
+    # transition matrix together BACKWARDS from each phase end:  x' = f,  Phi' = -A^T Phi,
+    # Phi(T, T) = I; Phi is continuous at the switches (lambda is).
+    xb = [x0.copy()]
+    for j in range(J):
+        xb.append(_phase_end(fns, xb[-1], U[j], durations[j], rtol, atol))
+    xT = xb[-1]
+    final_err = None if xf is None else float(np.max(np.abs(xT - np.asarray(xf, float).ravel())))
+    P = np.eye(nx)
+    Pb = [None] * (J + 1)
+    Pb[J] = P
+    samples = {}  # phase -> (times, X (nx, m), Phi (m, nx, nx))
+    phase_g = np.minimum(np.maximum(np.searchsorted(breaks, tg, side="right") - 1, 0), J - 1)
+    for j in reversed(range(J)):
+        tj = list(tg[phase_g == j]) + [t for t, jj in probes if jj == j]
+        tj = np.array(sorted(tj, reverse=True))
+        Xj, Phij, P = _phase_backward(fns, xb[j + 1], P, U[j], breaks[j + 1], durations[j], tj, rtol, atol)
+        Pb[j] = P
+        samples[j] = (tj, Xj, Phij)
 
     # ---- linear conditions on mu -----------------------------------------------------------
     rows, rhs_ = [], []
     for i, ts, j in switches:
-        xx, PP, uu = state(ts, j)                      # left limit; df/du depends on x only
+        xx, PP, uu = xb[j + 1], Pb[j + 1], U[j]        # left limit; df/du depends on x only
         B = np.array(fns.B(xx, uu))
         rows.append(B[:, i] @ PP)                      # phi_i(t_s) = B_i^T Phi(t_s, T) mu = 0
         rhs_.append(0.0)
@@ -259,24 +255,33 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
         v = np.linalg.svd(As)[2][-1] / cn
         mu, lam0 = v / np.linalg.norm(v), 0.0
 
-    # ---- phi and H on the grid ------------------------------------------------------------
-    tg = np.linspace(0.0, T, grid)
-    phi = np.empty((grid, n))
-    Hg = np.empty(grid)
-    Hs = np.empty(grid)    # scale of lambda^T f for the abnormal case
-    ug = np.empty((grid, n))
+    # ---- phi and H on the grid (and at the probes), vectorised over each phase's samples -------
+    vals = {}
+    for j, (tj, Xj, Phij) in samples.items():
+        if len(tj) == 0:
+            continue
+        lam = Phij @ mu                                            # (m, nx)
+        Fm = np.array(fns.f.map(len(tj))(Xj, np.repeat(U[j][:, None], len(tj), axis=1))).T   # (m, nx)
+        Bm = np.array(fns.B.map(len(tj))(Xj, np.repeat(U[j][:, None], len(tj), axis=1)))
+        Bm = Bm.reshape(nx, n, len(tj), order="F").transpose(2, 0, 1)   # blocks [B_0 | B_1 ...] -> (m, nx, n)
+        ph = np.einsum("mxn,mx->mn", Bm, lam)
+        H = lam0 + np.einsum("mx,mx->m", lam, Fm)
+        Hs_ = np.linalg.norm(lam, axis=1) * np.linalg.norm(Fm, axis=1)
+        for k, t in enumerate(tj):
+            vals[(j, float(t))] = (ph[k], H[k], Hs_[k], U[j])
+    rows_g = [vals[(int(j), float(t))] for j, t in zip(phase_g, tg)]
+    phi = np.array([r[0] for r in rows_g])
+    Hg = np.array([r[1] for r in rows_g])
+    Hs = np.array([r[2] for r in rows_g])
+    ug = np.array([r[3] for r in rows_g])
 
     def eval_at(t, j=None):
-        xx, PP, uu = state(t, j)
-        lam = PP @ mu
-        fx = f(xx, uu)
-        return np.array(fns.B(xx, uu)).T @ lam, lam0 + lam @ fx, np.linalg.norm(lam) * np.linalg.norm(fx), uu
-
-    for k, t in enumerate(tg):
-        phi[k], Hg[k], Hs[k], ug[k] = eval_at(t)
+        if j is not None and t == breaks[j + 1]:          # left limit at the end of phase j
+            lam = Pb[j + 1] @ mu
+            return np.array(fns.B(xb[j + 1], U[j])).T @ lam, None, None, U[j]
+        return vals[(phase_of(t) if j is None else j, float(t))]
 
     # mu may flip sign for the abnormal multiplier: take the orientation the signs prefer
-    window = max(2.0 * T / (grid - 1), 1e-6 * T)
     mask = np.ones((grid, n), bool)
     for i, ts, _ in switches:
         mask[np.abs(tg - ts) <= window, i] = False
@@ -300,7 +305,6 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
         H_dev = float(np.max(np.abs(Hg)) / max(np.max(Hs), 1e-300))
 
     # ---- zero crossings of phi_i vs torque switches of joint i -----------------------------
-    sw_of = [[ts for ii, ts, _ in switches if ii == i] for i in range(n)]
     missed = []
     for i in range(n):
         s = np.sign(phi[:, i])
@@ -313,8 +317,8 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     for i, ts, j in switches:
         near = [abs(ts - o) for o in sw_of[i] if o != ts] + [ts, T - ts]
         d = min(window, 0.25 * min(near))
-        before, *_ = eval_at(ts - d)
-        after, *_ = eval_at(ts + d)
+        before, *_ = vals[(j, float(ts - d))]
+        after, *_ = vals[(j + 1, float(ts + d))]
         if np.sign(before[i]) * np.sign(after[i]) >= 0:
             extra.append((i, ts))
 
@@ -354,3 +358,44 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     return PMPCheck(costate_final=np.array(mu), residual_switch=float(res_sw), hamiltonian_max_dev=H_dev,
                     sign_agreement=sign_agreement, missed_switches=missed, extra_switches=extra, ok=ok,
                     message=message, condition_number=cond, final_state_error=final_err, window=window, T=T)
+
+
+def _integrator(fns, backward: bool, m_grid, rtol, atol, with_phi: bool):
+    """CVODES on tau in [0, 1]: t = t_a + s h tau (s = -1 backwards); p = [h, u]."""
+    nx, nu = fns.nx, fns.nu
+    x = ca.SX.sym("x", nx)
+    Phi = ca.SX.sym("Phi", nx, nx) if with_phi else None
+    p = ca.SX.sym("p", 1 + nu)
+    h, u = p[0], p[1:]
+    sgn = -1.0 if backward else 1.0
+    dx = sgn * h * fns.f(x, u)
+    y, dy = x, dx
+    if with_phi:
+        dPhi = sgn * h * (-ca.mtimes(fns.A(x, u).T, Phi))
+        y, dy = ca.vertcat(x, ca.vec(Phi)), ca.vertcat(dx, ca.vec(dPhi))
+    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
+            "nonlinear_solver_iteration": "functional", "max_num_steps": 100000}
+    return ca.integrator("pmp", "cvodes", {"x": y, "p": p, "ode": dy}, 0.0, list(m_grid), opts)
+
+
+def _phase_end(fns, x, u, h, rtol, atol):
+    I = _integrator(fns, False, [1.0], rtol, atol, False)
+    return np.array(I(x0=x, p=np.concatenate([[h], u]))["xf"]).ravel()
+
+
+def _phase_backward(fns, x_end, P_end, u, t_end, h, times_desc, rtol, atol):
+    """x and Phi at ``times_desc`` (descending, inside the phase) and Phi at the phase start."""
+    nx = fns.nx
+    taus = [(t_end - t) / h for t in times_desc]
+    grid = sorted({min(max(tau, 0.0), 1.0) for tau in taus} | {1.0})
+    grid_pos = [g for g in grid if g > 0.0]
+    I = _integrator(fns, True, grid_pos, rtol, atol, True)
+    Y = np.array(I(x0=np.concatenate([x_end, P_end.ravel(order="F")]), p=np.concatenate([[h], u]))["xf"])
+    Y = Y.reshape(nx + nx * nx, -1)
+    col = {g: Y[:, k] for k, g in enumerate(grid_pos)}
+    col[0.0] = np.concatenate([x_end, P_end.ravel(order="F")])
+    Xs = np.array([col[min(max(tau, 0.0), 1.0)][:nx] for tau in taus]).T if taus else np.zeros((nx, 0))
+    Phis = np.array([col[min(max(tau, 0.0), 1.0)][nx:].reshape(nx, nx, order="F") for tau in taus]) \
+        if taus else np.zeros((0, nx, nx))
+    P_start = col[1.0][nx:].reshape(nx, nx, order="F")
+    return Xs, Phis, P_start
