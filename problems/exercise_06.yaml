@@ -19,7 +19,7 @@ perturbation:
   params: {m: 1.01}
   description: "mass +1 %"
 stages:
-  optimal: {cubic: true}
+  optimal: {cubic: true, baselines: [toppra, ruckig]}
   replay: {plant: perturbed}
   track:
     controllers:

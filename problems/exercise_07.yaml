@@ -17,7 +17,7 @@ perturbation:
   params: {k: 1.1}
   description: "stiffness +10 %"
 stages:
-  optimal: {cubic: true}
+  optimal: {cubic: true, baselines: [toppra, ruckig]}
   replay: {plant: perturbed}
   track:
     controllers:

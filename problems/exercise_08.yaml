@@ -19,7 +19,7 @@ perturbation:
   params: {m1: 1.1, m2: 1.1}
   description: "both masses +10 %"
 stages:
-  optimal: {cubic: true}
+  optimal: {cubic: true, baselines: [toppra, ruckig]}
   replay: {plant: perturbed}
   track:
     controllers:

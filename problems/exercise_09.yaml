@@ -19,7 +19,7 @@ perturbation:
   params: {g: 10.791}
   description: "gravity +10 %"
 stages:
-  optimal: {cubic: true}
+  optimal: {cubic: true, baselines: [toppra, ruckig]}
   replay: {plant: perturbed}
   track:
     controllers:

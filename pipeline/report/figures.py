@@ -1,4 +1,9 @@
-"""Figures from StageResults only, as SVG text (inlined in report.html, saved beside report.md)."""
+"""Figures from StageResults only, as SVG text (inlined in report.html, saved beside report.md).
+
+Every figure is sized for a ~1100 px wide page, with its legend outside the axes so that no
+curve hides under it; curves that coincide (a controller tracking the plan exactly) are told
+apart by line style as well as colour.
+"""
 
 from __future__ import annotations
 
@@ -10,12 +15,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-plt.rcParams.update({"svg.fonttype": "none", "font.size": 9, "axes.grid": True, "grid.alpha": 0.3,
-                     "figure.dpi": 100, "svg.hashsalt": "pipeline"})
+plt.rcParams.update({"svg.fonttype": "none", "font.size": 10, "axes.grid": True, "grid.alpha": 0.3,
+                     "legend.fontsize": 9, "figure.dpi": 100, "svg.hashsalt": "pipeline",
+                     "axes.titlesize": 10})
 
-STYLE = {"plan": dict(color="k", lw=1.6, label="plan (nominal)"),
-         "open_loop": dict(color="tab:red", lw=1.2, ls="--", label="open loop, perturbed")}
+STYLE = {"plan": dict(color="k", lw=2.2, label="plan (nominal model)"),
+         "open_loop": dict(color="tab:red", lw=1.5, ls="--", label="open loop on the perturbed plant")}
 PALETTE = ["tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:olive"]
+DASHES = ["-", (0, (5, 2)), (0, (1, 1.5)), (0, (6, 2, 1, 2)), (0, (3, 1, 1, 1)), "-"]
+WIDTH = 11.0  # inches at 100 dpi ~ the page width
 
 
 def _svg(fig) -> str:
@@ -39,6 +47,10 @@ def _plan(results):
     return None
 
 
+def _controller_style(k: int, label: str) -> dict:
+    return dict(color=PALETTE[k % len(PALETTE)], lw=1.4, ls=DASHES[(k + 1) % len(DASHES)], label=label)
+
+
 def _runs(results) -> list[tuple[str, object, dict]]:
     out = []
     if _plan(results) is not None:
@@ -47,15 +59,27 @@ def _runs(results) -> list[tuple[str, object, dict]]:
         out.append(("open_loop", results["replay"].trajectories["open_loop"], STYLE["open_loop"]))
     if "track" in results and results["track"].ok:
         for k, (name, tr) in enumerate(results["track"].trajectories.items()):
-            out.append((name, tr, dict(color=PALETTE[k % len(PALETTE)], lw=1.0, label=tr.label)))
+            out.append((name, tr, _controller_style(k, tr.label)))
     return out
+
+
+def _legend_below(fig, axes, ncol=3):
+    handles, labels = [], []
+    for ax in np.ravel(axes):
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="lower center", ncol=min(ncol, max(len(labels), 1)), frameon=False,
+               bbox_to_anchor=(0.5, -0.02))
+    fig.tight_layout(rect=(0, 0.06 + 0.035 * ((len(labels) - 1) // ncol), 1, 1))
 
 
 def joint_paths(results, robot) -> str:
     """q and qd against time: plan, open loop, every controller, and the cubic for reference."""
     runs = _runs(results)
     n = robot.nq
-    fig, axes = plt.subplots(2, n, figsize=(5.2 * n, 5.0), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(2, n, figsize=(WIDTH, 6.2), squeeze=False, sharex="col")
     cubic = _plan(results).trajectories.get("cubic")
     for i in range(n):
         for row, attr in enumerate(("q", "qd")):
@@ -63,31 +87,30 @@ def joint_paths(results, robot) -> str:
             for name, tr, st in runs:
                 ax.plot(tr.t, getattr(tr, attr)[:, i], **st)
             if cubic is not None:
-                ax.plot(cubic.t, getattr(cubic, attr)[:, i], color="0.6", lw=1, ls=":", label=cubic.label)
-            ax.set_ylabel(f"{'' if row == 0 else 'd/dt '}{robot.joint_names[i]} [{_unit(robot.JOINTS[i], row)}]")
+                ax.plot(cubic.t, getattr(cubic, attr)[:, i], color="0.55", lw=1.2, ls=":", label=cubic.label)
+            sym = robot.joint_names[i] if row == 0 else f"d{robot.joint_names[i]}/dt"
+            ax.set_ylabel(f"{sym} [{_unit(robot.JOINTS[i], row)}]")
         axes[-1, i].set_xlabel("t [s]")
-    axes[0, 0].legend(fontsize=7, loc="best")
-    fig.suptitle("Joint paths and velocities")
+    _legend_below(fig, axes)
     return _svg(fig)
 
 
 def torques(results, robot, limits) -> str:
-    """Q(t) of the plan and of every controller, with the limits drawn."""
+    """Q(t) of the plan and of every controller, with the limits drawn (if any)."""
     runs = [r for r in _runs(results) if r[0] != "open_loop"]
     n = robot.nq
-    fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.2), squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(WIDTH, 3.8), squeeze=False)
     for i in range(n):
         ax = axes[0, i]
         for name, tr, st in runs:
             ax.plot(tr.t, tr.Q[:, i], **st)
         if limits is not None:
             for s in (1, -1):
-                ax.axhline(s * limits[i], color="r", lw=0.8, ls="-.", label="limit" if s == 1 else None)
+                ax.axhline(s * limits[i], color="r", lw=1.0, ls="-.", label="torque limit" if s == 1 else None)
         unit = "N m" if robot.JOINTS[i] == "revolute" else "N"
         ax.set_ylabel(f"Q{i + 1} [{unit}]")
         ax.set_xlabel("t [s]")
-    axes[0, 0].legend(fontsize=7, loc="best")
-    fig.suptitle("Joint torques (the open-loop replay applies the plan's torques unchanged)")
+    _legend_below(fig, axes)
     return _svg(fig)
 
 
@@ -96,22 +119,23 @@ def errors(results, robot) -> str:
     n = robot.nq
     curves = []
     if "replay" in results and results["replay"].ok:
-        curves.append((STYLE["open_loop"], results["replay"].extras["error"]))
+        curves.append((STYLE["open_loop"], results["replay"].trajectories["open_loop"].t,
+                       results["replay"].extras["error"]))
     if "track" in results and results["track"].ok:
         for k, (name, e) in enumerate(results["track"].extras["errors"].items()):
-            curves.append((dict(color=PALETTE[k % len(PALETTE)], lw=1.0,
-                                label=results["track"].trajectories[name].label), e))
-    fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.2), squeeze=False)
-    t = _plan(results).trajectories["plan"].t
+            tr = results["track"].trajectories[name]
+            curves.append((_controller_style(k, tr.label), tr.t, e))
+    fig, axes = plt.subplots(1, n, figsize=(WIDTH, 3.8), squeeze=False)
     for i in range(n):
         ax = axes[0, i]
-        for st, e in curves:
-            tt = t if len(t) == len(e) else np.linspace(0, t[-1], len(e))
-            ax.semilogy(tt, np.maximum(np.abs(e[:, i]), 1e-16), **st)
+        top = max((np.max(np.abs(e[:, i])) for _, _, e in curves), default=1.0)
+        floor = max(top * 1e-9, 1e-14)  # e(0) = 0 exactly; do not spend the axis on round-off
+        for st, t, e in curves:
+            ax.semilogy(t, np.maximum(np.abs(e[:, i]), floor), **st)
+        ax.set_ylim(bottom=floor)
         ax.set_ylabel(f"|e{i + 1}| [{_unit(robot.JOINTS[i], 0)}]")
         ax.set_xlabel("t [s]")
-    axes[0, 0].legend(fontsize=7, loc="best")
-    fig.suptitle("Tracking error against the plan")
+    _legend_below(fig, axes)
     return _svg(fig)
 
 
@@ -120,14 +144,53 @@ def cartesian(results, robot) -> str | None:
     runs = [r for r in _runs(results) if r[1].ee is not None]
     if not runs or robot.nq < 2:
         return None
-    fig, ax = plt.subplots(figsize=(4.6, 4.2))
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
     for name, tr, st in runs:
         ax.plot(tr.ee[:, 0], tr.ee[:, 1], **st)
+        ax.plot(tr.ee[-1, 0], tr.ee[-1, 1], "o", color=st["color"], ms=4)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(fontsize=7)
-    ax.set_title("End-effector path")
+    _legend_below(fig, [ax], ncol=2)
+    return _svg(fig)
+
+
+def baselines(results, robot, limits) -> str | None:
+    """Free-path optimum vs path-constrained (TOPP-RA) vs kinematic (ruckig): joint paths and
+    the torque each needs on the true dynamics, as a fraction of the limit."""
+    opt = results.get("optimal")
+    if opt is None or not opt.ok or "baselines" not in opt.extras:
+        return None
+    runs = [("optimum", opt.trajectories["plan"], STYLE["plan"] | {"label": "free-path optimum (bang-bang)"})]
+    for k, b in enumerate(opt.extras["baselines"]):
+        if b.traj is not None:
+            runs.append((b.name, b.traj, _controller_style(k, f"{b.name} (T = {b.T:.4f} s)")))
+    n = robot.nq
+    fig, axes = plt.subplots(2, n, figsize=(WIDTH, 6.2), squeeze=False)
+    for i in range(n):
+        for name, tr, st in runs:
+            axes[0, i].plot(tr.t, tr.q[:, i], **st)
+            axes[1, i].plot(tr.t, tr.Q[:, i] / limits[i], **st)
+        axes[0, i].set_ylabel(f"{robot.joint_names[i]} [{_unit(robot.JOINTS[i], 0)}]")
+        axes[1, i].set_ylabel(f"Q{i + 1} / Qmax{i + 1}")
+        for s in (1, -1):
+            axes[1, i].axhline(s, color="r", lw=1.0, ls="-.", label="torque limit" if s == 1 else None)
+        axes[1, i].set_xlabel("t [s]")
+    _legend_below(fig, axes, ncol=2)
+    return _svg(fig)
+
+
+def curve(c: dict) -> str:
+    """One analysis curve set: ``{'title', 'xlabel', 'ylabel', 'series': [(label, t, y, ls)], 'mark'}``."""
+    fig, ax = plt.subplots(figsize=(7.5, 3.6))
+    for k, (label, t, y, ls) in enumerate(c["series"]):
+        ax.plot(t, y, ls=ls, color=PALETTE[k % len(PALETTE)], lw=1.8 if k == 0 else 1.3, label=label)
+    if c.get("mark"):
+        ax.plot(*c["mark"], "ko", ms=5, label=f"x({c['mark'][0]:g}) = {c['mark'][1]:.6g}")
+    ax.set_xlabel(c["xlabel"])
+    ax.set_ylabel(c["ylabel"])
+    ax.legend(loc="best")
+    fig.tight_layout()
     return _svg(fig)
 
 
@@ -136,28 +199,23 @@ def all_figures(run) -> dict[str, tuple[str, str]]:
     res, p = run.results, run.problem
     out = {}
     if _plan(res) is not None and p.robot is not None:
-        out["paths"] = ("Desired and actual joint paths and velocities", joint_paths(res, p.robot))
-        out["torques"] = ("Torques with the limits drawn", torques(res, p.robot, p.limits))
+        plan_kind = "time-optimal plan" if "optimal" in res else "reference"
+        out["paths"] = (f"Joint positions (top) and velocities (bottom): the {plan_kind} against the open-loop "
+                        "replay and every controller on the plant", joint_paths(res, p.robot))
+        out["torques"] = ("Joint torques of the plan and of every controller" +
+                          (", with the torque limits" if p.limits is not None else ""),
+                          torques(res, p.robot, p.limits))
         if ("replay" in res and res["replay"].ok) or ("track" in res and res["track"].ok):
-            out["errors"] = ("Error curves", errors(res, p.robot))
+            out["errors"] = ("Position error |q - q_d| against time, log scale (open loop against closed loop)",
+                             errors(res, p.robot))
         c = cartesian(res, p.robot)
         if c:
-            out["cartesian"] = ("End-effector path", c)
+            out["cartesian"] = ("End-effector path in the plane; dots mark the positions at the final time", c)
+        b = baselines(res, p.robot, p.limits) if p.limits is not None else None
+        if b:
+            out["baselines"] = ("Free-path optimum against path-constrained (TOPP-RA) and kinematic (ruckig) "
+                                "baselines: joint paths (top) and torque over limit on the true dynamics (bottom)", b)
     if "analysis" in res and res["analysis"].ok:
         for k, c in enumerate(res["analysis"].extras.get("curves", [])):
             out[f"analysis_{k + 1}"] = (c["title"], curve(c))
     return out
-
-
-def curve(c: dict) -> str:
-    """One analysis curve set: ``{'title', 'xlabel', 'ylabel', 'series': [(label, t, y, ls)], 'mark'}``."""
-    fig, ax = plt.subplots(figsize=(5.2, 3.0))
-    for k, (label, t, y, ls) in enumerate(c["series"]):
-        ax.plot(t, y, ls=ls, color=PALETTE[k % len(PALETTE)], lw=1.3, label=label)
-    if c.get("mark"):
-        ax.plot(*c["mark"], "ko", ms=4, label=f"x({c['mark'][0]:g}) = {c['mark'][1]:.6g}")
-    ax.set_xlabel(c["xlabel"])
-    ax.set_ylabel(c["ylabel"])
-    ax.set_title(c["title"])
-    ax.legend(fontsize=7)
-    return _svg(fig)

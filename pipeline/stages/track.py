@@ -32,7 +32,10 @@ def run(problem, inputs: dict, config) -> StageResult:
         x0[n:] += np.asarray(spec.initial_error_qd, float)
     answers, summary, trajectories, errors, rows = {}, {"plant": plant.describe(), "x0": x0}, {}, {}, []
     for c in spec.controllers:
-        label = f"{c.name} ({c.law}{', saturated' if c.saturate else ''})"
+        desc = c.law + (", saturated" if c.saturate else "")
+        label = c.name if c.name == c.law else f"{c.name} ({desc})"
+        if c.name == c.law and c.saturate:
+            label = f"{c.name} (saturated)"
         kP, kD, kI = gains_for(c, n)
         try:
             traj = run_law(plant, problem.robot, pl, law=c.law, x0=x0, sim=sim, label=label, gains=(kP, kD, kI),
@@ -61,9 +64,10 @@ def run(problem, inputs: dict, config) -> StageResult:
             answers[f"{c.name}_final_error_xy"] = errs["final_error_xy"]
         trajectories[c.name] = traj
         errors[c.name] = e
-        rows.append([c.name, label, _fmt(errs["final_error_q"]), _fmt(errs["final_error_qd"]), _fmt(entry["peak_torque"]),
+        rows.append([c.name, desc, _fmt(errs["final_error_q"]), _fmt(errs["final_error_qd"]), _fmt(entry["peak_torque"]),
                      _fmt(at_limit) if at_limit is not None else "-"])
-    tables = {"controllers": (["name", "law", "e(T*)", "ed(T*)", "peak |Q|", "time at limit [s]"], rows)}
+    tables = {"controllers": (["controller", "law", "e(T)", "ed(T)", "peak |Q|", "time at or over the limit [s]"],
+                              rows)}
     return StageResult("track", "ok", "", time.perf_counter() - tic, answers, summary, tables, trajectories,
                        {"errors": errors})
 
