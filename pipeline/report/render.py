@@ -26,8 +26,6 @@ def fmt(v, digits: int = 10) -> str:
             return "0"
         return f"{v:.{digits}g}"
     if isinstance(v, (list, tuple)):
-        if len(v) == 2 and all(isinstance(x, (float, int)) for x in v) and False:
-            return ""
         return "[" + ", ".join(fmt(x, digits) for x in v) + "]"
     if v is None:
         return "-"
@@ -35,6 +33,8 @@ def fmt(v, digits: int = 10) -> str:
 
 
 _ENV.filters["fmt"] = fmt
+# a cell of a Markdown table: no raw pipes or newlines
+_ENV.filters["md"] = lambda v: fmt(v).replace("|", "\\|").replace("\n", " ")
 _ENV.filters["tojson_pretty"] = lambda v: json.dumps(v, indent=2)
 
 

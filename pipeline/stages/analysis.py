@@ -180,7 +180,7 @@ def run(problem, inputs: dict, config) -> StageResult:
             answers.update(HANDLERS[it.kind](it, ctx))
         except (PipelineError, ValueError, np.linalg.LinAlgError) as exc:
             return failed("analysis", f"stages.analysis[{i}] ({it.kind}): {exc}", time.perf_counter() - tic)
-    tables = {"results": (["item", "system", "result", "", ""], ctx["rows"]), **ctx["tables"]}
+    tables = {"results": (["item", "system / point", "result", "details", "remark"], ctx["rows"]), **ctx["tables"]}
     summary = {"items": len(items), "checks": {k: v for k, v in ctx["checks"]}}
     return StageResult("analysis", "ok", "", time.perf_counter() - tic, answers, summary, tables,
                        extras={"curves": ctx["curves"]})
