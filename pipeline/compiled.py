@@ -187,5 +187,13 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
                 return yq[:n], yq[n:2 * n], np.array(accq).ravel()
         raise ValueError(f"no piece {piece}")
 
-    traj = Trajectory(t, q, qd, acc.T, Q.T, np.asarray(breaks, float), dense, label, ee)
+    def torque_at(tq, piece):
+        for k, a, ys, pk in starts:
+            if k == piece:
+                yq = ys if tq <= a else np.array(
+                    _integrator(cl.rhs, 1, rtol, atol)(x0=ys, p=np.concatenate([[a, tq - a], pk]))["xf"]).ravel()
+                return np.array(cl.outputs(tq, yq, pk)[0]).ravel()
+        raise ValueError(f"no piece {piece}")
+
+    traj = Trajectory(t, q, qd, acc.T, Q.T, np.asarray(breaks, float), dense, label, ee, torque_at)
     return traj, y

@@ -637,6 +637,9 @@ PROBLEM_CHECKS = {
     "example_395": ("ex395_jacobian", "eq15_91_integral_sign"),
     "example_396": ("eq15_96_kP_sign",),
     "exercise_06": ("eq15_100_damping_sign", "eq15_41_critical_xi"),
+    "exercise_07": ("eq15_41_critical_xi",),    # CTC gains (15.40)-(15.41), xi = 1
+    "exercise_08": ("eq15_41_critical_xi",),
+    "exercise_09": ("eq15_41_critical_xi",),
     "exercise_10": ("eq15_100_damping_sign",),  # the manipulator of (15.100), via exercise 6
     "exercise_02": ("ex02_rhs_sign",),
     "exercise_03": ("ex03_closed_loop",),

@@ -80,8 +80,15 @@ def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, 
     ee = None
     if plant.has_ee:
         ee = np.array(plant.fn.ee.map(len(ts))(np.array(qs).T)).T
+    def torque_at(t, piece):
+        for k, a, b, s in sols:
+            if k == piece:
+                yk = s(t)
+                return np.asarray(controller(t, yk[:n], yk[n:2 * n], yk[2 * n:], k)[0], float)
+        raise ValueError(f"no piece {piece}")
+
     return Trajectory(np.array(ts), np.array(qs), np.array(qds), np.array(qdds), np.array(Qs),
-                      np.asarray(breaks, float), dense, label, ee)
+                      np.asarray(breaks, float), dense, label, ee, torque_at)
 
 
 class OpenLoop:

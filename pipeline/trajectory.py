@@ -59,6 +59,7 @@ class Trajectory:
     dense: Callable | None = field(default=None, repr=False, compare=False)
     label: str = ""
     ee: np.ndarray | None = None  # (N, 2) end-effector path, if the robot has one
+    torque_at: Callable | None = field(default=None, repr=False, compare=False)  # (t, piece) -> Q (n,)
 
     @property
     def T(self) -> float:
@@ -90,3 +91,26 @@ def sample_times(breaks: np.ndarray, samples: int) -> list[np.ndarray]:
         k = max(3, int(round(samples * (b - a) / T)) + 1)
         out.append(np.linspace(a, b, k))
     return out
+
+
+def peak_abs_torque(traj: Trajectory) -> np.ndarray:
+    """max_t |Q_i(t)| per joint, shape (n,): the sampled maximum, refined between its neighbouring
+    samples with the exact torque evaluator when the trajectory has one (a maximum inside a
+    piece would otherwise be under-estimated by ~ h^2 |Q''| / 8)."""
+    from scipy.optimize import minimize_scalar
+
+    peaks = np.max(np.abs(traj.Q), axis=0)
+    if traj.torque_at is None:
+        return peaks
+    for i in range(traj.n):
+        k = int(np.argmax(np.abs(traj.Q[:, i])))
+        lo, hi = traj.t[max(k - 1, 0)], traj.t[min(k + 1, len(traj.t) - 1)]
+        piece = traj.piece(traj.t[k])
+        a, b = traj.breaks[piece], traj.breaks[piece + 1]
+        lo, hi = max(lo, a), min(hi, b)
+        if hi - lo <= 0:
+            continue
+        r = minimize_scalar(lambda t: -abs(traj.torque_at(t, piece)[i]), bounds=(lo, hi), method="bounded",
+                            options={"xatol": 1e-12 * max(traj.T, 1.0)})
+        peaks[i] = max(peaks[i], -r.fun)
+    return peaks

@@ -16,6 +16,7 @@ from pipeline.control.laws import error_matrix, gains_for
 from pipeline.errors import SolverError
 from pipeline.results import StageResult, failed, per_joint
 from pipeline.runs import error_curves, final_errors, plan_of, run_law
+from pipeline.trajectory import peak_abs_torque
 
 
 def run(problem, inputs: dict, config) -> StageResult:
@@ -44,7 +45,7 @@ def run(problem, inputs: dict, config) -> StageResult:
             return failed("track", f"{c.name}: {exc}", time.perf_counter() - tic)
         errs = final_errors(traj, plan, plant, problem.robot)
         e = error_curves(traj, plan)
-        peak = np.max(np.abs(traj.Q), axis=0)
+        peak = peak_abs_torque(traj)
         at_limit = None
         if limits is not None:
             sat = np.abs(traj.Q) >= limits[None, :] * (1 - 1e-9)
