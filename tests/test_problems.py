@@ -17,7 +17,6 @@ that no check looked at, or if a key that ``exercises.md`` requires is missing.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -285,7 +284,7 @@ def cubic_min_time(torque, q0, qf, limits, bracket=(0.05, 5.0)):
 # --------------------------------------------------------------------------------------------
 # exercises
 # --------------------------------------------------------------------------------------------
-def check_exercise_01(A, run):
+def check_exercise_01(A, run, tmp_path):
     e = math.e
     # (a) l^2 + 2 l + 5 = 0 -> l = -1 +/- 2i;  x = e^{-t}(cos 2t + 1/2 sin 2t) (x'(0) = -1 + 2 B = 0)
     A.roots("roots_a", [-1 + 2j, -1 - 2j], atol=1e-12, src="hand: -1 +/- 2i")
@@ -311,7 +310,7 @@ def check_exercise_01(A, run):
     A.equal("class_c", "over-damped", src="xi > 1")
 
 
-def check_exercise_02(A, run):
+def check_exercise_02(A, run, tmp_path):
     m, c, k, kP, kD, xd = 1.0, 1.0, 4.0, 12.0, 4.0, 1.0
     # f = -kP (x - xd) - kD x'  =>  m e'' + (c + kD) e' + (k + kP) e = -k xd;  e_ss = -k xd/(k + kP)
     A.close("e_ss", -k * xd / (k + kP), rtol=1e-14, atol=0, src="hand: -4/16 = -0.25")
@@ -323,7 +322,7 @@ def check_exercise_02(A, run):
     A.close("e_ss_simulated", sol.y[0, -1] - xd, rtol=0, atol=1e-10, src="scipy solve_ivp in this test")
 
 
-def check_exercise_03(A, run):
+def check_exercise_03(A, run, tmp_path):
     m, c, k, xi, w, beta = 1.0, 1.0, 4.0, 0.7, 10.0, 20.0
     # m e''' + (c + kD) e'' + (k + kP) e' + kI e = 0 matched to m (l^2 + 2 xi w l + w^2)(l + beta):
     # kD = m (2 xi w + beta) - c = 33,  kP = m (w^2 + 2 xi w beta) - k = 376,  kI = m w^2 beta = 2000
@@ -337,7 +336,7 @@ def check_exercise_03(A, run):
     A.roots("poles", poles, atol=1e-9, src="numpy.roots of m l^3 + 34 l^2 + 380 l + 2000")  # cubic roots
 
 
-def check_exercise_04(A, run):
+def check_exercise_04(A, run, tmp_path):
     # f1 = x2^2 + x1 cos x2: (cos x2, 2 x2 - x1 sin x2) = (1, 0) at 0
     # f2 = x2 + (1 + x1 + x2) x1 + x1 sin x2: (1 + 2 x1 + x2 + sin x2, 1 + x1 + x1 cos x2) = (1, 1)
     A.close("jacobian", [[1.0, 0.0], [1.0, 1.0]], rtol=0, atol=1e-14, src="hand derivatives")
@@ -419,7 +418,7 @@ def check_time_optimal_keys(A, ref_to, keys, rtol_sw, src):
         A.close(key, ref_to[rkey], rtol=rtol_sw, atol=0, src=src)
 
 
-def check_exercise_06(A, run, prefix_ok=True):
+def check_exercise_06(A, run, tmp_path):
     r = one_link.time_optimal()  # energy integral + quadrature, cross-checked by shooting (1e-9)
     check_time_optimal_keys(A, r, [("switch_times", "switch_times")], 1e-8, "tests/reference/one_link energy integral")
     ol = one_link.open_loop_final_errors(m_plant=1.01)
@@ -470,7 +469,7 @@ def check_exercise_06(A, run, prefix_ok=True):
     A.close("pid_peak_torque", peak, rtol=1e-6, atol=0, src="scipy PID run in this test (refined max)")
 
 
-def check_exercise_07(A, run):
+def check_exercise_07(A, run, tmp_path):
     r = mass_spring.time_optimal_phase_plane()  # phase-plane circles: t1 = acos(11/16), T = t1 + acos(7/8)
     A.close("T_star", math.acos(11 / 16) + math.acos(7 / 8), rtol=1e-12, atol=0, src="hand phase-plane closed form")
     A.close("switch_times", [math.acos(11 / 16)], rtol=1e-8, atol=0, src="hand phase-plane closed form")
@@ -494,7 +493,7 @@ def check_exercise_07(A, run):
     A.close("cubic_min_time", math.sqrt(3.0), rtol=1e-9, atol=0, src="hand closed form")
 
 
-def _check_planar(A, mod, xy_keys=True, cubic_T=None):
+def _check_planar(A, mod, cubic_T):
     r = mod.time_optimal()  # shooting on switching times + PMP check (tests/reference)
     check_time_optimal_keys(A, r, [("switch_times_q1", "switch_times_q1"), ("switch_times_q2", "switch_times_q2")],
                             1e-8, f"{mod.__name__}.time_optimal")
@@ -515,7 +514,7 @@ def _check_planar(A, mod, xy_keys=True, cubic_T=None):
     A.close("cubic_min_time", cubic_T(), rtol=1e-9, atol=0, src="brentq in this test")
 
 
-def check_exercise_08(A, run):
+def check_exercise_08(A, run, tmp_path):
     r = planar_2r.time_optimal()
     A.fact(r["structure"] == "Q1: +-, Q2: +-+", f"reference structure {r['structure']}")
     # exercises.md / brief: global optimum T ~ 0.39984265136 (Q1 +-, Q2 +-+)
@@ -524,20 +523,21 @@ def check_exercise_08(A, run):
         lambda q, qd, qdd: r2_torque_vec(q, qd, qdd, EX08), [0.0, 0.0], [math.pi / 2, 0.0], [100.0, 100.0]))
 
 
-def check_exercise_09(A, run):
+def check_exercise_09(A, run, tmp_path):
     r = planar_pr.time_optimal()
     A.fact(r["structure"] == "Q1: +-+-, Q2: +-", f"reference structure {r['structure']}")
 
     def cubic_T():
         T = cubic_min_time(pr_torque, [0.0, 0.0], [1.0, math.pi / 2], [100.0, 100.0])
-        # at t = 0 (th2 = 0, rest): F1 = (m1 + m2) 6 d/T^2 = 12/T^2 = 100 -> T = sqrt(0.12) (hand)
-        assert T == pytest.approx(math.sqrt(0.12), rel=1e-9)
+        # at t = 0 (th2 = 0, rest): F1 = (m1 + m2) 6 d/T^2 = 12/T^2 = 100 -> T = sqrt(0.12) (hand);
+        # Q2(0) = m2 l2^2 (pi/2) 6/T^2 + m2 g l2 = 88.4 < 100, so F1 binds
+        A.fact(abs(T - math.sqrt(0.12)) <= 1e-9 * T, f"brentq cubic time {T} != sqrt(0.12) (test helper)")
         return T
 
     _check_planar(A, planar_pr, cubic_T=cubic_T)
 
 
-def check_exercise_10(A, run):
+def check_exercise_10(A, run, tmp_path):
     ol = one_link.open_loop_final_errors(m_plant=1.01)
     # exact torques, perturbed mass: the arm misses the goal by ~1.8e-2 rad >> 1e-6 -> "no"
     A.equal("answer", "no", src="open-loop error 1.75e-2 rad exceeds the 1e-6 tolerance")
@@ -552,7 +552,7 @@ def check_exercise_10(A, run):
 # --------------------------------------------------------------------------------------------
 # examples
 # --------------------------------------------------------------------------------------------
-def check_example_387(A, run):
+def check_example_387(A, run, tmp_path):
     m_nom, m_p, c, k, kP, kD, T = 1.0, 1.2, 1.0, 4.0, 100.0, 20.0, 2.0
 
     def ref(t):  # cubic x_d: 0 -> 1 in 2 s
@@ -579,7 +579,7 @@ def check_example_387(A, run):
     check_second_order(A, "closed_loop", 1.0, 1.0 + kD, 4.0 + kP, 1.0, 0.0, 1, "(15.13) m=1, c+kD=21, k+kP=104")
 
 
-def check_example_388(A, run):
+def check_example_388(A, run, tmp_path):
     for label, kP, kD in (("open", 0, 0), ("under", 12, 4), ("critical", 12, 7), ("over", 12, 20)):
         check_second_order(A, label, 1.0, 1.0 + kD, 4.0 + kP, 1.0, 0.0, 1, "(15.13)")
     A.roots("roots_open", [-0.5 + 1j * math.sqrt(15) / 2, -0.5 - 1j * math.sqrt(15) / 2], atol=1e-12,
@@ -591,7 +591,7 @@ def check_example_388(A, run):
         A.equal(f"class_{label}", cls, src="xi = 0.25, 0.625, 1, 2.625")
 
 
-def check_example_389(A, run):
+def check_example_389(A, run, tmp_path):
     # l^2 + 6 l + 10 = 0 -> -3 +/- i; x = e^{-3t}(cos t + 3 sin t)
     A.roots("roots", [-3 + 1j, -3 - 1j], atol=1e-12, src="hand (15.27)")
     A.close("x1", math.exp(-3) * (math.cos(1) + 3 * math.sin(1)), rtol=1e-12, atol=0, src="hand")
@@ -600,7 +600,7 @@ def check_example_389(A, run):
     A.equal("class", "under-damped", src="xi < 1")
 
 
-def check_example_390(A, run):
+def check_example_390(A, run, tmp_path):
     # C1 + C2 = 1, l1 C1 + l2 C2 = 0 with l1 = -3 + i, C2 = conj(C1): Re(l1 C1) = 0 -> C1 = 1/2 - 3/2 i
     A.roots("roots", [-3 + 1j, -3 - 1j], atol=1e-12, src="hand")
     A.close("C1", [0.5, -1.5], rtol=0, atol=1e-12, src="hand")
@@ -616,14 +616,14 @@ def check_example_390(A, run):
     A.fact(np.allclose(xc, np.exp(-3 * t) * (np.cos(t) + 3 * np.sin(t)), atol=1e-14), "hand real form wrong")
 
 
-def check_example_391(A, run):
+def check_example_391(A, run, tmp_path):
     A.that("methods", isinstance(run.answers.get("methods"), list) and len(run.answers["methods"]) >= 2
            and all(isinstance(m, str) and m for m in run.answers["methods"]), "a non-empty list of names")
     A.that("methods", any("computed torque" in m.lower() for m in run.answers.get("methods", [])),
            "lists computed torque (the method the chapter develops)")
 
 
-def check_example_392(A, run):
+def check_example_392(A, run, tmp_path):
     m, c, k, kP, kD, T, e0 = 1.0, 0.5, 4.0, 100.0, 10.0, 2.0, 0.1
     # e'' + 10 e' + 100 e = 0 (15.46), e(0) = 0.1, e'(0) = 0: zeta wn = 5, wd = sqrt(75)
     # e = e0 e^{-5t}(cos wd t + 5/wd sin wd t),  e' = -e0 (wn^2/wd) e^{-5t} sin wd t
@@ -648,7 +648,7 @@ def check_example_392(A, run):
     A.roots("roots_printed_15_48", [-10 + 2j * wd, -10 - 2j * wd], atol=1e-12, src="(15.48) as printed, no 1/2")
 
 
-def check_example_393(A, run):
+def check_example_393(A, run, tmp_path):
     th0, thd, kP, kD = 30 * DEG, 20 * DEG, 25.0, 10.0
     # (15.52) e'' + 10 e' + 25 e = 0: critically damped, e = (A + B t) e^{-5t}, B = e'(0) + 5 A
     def crit(A0, V0, t):
@@ -675,7 +675,7 @@ def check_example_393(A, run):
     check_second_order(A, "closed_loop", 1.0, kD, kP, th0, 0.0, 3, "(15.52)")
 
 
-def check_example_394(A, run):
+def check_example_394(A, run, tmp_path):
     p, k, T = EX394, 10.0, 2.0
     q0, qf, e0 = np.array([0.0, 0.0]), np.array([90 * DEG, -45 * DEG]), np.array([0.05, -0.05])
     # (15.70): e'' + 2k e' + k^2 e = 0 from e0, e'(0) = 0: e = e0 (1 + k t) e^{-kt}, e' = -e0 k^2 t e^{-kt}
@@ -697,7 +697,7 @@ def check_example_394(A, run):
     A.roots("error_eigenvalues", [-10.0] * 4, atol=1e-6, src="(l + 10)^2 per joint (double roots)")
 
 
-def check_example_395(A, run):
+def check_example_395(A, run, tmp_path):
     m, l, I, c = 1.0, 0.35, 0.07, 0.01
     # (15.84) x2' = (Q - c x2 - m g l sin x1)/I at x1 = pi/2: d/dx1 = -m g l cos(pi/2)/I = 0, d/dx2 = -c/I
     A.close("jacobian", [[0.0, 1.0], [0.0, -c / I]], rtol=1e-12, atol=1e-14, src="hand")
@@ -730,7 +730,7 @@ def check_example_395(A, run):
     A.close("pid_peak_torque", m * G * l + 0.1 * kP, rtol=1e-9, atol=0, src="hand: |Q(0)| = 3.4335 + 2.66")
 
 
-def check_example_396(A, run):
+def check_example_396(A, run, tmp_path):
     p, kP, kD, T = EX394, 100.0, 20.0, 5.0
     q_set = np.array([45 * DEG, 45 * DEG])
     laws = {"pd": lambda q, v: -kD * v - kP * (q - q_set),                       # (15.93)
@@ -766,11 +766,7 @@ def test_problem(problem_id, tmp_path):
     failed = {n: r.message for n, r in run.results.items() if not r.ok}
     assert not failed, f"stages failed: {failed}"
     A = Answers(problem_id, run.answers)
-    fn = CHECKS[problem_id]
-    if "tmp_path" in fn.__code__.co_varnames[:fn.__code__.co_argcount]:
-        fn(A, run, tmp_path)
-    else:
-        fn(A, run)
+    CHECKS[problem_id](A, run, tmp_path)
     A.finish()
 
 

@@ -20,7 +20,9 @@ PROBLEM_IDS = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
 
 
 def _close(a, b) -> bool:
-    if isinstance(a, str) or isinstance(b, str) or isinstance(a, bool) or isinstance(b, bool):
+    if isinstance(a, (str, bool)) or isinstance(b, (str, bool)):
+        return a == b
+    if isinstance(a, list) and any(isinstance(x, str) for x in a):
         return a == b
     a, b = np.asarray(a, float), np.asarray(b, float)
     # solver and integrator tolerances (1e-12 relative) leave differences far below these

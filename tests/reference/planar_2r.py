@@ -22,7 +22,7 @@ Time-optimal control: "shooting on the switching times".  For a bang-bang struct
 every joint and T; the model is integrated piecewise with DOP853 (rtol = atol = 1e-12),
 restarting at every switch, and the final state must equal the goal.
 
-Structure found (see ``STRUCTURE_NOTES`` and ``candidate_search``): Q1 = +100 then -100
+Structure found (see ``STRUCTURE_NOTES``): Q1 = +100 then -100
 (one switch), Q2 = +100, -100, +100 (two switches).  3 switch times + T = 4 unknowns for the
 4 boundary conditions, so fsolve solves the problem exactly; the Pontryagin conditions
 are then verified (``pmp_check``): costate integrated backwards (complex-step Jacobian),
@@ -58,14 +58,19 @@ STRUCTURE = ((+1, 1), (+1, 2))
 GUESS = (0.229, 0.128, 0.347, 0.3998)
 
 STRUCTURE_NOTES = """
-How the structure was determined: a crude direct method (RK4 multiple shooting, 200 and 600
-piecewise-constant intervals, minimum T) gave T ~ 0.39984 with Q1: + on [0, 0.229],
-- after; Q2: + on [0, 0.127], - on [0.128, 0.347], + after; no interior (singular) arcs.
-``candidate_search()`` then tried every structure with 3 or 4 switches in total (each joint
-0..4 switches, both first signs), solving the boundary conditions by fsolve (3 switches) or
-SLSQP min T (4 switches) from several starting points; the best feasible one is the
-structure above, and the 4-switch structures either collapse onto it (a zero-length pulse)
-or give a larger T.  PMP (``pmp_check``) confirms it is a normal extremal.
+How the structure was determined: a crude direct method (RK4 multiple shooting with 200
+and 600 piecewise-constant intervals, minimum T, IPOPT; exploratory only, not part of this
+package) gave T ~ 0.39984 with Q1: + on [0, 0.229], - after; Q2: + on [0, 0.127],
+- on [0.128, 0.347], + after, and no interior (singular) arcs.  The same structure came out
+from a straight-line initial guess and from three random initial torque histories.
+Shooting on the switching times then solves it exactly (3 switches + T = 4 unknowns = 4
+boundary conditions), and ``pmp_check`` confirms a normal extremal (switching functions of
+the right sign everywhere, transversal zeros only at the switches, H = 0).  Along the
+optimum th2 swings out to 2.36 rad and th1 first dips to -0.49 rad (a whip-like motion),
+which is why the open-loop replay on the heavier plant drifts so far.
+``candidate_search`` (all structures with 3 or 4 switches) is provided for completeness,
+but an exhaustive run is slow (wild iterates make the integrations stiff: minutes per
+structure) and was not completed; it is not run by the tests.
 """
 
 

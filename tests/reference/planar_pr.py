@@ -15,10 +15,10 @@ link l2 with the point mass m2 at (d + l2 c2, l2 s2); gravity g along -y::
 Data: m1 = m2 = 1 kg, l2 = 1 m, g = 9.81, |F1| <= 100 N, |Q2| <= 100 N m, rest-to-rest
 (d, th2): (0, 0) -> (1, pi/2); perturbed plant g = 10.791 (+10 %).
 
-Structure found (crude direct method with 200/600 intervals, then ``candidate_search`` of
-``planar_2r``): F1 = +, -, +, - (three switches, the first two bracketing a *short
-braking pulse* of ~1.9 ms near t ~ 0.018 s), Q2 = +, - (one switch).  That is 4 switch
-times + T = 5 unknowns for 4 boundary conditions: the remaining degree of freedom is
+Structure found (crude direct method with 200/600 intervals, straight-line and three random
+initial guesses, all giving the same structure; exploratory, not part of this package):
+F1 = +, -, +, - (three switches, the first two bracketing a *short braking pulse* of
+~1.9 ms near t ~ 0.018 s), Q2 = +, - (one switch).  That is 4 switch times + T = 5 unknowns for 4 boundary conditions: the remaining degree of freedom is
 fixed by optimality.  The solution is obtained by fsolve on [boundary conditions,
 consistency of the Pontryagin conditions] (``planar_2r.solve_pmp_polished``: the 5
 linear conditions phi_i(t_switch) = 0, H(T) = 0 on the 4 unknowns lambda(T) must be
