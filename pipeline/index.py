@@ -23,10 +23,11 @@ METHODS = [
 ]
 
 
-def _key_answers(ans: dict, limit: int = 4) -> str:
-    items = list(ans.items())[:limit]
-    text = "; ".join(f"{k} = {fmt(v, 6)}" for k, v in items)
-    return text + (" ..." if len(ans) > limit else "")
+def _key_answers(ans: dict, limit: int = 4) -> list[str]:
+    items = [f"{k} = {fmt(v, 6)}" for k, v in list(ans.items())[:limit]]
+    if len(ans) > limit:
+        items.append(f"... {len(ans) - limit} more in the report")
+    return items
 
 
 def update_index(out_dir: str | Path) -> None:
@@ -37,5 +38,7 @@ def update_index(out_dir: str | Path) -> None:
             continue
         d = json.loads(s.read_text())
         rows.append({"id": d["problem"], "title": d["title"], "status": d.get("status", "ok"),
-                     "key_answers": _key_answers(d.get("answers", {}))})
+                     "key_answers": _key_answers(d.get("answers", {})), "source": d.get("source", ""),
+                     "group": "Examples" if d["problem"].startswith("example") else "Exercises",
+                     "misprints": len(d.get("misprints", []))})
     render_index(rows, out, {"methods": METHODS})

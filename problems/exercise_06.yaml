@@ -1,6 +1,7 @@
 title: "Exercise 6: one-link manipulator, time-optimal motion, open-loop drift and computed-torque correction"
 source: "Chapter 15, Exercise 6; Fig. 15.6; eq. (15.100) with c = 0; CTC law (15.34) with gains (15.40)-(15.41)"
 notes:
+  - "A time-optimal plan uses the full torque range, so it leaves no margin for feedback: computed torque without a limit exceeds it (see the peak torque), and the saturated law cannot correct fully."
   - "The arm is the inverted pendulum of Fig. 15.6: theta is measured from the upward vertical, so gravity pulls away from theta = 0."
   - "Time-optimal means minimum time under |Q| <= 120 N m on a free path (not a fixed geometric path)."
 assumptions:
