@@ -19,7 +19,6 @@ from typing import Any, Mapping
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from pipeline.robots.pin_equivalents import pinocchio_equivalent
 from pipeline.robots.textbook import InvertedPendulum, Pendulum, Planar2R
@@ -57,6 +56,12 @@ class Misprint:
     def to_dict(self) -> dict:
         """JSON-ready: tuples/arrays -> lists, complex -> [re, im]."""
         return {k: _jsonable(getattr(self, k)) for k in self.__dataclass_fields__}
+
+
+def _solve_ivp(*a, **k):
+    from scipy.integrate import solve_ivp  # lazy: only the checks that simulate need it
+
+    return solve_ivp(*a, **k)
 
 
 def _jsonable(x):
@@ -228,7 +233,7 @@ def check_eq15_100(m=1.0, l=1.0, c=0.1, g=9.81, theta=0.3, theta_d=1.0, t_end=10
     dE, dE_sim = {}, {}
     for k, a in acc.items():
         dE[k] = m * l**2 * theta_d * a(theta, theta_d) - m * g * l * np.sin(theta) * theta_d
-        sol = solve_ivp(lambda t, x: [x[1], a(x[0], x[1])], (0, t_end), [theta, theta_d],
+        sol = _solve_ivp(lambda t, x: [x[1], a(x[0], x[1])], (0, t_end), [theta, theta_d],
                         method="DOP853", rtol=1e-10, atol=1e-12)
         dE_sim[k] = energy(*sol.y[:, -1]) - energy(theta, theta_d)
     ref = -c * theta_d**2
@@ -251,7 +256,7 @@ def _simulate_msd(m, c, k, law, x0, t_end, n_extra=0):
     def rhs(t, s):
         f, dz = law(t, s)
         return [s[1], (f - c * s[1] - k * s[0]) / m, *dz]
-    return solve_ivp(rhs, (0, t_end), x0, method="DOP853", rtol=1e-11, atol=1e-13,
+    return _solve_ivp(rhs, (0, t_end), x0, method="DOP853", rtol=1e-11, atol=1e-13,
                      dense_output=True)
 
 
@@ -309,10 +314,10 @@ def check_exercise_03(m=1.0, c=1.0, k=4.0, xi=0.7, omega=10.0, beta=20.0, xd=1.0
     t = np.linspace(0, t_end, 401)
     e_sim = sol.sol(t)[0] - xd
     # each form from the same e(0) = -xd, e'(0) = 0 (and e''(0) = kP xd / m for the third order)
-    third = solve_ivp(lambda t, y: [y[1], y[2], -((c + kD) * y[2] + (k + kP) * y[1] + kI * y[0]) / m],
+    third = _solve_ivp(lambda t, y: [y[1], y[2], -((c + kD) * y[2] + (k + kP) * y[1] + kI * y[0]) / m],
                       (0, t_end), [-xd, 0.0, kP * xd / m], t_eval=t, method="DOP853",
                       rtol=1e-11, atol=1e-13).y[0]
-    second = solve_ivp(lambda t, y: [y[1], -((c + kD) * y[1] + (k + kP + kI) * y[0]) / m],
+    second = _solve_ivp(lambda t, y: [y[1], -((c + kD) * y[1] + (k + kP + kI) * y[0]) / m],
                        (0, t_end), [-xd, 0.0], t_eval=t, method="DOP853",
                        rtol=1e-11, atol=1e-13).y[0]
     # the printed form has two poles, the closed loop three: compare as sorted tuples
@@ -410,7 +415,7 @@ def check_eq15_8(m=EX387["m"], c=EX387["c"], k=EX387["k"], kP=EX387["kP"], kD=EX
             r = ref(t)
             return [y[1], (float(law(y[0], y[1], *r)) - c * y[1] - k * y[0]) / m]
 
-        sol = solve_ivp(rhs_num, (0, t_end), [e0, 0.0], method="DOP853", rtol=1e-10, atol=1e-12)
+        sol = _solve_ivp(rhs_num, (0, t_end), [e0, 0.0], method="DOP853", rtol=1e-10, atol=1e-12)
         e_end[name] = float(sol.y[0, -1] - ref(t_end)[0])
     consistent = all(_agrees(poles[n], derived[n], 1e-9, 1e-9) for n in laws)
     detected = bool(consistent and _max_re(poles["printed"]) > 0 > _max_re(poles["correct"])
@@ -456,7 +461,7 @@ def check_eq15_91(params=EX395, xi=0.7, omega=10.0, beta=20.0, de0=-0.1, t_end=3
         poles[name] = _sorted_poles(np.linalg.eigvals(_jacobian(rhs, s, [np.pi / 2, 0, 0])))
         cubic[name] = _sorted_poles(np.roots([p["I"], p["c"] + kD, kP, -sign * kI]))
         f = ca.Function("f", [s], [rhs])
-        sol = solve_ivp(lambda t, y, f=f: np.array(f(y)).ravel(), (0, t_end),
+        sol = _solve_ivp(lambda t, y, f=f: np.array(f(y)).ravel(), (0, t_end),
                         [np.pi / 2 + de0, 0.0, 0.0], method="DOP853", rtol=1e-10, atol=1e-12)
         e_end[name] = float(sol.y[0, -1] - np.pi / 2)
     consistent = all(_agrees(poles[n], cubic[n], 1e-8, 1e-8) for n in poles)
@@ -555,7 +560,7 @@ def check_eq15_41_xi(omega=(20.0,), t_end=1.0) -> list[Misprint]:
     eig_full = {x: _sorted_poles(np.linalg.eigvals(A_of(x))) for x in (0.0, 1.0)}
     period = 2 * np.pi / w.min()
     t_end = max(t_end, 2 * period)  # at least two periods of the slowest joint
-    sol = solve_ivp(lambda t, y: A_of(0.0) @ y, (0, t_end), np.r_[np.ones(n), np.zeros(n)],
+    sol = _solve_ivp(lambda t, y: A_of(0.0) @ y, (0, t_end), np.r_[np.ones(n), np.zeros(n)],
                     method="DOP853", rtol=1e-11, atol=1e-13, dense_output=True)
     tail = sol.sol(np.linspace(t_end - period, t_end, 2001))[:n]
     amp_ratio = float(np.abs(tail).max(axis=1).min())     # e(0) = 1: no decay means ~1

@@ -9,7 +9,6 @@ from __future__ import annotations
 from typing import Protocol
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from pipeline.errors import SolverError
 from pipeline.trajectory import Trajectory, sample_times
@@ -39,6 +38,8 @@ def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, 
     -------
     Trajectory with samples and an exact dense evaluator.
     """
+    from scipy.integrate import solve_ivp  # the general path only; the stages default to CVODES
+
     n = plant.nq
     na = int(getattr(controller, "n_aux", 0))
     fd = plant.fn.fd

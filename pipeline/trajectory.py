@@ -97,7 +97,7 @@ def peak_abs_torque(traj: Trajectory) -> np.ndarray:
     """max_t |Q_i(t)| per joint, shape (n,): the sampled maximum, refined between its neighbouring
     samples with the exact torque evaluator when the trajectory has one (a maximum inside a
     piece would otherwise be under-estimated by ~ h^2 |Q''| / 8)."""
-    from scipy.optimize import minimize_scalar
+    from pipeline.numerics import zoom_argmax
 
     peaks = np.max(np.abs(traj.Q), axis=0)
     if traj.torque_at is None:
@@ -110,7 +110,6 @@ def peak_abs_torque(traj: Trajectory) -> np.ndarray:
         lo, hi = max(lo, a), min(hi, b)
         if hi - lo <= 0:
             continue
-        r = minimize_scalar(lambda t: -abs(traj.torque_at(t, piece)[i]), bounds=(lo, hi), method="bounded",
-                            options={"xatol": 1e-12 * max(traj.T, 1.0)})
-        peaks[i] = max(peaks[i], -r.fun)
+        f = lambda ts: [abs(traj.torque_at(t, piece)[i]) for t in ts]  # noqa: E731
+        peaks[i] = max(peaks[i], zoom_argmax(f, lo, hi, samples=21, zooms=3)[1])
     return peaks

@@ -70,9 +70,13 @@ def _legend_below(fig, axes, ncol=3):
             if lab not in labels:
                 handles.append(h)
                 labels.append(lab)
+    rows = 1 + (len(labels) - 1) // ncol
+    height = fig.get_size_inches()[1]
+    # fixed margins instead of tight_layout (which costs ~0.2 s a figure); savefig crops the rest
+    bottom = (0.55 + 0.22 * rows) / height
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.97, bottom=bottom, hspace=0.28, wspace=0.28)
     fig.legend(handles, labels, loc="lower center", ncol=min(ncol, max(len(labels), 1)), frameon=False,
-               bbox_to_anchor=(0.5, -0.02))
-    fig.tight_layout(rect=(0, 0.06 + 0.035 * ((len(labels) - 1) // ncol), 1, 1))
+               bbox_to_anchor=(0.5, 0.0))
 
 
 def joint_paths(results, robot) -> str:
@@ -190,7 +194,7 @@ def curve(c: dict) -> str:
     ax.set_xlabel(c["xlabel"])
     ax.set_ylabel(c["ylabel"])
     ax.legend(loc="best")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, top=0.95, bottom=0.15)
     return _svg(fig)
 
 
