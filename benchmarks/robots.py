@@ -58,6 +58,17 @@ def _sphere(m: float, r: float) -> list[float]:
     return [s, s, s]
 
 
+ARMATURE = 0.1  # kg m^2, reflected rotor inertia per joint (MuJoCo Menagerie's UR5e uses 0.1)
+
+
+def _with_armature(inertia: list[float], axis: str) -> list[float]:
+    """Lump the joint's armature into its link's inertia about the joint axis (the chain spec has
+    no armature key; see the module docstring for what this approximation changes)."""
+    out = list(inertia)
+    out["xyz".index(axis)] += ARMATURE
+    return out
+
+
 PLANAR_3R = {
     "name": "planar_3r",
     "chain": [
@@ -78,18 +89,18 @@ SPATIAL_6R = {
     "name": "ur5_like_6r",
     "chain": [
         {"name": "base", "type": "revolute", "axis": "y", "origin": [0.0, 0.0, 0.0],
-         "mass": 3.7, "com": [0.0, 0.0445, 0.0], "inertia": [0.0103, 0.00666, 0.0103]},
+         "mass": 3.7, "com": [0.0, 0.0445, 0.0], "inertia": _with_armature([0.0103, 0.00666, 0.0103], "y")},
         {"name": "shoulder", "type": "revolute", "axis": "z", "origin": [0.0, 0.089159, 0.13585],
-         "mass": 8.393, "com": [0.2125, 0.0, 0.0], "inertia": _rod(8.393, 0.425, 0.06)},
+         "mass": 8.393, "com": [0.2125, 0.0, 0.0], "inertia": _with_armature(_rod(8.393, 0.425, 0.06), "z")},
         {"name": "elbow", "type": "revolute", "axis": "z", "origin": [0.425, 0.0, -0.1197],
-         "mass": 2.275, "com": [0.196, 0.0, 0.0], "inertia": _rod(2.275, 0.39225, 0.04)},
+         "mass": 2.275, "com": [0.196, 0.0, 0.0], "inertia": _with_armature(_rod(2.275, 0.39225, 0.04), "z")},
         {"name": "wrist1", "type": "revolute", "axis": "z", "origin": [0.39225, 0.0, 0.0],
-         "mass": 1.219, "com": [0.0, 0.0, 0.0465], "inertia": _sphere(1.219, 0.045)},
+         "mass": 1.219, "com": [0.0, 0.0, 0.0465], "inertia": _with_armature(_sphere(1.219, 0.045), "z")},
         {"name": "wrist2", "type": "revolute", "axis": "y", "origin": [0.0, 0.0, 0.093],
-         "mass": 1.219, "com": [0.0, -0.0473, 0.0], "inertia": _sphere(1.219, 0.045)},
+         "mass": 1.219, "com": [0.0, -0.0473, 0.0], "inertia": _with_armature(_sphere(1.219, 0.045), "y")},
         {"name": "wrist3", "type": "revolute", "axis": "z", "origin": [0.0, -0.09465, 0.0],
          "mass": 0.1879 + _PAYLOAD, "com": [0.0, 0.0, 0.0823 * _PAYLOAD / (0.1879 + _PAYLOAD)],
-         "inertia": _sphere(0.1879 + _PAYLOAD, 0.04)},
+         "inertia": _with_armature(_sphere(0.1879 + _PAYLOAD, 0.04), "z")},
     ],
     "torque_limits": [150.0, 150.0, 150.0, 28.0, 28.0, 28.0],
     "q0": [0.0, 0.6, -1.2, 0.6, 0.0, 0.0],

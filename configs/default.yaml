@@ -1,12 +1,14 @@
 # Numerical settings shared by every problem; a problem file may override any key under `config:`.
 optimal:
-  grid: 30              # intervals of the direct (multiple-shooting) transcription: finds the structure
+  grid: 24              # intervals of the direct (multiple-shooting) transcription: finds the structure
   multistart: 8         # initial guesses tried (torque sign patterns per joint); best refined optimum kept
   rk_steps: 1           # RK4 substeps per direct interval (the grid only has to reveal the structure)
   hessian: limited-memory  # IPOPT Hessian of the direct NLP: L-BFGS builds 20x faster than exact here
   ipopt_tol: 1.0e-6     # the direct solution only has to reveal the structure
   max_iter: 1000
   refine: true          # multi-phase shooting on the switching times after the direct solve
+  refine_margin: 0.005  # ... of every distinct structure whose direct T is within 0.5 % of the best (the
+                        # grid over-estimates each structure by ~0.2 %: a structure 0.5 % slower is not refined)
   refine_steps: 64      # RK6 steps per bang-bang phase of the refinement (error ~ (tau/64)^6)
   refine_tol: 1.0e-13
   saturation_tol: 1.0e-3

@@ -16,13 +16,14 @@ class _Strict(BaseModel):
 
 
 class OptimalConfig(_Strict):
-    grid: int = Field(30, ge=4, description="intervals of the direct transcription (structure search)")
+    grid: int = Field(24, ge=4, description="intervals of the direct transcription (structure search)")
     multistart: int = Field(8, ge=1, le=64, description="initial guesses tried, best refined optimum kept")
     rk_steps: int = Field(1, ge=1, description="RK4 substeps per direct interval")
     hessian: Literal["limited-memory", "exact"] = "limited-memory"
     ipopt_tol: float = Field(1e-6, gt=0, description="direct NLP tolerance (it only has to find the structure)")
     max_iter: int = Field(1000, ge=1)
     refine: bool = True
+    refine_margin: float = Field(0.005, ge=0, description="refine structures whose direct T is within this of the best")
     refine_steps: int = Field(64, ge=4, description="RK6 steps per bang-bang phase in the refinement")
     refine_tol: float = Field(1e-13, gt=0)
     saturation_tol: float = Field(1e-3, gt=0, description="|u|/limit above 1 - tol counts as bang")

@@ -142,7 +142,7 @@ def initial_guesses(robot, x0, xf, limits, N: int, count: int) -> list[tuple[str
     bang-bang sign pattern: accelerate towards the goal then brake for a joint that moves, and
     both one-switch patterns for a joint that starts and ends at the same place (it must swing
     out and back, the direction being what the search decides). Patterns are combined across
-    joints, the plain gravity guess first, up to ``count`` guesses.
+    joints, bang-bang patterns before the gravity guesses, up to ``count`` guesses.
     """
     import itertools
 
@@ -155,7 +155,7 @@ def initial_guesses(robot, x0, xf, limits, N: int, count: int) -> list[tuple[str
     options = []
     for i in range(n):
         d = np.sign(xf[i] - x0[i])
-        pats = ["G"] + ([("+-" if d > 0 else "-+")] if d != 0 else ["+-", "-+"])
+        pats = ([("+-" if d > 0 else "-+")] if d != 0 else ["+-", "-+"]) + ["G"]
         options.append(pats)
     out = []
     for combo in itertools.product(*options):

@@ -67,11 +67,20 @@ def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
     spec, cfg, sim = problem.spec.stages.optimal, config.optimal, config.simulate
     robot, limits, x0, xf, n = problem.robot, problem.limits, problem.x0, problem.xf, problem.robot.nq
+    clock = {}
+    mark = [time.perf_counter()]
+
+    def lap(name):  # wall time of each step, for the report and the benchmarks
+        now = time.perf_counter()
+        clock[name] = clock.get(name, 0.0) + now - mark[0]
+        mark[0] = now
+
     try:
         ocp = DirectOCP(robot, limits, N=cfg.grid, M=cfg.rk_steps, tol=cfg.ipopt_tol, max_iter=cfg.max_iter,
                         hessian=cfg.hessian)
     except (RuntimeError, SolverError) as exc:
         return failed("optimal", f"could not build the direct OCP: {exc}", time.perf_counter() - tic)
+    lap("build_direct_nlp")
     starts, refined_by_pattern, notes = [], {}, []
     for label, T0, X, U in initial_guesses(robot, x0, xf, limits, cfg.grid, cfg.multistart):
         try:
@@ -84,14 +93,26 @@ def run(problem, inputs: dict, config) -> StageResult:
         if d.success:
             st = detect(d, limits, sat_tol=cfg.saturation_tol, max_transition=cfg.max_transition)
             row.update(structure=st, pattern=_pattern(st.signs), bang_bang=st.bang_bang)
-            if st.bang_bang and cfg.refine:
-                key = row["pattern"]
-                if key not in refined_by_pattern:
-                    refined_by_pattern[key] = refine(robot, x0, xf, limits, st, steps=cfg.refine_steps,
-                                                     tol=cfg.refine_tol)
-                rf = refined_by_pattern[key]
-                row.update(T_refined=rf.T if rf.success else None, refined=rf)
         starts.append(row)
+    lap("multistart_direct")
+    # refine each distinct structure whose direct T is within refine_margin of the best one (the
+    # direct T over-estimates every structure's optimum by about the same O(T/N) amount)
+    solved = [r for r in starts if r.get("structure") is not None]
+    best_direct = min((r["T_direct"] for r in solved), default=np.inf)
+    for r in sorted(solved, key=lambda r: r["T_direct"]):
+        if not (r["bang_bang"] and cfg.refine):
+            continue
+        if r["T_direct"] > best_direct * (1 + cfg.refine_margin):
+            r["T_refined"] = None
+            r["note"] = f"not refined: direct T {100 * (r['T_direct'] / best_direct - 1):.2f} % above the best"
+            continue
+        key = r["pattern"]
+        if key not in refined_by_pattern:
+            refined_by_pattern[key] = refine(robot, x0, xf, limits, r["structure"], steps=cfg.refine_steps,
+                                             tol=cfg.refine_tol)
+        rf = refined_by_pattern[key]
+        r.update(T_refined=rf.T if rf.success else None, refined=rf)
+    lap("refine")
     good = [r for r in starts if r.get("direct") is not None and r["direct"].success]
     if not good:
         msgs = "; ".join(f"{r['guess']}: {r['status']}" for r in starts)
@@ -122,6 +143,7 @@ def run(problem, inputs: dict, config) -> StageResult:
                 refined = trial
                 pmp = verify_bang_bang(robot, x0, refined.structure, limits, xf=xf, rtol=cfg.verify_rtol)
 
+    lap("pmp_check")
     if refined is not None:
         final = refined.structure
         breaks = np.concatenate([[0.0], np.cumsum(final.durations)])
@@ -137,6 +159,7 @@ def run(problem, inputs: dict, config) -> StageResult:
     plan = run_law(robot, robot, plan_in, law="open_loop", x0=x0, sim=sim, label="plan (time-optimal)",
                    rtol=cfg.verify_rtol)
     residual = np.concatenate(plan.final()) - xf
+    lap("plan_integration")
     answers = {"T_star": T_star, **_switch_answers(n, switches)}
     optima = sorted({r["pattern"]: r["refined"].T for r in with_ref}.items(), key=lambda kv: kv[1])
     summary = {
@@ -175,13 +198,14 @@ def run(problem, inputs: dict, config) -> StageResult:
             trajectories["cubic"] = _cubic_trajectory(robot, problem.q0, problem.qf, Tc, sim.samples)
         except SolverError as exc:
             notes.append(f"cubic: {exc}")
+        lap("cubic")
     rows = [[robot.joint_names[i], ", ".join(f"{t:.10f}" for t in switches[i]) or "none",
              ", ".join(f"{t:.6f}" for t in structure.joint_switch_times()[i]) or "none"] for i in range(n)]
     tables = {"switching": (["joint", "switch times (refined) [s]", f"direct estimate, N={cfg.grid} [s]"], rows)}
     tables["multi-start"] = (["initial guess", "IPOPT status", "iterations", "T direct [s]", "structure",
                               "T refined [s]"],
                              [[r["guess"], r["status"], r.get("iterations", "-"), r.get("T_direct"),
-                               r.get("pattern", "-"), r.get("T_refined")] for r in starts])
+                               r.get("pattern", "-"), r.get("T_refined") or r.get("note", "-")] for r in starts])
     if spec.baselines:
         from pipeline.baselines import run_baselines, table
 
@@ -191,6 +215,8 @@ def run(problem, inputs: dict, config) -> StageResult:
                                     "free path, bang-bang")
         summary["baselines"] = [b.summary(T_star) for b in bl]
         extras["baselines"] = bl
+        lap("baselines")
+    summary["wall_times_s"] = clock
     return StageResult("optimal", "ok", "; ".join(notes), time.perf_counter() - tic, answers, summary,
                        tables, trajectories, extras)
 
