@@ -152,7 +152,7 @@ def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float) -
     function, built once per model and reused for every phase and structure); the global error
     is ~ (tau_j / steps)^6, below 1e-13 here for 64 steps.
     """
-    n, J = robot.nq, len(guess.durations)
+    J = len(guess.durations)
     limits = np.asarray(limits, float)
     phase = _phase_map(robot, steps)
     tau = ca.MX.sym("tau", J)

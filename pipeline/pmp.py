@@ -43,7 +43,6 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from pipeline.errors import SolverError
 
 # ---- thresholds of PMPCheck.ok (documented in verify_bang_bang) ----------------------------------
 SWITCH_TOL = 1e-6        # max |phi_i(t_s)| / max_t |phi_i(t)|

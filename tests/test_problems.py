@@ -326,9 +326,9 @@ def check_exercise_03(A, run, tmp_path):
     m, c, k, xi, w, beta = 1.0, 1.0, 4.0, 0.7, 10.0, 20.0
     # m e''' + (c + kD) e'' + (k + kP) e' + kI e = 0 matched to m (l^2 + 2 xi w l + w^2)(l + beta):
     # kD = m (2 xi w + beta) - c = 33,  kP = m (w^2 + 2 xi w beta) - k = 376,  kI = m w^2 beta = 2000
-    A.close("kD", 33.0, rtol=1e-12, atol=0, src="hand")
-    A.close("kP", 376.0, rtol=1e-12, atol=0, src="hand")
-    A.close("kI", 2000.0, rtol=1e-12, atol=0, src="hand")
+    A.close("kD", m * (2 * xi * w + beta) - c, rtol=1e-12, atol=0, src="hand: 33")
+    A.close("kP", m * (w**2 + 2 * xi * w * beta) - k, rtol=1e-12, atol=0, src="hand: 376")
+    A.close("kI", m * w**2 * beta, rtol=1e-12, atol=0, src="hand: 2000")
     poles = np.roots([m, c + 33.0, k + 376.0, 2000.0])  # the closed-loop polynomial written here
     # ... which is (l + 20)(l^2 + 14 l + 100): -20, -7 +/- i sqrt(51)
     np.testing.assert_allclose(sorted(poles, key=lambda z: (z.real, z.imag)),

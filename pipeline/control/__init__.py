@@ -1,5 +1,5 @@
-"""Control laws of the chapter as controller callbacks for pipeline.simulate."""
+"""Control laws of the chapter (feedback parts as CasADi expressions, and the scipy callback)."""
 
-from pipeline.control.laws import make_controller, gains_for, error_matrix
+from pipeline.control.laws import TrackingController, gains_for, law_sx
 
-__all__ = ["make_controller", "gains_for", "error_matrix"]
+__all__ = ["TrackingController", "gains_for", "law_sx"]

@@ -17,7 +17,6 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from pipeline.analysis.error_dynamics import error_matrix  # noqa: F401  (15.36), re-exported
 
 
 def gains_for(spec, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -83,8 +82,3 @@ class TrackingController:
         if self.saturate and self.limits is not None:
             Q = np.clip(Q, -self.limits, self.limits)
         return Q, zdot
-
-
-def make_controller(spec, model, reference, schedule, limits) -> TrackingController:
-    kP, kD, kI = gains_for(spec, model.nq)
-    return TrackingController(spec.law, model, reference, schedule, kP, kD, kI, limits, spec.saturate)

@@ -12,7 +12,8 @@ import time
 
 import numpy as np
 
-from pipeline.control.laws import error_matrix, gains_for
+from pipeline.analysis.error_dynamics import error_matrix
+from pipeline.control.laws import gains_for
 from pipeline.errors import SolverError
 from pipeline.results import StageResult, failed, per_joint
 from pipeline.runs import error_curves, final_errors, plan_of, run_law
