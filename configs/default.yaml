@@ -12,7 +12,8 @@ optimal:
   refine_steps: 64      # RK6 steps per bang-bang phase of the refinement (error ~ (tau/64)^6)
   refine_tol: 1.0e-13
   saturation_tol: 1.0e-3
-  max_transition: 2
+  max_transition: 2      # a longer interior run is a singular / unconstrained arc: not bang-bang
+  fallback_grid: 120     # then the direct OCP is re-solved on this grid instead of forcing a structure
   verify_rtol: 1.0e-12
   pmp_check: true       # costates integrated backwards: switching functions, Hamiltonian, missed pulses
   baseline_gridpoints: 200

@@ -28,6 +28,7 @@ class OptimalConfig(_Strict):
     refine_tol: float = Field(1e-13, gt=0)
     saturation_tol: float = Field(1e-3, gt=0, description="|u|/limit above 1 - tol counts as bang")
     max_transition: int = Field(2, ge=1, description="longest non-bang run (intervals) accepted as one switch")
+    fallback_grid: int = Field(120, ge=8, description="direct grid when the optimum is not bang-bang")
     verify_rtol: float = Field(1e-12, gt=0, description="DOP853 rtol of the independent re-integration")
     pmp_check: bool = True
     baseline_gridpoints: int = Field(200, ge=10, description="TOPP-RA grid of the baselines")

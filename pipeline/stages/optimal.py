@@ -119,14 +119,24 @@ def run(problem, inputs: dict, config) -> StageResult:
         return failed("optimal", f"direct OCP did not converge from any of {len(starts)} guesses ({msgs})",
                       time.perf_counter() - tic)
     with_ref = [r for r in good if r.get("refined") is not None and r["refined"].success]
-    if with_ref:
-        best = min(with_ref, key=lambda r: r["refined"].T)
-        refined, direct, structure = best["refined"], best["direct"], best["structure"]
+    best_direct = min(good, key=lambda r: r["direct"].T)
+    best_ref = min(with_ref, key=lambda r: r["refined"].T) if with_ref else None
+    if best_ref is not None and (best_direct["bang_bang"] or best_ref["refined"].T <= best_direct["direct"].T):
+        refined, direct, structure = best_ref["refined"], best_ref["direct"], best_ref["structure"]
     else:
-        best = min(good, key=lambda r: r["direct"].T)
-        refined, direct, structure = None, best["direct"], best["structure"]
-        notes.append(f"not bang-bang: {structure.message}; kept the direct (grid) solution"
-                     if not structure.bang_bang else "refinement failed; kept the direct (grid) solution")
+        # no (better) bang-bang structure: never force one; refine the direct solution instead
+        structure = best_direct["structure"]
+        coarse = best_direct["direct"]
+        refined = None
+        try:
+            direct = _finer_direct(robot, coarse, x0, xf, limits, cfg)
+            notes.append((f"not bang-bang: {structure.message}" if not structure.bang_bang else
+                          "the bang-bang refinement failed") +
+                         f"; reported the direct solution re-solved on a {cfg.fallback_grid}-interval grid "
+                         f"(T {coarse.T:.10g} -> {direct.T:.10g} s), switch times not defined")
+        except SolverError as exc:
+            direct = coarse
+            notes.append(f"not bang-bang and the finer direct solve failed ({exc}); kept the coarse grid solution")
 
     pmp = None
     if refined is not None and cfg.pmp_check:
@@ -151,8 +161,8 @@ def run(problem, inputs: dict, config) -> StageResult:
         T_star, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
     else:
         schedule = TorqueSchedule(direct.t, direct.U)
-        T_star, method = direct.T, f"direct, N={cfg.grid}"
-        switches = structure.joint_switch_times() if structure.bang_bang else [[] for _ in range(n)]
+        T_star, method = direct.T, f"direct, N={len(direct.U)} (no bang-bang structure refined)"
+        switches = [[] for _ in range(n)]
 
     reference = reference_from_schedule(robot, schedule, x0)
     plan_in = {"reference": reference, "schedule": schedule, "trajectory": None}
@@ -219,6 +229,21 @@ def run(problem, inputs: dict, config) -> StageResult:
     summary["wall_times_s"] = clock
     return StageResult("optimal", "ok", "; ".join(notes), time.perf_counter() - tic, answers, summary,
                        tables, trajectories, extras)
+
+
+def _finer_direct(robot, coarse, x0, xf, limits, cfg):
+    """The direct OCP on ``cfg.fallback_grid`` intervals, warm-started from a coarse solution."""
+    N = cfg.fallback_grid
+    ocp = DirectOCP(robot, limits, N=N, M=cfg.rk_steps, tol=min(cfg.ipopt_tol, 1e-8), max_iter=cfg.max_iter,
+                    hessian=cfg.hessian)
+    s_c, s_f = np.linspace(0, 1, len(coarse.X)), np.linspace(0, 1, N + 1)
+    X = np.column_stack([np.interp(s_f, s_c, coarse.X[:, j]) for j in range(coarse.X.shape[1])])
+    mid = (np.arange(N) + 0.5) / N
+    k = np.minimum((mid * len(coarse.U)).astype(int), len(coarse.U) - 1)
+    d = ocp.solve(x0, xf, coarse.T, X, coarse.U[k])
+    if not d.success:
+        raise SolverError(f"IPOPT {d.status}")
+    return d
 
 
 def _cubic_trajectory(robot, q0, qf, T, samples) -> Trajectory:
