@@ -134,10 +134,12 @@ def bench_exercises(args, report: dict):
         n = prob.robot.nq
         ref = reference(pid)
         runs, tm = [], None
-        for _ in range(args.repeat):
-            r_, t_ = timed(lambda: run_problem(prob))
-            runs.append(r_)
-            tm = t_ if tm is None else type(t_)(tm.wall + t_.wall, tm.cpu + t_.cpu)
+        with breakdown() as parts:
+            for _ in range(args.repeat):
+                r_, t_ = timed(lambda: run_problem(prob))
+                runs.append(r_)
+                tm = t_ if tm is None else type(t_)(tm.wall + t_.wall, tm.cpu + t_.cpu)
+        baselines_s = parts.get("toppra/ruckig", 0.0) / args.repeat
         run_ = runs[-1]
         stage_walls = {name: float(np.median([r.results[name].wall_time for r in runs])) for name in run_.results}
         opt = run_.results["optimal"]
@@ -145,7 +147,8 @@ def bench_exercises(args, report: dict):
         sw = switch_error(our_switches(opt.answers, n), ref["switches"])
         row = {"pid": pid, "n": n, "T_ref": ref["T"], "ref_wall": ref["wall"], "T": T, "err": abs(T - ref["T"]),
                "switch_err": sw, "method": opt.summary.get("method"), "stages": stage_walls,
-               "total": tm.median, "total_cpu": tm.cpu_median, "status": "ok" if run_.ok else "failed"}
+               "total": tm.median, "total_cpu": tm.cpu_median, "status": "ok" if run_.ok else "failed",
+               "baselines_in_optimal": baselines_s}
         # rockit, same problem, same run
         for N in (100, 400):
             rep = args.rockit_repeat if N == 100 else 1
@@ -199,13 +202,14 @@ def render_exercises(report) -> str:
                f"({report['rockit_import_s']:.2f} s) is excluded. Ratios > 1 mean rockit is slower than our "
                "whole optimal stage (multi-start + refinement + PMP check + plan + cubic).")
     out.append("")
-    head = ["exercise", "optimal", "replay", "track", "all stages", "rockit N=100", "rockit N=400",
+    head = ["exercise", "optimal", "(of which toppra/ruckig)", "replay", "track", "all stages", "rockit N=100", "rockit N=400",
             "rockit100 / optimal", "rockit400 / optimal", "reference solver"]
     body = []
     for r in rows:
         s = r["stages"]
         o = s.get("optimal", float("nan"))
-        body.append([r["pid"], f_s(o), f_s(s.get("replay")), f_s(s.get("track")), f_s(r["total"]),
+        body.append([r["pid"], f_s(o), f_s(r.get("baselines_in_optimal")) if r.get("baselines_in_optimal") else "-",
+                     f_s(s.get("replay")), f_s(s.get("track")), f_s(r["total"]),
                      f_s(r["rockit100"]["wall"]), f_s(r["rockit400"]["wall"]),
                      f_x(r["rockit100"]["wall"] / o), f_x(r["rockit400"]["wall"] / o), f_s(r["ref_wall"])])
     out += [table(head, body), ""]
@@ -293,13 +297,14 @@ def render_process(report) -> str:
 
 
 # ---- section 3: scaling of the optimal stage ---------------------------------------------------------
-def stage_profile(problem_path: str, grid: int | None) -> dict:
+def stage_profile(problem_path: str, grid: int | None, multistart: int | None = None) -> dict:
     """Run the optimal stage once with the breakdown timers; JSON-able summary."""
     from pipeline.problem import load_problem
     from pipeline.stages import optimal
 
     prob = load_problem(problem_path)
-    cfg = prob.config if grid is None else with_grid(prob.config, grid=grid)
+    changes = {k: v for k, v in (("grid", grid), ("multistart", multistart)) if v is not None}
+    cfg = with_grid(prob.config, **changes) if changes else prob.config
     with breakdown() as parts:
         c0, w0 = time.process_time(), time.perf_counter()
         res = optimal.run(prob, {}, cfg)
@@ -309,7 +314,7 @@ def stage_profile(problem_path: str, grid: int | None) -> dict:
     n = prob.robot.nq
     N = cfg.optimal.grid
     return {"status": res.status, "message": res.message, "wall": wall, "cpu": cpu, "parts": dict(parts),
-            "n": n, "N": N, "nlp_vars": 1 + (N + 1) * 2 * n + N * n, "ode_instructions": prob.robot.fn.ode.n_instructions(),
+            "n": n, "N": N, "multistart": cfg.optimal.multistart, "nlp_vars": 1 + (N + 1) * 2 * n + N * n, "ode_instructions": prob.robot.fn.ode.n_instructions(),
             "T": s.get("T_star"), "T_direct": (s.get("direct") or {}).get("T"), "method": s.get("method"),
             "pattern": s.get("pattern"), "bang_bang": s.get("bang_bang"),
             "pmp_ok": (s.get("pmp") or {}).get("ok"),
@@ -319,9 +324,10 @@ def stage_profile(problem_path: str, grid: int | None) -> dict:
             "direct_walls": [r.get("wall_time_s") for r in ms]}
 
 
-def stage_profile_subprocess(path, grid, timeout) -> dict:
+def stage_profile_subprocess(path, grid, timeout, multistart=None) -> dict:
     """stage_profile in a fresh process with a time limit (a runaway case must not eat the budget)."""
-    cmd = [sys.executable, str(HERE / "run.py"), "--stage-json", str(path)] + (["--grid", str(grid)] if grid else [])
+    cmd = [sys.executable, str(HERE / "run.py"), "--stage-json", str(path)] + (["--grid", str(grid)] if grid else []) \
+        + (["--multistart", str(multistart)] if multistart else [])
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
@@ -357,9 +363,11 @@ def bench_scaling(args, report: dict):
         for name, arm in robots.ARMS.items():
             if name in args.arms:
                 cases.append((f"{name} (benchmarks/robots.py)", robots.write_problem(arm, tmp), None))
-        for label, path, T_ref in cases:
-            say(f"[scaling] joints: {label}")
-            r = stage_profile_subprocess(path, None, args.timeout)
+        # default config for every robot (the 6R only with --full: ~8 min), then one start each
+        plan = [(c, None) for c in cases if "6r" not in c[0] or args.full] + [(c, 1) for c in cases]
+        for (label, path, T_ref), ms in plan:
+            say(f"[scaling] joints: {label}, multistart={ms or 'default'}")
+            r = stage_profile_subprocess(path, None, args.timeout, multistart=ms)
             r["label"] = label
             r["err"] = abs(r["T"] - T_ref) if T_ref is not None and r.get("T") is not None else None
             say(f"    {r['status']} wall {r.get('wall', float('nan')):.2f} s, {r.get('method')}, T={r.get('T')}")
@@ -370,7 +378,7 @@ def bench_scaling(args, report: dict):
 def _parts_cells(r):
     parts = r.get("parts", {})
     known = sum(parts.values())
-    cells = [f_s(parts.get(k)) for k in PART_ORDER if k != "toppra/ruckig"]
+    cells = [f_s(parts.get(k)) for k in PART_ORDER]
     cells.append(f_s(max(r.get("wall", float("nan")) - known, 0.0) if parts else float("nan")))
     return cells
 
@@ -383,9 +391,9 @@ def render_scaling(report) -> str:
                "Multi-start: every initial torque pattern of `pipeline.ocp.initial_guesses` (up to "
                "`config.optimal.multistart`) is solved.")
     out.append("")
-    out.append("### 3a. Grid size N (exercise 8, 2R; default is N = 30)")
+    out.append("### 3a. Grid size N (exercise 8, 2R)")
     out.append("")
-    head = ["N", "NLP vars", "stage wall", "CPU"] + [k for k in PART_ORDER if k != "toppra/ruckig"] + \
+    head = ["N", "NLP vars", "stage wall", "CPU"] + list(PART_ORDER) + \
            ["other", "starts ok", "IPOPT it", "T_direct err", "T err", "method"]
     body = []
     for r in report.get("scaling_N", []):
@@ -394,18 +402,21 @@ def render_scaling(report) -> str:
                      f_e(r.get("err_direct")), f_e(r.get("err")),
                      r.get("method") or f"{r.get('status')}: {r.get('message', '')}"])
     out += [table(head, body), ""]
-    out.append("### 3b. Number of joints (default config, N = 30)")
+    jrows = report.get("scaling_joints", [])
+    N0 = next((r.get("N") for r in jrows if r.get("N")), "?")
+    out.append(f"### 3b. Number of joints (default config, N = {N0}; then a single start, multistart = 1)")
     out.append("")
     out.append("The 3R planar and the 6R spatial arm are `ChainRobot.from_spec` chains (Pinocchio model, CasADi "
                "RNEA) written as problem YAML to a temporary folder and loaded with `load_problem`, i.e. the "
                "same path as a user's chain problem; kinematic data in `benchmarks/robots.py`. "
                "'ode instr' is the size of the CasADi ODE x' = f(x, Q) the NLP is built from.")
     out.append("")
-    head = ["robot", "n", "ode instr", "stage wall", "CPU"] + [k for k in PART_ORDER if k != "toppra/ruckig"] + \
+    head = ["robot", "n", "multistart", "ode instr", "stage wall", "CPU"] + list(PART_ORDER) + \
            ["other", "starts ok", "IPOPT it", "T [s]", "T err", "method", "PMP ok", "plan residual", "message"]
     body = []
-    for r in report.get("scaling_joints", []):
-        body.append([r["label"], r.get("n", "-"), r.get("ode_instructions", "-"), f_s(r.get("wall")), f_s(r.get("cpu"))] +
+    for r in jrows:
+        body.append([r["label"], r.get("n", "-"), r.get("multistart", "-"), r.get("ode_instructions", "-"),
+                     f_s(r.get("wall")), f_s(r.get("cpu"))] +
                     _parts_cells(r) +
                     [f"{r.get('converged', '-')}/{r.get('starts', '-')}", r.get("iterations", "-"),
                      f_T(r.get("T")) if r.get("T") is not None else "-", f_e(r.get("err")) if r.get("err") is not None else "n/a",
@@ -413,6 +424,12 @@ def render_scaling(report) -> str:
                      f_e(r.get("plan_residual")) if r.get("plan_residual") is not None else "-",
                      (r.get("message") or "").replace("|", "/")[:160]])
     out += [table(head, body), ""]
+    if not any("6r" in r["label"] and r.get("multistart") not in (None, 1) for r in jrows) and \
+            any("6r" in r["label"] for r in jrows):
+        out.append("The 6R arm with the default multi-start is not part of the default run (it takes minutes, "
+                   "almost all of it in the refinement; see benchmarks/README.md); `python benchmarks/run.py "
+                   "--full` adds that row.")
+        out.append("")
     return "\n".join(out)
 
 
@@ -518,14 +535,17 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats and grids (smoke run)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--sections", default="exercises,process,scaling,simcost,profile")
-    ap.add_argument("--timeout", type=float, default=150.0, help="per scaling case, seconds")
+    ap.add_argument("--timeout", type=float, default=240.0, help="per scaling case, seconds")
     ap.add_argument("--no-6r", action="store_true", help="skip the 6-joint arm")
     ap.add_argument("--stage-json", help=argparse.SUPPRESS)
     ap.add_argument("--grid", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--multistart", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--full", action="store_true",
+                    help="also run the 6R arm with the default multi-start (about 8 min on 2 cores)")
     args = ap.parse_args(argv)
 
     if args.stage_json:  # child mode of stage_profile_subprocess
-        print(json.dumps(stage_profile(args.stage_json, args.grid), default=float))
+        print(json.dumps(stage_profile(args.stage_json, args.grid, args.multistart), default=float))
         return 0
 
     args.repeat = 1 if args.quick else 3

@@ -111,14 +111,42 @@ def parse_items(items: list[dict]) -> list:
 
 
 def validate_items(items: list[dict]) -> list[tuple[str, str]]:
-    """Faults as (key, message), keys prefixed with ``stages.analysis``."""
-    from pipeline.problem import _pydantic_faults
+    """Faults as (key, message), keys like ``stages.analysis[1].c``, with "did you mean" hints."""
+    import difflib
 
+    from pipeline.problem import _short
+
+    models = {m.model_fields["kind"].annotation.__args__[0]: m for m in AnalysisItem.__origin__.__args__}
     try:
         parse_items(items)
         return []
     except ValidationError as exc:
-        out = []
-        for k, m in _pydantic_faults(exc, None):
-            out.append(("stages.analysis" + ("" if k.startswith("[") else ".") + k, m))
+        out, seen = [], set()
+        for e in exc.errors():
+            loc = list(e["loc"])
+            idx = loc[0] if loc and isinstance(loc[0], int) else None
+            kind = loc[1] if len(loc) > 1 and loc[1] in models else None
+            rest = loc[2:] if kind else loc[1:]
+            key = "stages.analysis" + (f"[{idx}]" if idx is not None else "") + "".join(
+                f"[{p}]" if isinstance(p, int) else f".{p}" for p in rest)
+            if e["type"] == "union_tag_invalid":
+                tag = e.get("ctx", {}).get("tag", "?")
+                hint = difflib.get_close_matches(str(tag), list(models), n=1)
+                key += ".kind"
+                msg = f"unknown kind {tag!r}" + (f", did you mean '{hint[0]}'?" if hint else
+                                                 f" (known: {', '.join(models)})")
+            elif e["type"] == "union_tag_not_found":
+                key += ".kind"
+                msg = f"required key is missing (one of: {', '.join(models)})"
+            elif e["type"] == "extra_forbidden":
+                fields = list(models[kind].model_fields) if kind else []
+                hint = difflib.get_close_matches(str(rest[-1]), fields, n=1)
+                msg = "unknown key" + (f", did you mean '{hint[0]}'?" if hint else f" (allowed: {', '.join(fields)})")
+            elif e["type"] == "missing":
+                msg = "required key is missing"
+            else:
+                msg = f"{e['msg'][0].lower()}{e['msg'][1:]} (got {_short(e.get('input'))})"
+            if key not in seen:
+                seen.add(key)
+                out.append((key, msg))
         return out

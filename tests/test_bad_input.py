@@ -92,3 +92,16 @@ def test_one_bad_file_stops_all_before_running(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", str(ROOT / "problems" / "exercise_06.yaml"), str(bad), "--out", str(out)]) == 2
     assert not out.exists()
+
+
+def test_analysis_items_get_key_paths_and_hints(tmp_path, capsys):
+    text = (ROOT / "problems" / "exercise_01.yaml").read_text()
+    text = text.replace("kind: second_order, label: a", "kind: second_ordr, label: a")
+    text = text.replace("label: b, m: 1, c: 2", "label: b, m: 1, cc: 2")
+    f = tmp_path / "a.yaml"
+    f.write_text(text)
+    assert main(["run", str(f), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"{f}: stages.analysis[0].kind: unknown kind 'second_ordr', did you mean 'second_order'?" in err
+    assert f"{f}: stages.analysis[1].cc: unknown key, did you mean 'c'?" in err
+    assert f"{f}: stages.analysis[1].c: required key is missing" in err
