@@ -256,12 +256,51 @@ def bench_process(args, report: dict):
                 rockit_json = json.loads(proc.stdout.strip().splitlines()[-1])
             except (ValueError, IndexError):
                 rockit_json = {"error": proc.stderr[-300:]}
+        # where the process's time goes: imports alone, then one run under cProfile
+        _, t_imp = timed_subprocess([sys.executable, "-c", IMPORTS], repeat=args.process_repeat, cwd=ROOT, env=env)
+        _, t_py = timed_subprocess([sys.executable, "-c", "pass"], repeat=args.process_repeat, cwd=ROOT, env=env)
+        prof = Path(tmp) / "cli.prof"
+        w0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "cProfile", "-o", str(prof)] + cmd_p[1:], cwd=ROOT, env=env,
+                       capture_output=True, text=True)
+        prof_wall = time.perf_counter() - w0
+        parts = _process_parts(prof)
     ex8 = next((r for r in report.get("exercises", []) if r["pid"] == "exercise_08"), None)
+    report["process_parts"] = {"interpreter": t_py.median, "imports": t_imp.median, "profiled_wall": prof_wall,
+                               "parts": parts}
     report["process"] = {"pipeline": {"wall": tp.wall, "cpu": tp.cpu, "rc": rc_p},
                          "rockit_process": {"wall": tr.wall, "cpu": tr.cpu, "rc": rc_r, "solve": rockit_json},
                          "rockit_inprocess": None if ex8 is None else ex8["rockit100"]}
     say(f"    pipeline process {tp.median:.2f} s (rc {rc_p}); rockit process {tr.median:.2f} s; "
         f"rockit solve incl. setup {rockit_json.get('wall_time_s', float('nan')):.2f} s")
+
+
+IMPORTS = ("import pipeline.cli, pipeline.problem, pipeline.runner, pipeline.stages.optimal, pipeline.stages.replay, "
+           "pipeline.stages.track, pipeline.report.render")
+PROCESS_PARTS = (("cli.py", "_run", "pipeline CLI _run (everything after interpreter start + `import pipeline.cli`)"),
+                 ("problem.py", "load_problem", "load_problem (validation, robot build)"),
+                 ("runner.py", "run_problem", "run_problem (all stages)"),
+                 ("optimal.py", "run", "  stage optimal"),
+                 ("replay.py", "run", "  stage replay"),
+                 ("track.py", "run", "  stage track"),
+                 ("runner.py", "write_results", "write_results (summary.json, report)"),
+                 ("figures.py", "all_figures", "  figures (matplotlib SVG), incl. importing matplotlib"),
+                 ("render.py", "<module>", "  import of pipeline.report.render (jinja2, matplotlib)"))
+
+
+def _process_parts(prof_path) -> list:
+    """Cumulative times of PROCESS_PARTS in a cProfile dump (profiler overhead included)."""
+    try:
+        st = pstats.Stats(str(prof_path))
+    except (OSError, TypeError, ValueError):
+        return []
+    out = []
+    for fname, func, label in PROCESS_PARTS:
+        cum = sum(v[3] for (f, _, fn), v in st.stats.items() if f.endswith(f"pipeline/{fname}") or
+                  f.endswith(f"pipeline/stages/{fname}") or f.endswith(f"pipeline/report/{fname}")
+                  if fn == func)
+        out.append((label, cum))
+    return out
 
 
 def render_process(report) -> str:
@@ -288,6 +327,13 @@ def render_process(report) -> str:
             ["rockit N=100, M=2 (solve incl. setup, in that process)", f_s(solve), "-", f_x(solve / pw), "-"],
             ["rockit N=100, M=2 (solve incl. setup, section 1)", f_s(inproc), "-", f_x(inproc / pw), "-"]]
     out += [table(head, rows), ""]
+    pp = report.get("process_parts")
+    if pp:
+        out.append(f"Where the pipeline process's time goes: bare interpreter start {pp['interpreter']:.3f} s; "
+                   f"`python -c \"{IMPORTS}\"` {pp['imports']:.2f} s (median). One more run under cProfile "
+                   f"({pp['profiled_wall']:.2f} s wall with the profiler's overhead), cumulative times:")
+        out.append("")
+        out += [table(["part", "cumulative [s]"], [[lbl, f_s(v)] for lbl, v in pp["parts"]]), ""]
     verdict = "faster" if pw < solve else "slower"
     out.append(f"**The whole pipeline process is {verdict} than a single rockit solve (setup + solve): "
                f"ratio rockit/pipeline = {solve / pw:.2f} (process vs process: {rw / pw:.2f}).** "

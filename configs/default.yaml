@@ -9,7 +9,9 @@ optimal:
   refine: true          # multi-phase shooting on the switching times after the direct solve
   refine_margin: 0.005  # ... of every distinct structure whose direct T is within 0.5 % of the best (the
                         # grid over-estimates each structure by ~0.2 %: a structure 0.5 % slower is not refined)
-  refine_steps: 64      # RK6 steps per bang-bang phase of the refinement (error ~ (tau/64)^6)
+  refine_steps: 64      # RK6 steps per bang-bang phase of the refinement (error ~ (tau/64)^6) ...
+  refine_max_step: 2.5e-3  # ... doubled until the step is below this (s): long phases of unstable plants
+  goal_tol: 1.0e-6      # the plan must reach the goal within this (relative to the state scale)
   refine_tol: 1.0e-13
   saturation_tol: 1.0e-3
   max_transition: 2      # a longer interior run is a singular / unconstrained arc: not bang-bang

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Union
 
-from pydantic import Field, TypeAdapter, ValidationError
+from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
 from pipeline.problem import Quantity, Strict
 
@@ -14,7 +14,7 @@ class SecondOrderItem(Strict):
     damping class, x(t_eval)."""
     kind: Literal["second_order"]
     label: str = ""
-    m: float = 1.0
+    m: float = Field(1.0, gt=0)
     c: float
     k: float
     kP: float = 0.0
@@ -27,7 +27,7 @@ class SecondOrderItem(Strict):
 class RealFormItem(Strict):
     """Complex-root response written in real form (15.30)-(15.32) (Example 390)."""
     kind: Literal["real_form"]
-    m: float = 1.0
+    m: float = Field(1.0, gt=0)
     c: float
     k: float
     x0: float = 1.0
@@ -38,7 +38,7 @@ class RealFormItem(Strict):
 class SteadyStateItem(Strict):
     """Step response of m x''+c x'+k x = f, f = -kP e - kD x' (exercise 2)."""
     kind: Literal["steady_state"]
-    m: float
+    m: float = Field(gt=0)
     c: float
     k: float
     kP: float
@@ -50,7 +50,7 @@ class SteadyStateItem(Strict):
 class PidPolesItem(Strict):
     """PID gains matching (l^2 + 2 xi w l + w^2)(l + beta) (exercise 3)."""
     kind: Literal["pid_pole_placement"]
-    m: float
+    m: float = Field(gt=0)
     c: float
     k: float
     xi: float
@@ -71,9 +71,15 @@ class ErrorDynamicsItem(Strict):
     """Eigenvalues of (15.36) for diagonal gains kP, kD; for one joint also the roots of
     (15.46) against the printed (15.48)."""
     kind: Literal["error_dynamics"]
-    kP: list[float]
-    kD: list[float]
+    kP: list[float] = Field(min_length=1)
+    kD: list[float] = Field(min_length=1)
     label: str = ""
+
+    @model_validator(mode="after")
+    def _same_length(self):
+        if len(self.kP) != len(self.kD):
+            raise ValueError(f"kP and kD need the same length (got {len(self.kP)} and {len(self.kD)})")
+        return self
 
 
 class ControlLawItem(Strict):
@@ -144,6 +150,10 @@ def validate_items(items: list[dict]) -> list[tuple[str, str]]:
                 msg = "unknown key" + (f", did you mean '{hint[0]}'?" if hint else f" (allowed: {', '.join(fields)})")
             elif e["type"] == "missing":
                 msg = "required key is missing"
+            elif e["type"] == "greater_than":
+                msg = f"must be > {e['ctx']['gt']} (got {_short(e.get('input'))})"
+            elif e["type"] == "value_error":
+                msg = str(e.get("ctx", {}).get("error", e["msg"]))
             else:
                 msg = f"{e['msg'][0].lower()}{e['msg'][1:]} (got {_short(e.get('input'))})"
             if key not in seen:

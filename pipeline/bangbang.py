@@ -17,6 +17,7 @@ is exact to integrator tolerance, not to the grid.
 from __future__ import annotations
 
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -121,7 +122,7 @@ def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: in
 @dataclass(frozen=True)
 class Refined:
     """Exact bang-bang optimum: ``structure`` with refined durations, its final-state residual
-    (RK6 shooting, inf-norm), iterations, wall time."""
+    (RK6 shooting, inf-norm relative to the state scale), iterations, wall time."""
 
     structure: Structure
     T: float
@@ -133,9 +134,13 @@ class Refined:
     dropped: list = field(default_factory=list)
 
 
+_PHASE_MAPS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
 def _phase_map(robot, steps: int) -> ca.Function:
-    """``Phi(x, u, tau)``: the state after tau seconds of constant torque u (RK6, ``steps``)."""
-    cache = robot.__dict__.setdefault("_phase_maps", {})
+    """``Phi(x, u, tau)``: the state after tau seconds of constant torque u (RK6, ``steps``);
+    built once per model and step count (a module-level cache that does not touch the model)."""
+    cache = _PHASE_MAPS.setdefault(robot, {})
     if steps not in cache:
         n = robot.nq
         step = rk_step(robot.fn.ode, 2 * n, n, 1, "rk6")
@@ -145,22 +150,29 @@ def _phase_map(robot, steps: int) -> ca.Function:
     return cache[steps]
 
 
-def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float) -> Refined:
+def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float, max_step: float = 2.5e-3,
+           x_scale=None) -> Refined:
     """Multi-phase shooting on the phase durations (module docstring).
 
-    Every phase is integrated by ``steps`` RK6 steps of length tau_j / steps (one CasADi
-    function, built once per model and reused for every phase and structure); the global error
-    is ~ (tau_j / steps)^6, below 1e-13 here for 64 steps.
+    Phase j is integrated by RK6 with ``steps`` steps, doubled until the step tau_j/steps is
+    below ``max_step`` (s) for the guessed duration: single shooting through a long phase of
+    an unstable plant amplifies the local error, so long phases get proportionally more steps.
+    Unknowns are the durations over their guessed total, and the final-state conditions are
+    divided by ``x_scale`` (the typical size of each state), so tolerances are relative.
     """
     J = len(guess.durations)
     limits = np.asarray(limits, float)
-    phase = _phase_map(robot, steps)
-    tau = ca.MX.sym("tau", J)
+    T0 = max(float(np.sum(guess.durations)), 1e-300)
+    xs = np.ones(len(x0)) if x_scale is None else np.asarray(x_scale, float)
+    sigma = ca.MX.sym("sigma", J)
     x = ca.DM(x0)
     for j in range(J):
-        x = phase(x, ca.DM(guess.signs[j] * limits), tau[j])
-    g = x - ca.DM(xf)
-    nlp = {"x": tau, "f": ca.sum1(tau), "g": g}
+        m = steps
+        while guess.durations[j] / m > max_step and m < 64 * steps:
+            m *= 2
+        x = _phase_map(robot, m)(x, ca.DM(guess.signs[j] * limits), T0 * sigma[j])
+    g = (x - ca.DM(xf)) / ca.DM(xs)
+    nlp = {"x": sigma, "f": ca.sum1(sigma), "g": g}
     # quasi-Newton Hessian: exact second derivatives through the folded RK6 cost more than they
     # save on a problem with a handful of unknowns; convergence to tol is still reached.
     opts = {"print_time": False,
@@ -169,11 +181,11 @@ def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float) -
                       "hessian_approximation": "limited-memory"}}
     solver = ca.nlpsol("refine", "ipopt", nlp, opts)
     tic = time.perf_counter()
-    sol = solver(x0=guess.durations, lbx=0, ubx=np.inf, lbg=0, ubg=0)
+    sol = solver(x0=guess.durations / T0, lbx=0, ubx=np.inf, lbg=0, ubg=0)
     wall = time.perf_counter() - tic
     st = solver.stats()
-    d = np.array(sol["x"]).ravel()
-    res = float(np.max(np.abs(np.array(sol["g"]))))
+    d = np.array(sol["x"]).ravel() * T0
+    res = float(np.max(np.abs(np.array(sol["g"]))))  # relative to the state scale
     # phases that collapsed to zero length are removed; equal neighbours merged
     keep = d > 1e-12 * max(d.sum(), 1e-300)
     signs, durs = guess.signs[keep], d[keep]

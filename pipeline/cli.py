@@ -1,7 +1,7 @@
 """Command line: ``pipeline run FILE... [--out DIR] [--verbose]`` and ``pipeline list``.
 
 Exit status: 0 success; 2 invalid input (nothing written); 3 a stage failed (its report is
-written and shows the failure); 1 an internal error.
+written and shows the failure), or with --strict ended with a warning; 1 an internal error.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="numerical settings (default: configs/default.yaml)")
     r.add_argument("--no-index", action="store_true", help="do not rewrite OUT/index.{md,html}")
     r.add_argument("--verbose", "-v", action="store_true", help="show tracebacks and solver detail")
+    r.add_argument("--strict", action="store_true", help="exit 3 also when a stage ends with a warning "
+                                                          "(e.g. a failed maximum-principle check)")
     r.add_argument("--quiet", "-q", action="store_true", help="print only errors")
     ls = sub.add_parser("list", help="list the shipped problems and their titles",
                         description="List problems/*.yaml with their titles.")
@@ -97,11 +99,13 @@ def _run(args) -> int:
         folder = write_results(run, args.out)
         written.append((prob, run))
         say(f"    report    {folder / 'report.html'} ({run.wall_time:.2f} s)")
-        if not run.ok:
-            status = EXIT_STAGE
-            for name, r in run.results.items():
-                if not r.ok:
-                    print(f"{prob.path}: stages.{name}: failed: {r.message}", file=sys.stderr)
+        for name, r in run.results.items():
+            if r.status == "failed" or (r.status == "warning" and args.strict):
+                status = EXIT_STAGE
+            if r.status != "ok":
+                print(f"{prob.path}: stages.{name}: {r.status}: {r.message}", file=sys.stderr)
+                if args.verbose and "traceback" in r.extras:
+                    print(r.extras["traceback"], file=sys.stderr)
     if not args.no_index:
         from pipeline.index import update_index
 

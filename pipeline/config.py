@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT_CONFIG = CONFIG_DIR / "default.yaml"
@@ -16,22 +16,24 @@ class _Strict(BaseModel):
 
 
 class OptimalConfig(_Strict):
-    grid: int = Field(24, ge=4, description="intervals of the direct transcription (structure search)")
-    multistart: int = Field(8, ge=1, le=64, description="initial guesses tried, best refined optimum kept")
-    rk_steps: int = Field(1, ge=1, description="RK4 substeps per direct interval")
+    grid: StrictInt = Field(24, ge=4, description="intervals of the direct transcription (structure search)")
+    multistart: StrictInt = Field(8, ge=1, le=64, description="initial guesses tried, best refined optimum kept")
+    rk_steps: StrictInt = Field(1, ge=1, description="RK4 substeps per direct interval")
     hessian: Literal["limited-memory", "exact"] = "limited-memory"
     ipopt_tol: float = Field(1e-6, gt=0, description="direct NLP tolerance (it only has to find the structure)")
-    max_iter: int = Field(1000, ge=1)
-    refine: bool = True
+    max_iter: StrictInt = Field(1000, ge=1)
+    refine: StrictBool = True
     refine_margin: float = Field(0.005, ge=0, description="refine structures whose direct T is within this of the best")
-    refine_steps: int = Field(64, ge=4, description="RK6 steps per bang-bang phase in the refinement")
+    refine_steps: StrictInt = Field(64, ge=4, description="RK6 steps per bang-bang phase in the refinement")
+    refine_max_step: float = Field(2.5e-3, gt=0, description="s; longer phases get more RK6 steps")
+    goal_tol: float = Field(1e-6, gt=0, description="largest accepted |x(T) - xf| / state scale of the plan")
     refine_tol: float = Field(1e-13, gt=0)
     saturation_tol: float = Field(1e-3, gt=0, description="|u|/limit above 1 - tol counts as bang")
-    max_transition: int = Field(2, ge=1, description="longest non-bang run (intervals) accepted as one switch")
-    fallback_grid: int = Field(120, ge=8, description="direct grid when the optimum is not bang-bang")
-    verify_rtol: float = Field(1e-12, gt=0, description="DOP853 rtol of the independent re-integration")
-    pmp_check: bool = True
-    baseline_gridpoints: int = Field(200, ge=10, description="TOPP-RA grid of the baselines")
+    max_transition: StrictInt = Field(2, ge=1, description="longest non-bang run (intervals) accepted as one switch")
+    fallback_grid: StrictInt = Field(120, ge=8, description="direct grid when the optimum is not bang-bang")
+    verify_rtol: float = Field(1e-12, gt=0, le=1e-6, description="rtol of the independent re-integration")
+    pmp_check: StrictBool = True
+    baseline_gridpoints: StrictInt = Field(200, ge=10, description="TOPP-RA grid of the baselines")
 
 
 class SimulateConfig(_Strict):
@@ -39,12 +41,12 @@ class SimulateConfig(_Strict):
     method: Literal["DOP853", "Radau", "RK45", "LSODA"] = Field("DOP853", description="scipy backend only")
     rtol: float = Field(1e-12, gt=0, le=1e-3)
     atol: float = Field(1e-13, gt=0)
-    samples: int = Field(400, ge=10, description="output samples per run (plots, peaks)")
+    samples: StrictInt = Field(400, ge=10, description="output samples per run (plots, peaks)")
 
 
 class ReportConfig(_Strict):
-    figures: bool = True
-    html: bool = True
+    figures: StrictBool = True
+    html: StrictBool = True
 
 
 class Config(_Strict):

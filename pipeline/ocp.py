@@ -68,16 +68,18 @@ def rk4_step(ode: ca.Function, nx: int, nu: int, M: int) -> ca.Function:
 
 
 def time_estimate(robot, x0, xf, limits) -> float:
-    """Rough rest-to-rest time: each joint as a double integrator with its diagonal inertia and
-    the torque left after gravity, the slowest joint deciding. Used only as an initial guess."""
+    """Rough motion time: each joint as a double integrator with its diagonal inertia and the
+    torque left after gravity, the slowest joint deciding; moving boundary states add the time
+    to brake or reach them. Used only as an initial guess and to scale the NLP."""
     n = robot.nq
-    q0, qf = x0[:n], xf[:n]
+    q0, qf, v0, vf = x0[:n], xf[:n], x0[n:], xf[n:]
     Ts = []
     for q in (q0, qf, (q0 + qf) / 2):
         D, G = np.diag(robot.D(q)), robot.G(q)
-        spare = np.maximum(limits - np.abs(G), 0.1 * limits)
-        Ts.append(np.max(2 * np.sqrt(np.abs(qf - q0) * D / spare)))
-    return float(max(Ts))
+        a = np.maximum(limits - np.abs(G), 0.1 * limits) / D
+        Ts.append(np.max(2 * np.sqrt(np.abs(qf - q0) / a) + (np.abs(v0) + np.abs(vf)) / a))
+    T = float(max(Ts))
+    return T if T > 0 else 1.0
 
 
 class DirectOCP:
@@ -92,36 +94,56 @@ class DirectOCP:
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
         self.limits = np.asarray(limits, float)
         F = rk4_step(robot.fn.ode, self.nx, n, M).map(N)
-        T = ca.MX.sym("T")
-        X = ca.MX.sym("X", self.nx, N + 1)
-        U = ca.MX.sym("U", n, N)
-        gaps = F(X[:, :-1], U, ca.repmat(T / N, 1, N)) - X[:, 1:]
-        nlp = {"x": ca.vertcat(T, ca.vec(X), ca.vec(U)), "f": T, "g": ca.vec(gaps)}
+        # scaled unknowns, so that IPOPT's tolerances are relative whatever the units and sizes:
+        # T = Tref tau, X = xs * Xs, U = Qmax * Us, gaps divided by xs; (Tref, xs) are parameters
+        tau = ca.MX.sym("tau")
+        Xs = ca.MX.sym("X", self.nx, N + 1)
+        Us = ca.MX.sym("U", n, N)
+        p = ca.MX.sym("p", 1 + self.nx)
+        Tref, xs = p[0], p[1:]
+        X = Xs * ca.repmat(xs, 1, N + 1)
+        U = Us * ca.repmat(ca.DM(self.limits), 1, N)
+        gaps = (F(X[:, :-1], U, ca.repmat(Tref * tau / N, 1, N)) - X[:, 1:]) / ca.repmat(xs, 1, N)
+        nlp = {"x": ca.vertcat(tau, ca.vec(Xs), ca.vec(Us)), "f": tau, "g": ca.vec(gaps), "p": p}
         opts = {"expand": True, "print_time": False, "show_eval_warnings": False,
                 "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
                           "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
                           "hessian_approximation": hessian}}
         self.solver = ca.nlpsol("direct", "ipopt", nlp, opts)
 
+    @staticmethod
+    def state_scale(x0, xf, T0: float) -> np.ndarray:
+        """Typical size of each state: the joint's travel (or a tenth of the largest travel for a
+        joint that returns to where it started, or what a boundary speed covers in T0/2) and the
+        speed that covers it in T0/2 (or the largest boundary speed)."""
+        n = len(x0) // 2
+        x0, xf = np.asarray(x0, float), np.asarray(xf, float)
+        dq = np.abs(xf[:n] - x0[:n])
+        vb = np.maximum(np.abs(x0[n:]), np.abs(xf[n:]))
+        qs = np.maximum.reduce([dq, np.full(n, 0.1 * float(np.max(dq))), vb * T0 / 2])
+        qs = np.maximum(qs, max(float(np.max(qs)) * 1e-3, 1e-12))
+        return np.concatenate([qs, np.maximum(2 * qs / T0, vb)])
+
     def solve(self, x0, xf, T0: float, X_guess: np.ndarray, U_guess: np.ndarray) -> DirectSolution:
         """Solve from a guess: ``X_guess`` (N+1, 2n), ``U_guess`` (N, n), ``T0`` s."""
         N, nx, n, lim = self.N, self.nx, self.n, self.limits
-        w0 = np.concatenate([[T0], X_guess.ravel(), np.asarray(U_guess).ravel()])
-        lbx = np.concatenate([[1e-3 * T0], -np.inf * np.ones(nx * (N + 1)), np.tile(-lim, N)])
-        ubx = np.concatenate([[100 * T0], np.inf * np.ones(nx * (N + 1)), np.tile(lim, N)])
-        lbx[1:1 + nx] = ubx[1:1 + nx] = x0            # X[:, 0] = x0
-        lbx[1 + N * nx:1 + (N + 1) * nx] = ubx[1 + N * nx:1 + (N + 1) * nx] = xf  # X[:, N] = xf
+        xs = self.state_scale(x0, xf, T0)
+        w0 = np.concatenate([[1.0], (X_guess / xs[None, :]).ravel(), (np.asarray(U_guess) / lim[None, :]).ravel()])
+        lbx = np.concatenate([[1e-3], -np.inf * np.ones(nx * (N + 1)), -np.ones(n * N)])
+        ubx = np.concatenate([[100.0], np.inf * np.ones(nx * (N + 1)), np.ones(n * N)])
+        lbx[1:1 + nx] = ubx[1:1 + nx] = np.asarray(x0) / xs            # X[:, 0] = x0
+        lbx[1 + N * nx:1 + (N + 1) * nx] = ubx[1 + N * nx:1 + (N + 1) * nx] = np.asarray(xf) / xs  # X[:, N] = xf
         tic = time.perf_counter()
         try:
-            sol = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+            sol = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0, ubg=0, p=np.concatenate([[T0], xs]))
         except RuntimeError as exc:  # CasADi raises on evaluation errors
             raise SolverError(f"direct OCP: {exc}") from None
         wall = time.perf_counter() - tic
         st = self.solver.stats()
         wv = np.array(sol["x"]).ravel()
-        T = float(wv[0])
-        Xs = wv[1:1 + nx * (N + 1)].reshape(N + 1, nx)
-        Us = wv[1 + nx * (N + 1):].reshape(N, n)
+        T = float(wv[0]) * T0
+        Xs = wv[1:1 + nx * (N + 1)].reshape(N + 1, nx) * xs[None, :]
+        Us = wv[1 + nx * (N + 1):].reshape(N, n) * lim[None, :]
         return DirectSolution(T, np.linspace(0, T, N + 1), Xs, Us, int(st.get("iter_count", -1)),
                               str(st.get("return_status")), wall, bool(st.get("success")))
 

@@ -92,9 +92,9 @@ class ControllerSpec(Strict):
     law: Literal["ctc", "pd", "ff_pd", "modified_pd", "pid"]
     omega: Annotated[float, Field(gt=0)] | list[Annotated[float, Field(gt=0)]] | None = None
     xi: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
-    kP: float | list[float] | None = None
-    kD: float | list[float] | None = None
-    kI: float | list[float] | None = None
+    kP: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
+    kD: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
+    kI: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
     saturate: bool = False
 
     @model_validator(mode="after")
@@ -293,6 +293,7 @@ def load_problem(path: str | Path, config_path: str | Path | None = None) -> Loa
         faults.append(("task", "a task needs a robot"))
     if robot is not None and spec.task is not None:
         _check_task(spec, robot, faults)
+        _check_inertia(spec, robot, plant, faults)
     st = spec.stages
     if any(getattr(st, k) is not None for k in ("optimal", "reference", "replay", "track")):
         for need in ("robot", "task"):
@@ -316,8 +317,8 @@ def load_problem(path: str | Path, config_path: str | Path | None = None) -> Loa
         for i, sp in enumerate(st.reference.setpoints):
             if len(sp.q) != robot.nq:
                 faults.append((f"stages.reference.setpoints[{i}].q", f"needs {robot.nq} value(s) (got {len(sp.q)})"))
-        if spec.robot is not None and spec.robot.torque_limits is None and spec.stages.optimal is not None:
-            faults.append(("robot.torque_limits", "required by the optimal stage"))
+    if spec.robot is not None and spec.robot.torque_limits is None and spec.stages.optimal is not None:
+        faults.append(("robot.torque_limits", "required by the optimal stage"))
     if spec.stages.analysis is not None:
         from pipeline.analysis_spec import validate_items
 
@@ -344,25 +345,64 @@ def _build_robots(spec: Problem, path: Path, faults):
         faults.append(("robot.model", f"unknown model {r.model!r}" + (f", did you mean '{hint[0]}'?" if hint
                                                                       else f" (known: {', '.join(MODEL_NAMES)})")))
         return None, None
+    key = {"urdf": "robot.urdf", "chain": "robot.chain"}.get(r.model, "robot.params")
+    bad = _physical_faults(r.params, "robot.params")
+    if bad:
+        faults.extend(bad)
+        return None, None
     try:
         robot = build_robot(r.model, r.params, chain=r.chain, urdf=r.urdf, base_dir=path.parent)
     except ModelError as exc:
-        faults.append(("robot.params", str(exc)))
+        faults.extend((key, line) for line in str(exc).splitlines() if line.strip())
         return None, None
     for k in spec.perturbation.params:
         if k not in robot.params:
             hint = difflib.get_close_matches(k, list(robot.params), n=1)
             faults.append((f"perturbation.params.{k}", "not a parameter of the model" +
                            (f", did you mean '{hint[0]}'?" if hint else f" (known: {', '.join(robot.params)})")))
+    bad = _physical_faults(spec.perturbation.params, "perturbation.params")
+    faults.extend(bad)
     try:
-        plant = robot.with_params(**{k: v for k, v in spec.perturbation.params.items() if k in robot.params})
+        plant = None if bad else robot.with_params(
+            **{k: v for k, v in spec.perturbation.params.items() if k in robot.params})
     except ModelError as exc:
-        faults.append(("perturbation.params", str(exc)))
+        faults.extend(("perturbation.params", line) for line in str(exc).splitlines() if line.strip())
         plant = None
     n = robot.nq
     if r.torque_limits is not None and len(r.torque_limits) != n:
         faults.append(("robot.torque_limits", f"needs {n} value(s), one per joint (got {len(r.torque_limits)})"))
     return robot, plant
+
+
+# masses, lengths and inertias must be physical; springs and dampers must not feed energy in
+_POSITIVE = ("m", "l")          # names starting with these (m, m1, l2, ...) must be > 0
+_NONNEGATIVE = ("I", "r", "c", "k", "mass_scale")
+
+
+def _physical_faults(params: dict, prefix: str) -> list[tuple[str, str]]:
+    out = []
+    for k, v in params.items():
+        base = k.rstrip("0123456789")
+        if base in _POSITIVE and not v > 0:
+            out.append((f"{prefix}.{k}", f"must be > 0 (got {v:g})"))
+        elif base in _NONNEGATIVE and not v >= 0:
+            out.append((f"{prefix}.{k}", f"must be >= 0 (got {v:g})"))
+    return out
+
+
+def _check_inertia(spec: Problem, robot, plant, faults):
+    """D(q) must be symmetric positive definite at the start and the goal, for model and plant."""
+    for who, r in (("robot.params", robot), ("perturbation.params", plant)):
+        if r is None:
+            continue
+        for side in ("start", "goal"):
+            q = getattr(spec.task, side).q
+            if len(q) != r.nq:
+                continue
+            ev = np.linalg.eigvalsh(0.5 * (r.D(q) + r.D(q).T))
+            if not np.all(ev > 0):
+                faults.append((who, f"inertia matrix D(q) is not positive definite at the {side} "
+                                    f"(eigenvalues {np.round(ev, 6).tolist()})"))
 
 
 def _check_task(spec: Problem, robot, faults):

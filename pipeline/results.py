@@ -20,7 +20,9 @@ class StageResult:
     Attributes
     ----------
     stage : str                  'optimal', 'replay', 'track', 'analysis'
-    status : 'ok' | 'failed'
+    status : 'ok' | 'warning' | 'failed'
+        'warning': a result was produced but a check on it did not pass (the message says which);
+        the report shows it and ``pipeline run --strict`` exits non-zero on it
     message : str                why it failed, or notes worth reading
     wall_time : float            s, the stage's own computation
     answers : dict               answer keys this stage contributes (exercises.md names)
@@ -31,7 +33,7 @@ class StageResult:
     """
 
     stage: str
-    status: Literal["ok", "failed"]
+    status: Literal["ok", "warning", "failed"]
     message: str = ""
     wall_time: float = 0.0
     answers: dict[str, Any] = field(default_factory=dict)
@@ -42,7 +44,8 @@ class StageResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == "ok"
+        """Usable by later stages: 'ok' or 'warning'."""
+        return self.status != "failed"
 
 
 def failed(stage: str, message: str, wall_time: float = 0.0) -> StageResult:

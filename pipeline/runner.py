@@ -45,6 +45,11 @@ class Run:
         return all(r.ok for r in self.results.values())
 
     @property
+    def status(self) -> str:
+        st = [r.status for r in self.results.values()]
+        return "failed" if "failed" in st else "warning" if "warning" in st else "ok"
+
+    @property
     def answers(self) -> dict:
         out = {}
         for r in self.results.values():
@@ -78,6 +83,11 @@ def run_problem(problem: LoadedProblem, progress: Callable[[str, str], None] | N
             res = mod.run(problem, inputs, problem.config)
         except PipelineError as exc:
             res = failed(name, str(exc), time.perf_counter() - t0)
+        except Exception as exc:  # a bug or an unforeseen solver error: the batch and the report go on
+            import traceback
+
+            res = failed(name, f"internal error: {type(exc).__name__}: {exc}", time.perf_counter() - t0)
+            res.extras["traceback"] = traceback.format_exc()
         run.results[name] = res
         if progress:
             progress(name, f"{res.status} in {time.perf_counter() - t0:.2f} s" + (f": {res.message}" if res.message else ""))
@@ -119,7 +129,7 @@ def summary_dict(run: Run) -> dict:
     return to_json({
         "problem": p.id, "title": p.spec.title, "source": p.spec.source,
         "assumptions": list(p.spec.assumptions), "notes": list(p.spec.notes),
-        "status": "ok" if run.ok else "failed",
+        "status": run.status,
         "stages": stages, "answers": run.answers,
         "misprints": [m.to_dict() for m in run.misprints],
         "wall_time_s": run.wall_time,

@@ -27,7 +27,7 @@ def parse_quantity(value: float | int | str) -> float:
         raise ValueError(f"expected a number, got {value!r}")
     if isinstance(value, (int, float)):
         if not math.isfinite(value):
-            raise ValueError(f"must be finite, got {value!r}")
+            raise ValueError("must be finite")
         return float(value)
     if not isinstance(value, str):
         raise ValueError(f"expected a number or a string like '45 deg', got {value!r}")

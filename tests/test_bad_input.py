@@ -105,3 +105,34 @@ def test_analysis_items_get_key_paths_and_hints(tmp_path, capsys):
     assert f"{f}: stages.analysis[0].kind: unknown kind 'second_ordr', did you mean 'second_order'?" in err
     assert f"{f}: stages.analysis[1].cc: unknown key, did you mean 'c'?" in err
     assert f"{f}: stages.analysis[1].c: required key is missing" in err
+
+
+@pytest.mark.parametrize("edit, pattern", [
+    (("params: {m: 1.01}", "params: {m: -1.01}"), r"perturbation\.params\.m: must be > 0 \(got -1\.01\)"),
+    (("params: {m: 1.0, l: 1.0, c: 0.0, g: 9.81}", "params: {m: 1.0, l: 0, c: 0.0, g: 9.81}"),
+     r"robot\.params\.l: must be > 0 \(got 0\)"),
+    (("params: {m: 1.0, l: 1.0, c: 0.0, g: 9.81}", "params: {m: .nan, l: 1.0}"), r"robot\.params\.m: must be finite"),
+    (("  torque_limits: [120]\n", ""), r"robot\.torque_limits: required by the optimal stage"),
+    (("law: ctc, omega: 20, xi: 1}", "law: ctc, kP: -100, kD: 1}"),
+     r"stages\.track\.controllers\[0\]\.kP: must be >= 0"),
+    (("  optimal: {cubic: true", "  optimal: {cubic: yes_please"), r"stages\.optimal\.cubic: input should be a valid boolean"),
+    (("model: inverted_pendulum", "model: urdf\n  urdf: nope.urdf"), r"robot\.urdf: .*file not found"),
+])
+def test_physical_and_structural_faults(tmp_path, capsys, edit, pattern):
+    import re
+
+    f = tmp_path / "p.yaml"
+    f.write_text(GOOD.replace(*edit))
+    assert main(["run", str(f), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert re.search(pattern, err), err
+    assert "Traceback" not in err and not (tmp_path / "o").exists()
+
+
+def test_config_types_are_strict(tmp_path, capsys):
+    f = tmp_path / "p.yaml"
+    f.write_text(GOOD + "config: {optimal: {multistart: true, grid: 2.5}}\n")
+    assert main(["run", str(f), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "config.optimal.multistart: input should be a valid integer (got True)" in err
+    assert "config.optimal.grid: input should be a valid integer (got 2.5)" in err

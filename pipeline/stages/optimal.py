@@ -6,8 +6,9 @@
 3. multi-phase shooting on the phase durations (bangbang.refine) per distinct structure -> exact
    T and switches; the best verified one is kept. A structure that is not bang-bang (an interior
    arc) is never forced: the direct solution is kept and the report says so;
-4. the plan: the nominal model integrated under the torque schedule (DOP853, restarting at every
-   switch), its final state checked against the goal, independently of the Runge-Kutta schemes;
+4. the plan: the nominal model integrated under the torque schedule (CVODES by default, restarting
+   at every switch), its final state checked against the goal, independently of the Runge-Kutta
+   schemes; a plan that misses the goal fails the stage;
 5. Pontryagin's necessary conditions checked on the result (pipeline.pmp); a pulse the
    switching functions ask for but the structure lacks is inserted and the refinement repeated;
 6. the shortest admissible cubic and, on request, TOPP-RA / ruckig baselines.
@@ -22,7 +23,7 @@ import numpy as np
 from pipeline.bangbang import Structure, detect, refine
 from pipeline.cubic import cubic_min_time, cubic_states
 from pipeline.errors import SolverError
-from pipeline.ocp import DirectOCP, initial_guesses
+from pipeline.ocp import DirectOCP, initial_guesses, time_estimate
 from pipeline.results import StageResult, failed, per_joint
 from pipeline.compiled import reference_from_schedule
 from pipeline.runs import run_law
@@ -95,6 +96,7 @@ def run(problem, inputs: dict, config) -> StageResult:
             row.update(structure=st, pattern=_pattern(st.signs), bang_bang=st.bang_bang)
         starts.append(row)
     lap("multistart_direct")
+    xs = DirectOCP.state_scale(x0, xf, max(time_estimate(robot, x0, xf, limits), 1e-300))
     # refine each distinct structure whose direct T is within refine_margin of the best one (the
     # direct T over-estimates every structure's optimum by about the same O(T/N) amount)
     solved = [r for r in starts if r.get("structure") is not None]
@@ -109,7 +111,7 @@ def run(problem, inputs: dict, config) -> StageResult:
         key = r["pattern"]
         if key not in refined_by_pattern:
             refined_by_pattern[key] = refine(robot, x0, xf, limits, r["structure"], steps=cfg.refine_steps,
-                                             tol=cfg.refine_tol)
+                                             tol=cfg.refine_tol, max_step=cfg.refine_max_step, x_scale=xs)
         rf = refined_by_pattern[key]
         r.update(T_refined=rf.T if rf.success else None, refined=rf)
     lap("refine")
@@ -123,6 +125,10 @@ def run(problem, inputs: dict, config) -> StageResult:
     best_ref = min(with_ref, key=lambda r: r["refined"].T) if with_ref else None
     if best_ref is not None and (best_direct["bang_bang"] or best_ref["refined"].T <= best_direct["direct"].T):
         refined, direct, structure = best_ref["refined"], best_ref["direct"], best_ref["structure"]
+        bd = best_direct.get("refined")
+        if bd is not None and not bd.success:
+            notes.append(f"the refinement of the best direct structure {best_direct['pattern']} failed "
+                         f"(IPOPT {bd.status}); reported the best structure that refined, {best_ref['pattern']}")
     else:
         # no (better) bang-bang structure: never force one; refine the direct solution instead
         structure = best_direct["structure"]
@@ -146,7 +152,7 @@ def run(problem, inputs: dict, config) -> StageResult:
         if pmp.missed_switches:
             trial = refine(robot, x0, xf, limits, _insert_pulses(refined.structure, pmp.missed_switches,
                                                                  1e-3 * refined.T),
-                           steps=cfg.refine_steps, tol=cfg.refine_tol)
+                           steps=cfg.refine_steps, tol=cfg.refine_tol, max_step=cfg.refine_max_step, x_scale=xs)
             if trial.success and trial.T < refined.T - 1e-12:
                 notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
                              f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
@@ -170,10 +176,18 @@ def run(problem, inputs: dict, config) -> StageResult:
                    rtol=cfg.verify_rtol)
     residual = np.concatenate(plan.final()) - xf
     lap("plan_integration")
+    miss = float(np.max(np.abs(residual) / xs))
+    if miss > cfg.goal_tol:
+        return failed("optimal", f"the plan misses the goal: |x(T) - xf| / scale = {miss:.2e} > {cfg.goal_tol:g} "
+                                 f"(T = {T_star:.6g} s, method {method}); an open-loop unstable "
+                                 "plant over a long horizon amplifies integration errors, so neither the plan nor "
+                                 "its verification can be trusted",
+                      time.perf_counter() - tic)
     answers = {"T_star": T_star, **_switch_answers(n, switches)}
     optima = sorted({r["pattern"]: r["refined"].T for r in with_ref}.items(), key=lambda kv: kv[1])
     summary = {
-        "method": method, "T_star": T_star, "bang_bang": structure.bang_bang,
+        "method": method, "T_star": T_star, "bang_bang": refined is not None,
+        "switch_times_defined": refined is not None,
         "structure_message": structure.message,
         "pattern": _pattern(refined.structure.signs) if refined is not None else None,
         "direct": {"T": direct.T, "grid": cfg.grid, "rk4_substeps": cfg.rk_steps, "iterations": direct.iterations,
@@ -188,7 +202,8 @@ def run(problem, inputs: dict, config) -> StageResult:
             "wall_time_s": refined.wall_time, "rk6_steps": cfg.refine_steps, "shooting_residual": refined.residual,
             "T_direct_minus_refined": direct.T - refined.T},
         "verification": {"method": f"{sim.backend} integration rtol={cfg.verify_rtol:g}, restarted at each switch",
-                         "final_state_residual_inf": float(np.max(np.abs(residual)))},
+                         "final_state_residual_inf": float(np.max(np.abs(residual))),
+                         "final_state_residual_scaled": miss},
         "pmp": None if pmp is None else {
             "ok": pmp.ok, "message": pmp.message, "residual_switch": pmp.residual_switch,
             "hamiltonian_max_dev": pmp.hamiltonian_max_dev, "sign_agreement": pmp.sign_agreement,
@@ -196,8 +211,12 @@ def run(problem, inputs: dict, config) -> StageResult:
             "costate_final": pmp.costate_final, "condition_number": pmp.condition_number},
         "plan_peak_torque": per_joint(np.max(np.abs(plan.Q), axis=0)),
     }
+    status = "ok"
     if pmp is not None and not pmp.ok:
         notes.append(f"maximum-principle check not passed: {pmp.message}")
+        status = "warning"
+    if refined is None:
+        status = "warning"  # a grid solution: no exact switch times
     trajectories = {"plan": plan}
     extras = {"schedule": schedule, "reference": reference, "direct": direct, "structure": structure, "refined": refined, "pmp": pmp}
     if spec.cubic:
@@ -227,7 +246,7 @@ def run(problem, inputs: dict, config) -> StageResult:
         extras["baselines"] = bl
         lap("baselines")
     summary["wall_times_s"] = clock
-    return StageResult("optimal", "ok", "; ".join(notes), time.perf_counter() - tic, answers, summary,
+    return StageResult("optimal", status, "; ".join(notes), time.perf_counter() - tic, answers, summary,
                        tables, trajectories, extras)
 
 

@@ -33,6 +33,7 @@ def run(problem, inputs: dict, config) -> StageResult:
     if spec.initial_error_qd is not None:
         x0[n:] += np.asarray(spec.initial_error_qd, float)
     answers, summary, trajectories, errors, rows = {}, {"plant": plant.describe(), "x0": x0}, {}, {}, []
+    failures = []
     for c in spec.controllers:
         desc = c.law + (", saturated" if c.saturate else "")
         label = c.name if c.name == c.law else f"{c.name} ({desc})"
@@ -42,8 +43,10 @@ def run(problem, inputs: dict, config) -> StageResult:
         try:
             traj = run_law(plant, problem.robot, pl, law=c.law, x0=x0, sim=sim, label=label, gains=(kP, kD, kI),
                            limits=limits, saturate=c.saturate)
-        except SolverError as exc:
-            return failed("track", f"{c.name}: {exc}", time.perf_counter() - tic)
+        except SolverError as exc:  # this controller failed; the others still run
+            failures.append(f"{c.name}: {exc}")
+            rows.append([c.name, desc, "failed", str(exc)[:80], "-", "-"])
+            continue
         errs = final_errors(traj, plan, plant, problem.robot)
         e = error_curves(traj, plan)
         peak = peak_abs_torque(traj)
@@ -52,11 +55,12 @@ def run(problem, inputs: dict, config) -> StageResult:
             sat = np.abs(traj.Q) >= limits[None, :] * (1 - 1e-9)
             dt = np.gradient(traj.t)
             at_limit = per_joint([float(np.sum(dt[sat[:, i]])) for i in range(n)])
-        eig = np.linalg.eigvals(error_matrix(kP, kD))
-        eig = eig[np.lexsort((eig.imag, eig.real))]
+        # (15.36) is the error dynamics of computed torque with an exact model; other laws differ
+        eig = np.linalg.eigvals(error_matrix(kP, kD)) if c.law == "ctc" else None
+        eig = None if eig is None else eig[np.lexsort((eig.imag, eig.real))]
         entry = {**errs, "peak_torque": per_joint(peak), "max_abs_error_q": per_joint(np.max(np.abs(e), axis=0)),
                  "time_at_limit_s": at_limit, "kP": per_joint(kP), "kD": per_joint(kD),
-                 "error_matrix_eigenvalues": [[float(z.real), float(z.imag)] for z in eig],
+                 "error_matrix_eigenvalues": None if eig is None else [[float(z.real), float(z.imag)] for z in eig],
                  "law": c.law, "saturate": c.saturate}
         if c.law == "pid":
             entry["kI"] = per_joint(kI)
@@ -70,8 +74,11 @@ def run(problem, inputs: dict, config) -> StageResult:
                      _fmt(at_limit) if at_limit is not None else "-"])
     tables = {"controllers": (["controller", "law", "e(T)", "ed(T)", "peak |Q|", "time at or over the limit [s]"],
                               rows)}
-    return StageResult("track", "ok", "", time.perf_counter() - tic, answers, summary, tables, trajectories,
-                       {"errors": errors})
+    if failures and not trajectories:
+        return failed("track", "; ".join(failures), time.perf_counter() - tic)
+    status = "warning" if failures else "ok"
+    return StageResult("track", status, "; ".join(f"failed: {f}" for f in failures), time.perf_counter() - tic,
+                       answers, summary, tables, trajectories, {"errors": errors})
 
 
 def _fmt(v) -> str:
