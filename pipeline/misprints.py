@@ -641,7 +641,7 @@ PROBLEM_CHECKS = {
     "exercise_05": _EX394,            # uses the Example 394 form, corrected
     "example_395": ("ex395_jacobian", "eq15_91_integral_sign"),
     "example_396": ("eq15_96_kP_sign",),
-    "exercise_06": ("eq15_100_damping_sign", "eq15_41_critical_xi"),
+    "exercise_06": ("eq15_100_damping_sign", "eq15_41_critical_xi", "eq15_91_integral_sign"),  # its pid law
     "exercise_07": ("eq15_41_critical_xi",),    # CTC gains (15.40)-(15.41), xi = 1
     "exercise_08": ("eq15_41_critical_xi",),
     "exercise_09": ("eq15_41_critical_xi",),

@@ -24,12 +24,14 @@ with Phi integrated once, backwards, phase by phase. The conditions
     H(T)       = 1 + f(x(T), u(T-))^T mu = 0
 
 are linear in mu and are solved by least squares (rows scaled to unit length, columns
-equilibrated). For the usual structures (#switches + 1 = 2n) the system is square, so the switch
-residual is zero by construction and the real tests are: H stays 0 on the whole interval,
+equilibrated). Within a phase u is constant, so H is constant along the costate flow; at a switch
+of joint i it jumps by phi_i(t_s) du_i. For the usual structures (#switches + 1 = 2n) the system
+is square: phi_i(t_s) = 0 and H(T) = 0 are then imposed, and H = 0 on the whole interval follows
+(its grid check only guards the integration). The discriminating tests are then:
 u_i = -umax_i sign(phi_i) everywhere (no missed pulse, no superfluous switch), the system is
 well-conditioned (a normal extremal), and, when ``xf`` is given, the schedule reaches the goal
 (any bang-bang schedule is an extremal for *some* endpoint; the endpoint is what singles out
-this problem).
+this problem). With more switches than 2n - 1 the switch and H conditions are tested too.
 
 If the least-squares matrix is (nearly) singular, there is a nonzero mu with phi_i(t_s) = 0 and
 mu^T f(x(T)) = 0: an abnormal multiplier (lambda0 = 0). The check then reports the conditioning,
@@ -73,7 +75,7 @@ class PMPCheck:
         switches, and final_state_error <= FINAL_STATE_TOL when xf was given.
     message : one-line summary.
     condition_number : of the row/column-scaled least-squares matrix (inf if underdetermined).
-    final_state_error : max |x(T) - xf| of the DOP853 replay, or None if xf was not given.
+    final_state_error : max |x(T) - xf| of the CVODES replay, or None if xf was not given.
     window : half-width (s) of the neighbourhoods around switches excluded from the sign test.
     T : final time (s).
     """
@@ -143,11 +145,11 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
         ``signs`` (J, n) torque sign per phase (+-1), ``durations`` (J,) phase lengths (s); the
         switch times should be exact (``bangbang.refine``), not grid estimates.
     limits : (n,) torque limits umax_i > 0 (N m or N).
-    xf : (2n,) goal state, optional. If given, the DOP853 replay must end there
+    xf : (2n,) goal state, optional. If given, the replay (CVODES) must end there
         (``final_state_error``); without it only the extremal conditions are checked, and a
         schedule whose switches are wrong for *this* goal may still pass (it is an extremal for
         the endpoint it reaches).
-    rtol : relative (and absolute) tolerance of DOP853 for the state and the transition matrix.
+    rtol : relative tolerance of CVODES for the state and the transition matrix (atol = rtol/10).
     grid : number of uniformly spaced instants on [0, T] for the H, sign and zero-crossing tests.
 
     Returns
@@ -349,7 +351,10 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
 
     kind = "normal" if lam0 == 1.0 else "abnormal"
     ends = "goal not checked" if final_err is None else f"|x(T)-xf| {final_err:.1e}"
-    summary = (f"{len(switches)} switch conditions + H(T)=0 for {nx} unknowns (cond {cond:.3g}), {kind} "
+    square = len(switches) + 1 == nx
+    summary = (f"{len(switches)} switch conditions + H(T)=0 for {nx} unknowns (cond {cond:.3g}"
+               + ("; square: these hold by construction, the sign and goal tests discriminate" if square else "")
+               + f"), {kind} "
                f"multiplier; max|phi(t_s)|/scale {res_sw:.1e}, max|H| {H_dev:.1e} on {grid} points, "
                f"signs agree {100 * sign_agreement:.2f}% outside +-{window:.2g} s of switches, "
                f"{len(missed)} missed / {len(extra)} extra switches, {ends}")

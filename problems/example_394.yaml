@@ -2,7 +2,7 @@ title: "Example 394: control law (15.67)-(15.68) of a 2R arm with massive links"
 source: "Chapter 15, Example 394; model (15.55)-(15.64) with its misprints corrected; law (15.67)-(15.69); error equation (15.70)"
 notes:
   - "(15.67)-(15.68) is computed torque with kP = k^2, kD = 2k: each joint's error obeys e'' + 2k e' + k^2 e = 0, so e_i(t) = e_i(0) (1 + k t) exp(-k t) from rest."
-  - "The misprints of (15.56), (15.58) and (15.59)-(15.61) are detected against Pinocchio and listed below; the model used is the corrected one."
+  - "The misprints of (15.56), (15.58) and (15.60)-(15.61) are detected against Pinocchio and listed below; the model used is the corrected one."
   - "The text gives no task; we track a cubic (0, 0) -> (90 deg, -45 deg) in 2 s from an initial error of (0.05, -0.05) rad."
 assumptions:
   - "m1 = m2 = 1 kg, l1 = l2 = 1 m, r1 = r2 = 0.5 m, I1 = I2 = 1/12 kg m^2 (uniform rods), g = 9.81 m/s^2 along -y; k = 10 1/s."

@@ -3,6 +3,7 @@ source: "Chapter 15, Exercise 6; Fig. 15.6; eq. (15.100) with c = 0; CTC law (15
 notes:
   - "A time-optimal plan uses the full torque range, so it leaves no margin for feedback: computed torque without a limit exceeds it (see the peak torque), and the saturated law cannot correct fully."
   - "The arm is the inverted pendulum of Fig. 15.6: theta is measured from the upward vertical, so gravity pulls away from theta = 0."
+  - "With m l^2 = 1 and c = 0 the modified PD law (15.97) coincides term by term with computed torque (15.34), so their rows agree to all digits."
   - "Time-optimal means minimum time under |Q| <= 120 N m on a free path (not a fixed geometric path)."
 assumptions:
   - "Point mass m at distance l from the joint (D = m l^2), no joint friction (c = 0), g = 9.81 m/s^2."

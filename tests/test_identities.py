@@ -55,4 +55,6 @@ def test_compiled_and_scipy_backends_agree(tmp_path):
     a_casadi = run_cached("exercise_08").answers
     for k in ("open_loop_final_error_q", "open_loop_final_error_qd", "ctc_final_error_q", "ctc_final_error_qd",
               "ctc_saturated_final_error_q", "ctc_saturated_final_error_qd", "open_loop_final_error_xy"):
-        np.testing.assert_allclose(a_casadi[k], a_scipy[k], rtol=1e-6, atol=1e-9, err_msg=k)
+        # both integrate at rtol 1e-12 (atol 1e-13); the saturated law is only Lipschitz at its
+        # kinks, where adaptive steps land differently, hence 1e-7 rather than ~1e-10
+        np.testing.assert_allclose(a_casadi[k], a_scipy[k], rtol=1e-7, atol=1e-10, err_msg=k)

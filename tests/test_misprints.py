@@ -19,7 +19,7 @@ EXPECTED = {
     "exercise_05": ["ex394_D11", "ex394_D22", "ex394_C12_C21"],
     "example_395": ["ex395_A21", "ex395_A22", "eq15_91_integral_sign"],
     "example_396": ["eq15_96_kP_sign"],
-    "exercise_06": ["eq15_100_damping_sign", "eq15_41_critical_xi"],
+    "exercise_06": ["eq15_100_damping_sign", "eq15_41_critical_xi", "eq15_91_integral_sign"],
     "exercise_07": ["eq15_41_critical_xi"],
     "exercise_08": ["eq15_41_critical_xi"],
     "exercise_09": ["eq15_41_critical_xi"],

@@ -158,7 +158,7 @@ def _torque_question(it, ctx):
 
 
 def _survey(it, ctx):
-    from pipeline.index import METHODS
+    from pipeline.analysis.survey import METHODS
 
     ctx["tables"]["robot control methods (Example 391)"] = (["method", "idea", "model needed", "guarantees"],
                                                             [list(m) for m in METHODS])

@@ -232,9 +232,9 @@ def run(problem, inputs: dict, config) -> StageResult:
              ", ".join(f"{t:.6f}" for t in structure.joint_switch_times()[i]) or "none"] for i in range(n)]
     tables = {"switching": (["joint", "switch times (refined) [s]", f"direct estimate, N={cfg.grid} [s]"], rows)}
     tables["multi-start"] = (["initial guess", "IPOPT status", "iterations", "T direct [s]", "structure",
-                              "T refined [s]"],
+                              "T refined [s]", "note"],
                              [[r["guess"], r["status"], r.get("iterations", "-"), r.get("T_direct"),
-                               r.get("pattern", "-"), r.get("T_refined") or r.get("note", "-")] for r in starts])
+                               r.get("pattern", "-"), r.get("T_refined") or "-", r.get("note", "")] for r in starts])
     if spec.baselines:
         from pipeline.baselines import run_baselines, table
 

@@ -32,9 +32,11 @@ def run(problem, inputs: dict, config) -> StageResult:
     e = error_curves(traj, plan)
     answers = {f"open_loop_{k}": v for k, v in errs.items()}
     summary = {"plant": plant.describe(), **errs, "max_abs_error_q": per_joint(np.max(np.abs(e), axis=0)),
-               # the actuators reproduce the commanded torques exactly in this model
+               # ideal actuators: the applied torque is the commanded one by the model's assumption,
+               # so this figure is zero by construction (measured anyway on the samples)
+               "actuator_model": "ideal: applied torque = commanded torque",
                "torque_tracking_error_max": float(np.max(np.abs(traj.Q - plan.Q))) if traj.Q.shape == plan.Q.shape
-               else 0.0,
+               else None,
                "integrator": f"{sim.backend} ({'CVODES Adams' if sim.backend == 'casadi' else sim.method}) "
                              f"rtol={sim.rtol:g} atol={sim.atol:g}, restarted at every break"}
     return StageResult("replay", "ok", "", time.perf_counter() - tic, answers, summary,
