@@ -114,13 +114,24 @@ def breakdown():
         return inner
 
     def wrap_ocp(cls):
-        def factory(*a, **k):
-            t0 = time.perf_counter()
-            obj = cls(*a, **k)
-            acc["build NLP"] += time.perf_counter() - t0
-            obj.solve = wrap(obj.solve, "direct solves")
-            return obj
-        return factory
+        # a subclass, not a factory: class attributes (static helpers) stay reachable
+        class TimedOCP(cls):
+            def __init__(self, *a, **k):
+                t0 = time.perf_counter()
+                try:
+                    super().__init__(*a, **k)
+                finally:
+                    acc["build NLP"] += time.perf_counter() - t0
+
+            def solve(self, *a, **k):
+                t0 = time.perf_counter()
+                try:
+                    return super().solve(*a, **k)
+                finally:
+                    acc["direct solves"] += time.perf_counter() - t0
+
+        TimedOCP.__name__ = TimedOCP.__qualname__ = cls.__name__
+        return TimedOCP
 
     try:
         for mod_name, attr, label in PARTS:

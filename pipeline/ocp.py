@@ -113,14 +113,14 @@ class DirectOCP:
 
     @staticmethod
     def state_scale(x0, xf, T0: float) -> np.ndarray:
-        """Typical size of each state: the joint's travel (or a tenth of the largest travel for a
+        """Typical size of each state: the joint's travel (or the largest travel, for a
         joint that returns to where it started, or what a boundary speed covers in T0/2) and the
         speed that covers it in T0/2 (or the largest boundary speed)."""
         n = len(x0) // 2
         x0, xf = np.asarray(x0, float), np.asarray(xf, float)
         dq = np.abs(xf[:n] - x0[:n])
         vb = np.maximum(np.abs(x0[n:]), np.abs(xf[n:]))
-        qs = np.maximum.reduce([dq, np.full(n, 0.1 * float(np.max(dq))), vb * T0 / 2])
+        qs = np.maximum.reduce([dq, np.full(n, float(np.max(dq))), vb * T0 / 2])
         qs = np.maximum(qs, max(float(np.max(qs)) * 1e-3, 1e-12))
         return np.concatenate([qs, np.maximum(2 * qs / T0, vb)])
 

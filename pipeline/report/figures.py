@@ -28,7 +28,7 @@ WIDTH = 11.0  # inches at 100 dpi ~ the page width
 
 def _svg(fig) -> str:
     buf = io.StringIO()
-    fig.savefig(buf, format="svg", bbox_inches="tight", metadata={"Date": None})
+    fig.savefig(buf, format="svg", metadata={"Date": None})  # fixed margins: one draw, not two
     plt.close(fig)
     text = buf.getvalue()
     return text[text.index("<svg"):]
