@@ -143,7 +143,7 @@ def bench_exercises(args, report: dict):
         run_ = runs[-1]
         stage_walls = {name: float(np.median([r.results[name].wall_time for r in runs])) for name in run_.results}
         opt = run_.results["optimal"]
-        T = float(opt.answers["T_star"])
+        T = float(opt.answers.get("T_star", float("nan")))
         sw = switch_error(our_switches(opt.answers, n), ref["switches"])
         row = {"pid": pid, "n": n, "T_ref": ref["T"], "ref_wall": ref["wall"], "T": T, "err": abs(T - ref["T"]),
                "switch_err": sw, "method": opt.summary.get("method"), "stages": stage_walls,
@@ -157,6 +157,11 @@ def bench_exercises(args, report: dict):
                                  "iters": res["iterations"], "status": res["status"], "repeat": rep}
             say(f"    rockit N={N}: T={res['T']:.10f} err={abs(res['T'] - ref['T']):.2e} wall={t.median:.2f} s "
                 f"({res['status']}, {res['iterations']} it)")
+        # the same N = 100 with a tight IPOPT tolerance: separates the grid's error from IPOPT's
+        res = rockit_ocp.solve(prob.robot, prob.x0, prob.xf, prob.limits, N=100, M=2,
+                               ipopt_options={"ipopt.tol": 1e-12})
+        row["rockit100_tight"] = {"T": res["T"], "err": abs(res["T"] - ref["T"]), "wall": res["wall_time_s"],
+                                  "status": res["status"]}
         # toppra: straight joint path (a different, path-constrained problem) and the optimum's path
         plan = opt.trajectories.get("plan")
         for G in (100, 1000):
@@ -180,27 +185,30 @@ def render_exercises(report) -> str:
                "switching times, DOP853 rtol 1e-12). rockit: `FreeTime`, `MultipleShooting(N, M=2, intg='rk')`, "
                "IPOPT defaults. TOPP-RA along the optimum's own path should reproduce T_ref (its error is a "
                "discretisation error of TOPP-RA); p is the observed order of rockit's error, "
-               "log(err100/err400)/log 4.")
+               "log(err100/err400)/log 4. The column with IPOPT tol 1e-12 (instead of the default 1e-8) shows how "
+               "much of rockit's error is IPOPT's stopping tolerance (an interior point keeps the controls "
+               "slightly off their bounds) rather than the grid.")
     out.append("")
     head = ["exercise", "n", "T_ref [s]", "ours T [s]", "ours err", "ours switch err [s]", "rockit N=100 err",
-            "rockit N=400 err", "p", "TOPP-RA along, 100 / 1000 err"]
+            "rockit N=400 err", "p", "rockit N=100, IPOPT tol 1e-12, err", "TOPP-RA along, 100 / 1000 err"]
     body = []
     for r in rows:
         e1, e4 = r["rockit100"]["err"], r["rockit400"]["err"]
         p = math.log(e1 / e4) / math.log(4) if e1 > 0 and e4 > 0 else float("nan")
         sw = r["switch_err"] if isinstance(r["switch_err"], str) else f_e(r["switch_err"])
         body.append([r["pid"], r["n"], f_T(r["T_ref"]), f_T(r["T"]), f_e(r["err"]), sw, f_e(e1), f_e(e4),
-                     f"{p:.2f}" if math.isfinite(p) else "-",
+                     f"{p:.2f}" if math.isfinite(p) else "-", f_e(r["rockit100_tight"]["err"]),
                      f"{f_e(r['toppra100']['along_err'])} / {f_e(r['toppra1000']['along_err'])}"])
     out += [table(head, body), ""]
 
     out.append("### 1b. Wall times [s], same run")
     out.append("")
-    out.append(f"Ours: median of {rows[0]['stages'] and report['args']['repeat']} in-process `run_problem` calls "
+    out.append(f"Ours: median of {report['args']['repeat']} in-process `run_problem` calls "
                "(every stage of the problem file, no report rendering). rockit: construction + transcription + "
                f"solve, median of {report['args']['rockit_repeat']} (N=100) / 1 (N=400); its import "
                f"({report['rockit_import_s']:.2f} s) is excluded. Ratios > 1 mean rockit is slower than our "
-               "whole optimal stage (multi-start + refinement + PMP check + plan + cubic).")
+               "whole optimal stage (multi-start + refinement + PMP check + plan + cubic, and the toppra/ruckig "
+               "baselines when the problem file asks for them).")
     out.append("")
     head = ["exercise", "optimal", "(of which toppra/ruckig)", "replay", "track", "all stages", "rockit N=100", "rockit N=400",
             "rockit100 / optimal", "rockit400 / optimal", "reference solver"]
@@ -343,7 +351,7 @@ def render_process(report) -> str:
 
 
 # ---- section 3: scaling of the optimal stage ---------------------------------------------------------
-def stage_profile(problem_path: str, grid: int | None, multistart: int | None = None) -> dict:
+def stage_profile(problem_path: str, grid: int | None, multistart: int | None = None, log=None) -> dict:
     """Run the optimal stage once with the breakdown timers; JSON-able summary."""
     from pipeline.problem import load_problem
     from pipeline.stages import optimal
@@ -351,7 +359,7 @@ def stage_profile(problem_path: str, grid: int | None, multistart: int | None = 
     prob = load_problem(problem_path)
     changes = {k: v for k, v in (("grid", grid), ("multistart", multistart)) if v is not None}
     cfg = with_grid(prob.config, **changes) if changes else prob.config
-    with breakdown() as parts:
+    with breakdown(log) as parts:
         c0, w0 = time.process_time(), time.perf_counter()
         res = optimal.run(prob, {}, cfg)
         wall, cpu = time.perf_counter() - w0, time.process_time() - c0
@@ -367,25 +375,41 @@ def stage_profile(problem_path: str, grid: int | None, multistart: int | None = 
             "plan_residual": (s.get("verification") or {}).get("final_state_residual_inf"),
             "starts": len(ms), "converged": sum(1 for r in ms if str(r.get("status", "")).startswith("Solve_Succeeded")),
             "iterations": sum(int(r.get("iterations", 0) or 0) for r in ms),
-            "direct_walls": [r.get("wall_time_s") for r in ms]}
+            "direct_walls": [r.get("wall_time_s") for r in ms],
+            "refine_iterations": (s.get("refined") or {}).get("iterations")}
 
 
 def stage_profile_subprocess(path, grid, timeout, multistart=None) -> dict:
-    """stage_profile in a fresh process with a time limit (a runaway case must not eat the budget)."""
+    """stage_profile in a fresh process with a time limit (a runaway case must not eat the budget).
+    On timeout the child is killed and its breakdown log (stderr) says where the time went."""
+    from timing import parse_log
+
     cmd = [sys.executable, str(HERE / "run.py"), "--stage-json", str(path)] + (["--grid", str(grid)] if grid else []) \
         + (["--multistart", str(multistart)] if multistart else [])
     t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+        out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
-        return {"status": "timeout", "message": f"stopped after {timeout:.0f} s", "wall": float("nan"),
-                "process_wall": time.perf_counter() - t0, "parts": {}}
+        now = time.time()
+        proc.kill()
+        out, err = proc.communicate()
+        log = parse_log(err, now)
+        running = ", ".join(f"{k} (running for {v:.0f} s)" for k, v in log["running"].items())
+        done = [c for c in log["calls"] if c[0].startswith("refine")]
+        return {"status": "timeout", "wall": float("nan"), "wall_text": f"> {timeout:.0f}",
+                "process_wall": time.perf_counter() - t0, "n": None,
+                "parts": log["parts"], "calls": log["calls"],
+                "message": f"stopped after {timeout:.0f} s in {running or '?'}; "
+                           f"{len(done)} refinement call(s) had finished"
+                           + (f" ({', '.join(f'{c[1]:.0f} s: {c[2]}' for c in done)})" if done else "")}
     try:
-        out = json.loads(proc.stdout.strip().splitlines()[-1])
+        res = json.loads(out.strip().splitlines()[-1])
     except (ValueError, IndexError):
-        return {"status": "error", "message": proc.stderr.strip()[-300:], "wall": float("nan"), "parts": {}}
-    out["process_wall"] = time.perf_counter() - t0
-    return out
+        return {"status": "error", "message": err.strip()[-300:], "wall": float("nan"), "parts": {}}
+    res["process_wall"] = time.perf_counter() - t0
+    res["calls"] = parse_log(err, time.time())["calls"]
+    return res
 
 
 def bench_scaling(args, report: dict):
@@ -404,28 +428,40 @@ def bench_scaling(args, report: dict):
     jr = []
     refs = {"exercise_06": reference("exercise_06")["T"], "exercise_08": ref8}
     with tempfile.TemporaryDirectory(prefix="bench_arms_") as tmp:
-        cases = [("exercise_06 (one-link)", ROOT / "problems" / "exercise_06.yaml", refs["exercise_06"]),
-                 ("exercise_08 (2R planar)", ROOT / "problems" / "exercise_08.yaml", ref8)]
+        cases = [("exercise_06 (one-link)", ROOT / "problems" / "exercise_06.yaml", refs["exercise_06"], 1),
+                 ("exercise_08 (2R planar)", ROOT / "problems" / "exercise_08.yaml", ref8, 2)]
         for name, arm in robots.ARMS.items():
             if name in args.arms:
-                cases.append((f"{name} (benchmarks/robots.py)", robots.write_problem(arm, tmp), None))
+                cases.append((f"{name} (benchmarks/robots.py)", robots.write_problem(arm, tmp), None,
+                              len(arm["chain"])))
         # default config for every robot (the 6R only with --full: ~8 min), then one start each
         plan = [(c, None) for c in cases if "6r" not in c[0] or args.full] + [(c, 1) for c in cases]
-        for (label, path, T_ref), ms in plan:
+        for (label, path, T_ref, n), ms in plan:
             say(f"[scaling] joints: {label}, multistart={ms or 'default'}")
-            r = stage_profile_subprocess(path, None, args.timeout, multistart=ms)
+            big = ms is None and n >= 6  # only with --full
+            r = stage_profile_subprocess(path, None, args.timeout_full if big else args.timeout, multistart=ms)
             r["label"] = label
+            r["n"] = r.get("n") or n
+            r.setdefault("multistart", ms or "default")
             r["err"] = abs(r["T"] - T_ref) if T_ref is not None and r.get("T") is not None else None
             say(f"    {r['status']} wall {r.get('wall', float('nan')):.2f} s, {r.get('method')}, T={r.get('T')}")
             jr.append(r)
     report["scaling_joints"] = jr
 
 
+def _refine_calls(r) -> str:
+    calls = [c for c in r.get("calls", []) if c[0].startswith("refine")]
+    if not calls:
+        return "-"
+    return "; ".join(f"{c[1]:.2g} / {c[2].split(' it')[0] if c[2] else '?'}" for c in calls)
+
+
 def _parts_cells(r):
     parts = r.get("parts", {})
     known = sum(parts.values())
     cells = [f_s(parts.get(k)) for k in PART_ORDER]
-    cells.append(f_s(max(r.get("wall", float("nan")) - known, 0.0) if parts else float("nan")))
+    w = r.get("wall", float("nan"))
+    cells.append(f_s(max(w - known, 0.0)) if parts and math.isfinite(w) else "-")
     return cells
 
 
@@ -443,7 +479,8 @@ def render_scaling(report) -> str:
            ["other", "starts ok", "IPOPT it", "T_direct err", "T err", "method"]
     body = []
     for r in report.get("scaling_N", []):
-        body.append([r.get("N", "?"), r.get("nlp_vars", "-"), f_s(r.get("wall")), f_s(r.get("cpu"))] + _parts_cells(r) +
+        body.append([r.get("N", "?"), r.get("nlp_vars", "-"), r.get("wall_text") or f_s(r.get("wall")), f_s(r.get("cpu"))] +
+                    _parts_cells(r) +
                     [f"{r.get('converged', '-')}/{r.get('starts', '-')}", r.get("iterations", "-"),
                      f_e(r.get("err_direct")), f_e(r.get("err")),
                      r.get("method") or f"{r.get('status')}: {r.get('message', '')}"])
@@ -458,13 +495,14 @@ def render_scaling(report) -> str:
                "'ode instr' is the size of the CasADi ODE x' = f(x, Q) the NLP is built from.")
     out.append("")
     head = ["robot", "n", "multistart", "ode instr", "stage wall", "CPU"] + list(PART_ORDER) + \
-           ["other", "starts ok", "IPOPT it", "T [s]", "T err", "method", "PMP ok", "plan residual", "message"]
+           ["other", "starts ok", "IPOPT it (direct)", "refine calls: s / IPOPT it", "T [s]", "T err", "method",
+            "PMP ok", "plan residual", "message"]
     body = []
     for r in jrows:
         body.append([r["label"], r.get("n", "-"), r.get("multistart", "-"), r.get("ode_instructions", "-"),
-                     f_s(r.get("wall")), f_s(r.get("cpu"))] +
+                     r.get("wall_text") or f_s(r.get("wall")), f_s(r.get("cpu"))] +
                     _parts_cells(r) +
-                    [f"{r.get('converged', '-')}/{r.get('starts', '-')}", r.get("iterations", "-"),
+                    [f"{r.get('converged', '-')}/{r.get('starts', '-')}", r.get("iterations", "-"), _refine_calls(r),
                      f_T(r.get("T")) if r.get("T") is not None else "-", f_e(r.get("err")) if r.get("err") is not None else "n/a",
                      r.get("method") or r.get("status"), r.get("pmp_ok"),
                      f_e(r.get("plan_residual")) if r.get("plan_residual") is not None else "-",
@@ -581,7 +619,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats and grids (smoke run)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--sections", default="exercises,process,scaling,simcost,profile")
-    ap.add_argument("--timeout", type=float, default=240.0, help="per scaling case, seconds")
+    ap.add_argument("--timeout", type=float, default=150.0, help="per scaling case, seconds")
+    ap.add_argument("--timeout-full", type=float, default=1500.0, help="the 6R default-config case (--full)")
     ap.add_argument("--no-6r", action="store_true", help="skip the 6-joint arm")
     ap.add_argument("--stage-json", help=argparse.SUPPRESS)
     ap.add_argument("--grid", type=int, default=None, help=argparse.SUPPRESS)
@@ -591,7 +630,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     if args.stage_json:  # child mode of stage_profile_subprocess
-        print(json.dumps(stage_profile(args.stage_json, args.grid, args.multistart), default=float))
+        def log(line):
+            print(line, file=sys.stderr, flush=True)
+
+        print(json.dumps(stage_profile(args.stage_json, args.grid, args.multistart, log), default=float))
         return 0
 
     args.repeat = 1 if args.quick else 3

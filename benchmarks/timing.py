@@ -95,40 +95,53 @@ PART_ORDER = ("build NLP", "direct solves", "detect", "refine (RK6 shooting)", "
 
 
 @contextlib.contextmanager
-def breakdown():
+def breakdown(log=None):
     """Wrap the stage's building blocks with timers; yields a dict label -> seconds.
 
-    ``DirectOCP`` is wrapped so that its construction counts as "build NLP" and every
-    ``solve`` call as "direct solves". Nested wrapped calls (none today) would be counted twice.
+    ``DirectOCP`` is wrapped (as a subclass) so that its construction counts as "build NLP" and
+    every ``solve`` call as "direct solves". Nested wrapped calls (none today) would be counted
+    twice. ``log(line)``, if given, receives ``start<TAB>label<TAB>t`` and
+    ``end<TAB>label<TAB>seconds<TAB>info`` for every call (t = time.time()) (``info``: IPOPT iterations and status
+    of the result, when it has them), so that a caller that has to stop a runaway process still
+    knows where its time went.
     """
     acc: dict = defaultdict(float)
     saved = []
 
+    def note(event, label, value, result=None):
+        if log is None:
+            return
+        info = ""
+        if result is not None:
+            it, st = getattr(result, "iterations", None), getattr(result, "status", None)
+            info = f"{it} it, {st}" if it is not None else ""
+        log(f"{event}\t{label}\t{value:.6f}\t{info}")
+
+    def timed_call(part, fn, /, *a, **k):  # positional-only: the wrapped call may take 'label='
+        t0 = time.perf_counter()
+        note("start", part, time.time())  # absolute: the reader may be another process
+        out = None
+        try:
+            out = fn(*a, **k)
+            return out
+        finally:
+            dt = time.perf_counter() - t0
+            acc[part] += dt
+            note("end", part, dt, out)
+
     def wrap(fn, label):
         def inner(*a, **k):
-            t0 = time.perf_counter()
-            try:
-                return fn(*a, **k)
-            finally:
-                acc[label] += time.perf_counter() - t0
+            return timed_call(label, fn, *a, **k)
         return inner
 
     def wrap_ocp(cls):
         # a subclass, not a factory: class attributes (static helpers) stay reachable
         class TimedOCP(cls):
             def __init__(self, *a, **k):
-                t0 = time.perf_counter()
-                try:
-                    super().__init__(*a, **k)
-                finally:
-                    acc["build NLP"] += time.perf_counter() - t0
+                timed_call("build NLP", super().__init__, *a, **k)
 
             def solve(self, *a, **k):
-                t0 = time.perf_counter()
-                try:
-                    return super().solve(*a, **k)
-                finally:
-                    acc["direct solves"] += time.perf_counter() - t0
+                return timed_call("direct solves", super().solve, *a, **k)
 
         TimedOCP.__name__ = TimedOCP.__qualname__ = cls.__name__
         return TimedOCP
@@ -145,6 +158,27 @@ def breakdown():
     finally:
         for mod, attr, orig in reversed(saved):
             setattr(mod, attr, orig)
+
+
+def parse_log(text: str, now: float) -> dict:
+    """Parts (label -> s) from a breakdown log; a part still running at ``now`` (time.time()) is
+    counted up to then and reported in ``running``. Also the per-call list."""
+    parts: dict = defaultdict(float)
+    calls, open_ = [], {}
+    for line in text.splitlines():
+        f = line.split("\t")
+        if len(f) < 3 or f[0] not in ("start", "end"):
+            continue
+        if f[0] == "start":
+            open_[f[1]] = float(f[2])
+        else:
+            parts[f[1]] += float(f[2])
+            open_.pop(f[1], None)
+            calls.append((f[1], float(f[2]), f[3] if len(f) > 3 else ""))
+    running = {k: max(now - t0, 0.0) for k, t0 in open_.items()}
+    for k, v in running.items():
+        parts[k] += v
+    return {"parts": dict(parts), "running": running, "calls": calls}
 
 
 # ---- machine ----------------------------------------------------------------------------------------

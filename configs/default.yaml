@@ -6,6 +6,7 @@ optimal:
   hessian: limited-memory  # IPOPT Hessian of the direct NLP: L-BFGS builds 20x faster than exact here
   ipopt_tol: 1.0e-6     # the direct solution only has to reveal the structure
   max_iter: 300         # a guess that has not converged by then is dropped from the multi-start
+  max_wall_time: 30.0   # s per IPOPT solve; a solve that runs out is reported as failed, never hangs
   refine: true          # multi-phase shooting on the switching times after the direct solve
   refine_margin: 0.005  # ... of every distinct structure whose direct T is within 0.5 % of the best (the
                         # grid over-estimates each structure by ~0.2 %: a structure 0.5 % slower is not refined)

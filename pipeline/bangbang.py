@@ -151,7 +151,7 @@ def _phase_map(robot, steps: int) -> ca.Function:
 
 
 def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float, max_step: float = 2.5e-3,
-           x_scale=None) -> Refined:
+           x_scale=None, max_wall_time: float = 30.0) -> Refined:
     """Multi-phase shooting on the phase durations (module docstring).
 
     Phase j is integrated by RK6 with ``steps`` steps, doubled until the step tau_j/steps is
@@ -178,7 +178,7 @@ def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float, m
     opts = {"print_time": False,
             "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": 300,
                       "constr_viol_tol": tol, "acceptable_tol": 1e-10,
-                      "hessian_approximation": "limited-memory"}}
+                      "hessian_approximation": "limited-memory", "max_wall_time": max_wall_time}}
     solver = ca.nlpsol("refine", "ipopt", nlp, opts)
     tic = time.perf_counter()
     sol = solver(x0=guess.durations / T0, lbx=0, ubx=np.inf, lbg=0, ubg=0)

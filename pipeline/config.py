@@ -22,6 +22,7 @@ class OptimalConfig(_Strict):
     hessian: Literal["limited-memory", "exact"] = "limited-memory"
     ipopt_tol: float = Field(1e-6, gt=0, description="direct NLP tolerance (it only has to find the structure)")
     max_iter: StrictInt = Field(300, ge=1)
+    max_wall_time: float = Field(30.0, gt=0, description="s, per IPOPT solve (direct or refinement)")
     refine: StrictBool = True
     refine_margin: float = Field(0.005, ge=0, description="refine structures whose direct T is within this of the best")
     refine_steps: StrictInt = Field(64, ge=4, description="RK6 steps per bang-bang phase in the refinement")

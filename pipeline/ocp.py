@@ -89,7 +89,8 @@ class DirectOCP:
     every initial guess of a multi-start search.
     """
 
-    def __init__(self, robot, limits, *, N: int, M: int, tol: float, max_iter: int, hessian: str = "limited-memory"):
+    def __init__(self, robot, limits, *, N: int, M: int, tol: float, max_iter: int, hessian: str = "limited-memory",
+                 max_wall_time: float = 30.0):
         n = robot.nq
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
         self.limits = np.asarray(limits, float)
@@ -108,7 +109,7 @@ class DirectOCP:
         opts = {"expand": True, "print_time": False, "show_eval_warnings": False,
                 "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
                           "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
-                          "hessian_approximation": hessian}}
+                          "hessian_approximation": hessian, "max_wall_time": max_wall_time}}
         self.solver = ca.nlpsol("direct", "ipopt", nlp, opts)
 
     @staticmethod

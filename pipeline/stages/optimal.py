@@ -78,7 +78,7 @@ def run(problem, inputs: dict, config) -> StageResult:
 
     try:
         ocp = DirectOCP(robot, limits, N=cfg.grid, M=cfg.rk_steps, tol=cfg.ipopt_tol, max_iter=cfg.max_iter,
-                        hessian=cfg.hessian)
+                        hessian=cfg.hessian, max_wall_time=cfg.max_wall_time)
     except (RuntimeError, SolverError) as exc:
         return failed("optimal", f"could not build the direct OCP: {exc}", time.perf_counter() - tic)
     lap("build_direct_nlp")
@@ -111,7 +111,8 @@ def run(problem, inputs: dict, config) -> StageResult:
         key = r["pattern"]
         if key not in refined_by_pattern:
             refined_by_pattern[key] = refine(robot, x0, xf, limits, r["structure"], steps=cfg.refine_steps,
-                                             tol=cfg.refine_tol, max_step=cfg.refine_max_step, x_scale=xs)
+                                             tol=cfg.refine_tol, max_step=cfg.refine_max_step, x_scale=xs,
+                                             max_wall_time=cfg.max_wall_time)
         rf = refined_by_pattern[key]
         r.update(T_refined=rf.T if rf.success else None, refined=rf)
     lap("refine")
@@ -152,7 +153,8 @@ def run(problem, inputs: dict, config) -> StageResult:
         if pmp.missed_switches:
             trial = refine(robot, x0, xf, limits, _insert_pulses(refined.structure, pmp.missed_switches,
                                                                  1e-3 * refined.T),
-                           steps=cfg.refine_steps, tol=cfg.refine_tol, max_step=cfg.refine_max_step, x_scale=xs)
+                           steps=cfg.refine_steps, tol=cfg.refine_tol, max_step=cfg.refine_max_step, x_scale=xs,
+                                             max_wall_time=cfg.max_wall_time)
             if trial.success and trial.T < refined.T - 1e-12:
                 notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
                              f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
@@ -254,7 +256,7 @@ def _finer_direct(robot, coarse, x0, xf, limits, cfg):
     """The direct OCP on ``cfg.fallback_grid`` intervals, warm-started from a coarse solution."""
     N = cfg.fallback_grid
     ocp = DirectOCP(robot, limits, N=N, M=cfg.rk_steps, tol=min(cfg.ipopt_tol, 1e-8), max_iter=cfg.max_iter,
-                    hessian=cfg.hessian)
+                    hessian=cfg.hessian, max_wall_time=cfg.max_wall_time)
     s_c, s_f = np.linspace(0, 1, len(coarse.X)), np.linspace(0, 1, N + 1)
     X = np.column_stack([np.interp(s_f, s_c, coarse.X[:, j]) for j in range(coarse.X.shape[1])])
     mid = (np.arange(N) + 0.5) / N
