@@ -292,8 +292,7 @@ PROCESS_PARTS = (("cli.py", "_run", "pipeline CLI _run (everything after interpr
                  ("replay.py", "run", "  stage replay"),
                  ("track.py", "run", "  stage track"),
                  ("runner.py", "write_results", "write_results (summary.json, report)"),
-                 ("figures.py", "all_figures", "  figures (matplotlib SVG), incl. importing matplotlib"),
-                 ("render.py", "<module>", "  import of pipeline.report.render (jinja2, matplotlib)"))
+                 ("figures.py", "all_figures", "  figures (matplotlib SVG), incl. importing matplotlib"))
 
 
 def _process_parts(prof_path) -> list:
@@ -434,12 +433,11 @@ def bench_scaling(args, report: dict):
             if name in args.arms:
                 cases.append((f"{name} (benchmarks/robots.py)", robots.write_problem(arm, tmp), None,
                               len(arm["chain"])))
-        # default config for every robot (the 6R only with --full: ~8 min), then one start each
-        plan = [(c, None) for c in cases if "6r" not in c[0] or args.full] + [(c, 1) for c in cases]
+        # default config for every robot, then a single start each
+        plan = [(c, None) for c in cases] + [(c, 1) for c in cases]
         for (label, path, T_ref, n), ms in plan:
             say(f"[scaling] joints: {label}, multistart={ms or 'default'}")
-            big = ms is None and n >= 6  # only with --full
-            r = stage_profile_subprocess(path, None, args.timeout_full if big else args.timeout, multistart=ms)
+            r = stage_profile_subprocess(path, None, args.timeout, multistart=ms)
             r["label"] = label
             r["n"] = r.get("n") or n
             r.setdefault("multistart", ms or "default")
@@ -453,7 +451,11 @@ def _refine_calls(r) -> str:
     calls = [c for c in r.get("calls", []) if c[0].startswith("refine")]
     if not calls:
         return "-"
-    return "; ".join(f"{c[1]:.2g} / {c[2].split(' it')[0] if c[2] else '?'}" for c in calls)
+    def one(c):
+        it, _, status = (c[2] or "? it, ?").partition(" it, ")
+        return f"{c[1]:.2g} / {it}" + ("" if status.startswith("Solve_Succeeded") else f" ({status})")
+
+    return "; ".join(one(c) for c in calls)
 
 
 def _parts_cells(r):
@@ -508,12 +510,6 @@ def render_scaling(report) -> str:
                      f_e(r.get("plan_residual")) if r.get("plan_residual") is not None else "-",
                      (r.get("message") or "").replace("|", "/")[:160]])
     out += [table(head, body), ""]
-    if not any("6r" in r["label"] and r.get("multistart") not in (None, 1) for r in jrows) and \
-            any("6r" in r["label"] for r in jrows):
-        out.append("The 6R arm with the default multi-start is not part of the default run (it takes minutes, "
-                   "almost all of it in the refinement; see benchmarks/README.md); `python benchmarks/run.py "
-                   "--full` adds that row.")
-        out.append("")
     return "\n".join(out)
 
 
@@ -591,6 +587,59 @@ def render_profile(report) -> str:
                       "", "```", p["text"], "```", ""])
 
 
+# ---- headlines ------------------------------------------------------------------------------------------
+def render_headlines(report) -> str:
+    """A few numbers pulled from the sections below (same run)."""
+    import statistics as st
+
+    out = ["## Headlines (this run)", ""]
+    ex = report.get("exercises") or []
+    if ex:
+        e_ours = max(r["err"] for r in ex)
+        e1 = [r["rockit100"]["err"] for r in ex]
+        e4 = [r["rockit400"]["err"] for r in ex]
+        r1 = [r["rockit100"]["wall"] / r["stages"]["optimal"] for r in ex]
+        r4 = [r["rockit400"]["wall"] / r["stages"]["optimal"] for r in ex]
+        out.append(f"- T error vs the independent references, exercises 06-09: ours <= {e_ours:.1e} s; "
+                   f"rockit N=100 {min(e1):.1e} ... {max(e1):.1e} s, N=400 {min(e4):.1e} ... {max(e4):.1e} s.")
+        out.append(f"- Wall time: our whole optimal stage {min(r['stages']['optimal'] for r in ex):.2f} ... "
+                   f"{max(r['stages']['optimal'] for r in ex):.2f} s; rockit N=100 is {min(r1):.1f}x ... {max(r1):.1f}x "
+                   f"and N=400 {min(r4):.0f}x ... {max(r4):.0f}x slower.")
+    p = report.get("process")
+    if p:
+        pw = st.median(p["pipeline"]["wall"])
+        solve = p["rockit_process"]["solve"].get("wall_time_s", float("nan"))
+        rw = st.median(p["rockit_process"]["wall"])
+        out.append(f"- `pipeline run problems/exercise_08.yaml` (whole process, report included) {pw:.2f} s vs one "
+                   f"rockit N=100 solve {solve:.2f} s (setup + solve; ratio rockit/pipeline {solve / pw:.2f}) and "
+                   f"the rockit process {rw:.2f} s (ratio {rw / pw:.2f}).")
+    sN = [r for r in report.get("scaling_N", []) if math.isfinite(r.get("wall", float("nan")))]
+    if len(sN) >= 2:
+        a, b = sN[0], sN[-1]
+        out.append(f"- Grid: N = {a['N']} -> {b['N']} takes the optimal stage (ex. 8) from {a['wall']:.2f} to "
+                   f"{b['wall']:.2f} s (direct solves {a['parts'].get('direct solves', 0):.2f} -> "
+                   f"{b['parts'].get('direct solves', 0):.2f} s); the answer's error stays "
+                   f"{max(r['err'] for r in sN):.1e} s while the grid's own error goes "
+                   f"{a['err_direct']:.1e} -> {b['err_direct']:.1e} s.")
+    sj = [r for r in report.get("scaling_joints", []) if r.get("multistart") == 1]
+    if sj:
+        cells = []
+        for r in sj:
+            w = r.get("wall_text") or f"{r.get('wall', float('nan')):.2f}"
+            ref = r.get("parts", {}).get("refine (RK6 shooting)")
+            cells.append(f"n = {r.get('n')}: {w} s" + (f" (refinement {ref:.2f} s)" if ref is not None else ""))
+        out.append("- Joints, one start each: " + "; ".join(cells) + ".")
+    s = report.get("simcost")
+    if s and s["rows"]:
+        rows = [r for r in s["rows"] if math.isfinite(r["wall_s"])]
+        if rows:
+            fast = min(rows, key=lambda r: r["wall_s"])
+            out.append(f"- Closed-loop simulation at rtol 1e-10: {rows[0]['method']} {rows[0]['wall_s'] * 1e3:.1f} ms, "
+                       f"{fast['method']} {fast['wall_s'] * 1e3:.2f} ms ({rows[0]['wall_s'] / fast['wall_s']:.0f}x).")
+    out.append("")
+    return "\n".join(out)
+
+
 # ---- driver --------------------------------------------------------------------------------------------
 def render(report) -> str:
     m = report["machine"]
@@ -604,6 +653,7 @@ def render(report) -> str:
              "", "Timings are single-threaded solver runs; a load average above the core count means the "
              "machine was shared with other jobs while measuring, which inflates wall times (CPU times less so) "
              "but affects both sides of every same-run ratio.", ""]
+    lines.append(render_headlines(report))
     if "exercises" in report:
         lines.append(render_exercises(report))
     lines.append(render_process(report))
@@ -619,14 +669,11 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats and grids (smoke run)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--sections", default="exercises,process,scaling,simcost,profile")
-    ap.add_argument("--timeout", type=float, default=150.0, help="per scaling case, seconds")
-    ap.add_argument("--timeout-full", type=float, default=1500.0, help="the 6R default-config case (--full)")
+    ap.add_argument("--timeout", type=float, default=300.0, help="per scaling case, seconds (then killed)")
     ap.add_argument("--no-6r", action="store_true", help="skip the 6-joint arm")
     ap.add_argument("--stage-json", help=argparse.SUPPRESS)
     ap.add_argument("--grid", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--multistart", type=int, default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--full", action="store_true",
-                    help="also run the 6R arm with the default multi-start (about 8 min on 2 cores)")
     args = ap.parse_args(argv)
 
     if args.stage_json:  # child mode of stage_profile_subprocess
