@@ -124,7 +124,7 @@ class _Path:
     """Duck-typed toppra geometric path (toppra.interpolator.AbstractGeometricPath's interface),
     so that importing this module does not import toppra (which imports matplotlib.pyplot)."""
 
-    def eval(self, s):
+    def eval(self, s):  # noqa: A003  toppra's AbstractGeometricPath API (not Python's eval)
         return self(s, 0)
 
     def evald(self, s):

@@ -145,7 +145,8 @@ def test_path_constrained_never_beats_free_optimum(case):
 def test_2r_straight_path_is_much_slower(two_r):
     # the free optimum bends the elbow on the way; holding theta2 = 0 costs about 50 %
     b = _by_name(two_r)["toppra_straight"]
-    assert 1.3 < b.T / two_r["T_star"] < 1.7
+    ratio = b.T / two_r["T_star"]
+    assert ratio > 1.3 and ratio < 1.7, ratio
 
 
 def test_toppra_torques_within_limits(case):

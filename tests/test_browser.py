@@ -117,9 +117,8 @@ def chromium():
     if exe is None:
         msg = ("headless Chromium not found (looked at $CHROMIUM, `chromium` on PATH, /usr/bin/chromium); "
                "install Debian's package: apt-get install chromium (.ci/run does)")
-        if os.environ.get("CI"):
-            pytest.fail("CI is set but " + msg, pytrace=False)
-        pytest.skip(msg)
+        # never skipped: the report is only known to render if a real browser rendered it
+        pytest.fail(msg, pytrace=False)
     return exe
 
 
