@@ -32,7 +32,7 @@ class RobotSpec(Strict):
     model: str = Field(description="textbook model name, 'chain' or 'urdf'")
     params: dict[str, Quantity] = {}
     torque_limits: list[Annotated[Quantity, Field(gt=0)]] | None = None
-    chain: list[dict[str, Any]] | None = None
+    chain: list[dict[str, Any]] | dict[str, Any] | None = None  # links, or {links, gravity, ee, name}
     urdf: str | None = None
 
 
