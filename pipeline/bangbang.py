@@ -37,10 +37,6 @@ class Structure:
     bang_bang: bool
     message: str = ""
 
-    @property
-    def switch_instants(self) -> np.ndarray:
-        return np.cumsum(self.durations)[:-1]
-
     def joint_switch_times(self) -> list[list[float]]:
         """Per joint, the instants where its torque changes sign."""
         t = np.concatenate([[0.0], np.cumsum(self.durations)])

@@ -97,13 +97,6 @@ def _true_torques(robot, q, qd, qdd) -> np.ndarray:
     return np.array(robot.fn.id.map(N)(q.T, qd.T, qdd.T)).T.reshape(N, robot.nq)
 
 
-def torque_ratio(robot, traj: Trajectory, limits) -> float:
-    """max over samples and joints of |Q_i| / Qmax_i, Q from the true inverse dynamics of
-    ``robot`` along ``traj`` (not from ``traj.Q``)."""
-    Q = _true_torques(robot, traj.q, traj.qd, traj.qdd)
-    return float(np.max(np.abs(Q) / np.asarray(limits, float)[None, :]))
-
-
 def _finish(robot, name, limits, T, t, q, qd, qdd, breaks, dense, label, wall, notes) -> Baseline:
     """Attach the true-dynamics torques, the end-effector path and the feasibility verdict."""
     limits = np.asarray(limits, float)

@@ -16,12 +16,15 @@ import numpy as np
 
 from pipeline.errors import ModelError
 
+DERIVED = object()  # PARAMS default: computed by Robot._derived from the other parameters
+
 
 class Robot:
     """Base class of every model.
 
-    Subclasses define ``PARAMS`` (name -> default, ``None`` meaning required), ``JOINTS`` (tuple of
-    'revolute' / 'prismatic'), and implement :meth:`dynamics_sx` and optionally :meth:`ee_sx`.
+    Subclasses define ``PARAMS`` (name -> default, ``None`` meaning required, ``DERIVED`` meaning
+    filled by :meth:`_derived` from the others when not given), ``JOINTS`` (tuple of 'revolute' /
+    'prismatic'), and implement :meth:`dynamics_sx` and optionally :meth:`ee_sx`.
     Numeric methods take and return numpy arrays of shape ``(n,)`` or ``(n, n)``; SI units,
     radians for revolute joints.
     """
@@ -37,17 +40,19 @@ class Robot:
         unknown = sorted(set(given) - set(self.PARAMS))
         if unknown:
             raise ModelError(f"{self.name}: unknown parameter(s) {unknown}; known: {sorted(self.PARAMS)}")
-        merged = {k: v for k, v in self.PARAMS.items()}
+        merged = {k: v for k, v in self.PARAMS.items() if v is not DERIVED}
         merged.update(given)
         missing = sorted(k for k, v in merged.items() if v is None)
         if missing:
             raise ModelError(f"{self.name}: missing parameter(s) {missing}")
-        self.params = {k: float(v) for k, v in self._derived(merged).items()}
+        self._given = given  # a perturbed plant re-derives what was not given (I = m l^2 follows m)
+        merged.update({k: v for k, v in self._derived(merged).items() if k not in merged})
+        self.params = {k: float(merged[k]) for k in self.PARAMS}
 
     # ---- subclass hooks -------------------------------------------------------------------
     def _derived(self, p: dict) -> dict:
-        """Fill parameters whose default depends on others (e.g. I = m l^2)."""
-        return p
+        """Values of the ``DERIVED`` parameters from the others (e.g. I = m l^2)."""
+        return {}
 
     def dynamics_sx(self, q: ca.SX, qd: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         """Return ``(D, H, G)`` as CasADi expressions: (n,n), (n,1), (n,1)."""
@@ -68,12 +73,7 @@ class Robot:
 
     def with_params(self, **changes: float) -> "Robot":
         """The same model with some parameters changed (the perturbed plant)."""
-        p = dict(self._given_params())
-        p.update(changes)
-        return type(self)(p)
-
-    def _given_params(self) -> dict:
-        return dict(self.params)
+        return type(self)({**self._given, **changes})
 
     @cached_property
     def fn(self) -> "_Functions":

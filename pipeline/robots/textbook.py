@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from pipeline.robots.robot import Robot
+from pipeline.robots.robot import DERIVED, Robot
 
 G0 = 9.81  # m/s^2, the chapter's default
 
@@ -37,27 +37,12 @@ class Pendulum(Robot):
     """
 
     name = "pendulum"
-    PARAMS = {"m": None, "l": None, "I": None, "c": 0.0, "g": G0}
+    PARAMS = {"m": None, "l": None, "I": DERIVED, "c": 0.0, "g": G0}
     JOINTS = ("revolute",)
     JOINT_NAMES = ("theta",)
 
-    def __init__(self, params=None):
-        params = dict(params or {})
-        self._I_given = "I" in params
-        if not self._I_given:
-            params.setdefault("I", -1.0)  # placeholder, replaced in _derived
-        super().__init__(params)
-
     def _derived(self, p):
-        if not self._I_given:
-            p["I"] = p["m"] * p["l"] ** 2
-        return p
-
-    def _given_params(self):
-        p = dict(self.params)
-        if not self._I_given:
-            p.pop("I")
-        return p
+        return {"I": p["m"] * p["l"] ** 2}
 
     def dynamics_sx(self, q, qd):
         p = self.params
@@ -106,30 +91,13 @@ class Planar2R(Robot):
     """
 
     name = "planar_2r"
-    PARAMS = {"m1": None, "m2": None, "l1": None, "l2": None, "r1": None, "r2": None,
+    PARAMS = {"m1": None, "m2": None, "l1": None, "l2": None, "r1": DERIVED, "r2": DERIVED,
               "I1": 0.0, "I2": 0.0, "g": G0}
     JOINTS = ("revolute", "revolute")
     JOINT_NAMES = ("theta1", "theta2")
 
-    def __init__(self, params=None):
-        params = dict(params or {})
-        self._r_given = {k for k in ("r1", "r2") if k in params}
-        for k in ("r1", "r2"):
-            params.setdefault(k, -1.0)
-        super().__init__(params)
-
     def _derived(self, p):
-        for i in ("1", "2"):
-            if "r" + i not in self._r_given:
-                p["r" + i] = p["l" + i]
-        return p
-
-    def _given_params(self):
-        p = dict(self.params)
-        for k in ("r1", "r2"):
-            if k not in self._r_given:
-                p.pop(k)
-        return p
+        return {"r1": p["l1"], "r2": p["l2"]}  # point masses at the link ends by default
 
     def C_sx(self, q, qd):
         """Coriolis/centrifugal matrix C(q, qd) of (15.65), corrected (15.59)-(15.62)."""
