@@ -29,6 +29,15 @@ def cubic_states(q0, qf, T, s):
     return (q0 + dq * (3 * s**2 - 2 * s**3), dq * (6 * s - 6 * s**2) / T, dq * (6 - 12 * s) / T**2)
 
 
+def cubic_dense(q0, qf, T):
+    """``dense(t, piece) -> (q, qd, qdd)`` of the cubic of duration T (one piece)."""
+    def dense(t, piece=0):
+        q, qd, qdd = cubic_states(q0, qf, T, [min(max(t / T, 0.0), 1.0)])
+        return q[0], qd[0], qdd[0]
+
+    return dense
+
+
 def _torques(robot, q0, qf, T, s):
     q, qd, qdd = cubic_states(q0, qf, T, s)
     Q = np.array(robot.fn.id.map(len(s))(q.T, qd.T, qdd.T))

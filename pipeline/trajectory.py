@@ -113,3 +113,21 @@ def peak_abs_torque(traj: Trajectory) -> np.ndarray:
         f = lambda ts: [abs(traj.torque_at(t, piece)[i]) for t in ts]  # noqa: E731
         peaks[i] = max(peaks[i], zoom_argmax(f, lo, hi, samples=21, zooms=3)[1])
     return peaks
+
+
+def from_dense(robot, breaks, dense, samples: int, label: str) -> Trajectory:
+    """Sample a known motion ``dense(t, piece) -> (q, qd, qdd)`` on its pieces, with the torques
+    of the nominal inverse dynamics (15.33) and the end-effector path."""
+    ts, qs, qds, qdds = [], [], [], []
+    for k, tt in enumerate(sample_times(np.asarray(breaks, float), samples)):
+        for t in tt:
+            q, qd, qdd = dense(t, k)
+            ts.append(t)
+            qs.append(q)
+            qds.append(qd)
+            qdds.append(qdd)
+    q, qd, qdd = np.array(qs), np.array(qds), np.array(qdds)
+    N = len(ts)
+    Q = np.array(robot.fn.id.map(N)(q.T, qd.T, qdd.T)).T
+    ee = np.array(robot.fn.ee.map(N)(q.T)).T if robot.has_ee else None
+    return Trajectory(np.array(ts), q, qd, qdd, Q, np.asarray(breaks, float), dense, label, ee)

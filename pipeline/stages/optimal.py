@@ -21,13 +21,13 @@ import time
 import numpy as np
 
 from pipeline.bangbang import Structure, detect, refine
-from pipeline.cubic import cubic_min_time, cubic_states
+from pipeline.cubic import cubic_dense, cubic_min_time
 from pipeline.errors import SolverError
 from pipeline.ocp import DirectOCP, initial_guesses, time_estimate
 from pipeline.results import StageResult, failed, per_joint
 from pipeline.compiled import reference_from_schedule
 from pipeline.runs import run_law
-from pipeline.trajectory import TorqueSchedule, Trajectory
+from pipeline.trajectory import TorqueSchedule, from_dense
 
 
 def _switch_answers(n, per_joint_times) -> dict:
@@ -226,7 +226,8 @@ def run(problem, inputs: dict, config) -> StageResult:
             Tc = cubic_min_time(robot, problem.q0, problem.qf, limits, T_star)
             answers["cubic_min_time"] = Tc
             summary["cubic"] = {"T": Tc, "ratio_to_T_star": Tc / T_star}
-            trajectories["cubic"] = _cubic_trajectory(robot, problem.q0, problem.qf, Tc, sim.samples)
+            trajectories["cubic"] = from_dense(robot, [0.0, Tc], cubic_dense(problem.q0, problem.qf, Tc),
+                                               sim.samples, "cubic (shortest within limits)")
         except SolverError as exc:
             notes.append(f"cubic: {exc}")
         lap("cubic")
@@ -265,11 +266,3 @@ def _finer_direct(robot, coarse, x0, xf, limits, cfg):
     if not d.success:
         raise SolverError(f"IPOPT {d.status}")
     return d
-
-
-def _cubic_trajectory(robot, q0, qf, T, samples) -> Trajectory:
-    t = np.linspace(0, T, samples)
-    q, qd, qdd = cubic_states(q0, qf, T, t / T)
-    Q = np.array(robot.fn.id.map(samples)(q.T, qd.T, qdd.T)).T
-    ee = np.array(robot.fn.ee.map(samples)(q.T)).T if robot.has_ee else None
-    return Trajectory(t, q, qd, qdd, Q, np.array([0.0, T]), None, "cubic (shortest within limits)", ee)

@@ -13,9 +13,9 @@ import time
 import numpy as np
 
 from pipeline.compiled import reference_from_cubic, reference_from_setpoints
-from pipeline.cubic import cubic_states
+from pipeline.cubic import cubic_dense
 from pipeline.results import StageResult, per_joint
-from pipeline.trajectory import Trajectory, sample_times
+from pipeline.trajectory import Trajectory, from_dense
 
 
 class Feedforward:
@@ -27,14 +27,6 @@ class Feedforward:
     def __call__(self, t, piece=None):
         q, qd, qdd = self.plan.at(t, piece)
         return self.robot.inverse_dynamics(q, qd, qdd)
-
-
-def _cubic(q0, qf, T):
-    def dense(t, piece):
-        q, qd, qdd = cubic_states(q0, qf, T, [min(max(t / T, 0.0), 1.0)])
-        return q[0], qd[0], qdd[0]
-
-    return np.array([0.0, T]), dense
 
 
 def _setpoints(sps):
@@ -52,23 +44,15 @@ def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
     spec, robot = problem.spec.stages.reference, problem.robot
     if spec.kind == "cubic":
-        breaks, dense = _cubic(problem.q0, problem.qf, spec.duration)
+        breaks, dense = np.array([0.0, spec.duration]), cubic_dense(problem.q0, problem.qf, spec.duration)
         label = f"cubic reference, T = {spec.duration:g} s"
         ref = reference_from_cubic(robot, problem.q0, problem.qf, spec.duration)
     else:
         breaks, dense = _setpoints(spec.setpoints)
         ref = reference_from_setpoints(robot, breaks, [sp.q for sp in spec.setpoints])
         label = "set points " + ", ".join(f"{per_joint(sp.q)} until {sp.until:g} s" for sp in spec.setpoints)
-    ts, qs, qds, qdds = [], [], [], []
-    for k, tt in enumerate(sample_times(breaks, config.simulate.samples)):
-        for t in tt:
-            q, qd, qdd = dense(t, k)
-            ts.append(t); qs.append(q); qds.append(qd); qdds.append(qdd)
-    q, qd, qdd = np.array(qs), np.array(qds), np.array(qdds)
-    N = len(ts)
-    Q = np.array(robot.fn.id.map(N)(q.T, qd.T, qdd.T)).T
-    ee = np.array(robot.fn.ee.map(N)(q.T)).T if robot.has_ee else None
-    plan = Trajectory(np.array(ts), q, qd, qdd, Q, breaks, dense, label, ee)
+    plan = from_dense(robot, breaks, dense, config.simulate.samples, label)
+    Q = plan.Q
     summary = {"kind": spec.kind, "T": float(breaks[-1]), "feedforward_peak": per_joint(np.max(np.abs(Q), axis=0))}
     if problem.limits is not None:
         summary["feedforward_within_limits"] = bool(np.all(np.max(np.abs(Q), axis=0) <= problem.limits * (1 + 1e-9)))
