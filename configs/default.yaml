@@ -20,6 +20,7 @@ optimal:
   verify_rtol: 1.0e-12
   pmp_check: true       # costates integrated backwards: switching functions, Hamiltonian, missed pulses
   baseline_gridpoints: 200
+  workers: auto          # processes sharing the multi-start solves (forked; 'auto' = usable cores, 1 = serial)
 simulate:
   backend: casadi       # casadi: plant + plan + law as one CVODES ODE; scipy: DOP853 with Python callbacks
   method: DOP853        # scipy backend's integrator

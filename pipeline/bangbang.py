@@ -146,6 +146,102 @@ def _phase_map(robot, steps: int) -> ca.Function:
     return cache[steps]
 
 
+_SENS_MAPS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _phase_sensitivity(robot, steps: int) -> ca.Function:
+    """``S(x, u, tau) -> (x(tau), dx(tau)/dx, dx(tau)/dtau)`` of the same RK6 phase map as
+    :func:`_phase_map`, differentiated step by step (the exact derivative of the discrete map):
+    the augmented state [x, Phi, s] is folded over the steps, Phi <- A Phi, s <- A s + b / steps
+    with A = d step / dx and b = d step / dh of one SX step. Cached per model and step count."""
+    cache = _SENS_MAPS.setdefault(robot, {})
+    if steps not in cache:
+        n = robot.nq
+        nx = 2 * n
+        step = rk_step(robot.fn.ode, nx, n, 1, "rk6")
+        x, P, s = ca.SX.sym("x", nx), ca.SX.sym("P", nx, nx), ca.SX.sym("s", nx)
+        u, h = ca.SX.sym("u", n), ca.SX.sym("h")
+        xn = step(x, u, h)
+        A, b = ca.jacobian(xn, x), ca.jacobian(xn, h)
+        z = ca.vertcat(x, ca.vec(P), s)
+        aug = ca.Function("aug", [z, u, h], [ca.vertcat(xn, ca.vec(A @ P), A @ s + b / steps)])
+        zm, um, tm = ca.MX.sym("z", z.numel()), ca.MX.sym("u", n), ca.MX.sym("tau")
+        zf = aug.fold(steps)(zm, ca.repmat(um, 1, steps), ca.repmat(tm / steps, 1, steps))
+        x0 = ca.MX.sym("x0", nx)
+        z0 = ca.vertcat(x0, ca.vec(ca.DM.eye(nx)), ca.DM.zeros(nx))
+        zf0 = ca.Function("f", [zm, um, tm], [zf])(z0, um, tm)
+        cache[steps] = ca.Function("phase_sens", [x0, um, tm],
+                                   [zf0[:nx], ca.reshape(zf0[nx:nx + nx * nx], nx, nx), zf0[nx + nx * nx:]])
+    return cache[steps]
+
+
+def _phase_steps(durations, steps: int, max_step: float) -> list[int]:
+    """RK6 steps per phase: ``steps``, doubled until the step is below ``max_step``."""
+    out = []
+    for d in durations:
+        m = steps
+        while d / m > max_step and m < 64 * steps:
+            m *= 2
+        out.append(m)
+    return out
+
+
+def _newton_square(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, max_iter: int = 40):
+    """Damped Newton on the square system x_J(tau) = xf (as many phases as states).
+
+    With J = 2n the durations are (locally) determined by the end conditions alone, so the
+    minimum-time NLP reduces to root finding; its optimality is what the PMP check verifies.
+    Returns (durations, scaled residual, iterations) or None if Newton does not converge with
+    positive durations (the caller then solves the NLP)."""
+    U = guess.signs * np.asarray(limits, float)[None, :]
+    fns = [_phase_sensitivity(robot, m) for m in phase_steps]
+    xf = np.asarray(xf, float)
+
+    def residual(tau, with_jac):
+        x = np.asarray(x0, float)
+        Ps, ss = [], []
+        for j, F in enumerate(fns):
+            xo, P, s = F(x, U[j], tau[j])
+            x = np.array(xo).ravel()
+            if with_jac:
+                Ps.append(np.array(P))
+                ss.append(np.array(s).ravel())
+        g = (x - xf) / xs
+        if not with_jac:
+            return g, None
+        Jm = np.empty((len(x), len(tau)))
+        M = np.eye(len(x))
+        for j in reversed(range(len(tau))):  # d x_J / d tau_j = Phi_J ... Phi_{j+1} s_j
+            Jm[:, j] = M @ ss[j]
+            M = M @ Ps[j]
+        return g, Jm / xs[:, None]
+
+    tau = np.asarray(guess.durations, float).copy()
+    g, Jm = residual(tau, True)
+    err = float(np.max(np.abs(g)))
+    for it in range(1, max_iter + 1):
+        try:
+            d = np.linalg.solve(Jm, -g)
+        except np.linalg.LinAlgError:
+            return None
+        alpha = 1.0
+        while alpha > 1e-4:
+            trial = tau + alpha * d
+            if np.all(trial > 0):
+                gt, Jt = residual(trial, True)
+                et = float(np.max(np.abs(gt)))
+                if et < err or et <= tol:
+                    break
+            alpha /= 2
+        else:
+            return None
+        converged = et <= tol or (et >= 0.5 * err and float(np.max(np.abs(alpha * d))) <= 1e-15 * trial.sum())
+        tau, g, Jm, err = trial, gt, Jt, et
+        if converged or err <= tol:
+            return tau, err, it
+    return None
+
+
 def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float, max_step: float = 2.5e-3,
            x_scale=None, max_wall_time: float = 30.0) -> Refined:
     """Multi-phase shooting on the phase durations (module docstring).
@@ -155,18 +251,31 @@ def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float, m
     an unstable plant amplifies the local error, so long phases get proportionally more steps.
     Unknowns are the durations over their guessed total, and the final-state conditions are
     divided by ``x_scale`` (the typical size of each state), so tolerances are relative.
+    As many phases as states: damped Newton on the end conditions (square, so the durations are
+    fixed by them); more phases: the minimum-time NLP by IPOPT. Newton that fails hands over to IPOPT.
     """
     J = len(guess.durations)
     limits = np.asarray(limits, float)
-    T0 = max(float(np.sum(guess.durations)), 1e-300)
     xs = np.ones(len(x0)) if x_scale is None else np.asarray(x_scale, float)
+    phase_steps = _phase_steps(guess.durations, steps, max_step)
+    if J == len(x0):
+        tic = time.perf_counter()
+        out = _newton_square(robot, x0, xf, limits, guess, phase_steps, xs, max(tol, 1e-14))
+        if out is not None:
+            d, res, it = out
+            return Refined(Structure(guess.signs.copy(), d, True), float(d.sum()), res, it,
+                           "Newton (square: phases = states)", time.perf_counter() - tic, res < 1e-8)
+    return _refine_nlp(robot, x0, xf, limits, guess, phase_steps, xs, tol, max_wall_time)
+
+
+def _refine_nlp(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, max_wall_time: float) -> Refined:
+    """min sum(tau) s.t. x_J(tau) = xf, tau >= 0 by IPOPT (any number of phases)."""
+    J = len(guess.durations)
+    T0 = max(float(np.sum(guess.durations)), 1e-300)
     sigma = ca.MX.sym("sigma", J)
     x = ca.DM(x0)
     for j in range(J):
-        m = steps
-        while guess.durations[j] / m > max_step and m < 64 * steps:
-            m *= 2
-        x = _phase_map(robot, m)(x, ca.DM(guess.signs[j] * limits), T0 * sigma[j])
+        x = _phase_map(robot, phase_steps[j])(x, ca.DM(guess.signs[j] * limits), T0 * sigma[j])
     g = (x - ca.DM(xf)) / ca.DM(xs)
     nlp = {"x": sigma, "f": ca.sum1(sigma), "g": g}
     # quasi-Newton Hessian: exact second derivatives through the folded RK6 cost more than they

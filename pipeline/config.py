@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt
 
@@ -35,6 +35,8 @@ class OptimalConfig(_Strict):
     verify_rtol: float = Field(1e-12, gt=0, le=1e-6, description="rtol of the independent re-integration")
     pmp_check: StrictBool = True
     baseline_gridpoints: StrictInt = Field(200, ge=10, description="TOPP-RA grid of the baselines")
+    workers: Literal["auto"] | Annotated[StrictInt, Field(ge=1)] = Field(
+        "auto", description="processes sharing the multi-start solves ('auto': the usable cores)")
 
 
 class SimulateConfig(_Strict):

@@ -3,8 +3,9 @@
     min T   s.t.  x' = f(x, Q) (15.33),  x(0) = x0,  x(T) = xf,  |Q_i| <= Qmax_i
 
 Multiple shooting on N equal intervals of length T/N, piecewise-constant Q, each interval
-integrated by M RK4 substeps; the shooting map is one CasADi Function mapped over the intervals,
-expanded to SX, and solved by IPOPT with exact Hessians. Its solution locates the switching
+integrated by M RK4 substeps; the shooting map is one SX Function mapped over the intervals
+(the NLP stays MX: expanding it costs more to build than it saves in a solve), solved by IPOPT
+with a quasi-Newton Hessian by default. Its solution locates the switching
 structure; bangbang.refine then makes the switch instants exact.
 """
 
@@ -106,7 +107,7 @@ class DirectOCP:
         U = Us * ca.repmat(ca.DM(self.limits), 1, N)
         gaps = (F(X[:, :-1], U, ca.repmat(Tref * tau / N, 1, N)) - X[:, 1:]) / ca.repmat(xs, 1, N)
         nlp = {"x": ca.vertcat(tau, ca.vec(Xs), ca.vec(Us)), "f": tau, "g": ca.vec(gaps), "p": p}
-        opts = {"expand": True, "print_time": False, "show_eval_warnings": False,
+        opts = {"print_time": False, "show_eval_warnings": False,  # no expand: 6x faster to build, as fast to solve
                 "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
                           "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
                           "hessian_approximation": hessian, "max_wall_time": max_wall_time}}

@@ -40,6 +40,7 @@ tests the signs with that multiplier, and says so in the message instead of fail
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -109,6 +110,17 @@ class _Functions:
         self.f = ca.Function("f", [x, u], [f])
         self.A = ca.Function("A", [x, u], [ca.jacobian(f, x)])  # (2n, 2n)
         self.B = ca.Function("B", [x, u], [ca.jacobian(f, u)])  # (2n, n)
+        self.cache = {}
+
+
+_FUNCTIONS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _functions(robot) -> _Functions:
+    """The model's f, A, B and its fixed-grid integrators, built once per model."""
+    if robot not in _FUNCTIONS:
+        _FUNCTIONS[robot] = _Functions(robot)
+    return _FUNCTIONS[robot]
 
 
 def _clean_phases(signs, durations):
@@ -179,7 +191,7 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     signs, durations = _clean_phases(structure.signs, structure.durations)
     if signs.shape[1] != n:
         raise ValueError(f"structure.signs: expected {n} columns, got {signs.shape[1]}")
-    fns = _Functions(robot)
+    fns = _functions(robot)
     breaks = np.concatenate([[0.0], np.cumsum(durations)])
     T = float(breaks[-1])
     J = len(durations)
@@ -257,7 +269,8 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
         mu, lam0 = v / np.linalg.norm(v), 0.0
 
     # ---- phi and H on the grid (and at the probes), vectorised over each phase's samples -------
-    vals = {}
+    vals = {}  # phase -> (times ascending, phi (m, n), H (m,), |lam||f| (m,))
+    phi, Hg, Hs = np.zeros((grid, n)), np.zeros(grid), np.zeros(grid)
     for j, (tj, Xj, Phij) in samples.items():
         if len(tj) == 0:
             continue
@@ -267,20 +280,20 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
         Bm = Bm.reshape(nx, n, len(tj), order="F").transpose(2, 0, 1)   # blocks [B_0 | B_1 ...] -> (m, nx, n)
         ph = np.einsum("mxn,mx->mn", Bm, lam)
         H = lam0 + np.einsum("mx,mx->m", lam, Fm)
-        Hs_ = np.linalg.norm(lam, axis=1) * np.linalg.norm(Fm, axis=1)
-        for k, t in enumerate(tj):
-            vals[(j, float(t))] = (ph[k], H[k], Hs_[k], U[j])
-    rows_g = [vals[(int(j), float(t))] for j, t in zip(phase_g, tg)]
-    phi = np.array([r[0] for r in rows_g])
-    Hg = np.array([r[1] for r in rows_g])
-    Hs = np.array([r[2] for r in rows_g])
-    ug = np.array([r[3] for r in rows_g])
+        Hn = np.linalg.norm(lam, axis=1) * np.linalg.norm(Fm, axis=1)
+        order = np.argsort(tj, kind="stable")
+        vals[j] = (tj[order], ph[order], H[order], Hn[order])
+        on = np.nonzero(phase_g == j)[0]
+        k = np.searchsorted(vals[j][0], tg[on])                    # grid points are among tj
+        phi[on], Hg[on], Hs[on] = vals[j][1][k], vals[j][2][k], vals[j][3][k]
+    ug = U[phase_g]
 
-    def eval_at(t, j=None):
-        if j is not None and t == breaks[j + 1]:          # left limit at the end of phase j
-            lam = Pb[j + 1] @ mu
-            return np.array(fns.B(xb[j + 1], U[j])).T @ lam, None, None, U[j]
-        return vals[(phase_of(t) if j is None else j, float(t))]
+    def phi_at(t, j):
+        """phi at t on phase j (t one of that phase's sample times, or its end: left limit)."""
+        if t == breaks[j + 1]:
+            return np.array(fns.B(xb[j + 1], U[j])).T @ (Pb[j + 1] @ mu)
+        ts_, ph_ = vals[j][0], vals[j][1]
+        return ph_[min(np.searchsorted(ts_, t), len(ts_) - 1)]
 
     # mu may flip sign for the abnormal multiplier: take the orientation the signs prefer
     mask = np.ones((grid, n), bool)
@@ -298,8 +311,7 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     scale = np.where(scale > 0, scale, 1.0)
     res_sw = 0.0
     for i, ts, j in switches:
-        ph, *_ = eval_at(ts, j)
-        res_sw = max(res_sw, abs(ph[i]) / scale[i])
+        res_sw = max(res_sw, abs(phi_at(ts, j)[i]) / scale[i])
     if lam0 == 1.0:
         H_dev = float(np.max(np.abs(Hg)))
     else:
@@ -309,17 +321,15 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     missed = []
     for i in range(n):
         s = np.sign(phi[:, i])
-        for k in range(grid - 1):
-            if s[k] * s[k + 1] < 0:
-                tc = tg[k] + (tg[k + 1] - tg[k]) * phi[k, i] / (phi[k, i] - phi[k + 1, i])
-                if not any(abs(tc - ts) <= window for ts in sw_of[i]):
-                    missed.append((i, float(tc)))
+        for k in np.nonzero(s[:-1] * s[1:] < 0)[0]:
+            tc = tg[k] + (tg[k + 1] - tg[k]) * phi[k, i] / (phi[k, i] - phi[k + 1, i])
+            if not any(abs(tc - ts) <= window for ts in sw_of[i]):
+                missed.append((i, float(tc)))
     extra = []
     for i, ts, j in switches:
         near = [abs(ts - o) for o in sw_of[i] if o != ts] + [ts, T - ts]
         d = min(window, 0.25 * min(near))
-        before, *_ = vals[(j, float(ts - d))]
-        after, *_ = vals[(j + 1, float(ts + d))]
+        before, after = phi_at(ts - d, j), phi_at(ts + d, j + 1)
         if np.sign(before[i]) * np.sign(after[i]) >= 0:
             extra.append((i, ts))
 
@@ -383,7 +393,10 @@ def _integrator(fns, backward: bool, m_grid, rtol, atol, with_phi: bool):
 
 
 def _phase_end(fns, x, u, h, rtol, atol):
-    I = _integrator(fns, False, [1.0], rtol, atol, False)
+    key = ("forward", rtol, atol)
+    if key not in fns.cache:  # one fixed-grid integrator serves every phase (h, u are parameters)
+        fns.cache[key] = _integrator(fns, False, [1.0], rtol, atol, False)
+    I = fns.cache[key]
     return np.array(I(x0=x, p=np.concatenate([[h], u]))["xf"]).ravel()
 
 
@@ -396,10 +409,10 @@ def _phase_backward(fns, x_end, P_end, u, t_end, h, times_desc, rtol, atol):
     I = _integrator(fns, True, grid_pos, rtol, atol, True)
     Y = np.array(I(x0=np.concatenate([x_end, P_end.ravel(order="F")]), p=np.concatenate([[h], u]))["xf"])
     Y = Y.reshape(nx + nx * nx, -1)
-    col = {g: Y[:, k] for k, g in enumerate(grid_pos)}
-    col[0.0] = np.concatenate([x_end, P_end.ravel(order="F")])
-    Xs = np.array([col[min(max(tau, 0.0), 1.0)][:nx] for tau in taus]).T if taus else np.zeros((nx, 0))
-    Phis = np.array([col[min(max(tau, 0.0), 1.0)][nx:].reshape(nx, nx, order="F") for tau in taus]) \
-        if taus else np.zeros((0, nx, nx))
-    P_start = col[1.0][nx:].reshape(nx, nx, order="F")
+    Y = np.hstack([np.concatenate([x_end, P_end.ravel(order="F")])[:, None], Y])   # column 0: tau = 0
+    cols = np.searchsorted(np.array([0.0] + grid_pos), np.clip(np.array(taus), 0.0, 1.0))
+    Ys = Y[:, cols]
+    Xs = Ys[:nx]
+    Phis = Ys[nx:].T.reshape(len(taus), nx, nx).transpose(0, 2, 1)   # column-major blocks
+    P_start = Y[nx:, -1].reshape(nx, nx, order="F")
     return Xs, Phis, P_start

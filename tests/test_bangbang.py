@@ -72,3 +72,31 @@ def test_stage_falls_back_to_a_finer_direct_solution_when_not_bang_bang(monkeypa
     assert res.answers["switch_times"] == []
     # the direct optimum on 90 intervals is within the O(T/N) grid error of the exact T* (energy integral)
     assert res.answers["T_star"] == pytest.approx(one_link.time_optimal()["T_star"], rel=1e-3)
+
+
+def test_square_newton_and_the_nlp_refinement_agree_with_the_reference():
+    """Exercise 8 (+-/+-+, four phases for four states): the Newton path of ``refine`` and the
+    IPOPT path (forced, ``_refine_nlp``) from the same perturbed guess land on the scipy
+    shooting solution of tests/reference/planar_2r.py."""
+    from pipeline.bangbang import Structure, _phase_steps, _refine_nlp, refine
+    from pipeline.robots.textbook import Planar2R
+    from tests.reference import planar_2r
+
+    ref = planar_2r.time_optimal()
+    robot = Planar2R({"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0})
+    x0, xf, lim = np.zeros(4), np.array([np.pi / 2, 0, 0, 0]), np.array([100.0, 100.0])
+    t1, (t2a, t2b) = ref["switch_times_q1"][0], ref["switch_times_q2"]
+    edges = np.array([0.0, t2a, t1, t2b, ref["T_star"]])
+    assert np.all(np.diff(edges) > 0)  # phases: (+,+) (+,-) (-,-) (-,+)
+    signs = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], float)
+    guess = Structure(signs, np.diff(edges) * np.array([1.02, 0.97, 1.03, 0.99]), True)
+    xs = np.array([np.pi / 2] * 2 + [np.pi / ref["T_star"]] * 2)
+    newton = refine(robot, x0, xf, lim, guess, steps=64, tol=1e-13, x_scale=xs)
+    assert newton.status.startswith("Newton") and newton.success
+    nlp = _refine_nlp(robot, x0, xf, lim, guess, _phase_steps(guess.durations, 64, 2.5e-3), xs, 1e-13, 30.0)
+    assert nlp.success
+    # reference: DOP853 rtol 1e-12 shooting; RK6 with 64 steps per phase is ~1e-14 accurate
+    for r in (newton, nlp):
+        np.testing.assert_allclose(r.T, ref["T_star"], rtol=1e-10, atol=0)
+        np.testing.assert_allclose(np.cumsum(r.structure.durations)[:-1], edges[1:-1], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(newton.T, nlp.T, rtol=1e-13, atol=0)

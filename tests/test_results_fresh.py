@@ -28,8 +28,10 @@ def _close(a, b) -> bool:
     if isinstance(a, list) and any(isinstance(x, str) for x in a):
         return a == b
     a, b = np.asarray(a, float), np.asarray(b, float)
-    # runs are deterministic up to solver round-off; 1e-8 leaves room for another BLAS/CPU
-    return a.shape == b.shape and bool(np.allclose(a, b, rtol=1e-8, atol=1e-11))
+    # runs are deterministic up to solver round-off; 1e-8 leaves room for another BLAS/CPU. The
+    # absolute 1e-9: a saturating (non-smooth) closed loop, integrated to rtol 1e-12, turns a
+    # last-digit change of T* into ~1e-11 of its final error (seen on exercise 6)
+    return a.shape == b.shape and bool(np.allclose(a, b, rtol=1e-8, atol=1e-9))
 
 
 def test_every_problem_has_committed_results():

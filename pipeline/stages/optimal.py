@@ -24,6 +24,7 @@ from pipeline.bangbang import Structure, detect, refine
 from pipeline.cubic import cubic_dense, cubic_min_time
 from pipeline.errors import SolverError
 from pipeline.ocp import DirectOCP, initial_guesses, time_estimate
+from pipeline.parallel import available_workers, fork_map
 from pipeline.results import StageResult, failed, per_joint
 from pipeline.compiled import reference_from_schedule
 from pipeline.runs import run_law
@@ -82,19 +83,24 @@ def run(problem, inputs: dict, config) -> StageResult:
     except (RuntimeError, SolverError) as exc:
         return failed("optimal", f"could not build the direct OCP: {exc}", time.perf_counter() - tic)
     lap("build_direct_nlp")
-    starts, refined_by_pattern, notes = [], {}, []
-    for label, T0, X, U in initial_guesses(robot, x0, xf, limits, cfg.grid, cfg.multistart):
+    refined_by_pattern, notes = {}, []
+    guesses = initial_guesses(robot, x0, xf, limits, cfg.grid, cfg.multistart)
+
+    def start(guess):  # one multi-start solve and its structure; runs in a forked worker
+        label, T0, X, U = guess
         try:
             d = ocp.solve(x0, xf, T0, X, U)
         except SolverError as exc:
-            starts.append({"guess": label, "status": f"error: {exc}"})
-            continue
+            return {"guess": label, "status": f"error: {exc}"}
         row = {"guess": label, "status": d.status, "iterations": d.iterations, "T_direct": d.T,
                "wall_time_s": d.wall_time, "direct": d}
         if d.success:
             st = detect(d, limits, sat_tol=cfg.saturation_tol, max_transition=cfg.max_transition)
             row.update(structure=st, pattern=_pattern(st.signs), bang_bang=st.bang_bang)
-        starts.append(row)
+        return row
+
+    workers = available_workers(cfg.workers)
+    starts = fork_map(start, guesses, workers, timeout=cfg.max_wall_time * len(guesses) + 30.0)
     lap("multistart_direct")
     xs = DirectOCP.state_scale(x0, xf, max(time_estimate(robot, x0, xf, limits), 1e-300))
     # refine each distinct structure whose direct T is within refine_margin of the best one (the

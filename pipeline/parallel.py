@@ -1,0 +1,106 @@
+"""Run independent pieces of work on several cores by forking the current process.
+
+A forked child inherits everything already built (CasADi functions, IPOPT solvers), so the
+work can be split without pickling any solver: only the inputs' indices go in and the plain
+results (dataclasses of numpy arrays) come back through a pipe. The parent takes a share of
+the work itself. Where fork is unavailable, with one worker, or when a child fails or times
+out, the affected items are computed in the parent: the answer never depends on the number of
+workers, only the wall time does.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import select
+import sys
+import time
+from typing import Callable, Sequence
+
+
+def available_workers(requested: int | str) -> int:
+    """``requested`` workers, or the usable cores for ``"auto"``; 1 where fork is missing."""
+    if not hasattr(os, "fork"):
+        return 1
+    if requested == "auto":
+        try:
+            return max(len(os.sched_getaffinity(0)), 1)
+        except AttributeError:  # not on Linux
+            return max(os.cpu_count() or 1, 1)
+    return max(int(requested), 1)
+
+
+def _read_all(fd: int, deadline: float) -> bytes | None:
+    chunks = []
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return None
+        ready, _, _ = select.select([fd], [], [], left)
+        if not ready:
+            return None
+        b = os.read(fd, 1 << 20)
+        if not b:
+            return b"".join(chunks)
+        chunks.append(b)
+
+
+def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0) -> list:
+    """``[fn(x) for x in items]`` on ``workers`` processes that take the next item when free.
+
+    ``fn`` must not write files; its results must pickle. If a child fails or times out, the
+    items it had taken are recomputed in the parent (an exception then surfaces there)."""
+    items = list(items)
+    workers = min(workers, len(items))
+    if workers <= 1 or not hasattr(os, "fork"):
+        return [fn(x) for x in items]
+    import multiprocessing
+
+    counter = multiprocessing.get_context("fork").Value("i", 0)  # next item, shared and locked
+
+    def take() -> int:
+        with counter.get_lock():
+            i = counter.value
+            counter.value += 1
+        return i
+
+    def work() -> dict:
+        done = {}
+        while (i := take()) < len(items):
+            done[i] = fn(items[i])
+        return done
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    children = []  # (pid, read fd)
+    for _ in range(workers - 1):
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # child: compute, send, leave without running the parent's exit handlers
+            os.close(r)
+            try:
+                payload = pickle.dumps(("ok", work()), protocol=pickle.HIGHEST_PROTOCOL)
+            except BaseException as exc:  # noqa: BLE001 - reported to the parent, which recomputes
+                payload = pickle.dumps(("error", repr(exc)))
+            try:
+                with os.fdopen(w, "wb") as f:
+                    f.write(payload)
+            finally:
+                os._exit(0)
+        os.close(w)
+        children.append((pid, r))
+    results = work()
+    deadline = time.monotonic() + timeout
+    for pid, r in children:
+        data = _read_all(r, deadline)
+        os.close(r)
+        if data is None:  # timed out: stop the child; its items are recomputed below
+            try:
+                os.kill(pid, 9)
+            except ProcessLookupError:
+                pass
+        os.waitpid(pid, 0)
+        status, res = pickle.loads(data) if data else ("error", "no result")
+        if status == "ok":
+            results.update(res)
+    return [results[i] if i in results else fn(items[i]) for i in range(len(items))]

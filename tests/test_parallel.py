@@ -1,0 +1,73 @@
+"""Forked multi-start: the answer never depends on the number of workers, and a failing
+worker's items are recomputed in the parent."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from pipeline.parallel import available_workers, fork_map
+from tests.conftest import PROBLEMS
+
+
+def _square(x):
+    return x * x
+
+
+def test_fork_map_equals_map_in_order():
+    items = list(range(13))
+    assert fork_map(_square, items, 2) == [x * x for x in items]
+    assert fork_map(_square, items, 1) == [x * x for x in items]
+    assert fork_map(_square, [], 2) == []
+
+
+def test_results_come_from_both_processes():
+    pids = fork_map(lambda _: (__import__("time").sleep(0.02), os.getpid())[1], range(8), 2)
+    assert len(set(pids)) == 2 and os.getpid() in pids
+
+
+def test_a_failing_child_is_recomputed_in_the_parent():
+    parent = os.getpid()
+
+    def flaky(x):  # fails in any forked child, works in the parent
+        if os.getpid() != parent:
+            raise RuntimeError("child failure")
+        return x + 1
+
+    assert fork_map(flaky, range(6), 2) == [1, 2, 3, 4, 5, 6]
+
+
+def test_an_exception_in_the_parent_propagates():
+    def bad(x):
+        raise ValueError("bad item")
+
+    with pytest.raises(ValueError, match="bad item"):
+        fork_map(bad, range(4), 2)
+
+
+def test_available_workers():
+    assert available_workers(1) == 1
+    assert available_workers(3) == 3
+    assert 1 <= available_workers("auto") <= (os.cpu_count() or 1)
+
+
+def test_optimal_stage_is_the_same_serial_and_forked():
+    from pipeline.problem import load_problem
+    from pipeline.stages import optimal
+
+    pr = load_problem(PROBLEMS / "exercise_08.yaml")
+    pr.spec = pr.spec.model_copy(update={"stages": pr.spec.stages.model_copy(update={
+        "optimal": pr.spec.stages.optimal.model_copy(update={"baselines": [], "cubic": False})})})
+    runs = {}
+    for w in (1, 2):
+        cfg = pr.config.model_copy(update={"optimal": pr.config.optimal.model_copy(update={"workers": w})})
+        runs[w] = optimal.run(pr, {}, cfg)
+    a, b = runs[1], runs[2]
+    assert a.status == b.status == "ok"
+    # same solves in the same order: identical multi-start table and refined optimum (bitwise,
+    # each start is an independent deterministic computation)
+    assert [r["T_direct"] for r in a.summary["multistart"]] == [r["T_direct"] for r in b.summary["multistart"]]
+    assert a.answers["T_star"] == b.answers["T_star"]
+    np.testing.assert_array_equal(a.answers["switch_times_q2"], b.answers["switch_times_q2"])
