@@ -95,7 +95,7 @@ def _run(args) -> int:
     tic = time.perf_counter()
     for k, prob in enumerate(loaded, 1):
         say(f"[{k}/{len(loaded)}] {prob.id}: {prob.spec.title}")
-        run = run_problem(prob, progress=lambda stage, line: say(f"    {stage:<9} {line}"))
+        run = run_problem(prob, progress=lambda stage, line: say(f"    {stage:<9} {line}"), defer=True)
         folder = write_results(run, args.out)
         written.append((prob, run))
         say(f"    report    {folder / 'report.html'} ({run.wall_time:.2f} s)")

@@ -20,7 +20,6 @@ from typing import Any, Mapping
 import casadi as ca
 import numpy as np
 
-from pipeline.robots.pin_equivalents import pinocchio_equivalent
 from pipeline.robots.textbook import InvertedPendulum, Pendulum, Planar2R
 
 #: Example 394 data (also exercise 5): massive links.
@@ -56,6 +55,12 @@ class Misprint:
     def to_dict(self) -> dict:
         """JSON-ready: tuples/arrays -> lists, complex -> [re, im]."""
         return {k: _jsonable(getattr(self, k)) for k in self.__dataclass_fields__}
+
+
+def pinocchio_equivalent(robot):
+    from pipeline.robots.pin_equivalents import pinocchio_equivalent as pe  # lazy: Pinocchio only when checked
+
+    return pe(robot)
 
 
 def _solve_ivp(*a, **k):

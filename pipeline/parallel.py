@@ -104,3 +104,48 @@ def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0
         if status == "ok":
             results.update(res)
     return [results[i] if i in results else fn(items[i]) for i in range(len(items))]
+
+
+class Forked:
+    """``fn()`` computed in a forked child while the parent goes on; :meth:`result` collects it.
+
+    Without fork (or with ``enabled`` False) ``fn`` runs in the parent when the result is asked
+    for; if the child dies, times out or its result does not pickle, likewise. Either way the
+    value is the one ``fn()`` returns."""
+
+    def __init__(self, fn: Callable, enabled: bool = True, timeout: float = 600.0):
+        self.fn, self.timeout, self.pid, self.fd = fn, timeout, None, None
+        if not (enabled and hasattr(os, "fork")):
+            return
+        sys.stdout.flush()
+        sys.stderr.flush()
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:
+            os.close(r)
+            try:
+                payload = pickle.dumps(("ok", fn()), protocol=pickle.HIGHEST_PROTOCOL)
+            except BaseException as exc:  # noqa: BLE001 - the parent recomputes
+                payload = pickle.dumps(("error", repr(exc)))
+            try:
+                with os.fdopen(w, "wb") as f:
+                    f.write(payload)
+            finally:
+                os._exit(0)
+        os.close(w)
+        self.pid, self.fd = pid, r
+
+    def result(self):
+        if self.pid is None:
+            return self.fn()
+        data = _read_all(self.fd, time.monotonic() + self.timeout)
+        os.close(self.fd)
+        if data is None:
+            try:
+                os.kill(self.pid, 9)
+            except ProcessLookupError:
+                pass
+        os.waitpid(self.pid, 0)
+        self.pid = None
+        status, value = pickle.loads(data) if data else ("error", "no result")
+        return value if status == "ok" else self.fn()

@@ -1,7 +1,8 @@
 """Wires the stages of one problem and writes its results atomically.
 
-The wiring lives here only: ``replay`` and ``track`` consume ``optimal``; ``analysis`` stands
-alone. A stage whose input failed is reported as failed without running. Results go to a
+The wiring lives here only: ``replay`` and ``track`` consume the plan (``optimal`` or
+``reference``), ``baselines`` consumes ``optimal`` and runs in a forked process meanwhile;
+``analysis`` stands alone. A stage whose input failed is reported as failed without running. Results go to a
 temporary folder beside the target, renamed into place when complete, so a failed or
 interrupted run never leaves a half-written report.
 """
@@ -16,17 +17,45 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from importlib import metadata
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
 from pipeline.errors import PipelineError
+from pipeline.parallel import Forked, available_workers
 from pipeline.problem import LoadedProblem
 from pipeline.results import StageResult, failed, to_json
 
-STAGE_ORDER = ("optimal", "reference", "replay", "track", "analysis")
+STAGE_ORDER = ("optimal", "baselines", "reference", "replay", "track", "analysis")
 # "plan" is whichever of optimal / reference the problem has (the schema allows exactly one)
-DEPENDS = {"optimal": (), "reference": (), "replay": ("plan",), "track": ("plan",), "analysis": ()}
+DEPENDS = {"optimal": (), "baselines": ("optimal",), "reference": (), "replay": ("plan",), "track": ("plan",),
+           "analysis": ()}
 PLAN_PROVIDERS = ("optimal", "reference")
+# stages nothing else consumes: computed in a forked process while the next stages run
+BACKGROUND = ("baselines",)
+
+
+def _enabled(problem: LoadedProblem, name: str) -> bool:
+    st = problem.spec.stages
+    if name == "baselines":  # an option of the optimal stage, run as a stage of its own
+        return st.optimal is not None and bool(st.optimal.baselines)
+    return getattr(st, name) is not None
+
+
+def _run_stage(name: str, problem: LoadedProblem, inputs: dict) -> StageResult:
+    """One stage; any exception becomes a failed result (the batch and the report go on)."""
+    mod = importlib.import_module(f"pipeline.stages.{name}")
+    t0 = time.perf_counter()
+    try:
+        return mod.run(problem, inputs, problem.config)
+    except PipelineError as exc:
+        return failed(name, str(exc), time.perf_counter() - t0)
+    except Exception as exc:  # a bug or an unforeseen solver error
+        import traceback
+
+        res = failed(name, f"internal error: {type(exc).__name__}: {exc}", time.perf_counter() - t0)
+        res.extras["traceback"] = traceback.format_exc()
+        return res
 PACKAGES = ("casadi", "pin", "toppra", "ruckig", "osqp", "numpy", "scipy", "pydantic", "PyYAML", "Jinja2",
             "matplotlib")
 
@@ -39,6 +68,28 @@ class Run:
     results: dict[str, StageResult] = field(default_factory=dict)
     wall_time: float = 0.0
     misprints: list = field(default_factory=list)
+    pending: dict = field(default_factory=dict)  # background name -> (Forked, start time), until finish()
+    started: float = 0.0
+    progress: Callable[[str, str], None] | None = field(default=None, repr=False)
+
+    def ready(self, name: str) -> bool:
+        """Has stage ``name`` a result yet (run, and not still computing in the background)?"""
+        return self.results.get(name) is not None
+
+    def finish(self) -> "Run":
+        """Collect the background stages and the misprint checks; idempotent."""
+        for name, (job, t0) in list(self.pending.items()):
+            res = job.result()
+            del self.pending[name]
+            if name == "misprints":
+                self.misprints = res
+                continue
+            self.results[name] = res
+            if self.progress:
+                self.progress(name, f"{res.status} in {time.perf_counter() - t0:.2f} s"
+                              + (f": {res.message}" if res.message else ""))
+        self.wall_time = time.perf_counter() - self.started
+        return self
 
     @property
     def ok(self) -> bool:
@@ -57,12 +108,18 @@ class Run:
         return out
 
 
-def run_problem(problem: LoadedProblem, progress: Callable[[str, str], None] | None = None) -> Run:
-    """Run the problem's stages in order; ``progress(stage, status_line)`` is told of each."""
-    tic = time.perf_counter()
-    run = Run(problem)
+def run_problem(problem: LoadedProblem, progress: Callable[[str, str], None] | None = None,
+                defer: bool = False) -> Run:
+    """Run the problem's stages in order; ``progress(stage, status_line)`` is told of each.
+
+    Background stages (and the misprint checks) run in forked processes meanwhile; with
+    ``defer`` they are still pending when this returns (``write_results`` renders what it can
+    first, then calls ``Run.finish``), otherwise they are collected here."""
+    run = Run(problem, started=time.perf_counter(), progress=progress)
+    background = run.pending
+    parallel = available_workers(problem.config.optimal.workers) > 1
     for name in STAGE_ORDER:
-        if getattr(problem.spec.stages, name) is None:
+        if not _enabled(problem, name):
             continue
         inputs = {}
         for d in DEPENDS[name]:
@@ -74,26 +131,25 @@ def run_problem(problem: LoadedProblem, progress: Callable[[str, str], None] | N
             run.results[name] = failed(name, f"not run: needs stage(s) {', '.join(missing)}")
             continue
         if name == "analysis":  # analysis items may quote the evidence of earlier stages
-            inputs.update(run.results)
+            inputs.update({k: v for k, v in run.results.items() if v is not None})
+        if name in BACKGROUND:
+            if progress:
+                progress(name, "running in the background" if parallel else "running")
+            background[name] = (Forked(partial(_run_stage, name, problem, inputs), enabled=parallel),
+                                time.perf_counter())
+            run.results[name] = None  # keeps the stage order of the report
+            continue
         if progress:
             progress(name, "running")
-        mod = importlib.import_module(f"pipeline.stages.{name}")
         t0 = time.perf_counter()
-        try:
-            res = mod.run(problem, inputs, problem.config)
-        except PipelineError as exc:
-            res = failed(name, str(exc), time.perf_counter() - t0)
-        except Exception as exc:  # a bug or an unforeseen solver error: the batch and the report go on
-            import traceback
-
-            res = failed(name, f"internal error: {type(exc).__name__}: {exc}", time.perf_counter() - t0)
-            res.extras["traceback"] = traceback.format_exc()
+        res = _run_stage(name, problem, inputs)
         run.results[name] = res
         if progress:
             progress(name, f"{res.status} in {time.perf_counter() - t0:.2f} s" + (f": {res.message}" if res.message else ""))
-    run.misprints = _misprints(problem)
-    run.wall_time = time.perf_counter() - tic
-    return run
+        if name == "optimal":  # the misprint checks need nothing from the stages: from here on they share a core
+            background["misprints"] = (Forked(partial(_misprints, problem), enabled=parallel), time.perf_counter())
+    background.setdefault("misprints", (Forked(partial(_misprints, problem), enabled=parallel), time.perf_counter()))
+    return run if defer else run.finish()
 
 
 def _misprints(problem) -> list:
@@ -149,9 +205,15 @@ def write_results(run: Run, out_dir: str | Path) -> Path:
     tmp = Path(tempfile.mkdtemp(prefix=f".{run.problem.id}.", dir=out_dir))
     tmp.chmod(0o755)
     try:
+        figures = None
+        if run.pending:  # render what is ready while the background stages finish
+            from pipeline.report.figures import all_figures
+
+            figures = all_figures(run, ready_only=True)
+        run.finish()
         summary = summary_dict(run)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
-        render_report(run, summary, tmp)
+        render_report(run, summary, tmp, figures)
         if final.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{run.problem.id}.old.", dir=out_dir))
             final.rename(old / "x")

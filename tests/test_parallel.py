@@ -71,3 +71,34 @@ def test_optimal_stage_is_the_same_serial_and_forked():
     assert [r["T_direct"] for r in a.summary["multistart"]] == [r["T_direct"] for r in b.summary["multistart"]]
     assert a.answers["T_star"] == b.answers["T_star"]
     np.testing.assert_array_equal(a.answers["switch_times_q2"], b.answers["switch_times_q2"])
+
+
+def test_forked_returns_the_value_and_recomputes_a_failed_child():
+    from pipeline.parallel import Forked
+
+    assert Forked(lambda: {"a": np.arange(3)}).result()["a"].tolist() == [0, 1, 2]
+    assert Forked(lambda: 7, enabled=False).result() == 7
+    parent = os.getpid()
+
+    def only_in_parent():
+        if os.getpid() != parent:
+            os._exit(3)  # the child dies without sending anything
+        return "parent"
+
+    assert Forked(only_in_parent).result() == "parent"
+
+
+def test_background_baselines_equal_inline_ones():
+    """The baselines stage computed in a forked process (default) and in the parent (workers 1)."""
+    from pipeline.problem import load_problem
+    from pipeline.runner import run_problem
+
+    out = {}
+    for w in (1, "auto"):
+        pr = load_problem(PROBLEMS / "exercise_06.yaml")
+        pr.config = pr.config.model_copy(update={"optimal": pr.config.optimal.model_copy(update={"workers": w})})
+        run = run_problem(pr)
+        assert not run.pending and run.results["baselines"].ok
+        out[w] = run.results["baselines"].summary["baselines"]
+    assert [b["T"] for b in out[1]] == [b["T"] for b in out["auto"]]
+    assert [b["feasible"] for b in out[1]] == [b["feasible"] for b in out["auto"]]

@@ -15,7 +15,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 __all__ = [
     "DAMPING_CLASSES",
@@ -356,6 +355,8 @@ def free_response_numeric(m: float, c: float, k: float, x0: float, v0: float, t,
         x[:] = float(x0)
         xd[:] = float(v0)
     else:
+        from scipy.integrate import solve_ivp  # lazy: the plant stages never need scipy
+
         sol = solve_ivp(rhs, (0.0, t_end), [float(x0), float(v0)], method="DOP853",
                         t_eval=ts, rtol=rtol, atol=atol)
         if not sol.success:

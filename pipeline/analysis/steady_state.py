@@ -28,7 +28,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 __all__ = [
     "ErrorEquation",
@@ -293,6 +292,8 @@ def simulate_step_error(m: float, c: float, k: float, kP: float, kD: float, t,
     if ts[-1] == 0.0:
         out[:] = -xd
     else:
+        from scipy.integrate import solve_ivp  # lazy: the plant stages never need scipy
+
         sol = solve_ivp(rhs, (0.0, float(ts[-1])), [0.0, 0.0, 0.0], method="DOP853",
                         t_eval=ts, rtol=rtol, atol=atol)
         if not sol.success:

@@ -162,11 +162,11 @@ def cartesian(results, robot) -> str | None:
 def baselines(results, robot, limits) -> str | None:
     """Free-path optimum vs path-constrained (TOPP-RA) vs kinematic (ruckig): joint paths and
     the torque each needs on the true dynamics, as a fraction of the limit."""
-    opt = results.get("optimal")
-    if opt is None or not opt.ok or "baselines" not in opt.extras:
+    opt, bl = results.get("optimal"), results.get("baselines")
+    if opt is None or not opt.ok or bl is None or not bl.ok:
         return None
     runs = [("optimum", opt.trajectories["plan"], STYLE["plan"] | {"label": "free-path optimum (bang-bang)"})]
-    for k, b in enumerate(opt.extras["baselines"]):
+    for k, b in enumerate(bl.extras["baselines"]):
         if b.traj is not None:
             runs.append((b.name, b.traj, _controller_style(k, f"{b.name} (T = {b.T:.4f} s)")))
     n = robot.nq
@@ -198,28 +198,39 @@ def curve(c: dict) -> str:
     return _svg(fig)
 
 
-def all_figures(run) -> dict[str, tuple[str, str]]:
-    """name -> (caption, svg) for every figure that the run's stages support."""
-    res, p = run.results, run.problem
-    out = {}
+def all_figures(run, ready_only: bool = False, done: dict | None = None) -> dict[str, tuple[str, str]]:
+    """name -> (caption, svg) for every figure that the run's stages support, in report order.
+
+    ``ready_only``: skip the figures of stages still running in the background (``run.ready``);
+    ``done``: figures rendered earlier, reused as they are."""
+    res, p = {k: v for k, v in run.results.items() if v is not None}, run.problem
+    done = done or {}
+    jobs = []  # (name, needs, caption, render)
     if _plan(res) is not None and p.robot is not None:
         plan_kind = "time-optimal plan" if "optimal" in res else "reference"
-        out["paths"] = (f"Joint positions (top) and velocities (bottom): the {plan_kind} against the open-loop "
-                        "replay and every controller on the plant", joint_paths(res, p.robot))
-        out["torques"] = ("Joint torques of the plan and of every controller" +
-                          (", with the torque limits" if p.limits is not None else ""),
-                          torques(res, p.robot, p.limits))
+        jobs.append(("paths", (), f"Joint positions (top) and velocities (bottom): the {plan_kind} against the "
+                     "open-loop replay and every controller on the plant", lambda: joint_paths(res, p.robot)))
+        jobs.append(("torques", (), "Joint torques of the plan and of every controller" +
+                     (", with the torque limits" if p.limits is not None else ""),
+                     lambda: torques(res, p.robot, p.limits)))
         if ("replay" in res and res["replay"].ok) or ("track" in res and res["track"].ok):
-            out["errors"] = ("Position error |q - q_d| against time, log scale (open loop against closed loop)",
-                             errors(res, p.robot))
-        c = cartesian(res, p.robot)
-        if c:
-            out["cartesian"] = ("End-effector path in the plane; dots mark the positions at the final time", c)
-        b = baselines(res, p.robot, p.limits) if p.limits is not None else None
-        if b:
-            out["baselines"] = ("Free-path optimum against path-constrained (TOPP-RA) and kinematic (ruckig) "
-                                "baselines: joint paths (top) and torque over limit on the true dynamics (bottom)", b)
+            jobs.append(("errors", (), "Position error |q - q_d| against time, log scale (open loop against "
+                         "closed loop)", lambda: errors(res, p.robot)))
+        jobs.append(("cartesian", (), "End-effector path in the plane; dots mark the positions at the final time",
+                     lambda: cartesian(res, p.robot)))
+        if p.limits is not None and "baselines" in run.results:
+            jobs.append(("baselines", ("baselines",), "Free-path optimum against path-constrained (TOPP-RA) and "
+                         "kinematic (ruckig) baselines: joint paths (top) and torque over limit on the true "
+                         "dynamics (bottom)", lambda: baselines(res, p.robot, p.limits)))
     if "analysis" in res and res["analysis"].ok:
         for k, c in enumerate(res["analysis"].extras.get("curves", [])):
-            out[f"analysis_{k + 1}"] = (c["title"], curve(c))
+            jobs.append((f"analysis_{k + 1}", (), c["title"], lambda c=c: curve(c)))
+    out = {}
+    for name, needs, caption, render in jobs:
+        if name in done:
+            out[name] = done[name]
+        elif not (ready_only and not all(run.ready(s) for s in needs)):
+            svg = render()
+            if svg:
+                out[name] = (caption, svg)
     return out

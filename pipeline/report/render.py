@@ -47,10 +47,11 @@ def _context(run, summary: dict, figures: dict) -> dict:
             "misprints": summary["misprints"], "ok": run.ok}
 
 
-def render_report(run, summary: dict, folder: Path) -> None:
-    """Write report.md, report.html and one SVG per figure into ``folder``."""
+def render_report(run, summary: dict, folder: Path, figures: dict | None = None) -> None:
+    """Write report.md, report.html and one SVG per figure into ``folder``; ``figures`` are the
+    ones already rendered (while background stages ran), the rest are rendered here."""
     cfg = run.problem.config.report
-    figures = all_figures(run) if cfg.figures else {}
+    figures = all_figures(run, done=figures) if cfg.figures else {}
     for name, (_, svg) in figures.items():
         (folder / f"{name}.svg").write_text(svg)
     ctx = _context(run, summary, figures)

@@ -11,7 +11,7 @@
    schemes; a plan that misses the goal fails the stage;
 5. Pontryagin's necessary conditions checked on the result (pipeline.pmp); a pulse the
    switching functions ask for but the structure lacks is inserted and the refinement repeated;
-6. the shortest admissible cubic and, on request, TOPP-RA / ruckig baselines.
+6. the shortest admissible cubic (TOPP-RA / ruckig baselines are the next stage, stages/baselines.py).
 """
 
 from __future__ import annotations
@@ -244,16 +244,6 @@ def run(problem, inputs: dict, config) -> StageResult:
                               "T refined [s]", "note"],
                              [[r["guess"], r["status"], r.get("iterations", "-"), r.get("T_direct"),
                                r.get("pattern", "-"), r.get("T_refined") or "-", r.get("note", "")] for r in starts])
-    if spec.baselines:
-        from pipeline.baselines import run_baselines, table
-
-        bl = run_baselines(robot, problem.q0, problem.qf, limits, plan, spec.baselines,
-                           gridpoints=cfg.baseline_gridpoints)
-        tables["baselines"] = table(bl, T_star, float(np.max(np.abs(plan.Q) / limits[None, :])),
-                                    "free path, bang-bang")
-        summary["baselines"] = [b.summary(T_star) for b in bl]
-        extras["baselines"] = bl
-        lap("baselines")
     summary["wall_times_s"] = clock
     return StageResult("optimal", status, "; ".join(notes), time.perf_counter() - tic, answers, summary,
                        tables, trajectories, extras)
