@@ -120,6 +120,7 @@ def bench_exercises(args, report: dict):
     from pipeline.baselines import toppra_along, toppra_straight
     from pipeline.problem import load_problem
     from pipeline.runner import run_problem
+    from pipeline.stages import optimal
 
     import rockit_ocp
 
@@ -134,12 +135,17 @@ def bench_exercises(args, report: dict):
         n = prob.robot.nq
         ref = reference(pid)
         runs, tm = [], None
-        with breakdown() as parts:
-            for _ in range(args.repeat):
-                r_, t_ = timed(lambda: run_problem(prob))
-                runs.append(r_)
-                tm = t_ if tm is None else type(t_)(tm.wall + t_.wall, tm.cpu + t_.cpu)
-        baselines_s = parts.get("toppra/ruckig", 0.0) / args.repeat
+        for _ in range(args.repeat):
+            r_, t_ = timed(lambda: run_problem(prob))
+            runs.append(r_)
+            tm = t_ if tm is None else type(t_)(tm.wall + t_.wall, tm.cpu + t_.cpu)
+        # the optimal stage alone, warm (after imports and a first run), forked and serial multi-start
+        stage_alone = {}
+        for w in ("auto", 1):
+            cfg = with_grid(prob.config, workers=w)
+            optimal.run(prob, {}, cfg)
+            _, t_ = timed(lambda: optimal.run(prob, {}, cfg), repeat=args.stage_repeat)
+            stage_alone[str(w)] = {"median": t_.median, "best": t_.best, "walls": t_.wall}
         run_ = runs[-1]
         stage_walls = {name: float(np.median([r.results[name].wall_time for r in runs])) for name in run_.results}
         opt = run_.results["optimal"]
@@ -148,7 +154,7 @@ def bench_exercises(args, report: dict):
         row = {"pid": pid, "n": n, "T_ref": ref["T"], "ref_wall": ref["wall"], "T": T, "err": abs(T - ref["T"]),
                "switch_err": sw, "method": opt.summary.get("method"), "stages": stage_walls,
                "total": tm.median, "total_cpu": tm.cpu_median, "status": "ok" if run_.ok else "failed",
-               "baselines_in_optimal": baselines_s}
+               "stage_alone": stage_alone}
         # rockit, same problem, same run
         for N in (100, 400):
             rep = args.rockit_repeat if N == 100 else 1
@@ -204,19 +210,25 @@ def render_exercises(report) -> str:
     out.append("### 1b. Wall times [s], same run")
     out.append("")
     out.append(f"Ours: median of {report['args']['repeat']} in-process `run_problem` calls "
-               "(every stage of the problem file, no report rendering). rockit: construction + transcription + "
+               "(every stage of the problem file, no report rendering; the baselines stage runs in a forked "
+               "process beside replay and track, so 'all stages' is less than the sum of the columns). "
+               f"'optimal alone' is `stages.optimal.run` called {report['args']['stage_repeat']} times after a "
+               "warm-up run (imports done, IPOPT loaded): median (best), with the multi-start solves on the "
+               "usable cores (workers auto) and serially (workers 1). rockit: construction + transcription + "
                f"solve, median of {report['args']['rockit_repeat']} (N=100) / 1 (N=400); its import "
                f"({report['rockit_import_s']:.2f} s) is excluded. Ratios > 1 mean rockit is slower than our "
-               "whole optimal stage (multi-start + refinement + PMP check + plan + cubic, and the toppra/ruckig "
-               "baselines when the problem file asks for them).")
+               "whole optimal stage (multi-start + refinement + PMP check + plan + cubic).")
     out.append("")
-    head = ["exercise", "optimal", "(of which toppra/ruckig)", "replay", "track", "all stages", "rockit N=100", "rockit N=400",
-            "rockit100 / optimal", "rockit400 / optimal", "reference solver"]
+    head = ["exercise", "optimal", "optimal alone, workers auto", "optimal alone, serial", "baselines (forked)",
+            "replay", "track", "all stages", "rockit N=100", "rockit N=400", "rockit100 / optimal",
+            "rockit400 / optimal", "reference solver"]
     body = []
     for r in rows:
         s = r["stages"]
         o = s.get("optimal", float("nan"))
-        body.append([r["pid"], f_s(o), f_s(r.get("baselines_in_optimal")) if r.get("baselines_in_optimal") else "-",
+        sa = r.get("stage_alone", {})
+        cell = lambda k: f"{f_s(sa[k]['median'])} ({f_s(sa[k]['best'])})" if k in sa else "-"  # noqa: E731
+        body.append([r["pid"], f_s(o), cell("auto"), cell("1"), f_s(s.get("baselines")) if "baselines" in s else "-",
                      f_s(s.get("replay")), f_s(s.get("track")), f_s(r["total"]),
                      f_s(r["rockit100"]["wall"]), f_s(r["rockit400"]["wall"]),
                      f_x(r["rockit100"]["wall"] / o), f_x(r["rockit400"]["wall"] / o), f_s(r["ref_wall"])])
@@ -323,8 +335,10 @@ def render_process(report) -> str:
     out = ["## 2. The whole `pipeline run problems/exercise_08.yaml` vs one naive rockit solve", ""]
     out.append(f"Median of {len(p['pipeline']['wall'])} interleaved runs each. The pipeline process is "
                "`python -m pipeline run problems/exercise_08.yaml --out TMP --no-index -q`: interpreter start, "
-               "imports, validation, all stages (optimal, replay, track) and the report (summary.json, md, html, "
-               "SVG figures). The rockit process is `python benchmarks/rockit_ocp.py problems/exercise_08.yaml "
+               "imports, validation, all stages (optimal, baselines, replay, track) and the report (summary.json, "
+               "md, html, SVG figures); the baselines stage and the misprint checks run in forked processes "
+               "beside replay, track and the figures (so the cProfile parts below, which see the parent only, "
+               "do not add up to the wall time). The rockit process is `python benchmarks/rockit_ocp.py problems/exercise_08.yaml "
                "--N 100` (interpreter, imports, problem loading, one solve). 'rockit solve' is the setup + solve "
                "part alone (no interpreter start or imports), inside that process and in section 1.")
     out.append("")
@@ -357,7 +371,8 @@ def stage_profile(problem_path: str, grid: int | None, multistart: int | None = 
 
     prob = load_problem(problem_path)
     changes = {k: v for k, v in (("grid", grid), ("multistart", multistart)) if v is not None}
-    cfg = with_grid(prob.config, **changes) if changes else prob.config
+    # serial multi-start: the timers live in this process, forked solves would escape them
+    cfg = with_grid(prob.config, workers=1, **changes)
     with breakdown(log) as parts:
         c0, w0 = time.process_time(), time.perf_counter()
         res = optimal.run(prob, {}, cfg)
@@ -470,7 +485,8 @@ def _parts_cells(r):
 def render_scaling(report) -> str:
     out = ["## 3. Scaling of the optimal stage", ""]
     out.append("Each case runs `pipeline.stages.optimal.run` once in a fresh process (`run.py --stage-json`), "
-               "with the stage's building blocks wrapped by timers (`benchmarks/timing.py: breakdown`); "
+               "with the stage's building blocks wrapped by timers (`benchmarks/timing.py: breakdown`) and the "
+               "multi-start solved serially (workers 1, so that every solve is timed here); "
                "'other' is the rest of the stage (guesses, bookkeeping). All times in seconds. "
                "Multi-start: every initial torque pattern of `pipeline.ocp.initial_guesses` (up to "
                "`config.optimal.multistart`) is solved.")
@@ -605,6 +621,13 @@ def render_headlines(report) -> str:
         out.append(f"- Wall time: our whole optimal stage {min(r['stages']['optimal'] for r in ex):.2f} ... "
                    f"{max(r['stages']['optimal'] for r in ex):.2f} s; rockit N=100 is {min(r1):.1f}x ... {max(r1):.1f}x "
                    f"and N=400 {min(r4):.0f}x ... {max(r4):.0f}x slower.")
+        e8 = next((r for r in ex if r["pid"] == "exercise_08" and r.get("stage_alone")), None)
+        if e8:
+            a, s1 = e8["stage_alone"]["auto"], e8["stage_alone"]["1"]
+            verdict = "meets" if a["median"] <= 0.1 else "misses"
+            out.append(f"- Optimal stage of exercise 8 alone, warm: median {a['median'] * 1e3:.0f} ms (best "
+                       f"{a['best'] * 1e3:.0f} ms) with the multi-start on the usable cores, {s1['median'] * 1e3:.0f} ms "
+                       f"serially: {verdict} the 100 ms target.")
     p = report.get("process")
     if p:
         pw = st.median(p["pipeline"]["wall"])
@@ -684,6 +707,7 @@ def main(argv=None) -> int:
         return 0
 
     args.repeat = 1 if args.quick else 3
+    args.stage_repeat = 3 if args.quick else 9
     args.rockit_repeat = 1 if args.quick else 3
     args.process_repeat = 1 if args.quick else 3
     args.grids = (25, 100, 400) if args.quick else (25, 50, 100, 200, 400, 800)
@@ -693,7 +717,7 @@ def main(argv=None) -> int:
     tic = time.perf_counter()
     report = {"argv": list(argv if argv is not None else sys.argv[1:]), "machine": machine(ROOT),
               "load_start": loadavg(), "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-              "args": {"repeat": args.repeat, "rockit_repeat": args.rockit_repeat}}
+              "args": {"repeat": args.repeat, "rockit_repeat": args.rockit_repeat, "stage_repeat": args.stage_repeat}}
     say("machine: " + ", ".join(f"{k}={v}" for k, v in report["machine"].items()))
 
     # warm-up: first CasADi/IPOPT/scipy use and imports, outside every clock

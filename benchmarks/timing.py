@@ -88,10 +88,9 @@ PARTS = (
     ("pipeline.stages.optimal", "simulate", "plan integration"),
     ("pipeline.stages.optimal", "cubic_min_time", "cubic baseline"),
     ("pipeline.stages.optimal", "_cubic_trajectory", "cubic baseline"),
-    ("pipeline.baselines", "run_baselines", "toppra/ruckig"),
 )
 PART_ORDER = ("build NLP", "direct solves", "detect", "refine (RK6 shooting)", "PMP check",
-              "plan integration", "cubic baseline", "toppra/ruckig")
+              "plan integration", "cubic baseline")
 
 
 @contextlib.contextmanager

@@ -133,6 +133,10 @@ def run_problem(problem: LoadedProblem, progress: Callable[[str, str], None] | N
         if name == "analysis":  # analysis items may quote the evidence of earlier stages
             inputs.update({k: v for k, v in run.results.items() if v is not None})
         if name in BACKGROUND:
+            if defer and problem.config.report.figures:
+                # the figures need matplotlib and toppra imports it too: import it once, before the
+                # fork, so that the child inherits it instead of importing it a second time
+                import pipeline.report.figures  # noqa: F401
             if progress:
                 progress(name, "running in the background" if parallel else "running")
             background[name] = (Forked(partial(_run_stage, name, problem, inputs), enabled=parallel),

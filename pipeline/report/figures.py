@@ -14,6 +14,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import LogLocator, NullLocator  # noqa: E402
 
 plt.rcParams.update({"svg.fonttype": "none", "font.size": 10, "axes.grid": True, "grid.alpha": 0.3,
                      "legend.fontsize": 9, "figure.dpi": 100, "svg.hashsalt": "pipeline",
@@ -27,6 +28,13 @@ WIDTH = 11.0  # inches at 100 dpi ~ the page width
 
 
 def _svg(fig) -> str:
+    for ax in fig.axes:  # at most 6 major ticks a linear axis: each tick is a handful of artists to draw
+        for axis in ("x", "y"):
+            if getattr(ax, f"get_{axis}scale")() == "linear":
+                ax.locator_params(axis=axis, nbins=6)
+            else:  # log: a label every few decades, no minor ticks (72 of them over nine decades)
+                getattr(ax, f"{axis}axis").set_major_locator(LogLocator(numticks=7))
+                getattr(ax, f"{axis}axis").set_minor_locator(NullLocator())
     buf = io.StringIO()
     fig.savefig(buf, format="svg", metadata={"Date": None})  # fixed margins: one draw, not two
     plt.close(fig)

@@ -100,6 +100,8 @@ def run(problem, inputs: dict, config) -> StageResult:
         return row
 
     workers = available_workers(cfg.workers)
+    if len(guesses) < 2 * workers:  # a fork costs ~10 ms (copy-on-write faults): not worth it for two quick solves
+        workers = 1
     starts = fork_map(start, guesses, workers, timeout=cfg.max_wall_time * len(guesses) + 30.0)
     lap("multistart_direct")
     xs = DirectOCP.state_scale(x0, xf, max(time_estimate(robot, x0, xf, limits), 1e-300))
