@@ -1,7 +1,9 @@
 # Numerical settings shared by every problem; a problem file may override any key under `config:`.
 optimal:
   grid: 24              # intervals of the direct (multiple-shooting) transcription: finds the structure
-  multistart: 8         # initial guesses tried (torque sign patterns per joint); best refined optimum kept
+  multistart: 3         # initial guesses tried (torque sign patterns per joint, most different first: all
+                        # bang-bang, all holding, then mixtures); best refined optimum kept. 3 finds the
+                        # same optimum as 8 on exercises 8, 9, the 3R and the 6R arm (benchmarks/)
   rk_steps: 1           # RK4 substeps per direct interval (the grid only has to reveal the structure)
   hessian: limited-memory  # IPOPT Hessian of the direct NLP: L-BFGS builds 20x faster than exact here
   ipopt_tol: 1.0e-6     # the direct solution only has to reveal the structure

@@ -175,6 +175,12 @@ def _phase_sensitivity(robot, steps: int) -> ca.Function:
     return cache[steps]
 
 
+def warm_caches(robot, steps: int) -> None:
+    """Build the RK6 phase map and its sensitivities for ``steps`` ahead of the refinement."""
+    _phase_map(robot, steps)
+    _phase_sensitivity(robot, steps)
+
+
 def _phase_steps(durations, steps: int, max_step: float) -> list[int]:
     """RK6 steps per phase: ``steps``, doubled until the step is below ``max_step``."""
     out = []
@@ -187,38 +193,46 @@ def _phase_steps(durations, steps: int, max_step: float) -> list[int]:
 
 
 def _newton_square(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, max_iter: int = 40):
-    """Damped Newton on the square system x_J(tau) = xf (as many phases as states).
+    """Damped Newton (chord steps while they contract) on the square system x_J(tau) = xf.
 
-    With J = 2n the durations are (locally) determined by the end conditions alone, so the
-    minimum-time NLP reduces to root finding; its optimality is what the PMP check verifies.
-    Returns (durations, scaled residual, iterations) or None if Newton does not converge with
+    With as many phases as states the durations are (locally) determined by the end conditions
+    alone, so the minimum-time NLP reduces to root finding; its optimality is what the PMP check
+    verifies. The Jacobian (exact sensitivities of the RK6 map) is refreshed only when a step
+    contracts the residual by less than 4x; the other steps cost one RK6 pass. Returns
+    (durations, scaled residual, linear solves) or None if the iteration does not converge with
     positive durations (the caller then solves the NLP)."""
     U = guess.signs * np.asarray(limits, float)[None, :]
-    fns = [_phase_sensitivity(robot, m) for m in phase_steps]
+    sens = [_phase_sensitivity(robot, m) for m in phase_steps]
+    maps = [_phase_map(robot, m) for m in phase_steps]
     xf = np.asarray(xf, float)
 
-    def residual(tau, with_jac):
+    def residual(tau):
+        x = np.asarray(x0, float)
+        for j, F in enumerate(maps):
+            x = np.array(F(x, U[j], tau[j])).ravel()
+        return (x - xf) / xs
+
+    def jacobian(tau):
         x = np.asarray(x0, float)
         Ps, ss = [], []
-        for j, F in enumerate(fns):
+        for j, F in enumerate(sens):
             xo, P, s = F(x, U[j], tau[j])
             x = np.array(xo).ravel()
-            if with_jac:
-                Ps.append(np.array(P))
-                ss.append(np.array(s).ravel())
-        g = (x - xf) / xs
-        if not with_jac:
-            return g, None
+            Ps.append(np.array(P))
+            ss.append(np.array(s).ravel())
         Jm = np.empty((len(x), len(tau)))
         M = np.eye(len(x))
         for j in reversed(range(len(tau))):  # d x_J / d tau_j = Phi_J ... Phi_{j+1} s_j
             Jm[:, j] = M @ ss[j]
             M = M @ Ps[j]
-        return g, Jm / xs[:, None]
+        return Jm / xs[:, None]
 
     tau = np.asarray(guess.durations, float).copy()
-    g, Jm = residual(tau, True)
+    g, Jm = residual(tau), jacobian(tau)
     err = float(np.max(np.abs(g)))
+    if err <= tol:
+        return tau, err, 0
+    fresh = True  # Jm was computed at the current tau
     for it in range(1, max_iter + 1):
         try:
             d = np.linalg.solve(Jm, -g)
@@ -228,17 +242,25 @@ def _newton_square(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol
         while alpha > 1e-4:
             trial = tau + alpha * d
             if np.all(trial > 0):
-                gt, Jt = residual(trial, True)
+                gt = residual(trial)
                 et = float(np.max(np.abs(gt)))
                 if et < err or et <= tol:
                     break
             alpha /= 2
         else:
-            return None
-        converged = et <= tol or (et >= 0.5 * err and float(np.max(np.abs(alpha * d))) <= 1e-15 * trial.sum())
-        tau, g, Jm, err = trial, gt, Jt, et
-        if converged or err <= tol:
+            if fresh:
+                return None
+            Jm, fresh = jacobian(tau), True  # a stale chord failed: retry with the exact Jacobian
+            continue
+        stalled = et >= 0.5 * err and float(np.max(np.abs(alpha * d))) <= 1e-15 * trial.sum()
+        slow = et > 0.25 * err or alpha < 1.0
+        tau, g, err = trial, gt, et
+        if et <= tol or stalled:
             return tau, err, it
+        if slow:
+            Jm, fresh = jacobian(tau), True
+        else:
+            fresh = False
     return None
 
 

@@ -94,14 +94,14 @@ def _failed(name, message, tic, notes=None) -> Baseline:
 def _true_torques(robot, q, qd, qdd) -> np.ndarray:
     """Q = D(q) qdd + H(q, qd) + G(q)  (15.33) at every sample, shape (N, n)."""
     N = len(q)
-    return np.array(robot.fn.id.map(N)(q.T, qd.T, qdd.T)).T.reshape(N, robot.nq)
+    return np.array(robot.mapped("id", N)(q.T, qd.T, qdd.T)).T.reshape(N, robot.nq)
 
 
 def _finish(robot, name, limits, T, t, q, qd, qdd, breaks, dense, label, wall, notes) -> Baseline:
     """Attach the true-dynamics torques, the end-effector path and the feasibility verdict."""
     limits = np.asarray(limits, float)
     Q = _true_torques(robot, q, qd, qdd)
-    ee = np.array(robot.fn.ee.map(len(q))(q.T)).T if robot.has_ee else None
+    ee = np.array(robot.mapped("ee", len(q))(q.T)).T if robot.has_ee else None
     traj = Trajectory(t, q, qd, qdd, Q, np.asarray(breaks, float), dense, label, ee)
     per_joint = np.max(np.abs(Q) / limits[None, :], axis=0)
     ratio, i = float(np.max(per_joint)), int(np.argmax(per_joint))
@@ -354,7 +354,7 @@ def kinematic_limits(robot, q0, qf, limits, jerk_fraction: float = 0.1, samples:
     q0, qf, limits = (np.asarray(v, float) for v in (q0, qf, limits))
     s = np.linspace(0.0, 1.0, samples)
     q = q0[None, :] + s[:, None] * (qf - q0)[None, :]
-    G = np.array(robot.fn.G.map(samples)(q.T)).T.reshape(samples, robot.nq)
+    G = np.array(robot.mapped("G", samples)(q.T)).T.reshape(samples, robot.nq)
     Dd = np.array([np.diag(robot.D(qk)) for qk in q])
     G_max, D_max = np.max(np.abs(G), axis=0), np.max(Dd, axis=0)
     a_max = (limits - G_max) / D_max

@@ -174,7 +174,7 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
     q, qd = Y[:n].T, Y[n:2 * n].T
     ee = None
     if robot_for_ee is not None and robot_for_ee.has_ee:
-        ee = np.array(robot_for_ee.fn.ee.map(N)(q.T)).T
+        ee = np.array(robot_for_ee.mapped("ee", N)(q.T)).T
 
     def dense(tq, piece):
         for k, a, ys, pk in starts:

@@ -17,7 +17,7 @@ class _Strict(BaseModel):
 
 class OptimalConfig(_Strict):
     grid: StrictInt = Field(24, ge=4, description="intervals of the direct transcription (structure search)")
-    multistart: StrictInt = Field(8, ge=1, le=64, description="initial guesses tried, best refined optimum kept")
+    multistart: StrictInt = Field(3, ge=1, le=64, description="initial guesses tried, best refined optimum kept")
     rk_steps: StrictInt = Field(1, ge=1, description="RK4 substeps per direct interval")
     hessian: Literal["limited-memory", "exact"] = "limited-memory"
     ipopt_tol: float = Field(1e-6, gt=0, description="direct NLP tolerance (it only has to find the structure)")

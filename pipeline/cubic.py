@@ -30,18 +30,20 @@ def cubic_states(q0, qf, T, s):
 
 
 def cubic_dense(q0, qf, T):
-    """``dense(t, piece) -> (q, qd, qdd)`` of the cubic of duration T (one piece)."""
+    """``dense(t, piece) -> (q, qd, qdd)`` of the cubic of duration T (one piece); its
+    ``dense.many(ts, piece)`` gives the same for an array of times, shapes (len(ts), n)."""
     def dense(t, piece=0):
         q, qd, qdd = cubic_states(q0, qf, T, [min(max(t / T, 0.0), 1.0)])
         return q[0], qd[0], qdd[0]
 
+    dense.many = lambda ts, piece=0: cubic_states(q0, qf, T, np.clip(np.asarray(ts) / T, 0.0, 1.0))
     return dense
 
 
 def _torques(robot, q0, qf, T, s):
     q, qd, qdd = cubic_states(q0, qf, T, s)
-    Q = np.array(robot.fn.id.map(len(s))(q.T, qd.T, qdd.T))
-    G = np.array(robot.fn.G.map(len(s))(q.T))
+    Q = np.array(robot.mapped("id", len(s))(q.T, qd.T, qdd.T))
+    G = np.array(robot.mapped("G", len(s))(q.T))
     return Q, G  # (n, len(s)) each
 
 

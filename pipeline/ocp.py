@@ -166,7 +166,8 @@ def initial_guesses(robot, x0, xf, limits, N: int, count: int) -> list[tuple[str
     bang-bang sign pattern: accelerate towards the goal then brake for a joint that moves, and
     both one-switch patterns for a joint that starts and ends at the same place (it must swing
     out and back, the direction being what the search decides). Patterns are combined across
-    joints, bang-bang patterns before the gravity guesses, up to ``count`` guesses.
+    joints; the first guesses are the most different ones: every joint bang-bang (each
+    combination), then every joint holding, then the mixtures, up to ``count`` guesses.
     """
     import itertools
 
@@ -181,8 +182,12 @@ def initial_guesses(robot, x0, xf, limits, N: int, count: int) -> list[tuple[str
         d = np.sign(xf[i] - x0[i])
         pats = ([("+-" if d > 0 else "-+")] if d != 0 else ["+-", "-+"]) + ["G"]
         options.append(pats)
+    def rank(combo):  # every joint bang-bang first, then all holding, then the mixtures
+        g = sum(p == "G" for p in combo)
+        return 0 if g == 0 else 1 if g == n else 2
+
     out = []
-    for combo in itertools.product(*options):
+    for combo in sorted(itertools.product(*options), key=rank):  # stable: product order within a rank
         U = G.copy()
         for i, p in enumerate(combo):
             if p != "G":

@@ -45,15 +45,22 @@ def _read_all(fd: int, deadline: float) -> bytes | None:
         chunks.append(b)
 
 
-def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0) -> list:
+def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0,
+             idle: Callable[[dict], None] | None = None) -> list:
     """``[fn(x) for x in items]`` on ``workers`` processes that take the next item when free.
 
     ``fn`` must not write files; its results must pickle. If a child fails or times out, the
-    items it had taken are recomputed in the parent (an exception then surfaces there)."""
+    items it had taken are recomputed in the parent (an exception then surfaces there).
+    ``idle(done)``, if given, runs in the parent once no item is left to take, while the children
+    finish theirs (serially: after the last item); ``done`` maps the index of every item the
+    parent computed to its result. It may start work that will probably be needed next."""
     items = list(items)
     workers = min(workers, len(items))
     if workers <= 1 or not hasattr(os, "fork"):
-        return [fn(x) for x in items]
+        out = [fn(x) for x in items]
+        if idle:
+            idle(dict(enumerate(out)))
+        return out
     import multiprocessing
 
     counter = multiprocessing.get_context("fork").Value("i", 0)  # next item, shared and locked
@@ -90,6 +97,8 @@ def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0
         os.close(w)
         children.append((pid, r))
     results = work()
+    if idle:
+        idle(dict(results))
     deadline = time.monotonic() + timeout
     for pid, r in children:
         data = _read_all(r, deadline)
@@ -134,6 +143,17 @@ class Forked:
                 os._exit(0)
         os.close(w)
         self.pid, self.fd = pid, r
+
+    def cancel(self) -> None:
+        """Stop the child (its result is not wanted any more)."""
+        if self.pid is not None:
+            try:
+                os.kill(self.pid, 9)
+            except ProcessLookupError:
+                pass
+            os.waitpid(self.pid, 0)
+            os.close(self.fd)
+            self.pid = None
 
     def result(self):
         if self.pid is None:

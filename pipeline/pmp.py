@@ -392,11 +392,20 @@ def _integrator(fns, backward: bool, m_grid, rtol, atol, with_phi: bool):
     return ca.integrator("pmp", "cvodes", {"x": y, "p": p, "ode": dy}, 0.0, list(m_grid), opts)
 
 
-def _phase_end(fns, x, u, h, rtol, atol):
+def _forward(fns, rtol, atol):
     key = ("forward", rtol, atol)
     if key not in fns.cache:  # one fixed-grid integrator serves every phase (h, u are parameters)
         fns.cache[key] = _integrator(fns, False, [1.0], rtol, atol, False)
-    I = fns.cache[key]
+    return fns.cache[key]
+
+
+def warm_caches(robot, rtol: float) -> None:
+    """Build the model's functions and the forward integrator of :func:`verify_bang_bang`."""
+    _forward(_functions(robot), rtol, rtol * 1e-1)
+
+
+def _phase_end(fns, x, u, h, rtol, atol):
+    I = _forward(fns, rtol, atol)
     return np.array(I(x0=x, p=np.concatenate([[h], u]))["xf"]).ravel()
 
 

@@ -80,7 +80,7 @@ def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, 
             qdds.append(np.array(fd(q, qd, Q)).reshape(n))
     ee = None
     if plant.has_ee:
-        ee = np.array(plant.fn.ee.map(len(ts))(np.array(qs).T)).T
+        ee = np.array(plant.mapped("ee", len(ts))(np.array(qs).T)).T
     def torque_at(t, piece):
         for k, a, b, s in sols:
             if k == piece:

@@ -116,10 +116,18 @@ def peak_abs_torque(traj: Trajectory) -> np.ndarray:
 
 
 def from_dense(robot, breaks, dense, samples: int, label: str) -> Trajectory:
-    """Sample a known motion ``dense(t, piece) -> (q, qd, qdd)`` on its pieces, with the torques
-    of the nominal inverse dynamics (15.33) and the end-effector path."""
+    """Sample a known motion ``dense(t, piece) -> (q, qd, qdd)`` on its pieces (through
+    ``dense.many(ts, piece)`` if it has one), with the torques of the nominal inverse dynamics
+    (15.33) and the end-effector path."""
     ts, qs, qds, qdds = [], [], [], []
     for k, tt in enumerate(sample_times(np.asarray(breaks, float), samples)):
+        if hasattr(dense, "many"):  # a vectorised evaluator of the same motion
+            q, qd, qdd = dense.many(tt, k)
+            ts += list(tt)
+            qs += list(q)
+            qds += list(qd)
+            qdds += list(qdd)
+            continue
         for t in tt:
             q, qd, qdd = dense(t, k)
             ts.append(t)
@@ -128,6 +136,6 @@ def from_dense(robot, breaks, dense, samples: int, label: str) -> Trajectory:
             qdds.append(qdd)
     q, qd, qdd = np.array(qs), np.array(qds), np.array(qdds)
     N = len(ts)
-    Q = np.array(robot.fn.id.map(N)(q.T, qd.T, qdd.T)).T
-    ee = np.array(robot.fn.ee.map(N)(q.T)).T if robot.has_ee else None
+    Q = np.array(robot.mapped("id", N)(q.T, qd.T, qdd.T)).T
+    ee = np.array(robot.mapped("ee", N)(q.T)).T if robot.has_ee else None
     return Trajectory(np.array(ts), q, qd, qdd, Q, np.asarray(breaks, float), dense, label, ee)

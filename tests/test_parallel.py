@@ -102,3 +102,18 @@ def test_background_baselines_equal_inline_ones():
         out[w] = run.results["baselines"].summary["baselines"]
     assert [b["T"] for b in out[1]] == [b["T"] for b in out["auto"]]
     assert [b["feasible"] for b in out[1]] == [b["feasible"] for b in out["auto"]]
+
+
+def test_idle_sees_the_parents_results_while_children_finish():
+    seen = []
+
+    def slow_square(x):
+        __import__("time").sleep(0.01 * x)
+        return x * x
+
+    out = fork_map(slow_square, [5, 0, 1, 2], 2, idle=lambda done: seen.append(dict(done)))
+    assert out == [25, 0, 1, 4]
+    assert len(seen) == 1 and all(out[i] == v for i, v in seen[0].items())
+    seen.clear()
+    fork_map(slow_square, [1, 2], 1, idle=lambda done: seen.append(dict(done)))
+    assert seen == [{0: 1, 1: 4}]  # serial: after the last item, with every result

@@ -84,6 +84,13 @@ class Robot:
     def has_ee(self) -> bool:
         return self.fn.ee is not None
 
+    def mapped(self, name: str, N: int):
+        """``fn.<name>.map(N)``, built once per model and N (building a map costs ~0.2 ms)."""
+        cache = self.__dict__.setdefault("_maps", {})
+        if (name, N) not in cache:
+            cache[(name, N)] = getattr(self.fn, name).map(N)
+        return cache[(name, N)]
+
     # ---- numeric API -------------------------------------------------------------------------
     def D(self, q: Sequence[float]) -> np.ndarray:
         return np.array(self.fn.D(q)).reshape(self.nq, self.nq)

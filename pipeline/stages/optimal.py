@@ -10,7 +10,8 @@
    at every switch), its final state checked against the goal, independently of the Runge-Kutta
    schemes; a plan that misses the goal fails the stage;
 5. Pontryagin's necessary conditions checked on the result (pipeline.pmp); a pulse the
-   switching functions ask for but the structure lacks is inserted and the refinement repeated;
+   switching functions ask for but the structure lacks is inserted and the refinement (and the
+   plan) repeated;
 6. the shortest admissible cubic (TOPP-RA / ruckig baselines are the next stage, stages/baselines.py).
 """
 
@@ -83,10 +84,15 @@ def run(problem, inputs: dict, config) -> StageResult:
     except (RuntimeError, SolverError) as exc:
         return failed("optimal", f"could not build the direct OCP: {exc}", time.perf_counter() - tic)
     lap("build_direct_nlp")
-    refined_by_pattern, notes = {}, []
+    notes = []
     guesses = initial_guesses(robot, x0, xf, limits, cfg.grid, cfg.multistart)
 
     def start(guess):  # one multi-start solve and its structure; runs in a forked worker
+        if guess == "cubic":  # the cubic needs nothing else: it fills a worker's idle time
+            try:
+                return cubic_min_time(robot, problem.q0, problem.qf, limits, guesses[0][1])
+            except SolverError as exc:
+                return str(exc)
         label, T0, X, U = guess
         try:
             d = ocp.solve(x0, xf, T0, X, U)
@@ -100,29 +106,59 @@ def run(problem, inputs: dict, config) -> StageResult:
         return row
 
     workers = available_workers(cfg.workers)
-    if len(guesses) < 2 * workers:  # a fork costs ~10 ms (copy-on-write faults): not worth it for two quick solves
+    if n == 1:  # a fork costs ~10 ms (copy-on-write faults), more than the few-ms solves of one joint
         workers = 1
-    starts = fork_map(start, guesses, workers, timeout=cfg.max_wall_time * len(guesses) + 30.0)
-    lap("multistart_direct")
     xs = DirectOCP.state_scale(x0, xf, max(time_estimate(robot, x0, xf, limits), 1e-300))
+    refinements, checks = {}, {}  # start index -> Refined / PMPCheck, computed at most once
+
+    def refined_from(i):  # the refinement of start i's structure (a pure function of the start)
+        if i not in refinements:
+            refinements[i] = refine(robot, x0, xf, limits, starts_[i]["structure"], steps=cfg.refine_steps,
+                                    tol=cfg.refine_tol, max_step=cfg.refine_max_step, x_scale=xs,
+                                    max_wall_time=cfg.max_wall_time)
+        return refinements[i]
+
+    def checked(i):  # Pontryagin's check of refined_from(i)
+        if i not in checks:
+            from pipeline.pmp import verify_bang_bang
+
+            checks[i] = verify_bang_bang(robot, x0, refinements[i].structure, limits, xf=xf, rtol=cfg.verify_rtol)
+        return checks[i]
+
+    def idle(done):
+        """The parent's wait for the other workers: refine and check its own best start ahead of
+        time (usually the structure that wins; if not, only this idle time was spent)."""
+        mine = {i: r for i, r in done.items() if isinstance(r, dict) and r.get("bang_bang") and cfg.refine}
+        if not mine or len(done) == len(items):  # serial: nothing to overlap
+            return
+        i = min(mine, key=lambda k: (mine[k]["T_direct"], k))
+        starts_[i] = mine[i]
+        if refined_from(i).success and cfg.pmp_check:
+            checked(i)
+
+    items = guesses + (["cubic"] if spec.cubic else [])
+    starts_ = {}
+    starts = fork_map(start, items, workers, timeout=cfg.max_wall_time * len(guesses) + 30.0, idle=idle)
+    cubic_T = starts.pop() if spec.cubic else None  # seconds, or why there is no admissible cubic
+    starts_.update(enumerate(starts))
+    lap("multistart_direct")
     # refine each distinct structure whose direct T is within refine_margin of the best one (the
-    # direct T over-estimates every structure's optimum by about the same O(T/N) amount)
-    solved = [r for r in starts if r.get("structure") is not None]
-    best_direct = min((r["T_direct"] for r in solved), default=np.inf)
-    for r in sorted(solved, key=lambda r: r["T_direct"]):
+    # direct T over-estimates every structure's optimum by about the same O(T/N) amount), from the
+    # first start (in guess order) that found it
+    solved = [i for i, r in enumerate(starts) if r.get("structure") is not None]
+    best_direct = min((starts[i]["T_direct"] for i in solved), default=np.inf)
+    source = {}  # pattern -> index of the start it is refined from
+    for i in solved:
+        r = starts[i]
         if not (r["bang_bang"] and cfg.refine):
             continue
         if r["T_direct"] > best_direct * (1 + cfg.refine_margin):
             r["T_refined"] = None
             r["note"] = f"not refined: direct T {100 * (r['T_direct'] / best_direct - 1):.2f} % above the best"
             continue
-        key = r["pattern"]
-        if key not in refined_by_pattern:
-            refined_by_pattern[key] = refine(robot, x0, xf, limits, r["structure"], steps=cfg.refine_steps,
-                                             tol=cfg.refine_tol, max_step=cfg.refine_max_step, x_scale=xs,
-                                             max_wall_time=cfg.max_wall_time)
-        rf = refined_by_pattern[key]
-        r.update(T_refined=rf.T if rf.success else None, refined=rf)
+        source.setdefault(r["pattern"], i)
+        rf = refined_from(source[r["pattern"]])
+        r.update(T_refined=rf.T if rf.success else None, refined=rf, refined_from=source[r["pattern"]])
     lap("refine")
     good = [r for r in starts if r.get("direct") is not None and r["direct"].success]
     if not good:
@@ -153,46 +189,64 @@ def run(problem, inputs: dict, config) -> StageResult:
             direct = coarse
             notes.append(f"not bang-bang and the finer direct solve failed ({exc}); kept the coarse grid solution")
 
-    pmp = None
-    if refined is not None and cfg.pmp_check:
-        from pipeline.pmp import verify_bang_bang
+    def plan_for(refined):
+        """The plan of the refined schedule (or of the direct solution): CVODES, restarted at
+        every switch, and its miss of the goal relative to the state scale."""
+        if refined is not None:
+            final = refined.structure
+            breaks = np.concatenate([[0.0], np.cumsum(final.durations)])
+            schedule = TorqueSchedule(breaks, final.signs * limits[None, :])
+            T_star, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
+        else:
+            schedule = TorqueSchedule(direct.t, direct.U)
+            T_star, method = direct.T, f"direct, N={len(direct.U)} (no bang-bang structure refined)"
+            switches = [[] for _ in range(n)]
+        reference = reference_from_schedule(robot, schedule, x0)
+        plan_in = {"reference": reference, "schedule": schedule, "trajectory": None}
+        plan = run_law(robot, robot, plan_in, law="open_loop", x0=x0, sim=sim, label="plan (time-optimal)",
+                       rtol=cfg.verify_rtol)
+        residual = np.concatenate(plan.final()) - xf
+        return schedule, T_star, switches, method, reference, plan, residual, float(np.max(np.abs(residual) / xs))
 
-        pmp = verify_bang_bang(robot, x0, refined.structure, limits, xf=xf, rtol=cfg.verify_rtol)
-        if pmp.missed_switches:
-            trial = refine(robot, x0, xf, limits, _insert_pulses(refined.structure, pmp.missed_switches,
-                                                                 1e-3 * refined.T),
-                           steps=cfg.refine_steps, tol=cfg.refine_tol, max_step=cfg.refine_max_step, x_scale=xs,
-                                             max_wall_time=cfg.max_wall_time)
-            if trial.success and trial.T < refined.T - 1e-12:
-                notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
-                             f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
-                refined = trial
-                pmp = verify_bang_bang(robot, x0, refined.structure, limits, xf=xf, rtol=cfg.verify_rtol)
-
-    lap("pmp_check")
-    if refined is not None:
-        final = refined.structure
-        breaks = np.concatenate([[0.0], np.cumsum(final.durations)])
-        schedule = TorqueSchedule(breaks, final.signs * limits[None, :])
-        T_star, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
-    else:
-        schedule = TorqueSchedule(direct.t, direct.U)
-        T_star, method = direct.T, f"direct, N={len(direct.U)} (no bang-bang structure refined)"
-        switches = [[] for _ in range(n)]
-
-    reference = reference_from_schedule(robot, schedule, x0)
-    plan_in = {"reference": reference, "schedule": schedule, "trajectory": None}
-    plan = run_law(robot, robot, plan_in, law="open_loop", x0=x0, sim=sim, label="plan (time-optimal)",
-                   rtol=cfg.verify_rtol)
-    residual = np.concatenate(plan.final()) - xf
-    lap("plan_integration")
-    miss = float(np.max(np.abs(residual) / xs))
-    if miss > cfg.goal_tol:
+    def goal_missed(miss, T_star, method):
         return failed("optimal", f"the plan misses the goal: |x(T) - xf| / scale = {miss:.2e} > {cfg.goal_tol:g} "
                                  f"(T = {T_star:.6g} s, method {method}); an open-loop unstable "
                                  "plant over a long horizon amplifies integration errors, so neither the plan nor "
                                  "its verification can be trusted",
                       time.perf_counter() - tic)
+
+    # (measured: Pontryagin's check in a forked process beside the plan and the cubic is slower
+    # than in line, ~30 instead of ~20 ms, from copy-on-write faults; so it runs here)
+    pmp = None
+    schedule, T_star, switches, method, reference, plan, residual, miss = plan_for(refined)
+    lap("plan_integration")
+    if miss > cfg.goal_tol:
+        return goal_missed(miss, T_star, method)
+    cubic = None
+    if isinstance(cubic_T, float):
+        cubic = (cubic_T, from_dense(robot, [0.0, cubic_T], cubic_dense(problem.q0, problem.qf, cubic_T),
+                                     sim.samples, "cubic (shortest within limits)"))
+        lap("cubic")
+    elif cubic_T is not None:
+        notes.append(f"cubic: {cubic_T}")
+    if refined is not None and cfg.pmp_check:
+        from pipeline.pmp import verify_bang_bang
+
+        pmp = checked(best_ref["refined_from"])
+        if pmp.missed_switches:
+            trial = refine(robot, x0, xf, limits, _insert_pulses(refined.structure, pmp.missed_switches,
+                                                                 1e-3 * refined.T),
+                           steps=cfg.refine_steps, tol=cfg.refine_tol, max_step=cfg.refine_max_step, x_scale=xs,
+                           max_wall_time=cfg.max_wall_time)
+            if trial.success and trial.T < refined.T - 1e-12:
+                notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
+                             f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
+                refined = trial
+                pmp = verify_bang_bang(robot, x0, refined.structure, limits, xf=xf, rtol=cfg.verify_rtol)
+                schedule, T_star, switches, method, reference, plan, residual, miss = plan_for(refined)
+                if miss > cfg.goal_tol:
+                    return goal_missed(miss, T_star, method)
+        lap("pmp_check")
     answers = {"T_star": T_star, **_switch_answers(n, switches)}
     optima = sorted({r["pattern"]: r["refined"].T for r in with_ref}.items(), key=lambda kv: kv[1])
     summary = {
@@ -229,16 +283,10 @@ def run(problem, inputs: dict, config) -> StageResult:
         status = "warning"  # a grid solution: no exact switch times
     trajectories = {"plan": plan}
     extras = {"schedule": schedule, "reference": reference, "direct": direct, "structure": structure, "refined": refined, "pmp": pmp}
-    if spec.cubic:
-        try:
-            Tc = cubic_min_time(robot, problem.q0, problem.qf, limits, T_star)
-            answers["cubic_min_time"] = Tc
-            summary["cubic"] = {"T": Tc, "ratio_to_T_star": Tc / T_star}
-            trajectories["cubic"] = from_dense(robot, [0.0, Tc], cubic_dense(problem.q0, problem.qf, Tc),
-                                               sim.samples, "cubic (shortest within limits)")
-        except SolverError as exc:
-            notes.append(f"cubic: {exc}")
-        lap("cubic")
+    if cubic is not None:
+        Tc, trajectories["cubic"] = cubic
+        answers["cubic_min_time"] = Tc
+        summary["cubic"] = {"T": Tc, "ratio_to_T_star": Tc / T_star}
     rows = [[robot.joint_names[i], ", ".join(f"{t:.10f}" for t in switches[i]) or "none",
              ", ".join(f"{t:.6f}" for t in structure.joint_switch_times()[i]) or "none"] for i in range(n)]
     tables = {"switching": (["joint", "switch times (refined) [s]", f"direct estimate, N={cfg.grid} [s]"], rows)}
