@@ -84,6 +84,7 @@ class Run:
             if name == "misprints":
                 self.misprints = res
                 continue
+            res, self.misprints = res  # a background stage brings the misprint checks along
             self.results[name] = res
             if self.progress:
                 self.progress(name, f"{res.status} in {time.perf_counter() - t0:.2f} s"
@@ -133,13 +134,11 @@ def run_problem(problem: LoadedProblem, progress: Callable[[str, str], None] | N
         if name == "analysis":  # analysis items may quote the evidence of earlier stages
             inputs.update({k: v for k, v in run.results.items() if v is not None})
         if name in BACKGROUND:
-            if defer and problem.config.report.figures:
-                # the figures need matplotlib and toppra imports it too: import it once, before the
-                # fork, so that the child inherits it instead of importing it a second time
-                import pipeline.report.figures  # noqa: F401
             if progress:
                 progress(name, "running in the background" if parallel else "running")
-            background[name] = (Forked(partial(_run_stage, name, problem, inputs), enabled=parallel),
+            # the misprint checks ride along: they share scipy's imports with toppra, and the
+            # child then needs about as long as the parent's plant stages and figures
+            background[name] = (Forked(partial(_stage_and_misprints, name, problem, inputs), enabled=parallel),
                                 time.perf_counter())
             run.results[name] = None  # keeps the stage order of the report
             continue
@@ -150,10 +149,16 @@ def run_problem(problem: LoadedProblem, progress: Callable[[str, str], None] | N
         run.results[name] = res
         if progress:
             progress(name, f"{res.status} in {time.perf_counter() - t0:.2f} s" + (f": {res.message}" if res.message else ""))
-        if name == "optimal":  # the misprint checks need nothing from the stages: from here on they share a core
+        if name == "optimal" and not any(_enabled(problem, b) for b in BACKGROUND):
+            # the misprint checks need nothing from the stages: from here on they share a core
             background["misprints"] = (Forked(partial(_misprints, problem), enabled=parallel), time.perf_counter())
-    background.setdefault("misprints", (Forked(partial(_misprints, problem), enabled=parallel), time.perf_counter()))
+    if not any(k == "misprints" or k in BACKGROUND for k in background):
+        background["misprints"] = (Forked(partial(_misprints, problem), enabled=parallel), time.perf_counter())
     return run if defer else run.finish()
+
+
+def _stage_and_misprints(name: str, problem: LoadedProblem, inputs: dict):
+    return _run_stage(name, problem, inputs), _misprints(problem)
 
 
 def _misprints(problem) -> list:
