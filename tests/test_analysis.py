@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pipeline.analysis import (
@@ -138,6 +138,7 @@ def test_free_response_forms():
 @settings(max_examples=40, deadline=None)
 @given(m=st.floats(0.2, 5.0), c=st.floats(0.05, 8.0), k=st.floats(0.05, 20.0),
        x0=st.floats(-2.0, 2.0), v0=st.floats(-2.0, 2.0))
+@example(m=0.25, c=7.0, k=2.0, x0=0.25, v0=0.0)  # overdamped 1:90 roots: once missed by DOP853 at atol 1e-12
 def test_free_response_closed_form_matches_numeric(m, c, k, x0, v0):
     # closed form (15.24)/(15.30)/double root vs DOP853 at rtol 1e-12; the absolute tolerance
     # allows for the conditioning of the real form near the critical case

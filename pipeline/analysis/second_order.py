@@ -306,7 +306,7 @@ def free_response(m: float, c: float, k: float, x0: float, v0: float, t
 
 
 def free_response_numeric(m: float, c: float, k: float, x0: float, v0: float, t,
-                          rtol: float = 1e-12, atol: float = 1e-12
+                          rtol: float = 1e-12, atol: float = 1e-14
                           ) -> tuple[np.ndarray, np.ndarray]:
     """Numerical free response of m x'' + c x' + k x = 0 (cross-check of :func:`free_response`).
 
@@ -322,7 +322,9 @@ def free_response_numeric(m: float, c: float, k: float, x0: float, v0: float, t,
     t : float or array_like, shape (N,)
         Output times in s, all >= 0 (any order).
     rtol, atol : float
-        Integrator tolerances.
+        Integrator tolerances. atol stays well below rtol: on a strongly overdamped plant (a fast
+        root ~100x the slow one) DOP853's step is limited by stability and its error estimate
+        misses ~1e-7 at atol 1e-12 (m = 0.25, c = 7, k = 2 against the exact exponentials).
 
     Returns
     -------
