@@ -16,7 +16,8 @@ optimal:
   refine_max_step: 2.5e-3  # ... doubled until the step is below this (s): long phases of unstable plants
   goal_tol: 1.0e-6      # the plan must reach the goal within this (relative to the state scale)
   refine_tol: 1.0e-13
-  saturation_tol: 1.0e-3
+  saturation_tol: 2.0e-2  # |u|/limit above 1 - tol is a bang: IPOPT's barrier keeps a bang ~mu N/|phi| inside its
+                         # bound, so on fine grids (N = 800: 0.998) a tight tolerance would see interior arcs
   max_transition: 2      # a longer interior run is a singular / unconstrained arc: not bang-bang
   fallback_grid: 120     # then the direct OCP is re-solved on this grid instead of forcing a structure
   verify_rtol: 1.0e-12

@@ -4,8 +4,10 @@ shooting with the phase durations as the unknowns.
 Detection classifies each interval of each joint as +1 / -1 (torque at its limit) or interior.
 A short interior run between two bangs is a switch inside that run; its instant is placed where
 the run's torque integral is matched by a pure bang-bang (the direct method averages a switch
-over its interval). A long interior run is not a switch but a singular or constraint-free arc:
-the structure is then reported as not bang-bang and no refinement is forced on it.
+over its interval). So is a longer run that goes monotonically from one bang to the opposite
+one (a switch smeared by the interior point on a fine grid, up to a quarter of the horizon).
+Any other long interior run is not a switch but a singular or constraint-free arc: the structure
+is then reported as not bang-bang and no refinement is forced on it.
 
 Refinement: phases are the intervals between consecutive switch instants (of any joint); phase j
 holds the constant torque sigma_j * Qmax. Unknowns tau_j >= 0; solve
@@ -78,12 +80,17 @@ def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: in
                     events.append((a * h, i))
                 continue
             L = b - a
-            if L > max_transition:
+            before = runs[r - 1][0] if r > 0 else None
+            after = runs[r + 1][0] if r + 1 < len(runs) else None
+            # on a fine grid IPOPT's barrier smears a switch over many intervals (|phi| is small
+            # near it): a monotone run from one bang to the opposite one is still one switch,
+            # up to a quarter of the horizon
+            smeared = (before is not None and after is not None and before != after and L <= N // 4
+                       and bool(np.all(np.diff(np.r_[before, s[a:b], after]) * (after - before) >= -sat_tol)))
+            if L > max_transition and not smeared:
                 problems.append(f"joint {i + 1}: interior arc over {L} intervals "
                                 f"(t = {a * h:.4g} ... {b * h:.4g} s)")
                 continue
-            before = runs[r - 1][0] if r > 0 else None
-            after = runs[r + 1][0] if r + 1 < len(runs) else None
             mean = float(np.mean(s[a:b]))
             t0, span = a * h, L * h
             if before is not None and after is not None and before != after:

@@ -29,7 +29,7 @@ class OptimalConfig(_Strict):
     refine_max_step: float = Field(2.5e-3, gt=0, description="s; longer phases get more RK6 steps")
     goal_tol: float = Field(1e-6, gt=0, description="largest accepted |x(T) - xf| / state scale of the plan")
     refine_tol: float = Field(1e-13, gt=0)
-    saturation_tol: float = Field(1e-3, gt=0, description="|u|/limit above 1 - tol counts as bang")
+    saturation_tol: float = Field(2e-2, gt=0, lt=0.5, description="|u|/limit above 1 - tol counts as bang")
     max_transition: StrictInt = Field(2, ge=1, description="longest non-bang run (intervals) accepted as one switch")
     fallback_grid: StrictInt = Field(120, ge=8, description="direct grid when the optimum is not bang-bang")
     verify_rtol: float = Field(1e-12, gt=0, le=1e-6, description="rtol of the independent re-integration")

@@ -100,3 +100,19 @@ def test_square_newton_and_the_nlp_refinement_agree_with_the_reference():
         np.testing.assert_allclose(r.T, ref["T_star"], rtol=1e-10, atol=0)
         np.testing.assert_allclose(np.cumsum(r.structure.durations)[:-1], edges[1:-1], rtol=0, atol=1e-10)
     np.testing.assert_allclose(newton.T, nlp.T, rtol=1e-13, atol=0)
+
+
+def test_a_fine_grid_still_reveals_the_bang_bang_structure():
+    """N = 800 on exercise 8: IPOPT's barrier keeps the bangs ~2e-3 inside the limits and smears
+    the switches over tens of intervals; the structure must still be read and refined to the
+    scipy shooting reference (tests/reference/planar_2r.py), not reported as an interior arc."""
+    from pipeline.problem import load_problem
+    from pipeline.stages import optimal
+    from tests.conftest import PROBLEMS
+    from tests.reference import planar_2r
+
+    pr = load_problem(PROBLEMS / "exercise_08.yaml")
+    cfg = pr.config.model_copy(update={"optimal": pr.config.optimal.model_copy(update={"grid": 800})})
+    res = optimal.run(pr, {}, cfg)
+    assert res.status == "ok" and res.summary["bang_bang"], res.message
+    np.testing.assert_allclose(res.answers["T_star"], planar_2r.time_optimal()["T_star"], rtol=1e-10, atol=0)

@@ -168,7 +168,11 @@ def run(problem, inputs: dict, config) -> StageResult:
     with_ref = [r for r in good if r.get("refined") is not None and r["refined"].success]
     best_direct = min(good, key=lambda r: r["direct"].T)
     best_ref = min(with_ref, key=lambda r: r["refined"].T) if with_ref else None
-    if best_ref is not None and (best_direct["bang_bang"] or best_ref["refined"].T <= best_direct["direct"].T):
+    # a non-bang-bang direct solution wins only if it is clearly faster: its T carries the grid's
+    # error and IPOPT's constraint tolerance summed over the gaps (on a fine grid it can dip below
+    # the exact bang-bang optimum by 1e-5 relative, as N = 800 on exercise 8 does)
+    if best_ref is not None and (best_direct["bang_bang"] or
+                                 best_ref["refined"].T <= best_direct["direct"].T * (1 + cfg.refine_margin)):
         refined, direct, structure = best_ref["refined"], best_ref["direct"], best_ref["structure"]
         bd = best_direct.get("refined")
         if bd is not None and not bd.success:
@@ -183,7 +187,7 @@ def run(problem, inputs: dict, config) -> StageResult:
             direct = _finer_direct(robot, coarse, x0, xf, limits, cfg)
             notes.append((f"not bang-bang: {structure.message}" if not structure.bang_bang else
                           "the bang-bang refinement failed") +
-                         f"; reported the direct solution re-solved on a {cfg.fallback_grid}-interval grid "
+                         f"; reported the direct solution re-solved on a {max(cfg.fallback_grid, cfg.grid)}-interval grid "
                          f"(T {coarse.T:.10g} -> {direct.T:.10g} s), switch times not defined")
         except SolverError as exc:
             direct = coarse
@@ -300,8 +304,9 @@ def run(problem, inputs: dict, config) -> StageResult:
 
 
 def _finer_direct(robot, coarse, x0, xf, limits, cfg):
-    """The direct OCP on ``cfg.fallback_grid`` intervals, warm-started from a coarse solution."""
-    N = cfg.fallback_grid
+    """The direct OCP on ``cfg.fallback_grid`` intervals (at least the multi-start grid),
+    warm-started from a coarse solution."""
+    N = max(cfg.fallback_grid, cfg.grid)
     ocp = DirectOCP(robot, limits, N=N, M=cfg.rk_steps, tol=min(cfg.ipopt_tol, 1e-8), max_iter=cfg.max_iter,
                     hessian=cfg.hessian, max_wall_time=cfg.max_wall_time)
     s_c, s_f = np.linspace(0, 1, len(coarse.X)), np.linspace(0, 1, N + 1)
