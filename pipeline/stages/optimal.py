@@ -125,16 +125,44 @@ def run(problem, inputs: dict, config) -> StageResult:
             checks[i] = verify_bang_bang(robot, x0, refinements[i].structure, limits, xf=xf, rtol=cfg.verify_rtol)
         return checks[i]
 
+    plans = {}  # id(Refined) -> plan_for's result
+
+    def plan_for(refined):
+        """The plan of the refined schedule (or of the direct solution): CVODES, restarted at
+        every switch, and its miss of the goal relative to the state scale."""
+        if refined is not None and id(refined) in plans:
+            return plans[id(refined)]
+        if refined is not None:
+            final = refined.structure
+            breaks = np.concatenate([[0.0], np.cumsum(final.durations)])
+            schedule = TorqueSchedule(breaks, final.signs * limits[None, :])
+            T_star, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
+        else:
+            schedule = TorqueSchedule(direct.t, direct.U)
+            T_star, method = direct.T, f"direct, N={len(direct.U)} (no bang-bang structure refined)"
+            switches = [[] for _ in range(n)]
+        reference = reference_from_schedule(robot, schedule, x0)
+        plan_in = {"reference": reference, "schedule": schedule, "trajectory": None}
+        plan = run_law(robot, robot, plan_in, law="open_loop", x0=x0, sim=sim, label="plan (time-optimal)",
+                       rtol=cfg.verify_rtol)
+        residual = np.concatenate(plan.final()) - xf
+        out = schedule, T_star, switches, method, reference, plan, residual, float(np.max(np.abs(residual) / xs))
+        if refined is not None:
+            plans[id(refined)] = out
+        return out
+
     def idle(done):
-        """The parent's wait for the other workers: refine and check its own best start ahead of
-        time (usually the structure that wins; if not, only this idle time was spent)."""
+        """The parent's wait for the other workers: refine, check and integrate its own best
+        start ahead of time (usually the structure that wins; if not, only idle time was spent)."""
         mine = {i: r for i, r in done.items() if isinstance(r, dict) and r.get("bang_bang") and cfg.refine}
         if not mine or len(done) == len(items):  # serial: nothing to overlap
             return
         i = min(mine, key=lambda k: (mine[k]["T_direct"], k))
         starts_[i] = mine[i]
-        if refined_from(i).success and cfg.pmp_check:
-            checked(i)
+        if refined_from(i).success:
+            if cfg.pmp_check:
+                checked(i)
+            plan_for(refinements[i])
 
     items = guesses + (["cubic"] if spec.cubic else [])
     starts_ = {}
@@ -192,25 +220,6 @@ def run(problem, inputs: dict, config) -> StageResult:
         except SolverError as exc:
             direct = coarse
             notes.append(f"not bang-bang and the finer direct solve failed ({exc}); kept the coarse grid solution")
-
-    def plan_for(refined):
-        """The plan of the refined schedule (or of the direct solution): CVODES, restarted at
-        every switch, and its miss of the goal relative to the state scale."""
-        if refined is not None:
-            final = refined.structure
-            breaks = np.concatenate([[0.0], np.cumsum(final.durations)])
-            schedule = TorqueSchedule(breaks, final.signs * limits[None, :])
-            T_star, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
-        else:
-            schedule = TorqueSchedule(direct.t, direct.U)
-            T_star, method = direct.T, f"direct, N={len(direct.U)} (no bang-bang structure refined)"
-            switches = [[] for _ in range(n)]
-        reference = reference_from_schedule(robot, schedule, x0)
-        plan_in = {"reference": reference, "schedule": schedule, "trajectory": None}
-        plan = run_law(robot, robot, plan_in, law="open_loop", x0=x0, sim=sim, label="plan (time-optimal)",
-                       rtol=cfg.verify_rtol)
-        residual = np.concatenate(plan.final()) - xf
-        return schedule, T_star, switches, method, reference, plan, residual, float(np.max(np.abs(residual) / xs))
 
     def goal_missed(miss, T_star, method):
         return failed("optimal", f"the plan misses the goal: |x(T) - xf| / scale = {miss:.2e} > {cfg.goal_tol:g} "
