@@ -22,6 +22,7 @@ optimal:
   fallback_grid: 120     # then the direct OCP is re-solved on this grid instead of forcing a structure
   verify_rtol: 1.0e-12
   pmp_check: true       # costates integrated backwards: switching functions, Hamiltonian, missed pulses
+  pmp_grid: 1000        # ... tested on this many instants: resolution T/1000, the width of an inserted pulse
   baseline_gridpoints: 200
   workers: auto          # processes sharing the multi-start solves (forked; 'auto' = usable cores, 1 = serial)
 simulate:

@@ -34,6 +34,7 @@ class OptimalConfig(_Strict):
     fallback_grid: StrictInt = Field(120, ge=8, description="direct grid when the optimum is not bang-bang")
     verify_rtol: float = Field(1e-12, gt=0, le=1e-6, description="rtol of the independent re-integration")
     pmp_check: StrictBool = True
+    pmp_grid: StrictInt = Field(1000, ge=10, description="instants of the PMP sign, H and zero-crossing tests")
     baseline_gridpoints: StrictInt = Field(200, ge=10, description="TOPP-RA grid of the baselines")
     workers: Literal["auto"] | Annotated[StrictInt, Field(ge=1)] = Field(
         "auto", description="processes sharing the multi-start solves ('auto': the usable cores)")

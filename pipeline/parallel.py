@@ -77,40 +77,13 @@ def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0
             done[i] = fn(items[i])
         return done
 
-    sys.stdout.flush()
-    sys.stderr.flush()
-    children = []  # (pid, read fd)
-    for _ in range(workers - 1):
-        r, w = os.pipe()
-        pid = os.fork()
-        if pid == 0:  # child: compute, send, leave without running the parent's exit handlers
-            os.close(r)
-            try:
-                payload = pickle.dumps(("ok", work()), protocol=pickle.HIGHEST_PROTOCOL)
-            except BaseException as exc:  # noqa: BLE001 - reported to the parent, which recomputes
-                payload = pickle.dumps(("error", repr(exc)))
-            try:
-                with os.fdopen(w, "wb") as f:
-                    f.write(payload)
-            finally:
-                os._exit(0)
-        os.close(w)
-        children.append((pid, r))
+    children = [Forked(work, timeout=timeout) for _ in range(workers - 1)]
     results = work()
     if idle:
         idle(dict(results))
-    deadline = time.monotonic() + timeout
-    for pid, r in children:
-        data = _read_all(r, deadline)
-        os.close(r)
-        if data is None:  # timed out: stop the child; its items are recomputed below
-            try:
-                os.kill(pid, 9)
-            except ProcessLookupError:
-                pass
-        os.waitpid(pid, 0)
-        status, res = pickle.loads(data) if data else ("error", "no result")
-        if status == "ok":
+    for child in children:
+        ok, res = child.collect()
+        if ok:
             results.update(res)
     return [results[i] if i in results else fn(items[i]) for i in range(len(items))]
 
@@ -144,23 +117,13 @@ class Forked:
         os.close(w)
         self.pid, self.fd = pid, r
 
-    def cancel(self) -> None:
-        """Stop the child (its result is not wanted any more)."""
-        if self.pid is not None:
-            try:
-                os.kill(self.pid, 9)
-            except ProcessLookupError:
-                pass
-            os.waitpid(self.pid, 0)
-            os.close(self.fd)
-            self.pid = None
-
-    def result(self):
+    def collect(self) -> tuple[bool, object]:
+        """(True, the child's value), or (False, None) if it failed, timed out or never ran."""
         if self.pid is None:
-            return self.fn()
+            return False, None
         data = _read_all(self.fd, time.monotonic() + self.timeout)
         os.close(self.fd)
-        if data is None:
+        if data is None:  # timed out: stop it
             try:
                 os.kill(self.pid, 9)
             except ProcessLookupError:
@@ -168,4 +131,8 @@ class Forked:
         os.waitpid(self.pid, 0)
         self.pid = None
         status, value = pickle.loads(data) if data else ("error", "no result")
-        return value if status == "ok" else self.fn()
+        return status == "ok", value
+
+    def result(self):
+        ok, value = self.collect()
+        return value if ok else self.fn()

@@ -122,7 +122,8 @@ def run(problem, inputs: dict, config) -> StageResult:
         if i not in checks:
             from pipeline.pmp import verify_bang_bang
 
-            checks[i] = verify_bang_bang(robot, x0, refinements[i].structure, limits, xf=xf, rtol=cfg.verify_rtol)
+            checks[i] = verify_bang_bang(robot, x0, refinements[i].structure, limits, xf=xf, rtol=cfg.verify_rtol,
+                                         grid=cfg.pmp_grid)
         return checks[i]
 
     plans = {}  # id(Refined) -> plan_for's result
@@ -255,7 +256,8 @@ def run(problem, inputs: dict, config) -> StageResult:
                 notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
                              f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
                 refined = trial
-                pmp = verify_bang_bang(robot, x0, refined.structure, limits, xf=xf, rtol=cfg.verify_rtol)
+                pmp = verify_bang_bang(robot, x0, refined.structure, limits, xf=xf, rtol=cfg.verify_rtol,
+                                       grid=cfg.pmp_grid)
                 schedule, T_star, switches, method, reference, plan, residual, miss = plan_for(refined)
                 if miss > cfg.goal_tol:
                     return goal_missed(miss, T_star, method)
