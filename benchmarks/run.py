@@ -120,7 +120,6 @@ def bench_exercises(args, report: dict):
     from pipeline.baselines import toppra_along, toppra_straight
     from pipeline.problem import load_problem
     from pipeline.runner import run_problem
-    from pipeline.stages import optimal
 
     import rockit_ocp
 
@@ -139,13 +138,18 @@ def bench_exercises(args, report: dict):
             r_, t_ = timed(lambda: run_problem(prob))
             runs.append(r_)
             tm = t_ if tm is None else type(t_)(tm.wall + t_.wall, tm.cpu + t_.cpu)
-        # the optimal stage alone, warm (after imports and a first run), forked and serial multi-start
+        # the optimal stage alone, warm (after imports and a first run), forked and serial
+        # multi-start, in a fresh process that holds only what `pipeline run` would (this one
+        # also holds rockit and every earlier result, which makes each fork dearer)
         stage_alone = {}
         for w in ("auto", 1):
-            cfg = with_grid(prob.config, workers=w)
-            optimal.run(prob, {}, cfg)
-            _, t_ = timed(lambda: optimal.run(prob, {}, cfg), repeat=args.stage_repeat)
-            stage_alone[str(w)] = {"median": t_.median, "best": t_.best, "walls": t_.wall}
+            cmd = [sys.executable, str(HERE / "run.py"), "--stage-timing", str(ROOT / "problems" / f"{pid}.yaml"),
+                   "--workers", str(w), "--repeat-stage", str(args.stage_repeat)]
+            proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+            try:
+                stage_alone[str(w)] = json.loads(proc.stdout.strip().splitlines()[-1])
+            except (ValueError, IndexError):
+                say(f"    stage timing failed: {proc.stderr.strip()[-300:]}")
         run_ = runs[-1]
         stage_walls = {name: float(np.median([r.results[name].wall_time for r in runs])) for name in run_.results}
         opt = run_.results["optimal"]
@@ -213,8 +217,8 @@ def render_exercises(report) -> str:
                "(every stage of the problem file, no report rendering; the baselines stage runs in a forked "
                "process beside replay and track, so 'all stages' is less than the sum of the columns). "
                f"'optimal alone' is `stages.optimal.run` called {report['args']['stage_repeat']} times after a "
-               "warm-up run (imports done, IPOPT loaded): median (best), with the multi-start solves on the "
-               "usable cores (workers auto) and serially (workers 1). rockit: construction + transcription + "
+               "warm-up run (imports done, IPOPT loaded), in a fresh process (`run.py --stage-timing`): median "
+               "(best), with the multi-start solves on the usable cores (workers auto) and serially (workers 1). rockit: construction + transcription + "
                f"solve, median of {report['args']['rockit_repeat']} (N=100) / 1 (N=400); its import "
                f"({report['rockit_import_s']:.2f} s) is excluded. Ratios > 1 mean rockit is slower than our "
                "whole optimal stage (multi-start + refinement + PMP check + plan + cubic).")
@@ -697,8 +701,21 @@ def main(argv=None) -> int:
     ap.add_argument("--stage-json", help=argparse.SUPPRESS)
     ap.add_argument("--grid", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--multistart", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--stage-timing", help=argparse.SUPPRESS)
+    ap.add_argument("--workers", default="auto", help=argparse.SUPPRESS)
+    ap.add_argument("--repeat-stage", type=int, default=9, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
+    if args.stage_timing:  # child mode of bench_exercises: the optimal stage alone, warm
+        from pipeline.problem import load_problem
+        from pipeline.stages import optimal
+
+        prob = load_problem(args.stage_timing)
+        cfg = with_grid(prob.config, workers=args.workers if args.workers == "auto" else int(args.workers))
+        optimal.run(prob, {}, cfg)  # warm-up: IPOPT loaded, per-model functions built
+        _, t_ = timed(lambda: optimal.run(prob, {}, cfg), repeat=args.repeat_stage)
+        print(json.dumps({"median": t_.median, "best": t_.best, "walls": t_.wall, "cpu": t_.cpu}))
+        return 0
     if args.stage_json:  # child mode of stage_profile_subprocess
         def log(line):
             print(line, file=sys.stderr, flush=True)
