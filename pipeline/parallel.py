@@ -78,11 +78,13 @@ def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0
         return done
 
     children = [Forked(work, timeout=timeout) for _ in range(workers - 1)]
-    results = work()
-    if idle:
-        idle(dict(results))
-    for child in children:
-        ok, res = child.collect()
+    try:
+        results = work()
+        if idle:
+            idle(dict(results))
+    finally:  # whatever happens here, no child is left behind
+        collected = [child.collect() for child in children]
+    for ok, res in collected:
         if ok:
             results.update(res)
     return [results[i] if i in results else fn(items[i]) for i in range(len(items))]
