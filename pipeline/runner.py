@@ -2,9 +2,9 @@
 
 The wiring lives here only: ``replay`` and ``track`` consume the plan (``optimal`` or
 ``reference``), ``baselines`` consumes ``optimal`` and runs in a forked process meanwhile;
-``analysis`` stands alone. A stage whose input failed is reported as failed without running. Results go to a
-temporary folder beside the target, renamed into place when complete, so a failed or
-interrupted run never leaves a half-written report.
+``analysis`` stands alone. A stage whose input failed is reported as failed without running.
+Results go to a temporary folder beside the target, renamed into place when complete, so a
+failed or interrupted run never leaves a half-written report.
 """
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ DEPENDS = {"optimal": (), "baselines": ("optimal",), "reference": (), "replay": 
 PLAN_PROVIDERS = ("optimal", "reference")
 # stages nothing else consumes: computed in a forked process while the next stages run
 BACKGROUND = ("baselines",)
+PACKAGES = ("casadi", "pin", "toppra", "ruckig", "osqp", "numpy", "scipy", "pydantic", "PyYAML", "Jinja2",
+            "matplotlib")
 
 
 def _enabled(problem: LoadedProblem, name: str) -> bool:
@@ -56,8 +58,6 @@ def _run_stage(name: str, problem: LoadedProblem, inputs: dict) -> StageResult:
         res = failed(name, f"internal error: {type(exc).__name__}: {exc}", time.perf_counter() - t0)
         res.extras["traceback"] = traceback.format_exc()
         return res
-PACKAGES = ("casadi", "pin", "toppra", "ruckig", "osqp", "numpy", "scipy", "pydantic", "PyYAML", "Jinja2",
-            "matplotlib")
 
 
 @dataclass
