@@ -170,6 +170,8 @@ def run(problem, inputs: dict, config) -> StageResult:
     starts = fork_map(start, items, workers, timeout=cfg.max_wall_time * len(guesses) + 30.0, idle=idle)
     cubic_T = starts.pop() if spec.cubic else None  # seconds, or why there is no admissible cubic
     starts_.update(enumerate(starts))
+    # with workers, this includes the parent's refinement, PMP check and plan of its own best
+    # start, done while the other workers finish (the later laps then find them computed)
     lap("multistart_direct")
     # refine each distinct structure whose direct T is within refine_margin of the best one (the
     # direct T over-estimates every structure's optimum by about the same O(T/N) amount), from the
