@@ -50,7 +50,8 @@ def test_an_exception_in_the_parent_propagates():
 def test_available_workers():
     assert available_workers(1) == 1
     assert available_workers(3) == 3
-    assert 1 <= available_workers("auto") <= (os.cpu_count() or 1)
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    assert available_workers("auto") == usable  # the cores this process may run on
 
 
 def test_optimal_stage_is_the_same_serial_and_forked():
