@@ -677,9 +677,11 @@ def render(report) -> str:
              table(["item", "value"], [[k, v] for k, v in m.items()] +
                    [["load average (1, 5, 15 min) at start", report["load_start"]],
                     ["load average at end", report["load_end"]]]),
-             "", "Timings are single-threaded solver runs; a load average above the core count means the "
-             "machine was shared with other jobs while measuring, which inflates wall times (CPU times less so) "
-             "but affects both sides of every same-run ratio.", ""]
+             "", "rockit and the reference solvers run single-threaded; the pipeline uses the usable cores "
+             "where it pays (forked multi-start solves, the baselines stage and the misprint checks in a forked "
+             "process), so its CPU time (all processes) can exceed its wall time. A load average above the core "
+             "count means the machine was shared with other jobs while measuring, which inflates wall times "
+             "(CPU times less so) but affects both sides of every same-run ratio.", ""]
     lines.append(render_headlines(report))
     if "exercises" in report:
         lines.append(render_exercises(report))
