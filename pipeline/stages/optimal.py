@@ -155,7 +155,9 @@ def run(problem, inputs: dict, config) -> StageResult:
     def idle(done):
         """The parent's wait for the other workers: refine, check and integrate its own best
         start ahead of time (usually the structure that wins; if not, only idle time was spent)."""
-        mine = {i: r for i, r in done.items() if isinstance(r, dict) and r.get("bang_bang") and cfg.refine}
+        # item k of the pool is start k, or k - 1 behind the cubic at item 1
+        mine = {k - (spec.cubic and k > 1): r for k, r in done.items()
+                if isinstance(r, dict) and r.get("bang_bang") and cfg.refine}
         if not mine or len(done) == len(items):  # serial: nothing to overlap
             return
         i = min(mine, key=lambda k: (mine[k]["T_direct"], k))
@@ -165,10 +167,13 @@ def run(problem, inputs: dict, config) -> StageResult:
                 checked(i)
             plan_for(refinements[i])
 
-    items = guesses + (["cubic"] if spec.cubic else [])
+    # the cubic second: a worker that is not the parent usually takes it, and the parent, which
+    # does the speculative work above at the end, carries the longest chain
+    items = guesses[:1] + (["cubic"] if spec.cubic else []) + guesses[1:]
     starts_ = {}
-    starts = fork_map(start, items, workers, timeout=cfg.max_wall_time * len(guesses) + 30.0, idle=idle)
-    cubic_T = starts.pop() if spec.cubic else None  # seconds, or why there is no admissible cubic
+    done = fork_map(start, items, workers, timeout=cfg.max_wall_time * len(guesses) + 30.0, idle=idle)
+    cubic_T = done[1] if spec.cubic else None  # seconds, or why there is no admissible cubic
+    starts = [r for k, r in enumerate(done) if not (spec.cubic and k == 1)]
     starts_.update(enumerate(starts))
     # with workers, this includes the parent's refinement, PMP check and plan of its own best
     # start, done while the other workers finish (the later laps then find them computed)
