@@ -117,8 +117,10 @@ class _Path:
     """Duck-typed toppra geometric path (toppra.interpolator.AbstractGeometricPath's interface),
     so that importing this module does not import toppra (which imports matplotlib.pyplot)."""
 
-    def eval(self, s):  # noqa: A003  toppra's AbstractGeometricPath API (not Python's eval)
+    def position(self, s):
         return self(s, 0)
+
+    eval = position  # noqa: A003 - the name toppra's JointTorqueConstraint calls (path.eval)
 
     def evald(self, s):
         return self(s, 1)
