@@ -182,12 +182,6 @@ def _phase_sensitivity(robot, steps: int) -> ca.Function:
     return cache[steps]
 
 
-def warm_caches(robot, steps: int) -> None:
-    """Build the RK6 phase map and its sensitivities for ``steps`` ahead of the refinement."""
-    _phase_map(robot, steps)
-    _phase_sensitivity(robot, steps)
-
-
 def _phase_steps(durations, steps: int, max_step: float) -> list[int]:
     """RK6 steps per phase: ``steps``, doubled until the step is below ``max_step``."""
     out = []

@@ -399,11 +399,6 @@ def _forward(fns, rtol, atol):
     return fns.cache[key]
 
 
-def warm_caches(robot, rtol: float) -> None:
-    """Build the model's functions and the forward integrator of :func:`verify_bang_bang`."""
-    _forward(_functions(robot), rtol, rtol * 1e-1)
-
-
 def _phase_end(fns, x, u, h, rtol, atol):
     I = _forward(fns, rtol, atol)
     return np.array(I(x0=x, p=np.concatenate([[h], u]))["xf"]).ravel()
