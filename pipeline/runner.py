@@ -215,11 +215,13 @@ def write_results(run: Run, out_dir: str | Path) -> Path:
     tmp.chmod(0o755)
     try:
         figures = None
-        if run.pending:  # render what is ready while the background stages finish
-            from pipeline.report.figures import all_figures
+        try:
+            if run.pending:  # render what is ready while the background stages finish
+                from pipeline.report.figures import all_figures
 
-            figures = all_figures(run, ready_only=True)
-        run.finish()
+                figures = all_figures(run, ready_only=True)
+        finally:  # collected even if a figure fails: no child is left running
+            run.finish()
         summary = summary_dict(run)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
         render_report(run, summary, tmp, figures)
