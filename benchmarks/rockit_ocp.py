@@ -9,7 +9,7 @@ function ``robot.fn.ode(x, u)`` called on rockit's MX symbols, so both methods s
 model.
 
 Initial guess (documented, and the same for every problem): T0 = 1.3 x the pipeline's rough time
-estimate ``pipeline.ocp.time_estimate`` (the T0 of the pipeline's own multi-start), states
+estimate ``pipeline.optimal.direct.time_estimate`` (the T0 of the pipeline's own multi-start), states
 linearly interpolated from x0 to xf over the N+1 shooting nodes, controls zero (rockit's
 default). No multi-start, no structure detection, no refinement: T comes straight off the grid,
 so its error shrinks only like a power of 1/N (first order when a switch falls between grid
@@ -42,7 +42,7 @@ def solve(robot, x0, xf, limits, *, N: int, M: int = 2, T0: float | None = None,
     """
     from rockit import FreeTime, MultipleShooting, Ocp
 
-    from pipeline.ocp import time_estimate
+    from pipeline.optimal.direct import time_estimate
 
     x0, xf, limits = (np.asarray(v, float) for v in (x0, xf, limits))
     n = robot.nq
@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     p.add_argument("--M", type=int, default=2)
     a = p.parse_args(argv)
     tic = time.perf_counter()
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
 
     prob = load_problem(a.problem)
     r = solve(prob.robot, prob.x0, prob.xf, prob.limits, N=a.N, M=a.M)

@@ -117,8 +117,8 @@ def with_grid(config, **optimal_changes):
 
 # ---- section 1: exercises ---------------------------------------------------------------------------
 def bench_exercises(args, report: dict):
-    from pipeline.baselines import toppra_along, toppra_straight
-    from pipeline.problem import load_problem
+    from pipeline.optimal.baselines import toppra_along, toppra_straight
+    from pipeline.loading import load_problem
     from pipeline.runner import run_problem
 
     import rockit_ocp
@@ -151,8 +151,8 @@ def bench_exercises(args, report: dict):
             except (ValueError, IndexError):
                 say(f"    stage timing failed: {proc.stderr.strip()[-300:]}")
         run_ = runs[-1]
-        stage_walls = {name: float(np.median([r.results[name].wall_time for r in runs])) for name in run_.results}
-        opt = run_.results["optimal"]
+        stage_walls = {name: float(np.median([r.stages[name].wall_time for r in runs])) for name in run_.stages}
+        opt = run_.stages["optimal"]
         T = float(opt.answers.get("T_star", float("nan")))
         sw = switch_error(our_switches(opt.answers, n), ref["switches"])
         row = {"pid": pid, "n": n, "T_ref": ref["T"], "ref_wall": ref["wall"], "T": T, "err": abs(T - ref["T"]),
@@ -299,7 +299,7 @@ def bench_process(args, report: dict):
         f"rockit solve incl. setup {rockit_json.get('wall_time_s', float('nan')):.2f} s")
 
 
-IMPORTS = ("import pipeline.cli, pipeline.problem, pipeline.runner, pipeline.stages.optimal, pipeline.stages.replay, "
+IMPORTS = ("import pipeline.cli, pipeline.loading, pipeline.runner, pipeline.stages.optimal, pipeline.stages.replay, "
            "pipeline.stages.track, pipeline.report.render")
 PROCESS_PARTS = (("cli.py", "_run", "pipeline CLI _run (everything after interpreter start + `import pipeline.cli`)"),
                  ("problem.py", "load_problem", "load_problem (validation, robot build)"),
@@ -370,7 +370,7 @@ def render_process(report) -> str:
 # ---- section 3: scaling of the optimal stage ---------------------------------------------------------
 def stage_profile(problem_path: str, grid: int | None, multistart: int | None = None, log=None) -> dict:
     """Run the optimal stage once with the breakdown timers; JSON-able summary."""
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
     from pipeline.stages import optimal
 
     prob = load_problem(problem_path)
@@ -492,7 +492,7 @@ def render_scaling(report) -> str:
                "with the stage's building blocks wrapped by timers (`benchmarks/timing.py: breakdown`) and the "
                "multi-start solved serially (workers 1, so that every solve is timed here); "
                "'other' is the rest of the stage (guesses, bookkeeping). All times in seconds. "
-               "Multi-start: every initial torque pattern of `pipeline.ocp.initial_guesses` (up to "
+               "Multi-start: every initial torque pattern of `pipeline.optimal.direct.initial_guesses` (up to "
                "`config.optimal.multistart`) is solved.")
     out.append("")
     out.append("### 3a. Grid size N (exercise 8, 2R)")
@@ -536,7 +536,7 @@ def render_scaling(report) -> str:
 # ---- section 4: closed-loop simulation cost ----------------------------------------------------------
 def bench_simcost(args, report: dict):
     import simcost
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
     from pipeline.stages import optimal
 
     say("[simulation] exercise_08 CTC on the perturbed plant, rtol 1e-10")
@@ -577,7 +577,7 @@ def render_simcost(report) -> str:
 
 # ---- section 5: profile ---------------------------------------------------------------------------------
 def bench_profile(args, report: dict):
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
     from pipeline.stages import optimal
 
     say("[profile] optimal stage, exercise_08")
@@ -709,7 +709,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     if args.stage_timing:  # child mode of bench_exercises: the optimal stage alone, warm
-        from pipeline.problem import load_problem
+        from pipeline.loading import load_problem
         from pipeline.stages import optimal
 
         prob = load_problem(args.stage_timing)
@@ -740,7 +740,7 @@ def main(argv=None) -> int:
     say("machine: " + ", ".join(f"{k}={v}" for k, v in report["machine"].items()))
 
     # warm-up: first CasADi/IPOPT/scipy use and imports, outside every clock
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
     from pipeline.runner import run_problem
 
     run_problem(load_problem(ROOT / "problems" / "exercise_06.yaml"))

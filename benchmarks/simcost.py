@@ -7,14 +7,14 @@ plan's start state, restarting at every switch instant. rtol = 1e-10, atol = 1e-
 1. ``scipy + Python RHS``: ``scipy.integrate.solve_ivp`` (DOP853) whose right-hand side is Python:
    the controller callback (``pipeline.control.laws.TrackingController``, reading the plan's
    dense DOP853 output at every call) plus the plant's forward dynamics ``fd`` as a CasADi call.
-   Timed twice: the bare integration (same RHS as ``pipeline.simulate``), and
-   ``pipeline.simulate.simulate`` itself (integration + 400 output samples).
+   Timed twice: the bare integration (same RHS as ``pipeline.sim.scipy_backend``), and
+   ``pipeline.sim.scipy_backend.simulate`` itself (integration + 400 output samples).
 2. ``scipy + compiled CasADi RHS``: the same solve_ivp, but the RHS is one CasADi Function of
-   plant + plan + law (``pipeline.compiled.closed_loop``: the plan is carried in the state as the
+   plant + plan + law (``pipeline.sim.casadi_backend.closed_loop``: the plan is carried in the state as the
    nominal model driven by the schedule); one Function call per evaluation. Also with the same
    Function JIT-compiled to C (gcc, -O2; compile time shown separately).
 3. ``CasADi integrator``: CVODES (Adams, functional iteration) on that Function, piece by piece:
-   the bare integrator (one output per piece), and ``pipeline.compiled.integrate`` (400 output
+   the bare integrator (one output per piece), and ``pipeline.sim.casadi_backend.integrate`` (400 output
    samples, integrator objects cached across calls; first call = build + run).
 
 All final tracking errors e(T), ed(T) are compared with the independent scipy reference
@@ -43,11 +43,11 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
     from scipy.integrate import solve_ivp
 
     from pipeline.control.laws import TrackingController
-    from pipeline.simulate import OpenLoop, simulate
+    from pipeline.sim.scipy_backend import OpenLoop, simulate
 
     robot, plant, x0 = problem.robot, problem.plant, problem.x0
     n = robot.nq
-    schedule = opt_result.extras["schedule"]
+    schedule = opt_result.plan.schedule
     breaks = np.asarray(schedule.breaks, float)
     kP, kD = np.full(n, OMEGA**2), np.full(n, 2 * XI * OMEGA)
     ref = reference_errors
@@ -66,7 +66,7 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
                     samples=400, label="plan")
     xT_plan = np.concatenate(plan.final())
 
-    # 1a. bare solve_ivp, Python RHS (the right-hand side of pipeline.simulate)
+    # 1a. bare solve_ivp, Python RHS (the right-hand side of pipeline.sim.scipy_backend)
     ctrl = TrackingController("ctc", robot, plan, schedule, kP, kD, np.zeros(n))
     fd = plant.fn.fd
 
@@ -89,21 +89,21 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
     try:
         tr, w = med(lambda: simulate(plant, x0, breaks, ctrl, rtol=RTOL, atol=ATOL, method="DOP853", samples=400))
         e = np.concatenate(tr.final()) - xT_plan
-        rows.append(_row("pipeline.simulate (scipy DOP853 + Python RHS, + 400 samples)", w, None, e, ref))
+        rows.append(_row("pipeline.sim.scipy_backend (scipy DOP853 + Python RHS, + 400 samples)", w, None, e, ref))
     except Exception as exc:  # noqa: BLE001
-        rows.append(_row("pipeline.simulate (scipy, Python RHS)", float("nan"), None, None, ref, f"failed: {exc}"))
+        rows.append(_row("pipeline.sim.scipy_backend (scipy, Python RHS)", float("nan"), None, None, ref, f"failed: {exc}"))
 
     # 2. one compiled CasADi function of plant + plan + law
     try:
-        from pipeline.compiled import closed_loop, integrate, reference_from_schedule
+        from pipeline.sim.casadi_backend import closed_loop, integrate, reference_from_schedule
 
-        refm = opt_result.extras.get("reference") or reference_from_schedule(robot, schedule, x0)
+        refm = opt_result.plan.reference or reference_from_schedule(robot, schedule, x0)
         cl = closed_loop(plant, robot, refm, "ctc", kP, kD, None, None, False)
         y0 = np.concatenate([np.asarray(x0, float), refm.z0])
         params = np.asarray(refm.params, float)
     except Exception as exc:  # noqa: BLE001
         rows.append(_row("compiled CasADi closed loop", float("nan"), None, None, ref,
-                         f"pipeline.compiled not usable: {type(exc).__name__}: {exc}"))
+                         f"pipeline.sim.casadi_backend not usable: {type(exc).__name__}: {exc}"))
         return rows
 
     def err_of(yT):
@@ -161,8 +161,8 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
         tr, yT = integrate(cl, y0, breaks, params, rtol=RTOL, atol=ATOL, samples=400)
         first = time.perf_counter() - t0
         (tr, yT), w = med(lambda: integrate(cl, y0, breaks, params, rtol=RTOL, atol=ATOL, samples=400))
-        rows.append(_row("pipeline.compiled.integrate (CVODES, + 400 samples)", w, None, err_of(np.asarray(yT)), ref,
+        rows.append(_row("pipeline.sim.casadi_backend.integrate (CVODES, + 400 samples)", w, None, err_of(np.asarray(yT)), ref,
                          f"first call (builds the integrators) {first:.3f} s"))
     except Exception as exc:  # noqa: BLE001
-        rows.append(_row("pipeline.compiled.integrate", float("nan"), None, None, ref, f"failed: {exc}"))
+        rows.append(_row("pipeline.sim.casadi_backend.integrate", float("nan"), None, None, ref, f"failed: {exc}"))
     return rows

@@ -82,7 +82,7 @@ PARTS = (
     ("pipeline.stages.optimal", "DirectOCP", "build NLP"),
     ("pipeline.stages.optimal", "detect", "detect"),
     ("pipeline.stages.optimal", "refine", "refine (RK6 shooting)"),
-    ("pipeline.pmp", "verify_bang_bang", "PMP check"),
+    ("pipeline.optimal.pmp", "verify_bang_bang", "PMP check"),
     ("pipeline.stages.optimal", "verify_bang_bang", "PMP check"),
     ("pipeline.stages.optimal", "run_law", "plan integration"),
     ("pipeline.stages.optimal", "simulate", "plan integration"),

@@ -1,46 +1,68 @@
-"""Command line: ``pipeline run FILE... [--out DIR] [--verbose]`` and ``pipeline list``.
+"""Command line: ``pipeline run PROBLEM... [--out DIR]``, ``pipeline list``, ``pipeline --version``.
 
+PROBLEM is a file path or the name of a shipped problem (``pipeline list`` shows them).
 Exit status: 0 success; 2 invalid input (nothing written); 3 a stage failed (its report is
-written and shows the failure), or with --strict ended with a warning; 1 an internal error.
+written and shows the failure), or with --strict ended with a warning; 1 an internal error;
+130 / 143 interrupted by SIGINT / SIGTERM (nothing half-written is left behind).
 """
 
 from __future__ import annotations
 
 import argparse
+import re
+import signal
 import sys
 import time
 import traceback
 from pathlib import Path
+from typing import Any
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_STAGE = 0, 1, 2, 3
-PROBLEMS_DIR = Path(__file__).resolve().parent.parent / "problems"
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+
+
+def clean(text: Any, limit: int = 2000) -> str:
+    """Text safe for a terminal: control characters (escape sequences, bidi overrides) shown as
+    '?', and at most ``limit`` characters."""
+    s = str(text)
+    s = s if len(s) <= limit else s[: limit - 3] + "..."
+    return _CONTROL.sub("?", s)
+
+
+def _version() -> str:
+    from pipeline import __version__
+
+    return f"pipeline {__version__}"
 
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pipeline", description="Optimal-trajectory and tracking-control pipeline "
-                                "for robot manipulators (the chapter's examples and exercises).")
+                                "for robot manipulators (the chapter's examples and exercises, and real arms).")
+    p.add_argument("--version", action="version", version=_version())
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    r = sub.add_parser("run", help="run problem files and write their reports",
-                       description="Validate every file first, then run each one's stages and write "
-                                   "OUT/<problem>/{summary.json, report.md, report.html, *.svg}.")
-    r.add_argument("files", nargs="+", type=Path, metavar="FILE", help="problem YAML file(s)")
+    r = sub.add_parser("run", help="run problems and write their reports",
+                       description="Validate every problem first, then run each one's stages and write "
+                                   "OUT/<problem>/{summary.json, report.md, report.html, *.svg, timing.json}.")
+    r.add_argument("files", nargs="+", metavar="PROBLEM",
+                   help="a problem YAML file, or the name of a shipped problem (see `pipeline list`)")
     r.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
                    help="output folder (default: results/)")
     r.add_argument("--config", type=Path, default=None, metavar="YAML",
-                   help="numerical settings (default: configs/default.yaml)")
+                   help="numerical settings (default: the shipped configs/default.yaml)")
     r.add_argument("--no-index", action="store_true", help="do not rewrite OUT/index.{md,html}")
     r.add_argument("--verbose", "-v", action="store_true", help="show tracebacks and solver detail")
     r.add_argument("--strict", action="store_true", help="exit 3 also when a stage ends with a warning "
                                                           "(e.g. a failed maximum-principle check)")
     r.add_argument("--quiet", "-q", action="store_true", help="print only errors")
     ls = sub.add_parser("list", help="list the shipped problems and their titles",
-                        description="List problems/*.yaml with their titles.")
-    ls.add_argument("--dir", type=Path, default=PROBLEMS_DIR, help="folder of problem files")
+                        description="List the shipped problems (or the *.yaml files of --dir) with their titles.")
+    ls.add_argument("--dir", type=Path, default=None, help="folder of problem files (default: the shipped ones)")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         if args.command == "list":
             return _list(args)
@@ -48,66 +70,119 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted; nothing half-written was left behind", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("terminated; nothing half-written was left behind", file=sys.stderr)
+        return 143
     except Exception as exc:  # a bug, not bad input: short line unless --verbose
         if getattr(args, "verbose", False):
             traceback.print_exc()
         else:
-            print(f"internal error: {type(exc).__name__}: {exc} (rerun with --verbose for the traceback)",
+            print(clean(f"internal error: {type(exc).__name__}: {exc} (rerun with --verbose for the traceback)"),
                   file=sys.stderr)
         return EXIT_INTERNAL
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised like KeyboardInterrupt so that every ``finally`` cleans up."""
+
+
+def _terminate(signum, frame):
+    raise _Terminated()
 
 
 def _list(args) -> int:
-    from pipeline.problem import read_yaml
+    from pipeline.spec.resources import shipped_problems
+    from pipeline.spec.yaml_io import read_yaml
 
-    for f in sorted(Path(args.dir).glob("*.yaml")):
+    found = ({f.stem: f for f in sorted(Path(args.dir).glob("*.yaml"))} if args.dir is not None
+             else shipped_problems())
+    for name, f in found.items():
         try:
             data, _ = read_yaml(f)
             title = data.get("title", "") if isinstance(data, dict) else ""
         except Exception:  # listing must not die on one bad file
             title = "(unreadable)"
-        print(f"{f.stem:<14} {title}")
+        print(clean(f"{name:<14} {title if isinstance(title, str) else '(no title)'}", 160))
     return EXIT_OK
 
 
-def _run(args) -> int:
-    from pipeline.errors import InputError
-    from pipeline.problem import load_problem
+def _load_all(args) -> tuple[list, list[str]]:
+    """Every problem validated before anything runs: (problems, fault lines)."""
+    from pipeline.loading import load_problem
+    from pipeline.spec.faults import InputError
 
-    say = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*a, **k, flush=True))
     loaded, faults = [], []
-    for f in args.files:  # validate everything before running anything
+    for f in args.files:
         try:
             loaded.append(load_problem(f, args.config))
         except InputError as exc:
             faults.extend(exc.lines())
             if args.verbose:
                 traceback.print_exc()
+    seen: dict[str, str] = {}
+    for p in loaded:  # one results folder per problem: two files of one stem would overwrite each other
+        if p.id in seen:
+            faults.append(f"{p.path}: writes results to '{p.id}/' like {seen[p.id]}; rename one of them "
+                          "or run them with different --out folders")
+        seen.setdefault(p.id, str(p.path))
+    return loaded, faults
+
+
+def _check_out(out: Path) -> str | None:
+    """Why ``out`` cannot take results, or None (checked before any computing)."""
+    import os
+
+    if out.exists() and not out.is_dir():
+        return f"{out}: --out is an existing file, not a folder"
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not os.access(probe, os.W_OK | os.X_OK):
+        return f"{out}: --out is not writable (no write permission on {probe})"
+    return None
+
+
+def _run(args) -> int:
+    say = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*(clean(x) for x in a), **k, flush=True))
+    loaded, faults = _load_all(args)
+    bad_out = _check_out(args.out)
+    if bad_out:
+        faults.append(bad_out)
     if faults:
         for line in faults:
-            print(line, file=sys.stderr)
+            print(clean(line), file=sys.stderr)
         return EXIT_INPUT
 
-    from pipeline.runner import run_problem, write_results
+    from pipeline.report.write import write_results
+    from pipeline.runner import run_problem
 
     status = EXIT_OK
-    written = []
     tic = time.perf_counter()
     for k, prob in enumerate(loaded, 1):
         say(f"[{k}/{len(loaded)}] {prob.id}: {prob.spec.title}")
-        run = run_problem(prob, progress=lambda stage, line: say(f"    {stage:<9} {line}"), defer=True)
-        folder = write_results(run, args.out)
-        written.append((prob, run))
-        say(f"    report    {folder / 'report.html'} ({run.wall_time:.2f} s)")
-        for name, r in run.results.items():
+        try:
+            result = run_problem(prob, progress=lambda stage, line: say(f"    {stage:<9} {line}"), defer=True)
+            folder = write_results(result, args.out)
+        except (KeyboardInterrupt, _Terminated):
+            raise
+        except Exception as exc:  # one problem's internal error does not abort the batch
+            print(clean(f"{prob.path}: internal error: {type(exc).__name__}: {exc}"), file=sys.stderr)
+            if args.verbose:
+                traceback.print_exc()
+            status = EXIT_INTERNAL
+            continue
+        say(f"    report    {folder / 'report.html'} ({result.wall_time:.2f} s)")
+        for name, r in result.stages.items():
             if r.status == "failed" or (r.status == "warning" and args.strict):
-                status = EXIT_STAGE
+                status = max(status, EXIT_STAGE) if status != EXIT_INTERNAL else status
             if r.status != "ok":
-                print(f"{prob.path}: stages.{name}: {r.status}: {r.message}", file=sys.stderr)
-                if args.verbose and "traceback" in r.extras:
-                    print(r.extras["traceback"], file=sys.stderr)
+                print(clean(f"{prob.path}: stages.{name}: {r.status}: {r.message}"), file=sys.stderr)
+                if args.verbose and r.traceback:
+                    print(r.traceback, file=sys.stderr)
     if not args.no_index:
-        from pipeline.index import update_index
+        from pipeline.report.index import update_index
 
         update_index(args.out)
     say(f"done: {len(loaded)} problem(s) in {time.perf_counter() - tic:.2f} s")

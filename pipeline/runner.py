@@ -1,43 +1,38 @@
-"""Wires the stages of one problem and writes its results atomically.
+"""Wires the stages of one problem: the only place that knows which stage feeds which.
 
-The wiring lives here only: ``replay`` and ``track`` consume the plan (``optimal`` or
-``reference``), ``baselines`` consumes ``optimal`` and runs in a forked process meanwhile;
-``analysis`` stands alone. A stage whose input failed is reported as failed without running.
-Results go to a temporary folder beside the target, renamed into place when complete, so a
-failed or interrupted run never leaves a half-written report.
+``replay`` and ``track`` consume the plan (``optimal`` or ``reference``); ``baselines`` consumes
+``optimal`` and runs in a forked process meanwhile; ``analysis`` stands alone (its items may quote
+earlier stages' evidence). A stage whose input failed is reported as failed without running.
+The misprint checks the problem declares ride along in a forked process.
 """
 
 from __future__ import annotations
 
 import importlib
-import json
-import platform
-import shutil
-import tempfile
 import time
+import traceback
 from dataclasses import dataclass, field
-from importlib import metadata
 from functools import partial
-from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterable
 
-from pipeline.errors import PipelineError
-from pipeline.parallel import Forked, available_workers
-from pipeline.problem import LoadedProblem
-from pipeline.results import StageResult, failed, to_json
+from pipeline.sim.plan import Plan
+from pipeline.spec.faults import InputError, PipelineError
+from pipeline.loading import LoadedProblem
+from pipeline.stages.result import PlanResult, StageResult, failed
+from pipeline.util.parallel import Forked, available_workers
 
 STAGE_ORDER = ("optimal", "baselines", "reference", "replay", "track", "analysis")
 # "plan" is whichever of optimal / reference the problem has (the schema allows exactly one)
-DEPENDS = {"optimal": (), "baselines": ("optimal",), "reference": (), "replay": ("plan",), "track": ("plan",),
-           "analysis": ()}
+DEPENDS: dict[str, tuple[str, ...]] = {"optimal": (), "baselines": ("optimal",), "reference": (),
+                                       "replay": ("plan",), "track": ("plan",), "analysis": ()}
 PLAN_PROVIDERS = ("optimal", "reference")
 # stages nothing else consumes: computed in a forked process while the next stages run
 BACKGROUND = ("baselines",)
-PACKAGES = ("casadi", "pin", "toppra", "ruckig", "osqp", "numpy", "scipy", "pydantic", "PyYAML", "Jinja2",
-            "matplotlib")
+
+Progress = Callable[[str, str], None]
 
 
-def _enabled(problem: LoadedProblem, name: str) -> bool:
+def enabled(problem: LoadedProblem, name: str) -> bool:
     st = problem.spec.stages
     if name == "baselines":  # an option of the optimal stage, run as a stage of its own
         return st.optimal is not None and bool(st.optimal.baselines)
@@ -52,31 +47,38 @@ def _run_stage(name: str, problem: LoadedProblem, inputs: dict) -> StageResult:
         return mod.run(problem, inputs, problem.config)
     except PipelineError as exc:
         return failed(name, str(exc), time.perf_counter() - t0)
+    except (KeyboardInterrupt, SystemExit):
+        raise
     except Exception as exc:  # a bug or an unforeseen solver error
-        import traceback
-
-        res = failed(name, f"internal error: {type(exc).__name__}: {exc}", time.perf_counter() - t0)
-        res.extras["traceback"] = traceback.format_exc()
-        return res
+        return failed(name, f"internal error: {type(exc).__name__}: {exc}", time.perf_counter() - t0,
+                      traceback=traceback.format_exc())
 
 
 @dataclass
-class Run:
-    """Everything one problem produced: stage results in run order, merged answers, timing."""
+class Result:
+    """Everything one problem produced.
+
+    Attributes
+    ----------
+    problem : LoadedProblem
+    stages : dict             stage name -> StageResult (typed: PlanResult, SimulationResult ...), in run order
+    misprints : list          the chapter's misprints the problem declares, each checked numerically
+    wall_time : float         s (timing.json only)
+    """
 
     problem: LoadedProblem
-    results: dict[str, StageResult] = field(default_factory=dict)
+    stages: dict[str, StageResult | None] = field(default_factory=dict)
     wall_time: float = 0.0
     misprints: list = field(default_factory=list)
-    pending: dict = field(default_factory=dict)  # background name -> (Forked, start time), until finish()
+    pending: dict = field(default_factory=dict, repr=False)  # background name -> (Forked, start time)
     started: float = 0.0
-    progress: Callable[[str, str], None] | None = field(default=None, repr=False)
+    progress: Progress | None = field(default=None, repr=False)
 
     def ready(self, name: str) -> bool:
         """Has stage ``name`` a result yet (run, and not still computing in the background)?"""
-        return self.results.get(name) is not None
+        return self.stages.get(name) is not None
 
-    def finish(self) -> "Run":
+    def finish(self) -> "Result":
         """Collect the background stages and the misprint checks; idempotent."""
         for name, (job, t0) in list(self.pending.items()):
             res = job.result()
@@ -85,154 +87,115 @@ class Run:
                 self.misprints = res
                 continue
             res, self.misprints = res  # a background stage brings the misprint checks along
-            self.results[name] = res
-            if self.progress:
-                self.progress(name, f"{res.status} in {time.perf_counter() - t0:.2f} s"
-                              + (f": {res.message}" if res.message else ""))
+            self.stages[name] = res
+            _tell(self.progress, name, res, t0)
         self.wall_time = time.perf_counter() - self.started
         return self
 
     @property
     def ok(self) -> bool:
-        return all(r.ok for r in self.results.values())
+        return all(r.ok for r in self.stages.values() if r is not None)
 
     @property
     def status(self) -> str:
-        st = [r.status for r in self.results.values()]
+        st = [r.status for r in self.stages.values() if r is not None]
         return "failed" if "failed" in st else "warning" if "warning" in st else "ok"
 
     @property
     def answers(self) -> dict:
-        out = {}
-        for r in self.results.values():
-            out.update(r.answers)
+        """Every stage's answers, merged (keys of exercises.md)."""
+        out: dict = {}
+        for r in self.stages.values():
+            if r is not None:
+                out.update(r.answers)
         return out
 
+    @property
+    def plan(self) -> Plan | None:
+        """The plan replay and track consumed (optimal or reference), or None."""
+        for name in PLAN_PROVIDERS:
+            r = self.stages.get(name)
+            if isinstance(r, PlanResult) and r.plan is not None:
+                return r.plan
+        return None
 
-def run_problem(problem: LoadedProblem, progress: Callable[[str, str], None] | None = None,
-                defer: bool = False) -> Run:
+
+def _tell(progress: Progress | None, name: str, res: StageResult, t0: float) -> None:
+    if progress:
+        progress(name, f"{res.status} in {time.perf_counter() - t0:.2f} s" + (f": {res.message}" if res.message else ""))
+
+
+def _inputs(result: Result, name: str) -> dict | None:
+    """The stage results ``name`` consumes, or None (recorded as failed) when one is missing."""
+    inputs = {}
+    for d in DEPENDS[name]:
+        src = next((p for p in PLAN_PROVIDERS if p in result.stages), None) if d == "plan" else d
+        r = result.stages.get(src) if src is not None else None
+        if r is not None and r.ok:
+            inputs[d] = r
+    missing = [d for d in DEPENDS[name] if d not in inputs]
+    if missing:
+        result.stages[name] = failed(name, f"not run: needs stage(s) {', '.join(missing)}")
+        return None
+    if name == "analysis":  # analysis items may quote the evidence of earlier stages
+        inputs.update({k: v for k, v in result.stages.items() if v is not None})
+    return inputs
+
+
+def run_problem(problem: LoadedProblem, progress: Progress | None = None, defer: bool = False,
+                stages: Iterable[str] | None = None) -> Result:
     """Run the problem's stages in order; ``progress(stage, status_line)`` is told of each.
 
-    Background stages (and the misprint checks) run in forked processes meanwhile; with
-    ``defer`` they are still pending when this returns (``write_results`` renders what it can
-    first, then calls ``Run.finish``), otherwise they are collected here."""
-    run = Run(problem, started=time.perf_counter(), progress=progress)
-    background = run.pending
+    ``stages`` limits the run to these stage names (and whatever they need is still required
+    to be among them). Background stages (and the misprint checks) run in forked processes
+    meanwhile; with ``defer`` they are still pending when this returns (the writer renders what
+    it can first, then calls ``Result.finish``), otherwise they are collected here."""
+    chosen = None if stages is None else set(stages)
+    if chosen is not None:
+        unknown = sorted(chosen - set(STAGE_ORDER))
+        if unknown:
+            raise InputError(str(problem.path), [("stages", f"unknown stage(s) {', '.join(unknown)} "
+                                                            f"(known: {', '.join(STAGE_ORDER)})")])
+    result = Result(problem, started=time.perf_counter(), progress=progress)
     parallel = available_workers(problem.config.optimal.workers) > 1
     for name in STAGE_ORDER:
-        if not _enabled(problem, name):
+        if not enabled(problem, name) or (chosen is not None and name not in chosen):
             continue
-        inputs = {}
-        for d in DEPENDS[name]:
-            src = next((p for p in PLAN_PROVIDERS if p in run.results), None) if d == "plan" else d
-            if src is not None and run.results[src].ok:
-                inputs[d] = run.results[src]
-        missing = [d for d in DEPENDS[name] if d not in inputs]
-        if missing:
-            run.results[name] = failed(name, f"not run: needs stage(s) {', '.join(missing)}")
+        inputs = _inputs(result, name)
+        if inputs is None:
             continue
-        if name == "analysis":  # analysis items may quote the evidence of earlier stages
-            inputs.update({k: v for k, v in run.results.items() if v is not None})
         if name in BACKGROUND:
             if progress:
                 progress(name, "running in the background" if parallel else "running")
             # the misprint checks ride along: they share scipy's imports with toppra, and the
             # child then needs about as long as the parent's plant stages and figures
-            background[name] = (Forked(partial(_stage_and_misprints, name, problem, inputs), enabled=parallel),
-                                time.perf_counter())
-            run.results[name] = None  # keeps the stage order of the report
+            job = Forked(partial(_stage_and_misprints, name, problem, inputs), enabled=parallel)
+            result.pending[name] = (job, time.perf_counter())
+            result.stages[name] = None  # keeps the stage order of the report
             continue
         if progress:
             progress(name, "running")
         t0 = time.perf_counter()
-        res = _run_stage(name, problem, inputs)
-        run.results[name] = res
-        if progress:
-            progress(name, f"{res.status} in {time.perf_counter() - t0:.2f} s" + (f": {res.message}" if res.message else ""))
-        if name == "optimal" and not any(_enabled(problem, b) for b in BACKGROUND):
-            # the misprint checks need nothing from the stages: from here on they share a core
-            background["misprints"] = (Forked(partial(_misprints, problem), enabled=parallel), time.perf_counter())
-    if not any(k == "misprints" or k in BACKGROUND for k in background):
-        background["misprints"] = (Forked(partial(_misprints, problem), enabled=parallel), time.perf_counter())
-    return run if defer else run.finish()
+        result.stages[name] = _run_stage(name, problem, inputs)
+        _tell(progress, name, result.stages[name], t0)
+        if name == "optimal" and not any(enabled(problem, b) for b in BACKGROUND):
+            _start_misprints(result, parallel)  # they need nothing from the stages: share a core from here
+    if not any(k == "misprints" or k in BACKGROUND for k in result.pending):
+        _start_misprints(result, parallel)
+    return result if defer else result.finish()
+
+
+def _start_misprints(result: Result, parallel: bool) -> None:
+    result.pending["misprints"] = (Forked(partial(_misprints, result.problem), enabled=parallel), time.perf_counter())
 
 
 def _stage_and_misprints(name: str, problem: LoadedProblem, inputs: dict):
     return _run_stage(name, problem, inputs), _misprints(problem)
 
 
-def _misprints(problem) -> list:
-    try:
-        from pipeline.misprints import misprints_for
-    except ImportError:
+def _misprints(problem: LoadedProblem) -> list:
+    if not problem.spec.chapter.misprints:
         return []
-    return list(misprints_for(problem.id))
+    from pipeline.chapter.registry import misprints_for
 
-
-def versions() -> dict:
-    out = {"python": platform.python_version()}
-    for p in PACKAGES:
-        try:
-            out[p] = metadata.version(p)
-        except metadata.PackageNotFoundError:
-            out[p] = None
-    try:
-        out["pipeline"] = metadata.version("robot-control-pipeline")
-    except metadata.PackageNotFoundError:
-        from pipeline import __version__
-
-        out["pipeline"] = __version__
-    return out
-
-
-def summary_dict(run: Run) -> dict:
-    """The summary.json contract of exercises.md plus provenance."""
-    p = run.problem
-    stages = {}
-    for name, r in run.results.items():
-        stages[name] = {"status": r.status, "message": r.message, "wall_time_s": r.wall_time, **r.summary}
-    return to_json({
-        "problem": p.id, "title": p.spec.title, "source": p.spec.source,
-        "assumptions": list(p.spec.assumptions), "notes": list(p.spec.notes),
-        "status": run.status,
-        "stages": stages, "answers": run.answers,
-        "misprints": [m.to_dict() for m in run.misprints],
-        "wall_time_s": run.wall_time,
-        "resolved": p.resolved, "versions": versions(), "input_hash": p.input_hash,
-        "robot": None if p.robot is None else p.robot.describe(),
-        "plant": None if p.plant is None else p.plant.describe(),
-    })
-
-
-def write_results(run: Run, out_dir: str | Path) -> Path:
-    """Write summary.json, report.md, report.html and figures into ``out_dir/<problem id>/``."""
-    from pipeline.report.render import render_report
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    final = out_dir / run.problem.id
-    tmp = Path(tempfile.mkdtemp(prefix=f".{run.problem.id}.", dir=out_dir))
-    tmp.chmod(0o755)
-    try:
-        figures = None
-        try:
-            if run.pending:  # render what is ready while the background stages finish
-                from pipeline.report.figures import all_figures
-
-                figures = all_figures(run, ready_only=True)
-        finally:  # collected even if a figure fails: no child is left running
-            run.finish()
-        summary = summary_dict(run)
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
-        render_report(run, summary, tmp, figures)
-        if final.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{run.problem.id}.old.", dir=out_dir))
-            final.rename(old / "x")
-            tmp.rename(final)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return final
+    return list(misprints_for(problem))

@@ -25,3 +25,6 @@ stages:
       - {name: pd, law: pd, kP: 100, kD: 20}
   analysis:
     - {kind: second_order, label: closed_loop, m: 1.0, c: 1.0, k: 4.0, kP: 100, kD: 20, x0: 1, v0: 0, t_eval: 1}
+chapter:
+  misprints:      # the chapter's misprints this problem meets, checked with its own data
+    - {check: eq15_8_feedback_sign}

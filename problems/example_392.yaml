@@ -20,3 +20,7 @@ stages:
       - {name: cfc, law: ctc, kP: 100, kD: 10}
   analysis:
     - {kind: error_dynamics, kP: [100], kD: [10]}
+chapter:
+  misprints:      # the chapter's misprints this problem meets, checked with its own data
+    - {check: eq15_48_roots}
+    - {check: eq15_49_monic, args: {m_probe: 2.0}}

@@ -22,3 +22,9 @@ stages:
       - {name: law_15_67, law: ctc, omega: 10, xi: 1}
   analysis:
     - {kind: error_dynamics, kP: [100, 100], kD: [20, 20]}
+chapter:
+  misprints:      # the chapter's misprints this problem meets, checked with its own data
+    - {check: ex394_D11, args: {q: [0.3, -0.5]}}
+    - {check: ex394_D22, args: {q: [0.3, -0.5], m2_probe: 2.0}}
+    - {check: ex394_C12_C21, args: {q: [0.3, -0.5], qd: [0.2, 0.4]}}
+    - {check: eq15_41_critical_xi}

@@ -24,3 +24,7 @@ stages:
   analysis:
     - {kind: linearize, system: robot, x0: ["pi/2", 0], u0: [3.4335]}
     - {kind: pid_pole_placement, m: 0.07, c: 0.01, k: 0, xi: 0.7, omega: 10, beta: 20}
+chapter:
+  misprints:      # the chapter's misprints this problem meets, checked with its own data
+    - {check: ex395_jacobian}
+    - {check: eq15_91_integral_sign}

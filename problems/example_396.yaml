@@ -22,3 +22,6 @@ stages:
     controllers:
       - {name: pd, law: pd, kP: 100, kD: 20}
       - {name: modified_pd, law: modified_pd, kP: 100, kD: 20}
+chapter:
+  misprints:      # the chapter's misprints this problem meets, checked with its own data
+    - {check: eq15_96_kP_sign}

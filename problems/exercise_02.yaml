@@ -8,3 +8,6 @@ assumptions:
 stages:
   analysis:
     - {kind: steady_state, m: 1, c: 1, k: 4, kP: 12, kD: 4, xd: 1, t_sim: 30}
+chapter:
+  misprints:      # the chapter's misprints this problem meets, checked with its own data
+    - {check: ex02_rhs_sign}

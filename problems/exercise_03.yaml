@@ -8,3 +8,6 @@ assumptions:
 stages:
   analysis:
     - {kind: pid_pole_placement, m: 1, c: 1, k: 4, xi: 0.7, omega: 10, beta: 20}
+chapter:
+  misprints:      # the chapter's misprints this problem meets, checked with its own data
+    - {check: ex03_closed_loop}

@@ -12,3 +12,8 @@ robot:
 stages:
   analysis:
     - {kind: control_law, q: [0.3, -0.5], qd: [0.2, 0.4], qdd_d: [1, -1], e: [0.01, -0.02], ed: [0.05, 0.03], k: 10}
+chapter:
+  misprints:      # the chapter's misprints this problem meets, checked with its own data
+    - {check: ex394_D11, args: {q: [0.3, -0.5]}}
+    - {check: ex394_D22, args: {q: [0.3, -0.5], m2_probe: 2.0}}
+    - {check: ex394_C12_C21, args: {q: [0.3, -0.5], qd: [0.2, 0.4]}}

@@ -20,3 +20,6 @@ stages:
   replay: {plant: perturbed}
   analysis:
     - {kind: torque_question, tolerance: 1.0e-6}
+chapter:
+  misprints:      # the chapter's misprints this problem meets, checked with its own data
+    - {check: eq15_100_damping_sign, args: {c: 0.1}}

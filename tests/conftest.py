@@ -16,7 +16,7 @@ sys.path.insert(0, str(ROOT))  # makes tests.reference importable without instal
 @lru_cache(maxsize=None)
 def run_cached(problem_id: str):
     """Load and run a shipped problem once (results are immutable StageResults)."""
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
     from pipeline.runner import run_problem
 
     return run_problem(load_problem(PROBLEMS / f"{problem_id}.yaml"))

@@ -23,7 +23,6 @@ from pipeline.analysis import (
     error_equation_rhs,
     error_matrix,
     example392_roots,
-    exercise4_system,
     free_response,
     free_response_coefficients,
     free_response_numeric,
@@ -297,6 +296,15 @@ def test_place_pid_round_trip_and_printed_equation():
 # --------------------------------------------------------------------------------------------
 # linearize: exercise 4 and Example 395
 # --------------------------------------------------------------------------------------------
+
+def exercise4_system():
+    """Exercise 4 as its problem file writes it (problems/exercise_04.yaml), parsed from text."""
+    from pipeline.analysis.expressions import ode_function
+    from pipeline.loading import load_problem
+
+    ode = load_problem("exercise_04").spec.stages.analysis[0]["ode"]
+    return ode_function(ode["states"], ode["inputs"], ode["rhs"])
+
 
 def test_exercise4_jacobian_and_stability():
     # hand derivation at the origin: d/dx1 (x2^2 + x1 cos x2) = cos x2 = 1, d/dx2 = 2 x2 -

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.bangbang import detect
-from pipeline.ocp import DirectSolution
+from pipeline.optimal.bangbang import detect
+from pipeline.optimal.direct import DirectSolution
 
 
 def _direct(u: np.ndarray, T: float = 1.0) -> DirectSolution:
@@ -49,8 +49,8 @@ def test_long_interior_arc_is_not_bang_bang():
 def test_stage_falls_back_to_a_finer_direct_solution_when_not_bang_bang(monkeypatch, tmp_path):
     """Force detect() to report an interior arc: the stage must not refine a structure, must
     re-solve the direct OCP on the fallback grid, and must say so."""
-    from pipeline import bangbang
-    from pipeline.problem import load_problem
+    from pipeline.optimal import bangbang
+    from pipeline.loading import load_problem
     from pipeline.stages import optimal
     from tests.conftest import PROBLEMS
     from tests.reference import one_link
@@ -61,7 +61,9 @@ def test_stage_falls_back_to_a_finer_direct_solution_when_not_bang_bang(monkeypa
         s = real(direct, limits, **kw)
         return bangbang.Structure(s.signs, s.durations, False, "joint 1: interior arc (forced by the test)")
 
-    monkeypatch.setattr(optimal, "detect", fake)
+    from pipeline.optimal import solve
+
+    monkeypatch.setattr(solve, "detect", fake)
     text = (PROBLEMS / "exercise_06.yaml").read_text().replace("baselines: [toppra, ruckig]", "baselines: []")
     f = tmp_path / "p.yaml"
     f.write_text(text + "config: {optimal: {fallback_grid: 90}}\n")
@@ -78,7 +80,7 @@ def test_square_newton_and_the_nlp_refinement_agree_with_the_reference():
     """Exercise 8 (+-/+-+, four phases for four states): the Newton path of ``refine`` and the
     IPOPT path (forced, ``_refine_nlp``) from the same perturbed guess land on the scipy
     shooting solution of tests/reference/planar_2r.py."""
-    from pipeline.bangbang import Structure, _phase_steps, _refine_nlp, refine
+    from pipeline.optimal.bangbang import Structure, _phase_steps, _refine_nlp, refine
     from pipeline.robots.textbook import Planar2R
     from tests.reference import planar_2r
 
@@ -106,7 +108,7 @@ def test_a_fine_grid_still_reveals_the_bang_bang_structure():
     """N = 800 on exercise 8: IPOPT's barrier keeps the bangs ~2e-3 inside the limits and smears
     the switches over tens of intervals; the structure must still be read and refined to the
     scipy shooting reference (tests/reference/planar_2r.py), not reported as an interior arc."""
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
     from pipeline.stages import optimal
     from tests.conftest import PROBLEMS
     from tests.reference import planar_2r

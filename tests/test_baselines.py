@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline import baselines as B
+from pipeline.optimal import baselines as B
 from pipeline.robots.textbook import InvertedPendulum, Planar2R
 
 from tests.reference import one_link as _ref1, planar_2r as _ref2  # noqa: E402
@@ -46,7 +46,7 @@ stages:
 
 
 def _plan(path):
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
     from pipeline.stages import optimal
 
     P = load_problem(path)
@@ -198,7 +198,7 @@ def test_failures_are_data():
 
 def test_table_rows(one_link):
     head, rows = B.table(one_link["out"], one_link["T_star"], optimum_peak=1.0)
-    assert len(head) == 8 and len(rows) == 4
+    assert len(head) == 7 and len(rows) == 4
     assert rows[0][0] == "free-path optimum"
     assert [r[0] for r in rows[1:]] == ["toppra_straight", "toppra_along_optimum", "ruckig_kinematic"]
     assert all(len(r) == len(head) for r in rows)

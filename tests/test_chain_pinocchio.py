@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pipeline.errors import ModelError
+from pipeline.spec.faults import ModelError
 from pipeline.robots import build_robot
 from pipeline.robots.chain import ChainRobot
 from pipeline.robots.pin_equivalents import pinocchio_equivalent

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.problem import load_problem
+from pipeline.loading import load_problem
 from pipeline.runner import run_problem
 from tests.reference import planar_2r
 

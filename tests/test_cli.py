@@ -36,7 +36,8 @@ def test_run_writes_the_contract(ex06_out):
     assert s["problem"] == "exercise_06" and s["title"] and s["assumptions"]
     assert set(KEYS_06) <= set(s["answers"])
     assert {"optimal", "replay", "track"} <= set(s["stages"])
-    assert all(st["status"] == "ok" and st["wall_time_s"] >= 0 for st in s["stages"].values())
+    assert all(st["status"] == "ok" for st in s["stages"].values())
+    assert "wall_time_s" not in json.dumps(s), "wall times go to timing.json, not summary.json"
     assert len(s["input_hash"]) == 64 and s["versions"]["casadi"]
     assert s["resolved"]["config"]["simulate"]["rtol"] <= 1e-10
     assert isinstance(s["answers"]["T_star"], float) and isinstance(s["answers"]["switch_times"], list)

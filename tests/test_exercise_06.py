@@ -22,7 +22,7 @@ def test_time_optimal_matches_energy_integral(ex06):
 
 
 def test_direct_solution_is_close_but_not_the_answer(ex06):
-    s = ex06.results["optimal"].summary
+    s = ex06.stages["optimal"].summary
     # the direct transcription is only grid/RK4 accurate; the refined T is the reference
     assert abs(s["direct"]["T"] - ref.time_optimal()["T_star"]) < 1e-4
     assert s["bang_bang"] is True
@@ -49,7 +49,7 @@ def test_saturated_ctc_errors(ex06):
     # the clipped law is only Lipschitz, adaptive steps land differently at the kinks: 1e-6
     assert a["ctc_saturated_final_error_q"] == pytest.approx(r["q"][0], rel=1e-6)
     assert a["ctc_saturated_final_error_qd"] == pytest.approx(r["qd"][0], rel=1e-6)
-    assert ex06.results["track"].summary["ctc_saturated"]["peak_torque"] <= 120 + 1e-9
+    assert ex06.stages["track"].summary["ctc_saturated"]["peak_torque"] <= 120 + 1e-9
 
 
 def test_cubic_min_time(ex06):
@@ -58,12 +58,12 @@ def test_cubic_min_time(ex06):
 
 
 def test_error_matrix_eigenvalues(ex06):
-    eig = ex06.results["track"].summary["ctc"]["error_matrix_eigenvalues"]
+    eig = ex06.stages["track"].summary["ctc"]["error_matrix_eigenvalues"]
     # (15.36) with kP = 400, kD = 40: (l + 20)^2 = 0, a double root at -20 (hand derivation)
     np.testing.assert_allclose(eig, [[-20.0, 0.0], [-20.0, 0.0]], atol=1e-6)
 
 
 def test_modified_pd_equals_ctc_for_unit_inertia(ex06):
     # with m l^2 = 1 and c = 0, (15.97) and (15.34) are the same law term by term
-    s = ex06.results["track"].summary
+    s = ex06.stages["track"].summary
     assert s["modified_pd"]["final_error_q"] == pytest.approx(s["ctc"]["final_error_q"], rel=1e-8)

@@ -6,21 +6,21 @@ import numpy as np
 import pytest
 
 from pipeline.control.laws import TrackingController
-from pipeline.simulate import OpenLoop, simulate
+from pipeline.sim.scipy_backend import OpenLoop, simulate
 
 
 def test_replay_on_nominal_plant_reaches_the_goal(ex06):
     """The refined torques (found with RK4) replayed by DOP853 on the unperturbed plant."""
     p = ex06.problem
-    sched = ex06.results["optimal"].extras["schedule"]
+    sched = ex06.stages["optimal"].plan.schedule
     tr = simulate(p.robot.with_params(), p.x0, sched.breaks, OpenLoop(sched), rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(np.concatenate(tr.final()), p.xf, rtol=0, atol=1e-8)
 
 
 def test_ctc_with_exact_model_tracks_to_integrator_precision(ex06):
     p = ex06.problem
-    plan = ex06.results["optimal"].trajectories["plan"]
-    sched = ex06.results["optimal"].extras["schedule"]
+    plan = ex06.stages["optimal"].trajectories["plan"]
+    sched = ex06.stages["optimal"].plan.schedule
     ctrl = TrackingController("ctc", p.robot, plan, sched, [400.0], [40.0], [0.0])
     tr = simulate(p.robot.with_params(), p.x0, plan.breaks, ctrl, rtol=1e-12, atol=1e-13)
     assert np.max(np.abs(tr.q - plan.q)) <= 1e-8
@@ -31,8 +31,8 @@ def test_ctc_with_exact_model_tracks_to_integrator_precision(ex06):
 def test_ctc_error_decays_as_critically_damped_closed_form(ex06, e0):
     """(15.38) with kP = w^2, kD = 2w: e(t) = e0 (1 + w t) exp(-w t) from ed(0) = 0."""
     p = ex06.problem
-    plan = ex06.results["optimal"].trajectories["plan"]
-    sched = ex06.results["optimal"].extras["schedule"]
+    plan = ex06.stages["optimal"].trajectories["plan"]
+    sched = ex06.stages["optimal"].plan.schedule
     w = 20.0
     ctrl = TrackingController("ctc", p.robot, plan, sched, [w**2], [2 * w], [0.0])
     x0 = p.x0 + np.array([e0, 0.0])
@@ -45,7 +45,7 @@ def test_compiled_and_scipy_backends_agree(tmp_path):
     """The CVODES closed loop (one CasADi ODE) and scipy DOP853 with Python callbacks share no
     integration code; their answers for the 2R of exercise 8 agree to integrator tolerance."""
     from tests.conftest import PROBLEMS, run_cached
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
     from pipeline.runner import run_problem
 
     text = (PROBLEMS / "exercise_08.yaml").read_text() + "config: {simulate: {backend: scipy}}\n"

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from pipeline import misprints as mp
+from pipeline.chapter import misprints as mp
 from pipeline.robots.pin_equivalents import pinocchio_equivalent
 from pipeline.robots.textbook import InvertedPendulum, Planar2R
 
@@ -19,7 +19,7 @@ EXPECTED = {
     "exercise_05": ["ex394_D11", "ex394_D22", "ex394_C12_C21"],
     "example_395": ["ex395_A21", "ex395_A22", "eq15_91_integral_sign"],
     "example_396": ["eq15_96_kP_sign"],
-    "exercise_06": ["eq15_100_damping_sign", "eq15_41_critical_xi", "eq15_91_integral_sign"],
+    "exercise_06": ["eq15_100_damping_sign", "eq15_41_critical_xi"],
     "exercise_07": ["eq15_41_critical_xi"],
     "exercise_08": ["eq15_41_critical_xi"],
     "exercise_09": ["eq15_41_critical_xi"],
@@ -29,9 +29,16 @@ EXPECTED = {
 }
 
 
+def _declared(problem_id):
+    from pipeline.chapter.registry import misprints_for
+    from pipeline.loading import load_problem
+
+    return misprints_for(load_problem(problem_id))
+
+
 @pytest.mark.parametrize("problem", list(EXPECTED))
 def test_problem_misprints_detected(problem):
-    found = mp.misprints_for(problem)
+    found = _declared(problem)
     assert [m.id for m in found] == EXPECTED[problem]
     for m in found:
         assert m.detected, m
@@ -39,18 +46,38 @@ def test_problem_misprints_detected(problem):
         json.dumps(m.to_dict())  # JSON-ready for summary.json
 
 
-def test_every_check_is_mapped_and_every_problem_file_exists():
-    from pathlib import Path
+def test_every_check_is_declared_by_some_problem():
+    from pipeline.loading import load_problem
+    from pipeline.spec.resources import shipped_problems
 
-    problems = {p.stem for p in (Path(__file__).parents[1] / "problems").glob("*.yaml")}
-    assert set(mp.PROBLEM_CHECKS) <= problems
-    mapped = {c for checks in mp.PROBLEM_CHECKS.values() for c in checks}
-    assert mapped == set(mp.CHECKS)
+    declared = {m.check for name in shipped_problems() for m in load_problem(name).spec.chapter.misprints}
+    assert declared == set(mp.CHECKS)
     assert len({m.id for m in mp.all_misprints()}) == len(mp.all_misprints())  # ids unique
 
 
+def test_checks_use_the_problems_own_data(tmp_path):
+    """Example 394 runs omega = 10: its (15.41) check must be computed at omega = 10 (the chapter
+    default is 20), and a copy of the file without a chapter section meets no misprints, whatever
+    its name."""
+    import yaml
+
+    (m,) = [m for m in _declared("example_394") if m.id == "eq15_41_critical_xi"]
+    ev = json.dumps(m.to_dict()["evidence"])
+    assert "10.0" in ev and "20.0" not in ev, ev
+    from pipeline.loading import load_problem
+    from pipeline.spec.resources import shipped_problem
+
+    doc = yaml.safe_load(shipped_problem("example_394").read_text())
+    doc.pop("chapter")
+    f = tmp_path / "example_394.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    from pipeline.chapter.registry import misprints_for
+
+    assert misprints_for(load_problem(f)) == []
+
+
 def test_unlisted_problem_has_none():
-    assert mp.misprints_for("example_393") == [] and mp.misprints_for("nonsense") == []
+    assert _declared("example_393") == []
 
 
 def _one(check_id):

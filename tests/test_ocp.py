@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from pipeline.ocp import rk_step
+from pipeline.optimal.direct import rk_step
 
 
 def _pendulum_ode():

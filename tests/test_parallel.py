@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from pipeline.parallel import available_workers, fork_map
+from pipeline.util.parallel import available_workers, fork_map
 from tests.conftest import PROBLEMS
 
 
@@ -55,7 +55,7 @@ def test_available_workers():
 
 
 def test_optimal_stage_is_the_same_serial_and_forked():
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
     from pipeline.stages import optimal
 
     pr = load_problem(PROBLEMS / "exercise_08.yaml")
@@ -75,7 +75,7 @@ def test_optimal_stage_is_the_same_serial_and_forked():
 
 
 def test_forked_returns_the_value_and_recomputes_a_failed_child():
-    from pipeline.parallel import Forked
+    from pipeline.util.parallel import Forked
 
     assert Forked(lambda: {"a": np.arange(3)}).result()["a"].tolist() == [0, 1, 2]
     assert Forked(lambda: 7, enabled=False).result() == 7
@@ -91,7 +91,7 @@ def test_forked_returns_the_value_and_recomputes_a_failed_child():
 
 def test_background_baselines_equal_inline_ones():
     """The baselines stage computed in a forked process (default) and in the parent (workers 1)."""
-    from pipeline.problem import load_problem
+    from pipeline.loading import load_problem
     from pipeline.runner import run_problem
 
     out = {}
@@ -99,8 +99,8 @@ def test_background_baselines_equal_inline_ones():
         pr = load_problem(PROBLEMS / "exercise_06.yaml")
         pr.config = pr.config.model_copy(update={"optimal": pr.config.optimal.model_copy(update={"workers": w})})
         run = run_problem(pr)
-        assert not run.pending and run.results["baselines"].ok
-        out[w] = run.results["baselines"].summary["baselines"]
+        assert not run.pending and run.stages["baselines"].ok
+        out[w] = run.stages["baselines"].summary["baselines"]
     assert [b["T"] for b in out[1]] == [b["T"] for b in out["auto"]]
     assert [b["feasible"] for b in out[1]] == [b["feasible"] for b in out["auto"]]
 

@@ -1,4 +1,4 @@
-"""Pontryagin check (pipeline.pmp) against closed forms and independent references.
+"""Pontryagin check (pipeline.optimal.pmp) against closed forms and independent references.
 
 References: the double integrator and the harmonic oscillator in closed form (derived below);
 the one-link arm's T* from the energy integral in tests/reference/one_link.py; the 2R costate
@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.bangbang import Structure, detect, refine
-from pipeline.ocp import solve_direct
-from pipeline.pmp import PMPCheck, verify_bang_bang
+from pipeline.optimal.bangbang import Structure, detect, refine
+from pipeline.optimal.direct import solve_direct
+from pipeline.optimal.pmp import PMPCheck, verify_bang_bang
 from pipeline.robots.textbook import InvertedPendulum, MassSpringDamper, Planar2R
 from tests.reference import one_link as ref1
 from tests.reference import planar_2r as ref2

@@ -379,11 +379,11 @@ def check_exercise_05(A, run, tmp_path):
                          pin.rnea(model, data, qq, vv, aa), rtol=1e-12, atol=1e-12)
         A.fact(ok, "hand-written 2R D, H, G disagree with Pinocchio (test helper broken)")
     # the report shows the expanded equations; evaluated at the sample they equal Pinocchio's Q
-    from pipeline.runner import summary_dict, write_results
+    from pipeline.report.write import summary_dict, write_results
 
     out = write_results(run, tmp_path)
     md = (out / "report.md").read_text()
-    tables = run.results["analysis"].tables
+    tables = run.stages["analysis"].tables
     name = next((n for n in tables if "expanded control equations" in n), None)
     A.fact(name is not None, f"no 'expanded control equations' table; tables: {list(tables)}")
     A.fact("summary.json" in {p.name for p in out.iterdir()}, "summary.json not written")
@@ -761,7 +761,7 @@ CHECKS = {name[len("check_"):]: fn for name, fn in list(globals().items()) if na
 def test_problem(problem_id, tmp_path):
     assert problem_id in CHECKS, f"no check written for {problem_id}"
     run = run_cached(problem_id)
-    failed = {n: r.message for n, r in run.results.items() if not r.ok}
+    failed = {n: r.message for n, r in run.stages.items() if not r.ok}
     assert not failed, f"stages failed: {failed}"
     A = Answers(problem_id, run.answers)
     CHECKS[problem_id](A, run, tmp_path)

@@ -54,6 +54,6 @@ def test_committed_answers_match_a_fresh_run(problem_id):
 
 
 def _plain(v):
-    from pipeline.results import to_json
+    from pipeline.util.jsonify import to_json
 
     return to_json(v)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
-from pipeline.problem import load_problem
+from pipeline.loading import load_problem
 from pipeline.stages import optimal
 
 ROOT = Path(__file__).resolve().parent.parent

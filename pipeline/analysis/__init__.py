@@ -23,7 +23,6 @@ from .linearize import (
     Linearization,
     Stability,
     eigen_stability,
-    exercise4_system,
     linearize,
     pendulum_jacobian_as_printed,
     pendulum_reference,
@@ -77,7 +76,7 @@ __all__ = [
     "PIDDesign", "pid_closed_loop_poles", "pid_closed_loop_poly", "pid_from_xi_omega_beta",
     "place_pid", "printed_exercise3_roots",
     # linearize
-    "Linearization", "Stability", "eigen_stability", "exercise4_system", "linearize",
+    "Linearization", "Stability", "eigen_stability", "linearize",
     "pendulum_jacobian_as_printed", "pendulum_reference", "pendulum_system",
     # error_dynamics
     "Example392Roots", "error_eigenvalues", "error_matrix", "example392_roots",

@@ -30,7 +30,6 @@ __all__ = [
     "Stability",
     "linearize",
     "eigen_stability",
-    "exercise4_system",
     "pendulum_system",
     "pendulum_reference",
     "pendulum_jacobian_as_printed",
@@ -190,27 +189,6 @@ def eigen_stability(A, tol: float = 1e-9) -> Stability:
                 break
     return Stability(eigenvalues=lam, stable=stable, marginal=marginal,
                      unstable=not (stable or marginal), max_real=max_real)
-
-
-def exercise4_system() -> ca.Function:
-    """Exercise 4 as a casadi.Function f(x, u) -> xdot with x of size 2 and an empty u.
-
-        x1' = x2^2 + x1 cos x2
-        x2' = x2 + (1 + x1 + x2) x1 + x1 sin x2
-
-    At the origin A = [[cos 0, 0], [1 + 0 + 0 + sin 0, 1 + 0 + 0]] = [[1, 0], [1, 1]].
-
-    Returns
-    -------
-    casadi.Function
-        Inputs x (2x1), u (0x1); output xdot (2x1).  Dimensionless.
-    """
-    x = ca.SX.sym("x", 2)
-    u = ca.SX.sym("u", 0)
-    x1, x2 = x[0], x[1]
-    xdot = ca.vertcat(x2 ** 2 + x1 * ca.cos(x2),
-                      x2 + (1 + x1 + x2) * x1 + x1 * ca.sin(x2))
-    return ca.Function("exercise4", [x, u], [xdot], ["x", "u"], ["xdot"])
 
 
 def pendulum_system(m: float, l: float, I: float, c: float, g: float = 9.81) -> ca.Function:

@@ -47,7 +47,7 @@ def law_sx(law: str, model, q, qd, qdes, qddes, qdddes, kP, kD):
 
 
 class TrackingController:
-    """Callback ``(t, q, qd, z, piece) -> (Q, zdot)`` for pipeline.simulate.
+    """Callback ``(t, q, qd, z, piece) -> (Q, zdot)`` for pipeline.sim.scipy_backend.
 
     Parameters
     ----------

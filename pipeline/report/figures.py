@@ -132,9 +132,9 @@ def errors(results, robot) -> str:
     curves = []
     if "replay" in results and results["replay"].ok:
         curves.append((STYLE["open_loop"], results["replay"].trajectories["open_loop"].t,
-                       results["replay"].extras["error"]))
+                       results["replay"].errors["open_loop"]))
     if "track" in results and results["track"].ok:
-        for k, (name, e) in enumerate(results["track"].extras["errors"].items()):
+        for k, (name, e) in enumerate(results["track"].errors.items()):
             tr = results["track"].trajectories[name]
             curves.append((_controller_style(k, tr.label), tr.t, e))
     fig, axes = plt.subplots(1, n, figsize=(WIDTH, 3.8), squeeze=False)
@@ -174,7 +174,7 @@ def baselines(results, robot, limits) -> str | None:
     if opt is None or not opt.ok or bl is None or not bl.ok:
         return None
     runs = [("optimum", opt.trajectories["plan"], STYLE["plan"] | {"label": "free-path optimum (bang-bang)"})]
-    for k, b in enumerate(bl.extras["baselines"]):
+    for k, b in enumerate(bl.baselines):
         if b.traj is not None:
             runs.append((b.name, b.traj, _controller_style(k, f"{b.name} (T = {b.T:.4f} s)")))
     n = robot.nq
@@ -211,7 +211,7 @@ def all_figures(run, ready_only: bool = False, done: dict | None = None) -> dict
 
     ``ready_only``: skip the figures of stages still running in the background (``run.ready``);
     ``done``: figures rendered earlier, reused as they are."""
-    res, p = {k: v for k, v in run.results.items() if v is not None}, run.problem
+    res, p = {k: v for k, v in run.stages.items() if v is not None}, run.problem
     done = done or {}
     jobs = []  # (name, needs, caption, render)
     if _plan(res) is not None and p.robot is not None:
@@ -226,12 +226,12 @@ def all_figures(run, ready_only: bool = False, done: dict | None = None) -> dict
                          "closed loop)", lambda: errors(res, p.robot)))
         jobs.append(("cartesian", (), "End-effector path in the plane; dots mark the positions at the final time",
                      lambda: cartesian(res, p.robot)))
-        if p.limits is not None and "baselines" in run.results:
+        if p.limits is not None and "baselines" in run.stages:
             jobs.append(("baselines", ("baselines",), "Free-path optimum against path-constrained (TOPP-RA) and "
                          "kinematic (ruckig) baselines: joint paths (top) and torque over limit on the true "
                          "dynamics (bottom)", lambda: baselines(res, p.robot, p.limits)))
     if "analysis" in res and res["analysis"].ok:
-        for k, c in enumerate(res["analysis"].extras.get("curves", [])):
+        for k, c in enumerate(res["analysis"].curves):
             jobs.append((f"analysis_{k + 1}", (), c["title"], lambda c=c: curve(c)))
     out = {}
     for name, needs, caption, render in jobs:

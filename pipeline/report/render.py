@@ -40,8 +40,8 @@ _ENV.filters["tojson_pretty"] = lambda v: json.dumps(v, indent=2)
 
 def _context(run, summary: dict, figures: dict) -> dict:
     stages = []
-    for name, r in run.results.items():
-        stages.append({"name": name, "status": r.status, "message": r.message, "wall": r.wall_time,
+    for name, r in run.stages.items():
+        stages.append({"name": name, "status": r.status, "message": r.message,
                        "tables": r.tables, "summary": summary["stages"][name]})
     return {"s": summary, "stages": stages, "figures": figures, "answers": summary["answers"],
             "misprints": summary["misprints"], "ok": run.ok}

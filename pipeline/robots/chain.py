@@ -60,7 +60,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from pipeline.errors import ModelError
+from pipeline.spec.faults import ModelError
 from pipeline.robots.robot import Robot
 
 DEFAULT_GRAVITY = (0.0, -9.81, 0.0)

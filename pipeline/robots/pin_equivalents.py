@@ -17,7 +17,7 @@ The mass-spring-damper (15.6) has no equivalent: a spring is not a rigid-body el
 
 from __future__ import annotations
 
-from pipeline.errors import ModelError
+from pipeline.spec.faults import ModelError
 from pipeline.robots.chain import ChainRobot
 from pipeline.robots.robot import Robot
 

@@ -14,7 +14,7 @@ from typing import Mapping, Sequence
 import casadi as ca
 import numpy as np
 
-from pipeline.errors import ModelError
+from pipeline.spec.faults import ModelError
 
 DERIVED = object()  # PARAMS default: computed by Robot._derived from the other parameters
 

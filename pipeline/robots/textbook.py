@@ -1,7 +1,7 @@
 """Closed-form textbook models of the chapter, written once as CasADi expressions.
 
 Each model states the equation it implements, with the chapter's number. Where the chapter
-prints a misprint, the code implements the corrected form and ``pipeline.misprints`` shows the
+prints a misprint, the code implements the corrected form and ``pipeline.chapter.misprints`` shows the
 printed one beside it (cross-checked against Pinocchio in tests).
 """
 

@@ -1,6 +1,6 @@
 """Stage ``analysis``: the chapter's linear and algebraic problems, item by item.
 
-Each item of ``stages.analysis`` (schema in pipeline.analysis_spec) is computed by the pure
+Each item of ``stages.analysis`` (schema in pipeline.spec.analysis_items) is computed by the pure
 functions of pipeline.analysis and contributes answers, a table and, where a picture helps,
 curves (plotted by the report, not here).
 """
@@ -12,9 +12,10 @@ import time
 import numpy as np
 
 from pipeline import analysis as la
-from pipeline.analysis_spec import parse_items
-from pipeline.errors import PipelineError
-from pipeline.results import StageResult, failed, per_joint
+from pipeline.spec.analysis_items import parse_items
+from pipeline.spec.faults import PipelineError
+from pipeline.stages.result import AnalysisResult, StageResult, failed
+from pipeline.util.jsonify import per_joint
 
 
 def _sfx(label: str) -> str:
@@ -92,8 +93,11 @@ def _pid_poles(it, ctx):
 
 
 def _linearize(it, ctx):
-    if it.system == "exercise_04":
-        f, u0 = la.exercise4_system(), None
+    if it.system == "ode":
+        from pipeline.analysis.expressions import ode_function
+
+        f = ode_function(it.ode.states, it.ode.inputs, it.ode.rhs)
+        u0 = it.u0 if it.u0 is not None else ([0.0] * len(it.ode.inputs) or None)
     else:
         robot = ctx["problem"].robot
         if robot is None:
@@ -129,7 +133,7 @@ def _error_dynamics(it, ctx):
 
 
 def _control_law(it, ctx):
-    from pipeline.symbolic import expanded_control_law
+    from pipeline.analysis.symbolic import expanded_control_law
 
     robot = ctx["problem"].robot
     q, qd, qdd_d, e, ed = (np.asarray(v, float) for v in (it.q, it.qd, it.qdd_d, it.e, it.ed))
@@ -158,7 +162,7 @@ def _torque_question(it, ctx):
 
 
 def _survey(it, ctx):
-    from pipeline.analysis.survey import METHODS
+    from pipeline.chapter.survey import METHODS
 
     ctx["tables"]["robot control methods (Example 391)"] = (["method", "idea", "model needed", "guarantees"],
                                                             [list(m) for m in METHODS])
@@ -182,5 +186,5 @@ def run(problem, inputs: dict, config) -> StageResult:
             return failed("analysis", f"stages.analysis[{i}] ({it.kind}): {exc}", time.perf_counter() - tic)
     tables = {"results": (["item", "system / point", "result", "details", "remark"], ctx["rows"]), **ctx["tables"]}
     summary = {"items": len(items), "checks": {k: v for k, v in ctx["checks"]}}
-    return StageResult("analysis", "ok", "", time.perf_counter() - tic, answers, summary, tables,
-                       extras={"curves": ctx["curves"]})
+    return AnalysisResult("analysis", "ok", "", time.perf_counter() - tic, answers, summary, tables,
+                          curves=tuple(ctx["curves"]))

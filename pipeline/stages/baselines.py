@@ -3,7 +3,7 @@
 Asked for by ``stages.optimal.baselines`` in the problem file and fed by the optimal stage's
 plan. It is a stage of its own so that the runner can compute it in a forked process while the
 plant stages run (importing toppra costs more than the whole optimal stage); its answers do not
-depend on that. Each baseline's torques are checked on the true dynamics (pipeline.baselines).
+depend on that. Each baseline's torques are checked on the true dynamics (pipeline.optimal.baselines).
 """
 
 from __future__ import annotations
@@ -13,14 +13,14 @@ import time
 
 import numpy as np
 
-from pipeline.baselines import run_baselines, table
-from pipeline.results import StageResult
+from pipeline.optimal.baselines import run_baselines, table
+from pipeline.stages.result import BaselinesResult, StageResult
 
 
 def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
     opt = inputs["optimal"]
-    plan, T_star, limits = opt.trajectories["plan"], opt.answers["T_star"], problem.limits
+    plan, T_star, limits = opt.plan.trajectory, opt.answers["T_star"], problem.limits
     bl = run_baselines(problem.robot, problem.q0, problem.qf, limits, plan, problem.spec.stages.optimal.baselines,
                        gridpoints=config.optimal.baseline_gridpoints)
     # the dense evaluators are closures (not picklable, not needed by the report)
@@ -29,5 +29,5 @@ def run(problem, inputs: dict, config) -> StageResult:
     tables = {"baselines": table(bl, T_star, float(np.max(np.abs(plan.Q) / limits[None, :])), optimum_note)}
     failures = [b.name for b in bl if not b.ok]
     message = f"failed: {', '.join(failures)} (see the table)" if failures else ""
-    return StageResult("baselines", "ok", message, time.perf_counter() - tic, {},
-                       {"baselines": [b.summary(T_star) for b in bl]}, tables, {}, {"baselines": bl})
+    return BaselinesResult("baselines", "ok", message, time.perf_counter() - tic, {},
+                           {"baselines": [b.summary(T_star) for b in bl]}, tables, {}, baselines=tuple(bl))

@@ -12,10 +12,12 @@ import time
 
 import numpy as np
 
-from pipeline.compiled import reference_from_cubic, reference_from_setpoints
-from pipeline.cubic import cubic_dense
-from pipeline.results import StageResult, per_joint
-from pipeline.trajectory import Trajectory, from_dense
+from pipeline.sim.casadi_backend import reference_from_cubic, reference_from_setpoints
+from pipeline.optimal.cubic import cubic_dense
+from pipeline.sim.plan import Plan
+from pipeline.stages.result import PlanResult, StageResult
+from pipeline.util.jsonify import per_joint
+from pipeline.sim.trajectory import Trajectory, from_dense
 
 
 class Feedforward:
@@ -56,5 +58,5 @@ def run(problem, inputs: dict, config) -> StageResult:
     summary = {"kind": spec.kind, "T": float(breaks[-1]), "feedforward_peak": per_joint(np.max(np.abs(Q), axis=0))}
     if problem.limits is not None:
         summary["feedforward_within_limits"] = bool(np.all(np.max(np.abs(Q), axis=0) <= problem.limits * (1 + 1e-9)))
-    return StageResult("reference", "ok", "", time.perf_counter() - tic, {}, summary,
-                       trajectories={"plan": plan}, extras={"schedule": Feedforward(robot, plan), "reference": ref})
+    return PlanResult("reference", "ok", "", time.perf_counter() - tic, {}, summary, trajectories={"plan": plan},
+                      plan=Plan(plan, Feedforward(robot, plan), ref, verdict="given reference", method=label))

@@ -11,15 +11,16 @@ import time
 
 import numpy as np
 
-from pipeline.errors import SolverError
-from pipeline.results import StageResult, failed, per_joint
-from pipeline.runs import error_curves, final_errors, plan_of, run_law
+from pipeline.spec.faults import SolverError
+from pipeline.sim.runs import error_curves, final_errors, run_law
+from pipeline.stages.result import SimulationResult, StageResult, failed
+from pipeline.util.jsonify import per_joint
 
 
 def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
-    pl = plan_of(inputs["plan"])
-    plan = pl["trajectory"]
+    pl = inputs["plan"].plan
+    plan = pl.trajectory
     spec = problem.spec.stages.replay
     plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()
     sim = config.simulate
@@ -39,5 +40,5 @@ def run(problem, inputs: dict, config) -> StageResult:
                else None,
                "integrator": f"{sim.backend} ({'CVODES Adams' if sim.backend == 'casadi' else sim.method}) "
                              f"rtol={sim.rtol:g} atol={sim.atol:g}, restarted at every break"}
-    return StageResult("replay", "ok", "", time.perf_counter() - tic, answers, summary,
-                       trajectories={"open_loop": traj}, extras={"error": e})
+    return SimulationResult("replay", "ok", "", time.perf_counter() - tic, answers, summary,
+                            trajectories={"open_loop": traj}, errors={"open_loop": e})

@@ -14,16 +14,17 @@ import numpy as np
 
 from pipeline.analysis.error_dynamics import error_matrix
 from pipeline.control.laws import gains_for
-from pipeline.errors import SolverError
-from pipeline.results import StageResult, failed, per_joint
-from pipeline.runs import error_curves, final_errors, plan_of, run_law
-from pipeline.trajectory import peak_abs_torque
+from pipeline.spec.faults import SolverError
+from pipeline.sim.runs import error_curves, final_errors, run_law
+from pipeline.stages.result import SimulationResult, StageResult, failed
+from pipeline.util.jsonify import per_joint
+from pipeline.sim.trajectory import peak_abs_torque
 
 
 def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
-    pl = plan_of(inputs["plan"])
-    plan = pl["trajectory"]
+    pl = inputs["plan"].plan
+    plan = pl.trajectory
     spec = problem.spec.stages.track
     sim, limits, n = config.simulate, problem.limits, problem.robot.nq
     plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()
@@ -77,8 +78,8 @@ def run(problem, inputs: dict, config) -> StageResult:
     if failures and not trajectories:
         return failed("track", "; ".join(failures), time.perf_counter() - tic)
     status = "warning" if failures else "ok"
-    return StageResult("track", status, "; ".join(f"failed: {f}" for f in failures), time.perf_counter() - tic,
-                       answers, summary, tables, trajectories, {"errors": errors})
+    return SimulationResult("track", status, "; ".join(f"failed: {f}" for f in failures), time.perf_counter() - tic,
+                            answers, summary, tables, trajectories, errors=errors)
 
 
 def _fmt(v) -> str:

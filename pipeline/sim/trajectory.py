@@ -97,7 +97,7 @@ def peak_abs_torque(traj: Trajectory) -> np.ndarray:
     """max_t |Q_i(t)| per joint, shape (n,): the sampled maximum, refined between its neighbouring
     samples with the exact torque evaluator when the trajectory has one (a maximum inside a
     piece would otherwise be under-estimated by ~ h^2 |Q''| / 8)."""
-    from pipeline.numerics import zoom_argmax
+    from pipeline.util.numerics import zoom_argmax
 
     peaks = np.max(np.abs(traj.Q), axis=0)
     if traj.torque_at is None:

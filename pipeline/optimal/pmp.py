@@ -153,7 +153,7 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     robot : Robot
         The model; ``robot.fn.ode(x, u)`` gives xdot for x = [q; qd] (2n,), u = Q (n,).
     x0 : (2n,) initial state [q0; qd0] (rad, rad/s or m, m/s).
-    structure : pipeline.bangbang.Structure
+    structure : pipeline.optimal.bangbang.Structure
         ``signs`` (J, n) torque sign per phase (+-1), ``durations`` (J,) phase lengths (s); the
         switch times should be exact (``bangbang.refine``), not grid estimates.
     limits : (n,) torque limits umax_i > 0 (N m or N).

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from pipeline.errors import SolverError
+from pipeline.spec.faults import SolverError
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,9 @@ from typing import Annotated, Literal, Union
 
 from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
-from pipeline.problem import Quantity, Strict
+from pipeline.spec.faults import clean_loc, validation_faults
+
+from pipeline.spec.base import Quantity, Strict
 
 
 class SecondOrderItem(Strict):
@@ -58,13 +60,42 @@ class PidPolesItem(Strict):
     beta: float = Field(gt=0)
 
 
+class OdeSpec(Strict):
+    """An autonomous or forced ODE written in the problem file: ``x' = f(x, u)``.
+
+    ``rhs`` holds one expression per state in the names of ``states`` and ``inputs``, with
+    + - * / ^ (or **), parentheses, numbers, pi and the functions sin, cos, tan, exp, log, sqrt,
+    abs, tanh, sinh, cosh, atan, asin, acos. They are parsed, never executed (analysis.expressions).
+    """
+    states: list[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")]] = Field(min_length=1, max_length=64)
+    inputs: list[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")]] = Field([], max_length=64)
+    rhs: list[Annotated[str, Field(max_length=2000)]] = Field(min_length=1, max_length=64)
+
+    @model_validator(mode="after")
+    def _sizes(self):
+        if len(self.rhs) != len(self.states):
+            raise ValueError(f"needs one rhs expression per state ({len(self.states)}), got {len(self.rhs)}")
+        from pipeline.analysis.expressions import check_expression
+
+        for i, e in enumerate(self.rhs):
+            check_expression(e, list(self.states) + list(self.inputs), where=f"rhs[{i}]")
+        return self
+
+
 class LinearizeItem(Strict):
-    """Jacobians by automatic differentiation at an operating point (15.79): exercise 4's system,
-    or the problem's own robot (x = [q; qd], u = Q) (Example 395)."""
+    """Jacobians by automatic differentiation at an operating point (15.79): an ODE written in the
+    file (``system: ode``, exercise 4), or the problem's own robot (x = [q; qd], u = Q) (Example 395)."""
     kind: Literal["linearize"]
-    system: Literal["exercise_04", "robot"]
+    system: Literal["ode", "robot"]
+    ode: OdeSpec | None = None
     x0: list[Quantity] = [0.0, 0.0]
     u0: list[Quantity] | None = None
+
+    @model_validator(mode="after")
+    def _ode_given(self):
+        if (self.system == "ode") != (self.ode is not None):
+            raise ValueError("system 'ode' needs an 'ode' section (states, inputs, rhs); system 'robot' takes none")
+        return self
 
 
 class ErrorDynamicsItem(Strict):
@@ -118,45 +149,27 @@ def parse_items(items: list[dict]) -> list:
 
 def validate_items(items: list[dict]) -> list[tuple[str, str]]:
     """Faults as (key, message), keys like ``stages.analysis[1].c``, with "did you mean" hints."""
-    import difflib
-
-    from pipeline.problem import _short
-
-    models = {m.model_fields["kind"].annotation.__args__[0]: m for m in AnalysisItem.__origin__.__args__}
     try:
         parse_items(items)
         return []
     except ValidationError as exc:
-        out, seen = [], set()
-        for e in exc.errors():
-            loc = list(e["loc"])
-            idx = loc[0] if loc and isinstance(loc[0], int) else None
-            kind = loc[1] if len(loc) > 1 and loc[1] in models else None
-            rest = loc[2:] if kind else loc[1:]
-            key = "stages.analysis" + (f"[{idx}]" if idx is not None else "") + "".join(
-                f"[{p}]" if isinstance(p, int) else f".{p}" for p in rest)
-            if e["type"] == "union_tag_invalid":
-                tag = e.get("ctx", {}).get("tag", "?")
-                hint = difflib.get_close_matches(str(tag), list(models), n=1)
-                key += ".kind"
-                msg = f"unknown kind {tag!r}" + (f", did you mean '{hint[0]}'?" if hint else
-                                                 f" (known: {', '.join(models)})")
-            elif e["type"] == "union_tag_not_found":
-                key += ".kind"
-                msg = f"required key is missing (one of: {', '.join(models)})"
-            elif e["type"] == "extra_forbidden":
-                fields = list(models[kind].model_fields) if kind else []
-                hint = difflib.get_close_matches(str(rest[-1]), fields, n=1)
-                msg = "unknown key" + (f", did you mean '{hint[0]}'?" if hint else f" (allowed: {', '.join(fields)})")
-            elif e["type"] == "missing":
-                msg = "required key is missing"
-            elif e["type"] == "greater_than":
-                msg = f"must be > {e['ctx']['gt']} (got {_short(e.get('input'))})"
-            elif e["type"] == "value_error":
-                msg = str(e.get("ctx", {}).get("error", e["msg"]))
-            else:
-                msg = f"{e['msg'][0].lower()}{e['msg'][1:]} (got {_short(e.get('input'))})"
-            if key not in seen:
-                seen.add(key)
-                out.append((key, msg))
-        return out
+        return validation_faults(exc, _fields_at, _locate, prefix="stages.analysis")
+
+
+def _models() -> dict[str, type]:
+    return {m.model_fields["kind"].annotation.__args__[0]: m for m in AnalysisItem.__origin__.__args__}
+
+
+def _locate(loc: tuple) -> tuple:
+    """(1, 'second_order', 'c') -> (1, 'c'): the discriminator's tag is not a key of the file;
+    an unknown or missing tag is reported at ``.kind``."""
+    loc = clean_loc(loc)
+    if len(loc) > 1 and loc[1] in _models():
+        return (loc[0],) + loc[2:]
+    return loc
+
+
+def _fields_at(loc: tuple) -> list[str]:
+    """(1, 'second_order') -> the fields of SecondOrderItem."""
+    model = _models().get(loc[1]) if len(loc) > 1 else None
+    return list(model.model_fields) if model is not None else []

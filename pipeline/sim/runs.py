@@ -2,29 +2,30 @@
 dispatching to the compiled CasADi/CVODES path or the scipy DOP853 path (``simulate.backend``).
 
 The two backends share no integration code: the scipy path calls the controller from Python
-(pipeline.simulate, pipeline.control.laws.TrackingController), the compiled path builds one
-CasADi ODE of plant + plan + law (pipeline.compiled). Tests run both and compare.
+(pipeline.sim.scipy_backend, pipeline.control.laws.TrackingController), the compiled path builds one
+CasADi ODE of plant + plan + law (pipeline.sim.casadi_backend). Tests run both and compare.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from pipeline.compiled import closed_loop, integrate
+from pipeline.sim.casadi_backend import closed_loop, integrate
 from pipeline.control.laws import TrackingController
-from pipeline.results import per_joint
-from pipeline.simulate import OpenLoop, simulate
+from pipeline.sim.plan import Plan
+from pipeline.util.jsonify import per_joint
+from pipeline.sim.scipy_backend import OpenLoop, simulate
 
 
-def run_law(plant, model, plan, *, law: str, x0, sim, label: str, gains=(None, None, None), limits=None,
+def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(None, None, None), limits=None,
             saturate: bool = False, rtol: float | None = None):
-    """Simulate ``plant`` from ``x0`` under ``law`` tracking ``plan`` (a dict with 'reference'
-    (ReferenceModel), 'schedule' (callable Q_c) and 'trajectory' (dense plan)).
+    """Simulate ``plant`` from ``x0`` under ``law`` tracking ``plan`` (its ReferenceModel for the
+    compiled backend; its schedule Q_c and dense trajectory for the scipy backend).
 
     Returns a Trajectory sampled on the plan's pieces.
     """
     rtol = sim.rtol if rtol is None else rtol
-    ref = plan["reference"]
+    ref = plan.reference
     kP, kD, kI = gains
     if sim.backend == "casadi":
         cl = closed_loop(plant, model, ref, law, kP, kD, kI, limits, saturate)
@@ -33,19 +34,13 @@ def run_law(plant, model, plan, *, law: str, x0, sim, label: str, gains=(None, N
                             label=label, robot_for_ee=plant)
         return traj
     if law == "open_loop":
-        ctrl = OpenLoop(plan["schedule"])
+        ctrl = OpenLoop(plan.schedule)
     else:
         n = model.nq
-        ctrl = TrackingController(law, model, plan["trajectory"], plan["schedule"], kP, kD,
+        ctrl = TrackingController(law, model, plan.trajectory, plan.schedule, kP, kD,
                                   kI if kI is not None else np.zeros(n), limits, saturate)
     return simulate(plant, x0, ref.breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
                     samples=sim.samples, label=label)
-
-
-def plan_of(result) -> dict:
-    """The plan a plan-providing StageResult (optimal or reference) hands to replay and track."""
-    return {"trajectory": result.trajectories["plan"], "reference": result.extras["reference"],
-            "schedule": result.extras["schedule"]}
 
 
 def final_errors(run, plan, plant, model) -> dict:

@@ -38,7 +38,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 
-from pipeline.trajectory import Trajectory
+from pipeline.sim.trajectory import Trajectory
 
 FEAS_TOL = 1e-6  # feasible  <=>  max_i,t |Q_i| / Qmax_i <= 1 + FEAS_TOL
 BASELINE_NAMES = ("toppra", "ruckig")
@@ -78,7 +78,7 @@ class Baseline:
 
     def summary(self, T_star: float | None = None) -> dict:
         """JSON-able figures for summary.json."""
-        out = {"status": self.status, "T": self.T, "wall_time_s": self.wall_time,
+        out = {"status": self.status, "T": self.T,
                "feasible": self.feasible, "peak_ratio": self.peak_ratio, "message": self.message,
                **self.notes}
         if T_star:
@@ -465,19 +465,20 @@ def table(baselines: Sequence[Baseline], T_star: float | None = None, optimum_pe
           optimum_note: str = "") -> tuple[list[str], list[list]]:
     """Report table: free-path optimum (if T_star given) and each baseline.
 
-    Columns: method, status, T [s], T / T*, peak |Q|/Qmax, feasible, wall time [s], message.
+    Columns: method, status, T [s], T / T*, peak |Q|/Qmax, feasible, message (wall times go to
+    timing.json, not into the report: committed reports change only when the answers do).
     """
-    head = ["method", "status", "T [s]", "T / T*", "peak |Q|/Qmax", "feasible", "wall time [s]", "note"]
+    head = ["method", "status", "T [s]", "T / T*", "peak |Q|/Qmax", "feasible", "note"]
     rows = []
     if T_star is not None:
         rows.append(["free-path optimum", "ok", f"{T_star:.10f}", "1",
                      "" if optimum_peak is None else f"{optimum_peak:.6f}",
                      "" if optimum_peak is None else ("yes" if optimum_peak <= 1 + FEAS_TOL else "no"),
-                     "", optimum_note])
+                     optimum_note])
     for b in baselines:
         ok = b.status == "ok"
         rows.append([b.name, b.status, f"{b.T:.10f}" if ok else "-",
                      f"{b.T / T_star:.6f}" if ok and T_star else "-",
                      f"{b.peak_ratio:.6f}" if ok else "-", ("yes" if b.feasible else "no") if ok else "-",
-                     f"{b.wall_time:.3f}", b.message])
+                     b.message])
     return head, rows

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pipeline.analysis.survey import METHODS  # Example 391's table
+from pipeline.chapter.survey import METHODS  # Example 391's table
 from pipeline.report.render import fmt, render_index
 
 

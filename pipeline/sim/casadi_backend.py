@@ -7,7 +7,7 @@ point). Each piece is integrated on its own (the integrator restarts at every br
 jumps are never smeared) in normalised time tau in [0, 1], t = a + h tau, so one integrator
 object serves every piece of the same sample count.
 
-This is the fast path of the stages; ``pipeline.simulate`` (scipy DOP853 with Python callbacks)
+This is the fast path of the stages; ``pipeline.sim.scipy_backend`` (scipy DOP853 with Python callbacks)
 is the general path and the independent cross-check used in tests.
 """
 
@@ -20,8 +20,8 @@ import casadi as ca
 import numpy as np
 
 from pipeline.control.laws import law_sx
-from pipeline.errors import SolverError
-from pipeline.trajectory import Trajectory, sample_times
+from pipeline.spec.faults import SolverError
+from pipeline.sim.trajectory import Trajectory, sample_times
 
 
 @dataclass(frozen=True)

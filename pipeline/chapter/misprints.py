@@ -6,7 +6,9 @@ polynomial roots, a simulation of the plant under the control law (scipy solve_i
 energy balance. A record is ``detected`` when the printed value disagrees with the reference
 and the corrected value agrees with it. Pure module: no I/O, deterministic.
 
-Use :func:`misprints_for` with a problem id (the problem file's stem) or :func:`all_misprints`.
+Which checks a problem meets, and with which of its data, is declared in its problem file
+(``chapter.misprints``) and resolved by :mod:`pipeline.chapter.registry`; the defaults of each
+check's keywords are the chapter's own data (:func:`all_misprints` runs them all).
 Values below 1e-12 in magnitude are reported as 0; complex values stay complex in the record
 and become ``[re, im]`` pairs in :meth:`Misprint.to_dict`.
 """
@@ -14,12 +16,12 @@ and become ``[re, im]`` pairs in :meth:`Misprint.to_dict`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any, Mapping
 
 import casadi as ca
 import numpy as np
 
+from pipeline.util.jsonify import to_json
 from pipeline.robots.textbook import InvertedPendulum, Pendulum, Planar2R
 
 #: Example 394 data (also exercise 5): massive links.
@@ -54,7 +56,7 @@ class Misprint:
 
     def to_dict(self) -> dict:
         """JSON-ready: tuples/arrays -> lists, complex -> [re, im]."""
-        return {k: _jsonable(getattr(self, k)) for k in self.__dataclass_fields__}
+        return {k: to_json(getattr(self, k)) for k in self.__dataclass_fields__}
 
 
 def pinocchio_equivalent(robot):
@@ -67,18 +69,6 @@ def _solve_ivp(*a, **k):
     from scipy.integrate import solve_ivp  # lazy: only the checks that simulate need it
 
     return solve_ivp(*a, **k)
-
-
-def _jsonable(x):
-    if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple, np.ndarray)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (complex, np.complexfloating)):
-        return [float(x.real), float(x.imag)]
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return x.item()
-    return x
 
 
 def _clean(x):
@@ -638,42 +628,7 @@ CHECKS = {
 }
 """Check name -> function with default (chapter) data returning a list of Misprint."""
 
-_EX394 = ("ex394_D11", "ex394_D22", "ex394_C12_C21")
-PROBLEM_CHECKS = {
-    "example_387": ("eq15_8_feedback_sign",),
-    "example_392": ("eq15_48_roots", "eq15_49_monic"),
-    "example_394": _EX394 + ("eq15_41_critical_xi",),  # gains (15.40)-(15.41), xi = 1
-    "exercise_05": _EX394,            # uses the Example 394 form, corrected
-    "example_395": ("ex395_jacobian", "eq15_91_integral_sign"),
-    "example_396": ("eq15_96_kP_sign",),
-    "exercise_06": ("eq15_100_damping_sign", "eq15_41_critical_xi", "eq15_91_integral_sign"),  # its pid law
-    "exercise_07": ("eq15_41_critical_xi",),    # CTC gains (15.40)-(15.41), xi = 1
-    "exercise_08": ("eq15_41_critical_xi",),
-    "exercise_09": ("eq15_41_critical_xi",),
-    "exercise_10": ("eq15_100_damping_sign",),  # the manipulator of (15.100), via exercise 6
-    "exercise_02": ("ex02_rhs_sign",),
-    "exercise_03": ("ex03_closed_loop",),
-}
-"""Problem id -> checks. Problems not listed (e.g. example_393, whose (15.50)-(15.54) check out)
-meet none of the listed misprints."""
-
-
-@lru_cache(maxsize=None)
-def _run(check: str) -> tuple[Misprint, ...]:
-    return tuple(CHECKS[check]())
-
-
-def misprints_for(problem_id: str) -> list[Misprint]:
-    """The misprints a problem meets, each checked numerically with the chapter's data.
-
-    Parameters
-    ----------
-    problem_id : str
-        The problem file's stem, e.g. ``'example_394'``; unknown ids give ``[]``.
-    """
-    return [m for check in PROBLEM_CHECKS.get(problem_id, ()) for m in _run(check)]
-
 
 def all_misprints() -> list[Misprint]:
-    """Every misprint record, once each, in CHECKS order."""
-    return [m for check in CHECKS for m in _run(check)]
+    """Every misprint record with the chapter's data, once each, in CHECKS order."""
+    return [m for fn in CHECKS.values() for m in fn()]

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.errors import SolverError
-from pipeline.numerics import zoom_argmax
+from pipeline.spec.faults import SolverError
+from pipeline.util.numerics import zoom_argmax
 
 
 def cubic_states(q0, qf, T, s):

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from pipeline.ocp import DirectSolution, rk_step
+from pipeline.optimal.direct import DirectSolution, rk_step
 
 
 @dataclass(frozen=True)

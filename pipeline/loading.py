@@ -1,0 +1,315 @@
+"""Loading a problem: safe YAML, the schema, the config merged under it, the robots built, and
+every fault reported at once as ``FILE: dotted.key: message (got VALUE)``.
+
+It sits above spec, robots and chapter, which it ties together (the schema alone cannot know a
+robot's parameter names or the chapter's checks).
+
+A problem comes from a file path, the name of a shipped problem (``exercise_06``) or a dict.
+Nothing in a file is executed (spec.yaml_io); unknown keys are errors with a "did you mean".
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+from importlib.resources.abc import Traversable
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+from pydantic import BaseModel, ValidationError
+
+from pipeline.spec.config import Config, deep_merge
+from pipeline.spec.faults import InfeasibleError, InputError, ModelError, validation_faults
+from pipeline.spec.resources import default_config, shipped_problem
+from pipeline.spec.schema import Problem, StagesSpec
+from pipeline.spec.yaml_io import read_yaml
+
+
+class LoadedProblem:
+    """A validated problem with its resolved config and built robots.
+
+    Attributes
+    ----------
+    id : str            names the results folder (the file stem, or the dict's ``id``)
+    path : str          where it came from (a file, or ``<dict>``), used in messages
+    spec : Problem      the validated file
+    config : Config     configs/default.yaml merged under spec.config
+    robot, plant        nominal model and perturbed plant (None for pure analysis problems)
+    q0, qd0, qf, qdf    task boundary states, shape (n,)
+    limits              torque limits, shape (n,) or None
+    input_hash          sha256 of the problem and config texts
+    """
+
+    def __init__(self, path: Path | str, spec: Problem, config: Config, robot, plant, input_hash: str,
+                 resolved: dict, id: str | None = None):
+        self.path, self.spec, self.config = path, spec, config
+        self.id = id if id is not None else Path(str(path)).stem
+        self.robot, self.plant, self.input_hash, self.resolved = robot, plant, input_hash, resolved
+        self.limits = None if spec.robot is None or spec.robot.torque_limits is None else \
+            np.asarray(spec.robot.torque_limits, float)
+        if spec.task is not None and robot is not None:
+            n = robot.nq
+            self.q0 = np.asarray(spec.task.start.q, float)
+            self.qf = np.asarray(spec.task.goal.q, float)
+            self.qd0 = np.asarray(spec.task.start.qd or [0.0] * n, float)
+            self.qdf = np.asarray(spec.task.goal.qd or [0.0] * n, float)
+
+    @property
+    def x0(self) -> np.ndarray:
+        return np.concatenate([self.q0, self.qd0])
+
+    @property
+    def xf(self) -> np.ndarray:
+        return np.concatenate([self.qf, self.qdf])
+
+    def __repr__(self) -> str:
+        return f"<problem {self.id}: {self.spec.title[:60]!r}>"
+
+
+def fields_at(model: type[BaseModel], loc) -> list[str]:
+    """Field names of the sub-model addressed by ``loc`` (for "did you mean")."""
+    cur: Any = model
+    for part in loc:
+        if isinstance(part, int) or not (isinstance(cur, type) and issubclass(cur, BaseModel)):
+            continue
+        f = cur.model_fields.get(part)
+        if f is None:
+            return []
+        ann = f.annotation
+        for cand in (ann, *getattr(ann, "__args__", ())):
+            for c in (cand, *getattr(cand, "__args__", ())):
+                if isinstance(c, type) and issubclass(c, BaseModel):
+                    cur = c
+                    break
+    return list(cur.model_fields) if isinstance(cur, type) and issubclass(cur, BaseModel) else []
+
+
+def resolve_source(source: str | Path | Traversable) -> Path | Traversable:
+    """A path that exists, or the shipped problem of that name (KeyError with did-you-mean)."""
+    if isinstance(source, Path) or not isinstance(source, str):
+        return source
+    p = Path(source)
+    if p.exists() or p.suffix in (".yaml", ".yml") or "/" in source or "\\" in source:
+        return p
+    return shipped_problem(source)
+
+
+def load_problem(source: str | Path | Traversable | Mapping, config_path: str | Path | None = None, *,
+                 id: str | None = None) -> LoadedProblem:
+    """Load, validate and resolve a problem. Raises InputError listing every fault.
+
+    Parameters
+    ----------
+    source : path, shipped problem name, or mapping
+        A problem file, the name of a shipped problem (``'exercise_06'``), or the document itself.
+    config_path : path, optional
+        Numerical settings replacing configs/default.yaml (the problem's ``config:`` still wins).
+    id : str, optional
+        Names the results folder; default the file stem (``'problem'`` for a mapping).
+    """
+    if isinstance(source, Mapping):
+        data, where = dict(source), "<dict>"
+        text = json.dumps(data, sort_keys=True, default=str)
+        id = id or "problem"
+    else:
+        try:
+            path = resolve_source(source)
+        except KeyError as exc:
+            raise InputError(str(source), [("", exc.args[0])]) from None
+        data, text = read_yaml(path)
+        where = str(path)
+    if data is None:
+        raise InputError(where, [("", "file is empty (expected a mapping with title, source, stages ...)")])
+    if not isinstance(data, dict):
+        raise InputError(where, [("", f"top level must be a mapping of keys, got a YAML {type(data).__name__}")])
+    try:
+        spec = Problem.model_validate(data)
+    except ValidationError as exc:
+        raise InputError(where, validation_faults(exc, lambda loc: fields_at(Problem, loc))) from None
+    config, cfg_text = _config(spec, config_path, where)
+    problem_id = id or Path(where).stem
+    robot, plant = _validate(spec, where)
+    digest = hashlib.sha256(text.encode() + b"\0" + cfg_text.encode()).hexdigest()
+    resolved = {"problem": spec.model_dump(mode="json"), "config": config.model_dump(mode="json")}
+    return LoadedProblem(where, spec, config, robot, plant, digest, resolved, id=problem_id)
+
+
+def _config(spec: Problem, config_path, where: str) -> tuple[Config, str]:
+    """configs/default.yaml (or ``config_path``) with the problem's ``config:`` merged over it."""
+    cfg_file = Path(config_path) if config_path else default_config()
+    cfg_data, cfg_text = read_yaml(cfg_file)
+    if not isinstance(cfg_data, dict):
+        raise InputError(str(cfg_file), [("", "a config file is a mapping of sections (optimal, simulate, report)")])
+    try:
+        return Config.model_validate(deep_merge(cfg_data, spec.config)), cfg_text
+    except ValidationError as exc:
+        faults = validation_faults(exc, lambda loc: fields_at(Config, loc), prefix="config")
+        raise InputError(where, faults) from None
+
+
+def _validate(spec: Problem, where: str):
+    """Cross-field checks that need the built robot; InputError (or InfeasibleError) with all faults."""
+    faults: list[tuple[str, str]] = []
+    robot = plant = None
+    if spec.robot is not None:
+        robot, plant = _build_robots(spec, Path(where), faults)
+    if spec.task is not None and spec.robot is None:
+        faults.append(("task", "a task needs a robot"))
+    if robot is not None and spec.task is not None:
+        _check_task(spec, robot, faults)
+        _check_inertia(spec, robot, plant, faults)
+    _check_stages(spec, robot, faults)
+    if faults:
+        infeasible = all(m.startswith("infeasible") for _, m in faults)
+        raise (InfeasibleError if infeasible else InputError)(where, faults)
+    if robot is not None and spec.task is not None and spec.robot.torque_limits is not None:
+        _check_holding(spec, robot, where)
+    return robot, plant
+
+
+def _check_stages(spec: Problem, robot, faults) -> None:
+    st = spec.stages
+    if any(getattr(st, k) is not None for k in ("optimal", "reference", "replay", "track")):
+        for need in ("robot", "task"):
+            if getattr(spec, need) is None:
+                faults.append((need, "required by the stages optimal/reference/replay/track"))
+    if (st.replay is not None or st.track is not None) and (st.optimal is None) == (st.reference is None):
+        faults.append(("stages", "replay/track need exactly one plan: stages.optimal or stages.reference"))
+    if st.track is not None and robot is not None:
+        for k in ("initial_error", "initial_error_qd"):
+            v = getattr(st.track, k)
+            if v is not None and len(v) != robot.nq:
+                faults.append((f"stages.track.{k}", f"needs {robot.nq} value(s), one per joint (got {len(v)})"))
+        for i, c in enumerate(st.track.controllers):
+            for g in ("omega", "xi", "kP", "kD", "kI"):
+                v = getattr(c, g)
+                if isinstance(v, list) and len(v) != robot.nq:
+                    faults.append((f"stages.track.controllers[{i}].{g}", f"needs {robot.nq} value(s) (got {len(v)})"))
+            if c.saturate and spec.robot.torque_limits is None:
+                faults.append((f"stages.track.controllers[{i}].saturate", "needs robot.torque_limits"))
+    if st.reference is not None and st.reference.setpoints and robot is not None:
+        for i, sp in enumerate(st.reference.setpoints):
+            if len(sp.q) != robot.nq:
+                faults.append((f"stages.reference.setpoints[{i}].q", f"needs {robot.nq} value(s) (got {len(sp.q)})"))
+    if spec.robot is not None and spec.robot.torque_limits is None and st.optimal is not None:
+        faults.append(("robot.torque_limits", "required by the optimal stage"))
+    if st.analysis is not None:
+        from pipeline.spec.analysis_items import validate_items
+
+        faults += validate_items(st.analysis)
+    if spec.chapter.misprints:
+        from pipeline.chapter.registry import argument_faults, check_names
+
+        known = check_names()
+        for i, m in enumerate(spec.chapter.misprints):
+            if m.check not in known:
+                hint = difflib.get_close_matches(m.check, known, n=1)
+                faults.append((f"chapter.misprints[{i}].check", f"unknown check {m.check!r}" +
+                               (f", did you mean '{hint[0]}'?" if hint else f" (known: {', '.join(known)})")))
+            else:
+                faults += [(f"chapter.misprints[{i}].args", msg) for msg in argument_faults(m.check, dict(m.args))]
+    if not any(getattr(st, s) is not None for s in StagesSpec.model_fields):
+        faults.append(("stages", "no stage to run (give optimal, reference, replay, track or analysis)"))
+
+
+def _build_robots(spec: Problem, path: Path, faults):
+    from pipeline.robots import MODEL_NAMES, build_robot
+
+    r = spec.robot
+    if r.model not in MODEL_NAMES:
+        hint = difflib.get_close_matches(r.model, MODEL_NAMES, n=1)
+        faults.append(("robot.model", f"unknown model {r.model!r}" + (f", did you mean '{hint[0]}'?" if hint
+                                                                      else f" (known: {', '.join(MODEL_NAMES)})")))
+        return None, None
+    key = {"urdf": "robot.urdf", "chain": "robot.chain"}.get(r.model, "robot.params")
+    bad = _physical_faults(r.params, "robot.params")
+    if bad:
+        faults.extend(bad)
+        return None, None
+    try:
+        robot = build_robot(r.model, r.params, chain=r.chain, urdf=r.urdf, base_dir=path.parent)
+    except ModelError as exc:
+        faults.extend((key, line) for line in str(exc).splitlines() if line.strip())
+        return None, None
+    for k in spec.perturbation.params:
+        if k not in robot.params:
+            hint = difflib.get_close_matches(k, list(robot.params), n=1)
+            faults.append((f"perturbation.params.{k}", "not a parameter of the model" +
+                           (f", did you mean '{hint[0]}'?" if hint else f" (known: {', '.join(robot.params)})")))
+    bad = _physical_faults(spec.perturbation.params, "perturbation.params")
+    faults.extend(bad)
+    try:
+        plant = None if bad else robot.with_params(
+            **{k: v for k, v in spec.perturbation.params.items() if k in robot.params})
+    except ModelError as exc:
+        faults.extend(("perturbation.params", line) for line in str(exc).splitlines() if line.strip())
+        plant = None
+    n = robot.nq
+    if r.torque_limits is not None and len(r.torque_limits) != n:
+        faults.append(("robot.torque_limits", f"needs {n} value(s), one per joint (got {len(r.torque_limits)})"))
+    return robot, plant
+
+
+# masses, lengths and inertias must be physical; springs and dampers must not feed energy in
+_POSITIVE = ("m", "l")          # names starting with these (m, m1, l2, ...) must be > 0
+_NONNEGATIVE = ("I", "r", "c", "k", "mass_scale")
+
+
+def _physical_faults(params: dict, prefix: str) -> list[tuple[str, str]]:
+    out = []
+    for k, v in params.items():
+        base = k.rstrip("0123456789")
+        if base in _POSITIVE and not v > 0:
+            out.append((f"{prefix}.{k}", f"must be > 0 (got {v:g})"))
+        elif base in _NONNEGATIVE and not v >= 0:
+            out.append((f"{prefix}.{k}", f"must be >= 0 (got {v:g})"))
+    return out
+
+
+def _check_inertia(spec: Problem, robot, plant, faults):
+    """D(q) must be symmetric positive definite at the start and the goal, for model and plant."""
+    for who, r in (("robot.params", robot), ("perturbation.params", plant)):
+        if r is None:
+            continue
+        for side in ("start", "goal"):
+            q = getattr(spec.task, side).q
+            if len(q) != r.nq:
+                continue
+            ev = np.linalg.eigvalsh(0.5 * (r.D(q) + r.D(q).T))
+            if not np.all(ev > 0):
+                faults.append((who, f"inertia matrix D(q) is not positive definite at the {side} "
+                                    f"(eigenvalues {np.round(ev, 6).tolist()})"))
+
+
+def _check_task(spec: Problem, robot, faults):
+    n = robot.nq
+    for side in ("start", "goal"):
+        st = getattr(spec.task, side)
+        for name in ("q", "qd"):
+            v = getattr(st, name)
+            if v is not None and len(v) != n:
+                faults.append((f"task.{side}.{name}", f"needs {n} value(s), one per joint (got {len(v)})"))
+    s, g = spec.task.start, spec.task.goal
+    if len(s.q) == len(g.q) and np.allclose(s.q, g.q, rtol=0, atol=1e-12) and \
+            np.allclose(s.qd or [0] * n, g.qd or [0] * n, rtol=0, atol=1e-12):
+        faults.append(("task.goal", f"equals the start, nothing to move (got q={list(g.q)})"))
+
+
+def _check_holding(spec: Problem, robot, path: str):
+    """A rest state needs |G_i(q)| <= limit_i, or the arm cannot even hold it (15.33 with qd=qdd=0)."""
+    lim = np.asarray(spec.robot.torque_limits, float)
+    faults = []
+    for side in ("start", "goal"):
+        st = getattr(spec.task, side)
+        if st.qd is not None and np.any(np.abs(st.qd) > 0):
+            continue
+        G = robot.G(st.q)
+        for i in range(robot.nq):
+            if abs(G[i]) > lim[i]:
+                faults.append((f"robot.torque_limits[{i}]",
+                               f"infeasible: holding torque at the {side} is |G{i + 1}| = {abs(G[i]):.6g} > limit "
+                               f"(got {lim[i]:g})"))
+    if faults:
+        raise InfeasibleError(str(path), faults)

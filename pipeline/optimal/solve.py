@@ -1,0 +1,361 @@
+"""Time-optimal, torque-limited rest-to-rest motion with exact switch times, as named steps.
+
+1. ``multistart``: direct multiple shooting with free T on a coarse grid (optimal.direct) from
+   every initial torque pattern (a coupled arm has several local optima), each solution's
+   bang-bang structure detected (optimal.bangbang.detect), short pulses included;
+2. ``refine_candidates``: multi-phase shooting on the phase durations per distinct structure
+   whose direct T is near the best -> exact T and switches;
+3. ``select``: the best refined optimum; a structure that is not bang-bang is never forced:
+   the direct OCP is re-solved on a finer grid and reported as such;
+4. ``plan_for``: the nominal model integrated under the torque schedule (CVODES by default,
+   restarting at every switch) and its final state checked against the goal, independently
+   of the Runge-Kutta schemes;
+5. ``verify``: Pontryagin's necessary conditions (optimal.pmp); a pulse the switching functions
+   ask for but the structure lacks is inserted and the refinement (and the plan) repeated.
+
+Everything a step computes is memoised per start index, so the parent's idle-time work while
+forked workers finish (``_idle``) is reused, never repeated. Deterministic: a structure is
+always refined from the first start, in guess order, that found it, whatever the worker count.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pipeline.optimal.bangbang import Refined, Structure, detect, refine
+from pipeline.optimal.cubic import cubic_min_time
+from pipeline.optimal.direct import DirectOCP, DirectSolution, initial_guesses, time_estimate
+from pipeline.sim.casadi_backend import reference_from_schedule
+from pipeline.sim.plan import Plan
+from pipeline.sim.runs import run_law
+from pipeline.sim.trajectory import TorqueSchedule, Trajectory
+from pipeline.spec.faults import SolverError
+from pipeline.util.parallel import available_workers, fork_map
+
+
+class OptimalFailed(SolverError):
+    """The optimal stage could not produce a trusted plan; ``starts`` keeps the multi-start rows."""
+
+    def __init__(self, message: str, starts: list | None = None):
+        super().__init__(message)
+        self.starts = list(starts or [])
+
+
+@dataclass
+class PlanCandidate:
+    """A torque schedule integrated on the nominal model, with its miss of the goal."""
+
+    schedule: TorqueSchedule
+    T: float
+    switches: list[list[float]]
+    method: str
+    reference: Any
+    trajectory: Trajectory
+    residual: np.ndarray
+    miss: float  # max |x(T) - xf| / state scale
+
+
+@dataclass
+class OptimalSolution:
+    """What ``TimeOptimal.solve`` found (library-level; the stage turns it into a report)."""
+
+    candidate: PlanCandidate
+    direct: DirectSolution
+    structure: Structure
+    refined: Refined | None
+    pmp: Any
+    starts: list[dict]
+    local_optima: list[tuple[str, float]]
+    cubic_T: float | str | None
+    notes: list[str] = field(default_factory=list)
+    clock: dict[str, float] = field(default_factory=dict)
+
+
+def pattern(signs: np.ndarray) -> str:
+    """'+-/+-+' : each joint's torque sign sequence."""
+    out = []
+    for i in range(signs.shape[1]):
+        s = [signs[0, i]] + [b for a, b in zip(signs[:-1, i], signs[1:, i]) if b != a]
+        out.append("".join("+" if v > 0 else "-" for v in s))
+    return "/".join(out)
+
+
+def insert_pulses(structure: Structure, missed, width: float) -> Structure:
+    """Add a short opposite-sign pulse of joint i centred at t for each missed (i, t)."""
+    t_edges = np.concatenate([[0.0], np.cumsum(structure.durations)])
+    events = []  # (time, joint) of every switch, old and new
+    for j in range(1, len(structure.durations)):
+        for i in np.where(structure.signs[j] != structure.signs[j - 1])[0]:
+            events.append((t_edges[j], int(i)))
+    for i, t in missed:
+        events += [(max(t - width / 2, 0.0), int(i)), (min(t + width / 2, t_edges[-1]), int(i))]
+    events.sort()
+    times = [0.0] + [e[0] for e in events] + [t_edges[-1]]
+    signs = [structure.signs[0].copy()]
+    for _, i in events:
+        s = signs[-1].copy()
+        s[i] = -s[i]
+        signs.append(s)
+    return Structure(np.array(signs), np.maximum(np.diff(times), 0.0), True)
+
+
+class TimeOptimal:
+    """One time-optimal problem: robot, torque limits, boundary states and numerical settings.
+
+    Parameters
+    ----------
+    robot : Robot          the nominal model
+    limits : (n,) array    torque limits |Q_i| <= limits_i
+    x0, xf : (2n,) arrays  start and goal states [q; qd]
+    cfg                    spec.config.OptimalConfig
+    sim                    spec.config.SimulateConfig (the plan's integration backend)
+    cubic : bool           also find the shortest admissible cubic (in a worker's idle time)
+    """
+
+    def __init__(self, robot, limits, x0, xf, cfg, sim, cubic: bool = True):
+        self.robot, self.limits, self.x0, self.xf = robot, np.asarray(limits, float), x0, xf
+        self.cfg, self.sim, self.cubic = cfg, sim, cubic
+        self.n = robot.nq
+        self.clock: dict[str, float] = {}
+        self._mark = time.perf_counter()
+        self.xs = DirectOCP.state_scale(x0, xf, max(time_estimate(robot, x0, xf, self.limits), 1e-300))
+        self.starts: dict[int, dict] = {}
+        self._refined: dict[int, Refined] = {}
+        self._checks: dict[int, Any] = {}
+        self._plans: dict[Any, PlanCandidate] = {}
+
+    # ---- bookkeeping --------------------------------------------------------------------------
+    def lap(self, name: str) -> None:
+        """Add the time since the last lap to ``clock[name]`` (for the benchmarks' breakdown)."""
+        now = time.perf_counter()
+        self.clock[name] = self.clock.get(name, 0.0) + now - self._mark
+        self._mark = now
+
+    def _refine(self, structure: Structure) -> Refined:
+        c = self.cfg
+        return refine(self.robot, self.x0, self.xf, self.limits, structure, steps=c.refine_steps, tol=c.refine_tol,
+                      max_step=c.refine_max_step, x_scale=self.xs, max_wall_time=c.max_wall_time)
+
+    def refined_from(self, i: int) -> Refined:
+        """The refinement of start i's structure (a pure function of the start), computed once."""
+        if i not in self._refined:
+            self._refined[i] = self._refine(self.starts[i]["structure"])
+        return self._refined[i]
+
+    def _check(self, refined: Refined):
+        from pipeline.optimal.pmp import verify_bang_bang
+
+        return verify_bang_bang(self.robot, self.x0, refined.structure, self.limits, xf=self.xf,
+                                rtol=self.cfg.verify_rtol, grid=self.cfg.pmp_grid)
+
+    def checked(self, i: int):
+        """Pontryagin's check of ``refined_from(i)``, computed once."""
+        if i not in self._checks:
+            self._checks[i] = self._check(self._refined[i])
+        return self._checks[i]
+
+    # ---- step 1: multi-start -----------------------------------------------------------------
+    def _start(self, guess, ocp: DirectOCP, q0, qf, hint_U):
+        """One multi-start solve and its structure; runs in a forked worker."""
+        if guess == "cubic":  # the cubic needs nothing else: it fills a worker's idle time
+            try:
+                return cubic_min_time(self.robot, q0, qf, self.limits, hint_U)
+            except SolverError as exc:
+                return str(exc)
+        label, T0, X, U = guess
+        try:
+            d = ocp.solve(self.x0, self.xf, T0, X, U)
+        except SolverError as exc:
+            return {"guess": label, "status": f"error: {exc}"}
+        row = {"guess": label, "status": d.status, "iterations": d.iterations, "T_direct": d.T,
+               "wall_time_s": d.wall_time, "direct": d}
+        if d.success:
+            st = detect(d, self.limits, sat_tol=self.cfg.saturation_tol, max_transition=self.cfg.max_transition)
+            row.update(structure=st, pattern=pattern(st.signs), bang_bang=st.bang_bang)
+        return row
+
+    def _idle(self, done: dict, n_items: int) -> None:
+        """The parent's wait for the other workers: refine, check and integrate its own best
+        start ahead of time (usually the structure that wins; if not, only idle time was spent)."""
+        # item k of the pool is start k, or k - 1 behind the cubic at item 1
+        mine = {k - (self.cubic and k > 1): r for k, r in done.items()
+                if isinstance(r, dict) and r.get("bang_bang") and self.cfg.refine}
+        if not mine or len(done) == n_items:  # serial: nothing to overlap
+            return
+        i = min(mine, key=lambda k: (mine[k]["T_direct"], k))
+        self.starts[i] = mine[i]
+        if self.refined_from(i).success:
+            if self.cfg.pmp_check:
+                self.checked(i)
+            self.plan_for(self._refined[i], key=i)
+
+    def multistart(self, q0, qf) -> tuple[list[dict], float | str | None]:
+        """Every initial guess solved on the coarse grid: (rows in guess order, cubic T or why not)."""
+        c = self.cfg
+        try:
+            ocp = DirectOCP(self.robot, self.limits, N=c.grid, M=c.rk_steps, tol=c.ipopt_tol, max_iter=c.max_iter,
+                            hessian=c.hessian, max_wall_time=c.max_wall_time)
+        except (RuntimeError, SolverError) as exc:
+            raise OptimalFailed(f"could not build the direct OCP: {exc}") from None
+        self.lap("build_direct_nlp")
+        guesses = initial_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, c.multistart)
+        workers = available_workers(c.workers)
+        if self.n == 1:  # a fork costs ~10 ms (copy-on-write faults), more than the few-ms solves of one joint
+            workers = 1
+        # the cubic second: a worker that is not the parent usually takes it, and the parent, which
+        # does the speculative work above at the end, carries the longest chain
+        items = guesses[:1] + (["cubic"] if self.cubic else []) + guesses[1:]
+        done = fork_map(lambda g: self._start(g, ocp, q0, qf, guesses[0][1]), items, workers,
+                        timeout=c.max_wall_time * len(guesses) + 30.0, idle=lambda d: self._idle(d, len(items)))
+        cubic_T = done[1] if self.cubic else None
+        starts = [r for k, r in enumerate(done) if not (self.cubic and k == 1)]
+        self.starts.update(enumerate(starts))
+        # with workers, this includes the parent's refinement, PMP check and plan of its own best
+        # start, done while the other workers finish (the later laps then find them computed)
+        self.lap("multistart_direct")
+        return starts, cubic_T
+
+    # ---- step 2: refinement ------------------------------------------------------------------
+    def refine_candidates(self, starts: list[dict]) -> None:
+        """Refine each distinct structure whose direct T is within refine_margin of the best (the
+        direct T over-estimates every structure's optimum by about the same O(T/N) amount), from
+        the first start (in guess order) that found it; the rows get T_refined / refined_from."""
+        c = self.cfg
+        solved = [i for i, r in enumerate(starts) if r.get("structure") is not None]
+        best_direct = min((starts[i]["T_direct"] for i in solved), default=np.inf)
+        source: dict[str, int] = {}  # pattern -> index of the start it is refined from
+        for i in solved:
+            r = starts[i]
+            if not (r["bang_bang"] and c.refine):
+                continue
+            if r["T_direct"] > best_direct * (1 + c.refine_margin):
+                r["T_refined"] = None
+                r["note"] = f"not refined: direct T {100 * (r['T_direct'] / best_direct - 1):.2f} % above the best"
+                continue
+            source.setdefault(r["pattern"], i)
+            rf = self.refined_from(source[r["pattern"]])
+            r.update(T_refined=rf.T if rf.success else None, refined=rf, refined_from=source[r["pattern"]])
+        self.lap("refine")
+
+    # ---- step 3: selection -------------------------------------------------------------------
+    def select(self, starts: list[dict], notes: list[str]):
+        """(refined or None, direct solution, structure, index of the refined start or None)."""
+        good = [r for r in starts if r.get("direct") is not None and r["direct"].success]
+        if not good:
+            msgs = "; ".join(f"{r['guess']}: {r['status']}" for r in starts)
+            raise OptimalFailed(f"direct OCP did not converge from any of {len(starts)} guesses ({msgs})", starts)
+        with_ref = [r for r in good if r.get("refined") is not None and r["refined"].success]
+        best_direct = min(good, key=lambda r: r["direct"].T)
+        best_ref = min(with_ref, key=lambda r: r["refined"].T) if with_ref else None
+        # a non-bang-bang direct solution wins only if it is clearly faster: its T carries the grid's
+        # error and IPOPT's constraint tolerance summed over the gaps (on a fine grid it can dip below
+        # the exact bang-bang optimum by 1e-5 relative, as N = 800 on exercise 8 does)
+        if best_ref is not None and (best_direct["bang_bang"] or
+                                     best_ref["refined"].T <= best_direct["direct"].T * (1 + self.cfg.refine_margin)):
+            bd = best_direct.get("refined")
+            if bd is not None and not bd.success:
+                notes.append(f"the refinement of the best direct structure {best_direct['pattern']} failed "
+                             f"(IPOPT {bd.status}); reported the best structure that refined, {best_ref['pattern']}")
+            return best_ref["refined"], best_ref["direct"], best_ref["structure"], best_ref["refined_from"]
+        # no (better) bang-bang structure: never force one; re-solve the direct OCP on a finer grid
+        structure, coarse = best_direct["structure"], best_direct["direct"]
+        N = max(self.cfg.fallback_grid, self.cfg.grid)
+        try:
+            direct = self.finer_direct(coarse)
+            notes.append((f"not bang-bang: {structure.message}" if not structure.bang_bang else
+                          "the bang-bang refinement failed") +
+                         f"; reported the direct solution re-solved on a {N}-interval grid "
+                         f"(T {coarse.T:.10g} -> {direct.T:.10g} s), switch times not defined")
+        except SolverError as exc:
+            direct = coarse
+            notes.append(f"not bang-bang and the finer direct solve failed ({exc}); kept the coarse grid solution")
+        return None, direct, structure, None
+
+    def finer_direct(self, coarse: DirectSolution) -> DirectSolution:
+        """The direct OCP on ``fallback_grid`` intervals (at least the multi-start grid),
+        warm-started from a coarse solution."""
+        c = self.cfg
+        N = max(c.fallback_grid, c.grid)
+        ocp = DirectOCP(self.robot, self.limits, N=N, M=c.rk_steps, tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter,
+                        hessian=c.hessian, max_wall_time=c.max_wall_time)
+        s_c, s_f = np.linspace(0, 1, len(coarse.X)), np.linspace(0, 1, N + 1)
+        X = np.column_stack([np.interp(s_f, s_c, coarse.X[:, j]) for j in range(coarse.X.shape[1])])
+        mid = (np.arange(N) + 0.5) / N
+        k = np.minimum((mid * len(coarse.U)).astype(int), len(coarse.U) - 1)
+        d = ocp.solve(self.x0, self.xf, coarse.T, X, coarse.U[k])
+        if not d.success:
+            raise SolverError(f"IPOPT {d.status}")
+        return d
+
+    # ---- step 4: the plan --------------------------------------------------------------------
+    def plan_for(self, refined: Refined | None, direct: DirectSolution | None = None, key: Any = None) -> PlanCandidate:
+        """The plan of the refined schedule (or of the direct solution): CVODES, restarted at
+        every switch, and its miss of the goal relative to the state scale; memoised by ``key``."""
+        if key is not None and key in self._plans:
+            return self._plans[key]
+        if refined is not None:
+            final = refined.structure
+            breaks = np.concatenate([[0.0], np.cumsum(final.durations)])
+            schedule = TorqueSchedule(breaks, final.signs * self.limits[None, :])
+            T, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
+        else:
+            schedule = TorqueSchedule(direct.t, direct.U)
+            T, method = direct.T, f"direct, N={len(direct.U)} (no bang-bang structure refined)"
+            switches = [[] for _ in range(self.n)]
+        reference = reference_from_schedule(self.robot, schedule, self.x0)
+        plan_in = Plan(None, schedule, reference)  # open loop: the schedule is all it needs
+        traj = run_law(self.robot, self.robot, plan_in, law="open_loop", x0=self.x0, sim=self.sim,
+                       label="plan (time-optimal)", rtol=self.cfg.verify_rtol)
+        residual = np.concatenate(traj.final()) - self.xf
+        out = PlanCandidate(schedule, T, switches, method, reference, traj, residual,
+                            float(np.max(np.abs(residual) / self.xs)))
+        if key is not None:
+            self._plans[key] = out
+        return out
+
+    def _accept(self, cand: PlanCandidate, starts: list[dict]) -> PlanCandidate:
+        if cand.miss > self.cfg.goal_tol:
+            raise OptimalFailed(f"the plan misses the goal: |x(T) - xf| / scale = {cand.miss:.2e} > "
+                                f"{self.cfg.goal_tol:g} (T = {cand.T:.6g} s, method {cand.method}); the integration "
+                                "of the schedule on the nominal model does not reach the state the shooting "
+                                "reached, so the plan cannot be trusted", starts)
+        return cand
+
+    # ---- step 5: maximum principle -----------------------------------------------------------
+    def verify(self, refined: Refined, source: int, starts: list[dict], notes: list[str]):
+        """(refined, PMP check, plan candidate or None): Pontryagin's check of the selected
+        optimum, and one round of pulse insertion where the switching functions ask for it."""
+        pmp = self.checked(source)
+        if not pmp.missed_switches:
+            return refined, pmp, None
+        trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches, 1e-3 * refined.T))
+        if not (trial.success and trial.T < refined.T - 1e-12):
+            return refined, pmp, None
+        notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
+                     f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
+        return trial, self._check(trial), self._accept(self.plan_for(trial), starts)
+
+    # ---- the whole solve ---------------------------------------------------------------------
+    def solve(self, q0, qf) -> OptimalSolution:
+        """Steps 1-5; raises OptimalFailed (with the multi-start rows) when no plan can be trusted."""
+        notes: list[str] = []
+        starts, cubic_T = self.multistart(q0, qf)
+        self.refine_candidates(starts)
+        refined, direct, structure, source = self.select(starts, notes)
+        # (measured: Pontryagin's check in a forked process beside the plan and the cubic is slower
+        # than in line, ~30 instead of ~20 ms, from copy-on-write faults; so it runs here)
+        cand = self._accept(self.plan_for(refined, direct, key=source), starts)
+        self.lap("plan_integration")
+        pmp = None
+        if refined is not None and self.cfg.pmp_check:
+            refined, pmp, newer = self.verify(refined, source, starts, notes)
+            cand = newer or cand
+            self.lap("pmp_check")
+        with_ref = [r for r in starts if r.get("refined") is not None and r["refined"].success
+                    and r.get("direct") is not None and r["direct"].success]
+        optima = sorted({r["pattern"]: r["refined"].T for r in with_ref}.items(), key=lambda kv: kv[1])
+        return OptimalSolution(cand, direct, structure, refined, pmp, starts, optima, cubic_T, notes, self.clock)

@@ -1,0 +1,55 @@
+"""The one strict-model base of every schema, the quantity type, and bounded value printing."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict
+
+from pipeline.spec.units import parse_quantity
+
+Quantity = Annotated[float, BeforeValidator(parse_quantity)]
+"""A float in SI units (radians for angles), written as a number or a string such as '45 deg'."""
+
+
+class Strict(BaseModel):
+    """Unknown keys are errors; validated models are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def short(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters, never building more than it prints.
+
+    Containers are walked item by item, so a huge list or string costs O(limit), not its size.
+    """
+    out: list[str] = []
+    budget = [limit + 1]
+
+    def emit(s: str) -> bool:
+        out.append(s[: budget[0]])
+        budget[0] -= len(s)
+        return budget[0] > 0
+
+    def walk(v: Any) -> bool:
+        if isinstance(v, str):
+            return emit(repr(v[:limit + 2]))
+        if isinstance(v, (list, tuple)):
+            if not emit("[" if isinstance(v, list) else "("):
+                return False
+            for k, x in enumerate(v):
+                if (k and not emit(", ")) or not walk(x):
+                    return False
+            return emit("]" if isinstance(v, list) else ")")
+        if isinstance(v, dict):
+            if not emit("{"):
+                return False
+            for k, (a, b) in enumerate(v.items()):
+                if (k and not emit(", ")) or not walk(a) or not emit(": ") or not walk(b):
+                    return False
+            return emit("}")
+        return emit(repr(v))
+
+    walk(value)
+    s = "".join(out)
+    return s if len(s) <= limit else s[: limit - 3] + "..."
