@@ -179,77 +179,133 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     Short pulses between two grid points (a double zero of phi_i) are not resolved.
     """
     n = robot.nq
-    nx = 2 * n
     x0 = np.asarray(x0, float).ravel()
     limits = np.asarray(limits, float).ravel()
-    if x0.shape != (nx,):
-        raise ValueError(f"x0: expected shape ({nx},), got {x0.shape}")
+    if x0.shape != (2 * n,):
+        raise ValueError(f"x0: expected shape ({2 * n},), got {x0.shape}")
     if limits.shape != (n,) or np.any(limits <= 0):
         raise ValueError(f"limits: expected {n} positive values, got {limits.tolist()}")
     if grid < 10:
         raise ValueError(f"grid: must be >= 10, got {grid}")
+    sc = _schedule(structure, limits, grid, n)
+    fns = _functions(robot)
+    atol = rtol * 1e-1
+    xb, Pb, samples = _state_and_transition(fns, sc, x0, rtol, atol)
+    final_err = None if xf is None else float(np.max(np.abs(xb[-1] - np.asarray(xf, float).ravel())))
+    mu, lam0, cond, normal, m_rows = _multiplier(fns, sc, xb, Pb)
+    vals, phi, Hg, Hs = _switching_functions(fns, sc, samples, mu, lam0)
+    mu, phi, sign_agreement = _orient(sc, phi, mu, lam0)
+
+    def phi_at(t, j):
+        """phi at t on phase j (t one of that phase's sample times, or its end: left limit); its
+        uses (|phi| at a switch, the sign change across one) do not depend on mu's orientation."""
+        if t == sc.breaks[j + 1]:
+            return np.array(fns.B(xb[j + 1], sc.U[j])).T @ (Pb[j + 1] @ mu)
+        ts_, ph_ = vals[j][0], vals[j][1]
+        return ph_[min(np.searchsorted(ts_, t), len(ts_) - 1)]
+
+    scale = np.max(np.abs(phi), axis=0)
+    singular = [i for i in range(n) if scale[i] <= 1e-14 * max(np.max(scale), 1e-300)]
+    scale = np.where(scale > 0, scale, 1.0)
+    res_sw = max([abs(phi_at(ts, j)[i]) / scale[i] for i, ts, j in sc.switches], default=0.0)
+    H_dev = float(np.max(np.abs(Hg))) if lam0 == 1.0 else float(np.max(np.abs(Hg)) / max(np.max(Hs), 1e-300))
+    missed, extra = _crossings(sc, phi, phi_at, n)
+    faults = _faults(sc, m_rows, normal, cond, singular, res_sw, H_dev, sign_agreement, missed, extra, final_err)
+    ok = not faults
+    kind = "normal" if lam0 == 1.0 else "abnormal"
+    ends = "goal not checked" if final_err is None else f"|x(T)-xf| {final_err:.1e}"
+    nx = 2 * n
+    square = len(sc.switches) + 1 == nx
+    summary = (f"{len(sc.switches)} switch conditions + H(T)=0 for {nx} unknowns (cond {cond:.3g}"
+               + ("; square: these hold by construction, the sign and goal tests discriminate" if square else "")
+               + f"), {kind} "
+               f"multiplier; max|phi(t_s)|/scale {res_sw:.1e}, max|H| {H_dev:.1e} on {grid} points, "
+               f"signs agree {100 * sign_agreement:.2f}% outside +-{sc.window:.2g} s of switches, "
+               f"{len(missed)} missed / {len(extra)} extra switches, {ends}")
+    message = ("PMP verified: " if ok else "PMP check FAILED (" + "; ".join(faults) + "): ") + summary
+    return PMPCheck(costate_final=np.array(mu), residual_switch=float(res_sw), hamiltonian_max_dev=H_dev,
+                    sign_agreement=sign_agreement, missed_switches=missed, extra_switches=extra, ok=ok,
+                    message=message, condition_number=cond, final_state_error=final_err, window=sc.window, T=sc.T)
+
+
+@dataclass(frozen=True)
+class _Schedule:
+    """The bang-bang schedule on its test grid: phases, switches and probe instants."""
+
+    signs: np.ndarray        # (J, n)
+    durations: np.ndarray    # (J,)
+    breaks: np.ndarray       # (J + 1,)
+    U: np.ndarray            # (J, n) torque on each phase
+    T: float
+    window: float            # half-width excluded around each switch in the sign test
+    tg: np.ndarray           # (grid,) test instants
+    phase_g: np.ndarray      # (grid,) phase of each test instant
+    switches: list           # (joint, t, phase ending at t)
+    sw_of: list              # per joint, its switch times
+    probes: list             # (t, phase): both sides of every switch, for the extra-switch test
+
+    @property
+    def J(self) -> int:
+        return len(self.durations)
+
+
+def _schedule(structure, limits, grid: int, n: int) -> _Schedule:
     signs, durations = _clean_phases(structure.signs, structure.durations)
     if signs.shape[1] != n:
         raise ValueError(f"structure.signs: expected {n} columns, got {signs.shape[1]}")
-    fns = _functions(robot)
     breaks = np.concatenate([[0.0], np.cumsum(durations)])
-    T = float(breaks[-1])
-    J = len(durations)
-    U = signs * limits[None, :]                      # (J, n) torque on each phase
-    atol = rtol * 1e-1
+    T, J = float(breaks[-1]), len(durations)
     window = max(2.0 * T / (grid - 1), 1e-6 * T)
     tg = np.linspace(0.0, T, grid)
-
-    def f(x, u):
-        return np.array(fns.f(x, u)).ravel()
-
-    def phase_of(t):
-        return int(min(max(np.searchsorted(breaks, t, side="right") - 1, 0), J - 1))
-
-    # switch instants per joint: (joint, t, phase ending at t)
-    switches = []
-    for j in range(J - 1):
-        for i in np.nonzero(signs[j + 1] != signs[j])[0]:
-            switches.append((int(i), float(breaks[j + 1]), j))
-    sw_of = [[ts for ii, ts, _ in switches if ii == i] for i in range(n)]
-    probes = []  # (t, phase): both sides of every switch, for the extra-switch test
-    for i, ts, j in switches:
-        near = [abs(ts - o) for o in sw_of[i] if o != ts] + [ts, T - ts]
-        d = min(window, 0.25 * min(near))
-        probes += [(ts - d, j), (ts + d, j + 1)]
-
-    # ---- state, forward, restarting at each switch:  x' = f(x, u_j) on [t_j, t_{j+1}] ----------
-    # CVODES in normalised time (one CasADi integrator per phase), then the state and the
-    # transition matrix together BACKWARDS from each phase end:  x' = f,  Phi' = -A^T Phi,
-    # Phi(T, T) = I; Phi is continuous at the switches (lambda is).
-    xb = [x0.copy()]
-    for j in range(J):
-        xb.append(_phase_end(fns, xb[-1], U[j], durations[j], rtol, atol))
-    xT = xb[-1]
-    final_err = None if xf is None else float(np.max(np.abs(xT - np.asarray(xf, float).ravel())))
-    P = np.eye(nx)
-    Pb = [None] * (J + 1)
-    Pb[J] = P
-    samples = {}  # phase -> (times, X (nx, m), Phi (m, nx, nx))
     phase_g = np.minimum(np.maximum(np.searchsorted(breaks, tg, side="right") - 1, 0), J - 1)
-    for j in reversed(range(J)):
-        tj = list(tg[phase_g == j]) + [t for t, jj in probes if jj == j]
+    switches = [(int(i), float(breaks[j + 1]), j) for j in range(J - 1) for i in np.nonzero(signs[j + 1] != signs[j])[0]]
+    sw_of = [[ts for ii, ts, _ in switches if ii == i] for i in range(n)]
+    probes = []
+    for i, ts, j in switches:
+        d = _probe_offset(ts, sw_of[i], T, window)
+        probes += [(ts - d, j), (ts + d, j + 1)]
+    return _Schedule(signs, durations, breaks, signs * limits[None, :], T, window, tg, phase_g, switches, sw_of, probes)
+
+
+def _probe_offset(ts: float, others: list, T: float, window: float) -> float:
+    near = [abs(ts - o) for o in others if o != ts] + [ts, T - ts]
+    return min(window, 0.25 * min(near))
+
+
+def _state_and_transition(fns, sc: _Schedule, x0, rtol, atol):
+    """State forward, restarting at each switch (x' = f(x, u_j) on [t_j, t_{j+1}]), then the state
+    and the transition matrix together BACKWARDS from each phase end (x' = f, Phi' = -A^T Phi,
+    Phi(T, T) = I; Phi is continuous at the switches, as lambda is), sampled on the test grid.
+    CVODES in normalised time, one CasADi integrator per phase."""
+    xb = [x0.copy()]
+    for j in range(sc.J):
+        xb.append(_phase_end(fns, xb[-1], sc.U[j], sc.durations[j], rtol, atol))
+    P = np.eye(2 * fns.nu)
+    Pb = [None] * (sc.J + 1)
+    Pb[sc.J] = P
+    samples = {}  # phase -> (times, X (nx, m), Phi (m, nx, nx))
+    for j in reversed(range(sc.J)):
+        tj = list(sc.tg[sc.phase_g == j]) + [t for t, jj in sc.probes if jj == j]
         tj = np.array(sorted(tj, reverse=True))
-        Xj, Phij, P = _phase_backward(fns, xb[j + 1], P, U[j], breaks[j + 1], durations[j], tj, rtol, atol)
+        Xj, Phij, P = _phase_backward(fns, xb[j + 1], P, sc.U[j], sc.breaks[j + 1], sc.durations[j], tj, rtol, atol)
         Pb[j] = P
         samples[j] = (tj, Xj, Phij)
+    return xb, Pb, samples
 
-    # ---- linear conditions on mu -----------------------------------------------------------
+
+def _multiplier(fns, sc: _Schedule, xb, Pb):
+    """mu = lambda(T) from the linear conditions phi_i(t_s) = 0 and H(T) = 0 (least squares,
+    equilibrated); an abnormal candidate (lambda0 = 0) when they are ill-conditioned.
+    Returns (mu, lambda0, condition number, normal?, number of conditions)."""
+    nx = 2 * fns.nu
     rows, rhs_ = [], []
-    for i, ts, j in switches:
-        xx, PP, uu = xb[j + 1], Pb[j + 1], U[j]        # left limit; df/du depends on x only
-        B = np.array(fns.B(xx, uu))
-        rows.append(B[:, i] @ PP)                      # phi_i(t_s) = B_i^T Phi(t_s, T) mu = 0
+    for i, ts, j in sc.switches:
+        B = np.array(fns.B(xb[j + 1], sc.U[j]))        # left limit; df/du depends on x only
+        rows.append(B[:, i] @ Pb[j + 1])               # phi_i(t_s) = B_i^T Phi(t_s, T) mu = 0
         rhs_.append(0.0)
-    rows.append(f(xT, U[-1]))                          # H(T) = 1 + f(x(T), u(T-))^T mu = 0
+    rows.append(np.array(fns.f(xb[-1], sc.U[-1])).ravel())   # H(T) = 1 + f(x(T), u(T-))^T mu = 0
     rhs_.append(-1.0)
-    A = np.array(rows)
-    b = np.array(rhs_)
+    A, b = np.array(rows), np.array(rhs_)
     rn = np.linalg.norm(A, axis=1)
     rn[rn == 0] = 1.0
     A, b = A / rn[:, None], b / rn
@@ -261,79 +317,77 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     cond = float(sv[0] / sv[-1]) if (m_rows >= nx and sv[-1] > 0) else float("inf")
     y, *_ = np.linalg.lstsq(As, b, rcond=None)
     mu = y / cn
-    normal = np.isfinite(cond) and cond <= COND_LIMIT
+    normal = bool(np.isfinite(cond) and cond <= COND_LIMIT)
     lam0 = 1.0
     if not normal and m_rows >= nx:
         # abnormal candidate: As v ~ 0  ->  phi_i(t_s) = 0 and mu^T f(x(T)) = 0 with lambda0 = 0
         v = np.linalg.svd(As)[2][-1] / cn
         mu, lam0 = v / np.linalg.norm(v), 0.0
+    return mu, lam0, cond, normal, m_rows
 
-    # ---- phi and H on the grid (and at the probes), vectorised over each phase's samples -------
-    vals = {}  # phase -> (times ascending, phi (m, n), H (m,), |lam||f| (m,))
+
+def _switching_functions(fns, sc: _Schedule, samples, mu, lam0):
+    """phi and H on the grid (and at the probes), vectorised over each phase's samples:
+    (per phase (times, phi, H, |lam||f|), phi (grid, n), H (grid,), |lam||f| (grid,))."""
+    nx, n, grid = 2 * fns.nu, fns.nu, len(sc.tg)
+    vals = {}
     phi, Hg, Hs = np.zeros((grid, n)), np.zeros(grid), np.zeros(grid)
     for j, (tj, Xj, Phij) in samples.items():
         if len(tj) == 0:
             continue
         lam = Phij @ mu                                            # (m, nx)
-        Fm = np.array(fns.f.map(len(tj))(Xj, np.repeat(U[j][:, None], len(tj), axis=1))).T   # (m, nx)
-        Bm = np.array(fns.B.map(len(tj))(Xj, np.repeat(U[j][:, None], len(tj), axis=1)))
+        Uj = np.repeat(sc.U[j][:, None], len(tj), axis=1)
+        Fm = np.array(fns.f.map(len(tj))(Xj, Uj)).T                # (m, nx)
+        Bm = np.array(fns.B.map(len(tj))(Xj, Uj))
         Bm = Bm.reshape(nx, n, len(tj), order="F").transpose(2, 0, 1)   # blocks [B_0 | B_1 ...] -> (m, nx, n)
         ph = np.einsum("mxn,mx->mn", Bm, lam)
         H = lam0 + np.einsum("mx,mx->m", lam, Fm)
         Hn = np.linalg.norm(lam, axis=1) * np.linalg.norm(Fm, axis=1)
         order = np.argsort(tj, kind="stable")
         vals[j] = (tj[order], ph[order], H[order], Hn[order])
-        on = np.nonzero(phase_g == j)[0]
-        k = np.searchsorted(vals[j][0], tg[on])                    # grid points are among tj
+        on = np.nonzero(sc.phase_g == j)[0]
+        k = np.searchsorted(vals[j][0], sc.tg[on])                 # grid points are among tj
         phi[on], Hg[on], Hs[on] = vals[j][1][k], vals[j][2][k], vals[j][3][k]
-    ug = U[phase_g]
+    return vals, phi, Hg, Hs
 
-    def phi_at(t, j):
-        """phi at t on phase j (t one of that phase's sample times, or its end: left limit)."""
-        if t == breaks[j + 1]:
-            return np.array(fns.B(xb[j + 1], U[j])).T @ (Pb[j + 1] @ mu)
-        ts_, ph_ = vals[j][0], vals[j][1]
-        return ph_[min(np.searchsorted(ts_, t), len(ts_) - 1)]
 
-    # mu may flip sign for the abnormal multiplier: take the orientation the signs prefer
-    mask = np.ones((grid, n), bool)
-    for i, ts, _ in switches:
-        mask[np.abs(tg - ts) <= window, i] = False
+def _orient(sc: _Schedule, phi, mu, lam0):
+    """(mu, phi, share of the grid where u = -umax sign(phi)) outside the switch windows; the
+    abnormal multiplier may flip sign: the orientation the signs prefer is taken."""
+    mask = np.ones(phi.shape, bool)
+    for i, ts, _ in sc.switches:
+        mask[np.abs(sc.tg - ts) <= sc.window, i] = False
+    ug = sc.U[sc.phase_g]
     agree = (np.sign(ug) == -np.sign(phi)) & mask
+    share = float(agree.sum() / max(mask.sum(), 1))
     if lam0 == 0.0:
         flipped = (np.sign(ug) == np.sign(phi)) & mask
         if flipped.sum() > agree.sum():
-            mu, phi, agree = -mu, -phi, flipped
-    sign_agreement = float(agree.sum() / max(mask.sum(), 1))
+            return -mu, -phi, float(flipped.sum() / max(mask.sum(), 1))
+    return mu, phi, share
 
-    scale = np.max(np.abs(phi), axis=0)
-    singular = [i for i in range(n) if scale[i] <= 1e-14 * max(np.max(scale), 1e-300)]
-    scale = np.where(scale > 0, scale, 1.0)
-    res_sw = 0.0
-    for i, ts, j in switches:
-        res_sw = max(res_sw, abs(phi_at(ts, j)[i]) / scale[i])
-    if lam0 == 1.0:
-        H_dev = float(np.max(np.abs(Hg)))
-    else:
-        H_dev = float(np.max(np.abs(Hg)) / max(np.max(Hs), 1e-300))
 
-    # ---- zero crossings of phi_i vs torque switches of joint i -----------------------------
+def _crossings(sc: _Schedule, phi, phi_at, n: int):
+    """Zero crossings of phi_i without a torque switch of joint i (missed), and switches of
+    joint i without a sign change of phi_i (extra)."""
     missed = []
     for i in range(n):
         s = np.sign(phi[:, i])
         for k in np.nonzero(s[:-1] * s[1:] < 0)[0]:
-            tc = tg[k] + (tg[k + 1] - tg[k]) * phi[k, i] / (phi[k, i] - phi[k + 1, i])
-            if not any(abs(tc - ts) <= window for ts in sw_of[i]):
+            tc = sc.tg[k] + (sc.tg[k + 1] - sc.tg[k]) * phi[k, i] / (phi[k, i] - phi[k + 1, i])
+            if not any(abs(tc - ts) <= sc.window for ts in sc.sw_of[i]):
                 missed.append((i, float(tc)))
     extra = []
-    for i, ts, j in switches:
-        near = [abs(ts - o) for o in sw_of[i] if o != ts] + [ts, T - ts]
-        d = min(window, 0.25 * min(near))
-        before, after = phi_at(ts - d, j), phi_at(ts + d, j + 1)
-        if np.sign(before[i]) * np.sign(after[i]) >= 0:
+    for i, ts, j in sc.switches:
+        d = _probe_offset(ts, sc.sw_of[i], sc.T, sc.window)
+        if np.sign(phi_at(ts - d, j)[i]) * np.sign(phi_at(ts + d, j + 1)[i]) >= 0:
             extra.append((i, ts))
+    return missed, extra
 
-    # ---- verdict ---------------------------------------------------------------------------
+
+def _faults(sc, m_rows, normal, cond, singular, res_sw, H_dev, sign_agreement, missed, extra, final_err) -> list[str]:
+    """Every necessary condition that does not hold, in words (empty: verified)."""
+    nx = 2 * len(sc.sw_of)
     faults = []
     if m_rows < nx:
         faults.append(f"only {m_rows} conditions for {nx} costate unknowns: mu not unique, "
@@ -342,8 +396,8 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
         faults.append(f"least squares ill-conditioned (cond {cond:.2e}): a nonzero abnormal multiplier "
                       "(lambda0 = 0) fits the switch and H(T) conditions; signs checked with it")
     if singular:
-        faults.append("phi vanishes identically for joint(s) "
-                      + ", ".join(str(i + 1) for i in singular) + " (singular arc?)")
+        faults.append("phi vanishes identically for joint(s) " + ", ".join(str(i + 1) for i in singular)
+                      + " (singular arc?)")
     if res_sw > SWITCH_TOL:
         faults.append(f"phi(t_s) residual {res_sw:.2e} > {SWITCH_TOL:g}")
     if H_dev > HAMILTONIAN_TOL:
@@ -357,21 +411,7 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
                       ", ".join(f"joint {i + 1} at {t:.6g} s" for i, t in extra))
     if final_err is not None and final_err > FINAL_STATE_TOL:
         faults.append(f"final state misses the goal by {final_err:.2e} > {FINAL_STATE_TOL:g}")
-    ok = not faults
-
-    kind = "normal" if lam0 == 1.0 else "abnormal"
-    ends = "goal not checked" if final_err is None else f"|x(T)-xf| {final_err:.1e}"
-    square = len(switches) + 1 == nx
-    summary = (f"{len(switches)} switch conditions + H(T)=0 for {nx} unknowns (cond {cond:.3g}"
-               + ("; square: these hold by construction, the sign and goal tests discriminate" if square else "")
-               + f"), {kind} "
-               f"multiplier; max|phi(t_s)|/scale {res_sw:.1e}, max|H| {H_dev:.1e} on {grid} points, "
-               f"signs agree {100 * sign_agreement:.2f}% outside +-{window:.2g} s of switches, "
-               f"{len(missed)} missed / {len(extra)} extra switches, {ends}")
-    message = ("PMP verified: " if ok else "PMP check FAILED (" + "; ".join(faults) + "): ") + summary
-    return PMPCheck(costate_final=np.array(mu), residual_switch=float(res_sw), hamiltonian_max_dev=H_dev,
-                    sign_agreement=sign_agreement, missed_switches=missed, extra_switches=extra, ok=ok,
-                    message=message, condition_number=cond, final_state_error=final_err, window=window, T=T)
+    return faults
 
 
 def _integrator(fns, backward: bool, m_grid, rtol, atol, with_phi: bool):
