@@ -42,8 +42,7 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT))  # tests.reference (independent solutions, numpy/scipy only)
 
 import robots  # noqa: E402  (benchmarks/robots.py)
-from timing import (PART_ORDER, breakdown, loadavg, machine, say, timed,  # noqa: E402
-                    timed_subprocess)
+from timing import PART_ORDER, breakdown, loadavg, machine, say, timed, timed_subprocess  # noqa: E402
 
 EXERCISES = ("exercise_06", "exercise_07", "exercise_08", "exercise_09")
 REFERENCE_MODULE = {"exercise_06": "one_link", "exercise_07": "mass_spring", "exercise_08": "planar_2r",
@@ -117,11 +116,11 @@ def with_grid(config, **optimal_changes):
 
 # ---- section 1: exercises ---------------------------------------------------------------------------
 def bench_exercises(args, report: dict):
-    from pipeline.optimal.baselines import toppra_along, toppra_straight
-    from pipeline.loading import load_problem
-    from pipeline.runner import run_problem
-
     import rockit_ocp
+
+    from pipeline.loading import load_problem
+    from pipeline.optimal.baselines import toppra_along, toppra_straight
+    from pipeline.runner import run_problem
 
     t0 = time.perf_counter()
     import rockit  # noqa: F401  (import cost measured once, excluded from the solve times)
@@ -536,6 +535,7 @@ def render_scaling(report) -> str:
 # ---- section 4: closed-loop simulation cost ----------------------------------------------------------
 def bench_simcost(args, report: dict):
     import simcost
+
     from pipeline.loading import load_problem
     from pipeline.stages import optimal
 

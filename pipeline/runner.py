@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 from functools import partial
 from typing import Callable, Iterable
 
+from pipeline.loading import LoadedProblem
 from pipeline.sim.plan import Plan
 from pipeline.spec.faults import InputError, PipelineError
-from pipeline.loading import LoadedProblem
 from pipeline.stages.result import PlanResult, StageResult, failed
 from pipeline.util.parallel import Forked, available_workers
 
@@ -103,7 +103,7 @@ class Result:
 
     @property
     def answers(self) -> dict:
-        """Every stage's answers, merged (keys of exercises.md)."""
+        """Every stage's answers, merged (keys listed in problems/README.md)."""
         out: dict = {}
         for r in self.stages.values():
             if r is not None:

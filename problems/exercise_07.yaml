@@ -2,7 +2,7 @@ title: "Exercise 7: mass-spring, time-optimal force, stiffness +10 %, computed-f
 source: "Chapter 15, Exercise 7 (stands in for Exercise 14.10, which we do not have); model (15.6) with c = 0; CTC (15.34)/(15.44)"
 notes:
   - "A time-optimal plan uses the full torque range, so it leaves no margin for feedback: computed torque without a limit exceeds it (see the peak torque), and the saturated law cannot correct fully."
-  - "Exercise 14.10 is not available; exercises.md fixes the stand-in: m x'' + k x = f with m = 1, k = 1, |f| <= 1, rest-to-rest x: 0 -> 0.5."
+  - "Exercise 14.10 is not available; problems/README.md fixes the stand-in: m x'' + k x = f with m = 1, k = 1, |f| <= 1, rest-to-rest x: 0 -> 0.5."
 assumptions:
   - "No damping (c = 0); SI units."
   - "The perturbed plant has k = 1.1 (stiffness +10 %); the controller and the plan use k = 1."

@@ -2,7 +2,7 @@ title: "Exercise 8: 2R planar arm, time-optimal torques, masses +10 %, computed-
 source: "Chapter 15, Exercise 8 (stands in for Exercise 13.20, which we do not have); 2R of Fig. 15.5 with point masses; CTC (15.34)"
 notes:
   - "A time-optimal plan uses the full torque range, so it leaves no margin for feedback: computed torque without a limit exceeds it (see the peak torque), and the saturated law cannot correct fully."
-  - "Exercise 13.20 is not available; exercises.md fixes the stand-in: point masses m1 = m2 = 1 kg at the link ends, l1 = l2 = 1 m, |Q1|, |Q2| <= 100 N m, rest-to-rest (0, 0) -> (pi/2, 0)."
+  - "Exercise 13.20 is not available; problems/README.md fixes the stand-in: point masses m1 = m2 = 1 kg at the link ends, l1 = l2 = 1 m, |Q1|, |Q2| <= 100 N m, rest-to-rest (0, 0) -> (pi/2, 0)."
   - "theta1 is measured from the x axis, theta2 relative to link 1; gravity acts along -y."
 assumptions:
   - "Point masses at the link ends (r_i = l_i, I_i = 0), no joint friction, g = 9.81 m/s^2."

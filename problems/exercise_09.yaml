@@ -2,7 +2,7 @@ title: "Exercise 9: PR planar arm, time-optimal force and torque, gravity +10 %,
 source: "Chapter 15, Exercise 9 (stands in for Exercise 14.13, which we do not have); PR arm; CTC (15.34)"
 notes:
   - "A time-optimal plan uses the full torque range, so it leaves no margin for feedback: computed torque without a limit exceeds it (see the peak torque), and the saturated law cannot correct fully."
-  - "Exercise 14.13 is not available; exercises.md fixes the stand-in: a prismatic joint d along the horizontal x axis carrying m1, a revolute joint on the slider with theta2 from the x axis, a point mass m2 at l2; m1 = m2 = 1 kg, l2 = 1 m, |F1| <= 100 N, |Q2| <= 100 N m, rest-to-rest (d, theta2): (0, 0) -> (1 m, pi/2)."
+  - "Exercise 14.13 is not available; problems/README.md fixes the stand-in: a prismatic joint d along the horizontal x axis carrying m1, a revolute joint on the slider with theta2 from the x axis, a point mass m2 at l2; m1 = m2 = 1 kg, l2 = 1 m, |F1| <= 100 N, |Q2| <= 100 N m, rest-to-rest (d, theta2): (0, 0) -> (1 m, pi/2)."
   - "Gravity acts along -y, so it loads only the revolute joint."
 assumptions:
   - "Point masses, no friction, nominal g = 9.81 m/s^2."

@@ -299,8 +299,8 @@ def test_place_pid_round_trip_and_printed_equation():
 
 def exercise4_system():
     """Exercise 4 as its problem file writes it (problems/exercise_04.yaml), parsed from text."""
-    from pipeline.analysis.expressions import ode_function
     from pipeline.loading import load_problem
+    from pipeline.spec.expressions import ode_function
 
     ode = load_problem("exercise_04").spec.stages.analysis[0]["ode"]
     return ode_function(ode["states"], ode["inputs"], ode["rhs"])

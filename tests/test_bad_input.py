@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.spec.faults import InfeasibleError, InputError
 from pipeline.loading import load_problem
+from pipeline.spec.faults import InfeasibleError, InputError
 
 ROOT = Path(__file__).resolve().parent.parent
 GOOD = (ROOT / "problems" / "exercise_06.yaml").read_text()

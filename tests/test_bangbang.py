@@ -49,8 +49,8 @@ def test_long_interior_arc_is_not_bang_bang():
 def test_stage_falls_back_to_a_finer_direct_solution_when_not_bang_bang(monkeypatch, tmp_path):
     """Force detect() to report an interior arc: the stage must not refine a structure, must
     re-solve the direct OCP on the fallback grid, and must say so."""
-    from pipeline.optimal import bangbang
     from pipeline.loading import load_problem
+    from pipeline.optimal import bangbang
     from pipeline.stages import optimal
     from tests.conftest import PROBLEMS
     from tests.reference import one_link

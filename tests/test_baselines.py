@@ -20,8 +20,8 @@ import pytest
 
 from pipeline.optimal import baselines as B
 from pipeline.robots.textbook import InvertedPendulum, Planar2R
-
-from tests.reference import one_link as _ref1, planar_2r as _ref2  # noqa: E402
+from tests.reference import one_link as _ref1  # noqa: E402
+from tests.reference import planar_2r as _ref2
 
 # independent references (scipy only): energy integral + quadrature, and shooting on the switch times
 T_STAR_ONE_LINK = _ref1.time_optimal()["T_star"]

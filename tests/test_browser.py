@@ -111,14 +111,18 @@ def _find_chromium() -> str | None:
     return None
 
 
+_MISSING = ("headless Chromium not found (looked at $CHROMIUM, `chromium` on PATH, /usr/bin/chromium); "
+            "install Debian's package: apt-get install chromium (.ci/run does)")
+# Outside CI a machine without Chromium skips these tests, with the reason shown by `pytest -ra`;
+# in CI ($CI set, as .ci/run does) they run and fail: there the report must be seen rendering.
+pytestmark = pytest.mark.skipif(_find_chromium() is None and not os.environ.get("CI"), reason=_MISSING)
+
+
 @pytest.fixture(scope="module")
 def chromium():
     exe = _find_chromium()
-    if exe is None:
-        msg = ("headless Chromium not found (looked at $CHROMIUM, `chromium` on PATH, /usr/bin/chromium); "
-               "install Debian's package: apt-get install chromium (.ci/run does)")
-        # never skipped: the report is only known to render if a real browser rendered it
-        pytest.fail(msg, pytrace=False)
+    if exe is None:  # only reached in CI (see pytestmark)
+        pytest.fail(_MISSING, pytrace=False)
     return exe
 
 

@@ -7,11 +7,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pipeline.spec.faults import ModelError
 from pipeline.robots import build_robot
 from pipeline.robots.chain import ChainRobot
 from pipeline.robots.pin_equivalents import pinocchio_equivalent
 from pipeline.robots.textbook import InvertedPendulum, MassSpringDamper, Pendulum, Planar2R, PlanarPR
+from pipeline.spec.faults import ModelError
 
 RTOL, ATOL = 1e-10, 1e-10  # both sides are exact up to rounding of O(1) quantities
 

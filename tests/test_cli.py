@@ -96,3 +96,36 @@ def test_rerun_replaces_atomically(tmp_path):
     assert main(["run", str(EX06), "--out", str(out), "-q"]) == 0
     assert not (out / "exercise_06" / "stale.txt").exists()
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
+def test_two_problems_with_one_stem_are_refused_before_anything_runs(tmp_path, capsys):
+    from pipeline.spec.resources import shipped_problem
+
+    text = shipped_problem("exercise_02").read_text()
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "p.yaml").write_text(text)
+    out = tmp_path / "out"
+    code = main(["run", str(tmp_path / "a" / "p.yaml"), str(tmp_path / "b" / "p.yaml"), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "writes results to 'p/'" in err and not out.exists()
+
+
+def test_out_that_is_a_file_is_refused_at_once(tmp_path, capsys):
+    f = tmp_path / "out"
+    f.write_text("not a folder")
+    assert main(["run", "exercise_02", "--out", str(f)]) == 2
+    assert "--out is an existing file" in capsys.readouterr().err
+    assert f.read_text() == "not a folder"
+
+
+def test_run_by_name_and_version(tmp_path, capsys):
+    from pipeline import __version__
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"pipeline {__version__}"
+    assert main(["run", "exercise_03", "--out", str(tmp_path), "-q"]) == 0
+    assert (tmp_path / "exercise_03" / "summary.json").is_file()
+    assert main(["run", "exercize_03", "--out", str(tmp_path / "x")]) == 2
+    assert "did you mean 'exercise_03'" in capsys.readouterr().err

@@ -44,9 +44,9 @@ def test_ctc_error_decays_as_critically_damped_closed_form(ex06, e0):
 def test_compiled_and_scipy_backends_agree(tmp_path):
     """The CVODES closed loop (one CasADi ODE) and scipy DOP853 with Python callbacks share no
     integration code; their answers for the 2R of exercise 8 agree to integrator tolerance."""
-    from tests.conftest import PROBLEMS, run_cached
     from pipeline.loading import load_problem
     from pipeline.runner import run_problem
+    from tests.conftest import PROBLEMS, run_cached
 
     text = (PROBLEMS / "exercise_08.yaml").read_text() + "config: {simulate: {backend: scipy}}\n"
     f = tmp_path / "exercise_08.yaml"

@@ -11,7 +11,7 @@ value that does NOT come from the pipeline:
 Every comparison carries an explicit rtol/atol and a comment saying where the expected value
 comes from.  All comparisons of one problem are collected and reported together (one failing
 key does not hide the others), and the test also fails if the problem produced an answer key
-that no check looked at, or if a key that ``exercises.md`` requires is missing.
+that no check looked at, or if a key that problems/README.md lists is missing.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ G = 9.81
 DEG = math.pi / 180
 
 # --------------------------------------------------------------------------------------------
-# the answer keys exercises.md requires ("Answer keys each exercise file must produce")
+# the answer keys problems/README.md lists per problem
 # --------------------------------------------------------------------------------------------
 _EX_0809 = ("T_star", "switch_times_q1", "switch_times_q2", "open_loop_final_error_q",
             "open_loop_final_error_qd", "open_loop_final_error_xy", "ctc_final_error_q",
@@ -123,7 +123,7 @@ class Answers:
         unchecked = sorted(set(self.a) - self.checked)
         msgs = list(self.failures)
         if missing:
-            msgs.insert(0, f"keys required by exercises.md missing: {missing}")
+            msgs.insert(0, f"keys listed in problems/README.md missing: {missing}")
         if unchecked:
             msgs.append(f"answer keys produced but not checked by this test: {unchecked}")
         if msgs:
@@ -405,7 +405,7 @@ def check_exercise_05(A, run, tmp_path):
             # the printed expansion, evaluated by sympy here, vs Pinocchio: round-off only
             A.fact(abs(val - Q_pin[i]) <= 1e-10 * (1 + abs(Q_pin[i])),
                    f"expanded {joint} at the sample = {val}, Pinocchio = {Q_pin[i]}")
-    # the report lists Example 394's misprints it corrects (exercises.md "Misprints")
+    # the report lists Example 394's misprints it corrects (declared under chapter.misprints)
     ids = {m.id for m in run.misprints}
     A.fact({"ex394_D11", "ex394_D22", "ex394_C12_C21"} <= ids and all(m.detected for m in run.misprints),
            f"Example 394 misprints not all listed/detected: {ids}")
@@ -769,7 +769,7 @@ def test_problem(problem_id, tmp_path):
 
 
 def test_every_exercise_has_required_keys_listed():
-    # exercise_01..10 all exist as problem files and each has its exercises.md key list here
+    # exercise_01..10 all exist as problem files and each has its key list here (problems/README.md)
     assert sorted(REQUIRED_KEYS) == [f"exercise_{i:02d}" for i in range(1, 11)]
     assert set(REQUIRED_KEYS) <= set(PROBLEM_IDS)
     assert set(CHECKS) == set(PROBLEM_IDS)

@@ -21,8 +21,8 @@ from typing import Any, Mapping
 import casadi as ca
 import numpy as np
 
-from pipeline.util.jsonify import to_json
 from pipeline.robots.textbook import InvertedPendulum, Pendulum, Planar2R
+from pipeline.util.jsonify import to_json
 
 #: Example 394 data (also exercise 5): massive links.
 EX394 = dict(m1=1.0, m2=1.0, l1=1.0, l2=1.0, r1=0.5, r2=0.5, I1=1 / 12, I2=1 / 12)

@@ -18,7 +18,6 @@ import casadi as ca
 import numpy as np
 
 
-
 def gains_for(spec, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """kP, kD, kI vectors (n,): from omega, xi by (15.40)-(15.41), or given directly."""
     vec = lambda v: np.full(n, float(v)) if np.isscalar(v) else np.asarray(v, float)  # noqa: E731

@@ -46,7 +46,6 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-
 # ---- thresholds of PMPCheck.ok (documented in verify_bang_bang) ----------------------------------
 SWITCH_TOL = 1e-6        # max |phi_i(t_s)| / max_t |phi_i(t)|
 HAMILTONIAN_TOL = 1e-6   # max_t |H(t)|  (H is dimensionless: 1 + lambda^T f)

@@ -39,7 +39,7 @@ def versions() -> dict:
 
 
 def summary_dict(result: Result) -> dict:
-    """The summary.json contract of exercises.md plus provenance; no wall times."""
+    """The summary.json contract (problems/README.md) plus provenance; no wall times."""
     p = result.problem
     stages = {}
     for name, r in result.stages.items():

@@ -60,8 +60,8 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from pipeline.spec.faults import ModelError
 from pipeline.robots.robot import Robot
+from pipeline.spec.faults import ModelError
 
 DEFAULT_GRAVITY = (0.0, -9.81, 0.0)
 LINK_KEYS = ("type", "axis", "origin", "rpy", "mass", "com", "inertia", "damping", "name")

@@ -17,9 +17,9 @@ The mass-spring-damper (15.6) has no equivalent: a spring is not a rigid-body el
 
 from __future__ import annotations
 
-from pipeline.spec.faults import ModelError
 from pipeline.robots.chain import ChainRobot
 from pipeline.robots.robot import Robot
+from pipeline.spec.faults import ModelError
 
 
 def _gravity(p):

@@ -20,8 +20,8 @@ import casadi as ca
 import numpy as np
 
 from pipeline.control.laws import law_sx
-from pipeline.spec.faults import SolverError
 from pipeline.sim.trajectory import Trajectory, sample_times
+from pipeline.spec.faults import SolverError
 
 
 @dataclass(frozen=True)

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.sim.casadi_backend import closed_loop, integrate
 from pipeline.control.laws import TrackingController
+from pipeline.sim.casadi_backend import closed_loop, integrate
 from pipeline.sim.plan import Plan
-from pipeline.util.jsonify import per_joint
 from pipeline.sim.scipy_backend import OpenLoop, simulate
+from pipeline.util.jsonify import per_joint
 
 
 def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(None, None, None), limits=None,

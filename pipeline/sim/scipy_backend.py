@@ -10,8 +10,8 @@ from typing import Protocol
 
 import numpy as np
 
-from pipeline.spec.faults import SolverError
 from pipeline.sim.trajectory import Trajectory, sample_times
+from pipeline.spec.faults import SolverError
 
 
 class Controller(Protocol):

@@ -6,9 +6,8 @@ from typing import Annotated, Literal, Union
 
 from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
-from pipeline.spec.faults import clean_loc, validation_faults
-
 from pipeline.spec.base import Quantity, Strict
+from pipeline.spec.faults import clean_loc, validation_faults
 
 
 class SecondOrderItem(Strict):
@@ -65,7 +64,7 @@ class OdeSpec(Strict):
 
     ``rhs`` holds one expression per state in the names of ``states`` and ``inputs``, with
     + - * / ^ (or **), parentheses, numbers, pi and the functions sin, cos, tan, exp, log, sqrt,
-    abs, tanh, sinh, cosh, atan, asin, acos. They are parsed, never executed (analysis.expressions).
+    abs, tanh, sinh, cosh, atan, asin, acos. They are parsed, never executed (spec.expressions).
     """
     states: list[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")]] = Field(min_length=1, max_length=64)
     inputs: list[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,31}$")]] = Field([], max_length=64)
@@ -75,7 +74,7 @@ class OdeSpec(Strict):
     def _sizes(self):
         if len(self.rhs) != len(self.states):
             raise ValueError(f"needs one rhs expression per state ({len(self.states)}), got {len(self.rhs)}")
-        from pipeline.analysis.expressions import check_expression
+        from pipeline.spec.expressions import check_expression
 
         for i, e in enumerate(self.rhs):
             check_expression(e, list(self.states) + list(self.inputs), where=f"rhs[{i}]")

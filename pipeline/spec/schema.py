@@ -13,6 +13,7 @@ from pydantic import Field, model_validator
 
 from pipeline.spec.base import Quantity, Strict
 
+
 # ---- robot, task, perturbation -------------------------------------------------------------------
 class RobotSpec(Strict):
     model: str = Field(description="textbook model name, 'chain' or 'urdf'")

@@ -94,7 +94,7 @@ def _pid_poles(it, ctx):
 
 def _linearize(it, ctx):
     if it.system == "ode":
-        from pipeline.analysis.expressions import ode_function
+        from pipeline.spec.expressions import ode_function
 
         f = ode_function(it.ode.states, it.ode.inputs, it.ode.rhs)
         u0 = it.u0 if it.u0 is not None else ([0.0] * len(it.ode.inputs) or None)

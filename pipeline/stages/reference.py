@@ -12,12 +12,12 @@ import time
 
 import numpy as np
 
-from pipeline.sim.casadi_backend import reference_from_cubic, reference_from_setpoints
 from pipeline.optimal.cubic import cubic_dense
+from pipeline.sim.casadi_backend import reference_from_cubic, reference_from_setpoints
 from pipeline.sim.plan import Plan
+from pipeline.sim.trajectory import Trajectory, from_dense
 from pipeline.stages.result import PlanResult, StageResult
 from pipeline.util.jsonify import per_joint
-from pipeline.sim.trajectory import Trajectory, from_dense
 
 
 class Feedforward:

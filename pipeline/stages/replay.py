@@ -11,8 +11,8 @@ import time
 
 import numpy as np
 
-from pipeline.spec.faults import SolverError
 from pipeline.sim.runs import error_curves, final_errors, run_law
+from pipeline.spec.faults import SolverError
 from pipeline.stages.result import SimulationResult, StageResult, failed
 from pipeline.util.jsonify import per_joint
 

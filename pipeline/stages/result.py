@@ -28,7 +28,7 @@ class StageResult:
         the report shows it and ``pipeline run --strict`` exits non-zero on it
     message : str                why it failed, or notes worth reading
     wall_time : float            s, the stage's own computation (goes to timing.json only)
-    answers : dict               answer keys this stage contributes (exercises.md names)
+    answers : dict               answer keys this stage contributes (named as in problems/README.md)
     summary : dict               JSON-able figures for summary.json (solver stats, errors ...)
     tables : dict                name -> (header list, rows list) for the report
     trajectories : dict          name -> Trajectory, for plots (not JSON)

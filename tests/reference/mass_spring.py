@@ -22,7 +22,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import fsolve
 
-from .one_link import Model, integrate_bang, simulate_ctc, simulate_open_loop, ctc_peak_torque
+from .one_link import Model, ctc_peak_torque, integrate_bang, simulate_ctc, simulate_open_loop
 
 M = 1.0
 K = 1.0

@@ -38,11 +38,20 @@ import functools
 import itertools
 
 import numpy as np
+from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve, minimize
 
-from .one_link import (ATOL, METHOD, RTOL, Model, bang_segments, ctc_peak_torque,
-                       integrate_bang, simulate_ctc, simulate_open_loop)
-from scipy.integrate import solve_ivp
+from .one_link import (
+    ATOL,
+    METHOD,
+    RTOL,
+    Model,
+    bang_segments,
+    ctc_peak_torque,
+    integrate_bang,
+    simulate_ctc,
+    simulate_open_loop,
+)
 
 G_ACC = 9.81
 M1 = M2 = 1.0

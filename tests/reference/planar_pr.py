@@ -36,8 +36,15 @@ import numpy as np
 from scipy.optimize import fsolve
 
 from .one_link import Model, ctc_peak_torque, simulate_ctc, simulate_open_loop
-from .planar_2r import (final_state, pmp_check, segments_of, solve_min_time,
-                        solve_pmp_polished, split_params, structure_string)
+from .planar_2r import (
+    final_state,
+    pmp_check,
+    segments_of,
+    solve_min_time,
+    solve_pmp_polished,
+    split_params,
+    structure_string,
+)
 
 G_ACC = 9.81
 G_PLANT = 10.791
