@@ -385,7 +385,8 @@ def stage_profile(problem_path: str, grid: int | None, multistart: int | None = 
     n = prob.robot.nq
     N = cfg.optimal.grid
     return {"status": res.status, "message": res.message, "wall": wall, "cpu": cpu, "parts": dict(parts),
-            "n": n, "N": N, "multistart": cfg.optimal.multistart, "nlp_vars": 1 + (N + 1) * 2 * n + N * n, "ode_instructions": prob.robot.fn.ode.n_instructions(),
+            "n": n, "N": N, "multistart": cfg.optimal.multistart, "nlp_vars": 1 + (N + 1) * 2 * n + N * n,
+            "ode_instructions": prob.robot.fn.ode.n_instructions(),
             "T": s.get("T_star"), "T_direct": (s.get("direct") or {}).get("T"), "method": s.get("method"),
             "pattern": s.get("pattern"), "bang_bang": s.get("bang_bang"),
             "pmp_ok": (s.get("pmp") or {}).get("ok"),

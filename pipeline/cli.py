@@ -174,7 +174,7 @@ def _run(args) -> int:
             status = EXIT_INTERNAL
             continue
         say(f"    report    {folder / 'report.html'} ({result.wall_time:.2f} s)")
-        for name, r in result.stages.items():
+        for name, r in result.done.items():
             if r.status == "failed" or (r.status == "warning" and args.strict):
                 status = max(status, EXIT_STAGE) if status != EXIT_INTERNAL else status
             if r.status != "ok":

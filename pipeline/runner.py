@@ -93,8 +93,13 @@ class Result:
         return self
 
     @property
+    def done(self) -> dict[str, StageResult]:
+        """The stages that have a result (all of them once ``finish`` ran), in run order."""
+        return {k: r for k, r in self.stages.items() if r is not None}
+
+    @property
     def ok(self) -> bool:
-        return all(r.ok for r in self.stages.values() if r is not None)
+        return all(r.ok for r in self.done.values())
 
     @property
     def status(self) -> str:
@@ -176,8 +181,9 @@ def run_problem(problem: LoadedProblem, progress: Progress | None = None, defer:
         if progress:
             progress(name, "running")
         t0 = time.perf_counter()
-        result.stages[name] = _run_stage(name, problem, inputs)
-        _tell(progress, name, result.stages[name], t0)
+        res = _run_stage(name, problem, inputs)
+        result.stages[name] = res
+        _tell(progress, name, res, t0)
         if name == "optimal" and not any(enabled(problem, b) for b in BACKGROUND):
             _start_misprints(result, parallel)  # they need nothing from the stages: share a core from here
     if not any(k == "misprints" or k in BACKGROUND for k in result.pending):

@@ -16,7 +16,7 @@ and become ``[re, im]`` pairs in :meth:`Misprint.to_dict`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import casadi as ca
 import numpy as np
@@ -618,7 +618,7 @@ def check_eq15_49(m_probe=2.0, c=0.5, k=4.0, kD=4.0, kP=3.0) -> list[Misprint]:
 
 
 # ---- registry -------------------------------------------------------------------------------------
-CHECKS = {
+CHECKS: dict[str, Callable[..., list[Misprint]]] = {
     "ex394_D11": check_ex394_D11, "ex394_D22": check_ex394_D22, "ex394_C12_C21": check_ex394_C,
     "eq15_48_roots": check_eq15_48, "ex395_jacobian": check_ex395_jacobian,
     "eq15_100_damping_sign": check_eq15_100, "ex02_rhs_sign": check_exercise_02,

@@ -40,7 +40,7 @@ _ENV.filters["tojson_pretty"] = lambda v: json.dumps(v, indent=2)
 
 def _context(run, summary: dict, figures: dict) -> dict:
     stages = []
-    for name, r in run.stages.items():
+    for name, r in run.done.items():
         stages.append({"name": name, "status": r.status, "message": r.message,
                        "tables": r.tables, "summary": summary["stages"][name]})
     return {"s": summary, "stages": stages, "figures": figures, "answers": summary["answers"],

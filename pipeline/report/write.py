@@ -23,7 +23,7 @@ PACKAGES = ("casadi", "pin", "toppra", "ruckig", "osqp", "numpy", "scipy", "pyda
 
 
 def versions() -> dict:
-    out = {"python": platform.python_version()}
+    out: dict[str, str | None] = {"python": platform.python_version()}
     for p in PACKAGES:
         try:
             out[p] = metadata.version(p)
@@ -42,7 +42,7 @@ def summary_dict(result: Result) -> dict:
     """The summary.json contract (problems/README.md) plus provenance; no wall times."""
     p = result.problem
     stages = {}
-    for name, r in result.stages.items():
+    for name, r in result.done.items():
         stages[name] = {"status": r.status, "message": r.message,
                         **{k: v for k, v in r.summary.items() if k != "timing"}}
     return to_json({

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+import typing
+from typing import Annotated, Any, Literal, Union
 
 from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
@@ -155,8 +156,10 @@ def validate_items(items: list[dict]) -> list[tuple[str, str]]:
         return validation_faults(exc, _fields_at, _locate, prefix="stages.analysis")
 
 
-def _models() -> dict[str, type]:
-    return {m.model_fields["kind"].annotation.__args__[0]: m for m in AnalysisItem.__origin__.__args__}
+def _models() -> dict[str, Any]:
+    """kind -> item model, read off the discriminated union."""
+    union = typing.get_args(AnalysisItem)[0]
+    return {typing.get_args(m.model_fields["kind"].annotation)[0]: m for m in typing.get_args(union)}
 
 
 def _locate(loc: tuple) -> tuple:

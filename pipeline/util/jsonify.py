@@ -16,7 +16,8 @@ def to_json(v: Any) -> Any:
     if isinstance(v, np.ndarray):
         return [to_json(x) for x in v.tolist()]
     if isinstance(v, (complex, np.complexfloating)):
-        return [float(np.real(v)), float(np.imag(v))]
+        z = complex(v)
+        return [z.real, z.imag]
     if isinstance(v, (np.bool_, bool)):
         return bool(v)
     if isinstance(v, np.integer):
