@@ -47,8 +47,7 @@ class LoadedProblem:
         self.path, self.spec, self.config = path, spec, config
         self.id = id if id is not None else Path(str(path)).stem
         self.robot, self.plant, self.input_hash, self.resolved = robot, plant, input_hash, resolved
-        self.limits = None if spec.robot is None or spec.robot.torque_limits is None else \
-            np.asarray(spec.robot.torque_limits, float)
+        self.limits, self.limit_sources = torque_limits(spec, robot)
         if spec.task is not None and robot is not None:
             n = robot.nq
             self.q0 = np.asarray(spec.task.start.q, float)
@@ -66,6 +65,20 @@ class LoadedProblem:
 
     def __repr__(self) -> str:
         return f"<problem {self.id}: {self.spec.title[:60]!r}>"
+
+
+def torque_limits(spec: Problem, robot) -> tuple[np.ndarray | None, list[str]]:
+    """Torque limits per joint, and where each comes from: the problem file, else the URDF's
+    ``<limit effort>`` (a value of 0 there means "not given")."""
+    if spec.robot is None or robot is None:
+        return None, []
+    given = spec.robot.torque_limits
+    if given is not None:
+        return np.asarray(given, float), ["problem file"] * len(given)
+    urdf = getattr(robot, "urdf_limits", None) if spec.robot.model == "urdf" else None
+    if urdf is not None and np.all(urdf["torque"] > 0):
+        return np.asarray(urdf["torque"], float), ["URDF <limit effort>"] * robot.nq
+    return None, []
 
 
 def fields_at(model: type[BaseModel], loc) -> list[str]:
@@ -164,7 +177,7 @@ def _validate(spec: Problem, where: str):
     if faults:
         infeasible = all(m.startswith("infeasible") for _, m in faults)
         raise (InfeasibleError if infeasible else InputError)(where, faults)
-    if robot is not None and spec.task is not None and spec.robot.torque_limits is not None:
+    if robot is not None and spec.task is not None and torque_limits(spec, robot)[0] is not None:
         _check_holding(spec, robot, where)
     return robot, plant
 
@@ -187,14 +200,15 @@ def _check_stages(spec: Problem, robot, faults) -> None:
                 v = getattr(c, g)
                 if isinstance(v, list) and len(v) != robot.nq:
                     faults.append((f"stages.track.controllers[{i}].{g}", f"needs {robot.nq} value(s) (got {len(v)})"))
-            if c.saturate and spec.robot.torque_limits is None:
+            if c.saturate and torque_limits(spec, robot)[0] is None:
                 faults.append((f"stages.track.controllers[{i}].saturate", "needs robot.torque_limits"))
     if st.reference is not None and st.reference.setpoints and robot is not None:
         for i, sp in enumerate(st.reference.setpoints):
             if len(sp.q) != robot.nq:
                 faults.append((f"stages.reference.setpoints[{i}].q", f"needs {robot.nq} value(s) (got {len(sp.q)})"))
-    if spec.robot is not None and spec.robot.torque_limits is None and st.optimal is not None:
-        faults.append(("robot.torque_limits", "required by the optimal stage"))
+    if spec.robot is not None and robot is not None and torque_limits(spec, robot)[0] is None and st.optimal is not None:
+        faults.append(("robot.torque_limits", "required by the optimal stage" +
+                       (" (the URDF gives no <limit effort> for every joint)" if spec.robot.model == "urdf" else "")))
     if st.analysis is not None:
         from pipeline.spec.analysis_items import validate_items
 
@@ -229,7 +243,8 @@ def _build_robots(spec: Problem, path: Path, faults):
         faults.extend(bad)
         return None, None
     try:
-        robot = build_robot(r.model, r.params, chain=r.chain, urdf=r.urdf, base_dir=path.parent)
+        robot = build_robot(r.model, r.params, chain=r.chain, urdf=r.urdf, base_dir=path.parent,
+                            locked_joints=dict(r.locked_joints) or None)
     except ModelError as exc:
         faults.extend((key, line) for line in str(exc).splitlines() if line.strip())
         return None, None
@@ -260,6 +275,8 @@ _NONNEGATIVE = ("I", "r", "c", "k", "mass_scale")
 def _physical_faults(params: dict, prefix: str) -> list[tuple[str, str]]:
     out = []
     for k, v in params.items():
+        if not isinstance(v, (int, float)):
+            continue  # gravity (a vector), ee_frame (a name): checked by the model
         base = k.rstrip("0123456789")
         if base in _POSITIVE and not v > 0:
             out.append((f"{prefix}.{k}", f"must be > 0 (got {v:g})"))
@@ -299,7 +316,7 @@ def _check_task(spec: Problem, robot, faults):
 
 def _check_holding(spec: Problem, robot, path: str):
     """A rest state needs |G_i(q)| <= limit_i, or the arm cannot even hold it (15.33 with qd=qdd=0)."""
-    lim = np.asarray(spec.robot.torque_limits, float)
+    lim = torque_limits(spec, robot)[0]
     faults = []
     for side in ("start", "goal"):
         st = getattr(spec.task, side)

@@ -37,7 +37,8 @@ the last joint frame (an operational frame named ``ee``); without it the last jo
 
 Parameters (``params``) of a chain, all floats: ``m1 .. mN`` the link masses (defaults from the
 spec), ``mass_scale`` (default 1, multiplies every mass), ``g`` the gravity magnitude (default
-the spec's; the direction stays the spec's). A link whose mass changes keeps its centre of mass
+the spec's; the direction stays the spec's), ``payload`` (default 0: a point mass in kg held at the
+end-effector frame, the perturbation of a gripped part). A link whose mass changes keeps its centre of mass
 and has its rotational inertia scaled by the same ratio (same shape, denser material). As a
 convenience ``params`` may also hold ``gravity: [gx, gy, gz]``, which replaces the direction and
 sets ``g``.
@@ -198,6 +199,25 @@ def build_model(chain) -> tuple[pin.Model, int | None, np.ndarray, str]:
 
 
 # ---- symbolic RNEA ---------------------------------------------------------------------------
+def _reduced(model: pin.Model, locked: Mapping[str, float]) -> pin.Model:
+    """``model`` with the joints in ``locked`` frozen at the given values (pin.buildReducedModel)."""
+    unknown = [j for j in locked if not model.existJointName(j)]
+    if unknown:
+        names = list(model.names[1:])
+        hints = [difflib.get_close_matches(j, names, n=1) for j in unknown]
+        raise ModelError("\n".join(f"locked_joints: no joint named {j!r}" + (f", did you mean '{h[0]}'?" if h else
+                                    f" (joints: {', '.join(names)})") for j, h in zip(unknown, hints)))
+    q_ref = pin.neutral(model)
+    ids = []
+    for name, value in locked.items():
+        jid = model.getJointId(name)
+        if model.joints[jid].nq != 1:
+            raise ModelError(f"locked_joints: {name!r} has {model.joints[jid].nq} coordinates; only 1-DOF joints")
+        q_ref[model.joints[jid].idx_q] = float(value)
+        ids.append(jid)
+    return pin.buildReducedModel(model, sorted(ids), q_ref)
+
+
 def _joint_info(model: pin.Model):
     """Per joint: (kind, axis (3,)) read from the constant motion subspace S = [lin; ang]."""
     data = model.createData()
@@ -345,7 +365,7 @@ class ChainRobot(Robot):
         self._template = t
         nominal = [t.model.inertias[i].mass for i in range(1, t.model.njoints)]
         self.name = t.name
-        self.PARAMS = {"mass_scale": 1.0, "g": float(np.linalg.norm(t.model.gravity.linear)),
+        self.PARAMS = {"mass_scale": 1.0, "g": float(np.linalg.norm(t.model.gravity.linear)), "payload": 0.0,
                        **{f"m{i + 1}": m for i, m in enumerate(nominal)}}
         self._info = _joint_info(t.model)
         self.JOINTS = tuple(kind for kind, _ in self._info)
@@ -362,9 +382,13 @@ class ChainRobot(Robot):
             ratio = m / Y.mass if Y.mass > 0 else 1.0
             model.inertias[i] = pin.Inertia(m, Y.lever, Y.inertia * ratio)
         model.gravity.linear = self.params["g"] * t.gdir
+        self.ee_frame = t.ee_frame if t.ee_frame is not None else model.getFrameId(model.names[-1])
+        if self.params["payload"] > 0:  # a point mass held at the end-effector frame
+            frame = model.frames[self.ee_frame]
+            model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + pin.Inertia(
+                self.params["payload"], np.array(frame.placement.translation), np.zeros((3, 3)))
         self.model, self.data = model, model.createData()
         self.damping = np.array(t.damping, float)
-        self.ee_frame = t.ee_frame if t.ee_frame is not None else model.getFrameId(model.names[-1])
         self.planar = _is_planar(model, self._info)
 
     # ---- construction ------------------------------------------------------------------------
@@ -398,24 +422,28 @@ class ChainRobot(Robot):
 
     @classmethod
     def from_urdf(cls, path, params: Mapping | None = None, base_dir=None,
-                  ee_frame: str | None = None) -> "ChainRobot":
-        """Build from a URDF file via ``pin.buildModelFromUrdf`` (fixed joints merge into links).
+                  ee_frame: str | None = None, locked_joints: Mapping[str, float] | None = None) -> "ChainRobot":
+        """Build from a URDF file via ``pin.buildModelFromUrdf`` (fixed joints merge into links;
+        no meshes are read).
 
-        ``path`` is resolved against ``base_dir`` when relative. ``ee_frame`` (or
-        ``params['ee_frame']``) names the end-effector frame; default the model's last frame.
-        Gravity is Pinocchio's default ``[0, 0, -9.81]`` unless ``params['gravity']`` is given.
+        ``path`` is a file (relative to ``base_dir``) or ``example-robot-data:<subpath>``
+        (robots.urdf_source). ``ee_frame`` (or ``params['ee_frame']``) names the end-effector
+        frame; default the model's last frame. Gravity is Pinocchio's default ``[0, 0, -9.81]``
+        unless ``params['gravity']`` is given. ``locked_joints`` {joint name: value} are frozen
+        at that value through ``pin.buildReducedModel`` (e.g. a Panda's fingers). The file's
+        ``<limit effort velocity lower upper>`` are kept in :attr:`urdf_limits`.
         """
+        from pipeline.robots.urdf_source import resolve_urdf
+
         params, gravity = cls._split(params)
         ee_frame = params.pop("ee_frame", ee_frame)
-        path = os.fspath(path)
-        if base_dir is not None and not os.path.isabs(path):
-            path = os.path.join(os.fspath(base_dir), path)
-        if not os.path.isfile(path):
-            raise ModelError(f"urdf: file not found: {path}")
+        path = os.fspath(resolve_urdf(os.fspath(path), base_dir))
         try:
             model = pin.buildModelFromUrdf(path)
         except Exception as exc:  # pinocchio raises ValueError/RuntimeError with its message
             raise ModelError(f"urdf: {path}: {exc}") from exc
+        if locked_joints:
+            model = _reduced(model, locked_joints)
         if ee_frame is None:
             fid = len(model.frames) - 1
         elif model.existFrame(ee_frame):
@@ -427,6 +455,41 @@ class ChainRobot(Robot):
                              + (f" (did you mean '{hint[0]}'?)" if hint else ""))
         name = model.name or os.path.splitext(os.path.basename(path))[0]
         return cls._make(model, fid, np.zeros(model.nv), name, params, gravity)
+
+    @property
+    def urdf_limits(self) -> dict[str, np.ndarray]:
+        """The model's own limits per joint (from a URDF's ``<limit>``; Pinocchio's defaults,
+        which are huge or zero, for a YAML chain): ``torque``, ``velocity``, ``lower``, ``upper``."""
+        m = self._template.model
+        return {"torque": np.array(m.effortLimit, float), "velocity": np.array(m.velocityLimit, float),
+                "lower": np.array(m.lowerPositionLimit, float), "upper": np.array(m.upperPositionLimit, float)}
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """Gravity vector (3,) in the world frame, m/s^2."""
+        return np.array(self.model.gravity.linear, float)
+
+    @property
+    def ee_frame_name(self) -> str:
+        return str(self.model.frames[self.ee_frame].name)
+
+    def gravity_free(self) -> bool:
+        """True if every joint moves orthogonally to gravity at every configuration: revolute
+        axes parallel to gravity (in the neutral pose, with all axes parallel) and no prismatic
+        joint along it; then G(q) = 0 and gravity plays no part."""
+        g = self.gravity
+        if np.linalg.norm(g) == 0:
+            return True
+        data = self.model.createData()
+        pin.forwardKinematics(self.model, data, pin.neutral(self.model))
+        gdir = g / np.linalg.norm(g)
+        for j in range(1, self.model.njoints):
+            kind, axis = self._info[j - 1]
+            world_axis = data.oMi[j].rotation @ axis
+            along = abs(float(world_axis @ gdir))
+            if (kind == "revolute" and along < 1 - 1e-9) or (kind == "prismatic" and along > 1e-9):
+                return False
+        return True
 
     def with_params(self, **changes) -> "ChainRobot":
         """The same model with changed masses/gravity (the perturbed plant)."""

@@ -9,18 +9,46 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import BeforeValidator, Field, model_validator
 
 from pipeline.spec.base import Quantity, Strict
+from pipeline.spec.units import parse_quantity
 
 
 # ---- robot, task, perturbation -------------------------------------------------------------------
+def _robot_params(v: Any) -> Any:
+    """Numbers (or quantities) per parameter; a chain/URDF robot also takes ``gravity`` (3
+    numbers, m/s^2) and ``ee_frame`` (a frame name)."""
+    if not isinstance(v, dict):
+        return v
+    out = {}
+    for k, x in v.items():
+        if k == "gravity":
+            if not isinstance(x, list) or len(x) != 3:
+                raise ValueError(f"params.gravity must be 3 numbers [gx, gy, gz] in m/s^2 (got {x!r:.60})")
+            out[k] = [parse_quantity(c) for c in x]
+        elif k == "ee_frame":
+            if not isinstance(x, str) or not x or len(x) > 200:
+                raise ValueError(f"params.ee_frame must be a frame name (got {x!r:.60})")
+            out[k] = x
+        else:
+            try:
+                out[k] = parse_quantity(x)
+            except ValueError as exc:
+                raise ValueError(f"params.{k}: {exc}") from None
+    return out
+
+
+RobotParams = Annotated[dict[str, Any], BeforeValidator(_robot_params)]
+
+
 class RobotSpec(Strict):
     model: str = Field(description="textbook model name, 'chain' or 'urdf'")
-    params: dict[str, Quantity] = {}
+    params: RobotParams = {}
     torque_limits: list[Annotated[Quantity, Field(gt=0)]] | None = None
     chain: list[dict[str, Any]] | dict[str, Any] | None = None  # links, or {links, gravity, ee, name}
-    urdf: str | None = None
+    urdf: str | None = Field(None, description="a URDF path, or example-robot-data:<subpath>")
+    locked_joints: dict[str, Quantity] = Field({}, description="URDF joints frozen at these values")
 
 
 class StateSpec(Strict):

@@ -42,11 +42,35 @@ def _verdict(sol: OptimalSolution) -> str:
     return "bang-bang, maximum principle verified" if sol.pmp.ok else "bang-bang, maximum principle NOT verified"
 
 
+PMP_METHOD = ("Pontryagin's minimum principle for min T s.t. |Q_i| <= Qmax_i: the costate lambda(t) = "
+              "Phi(t, T)^T mu integrated backwards (CVODES) along the refined schedule, mu from the switch "
+              "and H(T) = 0 conditions; checked: phi_i = B_i^T lambda vanishes at every switch of joint i, "
+              "Q_i = -Qmax_i sign(phi_i) on the test grid, H = 0 along the motion, no sign change of phi_i "
+              "without a switch (missed pulse) and none of a switch without one, goal reached")
+
+
+def certificate(sol: OptimalSolution) -> dict:
+    """Which necessary conditions of optimality were checked, whether they hold, and their residuals."""
+    c, pmp = sol.candidate, sol.pmp
+    if sol.refined is None:
+        return {"verified": False, "method": "none: a direct-grid solution has no switching structure to check",
+                "residuals": {"final_state_scaled": c.miss}}
+    if pmp is None:
+        return {"verified": False, "method": "not checked (config optimal.pmp_check is false)",
+                "residuals": {"final_state_scaled": c.miss}}
+    return {"verified": bool(pmp.ok), "method": PMP_METHOD,
+            "residuals": {"switching_function_at_switches": pmp.residual_switch,
+                          "hamiltonian_max_abs": pmp.hamiltonian_max_dev,
+                          "sign_agreement": pmp.sign_agreement, "missed_switches": len(pmp.missed_switches),
+                          "extra_switches": len(pmp.extra_switches), "final_state_scaled": c.miss,
+                          "condition_number": pmp.condition_number}}
+
+
 def _summary(sol: OptimalSolution, cfg, sim) -> dict:
     c, refined, direct, pmp = sol.candidate, sol.refined, sol.direct, sol.pmp
     return {
         "method": c.method, "T_star": c.T, "bang_bang": refined is not None,
-        "switch_times_defined": refined is not None, "verdict": _verdict(sol),
+        "switch_times_defined": refined is not None, "verdict": _verdict(sol), "certificate": certificate(sol),
         "structure_message": sol.structure.message,
         "pattern": pattern(refined.structure.signs) if refined is not None else None,
         "direct": {"T": direct.T, "grid": cfg.grid, "rk4_substeps": cfg.rk_steps, "iterations": direct.iterations,
