@@ -34,3 +34,4 @@ simulate:
 report:
   figures: true
   html: true
+  plan_rate: 1000       # Hz: plan.csv rows for a robot or simulator (each switch instant added, both sides)

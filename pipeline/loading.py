@@ -243,7 +243,12 @@ def _build_robots(spec: Problem, path: Path, faults):
         faults.extend(bad)
         return None, None
     try:
-        robot = build_robot(r.model, r.params, chain=r.chain, urdf=r.urdf, base_dir=path.parent,
+        params = dict(r.params)
+        if r.gravity is not None:
+            params["gravity"] = list(r.gravity)
+        if r.ee_frame is not None:
+            params["ee_frame"] = r.ee_frame
+        robot = build_robot(r.model, params, chain=r.chain, urdf=r.urdf, base_dir=path.parent,
                             locked_joints=dict(r.locked_joints) or None)
     except ModelError as exc:
         faults.extend((key, line) for line in str(exc).splitlines() if line.strip())

@@ -87,22 +87,40 @@ def _legend_below(fig, axes, ncol=3):
                bbox_to_anchor=(0.5, 0.0))
 
 
+MAX_COLUMNS = 4  # joints side by side; more joints wrap into further rows of panels
+
+
+def _joint_panels(n: int, kinds: int, height: float):
+    """(fig, axes array for _legend_below, panel(i, k) -> the axes of joint i, quantity k).
+
+    Up to MAX_COLUMNS joints are columns and the ``kinds`` quantities rows; a 6- or 7-joint arm
+    wraps into blocks of rows, so every panel stays readable."""
+    cols = min(n, MAX_COLUMNS)
+    blocks = -(-n // cols)
+    fig, axes = plt.subplots(kinds * blocks, cols, figsize=(WIDTH, height * blocks), squeeze=False,
+                             sharex="col" if blocks == 1 else False)
+    for j in range(n, blocks * cols):  # unused panels of the last block
+        for k in range(kinds):
+            axes[(blocks - 1) * kinds + k, j % cols].set_visible(False)
+    return fig, axes, lambda i, k: axes[(i // cols) * kinds + k, i % cols]
+
+
 def joint_paths(results, robot) -> str:
     """q and qd against time: plan, open loop, every controller, and the cubic for reference."""
     runs = _runs(results)
     n = robot.nq
-    fig, axes = plt.subplots(2, n, figsize=(WIDTH, 6.2), squeeze=False, sharex="col")
+    fig, axes, panel = _joint_panels(n, 2, 6.2)
     cubic = _plan(results).trajectories.get("cubic")
     for i in range(n):
         for row, attr in enumerate(("q", "qd")):
-            ax = axes[row, i]
+            ax = panel(i, row)
             for name, tr, st in runs:
                 ax.plot(tr.t, getattr(tr, attr)[:, i], **st)
             if cubic is not None:
                 ax.plot(cubic.t, getattr(cubic, attr)[:, i], color="0.55", lw=1.2, ls=":", label=cubic.label)
             sym = robot.joint_names[i] if row == 0 else f"d{robot.joint_names[i]}/dt"
             ax.set_ylabel(f"{sym} [{_unit(robot.JOINTS[i], row)}]")
-        axes[-1, i].set_xlabel("t [s]")
+        panel(i, 1).set_xlabel("t [s]")
     _legend_below(fig, axes)
     return _svg(fig)
 
@@ -111,9 +129,9 @@ def torques(results, robot, limits) -> str:
     """Q(t) of the plan and of every controller, with the limits drawn (if any)."""
     runs = [r for r in _runs(results) if r[0] != "open_loop"]
     n = robot.nq
-    fig, axes = plt.subplots(1, n, figsize=(WIDTH, 3.8), squeeze=False)
+    fig, axes, panel = _joint_panels(n, 1, 3.8)
     for i in range(n):
-        ax = axes[0, i]
+        ax = panel(i, 0)
         for name, tr, st in runs:
             ax.plot(tr.t, tr.Q[:, i], **st)
         if limits is not None:
@@ -137,9 +155,9 @@ def errors(results, robot) -> str:
         for k, (name, e) in enumerate(results["track"].errors.items()):
             tr = results["track"].trajectories[name]
             curves.append((_controller_style(k, tr.label), tr.t, e))
-    fig, axes = plt.subplots(1, n, figsize=(WIDTH, 3.8), squeeze=False)
+    fig, axes, panel = _joint_panels(n, 1, 3.8)
     for i in range(n):
-        ax = axes[0, i]
+        ax = panel(i, 0)
         top = max((np.max(np.abs(e[:, i])) for _, _, e in curves), default=1.0)
         floor = max(top * 1e-9, 1e-14)  # e(0) = 0 exactly; do not spend the axis on round-off
         for st, t, e in curves:
@@ -156,6 +174,8 @@ def cartesian(results, robot) -> str | None:
     runs = [r for r in _runs(results) if r[1].ee is not None]
     if not runs or robot.nq < 2:
         return None
+    if runs[0][1].ee.shape[1] == 3:
+        return _cartesian_3d(runs)
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
     for name, tr, st in runs:
         ax.plot(tr.ee[:, 0], tr.ee[:, 1], **st)
@@ -164,6 +184,20 @@ def cartesian(results, robot) -> str | None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     _legend_below(fig, [ax], ncol=2)
+    return _svg(fig)
+
+
+def _cartesian_3d(runs) -> str:
+    """A spatial end-effector path as its three projections (top, front, side views)."""
+    fig, axes = plt.subplots(1, 3, figsize=(WIDTH, 4.2), squeeze=False)
+    for ax, (a, b) in zip(axes[0], ((0, 1), (0, 2), (1, 2))):
+        for _, tr, st in runs:
+            ax.plot(tr.ee[:, a], tr.ee[:, b], **st)
+            ax.plot(tr.ee[-1, a], tr.ee[-1, b], "o", color=st["color"], ms=4)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel(f"{'xyz'[a]} [m]")
+        ax.set_ylabel(f"{'xyz'[b]} [m]")
+    _legend_below(fig, axes, ncol=2)
     return _svg(fig)
 
 
@@ -224,7 +258,10 @@ def all_figures(run, ready_only: bool = False, done: dict | None = None) -> dict
         if ("replay" in res and res["replay"].ok) or ("track" in res and res["track"].ok):
             jobs.append(("errors", (), "Position error |q - q_d| against time, log scale (open loop against "
                          "closed loop)", lambda: errors(res, p.robot)))
-        jobs.append(("cartesian", (), "End-effector path in the plane; dots mark the positions at the final time",
+        spatial = getattr(p.robot, "planar", True) is False
+        jobs.append(("cartesian", (), ("End-effector path: top (x-y), front (x-z) and side (y-z) views"
+                                       if spatial else "End-effector path in the plane")
+                     + "; dots mark the positions at the final time",
                      lambda: cartesian(res, p.robot)))
         if p.limits is not None and "baselines" in run.stages:
             jobs.append(("baselines", ("baselines",), "Free-path optimum against path-constrained (TOPP-RA) and "

@@ -53,6 +53,9 @@ def summary_dict(result: Result) -> dict:
         "misprints": [m.to_dict() for m in result.misprints],
         "resolved": p.resolved, "versions": versions(), "input_hash": p.input_hash,
         "robot": None if p.robot is None else p.robot.describe(),
+        "robot_info": None if p.robot is None else {
+            **p.robot.info(), "torque_limits": None if p.limits is None else list(p.limits),
+            "torque_limit_sources": p.limit_sources},
         "plant": None if p.plant is None else p.plant.describe(),
     })
 
@@ -87,6 +90,11 @@ def write_results(result: Result, out_dir: str | Path) -> Path:
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
         (tmp / "timing.json").write_text(json.dumps(timing_dict(result), indent=2) + "\n")
         render_report(result, summary, tmp, figures)
+        if result.plan is not None and result.problem.robot is not None:
+            from pipeline.report.plan_table import write_plan_csv
+
+            write_plan_csv(result.plan, result.problem.robot.joint_names, result.problem.config.report.plan_rate,
+                           tmp / "plan.csv")
         _replace(tmp, final, out_dir, result.problem.id)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -464,6 +464,15 @@ class ChainRobot(Robot):
         return {"torque": np.array(m.effortLimit, float), "velocity": np.array(m.velocityLimit, float),
                 "lower": np.array(m.lowerPositionLimit, float), "upper": np.array(m.upperPositionLimit, float)}
 
+    def info(self) -> dict:
+        out = super().info()
+        out.update(gravity=[float(v) for v in self.gravity], ee=f"origin of frame '{self.ee_frame_name}', "
+                   + ("x-y plane (2,)" if self.planar else "x, y, z in the base frame (3,), metres"))
+        if self.gravity_free():
+            out["warnings"] = ["every joint axis is parallel to gravity (or gravity is zero): G(q) = 0, the "
+                               "arm moves as if weightless; check params.gravity if that is not intended"]
+        return out
+
     @property
     def gravity(self) -> np.ndarray:
         """Gravity vector (3,) in the world frame, m/s^2."""

@@ -122,6 +122,17 @@ class Robot:
         ps = ", ".join(f"{k}={v:g}" for k, v in self.params.items())
         return f"{self.name}({ps})"
 
+    def info(self) -> dict:
+        """What the report states about the model: joints, their kinds, the end effector."""
+        out: dict = {"joints": list(self.joint_names), "kinds": list(self.JOINTS)}
+        if self.has_ee:
+            out["ee"] = "end of the last link, " + ("x-y plane (2,)" if self.nq > 1 and self._ee_dim() == 2 else
+                                                   "x, y, z (3,)" if self._ee_dim() == 3 else "(1,)")
+        return out
+
+    def _ee_dim(self) -> int:
+        return int(np.asarray(self.ee(np.zeros(self.nq))).size)
+
 
 class _Functions:
     """CasADi Functions of a model: D, H, G, fd, id, ode (state x = [q; qd]), ee."""

@@ -49,7 +49,9 @@ def final_errors(run, plan, plant, model) -> dict:
     qdes, qddes = plan.final()
     out = {"final_error_q": per_joint(q - qdes), "final_error_qd": per_joint(qd - qddes)}
     if plant.has_ee and plant.nq > 1:
-        out["final_error_xy"] = [float(v) for v in plant.ee(q) - model.ee(qdes)]
+        e = [float(v) for v in plant.ee(q) - model.ee(qdes)]
+        # planar arms answer in the x-y plane; spatial ones with the end-effector frame's origin (3,)
+        out["final_error_xy" if len(e) == 2 else "final_error_ee"] = e
     return out
 
 

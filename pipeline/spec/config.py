@@ -52,6 +52,7 @@ class SimulateConfig(Strict):
 class ReportConfig(Strict):
     figures: StrictBool
     html: StrictBool
+    plan_rate: PositiveFloat = Field(le=100000, description="Hz, rows of plan.csv (switch instants added)")
 
 
 class Config(Strict):

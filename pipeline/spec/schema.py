@@ -9,46 +9,40 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BeforeValidator, Field, model_validator
+from pydantic import Field, model_validator
 
 from pipeline.spec.base import Quantity, Strict
-from pipeline.spec.units import parse_quantity
 
 
 # ---- robot, task, perturbation -------------------------------------------------------------------
-def _robot_params(v: Any) -> Any:
-    """Numbers (or quantities) per parameter; a chain/URDF robot also takes ``gravity`` (3
-    numbers, m/s^2) and ``ee_frame`` (a frame name)."""
-    if not isinstance(v, dict):
-        return v
-    out = {}
-    for k, x in v.items():
-        if k == "gravity":
-            if not isinstance(x, list) or len(x) != 3:
-                raise ValueError(f"params.gravity must be 3 numbers [gx, gy, gz] in m/s^2 (got {x!r:.60})")
-            out[k] = [parse_quantity(c) for c in x]
-        elif k == "ee_frame":
-            if not isinstance(x, str) or not x or len(x) > 200:
-                raise ValueError(f"params.ee_frame must be a frame name (got {x!r:.60})")
-            out[k] = x
-        else:
-            try:
-                out[k] = parse_quantity(x)
-            except ValueError as exc:
-                raise ValueError(f"params.{k}: {exc}") from None
-    return out
-
-
-RobotParams = Annotated[dict[str, Any], BeforeValidator(_robot_params)]
-
-
 class RobotSpec(Strict):
+    """The robot. ``params`` holds the model's numeric parameters; a chain or URDF robot may also
+    give ``params.gravity`` ([gx, gy, gz], m/s^2) and ``params.ee_frame`` (a frame name), which
+    are kept in the fields of those names."""
+
     model: str = Field(description="textbook model name, 'chain' or 'urdf'")
-    params: RobotParams = {}
+    params: dict[str, Quantity] = {}
+    gravity: list[Quantity] | None = Field(None, min_length=3, max_length=3, description="m/s^2, base frame")
+    ee_frame: str | None = Field(None, min_length=1, max_length=200)
     torque_limits: list[Annotated[Quantity, Field(gt=0)]] | None = None
     chain: list[dict[str, Any]] | dict[str, Any] | None = None  # links, or {links, gravity, ee, name}
     urdf: str | None = Field(None, description="a URDF path, or example-robot-data:<subpath>")
     locked_joints: dict[str, Quantity] = Field({}, description="URDF joints frozen at these values")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _special_params(cls, data: Any) -> Any:
+        """Move params.gravity / params.ee_frame into their own fields (validated there)."""
+        if isinstance(data, dict) and isinstance(data.get("params"), dict):
+            params = dict(data["params"])
+            data = dict(data)
+            for key in ("gravity", "ee_frame"):
+                if key in params:
+                    if key in data:
+                        raise ValueError(f"give {key} once: under params or beside it, not both")
+                    data[key] = params.pop(key)
+            data["params"] = params
+        return data
 
 
 class StateSpec(Strict):

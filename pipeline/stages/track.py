@@ -67,8 +67,9 @@ def run(problem, inputs: dict, config) -> StageResult:
             entry["kI"] = per_joint(kI)
         summary[c.name] = entry
         answers.update({f"{c.name}_{k}": entry[k] for k in ("final_error_q", "final_error_qd", "peak_torque")})
-        if "final_error_xy" in errs:
-            answers[f"{c.name}_final_error_xy"] = errs["final_error_xy"]
+        for key in ("final_error_xy", "final_error_ee"):  # planar (2,) or spatial (3,) end-effector error
+            if key in errs:
+                answers[f"{c.name}_{key}"] = errs[key]
         trajectories[c.name] = traj
         errors[c.name] = e
         rows.append([c.name, desc, _fmt(errs["final_error_q"]), _fmt(errs["final_error_qd"]), _fmt(entry["peak_torque"]),

@@ -1,0 +1,53 @@
+"""plan.csv: the plan as a table for a robot controller or a simulator.
+
+One row per control instant at a stated rate (default 1 kHz, ``config.report.plan_rate``), plus
+two rows at every break of the plan (each switch instant): the left and the right limit, so the
+torque steps exactly where the optimum switches. Columns ``t, q_<joint>..., qd_<joint>...,
+qdd_<joint>..., tau_<joint>...`` with the model's joint names; SI units (rad or m, s, N m or N).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.sim.plan import Plan
+
+MAX_ROWS = 2_000_000  # 2e6 rows x 4n columns: a few hundred MB at most; refuse beyond
+
+
+def plan_rows(plan: Plan, joint_names, rate: float) -> tuple[list[str], list[list[float]]]:
+    """(header, rows) of the plan sampled at ``rate`` Hz with both sides of every break."""
+    traj, T = plan.trajectory, plan.T
+    count = int(math.floor(T * rate + 1e-9)) + 1
+    if count > MAX_ROWS:
+        raise ValueError(f"plan.csv would have {count} rows at {rate:g} Hz (> {MAX_ROWS}); lower report.plan_rate")
+    breaks = np.asarray(traj.breaks, float)
+    grid = np.arange(count) / rate
+    pieces = np.minimum(np.searchsorted(breaks, grid, side="right") - 1, len(breaks) - 2)
+    points = [(float(t), int(k)) for t, k in zip(grid, pieces) if not np.any(np.isclose(t, breaks[1:-1], rtol=0,
+                                                                                        atol=1e-12))]
+    for j in range(1, len(breaks) - 1):  # left and right limit at each interior break
+        points += [(float(breaks[j]), j - 1), (float(breaks[j]), j)]
+    if not np.isclose(grid[-1], T, rtol=0, atol=1e-12):
+        points.append((T, len(breaks) - 2))
+    points.sort()
+    names = list(joint_names)
+    header = ["t"] + [f"{p}_{n}" for p in ("q", "qd", "qdd", "tau") for n in names]
+    rows = []
+    for t, k in points:
+        q, qd, qdd = traj.at(t, k)
+        tau = np.asarray(plan.schedule(t, k), float).reshape(-1)
+        rows.append([t, *np.ravel(q), *np.ravel(qd), *np.ravel(qdd), *tau])
+    return header, rows
+
+
+def write_plan_csv(plan: Plan, joint_names, rate: float, path: Path) -> None:
+    header, rows = plan_rows(plan, joint_names, rate)
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows([[repr(float(v)) for v in r] for r in rows])

@@ -1,0 +1,128 @@
+"""URDF robots as they come (example-robot-data's UR5 and Panda), checked against Pinocchio
+itself and against the URDF text, plus the plan table for a robot or simulator."""
+
+from __future__ import annotations
+
+import csv
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pipeline.robots.chain import ChainRobot
+from pipeline.robots.urdf_source import resolve_urdf
+
+UR5 = "example-robot-data:ur_description/urdf/ur5_robot.urdf"
+PANDA = "example-robot-data:panda_description/urdf/panda.urdf"
+FINGERS = {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02}
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return ChainRobot.from_urdf(UR5, {"ee_frame": "tool0"})
+
+
+def test_casadi_dynamics_match_pinocchio_at_random_states(ur5):
+    # reference: Pinocchio's crba / rnea / aba on a model built independently from the same file
+    model = pin.buildModelFromUrdf(str(resolve_urdf(UR5)))
+    data = model.createData()
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q, qd, qdd, tau = (rng.uniform(-2, 2, 6) for _ in range(4))
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        np.testing.assert_allclose(np.array(ur5.fn.D(q)), M, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(np.array(ur5.fn.id(q, qd, qdd)).ravel(), pin.rnea(model, data, q, qd, qdd),
+                                   rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(np.array(ur5.fn.fd(q, qd, tau)).ravel(), pin.aba(model, data, q, qd, tau),
+                                   rtol=1e-9, atol=1e-8)
+
+
+@pytest.mark.parametrize("spec, locked", [(UR5, None), (PANDA, FINGERS)])
+def test_limits_are_the_urdf_files_own(spec, locked):
+    robot = ChainRobot.from_urdf(spec, {}, locked_joints=locked)
+    # reference: the <limit> elements read from the file's XML text
+    root = ET.parse(resolve_urdf(spec)).getroot()
+    limits = {j.get("name"): j.find("limit").attrib for j in root.iter("joint")
+              if j.get("type") in ("revolute", "prismatic")}
+    for i, name in enumerate(robot.joint_names):
+        lim = limits[name]
+        assert robot.urdf_limits["torque"][i] == pytest.approx(float(lim["effort"]), rel=0, abs=0)
+        assert robot.urdf_limits["velocity"][i] == pytest.approx(float(lim["velocity"]), rel=0, abs=0)
+        assert robot.urdf_limits["lower"][i] == pytest.approx(float(lim["lower"]), rel=0, abs=0)
+        assert robot.urdf_limits["upper"][i] == pytest.approx(float(lim["upper"]), rel=0, abs=0)
+
+
+def test_locked_fingers_reduce_the_panda_to_its_arm():
+    robot = ChainRobot.from_urdf(PANDA, {}, locked_joints=FINGERS)
+    assert robot.nq == 7 and all(n.startswith("panda_joint") for n in robot.joint_names)
+    # reference: gravity torques of the full 9-joint model with the fingers at the locked values
+    full = pin.buildModelFromUrdf(str(resolve_urdf(PANDA)))
+    q = np.array([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.4])
+    qf = np.concatenate([q, [0.02, 0.02]])
+    G_full = pin.computeGeneralizedGravity(full, full.createData(), qf)
+    np.testing.assert_allclose(robot.G(q), G_full[:7], rtol=1e-12, atol=1e-12)
+    with pytest.raises(Exception, match="did you mean 'panda_finger_joint1'"):
+        ChainRobot.from_urdf(PANDA, {}, locked_joints={"panda_finger_joint_1": 0.0})
+
+
+def test_payload_adds_the_point_mass_gravity_torque(ur5):
+    plant = ur5.with_params(payload=2.0)
+    q = np.array([0.4, -1.0, 1.2, -0.7, 0.9, 0.3])
+    # reference: a point mass m at the tool frame adds J_p(q)^T (-m g) to G (virtual work)
+    data = ur5.model.createData()
+    J = pin.computeFrameJacobian(ur5.model, data, q, ur5.ee_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+    expected = J.T @ (-2.0 * ur5.gravity)
+    np.testing.assert_allclose(plant.G(q) - ur5.G(q), expected, rtol=1e-10, atol=1e-10)
+
+
+def test_a_urdf_problem_needs_no_torque_limits_and_names_their_source(tmp_path):
+    import pipeline
+
+    doc = {"title": "UR5 hold", "source": "test", "robot": {"model": "urdf", "urdf": UR5,
+                                                             "params": {"ee_frame": "tool0"}},
+           "task": {"start": {"q": [0, -1.57, 0, -1.57, 0, 0]}, "goal": {"q": [0.01, -1.57, 0, -1.57, 0, 0]}},
+           "stages": {"analysis": [{"kind": "method_survey"}]}}
+    p = pipeline.load(doc)
+    np.testing.assert_array_equal(p.limits, [150, 150, 150, 28, 28, 28])  # ur5_robot.urdf <limit effort>
+    assert p.limit_sources == ["URDF <limit effort>"] * 6
+    doc["robot"]["torque_limits"] = [100] * 6
+    assert pipeline.load(doc).limit_sources == ["problem file"] * 6
+
+
+def test_gravity_free_urdf_is_flagged(tmp_path):
+    # a planar 2-link arm in the x-y plane with Pinocchio's gravity along -z: G(q) = 0 for all q
+    urdf = tmp_path / "flat.urdf"
+    link = ('<link name="{n}"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>'
+            '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>')
+    joint = ('<joint name="{n}" type="revolute"><parent link="{p}"/><child link="{c}"/><origin xyz="{x} 0 0"/>'
+             '<axis xyz="0 0 1"/><limit effort="10" velocity="1" lower="-3" upper="3"/></joint>')
+    urdf.write_text('<robot name="flat"><link name="base"/>' + link.format(n="l1") + link.format(n="l2")
+                    + joint.format(n="j1", p="base", c="l1", x=0) + joint.format(n="j2", p="l1", c="l2", x=1)
+                    + "</robot>")
+    robot = ChainRobot.from_urdf(urdf, {})
+    assert robot.gravity_free() and "parallel to gravity" in robot.info()["warnings"][0]
+    np.testing.assert_allclose(robot.G([0.3, 0.7]), [0, 0], atol=1e-12)
+    assert not ChainRobot.from_urdf(urdf, {"gravity": [0, -9.81, 0]}).gravity_free()
+
+
+def test_plan_csv_has_each_switch_on_both_sides(tmp_path):
+    import pipeline
+
+    result = pipeline.run("exercise_08")
+    folder = pipeline.write(result, tmp_path)
+    rows = list(csv.reader((folder / "plan.csv").open()))
+    assert rows[0] == ["t", "q_theta1", "q_theta2", "qd_theta1", "qd_theta2", "qdd_theta1", "qdd_theta2",
+                       "tau_theta1", "tau_theta2"]
+    data = np.array(rows[1:], float)
+    t = data[:, 0]
+    assert np.all(np.diff(t) >= 0) and t[0] == 0 and t[-1] == pytest.approx(result.plan.T, abs=0)
+    for i, times in enumerate(result.plan.switch_times):
+        for ts in times:
+            k = np.nonzero(t == ts)[0]
+            assert len(k) == 2, ts
+            # bang-bang: joint i's torque steps from one limit to the other (|dQ| = 2 x 100 N m)
+            assert abs(data[k[1], 7 + i] - data[k[0], 7 + i]) == pytest.approx(200.0, rel=1e-12)
+    grid = t[np.isclose(t * 1000, np.round(t * 1000), rtol=0, atol=1e-6)]
+    assert len(grid) == int(np.floor(result.plan.T * 1000)) + 1  # 1 kHz rows
