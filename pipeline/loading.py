@@ -161,6 +161,8 @@ def _validate(spec: Problem, where: str):
         _check_task(spec, robot, faults)
         _check_inertia(spec, robot, plant, faults)
     _check_stages(spec, robot, faults)
+    if spec.sweep is not None:
+        _check_sweep(spec, robot, faults)
     if faults:
         infeasible = all(m.startswith("infeasible") for _, m in faults)
         raise (InfeasibleError if infeasible else InputError)(where, faults)
@@ -212,6 +214,41 @@ def _check_stages(spec: Problem, robot, faults) -> None:
                 faults += [(f"chapter.misprints[{i}].args", msg) for msg in argument_faults(m.check, dict(m.args))]
     if not any(getattr(st, s) is not None for s in StagesSpec.model_fields):
         faults.append(("stages", "no stage to run (give optimal, reference, replay, track or analysis)"))
+
+
+def _did_you_mean(name: str, known: list[str]) -> str:
+    hint = difflib.get_close_matches(name, known, n=1)
+    return f", did you mean '{hint[0]}'?" if hint else f" (known: {', '.join(known) or 'none'})"
+
+
+def _check_sweep(spec: Problem, robot, faults) -> None:
+    """The sweep's parameters are the model's, its gain grid names the track controllers' settings."""
+    sw, st = spec.sweep, spec.stages
+    if robot is None or spec.task is None or (st.optimal is None) == (st.reference is None):
+        faults.append(("sweep", "needs a robot, a task and exactly one plan (stages.optimal or stages.reference)"))
+        return
+    if st.replay is None and st.track is None:
+        faults.append(("sweep", "needs stages.replay or stages.track to simulate the sampled plants"))
+    for k in sw.params:
+        if k not in robot.params:
+            faults.append((f"sweep.params.{k}", "not a parameter of the model" + _did_you_mean(k, list(robot.params))))
+    ctrls = {c.name: c for c in (st.track.controllers if st.track is not None else [])}
+    for name, settings in sw.gains.items():
+        if name not in ctrls:
+            faults.append((f"sweep.gains.{name}", "not a controller of stages.track" + _did_you_mean(name, list(ctrls))))
+            continue
+        used = [g for g in ("omega", "xi", "kP", "kD", "kI") if getattr(ctrls[name], g) is not None]
+        for g in settings:
+            if g not in used:
+                faults.append((f"sweep.gains.{name}.{g}", f"not a setting controller {name!r} gives" +
+                               _did_you_mean(g, used)))
+            elif g in ("omega", "kP") and 0 in settings[g]:
+                faults.append((f"sweep.gains.{name}.{g}", f"must be > 0 (got {settings[g]})"))
+    for name in sw.success.controllers or []:
+        if name not in ctrls:
+            faults.append(("sweep.success.controllers", f"unknown controller {name!r}" + _did_you_mean(name, list(ctrls))))
+    if sw.success.peak_torque_ratio is not None and spec.robot.torque_limits is None:
+        faults.append(("sweep.success.peak_torque_ratio", "needs robot.torque_limits"))
 
 
 def _build_robots(spec: Problem, path: Path, faults):

@@ -128,6 +128,50 @@ class ChapterSpec(Strict):
     misprints: list[MisprintCheckSpec] = []
 
 
+# ---- sweep (pipeline sweep: Monte-Carlo over the plant's parameters) -------------------------------
+class DistributionSpec(Strict):
+    """Exactly one distribution of a plant parameter, drawn with numpy's Generator(PCG64(seed))."""
+
+    uniform: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None   # [low, high]
+    normal: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None    # [mean, std]
+    lognormal: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None  # [mu, sigma] of log
+    choice: Annotated[list[float], Field(min_length=1)] | None = None                 # equally likely values
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("uniform", "normal", "lognormal", "choice") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of uniform, normal, lognormal, choice" +
+                             (f" (got {', '.join(given)})" if given else ""))
+        if self.uniform is not None and not self.uniform[0] <= self.uniform[1]:
+            raise ValueError(f"uniform needs [low, high] with low <= high, got {self.uniform}")
+        for k in ("normal", "lognormal"):
+            v = getattr(self, k)
+            if v is not None and not v[1] >= 0:
+                raise ValueError(f"{k} needs [mean, sigma] with sigma >= 0, got {v}")
+        return self
+
+
+class SuccessSpec(Strict):
+    """What a sample must meet, per controller: max |e_i(T)| and max_i peak |Q_i| / limit_i."""
+
+    final_error_q: Annotated[float, Field(gt=0)] | None = None
+    final_error_qd: Annotated[float, Field(gt=0)] | None = None
+    peak_torque_ratio: Annotated[float, Field(gt=0)] | None = None
+    controllers: list[str] | None = None   # default: every controller of stages.track (else the replay)
+
+
+class SweepSpec(Strict):
+    """``pipeline sweep``: the plan computed once, replay and track run on sampled plants."""
+
+    samples: Annotated[int, Field(ge=1, le=10_000_000)] = 100
+    seed: Annotated[int, Field(ge=0)] = 0
+    params: dict[str, DistributionSpec] = Field(min_length=1)
+    gains: dict[str, dict[str, Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=1)]]] = {}
+    success: SuccessSpec = SuccessSpec()
+    worst: Annotated[int, Field(ge=0, le=100)] = 5
+
+
 class Problem(Strict):
     title: str
     source: str
@@ -139,3 +183,4 @@ class Problem(Strict):
     stages: StagesSpec
     chapter: ChapterSpec = ChapterSpec()
     config: dict[str, Any] = {}
+    sweep: SweepSpec | None = None

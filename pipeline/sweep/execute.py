@@ -1,0 +1,230 @@
+"""Running the sweep's samples: in process, on a local dask cluster, or on an existing one.
+
+What travels to a worker is plain data: the problem as a JSON text, the parameter names, the
+sample rows (a numpy array) and their indices. Each worker process re-loads the problem with
+:func:`pipeline.load` and computes its plan once (cached per process, keyed by the text's hash):
+the plan stage is deterministic, so every process holds the same plan, and the samples were
+drawn in the parent beforehand. The answers never depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import os
+import sys
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from pipeline.spec.faults import ModelError
+
+Row = dict[str, Any]
+_CACHE: dict[str, tuple[Any, Any]] = {}   # per process: hash of the problem text -> (LoadedProblem, plan result)
+
+
+def worker_document(problem) -> dict:
+    """The problem as a plain dict for the workers: what the sampled runs need and nothing more.
+
+    The chapter's misprint checks and the baselines are dropped (they do not feed replay or
+    track) and the plan's multi-start runs serially (no forking inside a worker; the answer does
+    not depend on it).
+    """
+    from pipeline.spec.config import deep_merge
+
+    doc = copy.deepcopy(problem.resolved["problem"])
+    doc["chapter"] = {"misprints": []}
+    if doc["stages"].get("optimal") is not None:
+        doc["stages"]["optimal"]["baselines"] = []
+    doc["config"] = deep_merge(doc.get("config") or {}, {"optimal": {"workers": 1}})
+    return doc
+
+
+def plan_stage(problem) -> str:
+    return "optimal" if problem.spec.stages.optimal is not None else "reference"
+
+
+def prepared(text: str, problem_id: str) -> tuple[Any, Any]:
+    """(LoadedProblem, plan result) of a worker document, built once per process."""
+    key = hashlib.sha256(text.encode()).hexdigest()
+    if key not in _CACHE:
+        import pipeline
+        from pipeline.loading import load_problem
+        from pipeline.spec.faults import PipelineError
+
+        problem = load_problem(json.loads(text), id=problem_id)
+        stage = plan_stage(problem)
+        res = pipeline.run(problem, stages=[stage]).stages[stage]
+        if res is None or not res.ok:
+            raise PipelineError(f"the plan stage {stage} failed: {getattr(res, 'message', '')}")
+        _CACHE[key] = (problem, res)
+    return _CACHE[key]
+
+
+def _with_gains(spec, point: dict[str, dict[str, float]]):
+    """The problem spec with the grid point's controller settings."""
+    if not point or spec.stages.track is None:
+        return spec
+    ctrls = [c.model_copy(update=point.get(c.name, {})) for c in spec.stages.track.controllers]
+    track = spec.stages.track.model_copy(update={"controllers": ctrls})
+    return spec.model_copy(update={"stages": spec.stages.model_copy(update={"track": track})})
+
+
+def _norm(v) -> float:
+    return float(np.max(np.abs(np.atleast_1d(np.asarray(v, float)))))
+
+
+def evaluate(problem, plan_result, values: dict[str, float], point: dict[str, dict[str, float]]) -> tuple[str, str, Row]:
+    """Replay and track of one sampled plant: (status 'ok' | 'failed', reason, metrics).
+
+    Metrics per run (``open_loop`` and each controller): ``<run>_final_error_q`` and
+    ``_final_error_qd`` (max |.| over joints), per joint ``<run>_final_error_q_<i>`` (i from 1),
+    and for the controllers ``<run>_peak_torque_<i>`` and ``<run>_peak_torque_ratio``
+    (max_i peak |Q_i| / limit_i, when the robot has torque limits).
+    """
+    from pipeline.loading import _physical_faults
+    from pipeline.stages import replay, track
+
+    bad = _physical_faults(values, "params")
+    if bad:
+        return "failed", "; ".join(f"{k}: {m}" for k, m in bad), {}
+    try:
+        plant = problem.robot.with_params(**values)
+    except ModelError as exc:
+        return "failed", f"plant: {exc}", {}
+    light = copy.copy(problem)
+    light.plant, light.spec = plant, _with_gains(problem.spec, point)
+    inputs, metrics = {"plan": plan_result}, {}
+    st = light.spec.stages
+    for name, mod, on in (("replay", replay, st.replay), ("track", track, st.track)):
+        if on is None:
+            continue
+        res = mod.run(light, inputs, light.config)
+        if res.status == "failed" or (name == "track" and res.message):
+            return "failed", f"{name}: {res.message}", metrics
+        runs = ["open_loop"] if name == "replay" else [c.name for c in st.track.controllers]
+        for r in runs:
+            src = res.summary if name == "replay" else res.summary[r]
+            for k in ("final_error_q", "final_error_qd"):
+                v = np.atleast_1d(np.asarray(src[k], float))
+                metrics[f"{r}_{k}"] = _norm(v)
+                for i, x in enumerate(v, 1):
+                    metrics[f"{r}_{k}_{i}"] = float(x)
+            if name == "track":
+                peak = np.atleast_1d(np.asarray(src["peak_torque"], float))
+                for i, x in enumerate(peak, 1):
+                    metrics[f"{r}_peak_torque_{i}"] = float(x)
+                if problem.limits is not None:
+                    metrics[f"{r}_peak_torque_ratio"] = float(np.max(peak / problem.limits))
+    return "ok", "", metrics
+
+
+def run_batch(text: str, problem_id: str, names: list[str], values: np.ndarray, indices: np.ndarray,
+              points: list[dict[str, dict[str, float]]]) -> list[Row]:
+    """Every (sample, grid point) of one batch; a sample that fails is recorded with its reason."""
+    problem, plan_result = prepared(text, problem_id)
+    rows = []
+    for idx, vals in zip(indices, values):
+        sample = {k: float(v) for k, v in zip(names, vals)}
+        for g, point in enumerate(points):
+            try:
+                status, reason, metrics = evaluate(problem, plan_result, sample, point)
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except Exception as exc:  # one sample's failure never ends the sweep
+                status, reason, metrics = "failed", f"internal error: {type(exc).__name__}: {exc}", {}
+                if os.environ.get("PIPELINE_SWEEP_DEBUG"):
+                    traceback.print_exc()
+            rows.append({"sample": int(idx), "gain_point": g, "params": sample, "status": status,
+                         "reason": reason, "metrics": metrics})
+    return rows
+
+
+def batch_size(samples: int, workers: int, requested: int | None = None) -> int:
+    """Samples per task: ~4 tasks per worker, 1 ... 200 each (small enough to balance, big enough
+    that dask's per-task overhead stays small)."""
+    if requested is not None:
+        return max(int(requested), 1)
+    return int(min(200, max(1, math.ceil(samples / (4 * max(workers, 1))))))
+
+
+def usable_cores() -> int:
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:
+        return max(os.cpu_count() or 1, 1)
+
+
+@dataclass
+class Execution:
+    """Rows (one per sample and grid point, sorted) and how they were computed."""
+
+    rows: list[Row]
+    workers: int
+    batches: int
+    where: str
+    extra: dict = field(default_factory=dict)
+
+
+def execute(problem, names: list[str], values: np.ndarray, points: list[dict[str, dict[str, float]]], *,
+            workers: int | None = None, scheduler: str | None = None, batch: int | None = None,
+            quiet: bool = False, on_cluster: Callable[[Any], None] | None = None) -> Execution:
+    """Run every sample: ``workers=1`` in this process; else a dask LocalCluster of ``workers``
+    (default: the usable cores) single-threaded processes on 127.0.0.1; or the dask cluster at
+    ``scheduler`` (an address like ``tcp://127.0.0.1:8786``, or a scheduler file's path).
+
+    ``on_cluster(client)`` is called once the client is up (tests use it to kill a worker).
+    """
+    from tqdm import tqdm
+
+    text = json.dumps(worker_document(problem), sort_keys=True)
+    n = len(values)
+    idx = np.arange(n)
+    if scheduler is None and workers == 1:
+        bs = batch_size(n, 1, batch)
+        rows: list[Row] = []
+        with tqdm(total=n, desc=f"sweep {problem.id}", unit="sample", file=sys.stderr, disable=quiet) as bar:
+            for s in range(0, n, bs):
+                rows += run_batch(text, problem.id, names, values[s:s + bs], idx[s:s + bs], points)
+                bar.update(min(bs, n - s))
+        return Execution(rows, 1, math.ceil(n / bs) if n else 0, "in process")
+
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        k = workers or usable_cores()
+        cluster = LocalCluster(n_workers=k, threads_per_worker=1, processes=True, dashboard_address=None,
+                               host="127.0.0.1")
+        client = Client(cluster)
+        where = f"dask LocalCluster, {k} worker process(es) on 127.0.0.1"
+    else:
+        client = Client(scheduler_file=scheduler) if os.path.isfile(scheduler) else Client(scheduler)
+        where = f"dask cluster at {client.scheduler.address}"
+    try:
+        nw = max(len(client.scheduler_info().get("workers", {})), 1)
+        if on_cluster is not None:
+            on_cluster(client)
+        bs = batch_size(n, nw, batch)
+        futures = {client.submit(run_batch, text, problem.id, names, values[s:s + bs], idx[s:s + bs], points,
+                                 pure=False): min(bs, n - s) for s in range(0, n, bs)}
+        rows = []
+        with tqdm(total=n, desc=f"sweep {problem.id}", unit="sample", file=sys.stderr, disable=quiet) as bar:
+            for fut in as_completed(list(futures)):
+                rows += fut.result()
+                bar.update(futures[fut])
+        return Execution(sorted(rows, key=lambda r: (r["sample"], r["gain_point"])), nw, len(futures), where)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def flatten(rows: Iterable[Row]) -> list[Row]:
+    """Rows as flat dicts (the columns of samples.csv)."""
+    return [{"sample": r["sample"], "gain_point": r["gain_point"], **r["params"], "status": r["status"],
+             "reason": r["reason"], **r["metrics"]} for r in rows]
