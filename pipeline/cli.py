@@ -1,4 +1,5 @@
-"""Command line: ``pipeline run PROBLEM... [--out DIR]``, ``pipeline list``, ``pipeline --version``.
+"""Command line: ``pipeline run PROBLEM... [--out DIR]``, ``pipeline sweep PROBLEM``, ``pipeline list``,
+``pipeline --version``.
 
 PROBLEM is a file path or the name of a shipped problem (``pipeline list`` shows them).
 Exit status: 0 success; 2 invalid input (nothing written); 3 a stage failed (its report is
@@ -54,6 +55,20 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--strict", action="store_true", help="exit 3 also when a stage ends with a warning "
                                                           "(e.g. a failed maximum-principle check)")
     r.add_argument("--quiet", "-q", action="store_true", help="print only errors")
+    sw = sub.add_parser("sweep", help="Monte-Carlo over the plant parameters of a problem's sweep: section",
+                        description="Compute the plan once, then replay and track it on sampled plants; write "
+                                    "OUT/<problem>/sweep/{samples.csv, summary.json, report.md, report.html, "
+                                    "worst_<k>.yaml, timing.json}.")
+    sw.add_argument("file", metavar="PROBLEM", help="a problem YAML file with a sweep: section, or a shipped name")
+    sw.add_argument("--samples", type=int, default=None, metavar="N", help="override sweep.samples")
+    sw.add_argument("--seed", type=int, default=None, metavar="S", help="override sweep.seed")
+    sw.add_argument("--out", type=Path, default=Path("results"), metavar="DIR", help="output folder (default: results/)")
+    sw.add_argument("--workers", type=int, default=None, metavar="K",
+                    help="dask worker processes on 127.0.0.1 (default: usable cores; 1: in process, no dask)")
+    sw.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="an existing dask scheduler (tcp://host:port or a scheduler file)")
+    sw.add_argument("--quiet", "-q", action="store_true", help="no progress bar, print only errors")
+    sw.add_argument("--verbose", "-v", action="store_true", help="show tracebacks")
     ls = sub.add_parser("list", help="list the shipped problems and their titles",
                         description="List the shipped problems (or the *.yaml files of --dir) with their titles.")
     ls.add_argument("--dir", type=Path, default=None, help="folder of problem files (default: the shipped ones)")
@@ -66,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "list":
             return _list(args)
+        if args.command == "sweep":
+            return _sweep(args)
         return _run(args)
     except KeyboardInterrupt:
         print("interrupted; nothing half-written was left behind", file=sys.stderr)
@@ -106,6 +123,42 @@ def _list(args) -> int:
             title = "(unreadable)"
         print(clean(f"{name:<14} {title if isinstance(title, str) else '(no title)'}", 160))
     return EXIT_OK
+
+
+def _sweep(args) -> int:
+    """``pipeline sweep``: exit 0 ok, 2 invalid input, 3 the plan failed or a sample failed."""
+    from pipeline.loading import load_problem
+    from pipeline.spec.faults import InputError, PipelineError
+    from pipeline.sweep import sweep, write_sweep
+
+    faults = [] if args.samples is None or args.samples >= 1 else ["--samples must be >= 1"]
+    if args.workers is not None and args.workers < 1:
+        faults.append("--workers must be >= 1")
+    bad_out = _check_out(args.out)
+    faults += [bad_out] if bad_out else []
+    try:
+        problem = load_problem(args.file)
+        if problem.spec.sweep is None:
+            faults.append(f"{problem.path}: sweep: the problem has no sweep section")
+    except InputError as exc:
+        faults += exc.lines()
+    if faults:
+        for line in faults:
+            print(clean(line), file=sys.stderr)
+        return EXIT_INPUT
+    try:
+        res = sweep(problem, samples=args.samples, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
+                    quiet=args.quiet)
+    except PipelineError as exc:
+        print(clean(f"{problem.path}: {exc}"), file=sys.stderr)
+        return EXIT_STAGE
+    folder = write_sweep(res, args.out)
+    s = res.summary
+    if not args.quiet:
+        rate = "-" if s["success_rate"] is None else f"{s['success_rate']:.4f}"
+        print(clean(f"{problem.id}: {s['rows']} row(s), {s['failed']} failed, success rate {rate}; "
+                    f"{folder / 'report.html'} ({res.timing['samples_per_s']:.1f} samples/s)"), flush=True)
+    return EXIT_STAGE if s["failed"] else EXIT_OK
 
 
 def _load_all(args) -> tuple[list, list[str]]:

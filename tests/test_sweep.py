@@ -1,0 +1,212 @@
+"""pipeline sweep: samples independent of where they run, a degenerate sweep equal to the single
+run, failures recorded, statistics equal to numpy's on samples.csv, a killed worker losing nothing.
+
+Exercise 7 (1-DOF mass-spring, fast) carries a small sweep; every test uses 8-24 samples.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import pipeline
+from pipeline.spec.yaml_io import read_yaml
+from pipeline.sweep import sweep, write_sweep
+from pipeline.sweep.report import csv_text
+
+ROOT = Path(__file__).resolve().parent.parent
+PY = sys.executable
+
+
+def ex7_doc(**sweep_section) -> dict:
+    doc, _ = read_yaml(ROOT / "problems" / "exercise_07.yaml")
+    doc["sweep"] = {"samples": 12, "seed": 3, "params": {"k": {"uniform": [0.9, 1.2]}, "m": {"normal": [1.0, 0.02]}},
+                    "gains": {"ctc": {"omega": [10, 20]}}, "success": {"final_error_q": 0.01}, **sweep_section}
+    return doc
+
+
+def rows_of(text: str) -> list[dict]:
+    return list(csv.DictReader(io.StringIO(text)))
+
+
+@pytest.fixture(scope="module")
+def serial():
+    return sweep(pipeline.load(ex7_doc(), None), workers=1)
+
+
+def test_schema_rejects_unknown_param_with_hint():
+    doc = ex7_doc(params={"kk": {"uniform": [1, 2]}})
+    with pytest.raises(pipeline.InputError, match=r"sweep\.params\.kk: not a parameter of the model, did you mean 'k'"):
+        pipeline.load(doc)
+    with pytest.raises(pipeline.InputError, match=r"sweep.params.k"):
+        pipeline.load(ex7_doc(params={"k": {"uniform": [1, 2], "normal": [1, 0.1]}}))
+
+
+def test_samples_drawn_once_with_pcg64(serial):
+    # independent reference: the same Generator(PCG64(seed)) drawn by hand, in the file's order
+    rng = np.random.Generator(np.random.PCG64(3))
+    k, m = rng.uniform(0.9, 1.2, 12), rng.normal(1.0, 0.02, 12)
+    got = {(r["sample"], r["gain_point"]): r for r in serial.rows}
+    assert len(got) == 24  # 12 samples x 2 grid points
+    for i in range(12):
+        for g, omega in enumerate((10.0, 20.0)):
+            r = got[(i, g)]
+            assert (r["k"], r["m"], r["ctc.omega"]) == (k[i], m[i], omega)  # exact: same draws
+
+
+def test_same_rows_in_process_localcluster_and_external_cluster(serial, tmp_path):
+    """samples.csv identical for --workers 1, a 2-process LocalCluster, and a scheduler + worker
+    started as separate processes on 127.0.0.1."""
+    ref = csv_text(serial.rows)
+    local = sweep(pipeline.load(ex7_doc()), workers=2, batch=3)
+    assert csv_text(local.rows) == ref
+    sched_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    procs = []
+    try:
+        procs.append(subprocess.Popen([PY, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+                                       "--no-dashboard", "--scheduler-file", str(sched_file)], env=env,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        deadline = time.monotonic() + 30
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        procs.append(subprocess.Popen([PY, "-m", "distributed.cli.dask_worker", "--scheduler-file", str(sched_file),
+                                       "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"], env=env,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        from distributed import Client
+
+        with Client(scheduler_file=str(sched_file), timeout=30) as c:
+            c.wait_for_workers(1, timeout=30)
+            addr = c.scheduler.address
+        assert addr.startswith("tcp://127.0.0.1:")
+        remote = sweep(pipeline.load(ex7_doc()), scheduler=addr, batch=5)
+        assert csv_text(remote.rows) == ref
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def test_degenerate_sweep_equals_single_run_and_worst_file_reproduces(tmp_path):
+    doc = ex7_doc(samples=3, params={"k": {"choice": [1.1]}}, gains={})
+    res = sweep(doc, workers=1)
+    single = dict(doc, perturbation={"params": {"k": 1.1}})
+    del single["sweep"]
+    ans = pipeline.run(single, stages=["optimal", "replay", "track"]).answers
+    ans = {k: np.atleast_1d(v) for k, v in ans.items()}  # 1-DOF answers are scalars
+    for r in res.rows:
+        # the same stage code on the same plant: equal to the last bit (rtol = atol = 0)
+        assert r["open_loop_final_error_q_1"] == ans["open_loop_final_error_q"][0]
+        assert r["ctc_final_error_q_1"] == ans["ctc_final_error_q"][0]
+        assert r["ctc_final_error_qd_1"] == ans["ctc_final_error_qd"][0]
+        assert r["ctc_saturated_final_error_q_1"] == ans["ctc_saturated_final_error_q"][0]
+        assert r["ctc_peak_torque_1"] == ans["ctc_peak_torque"][0]
+    folder = write_sweep(res, tmp_path)
+    worst = folder / "worst_0.yaml"
+    wdoc, _ = read_yaml(worst)
+    assert "sweep" not in wdoc and wdoc["perturbation"]["params"] == {"k": 1.1}
+    again = pipeline.run(pipeline.load(worst), stages=["optimal", "replay", "track"]).answers
+    assert np.atleast_1d(again["ctc_final_error_q"])[0] == ans["ctc_final_error_q"][0]  # exact: the file reproduces the sample
+
+
+def test_failing_samples_recorded_and_sweep_goes_on(monkeypatch, tmp_path):
+    from pipeline.stages import track
+
+    real = track.run
+
+    def flaky(problem, inputs, config):
+        if problem.plant.params["m"] == 1.2:
+            raise RuntimeError("simulated solver crash")
+        return real(problem, inputs, config)
+
+    monkeypatch.setattr(track, "run", flaky)  # in process (--workers 1), so the patch applies
+    doc = ex7_doc(samples=16, seed=5, params={"m": {"choice": [1.0, 1.2, -1.0]}}, gains={})
+    res = sweep(doc, workers=1)
+    folder = write_sweep(res, tmp_path)
+    rows = rows_of((folder / "samples.csv").read_text())
+    assert len(rows) == 16
+    ms = np.array([float(r["m"]) for r in rows])
+    for r, m in zip(rows, ms):
+        if m == 1.0:
+            assert r["status"] == "ok" and r["reason"] == "" and float(r["ctc_final_error_q"]) >= 0
+        elif m == 1.2:
+            assert r["status"] == "failed" and "RuntimeError: simulated solver crash" in r["reason"]
+        else:  # a negative mass never reaches the integrator
+            assert r["status"] == "failed" and "must be > 0" in r["reason"]
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["failed"] == int(np.sum(ms != 1.0)) > 0
+    assert 0 < np.sum(ms == 1.0) < 16
+
+
+def test_outputs_and_statistics_match_numpy_on_the_csv(tmp_path):
+    """The CLI's files: statistics recomputed with numpy from samples.csv, success rate counted,
+    HTML escaped, nothing left of the temporary folder, exit 0."""
+    doc = ex7_doc(samples=10)
+    doc["title"] = "<script>alert(1)</script> sweep"
+    src = tmp_path / "ex7s.yaml"
+    src.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "out"
+    cp = subprocess.run([PY, "-m", "pipeline", "sweep", str(src), "--out", str(out), "--workers", "1", "-q"],
+                        env={**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}, capture_output=True,
+                        text=True, timeout=120)
+    assert cp.returncode == 0, cp.stderr
+    assert cp.stdout == "" and cp.stderr == ""  # -q: silent
+    folder = out / "ex7s" / "sweep"
+    assert sorted(p.name for p in (out / "ex7s").iterdir()) == ["sweep"]
+    rows = rows_of((folder / "samples.csv").read_text())
+    s = json.loads((folder / "summary.json").read_text())
+    assert s["samples"] == 10 and s["rows"] == 20 and s["failed"] == 0
+    assert s["success_rate"] == sum(r["success"] == "true" for r in rows) / 20
+    v = np.array([float(r["ctc_final_error_q"]) for r in rows])
+    assert np.all(v == np.max(np.abs([[float(r["ctc_final_error_q_1"])] for r in rows]), axis=1))
+    st = s["metrics"]["ctc_final_error_q"]
+    # independent: numpy on the CSV's (exactly round-tripped) values; rtol 1e-15 for summation order
+    np.testing.assert_allclose([st["mean"], st["p5"], st["p50"], st["p95"], st["max"]],
+                               [v.mean(), *np.percentile(v, [5, 50, 95]), v.max()], rtol=1e-15, atol=0)
+    assert "wall" not in json.dumps(s) and "samples_per_s" in json.loads((folder / "timing.json").read_text())
+    html = (folder / "report.html").read_text()
+    assert "<script>alert" not in html and "&lt;script&gt;alert(1)&lt;/script&gt;" in html
+    assert html.count("<svg") == 3 and (folder / "report.md").exists()
+    assert len(list(folder.glob("worst_*.yaml"))) == 5
+
+
+def test_killed_worker_loses_no_sample(serial):
+    """One process of a 2-worker LocalCluster SIGKILLed mid-sweep: dask reruns its tasks elsewhere."""
+    killed = []
+
+    def kill_one(client):
+        pids = client.run(os.getpid)  # worker address -> pid of the worker process the cluster started
+
+        def later():
+            time.sleep(1.5)
+            pid = sorted(pids.values())[0]
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+        threading.Thread(target=later, daemon=True).start()
+
+    doc = ex7_doc(samples=24)
+    t0 = time.perf_counter()
+    res = sweep(doc, workers=2, batch=1, on_cluster=kill_one)
+    assert killed, f"the sweep ended in {time.perf_counter() - t0:.2f} s, before the kill"
+    assert [(r["sample"], r["gain_point"]) for r in res.rows] == [(i, g) for i in range(24) for g in (0, 1)]
+    assert all(r["status"] == "ok" for r in res.rows)
+    # the first 12 samples of seed 3 are the serial fixture's: same rows
+    assert csv_text(res.rows[:24]) == csv_text(serial.rows)
