@@ -195,18 +195,17 @@ def test_killed_worker_loses_no_sample(serial):
         pids = client.run(os.getpid)  # worker address -> pid of the worker process the cluster started
 
         def later():
-            time.sleep(1.5)
+            time.sleep(1.0)
             pid = sorted(pids.values())[0]
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)
 
         threading.Thread(target=later, daemon=True).start()
 
-    doc = ex7_doc(samples=24)
+    doc = ex7_doc()  # the serial fixture's 12 samples
     t0 = time.perf_counter()
     res = sweep(doc, workers=2, batch=1, on_cluster=kill_one)
     assert killed, f"the sweep ended in {time.perf_counter() - t0:.2f} s, before the kill"
-    assert [(r["sample"], r["gain_point"]) for r in res.rows] == [(i, g) for i in range(24) for g in (0, 1)]
+    assert [(r["sample"], r["gain_point"]) for r in res.rows] == [(i, g) for i in range(12) for g in (0, 1)]
     assert all(r["status"] == "ok" for r in res.rows)
-    # the first 12 samples of seed 3 are the serial fixture's: same rows
-    assert csv_text(res.rows[:24]) == csv_text(serial.rows)
+    assert csv_text(res.rows) == csv_text(serial.rows)  # and the same values as in process

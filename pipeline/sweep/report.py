@@ -102,7 +102,8 @@ def figures(result) -> dict[str, str]:
     lim = result.problem.spec.sweep.success.final_error_q
     if lim is not None:
         ax.axvline(lim, color="k", ls="--", lw=0.8, label="success limit")
-    ax.set_xscale("log")
+    if any(row.get("open_loop_final_error_q", 0) > 0 for row in ok):
+        ax.set_xscale("log")
     ax.set(xlabel="max_i |e_i(T)| [rad or m]", ylabel="fraction of samples", title="CDF of the final error")
     ax.legend(fontsize=7)
     out["final_error_cdf"] = _svg(fig)
@@ -113,7 +114,8 @@ def figures(result) -> dict[str, str]:
             x = [row[p] for row in ok if row.get(f"{r}_final_error_q") is not None]
             y = [row[f"{r}_final_error_q"] for row in ok if row.get(f"{r}_final_error_q") is not None]
             ax.scatter(x, y, s=8, label=r)
-        ax.set_yscale("log")
+        if any(row.get(f"{r}_final_error_q", 0) > 0 for r in runs for row in ok):
+            ax.set_yscale("log")
         ax.set(xlabel=p, ylabel="max_i |e_i(T)|", title=f"{p} vs final error")
         ax.legend(fontsize=7)
         out["param_vs_error"] = _svg(fig)
