@@ -68,7 +68,7 @@ def test_no_import_cycles_and_imports_run_downward():
     import ast
 
     rank = {"spec": 0, "util": 0, "data": 0, "robots": 1, "control": 2, "sim": 2, "analysis": 2, "chapter": 2,
-            "optimal": 3, "stages": 4, "loading": 4, "runner": 5, "report": 6, "cli": 7, "__init__": 8,
+            "optimal": 3, "stages": 4, "loading": 4, "runner": 5, "report": 6, "sweep": 6, "cli": 7, "__init__": 8,
             "__main__": 8}
     bad = []
     for f in (ROOT / "pipeline").rglob("*.py"):

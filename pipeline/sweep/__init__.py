@@ -79,15 +79,14 @@ def sweep(problem: "Any | str | Path | Mapping[str, Any]", *, samples: int | Non
     pipeline.PipelineError
         The plan stage failed.
     """
-    from pipeline import load
-    from pipeline.loading import LoadedProblem
+    from pipeline.loading import LoadedProblem, load_problem
     from pipeline.spec.faults import InputError
     from pipeline.sweep.aggregate import judge, success_runs, summarize
     from pipeline.sweep.execute import execute, flatten, plan_stage, prepared, worker_document
     from pipeline.sweep.sampling import draw_samples, gain_label, gain_points
 
     if not isinstance(problem, LoadedProblem):
-        problem = load(problem)
+        problem = load_problem(problem)
     spec = problem.spec.sweep
     if spec is None:
         raise InputError(str(problem.path), [("sweep", "the problem has no sweep section (see README: pipeline sweep)")])

@@ -52,13 +52,13 @@ def prepared(text: str, problem_id: str) -> tuple[Any, Any]:
     """(LoadedProblem, plan result) of a worker document, built once per process."""
     key = hashlib.sha256(text.encode()).hexdigest()
     if key not in _CACHE:
-        import pipeline
         from pipeline.loading import load_problem
+        from pipeline.runner import run_problem
         from pipeline.spec.faults import PipelineError
 
         problem = load_problem(json.loads(text), id=problem_id)
         stage = plan_stage(problem)
-        res = pipeline.run(problem, stages=[stage]).stages[stage]
+        res = run_problem(problem, stages=[stage]).stages[stage]
         if res is None or not res.ok:
             raise PipelineError(f"the plan stage {stage} failed: {getattr(res, 'message', '')}")
         _CACHE[key] = (problem, res)

@@ -1,3 +1,4 @@
+# ruff: noqa: E501  (template lines are long by nature)
 """The sweep report's templates (markdown and HTML; the HTML one is rendered with autoescape)."""
 
 MD = """# Sweep: {{ r.problem.id }}
