@@ -158,9 +158,11 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
 
     try:
         t0 = time.perf_counter()
-        tr, yT = integrate(cl, y0, breaks, params, rtol=RTOL, atol=ATOL, samples=400)
+        tr, yT = integrate(cl, y0, breaks, params, rtol=RTOL, atol=ATOL, samples=400,
+                                            theta=plant.theta() if cl.n_theta else None)
         first = time.perf_counter() - t0
-        (tr, yT), w = med(lambda: integrate(cl, y0, breaks, params, rtol=RTOL, atol=ATOL, samples=400))
+        (tr, yT), w = med(lambda: integrate(cl, y0, breaks, params, rtol=RTOL, atol=ATOL, samples=400,
+                                            theta=plant.theta() if cl.n_theta else None))
         rows.append(_row("pipeline.sim.casadi_backend.integrate (CVODES, + 400 samples)", w, None, err_of(np.asarray(yT)), ref,
                          f"first call (builds the integrators) {first:.3f} s"))
     except Exception as exc:  # noqa: BLE001

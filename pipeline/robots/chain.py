@@ -516,6 +516,11 @@ class ChainRobot(Robot):
             p["g"] = norm
         return ChainRobot(p, template=t)
 
+    def parametric_fd(self):
+        """Not available: a chain's masses live in the pinocchio.Model its RNEA is transcribed
+        from, so each plant compiles its own dynamics."""
+        return None
+
     # ---- symbolic (CasADi) ---------------------------------------------------------------------
     def dynamics_sx(self, q, qd):
         """(D, H, G) as SX from the CasADi RNEA: D by unit-acceleration columns (gravity off)."""

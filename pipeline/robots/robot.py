@@ -16,7 +16,8 @@ import numpy as np
 
 from pipeline.spec.faults import ModelError
 
-DERIVED = object()  # PARAMS default: computed by Robot._derived from the other parameters
+DERIVED = object()
+_PARAMETRIC: dict[type, ca.Function] = {}  # model class -> fd(q, qd, Q, theta)  # PARAMS default: computed by Robot._derived from the other parameters
 
 
 class Robot:
@@ -74,6 +75,32 @@ class Robot:
     def with_params(self, **changes: float) -> "Robot":
         """The same model with some parameters changed (the perturbed plant)."""
         return type(self)({**self._given, **changes})
+
+    def theta(self) -> np.ndarray:
+        """Every parameter's value in PARAMS order (derived ones included): the plant vector of
+        :meth:`parametric_fd`."""
+        return np.array([self.params[k] for k in self.PARAMS], float)
+
+    def parametric_fd(self) -> ca.Function | None:
+        """``fd(q, qd, Q, theta)``: forward dynamics with every parameter symbolic (``theta`` as
+        :meth:`theta` orders them), built once per model class, so that plants differing only in
+        their parameters share one compiled closed loop and its integrators (sweeps). None for
+        models whose dynamics are not written in their parameters (Pinocchio chains)."""
+        cls = type(self)
+        if cls not in _PARAMETRIC:
+            n = self.nq
+            theta = ca.SX.sym("theta", len(self.PARAMS))
+            sym = object.__new__(cls)
+            sym.__dict__.update({k: v for k, v in self.__dict__.items() if k not in ("fn", "_maps")})
+            sym.params = {k: theta[i] for i, k in enumerate(self.PARAMS)}
+            q, qd, Q = (ca.SX.sym(s, n) for s in ("q", "qd", "Q"))
+            D, H, G = sym.dynamics_sx(q, qd)
+            D = ca.SX(D)
+            H = ca.reshape(ca.SX(H), n, 1)
+            G = ca.reshape(ca.SX(G), n, 1)
+            acc = ca.solve(D, Q - H - G) if n > 1 else (Q - H - G) / D
+            _PARAMETRIC[cls] = ca.Function("fd_theta", [q, qd, Q, theta], [acc])
+        return _PARAMETRIC[cls]
 
     @cached_property
     def fn(self) -> "_Functions":

@@ -94,13 +94,15 @@ def reference_from_setpoints(model, breaks, qs) -> ReferenceModel:
 @dataclass(frozen=True)
 class ClosedLoop:
     """State y = [q; qd (plant); z (reference); xi (integral of e, 'pid' only)];
-    ``rhs(t, y, p)`` and ``outputs(t, y, p) -> (Q, qdd, q_d, qd_d)``."""
+    ``rhs(t, y, p)`` and ``outputs(t, y, p) -> (Q, qdd, q_d, qd_d)``. ``p`` is the piece's
+    reference parameters followed, for a parametric plant, by the plant's ``theta`` (n_theta)."""
 
     n: int
     nz: int
     n_int: int
     rhs: ca.Function
     outputs: ca.Function
+    n_theta: int = 0
 
 
 def closed_loop(plant, model, ref: ReferenceModel, law: str, kP=None, kD=None, kI=None, limits=None,
@@ -109,9 +111,12 @@ def closed_loop(plant, model, ref: ReferenceModel, law: str, kP=None, kD=None, k
     pipeline.control.laws), the controller using ``model``."""
     n = plant.nq
     n_int = n if law == "pid" else 0
+    fd_theta = plant.parametric_fd()
+    n_theta = 0 if fd_theta is None else fd_theta.size1_in(3)
     t = ca.SX.sym("t")
     y = ca.SX.sym("y", 2 * n + ref.nz + n_int)
-    p = ca.SX.sym("p", ref.params.shape[1])
+    p_all = ca.SX.sym("p", ref.params.shape[1] + n_theta)
+    p, theta = p_all[:ref.params.shape[1]], p_all[ref.params.shape[1]:]
     q, qd, z, xi = y[:n], y[n:2 * n], y[2 * n:2 * n + ref.nz], y[2 * n + ref.nz:]
     qdes, qddes, qdddes = ref.desired(t, z, p)
     ff = ref.feedforward(t, z, p)
@@ -126,11 +131,18 @@ def closed_loop(plant, model, ref: ReferenceModel, law: str, kP=None, kD=None, k
     if saturate and limits is not None:
         lim = ca.DM(np.asarray(limits, float))
         Q = ca.fmin(ca.fmax(Q, -lim), lim)
-    acc = plant.fn.fd(q, qd, Q)
+    # a parametric plant enters through theta, so every plant of its class shares this loop
+    acc = plant.fn.fd(q, qd, Q) if fd_theta is None else fd_theta(q, qd, Q, theta)
     parts = [qd, acc, ref.ode(t, z, p)] + ([q - qdes] if n_int else [])
-    rhs = ca.Function("rhs", [t, y, p], [ca.vertcat(*parts)])
-    out = ca.Function("out", [t, y, p], [Q, acc, qdes, qddes])
-    return ClosedLoop(n, ref.nz, n_int, rhs, out)
+    rhs = ca.Function("rhs", [t, y, p_all], [ca.vertcat(*parts)])
+    out = ca.Function("out", [t, y, p_all], [Q, acc, qdes, qddes])
+    return ClosedLoop(n, ref.nz, n_int, rhs, out, n_theta)
+
+
+@lru_cache(maxsize=512)
+def _mapped(f: ca.Function, m: int) -> ca.Function:
+    """``f.map(m)``, built once per function and width (a map costs ~0.1 ms to build)."""
+    return f.map(m)
 
 
 @lru_cache(maxsize=256)
@@ -147,9 +159,13 @@ def _integrator(rhs: ca.Function, m: int, rtol: float, atol: float) -> ca.Functi
 
 
 def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, samples: int,
-              label: str = "", robot_for_ee=None) -> tuple[Trajectory, np.ndarray]:
+              label: str = "", robot_for_ee=None, theta=None) -> tuple[Trajectory, np.ndarray]:
     """Integrate piece by piece; returns the sampled Trajectory (dense: integrate from the
-    piece's start) and the final full state y(T)."""
+    piece's start) and the final full state y(T). ``theta``: the plant's parameters, for a
+    loop built on a parametric plant (ClosedLoop.n_theta > 0)."""
+    if cl.n_theta:
+        theta = np.asarray(theta, float).reshape(cl.n_theta)
+        params = [np.concatenate([np.asarray(pk, float), theta]) for pk in params]
     n = cl.n
     y = np.asarray(y0, float)
     starts, T_, Y_, P_ = [], [], [], []
@@ -170,7 +186,7 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
     t = np.concatenate(T_)
     Y, Pm = np.hstack(Y_), np.hstack(P_)
     N = len(t)
-    Q, acc, _, _ = (np.array(v) for v in cl.outputs.map(N)(t[None, :], Y, Pm))
+    Q, acc, _, _ = (np.array(v) for v in _mapped(cl.outputs, N)(t[None, :], Y, Pm))
     q, qd = Y[:n].T, Y[n:2 * n].T
     ee = None
     if robot_for_ee is not None and robot_for_ee.has_ee:
@@ -195,5 +211,18 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
                 return np.array(cl.outputs(tq, yq, pk)[0]).ravel()
         raise ValueError(f"no piece {piece}")
 
-    traj = Trajectory(t, q, qd, acc.T, Q.T, np.asarray(breaks, float), dense, label, ee, torque_at)
+    def torque_span(lo, hi, m, piece):
+        """Q at m equally spaced instants of [lo, hi] inside ``piece``, (m, n): two integrations
+        (to lo, then through the m instants) instead of one per instant."""
+        for k, a, ys, pk in starts:
+            if k == piece:
+                y_lo = ys if lo <= a else np.array(
+                    _integrator(cl.rhs, 1, rtol, atol)(x0=ys, p=np.concatenate([[a, lo - a], pk]))["xf"]).ravel()
+                Ym = np.array(_integrator(cl.rhs, m, rtol, atol)(x0=y_lo, p=np.concatenate([[lo, hi - lo], pk]))["xf"])
+                Ym = np.hstack([y_lo[:, None], Ym])[:, :m]
+                tm = np.linspace(lo, hi, m)
+                return np.array(_mapped(cl.outputs, m)(tm[None, :], Ym, np.repeat(pk[:, None], m, axis=1))[0]).T
+        raise ValueError(f"no piece {piece}")
+
+    traj = Trajectory(t, q, qd, acc.T, Q.T, np.asarray(breaks, float), dense, label, ee, torque_at, torque_span)
     return traj, y

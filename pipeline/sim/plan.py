@@ -40,6 +40,7 @@ class Plan:
     switch_times: tuple[tuple[float, ...], ...] = ()
     verdict: str = ""
     method: str = ""
+    loops: dict = field(default_factory=dict, repr=False, compare=False)  # compiled closed loops (sim.runs)
 
     @property
     def T(self) -> float:

@@ -28,10 +28,10 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
     ref = plan.reference
     kP, kD, kI = gains
     if sim.backend == "casadi":
-        cl = closed_loop(plant, model, ref, law, kP, kD, kI, limits, saturate)
+        cl = _closed_loop(plan, plant, model, law, kP, kD, kI, limits, saturate)
         y0 = np.concatenate([np.asarray(x0, float), ref.z0, np.zeros(cl.n_int)])
         traj, _ = integrate(cl, y0, ref.breaks, ref.params, rtol=rtol, atol=sim.atol, samples=sim.samples,
-                            label=label, robot_for_ee=plant)
+                            label=label, robot_for_ee=plant, theta=plant.theta() if cl.n_theta else None)
         return traj
     if law == "open_loop":
         ctrl = OpenLoop(plan.schedule)
@@ -41,6 +41,21 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
                                   kI if kI is not None else np.zeros(n), limits, saturate)
     return simulate(plant, x0, ref.breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
                     samples=sim.samples, label=label)
+
+
+def _closed_loop(plan: Plan, plant, model, law, kP, kD, kI, limits, saturate):
+    """The compiled loop of ``law`` around ``plan``; a parametric plant's loop is built once per
+    plan and reused for every plant of its class (its integrators too), as a sweep needs."""
+    if plant.parametric_fd() is None:
+        return closed_loop(plant, model, plan.reference, law, kP, kD, kI, limits, saturate)
+
+    def key(v):
+        return None if v is None else tuple(np.atleast_1d(np.asarray(v, float)).tolist())
+
+    k = (type(plant), law, key(kP), key(kD), key(kI), key(limits), bool(saturate))
+    if k not in plan.loops:
+        plan.loops[k] = closed_loop(plant, model, plan.reference, law, kP, kD, kI, limits, saturate)
+    return plan.loops[k]
 
 
 def final_errors(run, plan, plant, model) -> dict:

@@ -60,6 +60,8 @@ class Trajectory:
     label: str = ""
     ee: np.ndarray | None = None  # (N, 2) end-effector path, if the robot has one
     torque_at: Callable | None = field(default=None, repr=False, compare=False)  # (t, piece) -> Q (n,)
+    # (lo, hi, m, piece) -> Q at linspace(lo, hi, m), (m, n): the batched form of torque_at
+    torque_span: Callable | None = field(default=None, repr=False, compare=False)
 
     @property
     def T(self) -> float:
@@ -110,7 +112,10 @@ def peak_abs_torque(traj: Trajectory) -> np.ndarray:
         lo, hi = max(lo, a), min(hi, b)
         if hi - lo <= 0:
             continue
-        f = lambda ts: [abs(traj.torque_at(t, piece)[i]) for t in ts]  # noqa: E731
+        if traj.torque_span is not None:  # zoom_argmax asks for equally spaced instants
+            f = lambda ts: np.abs(traj.torque_span(ts[0], ts[-1], len(ts), piece)[:, i])  # noqa: E731
+        else:
+            f = lambda ts: [abs(traj.torque_at(t, piece)[i]) for t in ts]  # noqa: E731
         peaks[i] = max(peaks[i], zoom_argmax(f, lo, hi, samples=21, zooms=3)[1])
     return peaks
 
