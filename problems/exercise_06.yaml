@@ -27,6 +27,7 @@ stages:
     controllers:
       - {name: ctc, law: ctc, omega: 20, xi: 1}
       - {name: ctc_saturated, law: ctc, omega: 20, xi: 1, saturate: true}
+      - {name: qp, law: qp, omega: 20, xi: 1}
       - {name: modified_pd, law: modified_pd, omega: 20, xi: 1}
       - {name: pid, law: pid, kP: 400, kD: 40, kI: 1000}
 chapter:

@@ -26,6 +26,7 @@ stages:
     controllers:
       - {name: ctc, law: ctc, omega: 20, xi: 1}
       - {name: ctc_saturated, law: ctc, omega: 20, xi: 1, saturate: true}
+      - {name: qp, law: qp, omega: 20, xi: 1}
 chapter:
   misprints:      # the chapter's misprints this problem meets, checked with its own data
     - {check: eq15_41_critical_xi}

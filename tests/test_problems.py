@@ -24,7 +24,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, fsolve, minimize_scalar
 
 from tests.conftest import PROBLEMS, run_cached
-from tests.reference import mass_spring, one_link, planar_2r, planar_pr
+from tests.reference import box_qp, mass_spring, one_link, planar_2r, planar_pr
 
 PROBLEM_IDS = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
 G = 9.81
@@ -442,6 +442,11 @@ def check_exercise_06(A, run, tmp_path):
     A.close("ctc_saturated_final_error_q", sat["q"][0], rtol=1e-6, atol=0, src="one_link saturated CTC")
     A.close("ctc_saturated_final_error_qd", sat["qd"][0], rtol=1e-6, atol=0, src="one_link saturated CTC")
     A.close("ctc_saturated_peak_torque", 120.0, rtol=1e-12, atol=0, src="clipped at |Q| <= 120, reached")
+    # law qp, 1 DOF: the minimiser of (Q - Q_ctc)^2 / D on an interval is the clipped Q_ctc (any D > 0),
+    # so the reference is the saturated CTC above, same tolerance
+    A.close("qp_final_error_q", sat["q"][0], rtol=1e-6, atol=0, src="one_link saturated CTC (1-D QP = clip)")
+    A.close("qp_final_error_qd", sat["qd"][0], rtol=1e-6, atol=0, src="one_link saturated CTC (1-D QP = clip)")
+    A.close("qp_peak_torque", 120.0, rtol=1e-12, atol=0, src="bounded by |Q| <= 120, reached")
     A.close("cubic_min_time", one_link.cubic_min_time(), rtol=1e-9, atol=0, src="one_link brentq on the cubic")
     # closed form of the same (end-point maximum): sqrt(6 |dth| m l^2 / (Qmax - m g l sin 45 deg))
     A.close("cubic_min_time", math.sqrt(6 * (math.pi / 2) / (120 - G * math.sin(math.pi / 4))),
@@ -519,6 +524,12 @@ def check_exercise_08(A, run, tmp_path):
     A.fact(r["structure"] == "Q1: +-, Q2: +-+", f"reference structure {r['structure']}")
     _check_planar(A, planar_2r, cubic_T=lambda: cubic_min_time(
         lambda q, qd, qdd: r2_torque_vec(q, qd, qdd, EX08), [0.0, 0.0], [math.pi / 2, 0.0], [100.0, 100.0]))
+    qp = box_qp.planar_2r_qp_final_errors()
+    # law qp: own DOP853 closed loop (rtol 1e-12) with the box QP solved by active-set enumeration
+    # (tests/reference/box_qp.py); the law is only Lipschitz at active-set changes: rel 1e-6
+    for k in ("q", "qd", "xy"):
+        A.close(f"qp_final_error_{k}", qp[k], rtol=1e-6, atol=1e-11, src="box_qp.planar_2r_qp_final_errors")
+    A.close("qp_peak_torque", [100.0, 100.0], rtol=1e-12, atol=0, src="bounded by |Q_i| <= 100, reached")
 
 
 def check_exercise_09(A, run, tmp_path):

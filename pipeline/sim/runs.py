@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.control.laws import TrackingController
+from pipeline.control.qp import QPController
 from pipeline.sim.casadi_backend import closed_loop, integrate
 from pipeline.sim.plan import Plan
 from pipeline.sim.scipy_backend import OpenLoop, simulate
@@ -18,16 +19,19 @@ from pipeline.util.jsonify import per_joint
 
 
 def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(None, None, None), limits=None,
-            saturate: bool = False, rtol: float | None = None):
+            saturate: bool = False, rtol: float | None = None, info: dict | None = None):
     """Simulate ``plant`` from ``x0`` under ``law`` tracking ``plan`` (its ReferenceModel for the
     compiled backend; its schedule Q_c and dense trajectory for the scipy backend).
+
+    ``law == 'qp'`` (OSQP called from Python, pipeline.control.qp) always runs on the scipy path,
+    whatever ``sim.backend``; its OSQP figures go to ``info['qp']`` when ``info`` is given.
 
     Returns a Trajectory sampled on the plan's pieces.
     """
     rtol = sim.rtol if rtol is None else rtol
     ref = plan.reference
     kP, kD, kI = gains
-    if sim.backend == "casadi":
+    if sim.backend == "casadi" and law != "qp":
         cl = closed_loop(plant, model, ref, law, kP, kD, kI, limits, saturate)
         y0 = np.concatenate([np.asarray(x0, float), ref.z0, np.zeros(cl.n_int)])
         traj, _ = integrate(cl, y0, ref.breaks, ref.params, rtol=rtol, atol=sim.atol, samples=sim.samples,
@@ -35,12 +39,17 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
         return traj
     if law == "open_loop":
         ctrl = OpenLoop(plan.schedule)
+    elif law == "qp":
+        ctrl = QPController(model, plan.trajectory, kP, kD, limits)
     else:
         n = model.nq
         ctrl = TrackingController(law, model, plan.trajectory, plan.schedule, kP, kD,
                                   kI if kI is not None else np.zeros(n), limits, saturate)
-    return simulate(plant, x0, ref.breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
+    traj = simulate(plant, x0, ref.breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
                     samples=sim.samples, label=label)
+    if info is not None and isinstance(ctrl, QPController):
+        info["qp"] = ctrl.qp.stats()
+    return traj
 
 
 def final_errors(run, plan, plant, model) -> dict:

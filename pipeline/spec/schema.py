@@ -76,7 +76,7 @@ class ReplaySpec(Strict):
 
 class ControllerSpec(Strict):
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
-    law: Literal["ctc", "pd", "ff_pd", "modified_pd", "pid"]
+    law: Literal["ctc", "pd", "ff_pd", "modified_pd", "pid", "qp"]
     omega: Annotated[float, Field(gt=0)] | list[Annotated[float, Field(gt=0)]] | None = None
     xi: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
     kP: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
@@ -94,6 +94,8 @@ class ControllerSpec(Strict):
             raise ValueError("give omega and xi (15.40)-(15.41), or kP and kD")
         if by_freq and (self.omega is None or self.xi is None):
             raise ValueError("omega and xi go together")
+        if self.law == "qp" and self.saturate:
+            raise ValueError("law 'qp' meets the torque limits by construction; drop 'saturate'")
         if self.law == "pid" and self.kI is None:
             raise ValueError("law 'pid' needs kI")
         return self

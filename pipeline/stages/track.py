@@ -34,16 +34,19 @@ def run(problem, inputs: dict, config) -> StageResult:
     if spec.initial_error_qd is not None:
         x0[n:] += np.asarray(spec.initial_error_qd, float)
     answers, summary, trajectories, errors, rows = {}, {"plant": plant.describe(), "x0": x0}, {}, {}, []
-    failures = []
+    failures, qp_rows, timing = [], [], {}
     for c in spec.controllers:
-        desc = c.law + (", saturated" if c.saturate else "")
+        desc = c.law + (", saturated" if c.saturate else "") + (" (OSQP, |Q| <= limits)" if c.law == "qp" else "")
         label = c.name if c.name == c.law else f"{c.name} ({desc})"
         if c.name == c.law and c.saturate:
             label = f"{c.name} (saturated)"
         kP, kD, kI = gains_for(c, n)
+        info: dict = {}
         try:
+            if c.law == "qp" and limits is None:
+                raise SolverError("law 'qp' needs robot.torque_limits")
             traj = run_law(plant, problem.robot, pl, law=c.law, x0=x0, sim=sim, label=label, gains=(kP, kD, kI),
-                           limits=limits, saturate=c.saturate)
+                           limits=limits, saturate=c.saturate, info=info)
         except SolverError as exc:  # this controller failed; the others still run
             failures.append(f"{c.name}: {exc}")
             rows.append([c.name, desc, "failed", str(exc)[:80], "-", "-"])
@@ -65,6 +68,11 @@ def run(problem, inputs: dict, config) -> StageResult:
                  "law": c.law, "saturate": c.saturate}
         if c.law == "pid":
             entry["kI"] = per_joint(kI)
+        if "qp" in info:
+            entry["osqp"], timing[c.name] = _qp_figures(info["qp"])
+            o = entry["osqp"]
+            qp_rows.append([c.name, o["osqp_calls"], o["interior_calls"], o.get("iterations_mean", "-"),
+                            o.get("iterations_max", "-")])
         summary[c.name] = entry
         answers.update({f"{c.name}_{k}": entry[k] for k in ("final_error_q", "final_error_qd", "peak_torque")})
         if "final_error_xy" in errs:
@@ -75,11 +83,23 @@ def run(problem, inputs: dict, config) -> StageResult:
                      _fmt(at_limit) if at_limit is not None else "-"])
     tables = {"controllers": (["controller", "law", "e(T)", "ed(T)", "peak |Q|", "time at or over the limit [s]"],
                               rows)}
+    if qp_rows:
+        tables["OSQP (law qp; solve times in timing.json)"] = (
+            ["controller", "OSQP calls (a bound active)", "calls with Q_ctc admissible (no QP)",
+             "mean iterations", "max iterations"], qp_rows)
+    if timing:
+        summary["timing"] = {"osqp": timing}
     if failures and not trajectories:
         return failed("track", "; ".join(failures), time.perf_counter() - tic)
     status = "warning" if failures else "ok"
     return SimulationResult("track", status, "; ".join(f"failed: {f}" for f in failures), time.perf_counter() - tic,
                             answers, summary, tables, trajectories, errors=errors)
+
+
+def _qp_figures(stats: dict) -> tuple[dict, dict]:
+    """Split OSQP statistics into deterministic figures (summary.json) and wall times (timing.json)."""
+    times = {k: v for k, v in stats.items() if k.startswith("solve_time")}
+    return {k: v for k, v in stats.items() if k not in times}, times
 
 
 def _fmt(v) -> str:

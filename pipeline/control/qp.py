@@ -1,0 +1,146 @@
+"""Torque-limited computed torque as a QP solved by OSQP at every control instant (``law: qp``).
+
+At state (q, qd) and time t the controller wants the computed-torque acceleration (15.34)
+
+    qdd_ctc = qdd_d + kD (qd_d - qd) + kP (q_d - q),     Q_ctc = D qdd_ctc + H + G,
+
+of the NOMINAL model, and picks the admissible torque whose acceleration qdd(Q) = D^-1 (Q - H - G)
+is closest to it in the weighted norm ||W^(1/2) (qdd(Q) - qdd_ctc)||:
+
+    min_Q  (Q - Q_ctc)^T D^-T W D^-1 (Q - Q_ctc)    s.t.  -limits <= Q <= limits,
+
+since qdd(Q) - qdd_ctc = D^-1 (Q - Q_ctc). The weighting is W = D by default ('inertia'): the
+metric is then D^-1, i.e. the acceleration error is measured in kinetic-energy units (Gauss's
+principle of least constraint), which is independent of the joint units and makes the cost the
+cheapest to form (M = D^-1). ``weight='acceleration'`` takes W = I (metric D^-2). Either way P is
+positive definite, so the minimiser is unique and equals Q_ctc whenever Q_ctc is within the limits.
+
+When Q_ctc is within the limits it IS the unique minimiser, and it is returned exactly (no
+OSQP call: ADMM alone stops at its tolerance, ~1e-10 relative, and an adaptive integrator at
+rtol 1e-12 would see that noise). Otherwise one ``osqp.OSQP`` object serves the whole run: each
+call updates P (upper triangle, fixed dense pattern) and q, warm-starts from the previous OSQP
+solution and polishes (the active set is then solved exactly). Iterations and solve times of
+every OSQP call are recorded (``TorqueQP.stats``).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from pipeline.control.laws import law_sx
+from pipeline.spec.faults import SolverError
+
+SETTINGS = dict(verbose=False, polishing=True, eps_abs=1e-10, eps_rel=1e-10, max_iter=10000,
+                warm_starting=True, polish_refine_iter=5)
+
+
+class TorqueQP:
+    """``min 1/2 (Q - Q_ref)^T M (Q - Q_ref)  s.t. |Q| <= limits`` with one persistent OSQP object.
+
+    Parameters
+    ----------
+    limits : (n,) torque limits (N m, N), > 0
+    settings : OSQP settings overriding ``SETTINGS``
+    """
+
+    def __init__(self, limits: np.ndarray, **settings):
+        self.limits = np.asarray(limits, float)
+        n = self.n = len(self.limits)
+        self._rows, self._cols = np.triu_indices(n)
+        order = np.lexsort((self._rows, self._cols))  # CSC order of the upper triangle: by column, then row
+        self._rows, self._cols = self._rows[order], self._cols[order]
+        self._indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])
+        self._settings = {**SETTINGS, **settings}
+        self._prob: osqp.OSQP | None = None
+        self._x: np.ndarray | None = None
+        self._y: np.ndarray | None = None
+        self.iterations: list[int] = []
+        self.solve_times: list[float] = []
+        self.interior = 0  # calls answered by Q_ref itself (admissible)
+
+    def _P(self, M: np.ndarray) -> sp.csc_matrix:
+        return sp.csc_matrix((M[self._rows, self._cols], self._rows, self._indptr), shape=(self.n, self.n))
+
+    def solve(self, M: np.ndarray, Q_ref: np.ndarray) -> np.ndarray:
+        """The minimiser Q (n,) for the metric M (n, n, symmetric positive definite) and target Q_ref (n,).
+
+        Raises SolverError if OSQP does not report 'solved'.
+        """
+        Q_ref = np.asarray(Q_ref, float)
+        if np.all(np.abs(Q_ref) <= self.limits):  # the unconstrained minimiser is admissible
+            self.interior += 1
+            return Q_ref.copy()
+        M = np.asarray(M, float)
+        M = 0.5 * (M + M.T)
+        qvec = -M @ Q_ref
+        tic = time.perf_counter()
+        if self._prob is None:
+            self._prob = osqp.OSQP()
+            self._prob.setup(self._P(M), qvec, sp.identity(self.n, format="csc"), -self.limits, self.limits,
+                             **self._settings)
+        else:
+            self._prob.update(Px=M[self._rows, self._cols], q=qvec)
+            self._prob.warm_start(x=self._x, y=self._y)
+        res = self._prob.solve(raise_error=False)
+        self.solve_times.append(time.perf_counter() - tic)
+        self.iterations.append(int(res.info.iter))
+        if res.info.status_val not in (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)):
+            raise SolverError(f"OSQP: {res.info.status}")
+        self._x, self._y = np.array(res.x), np.array(res.y)
+        return np.clip(self._x, -self.limits, self.limits)  # remove the last round-off outside a bound
+
+    def stats(self) -> dict:
+        """Iteration and solve-time figures of all calls so far (times in s)."""
+        it, st = np.asarray(self.iterations, float), np.asarray(self.solve_times, float)
+        if not len(it):
+            return {"osqp_calls": 0, "interior_calls": self.interior}
+        return {"osqp_calls": len(it), "interior_calls": self.interior, "iterations_mean": float(it.mean()), "iterations_max": int(it.max()),
+                "solve_time_mean_s": float(st.mean()), "solve_time_max_s": float(st.max()),
+                "solve_time_total_s": float(st.sum())}
+
+
+class QPController:
+    """Callback ``(t, q, qd, z, piece) -> (Q, None)`` for pipeline.sim.scipy_backend.
+
+    Parameters
+    ----------
+    model : Robot           the nominal model (D, H, G)
+    reference : Trajectory  the plan (dense): q_d, qd_d, qdd_d
+    kP, kD : (n,) gains of (15.34)
+    limits : (n,) torque limits (N m, N)
+    weight : 'inertia' (W = D, metric D^-1; default) or 'acceleration' (W = I, metric D^-2)
+    """
+
+    n_aux = 0
+
+    def __init__(self, model, reference, kP, kD, limits, weight: Literal["inertia", "acceleration"] = "inertia",
+                 **settings):
+        if limits is None:
+            raise ValueError("law 'qp' needs torque limits")
+        self.reference, self.weight = reference, weight
+        self.qp = TorqueQP(np.asarray(limits, float), **settings)
+        n = model.nq
+        q, qd, qdes, qddes, qdddes = (ca.SX.sym(s, n) for s in ("q", "qd", "q_d", "qd_d", "qdd_d"))
+        Q = law_sx("ctc", model, q, qd, qdes, qddes, qdddes, kP, kD)
+        self._f = ca.Function("qp_data", [q, qd, qdes, qddes, qdddes], [Q, model.fn.D(q)])
+
+    def metric(self, D: np.ndarray) -> np.ndarray:
+        """M = D^-T W D^-1 (n, n) for the inertia D (n, n)."""
+        Dinv = np.linalg.inv(D)
+        return Dinv if self.weight == "inertia" else Dinv.T @ Dinv
+
+    def torque(self, q, qd, qdes, qddes, qdddes) -> tuple[np.ndarray, np.ndarray]:
+        """(Q, Q_ctc), both (n,): the QP torque and the unconstrained computed torque."""
+        Qc, D = self._f(q, qd, qdes, qddes, qdddes)
+        Qc, D = np.array(Qc).ravel(), np.array(D)
+        return self.qp.solve(self.metric(D), Qc), Qc
+
+    def __call__(self, t, q, qd, z, piece):
+        qdes, qddes, qdddes = self.reference.at(t, piece)
+        return self.torque(q, qd, qdes, qddes, qdddes)[0], None
