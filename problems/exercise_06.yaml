@@ -27,9 +27,9 @@ stages:
     controllers:
       - {name: ctc, law: ctc, omega: 20, xi: 1}
       - {name: ctc_saturated, law: ctc, omega: 20, xi: 1, saturate: true}
-      - {name: qp, law: qp, omega: 20, xi: 1}
       - {name: modified_pd, law: modified_pd, omega: 20, xi: 1}
       - {name: pid, law: pid, kP: 400, kD: 40, kI: 1000}
+      - {name: qp, law: qp, omega: 20, xi: 1}
 chapter:
   misprints:      # the chapter's misprints this problem meets, checked with its own data
     - {check: eq15_100_damping_sign, args: {c: 0.1}}

@@ -19,7 +19,7 @@ When Q_ctc is within the limits it IS the unique minimiser, and it is returned e
 OSQP call: ADMM alone stops at its tolerance, ~1e-10 relative, and an adaptive integrator at
 rtol 1e-12 would see that noise). Otherwise one ``osqp.OSQP`` object serves the whole run: each
 call updates P (upper triangle, fixed dense pattern) and q, warm-starts from the previous OSQP
-solution and polishes (the active set is then solved exactly). Iterations and solve times of
+solution, and the active set it identifies is then solved exactly (polishing, in numpy). Iterations and solve times of
 every OSQP call are recorded (``TorqueQP.stats``).
 """
 
@@ -36,8 +36,9 @@ import scipy.sparse as sp
 from pipeline.control.laws import law_sx
 from pipeline.spec.faults import SolverError
 
-SETTINGS = dict(verbose=False, polishing=True, eps_abs=1e-10, eps_rel=1e-10, max_iter=10000,
-                warm_starting=True, polish_refine_iter=5)
+# OSQP's own polishing prints to stdout (C printf) when it finds no active bound; the active set is
+# therefore polished here instead (``_polish``), with the same effect
+SETTINGS = dict(verbose=False, polishing=False, eps_abs=1e-10, eps_rel=1e-10, max_iter=10000, warm_starting=True)
 
 
 class TorqueQP:
@@ -63,6 +64,7 @@ class TorqueQP:
         self.iterations: list[int] = []
         self.solve_times: list[float] = []
         self.interior = 0  # calls answered by Q_ref itself (admissible)
+        self.polished = 0  # OSQP calls whose active set was solved exactly
 
     def _P(self, M: np.ndarray) -> sp.csc_matrix:
         return sp.csc_matrix((M[self._rows, self._cols], self._rows, self._indptr), shape=(self.n, self.n))
@@ -93,14 +95,41 @@ class TorqueQP:
         if res.info.status_val not in (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)):
             raise SolverError(f"OSQP: {res.info.status}")
         self._x, self._y = np.array(res.x), np.array(res.y)
-        return np.clip(self._x, -self.limits, self.limits)  # remove the last round-off outside a bound
+        return self._polish(M, Q_ref, self._x, self._y)
+
+    def _polish(self, M: np.ndarray, r: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Solve the KKT system on the active set OSQP found (bounds with a multiplier, or reached);
+        kept if it is feasible and its multipliers have the right signs, else OSQP's x clipped."""
+        lim = self.limits
+        for rel in (1e-7, 1e-5):  # bounds reached by OSQP's x, to its tolerance, then a looser guess
+            side = np.where(x >= lim * (1 - rel), 1.0, 0.0) - np.where(x <= -lim * (1 - rel), 1.0, 0.0)
+            xp = self._kkt(M, r, side)
+            if xp is not None:
+                self.polished += 1
+                return xp
+        return np.clip(x, -lim, lim)
+
+    def _kkt(self, M: np.ndarray, r: np.ndarray, side: np.ndarray) -> np.ndarray | None:
+        """The KKT point with the bounds ``side`` (+1 upper, -1 lower, 0 free) active, or None if
+        it is infeasible or a multiplier has the wrong sign."""
+        lim = self.limits
+        act, free = side != 0, side == 0
+        xp = np.where(act, side * lim, 0.0)
+        if free.any():
+            xp[free] = r[free] - np.linalg.solve(M[np.ix_(free, free)], M[np.ix_(free, act)] @ (xp[act] - r[act]))
+        mult = -(M @ (xp - r)) * side  # >= 0 on the active bounds at a KKT point
+        tol = 1e-9 * max(1.0, float(np.max(np.abs(M @ r))))
+        if np.all(np.abs(xp) <= lim * (1 + 1e-12)) and np.all(mult[act] >= -tol):
+            return np.clip(xp, -lim, lim)
+        return None
 
     def stats(self) -> dict:
         """Iteration and solve-time figures of all calls so far (times in s)."""
         it, st = np.asarray(self.iterations, float), np.asarray(self.solve_times, float)
         if not len(it):
             return {"osqp_calls": 0, "interior_calls": self.interior}
-        return {"osqp_calls": len(it), "interior_calls": self.interior, "iterations_mean": float(it.mean()), "iterations_max": int(it.max()),
+        return {"osqp_calls": len(it), "interior_calls": self.interior, "polished_calls": self.polished,
+                "iterations_mean": float(it.mean()), "iterations_max": int(it.max()),
                 "solve_time_mean_s": float(st.mean()), "solve_time_max_s": float(st.max()),
                 "solve_time_total_s": float(st.sum())}
 

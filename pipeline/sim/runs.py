@@ -13,25 +13,29 @@ import numpy as np
 from pipeline.control.laws import TrackingController
 from pipeline.control.qp import QPController
 from pipeline.sim.casadi_backend import closed_loop, integrate
+from pipeline.sim.digital import SampledController, sample_breaks
 from pipeline.sim.plan import Plan
 from pipeline.sim.scipy_backend import OpenLoop, simulate
 from pipeline.util.jsonify import per_joint
 
 
 def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(None, None, None), limits=None,
-            saturate: bool = False, rtol: float | None = None, info: dict | None = None):
+            saturate: bool = False, rtol: float | None = None, info: dict | None = None,
+            digital: dict | None = None):
     """Simulate ``plant`` from ``x0`` under ``law`` tracking ``plan`` (its ReferenceModel for the
     compiled backend; its schedule Q_c and dense trajectory for the scipy backend).
 
     ``law == 'qp'`` (OSQP called from Python, pipeline.control.qp) always runs on the scipy path,
     whatever ``sim.backend``; its OSQP figures go to ``info['qp']`` when ``info`` is given.
+    ``digital = {rate, noise_std, seed, delay}`` (rate in Hz) samples the law with a zero-order
+    hold (pipeline.sim.digital), also on the scipy path.
 
     Returns a Trajectory sampled on the plan's pieces.
     """
     rtol = sim.rtol if rtol is None else rtol
     ref = plan.reference
     kP, kD, kI = gains
-    if sim.backend == "casadi" and law != "qp":
+    if sim.backend == "casadi" and law != "qp" and digital is None:
         cl = closed_loop(plant, model, ref, law, kP, kD, kI, limits, saturate)
         y0 = np.concatenate([np.asarray(x0, float), ref.z0, np.zeros(cl.n_int)])
         traj, _ = integrate(cl, y0, ref.breaks, ref.params, rtol=rtol, atol=sim.atol, samples=sim.samples,
@@ -45,10 +49,16 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
         n = model.nq
         ctrl = TrackingController(law, model, plan.trajectory, plan.schedule, kP, kD,
                                   kI if kI is not None else np.zeros(n), limits, saturate)
-    traj = simulate(plant, x0, ref.breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
+    breaks = ref.breaks
+    if digital is not None:
+        breaks, is_sample = sample_breaks(ref.breaks, digital["rate"])
+        ctrl = SampledController(ctrl, ref.breaks, breaks, is_sample, digital["rate"], digital.get("noise_std", 0.0),
+                                 digital.get("seed", 0), digital.get("delay", 0))
+    traj = simulate(plant, x0, breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
                     samples=sim.samples, label=label)
-    if info is not None and isinstance(ctrl, QPController):
-        info["qp"] = ctrl.qp.stats()
+    inner = ctrl.inner if isinstance(ctrl, SampledController) else ctrl
+    if info is not None and isinstance(inner, QPController):
+        info["qp"] = inner.qp.stats()
     return traj
 
 

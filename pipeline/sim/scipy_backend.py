@@ -55,6 +55,8 @@ def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, 
     for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])):
         if b <= a:
             continue
+        if hasattr(controller, "sample"):  # a sampled (digital) controller takes its measurement here
+            controller.sample(k, a, y)
         sol = solve_ivp(rhs, (a, b), y, method=method, rtol=rtol, atol=atol, dense_output=True, args=(k,))
         if sol.status != 0:
             raise SolverError(f"integration failed on [{a:.6g}, {b:.6g}] s: {sol.message}")

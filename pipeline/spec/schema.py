@@ -74,6 +74,13 @@ class ReplaySpec(Strict):
     plant: Literal["perturbed", "nominal"] = "perturbed"
 
 
+class NoiseSpec(Strict):
+    """Seeded Gaussian measurement noise on q (rad) and qd (rad/s) at every sample."""
+
+    std: Annotated[float, Field(ge=0)]
+    seed: int = 0
+
+
 class ControllerSpec(Strict):
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
     law: Literal["ctc", "pd", "ff_pd", "modified_pd", "pid", "qp"]
@@ -83,9 +90,14 @@ class ControllerSpec(Strict):
     kD: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
     kI: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
     saturate: bool = False
+    rate: Annotated[float, Field(gt=0)] | None = Field(None, description="Hz: sampled law, zero-order hold")
+    noise: NoiseSpec | None = None
+    delay: Annotated[int, Field(ge=0)] = Field(0, description="whole samples between measurement and output")
 
     @model_validator(mode="after")
     def _gains(self):
+        if self.rate is None and (self.noise is not None or self.delay):
+            raise ValueError("'noise' and 'delay' need a sampling 'rate'")
         by_freq = self.omega is not None or self.xi is not None
         by_gain = self.kP is not None or self.kD is not None
         if by_freq and by_gain:

@@ -37,6 +37,9 @@ def run(problem, inputs: dict, config) -> StageResult:
     failures, qp_rows, timing = [], [], {}
     for c in spec.controllers:
         desc = c.law + (", saturated" if c.saturate else "") + (" (OSQP, |Q| <= limits)" if c.law == "qp" else "")
+        if c.rate is not None:
+            desc += f", {c.rate:g} Hz ZOH" + (f", delay {c.delay}" if c.delay else "") + (
+                f", noise {c.noise.std:g}" if c.noise else "")
         label = c.name if c.name == c.law else f"{c.name} ({desc})"
         if c.name == c.law and c.saturate:
             label = f"{c.name} (saturated)"
@@ -46,7 +49,7 @@ def run(problem, inputs: dict, config) -> StageResult:
             if c.law == "qp" and limits is None:
                 raise SolverError("law 'qp' needs robot.torque_limits")
             traj = run_law(plant, problem.robot, pl, law=c.law, x0=x0, sim=sim, label=label, gains=(kP, kD, kI),
-                           limits=limits, saturate=c.saturate, info=info)
+                           limits=limits, saturate=c.saturate, info=info, digital=_digital(c))
         except SolverError as exc:  # this controller failed; the others still run
             failures.append(f"{c.name}: {exc}")
             rows.append([c.name, desc, "failed", str(exc)[:80], "-", "-"])
@@ -66,6 +69,8 @@ def run(problem, inputs: dict, config) -> StageResult:
                  "time_at_limit_s": at_limit, "kP": per_joint(kP), "kD": per_joint(kD),
                  "error_matrix_eigenvalues": None if eig is None else [[float(z.real), float(z.imag)] for z in eig],
                  "law": c.law, "saturate": c.saturate}
+        if c.rate is not None:
+            entry["sampling"] = _digital(c)
         if c.law == "pid":
             entry["kI"] = per_joint(kI)
         if "qp" in info:
@@ -94,6 +99,14 @@ def run(problem, inputs: dict, config) -> StageResult:
     status = "warning" if failures else "ok"
     return SimulationResult("track", status, "; ".join(f"failed: {f}" for f in failures), time.perf_counter() - tic,
                             answers, summary, tables, trajectories, errors=errors)
+
+
+def _digital(c) -> dict | None:
+    """The sampling of controller spec ``c`` for run_law, or None (continuous)."""
+    if c.rate is None:
+        return None
+    noise = c.noise
+    return {"rate": c.rate, "delay": c.delay, "noise_std": noise.std if noise else 0.0, "seed": noise.seed if noise else 0}
 
 
 def _qp_figures(stats: dict) -> tuple[dict, dict]:

@@ -1,0 +1,86 @@
+"""Digital control (pipeline.sim.digital): a law sampled at ``rate`` Hz with a zero-order hold,
+optional measurement noise and a delay of whole samples.
+
+References: (1) the exact discretisation of a double integrator under a sampled PD law with a
+delay, written here as a linear recursion (hand-derived); (2) the first-order expansion of the
+ZOH error, e_h = e_0 + C h + O(h^2) (the held output lags the continuous law by h/2 on average),
+so successive differences of the final error halve when the rate doubles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+import pipeline
+from pipeline.sim.digital import sample_breaks
+from tests.conftest import PROBLEMS
+
+
+def _double_integrator(controllers: list[dict]) -> dict:
+    return {"title": "double integrator, sampled PD", "source": "test",
+            "robot": {"model": "mass_spring_damper", "params": {"m": 1, "c": 0, "k": 0}},
+            "task": {"start": {"q": [0.0]}, "goal": {"q": [1.0]}},
+            "stages": {"reference": {"kind": "setpoints", "setpoints": [{"q": [1.0], "until": 0.5}]},
+                       "track": {"plant": "nominal", "controllers": controllers}}}
+
+
+def test_sample_breaks_merge_plan_breaks_and_samples():
+    # hand: rate 10 Hz on [0, 0.35] with a plan break at 0.2 (= a sample, snapped) and 0.25 (not)
+    b, s = sample_breaks(np.array([0.0, 0.2, 0.25, 0.35]), 10.0)
+    np.testing.assert_allclose(b, [0.0, 0.1, 0.2, 0.25, 0.3, 0.35], rtol=0, atol=1e-15)
+    assert s.tolist() == [True, True, True, False, True]
+
+
+@pytest.mark.parametrize("delay", [0, 2])
+def test_sampled_pd_on_double_integrator_matches_exact_recursion(delay):
+    rate, kP, kD = 50.0, 100.0, 12.0
+    res = pipeline.run(pipeline.load(_double_integrator(
+        [{"name": "pd", "law": "pd", "kP": kP, "kD": kD, "rate": rate, "delay": delay}])))
+    got = res.stages["track"].summary["pd"]
+    # exact ZOH step of q'' = u: x+ = A x + B u, A = [[1, h], [0, 1]], B = [h^2/2, h];
+    # u_k = -kP (q - 1) - kD qd measured at sample k - delay (the sample-0 output before that)
+    h = 1 / rate
+    A, B = np.array([[1, h], [0, 1]]), np.array([h * h / 2, h])
+    x, us = np.array([0.0, 0.0]), []
+    for _ in range(int(round(0.5 * rate))):
+        us.append(-kP * (x[0] - 1.0) - kD * x[1])
+        x = A @ x + B * us[max(len(us) - 1 - delay, 0)]
+    # both exact up to DOP853 at rtol 1e-12 over 25 restarts: 1e-9
+    np.testing.assert_allclose(got["final_error_q"], x[0] - 1.0, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(got["final_error_qd"], x[1], rtol=1e-9, atol=1e-11)
+
+
+def test_noise_is_seeded_and_zero_noise_is_exact():
+    c = {"law": "pd", "kP": 100.0, "kD": 12.0, "rate": 50.0}
+    res = pipeline.run(pipeline.load(_double_integrator([
+        {"name": "a", **c, "noise": {"std": 1e-3, "seed": 7}}, {"name": "b", **c, "noise": {"std": 1e-3, "seed": 7}},
+        {"name": "c", **c, "noise": {"std": 1e-3, "seed": 8}}, {"name": "d", **c, "noise": {"std": 0.0}},
+        {"name": "e", **c}])))
+    s = res.stages["track"].summary
+    assert s["a"]["final_error_q"] == s["b"]["final_error_q"]           # same seed: the same run, bit for bit
+    assert s["a"]["final_error_q"] != s["c"]["final_error_q"]           # another seed: another run
+    assert s["d"]["final_error_q"] == s["e"]["final_error_q"]           # std 0: the noiseless run, bit for bit
+    # noise of 1e-3 rad through a stable loop moves the final error by O(1e-3) at most (hand bound)
+    assert 0 < abs(s["a"]["final_error_q"] - s["e"]["final_error_q"]) < 1e-2
+
+
+def test_zoh_error_converges_to_continuous_with_first_order():
+    d = yaml.safe_load((PROBLEMS / "exercise_06.yaml").read_text())
+    d.pop("chapter", None)
+    rates = (250, 500, 1000, 2000)
+    # a smooth reference (cubic, T = 0.5 s is a multiple of every sample period): a switch between
+    # samples would add an O(h) term whose coefficient depends on the switch's phase
+    d["stages"] = {"reference": {"kind": "cubic", "duration": 0.5}, "track": {"controllers": [
+        {"name": "cont", "law": "ctc", "omega": 20, "xi": 1}] + [
+        {"name": f"r{r}", "law": "ctc", "omega": 20, "xi": 1, "rate": r} for r in rates]}}
+    s = pipeline.run(pipeline.load(d)).stages["track"].summary
+    e = {k: np.r_[s[k]["final_error_q"], s[k]["final_error_qd"]] for k in ["cont"] + [f"r{r}" for r in rates]}
+    diff = [e[f"r{a}"] - e[f"r{b}"] for a, b in zip(rates, rates[1:])]
+    # first order: successive differences halve (ratio 2); measured 1.96/1.98 on q, 1.6/1.8 on qd
+    # (the O(h^2) term still visible at 250 Hz): 0.1 on q, 0.45 on qd
+    for a, b in zip(diff, diff[1:]):
+        assert abs(a[0] / b[0] - 2) < 0.1 and abs(a[1] / b[1] - 2) < 0.45
+    # and the limit is the continuous run: e_2000 - e_cont ~ C h = the last difference (Richardson)
+    np.testing.assert_allclose(e["r2000"] - e["cont"], diff[-1], rtol=0.1, atol=0)
