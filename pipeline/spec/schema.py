@@ -39,9 +39,19 @@ class PerturbationSpec(Strict):
 
 
 # ---- stages ---------------------------------------------------------------------------------------
+class MarginTradeoffSpec(Strict):
+    """Re-plan with each torque margin and track with one controller of the track stage."""
+
+    margins: list[Annotated[float, Field(ge=0, lt=1)]] = Field(min_length=1)
+    controller: str = Field(description="name of a controller of stages.track")
+
+
 class OptimalSpec(Strict):
     cubic: bool = True
     baselines: list[Literal["toppra", "ruckig"]] = []
+    torque_margin: Annotated[float, Field(ge=0, lt=1)] = Field(
+        0.0, description="plan with (1 - margin) x torque limits; the controllers keep the full limits")
+    margin_tradeoff: MarginTradeoffSpec | None = None
 
 
 class SetpointSpec(Strict):

@@ -80,11 +80,18 @@ def _timing(sol: OptimalSolution) -> dict:
     return out
 
 
+def plan_of(sol: OptimalSolution) -> Plan:
+    """The Plan handed to the later stages from a TimeOptimal solution."""
+    c = sol.candidate
+    return Plan(c.trajectory, c.schedule, c.reference, tuple(tuple(s) for s in c.switches), _verdict(sol), c.method)
+
+
 def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
     spec, cfg, sim = problem.spec.stages.optimal, config.optimal, config.simulate
     robot, n = problem.robot, problem.robot.nq
-    solver = TimeOptimal(robot, problem.limits, problem.x0, problem.xf, cfg, sim, cubic=spec.cubic)
+    limits = problem.limits * (1.0 - spec.torque_margin) if spec.torque_margin else problem.limits
+    solver = TimeOptimal(robot, limits, problem.x0, problem.xf, cfg, sim, cubic=spec.cubic)
     try:
         sol = solver.solve(problem.q0, problem.qf)
     except OptimalFailed as exc:
@@ -114,7 +121,9 @@ def run(problem, inputs: dict, config) -> StageResult:
              ", ".join(f"{t:.6f}" for t in sol.structure.joint_switch_times()[i]) or "none"] for i in range(n)]
     tables = {"switching": (["joint", "switch times (refined) [s]", f"direct estimate, N={cfg.grid} [s]"], rows),
               "multi-start": _multistart_table(sol.starts)}
-    plan = Plan(c.trajectory, c.schedule, c.reference, tuple(tuple(s) for s in c.switches), _verdict(sol), c.method)
+    plan = plan_of(sol)
+    if spec.torque_margin:
+        summary["torque_margin"] = {"margin": spec.torque_margin, "planning_limits": per_joint(limits)}
     summary["timing"] = _timing(sol)
     return OptimalResult("optimal", status, "; ".join(notes), time.perf_counter() - tic, answers, summary, tables,
                          trajectories, plan=plan, direct=sol.direct, structure=sol.structure, refined=sol.refined,

@@ -17,6 +17,7 @@ from pipeline.control.laws import gains_for
 from pipeline.sim.runs import error_curves, final_errors, run_law
 from pipeline.sim.trajectory import peak_abs_torque
 from pipeline.spec.faults import SolverError
+from pipeline.stages.margins import time_at_limit, tradeoff
 from pipeline.stages.result import SimulationResult, StageResult, failed
 from pipeline.util.jsonify import per_joint
 
@@ -57,11 +58,7 @@ def run(problem, inputs: dict, config) -> StageResult:
         errs = final_errors(traj, plan, plant, problem.robot)
         e = error_curves(traj, plan)
         peak = peak_abs_torque(traj)
-        at_limit = None
-        if limits is not None:
-            sat = np.abs(traj.Q) >= limits[None, :] * (1 - 1e-9)
-            dt = np.gradient(traj.t)
-            at_limit = per_joint([float(np.sum(dt[sat[:, i]])) for i in range(n)])
+        at_limit = time_at_limit(traj, limits)
         # (15.36) is the error dynamics of computed torque with an exact model; other laws differ
         eig = np.linalg.eigvals(error_matrix(kP, kD)) if c.law == "ctc" else None
         eig = None if eig is None else eig[np.lexsort((eig.imag, eig.real))]
@@ -92,6 +89,13 @@ def run(problem, inputs: dict, config) -> StageResult:
         tables["OSQP (law qp; solve times in timing.json)"] = (
             ["controller", "OSQP calls (a bound active)", "calls with Q_ctc admissible (no QP)",
              "mean iterations", "max iterations"], qp_rows)
+    opt = problem.spec.stages.optimal
+    if opt is not None and opt.margin_tradeoff is not None:
+        try:
+            summary["margin_tradeoff"], tables["torque margin trade-off (plan re-solved per margin)"] = tradeoff(
+                problem, config, plant, x0, _digital)
+        except (SolverError, ValueError) as exc:
+            failures.append(f"margin trade-off: {exc}")
     if timing:
         summary["timing"] = {"osqp": timing}
     if failures and not trajectories:

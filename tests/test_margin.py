@@ -1,0 +1,61 @@
+"""Planning with a torque margin (stages.optimal.torque_margin, margin_tradeoff).
+
+References: the closed form of the rest-to-rest time-optimal double integrator, T = 2 sqrt(d / u)
+(accelerate at +u for T/2, brake at -u: d = u (T/2)^2), so with the limit (1 - m) u the time is
+T(m) = 2 sqrt(d / ((1 - m) u)) = T(0) / sqrt(1 - m); and the committed answers of exercise 8
+(checked against tests/reference in test_problems.py) for margin 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import yaml
+
+import pipeline
+from tests.conftest import PROBLEMS, run_cached
+
+D, U = 0.5, 2.0  # distance (m) and force limit (N) of the double integrator
+
+
+def _double_integrator(optimal: dict) -> dict:
+    return {"title": "double integrator, time optimal", "source": "test",
+            "robot": {"model": "mass_spring_damper", "params": {"m": 1, "c": 0, "k": 0}, "torque_limits": [U]},
+            "task": {"start": {"q": [0.0], "qd": [0.0]}, "goal": {"q": [D], "qd": [0.0]}},
+            "stages": {"optimal": {"cubic": False, **optimal},
+                       "track": {"plant": "nominal", "controllers": [{"name": "ctc", "law": "ctc", "omega": 20,
+                                                                      "xi": 1, "saturate": True}]}}}
+
+
+def test_margin_zero_reproduces_the_answers():
+    d = yaml.safe_load((PROBLEMS / "exercise_08.yaml").read_text())
+    d["stages"]["optimal"]["torque_margin"] = 0.0
+    d["stages"]["optimal"]["baselines"] = []
+    got = pipeline.run(pipeline.load(d), stages=["optimal", "replay", "track"]).answers
+    ref = run_cached("exercise_08").answers
+    for k in ("T_star", "switch_times_q1", "switch_times_q2", "ctc_final_error_q", "qp_final_error_q"):
+        # the same computation with limits * 1 skipped: identical to the last bit
+        np.testing.assert_array_equal(np.asarray(got[k]), np.asarray(ref[k]), err_msg=k)
+
+
+def test_time_scales_like_one_over_sqrt_of_one_minus_margin():
+    m = 0.19
+    r = pipeline.run(pipeline.load(_double_integrator({"torque_margin": m})), stages=["optimal"])
+    # closed form T = 2 sqrt(d / ((1 - m) u)); the refined bang-bang solve is exact to ~1e-10
+    np.testing.assert_allclose(r.answers["T_star"], 2 * math.sqrt(D / ((1 - m) * U)), rtol=1e-8, atol=0)
+    np.testing.assert_allclose(r.answers["switch_times"], [math.sqrt(D / ((1 - m) * U))], rtol=1e-8, atol=0)
+
+
+def test_tradeoff_table_per_margin():
+    margins = [0.0, 0.1, 0.3]
+    r = pipeline.run(pipeline.load(_double_integrator({"margin_tradeoff": {"margins": margins, "controller": "ctc"}})))
+    rows = r.stages["track"].summary["margin_tradeoff"]["rows"]
+    assert [row["margin"] for row in rows] == margins
+    for row, m in zip(rows, margins):
+        # closed form T(m) = 2 sqrt(d / ((1 - m) u))
+        np.testing.assert_allclose(row["T"], 2 * math.sqrt(D / ((1 - m) * U)), rtol=1e-8, atol=0)
+        # CTC with the exact model on the nominal plant tracks exactly (e = 0, hand: (15.36) from e(0) = 0),
+        # so it applies the plan's bang-bang force (1 - m) u: errors ~ integrator tolerance
+        np.testing.assert_allclose(row["final_error_q"], 0.0, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(row["peak_torque"], (1 - m) * U, rtol=1e-7, atol=0)
