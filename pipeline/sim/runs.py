@@ -15,7 +15,7 @@ from pipeline.control.qp import QPController
 from pipeline.sim.casadi_backend import closed_loop, integrate
 from pipeline.sim.digital import SampledController, sample_breaks
 from pipeline.sim.plan import Plan
-from pipeline.sim.scipy_backend import OpenLoop, simulate
+from pipeline.sim.scipy_backend import Controller, OpenLoop, simulate
 from pipeline.util.jsonify import per_joint
 
 
@@ -41,6 +41,7 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
         traj, _ = integrate(cl, y0, ref.breaks, ref.params, rtol=rtol, atol=sim.atol, samples=sim.samples,
                             label=label, robot_for_ee=plant)
         return traj
+    ctrl: Controller
     if law == "open_loop":
         ctrl = OpenLoop(plan.schedule)
     elif law == "qp":
