@@ -61,9 +61,19 @@ class PerturbationSpec(Strict):
 
 
 # ---- stages ---------------------------------------------------------------------------------------
+class MarginTradeoffSpec(Strict):
+    """Re-plan with each torque margin and track with one controller of the track stage."""
+
+    margins: list[Annotated[float, Field(ge=0, lt=1)]] = Field(min_length=1)
+    controller: str = Field(description="name of a controller of stages.track")
+
+
 class OptimalSpec(Strict):
     cubic: bool = True
     baselines: list[Literal["toppra", "ruckig"]] = []
+    torque_margin: Annotated[float, Field(ge=0, lt=1)] = Field(
+        0.0, description="plan with (1 - margin) x torque limits; the controllers keep the full limits")
+    margin_tradeoff: MarginTradeoffSpec | None = None
 
 
 class SetpointSpec(Strict):
@@ -96,18 +106,30 @@ class ReplaySpec(Strict):
     plant: Literal["perturbed", "nominal"] = "perturbed"
 
 
+class NoiseSpec(Strict):
+    """Seeded Gaussian measurement noise on q (rad) and qd (rad/s) at every sample."""
+
+    std: Annotated[float, Field(ge=0)]
+    seed: int = 0
+
+
 class ControllerSpec(Strict):
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
-    law: Literal["ctc", "pd", "ff_pd", "modified_pd", "pid"]
+    law: Literal["ctc", "pd", "ff_pd", "modified_pd", "pid", "qp"]
     omega: Annotated[float, Field(gt=0)] | list[Annotated[float, Field(gt=0)]] | None = None
     xi: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
     kP: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
     kD: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
     kI: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
     saturate: bool = False
+    rate: Annotated[float, Field(gt=0)] | None = Field(None, description="Hz: sampled law, zero-order hold")
+    noise: NoiseSpec | None = None
+    delay: Annotated[int, Field(ge=0)] = Field(0, description="whole samples between measurement and output")
 
     @model_validator(mode="after")
     def _gains(self):
+        if self.rate is None and (self.noise is not None or self.delay):
+            raise ValueError("'noise' and 'delay' need a sampling 'rate'")
         by_freq = self.omega is not None or self.xi is not None
         by_gain = self.kP is not None or self.kD is not None
         if by_freq and by_gain:
@@ -116,6 +138,8 @@ class ControllerSpec(Strict):
             raise ValueError("give omega and xi (15.40)-(15.41), or kP and kD")
         if by_freq and (self.omega is None or self.xi is None):
             raise ValueError("omega and xi go together")
+        if self.law == "qp" and self.saturate:
+            raise ValueError("law 'qp' meets the torque limits by construction; drop 'saturate'")
         if self.law == "pid" and self.kI is None:
             raise ValueError("law 'pid' needs kI")
         return self

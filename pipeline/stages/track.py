@@ -17,6 +17,7 @@ from pipeline.control.laws import gains_for
 from pipeline.sim.runs import error_curves, final_errors, run_law
 from pipeline.sim.trajectory import peak_abs_torque
 from pipeline.spec.faults import SolverError
+from pipeline.stages.margins import time_at_limit, tradeoff
 from pipeline.stages.result import SimulationResult, StageResult, failed
 from pipeline.util.jsonify import per_joint
 
@@ -34,16 +35,22 @@ def run(problem, inputs: dict, config) -> StageResult:
     if spec.initial_error_qd is not None:
         x0[n:] += np.asarray(spec.initial_error_qd, float)
     answers, summary, trajectories, errors, rows = {}, {"plant": plant.describe(), "x0": x0}, {}, {}, []
-    failures = []
+    failures, qp_rows, timing = [], [], {}
     for c in spec.controllers:
-        desc = c.law + (", saturated" if c.saturate else "")
+        desc = c.law + (", saturated" if c.saturate else "") + (" (OSQP, |Q| <= limits)" if c.law == "qp" else "")
+        if c.rate is not None:
+            desc += f", {c.rate:g} Hz ZOH" + (f", delay {c.delay}" if c.delay else "") + (
+                f", noise {c.noise.std:g}" if c.noise else "")
         label = c.name if c.name == c.law else f"{c.name} ({desc})"
         if c.name == c.law and c.saturate:
             label = f"{c.name} (saturated)"
         kP, kD, kI = gains_for(c, n)
+        info: dict = {}
         try:
+            if c.law == "qp" and limits is None:
+                raise SolverError("law 'qp' needs robot.torque_limits")
             traj = run_law(plant, problem.robot, pl, law=c.law, x0=x0, sim=sim, label=label, gains=(kP, kD, kI),
-                           limits=limits, saturate=c.saturate)
+                           limits=limits, saturate=c.saturate, info=info, digital=_digital(c))
         except SolverError as exc:  # this controller failed; the others still run
             failures.append(f"{c.name}: {exc}")
             rows.append([c.name, desc, "failed", str(exc)[:80], "-", "-"])
@@ -51,11 +58,7 @@ def run(problem, inputs: dict, config) -> StageResult:
         errs = final_errors(traj, plan, plant, problem.robot)
         e = error_curves(traj, plan)
         peak = peak_abs_torque(traj)
-        at_limit = None
-        if limits is not None:
-            sat = np.abs(traj.Q) >= limits[None, :] * (1 - 1e-9)
-            dt = np.gradient(traj.t)
-            at_limit = per_joint([float(np.sum(dt[sat[:, i]])) for i in range(n)])
+        at_limit = time_at_limit(traj, limits)
         # (15.36) is the error dynamics of computed torque with an exact model; other laws differ
         eig = np.linalg.eigvals(error_matrix(kP, kD)) if c.law == "ctc" else None
         eig = None if eig is None else eig[np.lexsort((eig.imag, eig.real))]
@@ -63,8 +66,15 @@ def run(problem, inputs: dict, config) -> StageResult:
                  "time_at_limit_s": at_limit, "kP": per_joint(kP), "kD": per_joint(kD),
                  "error_matrix_eigenvalues": None if eig is None else [[float(z.real), float(z.imag)] for z in eig],
                  "law": c.law, "saturate": c.saturate}
+        if c.rate is not None:
+            entry["sampling"] = _digital(c)
         if c.law == "pid":
             entry["kI"] = per_joint(kI)
+        if "qp" in info:
+            entry["osqp"], timing[c.name] = _qp_figures(info["qp"])
+            o = entry["osqp"]
+            qp_rows.append([c.name, o["osqp_calls"], o["interior_calls"], o.get("iterations_mean", "-"),
+                            o.get("iterations_max", "-")])
         summary[c.name] = entry
         answers.update({f"{c.name}_{k}": entry[k] for k in ("final_error_q", "final_error_qd", "peak_torque")})
         for key in ("final_error_xy", "final_error_ee"):  # planar (2,) or spatial (3,) end-effector error
@@ -76,11 +86,38 @@ def run(problem, inputs: dict, config) -> StageResult:
                      _fmt(at_limit) if at_limit is not None else "-"])
     tables = {"controllers": (["controller", "law", "e(T)", "ed(T)", "peak |Q|", "time at or over the limit [s]"],
                               rows)}
+    if qp_rows:
+        tables["OSQP (law qp; solve times in timing.json)"] = (
+            ["controller", "OSQP calls (a bound active)", "calls with Q_ctc admissible (no QP)",
+             "mean iterations", "max iterations"], qp_rows)
+    opt = problem.spec.stages.optimal
+    if opt is not None and opt.margin_tradeoff is not None:
+        try:
+            summary["margin_tradeoff"], tables["torque margin trade-off (plan re-solved per margin)"] = tradeoff(
+                problem, config, plant, x0, _digital)
+        except (SolverError, ValueError) as exc:
+            failures.append(f"margin trade-off: {exc}")
+    if timing:
+        summary["timing"] = {"osqp": timing}
     if failures and not trajectories:
         return failed("track", "; ".join(failures), time.perf_counter() - tic)
     status = "warning" if failures else "ok"
     return SimulationResult("track", status, "; ".join(f"failed: {f}" for f in failures), time.perf_counter() - tic,
                             answers, summary, tables, trajectories, errors=errors)
+
+
+def _digital(c) -> dict | None:
+    """The sampling of controller spec ``c`` for run_law, or None (continuous)."""
+    if c.rate is None:
+        return None
+    noise = c.noise
+    return {"rate": c.rate, "delay": c.delay, "noise_std": noise.std if noise else 0.0, "seed": noise.seed if noise else 0}
+
+
+def _qp_figures(stats: dict) -> tuple[dict, dict]:
+    """Split OSQP statistics into deterministic figures (summary.json) and wall times (timing.json)."""
+    times = {k: v for k, v in stats.items() if k.startswith("solve_time")}
+    return {k: v for k, v in stats.items() if k not in times}, times
 
 
 def _fmt(v) -> str:
