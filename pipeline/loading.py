@@ -239,8 +239,8 @@ def _build_robots(spec: Problem, path: Path, faults):
         return None, None
     key = {"urdf": "robot.urdf", "chain": "robot.chain"}.get(r.model, "robot.params")
     bad = _physical_faults(r.params, "robot.params")
-    if bad:
-        faults.extend(bad)
+    if bad:  # no robot to build; the plant's own physical faults are still reported (all at once)
+        faults.extend(bad + _physical_faults(spec.perturbation.params, "perturbation.params"))
         return None, None
     try:
         robot = build_robot(r.model, r.params, chain=r.chain, urdf=r.urdf, base_dir=path.parent,

@@ -7,6 +7,7 @@ do not know this package can still catch them sensibly.
 from __future__ import annotations
 
 import difflib
+import re
 from typing import Any, Callable, Sequence
 
 from pydantic import ValidationError
@@ -108,6 +109,9 @@ def validation_faults(err: ValidationError, fields_at: Callable[[tuple], list[st
         elif typ == "value_error":
             text = str(ctx.get("error", e["msg"]))
             msg = text if isinstance(e.get("input"), dict) or not loc else f"{text} (got {got})"
+            one = re.fullmatch(r"params\.(\w+):? (.*)", msg, re.S)
+            if one and key.endswith("params"):  # a parameter-map validator names the parameter: key it
+                key, msg = f"{key}.{one.group(1)}", one.group(2)
         else:
             msg = f"{e['msg'][0].lower()}{e['msg'][1:]} (got {got})"
         out.setdefault(key, msg)
