@@ -251,3 +251,85 @@ def test_reported_T_star_is_the_smallest_verified_local_optimum(monkeypatch, ord
     assert s["pattern"] == "+-/+-+"
     assert s["pmp"]["ok"]
     np.testing.assert_allclose(r.answers["switch_times_q2"], ref["switch_times_q2"], rtol=1e-7, atol=0)
+
+
+# ---- (d) every law on the 2R arm against a numpy reference closed loop ---------------------------
+class _Ref2:
+    """q_d(t) = a + b sin(w t) per joint, (2,) arrays."""
+
+    a, b, w = np.array([0.3, -0.4]), np.array([0.5, 0.7]), np.array([3.0, 5.0])
+
+    def at(self, t, piece=None):
+        a, b, w = self.a, self.b, self.w
+        return a + b * np.sin(w * t), b * w * np.cos(w * t), -b * w * w * np.sin(w * t)
+
+
+def _C2(q, qd, m2=1.0, l1=1.0, l2=1.0):
+    # Christoffel form of the 2R Coriolis matrix by hand (C qd = H of tests/reference/planar_2r.py):
+    # h = m2 l1 l2 sin q2: C = [[-h qd2, -h (qd1 + qd2)], [h qd1, 0]]
+    h = m2 * l1 * l2 * math.sin(q[1])
+    return np.array([[-h * qd[1], -h * (qd[0] + qd[1])], [h * qd[0], 0.0]])
+
+
+KP2, KD2, KI2, LIM2 = np.array([60.0, 90.0]), np.array([12.0, 15.0]), np.array([30.0, 40.0]), np.array([25.0, 3.0])
+
+
+def _reference_2r(law, saturate, x0, T):
+    """Closed loop with numpy dynamics (tests/reference/planar_2r.make_model) and the laws written
+    out from the chapter's equations (15.34), (15.93), (15.4), (15.97), (15.91) with e = q - q_d
+    and the stabilising signs; scipy DOP853. No pipeline code."""
+    from scipy.integrate import solve_ivp
+
+    from tests.reference import planar_2r
+
+    mdl, ref = planar_2r.make_model(), _Ref2()
+
+    def Qc(t):  # feedforward: the model's inverse dynamics along q_d
+        q, qd, qdd = ref.at(t)
+        return mdl.D(q) @ qdd + mdl.H(q, qd) + mdl.G(q)
+
+    def rhs(t, y):
+        q, qd, z = y[:2], y[2:4], y[4:]
+        qdes, qddes, qdddes = ref.at(t)
+        e, ed = q - qdes, qd - qddes
+        fb = -KD2 * ed - KP2 * e
+        Q = {"ctc": lambda: mdl.D(q) @ (qdddes - KD2 * ed - KP2 * e) + mdl.H(q, qd) + mdl.G(q),
+             "pd": lambda: fb,
+             "ff_pd": lambda: Qc(t) + fb,
+             "modified_pd": lambda: mdl.D(q) @ qdddes + _C2(q, qd) @ qddes + mdl.G(q) + fb,
+             "pid": lambda: Qc(t) + fb - KI2 * z}[law]()
+        if saturate:
+            Q = np.clip(Q, -LIM2, LIM2)
+        qdd = np.linalg.solve(mdl.D(q), Q - mdl.H(q, qd) - mdl.G(q))
+        return np.concatenate([qd, qdd, e])
+
+    sol = solve_ivp(rhs, (0.0, T), np.concatenate([x0, np.zeros(2)]), method="DOP853", rtol=1e-12, atol=1e-13)
+    assert sol.success
+    return sol.y[:4, -1]
+
+
+@pytest.mark.parametrize("saturate", [False, True], ids=["plain", "saturated"])
+@pytest.mark.parametrize("law", ["ctc", "pd", "ff_pd", "modified_pd", "pid"])
+def test_every_law_on_the_2r_arm_against_numpy_reference(law, saturate):
+    # reference: _reference_2r (numpy 2R dynamics of tests/reference/planar_2r.py, laws written out
+    # by hand, scipy DOP853 at rtol 1e-12); both integrate the same ODE (the pipeline at rtol
+    # 1e-10): agreement to 1e-7 relative, 1e-8 absolute
+    from pipeline.control.laws import TrackingController
+    from pipeline.robots.textbook import Planar2R
+    from pipeline.sim.scipy_backend import simulate
+    from tests.reference import planar_2r
+
+    robot = Planar2R({"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0})
+    mdl, ref = planar_2r.make_model(), _Ref2()
+
+    def Qc(t, piece=None):
+        q, qd, qdd = ref.at(t)
+        return mdl.D(q) @ qdd + mdl.H(q, qd) + mdl.G(q)
+
+    x0, T = np.array([0.45, -0.2, 1.0, 2.0]), 0.35
+    ctrl = TrackingController(law, robot, ref, Qc, KP2, KD2, KI2 if law == "pid" else np.zeros(2), LIM2, saturate)
+    q, qd = simulate(robot, x0, np.array([0.0, T]), ctrl, rtol=1e-10, atol=1e-11, samples=5).final()
+    expected = _reference_2r(law, saturate, x0, T)
+    np.testing.assert_allclose(np.concatenate([q, qd]), expected, rtol=1e-7, atol=1e-8)
+    if saturate:  # the limits bite: the unsaturated reference ends elsewhere (not a vacuous clip)
+        assert np.max(np.abs(_reference_2r(law, False, x0, T) - expected)) > 1e-3
