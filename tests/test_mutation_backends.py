@@ -333,3 +333,18 @@ def test_every_law_on_the_2r_arm_against_numpy_reference(law, saturate):
     np.testing.assert_allclose(np.concatenate([q, qd]), expected, rtol=1e-7, atol=1e-8)
     if saturate:  # the limits bite: the unsaturated reference ends elsewhere (not a vacuous clip)
         assert np.max(np.abs(_reference_2r(law, False, x0, T) - expected)) > 1e-3
+
+
+def test_gains_from_omega_xi_and_direct():
+    # reference (hand): (15.40)-(15.41) kP = omega^2, kD = 2 xi omega: omega = 20, xi = 1 -> 400, 40;
+    # omega = 3, xi = 0.5 -> 9, 3; given directly they pass through, kD and kI default to 0
+    from types import SimpleNamespace
+
+    from pipeline.control.laws import gains_for
+
+    kP, kD, kI = gains_for(SimpleNamespace(omega=20, xi=1, kP=None, kD=None, kI=None), 2)
+    np.testing.assert_allclose([kP, kD, kI], [[400, 400], [40, 40], [0, 0]], rtol=1e-15, atol=0)
+    kP, kD, kI = gains_for(SimpleNamespace(omega=[20, 3], xi=[1, 0.5], kP=None, kD=None, kI=[5, 6]), 2)
+    np.testing.assert_allclose([kP, kD, kI], [[400, 9], [40, 3], [5, 6]], rtol=1e-15, atol=0)
+    kP, kD, kI = gains_for(SimpleNamespace(omega=None, xi=None, kP=[7, 8], kD=None, kI=None), 2)
+    np.testing.assert_allclose([kP, kD, kI], [[7, 8], [0, 0], [0, 0]], rtol=1e-15, atol=0)
