@@ -34,6 +34,7 @@ import ast
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -69,7 +70,7 @@ TESTS = {
     "pipeline/spec/units.py": ["tests/test_mutation_units.py", "tests/test_mutation_validation.py",
                                "tests/test_bad_input.py"],
     "pipeline/control/laws.py": ["tests/test_mutation_backends.py",
-                                 "-k", "2r_arm or exponential or closed_form or saturated_law or gains"],
+                                 "-k", "2r_arm or exponential or closed_form or on_the_limit or test_gains"],
     "pipeline/optimal/baselines.py": ["tests/test_baselines.py", "tests/test_mutation_thresholds.py"],
     "pipeline/optimal/pmp.py": ["tests/test_pmp.py", "tests/test_mutation_thresholds.py"],
     "pipeline/optimal/bangbang.py": ["tests/test_bangbang.py", "tests/test_mutation_estimates.py"],
@@ -79,7 +80,16 @@ TESTS = {
 DEFAULT_TESTS = _CORE_TESTS
 
 # survivors inspected by hand: (module, line, column, mutation) -> reason (else: "not yet killed")
-REASONS: dict[tuple[str, int, int, str], str] = {}
+REASONS: dict[tuple[str, int, int, str], str] = {
+    ("pipeline/control/laws.py", 61, 90, "False -> True"):
+        "equivalent in the package: the default of `saturate` is never used (pipeline/sim/runs.py, the only "
+        "caller, and the tests pass it explicitly)",
+    ("pipeline/control/laws.py", 42, 94, "Mult -> Div"):
+        "caught as a hang, not a wrong number: `kD / ed` divides by the velocity error (0 at rest), the closed "
+        "loop turns infinitely stiff and DOP853 crawls; counted as not killed",
+    ("pipeline/control/laws.py", 40, 53, "Mult -> Div"):
+        "caught as a hang, as above (`kD / ed` in computed torque)",
+}
 
 
 @dataclass
@@ -209,18 +219,25 @@ def _pytest(copy_root: Path, args: list[str], timeout: float) -> tuple[str, floa
     env = dict(os.environ, PYTHONPATH=str(copy_root), MPLBACKEND="Agg", PYTHONDONTWRITEBYTECODE="1")
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly", *args]
     t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=copy_root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
     try:
-        r = subprocess.run(cmd, cwd=copy_root, env=env, capture_output=True, text=True, timeout=timeout,
-                           start_new_session=True)
+        code = proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)  # pytest and any worker it forked (its own session)
+        proc.wait()
         return "timeout", time.perf_counter() - t0
+    except BaseException:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        raise
     dt = time.perf_counter() - t0
-    if r.returncode == 0:
+    if code == 0:
         return "survived", dt
-    if r.returncode == 1:
+    if code == 1:
         return "killed", dt
     # 2: interrupted / collection error (a mutant that breaks the import counts as killed), 5: none ran
-    return ("killed" if r.returncode == 2 else "error"), dt
+    return ("killed" if code == 2 else "error"), dt
 
 
 def run_module(module: str, copy_root: Path, max_mutants: int | None, log) -> list[Mutant]:
@@ -286,6 +303,10 @@ def render(results: list[dict], partial_note: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("modules", nargs="*", help="modules to mutate (default: all of MODULES)")
@@ -297,6 +318,8 @@ def main(argv=None) -> int:
         data = json.loads(OUT_JSON.read_text())
         OUT_MD.write_text(render(data["mutants"], args.partial or data.get("partial", "")))
         return 0
+    # SIGTERM unwinds like Ctrl-C: the running pytest is killed and the temporary copy removed
+    signal.signal(signal.SIGTERM, _interrupt)
     modules = args.modules or MODULES
     results = []
     if OUT_JSON.exists():  # keep other modules' earlier results; replace the ones run now
