@@ -85,7 +85,7 @@ REASONS: dict[tuple[str, int, int, str], str] = {
         "equivalent in the package: the default of `saturate` is never used (pipeline/sim/runs.py, the only "
         "caller, and the tests pass it explicitly)",
     ("pipeline/control/laws.py", 42, 94, "Mult -> Div"):
-        "caught as a hang, not a wrong number: `kD / ed` divides by the velocity error (0 at rest), the closed "
+        "caught as a hang, not a wrong number: `kD / ed` divides by the velocity error, which crosses 0, the closed "
         "loop turns infinitely stiff and DOP853 crawls; counted as not killed",
     ("pipeline/control/laws.py", 40, 53, "Mult -> Div"):
         "caught as a hang, as above (`kD / ed` in computed torque)",
