@@ -3,15 +3,26 @@
 from __future__ import annotations
 
 import json
+import os
+import re
+import tempfile
 from pathlib import Path
 
 import numpy as np
-from jinja2 import Environment, PackageLoader, StrictUndefined, select_autoescape
+from jinja2 import Environment, PackageLoader, StrictUndefined
 
 from pipeline.report.figures import all_figures
 
+
+
+def _autoescape(name: str | None) -> bool:
+    """HTML templates (``*.html.j2``) escape every value; Markdown ones do not (their table cells
+    go through the ``md`` filter). ``select_autoescape(["html"])`` would miss the ``.j2`` suffix."""
+    return name is not None and name.endswith((".html.j2", ".html", ".htm"))
+
+
 _ENV = Environment(loader=PackageLoader("pipeline.report", "templates"), undefined=StrictUndefined,
-                   autoescape=select_autoescape(["html"]), trim_blocks=True, lstrip_blocks=True,
+                   autoescape=_autoescape, trim_blocks=True, lstrip_blocks=True,
                    keep_trailing_newline=True)
 
 
@@ -33,8 +44,10 @@ def fmt(v, digits: int = 10) -> str:
 
 
 _ENV.filters["fmt"] = fmt
-# a cell of a Markdown table: no raw pipes or newlines
-_ENV.filters["md"] = lambda v: fmt(v).replace("|", "\\|").replace("\n", " ")
+# a cell of a Markdown table (or a heading / list item): no raw pipes, newlines or control characters
+_MD_BREAK = re.compile(r"[\x00-\x1f\x7f\u2028\u2029]")
+_ENV.filters["mdline"] = lambda v: _MD_BREAK.sub(" ", fmt(v))
+_ENV.filters["md"] = lambda v: _MD_BREAK.sub(" ", fmt(v)).replace("|", "\\|")
 _ENV.filters["tojson_pretty"] = lambda v: json.dumps(v, indent=2)
 
 
@@ -55,13 +68,33 @@ def render_report(run, summary: dict, folder: Path, figures: dict | None = None)
     for name, (_, svg) in figures.items():
         (folder / f"{name}.svg").write_text(svg)
     ctx = _context(run, summary, figures)
-    (folder / "report.md").write_text(_ENV.get_template("report.md.j2").render(**ctx))
+    write_atomic(folder / "report.md", _ENV.get_template("report.md.j2").render(**ctx))
     if cfg.html:
-        (folder / "report.html").write_text(_ENV.get_template("report.html.j2").render(**ctx))
+        write_atomic(folder / "report.html", _ENV.get_template("report.html.j2").render(**ctx))
 
 
 def render_index(rows: list[dict], folder: Path, extra: dict | None = None) -> None:
     """results/index.md and index.html: every problem, its status, key answers, link."""
     ctx = {"rows": rows, **(extra or {})}
-    (folder / "index.md").write_text(_ENV.get_template("index.md.j2").render(**ctx))
-    (folder / "index.html").write_text(_ENV.get_template("index.html.j2").render(**ctx))
+    md = _ENV.get_template("index.md.j2").render(**ctx)
+    html = _ENV.get_template("index.html.j2").render(**ctx)
+    write_atomic(folder / "index.md", md)
+    write_atomic(folder / "index.html", html)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path``, then ``os.replace`` it into place: a
+    reader (or an interrupted run) sees the old file or the new one, never half of one."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
