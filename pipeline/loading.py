@@ -130,7 +130,7 @@ def load_problem(source: str | Path | Traversable | Mapping, config_path: str | 
         raise InputError(where, validation_faults(exc, lambda loc: fields_at(Problem, loc))) from None
     config, cfg_text = _config(spec, config_path, where)
     problem_id = id or Path(where).stem
-    robot, plant = _validate(spec, where)
+    robot, plant = _validate(spec, where, data)
     digest = hashlib.sha256(text.encode() + b"\0" + cfg_text.encode()).hexdigest()
     resolved = {"problem": spec.model_dump(mode="json"), "config": config.model_dump(mode="json")}
     return LoadedProblem(where, spec, config, robot, plant, digest, resolved, id=problem_id)
@@ -149,12 +149,16 @@ def _config(spec: Problem, config_path, where: str) -> tuple[Config, str]:
         raise InputError(where, faults) from None
 
 
-def _validate(spec: Problem, where: str):
+def _validate(spec: Problem, where: str, data: dict | None = None):
     """Cross-field checks that need the built robot; InputError (or InfeasibleError) with all faults."""
     faults: list[tuple[str, str]] = []
     robot = plant = None
-    if spec.robot is not None:
+    if data is not None:
+        _param_unit_faults(data, faults)
+    if spec.robot is not None and not faults:
         robot, plant = _build_robots(spec, Path(where), faults)
+    if robot is not None and data is not None:
+        _joint_unit_faults(data, robot, faults)
     if spec.task is not None and spec.robot is None:
         faults.append(("task", "a task needs a robot"))
     if robot is not None and spec.task is not None:
@@ -182,7 +186,12 @@ def _check_stages(spec: Problem, robot, faults) -> None:
             v = getattr(st.track, k)
             if v is not None and len(v) != robot.nq:
                 faults.append((f"stages.track.{k}", f"needs {robot.nq} value(s), one per joint (got {len(v)})"))
+        first: dict[str, int] = {}
         for i, c in enumerate(st.track.controllers):
+            if c.name in first:
+                faults.append((f"stages.track.controllers[{i}].name",
+                               f"duplicate of controllers[{first[c.name]}] (got {c.name!r})"))
+            first.setdefault(c.name, i)
             for g in ("omega", "xi", "kP", "kD", "kI"):
                 v = getattr(c, g)
                 if isinstance(v, list) and len(v) != robot.nq:
@@ -255,6 +264,11 @@ def _build_robots(spec: Problem, path: Path, faults):
 # masses, lengths and inertias must be physical; springs and dampers must not feed energy in
 _POSITIVE = ("m", "l")          # names starting with these (m, m1, l2, ...) must be > 0
 _NONNEGATIVE = ("I", "r", "c", "k", "mass_scale")
+# the kind of a parameter by its name (m1 a mass, l2 and r2 lengths), its units checked against it
+_PARAM_KIND = {"m": "mass", "l": "length", "r": "length", "I": "number", "c": "number", "k": "number",
+               "g": "number", "mass_scale": "number"}
+# physical upper bounds (SI) by name: beyond them the dynamics overflow or stiffen long before any arm
+_UPPER = {"m": 1e5, "l": 1e3, "r": 1e3, "I": 1e5, "c": 1e6, "k": 1e8, "g": 1e3, "mass_scale": 1e3}
 
 
 def _physical_faults(params: dict, prefix: str) -> list[tuple[str, str]]:
@@ -265,7 +279,58 @@ def _physical_faults(params: dict, prefix: str) -> list[tuple[str, str]]:
             out.append((f"{prefix}.{k}", f"must be > 0 (got {v:g})"))
         elif base in _NONNEGATIVE and not v >= 0:
             out.append((f"{prefix}.{k}", f"must be >= 0 (got {v:g})"))
+        elif base in _UPPER and abs(v) > _UPPER[base]:
+            out.append((f"{prefix}.{k}", f"must be <= {_UPPER[base]:g} (SI) for a physical arm (got {v:g})"))
     return out
+
+
+def _raw(data: Any, *path) -> Any:
+    """``data[path...]`` of the raw document, or None where it is missing or of another shape."""
+    for p in path:
+        if isinstance(p, int):
+            if not isinstance(data, list) or not -len(data) <= p < len(data):
+                return None
+        elif not isinstance(data, dict) or p not in data:
+            return None
+        data = data[p]
+    return data
+
+
+def _unit_fault(value, kind: str, key: str, faults) -> None:
+    from pipeline.spec.base import short
+    from pipeline.spec.units import parse_quantity
+
+    if isinstance(value, str):
+        try:
+            parse_quantity(value, kind)
+        except ValueError as exc:
+            faults.append((key, f"{exc} (got {short(value)})"))
+
+
+def _param_unit_faults(data: dict, faults) -> None:
+    """Units of robot.params / perturbation.params against the kind their name gives (m1: a mass)."""
+    for section in ("robot", "perturbation"):
+        params = _raw(data, section, "params")
+        for k, v in (params.items() if isinstance(params, dict) else ()):
+            base = str(k).rstrip("0123456789")
+            kind = _PARAM_KIND.get(base) or _PARAM_KIND.get(str(k))
+            if kind is not None:
+                _unit_fault(v, kind, f"{section}.params.{k}", faults)
+
+
+def _joint_unit_faults(data: dict, robot, faults) -> None:
+    """Joint coordinates written with a unit: an angle for a revolute joint, a length for a prismatic one."""
+    kinds = ["length" if j == "prismatic" else "angle" for j in robot.JOINTS]
+    lists = [(("task", side, name), f"task.{side}.{name}") for side in ("start", "goal") for name in ("q", "qd")]
+    lists += [(("stages", "track", k), f"stages.track.{k}") for k in ("initial_error", "initial_error_qd")]
+    sps = _raw(data, "stages", "reference", "setpoints")
+    lists += [(("stages", "reference", "setpoints", i, "q"), f"stages.reference.setpoints[{i}].q")
+              for i in range(len(sps) if isinstance(sps, list) else 0)]
+    for path, key in lists:
+        values = _raw(data, *path)
+        for i, v in enumerate(values if isinstance(values, list) else ()):
+            if i < len(kinds):
+                _unit_fault(v, kinds[i], f"{key}[{i}]", faults)
 
 
 def _check_inertia(spec: Problem, robot, plant, faults):

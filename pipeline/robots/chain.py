@@ -61,9 +61,11 @@ import numpy as np
 import pinocchio as pin
 
 from pipeline.robots.robot import Robot
+from pipeline.spec.base import short
 from pipeline.spec.faults import ModelError
 
 DEFAULT_GRAVITY = (0.0, -9.81, 0.0)
+MAX_MASS, MAX_INERTIA, MAX_LENGTH, MAX_GRAVITY = 1e5, 1e5, 1e3, 1e3  # kg, kg m^2, m, m/s^2: physical bounds
 LINK_KEYS = ("type", "axis", "origin", "rpy", "mass", "com", "inertia", "damping", "name")
 SPEC_KEYS = ("links", "gravity", "ee", "name")
 _AXES = {"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1),
@@ -81,15 +83,20 @@ def _unknown(keys, allowed, where, faults):
             faults.append(f"{where}{k}: unknown key" + (f" (did you mean '{hint[0]}'?)" if hint else ""))
 
 
-def _vec3(value, where, faults, default=(0.0, 0.0, 0.0)):
+def _vec3(value, where, faults, default=(0.0, 0.0, 0.0), bound: float = MAX_LENGTH):
     if value is None:
         return np.array(default, float)
     try:
+        if isinstance(value, str) or (isinstance(value, Sequence) and any(isinstance(x, (str, bool)) for x in value)):
+            raise TypeError
         v = np.asarray(value, float).reshape(-1)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         v = np.zeros(0)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
-        faults.append(f"{where}: must be 3 finite numbers, got {value!r}")
+        faults.append(f"{where}: must be 3 finite numbers (got {short(value)})")
+        return np.array(default, float)
+    if np.max(np.abs(v)) > bound:
+        faults.append(f"{where}: each entry must be within +-{bound:g} (SI) (got {short(value)})")
         return np.array(default, float)
     return v
 
@@ -97,13 +104,13 @@ def _vec3(value, where, faults, default=(0.0, 0.0, 0.0)):
 def _axis(value, where, faults):
     if isinstance(value, str):
         if value.lower() not in _AXES:
-            faults.append(f"{where}: must be one of {sorted(_AXES)} or a 3-vector, got {value!r}")
+            faults.append(f"{where}: must be one of {sorted(_AXES)} or a 3-vector (got {short(value)})")
             return np.array([0.0, 0.0, 1.0])
         return np.array(_AXES[value.lower()], float)
     a = _vec3(value, where, faults, default=(0, 0, 1))
     n = np.linalg.norm(a)
     if n == 0:
-        faults.append(f"{where}: must be non-zero, got {value!r}")
+        faults.append(f"{where}: must be non-zero (got {short(value)})")
         return np.array([0.0, 0.0, 1.0])
     return a / n
 
@@ -111,7 +118,16 @@ def _axis(value, where, faults):
 def _inertia(value, where, faults):
     if value is None:
         return np.zeros((3, 3))
-    a = np.asarray(value, float)
+    try:
+        if isinstance(value, (str, bool)):
+            raise TypeError
+        a = np.asarray(value, float)
+    except (TypeError, ValueError, OverflowError):
+        faults.append(f"{where}: must be a number, [Ixx, Iyy, Izz] or a 3x3 matrix (got {short(value)})")
+        return np.zeros((3, 3))
+    if not np.all(np.isfinite(a)) or np.max(np.abs(a), initial=0) > MAX_INERTIA:
+        faults.append(f"{where}: entries must be finite and within +-{MAX_INERTIA:g} kg m^2 (got {short(value)})")
+        return np.zeros((3, 3))
     if a.ndim == 0:
         I = float(a) * np.eye(3)
     elif a.shape == (3,):
@@ -119,10 +135,10 @@ def _inertia(value, where, faults):
     elif a.shape == (3, 3):
         I = 0.5 * (a + a.T)
     else:
-        faults.append(f"{where}: must be a scalar, [Ixx, Iyy, Izz] or a 3x3 matrix, got {value!r}")
+        faults.append(f"{where}: must be a scalar, [Ixx, Iyy, Izz] or a 3x3 matrix (got {short(value)})")
         return np.zeros((3, 3))
     if np.min(np.linalg.eigvalsh(I)) < -1e-12:
-        faults.append(f"{where}: must be positive semi-definite, got {value!r}")
+        faults.append(f"{where}: must be positive semi-definite (got {short(value)})")
     return I
 
 
@@ -152,7 +168,7 @@ def build_model(chain) -> tuple[pin.Model, int | None, np.ndarray, str]:
     else:
         links, gravity, ee, name, prefix = chain, None, None, "chain", "chain"
     if not isinstance(links, Sequence) or isinstance(links, str) or len(links) == 0:
-        raise ModelError(f"{prefix}: must be a non-empty list of links, got {links!r}")
+        raise ModelError(f"{prefix}: must be a non-empty list of links (got {short(links)})")
 
     model = pin.Model()
     model.name = str(name)
@@ -160,12 +176,12 @@ def build_model(chain) -> tuple[pin.Model, int | None, np.ndarray, str]:
     for i, link in enumerate(links):
         where = f"{prefix}[{i}]"
         if not isinstance(link, Mapping):
-            faults.append(f"{where}: must be a mapping, got {link!r}")
+            faults.append(f"{where}: must be a mapping (got {short(link)})")
             continue
         _unknown(link, LINK_KEYS, where + ".", faults)
         kind = link.get("type")
         if kind not in ("revolute", "prismatic"):
-            faults.append(f"{where}.type: must be 'revolute' or 'prismatic', got {kind!r}")
+            faults.append(f"{where}.type: must be 'revolute' or 'prismatic' (got {short(kind)})")
             kind = "revolute"
         axis = _axis(link.get("axis", "z"), where + ".axis", faults)
         origin = _vec3(link.get("origin"), where + ".origin", faults)
@@ -173,9 +189,11 @@ def build_model(chain) -> tuple[pin.Model, int | None, np.ndarray, str]:
         com = _vec3(link.get("com"), where + ".com", faults)
         I = _inertia(link.get("inertia"), where + ".inertia", faults)
         mass, c = link.get("mass", 0.0), link.get("damping", 0.0)
-        for key, val in (("mass", mass), ("damping", c)):
+        for key, val, top in (("mass", mass, MAX_MASS), ("damping", c, 1e6)):
             if not isinstance(val, (int, float)) or isinstance(val, bool) or not val >= 0:
-                faults.append(f"{where}.{key}: must be a number >= 0, got {val!r}")
+                faults.append(f"{where}.{key}: must be a number >= 0 (got {short(val)})")
+            elif not val <= top:
+                faults.append(f"{where}.{key}: must be <= {top:g} (SI) for a physical arm (got {short(val)})")
         if faults:
             continue
         placement = pin.SE3(pin.rpy.rpyToMatrix(*rpy), origin)
@@ -186,7 +204,7 @@ def build_model(chain) -> tuple[pin.Model, int | None, np.ndarray, str]:
         damping.append(float(c))
         parent = jid
     ee_vec = None if ee is None else _vec3(ee, "chain.ee", faults)
-    gvec = _vec3(gravity, "chain.gravity", faults, default=DEFAULT_GRAVITY)
+    gvec = _vec3(gravity, "chain.gravity", faults, default=DEFAULT_GRAVITY, bound=MAX_GRAVITY)
     if faults:
         raise ModelError("\n".join(faults))
     model.gravity.linear = gvec

@@ -6,7 +6,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
-from pipeline.spec.base import Quantity, Strict
+from pipeline.spec.base import Finite, Quantity, Strict, Time
 from pipeline.spec.faults import clean_loc, validation_faults
 
 
@@ -15,48 +15,48 @@ class SecondOrderItem(Strict):
     damping class, x(t_eval)."""
     kind: Literal["second_order"]
     label: str = ""
-    m: float = Field(1.0, gt=0)
-    c: float
-    k: float
-    kP: float = 0.0
-    kD: float = 0.0
-    x0: float = 1.0
-    v0: float = 0.0
-    t_eval: float = 1.0
+    m: Finite = Field(1.0, gt=0)
+    c: Finite
+    k: Finite
+    kP: Finite = 0.0
+    kD: Finite = 0.0
+    x0: Finite = 1.0
+    v0: Finite = 0.0
+    t_eval: Time = 1.0
 
 
 class RealFormItem(Strict):
     """Complex-root response written in real form (15.30)-(15.32) (Example 390)."""
     kind: Literal["real_form"]
-    m: float = Field(1.0, gt=0)
-    c: float
-    k: float
-    x0: float = 1.0
-    v0: float = 0.0
-    t_end: float = Field(3.0, gt=0)
+    m: Finite = Field(1.0, gt=0)
+    c: Finite
+    k: Finite
+    x0: Finite = 1.0
+    v0: Finite = 0.0
+    t_end: Time = Field(3.0, gt=0)
 
 
 class SteadyStateItem(Strict):
     """Step response of m x''+c x'+k x = f, f = -kP e - kD x' (exercise 2)."""
     kind: Literal["steady_state"]
-    m: float = Field(gt=0)
-    c: float
-    k: float
-    kP: float
-    kD: float
-    xd: float = 1.0
-    t_sim: float = Field(30.0, gt=0)
+    m: Finite = Field(gt=0)
+    c: Finite
+    k: Finite
+    kP: Finite
+    kD: Finite
+    xd: Finite = 1.0
+    t_sim: Time = Field(30.0, gt=0)
 
 
 class PidPolesItem(Strict):
     """PID gains matching (l^2 + 2 xi w l + w^2)(l + beta) (exercise 3)."""
     kind: Literal["pid_pole_placement"]
-    m: float = Field(gt=0)
-    c: float
-    k: float
-    xi: float
-    omega: float = Field(gt=0)
-    beta: float = Field(gt=0)
+    m: Finite = Field(gt=0)
+    c: Finite
+    k: Finite
+    xi: Finite
+    omega: Finite = Field(gt=0)
+    beta: Finite = Field(gt=0)
 
 
 class OdeSpec(Strict):
@@ -101,8 +101,8 @@ class ErrorDynamicsItem(Strict):
     """Eigenvalues of (15.36) for diagonal gains kP, kD; for one joint also the roots of
     (15.46) against the printed (15.48)."""
     kind: Literal["error_dynamics"]
-    kP: list[float] = Field(min_length=1)
-    kD: list[float] = Field(min_length=1)
+    kP: list[Finite] = Field(min_length=1)
+    kD: list[Finite] = Field(min_length=1)
     label: str = ""
 
     @model_validator(mode="after")
@@ -121,14 +121,14 @@ class ControlLawItem(Strict):
     qdd_d: list[Quantity]
     e: list[Quantity]
     ed: list[Quantity]
-    k: float = Field(gt=0)
+    k: Finite = Field(gt=0)
 
 
 class TorqueQuestionItem(Strict):
     """Exercise 10: do exactly applied torques make the arm follow the plan? Answered from the
     replay stage's evidence (torque error zero, motion error not)."""
     kind: Literal["torque_question"]
-    tolerance: float = Field(1e-6, gt=0)
+    tolerance: Finite = Field(1e-6, gt=0)
 
 
 class SurveyItem(Strict):

@@ -4,12 +4,24 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
-from pipeline.spec.units import parse_quantity
+from pipeline.spec.units import BOUNDS, parse_quantity
 
-Quantity = Annotated[float, BeforeValidator(parse_quantity)]
+
+def quantity(kind: str | None) -> Any:
+    """The annotated float type of a quantity of ``kind`` (spec.units.KINDS, None: any unit)."""
+    return Annotated[float, BeforeValidator(lambda v: parse_quantity(v, kind))]
+
+
+Quantity = quantity(None)
 """A float in SI units (radians for angles), written as a number or a string such as '45 deg'."""
+Angle, Length, Mass, Torque, Time, Joint = (quantity(k) for k in ("angle", "length", "mass", "torque", "time",
+                                                                   "joint"))
+Finite = Annotated[float, Field(allow_inf_nan=False, ge=-BOUNDS["number"], le=BOUNDS["number"])]
+"""A plain finite number (no unit) of magnitude at most 1e12: gains, coefficients."""
+Gain = Annotated[float, Field(allow_inf_nan=False, ge=0, le=1e9)]
+"""A non-negative feedback gain or frequency, at most 1e9."""
 
 
 class Strict(BaseModel):

@@ -104,7 +104,7 @@ def validation_faults(err: ValidationError, fields_at: Callable[[tuple], list[st
             bound = next(v for k, v in ctx.items() if k in ("gt", "ge", "lt", "le"))
             msg = f"must be {op} {bound} (got {got})"
         elif typ == "finite_number":
-            msg = f"must be a finite number (got {got})"
+            msg = f"must be finite (got {got})"
         elif typ == "value_error":
             text = str(ctx.get("error", e["msg"]))
             msg = text if isinstance(e.get("input"), dict) or not loc else f"{text} (got {got})"

@@ -11,21 +11,24 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
-from pipeline.spec.base import Quantity, Strict
+from pipeline.spec.base import Gain, Joint, Quantity, Strict, Time, Torque
 
 
 # ---- robot, task, perturbation -------------------------------------------------------------------
 class RobotSpec(Strict):
     model: str = Field(description="textbook model name, 'chain' or 'urdf'")
     params: dict[str, Quantity] = {}
-    torque_limits: list[Annotated[Quantity, Field(gt=0)]] | None = None
+    torque_limits: list[Annotated[Torque, Field(gt=0)]] | None = None
     chain: list[dict[str, Any]] | dict[str, Any] | None = None  # links, or {links, gravity, ee, name}
     urdf: str | None = None
 
 
 class StateSpec(Strict):
-    q: list[Quantity]
-    qd: list[Quantity] | None = None
+    """Joint coordinates: angles (revolute) or lengths (prismatic), checked per joint at load time;
+    ``qd`` in the same units per second."""
+
+    q: list[Joint]
+    qd: list[Joint] | None = None
 
 
 class TaskSpec(Strict):
@@ -45,8 +48,8 @@ class OptimalSpec(Strict):
 
 
 class SetpointSpec(Strict):
-    q: list[Quantity]
-    until: Annotated[float, Field(gt=0)]
+    q: list[Joint]
+    until: Annotated[Time, Field(gt=0)]
 
 
 class ReferenceSpec(Strict):
@@ -54,7 +57,7 @@ class ReferenceSpec(Strict):
     of constant set points (regulation)."""
 
     kind: Literal["cubic", "setpoints"]
-    duration: Annotated[float, Field(gt=0)] | None = None
+    duration: Annotated[Time, Field(gt=0)] | None = None
     setpoints: list[SetpointSpec] | None = None
 
     @model_validator(mode="after")
@@ -77,11 +80,11 @@ class ReplaySpec(Strict):
 class ControllerSpec(Strict):
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
     law: Literal["ctc", "pd", "ff_pd", "modified_pd", "pid"]
-    omega: Annotated[float, Field(gt=0)] | list[Annotated[float, Field(gt=0)]] | None = None
-    xi: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
-    kP: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
-    kD: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
-    kI: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
+    omega: Annotated[Gain, Field(gt=0)] | list[Annotated[Gain, Field(gt=0)]] | None = None
+    xi: Annotated[Gain, Field(ge=0)] | list[Annotated[Gain, Field(ge=0)]] | None = None
+    kP: Annotated[Gain, Field(ge=0)] | list[Annotated[Gain, Field(ge=0)]] | None = None
+    kD: Annotated[Gain, Field(ge=0)] | list[Annotated[Gain, Field(ge=0)]] | None = None
+    kI: Annotated[Gain, Field(ge=0)] | list[Annotated[Gain, Field(ge=0)]] | None = None
     saturate: bool = False
 
     @model_validator(mode="after")
@@ -102,8 +105,8 @@ class ControllerSpec(Strict):
 class TrackSpec(Strict):
     controllers: list[ControllerSpec] = Field(min_length=1)
     plant: Literal["perturbed", "nominal"] = "perturbed"
-    initial_error: list[Quantity] | None = None
-    initial_error_qd: list[Quantity] | None = None
+    initial_error: list[Joint] | None = None
+    initial_error_qd: list[Joint] | None = None
 
 
 class StagesSpec(Strict):

@@ -77,7 +77,8 @@ def run(problem, inputs: dict, config) -> StageResult:
                               rows)}
     if failures and not trajectories:
         return failed("track", "; ".join(failures), time.perf_counter() - tic)
-    status = "warning" if failures else "ok"
+    # a controller that crashed is a failed stage (exit 3), not a warning: its answers are missing
+    status = "failed" if failures else "ok"
     return SimulationResult("track", status, "; ".join(f"failed: {f}" for f in failures), time.perf_counter() - tic,
                             answers, summary, tables, trajectories, errors=errors)
 
