@@ -279,8 +279,9 @@ def _physical_faults(params: dict, prefix: str) -> list[tuple[str, str]]:
             out.append((f"{prefix}.{k}", f"must be > 0 (got {v:g})"))
         elif base in _NONNEGATIVE and not v >= 0:
             out.append((f"{prefix}.{k}", f"must be >= 0 (got {v:g})"))
-        elif base in _UPPER and abs(v) > _UPPER[base]:
-            out.append((f"{prefix}.{k}", f"must be <= {_UPPER[base]:g} (SI) for a physical arm (got {v:g})"))
+        elif abs(v) > _UPPER.get(base, _UPPER.get(k, 1e12)):
+            out.append((f"{prefix}.{k}", f"magnitude must be <= {_UPPER.get(base, _UPPER.get(k, 1e12)):g} (SI) "
+                                         f"for a physical arm (got {v:g})"))
     return out
 
 

@@ -80,3 +80,157 @@ def test_templates_mark_no_problem_text_safe():
     for t in (ROOT / "pipeline" / "report" / "templates").glob("*.html.j2"):
         uses = re.findall(r"\{\{([^}]*)\|\s*safe", t.read_text())
         assert all(u.strip() == "svg" for u in uses), (t.name, uses)  # only the SVG figures we drew
+
+
+# ---- 2. every number finite and within a physical bound, before any solve ----------------------------
+EX08 = (PROBLEMS / "exercise_08.yaml").read_text()
+EX02 = (PROBLEMS / "exercise_02.yaml").read_text()
+EX395 = (PROBLEMS / "example_395.yaml").read_text()
+CHAIN = HOSTILE.replace("mass: 1.0", "mass: MASS").replace("inertia: 0", "inertia: INERTIA")
+
+
+def _expect_input_error(tmp_path, capsys, text, key, pattern, name="p"):
+    code, err, f, out = _run(tmp_path, text, capsys, name)
+    assert code == 2, err
+    assert not out.exists(), "nothing may be written for invalid input"
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert all(ln.startswith(f"{f}: ") for ln in lines), err
+    hit = [ln for ln in lines if re.match(rf"{re.escape(str(f))}: {key}: ", ln)]
+    assert hit, f"no line for {key}: {err}"
+    assert re.search(pattern, hit[0]), hit[0]
+
+
+NONFINITE = {
+    # (text, edit, key, message)
+    "pi_over_zero": (EX08, ('goal: {q: ["90 deg", 0]', 'goal: {q: ["pi/0", 0]'), r"task\.goal\.q\[0\]", "division by zero"),
+    "overflow_string": (EX08, ('goal: {q: ["90 deg", 0]', 'goal: {q: ["1e400 deg", 0]'), r"task\.goal\.q\[0\]", "must be finite"),
+    "overflow_number": (EX08, ("torque_limits: [100, 100]", "torque_limits: [100, 1e400]"), r"robot\.torque_limits\[1\]", "finite"),
+    "inf_param": (EX08, ("params: {m1: 1.0, m2: 1.0, l1: 1.0, l2: 1.0}", "params: {m1: .inf, m2: 1.0, l1: 1.0, l2: 1.0}"),
+                  r"robot\.params\.m1", "must be finite"),
+    "nan_perturbation": (EX08, ("params: {m1: 1.1, m2: 1.1}", "params: {m1: .nan, m2: 1.1}"), r"perturbation\.params\.m1",
+                         "must be finite"),
+    "huge_mass": (EX08, ("params: {m1: 1.1, m2: 1.1}", "params: {m1: 1e300, m2: 1.1}"), r"perturbation\.params\.m1",
+                  r"must be <= 100000 \(SI\) for a physical arm"),
+    "huge_length": (EX08, ("l1: 1.0,", "l1: 1e200,"), r"robot\.params\.l1", r"must be <= 1000"),
+    "huge_torque_limit": (EX08, ("torque_limits: [100, 100]", "torque_limits: [1e308, 100]"), r"robot\.torque_limits\[0\]",
+                          r"must be <= 1e\+12 N m"),
+    "inf_gain": (EX08, ("omega: 20, xi: 1}", "omega: .inf, xi: 1}"), r"stages\.track\.controllers\[0\]\.omega", "finite"),
+    "huge_gain": (EX08, ("omega: 20, xi: 1}", "omega: 1e300, xi: 1}"), r"stages\.track\.controllers\[0\]\.omega", "<= 1e"),
+    "nan_initial_error": (EX08, ("  track:\n", "  track:\n    initial_error: [.nan, 0]\n"), r"stages\.track\.initial_error\[0\]",
+                          "finite"),
+    "huge_initial_error": (EX08, ("  track:\n", "  track:\n    initial_error: [1e30, 0]\n"),
+                           r"stages\.track\.initial_error\[0\]", "<= 1000"),
+    "inf_setpoint_time": (EX395, ("until: 3.0", "until: .inf"), r"stages\.reference\.setpoints\[0\]\.until", "finite"),
+    "huge_setpoint_time": (EX395, ("until: 3.0", "until: 1e9"), r"stages\.reference\.setpoints\[0\]\.until", "<= 1000 s"),
+    "nan_analysis": (EX02, ("c: 1,", "c: .nan,"), r"stages\.analysis\[0\]\.c", "finite"),
+    "overflow_analysis": (EX02, ("kP: 12,", "kP: 1e400,"), r"stages\.analysis\[0\]\.kP", "finite"),
+    "huge_analysis_time": (EX02, ("t_sim: 30", "t_sim: 1e12"), r"stages\.analysis\[0\]\.t_sim", "<= 1000 s"),
+    "huge_analysis_number": (EX02, ("k: 4,", "k: 1e200,"), r"stages\.analysis\[0\]\.k", r"<= 1e\+?12"),
+    "chain_mass_inf": (CHAIN.replace("MASS", ".inf").replace("INERTIA", "0"), None, r"robot\.chain", r"mass: must be <= "),
+    "chain_mass_huge": (CHAIN.replace("MASS", "1e300").replace("INERTIA", "0"), None, r"robot\.chain", r"mass: must be <= "),
+    "chain_inertia_nan": (CHAIN.replace("MASS", "1").replace("INERTIA", ".nan"), None, r"robot\.chain", r"inertia: .*finite"),
+    "chain_inertia_huge": (CHAIN.replace("MASS", "1").replace("INERTIA", "[1e300, 1, 1]"), None, r"robot\.chain",
+                           r"inertia: .*within"),
+    "chain_origin_inf": (CHAIN.replace("MASS", "1").replace("INERTIA", "0").replace("com: [1, 0, 0]", "com: [.inf, 0, 0]"),
+                         None, r"robot\.chain", r"com: must be 3 finite numbers"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(NONFINITE))
+def test_non_finite_or_huge_numbers_are_input_errors(tmp_path, capsys, name):
+    text, edit, key, pattern = NONFINITE[name]
+    if edit is not None:
+        assert edit[0] in text, edit
+        text = text.replace(*edit, 1)
+    code, err, f, out = _run(tmp_path, text, capsys)
+    assert code == 2, err
+    assert not out.exists() and "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert all(ln.startswith(f"{f}: ") for ln in lines), err
+    assert any(re.match(rf"{re.escape(str(f))}: {key}\S*: .*{pattern}", ln) for ln in lines), err
+
+
+# ---- 3. units of the wrong kind ---------------------------------------------------------------------
+UNITS = {
+    "length_for_revolute_angle": (EX08, ('goal: {q: ["90 deg", 0]', 'goal: {q: ["45 mm", 0]'), r"task\.goal\.q\[0\]",
+                                  r"unit 'mm' is a length, expected an angle"),
+    "angle_for_prismatic_length": ((PROBLEMS / "exercise_09.yaml").read_text(), ('goal: {q: [1.0, "90 deg"]', 'goal: {q: ["10 deg", "90 deg"]'),
+                                   r"task\.goal\.q\[0\]", r"unit 'deg' is an angle, expected a length"),
+    "pi_for_prismatic_length": ((PROBLEMS / "exercise_09.yaml").read_text(), ('goal: {q: [1.0, "90 deg"]', 'goal: {q: ["pi/2", "90 deg"]'),
+                                r"task\.goal\.q\[0\]", r"pi is an angle; expected a length"),
+    "time_for_velocity_of_angle": (EX08, ('start: {q: [0, 0], qd: [0, 0]}', 'start: {q: [0, 0], qd: ["2 s", 0]}'),
+                                   r"task\.start\.qd\[0\]", r"unit 's' is a time, expected a joint coordinate"),
+    "angle_for_torque": (EX08, ("torque_limits: [100, 100]", 'torque_limits: ["100 deg", 100]'), r"robot\.torque_limits\[0\]",
+                         r"unit 'deg' is an angle, expected a torque"),
+    "mass_for_length": (EX08, ("l1: 1.0,", 'l1: "500 g",'), r"robot\.params\.l1", r"unit 'g' is a mass, expected a length"),
+    "length_for_mass": (EX08, ("params: {m1: 1.1, m2: 1.1}", 'params: {m1: "3 cm", m2: 1.1}'), r"perturbation\.params\.m1",
+                        r"unit 'cm' is a length, expected a mass"),
+    "angle_for_time": (EX395, ("until: 3.0", 'until: "3 deg"'), r"stages\.reference\.setpoints\[0\]\.until",
+                       r"unit 'deg' is an angle, expected a time"),
+    "length_for_setpoint_angle": (EX395, ('- {q: ["pi/2"], until: 3.0}', '- {q: ["2 m"], until: 3.0}'),
+                                  r"stages\.reference\.setpoints\[0\]\.q\[0\]", r"unit 'm' is a length, expected an angle"),
+    "mass_for_initial_error": (EX08, ("  track:\n", '  track:\n    initial_error: ["1 kg", 0]\n'),
+                               r"stages\.track\.initial_error\[0\]", r"unit 'kg' is a mass"),
+    "length_for_analysis_time": (EX02, ("t_sim: 30", 't_sim: "30 m"'), r"stages\.analysis\[0\]\.t_sim",
+                                 r"unit 'm' is a length, expected a time"),
+    "unit_for_plain_number": (EX08, ("params: {m1: 1.1, m2: 1.1}", 'params: {m1: 1.1, m2: 1.1, g: "9.81 m"}'),
+                              r"perturbation\.params\.g", r"expected a plain number"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(UNITS))
+def test_units_of_the_wrong_kind_are_input_errors(tmp_path, capsys, name):
+    text, edit, key, pattern = UNITS[name]
+    assert edit[0] in text, edit
+    _expect_input_error(tmp_path, capsys, text.replace(*edit, 1), key, pattern)
+
+
+def test_units_of_the_right_kind_are_converted():
+    from pipeline.loading import load_problem
+
+    text = (PROBLEMS / "exercise_09.yaml").read_text().replace('goal: {q: [1.0, "90 deg"]', 'goal: {q: ["1000 mm", "pi/2"]')
+    text = text.replace("torque_limits: [100, 100]", 'torque_limits: ["100 N", "100 N m"]')
+    p = load_problem(yaml.safe_load(text))
+    assert p.qf.tolist() == pytest.approx([1.0, 1.5707963267948966])
+    assert p.limits.tolist() == [100.0, 100.0]
+
+
+def test_parse_quantity_kinds():
+    from pipeline.spec.units import parse_quantity
+
+    assert parse_quantity("20 ms", "time") == pytest.approx(0.02)
+    assert parse_quantity("500 g", "mass") == pytest.approx(0.5)
+    assert parse_quantity("-pi/4", "angle") == pytest.approx(-0.7853981633974483)
+    for value, kind in (("45 mm", "angle"), ("100 deg", "torque"), ("500 g", "length"), ("pi", "time"),
+                        ("pi/0", None), ("1e400", None), (float("nan"), "mass"), (10 ** 400, None), (True, None)):
+        with pytest.raises(ValueError):
+            parse_quantity(value, kind)
+
+
+# ---- 4. duplicate controller names ---------------------------------------------------------------------
+def test_duplicate_controller_names_are_input_errors(tmp_path, capsys):
+    text = EX08.replace("name: ctc_saturated,", "name: ctc,")
+    _expect_input_error(tmp_path, capsys, text, r"stages\.track\.controllers\[1\]\.name",
+                        r"duplicate of controllers\[0\] \(got 'ctc'\)")
+
+
+# ---- 2b. a controller that crashes makes the CLI exit non-zero ------------------------------------------
+def test_crashed_controller_fails_the_stage(tmp_path, capsys, monkeypatch):
+    from pipeline.spec.faults import SolverError
+    from pipeline.stages import track
+
+    real = track.run_law
+
+    def flaky(*a, **k):
+        if k.get("label", "").startswith("ctc_saturated"):
+            raise SolverError("integrator diverged")
+        return real(*a, **k)
+
+    monkeypatch.setattr(track, "run_law", flaky)
+    text = EX08.replace("baselines: [toppra, ruckig]", "baselines: []")
+    code, err, f, out = _run(tmp_path, text, capsys)
+    assert code == 3, err
+    assert "stages.track: failed: failed: ctc_saturated: integrator diverged" in err
+    s = json.loads((out / "p" / "summary.json").read_text())
+    assert s["stages"]["track"]["status"] == "failed" and "ctc_final_error_q" in s["answers"]

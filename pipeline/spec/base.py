@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
@@ -16,6 +17,8 @@ def quantity(kind: str | None) -> Any:
 
 Quantity = quantity(None)
 """A float in SI units (radians for angles), written as a number or a string such as '45 deg'."""
+Param = Annotated[float, BeforeValidator(lambda v: parse_quantity(v, None, bound=math.inf))]
+"""A model parameter: finite, any unit here; its kind and bound come from its name (loading.py)."""
 Angle, Length, Mass, Torque, Time, Joint = (quantity(k) for k in ("angle", "length", "mass", "torque", "time",
                                                                    "joint"))
 Finite = Annotated[float, Field(allow_inf_nan=False, ge=-BOUNDS["number"], le=BOUNDS["number"])]

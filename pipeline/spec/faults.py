@@ -102,7 +102,8 @@ def validation_faults(err: ValidationError, fields_at: Callable[[tuple], list[st
         elif typ in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
             op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[typ]
             bound = next(v for k, v in ctx.items() if k in ("gt", "ge", "lt", "le"))
-            msg = f"must be {op} {bound} (got {got})"
+            msg = f"must be {op} {bound:g} (got {got})" if isinstance(bound, (int, float)) else \
+                f"must be {op} {bound} (got {got})"
         elif typ == "finite_number":
             msg = f"must be finite (got {got})"
         elif typ == "value_error":

@@ -11,13 +11,13 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
-from pipeline.spec.base import Gain, Joint, Quantity, Strict, Time, Torque
+from pipeline.spec.base import Gain, Joint, Param, Strict, Time, Torque
 
 
 # ---- robot, task, perturbation -------------------------------------------------------------------
 class RobotSpec(Strict):
     model: str = Field(description="textbook model name, 'chain' or 'urdf'")
-    params: dict[str, Quantity] = {}
+    params: dict[str, Param] = {}
     torque_limits: list[Annotated[Torque, Field(gt=0)]] | None = None
     chain: list[dict[str, Any]] | dict[str, Any] | None = None  # links, or {links, gravity, ee, name}
     urdf: str | None = None
@@ -37,7 +37,7 @@ class TaskSpec(Strict):
 
 
 class PerturbationSpec(Strict):
-    params: dict[str, Quantity] = {}
+    params: dict[str, Param] = {}
     description: str = ""
 
 

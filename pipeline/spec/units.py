@@ -39,18 +39,19 @@ def allowed_units(kind: str | None) -> tuple[str, ...]:
     return tuple(_UNITS.get(kind, ()))
 
 
-def _checked(x: float, kind: str | None, value) -> float:
+def _checked(x: float, kind: str | None, value, bound: float | None = None) -> float:
     if not math.isfinite(x):
         raise ValueError("must be finite")
-    bound = BOUNDS[kind]
+    bound = BOUNDS[kind] if bound is None else bound
     if abs(x) > bound:
         unit = f" {_SI[kind]}" if _SI[kind] else ""
         raise ValueError(f"magnitude must be <= {bound:g}{unit}" + (f" for {_NAMES[kind]}" if kind else ""))
     return float(x)
 
 
-def parse_quantity(value: float | int | str, kind: str | None = None) -> float:
-    """Convert ``value`` to an SI float, checked against ``kind`` (None: any unit).
+def parse_quantity(value: float | int | str, kind: str | None = None, bound: float | None = None) -> float:
+    """Convert ``value`` to an SI float, checked against ``kind`` (None: any unit) and its bound
+    (spec.units.BOUNDS, or ``bound``).
 
     Accepts numbers, ``'45 deg'``, ``'-0.5 rad'``, ``'pi/2'``, ``'-pi/4'``, ``'2*pi'`` (pi only for
     angles and joint coordinates), ``'20 mm'``, ``'500 g'``, ``'100 N m'``, ``'20 ms'``.
@@ -67,7 +68,7 @@ def parse_quantity(value: float | int | str, kind: str | None = None) -> float:
             x = float(value)
         except OverflowError:  # an int beyond float range
             raise ValueError("must be finite") from None
-        return _checked(x, kind, value)
+        return _checked(x, kind, value, bound)
     if not isinstance(value, str):
         raise ValueError("expected a number or a string like '45 deg'")
     text = value.strip()
@@ -79,14 +80,14 @@ def parse_quantity(value: float | int | str, kind: str | None = None) -> float:
         d = float(m.group("d")) if m.group("d") else 1.0
         if d == 0:
             raise ValueError("division by zero")
-        return _checked((-1.0 if m.group("sign") == "-" else 1.0) * k * math.pi / d, kind, value)
+        return _checked((-1.0 if m.group("sign") == "-" else 1.0) * k * math.pi / d, kind, value, bound)
     m = re.fullmatch(rf"(?P<num>{_NUM})\s*(?P<unit>[A-Za-z ]*)", text)
     unit = m.group("unit").strip() if m else None
     if unit is not None and unit in _FACTORS:
         if unit and kind is not None and unit not in allowed_units(kind):
             hint = ", ".join(allowed_units(kind)) or "no unit"
             raise ValueError(f"unit '{unit}' is {_NAMES[_KIND_OF[unit]]}, expected {_NAMES[kind]} ({hint})")
-        return _checked(float(m.group("num")) * _FACTORS[unit], kind, value)
+        return _checked(float(m.group("num")) * _FACTORS[unit], kind, value, bound)
     forms = "a number, '45 deg', 'pi/2'" if kind in (None, "angle", "joint") else \
         f"a number or a number with one of: {', '.join(allowed_units(kind)) or 'no unit'}"
     raise ValueError(f"cannot read {value[:40]!r} as {_NAMES.get(kind, 'a quantity')} (use {forms})")
