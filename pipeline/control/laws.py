@@ -9,7 +9,8 @@
 with e = q - q_d (15.35). The chapter prints (15.91) with ``+ kI int(e)``; for e = q - q_d an
 integral term must enter with the sign of the proportional one to act against the error, so the
 law here uses ``- kI``. Likewise (15.4)/(15.8) print ``+ kD ed + kP e``, which with e = q - q_d
-is positive feedback (it pushes further when the arm lags); ``ff_pd`` uses the stabilising sign. ``saturate`` clips Q to the torque limits (actuator saturation).
+is positive feedback (it pushes further when the arm lags); ``ff_pd`` uses the stabilising sign.
+``saturate`` clips Q to the torque limits (actuator saturation).
 """
 
 from __future__ import annotations

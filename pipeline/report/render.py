@@ -14,7 +14,6 @@ from jinja2 import Environment, PackageLoader, StrictUndefined
 from pipeline.report.figures import all_figures
 
 
-
 def _autoescape(name: str | None) -> bool:
     """HTML templates (``*.html.j2``) escape every value; Markdown ones do not (their table cells
     go through the ``md`` filter). ``select_autoescape(["html"])`` would miss the ``.j2`` suffix."""
