@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import argparse
 import re
-import signal
 import sys
 import time
 import traceback
 from pathlib import Path
 from typing import Any
+
+from pipeline.util import interrupt
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_STAGE = 0, 1, 2, 3
 _CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
@@ -62,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    previous = interrupt.install()
     try:
         if args.command == "list":
             return _list(args)
@@ -81,15 +82,10 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
         return EXIT_INTERNAL
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        interrupt.restore(previous)
 
 
-class _Terminated(BaseException):
-    """SIGTERM, raised like KeyboardInterrupt so that every ``finally`` cleans up."""
-
-
-def _terminate(signum, frame):
-    raise _Terminated()
+_Terminated = interrupt.Terminated
 
 
 def _list(args) -> int:
@@ -165,6 +161,7 @@ def _run(args) -> int:
         try:
             result = run_problem(prob, progress=lambda stage, line: say(f"    {stage:<9} {line}"), defer=True)
             folder = write_results(result, args.out)
+            interrupt.check()
         except (KeyboardInterrupt, _Terminated):
             raise
         except Exception as exc:  # one problem's internal error does not abort the batch

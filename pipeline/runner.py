@@ -19,6 +19,7 @@ from pipeline.loading import LoadedProblem
 from pipeline.sim.plan import Plan
 from pipeline.spec.faults import InputError, PipelineError
 from pipeline.stages.result import PlanResult, StageResult, failed
+from pipeline.util import interrupt
 from pipeline.util.parallel import Forked, available_workers
 
 STAGE_ORDER = ("optimal", "baselines", "reference", "replay", "track", "analysis")
@@ -78,10 +79,20 @@ class Result:
         """Has stage ``name`` a result yet (run, and not still computing in the background)?"""
         return self.stages.get(name) is not None
 
+    def cancel(self) -> None:
+        """Stop the background stages without collecting them (on interrupt): no child is left running."""
+        for name, (job, _) in list(self.pending.items()):
+            job.cancel()
+            del self.pending[name]
+
     def finish(self) -> "Result":
         """Collect the background stages and the misprint checks; idempotent."""
         for name, (job, t0) in list(self.pending.items()):
-            res = job.result()
+            try:
+                res = job.result()
+            except BaseException:  # interrupted while waiting: stop the others too
+                self.cancel()
+                raise
             del self.pending[name]
             if name == "misprints":
                 self.misprints = res
@@ -157,6 +168,15 @@ def run_problem(problem: LoadedProblem, progress: Progress | None = None, defer:
             raise InputError(str(problem.path), [("stages", f"unknown stage(s) {', '.join(unknown)} "
                                                             f"(known: {', '.join(STAGE_ORDER)})")])
     result = Result(problem, started=time.perf_counter(), progress=progress)
+    try:
+        _run_stages(result, problem, chosen, progress)
+    except BaseException:  # interrupted: the background children are stopped, not orphaned
+        result.cancel()
+        raise
+    return result if defer else result.finish()
+
+
+def _run_stages(result: Result, problem: LoadedProblem, chosen: set | None, progress) -> None:
     parallel = available_workers(problem.config.optimal.workers) > 1
     for name in STAGE_ORDER:
         if not enabled(problem, name) or (chosen is not None and name not in chosen):
@@ -176,13 +196,14 @@ def run_problem(problem: LoadedProblem, progress: Progress | None = None, defer:
         if progress:
             progress(name, "running")
         t0 = time.perf_counter()
-        result.stages[name] = _run_stage(name, problem, inputs)
+        res = _run_stage(name, problem, inputs)
+        interrupt.check()  # a signal a solver swallowed: the stage's result is not an answer
+        result.stages[name] = res
         _tell(progress, name, result.stages[name], t0)
         if name == "optimal" and not any(enabled(problem, b) for b in BACKGROUND):
             _start_misprints(result, parallel)  # they need nothing from the stages: share a core from here
     if not any(k == "misprints" or k in BACKGROUND for k in result.pending):
         _start_misprints(result, parallel)
-    return result if defer else result.finish()
 
 
 def _start_misprints(result: Result, parallel: bool) -> None:

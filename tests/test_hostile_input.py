@@ -234,3 +234,76 @@ def test_crashed_controller_fails_the_stage(tmp_path, capsys, monkeypatch):
     assert "stages.track: failed: failed: ctc_saturated: integrator diverged" in err
     s = json.loads((out / "p" / "summary.json").read_text())
     assert s["stages"]["track"]["status"] == "failed" and "ctc_final_error_q" in s["answers"]
+
+
+# ---- 6. SIGINT / SIGTERM during a run: 130 / 143, nothing half-written, no child left -------------------
+@pytest.mark.parametrize("sig, code, group", [("SIGINT", 130, True), ("SIGTERM", 143, False), ("SIGINT", 130, False),
+                                              ("SIGTERM", 143, True)])
+def test_signal_during_run_leaves_nothing_half_written(tmp_path, sig, code, group):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "D"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    proc = subprocess.Popen([sys.executable, "-m", "pipeline", "run", "exercise_08", "--out", str(out)], cwd=ROOT,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        lines = []
+        while True:  # the first stage line ("    optimal   running")
+            line = proc.stdout.readline()
+            assert line, "".join(lines) + proc.stderr.read()
+            lines.append(line)
+            if line.startswith("    "):
+                break
+        time.sleep(0.3)
+        s = getattr(signal, sig)
+        os.killpg(proc.pid, s) if group else os.kill(proc.pid, s)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == code, err
+    assert "Traceback" not in err
+    # no child of the run is left: the session has no process any more
+    time.sleep(0.2)
+    alive = subprocess.run(["ps", "-o", "pid=", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert not alive, f"processes left running: {alive}"
+    if out.exists():
+        assert not [p.name for p in out.iterdir() if p.name.startswith(".")], list(out.iterdir())
+        summary = out / "exercise_08" / "summary.json"
+        if summary.exists():  # a complete run finished before the signal: it must equal the committed one
+            ref = json.loads((ROOT / "results" / "exercise_08" / "summary.json").read_text())
+            assert json.loads(summary.read_text())["answers"] == ref["answers"]
+
+
+def test_interrupted_child_is_recomputed_not_recorded():
+    import os
+    import signal
+    import time
+
+    from pipeline.util.parallel import fork_map
+
+    parent = os.getpid()
+
+    def fn(x):
+        if os.getpid() != parent:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.2)
+        return x * x
+
+    assert fork_map(fn, range(6), workers=3) == [x * x for x in range(6)]
+
+
+# ---- 8. determinism: two in-process runs give bit-identical answers ------------------------------------
+@pytest.mark.parametrize("name", ["exercise_08", "exercise_09"])
+def test_repeated_runs_are_bit_identical(name):
+    from pipeline.loading import load_problem
+    from pipeline.runner import run_problem
+    from pipeline.util.jsonify import to_json
+
+    runs = [json.dumps(to_json(run_problem(load_problem(name)).answers), sort_keys=True) for _ in range(2)]
+    assert runs[0] == runs[1]

@@ -16,6 +16,7 @@ from importlib import metadata
 from pathlib import Path
 
 from pipeline.runner import Result
+from pipeline.util import interrupt
 from pipeline.util.jsonify import to_json
 
 PACKAGES = ("casadi", "pin", "toppra", "ruckig", "osqp", "numpy", "scipy", "pydantic", "PyYAML", "Jinja2",
@@ -81,12 +82,15 @@ def write_results(result: Result, out_dir: str | Path) -> Path:
                 from pipeline.report.figures import all_figures
 
                 figures = all_figures(result, ready_only=True)
-        finally:  # collected even if a figure fails: no child is left running
-            result.finish()
+        except BaseException:  # a figure failed or the run was interrupted: stop the children, no child
+            result.cancel()    # is left running and none is waited for (nothing is written either way)
+            raise
+        result.finish()
         summary = summary_dict(result)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
         (tmp / "timing.json").write_text(json.dumps(timing_dict(result), indent=2) + "\n")
         render_report(result, summary, tmp, figures)
+        interrupt.check()  # never rename a run a signal cut short into place
         _replace(tmp, final, out_dir, result.problem.id)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

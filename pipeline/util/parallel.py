@@ -17,6 +17,8 @@ import sys
 import time
 from typing import Callable, Sequence
 
+from pipeline.util import interrupt
+
 
 def available_workers(requested: int | str) -> int:
     """``requested`` workers, or the usable cores for ``"auto"``; 1 where fork is missing."""
@@ -57,7 +59,10 @@ def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0
     items = list(items)
     workers = min(workers, len(items))
     if workers <= 1 or not hasattr(os, "fork"):
-        out = [fn(x) for x in items]
+        out = []
+        for x in items:
+            out.append(fn(x))
+            interrupt.check()
         if idle:
             idle(dict(enumerate(out)))
         return out
@@ -75,6 +80,7 @@ def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0
         done = {}
         while (i := take()) < len(items):
             done[i] = fn(items[i])
+            interrupt.check()
         return done
 
     children = [Forked(work, timeout=timeout) for _ in range(workers - 1)]
@@ -82,11 +88,16 @@ def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0
         results = work()
         if idle:
             idle(dict(results))
+    except BaseException:  # interrupted or failed here: stop the children instead of waiting for them
+        for child in children:
+            child.cancel()
+        raise
     finally:  # whatever happens here, no child is left behind
         collected = [child.collect() for child in children]
     for ok, res in collected:
         if ok:
             results.update(res)
+    interrupt.check()
     return [results[i] if i in results else fn(items[i]) for i in range(len(items))]
 
 
@@ -108,9 +119,11 @@ class Forked:
         if pid == 0:
             os.close(r)
             try:
-                payload = pickle.dumps(("ok", fn()), protocol=pickle.HIGHEST_PROTOCOL)
-            except BaseException as exc:  # noqa: BLE001 - the parent recomputes
-                payload = pickle.dumps(("error", repr(exc)))
+                value = fn()
+                interrupt.check()  # a signal swallowed by a solver in the child: not a result
+                payload = pickle.dumps(("ok", value), protocol=pickle.HIGHEST_PROTOCOL)
+            except BaseException as exc:  # noqa: BLE001 - the parent recomputes (an interrupted child too:
+                payload = pickle.dumps(("error", repr(exc)))  # its partial work is never an answer)
             try:
                 with os.fdopen(w, "wb") as f:
                     f.write(payload)
@@ -118,6 +131,18 @@ class Forked:
                 os._exit(0)
         os.close(w)
         self.pid, self.fd = pid, r
+
+    def cancel(self) -> None:
+        """Stop the child (SIGKILL) and reap it; its result is then never used. Idempotent."""
+        if self.pid is None:
+            return
+        try:
+            os.kill(self.pid, 9)
+        except ProcessLookupError:
+            pass
+        os.close(self.fd)
+        os.waitpid(self.pid, 0)
+        self.pid = None
 
     def collect(self) -> tuple[bool, object]:
         """(True, the child's value), or (False, None) if it failed, timed out or never ran."""
@@ -137,4 +162,9 @@ class Forked:
 
     def result(self):
         ok, value = self.collect()
-        return value if ok else self.fn()
+        interrupt.check()
+        if ok:
+            return value
+        value = self.fn()
+        interrupt.check()
+        return value
