@@ -307,3 +307,70 @@ def test_repeated_runs_are_bit_identical(name):
 
     runs = [json.dumps(to_json(run_problem(load_problem(name)).answers), sort_keys=True) for _ in range(2)]
     assert runs[0] == runs[1]
+
+
+# ---- 7. fuzzed problem documents: exit 0, 2 or 3 only, never a traceback, nothing written on 2 ------------
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+FAST = ["exercise_01", "exercise_02", "exercise_03", "exercise_04", "exercise_05", "example_388", "example_389",
+        "example_390", "example_391"]
+DOCS = {n: yaml.safe_load((PROBLEMS / f"{n}.yaml").read_text()) for n in FAST}
+ODD = st.one_of(st.none(), st.booleans(), st.integers(-10 ** 30, 10 ** 30),
+                st.sampled_from([0.0, -0.0, 1e308, -1e308, 1e-308, float("inf"), float("-inf"), float("nan")]),
+                st.sampled_from(["", "pi/0", "1e400", "45 mm", "100 deg", "-pi", "\u202e\u0000<script>", "é" * 50, ".nan"]),
+                st.text(max_size=20), st.lists(st.integers(-3, 3), max_size=4), st.dictionaries(st.text(max_size=5),
+                                                                                              st.integers(), max_size=2))
+
+
+def _paths(doc, prefix=()):
+    """Every (container, key) of the document."""
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield doc, k
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            yield doc, i
+            yield from _paths(v, prefix + (i,))
+
+
+@st.composite
+def mutated(draw):
+    import copy
+
+    doc = copy.deepcopy(DOCS[draw(st.sampled_from(FAST))])
+    for _ in range(draw(st.integers(1, 3))):
+        slots = list(_paths(doc))
+        if not slots:
+            break
+        box, key = draw(st.sampled_from(slots))
+        op = draw(st.sampled_from(["drop", "rename", "duplicate", "replace", "replace"]))
+        if op == "drop":
+            del box[key]
+        elif op == "rename" and isinstance(box, dict):
+            box[key + "x" if isinstance(key, str) else str(key)] = box.pop(key)
+        elif op == "duplicate" and isinstance(box, list):
+            box.append(box[key])
+        elif op == "duplicate" and isinstance(box, dict):
+            box["copy_" + str(key)] = box[key]
+        else:
+            box[key] = draw(ODD)
+    return doc
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                  HealthCheck.too_slow])
+@given(doc=mutated())
+def test_fuzzed_documents_exit_0_2_or_3(tmp_path_factory, capsys, doc):
+    d = tmp_path_factory.mktemp("fuzz")
+    f = d / "fuzz.yaml"
+    f.write_text(yaml.safe_dump(doc, allow_unicode=True))
+    out = d / "out"
+    code = main(["run", str(f), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code in (0, 2, 3), err
+    assert "Traceback" not in err and "internal error" not in err, err
+    if code == 2:
+        assert not out.exists(), "nothing may be written for invalid input"
+        assert all(ln.startswith(f"{f}: ") for ln in err.splitlines() if ln.strip()), err
