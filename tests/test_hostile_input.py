@@ -268,9 +268,14 @@ def test_signal_during_run_leaves_nothing_half_written(tmp_path, sig, code, grou
             proc.wait()
     assert proc.returncode == code, err
     assert "Traceback" not in err
-    # no child of the run is left: the session has no process any more
-    time.sleep(0.2)
-    alive = subprocess.run(["ps", "-o", "pid=", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    # no child of the run is left: the session has no process any more (multiprocessing's resource
+    # tracker, if one was started, ends once its pipe closes)
+    for _ in range(50):
+        alive = subprocess.run(["ps", "-o", "pid=,stat=,args=", "-s", str(proc.pid)], capture_output=True,
+                               text=True).stdout.strip()
+        if not alive:
+            break
+        time.sleep(0.1)
     assert not alive, f"processes left running: {alive}"
     if out.exists():
         assert not [p.name for p in out.iterdir() if p.name.startswith(".")], list(out.iterdir())
@@ -374,3 +379,22 @@ def test_fuzzed_documents_exit_0_2_or_3(tmp_path_factory, capsys, doc):
     if code == 2:
         assert not out.exists(), "nothing may be written for invalid input"
         assert all(ln.startswith(f"{f}: ") for ln in err.splitlines() if ln.strip()), err
+
+
+# ---- misprint-check arguments are validated like every other number --------------------------------------
+EX05 = (PROBLEMS / "exercise_05.yaml").read_text()
+
+
+@pytest.mark.parametrize("edit, key, pattern", [
+    (("args: {q: [0.3, -0.5], m2_probe: 2.0}", "args: {q: [-0.5], m2_probe: 2.0}"), r"chapter\.misprints\[1\]\.args",
+     r"q: must be a list of 2 number"),
+    (("args: {q: [0.3, -0.5], m2_probe: 2.0}", "args: {q: [0.3, .nan], m2_probe: 2.0}"), r"chapter\.misprints\[1\]\.args",
+     r"q: \[1\] must be finite"),
+    (("args: {q: [0.3, -0.5], m2_probe: 2.0}", "args: {q: [0.3, -0.5], m2_probe: 0}"), r"chapter\.misprints\[1\]\.args",
+     r"m2_probe: must be > 0"),
+    (("args: {q: [0.3, -0.5], m2_probe: 2.0}", "args: {q: [0.3, -0.5], m2_probe: abc}"), r"chapter\.misprints\[1\]\.args",
+     r"m2_probe: must be a number"),
+])
+def test_misprint_arguments_are_validated(tmp_path, capsys, edit, key, pattern):
+    assert edit[0] in EX05
+    _expect_input_error(tmp_path, capsys, EX05.replace(*edit), key, pattern)

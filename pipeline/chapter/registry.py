@@ -79,10 +79,54 @@ _DERIVE: dict[str, Callable[[Any], dict]] = {
 
 def argument_faults(check: str, args: dict) -> list[str]:
     """Why ``args`` cannot go to ``check`` (unknown keywords), checked when the file is loaded."""
-    accepted = set(inspect.signature(CHECKS[check]).parameters)
+    params = inspect.signature(CHECKS[check]).parameters
+    accepted = set(params)
     unknown = sorted(set(args) - accepted)
-    return [f"check {check!r} takes no argument(s) {', '.join(unknown)} (it takes: {', '.join(sorted(accepted))})"] \
+    out = [f"check {check!r} takes no argument(s) {', '.join(unknown)} (it takes: {', '.join(sorted(accepted))})"] \
         if unknown else []
+    for k, v in args.items():
+        if k in params and params[k].default is not inspect.Parameter.empty:
+            msg = _argument_fault(k, v, params[k].default)
+            if msg:
+                out.append(f"{k}: {msg}")
+    return out
+
+
+_POSITIVE_ARGS = ("m", "m_probe", "m2_probe", "l", "t_end", "duration", "omega", "beta")
+
+
+def _number_fault(name: str, v) -> str | None:
+    import math
+
+    from pipeline.spec.base import short
+
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return f"must be a number (got {short(v)})"
+    if not math.isfinite(v) or abs(v) > 1e12:
+        return f"must be finite, magnitude <= 1e+12 (got {short(v)})"
+    if name in _POSITIVE_ARGS and not 0 < v <= (1e3 if name in ("t_end", "duration") else 1e12):
+        return f"must be > 0{' and <= 1000 s' if name in ('t_end', 'duration') else ''} (got {short(v)})"
+    return None
+
+
+def _argument_fault(name: str, v, default) -> str | None:
+    """Why ``v`` cannot stand where the check's default is ``default`` (shape and finiteness)."""
+    from pipeline.spec.base import short
+
+    if isinstance(default, (tuple, list)):
+        if not isinstance(v, (list, tuple)) or len(v) != len(default):
+            return f"must be a list of {len(default)} number(s) (got {short(v)})"
+        return next((f"[{i}] {m}" for i, x in enumerate(v) if (m := _number_fault(name, x))), None)
+    if isinstance(default, dict):
+        if not isinstance(v, dict):
+            return f"must be a mapping of parameters (got {short(v)})"
+        extra = sorted(str(x) for x in set(v) - set(default))
+        if extra:
+            return f"unknown parameter(s) {', '.join(extra)} (known: {', '.join(default)})"
+        return next((f"{k}: {m}" for k, x in v.items() if (m := _number_fault(str(k), x))), None)
+    if isinstance(default, (int, float)) and not isinstance(default, bool):
+        return _number_fault(name, v)
+    return None
 
 
 def check_arguments(problem, check: str, args: dict) -> dict:
