@@ -209,7 +209,7 @@ def _check_stages(spec: Problem, robot, faults) -> None:
 
         faults += validate_items(st.analysis)
     if spec.chapter.misprints:
-        from pipeline.chapter.registry import argument_faults, check_names
+        from pipeline.chapter.registry import argument_faults, check_names, resolved_faults
 
         known = check_names()
         for i, m in enumerate(spec.chapter.misprints):
@@ -218,7 +218,13 @@ def _check_stages(spec: Problem, robot, faults) -> None:
                 faults.append((f"chapter.misprints[{i}].check", f"unknown check {m.check!r}" +
                                (f", did you mean '{hint[0]}'?" if hint else f" (known: {', '.join(known)})")))
             else:
-                faults += [(f"chapter.misprints[{i}].args", msg) for msg in argument_faults(m.check, dict(m.args))]
+                bad = [(f"chapter.misprints[{i}].args", msg) for msg in argument_faults(m.check, dict(m.args))]
+                if not bad and not faults:  # the data the check takes from the problem must fit it too
+                    from types import SimpleNamespace
+
+                    bad = [(f"chapter.misprints[{i}]", msg) for msg in
+                           resolved_faults(SimpleNamespace(spec=spec, robot=robot), m.check, dict(m.args))]
+                faults += bad
     if not any(getattr(st, s) is not None for s in StagesSpec.model_fields):
         faults.append(("stages", "no stage to run (give optimal, reference, replay, track or analysis)"))
 

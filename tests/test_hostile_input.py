@@ -398,3 +398,14 @@ EX05 = (PROBLEMS / "exercise_05.yaml").read_text()
 def test_misprint_arguments_are_validated(tmp_path, capsys, edit, key, pattern):
     assert edit[0] in EX05
     _expect_input_error(tmp_path, capsys, EX05.replace(*edit), key, pattern)
+
+
+def test_misprint_check_needing_robot_parameters_the_problem_lacks(tmp_path, capsys):
+    doc = yaml.safe_load(EX05)
+    del doc["robot"]
+    _expect_input_error(tmp_path, capsys, yaml.safe_dump(doc), r"chapter\.misprints\[0\]",
+                        r"check 'ex394_D11' needs the robot parameter\(s\) I1, I2, l1, l2, m1, m2, r1, r2")
+    doc = yaml.safe_load(EX05)
+    doc["robot"] = {"model": "pendulum", "params": {"m": 1.0, "l": 0.35, "I": 0.07, "c": 0.01, "g": 9.81}}
+    code, err, f, out = _run(tmp_path, yaml.safe_dump(doc), capsys, "q")
+    assert code == 2 and "chapter.misprints[0]: check 'ex394_D11' needs the robot parameter(s)" in err, err

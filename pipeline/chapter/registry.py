@@ -92,6 +92,29 @@ def argument_faults(check: str, args: dict) -> list[str]:
     return out
 
 
+def resolved_faults(problem, check: str, args: dict) -> list[str]:
+    """Why ``check`` cannot run on ``problem`` (spec and built robot) with ``args``: the data it takes
+    from the problem (robot parameters, gains, analysis items) must fit its signature too."""
+    params = inspect.signature(CHECKS[check]).parameters
+    out = []
+    for k, v in check_arguments(problem, check, args).items():
+        default = params[k].default if k in params else inspect.Parameter.empty
+        if isinstance(default, dict) and isinstance(v, dict):
+            missing = sorted(set(default) - set(v))
+            if missing:
+                out.append(f"check {check!r} needs the robot parameter(s) {', '.join(missing)} "
+                           f"(a robot like the chapter's, with {', '.join(default)})")
+                continue
+            msg = next((f"{a}: {m}" for a, x in v.items() if (m := _number_fault(str(a), x))), None)
+        elif default is not inspect.Parameter.empty:
+            msg = _argument_fault(k, v, default)
+        else:
+            msg = None
+        if msg:
+            out.append(f"{k}: {msg}")
+    return out
+
+
 _POSITIVE_ARGS = ("m", "m_probe", "m2_probe", "l", "t_end", "duration", "omega", "beta")
 
 
