@@ -207,7 +207,10 @@ def _check_stages(spec: Problem, robot, faults) -> None:
     if st.analysis is not None:
         from pipeline.spec.analysis_items import validate_items
 
-        faults += validate_items(st.analysis)
+        bad = validate_items(st.analysis)
+        faults += bad
+        if not bad:
+            faults += _item_size_faults(st.analysis, robot)
     if spec.chapter.misprints:
         from pipeline.chapter.registry import argument_faults, check_names, resolved_faults
 
@@ -227,6 +230,29 @@ def _check_stages(spec: Problem, robot, faults) -> None:
                 faults += bad
     if not any(getattr(st, s) is not None for s in StagesSpec.model_fields):
         faults.append(("stages", "no stage to run (give optimal, reference, replay, track or analysis)"))
+
+
+def _item_size_faults(items: list[dict], robot) -> list[tuple[str, str]]:
+    """Analysis items on the problem's robot: per-joint vectors of its size, x0 of twice it."""
+    from pipeline.spec.analysis_items import parse_items
+
+    out = []
+    for i, it in enumerate(parse_items(items)):
+        on_robot = it.kind == "control_law" or (it.kind == "linearize" and it.system == "robot")
+        if not on_robot:
+            continue
+        if robot is None:
+            out.append((f"stages.analysis[{i}]", f"kind {it.kind!r} on the robot needs a robot section"))
+            continue
+        n = robot.nq
+        sizes = {"control_law": {"q": n, "qd": n, "qdd_d": n, "e": n, "ed": n},
+                 "linearize": {"x0": 2 * n, "u0": n}}[it.kind]
+        for k, size in sizes.items():
+            v = getattr(it, k)
+            if v is not None and len(v) != size:
+                out.append((f"stages.analysis[{i}].{k}", f"needs {size} value(s) for the robot's {n} joint(s) "
+                                                         f"(got {len(v)})"))
+    return out
 
 
 def _build_robots(spec: Problem, path: Path, faults):

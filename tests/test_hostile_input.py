@@ -403,9 +403,23 @@ def test_misprint_arguments_are_validated(tmp_path, capsys, edit, key, pattern):
 def test_misprint_check_needing_robot_parameters_the_problem_lacks(tmp_path, capsys):
     doc = yaml.safe_load(EX05)
     del doc["robot"]
+    _expect_input_error(tmp_path, capsys, yaml.safe_dump(doc), r"stages\.analysis\[0\]",
+                        r"kind 'control_law' on the robot needs a robot section")
+    doc["stages"]["analysis"] = [{"kind": "method_survey"}]
     _expect_input_error(tmp_path, capsys, yaml.safe_dump(doc), r"chapter\.misprints\[0\]",
-                        r"check 'ex394_D11' needs the robot parameter\(s\) I1, I2, l1, l2, m1, m2, r1, r2")
+                        r"check 'ex394_D11' needs the robot parameter\(s\) I1, I2, l1, l2, m1, m2, r1, r2", "r")
     doc = yaml.safe_load(EX05)
     doc["robot"] = {"model": "pendulum", "params": {"m": 1.0, "l": 0.35, "I": 0.07, "c": 0.01, "g": 9.81}}
     code, err, f, out = _run(tmp_path, yaml.safe_dump(doc), capsys, "q")
     assert code == 2 and "chapter.misprints[0]: check 'ex394_D11' needs the robot parameter(s)" in err, err
+
+
+@pytest.mark.parametrize("text, edit, key", [
+    (EX05, ("qd: [0.2, 0.4], qdd_d", "qd: [0.2, 0.4, 0.1], qdd_d"), r"stages\.analysis\[0\]\.qd"),
+    (EX05, ("e: [0.01, -0.02]", "e: [0.01]"), r"stages\.analysis\[0\]\.e"),
+    (EX395, ('x0: ["pi/2", 0]', 'x0: ["pi/2", 0, 1]'), r"stages\.analysis\[0\]\.x0"),
+    (EX395, ("u0: [3.4335]", "u0: [3.4335, 1]"), r"stages\.analysis\[0\]\.u0"),
+])
+def test_analysis_vectors_on_the_robot_have_its_size(tmp_path, capsys, text, edit, key):
+    assert edit[0] in text
+    _expect_input_error(tmp_path, capsys, text.replace(*edit), key, r"needs \d value\(s\) for the robot's")
