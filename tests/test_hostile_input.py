@@ -410,6 +410,7 @@ def test_misprint_check_needing_robot_parameters_the_problem_lacks(tmp_path, cap
                         r"check 'ex394_D11' needs the robot parameter\(s\) I1, I2, l1, l2, m1, m2, r1, r2", "r")
     doc = yaml.safe_load(EX05)
     doc["robot"] = {"model": "pendulum", "params": {"m": 1.0, "l": 0.35, "I": 0.07, "c": 0.01, "g": 9.81}}
+    doc["stages"]["analysis"] = [{"kind": "method_survey"}]
     code, err, f, out = _run(tmp_path, yaml.safe_dump(doc), capsys, "q")
     assert code == 2 and "chapter.misprints[0]: check 'ex394_D11' needs the robot parameter(s)" in err, err
 
