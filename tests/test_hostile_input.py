@@ -424,3 +424,30 @@ def test_misprint_check_needing_robot_parameters_the_problem_lacks(tmp_path, cap
 def test_analysis_vectors_on_the_robot_have_its_size(tmp_path, capsys, text, edit, key):
     assert edit[0] in text
     _expect_input_error(tmp_path, capsys, text.replace(*edit), key, r"needs \d value\(s\) for the robot's")
+
+
+# ---- 5. index files are replaced atomically ----------------------------------------------------------------
+def test_index_is_replaced_atomically(tmp_path, monkeypatch):
+    import os
+
+    from pipeline.report import render
+    from pipeline.report.index import update_index
+
+    (tmp_path / "index.html").write_text("old html")
+    (tmp_path / "index.md").write_text("old md")
+    seen = []
+
+    def failing_replace(src, dst):
+        seen.append((Path(src).name, Path(dst).name))
+        assert Path(src).parent == Path(dst).parent and Path(src).read_text()  # complete, beside the target
+        raise OSError("disk full")
+
+    monkeypatch.setattr(render.os, "replace", failing_replace)
+    with pytest.raises(OSError):
+        update_index(tmp_path)
+    assert (tmp_path / "index.md").read_text() == "old md" and (tmp_path / "index.html").read_text() == "old html"
+    assert sorted(os.listdir(tmp_path)) == ["index.html", "index.md"], "no temporary file is left behind"
+    assert seen and seen[0][1] == "index.md"
+    monkeypatch.undo()
+    update_index(tmp_path)
+    assert "<!DOCTYPE html>" in (tmp_path / "index.html").read_text()
