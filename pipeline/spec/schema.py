@@ -11,7 +11,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
-from pipeline.spec.base import Quantity, Strict
+from pipeline.spec.base import Finite, Gain, Joint, Param, Strict, Time, Torque
 
 
 # ---- robot, task, perturbation -------------------------------------------------------------------
@@ -21,13 +21,13 @@ class RobotSpec(Strict):
     are kept in the fields of those names."""
 
     model: str = Field(description="textbook model name, 'chain' or 'urdf'")
-    params: dict[str, Quantity] = {}
-    gravity: list[Quantity] | None = Field(None, min_length=3, max_length=3, description="m/s^2, base frame")
+    params: dict[str, Param] = {}
+    gravity: list[Finite] | None = Field(None, min_length=3, max_length=3, description="m/s^2, base frame")
     ee_frame: str | None = Field(None, min_length=1, max_length=200)
-    torque_limits: list[Annotated[Quantity, Field(gt=0)]] | None = None
+    torque_limits: list[Annotated[Torque, Field(gt=0)]] | None = None
     chain: list[dict[str, Any]] | dict[str, Any] | None = None  # links, or {links, gravity, ee, name}
     urdf: str | None = Field(None, description="a URDF path, or example-robot-data:<subpath>")
-    locked_joints: dict[str, Quantity] = Field({}, description="URDF joints frozen at these values")
+    locked_joints: dict[str, Joint] = Field({}, description="URDF joints frozen at these values")
 
     @model_validator(mode="before")
     @classmethod
@@ -46,8 +46,11 @@ class RobotSpec(Strict):
 
 
 class StateSpec(Strict):
-    q: list[Quantity]
-    qd: list[Quantity] | None = None
+    """Joint coordinates: angles (revolute) or lengths (prismatic), checked per joint at load time;
+    ``qd`` in the same units per second."""
+
+    q: list[Joint]
+    qd: list[Joint] | None = None
 
 
 class TaskSpec(Strict):
@@ -56,7 +59,7 @@ class TaskSpec(Strict):
 
 
 class PerturbationSpec(Strict):
-    params: dict[str, Quantity] = {}
+    params: dict[str, Param] = {}
     description: str = ""
 
 
@@ -77,8 +80,8 @@ class OptimalSpec(Strict):
 
 
 class SetpointSpec(Strict):
-    q: list[Quantity]
-    until: Annotated[float, Field(gt=0)]
+    q: list[Joint]
+    until: Annotated[Time, Field(gt=0)]
 
 
 class ReferenceSpec(Strict):
@@ -86,7 +89,7 @@ class ReferenceSpec(Strict):
     of constant set points (regulation)."""
 
     kind: Literal["cubic", "setpoints"]
-    duration: Annotated[float, Field(gt=0)] | None = None
+    duration: Annotated[Time, Field(gt=0)] | None = None
     setpoints: list[SetpointSpec] | None = None
 
     @model_validator(mode="after")
@@ -116,11 +119,11 @@ class NoiseSpec(Strict):
 class ControllerSpec(Strict):
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
     law: Literal["ctc", "pd", "ff_pd", "modified_pd", "pid", "qp"]
-    omega: Annotated[float, Field(gt=0)] | list[Annotated[float, Field(gt=0)]] | None = None
-    xi: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
-    kP: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
-    kD: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
-    kI: Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]] | None = None
+    omega: Annotated[Gain, Field(gt=0)] | list[Annotated[Gain, Field(gt=0)]] | None = None
+    xi: Annotated[Gain, Field(ge=0)] | list[Annotated[Gain, Field(ge=0)]] | None = None
+    kP: Annotated[Gain, Field(ge=0)] | list[Annotated[Gain, Field(ge=0)]] | None = None
+    kD: Annotated[Gain, Field(ge=0)] | list[Annotated[Gain, Field(ge=0)]] | None = None
+    kI: Annotated[Gain, Field(ge=0)] | list[Annotated[Gain, Field(ge=0)]] | None = None
     saturate: bool = False
     rate: Annotated[float, Field(gt=0)] | None = Field(None, description="Hz: sampled law, zero-order hold")
     noise: NoiseSpec | None = None
@@ -148,8 +151,8 @@ class ControllerSpec(Strict):
 class TrackSpec(Strict):
     controllers: list[ControllerSpec] = Field(min_length=1)
     plant: Literal["perturbed", "nominal"] = "perturbed"
-    initial_error: list[Quantity] | None = None
-    initial_error_qd: list[Quantity] | None = None
+    initial_error: list[Joint] | None = None
+    initial_error_qd: list[Joint] | None = None
 
 
 class StagesSpec(Strict):
