@@ -31,6 +31,7 @@ simulate:
   rtol: 1.0e-12         # both restart at every break of the plan (switch instants)
   atol: 1.0e-13
   samples: 400
+  max_wall_time: 300.0  # s per scipy-path simulation: one that runs longer stops with an error, never hangs
 report:
   figures: true
   html: true

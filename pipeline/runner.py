@@ -9,6 +9,7 @@ The misprint checks the problem declares ride along in a forked process.
 from __future__ import annotations
 
 import importlib
+import inspect
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -40,12 +41,16 @@ def enabled(problem: LoadedProblem, name: str) -> bool:
     return getattr(st, name) is not None
 
 
-def _run_stage(name: str, problem: LoadedProblem, inputs: dict) -> StageResult:
-    """One stage; any exception becomes a failed result (the batch and the report go on)."""
+def _run_stage(name: str, problem: LoadedProblem, inputs: dict, progress: Progress | None = None) -> StageResult:
+    """One stage; any exception becomes a failed result (the batch and the report go on).
+    A stage whose ``run`` takes ``progress`` reports its steps through it."""
     mod = importlib.import_module(f"pipeline.stages.{name}")
     t0 = time.perf_counter()
+    kw = {}
+    if progress is not None and "progress" in inspect.signature(mod.run).parameters:
+        kw["progress"] = lambda line: progress(name, line)
     try:
-        return mod.run(problem, inputs, problem.config)
+        return mod.run(problem, inputs, problem.config, **kw)
     except PipelineError as exc:
         return failed(name, str(exc), time.perf_counter() - t0)
     except (KeyboardInterrupt, SystemExit):
@@ -201,7 +206,7 @@ def _run_stages(result: Result, problem: LoadedProblem, chosen: set | None, prog
         if progress:
             progress(name, "running")
         t0 = time.perf_counter()
-        res = _run_stage(name, problem, inputs)
+        res = _run_stage(name, problem, inputs, progress)
         interrupt.check()  # a signal a solver swallowed: the stage's result is not an answer
         result.stages[name] = res
         _tell(progress, name, res, t0)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -116,9 +116,11 @@ class TimeOptimal:
     cubic : bool           also find the shortest admissible cubic (in a worker's idle time)
     """
 
-    def __init__(self, robot, limits, x0, xf, cfg, sim, cubic: bool = True):
+    def __init__(self, robot, limits, x0, xf, cfg, sim, cubic: bool = True,
+                 progress: Callable[[str], None] | None = None):
         self.robot, self.limits, self.x0, self.xf = robot, np.asarray(limits, float), x0, xf
         self.cfg, self.sim, self.cubic = cfg, sim, cubic
+        self.say = progress or (lambda line: None)  # one line per step (the CLI prints them)
         self.n = robot.nq
         self.clock: dict[str, float] = {}
         self._mark = time.perf_counter()
@@ -170,7 +172,9 @@ class TimeOptimal:
         try:
             d = ocp.solve(self.x0, self.xf, T0, X, U)
         except SolverError as exc:
+            self.say(f"start {label}: {exc}")
             return {"guess": label, "status": f"error: {exc}"}
+        self.say(f"start {label}: {d.status}, T = {d.T:.6g} s, {d.iterations} iterations")
         row = {"guess": label, "status": d.status, "iterations": d.iterations, "T_direct": d.T,
                "wall_time_s": d.wall_time, "direct": d}
         if d.success:
@@ -203,6 +207,7 @@ class TimeOptimal:
             raise OptimalFailed(f"could not build the direct OCP: {exc}") from None
         self.lap("build_direct_nlp")
         guesses = initial_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, c.multistart)
+        self.say(f"{len(guesses)} starts on a {c.grid}-interval grid")
         workers = available_workers(c.workers)
         if self.n == 1:  # a fork costs ~10 ms (copy-on-write faults), more than the few-ms solves of one joint
             workers = 1
@@ -237,6 +242,8 @@ class TimeOptimal:
                 r["note"] = f"not refined: direct T {100 * (r['T_direct'] / best_direct - 1):.2f} % above the best"
                 continue
             source.setdefault(r["pattern"], i)
+            if source[r["pattern"]] not in self._refined:
+                self.say(f"refinement of start {source[r['pattern']] + 1} (structure {r['pattern']})")
             rf = self.refined_from(source[r["pattern"]])
             r.update(T_refined=rf.T if rf.success else None, refined=rf, refined_from=source[r["pattern"]])
         self.lap("refine")
@@ -352,6 +359,7 @@ class TimeOptimal:
         self.lap("plan_integration")
         pmp = None
         if refined is not None and self.cfg.pmp_check:
+            self.say("maximum-principle check")
             refined, pmp, newer = self.verify(refined, source, starts, notes)
             cand = newer or cand
             self.lap("pmp_check")

@@ -56,7 +56,7 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
         ctrl = SampledController(ctrl, ref.breaks, breaks, is_sample, digital["rate"], digital.get("noise_std", 0.0),
                                  digital.get("seed", 0), digital.get("delay", 0))
     traj = simulate(plant, x0, breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
-                    samples=sim.samples, label=label)
+                    samples=sim.samples, label=label, max_wall_time=sim.max_wall_time)
     inner = ctrl.inner if isinstance(ctrl, SampledController) else ctrl
     if info is not None and isinstance(inner, QPController):
         info["qp"] = inner.qp.stats()

@@ -6,6 +6,8 @@ reference so that a jump of the torque is never smeared across a step.
 
 from __future__ import annotations
 
+import time
+
 from typing import Protocol
 
 import numpy as np
@@ -23,7 +25,8 @@ class Controller(Protocol):
 
 
 def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, *, rtol: float,
-             atol: float, method: str = "DOP853", samples: int = 400, label: str = "") -> Trajectory:
+             atol: float, method: str = "DOP853", samples: int = 400, label: str = "",
+             max_wall_time: float = 300.0) -> Trajectory:
     """Integrate ``D(q) qdd + H + G = Q`` of ``plant`` from state ``x0 = [q0; qd0]``.
 
     Parameters
@@ -33,6 +36,7 @@ def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, 
     breaks : (K+1,) restart instants 0 = t0 < ... < tK = T
     controller : Controller
     rtol, atol : integrator tolerances
+    max_wall_time : s; a simulation still running then stops with SolverError (never hangs)
 
     Returns
     -------
@@ -44,7 +48,12 @@ def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, 
     na = int(getattr(controller, "n_aux", 0))
     fd = plant.fn.fd
 
+    deadline = time.monotonic() + max_wall_time
+
     def rhs(t, y, piece):
+        if time.monotonic() > deadline:
+            raise SolverError(f"{label or 'simulation'}: stopped at t = {t:.6g} s after simulate.max_wall_time "
+                              f"= {max_wall_time:g} s of computing")
         q, qd, z = y[:n], y[n:2 * n], y[2 * n:]
         Q, zdot = controller(t, q, qd, z, piece)
         qdd = np.array(fd(q, qd, Q)).reshape(n)

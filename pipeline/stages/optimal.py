@@ -110,12 +110,13 @@ def plan_of(sol: OptimalSolution) -> Plan:
     return Plan(c.trajectory, c.schedule, c.reference, tuple(tuple(s) for s in c.switches), _verdict(sol), c.method)
 
 
-def run(problem, inputs: dict, config) -> StageResult:
+def run(problem, inputs: dict, config, progress=None) -> StageResult:
+    """``progress(line)``, if given, hears each step (start k of n, refinement, checks)."""
     tic = time.perf_counter()
     spec, cfg, sim = problem.spec.stages.optimal, config.optimal, config.simulate
     robot, n = problem.robot, problem.robot.nq
     limits = problem.limits * (1.0 - spec.torque_margin) if spec.torque_margin else problem.limits
-    solver = TimeOptimal(robot, limits, problem.x0, problem.xf, cfg, sim, cubic=spec.cubic)
+    solver = TimeOptimal(robot, limits, problem.x0, problem.xf, cfg, sim, cubic=spec.cubic, progress=progress)
     try:
         sol = solver.solve(problem.q0, problem.qf)
     except OptimalFailed as exc:

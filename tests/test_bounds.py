@@ -1,0 +1,41 @@
+"""Resource bounds: a simulation has a wall-time limit, and a long optimal stage shows its steps."""
+
+from __future__ import annotations
+
+import pytest
+
+import pipeline
+from pipeline.cli import main
+
+
+def test_a_scipy_simulation_stops_at_its_wall_time_limit():
+    from pipeline.sim.runs import run_law
+
+    result = pipeline.run("exercise_06", stages=["optimal"])
+    problem = result.problem
+    sim = problem.config.simulate.model_copy(update={"backend": "scipy", "max_wall_time": 1e-9})
+    with pytest.raises(pipeline.PipelineError, match="simulate.max_wall_time"):
+        run_law(problem.plant, problem.robot, result.plan, law="ctc", x0=problem.x0, sim=sim, label="ctc",
+                gains=(400.0, 40.0, None), limits=problem.limits)
+
+
+def test_configured_work_is_bounded():
+    doc = {"title": "t", "source": "s", "stages": {"analysis": [{"kind": "method_survey"}]},
+           "config": {"optimal": {"grid": 10 ** 6}, "simulate": {"samples": 10 ** 9, "max_wall_time": 1e9}}}
+    with pytest.raises(pipeline.InputError) as exc:
+        pipeline.load(doc)
+    text = str(exc.value)
+    assert "config.optimal.grid: must be <= 2000" in text
+    assert "config.simulate.samples: must be <= 100000" in text
+    assert "config.simulate.max_wall_time: must be <= 3600" in text
+
+
+def test_the_optimal_stage_reports_its_steps(tmp_path, capsys):
+    assert main(["run", "exercise_07", "--out", str(tmp_path), "--no-index"]) == 0
+    out = capsys.readouterr().out
+    # one joint: two initial torque patterns (bang-bang, holding) on the default 24-interval grid,
+    # one refinement of the structure +- they both find, then the check
+    assert "optimal   2 starts on a 24-interval grid" in out
+    assert out.count("optimal   start ") == 2
+    assert "optimal   refinement of start 1 (structure +-)" in out
+    assert "optimal   maximum-principle check" in out
