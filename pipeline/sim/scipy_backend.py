@@ -7,7 +7,6 @@ reference so that a jump of the torque is never smeared across a step.
 from __future__ import annotations
 
 import time
-
 from typing import Protocol
 
 import numpy as np
