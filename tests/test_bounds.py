@@ -39,3 +39,13 @@ def test_the_optimal_stage_reports_its_steps(tmp_path, capsys):
     assert out.count("optimal   start ") == 2
     assert "optimal   refinement of start 1 (structure +-)" in out
     assert "optimal   maximum-principle check" in out
+
+
+def test_text_values_have_a_size_bound(tmp_path, capsys):
+    f = tmp_path / "long.yaml"
+    f.write_text('title: "' + "x" * 5000 + '"\nsource: s\nstages: {analysis: [{kind: method_survey}]}\n')
+    assert main(["run", str(f), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    # one short line naming the key and the bound (spec.base.MAX_TEXT = 4000), not the 5000 characters
+    assert f"{f}: title: string should have at most 4000 characters" in err and len(err) < 400
+    assert not (tmp_path / "out").exists()

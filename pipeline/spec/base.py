@@ -27,10 +27,14 @@ Gain = Annotated[float, Field(allow_inf_nan=False, ge=0, le=1e9)]
 """A non-negative feedback gain or frequency, at most 1e9."""
 
 
+MAX_TEXT = 4000  # characters of any one text value
+
+
 class Strict(BaseModel):
     """Unknown keys are errors; validated models are immutable."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # str_max_length: no text of a problem file (a title, a note, a name) is longer than a page
+    model_config = ConfigDict(extra="forbid", frozen=True, str_max_length=MAX_TEXT)
 
 
 def short(value: Any, limit: int = 60) -> str:

@@ -1,4 +1,4 @@
-"""The problem-file schema: pydantic models that forbid unknown keys (validated by spec.loader).
+"""The problem-file schema: pydantic models that forbid unknown keys (validated by pipeline.loading).
 
 Quantities accept numbers (SI, radians) or strings such as '45 deg'; the ``chapter`` section
 declares which of the textbook's misprint checks the problem meets (pipeline.chapter), each
