@@ -37,12 +37,32 @@ def plan_rows(plan: Plan, joint_names, rate: float) -> tuple[list[str], list[lis
     points.sort()
     names = list(joint_names)
     header = ["t"] + [f"{p}_{n}" for p in ("q", "qd", "qdd", "tau") for n in names]
+    states = _states(traj, points, rate)
     rows = []
-    for t, k in points:
-        q, qd, qdd = traj.at(t, k)
+    for (t, k), (q, qd, qdd) in zip(points, states):
         tau = np.asarray(plan.schedule(t, k), float).reshape(-1)
         rows.append([t, *np.ravel(q), *np.ravel(qd), *np.ravel(qdd), *tau])
     return header, rows
+
+
+def _states(traj, points, rate: float) -> list:
+    """(q, qd, qdd) at each (t, piece): the grid instants of a piece in one batched integration
+    when the trajectory offers one (Trajectory.span), the others one by one."""
+    out: dict[int, tuple] = {}
+    if traj.span is not None:
+        by_piece: dict[int, list[int]] = {}
+        for idx, (t, k) in enumerate(points):
+            by_piece.setdefault(k, []).append(idx)
+        for k, idxs in by_piece.items():
+            ts = np.array([points[i][0] for i in idxs])
+            run = [i for i, t in zip(idxs, ts) if np.isclose(t * rate, round(t * rate), rtol=0, atol=1e-6)]
+            if len(run) >= 2:
+                lo, hi = points[run[0]][0], points[run[-1]][0]
+                m = int(round((hi - lo) * rate)) + 1
+                if m == len(run):  # consecutive grid instants: one span
+                    q, qd, qdd, _ = traj.span(lo, hi, m, k)
+                    out.update({i: (q[j], qd[j], qdd[j]) for j, i in enumerate(run)})
+    return [out[i] if i in out else traj.at(t, k) for i, (t, k) in enumerate(points)]
 
 
 def write_plan_csv(plan: Plan, joint_names, rate: float, path: Path) -> None:

@@ -211,18 +211,23 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
                 return np.array(cl.outputs(tq, yq, pk)[0]).ravel()
         raise ValueError(f"no piece {piece}")
 
-    def torque_span(lo, hi, m, piece):
-        """Q at m equally spaced instants of [lo, hi] inside ``piece``, (m, n): two integrations
-        (to lo, then through the m instants) instead of one per instant."""
+    def span(lo, hi, m, piece):
+        """(q, qd, qdd, Q) at m equally spaced instants of [lo, hi] inside ``piece``, each (m, n):
+        two integrations (to lo, then through the m instants) instead of one per instant."""
         for k, a, ys, pk in starts:
             if k == piece:
                 y_lo = ys if lo <= a else np.array(
                     _integrator(cl.rhs, 1, rtol, atol)(x0=ys, p=np.concatenate([[a, lo - a], pk]))["xf"]).ravel()
-                Ym = np.array(_integrator(cl.rhs, m, rtol, atol)(x0=y_lo, p=np.concatenate([[lo, hi - lo], pk]))["xf"])
-                Ym = np.hstack([y_lo[:, None], Ym])[:, :m]
+                if m == 1:
+                    Ym = y_lo[:, None]
+                else:
+                    Ym = np.array(_integrator(cl.rhs, m, rtol, atol)(x0=y_lo, p=np.concatenate([[lo, hi - lo], pk]))["xf"])
+                    Ym = np.hstack([y_lo[:, None], Ym])[:, :m]
                 tm = np.linspace(lo, hi, m)
-                return np.array(_mapped(cl.outputs, m)(tm[None, :], Ym, np.repeat(pk[:, None], m, axis=1))[0]).T
+                Qm, accm, _, _ = _mapped(cl.outputs, m)(tm[None, :], Ym, np.repeat(pk[:, None], m, axis=1))
+                return Ym[:n].T, Ym[n:2 * n].T, np.array(accm).T, np.array(Qm).T
         raise ValueError(f"no piece {piece}")
 
-    traj = Trajectory(t, q, qd, acc.T, Q.T, np.asarray(breaks, float), dense, label, ee, torque_at, torque_span)
+    traj = Trajectory(t, q, qd, acc.T, Q.T, np.asarray(breaks, float), dense, label, ee, torque_at,
+                      lambda lo, hi, m, piece: span(lo, hi, m, piece)[3], span)
     return traj, y

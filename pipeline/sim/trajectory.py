@@ -62,6 +62,8 @@ class Trajectory:
     torque_at: Callable | None = field(default=None, repr=False, compare=False)  # (t, piece) -> Q (n,)
     # (lo, hi, m, piece) -> Q at linspace(lo, hi, m), (m, n): the batched form of torque_at
     torque_span: Callable | None = field(default=None, repr=False, compare=False)
+    # (lo, hi, m, piece) -> (q, qd, qdd, Q) at linspace(lo, hi, m), each (m, n): batched dense output
+    span: Callable | None = field(default=None, repr=False, compare=False)
 
     @property
     def T(self) -> float:
