@@ -48,6 +48,8 @@ class LoadedProblem:
         self.id = id if id is not None else Path(str(path)).stem
         self.robot, self.plant, self.input_hash, self.resolved = robot, plant, input_hash, resolved
         self.limits, self.limit_sources = torque_limits(spec, robot)
+        (self.velocity_limits, self.velocity_limit_sources, self.position_limits,
+         self.position_limit_sources) = state_limits(spec, robot)
         if spec.task is not None and robot is not None:
             n = robot.nq
             self.q0 = np.asarray(spec.task.start.q, float)
@@ -79,6 +81,25 @@ def torque_limits(spec: Problem, robot) -> tuple[np.ndarray | None, list[str]]:
     if urdf is not None and np.all(urdf["torque"] > 0):
         return np.asarray(urdf["torque"], float), ["URDF <limit effort>"] * robot.nq
     return None, []
+
+
+def state_limits(spec: Problem, robot):
+    """(velocity limits (n,) or None, their sources, position limits (n, 2) or None, sources):
+    the problem file's, else a URDF's ``<limit velocity lower upper>``."""
+    if spec.robot is None or robot is None:
+        return None, [], None, []
+    urdf = getattr(robot, "urdf_limits", None) if spec.robot.model == "urdf" else None
+    vel, vsrc = None, []
+    if spec.robot.velocity_limits is not None:
+        vel, vsrc = np.asarray(spec.robot.velocity_limits, float), ["problem file"] * robot.nq
+    elif urdf is not None and np.all(urdf["velocity"] > 0):
+        vel, vsrc = np.asarray(urdf["velocity"], float), ["URDF <limit velocity>"] * robot.nq
+    pos, psrc = None, []
+    if spec.robot.position_limits is not None:
+        pos, psrc = np.asarray(spec.robot.position_limits, float), ["problem file"] * robot.nq
+    elif urdf is not None and np.all(urdf["lower"] < urdf["upper"]) and np.all(np.abs(urdf["upper"]) < 1e10):
+        pos, psrc = np.column_stack([urdf["lower"], urdf["upper"]]), ["URDF <limit lower upper>"] * robot.nq
+    return vel, vsrc, pos, psrc
 
 
 def fields_at(model: type[BaseModel], loc) -> list[str]:
@@ -345,8 +366,10 @@ def _build_robots(spec: Problem, path: Path, faults):
         faults.extend(("perturbation.params", line) for line in str(exc).splitlines() if line.strip())
         plant = None
     n = robot.nq
-    if r.torque_limits is not None and len(r.torque_limits) != n:
-        faults.append(("robot.torque_limits", f"needs {n} value(s), one per joint (got {len(r.torque_limits)})"))
+    for key in ("torque_limits", "velocity_limits", "position_limits"):
+        v = getattr(r, key)
+        if v is not None and len(v) != n:
+            faults.append((f"robot.{key}", f"needs {n} value(s), one per joint (got {len(v)})"))
     return robot, plant
 
 

@@ -126,3 +126,38 @@ def test_plan_csv_has_each_switch_on_both_sides(tmp_path):
             assert abs(data[k[1], 7 + i] - data[k[0], 7 + i]) == pytest.approx(200.0, rel=1e-12)
     grid = t[np.isclose(t * 1000, np.round(t * 1000), rtol=0, atol=1e-6)]
     assert len(grid) == int(np.floor(result.plan.T * 1000)) + 1  # 1 kHz rows
+
+
+def _ur5_cubic(duration=0.5, **robot):
+    return {"title": "UR5 cubic", "source": "test",
+            "robot": {"model": "urdf", "urdf": UR5, "params": {"ee_frame": "tool0"}, **robot},
+            "task": {"start": {"q": [0, -1.57, 0, -1.57, 0, 0]}, "goal": {"q": [1.2, -1.0, 1.0, -1.2, 1.0, 0.8]}},
+            "stages": {"reference": {"kind": "cubic", "duration": duration}, "replay": {"plant": "nominal"}}}
+
+
+def test_velocity_and_position_limits_default_to_the_urdf_and_the_file_overrides_them():
+    import pipeline
+
+    p = pipeline.load(_ur5_cubic())
+    np.testing.assert_array_equal(p.velocity_limits, [3.15, 3.15, 3.15, 3.2, 3.2, 3.2])  # ur5_robot.urdf
+    assert p.velocity_limit_sources == ["URDF <limit velocity>"] * 6
+    np.testing.assert_allclose(p.position_limits[2], [-3.14159265359, 3.14159265359], rtol=0, atol=0)
+    q = pipeline.load(_ur5_cubic(velocity_limits=[1] * 6, position_limits=[[-1, 2]] * 6))
+    assert q.velocity_limit_sources == ["problem file"] * 6 and q.position_limits.tolist() == [[-1, 2]] * 6
+    with pytest.raises(pipeline.InputError, match="lower must be below upper"):
+        pipeline.load(_ur5_cubic(position_limits=[[1, -1]] * 6))
+    with pytest.raises(pipeline.InputError, match=r"robot\.velocity_limits: needs 6 value"):
+        pipeline.load(_ur5_cubic(velocity_limits=[1, 2]))
+
+
+def test_replay_reports_the_time_beyond_the_velocity_limit():
+    import pipeline
+
+    T = 0.5
+    s = pipeline.run(_ur5_cubic(T)).stages["replay"].summary["time_beyond_velocity_limit_s"]
+    # closed form: a rest-to-rest cubic of travel d moves at qd = 6 d (s - s^2) / T, s = t / T, so
+    # |qd| > v while s - s^2 > v T / (6 d): for 1 - 4 v T/(6 d) > 0 that lasts T sqrt(1 - 4 v T / (6 d))
+    for i, (d, v) in enumerate(zip([1.2, 0.57, 1.0, 0.37, 1.0, 0.8], [3.15, 3.15, 3.15, 3.2, 3.2, 3.2])):
+        disc = 1 - 4 * v * T / (6 * d)
+        expected = T * np.sqrt(disc) if disc > 0 else 0.0
+        assert s[i] == pytest.approx(expected, abs=2 * T / 400), i  # within two of the 400 samples

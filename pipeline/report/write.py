@@ -56,7 +56,13 @@ def summary_dict(result: Result) -> dict:
         "robot": None if p.robot is None else p.robot.describe(),
         "robot_info": None if p.robot is None else {
             **p.robot.info(), "torque_limits": None if p.limits is None else list(p.limits),
-            "torque_limit_sources": p.limit_sources},
+            "torque_limit_sources": p.limit_sources,
+            "velocity_limits": None if p.velocity_limits is None else list(p.velocity_limits),
+            "velocity_limit_sources": p.velocity_limit_sources,
+            "position_limits": None if p.position_limits is None else p.position_limits.tolist(),
+            "position_limit_sources": p.position_limit_sources,
+            "state_limits_in_the_optimum": "not enforced: the optimal stage plans within the torque limits only; "
+                                           "replay and track report the time each run spends beyond them"},
         "plant": None if p.plant is None else p.plant.describe(),
     })
 

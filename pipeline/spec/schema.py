@@ -28,6 +28,17 @@ class RobotSpec(Strict):
     chain: list[dict[str, Any]] | dict[str, Any] | None = None  # links, or {links, gravity, ee, name}
     urdf: str | None = Field(None, description="a URDF path, or example-robot-data:<subpath>")
     locked_joints: dict[str, Joint] = Field({}, description="URDF joints frozen at these values")
+    velocity_limits: list[Annotated[Finite, Field(gt=0)]] | None = Field(
+        None, description="per joint, rad/s or m/s (URDF robots: default <limit velocity>)")
+    position_limits: list[Annotated[list[Joint], Field(min_length=2, max_length=2)]] | None = Field(
+        None, description="per joint [lower, upper] (URDF robots: default <limit lower upper>)")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        for i, (lo, hi) in enumerate(self.position_limits or []):
+            if not lo < hi:
+                raise ValueError(f"position_limits[{i}]: lower must be below upper (got [{lo:g}, {hi:g}])")
+        return self
 
     @model_validator(mode="before")
     @classmethod

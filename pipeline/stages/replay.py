@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from pipeline.sim.limits import beyond_table, time_beyond
 from pipeline.sim.runs import error_curves, final_errors, run_law
 from pipeline.spec.faults import SolverError
 from pipeline.stages.result import SimulationResult, StageResult, failed
@@ -33,6 +34,7 @@ def run(problem, inputs: dict, config) -> StageResult:
     e = error_curves(traj, plan)
     answers = {f"open_loop_{k}": v for k, v in errs.items()}
     summary = {"plant": plant.describe(), **errs, "max_abs_error_q": per_joint(np.max(np.abs(e), axis=0)),
+               **time_beyond(traj, problem.velocity_limits, problem.position_limits),
                # ideal actuators: the applied torque is the commanded one by the model's assumption,
                # so this figure is zero by construction (measured anyway on the samples)
                "actuator_model": "ideal: applied torque = commanded torque",
@@ -40,5 +42,7 @@ def run(problem, inputs: dict, config) -> StageResult:
                else None,
                "integrator": f"{sim.backend} ({'CVODES Adams' if sim.backend == 'casadi' else sim.method}) "
                              f"rtol={sim.rtol:g} atol={sim.atol:g}, restarted at every break"}
+    beyond = beyond_table({"open loop": summary})
     return SimulationResult("replay", "ok", "", time.perf_counter() - tic, answers, summary,
+                            {"state limits": beyond} if beyond else {},
                             trajectories={"open_loop": traj}, errors={"open_loop": e})

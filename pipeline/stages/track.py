@@ -14,6 +14,7 @@ import numpy as np
 
 from pipeline.analysis.error_dynamics import error_matrix
 from pipeline.control.laws import gains_for
+from pipeline.sim.limits import beyond_table, time_beyond
 from pipeline.sim.runs import error_curves, final_errors, run_law
 from pipeline.sim.trajectory import peak_abs_torque
 from pipeline.spec.faults import SolverError
@@ -65,7 +66,8 @@ def run(problem, inputs: dict, config) -> StageResult:
         entry = {**errs, "peak_torque": per_joint(peak), "max_abs_error_q": per_joint(np.max(np.abs(e), axis=0)),
                  "time_at_limit_s": at_limit, "kP": per_joint(kP), "kD": per_joint(kD),
                  "error_matrix_eigenvalues": None if eig is None else [[float(z.real), float(z.imag)] for z in eig],
-                 "law": c.law, "saturate": c.saturate}
+                 "law": c.law, "saturate": c.saturate,
+                 **time_beyond(traj, problem.velocity_limits, problem.position_limits)}
         if c.rate is not None:
             entry["sampling"] = _digital(c)
         if c.law == "pid":
@@ -86,6 +88,9 @@ def run(problem, inputs: dict, config) -> StageResult:
                      _fmt(at_limit) if at_limit is not None else "-"])
     tables = {"controllers": (["controller", "law", "e(T)", "ed(T)", "peak |Q|", "time at or over the limit [s]"],
                               rows)}
+    beyond = beyond_table({c.name: summary[c.name] for c in spec.controllers if c.name in summary})
+    if beyond:
+        tables["state limits"] = beyond
     if qp_rows:
         tables["OSQP (law qp; solve times in timing.json)"] = (
             ["controller", "OSQP calls (a bound active)", "calls with Q_ctc admissible (no QP)",
