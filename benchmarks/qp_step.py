@@ -2,23 +2,30 @@
 
 A random SPD metric M (n x n) is perturbed slightly from step to step (as D^-1 changes along a
 trajectory) and the target Q_ref lies outside the torque box, so every step calls OSQP
-(update P and q, warm start, solve, polish the active set). Reports microseconds per step.
+(update P and q, warm start, solve, polish the active set). Reports microseconds per step:
+median and p90 of the whole ``solve`` call, split into the OSQP part (update + warm start +
+solve, timed inside ``solve``) and our Python around it (the rest: gathering Px and q, the
+polish), against the issue's target of 50 us per step.
 
-    python benchmarks/qp_step.py [--joints 7] [--steps 2000] [--seed 0]
+    python benchmarks/qp_step.py [--joints 7] [--steps 2000] [--seed 0] [--repeats 5]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import platform
 import time
 
 import numpy as np
 
 from pipeline.control.qp import TorqueQP
 
+TARGET_US = 50.0
+
 
 def bench(n: int = 7, steps: int = 2000, seed: int = 0) -> dict:
-    """Median / mean / p95 wall time (us) of one warm QP step, and mean OSQP iterations."""
+    """Median / p90 wall time (us) of one warm QP step, its OSQP and Python parts, mean iterations."""
     rng = np.random.default_rng(seed)
     A = rng.normal(size=(n, n))
     M0 = A @ A.T + n * np.eye(n)
@@ -26,19 +33,32 @@ def bench(n: int = 7, steps: int = 2000, seed: int = 0) -> dict:
     qp = TorqueQP(lim)
     r0 = rng.uniform(-2, 2, n) * lim
     qp.solve(M0, r0 * 1.5 + 100)  # setup (not timed below)
-    times = []
+    Ms = [M0 + E @ E.T for E in 1e-3 * rng.normal(size=(steps, n, n))]
+    rs = [r0 + 2.0 * np.sin(1e-2 * k + np.arange(n)) for k in range(steps)]
+    times = np.empty(steps)
     for k in range(steps):
-        E = 1e-3 * rng.normal(size=(n, n))
-        M = M0 + E @ E.T
-        r = r0 + 2.0 * np.sin(1e-2 * k + np.arange(n))
         tic = time.perf_counter()
-        qp.solve(M, r)
-        times.append(time.perf_counter() - tic)
-    us = np.array(times) * 1e6
+        qp.solve(Ms[k], rs[k])
+        times[k] = time.perf_counter() - tic
+    us = times * 1e6
+    osqp_us = np.asarray(qp.solve_times[1:]) * 1e6
+    py_us = us - osqp_us
     it = np.asarray(qp.iterations[1:], float)
-    return {"joints": n, "steps": steps, "median_us": float(np.median(us)), "mean_us": float(us.mean()),
-            "p95_us": float(np.percentile(us, 95)), "osqp_solve_mean_us": float(np.mean(qp.solve_times[1:]) * 1e6),
+    return {"joints": n, "steps": steps, "median_us": float(np.median(us)), "p90_us": float(np.percentile(us, 90)),
+            "osqp_median_us": float(np.median(osqp_us)), "osqp_p90_us": float(np.percentile(osqp_us, 90)),
+            "python_median_us": float(np.median(py_us)), "python_p90_us": float(np.percentile(py_us, 90)),
             "iterations_mean": float(it.mean()), "polished_fraction": qp.polished / max(len(qp.iterations), 1)}
+
+
+def machine() -> str:
+    cpu = "?"
+    try:
+        cpu = next(ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    load = os.getloadavg()
+    return (f"machine: {os.cpu_count()} cores, {cpu}, Python {platform.python_version()}; "
+            f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (above {os.cpu_count()}: shared, times inflated)")
 
 
 def main() -> None:
@@ -46,11 +66,20 @@ def main() -> None:
     ap.add_argument("--joints", type=int, default=7)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeats", type=int, default=5, help="independent runs; the median of their medians is reported")
     a = ap.parse_args()
-    r = bench(a.joints, a.steps, a.seed)
-    print(f"warm QP step, {r['joints']} joints, {r['steps']} steps: median {r['median_us']:.1f} us, "
-          f"mean {r['mean_us']:.1f} us, p95 {r['p95_us']:.1f} us (OSQP update+solve {r['osqp_solve_mean_us']:.1f} us); "
-          f"mean {r['iterations_mean']:.1f} iterations, {100 * r['polished_fraction']:.0f} % polished")
+    print(machine())
+    runs = [bench(a.joints, a.steps, a.seed) for _ in range(a.repeats)]
+    med = {k: float(np.median([r[k] for r in runs])) for k in runs[0] if k.endswith("_us")}
+    r = runs[0]
+    print(f"warm QP step, {r['joints']} joints, {r['steps']} steps x {a.repeats} runs (median over runs):")
+    print(f"  whole step   median {med['median_us']:6.1f} us   p90 {med['p90_us']:6.1f} us   "
+          f"target {TARGET_US:.0f} us: median / target = {med['median_us'] / TARGET_US:.2f}")
+    print(f"  OSQP         median {med['osqp_median_us']:6.1f} us   p90 {med['osqp_p90_us']:6.1f} us   "
+          f"(update P, q + warm start + solve; {r['iterations_mean']:.1f} iterations mean)")
+    print(f"  our Python   median {med['python_median_us']:6.1f} us   p90 {med['python_p90_us']:6.1f} us   "
+          f"(gather Px, q; exact active-set polish: {100 * r['polished_fraction']:.0f} % of calls)")
+    print("  per-run medians of the whole step (us): " + ", ".join(f"{x['median_us']:.1f}" for x in runs))
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from scipy.linalg.lapack import dposv as _dposv
 
 from pipeline.control.laws import law_sx
 from pipeline.spec.faults import SolverError
@@ -43,6 +44,12 @@ SETTINGS = dict(verbose=False, polishing=False, eps_abs=1e-10, eps_rel=1e-10, ma
 
 class TorqueQP:
     """``min 1/2 (Q - Q_ref)^T M (Q - Q_ref)  s.t. |Q| <= limits`` with one persistent OSQP object.
+
+    The per-call Python work is kept small (benchmarks/qp_step.py): the CSC pattern of P (dense
+    upper triangle) and of A = I are built once, each call only gathers the numeric Px (one
+    ``take`` on precomputed flat indices) and q and hands them to ``update``; the polish solves
+    only the free block of the KKT system. ``solve`` also accepts the metric as a callable, so a
+    caller whose target is admissible never forms M (QPController: no inverse of D then).
 
     Parameters
     ----------
@@ -56,71 +63,91 @@ class TorqueQP:
         self._rows, self._cols = np.triu_indices(n)
         order = np.lexsort((self._rows, self._cols))  # CSC order of the upper triangle: by column, then row
         self._rows, self._cols = self._rows[order], self._cols[order]
+        self._flat = self._rows * n + self._cols      # their positions in M.ravel() (row-major)
         self._indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])
         self._settings = {**SETTINGS, **settings}
         self._prob: osqp.OSQP | None = None
         self._x: np.ndarray | None = None
         self._y: np.ndarray | None = None
+        self._lo, self._hi = -self.limits, self.limits
+        self._lo_tight, self._hi_tight = -self.limits * (1 - 1e-7), self.limits * (1 - 1e-7)
+        self._lo_loose, self._hi_loose = -self.limits * (1 - 1e-5), self.limits * (1 - 1e-5)
+        self._lim_tol = self.limits * (1 + 1e-12)
         self.iterations: list[int] = []
-        self.solve_times: list[float] = []
+        self.solve_times: list[float] = []  # OSQP update + warm start + solve, s
         self.interior = 0  # calls answered by Q_ref itself (admissible)
         self.polished = 0  # OSQP calls whose active set was solved exactly
 
-    def _P(self, M: np.ndarray) -> sp.csc_matrix:
-        return sp.csc_matrix((M[self._rows, self._cols], self._rows, self._indptr), shape=(self.n, self.n))
+    def _P(self, Px: np.ndarray) -> sp.csc_matrix:
+        return sp.csc_matrix((Px, self._rows, self._indptr), shape=(self.n, self.n))
 
-    def solve(self, M: np.ndarray, Q_ref: np.ndarray) -> np.ndarray:
-        """The minimiser Q (n,) for the metric M (n, n, symmetric positive definite) and target Q_ref (n,).
+    def solve(self, M, Q_ref: np.ndarray) -> np.ndarray:
+        """The minimiser Q (n,) for the metric M (n, n, symmetric positive definite, or a callable
+        returning it, called only if Q_ref is outside the box) and target Q_ref (n,).
 
         Raises SolverError if OSQP does not report 'solved'.
         """
         Q_ref = np.asarray(Q_ref, float)
-        if np.all(np.abs(Q_ref) <= self.limits):  # the unconstrained minimiser is admissible
+        if (np.abs(Q_ref) <= self.limits).all():  # the unconstrained minimiser is admissible
             self.interior += 1
             return Q_ref.copy()
+        if callable(M):
+            M = M()
         M = np.asarray(M, float)
         M = 0.5 * (M + M.T)
-        qvec = -M @ Q_ref
+        Px = M.ravel().take(self._flat)  # the upper triangle in CSC order (fixed pattern)
+        Mr = M @ Q_ref
+        qvec = -Mr
         tic = time.perf_counter()
-        if self._prob is None:
-            self._prob = osqp.OSQP()
-            self._prob.setup(self._P(M), qvec, sp.identity(self.n, format="csc"), -self.limits, self.limits,
-                             **self._settings)
+        prob = self._prob
+        if prob is None:
+            prob = self._prob = osqp.OSQP()
+            prob.setup(self._P(Px), qvec, sp.identity(self.n, format="csc"), self._lo, self._hi, **self._settings)
         else:
-            self._prob.update(Px=M[self._rows, self._cols], q=qvec)
-            self._prob.warm_start(x=self._x, y=self._y)
-        res = self._prob.solve(raise_error=False)
+            prob.update(Px=Px, q=qvec)
+            prob.warm_start(x=self._x, y=self._y)
+        res = prob.solve(raise_error=False)
         self.solve_times.append(time.perf_counter() - tic)
-        self.iterations.append(int(res.info.iter))
-        if res.info.status_val not in (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)):
-            raise SolverError(f"OSQP: {res.info.status}")
-        self._x, self._y = np.array(res.x), np.array(res.y)
-        return self._polish(M, Q_ref, self._x, self._y)
+        info = res.info
+        self.iterations.append(int(info.iter))
+        if info.status_val not in _SOLVED:
+            raise SolverError(f"OSQP: {info.status}")
+        x = np.array(res.x)
+        self._x, self._y = x, np.array(res.y)
+        return self._polish(M, Q_ref, x, Mr)
 
-    def _polish(self, M: np.ndarray, r: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Solve the KKT system on the active set OSQP found (bounds with a multiplier, or reached);
-        kept if it is feasible and its multipliers have the right signs, else OSQP's x clipped."""
-        lim = self.limits
-        for rel in (1e-7, 1e-5):  # bounds reached by OSQP's x, to its tolerance, then a looser guess
-            side = np.where(x >= lim * (1 - rel), 1.0, 0.0) - np.where(x <= -lim * (1 - rel), 1.0, 0.0)
-            xp = self._kkt(M, r, side)
+    def _polish(self, M: np.ndarray, r: np.ndarray, x: np.ndarray, Mr: np.ndarray) -> np.ndarray:
+        """Solve the KKT system on the active set OSQP found (bounds reached by its x); kept if it
+        is feasible and its multipliers have the right signs, else OSQP's x clipped. ``Mr = M r``."""
+        tol = 1e-9 * max(1.0, float(np.abs(Mr).max()))
+        for lo, hi in ((self._lo_tight, self._hi_tight), (self._lo_loose, self._hi_loose)):
+            # bounds reached by OSQP's x, to its tolerance (1e-7 relative), then a looser guess
+            side = (x >= hi).astype(float) - (x <= lo)
+            xp = self._kkt(M, r, side, Mr, tol)
             if xp is not None:
                 self.polished += 1
                 return xp
-        return np.clip(x, -lim, lim)
+        return np.minimum(np.maximum(x, self._lo), self._hi)
 
-    def _kkt(self, M: np.ndarray, r: np.ndarray, side: np.ndarray) -> np.ndarray | None:
+    def _kkt(self, M: np.ndarray, r: np.ndarray, side: np.ndarray, Mr: np.ndarray, tol: float) -> np.ndarray | None:
         """The KKT point with the bounds ``side`` (+1 upper, -1 lower, 0 free) active, or None if
-        it is infeasible or a multiplier has the wrong sign."""
-        lim = self.limits
-        act, free = side != 0, side == 0
-        xp = np.where(act, side * lim, 0.0)
-        if free.any():
-            xp[free] = r[free] - np.linalg.solve(M[np.ix_(free, free)], M[np.ix_(free, act)] @ (xp[act] - r[act]))
-        mult = -(M @ (xp - r)) * side  # >= 0 on the active bounds at a KKT point
-        tol = 1e-9 * max(1.0, float(np.max(np.abs(M @ r))))
-        if np.all(np.abs(xp) <= lim * (1 + 1e-12)) and np.all(mult[act] >= -tol):
-            return np.clip(xp, -lim, lim)
+        it is infeasible or a multiplier has the wrong sign (beyond ``tol``)."""
+        xp = side * self.limits
+        free = np.flatnonzero(side == 0)
+        if len(free):
+            d = xp - r
+            d[free] = 0.0  # the active part of x - r
+            Mf = M[free]  # rows of the free joints
+            # free block of the stationarity M (x - r) = 0: M_FF (x_F - r_F) = -M_FA (x_A - r_A),
+            # by Cholesky (LAPACK dposv: M_FF is a principal block of an SPD matrix)
+            _, sol, info = _dposv(Mf[:, free], Mf @ d)
+            if info != 0:
+                return None
+            xp[free] = r[free] - sol
+        g = M @ xp - Mr  # the gradient M (x - r)
+        # feasible, and multipliers -g * side >= 0 on the active bounds (side = 0 elsewhere)
+        if (np.abs(xp) <= self._lim_tol).all() and ((g * side) <= tol).all():
+            return np.minimum(np.maximum(xp, self._lo), self._hi)
         return None
 
     def stats(self) -> dict:
@@ -132,6 +159,9 @@ class TorqueQP:
                 "iterations_mean": float(it.mean()), "iterations_max": int(it.max()),
                 "solve_time_mean_s": float(st.mean()), "solve_time_max_s": float(st.max()),
                 "solve_time_total_s": float(st.sum())}
+
+
+_SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
 
 
 class QPController:
@@ -155,20 +185,26 @@ class QPController:
         self.reference, self.weight = reference, weight
         self.qp = TorqueQP(np.asarray(limits, float), **settings)
         n = model.nq
+        self._eye = np.eye(n)
         q, qd, qdes, qddes, qdddes = (ca.SX.sym(s, n) for s in ("q", "qd", "q_d", "qd_d", "qdd_d"))
         Q = law_sx("ctc", model, q, qd, qdes, qddes, qdddes, kP, kD)
         self._f = ca.Function("qp_data", [q, qd, qdes, qddes, qdddes], [Q, model.fn.D(q)])
 
     def metric(self, D: np.ndarray) -> np.ndarray:
-        """M = D^-T W D^-1 (n, n) for the inertia D (n, n)."""
-        Dinv = np.linalg.inv(D)
+        """M = D^-T W D^-1 (n, n) for the inertia D (n, n, SPD): one Cholesky solve D X = I
+        (LAPACK dposv, ~1 us against ~5 us for np.linalg.inv's wrapper); formed only when OSQP
+        is called (``solve`` takes it lazily)."""
+        _, Dinv, info = _dposv(D, self._eye)
+        if info != 0:
+            raise SolverError(f"inertia matrix not positive definite (dposv info {info})")
         return Dinv if self.weight == "inertia" else Dinv.T @ Dinv
 
     def torque(self, q, qd, qdes, qddes, qdddes) -> tuple[np.ndarray, np.ndarray]:
         """(Q, Q_ctc), both (n,): the QP torque and the unconstrained computed torque."""
         Qc, D = self._f(q, qd, qdes, qddes, qdddes)
         Qc, D = np.array(Qc).ravel(), np.array(D)
-        return self.qp.solve(self.metric(D), Qc), Qc
+        # the metric is formed only if Q_ctc is outside the box (then OSQP is called)
+        return self.qp.solve(lambda: self.metric(D), Qc), Qc
 
     def __call__(self, t, q, qd, z, piece):
         qdes, qddes, qdddes = self.reference.at(t, piece)
