@@ -1,0 +1,124 @@
+"""Time a 1 s closed loop of a 6-joint arm (UR5, Pinocchio URDF model) under ``law: qp`` at 1 kHz.
+
+The plan is a rest-to-rest cubic between two poses over 1 s (feedforward by inverse dynamics of
+the nominal model); the plant carries a 2 kg payload. The controller is the QP law (computed
+torque, omega = 20, xi = 1, projected on the URDF torque box by OSQP) sampled at 1 kHz with a
+zero-order hold (pipeline.sim.digital). Timed: the closed loop itself (pipeline.sim.runs.run_law,
+integration of the 1000 sample intervals and the output samples), median over repeats, with the
+breakdown
+
+    controller  the law at the 1000 sample instants: CasADi data (Q_ctc, D) + TorqueQP.solve
+    QP          TorqueQP.solve alone (OSQP calls and their polish; interior calls are a box test)
+    dynamics    every evaluation of the plant's forward dynamics fd(q, qd, Q) (CasADi/Pinocchio)
+    integration the rest of the loop: the integrator's own work (scipy solve_ivp / the fast
+                path's step calls), restarts, output sampling
+
+against the issue's target of 1 s for the 1 s loop.
+
+    python benchmarks/closed_loop_6dof.py [--repeats 3] [--rate 1000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import pipeline
+from pipeline.control import qp as qpmod
+from pipeline.control.laws import gains_for
+from pipeline.sim import runs
+
+TARGET_S = 1.0
+URDF = "example-robot-data:ur_description/urdf/ur5_robot.urdf"
+
+
+def problem(rate: float = 1000.0) -> dict:
+    return {"title": "UR5, cubic reference, qp law at 1 kHz", "source": "benchmark",
+            "robot": {"model": "urdf", "urdf": URDF, "params": {"ee_frame": "tool0"}},
+            "task": {"start": {"q": [0, -1.57, 0, -1.57, 0, 0]}, "goal": {"q": [1.2, -1.0, 1.0, -1.2, 1.0, 0.8]}},
+            "perturbation": {"params": {"payload": 2.0}},
+            "stages": {"reference": {"kind": "cubic", "duration": 1.0},
+                       "track": {"controllers": [{"name": "qp", "law": "qp", "omega": 20, "xi": 1, "rate": rate}]}}}
+
+
+class _Timed:
+    """A callable wrapper accumulating wall time and calls."""
+
+    def __init__(self, f):
+        self.f, self.t, self.calls = f, 0.0, 0
+
+    def __call__(self, *a):
+        tic = time.perf_counter()
+        try:
+            return self.f(*a)
+        finally:
+            self.t += time.perf_counter() - tic
+            self.calls += 1
+
+
+class _FnProxy:
+    """The plant's function table with fd timed."""
+
+    def __init__(self, fn, fd):
+        self._fn, self.fd = fn, fd
+
+    def __getattr__(self, name):
+        return getattr(self._fn, name)
+
+
+def closed_loop(p, plan, rate: float) -> dict:
+    """One timed closed loop with its breakdown (s)."""
+    c = p.spec.stages.track.controllers[0]
+    gains = gains_for(c, p.robot.nq)
+    plant = p.plant
+    fd = _Timed(plant.fn.fd)
+    fn0 = plant.fn
+    solve0, call0 = qpmod.TorqueQP.solve, qpmod.QPController.__call__
+    tq, tc = _Timed(solve0), _Timed(call0)
+    qpmod.TorqueQP.solve = lambda self, M, r: tq(self, M, r)
+    qpmod.QPController.__call__ = lambda self, *a: tc(self, *a)
+    plant.fn = _FnProxy(fn0, fd)
+    info: dict = {}
+    try:
+        tic = time.perf_counter()
+        runs.run_law(plant, p.robot, plan, law="qp", x0=p.x0, sim=p.config.simulate, label="qp",
+                            gains=gains, limits=p.limits, info=info, digital={"rate": rate})
+        total = time.perf_counter() - tic
+    finally:
+        plant.fn = fn0
+        qpmod.TorqueQP.solve, qpmod.QPController.__call__ = solve0, call0
+    return {"total": total, "controller": tc.t, "controller_calls": tc.calls, "qp": tq.t, "dynamics": fd.t,
+            "fd_calls": fd.calls, "integration": total - tc.t - fd.t, "osqp": info.get("qp", {})}
+
+
+def main() -> None:
+    from benchmarks.qp_step import machine
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--rate", type=float, default=1000.0)
+    a = ap.parse_args()
+    print(machine())
+    p = pipeline.load(problem(a.rate))
+    plan = pipeline.run(p, stages=["reference"]).plan
+    print(f"UR5 (6 joints), plan T = {plan.T:g} s, qp law at {a.rate:g} Hz ZOH, torque limits "
+          f"{np.round(p.limits, 1).tolist()}, integrator {p.config.simulate.method} rtol {p.config.simulate.rtol:g}")
+    closed_loop(p, plan, a.rate)  # warm-up (CasADi functions, OSQP import)
+    rs = [closed_loop(p, plan, a.rate) for _ in range(a.repeats)]
+    r = min(rs, key=lambda x: abs(x["total"] - np.median([y["total"] for y in rs])))  # the median run
+    tot = r["total"]
+    print(f"closed loop of 1 s: median {tot:.3f} s over {a.repeats} runs "
+          f"({', '.join('%.3f' % x['total'] for x in rs)}); target {TARGET_S:.1f} s: ratio {tot / TARGET_S:.2f}")
+    print(f"  controller  {r['controller']:.3f} s ({100 * r['controller'] / tot:4.1f} %), "
+          f"{r['controller_calls']} calls; of which QP (TorqueQP.solve) {r['qp']:.3f} s")
+    print(f"  dynamics    {r['dynamics']:.3f} s ({100 * r['dynamics'] / tot:4.1f} %), {r['fd_calls']} fd evaluations "
+          f"({1e6 * r['dynamics'] / max(r['fd_calls'], 1):.0f} us each)")
+    print(f"  integration {r['integration']:.3f} s ({100 * r['integration'] / tot:4.1f} %) "
+          "(integrator work, restarts, output sampling)")
+    print(f"  OSQP: {r['osqp']}")
+
+
+if __name__ == "__main__":
+    main()
