@@ -59,3 +59,18 @@ def test_tradeoff_table_per_margin():
         # so it applies the plan's bang-bang force (1 - m) u: errors ~ integrator tolerance
         np.testing.assert_allclose(row["final_error_q"], 0.0, rtol=0, atol=1e-8)
         np.testing.assert_allclose(row["peak_torque"], (1 - m) * U, rtol=1e-7, atol=0)
+
+
+def test_shipped_tradeoff_margin_zero_row_is_the_main_run():
+    # exercise 6 ships margin_tradeoff (controller ctc_saturated): its margin-0 row re-solves the
+    # plan with the full limits and tracks it with the same law, so it must reproduce the answers
+    # T_star and ctc_saturated_final_error_q (checked against the closed form in test_problems.py);
+    # the same computation path: 1e-12
+    r = run_cached("exercise_06")
+    tr = r.stages["track"].summary["margin_tradeoff"]
+    assert tr["controller"] == "ctc_saturated" and [row["margin"] for row in tr["rows"]] == [0, 0.02, 0.05, 0.1, 0.2]
+    row0 = tr["rows"][0]
+    np.testing.assert_allclose(row0["T"], r.answers["T_star"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(row0["final_error_q"], r.answers["ctc_saturated_final_error_q"], rtol=1e-9, atol=1e-12)
+    Ts = [row["T"] for row in tr["rows"]]
+    assert all(a < b for a, b in zip(Ts, Ts[1:]))  # less torque, longer plan

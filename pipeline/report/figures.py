@@ -169,6 +169,30 @@ def errors(results, robot) -> str:
     return _svg(fig)
 
 
+def margin_tradeoff(tradeoff: dict, limits) -> str:
+    """T, the norm of the final position error and the peak torque / limit per joint against the margin."""
+    rows = tradeoff["rows"]
+    m = np.array([r["margin"] for r in rows], float)
+    T = np.array([r["T"] for r in rows], float)
+    e = np.array([np.linalg.norm(np.atleast_1d(r["final_error_q"])) for r in rows], float)
+    peak = np.array([np.atleast_1d(r["peak_torque"]) for r in rows], float)
+    fig, axes = plt.subplots(1, 3, figsize=(WIDTH, 3.4), layout="constrained")
+    axes[0].plot(m, T, "o-", color="k")
+    axes[0].set_ylabel("T [s]")
+    axes[1].semilogy(m, np.maximum(e, 1e-16), "o-", color=PALETTE[0])
+    axes[1].set_ylabel(f"|e(T)| ({tradeoff['controller']})")
+    for i in range(peak.shape[1]):
+        ratio = peak[:, i] / (limits[i] if limits is not None else 1.0)
+        axes[2].plot(m, ratio, marker="o", color=PALETTE[i % len(PALETTE)], ls=DASHES[i % len(DASHES)], label=f"joint {i + 1}")
+    if limits is not None:
+        axes[2].axhline(1.0, color="tab:red", lw=1, ls=":", label="limit")
+    axes[2].set_ylabel("peak |Q| / limit" if limits is not None else "peak |Q|")
+    axes[2].legend(loc="best")
+    for ax in axes:
+        ax.set_xlabel("margin m")
+    return _svg(fig)
+
+
 def cartesian(results, robot) -> str | None:
     """End-effector path in the plane (multi-joint arms)."""
     runs = [r for r in _runs(results) if r[1].ee is not None]
@@ -267,6 +291,12 @@ def all_figures(run, ready_only: bool = False, done: dict | None = None) -> dict
             jobs.append(("baselines", ("baselines",), "Free-path optimum against path-constrained (TOPP-RA) and "
                          "kinematic (ruckig) baselines: joint paths (top) and torque over limit on the true "
                          "dynamics (bottom)", lambda: baselines(res, p.robot, p.limits)))
+    tradeoff = res["track"].summary.get("margin_tradeoff") if "track" in res and res["track"].ok else None
+    if tradeoff and tradeoff.get("rows"):
+        jobs.append(("margin_tradeoff", (), "Torque margin trade-off: plan duration T, final tracking error "
+                     f"|e(T)| and peak torque / limit of controller {tradeoff['controller']} against the margin m "
+                     "(plan with (1 - m) x limits, controller with the full limits)",
+                     lambda: margin_tradeoff(tradeoff, p.limits)))
     if "analysis" in res and res["analysis"].ok:
         for k, c in enumerate(res["analysis"].curves):
             jobs.append((f"analysis_{k + 1}", (), c["title"], lambda c=c: curve(c)))
