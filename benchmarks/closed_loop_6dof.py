@@ -4,8 +4,8 @@ The plan is a rest-to-rest cubic between two poses over 1 s (feedforward by inve
 the nominal model); the plant carries a 2 kg payload. The controller is the QP law (computed
 torque, omega = 20, xi = 1, projected on the URDF torque box by OSQP) sampled at 1 kHz with a
 zero-order hold (pipeline.sim.digital). Timed: the closed loop itself (pipeline.sim.runs.run_law,
-integration of the 1000 sample intervals and the output samples), median over repeats, with the
-breakdown
+integration of the 1000 sample intervals and the output samples), median over repeats, on the
+fast path (``simulate.sampled: fixed``) and the reference path (``adaptive``), with the breakdown
 
     controller  the law at the 1000 sample instants: CasADi data (Q_ctc, D) + TorqueQP.solve
     QP          TorqueQP.solve alone (OSQP calls and their polish; interior calls are a box test)
@@ -57,6 +57,9 @@ class _Timed:
             self.t += time.perf_counter() - tic
             self.calls += 1
 
+    def __getattr__(self, name):  # .map etc. of the wrapped CasADi function (untimed)
+        return getattr(self.f, name)
+
 
 class _FnProxy:
     """The plant's function table with fd timed."""
@@ -68,29 +71,57 @@ class _FnProxy:
         return getattr(self._fn, name)
 
 
-def closed_loop(p, plan, rate: float) -> dict:
-    """One timed closed loop with its breakdown (s)."""
+def closed_loop(p, plan, rate: float, sampled: str) -> dict:
+    """One timed closed loop with its breakdown (s); ``sampled``: 'fixed' (fast path) or 'adaptive'."""
+    from pipeline.sim.digital import dop853_step
+
     c = p.spec.stages.track.controllers[0]
     gains = gains_for(c, p.robot.nq)
     plant = p.plant
     fd = _Timed(plant.fn.fd)
     fn0 = plant.fn
+    step0 = dop853_step(plant)
+    tstep = _Timed(step0)
     solve0, call0 = qpmod.TorqueQP.solve, qpmod.QPController.__call__
     tq, tc = _Timed(solve0), _Timed(call0)
     qpmod.TorqueQP.solve = lambda self, M, r: tq(self, M, r)
     qpmod.QPController.__call__ = lambda self, *a: tc(self, *a)
     plant.fn = _FnProxy(fn0, fd)
+    plant._maps[("dop853_step", 1)] = tstep
+    sim = p.config.simulate.model_copy(update={"sampled": sampled})
     info: dict = {}
     try:
         tic = time.perf_counter()
-        runs.run_law(plant, p.robot, plan, law="qp", x0=p.x0, sim=p.config.simulate, label="qp",
+        traj = runs.run_law(plant, p.robot, plan, law="qp", x0=p.x0, sim=sim, label="qp",
                             gains=gains, limits=p.limits, info=info, digital={"rate": rate})
         total = time.perf_counter() - tic
     finally:
         plant.fn = fn0
+        plant._maps[("dop853_step", 1)] = step0
         qpmod.TorqueQP.solve, qpmod.QPController.__call__ = solve0, call0
     return {"total": total, "controller": tc.t, "controller_calls": tc.calls, "qp": tq.t, "dynamics": fd.t,
-            "fd_calls": fd.calls, "integration": total - tc.t - fd.t, "osqp": info.get("qp", {})}
+            "fd_calls": fd.calls, "steps": tstep.t, "step_calls": tstep.calls,
+            "rest": total - tc.t - fd.t - tstep.t, "osqp": info.get("qp", {}), "x_T": np.r_[traj.q[-1], traj.qd[-1]]}
+
+
+def report(name: str, rs: list[dict]) -> dict:
+    r = min(rs, key=lambda x: abs(x["total"] - np.median([y["total"] for y in rs])))  # the median run
+    tot = r["total"]
+    print(f"{name}: closed loop of 1 s: median {tot:.3f} s over {len(rs)} runs "
+          f"({', '.join('%.3f' % x['total'] for x in rs)}); target {TARGET_S:.1f} s: ratio {tot / TARGET_S:.2f}")
+    print(f"  controller   {r['controller']:.3f} s ({100 * r['controller'] / tot:4.1f} %), "
+          f"{r['controller_calls']} calls (CasADi law data + QP); of which QP (TorqueQP.solve) {r['qp']:.3f} s")
+    if r["fd_calls"]:
+        print(f"  dynamics     {r['dynamics']:.3f} s ({100 * r['dynamics'] / tot:4.1f} %), {r['fd_calls']} fd "
+              f"evaluations from Python ({1e6 * r['dynamics'] / max(r['fd_calls'], 1):.0f} us each)")
+    if r["step_calls"]:
+        print(f"  dynamics + integration (fixed DOP853 steps, 12 fd evaluations each inside CasADi) "
+              f"{r['steps']:.3f} s ({100 * r['steps'] / tot:4.1f} %), {r['step_calls']} step calls "
+              f"({1e6 * r['steps'] / r['step_calls']:.0f} us each)")
+    print(f"  integration / rest {r['rest']:.3f} s ({100 * r['rest'] / tot:4.1f} %) "
+          "(integrator's Python, restarts, output samples: mapped fd / ee, sampling wrapper)")
+    print(f"  OSQP: {r['osqp']}")
+    return r
 
 
 def main() -> None:
@@ -105,20 +136,13 @@ def main() -> None:
     plan = pipeline.run(p, stages=["reference"]).plan
     print(f"UR5 (6 joints), plan T = {plan.T:g} s, qp law at {a.rate:g} Hz ZOH, torque limits "
           f"{np.round(p.limits, 1).tolist()}, integrator {p.config.simulate.method} rtol {p.config.simulate.rtol:g}")
-    closed_loop(p, plan, a.rate)  # warm-up (CasADi functions, OSQP import)
-    rs = [closed_loop(p, plan, a.rate) for _ in range(a.repeats)]
-    r = min(rs, key=lambda x: abs(x["total"] - np.median([y["total"] for y in rs])))  # the median run
-    tot = r["total"]
-    print(f"closed loop of 1 s: median {tot:.3f} s over {a.repeats} runs "
-          f"({', '.join('%.3f' % x['total'] for x in rs)}); target {TARGET_S:.1f} s: ratio {tot / TARGET_S:.2f}")
-    print(f"  controller  {r['controller']:.3f} s ({100 * r['controller'] / tot:4.1f} %), "
-          f"{r['controller_calls']} calls; of which QP (TorqueQP.solve) {r['qp']:.3f} s")
-    print(f"  dynamics    {r['dynamics']:.3f} s ({100 * r['dynamics'] / tot:4.1f} %), {r['fd_calls']} fd evaluations "
-          f"({1e6 * r['dynamics'] / max(r['fd_calls'], 1):.0f} us each)")
-    print(f"  integration {r['integration']:.3f} s ({100 * r['integration'] / tot:4.1f} %) "
-          "(integrator work, restarts, output sampling)")
-    print(f"  OSQP: {r['osqp']}")
-
+    for sampled in ("fixed", "adaptive"):
+        closed_loop(p, plan, a.rate, sampled)  # warm-up (CasADi functions, OSQP import)
+    fixed = report("fast path (sampled: fixed)", [closed_loop(p, plan, a.rate, "fixed") for _ in range(a.repeats)])
+    ada = report("reference path (sampled: adaptive, solve_ivp)",
+                 [closed_loop(p, plan, a.rate, "adaptive") for _ in range(max(1, a.repeats // 2))])
+    d = np.abs(fixed["x_T"] - ada["x_T"]).max()
+    print(f"fast / reference: {fixed['total'] / ada['total']:.3f}; max |x(T) fast - x(T) reference| = {d:.2e}")
 
 if __name__ == "__main__":
     main()

@@ -31,6 +31,7 @@ simulate:
   rtol: 1.0e-12         # both restart at every break of the plan (switch instants)
   atol: 1.0e-13
   samples: 400
+  sampled: fixed        # digital controllers: fixed DOP853 steps <= 1 ms per held-torque interval (adaptive: solve_ivp)
 report:
   figures: true
   html: true

@@ -84,3 +84,36 @@ def test_zoh_error_converges_to_continuous_with_first_order():
         assert abs(a[0] / b[0] - 2) < 0.1 and abs(a[1] / b[1] - 2) < 0.45
     # and the limit is the continuous run: e_2000 - e_cont ~ C h = the last difference (Richardson)
     np.testing.assert_allclose(e["r2000"] - e["cont"], diff[-1], rtol=0.1, atol=0)
+
+
+@pytest.mark.parametrize("duration", [0.5, 0.25])
+def test_fixed_step_sampled_path_agrees_with_adaptive_path(duration):
+    """simulate.sampled 'fixed' (DOP853 steps <= 1 ms per held-torque interval, compiled) against
+    'adaptive' (scipy solve_ivp DOP853 at rtol 1e-12 restarted at every sample: the reference path),
+    at 250 Hz (4 steps per interval) and 1 kHz, for ctc and for qp; at T = 0.25 s the cubic needs
+    more than the 120 N m limit, so the QP's bounds are active."""
+    d = yaml.safe_load((PROBLEMS / "exercise_06.yaml").read_text())
+    d.pop("chapter", None)
+    d["stages"] = {"reference": {"kind": "cubic", "duration": duration}, "track": {"controllers": [
+        {"name": "ctc250", "law": "ctc", "omega": 20, "xi": 1, "rate": 250},
+        {"name": "ctc1k", "law": "ctc", "omega": 20, "xi": 1, "rate": 1000, "delay": 1},
+        {"name": "qp1k", "law": "qp", "omega": 20, "xi": 1, "rate": 1000}]}}
+    runs = {}
+    for mode in ("fixed", "adaptive"):
+        runs[mode] = pipeline.run(pipeline.load({**d, "config": {"simulate": {"sampled": mode}}}))
+    for name in ("ctc250", "ctc1k", "qp1k"):
+        a, b = (runs[m].stages["track"].summary[name] for m in ("fixed", "adaptive"))
+        # both integrate the same held torques to ~1e-12 (rtol 1e-12 / the 8th-order step's error at
+        # h = 1 ms); measured <= 2e-14 on q and qd (at 1 kHz the adaptive solver takes this same step):
+        # 1e-11 absolute
+        for k in ("final_error_q", "final_error_qd", "max_abs_error_q", "peak_torque"):
+            np.testing.assert_allclose(a[k], b[k], rtol=1e-11, atol=1e-11, err_msg=f"{name} {k}")
+        ta, tb = (runs[m].stages["track"].trajectories[name] for m in ("fixed", "adaptive"))
+        np.testing.assert_allclose(ta.t, tb.t, rtol=0, atol=1e-15)  # the same output instants
+        np.testing.assert_allclose(ta.q, tb.q, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(ta.qd, tb.qd, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(ta.qdd, tb.qdd, rtol=1e-11, atol=1e-10)
+        t = 0.3 * duration  # the dense evaluators inside an interval
+        np.testing.assert_allclose(ta.at(t)[0], tb.at(t)[0], rtol=0, atol=1e-11)
+    qp = runs["fixed"].stages["track"].summary["qp1k"]
+    assert duration > 0.3 or qp["osqp"]["osqp_calls"] > 0  # the bounds were active at T = 0.25 s

@@ -75,3 +75,132 @@ class SampledController:
 
     def __call__(self, t, q, qd, z, piece):
         return self.held[piece], None
+
+
+# ---- the fast path: the held torque is constant on every sample interval ------------------------
+
+H_MAX = 1e-3  # s: the longest fixed DOP853 step of the fast path (intervals are split into equal steps)
+
+
+def dop853_step(plant):
+    """CasADi ``step(x, Q, h) -> x(t + h)``: one explicit DOP853 step (the 12-stage, 8th-order
+    Dormand-Prince pair's propagating weights, scipy's coefficients) of ``qdd = fd(q, qd, Q)`` with Q
+    held constant; built once per plant model (cached on the robot)."""
+    import casadi as ca
+    from scipy.integrate._ivp import dop853_coefficients as C
+
+    cache = plant.__dict__.setdefault("_maps", {})
+    if ("dop853_step", 1) in cache:
+        return cache[("dop853_step", 1)]
+    n, fd = plant.nq, plant.fn.fd
+    x, u, h = ca.MX.sym("x", 2 * n), ca.MX.sym("Q", n), ca.MX.sym("h")
+
+    def f(y):
+        return ca.vertcat(y[n:], fd(y[:n], y[n:], u))
+
+    K: list = []
+    for i in range(C.N_STAGES):
+        yi = x
+        for j in range(i):
+            if C.A[i, j] != 0:
+                yi = yi + (h * float(C.A[i, j])) * K[j]
+        K.append(f(yi))
+    xn = x
+    for i in range(C.N_STAGES):
+        if C.B[i] != 0:
+            xn = xn + (h * float(C.B[i])) * K[i]
+    step = ca.Function("dop853_step", [x, u, h], [xn])
+    cache[("dop853_step", 1)] = step
+    return step
+
+
+def simulate_sampled(plant, x0: np.ndarray, breaks: np.ndarray, controller: SampledController, *,
+                     samples: int = 400, label: str = "", h_max: float = H_MAX):
+    """The sampled closed loop with fixed steps: on each interval of ``breaks`` the held torque is
+    constant, so the plant is advanced by ceil(length / h_max) equal DOP853 steps (one compiled
+    CasADi call each) instead of solve_ivp with Python callbacks. The output samples, the dense
+    evaluator and the torque evaluator follow pipeline.sim.scipy_backend.simulate (same instants).
+
+    Accuracy: at 1 kHz (h = 1 ms) scipy's adaptive DOP853 at rtol 1e-12 takes this very step on
+    every interval (one accepted step each), so both paths agree to round-off there; for longer
+    intervals the split into steps <= h_max keeps the local error ~ h^9 (tests/test_digital.py
+    checks the agreement with the adaptive path).
+    """
+    from pipeline.sim.trajectory import Trajectory, sample_times
+
+    n = plant.nq
+    step = dop853_step(plant)
+    y = np.asarray(x0, float).copy()
+    starts: dict[int, tuple[float, np.ndarray]] = {}
+    kept = []  # (k, a, b)
+    for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])):
+        if b <= a:
+            continue
+        controller.sample(k, a, y)
+        Q = controller.held[k]
+        starts[k] = (a, y)
+        m = max(1, int(np.ceil((b - a) / h_max - 1e-9)))
+        hh = (b - a) / m
+        for _ in range(m):
+            y = np.array(step(y, Q, hh)).ravel()
+        kept.append((k, a, b))
+    ends = {}
+    # the state at the end of each interval, for the sample at b (the next interval's start, or the final y)
+    for (k, a, b), nxt in zip(kept, kept[1:] + [None]):
+        ends[k] = starts[nxt[0]][1] if nxt is not None else y
+
+    def state(t, k):
+        a, ya = starts[k]
+        dt = t - a
+        if dt <= 0:
+            return ya
+        m = max(1, int(np.ceil(dt / h_max - 1e-9)))
+        yk = ya
+        for _ in range(m):
+            yk = np.array(step(yk, controller.held[k], dt / m)).ravel()
+        return yk
+
+    # output samples: per interval the instants of sample_times; interior ones by one mapped batch
+    tts = sample_times(np.array([a for _, a, _ in kept] + [kept[-1][2]]), samples)
+    ts, Y, Qs, todo = [], [], [], []  # todo: (row, k, t) of the interior samples
+    for (k, a, b), tt in zip(kept, tts):
+        for j, t in enumerate(tt):
+            ts.append(t)
+            Qs.append(controller.held[k])
+            if j == 0:
+                Y.append(starts[k][1])
+            elif j == len(tt) - 1:
+                Y.append(ends[k])
+            else:
+                Y.append(None)
+                todo.append((len(Y) - 1, k, t))
+    if todo:
+        N = len(todo)
+        Ya = np.array([starts[k][1] for _, k, _ in todo]).T
+        U = np.array([controller.held[k] for _, k, _ in todo]).T
+        dts = np.array([t - starts[k][0] for _, k, t in todo])
+        ms = np.maximum(1, np.ceil(dts / h_max - 1e-9).astype(int))
+        smap = step.map(N)
+        for j in range(int(ms.max())):
+            Ya = np.array(smap(Ya, U, np.where(j < ms, dts / ms, 0.0)))
+        for (row, _, _), col in zip(todo, Ya.T):
+            Y[row] = col
+    Y = np.array(Y)
+    Qa = np.array(Qs, float)
+    qs, qds = Y[:, :n], Y[:, n:2 * n]
+    qdds = np.array(plant.mapped("fd", len(ts))(qs.T, qds.T, Qa.T)).T
+    ee = np.array(plant.mapped("ee", len(ts))(qs.T)).T if plant.has_ee else None
+
+    def dense(t, piece):
+        if piece not in starts:
+            raise ValueError(f"no piece {piece}")
+        yk = state(t, piece)
+        q, qd = yk[:n], yk[n:2 * n]
+        return q, qd, np.array(plant.fn.fd(q, qd, controller.held[piece])).reshape(n)
+
+    def torque_at(t, piece):
+        if piece not in starts:
+            raise ValueError(f"no piece {piece}")
+        return np.asarray(controller.held[piece], float)
+
+    return Trajectory(np.array(ts), qs, qds, qdds, Qa, np.asarray(breaks, float), dense, label, ee, torque_at)

@@ -13,7 +13,7 @@ import numpy as np
 from pipeline.control.laws import TrackingController
 from pipeline.control.qp import QPController
 from pipeline.sim.casadi_backend import closed_loop, integrate
-from pipeline.sim.digital import SampledController, sample_breaks
+from pipeline.sim.digital import SampledController, sample_breaks, simulate_sampled
 from pipeline.sim.plan import Plan
 from pipeline.sim.scipy_backend import Controller, OpenLoop, simulate
 from pipeline.util.jsonify import per_joint
@@ -28,7 +28,8 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
     ``law == 'qp'`` (OSQP called from Python, pipeline.control.qp) always runs on the scipy path,
     whatever ``sim.backend``; its OSQP figures go to ``info['qp']`` when ``info`` is given.
     ``digital = {rate, noise_std, seed, delay}`` (rate in Hz) samples the law with a zero-order
-    hold (pipeline.sim.digital), also on the scipy path.
+    hold (pipeline.sim.digital), on its fixed-step path (``sim.sampled == 'fixed'``: each held-torque
+    interval by DOP853 steps <= 1 ms, pipeline.sim.digital.simulate_sampled) or on the scipy path.
 
     Returns a Trajectory sampled on the plan's pieces.
     """
@@ -55,8 +56,11 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
         breaks, is_sample = sample_breaks(ref.breaks, digital["rate"])
         ctrl = SampledController(ctrl, ref.breaks, breaks, is_sample, digital["rate"], digital.get("noise_std", 0.0),
                                  digital.get("seed", 0), digital.get("delay", 0))
-    traj = simulate(plant, x0, breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
-                    samples=sim.samples, label=label)
+    if digital is not None and getattr(sim, "sampled", "adaptive") == "fixed":
+        traj = simulate_sampled(plant, x0, breaks, ctrl, samples=sim.samples, label=label)
+    else:
+        traj = simulate(plant, x0, breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
+                        samples=sim.samples, label=label)
     inner = ctrl.inner if isinstance(ctrl, SampledController) else ctrl
     if info is not None and isinstance(inner, QPController):
         info["qp"] = inner.qp.stats()

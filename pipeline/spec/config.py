@@ -47,6 +47,9 @@ class SimulateConfig(Strict):
     rtol: PositiveFloat = Field(le=1e-3)
     atol: PositiveFloat = Field(le=1e-3)
     samples: StrictInt = Field(ge=10, le=100000, description="output samples per run (plots, peaks)")
+    sampled: Literal["fixed", "adaptive"] = Field(
+        default="fixed", description="digital controllers: each sample interval (torque held) by fixed DOP853 "
+        "steps <= 1 ms in compiled CasADi calls ('fixed'), or by solve_ivp at rtol/atol ('adaptive')")
 
 
 class ReportConfig(Strict):
