@@ -117,3 +117,27 @@ def test_fixed_step_sampled_path_agrees_with_adaptive_path(duration):
         np.testing.assert_allclose(ta.at(t)[0], tb.at(t)[0], rtol=0, atol=1e-11)
     qp = runs["fixed"].stages["track"].summary["qp1k"]
     assert duration > 0.3 or qp["osqp"]["osqp_calls"] > 0  # the bounds were active at T = 0.25 s
+
+
+def test_sampled_qp_converges_to_continuous_qp_with_first_order():
+    """law qp sampled at rate r -> continuous qp as r rises, with the error of the ZOH first order
+    in h = 1/r (reference (2) above). The cubic of 0.25 s needs more than exercise 6's 120 N m, so
+    the QP's bounds are active on part of the motion: the projected law is continuous and piecewise
+    smooth in t, its kinks add O(h^2) only, and the expansion e_h = e_0 + C h + O(h^2) still holds."""
+    d = yaml.safe_load((PROBLEMS / "exercise_06.yaml").read_text())
+    d.pop("chapter", None)
+    rates = (400, 800, 1600, 3200)  # T = 0.25 s is a multiple of every sample period
+    d["stages"] = {"reference": {"kind": "cubic", "duration": 0.25}, "track": {"controllers": [
+        {"name": "cont", "law": "qp", "omega": 20, "xi": 1}] + [
+        {"name": f"r{r}", "law": "qp", "omega": 20, "xi": 1, "rate": r} for r in rates]}}
+    s = pipeline.run(pipeline.load(d)).stages["track"].summary
+    assert all(s[k]["osqp"]["osqp_calls"] > 0 for k in ["cont"] + [f"r{r}" for r in rates])  # bounds active
+    e = {k: np.r_[s[k]["final_error_q"], s[k]["final_error_qd"]] for k in ["cont"] + [f"r{r}" for r in rates]}
+    diff = [e[f"r{a}"] - e[f"r{b}"] for a, b in zip(rates, rates[1:])]
+    # first order: successive differences halve (ratio 2); measured 1.98/1.99 on q, 2.13/2.03 on qd
+    # (the O(h^2) term): 0.05 on q, 0.25 on qd
+    for a, b in zip(diff, diff[1:]):
+        assert abs(a[0] / b[0] - 2) < 0.05 and abs(a[1] / b[1] - 2) < 0.25
+    # the limit is the continuous qp run: e_3200 - e_cont ~ C h = the last difference (Richardson);
+    # measured 1.002 and 0.981 of it
+    np.testing.assert_allclose(e["r3200"] - e["cont"], diff[-1], rtol=0.05, atol=0)

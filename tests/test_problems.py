@@ -44,10 +44,11 @@ REQUIRED_KEYS = {
     "exercise_05": ("Q_sample",),
     "exercise_06": ("T_star", "switch_times", "open_loop_final_error_q", "open_loop_final_error_qd",
                     "ctc_final_error_q", "ctc_final_error_qd", "ctc_peak_torque",
-                    "ctc_saturated_final_error_q", "ctc_saturated_final_error_qd", "cubic_min_time"),
+                    "ctc_saturated_final_error_q", "ctc_saturated_final_error_qd", "cubic_min_time",
+                    "qp_final_error_q", "qp_final_error_qd", "qp_peak_torque"),
     "exercise_07": ("T_star", "switch_times", "open_loop_final_error_q", "open_loop_final_error_qd",
                     "ctc_final_error_q", "ctc_final_error_qd"),
-    "exercise_08": _EX_0809,
+    "exercise_08": _EX_0809 + ("qp_final_error_q", "qp_final_error_qd", "qp_final_error_xy", "qp_peak_torque"),
     "exercise_09": _EX_0809,
     "exercise_10": ("answer", "open_loop_torque_tracking_error_q"),
 }
