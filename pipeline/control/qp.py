@@ -67,6 +67,7 @@ class TorqueQP:
         self._indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])
         self._settings = {**SETTINGS, **settings}
         self._prob: osqp.OSQP | None = None
+        self._core = None  # the OSQP extension solver behind self._prob, when usable (_core_of)
         self._x: np.ndarray | None = None
         self._y: np.ndarray | None = None
         self._lo, self._hi = -self.limits, self.limits
@@ -99,21 +100,31 @@ class TorqueQP:
         Mr = M @ Q_ref
         qvec = -Mr
         tic = time.perf_counter()
-        prob = self._prob
-        if prob is None:
-            prob = self._prob = osqp.OSQP()
-            prob.setup(self._P(Px), qvec, sp.identity(self.n, format="csc"), self._lo, self._hi, **self._settings)
+        core = self._core
+        if core is not None:  # warm: update, warm start and solve on the extension object directly
+            core.update_data_vec(q=qvec, l=None, u=None)
+            core.update_data_mat(P_x=Px, P_i=None, A_x=None, A_i=None)
+            core.warm_start(self._x, self._y)
+            core.solve()
+            info, sol = core.info, core.solution
         else:
-            prob.update(Px=Px, q=qvec)
-            prob.warm_start(x=self._x, y=self._y)
-        res = prob.solve(raise_error=False)
+            prob = self._prob
+            if prob is None:
+                prob = self._prob = osqp.OSQP()
+                prob.setup(self._P(Px), qvec, sp.identity(self.n, format="csc"), self._lo, self._hi,
+                           **self._settings)
+                self._core = _core_of(prob)
+            else:
+                prob.update(Px=Px, q=qvec)
+                prob.warm_start(x=self._x, y=self._y)
+            sol = prob.solve(raise_error=False)
+            info = sol.info
         self.solve_times.append(time.perf_counter() - tic)
-        info = res.info
         self.iterations.append(int(info.iter))
         if info.status_val not in _SOLVED:
             raise SolverError(f"OSQP: {info.status}")
-        x = np.array(res.x)
-        self._x, self._y = x, np.array(res.y)
+        x = np.array(sol.x)
+        self._x, self._y = x, np.array(sol.y)
         return self._polish(M, Q_ref, x, Mr)
 
     def _polish(self, M: np.ndarray, r: np.ndarray, x: np.ndarray, Mr: np.ndarray) -> np.ndarray:
@@ -162,6 +173,18 @@ class TorqueQP:
 
 
 _SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
+
+
+def _core_of(prob: osqp.OSQP):
+    """The extension object behind ``osqp.OSQP`` (osqp 1.x: ``prob._solver``), or None.
+
+    osqp's Python ``update``/``solve`` add ~5-10 us per call for n = 7 (argument checks, a
+    derivative cache, an info namespace built field by field); the warm steps therefore call the
+    extension's update_data_vec / update_data_mat / warm_start / solve directly, exactly what
+    those wrappers call. Any other osqp layout falls back to the public API."""
+    core = getattr(prob, "_solver", None)
+    needed = ("update_data_vec", "update_data_mat", "warm_start", "solve", "info", "solution")
+    return core if core is not None and all(hasattr(core, a) for a in needed) else None
 
 
 class QPController:
