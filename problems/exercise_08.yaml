@@ -20,11 +20,9 @@ perturbation:
   params: {m1: 1.1, m2: 1.1}
   description: "both masses +10 %"
 stages:
-  optimal:
-    cubic: true
-    baselines: [toppra, ruckig]
-    # re-plan with (1 - m) x limits and track each plan with the saturated law (full limits)
-    margin_tradeoff: {margins: [0, 0.02, 0.05, 0.1, 0.2], controller: ctc_saturated}
+  # margin_tradeoff: re-plan with (1 - m) x limits, track each plan with the saturated law (full limits)
+  optimal: {cubic: true, baselines: [toppra, ruckig],
+            margin_tradeoff: {margins: [0, 0.02, 0.05, 0.1, 0.2], controller: ctc_saturated}}
   replay: {plant: perturbed}
   track:
     controllers:
