@@ -211,7 +211,11 @@ class QPController:
         self._eye = np.eye(n)
         q, qd, qdes, qddes, qdddes = (ca.SX.sym(s, n) for s in ("q", "qd", "q_d", "qd_d", "qdd_d"))
         Q = law_sx("ctc", model, q, qd, qdes, qddes, qdddes, kP, kD)
-        self._f = ca.Function("qp_data", [q, qd, qdes, qddes, qdddes], [Q, model.fn.D(q)])
+        # one stacked input and one stacked output [Q_ctc; vec(D)]: each CasADi argument and result
+        # costs a numpy <-> DM conversion (~5 us), which dominated the call (60 -> 22 us for n = 6)
+        self.n = n
+        self._f = ca.Function("qp_data", [ca.vertcat(q, qd, qdes, qddes, qdddes)],
+                              [ca.vertcat(Q, ca.vec(model.fn.D(q)))])
 
     def metric(self, D: np.ndarray) -> np.ndarray:
         """M = D^-T W D^-1 (n, n) for the inertia D (n, n, SPD): one Cholesky solve D X = I
@@ -224,8 +228,9 @@ class QPController:
 
     def torque(self, q, qd, qdes, qddes, qdddes) -> tuple[np.ndarray, np.ndarray]:
         """(Q, Q_ctc), both (n,): the QP torque and the unconstrained computed torque."""
-        Qc, D = self._f(q, qd, qdes, qddes, qdddes)
-        Qc, D = np.array(Qc).ravel(), np.array(D)
+        n = self.n
+        out = self._f(np.concatenate([q, qd, qdes, qddes, qdddes])).full().ravel()
+        Qc, D = out[:n], out[n:].reshape(n, n, order="F")
         # the metric is formed only if Q_ctc is outside the box (then OSQP is called)
         return self.qp.solve(lambda: self.metric(D), Qc), Qc
 
