@@ -15,7 +15,7 @@ fast path (``simulate.sampled: fixed``) and the reference path (``adaptive``), w
 
 against the issue's target of 1 s for the 1 s loop.
 
-    python benchmarks/closed_loop_6dof.py [--repeats 3] [--rate 1000]
+    python benchmarks/closed_loop_6dof.py [--repeats 3] [--rate 1000] [--duration 1.0]
 """
 
 from __future__ import annotations
@@ -34,12 +34,12 @@ TARGET_S = 1.0
 URDF = "example-robot-data:ur_description/urdf/ur5_robot.urdf"
 
 
-def problem(rate: float = 1000.0) -> dict:
+def problem(rate: float = 1000.0, duration: float = 1.0) -> dict:
     return {"title": "UR5, cubic reference, qp law at 1 kHz", "source": "benchmark",
             "robot": {"model": "urdf", "urdf": URDF, "params": {"ee_frame": "tool0"}},
             "task": {"start": {"q": [0, -1.57, 0, -1.57, 0, 0]}, "goal": {"q": [1.2, -1.0, 1.0, -1.2, 1.0, 0.8]}},
             "perturbation": {"params": {"payload": 2.0}},
-            "stages": {"reference": {"kind": "cubic", "duration": 1.0},
+            "stages": {"reference": {"kind": "cubic", "duration": duration},
                        "track": {"controllers": [{"name": "qp", "law": "qp", "omega": 20, "xi": 1, "rate": rate}]}}}
 
 
@@ -99,7 +99,7 @@ def closed_loop(p, plan, rate: float, sampled: str) -> dict:
         plant.fn = fn0
         plant._maps[("dop853_step", 1)] = step0
         qpmod.TorqueQP.solve, qpmod.QPController.__call__ = solve0, call0
-    return {"total": total, "controller": tc.t, "controller_calls": tc.calls, "qp": tq.t, "dynamics": fd.t,
+    return {"T": plan.T, "total": total, "controller": tc.t, "controller_calls": tc.calls, "qp": tq.t, "dynamics": fd.t,
             "fd_calls": fd.calls, "steps": tstep.t, "step_calls": tstep.calls,
             "rest": total - tc.t - fd.t - tstep.t, "osqp": info.get("qp", {}), "x_T": np.r_[traj.q[-1], traj.qd[-1]]}
 
@@ -107,8 +107,9 @@ def closed_loop(p, plan, rate: float, sampled: str) -> dict:
 def report(name: str, rs: list[dict]) -> dict:
     r = min(rs, key=lambda x: abs(x["total"] - np.median([y["total"] for y in rs])))  # the median run
     tot = r["total"]
-    print(f"{name}: closed loop of 1 s: median {tot:.3f} s over {len(rs)} runs "
-          f"({', '.join('%.3f' % x['total'] for x in rs)}); target {TARGET_S:.1f} s: ratio {tot / TARGET_S:.2f}")
+    print(f"{name}: closed loop of {rs[0]['T']:g} s: median {tot:.3f} s over {len(rs)} runs "
+          f"({', '.join('%.3f' % x['total'] for x in rs)}); target {TARGET_S * r['T']:.2f} s "
+          f"(1 s per s of motion): ratio {tot / (TARGET_S * r['T']):.2f}")
     print(f"  controller   {r['controller']:.3f} s ({100 * r['controller'] / tot:4.1f} %), "
           f"{r['controller_calls']} calls (CasADi law data + QP); of which QP (TorqueQP.solve) {r['qp']:.3f} s")
     if r["fd_calls"]:
@@ -130,9 +131,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--duration", type=float, default=1.0,
+                    help="plan duration (s); ~0.4 s makes the wrist torques reach their limits (OSQP called)")
     a = ap.parse_args()
     print(machine())
-    p = pipeline.load(problem(a.rate))
+    p = pipeline.load(problem(a.rate, a.duration))
     plan = pipeline.run(p, stages=["reference"]).plan
     print(f"UR5 (6 joints), plan T = {plan.T:g} s, qp law at {a.rate:g} Hz ZOH, torque limits "
           f"{np.round(p.limits, 1).tolist()}, integrator {p.config.simulate.method} rtol {p.config.simulate.rtol:g}")
