@@ -32,6 +32,7 @@ simulate:
   atol: 1.0e-13
   samples: 400
   max_wall_time: 300.0  # s per scipy-path simulation: one that runs longer stops with an error, never hangs
+  sampled: fixed        # digital controllers: fixed DOP853 steps <= 1 ms per held-torque interval (adaptive: solve_ivp)
 report:
   figures: true
   html: true

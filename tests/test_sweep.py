@@ -193,12 +193,14 @@ def test_killed_worker_loses_no_sample(serial):
 
     def kill_one(client):
         pids = client.run(os.getpid)  # worker address -> pid of the worker process the cluster started
+        addr = sorted(pids)[0]
 
-        def later():
-            time.sleep(1.0)
-            pid = sorted(pids.values())[0]
-            os.kill(pid, signal.SIGKILL)
-            killed.append(pid)
+        def later():  # kill the worker while the scheduler says it is running a task: mid-sweep
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and not client.processing().get(addr):
+                time.sleep(0.005)
+            os.kill(pids[addr], signal.SIGKILL)
+            killed.append(pids[addr])
 
         threading.Thread(target=later, daemon=True).start()
 

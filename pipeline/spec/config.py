@@ -49,6 +49,9 @@ class SimulateConfig(Strict):
     samples: StrictInt = Field(ge=10, le=100000, description="output samples per run (plots, peaks)")
     max_wall_time: PositiveFloat = Field(le=3600, description="s per simulation (scipy path); CVODES is bounded "
                                                              "by its step count")
+    sampled: Literal["fixed", "adaptive"] = Field(
+        description="digital controllers: each sample interval (torque held) by fixed DOP853 "
+        "steps <= 1 ms in compiled CasADi calls ('fixed'), or by solve_ivp at rtol/atol ('adaptive')")
 
 
 class ReportConfig(Strict):
