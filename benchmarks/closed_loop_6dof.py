@@ -126,7 +126,7 @@ def report(name: str, rs: list[dict]) -> dict:
 
 
 def main() -> None:
-    from benchmarks.qp_step import machine
+    from qp_step import machine  # benchmarks/ is on sys.path when this runs as a script
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)

@@ -640,7 +640,8 @@ def render_headlines(report) -> str:
         rw = st.median(p["rockit_process"]["wall"])
         out.append(f"- `pipeline run problems/exercise_08.yaml` (whole process, report included) {pw:.2f} s vs one "
                    f"rockit N=100 solve {solve:.2f} s (setup + solve; ratio rockit/pipeline {solve / pw:.2f}) and "
-                   f"the rockit process {rw:.2f} s (ratio {rw / pw:.2f}).")
+                   f"the rockit process {rw:.2f} s (ratio {rw / pw:.2f}); pipeline / rockit process = "
+                   f"{pw / rw:.2f} against the 0.3 target: {'meets' if pw / rw <= 0.3 else 'misses'} it.")
     sN = [r for r in report.get("scaling_N", []) if math.isfinite(r.get("wall", float("nan")))]
     if len(sN) >= 2:
         a, b = sN[0], sN[-1]
@@ -664,8 +665,55 @@ def render_headlines(report) -> str:
             fast = min(rows, key=lambda r: r["wall_s"])
             out.append(f"- Closed-loop simulation at rtol 1e-10: {rows[0]['method']} {rows[0]['wall_s'] * 1e3:.1f} ms, "
                        f"{fast['method']} {fast['wall_s'] * 1e3:.2f} ms ({rows[0]['wall_s'] / fast['wall_s']:.0f}x).")
+    out += script_headlines(report)
     out.append("")
     return "\n".join(out)
+
+
+# ---- stand-alone scripts (tracking within the actuator, sweeps) -----------------------------------------
+SCRIPTS = {  # section -> (title, command line); each script prints its targets and ratios itself
+    "tracking": [("QP step, 7 joints (law qp)", ["benchmarks/qp_step.py"]),
+                 ("1 s closed loop of a 6-joint arm at 1 kHz (law qp)", ["benchmarks/closed_loop_6dof.py"])],
+    "sweep": [("Monte Carlo sweep of exercise 8 (replay, ctc, ctc_saturated)", ["benchmarks/sweep.py"])],
+}
+
+
+def bench_scripts(args, report: dict, section: str):
+    """Run each script of ``section`` in a fresh process; keep its printout for the report."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    out = report.setdefault("scripts", [])
+    for title, cmd in SCRIPTS[section]:
+        say(f"[{section}] {title}")
+        proc = subprocess.run([sys.executable, *cmd], cwd=ROOT, env=env, capture_output=True, text=True,
+                              timeout=args.timeout)
+        text = (proc.stdout + (proc.stderr if proc.returncode else "")).strip()
+        for line in text.splitlines()[-4:]:
+            say("    " + line)
+        out.append({"section": section, "title": title, "cmd": " ".join(["python", *cmd]), "rc": proc.returncode,
+                    "text": text})
+
+
+def render_scripts(report) -> str:
+    runs = report.get("scripts", [])
+    if not runs:
+        return ""
+    lines = ["## 6. Tracking within the actuator, and sweeps", "",
+             "Each entry is a stand-alone script run in a fresh process in this same session; it prints its own "
+             "targets and ratios.", ""]
+    for r in runs:
+        lines += [f"### {r['title']}", "", f"`{r['cmd']}`" + (f" (exit {r['rc']})" if r["rc"] else ""), "", "```",
+                  r["text"], "```", ""]
+    return "\n".join(lines)
+
+
+def script_headlines(report) -> list[str]:
+    """The lines of the scripts that state a target."""
+    out = []
+    for r in report.get("scripts", []):
+        hits = [ln.strip() for ln in r["text"].splitlines() if "target" in ln]
+        if hits:
+            out.append(f"- {r['title']}: " + "; ".join(hits[:2]))
+    return out
 
 
 # ---- driver --------------------------------------------------------------------------------------------
@@ -691,6 +739,7 @@ def render(report) -> str:
         lines.append(render_scaling(report))
     lines.append(render_simcost(report))
     lines.append(render_profile(report))
+    lines.append(render_scripts(report))
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -698,7 +747,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="pipeline benchmarks (writes results/benchmarks.md)")
     ap.add_argument("--quick", action="store_true", help="fewer repeats and grids (smoke run)")
     ap.add_argument("--out", type=Path, default=OUT)
-    ap.add_argument("--sections", default="exercises,process,scaling,simcost,profile")
+    ap.add_argument("--sections", default="exercises,process,scaling,simcost,profile,tracking,sweep")
     ap.add_argument("--timeout", type=float, default=300.0, help="per scaling case, seconds (then killed)")
     ap.add_argument("--no-6r", action="store_true", help="skip the 6-joint arm")
     ap.add_argument("--stage-json", help=argparse.SUPPRESS)
@@ -756,6 +805,9 @@ def main(argv=None) -> int:
         bench_simcost(args, report)
     if "profile" in sections:
         bench_profile(args, report)
+    for section in ("tracking", "sweep"):
+        if section in sections:
+            bench_scripts(args, report, section)
     report["load_end"] = loadavg()
     report["elapsed"] = time.perf_counter() - tic
     text = render(report)
