@@ -31,7 +31,7 @@ simulate:
   rtol: 1.0e-12         # both restart at every break of the plan (switch instants)
   atol: 1.0e-13
   samples: 400
-  max_wall_time: 300.0  # s per scipy-path simulation: one that runs longer stops with an error, never hangs
+  max_wall_time: 300.0  # s per simulation: one that runs longer stops with an error, never hangs
   sampled: fixed        # digital controllers: fixed DOP853 steps <= 1 ms per held-torque interval (adaptive: solve_ivp)
 report:
   figures: true

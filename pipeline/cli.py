@@ -193,12 +193,34 @@ def _check_out(out: Path) -> str | None:
     return None
 
 
+def _check_previous(out: Path, problem_id: str) -> str | None:
+    """Why ``out/<id>/`` must not be replaced: a file there, or a summary.json that is not a
+    pipeline result of this problem (corrupt, or another tool's / problem's): never overwrite it."""
+    import json
+
+    folder = out / problem_id
+    if folder.exists() and not folder.is_dir():
+        return f"{folder}: exists and is not a results folder; remove it or choose another --out"
+    summary = folder / "summary.json"
+    if not summary.exists():
+        return None
+    try:
+        data = json.loads(summary.read_text(encoding="utf-8")[:50_000_000])
+    except (OSError, UnicodeDecodeError, ValueError):
+        return f"{summary}: not a readable pipeline summary (corrupt?); remove it or choose another --out"
+    if not isinstance(data, dict) or data.get("problem") != problem_id or "input_hash" not in data:
+        return f"{summary}: holds results that are not this problem's ({problem_id}); remove it or choose another --out"
+    return None
+
+
 def _run(args) -> int:
     say = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*(clean(x) for x in a), **k, flush=True))
     loaded, faults = _load_all(args)
     bad_out = _check_out(args.out)
     if bad_out:
         faults.append(bad_out)
+    else:
+        faults += [m for m in (_check_previous(args.out, p.id) for p in loaded) if m]
     if faults:
         for line in faults:
             print(clean(line), file=sys.stderr)

@@ -8,12 +8,13 @@ import pipeline
 from pipeline.cli import main
 
 
-def test_a_scipy_simulation_stops_at_its_wall_time_limit():
+@pytest.mark.parametrize("backend", ["scipy", "casadi"])
+def test_a_simulation_stops_at_its_wall_time_limit(backend):
     from pipeline.sim.runs import run_law
 
     result = pipeline.run("exercise_06", stages=["optimal"])
     problem = result.problem
-    sim = problem.config.simulate.model_copy(update={"backend": "scipy", "max_wall_time": 1e-9})
+    sim = problem.config.simulate.model_copy(update={"backend": backend, "max_wall_time": 1e-9})
     with pytest.raises(pipeline.PipelineError, match="simulate.max_wall_time"):
         run_law(problem.plant, problem.robot, result.plan, law="ctc", x0=problem.x0, sim=sim, label="ctc",
                 gains=(400.0, 40.0, None), limits=problem.limits)
@@ -49,3 +50,43 @@ def test_text_values_have_a_size_bound(tmp_path, capsys):
     # one short line naming the key and the bound (spec.base.MAX_TEXT = 4000), not the 5000 characters
     assert f"{f}: title: string should have at most 4000 characters" in err and len(err) < 400
     assert not (tmp_path / "out").exists()
+
+
+def test_a_foreign_or_corrupt_summary_in_out_is_never_replaced(tmp_path, capsys):
+    for text, says in (("{not json", "corrupt"), ('{"problem": "exercise_09", "input_hash": "x"}', "not this problem")):
+        out = tmp_path / says.replace(" ", "_")
+        (out / "exercise_02").mkdir(parents=True)
+        (out / "exercise_02" / "summary.json").write_text(text)
+        assert main(["run", "exercise_02", "--out", str(out)]) == 2
+        assert says in capsys.readouterr().err
+        assert (out / "exercise_02" / "summary.json").read_text() == text  # untouched
+    ok = tmp_path / "ok"
+    assert main(["run", "exercise_02", "--out", str(ok), "-q"]) == 0
+    assert main(["run", "exercise_02", "--out", str(ok), "-q"]) == 0  # our own result: replaced
+
+
+def test_an_unwritable_out_is_refused_at_once(tmp_path, capsys, monkeypatch):
+    """A folder without write permission. Root bypasses permission bits (and this machine's Python
+    lives under /root, out of another user's reach), so a root test run asks os.access what a
+    non-root owner would get: the owner's mode bits."""
+    import os
+    import stat
+
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    if os.geteuid() == 0:
+        real = os.access
+
+        def as_owner(path, mode, *a, **k):
+            bits = os.stat(path).st_mode
+            need = [(os.W_OK, stat.S_IWUSR), (os.X_OK, stat.S_IXUSR), (os.R_OK, stat.S_IRUSR)]
+            return real(path, mode, *a, **k) and all(bits & b for m, b in need if mode & m)
+
+        monkeypatch.setattr(os, "access", as_owner)
+    try:
+        assert main(["run", "exercise_02", "--out", str(locked / "out")]) == 2
+        assert "--out is not writable (no write permission on" in capsys.readouterr().err
+        assert not (locked / "out").exists()
+    finally:
+        locked.chmod(0o755)

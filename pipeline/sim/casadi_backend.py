@@ -13,6 +13,7 @@ is the general path and the independent cross-check used in tests.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -159,7 +160,8 @@ def _integrator(rhs: ca.Function, m: int, rtol: float, atol: float) -> ca.Functi
 
 
 def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, samples: int,
-              label: str = "", robot_for_ee=None, theta=None) -> tuple[Trajectory, np.ndarray]:
+              label: str = "", robot_for_ee=None, theta=None,
+              max_wall_time: float = 300.0) -> tuple[Trajectory, np.ndarray]:
     """Integrate piece by piece; returns the sampled Trajectory (dense: integrate from the
     piece's start) and the final full state y(T). ``theta``: the plant's parameters, for a
     loop built on a parametric plant (ClosedLoop.n_theta > 0)."""
@@ -167,6 +169,7 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
         theta = np.asarray(theta, float).reshape(cl.n_theta)
         params = [np.concatenate([np.asarray(pk, float), theta]) for pk in params]
     n = cl.n
+    deadline = time.monotonic() + max_wall_time
     y = np.asarray(y0, float)
     starts, T_, Y_, P_ = [], [], [], []
     for k, tt in enumerate(sample_times(np.asarray(breaks, float), samples)):
@@ -174,6 +177,9 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
         if b <= a:
             continue
         pk = np.asarray(params[k if len(params) > 1 else 0], float)
+        if time.monotonic() > deadline:  # within a piece CVODES is bounded by its step count
+            raise SolverError(f"{label or 'simulation'}: stopped at t = {a:.6g} s after simulate.max_wall_time "
+                              f"= {max_wall_time:g} s of computing")
         I = _integrator(cl.rhs, len(tt), rtol, atol)
         try:
             Yk = np.array(I(x0=y, p=np.concatenate([[a, b - a], pk]))["xf"])

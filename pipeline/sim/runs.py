@@ -40,7 +40,8 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
         cl = _closed_loop(plan, plant, model, law, kP, kD, kI, limits, saturate)
         y0 = np.concatenate([np.asarray(x0, float), ref.z0, np.zeros(cl.n_int)])
         traj, _ = integrate(cl, y0, ref.breaks, ref.params, rtol=rtol, atol=sim.atol, samples=sim.samples,
-                            label=label, robot_for_ee=plant, theta=plant.theta() if cl.n_theta else None)
+                            label=label, robot_for_ee=plant, theta=plant.theta() if cl.n_theta else None,
+                            max_wall_time=sim.max_wall_time)
         return traj
     ctrl: Controller
     if law == "open_loop":

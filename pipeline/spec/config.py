@@ -47,8 +47,8 @@ class SimulateConfig(Strict):
     rtol: PositiveFloat = Field(le=1e-3)
     atol: PositiveFloat = Field(le=1e-3)
     samples: StrictInt = Field(ge=10, le=100000, description="output samples per run (plots, peaks)")
-    max_wall_time: PositiveFloat = Field(le=3600, description="s per simulation (scipy path); CVODES is bounded "
-                                                             "by its step count")
+    max_wall_time: PositiveFloat = Field(le=3600, description="s per simulation; CVODES checks it between pieces "
+                                                             "(within one, its step count bounds it)")
     sampled: Literal["fixed", "adaptive"] = Field(
         description="digital controllers: each sample interval (torque held) by fixed DOP853 "
         "steps <= 1 ms in compiled CasADi calls ('fixed'), or by solve_ivp at rtol/atol ('adaptive')")
