@@ -20,6 +20,10 @@ def doc(samples: int) -> dict:
     from pipeline.spec.yaml_io import read_yaml
 
     d, _ = read_yaml(ROOT / "problems" / "exercise_08.yaml")
+    # issue 13 item 5: replay, computed torque, saturated computed torque (the OSQP law, which
+    # runs from Python on the scipy path, is not part of this benchmark)
+    tr = d["stages"]["track"]
+    tr["controllers"] = [c for c in tr["controllers"] if c["law"] != "qp"]
     d["sweep"] = {"samples": samples, "seed": 1,
                   "params": {"m1": {"uniform": [0.9, 1.1]}, "m2": {"normal": [1.0, 0.05]}},
                   "success": {"final_error_q": 0.05, "peak_torque_ratio": 1.0}}

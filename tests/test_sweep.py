@@ -127,16 +127,16 @@ def test_degenerate_sweep_equals_single_run_and_worst_file_reproduces(tmp_path):
 
 
 def test_failing_samples_recorded_and_sweep_goes_on(monkeypatch, tmp_path):
-    from pipeline.stages import track
+    from pipeline.sim import runs
 
-    real = track.run
+    real = runs.run_law
 
-    def flaky(problem, inputs, config):
-        if problem.plant.params["m"] == 1.2:
+    def flaky(plant, *args, **kw):
+        if plant.params["m"] == 1.2:
             raise RuntimeError("simulated solver crash")
-        return real(problem, inputs, config)
+        return real(plant, *args, **kw)
 
-    monkeypatch.setattr(track, "run", flaky)  # in process (--workers 1), so the patch applies
+    monkeypatch.setattr(runs, "run_law", flaky)  # in process (--workers 1), so the patch applies
     doc = ex7_doc(samples=16, seed=5, params={"m": {"choice": [1.0, 1.2, -1.0]}}, gains={})
     res = sweep(doc, workers=1)
     folder = write_sweep(res, tmp_path)
@@ -209,3 +209,30 @@ def test_killed_worker_loses_no_sample(serial):
     assert [(r["sample"], r["gain_point"]) for r in res.rows] == [(i, g) for i in range(12) for g in (0, 1)]
     assert all(r["status"] == "ok" for r in res.rows)
     assert csv_text(res.rows) == csv_text(serial.rows)  # and the same values as in process
+
+
+@pytest.mark.parametrize("which", ["ex7", "ex8"])
+def test_lean_evaluation_equals_the_stages_to_the_bit(which):
+    """The sweep's lean path (execute.evaluate_lean) gives the full stages' metrics exactly."""
+    from pipeline.sweep.execute import evaluate, evaluate_lean, prepared, worker_document
+
+    if which == "ex7":
+        problem = pipeline.load(ex7_doc())
+        samples = [{"k": 0.95, "m": 1.01}, {"k": 1.17, "m": 0.98}, {"k": 1.1, "m": 1.0}]
+        points = [{}, {"ctc": {"omega": 10.0}}]
+    else:
+        doc, _ = read_yaml(ROOT / "problems" / "exercise_08.yaml")
+        tr = doc["stages"]["track"]
+        tr["controllers"] = [c for c in tr["controllers"] if c["law"] != "qp"]
+        doc["sweep"] = {"samples": 2, "seed": 1, "params": {"m1": {"uniform": [0.9, 1.1]}}}
+        problem = pipeline.load(doc)
+        samples = [{"m1": 0.93, "m2": 1.04}, {"m1": 1.1, "m2": 1.1}]
+        points = [{}]
+    text = json.dumps(worker_document(problem), sort_keys=True)
+    wp, plan = prepared(text, problem.id)
+    for s in samples:
+        shared: dict = {}
+        for pt in points:
+            full = evaluate(wp, plan, s, pt)
+            lean = evaluate_lean(wp, plan, s, pt, shared)
+            assert lean[0] == full[0] == "ok" and lean[2] == full[2]  # dict equality: every float to the bit

@@ -21,7 +21,7 @@ from pipeline.util.jsonify import per_joint
 
 def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(None, None, None), limits=None,
             saturate: bool = False, rtol: float | None = None, info: dict | None = None,
-            digital: dict | None = None):
+            digital: dict | None = None, ee: bool = True):
     """Simulate ``plant`` from ``x0`` under ``law`` tracking ``plan`` (its ReferenceModel for the
     compiled backend; its schedule Q_c and dense trajectory for the scipy backend).
 
@@ -30,7 +30,8 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
     ``digital = {rate, noise_std, seed, delay}`` (rate in Hz) samples the law with a zero-order
     hold (pipeline.sim.digital), also on the scipy path.
 
-    Returns a Trajectory sampled on the plan's pieces.
+    Returns a Trajectory sampled on the plan's pieces. ``ee=False`` skips the end-effector path
+    on the compiled path (the sweep's lean runs; the joint-space answers do not change).
     """
     rtol = sim.rtol if rtol is None else rtol
     ref = plan.reference
@@ -39,7 +40,7 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
         cl = _closed_loop(plan, plant, model, law, kP, kD, kI, limits, saturate)
         y0 = np.concatenate([np.asarray(x0, float), ref.z0, np.zeros(cl.n_int)])
         traj, _ = integrate(cl, y0, ref.breaks, ref.params, rtol=rtol, atol=sim.atol, samples=sim.samples,
-                            label=label, robot_for_ee=plant, theta=plant.theta() if cl.n_theta else None)
+                            label=label, robot_for_ee=plant if ee else None, theta=plant.theta() if cl.n_theta else None)
         return traj
     ctrl: Controller
     if law == "open_loop":

@@ -37,13 +37,7 @@ def run(problem, inputs: dict, config) -> StageResult:
     answers, summary, trajectories, errors, rows = {}, {"plant": plant.describe(), "x0": x0}, {}, {}, []
     failures, qp_rows, timing = [], [], {}
     for c in spec.controllers:
-        desc = c.law + (", saturated" if c.saturate else "") + (" (OSQP, |Q| <= limits)" if c.law == "qp" else "")
-        if c.rate is not None:
-            desc += f", {c.rate:g} Hz ZOH" + (f", delay {c.delay}" if c.delay else "") + (
-                f", noise {c.noise.std:g}" if c.noise else "")
-        label = c.name if c.name == c.law else f"{c.name} ({desc})"
-        if c.name == c.law and c.saturate:
-            label = f"{c.name} (saturated)"
+        desc, label = describe(c)
         kP, kD, kI = gains_for(c, n)
         info: dict = {}
         try:
@@ -104,6 +98,18 @@ def run(problem, inputs: dict, config) -> StageResult:
     status = "warning" if failures else "ok"
     return SimulationResult("track", status, "; ".join(f"failed: {f}" for f in failures), time.perf_counter() - tic,
                             answers, summary, tables, trajectories, errors=errors)
+
+
+def describe(c) -> tuple[str, str]:
+    """(description, run label) of controller spec ``c``."""
+    desc = c.law + (", saturated" if c.saturate else "") + (" (OSQP, |Q| <= limits)" if c.law == "qp" else "")
+    if c.rate is not None:
+        desc += f", {c.rate:g} Hz ZOH" + (f", delay {c.delay}" if c.delay else "") + (
+            f", noise {c.noise.std:g}" if c.noise else "")
+    label = c.name if c.name == c.law else f"{c.name} ({desc})"
+    if c.name == c.law and c.saturate:
+        label = f"{c.name} (saturated)"
+    return desc, label
 
 
 def _digital(c) -> dict | None:

@@ -123,6 +123,92 @@ def evaluate(problem, plan_result, values: dict[str, float], point: dict[str, di
     return "ok", "", metrics
 
 
+def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[str, dict[str, float]],
+                  replay_cache: dict | None = None) -> tuple[str, str, Row]:
+    """:func:`evaluate` computing only the sweep's metrics: the same calls of the same numerical
+    functions as the replay and track stages (run_law, the final state, peak_abs_torque), so the
+    metrics are equal to the bit, without what the sweep discards (copies of the problem,
+    summaries, tables, error curves, eigenvalues, end-effector paths). A problem with a torque
+    margin trade-off takes :func:`evaluate`. ``replay_cache``: the open-loop metrics of this
+    sample, shared by its grid points (the replay does not depend on the gains).
+    """
+    from pipeline.control.laws import gains_for
+    from pipeline.loading import _physical_faults
+    from pipeline.sim.runs import run_law
+    from pipeline.sim.trajectory import peak_abs_torque
+    from pipeline.spec.faults import SolverError
+    from pipeline.stages.track import _digital, describe
+
+    st = problem.spec.stages
+    if st.optimal is not None and st.optimal.margin_tradeoff is not None:
+        return evaluate(problem, plan_result, values, point)
+    bad = _physical_faults(values, "params")
+    if bad:
+        return "failed", "; ".join(f"{k}: {m}" for k, m in bad), {}
+    try:
+        plant = problem.robot.with_params(**values)
+    except ModelError as exc:
+        return "failed", f"plant: {exc}", {}
+    pl = plan_result.plan
+    qdes, qddes = pl.trajectory.final()
+    sim, limits, robot = problem.config.simulate, problem.limits, problem.robot
+    metrics: Row = {}
+
+    def put(run: str, q, qd) -> None:
+        for k, v in (("final_error_q", q - qdes), ("final_error_qd", qd - qddes)):
+            v = np.atleast_1d(np.asarray(v, float))
+            metrics[f"{run}_{k}"] = _norm(v)
+            for i, x in enumerate(v, 1):
+                metrics[f"{run}_{k}_{i}"] = float(x)
+
+    if st.replay is not None:
+        if replay_cache is not None and "replay" in replay_cache:
+            out = replay_cache["replay"]
+        else:
+            rp = plant if st.replay.plant == "perturbed" else robot.with_params()
+            try:
+                out = ("ok", run_law(rp, robot, pl, law="open_loop", x0=problem.x0, sim=sim,
+                                     label=f"open loop on the {st.replay.plant} plant", ee=False).final())
+            except SolverError as exc:
+                out = ("failed", str(exc))
+            if replay_cache is not None:
+                replay_cache["replay"] = out
+        if out[0] == "failed":
+            return "failed", f"replay: {out[1]}", metrics
+        put("open_loop", *out[1])
+    if st.track is None:
+        return "ok", "", metrics
+    spec = _with_gains(problem.spec, point).stages.track
+    n = robot.nq
+    tp = plant if spec.plant == "perturbed" else robot.with_params()
+    x0 = problem.x0.copy()
+    if spec.initial_error is not None:
+        x0[:n] += np.asarray(spec.initial_error, float)
+    if spec.initial_error_qd is not None:
+        x0[n:] += np.asarray(spec.initial_error_qd, float)
+    failures = []
+    for c in spec.controllers:
+        try:
+            if c.law == "qp" and limits is None:
+                raise SolverError("law 'qp' needs robot.torque_limits")
+            traj = run_law(tp, robot, pl, law=c.law, x0=x0, sim=sim, label=describe(c)[1], gains=gains_for(c, n),
+                           limits=limits, saturate=c.saturate, digital=_digital(c), ee=False)
+        except SolverError as exc:
+            failures.append(f"{c.name}: {exc}")
+            continue
+        put(c.name, *traj.final())
+        peak = np.asarray(peak_abs_torque(traj), float)
+        for i, x in enumerate(peak, 1):
+            metrics[f"{c.name}_peak_torque_{i}"] = float(x)
+        if limits is not None:
+            metrics[f"{c.name}_peak_torque_ratio"] = float(np.max(peak / limits))
+    if failures:
+        msg = "; ".join(failures) if len(failures) == len(spec.controllers) else \
+            "; ".join(f"failed: {f}" for f in failures)
+        return "failed", f"track: {msg}", metrics
+    return "ok", "", metrics
+
+
 def run_batch(text: str, problem_id: str, names: list[str], values: np.ndarray, indices: np.ndarray,
               points: list[dict[str, dict[str, float]]]) -> list[Row]:
     """Every (sample, grid point) of one batch; a sample that fails is recorded with its reason."""
@@ -130,9 +216,10 @@ def run_batch(text: str, problem_id: str, names: list[str], values: np.ndarray, 
     rows = []
     for idx, vals in zip(indices, values):
         sample = {k: float(v) for k, v in zip(names, vals)}
+        shared: dict = {}  # the replay of this sample, the same for every grid point
         for g, point in enumerate(points):
             try:
-                status, reason, metrics = evaluate(problem, plan_result, sample, point)
+                status, reason, metrics = evaluate_lean(problem, plan_result, sample, point, shared)
             except (KeyboardInterrupt, SystemExit):
                 raise
             except Exception as exc:  # one sample's failure never ends the sweep
