@@ -1,19 +1,24 @@
 """Samples/s of ``pipeline sweep`` on exercise 8 (replay + ctc + ctc_saturated per sample), for
 1 worker (in process) and 2 workers (a dask LocalCluster, its start-up excluded: the cluster's
-first tasks, which also compute the plan, warm it up).
+first tasks, which also compute the plan and compile the loops, warm it up), the total time of
+the sweep against the 60 s target of issue 13 (10^4 samples on 2 cores), and the overhead per
+sample against the bare closed-loop simulations of the same plant (run_law alone, 3 runs).
 
-    python benchmarks/sweep.py [--samples N]
+    python benchmarks/sweep.py [--samples N] [--no-jit]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+TARGET_S = 60.0  # issue 13, item 5: 10^4 samples in at most 60 s on 2 cores
 
 
 def doc(samples: int) -> dict:
@@ -30,36 +35,79 @@ def doc(samples: int) -> dict:
     return d
 
 
+def bare(problem, values, names, reps: int) -> tuple[float, float]:
+    """(s per sample of the 3 run_law calls alone, s per sample of the 2 peak refinements), with
+    the sweep's compiled loops (JIT as in the workers)."""
+    from pipeline.control.laws import gains_for
+    from pipeline.sim.casadi_backend import set_jit
+    from pipeline.sim.runs import run_law
+    from pipeline.sim.trajectory import peak_abs_torque
+    from pipeline.sweep.execute import prepared, worker_document
+
+    wp, plan = prepared(json.dumps(worker_document(problem), sort_keys=True), problem.id)
+    pl, sim, n = plan.plan, wp.config.simulate, wp.robot.nq
+    ctrls = wp.spec.stages.track.controllers
+    old = set_jit(os.environ.get("PIPELINE_SWEEP_JIT", "1") != "0")
+    try:
+        sims, peaks = [], []
+        for vals in values[:reps]:
+            plant = wp.robot.with_params(**dict(zip(names, map(float, vals))))
+            t0 = time.perf_counter()
+            run_law(plant, wp.robot, pl, law="open_loop", x0=wp.x0, sim=sim, label="", ee=False)
+            trajs = [run_law(plant, wp.robot, pl, law=c.law, x0=wp.x0, sim=sim, label="", gains=gains_for(c, n),
+                             limits=wp.limits, saturate=c.saturate, ee=False) for c in ctrls]
+            t1 = time.perf_counter()
+            for tr in trajs:
+                peak_abs_torque(tr)
+            sims.append(t1 - t0)
+            peaks.append(time.perf_counter() - t1)
+    finally:
+        set_jit(old)
+    return float(np.median(sims[1:])), float(np.median(peaks[1:]))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--samples", type=int, default=100)
+    ap.add_argument("--samples", type=int, default=10000)
+    ap.add_argument("--no-jit", action="store_true", help="interpreted right-hand sides (PIPELINE_SWEEP_JIT=0)")
     args = ap.parse_args()
+    if args.no_jit:
+        os.environ["PIPELINE_SWEEP_JIT"] = "0"
     import pipeline
     from pipeline.sweep.execute import execute
     from pipeline.sweep.sampling import draw_samples
 
-    problem = pipeline.load(doc(args.samples))
+    N = args.samples
+    print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}, "
+          f"{os.cpu_count()} cpus, {N} samples, JIT {'off' if args.no_jit else 'on'}")
+    problem = pipeline.load(doc(N))
     names, values = draw_samples(problem.spec.sweep)
     execute(problem, names, values[:2], [{}], workers=1, quiet=True)  # warm: plan and compiled functions
+    sim_s, peak_s = bare(problem, values, names, 41)
     t = time.perf_counter()
     execute(problem, names, values, [{}], workers=1, quiet=True)
-    one = args.samples / (time.perf_counter() - t)
-    print(f"1 worker (in process): {one:.1f} samples/s")
+    t1 = time.perf_counter() - t
+    per = t1 / N
+    print(f"1 worker (in process): {N / t1:.1f} samples/s, {t1:.1f} s ({per * 1e3:.2f} ms/sample)")
+    print(f"  bare closed-loop simulations (3 x run_law): {sim_s * 1e3:.2f} ms/sample; peak-torque refinement "
+          f"(2 x peak_abs_torque): {peak_s * 1e3:.2f} ms; sweep overhead beyond run_law: "
+          f"{(per - sim_s) * 1e3:.2f} ms/sample ({(per - sim_s - peak_s) * 1e3:.2f} ms beyond both)")
 
     from distributed import Client, LocalCluster
 
-    import pipeline.sweep.execute as ex
-
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                      host="127.0.0.1") as cluster, Client(cluster) as client:
+                      host="127.0.0.1", env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                                             "MKL_NUM_THREADS": "1"}) as cluster, Client(cluster) as client:
         addr = cluster.scheduler_address
         client.run(lambda: None)
-        ex.execute(problem, names, values[:4], [{}], scheduler=addr, batch=1, quiet=True)  # warm both workers
+        execute(problem, names, values[:4], [{}], scheduler=addr, batch=1, quiet=True)  # warm both workers
         t = time.perf_counter()
-        rows = ex.execute(problem, names, values, [{}], scheduler=addr, quiet=True).rows
-        two = args.samples / (time.perf_counter() - t)
-    assert len(rows) == args.samples and np.all([r["status"] == "ok" for r in rows])
-    print(f"2 workers (dask LocalCluster, warm): {two:.1f} samples/s ({two / one:.2f}x)")
+        rows = execute(problem, names, values, [{}], scheduler=addr, quiet=True).rows
+        t2 = time.perf_counter() - t
+    assert len(rows) == N and np.all([r["status"] == "ok" for r in rows])
+    print(f"2 workers (dask LocalCluster, warm): {N / t2:.1f} samples/s, {t2:.1f} s ({t1 / t2:.2f}x)")
+    print(f"10^4 samples: {1e4 / (N / t2):.1f} s on 2 workers against the {TARGET_S:.0f} s target "
+          f"({'met' if 1e4 / (N / t2) <= TARGET_S else 'not met'}; 1 worker {1e4 * per:.1f} s)")
 
 
 if __name__ == "__main__":

@@ -228,6 +228,8 @@ def test_lean_evaluation_equals_the_stages_to_the_bit(which):
         problem = pipeline.load(doc)
         samples = [{"m1": 0.93, "m2": 1.04}, {"m1": 1.1, "m2": 1.1}]
         points = [{}]
+    from pipeline.sim.casadi_backend import set_jit
+
     text = json.dumps(worker_document(problem), sort_keys=True)
     wp, plan = prepared(text, problem.id)
     for s in samples:
@@ -236,3 +238,9 @@ def test_lean_evaluation_equals_the_stages_to_the_bit(which):
             full = evaluate(wp, plan, s, pt)
             lean = evaluate_lean(wp, plan, s, pt, shared)
             assert lean[0] == full[0] == "ok" and lean[2] == full[2]  # dict equality: every float to the bit
+            old = set_jit(True)  # what run_batch does in the workers: C-compiled right-hand sides
+            try:
+                jit = evaluate_lean(wp, plan, s, pt)
+            finally:
+                set_jit(old)
+            assert jit[2] == full[2]

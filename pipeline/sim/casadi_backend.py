@@ -145,13 +145,50 @@ def _mapped(f: ca.Function, m: int) -> ca.Function:
     return f.map(m)
 
 
-@lru_cache(maxsize=256)
+_JIT = {"on": False}  # sweeps switch it on in their worker processes (pipeline.sweep.execute)
+JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}}
+
+
+def set_jit(on: bool) -> bool:
+    """Compile the closed loops' ODE right-hand sides to C (gcc -O2, CasADi's 'shell' JIT) from
+    now on in this process; returns the previous setting. The compiled code performs the same
+    IEEE operations in the same order as CasADi's SX virtual machine (no -ffast-math, no FMA on
+    the default x86-64 target), so the runs are equal to the bit (tests/test_sweep.py); it pays
+    off when one loop is integrated many times (a sweep: ~0.5 s of compilation per loop and
+    process, then ~25 % less time per run)."""
+    old, _JIT["on"] = _JIT["on"], bool(on)
+    return old
+
+
 def _integrator(rhs: ca.Function, m: int, rtol: float, atol: float) -> ca.Function:
     """CVODES (Adams, for these non-stiff arms) on tau in [0, 1] with m output instants."""
+    return _integrator_of(rhs, m, rtol, atol, _JIT["on"])
+
+
+@lru_cache(maxsize=64)
+def _jitted_ode(rhs: ca.Function) -> ca.Function:
+    """(tau, y, [a, h, p]) -> h rhs(a + h tau, y, p), compiled to C once per loop."""
     ny, npar = rhs.size1_in(1), rhs.size1_in(2)
     tau, y, p = ca.SX.sym("tau"), ca.SX.sym("y", ny), ca.SX.sym("p", npar + 2)
-    a, h = p[0], p[1]
-    dae = {"x": y, "p": p, "t": tau, "ode": h * rhs(a + h * tau, y, p[2:])}
+    return ca.Function("ode_jit", [tau, y, p], [p[1] * rhs(p[0] + p[1] * tau, y, p[2:])], JIT_OPTIONS)
+
+
+@lru_cache(maxsize=256)
+def _integrator_of(rhs: ca.Function, m: int, rtol: float, atol: float, jit: bool) -> ca.Function:
+    ny, npar = rhs.size1_in(1), rhs.size1_in(2)
+    f = None
+    if jit:
+        try:
+            f = _jitted_ode(rhs)
+        except RuntimeError:  # no working C compiler: the interpreted path (the same numbers)
+            f = None
+    if f is not None:
+        tau, y, p = ca.MX.sym("tau"), ca.MX.sym("y", ny), ca.MX.sym("p", npar + 2)
+        dae = {"x": y, "p": p, "t": tau, "ode": f(tau, y, p)}
+    else:
+        tau, y, p = ca.SX.sym("tau"), ca.SX.sym("y", ny), ca.SX.sym("p", npar + 2)
+        a, h = p[0], p[1]
+        dae = {"x": y, "p": p, "t": tau, "ode": h * rhs(a + h * tau, y, p[2:])}
     grid = np.linspace(0.0, 1.0, m)
     opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
             "nonlinear_solver_iteration": "functional", "max_num_steps": 200000}

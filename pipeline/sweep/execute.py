@@ -14,6 +14,7 @@ import hashlib
 import json
 import math
 import os
+import shutil
 import sys
 import traceback
 from dataclasses import dataclass, field
@@ -212,7 +213,20 @@ def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[st
 def run_batch(text: str, problem_id: str, names: list[str], values: np.ndarray, indices: np.ndarray,
               points: list[dict[str, dict[str, float]]]) -> list[Row]:
     """Every (sample, grid point) of one batch; a sample that fails is recorded with its reason."""
+    from pipeline.sim.casadi_backend import set_jit
+
     problem, plan_result = prepared(text, problem_id)
+    # the sampled runs integrate the same loops thousands of times: their right-hand sides are
+    # compiled to C once per process (bit-identical, casadi_backend.set_jit); PIPELINE_SWEEP_JIT=0 disables
+    jit = os.environ.get("PIPELINE_SWEEP_JIT", "1") != "0" and shutil.which("gcc") is not None
+    old = set_jit(jit)
+    try:
+        return _run_batch(problem, plan_result, names, values, indices, points)
+    finally:
+        set_jit(old)
+
+
+def _run_batch(problem, plan_result, names, values, indices, points) -> list[Row]:
     rows = []
     for idx, vals in zip(indices, values):
         sample = {k: float(v) for k, v in zip(names, vals)}
