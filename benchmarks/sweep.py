@@ -42,6 +42,7 @@ def bare(problem, values, names, reps: int) -> tuple[float, float]:
     from pipeline.sim.casadi_backend import set_jit
     from pipeline.sim.runs import run_law
     from pipeline.sim.trajectory import peak_abs_torque
+    from pipeline.stages.track import clip_bound
     from pipeline.sweep.execute import prepared, worker_document
 
     wp, plan = prepared(json.dumps(worker_document(problem), sort_keys=True), problem.id)
@@ -57,8 +58,8 @@ def bare(problem, values, names, reps: int) -> tuple[float, float]:
             trajs = [run_law(plant, wp.robot, pl, law=c.law, x0=wp.x0, sim=sim, label="", gains=gains_for(c, n),
                              limits=wp.limits, saturate=c.saturate, ee=False) for c in ctrls]
             t1 = time.perf_counter()
-            for tr in trajs:
-                peak_abs_torque(tr)
+            for c, tr in zip(ctrls, trajs):
+                peak_abs_torque(tr, clip_bound(c, wp.limits))
             sims.append(t1 - t0)
             peaks.append(time.perf_counter() - t1)
     finally:

@@ -244,3 +244,21 @@ def test_lean_evaluation_equals_the_stages_to_the_bit(which):
             finally:
                 set_jit(old)
             assert jit[2] == full[2]
+
+
+def test_peak_of_a_saturated_run_needs_no_refinement_at_the_limit():
+    """peak_abs_torque(traj, bound): the same peaks to the bit as the full refinement."""
+    from pipeline.control.laws import gains_for
+    from pipeline.sim.runs import run_law
+    from pipeline.sim.trajectory import peak_abs_torque
+
+    doc, _ = read_yaml(ROOT / "problems" / "exercise_08.yaml")
+    problem = pipeline.load(doc)
+    plan = pipeline.run(problem, stages=["optimal"]).stages["optimal"].plan
+    c = next(c for c in problem.spec.stages.track.controllers if c.saturate)
+    for m in (1.1, 0.9):
+        plant = problem.robot.with_params(m1=m, m2=m)
+        traj = run_law(plant, problem.robot, plan, law=c.law, x0=problem.x0, sim=problem.config.simulate,
+                       label="", gains=gains_for(c, 2), limits=problem.limits, saturate=True)
+        full, fast = peak_abs_torque(traj), peak_abs_torque(traj, problem.limits)
+        assert np.array_equal(full, fast) and np.all(full <= problem.limits)

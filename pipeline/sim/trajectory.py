@@ -95,16 +95,23 @@ def sample_times(breaks: np.ndarray, samples: int) -> list[np.ndarray]:
     return out
 
 
-def peak_abs_torque(traj: Trajectory) -> np.ndarray:
+def peak_abs_torque(traj: Trajectory, bound=None) -> np.ndarray:
     """max_t |Q_i(t)| per joint, shape (n,): the sampled maximum, refined between its neighbouring
     samples with the exact torque evaluator when the trajectory has one (a maximum inside a
-    piece would otherwise be under-estimated by ~ h^2 |Q''| / 8)."""
+    piece would otherwise be under-estimated by ~ h^2 |Q''| / 8).
+
+    ``bound`` (n,): limits the run's torque never exceeds, exactly (a saturated law clips to
+    them); a joint whose sampled peak already reaches its bound is not refined, since the
+    refinement could only return the same value (so the answer is the same to the bit, with
+    8 integrations fewer per joint)."""
     from pipeline.util.numerics import zoom_argmax
 
     peaks = np.max(np.abs(traj.Q), axis=0)
     if traj.torque_at is None:
         return peaks
     for i in range(traj.n):
+        if bound is not None and peaks[i] >= bound[i]:
+            continue
         k = int(np.argmax(np.abs(traj.Q[:, i])))
         lo, hi = traj.t[max(k - 1, 0)], traj.t[min(k + 1, len(traj.t) - 1)]
         piece = traj.piece(traj.t[k])

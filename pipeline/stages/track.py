@@ -51,7 +51,7 @@ def run(problem, inputs: dict, config) -> StageResult:
             continue
         errs = final_errors(traj, plan, plant, problem.robot)
         e = error_curves(traj, plan)
-        peak = peak_abs_torque(traj)
+        peak = peak_abs_torque(traj, clip_bound(c, limits))
         at_limit = time_at_limit(traj, limits)
         # (15.36) is the error dynamics of computed torque with an exact model; other laws differ
         eig = np.linalg.eigvals(error_matrix(kP, kD)) if c.law == "ctc" else None
@@ -110,6 +110,12 @@ def describe(c) -> tuple[str, str]:
     if c.name == c.law and c.saturate:
         label = f"{c.name} (saturated)"
     return desc, label
+
+
+def clip_bound(c, limits):
+    """The limits a run of controller spec ``c`` meets exactly (its torque clipped to them), or
+    None: for peak_abs_torque, which needs not refine a peak already at the limit."""
+    return np.asarray(limits, float) if c.saturate and c.law != "qp" and limits is not None else None
 
 
 def _digital(c) -> dict | None:

@@ -138,7 +138,7 @@ def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[st
     from pipeline.sim.runs import run_law
     from pipeline.sim.trajectory import peak_abs_torque
     from pipeline.spec.faults import SolverError
-    from pipeline.stages.track import _digital, describe
+    from pipeline.stages.track import _digital, clip_bound, describe
 
     st = problem.spec.stages
     if st.optimal is not None and st.optimal.margin_tradeoff is not None:
@@ -198,7 +198,7 @@ def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[st
             failures.append(f"{c.name}: {exc}")
             continue
         put(c.name, *traj.final())
-        peak = np.asarray(peak_abs_torque(traj), float)
+        peak = np.asarray(peak_abs_torque(traj, clip_bound(c, limits)), float)
         for i, x in enumerate(peak, 1):
             metrics[f"{c.name}_peak_torque_{i}"] = float(x)
         if limits is not None:
