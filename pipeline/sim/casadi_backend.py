@@ -146,7 +146,21 @@ def _mapped(f: ca.Function, m: int) -> ca.Function:
 
 
 _JIT = {"on": False}  # sweeps switch it on in their worker processes (pipeline.sweep.execute)
-JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}}
+_JIT_DIR: list[str] = []  # this process's folder of generated C files and shared objects
+
+
+def _jit_options() -> dict:
+    """CasADi's 'shell' JIT (gcc -O2), its files in a temporary folder of this process (removed
+    at exit), never in the working directory."""
+    if not _JIT_DIR:
+        import atexit
+        import shutil
+        import tempfile
+
+        _JIT_DIR.append(tempfile.mkdtemp(prefix="pipeline-jit-"))
+        atexit.register(shutil.rmtree, _JIT_DIR[0], True)
+    return {"jit": True, "compiler": "shell", "jit_cleanup": False,  # the folder goes at exit
+            "jit_options": {"flags": ["-O2"], "verbose": False, "directory": _JIT_DIR[0], "cleanup": False}}
 
 
 def set_jit(on: bool) -> bool:
@@ -170,7 +184,7 @@ def _jitted_ode(rhs: ca.Function) -> ca.Function:
     """(tau, y, [a, h, p]) -> h rhs(a + h tau, y, p), compiled to C once per loop."""
     ny, npar = rhs.size1_in(1), rhs.size1_in(2)
     tau, y, p = ca.SX.sym("tau"), ca.SX.sym("y", ny), ca.SX.sym("p", npar + 2)
-    return ca.Function("ode_jit", [tau, y, p], [p[1] * rhs(p[0] + p[1] * tau, y, p[2:])], JIT_OPTIONS)
+    return ca.Function("ode_jit", [tau, y, p], [p[1] * rhs(p[0] + p[1] * tau, y, p[2:])], _jit_options())
 
 
 @lru_cache(maxsize=256)
