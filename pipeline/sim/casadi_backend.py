@@ -146,12 +146,10 @@ def _mapped(f: ca.Function, m: int) -> ca.Function:
 
 
 _JIT = {"on": False}  # sweeps switch it on in their worker processes (pipeline.sweep.execute)
-_JIT_DIR: list[str] = []  # this process's folder of generated C files and shared objects
+_JIT_DIR: list[str] = []  # this process's folder for CasADi's generated C and shared objects
 
 
-def _jit_options() -> dict:
-    """CasADi's 'shell' JIT (gcc -O2), its files in a temporary folder of this process (removed
-    at exit), never in the working directory."""
+def _jit_dir() -> str:
     if not _JIT_DIR:
         import atexit
         import shutil
@@ -159,8 +157,28 @@ def _jit_options() -> dict:
 
         _JIT_DIR.append(tempfile.mkdtemp(prefix="pipeline-jit-"))
         atexit.register(shutil.rmtree, _JIT_DIR[0], True)
-    return {"jit": True, "compiler": "shell", "jit_cleanup": False,  # the folder goes at exit
-            "jit_options": {"flags": ["-O2"], "verbose": False, "directory": _JIT_DIR[0], "cleanup": False}}
+    return _JIT_DIR[0]
+
+
+def _clear_jit_dir() -> None:
+    """Delete the compiled files once loaded (the loaded code stays mapped), so that none
+    outlives its compilation, even in a worker process that is killed."""
+    import os
+
+    for d in _JIT_DIR:
+        for f in os.listdir(d):
+            try:
+                os.remove(os.path.join(d, f))
+            except OSError:
+                pass
+
+
+def _compiled(name: str, ins: list, outs: list) -> ca.Function:
+    """``ca.Function(name, ins, outs)`` compiled by CasADi's 'shell' JIT (gcc -O2), its files in
+    this process's temporary folder (the functions derived from it, its Jacobian, too)."""
+    return ca.Function(name, ins, outs, {
+        "jit": True, "compiler": "shell", "jit_cleanup": False,
+        "jit_options": {"flags": ["-O2"], "verbose": False, "directory": _jit_dir(), "cleanup": False}})
 
 
 def set_jit(on: bool) -> bool:
@@ -184,7 +202,7 @@ def _jitted_ode(rhs: ca.Function) -> ca.Function:
     """(tau, y, [a, h, p]) -> h rhs(a + h tau, y, p), compiled to C once per loop."""
     ny, npar = rhs.size1_in(1), rhs.size1_in(2)
     tau, y, p = ca.SX.sym("tau"), ca.SX.sym("y", ny), ca.SX.sym("p", npar + 2)
-    return ca.Function("ode_jit", [tau, y, p], [p[1] * rhs(p[0] + p[1] * tau, y, p[2:])], _jit_options())
+    return _compiled("ode_jit", [tau, y, p], [p[1] * rhs(p[0] + p[1] * tau, y, p[2:])])
 
 
 @lru_cache(maxsize=256)
@@ -206,7 +224,10 @@ def _integrator_of(rhs: ca.Function, m: int, rtol: float, atol: float, jit: bool
     grid = np.linspace(0.0, 1.0, m)
     opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
             "nonlinear_solver_iteration": "functional", "max_num_steps": 200000}
-    return ca.integrator("I", "cvodes", dae, 0.0, grid[1:] if m > 1 else [1.0], opts)
+    integ = ca.integrator("I", "cvodes", dae, 0.0, grid[1:] if m > 1 else [1.0], opts)
+    if f is not None:
+        _clear_jit_dir()
+    return integ
 
 
 def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, samples: int,
