@@ -38,13 +38,7 @@ def run(problem, inputs: dict, config) -> StageResult:
     answers, summary, trajectories, errors, rows = {}, {"plant": plant.describe(), "x0": x0}, {}, {}, []
     failures, qp_rows, timing = [], [], {}
     for c in spec.controllers:
-        desc = c.law + (", saturated" if c.saturate else "") + (" (OSQP, |Q| <= limits)" if c.law == "qp" else "")
-        if c.rate is not None:
-            desc += f", {c.rate:g} Hz ZOH" + (f", delay {c.delay}" if c.delay else "") + (
-                f", noise {c.noise.std:g}" if c.noise else "")
-        label = c.name if c.name == c.law else f"{c.name} ({desc})"
-        if c.name == c.law and c.saturate:
-            label = f"{c.name} (saturated)"
+        desc, label = describe(c)
         kP, kD, kI = gains_for(c, n)
         info: dict = {}
         try:
@@ -58,7 +52,7 @@ def run(problem, inputs: dict, config) -> StageResult:
             continue
         errs = final_errors(traj, plan, plant, problem.robot)
         e = error_curves(traj, plan)
-        peak = peak_abs_torque(traj)
+        peak = peak_abs_torque(traj, clip_bound(c, limits))
         at_limit = time_at_limit(traj, limits)
         # (15.36) is the error dynamics of computed torque with an exact model; other laws differ
         eig = np.linalg.eigvals(error_matrix(kP, kD)) if c.law == "ctc" else None
@@ -110,6 +104,24 @@ def run(problem, inputs: dict, config) -> StageResult:
     status = "failed" if failures else "ok"
     return SimulationResult("track", status, "; ".join(f"failed: {f}" for f in failures), time.perf_counter() - tic,
                             answers, summary, tables, trajectories, errors=errors)
+
+
+def describe(c) -> tuple[str, str]:
+    """(description, run label) of controller spec ``c``."""
+    desc = c.law + (", saturated" if c.saturate else "") + (" (OSQP, |Q| <= limits)" if c.law == "qp" else "")
+    if c.rate is not None:
+        desc += f", {c.rate:g} Hz ZOH" + (f", delay {c.delay}" if c.delay else "") + (
+            f", noise {c.noise.std:g}" if c.noise else "")
+    label = c.name if c.name == c.law else f"{c.name} ({desc})"
+    if c.name == c.law and c.saturate:
+        label = f"{c.name} (saturated)"
+    return desc, label
+
+
+def clip_bound(c, limits):
+    """The limits a run of controller spec ``c`` meets exactly (its torque clipped to them), or
+    None: for peak_abs_torque, which needs not refine a peak already at the limit."""
+    return np.asarray(limits, float) if c.saturate and c.law != "qp" and limits is not None else None
 
 
 def _digital(c) -> dict | None:
