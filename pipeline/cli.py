@@ -85,6 +85,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "sweep":
             return _sweep(args)
         return _run(args)
+    except BrokenPipeError:  # the reader went away (`pipeline list | head`): not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        return EXIT_OK
     except KeyboardInterrupt:
         print("interrupted; nothing half-written was left behind", file=sys.stderr)
         return 130
@@ -237,7 +242,7 @@ def _run(args) -> int:
             result = run_problem(prob, progress=lambda stage, line: say(f"    {stage:<9} {line}"), defer=True)
             folder = write_results(result, args.out)
             interrupt.check()
-        except (KeyboardInterrupt, _Terminated):
+        except (KeyboardInterrupt, _Terminated, BrokenPipeError):
             raise
         except Exception as exc:  # one problem's internal error does not abort the batch
             print(clean(f"{prob.path}: internal error: {type(exc).__name__}: {exc}"), file=sys.stderr)

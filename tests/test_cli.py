@@ -129,3 +129,15 @@ def test_run_by_name_and_version(tmp_path, capsys):
     assert (tmp_path / "exercise_03" / "summary.json").is_file()
     assert main(["run", "exercize_03", "--out", str(tmp_path / "x")]) == 2
     assert "did you mean 'exercise_03'" in capsys.readouterr().err
+
+
+def test_a_closed_pipe_is_not_an_error():
+    import subprocess
+    import sys
+
+    # `pipeline list | head -1`: the reader leaves after one line; the CLI must end quietly, exit 0
+    p = subprocess.Popen([sys.executable, "-m", "pipeline", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.readline()
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 0 and "Error" not in err, err
