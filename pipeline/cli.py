@@ -80,11 +80,10 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     previous = interrupt.install()
     try:
-        if args.command == "list":
-            return _list(args)
-        if args.command == "sweep":
-            return _sweep(args)
-        return _run(args)
+        commands = {"list": _list, "sweep": _sweep, "run": _run}
+        code = commands[args.command](args)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handlers, not at interpreter exit
+        return code
     except BrokenPipeError:  # the reader went away (`pipeline list | head`): not an error of ours
         import os
 

@@ -132,12 +132,16 @@ def test_run_by_name_and_version(tmp_path, capsys):
 
 
 def test_a_closed_pipe_is_not_an_error():
+    import os
     import subprocess
     import sys
 
-    # `pipeline list | head -1`: the reader leaves after one line; the CLI must end quietly, exit 0
-    p = subprocess.Popen([sys.executable, "-m", "pipeline", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    p.stdout.readline()
-    p.stdout.close()
-    err = p.stderr.read().decode()
-    assert p.wait(timeout=60) == 0 and "Error" not in err, err
+    # `pipeline list | head -0`: the reader is gone before the first line; the CLI must end quietly
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, "-m", "pipeline", "list"], stdout=w, stderr=subprocess.PIPE, timeout=60)
+    finally:
+        os.close(w)
+    err = p.stderr.decode()
+    assert p.returncode == 0 and err == "", err
