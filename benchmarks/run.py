@@ -731,6 +731,8 @@ def render(report) -> str:
              "process), so its CPU time (all processes) can exceed its wall time. A load average above the core "
              "count means the machine was shared with other jobs while measuring, which inflates wall times "
              "(CPU times less so) but affects both sides of every same-run ratio.", ""]
+    for f in report.get("failed_sections", []):
+        lines += [f"**Section failed**: {f}", ""]
     lines.append(render_headlines(report))
     if "exercises" in report:
         lines.append(render_exercises(report))
@@ -795,19 +797,17 @@ def main(argv=None) -> int:
 
     run_problem(load_problem(ROOT / "problems" / "exercise_06.yaml"))
 
-    if "exercises" in sections:
-        bench_exercises(args, report)
-    if "process" in sections:
-        bench_process(args, report)
-    if "scaling" in sections:
-        bench_scaling(args, report)
-    if "simcost" in sections:
-        bench_simcost(args, report)
-    if "profile" in sections:
-        bench_profile(args, report)
-    for section in ("tracking", "sweep"):
-        if section in sections:
-            bench_scripts(args, report, section)
+    steps = [("exercises", bench_exercises), ("process", bench_process), ("scaling", bench_scaling),
+             ("simcost", bench_simcost), ("profile", bench_profile),
+             ("tracking", lambda a, r: bench_scripts(a, r, "tracking")),
+             ("sweep", lambda a, r: bench_scripts(a, r, "sweep"))]
+    for name, fn in steps:
+        if name in sections:
+            try:  # one failing section is reported, and does not cost the others their numbers
+                fn(args, report)
+            except Exception as exc:  # noqa: BLE001 - a benchmark row, not a result
+                report.setdefault("failed_sections", []).append(f"{name}: {type(exc).__name__}: {exc}"[:300])
+                say(f"[{name}] FAILED: {exc}")
     report["load_end"] = loadavg()
     report["elapsed"] = time.perf_counter() - tic
     text = render(report)

@@ -101,6 +101,8 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
         cl = closed_loop(plant, robot, refm, "ctc", kP, kD, None, None, False)
         y0 = np.concatenate([np.asarray(x0, float), refm.z0])
         params = np.asarray(refm.params, float)
+        if cl.n_theta:  # a parametric plant: its parameters follow the reference's in p
+            params = np.hstack([params, np.repeat(plant.theta()[None, :], len(params), axis=0)])
     except Exception as exc:  # noqa: BLE001
         rows.append(_row("compiled CasADi closed loop", float("nan"), None, None, ref,
                          f"pipeline.sim.casadi_backend not usable: {type(exc).__name__}: {exc}"))
@@ -158,10 +160,10 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
 
     try:
         t0 = time.perf_counter()
-        tr, yT = integrate(cl, y0, breaks, params, rtol=RTOL, atol=ATOL, samples=400,
+        tr, yT = integrate(cl, y0, breaks, refm.params, rtol=RTOL, atol=ATOL, samples=400,
                                             theta=plant.theta() if cl.n_theta else None)
         first = time.perf_counter() - t0
-        (tr, yT), w = med(lambda: integrate(cl, y0, breaks, params, rtol=RTOL, atol=ATOL, samples=400,
+        (tr, yT), w = med(lambda: integrate(cl, y0, breaks, refm.params, rtol=RTOL, atol=ATOL, samples=400,
                                             theta=plant.theta() if cl.n_theta else None))
         rows.append(_row("pipeline.sim.casadi_backend.integrate (CVODES, + 400 samples)", w, None, err_of(np.asarray(yT)), ref,
                          f"first call (builds the integrators) {first:.3f} s"))
