@@ -684,8 +684,9 @@ def bench_scripts(args, report: dict, section: str):
     out = report.setdefault("scripts", [])
     for title, cmd in SCRIPTS[section]:
         say(f"[{section}] {title}")
+        # the sweep runs 10^4 samples twice (1 and 2 workers): give it its own, longer limit
         proc = subprocess.run([sys.executable, *cmd], cwd=ROOT, env=env, capture_output=True, text=True,
-                              timeout=args.timeout)
+                              timeout=max(args.timeout, 1800.0 if section == "sweep" else 0.0))
         text = (proc.stdout + (proc.stderr if proc.returncode else "")).strip()
         for line in text.splitlines()[-4:]:
             say("    " + line)
