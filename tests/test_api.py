@@ -80,3 +80,15 @@ def test_no_import_cycles_and_imports_run_downward():
                 if other != me and rank[other] > rank[me] and not (me == "sim" and other == "control"):
                     bad.append(f"{'/'.join(rel)} imports {node.module}")
     assert bad == []
+
+
+def test_no_function_is_much_longer_than_80_lines():
+    """Long procedures become named steps (docstrings included in the count; 90 = 'about 80')."""
+    import ast
+
+    long = []
+    for f in (ROOT / "pipeline").rglob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 90:
+                long.append(f"{f.relative_to(ROOT)}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1})")
+    assert long == []
