@@ -31,9 +31,10 @@ _CACHE: dict[str, tuple[Any, Any]] = {}   # per process: hash of the problem tex
 def worker_document(problem) -> dict:
     """The problem as a plain dict for the workers: what the sampled runs need and nothing more.
 
-    The chapter's misprint checks and the baselines are dropped (they do not feed replay or
-    track) and the plan's multi-start runs serially (no forking inside a worker; the answer does
-    not depend on it).
+    The chapter's misprint checks, the baselines and the torque-margin trade-off are dropped
+    (they are studies of the plan, not of a sampled plant: none feeds a sample's metrics, and the
+    trade-off would re-plan for every sample) and the plan's multi-start runs serially (no
+    forking inside a worker; the answer does not depend on it).
     """
     from pipeline.spec.config import deep_merge
 
@@ -41,6 +42,7 @@ def worker_document(problem) -> dict:
     doc["chapter"] = {"misprints": []}
     if doc["stages"].get("optimal") is not None:
         doc["stages"]["optimal"]["baselines"] = []
+        doc["stages"]["optimal"]["margin_tradeoff"] = None
     doc["config"] = deep_merge(doc.get("config") or {}, {"optimal": {"workers": 1}})
     return doc
 
