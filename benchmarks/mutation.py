@@ -68,7 +68,7 @@ _CORE_TESTS = ["tests/test_problems.py", "tests/test_mutation_backends.py", "tes
                "tests/test_mutation_estimates.py"]
 TESTS = {
     "pipeline/spec/units.py": ["tests/test_mutation_units.py", "tests/test_mutation_validation.py",
-                               "tests/test_bad_input.py"],
+                               "tests/test_bad_input.py", "tests/test_units_bounds.py"],
     "pipeline/control/laws.py": ["tests/test_mutation_backends.py",
                                  "-k", "2r_arm or exponential or closed_form or on_the_limit or test_gains"],
     "pipeline/optimal/baselines.py": ["tests/test_baselines.py", "tests/test_mutation_thresholds.py"],
