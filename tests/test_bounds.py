@@ -90,3 +90,15 @@ def test_an_unwritable_out_is_refused_at_once(tmp_path, capsys, monkeypatch):
         assert not (locked / "out").exists()
     finally:
         locked.chmod(0o755)
+
+
+def test_a_diverging_analysis_fails_its_stage_with_one_line(tmp_path, capsys):
+    # negative damping (c = -141): x grows like exp(141 t / 2 ...), beyond what DOP853 can follow
+    # by t = 5 s; found by the fuzz test. A failed stage (exit 3), one line, no warnings flood.
+    f = tmp_path / "neg.yaml"
+    f.write_text("title: t\nsource: s\nstages:\n  analysis:\n"
+                 "    - {kind: second_order, label: a, m: 1, c: -141, k: 5, x0: 1, v0: 0, t_eval: 1}\n")
+    assert main(["run", str(f), "--out", str(tmp_path / "out"), "-q"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "stages.analysis[0] (second_order): solve_ivp failed" in err[0]
+    assert "internal error" not in err[0]

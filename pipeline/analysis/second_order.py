@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.spec.faults import SolverError  # a RuntimeError: callers' except clauses still hold
+
 __all__ = [
     "DAMPING_CLASSES",
     "CRITICAL_RTOL",
@@ -359,10 +361,11 @@ def free_response_numeric(m: float, c: float, k: float, x0: float, v0: float, t,
     else:
         from scipy.integrate import solve_ivp  # lazy: the plant stages never need scipy
 
-        sol = solve_ivp(rhs, (0.0, t_end), [float(x0), float(v0)], method="DOP853",
-                        t_eval=ts, rtol=rtol, atol=atol)
+        with np.errstate(all="ignore"):  # a diverging response fails below, with one message
+            sol = solve_ivp(rhs, (0.0, t_end), [float(x0), float(v0)], method="DOP853",
+                            t_eval=ts, rtol=rtol, atol=atol)
         if not sol.success:
-            raise RuntimeError(f"solve_ivp failed: {sol.message}")
+            raise SolverError(f"solve_ivp failed: {sol.message}")
         x[order] = sol.y[0]
         xd[order] = sol.y[1]
     return x.reshape(t_arr.shape), xd.reshape(t_arr.shape)

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.spec.faults import SolverError  # a RuntimeError: callers' except clauses still hold
+
 __all__ = [
     "ErrorEquation",
     "StepError",
@@ -294,10 +296,11 @@ def simulate_step_error(m: float, c: float, k: float, kP: float, kD: float, t,
     else:
         from scipy.integrate import solve_ivp  # lazy: the plant stages never need scipy
 
-        sol = solve_ivp(rhs, (0.0, float(ts[-1])), [0.0, 0.0, 0.0], method="DOP853",
-                        t_eval=ts, rtol=rtol, atol=atol)
+        with np.errstate(all="ignore"):  # a diverging response fails below, with one message
+            sol = solve_ivp(rhs, (0.0, float(ts[-1])), [0.0, 0.0, 0.0], method="DOP853",
+                            t_eval=ts, rtol=rtol, atol=atol)
         if not sol.success:
-            raise RuntimeError(f"solve_ivp failed: {sol.message}")
+            raise SolverError(f"solve_ivp failed: {sol.message}")
         out[order] = sol.y[0] - xd
     return out.reshape(t_arr.shape)
 
