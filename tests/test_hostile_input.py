@@ -4,6 +4,7 @@ kind, duplicate names, signals, fuzzed documents, determinism (issue 11)."""
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 
@@ -364,8 +365,10 @@ def mutated(draw):
     return doc
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                                                  HealthCheck.too_slow])
+# random locally (each run explores new documents); fixed in CI ($CI set), so a landing never
+# depends on the draw; a document a local run finds goes into a test of its own
+@settings(max_examples=40, deadline=None, derandomize=bool(os.environ.get("CI")),
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(doc=mutated())
 def test_fuzzed_documents_exit_0_2_or_3(tmp_path_factory, capsys, doc):
     d = tmp_path_factory.mktemp("fuzz")
