@@ -367,3 +367,18 @@ class TimeOptimal:
                     and r.get("direct") is not None and r["direct"].success]
         optima = sorted({r["pattern"]: r["refined"].T for r in with_ref}.items(), key=lambda kv: kv[1])
         return OptimalSolution(cand, direct, structure, refined, pmp, starts, optima, cubic_T, notes, self.clock)
+
+
+def verdict(sol: OptimalSolution) -> str:
+    """How far the solution is known to be optimal, in words."""
+    if sol.refined is None:
+        return "direct grid solution: not bang-bang, switch times not defined"
+    if sol.pmp is None:
+        return "bang-bang, maximum principle not checked"
+    return "bang-bang, maximum principle verified" if sol.pmp.ok else "bang-bang, maximum principle NOT verified"
+
+
+def plan_of(sol: OptimalSolution) -> Plan:
+    """The Plan handed to the later stages from a TimeOptimal solution."""
+    c = sol.candidate
+    return Plan(c.trajectory, c.schedule, c.reference, tuple(tuple(s) for s in c.switches), verdict(sol), c.method)

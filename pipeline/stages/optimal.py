@@ -11,8 +11,7 @@ import time
 import numpy as np
 
 from pipeline.optimal.cubic import cubic_dense
-from pipeline.optimal.solve import OptimalFailed, OptimalSolution, TimeOptimal, pattern
-from pipeline.sim.plan import Plan
+from pipeline.optimal.solve import OptimalFailed, OptimalSolution, TimeOptimal, pattern, plan_of, verdict
 from pipeline.sim.trajectory import from_dense
 from pipeline.stages.result import OptimalResult, StageResult
 from pipeline.util.jsonify import per_joint
@@ -32,14 +31,6 @@ def _multistart_table(starts: list[dict]) -> tuple[list[str], list[list]]:
 
 def _multistart_summary(starts: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in ("direct", "structure", "refined", "wall_time_s")} for r in starts]
-
-
-def _verdict(sol: OptimalSolution) -> str:
-    if sol.refined is None:
-        return "direct grid solution: not bang-bang, switch times not defined"
-    if sol.pmp is None:
-        return "bang-bang, maximum principle not checked"
-    return "bang-bang, maximum principle verified" if sol.pmp.ok else "bang-bang, maximum principle NOT verified"
 
 
 PMP_METHOD = ("Pontryagin's minimum principle for min T s.t. |Q_i| <= Qmax_i: the costate lambda(t) = "
@@ -70,7 +61,7 @@ def _summary(sol: OptimalSolution, cfg, sim) -> dict:
     c, refined, direct, pmp = sol.candidate, sol.refined, sol.direct, sol.pmp
     return {
         "method": c.method, "T_star": c.T, "bang_bang": refined is not None,
-        "switch_times_defined": refined is not None, "verdict": _verdict(sol), "certificate": certificate(sol),
+        "switch_times_defined": refined is not None, "verdict": verdict(sol), "certificate": certificate(sol),
         "structure_message": sol.structure.message,
         "pattern": pattern(refined.structure.signs) if refined is not None else None,
         "direct": {"T": direct.T, "grid": cfg.grid, "rk4_substeps": cfg.rk_steps, "iterations": direct.iterations,
@@ -102,12 +93,6 @@ def _timing(sol: OptimalSolution) -> dict:
     if sol.refined is not None:
         out["refine_s"] = sol.refined.wall_time
     return out
-
-
-def plan_of(sol: OptimalSolution) -> Plan:
-    """The Plan handed to the later stages from a TimeOptimal solution."""
-    c = sol.candidate
-    return Plan(c.trajectory, c.schedule, c.reference, tuple(tuple(s) for s in c.switches), _verdict(sol), c.method)
 
 
 def run(problem, inputs: dict, config, progress=None) -> StageResult:

@@ -14,11 +14,11 @@ import numpy as np
 
 from pipeline.analysis.error_dynamics import error_matrix
 from pipeline.control.laws import gains_for
+from pipeline.optimal.margins import time_at_limit, tradeoff
 from pipeline.sim.limits import beyond_table, time_beyond
 from pipeline.sim.runs import error_curves, final_errors, run_law
 from pipeline.sim.trajectory import peak_abs_torque
 from pipeline.spec.faults import SolverError
-from pipeline.stages.margins import time_at_limit, tradeoff
 from pipeline.stages.result import SimulationResult, StageResult, failed
 from pipeline.util.jsonify import per_joint
 

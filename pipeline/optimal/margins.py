@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.control.laws import gains_for
-from pipeline.optimal.solve import TimeOptimal
+from pipeline.optimal.solve import TimeOptimal, plan_of
 from pipeline.sim.runs import final_errors, run_law
 from pipeline.sim.trajectory import Trajectory, peak_abs_torque
 from pipeline.util.jsonify import per_joint
@@ -28,7 +28,6 @@ def time_at_limit(traj: Trajectory, limits: np.ndarray | None) -> list | float |
 
 def tradeoff(problem, config, plant, x0: np.ndarray, digital_of) -> tuple[dict, tuple[list, list]]:
     """Summary per margin and the report table; ``digital_of(c)`` gives a controller's sampling."""
-    from pipeline.stages.optimal import plan_of
 
     spec = problem.spec.stages.optimal.margin_tradeoff
     by_name = {c.name: c for c in problem.spec.stages.track.controllers}
