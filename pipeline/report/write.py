@@ -61,8 +61,9 @@ def summary_dict(result: Result) -> dict:
             "velocity_limit_sources": p.velocity_limit_sources,
             "position_limits": None if p.position_limits is None else p.position_limits.tolist(),
             "position_limit_sources": p.position_limit_sources,
-            "state_limits_in_the_optimum": "not enforced: the optimal stage plans within the torque limits only; "
-                                           "replay and track report the time each run spends beyond them"},
+            **({"state_limits_in_the_optimum": "not enforced: the optimal stage plans within the torque limits "
+                "only; replay and track report the time each run spends beyond them"}
+               if p.velocity_limits is not None or p.position_limits is not None else {})},
         "plant": None if p.plant is None else p.plant.describe(),
     })
 

@@ -153,8 +153,8 @@ class Robot:
         """What the report states about the model: joints, their kinds, the end effector."""
         out: dict = {"joints": list(self.joint_names), "kinds": list(self.JOINTS)}
         if self.has_ee:
-            out["ee"] = "end of the last link, " + ("x-y plane (2,)" if self.nq > 1 and self._ee_dim() == 2 else
-                                                   "x, y, z (3,)" if self._ee_dim() == 3 else "(1,)")
+            dim = self._ee_dim()
+            out["ee"] = "end of the last link, " + {2: "x-y plane (2,)", 3: "x, y, z (3,)"}.get(dim, f"({dim},)")
         return out
 
     def _ee_dim(self) -> int:
