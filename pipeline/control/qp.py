@@ -202,7 +202,7 @@ class QPController:
     n_aux = 0
 
     def __init__(self, model, reference, kP, kD, limits, weight: Literal["inertia", "acceleration"] = "inertia",
-                 **settings):
+                 reference_model=None, **settings):
         if limits is None:
             raise ValueError("law 'qp' needs torque limits")
         self.reference, self.weight = reference, weight
@@ -216,6 +216,16 @@ class QPController:
         self.n = n
         self._f = ca.Function("qp_data", [ca.vertcat(q, qd, qdes, qddes, qdddes)],
                               [ca.vertcat(Q, ca.vec(model.fn.D(q)))])
+        self._g = None
+        if reference_model is not None:
+            # the plan's own states integrated beside the plant's (as the compiled loops do), so a
+            # right-hand side call costs one CasADi call, not a dense re-integration of the plan
+            rm = reference_model
+            t, z, p = ca.SX.sym("t"), ca.SX.sym("z", rm.nz), ca.SX.sym("p", rm.params.shape[1])
+            des = rm.desired(t, z, p)
+            Qr = ca.substitute(ca.vertcat(Q, ca.vec(model.fn.D(q))), ca.vertcat(qdes, qddes, qdddes), ca.vertcat(*des))
+            self._g = ca.Function("qp_data_ref", [ca.vertcat(t, z, p, q, qd)], [ca.vertcat(Qr, rm.ode(t, z, p))])
+            self.n_aux, self.z0, self._params = rm.nz, np.asarray(rm.z0, float), np.asarray(rm.params, float)
 
     def metric(self, D: np.ndarray) -> np.ndarray:
         """M = D^-T W D^-1 (n, n) for the inertia D (n, n, SPD): one Cholesky solve D X = I
@@ -235,5 +245,10 @@ class QPController:
         return self.qp.solve(lambda: self.metric(D), Qc), Qc
 
     def __call__(self, t, q, qd, z, piece):
-        qdes, qddes, qdddes = self.reference.at(t, piece)
-        return self.torque(q, qd, qdes, qddes, qdddes)[0], None
+        if self._g is None:
+            qdes, qddes, qdddes = self.reference.at(t, piece)
+            return self.torque(q, qd, qdes, qddes, qdddes)[0], None
+        n, p = self.n, self._params[piece if len(self._params) > 1 else 0]
+        out = self._g(np.concatenate([[t], z, p, q, qd])).full().ravel()
+        Qc, D, zdot = out[:n], out[n:n + n * n].reshape(n, n, order="F"), out[n + n * n:]
+        return self.qp.solve(lambda: self.metric(D), Qc), (zdot if self.n_aux else None)

@@ -258,7 +258,7 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
         except RuntimeError as exc:
             raise SolverError(f"CVODES failed on [{a:.6g}, {b:.6g}] s: {exc}") from None
         Yk = np.hstack([y[:, None], Yk])
-        starts.append((k, a, y.copy(), pk))
+        starts.append((k, a, y.copy(), pk, tt, Yk))
         T_.append(tt); Y_.append(Yk); P_.append(np.repeat(pk[:, None], len(tt), axis=1))
         y = Yk[:, -1]
     t = np.concatenate(T_)
@@ -270,41 +270,42 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
     if robot_for_ee is not None and robot_for_ee.has_ee:
         ee = np.array(robot_for_ee.mapped("ee", N)(q.T)).T
 
-    def dense(tq, piece):
-        for k, a, ys, pk in starts:
+    def state_at(tq, piece):
+        """(y(tq), pk) on ``piece``: integrated from the last stored sample at or before tq (a
+        pure function of tq: the samples are fixed), not from the piece's start, so that a
+        controller querying the plan at every right-hand side call pays a short integration."""
+        for k, a, ys, pk, tt, Yk in starts:
             if k == piece:
-                if tq <= a:
-                    yq = ys
-                else:
-                    yq = np.array(_integrator(cl.rhs, 1, rtol, atol)(x0=ys, p=np.concatenate([[a, tq - a], pk]))["xf"]).ravel()
-                _, accq, _, _ = cl.outputs(tq, yq, pk)
-                return yq[:n], yq[n:2 * n], np.array(accq).ravel()
+                j = int(np.searchsorted(tt, tq, side="right")) - 1
+                if j < 0:
+                    return ys, pk
+                t0, y0 = float(tt[j]), Yk[:, j]
+                if tq <= t0:
+                    return y0, pk
+                return np.array(_integrator(cl.rhs, 1, rtol, atol)(x0=y0, p=np.concatenate([[t0, tq - t0], pk]))["xf"]).ravel(), pk
         raise ValueError(f"no piece {piece}")
 
+    def dense(tq, piece):
+        yq, pk = state_at(tq, piece)
+        _, accq, _, _ = cl.outputs(tq, yq, pk)
+        return yq[:n], yq[n:2 * n], np.array(accq).ravel()
+
     def torque_at(tq, piece):
-        for k, a, ys, pk in starts:
-            if k == piece:
-                yq = ys if tq <= a else np.array(
-                    _integrator(cl.rhs, 1, rtol, atol)(x0=ys, p=np.concatenate([[a, tq - a], pk]))["xf"]).ravel()
-                return np.array(cl.outputs(tq, yq, pk)[0]).ravel()
-        raise ValueError(f"no piece {piece}")
+        yq, pk = state_at(tq, piece)
+        return np.array(cl.outputs(tq, yq, pk)[0]).ravel()
 
     def span(lo, hi, m, piece):
         """(q, qd, qdd, Q) at m equally spaced instants of [lo, hi] inside ``piece``, each (m, n):
         two integrations (to lo, then through the m instants) instead of one per instant."""
-        for k, a, ys, pk in starts:
-            if k == piece:
-                y_lo = ys if lo <= a else np.array(
-                    _integrator(cl.rhs, 1, rtol, atol)(x0=ys, p=np.concatenate([[a, lo - a], pk]))["xf"]).ravel()
-                if m == 1:
-                    Ym = y_lo[:, None]
-                else:
-                    Ym = np.array(_integrator(cl.rhs, m, rtol, atol)(x0=y_lo, p=np.concatenate([[lo, hi - lo], pk]))["xf"])
-                    Ym = np.hstack([y_lo[:, None], Ym])[:, :m]
-                tm = np.linspace(lo, hi, m)
-                Qm, accm, _, _ = _mapped(cl.outputs, m)(tm[None, :], Ym, np.repeat(pk[:, None], m, axis=1))
-                return Ym[:n].T, Ym[n:2 * n].T, np.array(accm).T, np.array(Qm).T
-        raise ValueError(f"no piece {piece}")
+        y_lo, pk = state_at(lo, piece)
+        if m == 1:
+            Ym = y_lo[:, None]
+        else:
+            Ym = np.array(_integrator(cl.rhs, m, rtol, atol)(x0=y_lo, p=np.concatenate([[lo, hi - lo], pk]))["xf"])
+            Ym = np.hstack([y_lo[:, None], Ym])[:, :m]
+        tm = np.linspace(lo, hi, m)
+        Qm, accm, _, _ = _mapped(cl.outputs, m)(tm[None, :], Ym, np.repeat(pk[:, None], m, axis=1))
+        return Ym[:n].T, Ym[n:2 * n].T, np.array(accm).T, np.array(Qm).T
 
     traj = Trajectory(t, q, qd, acc.T, Q.T, np.asarray(breaks, float), dense, label, ee, torque_at,
                       lambda lo, hi, m, piece: span(lo, hi, m, piece)[3], span)

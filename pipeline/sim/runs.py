@@ -47,8 +47,8 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
     ctrl: Controller
     if law == "open_loop":
         ctrl = OpenLoop(plan.schedule)
-    elif law == "qp":
-        ctrl = QPController(model, plan.trajectory, kP, kD, limits)
+    elif law == "qp":  # sampled: the plan is read at the samples; continuous: integrated beside the plant
+        ctrl = QPController(model, plan.trajectory, kP, kD, limits, reference_model=None if digital else ref)
     else:
         n = model.nq
         ctrl = TrackingController(law, model, plan.trajectory, plan.schedule, kP, kD,

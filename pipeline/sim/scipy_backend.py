@@ -16,7 +16,8 @@ from pipeline.spec.faults import SolverError
 
 
 class Controller(Protocol):
-    """``Q, zdot = controller(t, q, qd, z, piece)``; ``n_aux`` internal states z (e.g. an integral)."""
+    """``Q, zdot = controller(t, q, qd, z, piece)``; ``n_aux`` internal states z (e.g. an integral),
+    starting from zero or from the controller's ``z0`` when it has one."""
 
     n_aux: int
 
@@ -58,7 +59,7 @@ def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, 
         qdd = np.array(fd(q, qd, Q)).reshape(n)
         return np.concatenate([qd, qdd, zdot]) if na else np.concatenate([qd, qdd])
 
-    y = np.concatenate([np.asarray(x0, float), np.zeros(na)])
+    y = np.concatenate([np.asarray(x0, float), np.asarray(getattr(controller, "z0", np.zeros(na)), float)])
     sols = []
     for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])):
         if b <= a:
