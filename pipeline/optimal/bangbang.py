@@ -193,6 +193,55 @@ def _phase_steps(durations, steps: int, max_step: float) -> list[int]:
     return out
 
 
+def _phase_fns(robot, phase_steps):
+    """(phase(j, x, u, tau) -> x_end, sens(j, x, u, tau) -> (x_end, Phi, s)) of the RK6 phase maps:
+    Pinocchio's analytical ABA derivatives for a chain (optimal.phase_flow), CasADi's SX
+    functions for a closed-form model; the same discrete map either way."""
+    from pipeline.optimal.phase_flow import flow_for
+
+    flow = flow_for(robot)
+    if flow is not None:
+        return (lambda j, x, u, tau: flow.phase(x, u, tau, phase_steps[j]),
+                lambda j, x, u, tau: flow.phase_sensitivity(x, u, tau, phase_steps[j]))
+    maps = [_phase_map(robot, m) for m in phase_steps]
+    sens = [_phase_sensitivity(robot, m) for m in phase_steps]
+
+    def sens_j(j, x, u, tau):
+        xo, P, s_ = sens[j](x, u, tau)
+        return np.array(xo).ravel(), np.array(P), np.array(s_).ravel()
+
+    return (lambda j, x, u, tau: np.array(maps[j](x, u, tau)).ravel()), sens_j
+
+
+def _shooting(robot, x0, xf, U, phase_steps, xs):
+    """(residual(tau), jacobian(tau) -> (residual, d residual / d tau)) of the multi-phase
+    shooting map x_J(tau) - xf, divided by the state scale ``xs``."""
+    phase, sens = _phase_fns(robot, phase_steps)
+    xf = np.asarray(xf, float)
+
+    def residual(tau):
+        x = np.asarray(x0, float)
+        for j in range(len(tau)):
+            x = phase(j, x, U[j], tau[j])
+        return (x - xf) / xs
+
+    def jacobian(tau):
+        x = np.asarray(x0, float)
+        Ps, ss = [], []
+        for j in range(len(tau)):
+            x, P, s_ = sens(j, x, U[j], tau[j])
+            Ps.append(P)
+            ss.append(s_)
+        Jm = np.empty((len(x), len(tau)))
+        M = np.eye(len(x))
+        for j in reversed(range(len(tau))):  # d x_J / d tau_j = Phi_J ... Phi_{j+1} s_j
+            Jm[:, j] = M @ ss[j]
+            M = M @ Ps[j]
+        return (x - xf) / xs, Jm / xs[:, None]
+
+    return residual, jacobian
+
+
 def _newton_square(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, max_iter: int = 40):
     """Damped Newton (chord steps while they contract) on the square system x_J(tau) = xf.
 
@@ -203,30 +252,10 @@ def _newton_square(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol
     (durations, scaled residual, linear solves) or None if the iteration does not converge with
     positive durations (the caller then solves the NLP)."""
     U = guess.signs * np.asarray(limits, float)[None, :]
-    sens = [_phase_sensitivity(robot, m) for m in phase_steps]
-    maps = [_phase_map(robot, m) for m in phase_steps]
-    xf = np.asarray(xf, float)
-
-    def residual(tau):
-        x = np.asarray(x0, float)
-        for j, F in enumerate(maps):
-            x = np.array(F(x, U[j], tau[j])).ravel()
-        return (x - xf) / xs
+    residual, jac_pair = _shooting(robot, x0, xf, U, phase_steps, xs)
 
     def jacobian(tau):
-        x = np.asarray(x0, float)
-        Ps, ss = [], []
-        for j, F in enumerate(sens):
-            xo, P, s = F(x, U[j], tau[j])
-            x = np.array(xo).ravel()
-            Ps.append(np.array(P))
-            ss.append(np.array(s).ravel())
-        Jm = np.empty((len(x), len(tau)))
-        M = np.eye(len(x))
-        for j in reversed(range(len(tau))):  # d x_J / d tau_j = Phi_J ... Phi_{j+1} s_j
-            Jm[:, j] = M @ ss[j]
-            M = M @ Ps[j]
-        return Jm / xs[:, None]
+        return jac_pair(tau)[1]
 
     tau = np.asarray(guess.durations, float).copy()
     g, Jm = residual(tau), jacobian(tau)
@@ -288,7 +317,96 @@ def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float, m
             d, res, it = out
             return Refined(Structure(guess.signs.copy(), d, True), float(d.sum()), res, it,
                            "Newton (square: phases = states)", time.perf_counter() - tic, res < 1e-8)
+    from pipeline.optimal.phase_flow import flow_for
+
+    if flow_for(robot) is not None:
+        return _refine_sqp(robot, x0, xf, limits, guess, steps, max_step, xs, tol, max_wall_time)
     return _refine_nlp(robot, x0, xf, limits, guess, phase_steps, xs, tol, max_wall_time)
+
+
+def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Structure, list[int]]:
+    """Phases shorter than ``rel`` x the total removed, equal neighbours merged."""
+    keep = durations > rel * max(float(durations.sum()), 1e-300)
+    sg, du = signs[keep], durations[keep]
+    ms, md = [sg[0]], [du[0]]
+    for s_, d_ in zip(sg[1:], du[1:]):
+        if np.array_equal(s_, ms[-1]):
+            md[-1] += d_
+        else:
+            ms.append(s_)
+            md.append(d_)
+    return Structure(np.array(ms), np.array(md), True), [int(j) for j in np.where(~keep)[0]]
+
+
+def _slsqp(robot, x0, xf, U, phase_steps, xs, T0: float, sigma: np.ndarray, tol: float):
+    """One SLSQP solve of min sum(sigma) s.t. x_J(T0 sigma) = xf, sigma >= 0: (sigma, iterations, message)."""
+    from scipy.optimize import minimize
+
+    _, jac_pair = _shooting(robot, x0, xf, U, phase_steps, xs)
+    memo: dict = {}
+
+    def pair(z):  # SLSQP asks for the constraints and their Jacobian separately: one pass serves both
+        key = z.tobytes()
+        if key not in memo:
+            memo.clear()
+            g, Jm = jac_pair(np.maximum(z, 0.0) * T0)
+            memo[key] = (g, Jm * T0)
+        return memo[key]
+
+    res = minimize(lambda z: float(np.sum(z)), sigma, jac=lambda z: np.ones_like(z), method="SLSQP",
+                   bounds=[(0.0, None)] * len(sigma),
+                   constraints=[{"type": "eq", "fun": lambda z: pair(z)[0], "jac": lambda z: pair(z)[1]}],
+                   options={"ftol": max(tol, 1e-15), "maxiter": 200})
+    return np.maximum(res.x, 0.0), int(res.nit), str(res.message)
+
+
+def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: float, xs, tol: float,
+                max_wall_time: float, coarse: int = 8) -> Refined:
+    """min sum(tau) s.t. x_J(tau) = xf, tau >= 0 by SLSQP (scipy) with the exact shooting
+    Jacobian of a Pinocchio chain (optimal.phase_flow), for a chain's many phases.
+
+    The iterations run on 1/``coarse`` of the RK6 steps per phase (~5e-8 state error on a UR5 at
+    8 steps). Phases that collapse (< 1e-9 T: the bound tau_j >= 0 active; a solver leaves them
+    at ~1e-12, which the maximum-principle check would read as a switch) are removed and the rest
+    re-solved. Then minimum-norm Gauss-Newton steps on the full step counts make the end
+    conditions hold to rounding: they move tau by delta = O(coarse error) across the feasible
+    set, and T is stationary there, so T changes by O(delta^2) ~ 1e-15 from the optimum of the
+    fine map (measured on the UR5: 1e-15 from IPOPT's fine-map optimum)."""
+    tic = time.perf_counter()
+    limits = np.asarray(limits, float)
+    structure, dropped, iters, status = guess, [], 0, ""
+    for attempt in range(3):
+        U = structure.signs * limits[None, :]
+        T0 = max(float(np.sum(structure.durations)), 1e-300)
+        sigma = structure.durations / T0
+        ps = [max(2, m // coarse) for m in _phase_steps(structure.durations, steps, max_step)]
+        sigma, it, status = _slsqp(robot, x0, xf, U, ps, xs, T0, sigma, tol)
+        iters += it
+        structure, drop = _merge(structure.signs, sigma * T0, 1e-9)
+        dropped += drop
+        if not drop or time.perf_counter() - tic > max_wall_time:
+            break
+    d = structure.durations.copy()
+    fine = _phase_steps(d, steps, max_step)
+    U = structure.signs * limits[None, :]
+    residual = _shooting(robot, x0, xf, U, fine, xs)[0]
+    # chord steps: the coarse map's Jacobian differs from the fine one's by ~ its error, so each
+    # step contracts the residual by about that factor and one fine RK6 pass per step suffices
+    Jm = _shooting(robot, x0, xf, U, [max(2, m // coarse) for m in fine], xs)[1](d)[1]
+    g = residual(d)
+    for _ in range(6):  # minimum-norm Gauss-Newton on the end conditions
+        if float(np.max(np.abs(g))) <= tol:
+            break
+        trial = d - np.linalg.lstsq(Jm, g, rcond=None)[0]
+        if np.any(trial <= 0):
+            break
+        gt = residual(trial)
+        if float(np.max(np.abs(gt))) >= float(np.max(np.abs(g))):
+            break
+        d, g = trial, gt
+    res_ = float(np.max(np.abs(g)))
+    return Refined(Structure(structure.signs.copy(), d, True), float(d.sum()), res_, iters, f"SLSQP ({status})",
+                   time.perf_counter() - tic, res_ < 1e-8, dropped=dropped)
 
 
 def _refine_nlp(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, max_wall_time: float) -> Refined:

@@ -1,0 +1,97 @@
+"""RK6 phase maps of a Pinocchio chain and their exact derivatives, from Pinocchio's own ABA.
+
+The multi-phase refinement (optimal.bangbang) needs, for every phase j of constant torque u_j and
+duration tau_j, the end state of Butcher's RK6 scheme over ``m`` steps and its derivatives with
+respect to the start state (Phi_j) and to tau_j (s_j). For the chapter's closed-form models those
+come from CasADi's SX virtual machine; for a 6-7 joint URDF chain the SX Jacobian of one RK6
+step has ~10^5 instructions, and one Jacobian of a 16-phase schedule took 0.4 s (8 steps per
+phase) to 1.5 s. Here each stage calls ``pinocchio.aba`` and ``computeABADerivatives`` (the
+analytical derivatives of Carpentier & Mansard 2018, ~15 us for a UR5) and the stage Jacobians
+are chained exactly, so the result is the derivative of the same discrete map as the SX version
+(same tableau, same steps), ~20x faster.
+
+    f(x, u) = [v; aba(q, v, u - c v)],   A = df/dx = [[0, I], [dqdd/dq, dqdd/dv - Minv c]]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from pipeline.optimal.direct import TABLEAUS
+
+
+class PinocchioFlow:
+    """``phase(x, u, tau, m)`` and ``phase_sensitivity(x, u, tau, m)`` of a chain robot
+    (pipeline.robots.chain.Chain: ``model``, ``damping``), with the RK6 tableau of optimal.direct."""
+
+    def __init__(self, robot):
+        self.model = robot.model
+        self.data = self.model.createData()
+        self.n = int(robot.nq)
+        self.c = np.asarray(getattr(robot, "damping", np.zeros(self.n)), float).reshape(self.n)
+        A, b = TABLEAUS["rk6"]
+        self.a = [np.array(r, float) for r in A]
+        self.b = np.array(b, float)
+        self._damped = bool(self.c.any())
+        self._A = np.zeros((2 * self.n, 2 * self.n))
+        self._A[:self.n, self.n:] = np.eye(self.n)
+        self._f = np.zeros(2 * self.n)
+
+    def f(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        n = self.n
+        q, v = x[:n], x[n:]
+        return np.concatenate([v, pin.aba(self.model, self.data, q, v, u - self.c * v)])
+
+    def f_and_A(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = self.n
+        q, v = x[:n], x[n:]
+        dq, dv, Minv = pin.computeABADerivatives(self.model, self.data, q, v, u - self.c * v if self._damped else u)
+        A = self._A  # [[0, I], [dq, dv]]: the constant blocks are set once (the caller only reads A)
+        A[n:, :n] = dq
+        A[n:, n:] = dv - Minv * self.c[None, :] if self._damped else dv
+        fx = self._f
+        fx[:n] = v
+        fx[n:] = self.data.ddq
+        return fx.copy(), A
+
+    def phase(self, x, u, tau: float, m: int) -> np.ndarray:
+        """x after tau seconds of torque u: m RK6 steps."""
+        x, u, h = np.asarray(x, float).copy(), np.asarray(u, float), float(tau) / m
+        K = np.zeros((len(self.b), len(x)))
+        for _ in range(m):
+            for i, ai in enumerate(self.a):
+                K[i] = self.f(x + h * (ai @ K[:i]) if i else x, u)
+            x = x + h * (self.b @ K)
+        return x
+
+    def phase_sensitivity(self, x, u, tau: float, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x(tau), dx(tau)/dx, dx(tau)/dtau) of :meth:`phase`, the exact derivatives of the
+        discrete map: per step y_i = x + h sum_j a_ij k_j, k_i = f(y_i), chained stage by stage."""
+        x, u = np.asarray(x, float).copy(), np.asarray(u, float)
+        nx, h, S = len(x), float(tau) / m, len(self.b)
+        eye = np.eye(nx)
+        Phi, s = eye.copy(), np.zeros(nx)
+        K, Kh, Kx = np.zeros((S, nx)), np.zeros((S, nx)), np.zeros((S, nx, nx))  # k_i, dk_i/dh, dk_i/dx
+        for _ in range(m):
+            for i, ai in enumerate(self.a):
+                if i:
+                    y = x + h * (ai @ K[:i])
+                    yx = eye + h * (ai @ Kx[:i].reshape(i, -1)).reshape(nx, nx)
+                    yh = ai @ K[:i] + h * (ai @ Kh[:i])
+                else:
+                    y, yx, yh = x, eye, np.zeros(nx)
+                K[i], Ay = self.f_and_A(y, u)
+                Kx[i] = Ay @ yx
+                Kh[i] = Ay @ yh
+            step_x = eye + h * (self.b @ Kx.reshape(S, -1)).reshape(nx, nx)
+            step_h = self.b @ K + h * (self.b @ Kh)
+            x = x + h * (self.b @ K)
+            Phi = step_x @ Phi
+            s = step_x @ s + step_h / m   # h = tau / m: d/dtau = (1/m) d/dh, step by step
+        return x, Phi, s
+
+
+def flow_for(robot) -> PinocchioFlow | None:
+    """The Pinocchio flow of a chain robot (one with a ``pinocchio.Model``), else None."""
+    return PinocchioFlow(robot) if isinstance(getattr(robot, "model", None), pin.Model) else None
