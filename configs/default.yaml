@@ -5,6 +5,8 @@ optimal:
                         # bang-bang, all holding, then mixtures); best refined optimum kept. 3 finds the
                         # same optimum as 8 on exercises 8, 9, the 3R and the 6R arm (benchmarks/)
   rk_steps: 1           # RK4 substeps per direct interval (the grid only has to reveal the structure)
+  transcription: auto   # direct OCP: shooting (RK4 on the forward dynamics), collocation (inverse dynamics, no
+                        # mass-matrix inverse: ~7x faster for 6-7 joints), auto = collocation from 4 joints on
   hessian: limited-memory  # IPOPT Hessian of the direct NLP: L-BFGS builds 20x faster than exact here
   ipopt_tol: 1.0e-6     # the direct solution only has to reveal the structure
   max_iter: 300         # a guess that has not converged by then is dropped from the multi-start

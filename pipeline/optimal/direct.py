@@ -150,6 +150,91 @@ class DirectOCP:
                               str(st.get("return_status")), wall, bool(st.get("success")))
 
 
+class CollocationOCP:
+    """The same OCP transcribed through the inverse dynamics, for arms of many joints.
+
+    Per interval k (length h = T/N, torque u_k constant) the acceleration is linear in time from
+    a_k^L to a_k^R, so v_{k+1} = v_k + h (a^L + a^R)/2 and q_{k+1} = q_k + h v_k + h^2 (2 a^L + a^R)/6
+    hold exactly for it, and the dynamics are imposed at both ends: ID(q_k, v_k, a_k^L) = u_k,
+    ID(q_{k+1}, v_{k+1}, a_k^R) = u_k, with ID the model's inverse dynamics (15.33). The torque is
+    then exactly piecewise constant, as in the shooting transcription, and no mass matrix is
+    inverted: for a UR5 one interval's constraint Jacobian has 1.1e4 SX instructions against
+    1.7e5 for an RK4 step of the forward dynamics, and a start solves in ~1 s instead of ~7 s
+    (second order in h instead of fourth: the structure is what this solve is for; the
+    refinement makes T and the switches exact). Exact Hessian: 24 IPOPT iterations instead of 60.
+    Same interface and result as DirectOCP."""
+
+    def __init__(self, robot, limits, *, N: int, tol: float, max_iter: int, max_wall_time: float = 30.0, **_):
+        n = robot.nq
+        self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
+        self.limits = np.asarray(limits, float)
+        ID = robot.fn.id
+        qk, vk, q1, v1, aL, aR, u = (ca.SX.sym(s, n) for s in ("qk", "vk", "q1", "v1", "aL", "aR", "u"))
+        h = ca.SX.sym("h")
+        res = ca.vertcat(ID(qk, vk, aL) - u, ID(q1, v1, aR) - u, v1 - vk - h / 2 * (aL + aR),
+                         q1 - qk - h * vk - h**2 / 6 * (2 * aL + aR))
+        G = ca.Function("interval", [qk, vk, q1, v1, aL, aR, u, h], [res]).map(N)
+        # scaled unknowns as in DirectOCP; p = [Tref, q scale, v scale]; accelerations scaled by 2 vs / Tref
+        tau = ca.MX.sym("tau")
+        Qs, Vs = ca.MX.sym("Q", n, N + 1), ca.MX.sym("V", n, N + 1)
+        ALs, ARs, Us = ca.MX.sym("AL", n, N), ca.MX.sym("AR", n, N), ca.MX.sym("U", n, N)
+        p = ca.MX.sym("p", 1 + 2 * n)
+        Tref, qs, vs = p[0], p[1:1 + n], p[1 + n:]
+        as_ = 2 * vs / Tref
+        Q, V = Qs * ca.repmat(qs, 1, N + 1), Vs * ca.repmat(vs, 1, N + 1)
+        AL, AR = ALs * ca.repmat(as_, 1, N), ARs * ca.repmat(as_, 1, N)
+        U = Us * ca.repmat(ca.DM(self.limits), 1, N)
+        g = G(Q[:, :-1], V[:, :-1], Q[:, 1:], V[:, 1:], AL, AR, U, ca.repmat(Tref * tau / N, 1, N))
+        g = g / ca.repmat(ca.vertcat(ca.DM(self.limits), ca.DM(self.limits), vs, qs), 1, N)
+        w = ca.vertcat(tau, ca.vec(Qs), ca.vec(Vs), ca.vec(ALs), ca.vec(ARs), ca.vec(Us))
+        opts = {"print_time": False, "show_eval_warnings": False,
+                "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter, "acceptable_tol": tol * 10,
+                          "mu_strategy": "adaptive", "hessian_approximation": "exact", "max_wall_time": max_wall_time}}
+        self.solver = ca.nlpsol("collocation", "ipopt", {"x": w, "f": tau, "g": ca.vec(g), "p": p}, opts)
+
+    def solve(self, x0, xf, T0: float, X_guess: np.ndarray, U_guess: np.ndarray) -> DirectSolution:
+        """Solve from a guess: ``X_guess`` (N+1, 2n), ``U_guess`` (N, n), ``T0`` s (accelerations
+        guessed by differencing the guessed velocities)."""
+        N, n, lim = self.N, self.n, self.limits
+        xs = DirectOCP.state_scale(x0, xf, T0)
+        qs, vs = xs[:n], xs[n:]
+        as_ = 2 * vs / T0
+        X = np.asarray(X_guess, float)
+        A = np.diff(X[:, n:], axis=0) / (T0 / N)                    # (N, n), one per interval
+        w0 = np.concatenate([[1.0], (X[:, :n] / qs).ravel(), (X[:, n:] / vs).ravel(), (A / as_).ravel(),
+                             (A / as_).ravel(), (np.asarray(U_guess) / lim[None, :]).ravel()])
+        nw = w0.size
+        lbx, ubx = -np.inf * np.ones(nw), np.inf * np.ones(nw)
+        lbx[0], ubx[0] = 1e-3, 100.0
+        iQ, iV, iU = 1, 1 + n * (N + 1), 1 + 2 * n * (N + 1) + 2 * n * N
+        lbx[iU:], ubx[iU:] = -1.0, 1.0
+        for i0, vals in ((iQ, np.asarray(x0)[:n] / qs), (iQ + n * N, np.asarray(xf)[:n] / qs),
+                         (iV, np.asarray(x0)[n:] / vs), (iV + n * N, np.asarray(xf)[n:] / vs)):
+            lbx[i0:i0 + n] = ubx[i0:i0 + n] = vals
+        tic = time.perf_counter()
+        try:
+            sol = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=0, ubg=0, p=np.concatenate([[T0], qs, vs]))
+        except RuntimeError as exc:
+            raise SolverError(f"direct OCP (collocation): {exc}") from None
+        wall = time.perf_counter() - tic
+        st = self.solver.stats()
+        wv = np.array(sol["x"]).ravel()
+        T = float(wv[0]) * T0
+        Xo = np.hstack([wv[iQ:iV].reshape(N + 1, n) * qs, wv[iV:iV + n * (N + 1)].reshape(N + 1, n) * vs])
+        Uo = wv[iU:].reshape(N, n) * lim[None, :]
+        return DirectSolution(T, np.linspace(0, T, N + 1), Xo, Uo, int(st.get("iter_count", -1)),
+                              str(st.get("return_status")), wall, bool(st.get("success")))
+
+
+def direct_ocp(robot, limits, *, transcription: str, N: int, M: int, tol: float, max_iter: int, hessian: str,
+               max_wall_time: float):
+    """The direct OCP of ``optimal.transcription``: 'shooting' (RK4 multiple shooting),
+    'collocation' (inverse dynamics), or 'auto' (collocation from 4 joints on)."""
+    if transcription == "collocation" or (transcription == "auto" and robot.nq >= 4):
+        return CollocationOCP(robot, limits, N=N, tol=tol, max_iter=max_iter, max_wall_time=max_wall_time)
+    return DirectOCP(robot, limits, N=N, M=M, tol=tol, max_iter=max_iter, hessian=hessian, max_wall_time=max_wall_time)
+
+
 def cubic_state_guess(x0, xf, N: int, T0: float) -> np.ndarray:
     """States of the rest-to-rest cubic on the grid, shape (N+1, 2n)."""
     n = len(x0) // 2

@@ -286,7 +286,8 @@ def _state_and_transition(fns, sc: _Schedule, x0, rtol, atol):
     for j in reversed(range(sc.J)):
         tj = list(sc.tg[sc.phase_g == j]) + [t for t, jj in sc.probes if jj == j]
         tj = np.array(sorted(tj, reverse=True))
-        Xj, Phij, P = _phase_backward(fns, xb[j + 1], P, sc.U[j], sc.breaks[j + 1], sc.durations[j], tj, rtol, atol)
+        Xj, Phij, P = _phase_backward(fns, xb[j + 1], P, sc.U[j], sc.breaks[j + 1], sc.durations[j], tj, rtol, atol,
+                                      dt=float(sc.tg[1] - sc.tg[0]) if len(sc.tg) > 1 else 0.0)
         Pb[j] = P
         samples[j] = (tj, Xj, Phij)
     return xb, Pb, samples
@@ -443,19 +444,49 @@ def _phase_end(fns, x, u, h, rtol, atol):
     return np.array(I(x0=x, p=np.concatenate([[h], u]))["xf"]).ravel()
 
 
-def _phase_backward(fns, x_end, P_end, u, t_end, h, times_desc, rtol, atol):
-    """x and Phi at ``times_desc`` (descending, inside the phase) and Phi at the phase start."""
+CHUNK = 20  # grid instants per call of the chunk integrator
+
+
+def _backward(fns, rtol, atol, m: int = 1):
+    """Backward x + Phi integrator over tau in [0, 1] with m equally spaced outputs (h, u are
+    parameters), built once per model and m (~0.4 s for 6 joints)."""
+    key = ("backward", rtol, atol, m)
+    if key not in fns.cache:
+        fns.cache[key] = _integrator(fns, True, list(np.arange(1, m + 1) / m), rtol, atol, True)
+    return fns.cache[key]
+
+
+def _phase_backward(fns, x_end, P_end, u, t_end, h, times_desc, rtol, atol, dt: float = 0.0):
+    """x and Phi at ``times_desc`` (descending, inside the phase) and Phi at the phase start.
+
+    Two cached integrators serve every phase (one CVODES integrator per phase with its own output
+    grid cost ~0.4 s to build for 6 joints, and a restart per instant ~6 ms): runs of CHUNK
+    instants spaced by the test grid's ``dt`` take one call of the chunk integrator, any other
+    instant (a probe, the first grid point, the phase start) one call of the single-output one."""
     nx = fns.nx
-    taus = [(t_end - t) / h for t in times_desc]
-    grid = sorted({min(max(tau, 0.0), 1.0) for tau in taus} | {1.0})
-    grid_pos = [g for g in grid if g > 0.0]
-    I = _integrator(fns, True, grid_pos, rtol, atol, True)
-    Y = np.array(I(x0=np.concatenate([x_end, P_end.ravel(order="F")]), p=np.concatenate([[h], u]))["xf"])
-    Y = Y.reshape(nx + nx * nx, -1)
-    Y = np.hstack([np.concatenate([x_end, P_end.ravel(order="F")])[:, None], Y])   # column 0: tau = 0
-    cols = np.searchsorted(np.array([0.0] + grid_pos), np.clip(np.array(taus), 0.0, 1.0))
-    Ys = Y[:, cols]
-    Xs = Ys[:nx]
-    Phis = Ys[nx:].T.reshape(len(taus), nx, nx).transpose(0, 2, 1)   # column-major blocks
-    P_start = Y[nx:, -1].reshape(nx, nx, order="F")
+    one, chunk = _backward(fns, rtol, atol), _backward(fns, rtol, atol, CHUNK)
+    y, t = np.concatenate([x_end, P_end.ravel(order="F")]), float(t_end)
+    t_start = t_end - h
+    times = [min(max(float(tq), t_start), t) for tq in times_desc]
+    out: list[np.ndarray] = []
+    i = 0
+    while i < len(times):
+        tq = times[i]
+        if t - tq > 0.0:
+            y = np.array(one(x0=y, p=np.concatenate([[t - tq], u]))["xf"]).ravel()
+            t = tq
+        out.append(y)
+        i += 1
+        nxt = times[i:i + CHUNK]
+        if dt > 0 and len(nxt) == CHUNK and all(abs((t - v) - (k + 1) * dt) <= 1e-9 * dt for k, v in enumerate(nxt)):
+            Y = np.array(chunk(x0=y, p=np.concatenate([[CHUNK * dt], u]))["xf"])
+            out += [Y[:, k] for k in range(CHUNK)]
+            y, t = Y[:, -1], nxt[-1]
+            i += CHUNK
+    if t - t_start > 0.0:
+        y = np.array(one(x0=y, p=np.concatenate([[t - t_start], u]))["xf"]).ravel()
+    Y = np.array(out).T if out else np.zeros((nx + nx * nx, 0))
+    Xs = Y[:nx]
+    Phis = Y[nx:].T.reshape(len(times_desc), nx, nx).transpose(0, 2, 1)   # column-major blocks
+    P_start = y[nx:].reshape(nx, nx, order="F")
     return Xs, Phis, P_start

@@ -28,7 +28,7 @@ import numpy as np
 
 from pipeline.optimal.bangbang import Refined, Structure, detect, refine
 from pipeline.optimal.cubic import cubic_min_time
-from pipeline.optimal.direct import DirectOCP, DirectSolution, initial_guesses, time_estimate
+from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, time_estimate
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
@@ -201,8 +201,8 @@ class TimeOptimal:
         """Every initial guess solved on the coarse grid: (rows in guess order, cubic T or why not)."""
         c = self.cfg
         try:
-            ocp = DirectOCP(self.robot, self.limits, N=c.grid, M=c.rk_steps, tol=c.ipopt_tol, max_iter=c.max_iter,
-                            hessian=c.hessian, max_wall_time=c.max_wall_time)
+            ocp = direct_ocp(self.robot, self.limits, transcription=c.transcription, N=c.grid, M=c.rk_steps,
+                             tol=c.ipopt_tol, max_iter=c.max_iter, hessian=c.hessian, max_wall_time=c.max_wall_time)
         except (RuntimeError, SolverError) as exc:
             raise OptimalFailed(f"could not build the direct OCP: {exc}") from None
         self.lap("build_direct_nlp")
@@ -287,8 +287,8 @@ class TimeOptimal:
         warm-started from a coarse solution."""
         c = self.cfg
         N = max(c.fallback_grid, c.grid)
-        ocp = DirectOCP(self.robot, self.limits, N=N, M=c.rk_steps, tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter,
-                        hessian=c.hessian, max_wall_time=c.max_wall_time)
+        ocp = direct_ocp(self.robot, self.limits, transcription=c.transcription, N=N, M=c.rk_steps,
+                         tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=c.hessian, max_wall_time=c.max_wall_time)
         s_c, s_f = np.linspace(0, 1, len(coarse.X)), np.linspace(0, 1, N + 1)
         X = np.column_stack([np.interp(s_f, s_c, coarse.X[:, j]) for j in range(coarse.X.shape[1])])
         mid = (np.arange(N) + 0.5) / N

@@ -20,6 +20,7 @@ class OptimalConfig(Strict):
     grid: StrictInt = Field(ge=4, le=2000, description="intervals of the direct transcription (structure search)")
     multistart: StrictInt = Field(ge=1, le=64, description="initial guesses tried, best refined optimum kept")
     rk_steps: StrictInt = Field(ge=1, le=16, description="RK4 substeps per direct interval")
+    transcription: Literal["auto", "shooting", "collocation"]
     hessian: Literal["limited-memory", "exact"]
     ipopt_tol: PositiveFloat = Field(le=1e-2, description="direct NLP tolerance (it only has to find the structure)")
     max_iter: StrictInt = Field(ge=1, le=10000)
