@@ -21,7 +21,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from scipy.optimize import brentq, fsolve, minimize_scalar
+from scipy.optimize import brentq, fsolve, lsq_linear, minimize_scalar
 
 from tests.conftest import PROBLEMS, run_cached
 from tests.reference import box_qp, mass_spring, one_link, planar_2r, planar_pr
@@ -765,8 +765,107 @@ def check_example_396(A, run, tmp_path):
     A.close("modified_pd_final_error_q", [0.0, 0.0], rtol=0, atol=1e-6, src="(15.98): e -> 0")
 
 
+def _check_arm_tracking(A, problem, edges, u_of, *, omega: float, xi: float, frame: str):
+    """Replay and computed torque (15.34) of a URDF arm re-simulated on Pinocchio alone: the plant
+    (the perturbed model) and the plan (the nominal model under the bang-bang schedule u_of) as
+    one scipy DOP853 system restarted at every switch; CTC as M(q) (qdd_d - kD ed - kP e) +
+    h(q, qd) = pin.rnea(nominal, q, qd, .), clipped for the saturated law. Peak torques sampled
+    at 400 points per piece (under-estimate ~ (dt)^2 |Q''|/8: rtol 1e-4)."""
+    import pinocchio as pin
+
+    nom, plant = problem.robot.model, problem.plant.model
+    dn, dp = nom.createData(), plant.createData()
+    n, lim = problem.robot.nq, problem.limits
+    kP, kD = omega**2, 2 * xi * omega
+
+    def torque(law, y, u):
+        q, v, qr, vr = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+        if law == "open_loop":
+            return u
+        ar = pin.aba(nom, dn, qr, vr, u)
+        Q = pin.rnea(nom, dn, q, v, ar - kD * (v - vr) - kP * (q - qr))
+        if law == "qp":  # min (Q - Q_ctc)^T D^-1 (Q - Q_ctc) on the box: BVLS on ||L^-1 (Q - Q_ctc)||, D = L L^T
+            if np.all(np.abs(Q) <= lim):
+                return Q
+            M = pin.crba(nom, dn, q)
+            Linv = np.linalg.inv(np.linalg.cholesky(np.triu(M) + np.triu(M, 1).T))
+            return lsq_linear(Linv, Linv @ Q, bounds=(-lim, lim), method="bvls", tol=1e-15).x
+        return np.clip(Q, -lim, lim) if law == "ctc_saturated" else Q
+
+    def ee(model, data, q):
+        pin.framesForwardKinematics(model, data, q)
+        return data.oMf[model.getFrameId(frame)].translation.copy()
+
+    x0 = problem.x0
+    for law in ("open_loop", "ctc", "ctc_saturated", "qp"):
+        y, peak = np.concatenate([x0, x0]), np.zeros(n)
+        for a, b in zip(edges[:-1], edges[1:]):
+            u = u_of(0.5 * (a + b))
+
+            def rhs(t, y, u=u, law=law):
+                Q = torque(law, y, u)
+                return np.concatenate([y[n:2 * n], pin.aba(plant, dp, y[:n], y[n:2 * n], Q),
+                                       y[3 * n:], pin.aba(nom, dn, y[2 * n:3 * n], y[3 * n:], u)])
+
+            sol = solve_ivp(rhs, (a, b), y, method="DOP853", rtol=1e-11, atol=1e-12, dense_output=True)
+            for tk in np.linspace(a, b, 400):
+                peak = np.maximum(peak, np.abs(torque(law, sol.sol(tk), u)))
+            y = sol.y[:, -1]
+        q, v, qr, vr = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+        src = f"pin.aba/pin.rnea + DOP853 {law}" + (" + scipy BVLS" if law == "qp" else "")
+        # errors 1e-4..1 rad: both integrations at ~1e-11 relative: rtol 1e-6, atol 1e-9; qp: the
+        # law is only Lipschitz where the active set changes and OSQP stops at its tolerance: 1e-5
+        tol = 1e-5 if law == "qp" else 1e-6
+        A.close(f"{law}_final_error_q", q - qr, rtol=tol, atol=1e-9, src=src)
+        A.close(f"{law}_final_error_qd", v - vr, rtol=tol, atol=1e-9, src=src)
+        A.close(f"{law}_final_error_ee", ee(plant, dp, q) - ee(nom, dn, qr), rtol=tol, atol=1e-9, src=src)
+        if law != "open_loop":
+            A.close(f"{law}_peak_torque", peak, rtol=1e-4, atol=0, src=src + " (sampled max)")
+
+
+def check_ur5_pick_place(A, run, tmp_path):
+    """The UR5 of example-robot-data, torque limits from its URDF: an independent replay of the
+    answered switch times on Pinocchio's own forward dynamics (pin.aba, scipy DOP853, no CasADi)
+    must reach the goal, and the certificate must hold."""
+    import pinocchio as pin
+
+    from pipeline.loading import load_problem
+
+    problem = load_problem(PROBLEMS / "ur5_pick_place.yaml")
+    robot, lim, n = problem.robot, problem.limits, problem.robot.nq
+    opt = run.stages["optimal"].summary
+    assert opt["certificate"]["verified"], opt["pmp"]["message"]
+    T = run.answers["T_star"]
+    sw = [run.answers[f"switch_times_q{i + 1}"] for i in range(n)]
+    first = np.array(opt["phases"]["signs"][0])
+    # URDF <limit effort> of the UR5: 150 N m shoulder and elbow, 28 N m wrists (ur5_robot.urdf)
+    np.testing.assert_allclose(lim, [150.0] * 3 + [28.0] * 3, rtol=0, atol=0)
+    np.testing.assert_allclose(opt["plan_peak_torque"], lim, rtol=1e-12, atol=0)  # bang-bang: at the limits
+    edges = np.unique(np.concatenate([[0.0, T]] + [np.asarray(s, float) for s in sw]))
+    data = robot.model.createData()
+
+    def u_of(t):
+        return np.array([first[i] * (-1.0) ** int(np.sum(np.asarray(sw[i]) <= t)) for i in range(n)]) * lim
+
+    x = problem.x0.copy()
+    for a, b in zip(edges[:-1], edges[1:]):
+        u = u_of(0.5 * (a + b))
+        sol = solve_ivp(lambda t, y, u=u: np.concatenate([y[n:], pin.aba(robot.model, data, y[:n], y[n:], u)]),
+                        (a, b), x, method="DOP853", rtol=1e-12, atol=1e-12)
+        x = sol.y[:, -1]
+    # switch times exact to ~1e-12 s; DOP853 at 1e-12 over 15 pieces: the goal within 1e-7 rad, rad/s
+    assert np.max(np.abs(x - problem.xf)) < 1e-7, f"independent replay misses the goal by {np.abs(x - problem.xf).max():.2e}"
+    # the direct (collocation, N = 24) optimum over-estimates T by its grid error, never under by more
+    assert opt["direct"]["T"] > T and opt["direct"]["T"] < T * 1.01, (opt["direct"]["T"], T)
+    A.that("T_star", 0 < T < run.answers["cubic_min_time"], "the time-optimal motion is faster than the best cubic")
+    A.that("cubic_min_time", run.answers["cubic_min_time"] < 2 * T, "the best cubic within 2 T* (1.65 T* seen)")
+    _check_arm_tracking(A, problem, edges, u_of, omega=20.0, xi=1.0, frame="tool0")
+    for i in range(n):
+        A.that(f"switch_times_q{i + 1}", all(0 < t < T for t in sw[i]), "switches inside (0, T)")
+
+
 CHECKS = {name[len("check_"):]: fn for name, fn in list(globals().items()) if name.startswith("check_")
-          and (name[6:].startswith("exercise_") or name[6:].startswith("example_"))}
+          and name[6:].startswith(("exercise_", "example_", "ur5_", "panda_"))}
 
 
 @pytest.mark.parametrize("problem_id", PROBLEM_IDS, ids=PROBLEM_IDS)

@@ -382,7 +382,12 @@ def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: f
         ps = [max(2, m // coarse) for m in _phase_steps(structure.durations, steps, max_step)]
         sigma, it, status = _slsqp(robot, x0, xf, U, ps, xs, T0, sigma, tol)
         iters += it
-        structure, drop = _merge(structure.signs, sigma * T0, 1e-9)
+        merged, drop = _merge(structure.signs, sigma * T0, 1e-9)
+        if len(merged.durations) < len(x0):  # fewer phases than end conditions: this structure cannot fit
+            return Refined(merged, float(sigma.sum() * T0), float("inf"), iters,
+                           f"SLSQP: {len(drop)} phases collapsed, {len(merged.durations)} left for {len(x0)} end conditions",
+                           time.perf_counter() - tic, False, dropped=dropped + drop)
+        structure = merged
         dropped += drop
         if not drop or time.perf_counter() - tic > max_wall_time:
             break

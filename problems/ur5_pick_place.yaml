@@ -3,7 +3,7 @@ source: "example-robot-data ur5_robot.urdf (Universal Robots UR5); torque limits
 notes:
   - "The arm swings from a pick pose to a place pose as fast as its actuators allow; the plan is computed for the empty gripper and replayed and tracked with a 2 kg payload."
 assumptions:
-  - "Torque limits are the URDF's <limit effort> (150 N m for the shoulder and elbow, 28 N m for the wrist joints); velocity and position limits are not enforced (a later issue)."
+  - "Torque limits are the URDF's <limit effort> (150 N m for the shoulder and elbow, 28 N m for the wrist joints); velocity and position limits are not given to the optimal stage, so the optimum is torque-limited only: its joint speeds exceed the URDF's <limit velocity>, which replay and track report."
   - "Rigid links and ideal actuators as in the URDF's inertial data; no joint friction; gravity 9.81 m/s^2 along -z of the base."
   - "Rest to rest; the payload is a point mass at the tool0 frame."
 robot:
@@ -23,3 +23,4 @@ stages:
     controllers:
       - {name: ctc, law: ctc, omega: 20, xi: 1}
       - {name: ctc_saturated, law: ctc, omega: 20, xi: 1, saturate: true}
+      - {name: qp, law: qp, omega: 20, xi: 1}

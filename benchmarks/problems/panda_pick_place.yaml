@@ -1,0 +1,28 @@
+title: "Franka Panda: time-optimal pick-and-place swing within the URDF's torque limits, 1 kg payload"
+source: "example-robot-data panda.urdf (Franka Emika Panda); torque limits from its <limit effort>"
+notes:
+  - "The arm swings from a pick pose to a place pose as fast as its seven actuators allow; the plan is computed for the empty hand and replayed and tracked with a 1 kg payload."
+assumptions:
+  - "Torque limits are the URDF's <limit effort> (87 N m for joints 1-4, 12 N m for joints 5-7)."
+  - "Velocity and position limits are not given to the optimal stage: the optimum is torque-limited only (its joint speeds exceed the URDF's <limit velocity>, which replay and track report)."
+  - "The two finger joints are locked at 0.02 m (a reduced Pinocchio model); rigid links and ideal actuators as in the URDF's inertial data; no joint friction; gravity 9.81 m/s^2 along -z of the base."
+  - "Rest to rest; the payload is a point mass at the hand frame panda_hand."
+robot:
+  model: urdf
+  urdf: "example-robot-data:panda_description/urdf/panda.urdf"
+  locked_joints: {panda_finger_joint1: 0.02, panda_finger_joint2: 0.02}
+  params: {ee_frame: panda_hand}
+task:
+  start: {q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]}
+  goal: {q: [0.9, -0.4, 0.3, -1.9, 0.3, 1.9, 1.2]}
+perturbation:
+  params: {payload: 1.0}
+  description: "1 kg payload in the hand"
+stages:
+  optimal: {cubic: true}
+  replay: {plant: perturbed}
+  track:
+    controllers:
+      - {name: ctc, law: ctc, omega: 20, xi: 1}
+      - {name: ctc_saturated, law: ctc, omega: 20, xi: 1, saturate: true}
+      - {name: qp, law: qp, omega: 20, xi: 1}

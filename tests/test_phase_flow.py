@@ -1,0 +1,95 @@
+"""The chain refinement's building blocks against second methods: Pinocchio-derivative RK6
+sensitivities vs CasADi's SX derivatives of the same map and vs finite differences; SLSQP on
+the Pinocchio map vs IPOPT on the CasADi map; inverse-dynamics collocation vs RK4 shooting."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.optimal.bangbang import Structure, _phase_sensitivity, _refine_nlp, _refine_sqp, detect
+from pipeline.optimal.direct import CollocationOCP, DirectOCP, initial_guesses, time_estimate
+from pipeline.optimal.phase_flow import flow_for
+from pipeline.robots.chain import ChainRobot
+
+UR5 = "example-robot-data:ur_description/urdf/ur5_robot.urdf"
+WRISTS = {"wrist_1_joint": -1.57, "wrist_2_joint": 0.0, "wrist_3_joint": 0.0}
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return ChainRobot.from_urdf(UR5, {"ee_frame": "tool0"})
+
+
+@pytest.fixture(scope="module")
+def arm3():
+    """The UR5 with its wrist locked: a 3-joint spatial arm whose refinement IPOPT does quickly."""
+    return ChainRobot.from_urdf(UR5, {"ee_frame": "tool0"}, locked_joints=WRISTS)
+
+
+def test_pinocchio_sensitivities_equal_casadi_and_finite_differences(ur5):
+    flow = flow_for(ur5)
+    rng = np.random.default_rng(3)
+    x, u, tau, m = rng.uniform(-1, 1, 12), rng.uniform(-20, 20, 6), 0.03, 8
+    xe, P, s = flow.phase_sensitivity(x, u, tau, m)
+    # reference 1: CasADi's SX derivative of the same RK6 map (the closed-form models' path)
+    xc, Pc, sc = (np.array(v) for v in _phase_sensitivity(ur5, m)(x, u, tau))
+    np.testing.assert_allclose(xe, xc.ravel(), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(P, Pc, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(s, sc.ravel(), rtol=1e-10, atol=1e-10)
+    # reference 2: central differences of flow.phase (error ~ eps^2 |x'''| + 1e-16 / eps: 1e-6)
+    eps = 1e-6
+    fd_s = (flow.phase(x, u, tau + eps, m) - flow.phase(x, u, tau - eps, m)) / (2 * eps)
+    np.testing.assert_allclose(s, fd_s, rtol=1e-6, atol=1e-6)
+    for k in (0, 5, 11):
+        e = np.zeros(12)
+        e[k] = eps
+        fd = (flow.phase(x + e, u, tau, m) - flow.phase(x - e, u, tau, m)) / (2 * eps)
+        np.testing.assert_allclose(P[:, k], fd, rtol=1e-6, atol=1e-6)
+
+
+def _task(robot):
+    q0, qf = np.array([0.0, -1.57, 0.0]), np.array([1.0, -1.0, 0.9])
+    x0, xf = np.concatenate([q0, np.zeros(3)]), np.concatenate([qf, np.zeros(3)])
+    lim = np.asarray(robot.urdf_limits["torque"], float)
+    return x0, xf, lim, DirectOCP.state_scale(x0, xf, time_estimate(robot, x0, xf, lim))
+
+
+def test_collocation_finds_the_shooting_structure_and_time(arm3):
+    x0, xf, lim, _ = _task(arm3)
+    label, T0, X, U = initial_guesses(arm3, x0, xf, lim, 24, 1)[0]
+    col = CollocationOCP(arm3, lim, N=24, tol=1e-8, max_iter=300).solve(x0, xf, T0, X, U)
+    sh = DirectOCP(arm3, lim, N=24, M=1, tol=1e-8, max_iter=300).solve(x0, xf, T0, X, U)
+    assert col.success and sh.success
+    # two transcriptions of one OCP on one grid: T within their O(h^2) grid errors (0.5 %)
+    assert col.T == pytest.approx(sh.T, rel=5e-3)
+    # the same torque on the same grid, interval by interval: at +limit / -limit / inside (this task's
+    # shoulder-pan torque leaves its limits for the last third in both: neither is bang-bang there)
+    s_col, s_sh = (detect(d, lim, sat_tol=0.02, max_transition=2) for d in (col, sh))
+    assert s_col.bang_bang == s_sh.bang_bang
+    cls = [np.where(d.U / lim > 0.98, 1, np.where(d.U / lim < -0.98, -1, 0)) for d in (col, sh)]
+    assert np.mean(cls[0] == cls[1]) >= 0.9
+    np.testing.assert_allclose(col.U, sh.U, rtol=0, atol=0.35 * lim.max())
+
+
+def test_slsqp_on_pinocchio_equals_ipopt_on_casadi(arm3):
+    x0, xf, lim, xs = _task(arm3)
+    label, T0, X, U = initial_guesses(arm3, x0, xf, lim, 24, 1)[0]
+    d = CollocationOCP(arm3, lim, N=24, tol=1e-8, max_iter=300).solve(x0, xf, T0, X, U)
+    st = detect(d, lim, sat_tol=0.02, max_transition=2)
+    # a short opposite pulse of joint 1 in the middle of a phase: more phases than states, so
+    # both solvers have to optimise (the pulse is not optimal and must collapse)
+    j = int(np.argmax(st.durations))
+    a = st.durations[j] / 2
+    pulse = st.signs[j].copy()
+    pulse[0] = -pulse[0]
+    signs = np.vstack([st.signs[:j + 1], pulse[None, :], st.signs[j:]])
+    durs = np.concatenate([st.durations[:j], [a - 5e-4, 1e-3, a - 5e-4], st.durations[j + 1:]])
+    guess = Structure(signs, durs, True)
+    steps = [64] * len(durs)
+    ref = _refine_nlp(arm3, x0, xf, lim, guess, steps, xs, 1e-13, 60.0)   # reference: IPOPT, CasADi RK6
+    got = _refine_sqp(arm3, x0, xf, lim, guess, 64, 1e300, xs, 1e-13, 60.0)
+    assert ref.success and got.success, (ref.status, got.status)
+    assert got.T == pytest.approx(ref.T, rel=1e-11)
+    assert len(got.structure.durations) == len(st.durations)  # the pulse removed, its neighbours merged
+    assert got.residual < 1e-12
