@@ -168,8 +168,10 @@ class CollocationOCP:
         n = robot.nq
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
         self.limits = np.asarray(limits, float)
-        ID = robot.fn.id
         qk, vk, q1, v1, aL, aR, u = (ca.SX.sym(s, n) for s in ("qk", "vk", "q1", "v1", "aL", "aR", "u"))
+        ID = robot.fn.id
+        if hasattr(robot, "inverse_dynamics_sx"):  # a chain: one RNEA pass
+            ID = ca.Function("rnea", [qk, vk, aL], [robot.inverse_dynamics_sx(qk, vk, aL)])
         h = ca.SX.sym("h")
         res = ca.vertcat(ID(qk, vk, aL) - u, ID(q1, v1, aR) - u, v1 - vk - h / 2 * (aL + aR),
                          q1 - qk - h * vk - h**2 / 6 * (2 * aL + aR))

@@ -552,6 +552,12 @@ class ChainRobot(Robot):
         G = rnea_sx(model, q, zero, zero, gravity=True, **kw)
         return D, H, G
 
+    def inverse_dynamics_sx(self, q, qd, qdd):
+        """Q = RNEA(q, qd, qdd) + damping qd as one SX pass (half the instructions of D qdd + H + G
+        assembled from n + 2 passes; what the collocation transcription differentiates)."""
+        X = _joint_transforms(self.model, self._info, q)
+        return rnea_sx(self.model, q, qd, qdd, gravity=True, info=self._info, transforms=X) + ca.DM(self.damping) * qd
+
     def ee_sx(self, q):
         """End-effector position from the transcribed forward kinematics: (2,) or (3,)."""
         model = self.model
