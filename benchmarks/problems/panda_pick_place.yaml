@@ -14,7 +14,7 @@ robot:
   params: {ee_frame: panda_hand}
 task:
   start: {q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]}
-  goal: {q: [0.9, -0.4, 0.3, -1.9, 0.3, 1.9, 1.2]}
+  goal: {q: [1.2, -0.3, 0.5, -1.6, 0.8, 2.2, 2.2]}
 perturbation:
   params: {payload: 1.0}
   description: "1 kg payload in the hand"

@@ -367,30 +367,23 @@ def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: f
 
     The iterations run on 1/``coarse`` of the RK6 steps per phase (~5e-8 state error on a UR5 at
     8 steps). Phases that collapse (< 1e-9 T: the bound tau_j >= 0 active; a solver leaves them
-    at ~1e-12, which the maximum-principle check would read as a switch) are removed and the rest
-    re-solved. Then minimum-norm Gauss-Newton steps on the full step counts make the end
-    conditions hold to rounding: they move tau by delta = O(coarse error) across the feasible
+    at ~1e-12, which the maximum-principle check would read as a switch) are removed. Then
+    minimum-norm Gauss-Newton steps on the full step counts make the end conditions hold to rounding: they move tau by delta = O(coarse error) across the feasible
     set, and T is stationary there, so T changes by O(delta^2) ~ 1e-15 from the optimum of the
     fine map (measured on the UR5: 1e-15 from IPOPT's fine-map optimum)."""
     tic = time.perf_counter()
     limits = np.asarray(limits, float)
-    structure, dropped, iters, status = guess, [], 0, ""
-    for attempt in range(3):
-        U = structure.signs * limits[None, :]
-        T0 = max(float(np.sum(structure.durations)), 1e-300)
-        sigma = structure.durations / T0
-        ps = [max(2, m // coarse) for m in _phase_steps(structure.durations, steps, max_step)]
-        sigma, it, status = _slsqp(robot, x0, xf, U, ps, xs, T0, sigma, tol)
-        iters += it
-        merged, drop = _merge(structure.signs, sigma * T0, 1e-9)
-        if len(merged.durations) < len(x0):  # fewer phases than end conditions: this structure cannot fit
-            return Refined(merged, float(sigma.sum() * T0), float("inf"), iters,
-                           f"SLSQP: {len(drop)} phases collapsed, {len(merged.durations)} left for {len(x0)} end conditions",
-                           time.perf_counter() - tic, False, dropped=dropped + drop)
-        structure = merged
-        dropped += drop
-        if not drop or time.perf_counter() - tic > max_wall_time:
-            break
+    U = guess.signs * limits[None, :]
+    T0 = max(float(np.sum(guess.durations)), 1e-300)
+    coarse_steps = [max(2, m // coarse) for m in _phase_steps(guess.durations, steps, max_step)]
+    sigma, iters, status = _slsqp(robot, x0, xf, U, coarse_steps, xs, T0, guess.durations / T0, tol)
+    # a collapsed phase sits on its bound tau_j = 0 (an active-set solver puts it there exactly or
+    # at ~1e-12): removing it leaves the other phases' optimality conditions as they are
+    structure, dropped = _merge(guess.signs, sigma * T0, 1e-9)
+    if len(structure.durations) < len(x0):  # fewer phases than end conditions: this structure cannot fit
+        return Refined(structure, float(sigma.sum() * T0), float("inf"), iters,
+                       f"SLSQP: {len(dropped)} phases collapsed, {len(structure.durations)} left for {len(x0)} "
+                       "end conditions", time.perf_counter() - tic, False, dropped=dropped)
     d = structure.durations.copy()
     fine = _phase_steps(d, steps, max_step)
     U = structure.signs * limits[None, :]

@@ -67,28 +67,36 @@ class PinocchioFlow:
 
     def phase_sensitivity(self, x, u, tau: float, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x(tau), dx(tau)/dx, dx(tau)/dtau) of :meth:`phase`, the exact derivatives of the
-        discrete map: per step y_i = x + h sum_j a_ij k_j, k_i = f(y_i), chained stage by stage."""
+        discrete map: per step y_i = x + h sum_j a_ij k_j, k_i = f(y_i), chained stage by stage.
+        The derivatives with respect to x and h travel together as one (nx, nx + 1) block
+        Z = [dy/dx | dy/dh], so each stage costs one Pinocchio call and three numpy products."""
         x, u = np.asarray(x, float).copy(), np.asarray(u, float)
-        nx, h, S = len(x), float(tau) / m, len(self.b)
-        eye = np.eye(nx)
-        Phi, s = eye.copy(), np.zeros(nx)
-        K, Kh, Kx = np.zeros((S, nx)), np.zeros((S, nx)), np.zeros((S, nx, nx))  # k_i, dk_i/dh, dk_i/dx
+        n, nx, h, S = self.n, len(x), float(tau) / m, len(self.b)
+        Z0 = np.hstack([np.eye(nx), np.zeros((nx, 1))])
+        Phi, s = np.eye(nx), np.zeros(nx)
+        K, KZ = np.zeros((S, nx)), np.zeros((S, nx, nx + 1))   # k_i and [dk_i/dx | dk_i/dh]
+        model, data, damped, c = self.model, self.data, self._damped, self.c
         for _ in range(m):
             for i, ai in enumerate(self.a):
                 if i:
-                    y = x + h * (ai @ K[:i])
-                    yx = eye + h * (ai @ Kx[:i].reshape(i, -1)).reshape(nx, nx)
-                    yh = ai @ K[:i] + h * (ai @ Kh[:i])
+                    aK = ai @ K[:i]
+                    y = x + h * aK
+                    Z = Z0 + h * (ai @ KZ[:i].reshape(i, -1)).reshape(nx, nx + 1)
+                    Z[:, -1] += aK
                 else:
-                    y, yx, yh = x, eye, np.zeros(nx)
-                K[i], Ay = self.f_and_A(y, u)
-                Kx[i] = Ay @ yx
-                Kh[i] = Ay @ yh
-            step_x = eye + h * (self.b @ Kx.reshape(S, -1)).reshape(nx, nx)
-            step_h = self.b @ K + h * (self.b @ Kh)
+                    y, Z = x, Z0
+                q, v = y[:n], y[n:]
+                dq, dv, Minv = pin.computeABADerivatives(model, data, q, v, u - c * v if damped else u)
+                if damped:
+                    dv = dv - Minv * c[None, :]
+                K[i, :n], K[i, n:] = v, data.ddq
+                KZ[i, :n] = Z[n:]                       # A Z with A = [[0, I], [dq, dv]]
+                KZ[i, n:] = dq @ Z[:n] + dv @ Z[n:]
+            step = Z0 + h * (self.b @ KZ.reshape(S, -1)).reshape(nx, nx + 1)
+            step[:, -1] += self.b @ K
             x = x + h * (self.b @ K)
-            Phi = step_x @ Phi
-            s = step_x @ s + step_h / m   # h = tau / m: d/dtau = (1/m) d/dh, step by step
+            Phi = step[:, :nx] @ Phi
+            s = step[:, :nx] @ s + step[:, -1] / m   # h = tau / m: d/dtau = (1/m) d/dh, step by step
         return x, Phi, s
 
 
