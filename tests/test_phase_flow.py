@@ -93,3 +93,25 @@ def test_slsqp_on_pinocchio_equals_ipopt_on_casadi(arm3):
     assert got.T == pytest.approx(ref.T, rel=1e-11)
     assert len(got.structure.durations) == len(st.durations)  # the pulse removed, its neighbours merged
     assert got.residual < 1e-12
+
+
+def test_pmp_transition_by_rk6_hops_equals_cvodes(arm3):
+    from pipeline.optimal import pmp
+
+    x0, xf, lim, xs = _task(arm3)
+    label, T0, X, U = initial_guesses(arm3, x0, xf, lim, 24, 1)[0]
+    d = CollocationOCP(arm3, lim, N=24, tol=1e-8, max_iter=300).solve(x0, xf, T0, X, U)
+    st = detect(d, lim, sat_tol=0.02, max_transition=2)
+    sc = pmp._schedule(st, lim, 400, 3)
+    # reference: the closed-form models' path, CVODES on x and Phi' = -A^T Phi at rtol 1e-12
+    xb_c, Pb_c, smp_c = pmp._state_and_transition(pmp._functions(arm3), sc, x0, 1e-12, 1e-13)
+    xb_f, Pb_f, smp_f = pmp._state_and_transition_flow(flow_for(arm3), sc, x0)
+    np.testing.assert_allclose(np.array(xb_f), np.array(xb_c), rtol=0, atol=1e-9)
+    for j in range(sc.J):
+        scale = max(np.abs(Pb_c[j]).max(), 1.0)
+        np.testing.assert_allclose(Pb_f[j], Pb_c[j], rtol=0, atol=1e-8 * scale)
+        tc, Xc, Pc = smp_c[j]
+        tf, Xf, Pf = smp_f[j]
+        np.testing.assert_allclose(tf, tc, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(Xf, Xc, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(Pf, Pc, rtol=0, atol=1e-8 * scale)

@@ -75,7 +75,8 @@ class PMPCheck:
         switches, and final_state_error <= FINAL_STATE_TOL when xf was given.
     message : one-line summary.
     condition_number : of the row/column-scaled least-squares matrix (inf if underdetermined).
-    final_state_error : max |x(T) - xf| of the CVODES replay, or None if xf was not given.
+    final_state_error : max |x(T) - xf| of the replay, or None if xf was not given.
+    integrator : CVODES (closed-form models) or RK6 hops (Pinocchio chains).
     window : half-width (s) of the neighbourhoods around switches excluded from the sign test.
     T : final time (s).
     """
@@ -92,6 +93,7 @@ class PMPCheck:
     final_state_error: float | None = None
     window: float = 0.0
     T: float = 0.0
+    integrator: str = "CVODES"  # how the state and the transition matrix were integrated
 
 
 class _Functions:
@@ -189,7 +191,13 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     sc = _schedule(structure, limits, grid, n)
     fns = _functions(robot)
     atol = rtol * 1e-1
-    xb, Pb, samples = _state_and_transition(fns, sc, x0, rtol, atol)
+    from pipeline.optimal.phase_flow import flow_for
+
+    flow = flow_for(robot)
+    if flow is not None:
+        xb, Pb, samples = _state_and_transition_flow(flow, sc, x0)
+    else:
+        xb, Pb, samples = _state_and_transition(fns, sc, x0, rtol, atol)
     final_err = None if xf is None else float(np.max(np.abs(xb[-1] - np.asarray(xf, float).ravel())))
     mu, lam0, cond, normal, m_rows = _multiplier(fns, sc, xb, Pb)
     vals, phi, Hg, Hs = _switching_functions(fns, sc, samples, mu, lam0)
@@ -224,7 +232,8 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     message = ("PMP verified: " if ok else "PMP check FAILED (" + "; ".join(faults) + "): ") + summary
     return PMPCheck(costate_final=np.array(mu), residual_switch=float(res_sw), hamiltonian_max_dev=H_dev,
                     sign_agreement=sign_agreement, missed_switches=missed, extra_switches=extra, ok=ok,
-                    message=message, condition_number=cond, final_state_error=final_err, window=sc.window, T=sc.T)
+                    message=message, condition_number=cond, final_state_error=final_err, window=sc.window, T=sc.T,
+                    integrator="CVODES" if flow is None else "RK6 on Pinocchio's ABA derivatives, one step per test-grid hop")
 
 
 @dataclass(frozen=True)
@@ -290,6 +299,43 @@ def _state_and_transition(fns, sc: _Schedule, x0, rtol, atol):
                                       dt=float(sc.tg[1] - sc.tg[0]) if len(sc.tg) > 1 else 0.0)
         Pb[j] = P
         samples[j] = (tj, Xj, Phij)
+    return xb, Pb, samples
+
+
+def _state_and_transition_flow(flow, sc: _Schedule, x0):
+    """The same (xb, Pb, samples) as :func:`_state_and_transition` for a Pinocchio chain, from
+    one RK6 step (Pinocchio's analytical ABA derivatives, optimal.phase_flow) per hop between
+    consecutive test instants: a hop is at most T / (grid - 1) long, so a step's error is
+    ~(hop / time scale)^7, 1e-14 for a UR5 at 1000 instants. Forward transition matrices
+    F_k = dx(t_k)/dx(t_j) are chained along each phase; then, backwards over the phases,
+    Phi(t_j, T) = F_end^T Phi(t_{j+1}, T) and Phi(t_k, T) = F_k^-T Phi(t_j, T)
+    (lambda(t) = Phi(t, T) mu). No CVODES integrator is built (for 6 joints, each cost ~0.4 s)."""
+    nx = 2 * flow.n
+    xb = [np.asarray(x0, float).copy()]
+    fwd = []  # per phase: (times ascending, X (m, nx), F (m, nx, nx), F_end)
+    for j in range(sc.J):
+        a, b = float(sc.breaks[j]), float(sc.breaks[j + 1])
+        tj = sorted([float(t) for t in sc.tg[sc.phase_g == j]] + [t for t, jj in sc.probes if jj == j])
+        tj = [min(max(t, a), b) for t in tj]
+        x, F, t = xb[-1], np.eye(nx), a
+        Xs, Fs = [], []
+        for tk in tj + [b]:
+            if tk > t:
+                x, P, _ = flow.phase_sensitivity(x, sc.U[j], tk - t, 1)
+                F, t = P @ F, tk
+            Xs.append(x)
+            Fs.append(F)
+        xb.append(x)
+        fwd.append((np.array(tj), np.array(Xs[:-1]), np.array(Fs[:-1]), Fs[-1]))
+    Pb = [None] * (sc.J + 1)
+    Pb[sc.J] = np.eye(nx)
+    samples = {}
+    for j in reversed(range(sc.J)):
+        tj, Xj, Fj, Fend = fwd[j]
+        Pb[j] = Fend.T @ Pb[j + 1]
+        order = np.argsort(-tj, kind="stable")  # descending, as the CVODES path returns them
+        Phij = np.array([np.linalg.solve(Fj[k].T, Pb[j]) for k in order]) if len(tj) else np.zeros((0, nx, nx))
+        samples[j] = (tj[order], Xj[order].T if len(tj) else np.zeros((nx, 0)), Phij)
     return xb, Pb, samples
 
 

@@ -49,7 +49,7 @@ def certificate(sol: OptimalSolution) -> dict:
     if pmp is None:
         return {"verified": False, "method": "not checked (config optimal.pmp_check is false)",
                 "residuals": {"final_state_scaled": c.miss}}
-    return {"verified": bool(pmp.ok), "method": PMP_METHOD,
+    return {"verified": bool(pmp.ok), "method": PMP_METHOD.replace("(CVODES)", f"({pmp.integrator})"),
             "residuals": {"switching_function_at_switches": pmp.residual_switch,
                           "hamiltonian_max_abs": pmp.hamiltonian_max_dev,
                           "sign_agreement": pmp.sign_agreement, "missed_switches": len(pmp.missed_switches),
