@@ -194,7 +194,7 @@ def _phase_steps(durations, steps: int, max_step: float) -> list[int]:
 
 
 def _phase_fns(robot, phase_steps):
-    """(phase(j, x, u, tau) -> x_end, sens(j, x, u, tau) -> (x_end, Phi, s)) of the RK6 phase maps:
+    """(phase(j, x, u, tau) -> x_end, sens(j, x, u, tau) -> (x_end, Phi, s), flow or None) of the RK6 phase maps:
     Pinocchio's analytical ABA derivatives for a chain (optimal.phase_flow), CasADi's SX
     functions for a closed-form model; the same discrete map either way."""
     from pipeline.optimal.phase_flow import flow_for
@@ -202,7 +202,7 @@ def _phase_fns(robot, phase_steps):
     flow = flow_for(robot)
     if flow is not None:
         return (lambda j, x, u, tau: flow.phase(x, u, tau, phase_steps[j]),
-                lambda j, x, u, tau: flow.phase_sensitivity(x, u, tau, phase_steps[j]))
+                lambda j, x, u, tau: flow.phase_sensitivity(x, u, tau, phase_steps[j]), flow)
     maps = [_phase_map(robot, m) for m in phase_steps]
     sens = [_phase_sensitivity(robot, m) for m in phase_steps]
 
@@ -210,13 +210,13 @@ def _phase_fns(robot, phase_steps):
         xo, P, s_ = sens[j](x, u, tau)
         return np.array(xo).ravel(), np.array(P), np.array(s_).ravel()
 
-    return (lambda j, x, u, tau: np.array(maps[j](x, u, tau)).ravel()), sens_j
+    return (lambda j, x, u, tau: np.array(maps[j](x, u, tau)).ravel()), sens_j, None
 
 
 def _shooting(robot, x0, xf, U, phase_steps, xs):
     """(residual(tau), jacobian(tau) -> (residual, d residual / d tau)) of the multi-phase
     shooting map x_J(tau) - xf, divided by the state scale ``xs``."""
-    phase, sens = _phase_fns(robot, phase_steps)
+    phase, sens, flow = _phase_fns(robot, phase_steps)
     xf = np.asarray(xf, float)
 
     def residual(tau):
@@ -228,7 +228,18 @@ def _shooting(robot, x0, xf, U, phase_steps, xs):
     def jacobian(tau):
         x = np.asarray(x0, float)
         Ps, ss = [], []
-        for j in range(len(tau)):
+        if flow is not None:  # a chain: phase start states by a forward pass, then every phase at once
+            starts = []
+            for j in range(len(tau)):
+                starts.append(x)
+                x = phase(j, x, U[j], tau[j])
+            Ps, ss = [None] * len(tau), [None] * len(tau)
+            for m in sorted(set(phase_steps)):
+                idx = [j for j in range(len(tau)) if phase_steps[j] == m]
+                _, Pm, sm = flow.phases_sensitivity(np.array([starts[j] for j in idx]), U[idx], np.asarray(tau)[idx], m)
+                for k, j in enumerate(idx):
+                    Ps[j], ss[j] = Pm[k], sm[k]
+        for j in range(len(tau) if flow is None else 0):
             x, P, s_ = sens(j, x, U[j], tau[j])
             Ps.append(P)
             ss.append(s_)
@@ -342,20 +353,27 @@ def _slsqp(robot, x0, xf, U, phase_steps, xs, T0: float, sigma: np.ndarray, tol:
     """One SLSQP solve of min sum(sigma) s.t. x_J(T0 sigma) = xf, sigma >= 0: (sigma, iterations, message)."""
     from scipy.optimize import minimize
 
-    _, jac_pair = _shooting(robot, x0, xf, U, phase_steps, xs)
+    residual, jac_pair = _shooting(robot, x0, xf, U, phase_steps, xs)
     memo: dict = {}
 
-    def pair(z):  # SLSQP asks for the constraints and their Jacobian separately: one pass serves both
+    def g(z):  # a line-search trial needs the end state only; the Jacobian only at accepted points
         key = z.tobytes()
         if key not in memo:
             memo.clear()
-            g, Jm = jac_pair(np.maximum(z, 0.0) * T0)
-            memo[key] = (g, Jm * T0)
-        return memo[key]
+            memo[key] = (residual(np.maximum(z, 0.0) * T0), None)
+        return memo[key][0]
+
+    def jac(z):
+        key = z.tobytes()
+        if memo.get(key, (None, None))[1] is None:
+            memo.clear()
+            r, Jm = jac_pair(np.maximum(z, 0.0) * T0)
+            memo[key] = (r, Jm * T0)
+        return memo[key][1]
 
     res = minimize(lambda z: float(np.sum(z)), sigma, jac=lambda z: np.ones_like(z), method="SLSQP",
                    bounds=[(0.0, None)] * len(sigma),
-                   constraints=[{"type": "eq", "fun": lambda z: pair(z)[0], "jac": lambda z: pair(z)[1]}],
+                   constraints=[{"type": "eq", "fun": g, "jac": jac}],
                    options={"ftol": max(tol, 1e-15), "maxiter": 200})
     return np.maximum(res.x, 0.0), int(res.nit), str(res.message)
 

@@ -58,10 +58,14 @@ class PinocchioFlow:
     def phase(self, x, u, tau: float, m: int) -> np.ndarray:
         """x after tau seconds of torque u: m RK6 steps."""
         x, u, h = np.asarray(x, float).copy(), np.asarray(u, float), float(tau) / m
+        n, model, data, damped, c = self.n, self.model, self.data, self._damped, self.c
         K = np.zeros((len(self.b), len(x)))
         for _ in range(m):
             for i, ai in enumerate(self.a):
-                K[i] = self.f(x + h * (ai @ K[:i]) if i else x, u)
+                y = x + h * (ai @ K[:i]) if i else x
+                v = y[n:]
+                K[i, :n] = v
+                K[i, n:] = pin.aba(model, data, y[:n], v, u - c * v if damped else u)
             x = x + h * (self.b @ K)
         return x
 
@@ -98,6 +102,46 @@ class PinocchioFlow:
             Phi = step[:, :nx] @ Phi
             s = step[:, :nx] @ s + step[:, -1] / m   # h = tau / m: d/dtau = (1/m) d/dh, step by step
         return x, Phi, s
+
+
+    def phases_sensitivity(self, X0, U, taus, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`phase_sensitivity` of B independent phases at once (start states X0 (B, nx),
+        torques U (B, n), durations taus (B,), m steps each): the numpy work is batched over
+        the phases (one Pinocchio call per phase and stage remains), ~3x faster for a
+        15-phase schedule whose phase start states are known from a forward pass."""
+        X = np.array(X0, float)
+        U = np.asarray(U, float)
+        B, nx = X.shape
+        n, S = self.n, len(self.b)
+        h = np.asarray(taus, float) / m
+        hb, hz = h[:, None], h[:, None, None]
+        Z0 = np.broadcast_to(np.hstack([np.eye(nx), np.zeros((nx, 1))]), (B, nx, nx + 1))
+        Phi, s = np.broadcast_to(np.eye(nx), (B, nx, nx)).copy(), np.zeros((B, nx))
+        K, KZ = np.zeros((S, B, nx)), np.zeros((S, B, nx, nx + 1))
+        DQ, DV, ACC = np.zeros((B, n, n)), np.zeros((B, n, n)), np.zeros((B, n))
+        model, data, damped, c = self.model, self.data, self._damped, self.c
+        for _ in range(m):
+            for i, ai in enumerate(self.a):
+                if i:
+                    aK = (ai @ K[:i].reshape(i, -1)).reshape(B, nx)
+                    Y = X + hb * aK
+                    Z = Z0 + hz * (ai @ KZ[:i].reshape(i, -1)).reshape(B, nx, nx + 1)
+                    Z[:, :, -1] += aK
+                else:
+                    Y, Z = X, Z0
+                for k in range(B):
+                    q, v = Y[k, :n], Y[k, n:]
+                    dq, dv, Minv = pin.computeABADerivatives(model, data, q, v, U[k] - c * v if damped else U[k])
+                    DQ[k], DV[k], ACC[k] = dq, (dv - Minv * c[None, :]) if damped else dv, data.ddq
+                K[i, :, :n], K[i, :, n:] = Y[:, n:], ACC
+                KZ[i, :, :n] = Z[:, n:]
+                KZ[i, :, n:] = DQ @ Z[:, :n] + DV @ Z[:, n:]
+            step = Z0 + hz * (self.b @ KZ.reshape(S, -1)).reshape(B, nx, nx + 1)
+            step[:, :, -1] += (self.b @ K.reshape(S, -1)).reshape(B, nx)
+            X = X + hb * (self.b @ K.reshape(S, -1)).reshape(B, nx)
+            Phi = step[:, :, :nx] @ Phi
+            s = (step[:, :, :nx] @ s[:, :, None])[:, :, 0] + step[:, :, -1] / m
+        return X, Phi, s
 
 
 def flow_for(robot) -> PinocchioFlow | None:
