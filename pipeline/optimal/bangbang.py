@@ -219,20 +219,25 @@ def _shooting(robot, x0, xf, U, phase_steps, xs):
     phase, sens, flow = _phase_fns(robot, phase_steps)
     xf = np.asarray(xf, float)
 
+    last: dict = {}  # the phase start states of the latest forward pass, which a Jacobian at the same tau reuses
+
     def residual(tau):
-        x = np.asarray(x0, float)
+        x, starts = np.asarray(x0, float), []
         for j in range(len(tau)):
+            starts.append(x)
             x = phase(j, x, U[j], tau[j])
+        last.clear()
+        last[np.asarray(tau, float).tobytes()] = (starts, x)
         return (x - xf) / xs
 
     def jacobian(tau):
         x = np.asarray(x0, float)
         Ps, ss = [], []
         if flow is not None:  # a chain: phase start states by a forward pass, then every phase at once
-            starts = []
-            for j in range(len(tau)):
-                starts.append(x)
-                x = phase(j, x, U[j], tau[j])
+            key = np.asarray(tau, float).tobytes()
+            if key not in last:
+                residual(tau)
+            starts, x = last[key]
             Ps, ss = [None] * len(tau), [None] * len(tau)
             for m in sorted(set(phase_steps)):
                 idx = [j for j in range(len(tau)) if phase_steps[j] == m]

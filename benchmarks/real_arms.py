@@ -1,0 +1,154 @@
+"""Real arms from their URDF (issue 9): ours against rockit, TOPP-RA and ruckig on the same robot,
+limits and task, and the optimal stage's cost against the number of joints.
+
+    python benchmarks/real_arms.py [--no-rockit] [--rockit-timeout S]
+
+Cases: problems/ur5_pick_place.yaml (example-robot-data UR5, URDF torque limits) and
+benchmarks/problems/panda_pick_place.yaml (Franka Panda, fingers locked; not shipped: its optimum
+has wrist pulses the pipeline does not yet certify, and the row says how it ends).
+
+Per case:
+* **ours**: the whole optimal stage (multi-start, refinement, maximum-principle check) in a fresh
+  process with the shipped configuration (forked starts on the usable cores);
+* **rockit N = 100**: benchmarks/rockit_ocp.py, the same dynamics (``robot.fn.ode``), free T,
+  multiple shooting with RK4 (M = 2), IPOPT, in a fresh process with a time limit; N = 400 is
+  run only when N = 100 took under 150 s (IPOPT's time grows ~N^1.5..2: 400 would pass 10 min);
+* **TOPP-RA** along the straight joint path and along our optimum's own path, and **ruckig** with
+  per-joint kinematic limits derived from the torque limits (pipeline.optimal.baselines): T, the
+  peak of the true inverse-dynamics torque over its limit, wall time.
+
+"distance" is T - T* of our certified optimum (the finest solution: exact switch times, verified
+by the maximum principle), relative. Prints a markdown table; nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+CASES = [("UR5 (6 joints)", ROOT / "problems" / "ur5_pick_place.yaml"),
+         ("Panda (7 joints)", HERE / "problems" / "panda_pick_place.yaml")]
+SCALING = [("exercise 6 (1 joint)", ROOT / "problems" / "exercise_06.yaml"),
+           ("exercise 8 (2R planar)", ROOT / "problems" / "exercise_08.yaml"),
+           ("UR5, wrist locked (3 joints)", None),
+           ("UR5 (6 joints)", ROOT / "problems" / "ur5_pick_place.yaml"),
+           ("Panda (7 joints)", HERE / "problems" / "panda_pick_place.yaml")]
+
+
+def child(cmd: list[str], timeout: float) -> tuple[dict | None, float, str]:
+    """Run a child process; (its last JSON line or None, wall s, why not)."""
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run([sys.executable, *cmd], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return None, time.perf_counter() - t0, f"stopped after {timeout:.0f} s"
+    wall = time.perf_counter() - t0
+    try:
+        return json.loads(proc.stdout.strip().splitlines()[-1]), wall, ""
+    except (ValueError, IndexError):
+        return None, wall, (proc.stderr.strip().splitlines() or ["no output"])[-1][:120]
+
+
+def ours(path: Path, timeout: float = 600.0) -> dict:
+    code = ("import json, sys, time; from pipeline.loading import load_problem; from pipeline.stages import optimal; "
+            "p = load_problem(sys.argv[1]); t = time.perf_counter(); r = optimal.run(p, {}, p.config); "
+            "w = time.perf_counter() - t; s = r.summary or {}; "
+            "print(json.dumps({'status': r.status, 'wall': w, 'T': s.get('T_star'), 'n': p.robot.nq, "
+            "'verified': (s.get('certificate') or {}).get('verified'), 'message': r.message[:160]}))")
+    out, wall, why = child(["-c", code, str(path)], timeout)
+    return out or {"status": "error", "message": why, "wall": wall}
+
+
+def locked_ur5(tmp: Path) -> Path:
+    text = (ROOT / "problems" / "ur5_pick_place.yaml").read_text()
+    text = text.replace("  params: {ee_frame: tool0}",
+                        "  params: {ee_frame: tool0}\n  locked_joints: {wrist_1_joint: -1.57, wrist_2_joint: 0.0, "
+                        "wrist_3_joint: 0.0}")
+    text = text.replace("start: {q: [0, -1.57, 0, -1.57, 0, 0]}", "start: {q: [0, -1.57, 0]}")
+    text = text.replace("goal: {q: [1.2, -1.0, 1.0, -1.2, 1.0, 0.8]}", "goal: {q: [1.2, -1.0, 1.0]}")
+    path = tmp / "ur5_wrist_locked.yaml"
+    path.write_text(text)
+    return path
+
+
+def baselines(path: Path) -> list[dict]:
+    """TOPP-RA (straight, along our optimum) and ruckig, in this process (after our stage ran)."""
+    from pipeline.loading import load_problem
+    from pipeline.optimal import baselines as bl
+    from pipeline.stages import optimal
+
+    p = load_problem(path)
+    res = optimal.run(p, {}, p.config)
+    rows = []
+    plan = res.plan.trajectory if res.plan is not None else None
+    calls = [("TOPP-RA, straight joint path", lambda: bl.toppra_straight(p.robot, p.q0, p.qf, p.limits)),
+             ("ruckig, kinematic limits from the torque limits", lambda: bl.ruckig_kinematic(p.robot, p.q0, p.qf, p.limits))]
+    if plan is not None:
+        calls.insert(1, ("TOPP-RA, along our optimum's path", lambda: bl.toppra_along(p.robot, plan, p.limits)))
+    for name, fn in calls:
+        t0 = time.perf_counter()
+        b = fn()
+        rows.append({"method": name, "T": b.T, "wall": time.perf_counter() - t0, "status": b.status,
+                     "peak_ratio": getattr(b, "peak_ratio", None)})
+    return rows
+
+
+def fmt(v, spec=".6g") -> str:
+    return "-" if v is None else (format(v, spec) if isinstance(v, (int, float)) else str(v))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--no-rockit", action="store_true")
+    ap.add_argument("--rockit-timeout", type=float, default=600.0)
+    a = ap.parse_args(argv)
+    import tempfile
+
+    print("### Ours against rockit, TOPP-RA and ruckig\n")
+    print("| robot | method | T [s] | T - T* (relative) | wall [s] | status |")
+    print("|---|---|---|---|---|---|")
+    for label, path in CASES:
+        o = ours(path)
+        Ts = o.get("T") if o.get("verified") else None
+        rows = [{"method": "ours (optimal stage, certified)" if o.get("verified") else "ours (optimal stage)",
+                 "T": o.get("T"), "wall": o.get("wall"),
+                 "status": o.get("status") + ("" if o.get("verified") else f": {o.get('message', '')}")}]
+        if not a.no_rockit:
+            for N in (100, 400):
+                r, wall, why = child(["benchmarks/rockit_ocp.py", str(path), "--N", str(N)], a.rockit_timeout)
+                rows.append({"method": f"rockit N = {N} (RK4, M = 2)", "T": (r or {}).get("T"),
+                             "wall": (r or {}).get("wall_time_s", wall), "status": (r or {}).get("status", why)})
+                if r is None or (r.get("wall_time_s") or wall) > 150.0:
+                    rows.append({"method": "rockit N = 400", "T": None, "wall": None,
+                                 "status": "not run: N = 100 took over 150 s (400 would exceed 10 min)"}) if N == 100 else None
+                    break
+        try:
+            for b in baselines(path):
+                b["status"] = f"{b['status']}, peak torque / limit {fmt(b['peak_ratio'], '.3f')}"
+                rows.append(b)
+        except Exception as exc:  # noqa: BLE001 - a benchmark row, not a result
+            rows.append({"method": "baselines", "T": None, "wall": None, "status": f"failed: {exc}"[:120]})
+        for r in rows:
+            dist = None if Ts is None or r.get("T") is None else (r["T"] - Ts) / Ts
+            print(f"| {label} | {r['method']} | {fmt(r.get('T'), '.10g')} | {fmt(dist, '+.2e')} | "
+                  f"{fmt(r.get('wall'), '.2f')} | {r.get('status')} |")
+    print("\n### The optimal stage against the number of joints\n")
+    print("| robot | joints | status | certified | T* [s] | wall [s] |")
+    print("|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory(prefix="bench_real_") as tmp:
+        for label, path in SCALING:
+            o = ours(path if path is not None else locked_ur5(Path(tmp)))
+            print(f"| {label} | {fmt(o.get('n'))} | {o.get('status')} | {fmt(o.get('verified'))} | "
+                  f"{fmt(o.get('T'), '.10g')} | {fmt(o.get('wall'), '.2f')} |")
+    print("\ntarget (issue 9): the UR5 and Panda optimal stages at most 5 s on 2 cores, status ok, certificate verified")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
