@@ -113,8 +113,10 @@ def main(argv=None) -> int:
     print("### Ours against rockit, TOPP-RA and ruckig\n")
     print("| robot | method | T [s] | T - T* (relative) | wall [s] | status |")
     print("|---|---|---|---|---|---|")
+    headline = []
     for label, path in CASES:
         o = ours(path)
+        headline.append((label, o))
         Ts = o.get("T") if o.get("verified") else None
         rows = [{"method": "ours (optimal stage, certified)" if o.get("verified") else "ours (optimal stage)",
                  "T": o.get("T"), "wall": o.get("wall"),
@@ -146,7 +148,11 @@ def main(argv=None) -> int:
             o = ours(path if path is not None else locked_ur5(Path(tmp)))
             print(f"| {label} | {fmt(o.get('n'))} | {o.get('status')} | {fmt(o.get('verified'))} | "
                   f"{fmt(o.get('T'), '.10g')} | {fmt(o.get('wall'), '.2f')} |")
-    print("\ntarget (issue 9): the UR5 and Panda optimal stages at most 5 s on 2 cores, status ok, certificate verified")
+    print()
+    for label, o in headline:
+        met = o.get("status") == "ok" and o.get("verified") and (o.get("wall") or 1e9) <= 5.0
+        print(f"{label}: optimal stage {fmt(o.get('wall'), '.2f')} s, status {o.get('status')}, certified "
+              f"{fmt(o.get('verified'))}; target 5 s, ok, certified (issue 9): {'met' if met else 'not met'}")
     return 0
 
 

@@ -675,6 +675,8 @@ SCRIPTS = {  # section -> (title, command line); each script prints its targets 
     "tracking": [("QP step, 7 joints (law qp)", ["benchmarks/qp_step.py"]),
                  ("1 s closed loop of a 6-joint arm at 1 kHz (law qp)", ["benchmarks/closed_loop_6dof.py"])],
     "sweep": [("Monte Carlo sweep of exercise 8 (replay, ctc, ctc_saturated)", ["benchmarks/sweep.py"])],
+    "realarms": [("Real arms from their URDF: UR5 and Panda against rockit, TOPP-RA, ruckig; cost against joints",
+                  ["benchmarks/real_arms.py"])],
 }
 
 
@@ -686,7 +688,7 @@ def bench_scripts(args, report: dict, section: str):
         say(f"[{section}] {title}")
         # the sweep runs 10^4 samples twice (1 and 2 workers): give it its own, longer limit
         proc = subprocess.run([sys.executable, *cmd], cwd=ROOT, env=env, capture_output=True, text=True,
-                              timeout=max(args.timeout, 1800.0 if section == "sweep" else 0.0))
+                              timeout=max(args.timeout, 1800.0 if section in ("sweep", "realarms") else 0.0))
         text = (proc.stdout + (proc.stderr if proc.returncode else "")).strip()
         for line in text.splitlines()[-4:]:
             say("    " + line)
@@ -698,7 +700,7 @@ def render_scripts(report) -> str:
     runs = report.get("scripts", [])
     if not runs:
         return ""
-    lines = ["## 6. Tracking within the actuator, and sweeps", "",
+    lines = ["## 6. Tracking within the actuator, sweeps, and real arms", "",
              "Each entry is a stand-alone script run in a fresh process in this same session; it prints its own "
              "targets and ratios.", ""]
     for r in runs:
@@ -750,7 +752,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="pipeline benchmarks (writes results/benchmarks.md)")
     ap.add_argument("--quick", action="store_true", help="fewer repeats and grids (smoke run)")
     ap.add_argument("--out", type=Path, default=OUT)
-    ap.add_argument("--sections", default="exercises,process,scaling,simcost,profile,tracking,sweep")
+    ap.add_argument("--sections", default="exercises,process,scaling,simcost,profile,tracking,sweep,realarms")
     ap.add_argument("--timeout", type=float, default=300.0, help="per scaling case, seconds (then killed)")
     ap.add_argument("--no-6r", action="store_true", help="skip the 6-joint arm")
     ap.add_argument("--stage-json", help=argparse.SUPPRESS)
@@ -801,7 +803,8 @@ def main(argv=None) -> int:
     steps = [("exercises", bench_exercises), ("process", bench_process), ("scaling", bench_scaling),
              ("simcost", bench_simcost), ("profile", bench_profile),
              ("tracking", lambda a, r: bench_scripts(a, r, "tracking")),
-             ("sweep", lambda a, r: bench_scripts(a, r, "sweep"))]
+             ("sweep", lambda a, r: bench_scripts(a, r, "sweep")),
+             ("realarms", lambda a, r: bench_scripts(a, r, "realarms"))]
     for name, fn in steps:
         if name in sections:
             try:  # one failing section is reported, and does not cost the others their numbers

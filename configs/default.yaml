@@ -25,6 +25,8 @@ optimal:
   verify_rtol: 1.0e-12
   pmp_check: true       # costates integrated backwards: switching functions, Hamiltonian, missed pulses
   pmp_grid: 1000        # ... tested on this many instants: resolution T/1000, the width of an inserted pulse
+  pulse_rounds: 3       # a pulse the switching functions ask for is inserted and the switches refined again,
+                        # up to this many rounds while T decreases (a 7-joint wrist needs more than one)
   baseline_gridpoints: 200
   workers: auto          # processes sharing the multi-start solves (forked; 'auto' = usable cores, 1 = serial)
 simulate:

@@ -354,14 +354,21 @@ def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Struct
     return Structure(np.array(ms), np.array(md), True), [int(j) for j in np.where(~keep)[0]]
 
 
-def _slsqp(robot, x0, xf, U, phase_steps, xs, T0: float, sigma: np.ndarray, tol: float):
-    """One SLSQP solve of min sum(sigma) s.t. x_J(T0 sigma) = xf, sigma >= 0: (sigma, iterations, message)."""
+class _OutOfTime(Exception):
+    pass
+
+
+def _slsqp(robot, x0, xf, U, phase_steps, xs, T0: float, sigma: np.ndarray, tol: float, deadline: float = np.inf):
+    """One SLSQP solve of min sum(sigma) s.t. x_J(T0 sigma) = xf, sigma >= 0: (sigma, iterations,
+    message); stopped at ``deadline`` (time.monotonic) with the message saying so."""
     from scipy.optimize import minimize
 
     residual, jac_pair = _shooting(robot, x0, xf, U, phase_steps, xs)
     memo: dict = {}
 
     def g(z):  # a line-search trial needs the end state only; the Jacobian only at accepted points
+        if time.monotonic() > deadline:
+            raise _OutOfTime
         key = z.tobytes()
         if key not in memo:
             memo.clear()
@@ -376,10 +383,13 @@ def _slsqp(robot, x0, xf, U, phase_steps, xs, T0: float, sigma: np.ndarray, tol:
             memo[key] = (r, Jm * T0)
         return memo[key][1]
 
-    res = minimize(lambda z: float(np.sum(z)), sigma, jac=lambda z: np.ones_like(z), method="SLSQP",
-                   bounds=[(0.0, None)] * len(sigma),
-                   constraints=[{"type": "eq", "fun": g, "jac": jac}],
-                   options={"ftol": max(tol, 1e-15), "maxiter": 200})
+    try:
+        res = minimize(lambda z: float(np.sum(z)), sigma, jac=lambda z: np.ones_like(z), method="SLSQP",
+                       bounds=[(0.0, None)] * len(sigma),
+                       constraints=[{"type": "eq", "fun": g, "jac": jac}],
+                       options={"ftol": max(tol, 1e-15), "maxiter": 200})
+    except _OutOfTime:
+        return sigma, -1, "stopped: out of its wall time (optimal.max_wall_time)"
     return np.maximum(res.x, 0.0), int(res.nit), str(res.message)
 
 
@@ -391,15 +401,19 @@ def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: f
     The iterations run on 1/``coarse`` of the RK6 steps per phase (~5e-8 state error on a UR5 at
     8 steps). Phases that collapse (< 1e-9 T: the bound tau_j >= 0 active; a solver leaves them
     at ~1e-12, which the maximum-principle check would read as a switch) are removed. Then
-    minimum-norm Gauss-Newton steps on the full step counts make the end conditions hold to rounding: they move tau by delta = O(coarse error) across the feasible
-    set, and T is stationary there, so T changes by O(delta^2) ~ 1e-15 from the optimum of the
-    fine map (measured on the UR5: 1e-15 from IPOPT's fine-map optimum)."""
+    minimum-norm Gauss-Newton steps on the full step counts make the end conditions hold to
+    rounding: they move tau by delta = O(coarse error) across the feasible set, and T is
+    stationary there, so T changes by O(delta^2) ~ 1e-15 from the optimum of the fine map
+    (measured on the UR5: 1e-15 from IPOPT's fine-map optimum). Stopped after ``max_wall_time``."""
     tic = time.perf_counter()
     limits = np.asarray(limits, float)
     U = guess.signs * limits[None, :]
     T0 = max(float(np.sum(guess.durations)), 1e-300)
     coarse_steps = [max(2, m // coarse) for m in _phase_steps(guess.durations, steps, max_step)]
-    sigma, iters, status = _slsqp(robot, x0, xf, U, coarse_steps, xs, T0, guess.durations / T0, tol)
+    sigma, iters, status = _slsqp(robot, x0, xf, U, coarse_steps, xs, T0, guess.durations / T0, tol,
+                                  deadline=time.monotonic() + max_wall_time)
+    if iters < 0:
+        return Refined(guess, T0, float("inf"), 0, f"SLSQP {status}", time.perf_counter() - tic, False)
     # a collapsed phase sits on its bound tau_j = 0 (an active-set solver puts it there exactly or
     # at ~1e-12): removing it leaves the other phases' optimality conditions as they are
     structure, dropped = _merge(guess.signs, sigma * T0, 1e-9)

@@ -335,16 +335,20 @@ class TimeOptimal:
     # ---- step 5: maximum principle -----------------------------------------------------------
     def verify(self, refined: Refined, source: int, starts: list[dict], notes: list[str]):
         """(refined, PMP check, plan candidate or None): Pontryagin's check of the selected
-        optimum, and one round of pulse insertion where the switching functions ask for it."""
-        pmp = self.checked(source)
-        if not pmp.missed_switches:
-            return refined, pmp, None
-        trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches, 1e-3 * refined.T))
-        if not (trial.success and trial.T < refined.T - 1e-12):
-            return refined, pmp, None
-        notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
-                     f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
-        return trial, self._check(trial), self._accept(self.plan_for(trial), starts)
+        optimum, and up to ``pulse_rounds`` rounds of pulse insertion where the switching
+        functions ask for it (each kept only if it lowers T)."""
+        pmp, cand = self.checked(source), None
+        for _ in range(self.cfg.pulse_rounds):
+            if not pmp.missed_switches:
+                break
+            trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches, 1e-3 * refined.T))
+            if not (trial.success and trial.T < refined.T - 1e-12):
+                break
+            notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
+                         f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
+            refined, pmp = trial, self._check(trial)
+            cand = self._accept(self.plan_for(trial), starts)
+        return refined, pmp, cand
 
     # ---- the whole solve ---------------------------------------------------------------------
     def solve(self, q0, qf) -> OptimalSolution:

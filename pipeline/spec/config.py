@@ -37,6 +37,7 @@ class OptimalConfig(Strict):
     verify_rtol: PositiveFloat = Field(le=1e-6, description="rtol of the independent re-integration")
     pmp_check: StrictBool
     pmp_grid: StrictInt = Field(ge=10, le=100000, description="instants of the PMP sign, H and zero-crossing tests")
+    pulse_rounds: StrictInt = Field(ge=0, le=20, description="rounds of pulse insertion asked for by the switching functions")
     baseline_gridpoints: StrictInt = Field(ge=10, le=5000, description="TOPP-RA grid of the baselines")
     workers: Literal["auto"] | Annotated[StrictInt, Field(ge=1, le=64)] = Field(
         description="processes sharing the multi-start solves ('auto': the usable cores)")
