@@ -20,6 +20,9 @@ always refined from the first start, in guess order, that found it, whatever the
 
 from __future__ import annotations
 
+import importlib
+import os
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -29,12 +32,13 @@ import numpy as np
 from pipeline.optimal.bangbang import Refined, Structure, detect, refine
 from pipeline.optimal.cubic import cubic_min_time
 from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, time_estimate
+from pipeline.optimal.phase_flow import flow_for
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
 from pipeline.sim.trajectory import TorqueSchedule, Trajectory
 from pipeline.spec.faults import SolverError
-from pipeline.util.parallel import available_workers, fork_map
+from pipeline.util.parallel import Forked, available_workers, fork_map
 
 
 class OptimalFailed(SolverError):
@@ -129,6 +133,7 @@ class TimeOptimal:
         self._refined: dict[int, Refined] = {}
         self._checks: dict[int, Any] = {}
         self._plans: dict[Any, PlanCandidate] = {}
+        self._prefetch: list[threading.Thread] = []
 
     # ---- bookkeeping --------------------------------------------------------------------------
     def lap(self, name: str) -> None:
@@ -193,9 +198,20 @@ class TimeOptimal:
         i = min(mine, key=lambda k: (mine[k]["T_direct"], k))
         self.starts[i] = mine[i]
         if self.refined_from(i).success:
-            if self.cfg.pmp_check:
-                self.checked(i)
+            self.check_and_plan(i)
+
+    def check_and_plan(self, i: int) -> None:
+        """Pontryagin's check and the plan of start i's refinement, memoised; from 4 joints on the
+        check runs in a forked child beside the plan's integration (each takes ~0.5-1 s on a UR5;
+        on smaller arms a fork costs more than it saves)."""
+        if not self.cfg.pmp_check or i in self._checks:
             self.plan_for(self._refined[i], key=i)
+            return
+        for th in self._prefetch:  # no fork while an import thread runs
+            th.join()
+        child = Forked(lambda: self._check(self._refined[i]), enabled=self.n >= 4)
+        self.plan_for(self._refined[i], key=i)
+        self._checks[i] = child.result()
 
     def multistart(self, q0, qf) -> tuple[list[dict], float | str | None]:
         """Every initial guess solved on the coarse grid: (rows in guess order, cubic T or why not)."""
@@ -214,8 +230,23 @@ class TimeOptimal:
         # the cubic second: a worker that is not the parent usually takes it, and the parent, which
         # does the speculative work above at the end, carries the longest chain
         items = guesses[:1] + (["cubic"] if self.cubic else []) + guesses[1:]
-        done = fork_map(lambda g: self._start(g, ocp, q0, qf, guesses[0][1]), items, workers,
-                        timeout=c.max_wall_time * len(guesses) + 30.0, idle=lambda d: self._idle(d, len(items)))
+        parent, prefetch = os.getpid(), self._prefetch
+
+        def start(g):
+            # a chain's refinement calls scipy's SLSQP, whose import takes ~1 s: import it in a thread
+            # of the parent (only after fork_map has forked its children, and joined before any
+            # later fork) while IPOPT, which releases the GIL, solves the first start
+            if not prefetch and os.getpid() == parent and flow_for(self.robot) is not None:
+                prefetch.append(threading.Thread(target=importlib.import_module, args=("scipy.optimize",), daemon=True))
+                prefetch[0].start()
+            return self._start(g, ocp, q0, qf, guesses[0][1])
+
+        try:
+            done = fork_map(start, items, workers, timeout=c.max_wall_time * len(guesses) + 30.0,
+                            idle=lambda d: self._idle(d, len(items)))
+        finally:
+            for th in prefetch:
+                th.join()
         cubic_T = done[1] if self.cubic else None
         starts = [r for k, r in enumerate(done) if not (self.cubic and k == 1)]
         self.starts.update(enumerate(starts))
@@ -359,6 +390,8 @@ class TimeOptimal:
         refined, direct, structure, source = self.select(starts, notes)
         # (measured: Pontryagin's check in a forked process beside the plan and the cubic is slower
         # than in line, ~30 instead of ~20 ms, from copy-on-write faults; so it runs here)
+        if refined is not None and source is not None:
+            self.check_and_plan(source)  # both memoised: computed here unless the idle time did it
         cand = self._accept(self.plan_for(refined, direct, key=source), starts)
         self.lap("plan_integration")
         pmp = None
