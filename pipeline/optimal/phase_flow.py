@@ -70,45 +70,19 @@ class PinocchioFlow:
         return x
 
     def phase_sensitivity(self, x, u, tau: float, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x(tau), dx(tau)/dx, dx(tau)/dtau) of :meth:`phase`, the exact derivatives of the
-        discrete map: per step y_i = x + h sum_j a_ij k_j, k_i = f(y_i), chained stage by stage.
-        The derivatives with respect to x and h travel together as one (nx, nx + 1) block
-        Z = [dy/dx | dy/dh], so each stage costs one Pinocchio call and three numpy products."""
-        x, u = np.asarray(x, float).copy(), np.asarray(u, float)
-        n, nx, h, S = self.n, len(x), float(tau) / m, len(self.b)
-        Z0 = np.hstack([np.eye(nx), np.zeros((nx, 1))])
-        Phi, s = np.eye(nx), np.zeros(nx)
-        K, KZ = np.zeros((S, nx)), np.zeros((S, nx, nx + 1))   # k_i and [dk_i/dx | dk_i/dh]
-        model, data, damped, c = self.model, self.data, self._damped, self.c
-        for _ in range(m):
-            for i, ai in enumerate(self.a):
-                if i:
-                    aK = ai @ K[:i]
-                    y = x + h * aK
-                    Z = Z0 + h * (ai @ KZ[:i].reshape(i, -1)).reshape(nx, nx + 1)
-                    Z[:, -1] += aK
-                else:
-                    y, Z = x, Z0
-                q, v = y[:n], y[n:]
-                dq, dv, Minv = pin.computeABADerivatives(model, data, q, v, u - c * v if damped else u)
-                if damped:
-                    dv = dv - Minv * c[None, :]
-                K[i, :n], K[i, n:] = v, data.ddq
-                KZ[i, :n] = Z[n:]                       # A Z with A = [[0, I], [dq, dv]]
-                KZ[i, n:] = dq @ Z[:n] + dv @ Z[n:]
-            step = Z0 + h * (self.b @ KZ.reshape(S, -1)).reshape(nx, nx + 1)
-            step[:, -1] += self.b @ K
-            x = x + h * (self.b @ K)
-            Phi = step[:, :nx] @ Phi
-            s = step[:, :nx] @ s + step[:, -1] / m   # h = tau / m: d/dtau = (1/m) d/dh, step by step
-        return x, Phi, s
-
+        """(x(tau), dx(tau)/dx, dx(tau)/dtau) of :meth:`phase`: the exact derivatives of the
+        discrete map (:meth:`phases_sensitivity` of one phase)."""
+        X, P, s = self.phases_sensitivity(np.asarray(x, float)[None, :], np.asarray(u, float)[None, :], [tau], m)
+        return X[0], P[0], s[0]
 
     def phases_sensitivity(self, X0, U, taus, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`phase_sensitivity` of B independent phases at once (start states X0 (B, nx),
-        torques U (B, n), durations taus (B,), m steps each): the numpy work is batched over
-        the phases (one Pinocchio call per phase and stage remains), ~3x faster for a
-        15-phase schedule whose phase start states are known from a forward pass."""
+        """End states, dx_end/dx_start and dx_end/dtau of B independent phases (start states X0
+        (B, nx), torques U (B, n), durations taus (B,), m RK6 steps each), the exact derivatives
+        of the discrete map: per step y_i = x + h sum_j a_ij k_j, k_i = f(y_i), chained stage by
+        stage. The derivatives with respect to x and h travel together as one (nx, nx + 1) block
+        Z = [dy/dx | dy/dh] per phase, and the numpy work is batched over the phases (one
+        Pinocchio call per phase and stage remains): ~3x faster than phase by phase for a
+        15-phase schedule whose start states are known from a forward pass."""
         X = np.array(X0, float)
         U = np.asarray(U, float)
         B, nx = X.shape
