@@ -144,8 +144,9 @@ def main(argv=None) -> int:
     print("| robot | joints | status | certified | T* [s] | wall [s] |")
     print("|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory(prefix="bench_real_") as tmp:
+        measured = {str(path): o for (_, path), (_, o) in zip(CASES, headline)}  # the same runs as above
         for label, path in SCALING:
-            o = ours(path if path is not None else locked_ur5(Path(tmp)))
+            o = measured.get(str(path)) or ours(path if path is not None else locked_ur5(Path(tmp)))
             print(f"| {label} | {fmt(o.get('n'))} | {o.get('status')} | {fmt(o.get('verified'))} | "
                   f"{fmt(o.get('T'), '.10g')} | {fmt(o.get('wall'), '.2f')} |")
     print()

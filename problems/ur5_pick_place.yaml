@@ -17,7 +17,8 @@ perturbation:
   params: {payload: 2.0}
   description: "2 kg payload in the gripper"
 stages:
-  optimal: {cubic: true}
+  # margin_tradeoff: re-plan with (1 - m) x limits, track each plan with the saturated law (full limits)
+  optimal: {cubic: true, margin_tradeoff: {margins: [0, 0.1, 0.2], controller: ctc_saturated}}
   replay: {plant: perturbed}
   track:
     controllers:

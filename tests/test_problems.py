@@ -860,6 +860,12 @@ def check_ur5_pick_place(A, run, tmp_path):
     A.that("T_star", 0 < T < run.answers["cubic_min_time"], "the time-optimal motion is faster than the best cubic")
     A.that("cubic_min_time", run.answers["cubic_min_time"] < 2 * T, "the best cubic within 2 T* (1.65 T* seen)")
     _check_arm_tracking(A, problem, edges, u_of, omega=20.0, xi=1.0, frame="tool0")
+    # planning with a margin: margin 0 is the plan above; less torque can only slow the optimum
+    rows = run.stages["track"].summary["margin_tradeoff"]["rows"]
+    A.fact([r["margin"] for r in rows] == [0.0, 0.1, 0.2], "margin trade-off rows for the file's margins")
+    A.fact(abs(rows[0]["T"] - T) <= 1e-12 * T, f"margin 0 re-plans T* ({rows[0]['T']} vs {T})")
+    A.fact(all(a["T"] < b["T"] for a, b in zip(rows, rows[1:])), "T grows with the margin")
+    A.fact(all(np.all(np.asarray(r["peak_torque"]) <= lim * (1 + 1e-9)) for r in rows), "saturated law within the limits")
     for i in range(n):
         A.that(f"switch_times_q{i + 1}", all(0 < t < T for t in sw[i]), "switches inside (0, T)")
 
