@@ -467,16 +467,6 @@ def _refine_nlp(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: f
     st = solver.stats()
     d = np.array(sol["x"]).ravel() * T0
     res = float(np.max(np.abs(np.array(sol["g"]))))  # relative to the state scale
-    # phases that collapsed to zero length are removed; equal neighbours merged
-    keep = d > 1e-12 * max(d.sum(), 1e-300)
-    signs, durs = guess.signs[keep], d[keep]
-    ms, md = [signs[0]], [durs[0]]
-    for s_, d_ in zip(signs[1:], durs[1:]):
-        if np.array_equal(s_, ms[-1]):
-            md[-1] += d_
-        else:
-            ms.append(s_)
-            md.append(d_)
-    structure = Structure(np.array(ms), np.array(md), True)
+    structure, dropped = _merge(guess.signs, d, 1e-12)  # collapsed phases removed, equal neighbours merged
     return Refined(structure, float(d.sum()), res, int(st.get("iter_count", -1)), str(st.get("return_status")),
-                   wall, bool(st.get("success")) and res < 1e-8, dropped=[int(j) for j in np.where(~keep)[0]])
+                   wall, bool(st.get("success")) and res < 1e-8, dropped=dropped)
