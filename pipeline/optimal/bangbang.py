@@ -400,8 +400,9 @@ def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: f
 
     The iterations run on 1/``coarse`` of the RK6 steps per phase (~8e-10 state error on a UR5 at
     16 steps; the switching conditions of the result then hold to ~1e-9, first order in that error:
-    at 8 steps a 3R arm's reached 1.1e-6, above the maximum-principle check's 1e-6). Phases that collapse (< 1e-9 T: the bound tau_j >= 0 active; a solver leaves them
-    at ~1e-12, which the maximum-principle check would read as a switch) are removed. Then
+    at 8 steps a 3R arm's reached 1.1e-6, above the maximum-principle check's 1e-6). Phases that
+    collapse (< 1e-9 T: the bound tau_j >= 0 active; a solver leaves them at ~1e-12, which the
+    maximum-principle check would read as a switch) are removed. Then
     minimum-norm Gauss-Newton steps on the full step counts make the end conditions hold to
     rounding: they move tau by delta = O(coarse error) across the feasible set, and T is
     stationary there, so T changes by O(delta^2) ~ 1e-15 from the optimum of the fine map
