@@ -130,8 +130,8 @@ class TimeOptimal:
         self._mark = time.perf_counter()
         self.xs = DirectOCP.state_scale(x0, xf, max(time_estimate(robot, x0, xf, self.limits), 1e-300))
         self.starts: dict[int, dict] = {}
-        self._refined: dict[int, Refined] = {}
-        self._checks: dict[int, Any] = {}
+        self._refined: dict[Any, Refined] = {}  # by start index, or "finer" (select)
+        self._checks: dict[Any, Any] = {}
         self._plans: dict[Any, PlanCandidate] = {}
         self._prefetch: list[threading.Thread] = []
 
@@ -159,7 +159,7 @@ class TimeOptimal:
         return verify_bang_bang(self.robot, self.x0, refined.structure, self.limits, xf=self.xf,
                                 rtol=self.cfg.verify_rtol, grid=self.cfg.pmp_grid)
 
-    def checked(self, i: int):
+    def checked(self, i):
         """Pontryagin's check of ``refined_from(i)``, computed once."""
         if i not in self._checks:
             self._checks[i] = self._check(self._refined[i])
@@ -200,7 +200,7 @@ class TimeOptimal:
         if self.refined_from(i).success:
             self.check_and_plan(i)
 
-    def check_and_plan(self, i: int) -> None:
+    def check_and_plan(self, i) -> None:
         """Pontryagin's check and the plan of start i's refinement, memoised; from 4 joints on the
         check runs in a forked child beside the plan's integration (each takes ~0.5-1 s on a UR5;
         on smaller arms a fork costs more than it saves)."""
@@ -304,6 +304,9 @@ class TimeOptimal:
         N = max(self.cfg.fallback_grid, self.cfg.grid)
         try:
             direct = self.finer_direct(coarse)
+            fine = self.refine_finer(direct, structure, notes)
+            if fine is not None:
+                return fine, direct, fine.structure, "finer"
             notes.append((f"not bang-bang: {structure.message}" if not structure.bang_bang else
                           "the bang-bang refinement failed") +
                          f"; reported the direct solution re-solved on a {N}-interval grid "
@@ -312,6 +315,24 @@ class TimeOptimal:
             direct = coarse
             notes.append(f"not bang-bang and the finer direct solve failed ({exc}); kept the coarse grid solution")
         return None, direct, structure, None
+
+    def refine_finer(self, direct: DirectSolution, coarse_structure: Structure, notes: list[str]) -> Refined | None:
+        """The finer grid's structure, refined, when it is bang-bang where the coarse grid's was
+        not (short pulses a coarse grid smears into interior values, e.g. a wrist near the end of
+        the motion); None otherwise. Memoised under the key 'finer' for the check and the plan."""
+        c = self.cfg
+        st = detect(direct, self.limits, sat_tol=c.saturation_tol, max_transition=c.max_transition)
+        if not (c.refine and st.bang_bang and not coarse_structure.bang_bang):
+            return None
+        self.say(f"refinement of the {len(direct.U)}-interval structure {pattern(st.signs)}")
+        rf = self._refine(st)
+        if not rf.success:
+            return None
+        self._refined["finer"] = rf
+        notes.append(f"the {c.grid}-interval grid did not resolve the structure ({coarse_structure.message}); "
+                     f"the {len(direct.U)}-interval grid does ({pattern(st.signs)}): refined T {rf.T:.12g} s "
+                     f"(direct {direct.T:.10g} s)")
+        return rf
 
     def finer_direct(self, coarse: DirectSolution) -> DirectSolution:
         """The direct OCP on ``fallback_grid`` intervals (at least the multi-start grid),
