@@ -34,26 +34,6 @@ class PinocchioFlow:
         self.a = [np.array(r, float) for r in A]
         self.b = np.array(b, float)
         self._damped = bool(self.c.any())
-        self._A = np.zeros((2 * self.n, 2 * self.n))
-        self._A[:self.n, self.n:] = np.eye(self.n)
-        self._f = np.zeros(2 * self.n)
-
-    def f(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        n = self.n
-        q, v = x[:n], x[n:]
-        return np.concatenate([v, pin.aba(self.model, self.data, q, v, u - self.c * v)])
-
-    def f_and_A(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n = self.n
-        q, v = x[:n], x[n:]
-        dq, dv, Minv = pin.computeABADerivatives(self.model, self.data, q, v, u - self.c * v if self._damped else u)
-        A = self._A  # [[0, I], [dq, dv]]: the constant blocks are set once (the caller only reads A)
-        A[n:, :n] = dq
-        A[n:, n:] = dv - Minv * self.c[None, :] if self._damped else dv
-        fx = self._f
-        fx[:n] = v
-        fx[n:] = self.data.ddq
-        return fx.copy(), A
 
     def phase(self, x, u, tau: float, m: int) -> np.ndarray:
         """x after tau seconds of torque u: m RK6 steps."""
