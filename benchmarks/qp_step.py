@@ -24,8 +24,11 @@ from pipeline.control.qp import TorqueQP
 TARGET_US = 50.0
 
 
-def bench(n: int = 7, steps: int = 2000, seed: int = 0) -> dict:
-    """Median / p90 wall time (us) of one warm QP step, its OSQP and Python parts, mean iterations."""
+def bench(n: int = 7, steps: int = 2000, seed: int = 0, force_osqp: bool = False) -> dict:
+    """Median / p90 wall time (us) of one warm QP step, its OSQP and Python parts, mean iterations.
+
+    ``force_osqp`` forgets the previous active set before every step, so each step goes through
+    OSQP (the cost of a step on which the binding bounds change)."""
     rng = np.random.default_rng(seed)
     A = rng.normal(size=(n, n))
     M0 = A @ A.T + n * np.eye(n)
@@ -36,18 +39,26 @@ def bench(n: int = 7, steps: int = 2000, seed: int = 0) -> dict:
     Ms = [M0 + E @ E.T for E in 1e-3 * rng.normal(size=(steps, n, n))]
     rs = [r0 + 2.0 * np.sin(1e-2 * k + np.arange(n)) for k in range(steps)]
     times = np.empty(steps)
+    osqp_us = np.zeros(steps)
     for k in range(steps):
+        if force_osqp:
+            qp._side = None
+        calls = len(qp.solve_times)
         tic = time.perf_counter()
         qp.solve(Ms[k], rs[k])
         times[k] = time.perf_counter() - tic
+        if len(qp.solve_times) > calls:
+            osqp_us[k] = qp.solve_times[-1] * 1e6
     us = times * 1e6
-    osqp_us = np.asarray(qp.solve_times[1:]) * 1e6
+    called = osqp_us > 0
     py_us = us - osqp_us
     it = np.asarray(qp.iterations[1:], float)
+    o = osqp_us[called] if called.any() else np.zeros(1)
     return {"joints": n, "steps": steps, "median_us": float(np.median(us)), "p90_us": float(np.percentile(us, 90)),
-            "osqp_median_us": float(np.median(osqp_us)), "osqp_p90_us": float(np.percentile(osqp_us, 90)),
+            "osqp_median_us": float(np.median(o)), "osqp_p90_us": float(np.percentile(o, 90)),
             "python_median_us": float(np.median(py_us)), "python_p90_us": float(np.percentile(py_us, 90)),
-            "iterations_mean": float(it.mean()), "polished_fraction": qp.polished / max(len(qp.iterations), 1)}
+            "iterations_mean": float(it.mean()) if len(it) else 0.0, "osqp_fraction": float(called.mean()),
+            "reused_fraction": qp.reused / steps}
 
 
 def machine() -> str:
@@ -69,18 +80,21 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5, help="independent runs; the median of their medians is reported")
     a = ap.parse_args()
     print(machine())
-    runs = [bench(a.joints, a.steps, a.seed) for _ in range(a.repeats)]
-    med = {k: float(np.median([r[k] for r in runs])) for k in runs[0] if k.endswith("_us")}
-    r = runs[0]
-    print(f"warm QP step, {r['joints']} joints, {r['steps']} steps x {a.repeats} runs (median over runs):")
-    print(f"  whole step   median {med['median_us']:6.1f} us   p90 {med['p90_us']:6.1f} us   "
-          f"target {TARGET_US:.0f} us: median / target = {med['median_us'] / TARGET_US:.2f}")
-    print(f"  OSQP         median {med['osqp_median_us']:6.1f} us   p90 {med['osqp_p90_us']:6.1f} us   "
-          f"(update P, q + warm start + solve; {r['iterations_mean']:.1f} iterations mean)")
-    print(f"  our Python   median {med['python_median_us']:6.1f} us   p90 {med['python_p90_us']:6.1f} us   "
-          f"(gather Px, q; exact active-set polish: {100 * r['polished_fraction']:.0f} % of calls)")
-    print("  per-run medians of the whole step (us): " + ", ".join(f"{x['median_us']:.1f}" for x in runs))
-
+    for force, title in ((False, "warm QP step (active set of the previous step tried first, OSQP when it changes)"),
+                         (True, "every step through OSQP (the previous active set forgotten before each step)")):
+        runs = [bench(a.joints, a.steps, a.seed, force) for _ in range(a.repeats)]
+        med = {k: float(np.median([r[k] for r in runs])) for k in runs[0] if k.endswith("_us")}
+        r = runs[0]
+        print(f"{title}, {r['joints']} joints, {r['steps']} steps x {a.repeats} runs (median over runs):")
+        print(f"  whole step   median {med['median_us']:6.1f} us   p90 {med['p90_us']:6.1f} us   "
+              f"target {TARGET_US:.0f} us: median / target = {med['median_us'] / TARGET_US:.2f}")
+        print(f"  OSQP         median {med['osqp_median_us']:6.1f} us   p90 {med['osqp_p90_us']:6.1f} us   "
+              f"(update P, q + warm start + solve, on the {100 * r['osqp_fraction']:.1f} % of steps that call it; "
+              f"{r['iterations_mean']:.1f} iterations mean)")
+        print(f"  our Python   median {med['python_median_us']:6.1f} us   p90 {med['python_p90_us']:6.1f} us   "
+              f"(gather Px, q; exact KKT solve on the active set; answered on the previous active set: "
+              f"{100 * r['reused_fraction']:.1f} % of steps)")
+        print("  per-run medians of the whole step (us): " + ", ".join(f"{x['median_us']:.1f}" for x in runs))
 
 if __name__ == "__main__":
     main()

@@ -64,7 +64,28 @@ def test_osqp_solution_meets_kkt_and_agrees_with_scipy(n):
         if n <= 3:  # exhaustive enumeration of the 3^n active sets: exact up to round-off
             np.testing.assert_allclose(x, box_qp.solve_box_qp(M, r, lim), rtol=1e-8, atol=1e-8 * np.max(lim))
     st = qp.stats()
-    assert st["osqp_calls"] + st["interior_calls"] == 20 and st["iterations_max"] >= 1
+    assert st["osqp_calls"] + st["interior_calls"] + st["active_set_reused_calls"] == 20
+    assert st["iterations_max"] >= 1
+
+
+@pytest.mark.parametrize("n", [3, 7])
+def test_active_set_warm_start_agrees_with_scipy_along_a_drifting_sequence(n):
+    """(b') A slowly drifting (M, r), as along a trajectory: most calls are answered on the
+    previous call's active set without OSQP, and every answer is scipy's BVLS solution (1e-8)."""
+    rng = np.random.default_rng(10 + n)
+    lim = rng.uniform(5, 50, n)
+    M0, r0 = _random_spd(rng, n), rng.uniform(-3, 3, n) * lim
+    qp = TorqueQP(lim)
+    for k in range(60):
+        E = 1e-2 * rng.normal(size=(n, n))
+        M, r = M0 + E @ E.T, r0 + 0.3 * lim * np.sin(0.05 * k + np.arange(n))
+        x = qp.solve(M, r)
+        L = np.linalg.cholesky(M)
+        ref = lsq_linear(L.T, L.T @ r, bounds=(-lim, lim), method="bvls", tol=1e-14).x  # independent active set
+        np.testing.assert_allclose(x, ref, rtol=1e-8, atol=1e-8 * np.max(lim))
+        assert np.all(np.abs(x) <= lim)
+    st = qp.stats()
+    assert st["active_set_reused_calls"] >= 30 and st["osqp_calls"] >= 1  # both paths were taken
 
 
 @pytest.fixture(scope="module")

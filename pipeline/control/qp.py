@@ -17,10 +17,14 @@ positive definite, so the minimiser is unique and equals Q_ctc whenever Q_ctc is
 
 When Q_ctc is within the limits it IS the unique minimiser, and it is returned exactly (no
 OSQP call: ADMM alone stops at its tolerance, ~1e-10 relative, and an adaptive integrator at
-rtol 1e-12 would see that noise). Otherwise one ``osqp.OSQP`` object serves the whole run: each
-call updates P (upper triangle, fixed dense pattern) and q, warm-starts from the previous OSQP
-solution, and the active set it identifies is then solved exactly (polishing, in numpy). Iterations and solve times of
-every OSQP call are recorded (``TorqueQP.stats``).
+rtol 1e-12 would see that noise). Otherwise the active set of the previous instant is tried
+first: the KKT point on it, if feasible with multipliers of the right sign, is the unique
+minimiser (the QP is strictly convex), and along a trajectory the binding bounds rarely change
+between instants. When that test fails, one ``osqp.OSQP`` object (serving the whole run) is
+called: it updates P (upper triangle, fixed dense pattern) and q, warm-starts from the previous
+solution, and the active set it identifies is then solved exactly (polishing, in numpy).
+Iterations and solve times of every OSQP call, and the count of calls answered on the previous
+active set, are recorded (``TorqueQP.stats``).
 """
 
 from __future__ import annotations
@@ -78,6 +82,8 @@ class TorqueQP:
         self.solve_times: list[float] = []  # OSQP update + warm start + solve, s
         self.interior = 0  # calls answered by Q_ref itself (admissible)
         self.polished = 0  # OSQP calls whose active set was solved exactly
+        self.reused = 0  # calls answered exactly on the previous call's active set (no OSQP call)
+        self._side: np.ndarray | None = None  # that active set: +1 upper, -1 lower, 0 free
 
     def _P(self, Px: np.ndarray) -> sp.csc_matrix:
         return sp.csc_matrix((Px, self._rows, self._indptr), shape=(self.n, self.n))
@@ -89,15 +95,26 @@ class TorqueQP:
         Raises SolverError if OSQP does not report 'solved'.
         """
         Q_ref = np.asarray(Q_ref, float)
-        if (np.abs(Q_ref) <= self.limits).all():  # the unconstrained minimiser is admissible
+        # the unconstrained minimiser is admissible (a - b <= 0 iff a <= b in IEEE arithmetic; the
+        # reductions go through tolist(): builtin max is ~1 us against ~3-5 us for numpy's on n <= 7)
+        if max((abs(Q_ref) - self.limits).tolist()) <= 0.0:
             self.interior += 1
             return Q_ref.copy()
         if callable(M):
             M = M()
         M = np.asarray(M, float)
+        if self._side is not None:
+            # active-set warm start: along a trajectory the bounds that bind rarely change from one
+            # instant to the next, and the KKT point on them, when feasible with multipliers of the
+            # right sign, IS the unique minimiser (strictly convex QP: KKT is sufficient), so OSQP
+            # is not needed. Written op by op for speed (benchmarks/qp_step.py): ~2-5 us per numpy call.
+            x = self._kkt(M, Q_ref)
+            if x is not None:
+                self.reused += 1
+                return x
         M = 0.5 * (M + M.T)
-        Px = M.ravel().take(self._flat)  # the upper triangle in CSC order (fixed pattern)
         Mr = M @ Q_ref
+        Px = M.ravel().take(self._flat)  # the upper triangle in CSC order (fixed pattern)
         qvec = -Mr
         tic = time.perf_counter()
         core = self._core
@@ -125,48 +142,62 @@ class TorqueQP:
             raise SolverError(f"OSQP: {info.status}")
         x = np.array(sol.x)
         self._x, self._y = x, np.array(sol.y)
-        return self._polish(M, Q_ref, x, Mr)
+        return self._polish(M, Q_ref, x)
 
-    def _polish(self, M: np.ndarray, r: np.ndarray, x: np.ndarray, Mr: np.ndarray) -> np.ndarray:
+    def _polish(self, M: np.ndarray, r: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Solve the KKT system on the active set OSQP found (bounds reached by its x); kept if it
-        is feasible and its multipliers have the right signs, else OSQP's x clipped. ``Mr = M r``."""
-        tol = 1e-9 * max(1.0, float(np.abs(Mr).max()))
+        is feasible and its multipliers have the right signs, else OSQP's x clipped."""
         for lo, hi in ((self._lo_tight, self._hi_tight), (self._lo_loose, self._hi_loose)):
             # bounds reached by OSQP's x, to its tolerance (1e-7 relative), then a looser guess
-            side = (x >= hi).astype(float) - (x <= lo)
-            xp = self._kkt(M, r, side, Mr, tol)
+            self._remember((x >= hi).astype(float) - (x <= lo))
+            xp = self._kkt(M, r)
             if xp is not None:
                 self.polished += 1
                 return xp
+        self._side = None
         return np.minimum(np.maximum(x, self._lo), self._hi)
 
-    def _kkt(self, M: np.ndarray, r: np.ndarray, side: np.ndarray, Mr: np.ndarray, tol: float) -> np.ndarray | None:
-        """The KKT point with the bounds ``side`` (+1 upper, -1 lower, 0 free) active, or None if
-        it is infeasible or a multiplier has the wrong sign (beyond ``tol``)."""
-        xp = side * self.limits
-        free = np.flatnonzero(side == 0)
+    def _remember(self, side: np.ndarray) -> None:
+        """Keep the active set ``side`` (+1 upper, -1 lower, 0 free) and the index arrays its KKT
+        system needs (``_kkt``)."""
+        free, act = np.flatnonzero(side == 0), np.flatnonzero(side != 0)
+        self._side = side
+        self._free, self._act = free, act
+        self._ixFF, self._ixFA = np.ix_(free, free), np.ix_(free, act)
+        self._xfix = side * self.limits                     # x on the active bounds, 0 on the free joints
+        self._xA, self._sA = self._xfix[act], side[act]
+        self._limF = self.limits[free]
+
+    def _kkt(self, M: np.ndarray, r: np.ndarray) -> np.ndarray | None:
+        """The minimiser if the remembered active set is optimal for (M, r), else None.
+
+        Stationarity on the free block: M_FF (x_F - r_F) = -M_FA (x_A - r_A) (Cholesky, LAPACK
+        dposv: M_FF is a principal block of an SPD matrix); optimal iff |x_F| is within the limits
+        and the multipliers -g_A s_A of the active bounds are >= 0 (to 1e-9 relative), g = M (x - r).
+        Written op by op for speed (benchmarks/qp_step.py): ~1-5 us per numpy call here."""
+        free, act = self._free, self._act
+        x = self._xfix.copy()
         if len(free):
-            d = xp - r
-            d[free] = 0.0  # the active part of x - r
-            Mf = M[free]  # rows of the free joints
-            # free block of the stationarity M (x - r) = 0: M_FF (x_F - r_F) = -M_FA (x_A - r_A),
-            # by Cholesky (LAPACK dposv: M_FF is a principal block of an SPD matrix)
-            _, sol, info = _dposv(Mf[:, free], Mf @ d)
+            _, y, info = _dposv(M[self._ixFF], M[self._ixFA] @ (self._xA - r[act]))
             if info != 0:
                 return None
-            xp[free] = r[free] - sol
-        g = M @ xp - Mr  # the gradient M (x - r)
-        # feasible, and multipliers -g * side >= 0 on the active bounds (side = 0 elsewhere)
-        if (np.abs(xp) <= self._lim_tol).all() and ((g * side) <= tol).all():
-            return np.minimum(np.maximum(xp, self._lo), self._hi)
-        return None
+            xF = r[free] - y
+            if max((abs(xF) - self._limF).tolist()) > 0.0:
+                return None
+            x[free] = xF
+        g = M @ (x - r)
+        if len(act) and max((g[act] * self._sA).tolist()) > 1e-9 * max(1.0, max(abs(g).tolist())):
+            return None
+        self._x, self._y = x, -g  # OSQP's warm start for a later call: y = -(P x + q)
+        return x
 
     def stats(self) -> dict:
         """Iteration and solve-time figures of all calls so far (times in s)."""
         it, st = np.asarray(self.iterations, float), np.asarray(self.solve_times, float)
         if not len(it):
-            return {"osqp_calls": 0, "interior_calls": self.interior}
+            return {"osqp_calls": 0, "interior_calls": self.interior, "active_set_reused_calls": self.reused}
         return {"osqp_calls": len(it), "interior_calls": self.interior, "polished_calls": self.polished,
+                "active_set_reused_calls": self.reused,
                 "iterations_mean": float(it.mean()), "iterations_max": int(it.max()),
                 "solve_time_mean_s": float(st.mean()), "solve_time_max_s": float(st.max()),
                 "solve_time_total_s": float(st.sum())}

@@ -69,8 +69,8 @@ def run(problem, inputs: dict, config) -> StageResult:
         if "qp" in info:
             entry["osqp"], timing[c.name] = _qp_figures(info["qp"])
             o = entry["osqp"]
-            qp_rows.append([c.name, o["osqp_calls"], o["interior_calls"], o.get("iterations_mean", "-"),
-                            o.get("iterations_max", "-")])
+            qp_rows.append([c.name, o["osqp_calls"], o.get("active_set_reused_calls", 0), o["interior_calls"],
+                            o.get("iterations_mean", "-"), o.get("iterations_max", "-")])
         summary[c.name] = entry
         answers.update({f"{c.name}_{k}": entry[k] for k in ("final_error_q", "final_error_qd", "peak_torque")})
         for key in ("final_error_xy", "final_error_ee"):  # planar (2,) or spatial (3,) end-effector error
@@ -87,8 +87,8 @@ def run(problem, inputs: dict, config) -> StageResult:
         tables["state limits"] = beyond
     if qp_rows:
         tables["OSQP (law qp; solve times in timing.json)"] = (
-            ["controller", "OSQP calls (a bound active)", "calls with Q_ctc admissible (no QP)",
-             "mean iterations", "max iterations"], qp_rows)
+            ["controller", "OSQP calls (active set changed)", "calls on the previous active set (exact KKT, no OSQP)",
+             "calls with Q_ctc admissible (no QP)", "mean iterations", "max iterations"], qp_rows)
     opt = problem.spec.stages.optimal
     if opt is not None and opt.margin_tradeoff is not None:
         try:
