@@ -94,3 +94,89 @@ def ex08_robot_plan():
 
     r = run_cached("exercise_08")
     return r.problem.robot, r.plan
+
+
+def _enumerated_row_qp(M, r, A, l, u):
+    """Independent reference for ``min 1/2 (x-r)^T M (x-r) s.t. l <= A x <= u``: the minimiser of
+    every equality-constrained problem over every choice of active rows and sides, the cheapest
+    feasible one kept (the optimum is one of them; no multiplier test needed)."""
+    import itertools
+
+    best, best_cost = None, np.inf
+    m = len(l)
+    for sides in itertools.product((0, -1, 1), repeat=m):
+        S = [i for i in range(m) if sides[i]]
+        if len(S) > len(r):
+            continue
+        if S:
+            AS, bS = A[S], np.array([u[i] if sides[i] > 0 else l[i] for i in S])
+            K = np.block([[M, AS.T], [AS, np.zeros((len(S), len(S)))]])
+            try:
+                x = np.linalg.solve(K, np.concatenate([M @ r, bS]))[:len(r)]
+            except np.linalg.LinAlgError:
+                continue
+        else:
+            x = r.copy()
+        if np.all(A @ x <= u + 1e-9) and np.all(A @ x >= l - 1e-9):
+            cost = (x - r) @ M @ (x - r)
+            if cost < best_cost - 1e-12:
+                best, best_cost = x, cost
+    return best
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_velocity_rows_qp_agrees_with_enumeration(n):
+    """The box plus n general rows (law qp's velocity rows D^-1 Q in [lo, hi]) on random instances
+    where the rows bind: RowQP (OSQP + exact active set) against exhaustive enumeration, 1e-8."""
+    from pipeline.control.qp import RowQP
+
+    rng = np.random.default_rng(100 + n)
+    lim = rng.uniform(5, 50, n)
+    qp, compared = RowQP(lim), 0
+    for _ in range(15):
+        M, r = _random_spd(rng, n), rng.uniform(-2, 2, n) * lim
+        C = np.linalg.inv(_random_spd(rng, n))
+        c0 = C @ np.clip(r, -lim, lim)            # row values at the clipped target: make some rows bind
+        lo = c0 - rng.uniform(0.3, 0.8, n) * np.abs(c0) - 1e-3       # lo < hi always
+        hi = c0 + rng.uniform(-0.2, 0.5, n) * np.abs(c0) + 1e-3
+        x = qp.solve(M, r, C, lo, hi)
+        A = np.vstack([np.eye(n), C])
+        ref = _enumerated_row_qp(M, r, A, np.concatenate([-lim, lo]), np.concatenate([lim, hi]))
+        if ref is None:  # rows incompatible with the box
+            assert x is None
+            continue
+        assert x is not None
+        np.testing.assert_allclose(x, ref, rtol=1e-8, atol=1e-8 * np.max(lim))
+        compared += 1
+    assert compared >= 8
+
+
+def test_qp_keeps_the_velocity_limits(ex08_robot_plan):
+    """Exercise 8 with velocity limits at 80 % of the plan's peak joint speeds: ctc overshoots
+    them (it follows the plan), law qp with its velocity rows keeps every joint within them
+    (continuous time: the row |qd + h qdd| <= v makes |qd| approach v no faster than exp(-t/h)),
+    and with ``velocity_limits: false`` qp is the torque-only QP as before. On the nominal plant,
+    since the rows predict the acceleration with the controller's model (on a perturbed plant
+    they hold up to the model error)."""
+    import pipeline
+
+    robot, plan = ex08_robot_plan
+    vpk = np.abs(plan.qd).max(axis=0)
+    doc = pipeline.load("exercise_08").spec.model_dump(mode="json", exclude_none=True)
+    doc["robot"]["velocity_limits"] = (0.8 * vpk).tolist()
+    doc["stages"] = {"optimal": {}, "track": {"plant": "nominal", "controllers": [
+        {"name": "ctc", "law": "ctc", "omega": 20, "xi": 1},
+        {"name": "qp_v", "law": "qp", "omega": 20, "xi": 1},
+        {"name": "qp", "law": "qp", "omega": 20, "xi": 1, "velocity_limits": False}]}}
+    doc.pop("chapter", None)
+    res = pipeline.run(pipeline.load(doc))
+    track = res.stages["track"]
+    trajs = track.trajectories
+    v = 0.8 * vpk
+    assert np.any(np.abs(trajs["ctc"].qd).max(axis=0) > v * 1.05)          # ctc breaks the limits
+    assert np.all(np.abs(trajs["qp_v"].qd).max(axis=0) <= v * (1 + 1e-9))    # qp with its rows keeps them
+    assert track.summary["qp_v"]["osqp"]["velocity_row_calls"] > 0
+    assert np.abs(trajs["qp"].qd).max() > v.min()                            # the rows made the difference
+    # time beyond the limits as the report states it: zero for qp_v, positive for ctc
+    assert track.summary["qp_v"]["time_beyond_velocity_limit_s"] == [0.0, 0.0]
+    assert max(track.summary["ctc"]["time_beyond_velocity_limit_s"]) > 0

@@ -19,6 +19,13 @@ import casadi as ca
 import numpy as np
 
 
+def velocity_rows(spec, velocity_limits) -> dict:
+    """run_law's keyword arguments for law qp's velocity rows: the robot's velocity limits when
+    the controller keeps them (``velocity_limits: true``, the default), and its horizon."""
+    keep = spec.law == "qp" and spec.velocity_limits and velocity_limits is not None
+    return {"velocity_limits": velocity_limits if keep else None, "velocity_horizon": spec.velocity_horizon}
+
+
 def gains_for(spec, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """kP, kD, kI vectors (n,): from omega, xi by (15.40)-(15.41), or given directly."""
     vec = lambda v: np.full(n, float(v)) if np.isscalar(v) else np.asarray(v, float)  # noqa: E731

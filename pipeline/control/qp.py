@@ -203,6 +203,93 @@ class TorqueQP:
                 "solve_time_total_s": float(st.sum())}
 
 
+class RowQP:
+    """``min 1/2 (Q - Q_ref)^T M (Q - Q_ref)  s.t. |Q| <= limits, lo <= C Q <= hi`` (C dense n x n).
+
+    The torque box with n extra rows: law qp's velocity rows (``QPController``), which bound the
+    acceleration D^-1 (Q - H - G) of each joint. One persistent OSQP object (A = [I; C] with a
+    fixed dense pattern, updated each call); its active set is then solved exactly: with S the
+    active rows of [I; C] (bounds b_S), x = r - M^-1 A_S^T lam, lam = (A_S M^-1 A_S^T)^-1 (A_S r - b_S),
+    kept if feasible with multipliers of the right sign, else OSQP's x clipped to the box.
+    Returns None when OSQP finds the rows incompatible with the box (the caller keeps the
+    torque-only solution and counts it).
+    """
+
+    def __init__(self, limits: np.ndarray, **settings):
+        self.limits = np.asarray(limits, float)
+        n = self.n = len(self.limits)
+        self._box = TorqueQP(self.limits)  # only for its P pattern helpers
+        # A = [I; C] in CSC order: column j holds I[j, j] then C[:, j]
+        self._Ai = np.concatenate([np.concatenate([[j], n + np.arange(n)]) for j in range(n)])
+        self._Ap = np.arange(0, n * (n + 1) + 1, n + 1)
+        self._settings = {**SETTINGS, **settings}
+        self._prob: osqp.OSQP | None = None
+        self.iterations: list[int] = []
+        self.solve_times: list[float] = []
+        self.infeasible = 0
+
+    def _A(self, C: np.ndarray) -> np.ndarray:
+        """A's numeric values in CSC order: 1 then C[:, j], column by column."""
+        return np.concatenate([np.ones((1, self.n)), C], axis=0).ravel(order="F")
+
+    def solve(self, M: np.ndarray, r: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+        n = self.n
+        M = 0.5 * (M + M.T)
+        Px = M.ravel().take(self._box._flat)
+        l, u = np.concatenate([-self.limits, lo]), np.concatenate([self.limits, hi])
+        tic = time.perf_counter()
+        if self._prob is None:
+            self._prob = osqp.OSQP()
+            self._prob.setup(self._box._P(Px), -M @ r, sp.csc_matrix((self._A(C), self._Ai, self._Ap), shape=(2 * n, n)),
+                             l, u, **self._settings)
+        else:
+            self._prob.update(Px=Px, q=-M @ r, Ax=self._A(C), l=l, u=u)
+        sol = self._prob.solve(raise_error=False)
+        self.solve_times.append(time.perf_counter() - tic)
+        self.iterations.append(int(sol.info.iter))
+        if sol.info.status_val in _INFEASIBLE:
+            self.infeasible += 1
+            return None
+        if sol.info.status_val not in _SOLVED:
+            raise SolverError(f"OSQP (velocity rows): {sol.info.status}")
+        x = np.array(sol.x)
+        A = np.vstack([np.eye(n), C])
+        Ax = A @ x
+        for rel in (1e-7, 1e-5):  # rows OSQP's x reaches to its tolerance, then a looser guess
+            scale = np.maximum(1.0, np.abs(u)) * rel
+            side = (Ax >= u - np.where(np.isfinite(u), scale, 0)).astype(float) - (Ax <= l + np.where(np.isfinite(l), scale, 0))
+            xp = _kkt_rows(M, r, A, l, u, side)
+            if xp is not None:
+                return xp
+        return np.minimum(np.maximum(x, -self.limits), self.limits)
+
+
+def _kkt_rows(M, r, A, l, u, side) -> np.ndarray | None:
+    """The equality-constrained minimiser on the active rows ``side`` (+1 upper, -1 lower) of
+    ``l <= A x <= u``, or None if it is infeasible or a multiplier has the wrong sign."""
+    S = np.flatnonzero(side)
+    if not len(S):
+        x = r.copy()
+        lam = np.zeros(0)
+    else:
+        AS, bS = A[S], np.where(side[S] > 0, u[S], l[S])
+        Minv_AT = np.linalg.solve(M, AS.T)
+        try:
+            lam = np.linalg.solve(AS @ Minv_AT, AS @ r - bS)  # multipliers of A_S x = b_S
+        except np.linalg.LinAlgError:
+            return None
+        x = r - Minv_AT @ lam
+        if np.any(lam * side[S] < -1e-9 * max(1.0, float(np.abs(lam).max()))):
+            return None
+    Ax = A @ x
+    tol = 1e-10 * np.maximum(1.0, np.abs(np.where(np.isfinite(u), u, 0)))
+    if np.any(Ax > u + tol) or np.any(Ax < l - tol):
+        return None
+    n = len(r)
+    return np.minimum(np.maximum(x, l[:n]), u[:n])
+
+
+_INFEASIBLE = (int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE), int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE))
 _SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
 
 
@@ -233,20 +320,27 @@ class QPController:
     n_aux = 0
 
     def __init__(self, model, reference, kP, kD, limits, weight: Literal["inertia", "acceleration"] = "inertia",
-                 reference_model=None, **settings):
+                 reference_model=None, velocity_limits=None, velocity_horizon: float = 0.005, **settings):
         if limits is None:
             raise ValueError("law 'qp' needs torque limits")
         self.reference, self.weight = reference, weight
         self.qp = TorqueQP(np.asarray(limits, float), **settings)
         n = model.nq
         self._eye = np.eye(n)
+        # velocity rows: |qd_i + h qdd_i| <= v_i, i.e. the acceleration keeps each joint from
+        # crossing its velocity limit within the horizon h (continuous time: |qd_i| -> v_i no
+        # faster than exp(-t/h), never beyond it while the torque box allows)
+        self.vlim = None if velocity_limits is None else np.asarray(velocity_limits, float)
+        self.horizon = float(velocity_horizon)
+        self.rows = None if self.vlim is None else RowQP(np.asarray(limits, float), **settings)
+        self.row_calls = 0  # calls on which a velocity row was active
         q, qd, qdes, qddes, qdddes = (ca.SX.sym(s, n) for s in ("q", "qd", "q_d", "qd_d", "qdd_d"))
         Q = law_sx("ctc", model, q, qd, qdes, qddes, qdddes, kP, kD)
-        # one stacked input and one stacked output [Q_ctc; vec(D)]: each CasADi argument and result
-        # costs a numpy <-> DM conversion (~5 us), which dominated the call (60 -> 22 us for n = 6)
+        # one stacked input and one stacked output [Q_ctc; vec(D); H + G]: each CasADi argument and
+        # result costs a numpy <-> DM conversion (~5 us), which dominated the call (60 -> 22 us for n = 6)
         self.n = n
-        self._f = ca.Function("qp_data", [ca.vertcat(q, qd, qdes, qddes, qdddes)],
-                              [ca.vertcat(Q, ca.vec(model.fn.D(q)))])
+        data = ca.vertcat(Q, ca.vec(model.fn.D(q)), model.fn.H(q, qd) + model.fn.G(q))
+        self._f = ca.Function("qp_data", [ca.vertcat(q, qd, qdes, qddes, qdddes)], [data])
         self._g = None
         if reference_model is not None:
             # the plan's own states integrated beside the plant's (as the compiled loops do), so a
@@ -254,7 +348,7 @@ class QPController:
             rm = reference_model
             t, z, p = ca.SX.sym("t"), ca.SX.sym("z", rm.nz), ca.SX.sym("p", rm.params.shape[1])
             des = rm.desired(t, z, p)
-            Qr = ca.substitute(ca.vertcat(Q, ca.vec(model.fn.D(q))), ca.vertcat(qdes, qddes, qdddes), ca.vertcat(*des))
+            Qr = ca.substitute(data, ca.vertcat(qdes, qddes, qdddes), ca.vertcat(*des))
             self._g = ca.Function("qp_data_ref", [ca.vertcat(t, z, p, q, qd)], [ca.vertcat(Qr, rm.ode(t, z, p))])
             self.n_aux, self.z0, self._params = rm.nz, np.asarray(rm.z0, float), np.asarray(rm.params, float)
 
@@ -269,11 +363,41 @@ class QPController:
 
     def torque(self, q, qd, qdes, qddes, qdddes) -> tuple[np.ndarray, np.ndarray]:
         """(Q, Q_ctc), both (n,): the QP torque and the unconstrained computed torque."""
-        n = self.n
         out = self._f(np.concatenate([q, qd, qdes, qddes, qdddes])).full().ravel()
-        Qc, D = out[:n], out[n:].reshape(n, n, order="F")
+        Qc = out[:self.n]
+        return self._solve(out, qd), Qc
+
+    def _solve(self, out: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        n = self.n
+        Qc, D, h = out[:n], out[n:n + n * n].reshape(n, n, order="F"), out[n + n * n:n + n * n + n]
         # the metric is formed only if Q_ctc is outside the box (then OSQP is called)
-        return self.qp.solve(lambda: self.metric(D), Qc), Qc
+        Q = self.qp.solve(lambda: self.metric(D), Qc)
+        if self.vlim is None:
+            return Q
+        # the velocity rows, only if the torque-box solution breaks one (an inactive constraint
+        # does not move the minimiser): lo <= D^-1 Q <= hi with lo, hi = (-+v - qd) / h + D^-1 (H + G)
+        _, Dinv, info = _dposv(D, self._eye)
+        if info != 0:
+            raise SolverError(f"inertia matrix not positive definite (dposv info {info})")
+        a_hi, a_lo = (self.vlim - qd) / self.horizon, (-self.vlim - qd) / self.horizon
+        acc = Dinv @ (Q - h)
+        if max(max((acc - a_hi).tolist()), max((a_lo - acc).tolist())) <= 0.0:
+            return Q
+        self.row_calls += 1
+        Dh = Dinv @ h
+        Qv = self.rows.solve(self.metric(D), Qc, Dinv, a_lo + Dh, a_hi + Dh)
+        return Q if Qv is None else Qv  # rows incompatible with the box: the torque limits come first
+
+    def stats(self) -> dict:
+        """TorqueQP.stats, with the velocity rows' figures when the controller has them."""
+        st = self.qp.stats()
+        if self.rows is not None:
+            it = np.asarray(self.rows.iterations, float)
+            st.update({"velocity_row_calls": self.row_calls, "velocity_rows_infeasible": self.rows.infeasible,
+                       "velocity_horizon_s": self.horizon})
+            if len(it):
+                st["solve_time_velocity_rows_total_s"] = float(np.sum(self.rows.solve_times))
+        return st
 
     def __call__(self, t, q, qd, z, piece):
         if self._g is None:
@@ -281,5 +405,5 @@ class QPController:
             return self.torque(q, qd, qdes, qddes, qdddes)[0], None
         n, p = self.n, self._params[piece if len(self._params) > 1 else 0]
         out = self._g(np.concatenate([[t], z, p, q, qd])).full().ravel()
-        Qc, D, zdot = out[:n], out[n:n + n * n].reshape(n, n, order="F"), out[n + n * n:]
-        return self.qp.solve(lambda: self.metric(D), Qc), (zdot if self.n_aux else None)
+        m = n + n * n + n
+        return self._solve(out[:m], qd), (out[m:] if self.n_aux else None)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.control.laws import gains_for
+from pipeline.control.laws import gains_for, velocity_rows
 from pipeline.optimal.solve import TimeOptimal, plan_of
 from pipeline.sim.runs import final_errors, run_law
 from pipeline.sim.trajectory import Trajectory, peak_abs_torque
@@ -43,7 +43,8 @@ def tradeoff(problem, config, plant, x0: np.ndarray, digital_of) -> tuple[dict, 
                           cubic=False).solve(problem.q0, problem.qf)
         plan = plan_of(sol)
         traj = run_law(plant, robot, plan, law=c.law, x0=x0, sim=config.simulate, label=f"{c.name}, margin {m:g}",
-                       gains=gains, limits=limits, saturate=c.saturate, digital=digital_of(c))
+                       gains=gains, limits=limits, saturate=c.saturate, digital=digital_of(c),
+                       **velocity_rows(c, problem.velocity_limits))
         errs = final_errors(traj, plan.trajectory, plant, robot)
         entry = {"margin": m, "T": plan.T, **errs, "peak_torque": per_joint(peak_abs_torque(traj)),
                  "time_at_limit_s": time_at_limit(traj, limits)}

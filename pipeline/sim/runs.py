@@ -21,7 +21,7 @@ from pipeline.util.jsonify import per_joint
 
 def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(None, None, None), limits=None,
             saturate: bool = False, rtol: float | None = None, info: dict | None = None,
-            digital: dict | None = None, ee: bool = True):
+            digital: dict | None = None, ee: bool = True, velocity_limits=None, velocity_horizon: float | None = None):
     """Simulate ``plant`` from ``x0`` under ``law`` tracking ``plan`` (its ReferenceModel for the
     compiled backend; its schedule Q_c and dense trajectory for the scipy backend).
 
@@ -33,6 +33,8 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
 
     Returns a Trajectory sampled on the plan's pieces. ``ee=False`` skips the end-effector path
     on the compiled path (the sweep's lean runs; the joint-space answers do not change).
+    ``velocity_limits`` (law qp only) adds the QP's velocity rows with horizon ``velocity_horizon``
+    (s; default the sample period when digital, else 5 ms).
     """
     rtol = sim.rtol if rtol is None else rtol
     ref = plan.reference
@@ -48,7 +50,9 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
     if law == "open_loop":
         ctrl = OpenLoop(plan.schedule)
     elif law == "qp":  # sampled: the plan is read at the samples; continuous: integrated beside the plant
-        ctrl = QPController(model, plan.trajectory, kP, kD, limits, reference_model=None if digital else ref)
+        horizon = velocity_horizon or (1.0 / digital["rate"] if digital else 0.005)
+        ctrl = QPController(model, plan.trajectory, kP, kD, limits, reference_model=None if digital else ref,
+                            velocity_limits=velocity_limits, velocity_horizon=horizon)
     else:
         n = model.nq
         ctrl = TrackingController(law, model, plan.trajectory, plan.schedule, kP, kD,
@@ -65,7 +69,7 @@ def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(N
                         samples=sim.samples, label=label, max_wall_time=sim.max_wall_time)
     inner = ctrl.inner if isinstance(ctrl, SampledController) else ctrl
     if info is not None and isinstance(inner, QPController):
-        info["qp"] = inner.qp.stats()
+        info["qp"] = inner.stats()
     return traj
 
 

@@ -139,6 +139,10 @@ class ControllerSpec(Strict):
     rate: Annotated[float, Field(gt=0)] | None = Field(None, description="Hz: sampled law, zero-order hold")
     noise: NoiseSpec | None = None
     delay: Annotated[int, Field(ge=0)] = Field(0, description="whole samples between measurement and output")
+    velocity_limits: bool = Field(True, description="law qp: keep each joint within robot.velocity_limits (rows of "
+                                  "the QP that bind near them); ignored without velocity limits")
+    velocity_horizon: Annotated[float, Field(gt=0)] | None = Field(
+        None, description="s: law qp's velocity rows allow |qd + h qdd| <= v; default the sample period, else 0.005")
 
     @model_validator(mode="after")
     def _gains(self):
@@ -154,6 +158,8 @@ class ControllerSpec(Strict):
             raise ValueError("omega and xi go together")
         if self.law == "qp" and self.saturate:
             raise ValueError("law 'qp' meets the torque limits by construction; drop 'saturate'")
+        if self.law != "qp" and ("velocity_horizon" in self.model_fields_set or not self.velocity_limits):
+            raise ValueError("'velocity_limits' and 'velocity_horizon' are settings of law 'qp'")
         if self.law == "pid" and self.kI is None:
             raise ValueError("law 'pid' needs kI")
         return self

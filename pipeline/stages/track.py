@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from pipeline.analysis.error_dynamics import error_matrix
-from pipeline.control.laws import gains_for
+from pipeline.control.laws import gains_for, velocity_rows
 from pipeline.optimal.margins import time_at_limit, tradeoff
 from pipeline.sim.limits import beyond_table, time_beyond
 from pipeline.sim.runs import error_curves, final_errors, run_law
@@ -45,7 +45,8 @@ def run(problem, inputs: dict, config) -> StageResult:
             if c.law == "qp" and limits is None:
                 raise SolverError("law 'qp' needs robot.torque_limits")
             traj = run_law(plant, problem.robot, pl, law=c.law, x0=x0, sim=sim, label=label, gains=(kP, kD, kI),
-                           limits=limits, saturate=c.saturate, info=info, digital=_digital(c))
+                           limits=limits, saturate=c.saturate, info=info, digital=_digital(c),
+                           **velocity_rows(c, problem.velocity_limits))
         except SolverError as exc:  # this controller failed; the others still run
             failures.append(f"{c.name}: {exc}")
             rows.append([c.name, desc, "failed", str(exc)[:80], "-", "-"])
@@ -70,7 +71,10 @@ def run(problem, inputs: dict, config) -> StageResult:
             entry["osqp"], timing[c.name] = _qp_figures(info["qp"])
             o = entry["osqp"]
             qp_rows.append([c.name, o["osqp_calls"], o.get("active_set_reused_calls", 0), o["interior_calls"],
-                            o.get("iterations_mean", "-"), o.get("iterations_max", "-")])
+                            o.get("iterations_mean", "-"), o.get("iterations_max", "-"),
+                            "off" if "velocity_row_calls" not in o else
+                            f"{o['velocity_row_calls']} ({o['velocity_rows_infeasible']} beyond the torque box), "
+                            f"h = {o['velocity_horizon_s']:g} s"])
         summary[c.name] = entry
         answers.update({f"{c.name}_{k}": entry[k] for k in ("final_error_q", "final_error_qd", "peak_torque")})
         for key in ("final_error_xy", "final_error_ee"):  # planar (2,) or spatial (3,) end-effector error
@@ -88,7 +92,8 @@ def run(problem, inputs: dict, config) -> StageResult:
     if qp_rows:
         tables["OSQP (law qp; solve times in timing.json)"] = (
             ["controller", "OSQP calls (active set changed)", "calls on the previous active set (exact KKT, no OSQP)",
-             "calls with Q_ctc admissible (no QP)", "mean iterations", "max iterations"], qp_rows)
+             "calls with Q_ctc admissible (no QP)", "mean iterations", "max iterations",
+             "calls with a velocity row active"], qp_rows)
     opt = problem.spec.stages.optimal
     if opt is not None and opt.margin_tradeoff is not None:
         try:

@@ -135,7 +135,7 @@ def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[st
     margin trade-off takes :func:`evaluate`. ``replay_cache``: the open-loop metrics of this
     sample, shared by its grid points (the replay does not depend on the gains).
     """
-    from pipeline.control.laws import gains_for
+    from pipeline.control.laws import gains_for, velocity_rows
     from pipeline.loading import _physical_faults
     from pipeline.sim.runs import run_law
     from pipeline.sim.trajectory import peak_abs_torque
@@ -195,7 +195,8 @@ def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[st
             if c.law == "qp" and limits is None:
                 raise SolverError("law 'qp' needs robot.torque_limits")
             traj = run_law(tp, robot, pl, law=c.law, x0=x0, sim=sim, label=describe(c)[1], gains=gains_for(c, n),
-                           limits=limits, saturate=c.saturate, digital=_digital(c), ee=False)
+                           limits=limits, saturate=c.saturate, digital=_digital(c), ee=False,
+                           **velocity_rows(c, problem.velocity_limits))
         except SolverError as exc:
             failures.append(f"{c.name}: {exc}")
             continue
