@@ -4,8 +4,8 @@ limits and task, and the optimal stage's cost against the number of joints.
     python benchmarks/real_arms.py [--no-rockit] [--rockit-timeout S]
 
 Cases: problems/ur5_pick_place.yaml (example-robot-data UR5, URDF torque limits) and
-benchmarks/problems/panda_pick_place.yaml (Franka Panda, fingers locked; not shipped: its optimum
-has wrist pulses the pipeline does not yet certify, and the row says how it ends).
+problems/panda_pick_place.yaml (Franka Panda, fingers locked; its optimum has wrist pulses the
+coarse grid does not resolve, found by rounds of pulse insertion).
 
 Per case:
 * **ours**: the whole optimal stage (multi-start, refinement, maximum-principle check) in a fresh
@@ -33,12 +33,12 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 CASES = [("UR5 (6 joints)", ROOT / "problems" / "ur5_pick_place.yaml"),
-         ("Panda (7 joints)", HERE / "problems" / "panda_pick_place.yaml")]
+         ("Panda (7 joints)", ROOT / "problems" / "panda_pick_place.yaml")]
 SCALING = [("exercise 6 (1 joint)", ROOT / "problems" / "exercise_06.yaml"),
            ("exercise 8 (2R planar)", ROOT / "problems" / "exercise_08.yaml"),
            ("UR5, wrist locked (3 joints)", None),
            ("UR5 (6 joints)", ROOT / "problems" / "ur5_pick_place.yaml"),
-           ("Panda (7 joints)", HERE / "problems" / "panda_pick_place.yaml")]
+           ("Panda (7 joints)", ROOT / "problems" / "panda_pick_place.yaml")]
 
 
 def child(cmd: list[str], timeout: float) -> tuple[dict | None, float, str]:

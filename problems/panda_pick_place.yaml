@@ -25,4 +25,7 @@ stages:
     controllers:
       - {name: ctc, law: ctc, omega: 20, xi: 1}
       - {name: ctc_saturated, law: ctc, omega: 20, xi: 1, saturate: true}
-      - {name: qp, law: qp, omega: 20, xi: 1}
+      # velocity_limits: false: this plan itself exceeds the URDF's <limit velocity> (the optimal
+      # stage does not enforce velocity limits yet), so a QP that keeps them could not follow it;
+      # here the torque-limited QP is compared with clipping
+      - {name: qp, law: qp, omega: 20, xi: 1, velocity_limits: false}

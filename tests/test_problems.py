@@ -823,23 +823,23 @@ def _check_arm_tracking(A, problem, edges, u_of, *, omega: float, xi: float, fra
             A.close(f"{law}_peak_torque", peak, rtol=1e-4, atol=0, src=src + " (sampled max)")
 
 
-def check_ur5_pick_place(A, run, tmp_path):
-    """The UR5 of example-robot-data, torque limits from its URDF: an independent replay of the
-    answered switch times on Pinocchio's own forward dynamics (pin.aba, scipy DOP853, no CasADi)
-    must reach the goal, and the certificate must hold."""
+def _check_urdf_bang_bang(A, run, problem_id: str, expected_limits: list, frame: str):
+    """A URDF arm's torque-limited optimum: an independent replay of the answered switch times on
+    Pinocchio's own forward dynamics (pin.aba, scipy DOP853, no CasADi) must reach the goal, the
+    certificate must hold, and replay and computed torque are re-simulated on Pinocchio alone
+    (_check_arm_tracking). Returns (problem, T, switch times per joint)."""
     import pinocchio as pin
 
     from pipeline.loading import load_problem
 
-    problem = load_problem(PROBLEMS / "ur5_pick_place.yaml")
+    problem = load_problem(PROBLEMS / f"{problem_id}.yaml")
     robot, lim, n = problem.robot, problem.limits, problem.robot.nq
     opt = run.stages["optimal"].summary
     assert opt["certificate"]["verified"], opt["pmp"]["message"]
     T = run.answers["T_star"]
     sw = [run.answers[f"switch_times_q{i + 1}"] for i in range(n)]
     first = np.array(opt["phases"]["signs"][0])
-    # URDF <limit effort> of the UR5: 150 N m shoulder and elbow, 28 N m wrists (ur5_robot.urdf)
-    np.testing.assert_allclose(lim, [150.0] * 3 + [28.0] * 3, rtol=0, atol=0)
+    np.testing.assert_allclose(lim, expected_limits, rtol=0, atol=0)  # the URDF's <limit effort>, by hand
     np.testing.assert_allclose(opt["plan_peak_torque"], lim, rtol=1e-12, atol=0)  # bang-bang: at the limits
     edges = np.unique(np.concatenate([[0.0, T]] + [np.asarray(s, float) for s in sw]))
     data = robot.model.createData()
@@ -853,21 +853,37 @@ def check_ur5_pick_place(A, run, tmp_path):
         sol = solve_ivp(lambda t, y, u=u: np.concatenate([y[n:], pin.aba(robot.model, data, y[:n], y[n:], u)]),
                         (a, b), x, method="DOP853", rtol=1e-12, atol=1e-12)
         x = sol.y[:, -1]
-    # switch times exact to ~1e-12 s; DOP853 at 1e-12 over 15 pieces: the goal within 1e-7 rad, rad/s
+    # switch times exact to ~1e-12 s; DOP853 at 1e-12 over 15-30 pieces: the goal within 1e-7 rad, rad/s
     assert np.max(np.abs(x - problem.xf)) < 1e-7, f"independent replay misses the goal by {np.abs(x - problem.xf).max():.2e}"
     # the direct (collocation, N = 24) optimum over-estimates T by its grid error, never under by more
     assert opt["direct"]["T"] > T and opt["direct"]["T"] < T * 1.01, (opt["direct"]["T"], T)
     A.that("T_star", 0 < T < run.answers["cubic_min_time"], "the time-optimal motion is faster than the best cubic")
-    A.that("cubic_min_time", run.answers["cubic_min_time"] < 2 * T, "the best cubic within 2 T* (1.65 T* seen)")
-    _check_arm_tracking(A, problem, edges, u_of, omega=20.0, xi=1.0, frame="tool0")
+    A.that("cubic_min_time", run.answers["cubic_min_time"] < 2 * T, "the best cubic within 2 T* (1.65-1.83 T* seen)")
+    _check_arm_tracking(A, problem, edges, u_of, omega=20.0, xi=1.0, frame=frame)
+    for i in range(n):
+        A.that(f"switch_times_q{i + 1}", all(0 < t < T for t in sw[i]), "switches inside (0, T)")
+    return problem, T, sw
+
+
+def check_ur5_pick_place(A, run, tmp_path):
+    """The UR5 of example-robot-data, torque limits from its URDF (ur5_robot.urdf: 150 N m
+    shoulder and elbow, 28 N m wrists)."""
+    problem, T, sw = _check_urdf_bang_bang(A, run, "ur5_pick_place", [150.0] * 3 + [28.0] * 3, "tool0")
+    lim = problem.limits
     # planning with a margin: margin 0 is the plan above; less torque can only slow the optimum
     rows = run.stages["track"].summary["margin_tradeoff"]["rows"]
     A.fact([r["margin"] for r in rows] == [0.0, 0.1, 0.2], "margin trade-off rows for the file's margins")
     A.fact(abs(rows[0]["T"] - T) <= 1e-12 * T, f"margin 0 re-plans T* ({rows[0]['T']} vs {T})")
     A.fact(all(a["T"] < b["T"] for a, b in zip(rows, rows[1:])), "T grows with the margin")
     A.fact(all(np.all(np.asarray(r["peak_torque"]) <= lim * (1 + 1e-9)) for r in rows), "saturated law within the limits")
-    for i in range(n):
-        A.that(f"switch_times_q{i + 1}", all(0 < t < T for t in sw[i]), "switches inside (0, T)")
+
+
+def check_panda_pick_place(A, run, tmp_path):
+    """The Franka Panda of example-robot-data, fingers locked through a reduced Pinocchio model,
+    torque limits from its URDF (panda.urdf: 87 N m joints 1-4, 12 N m joints 5-7)."""
+    problem, T, sw = _check_urdf_bang_bang(A, run, "panda_pick_place", [87.0] * 4 + [12.0] * 3, "panda_hand")
+    A.fact(problem.robot.nq == 7, "the two finger joints are locked: 7 joints remain")
+    A.fact(problem.robot.joint_names[-1] == "panda_joint7", "the arm's joints, fingers removed")
 
 
 CHECKS = {name[len("check_"):]: fn for name, fn in list(globals().items()) if name.startswith("check_")
