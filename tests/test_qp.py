@@ -180,3 +180,15 @@ def test_qp_keeps_the_velocity_limits(ex08_robot_plan):
     # time beyond the limits as the report states it: zero for qp_v, positive for ctc
     assert track.summary["qp_v"]["time_beyond_velocity_limit_s"] == [0.0, 0.0]
     assert max(track.summary["ctc"]["time_beyond_velocity_limit_s"]) > 0
+
+
+def test_velocity_row_keys_belong_to_law_qp():
+    """``velocity_limits: false`` / ``velocity_horizon`` on another law is refused, naming the controller."""
+    import pipeline
+    from pipeline.spec.faults import InputError
+
+    doc = pipeline.load("exercise_08").spec.model_dump(mode="json", exclude_none=True)
+    doc["stages"]["track"]["controllers"] = [{"name": "ctc", "law": "ctc", "omega": 20, "xi": 1,
+                                              "velocity_horizon": 0.01}]
+    with pytest.raises(InputError, match=r"controllers\[0\].*settings of law 'qp'"):
+        pipeline.load(doc)

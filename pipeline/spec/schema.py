@@ -158,7 +158,7 @@ class ControllerSpec(Strict):
             raise ValueError("omega and xi go together")
         if self.law == "qp" and self.saturate:
             raise ValueError("law 'qp' meets the torque limits by construction; drop 'saturate'")
-        if self.law != "qp" and ("velocity_horizon" in self.model_fields_set or not self.velocity_limits):
+        if self.law != "qp" and (self.velocity_horizon is not None or not self.velocity_limits):
             raise ValueError("'velocity_limits' and 'velocity_horizon' are settings of law 'qp'")
         if self.law == "pid" and self.kI is None:
             raise ValueError("law 'pid' needs kI")
