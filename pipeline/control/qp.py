@@ -46,6 +46,24 @@ from pipeline.spec.faults import SolverError
 SETTINGS = dict(verbose=False, polishing=False, eps_abs=1e-10, eps_rel=1e-10, max_iter=10000, warm_starting=True)
 
 
+class _UpperCSC:
+    """The dense upper triangle of an n x n matrix in CSC order (OSQP's P): its fixed pattern and
+    the positions of its entries in M.ravel(), so each update gathers the values with one take."""
+
+    def __init__(self, n: int):
+        rows, cols = np.triu_indices(n)
+        order = np.lexsort((rows, cols))  # CSC order: by column, then row
+        self.n, self.rows = n, rows[order]
+        self.flat = self.rows * n + cols[order]  # positions in M.ravel() (row-major)
+        self.indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])
+
+    def values(self, M: np.ndarray) -> np.ndarray:
+        return M.ravel().take(self.flat)
+
+    def matrix(self, Px: np.ndarray) -> sp.csc_matrix:
+        return sp.csc_matrix((Px, self.rows, self.indptr), shape=(self.n, self.n))
+
+
 class TorqueQP:
     """``min 1/2 (Q - Q_ref)^T M (Q - Q_ref)  s.t. |Q| <= limits`` with one persistent OSQP object.
 
@@ -64,11 +82,7 @@ class TorqueQP:
     def __init__(self, limits: np.ndarray, **settings):
         self.limits = np.asarray(limits, float)
         n = self.n = len(self.limits)
-        self._rows, self._cols = np.triu_indices(n)
-        order = np.lexsort((self._rows, self._cols))  # CSC order of the upper triangle: by column, then row
-        self._rows, self._cols = self._rows[order], self._cols[order]
-        self._flat = self._rows * n + self._cols      # their positions in M.ravel() (row-major)
-        self._indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])
+        self._pattern = _UpperCSC(n)
         self._settings = {**SETTINGS, **settings}
         self._prob: osqp.OSQP | None = None
         self._core = None  # the OSQP extension solver behind self._prob, when usable (_core_of)
@@ -84,9 +98,6 @@ class TorqueQP:
         self.polished = 0  # OSQP calls whose active set was solved exactly
         self.reused = 0  # calls answered exactly on the previous call's active set (no OSQP call)
         self._side: np.ndarray | None = None  # that active set: +1 upper, -1 lower, 0 free
-
-    def _P(self, Px: np.ndarray) -> sp.csc_matrix:
-        return sp.csc_matrix((Px, self._rows, self._indptr), shape=(self.n, self.n))
 
     def solve(self, M, Q_ref: np.ndarray) -> np.ndarray:
         """The minimiser Q (n,) for the metric M (n, n, symmetric positive definite, or a callable
@@ -114,7 +125,7 @@ class TorqueQP:
                 return x
         M = 0.5 * (M + M.T)
         Mr = M @ Q_ref
-        Px = M.ravel().take(self._flat)  # the upper triangle in CSC order (fixed pattern)
+        Px = self._pattern.values(M)  # the upper triangle in CSC order (fixed pattern)
         qvec = -Mr
         tic = time.perf_counter()
         core = self._core
@@ -128,7 +139,7 @@ class TorqueQP:
             prob = self._prob
             if prob is None:
                 prob = self._prob = osqp.OSQP()
-                prob.setup(self._P(Px), qvec, sp.identity(self.n, format="csc"), self._lo, self._hi,
+                prob.setup(self._pattern.matrix(Px), qvec, sp.identity(self.n, format="csc"), self._lo, self._hi,
                            **self._settings)
                 self._core = _core_of(prob)
             else:
@@ -218,7 +229,7 @@ class RowQP:
     def __init__(self, limits: np.ndarray, **settings):
         self.limits = np.asarray(limits, float)
         n = self.n = len(self.limits)
-        self._box = TorqueQP(self.limits)  # only for its P pattern helpers
+        self._pattern = _UpperCSC(n)
         # A = [I; C] in CSC order: column j holds I[j, j] then C[:, j]
         self._Ai = np.concatenate([np.concatenate([[j], n + np.arange(n)]) for j in range(n)])
         self._Ap = np.arange(0, n * (n + 1) + 1, n + 1)
@@ -235,12 +246,12 @@ class RowQP:
     def solve(self, M: np.ndarray, r: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
         n = self.n
         M = 0.5 * (M + M.T)
-        Px = M.ravel().take(self._box._flat)
+        Px = self._pattern.values(M)
         l, u = np.concatenate([-self.limits, lo]), np.concatenate([self.limits, hi])
         tic = time.perf_counter()
         if self._prob is None:
             self._prob = osqp.OSQP()
-            self._prob.setup(self._box._P(Px), -M @ r, sp.csc_matrix((self._A(C), self._Ai, self._Ap), shape=(2 * n, n)),
+            self._prob.setup(self._pattern.matrix(Px), -M @ r, sp.csc_matrix((self._A(C), self._Ai, self._Ap), shape=(2 * n, n)),
                              l, u, **self._settings)
         else:
             self._prob.update(Px=Px, q=-M @ r, Ax=self._A(C), l=l, u=u)
@@ -356,9 +367,15 @@ class QPController:
         """M = D^-T W D^-1 (n, n) for the inertia D (n, n, SPD): one Cholesky solve D X = I
         (LAPACK dposv, ~1 us against ~5 us for np.linalg.inv's wrapper); formed only when OSQP
         is called (``solve`` takes it lazily)."""
+        return self._metric_of(self._inverse(D))
+
+    def _inverse(self, D: np.ndarray) -> np.ndarray:
         _, Dinv, info = _dposv(D, self._eye)
         if info != 0:
             raise SolverError(f"inertia matrix not positive definite (dposv info {info})")
+        return Dinv
+
+    def _metric_of(self, Dinv: np.ndarray) -> np.ndarray:
         return Dinv if self.weight == "inertia" else Dinv.T @ Dinv
 
     def torque(self, q, qd, qdes, qddes, qdddes) -> tuple[np.ndarray, np.ndarray]:
@@ -376,16 +393,14 @@ class QPController:
             return Q
         # the velocity rows, only if the torque-box solution breaks one (an inactive constraint
         # does not move the minimiser): lo <= D^-1 Q <= hi with lo, hi = (-+v - qd) / h + D^-1 (H + G)
-        _, Dinv, info = _dposv(D, self._eye)
-        if info != 0:
-            raise SolverError(f"inertia matrix not positive definite (dposv info {info})")
+        Dinv = self._inverse(D)
         a_hi, a_lo = (self.vlim - qd) / self.horizon, (-self.vlim - qd) / self.horizon
         acc = Dinv @ (Q - h)
         if max(max((acc - a_hi).tolist()), max((a_lo - acc).tolist())) <= 0.0:
             return Q
         self.row_calls += 1
         Dh = Dinv @ h
-        Qv = self.rows.solve(self.metric(D), Qc, Dinv, a_lo + Dh, a_hi + Dh)
+        Qv = self.rows.solve(self._metric_of(Dinv), Qc, Dinv, a_lo + Dh, a_hi + Dh)
         return Q if Qv is None else Qv  # rows incompatible with the box: the torque limits come first
 
     def stats(self) -> dict:
