@@ -281,7 +281,6 @@ def _kkt_rows(M, r, A, l, u, side) -> np.ndarray | None:
     S = np.flatnonzero(side)
     if not len(S):
         x = r.copy()
-        lam = np.zeros(0)
     else:
         AS, bS = A[S], np.where(side[S] > 0, u[S], l[S])
         Minv_AT = np.linalg.solve(M, AS.T)
@@ -387,13 +386,14 @@ class QPController:
     def _solve(self, out: np.ndarray, qd: np.ndarray) -> np.ndarray:
         n = self.n
         Qc, D, h = out[:n], out[n:n + n * n].reshape(n, n, order="F"), out[n + n * n:n + n * n + n]
-        # the metric is formed only if Q_ctc is outside the box (then OSQP is called)
-        Q = self.qp.solve(lambda: self.metric(D), Qc)
         if self.vlim is None:
-            return Q
-        # the velocity rows, only if the torque-box solution breaks one (an inactive constraint
-        # does not move the minimiser): lo <= D^-1 Q <= hi with lo, hi = (-+v - qd) / h + D^-1 (H + G)
+            # the metric is formed only if Q_ctc is outside the box (then OSQP is called)
+            return self.qp.solve(lambda: self.metric(D), Qc)
+        # the velocity rows need D^-1 anyway: one Cholesky solve serves both
         Dinv = self._inverse(D)
+        Q = self.qp.solve(lambda: self._metric_of(Dinv), Qc)
+        # the rows only if the torque-box solution breaks one (an inactive constraint does not move
+        # the minimiser): lo <= D^-1 Q <= hi with lo, hi = (-+v - qd) / h + D^-1 (H + G)
         a_hi, a_lo = (self.vlim - qd) / self.horizon, (-self.vlim - qd) / self.horizon
         acc = Dinv @ (Q - h)
         if max(max((acc - a_hi).tolist()), max((a_lo - acc).tolist())) <= 0.0:
@@ -407,10 +407,9 @@ class QPController:
         """TorqueQP.stats, with the velocity rows' figures when the controller has them."""
         st = self.qp.stats()
         if self.rows is not None:
-            it = np.asarray(self.rows.iterations, float)
             st.update({"velocity_row_calls": self.row_calls, "velocity_rows_infeasible": self.rows.infeasible,
                        "velocity_horizon_s": self.horizon})
-            if len(it):
+            if self.rows.solve_times:
                 st["solve_time_velocity_rows_total_s"] = float(np.sum(self.rows.solve_times))
         return st
 
