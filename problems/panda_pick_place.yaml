@@ -19,7 +19,8 @@ perturbation:
   params: {payload: 1.0}
   description: "1 kg payload in the hand"
 stages:
-  optimal: {cubic: true}
+  # margin_tradeoff: re-plan with (1 - m) x limits, track each plan with the saturated law (full limits)
+  optimal: {cubic: true, margin_tradeoff: {margins: [0, 0.1], controller: ctc_saturated}}
   replay: {plant: perturbed}
   track:
     controllers:

@@ -62,8 +62,8 @@ def test_tradeoff_table_per_margin():
 
 
 def test_shipped_tradeoff_margin_zero_row_is_the_main_run():
-    # exercise 6 ships margin_tradeoff (controller ctc_saturated): its margin-0 row re-solves the
-    # plan with the full limits and tracks it with the same law, so it must reproduce the answers
+    # exercise 6 ships margin_tradeoff (controller ctc_saturated): its margin-0 row is the stage's
+    # plan (full limits) tracked with the same law, so it must reproduce the answers
     # T_star and ctc_saturated_final_error_q (checked against the closed form in test_problems.py);
     # the same computation path: 1e-12
     r = run_cached("exercise_06")
@@ -74,3 +74,14 @@ def test_shipped_tradeoff_margin_zero_row_is_the_main_run():
     np.testing.assert_allclose(row0["final_error_q"], r.answers["ctc_saturated_final_error_q"], rtol=1e-9, atol=1e-12)
     Ts = [row["T"] for row in tr["rows"]]
     assert all(a < b for a, b in zip(Ts, Ts[1:]))  # less torque, longer plan
+
+
+def test_tradeoff_margin_zero_is_re_solved_when_the_stage_plans_with_a_margin():
+    # the stage plans with (1 - 0.19) u; the trade-off's margin-0 row must still be the full-limit
+    # optimum (closed form T = 2 sqrt(d / u)), not the stage's plan, and its 0.1 row T(0.1)
+    r = pipeline.run(pipeline.load(_double_integrator(
+        {"torque_margin": 0.19, "margin_tradeoff": {"margins": [0.0, 0.1], "controller": "ctc"}})))
+    rows = r.stages["track"].summary["margin_tradeoff"]["rows"]
+    np.testing.assert_allclose(r.answers["T_star"], 2 * math.sqrt(D / (0.81 * U)), rtol=1e-8, atol=0)
+    np.testing.assert_allclose([row["T"] for row in rows], [2 * math.sqrt(D / U), 2 * math.sqrt(D / (0.9 * U))],
+                               rtol=1e-8, atol=0)

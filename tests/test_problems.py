@@ -869,11 +869,16 @@ def check_ur5_pick_place(A, run, tmp_path):
     """The UR5 of example-robot-data, torque limits from its URDF (ur5_robot.urdf: 150 N m
     shoulder and elbow, 28 N m wrists)."""
     problem, T, sw = _check_urdf_bang_bang(A, run, "ur5_pick_place", [150.0] * 3 + [28.0] * 3, "tool0")
+    _check_margin_rows(A, run, problem, T, [0.0, 0.1, 0.2])
+
+
+def _check_margin_rows(A, run, problem, T, margins):
+    """Planning with a margin: margin 0 is the plan of T*; less torque can only slow the optimum;
+    the saturated law stays within the full limits."""
     lim = problem.limits
-    # planning with a margin: margin 0 is the plan above; less torque can only slow the optimum
     rows = run.stages["track"].summary["margin_tradeoff"]["rows"]
-    A.fact([r["margin"] for r in rows] == [0.0, 0.1, 0.2], "margin trade-off rows for the file's margins")
-    A.fact(abs(rows[0]["T"] - T) <= 1e-12 * T, f"margin 0 re-plans T* ({rows[0]['T']} vs {T})")
+    A.fact([r["margin"] for r in rows] == margins, "margin trade-off rows for the file's margins")
+    A.fact(abs(rows[0]["T"] - T) <= 1e-12 * T, f"margin 0 is the plan of T* ({rows[0]['T']} vs {T})")
     A.fact(all(a["T"] < b["T"] for a, b in zip(rows, rows[1:])), "T grows with the margin")
     A.fact(all(np.all(np.asarray(r["peak_torque"]) <= lim * (1 + 1e-9)) for r in rows), "saturated law within the limits")
 
@@ -884,6 +889,7 @@ def check_panda_pick_place(A, run, tmp_path):
     problem, T, sw = _check_urdf_bang_bang(A, run, "panda_pick_place", [87.0] * 4 + [12.0] * 3, "panda_hand")
     A.fact(problem.robot.nq == 7, "the two finger joints are locked: 7 joints remain")
     A.fact(problem.robot.joint_names[-1] == "panda_joint7", "the arm's joints, fingers removed")
+    _check_margin_rows(A, run, problem, T, [0.0, 0.1])
 
 
 CHECKS = {name[len("check_"):]: fn for name, fn in list(globals().items()) if name.startswith("check_")

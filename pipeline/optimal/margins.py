@@ -26,8 +26,10 @@ def time_at_limit(traj: Trajectory, limits: np.ndarray | None) -> list | float |
     return per_joint([float(np.sum(dt[sat[:, i]])) for i in range(traj.n)])
 
 
-def tradeoff(problem, config, plant, x0: np.ndarray, digital_of) -> tuple[dict, tuple[list, list]]:
-    """Summary per margin and the report table; ``digital_of(c)`` gives a controller's sampling."""
+def tradeoff(problem, config, plant, x0: np.ndarray, digital_of, stage_plan=None) -> tuple[dict, tuple[list, list]]:
+    """Summary per margin and the report table; ``digital_of(c)`` gives a controller's sampling.
+    ``stage_plan``: the optimal stage's plan when it was solved with the full limits; margin 0
+    is then that plan, not a second solve of the same problem."""
 
     spec = problem.spec.stages.optimal.margin_tradeoff
     by_name = {c.name: c for c in problem.spec.stages.track.controllers}
@@ -38,10 +40,12 @@ def tradeoff(problem, config, plant, x0: np.ndarray, digital_of) -> tuple[dict, 
     gains = gains_for(c, n)
     out, rows = [], []
     for m in spec.margins:
-        lim_m = limits * (1.0 - m) if m else limits
-        sol = TimeOptimal(robot, lim_m, problem.x0, problem.xf, config.optimal, config.simulate,
-                          cubic=False).solve(problem.q0, problem.qf)
-        plan = plan_of(sol)
+        if m == 0 and stage_plan is not None:
+            plan = stage_plan
+        else:
+            lim_m = limits * (1.0 - m) if m else limits
+            plan = plan_of(TimeOptimal(robot, lim_m, problem.x0, problem.xf, config.optimal, config.simulate,
+                                       cubic=False).solve(problem.q0, problem.qf))
         traj = run_law(plant, robot, plan, law=c.law, x0=x0, sim=config.simulate, label=f"{c.name}, margin {m:g}",
                        gains=gains, limits=limits, saturate=c.saturate, digital=digital_of(c),
                        **velocity_rows(c, problem.velocity_limits))

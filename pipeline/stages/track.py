@@ -98,7 +98,7 @@ def run(problem, inputs: dict, config) -> StageResult:
     if opt is not None and opt.margin_tradeoff is not None:
         try:
             summary["margin_tradeoff"], tables["torque margin trade-off (plan re-solved per margin)"] = tradeoff(
-                problem, config, plant, x0, _digital)
+                problem, config, plant, x0, _digital, stage_plan=None if opt.torque_margin else pl)
         except (SolverError, ValueError) as exc:
             failures.append(f"margin trade-off: {exc}")
     if timing:
