@@ -192,3 +192,15 @@ def test_velocity_row_keys_belong_to_law_qp():
                                               "velocity_horizon": 0.01}]
     with pytest.raises(InputError, match=r"controllers\[0\].*settings of law 'qp'"):
         pipeline.load(doc)
+
+
+def test_velocity_horizon_outside_its_range_is_refused():
+    """A horizon of 1e-300 s would overflow (v - qd) / h into non-finite OSQP bounds: refused by name."""
+    import pipeline
+    from pipeline.spec.faults import InputError
+
+    doc = pipeline.load("exercise_08").spec.model_dump(mode="json", exclude_none=True)
+    doc["stages"]["track"]["controllers"] = [{"name": "qp", "law": "qp", "omega": 20, "xi": 1,
+                                              "velocity_horizon": 1e-300}]
+    with pytest.raises(InputError, match=r"controllers\[0\]\.velocity_horizon: must be >= 1e-06"):
+        pipeline.load(doc)

@@ -43,6 +43,7 @@ from pipeline.spec.faults import SolverError
 
 # OSQP's own polishing prints to stdout (C printf) when it finds no active bound; the active set is
 # therefore polished here instead (``_polish``), with the same effect
+OSQP_INFTY = 1e30  # osqp's OSQP_INFTY: bounds at or beyond it are treated as absent
 SETTINGS = dict(verbose=False, polishing=False, eps_abs=1e-10, eps_rel=1e-10, max_iter=10000, warm_starting=True)
 
 
@@ -247,7 +248,9 @@ class RowQP:
         n = self.n
         M = 0.5 * (M + M.T)
         Px = self._pattern.values(M)
-        l, u = np.concatenate([-self.limits, lo]), np.concatenate([self.limits, hi])
+        # OSQP's own infinity: a row bound beyond it (an overflow of (v - qd) / h) is no bound
+        l = np.concatenate([-self.limits, np.clip(lo, -OSQP_INFTY, OSQP_INFTY)])
+        u = np.concatenate([self.limits, np.clip(hi, -OSQP_INFTY, OSQP_INFTY)])
         tic = time.perf_counter()
         if self._prob is None:
             self._prob = osqp.OSQP()
@@ -267,8 +270,8 @@ class RowQP:
         A = np.vstack([np.eye(n), C])
         Ax = A @ x
         for rel in (1e-7, 1e-5):  # rows OSQP's x reaches to its tolerance, then a looser guess
-            scale = np.maximum(1.0, np.abs(u)) * rel
-            side = (Ax >= u - np.where(np.isfinite(u), scale, 0)).astype(float) - (Ax <= l + np.where(np.isfinite(l), scale, 0))
+            side = ((Ax >= u - np.maximum(1.0, np.abs(u)) * rel).astype(float)
+                    - (Ax <= l + np.maximum(1.0, np.abs(l)) * rel))
             xp = _kkt_rows(M, r, A, l, u, side)
             if xp is not None:
                 return xp
@@ -292,8 +295,7 @@ def _kkt_rows(M, r, A, l, u, side) -> np.ndarray | None:
         if np.any(lam * side[S] < -1e-9 * max(1.0, float(np.abs(lam).max()))):
             return None
     Ax = A @ x
-    tol = 1e-10 * np.maximum(1.0, np.abs(np.where(np.isfinite(u), u, 0)))
-    if np.any(Ax > u + tol) or np.any(Ax < l - tol):
+    if np.any(Ax > u + 1e-10 * np.maximum(1.0, np.abs(u))) or np.any(Ax < l - 1e-10 * np.maximum(1.0, np.abs(l))):
         return None
     n = len(r)
     return np.minimum(np.maximum(x, l[:n]), u[:n])

@@ -141,8 +141,9 @@ class ControllerSpec(Strict):
     delay: Annotated[int, Field(ge=0)] = Field(0, description="whole samples between measurement and output")
     velocity_limits: bool = Field(True, description="law qp: keep each joint within robot.velocity_limits (rows of "
                                   "the QP that bind near them); ignored without velocity limits")
-    velocity_horizon: Annotated[Finite, Field(gt=0)] | None = Field(
-        None, description="s: law qp's velocity rows allow |qd + h qdd| <= v; default the sample period, else 0.005")
+    velocity_horizon: Annotated[Finite, Field(ge=1e-6, le=10.0)] | None = Field(
+        None, description="s, 1e-6..10: law qp's velocity rows allow |qd + h qdd| <= v; default the sample period, "
+                          "else 0.005")
 
     @model_validator(mode="after")
     def _gains(self):
