@@ -91,10 +91,11 @@ class DirectOCP:
     """
 
     def __init__(self, robot, limits, *, N: int, M: int, tol: float, max_iter: int, hessian: str = "limited-memory",
-                 max_wall_time: float = 30.0):
+                 max_wall_time: float = 30.0, state_bounds=None):
         n = robot.nq
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
         self.limits = np.asarray(limits, float)
+        self.state_lo, self.state_hi = _bounds(state_bounds, 2 * n)
         F = rk4_step(robot.fn.ode, self.nx, n, M).map(N)
         # scaled unknowns, so that IPOPT's tolerances are relative whatever the units and sizes:
         # T = Tref tau, X = xs * Xs, U = Qmax * Us, gaps divided by xs; (Tref, xs) are parameters
@@ -131,8 +132,8 @@ class DirectOCP:
         N, nx, n, lim = self.N, self.nx, self.n, self.limits
         xs = self.state_scale(x0, xf, T0)
         w0 = np.concatenate([[1.0], (X_guess / xs[None, :]).ravel(), (np.asarray(U_guess) / lim[None, :]).ravel()])
-        lbx = np.concatenate([[1e-3], -np.inf * np.ones(nx * (N + 1)), -np.ones(n * N)])
-        ubx = np.concatenate([[100.0], np.inf * np.ones(nx * (N + 1)), np.ones(n * N)])
+        lbx = np.concatenate([[1e-3], np.tile(self.state_lo / xs, N + 1), -np.ones(n * N)])
+        ubx = np.concatenate([[100.0], np.tile(self.state_hi / xs, N + 1), np.ones(n * N)])
         lbx[1:1 + nx] = ubx[1:1 + nx] = np.asarray(x0) / xs            # X[:, 0] = x0
         lbx[1 + N * nx:1 + (N + 1) * nx] = ubx[1 + N * nx:1 + (N + 1) * nx] = np.asarray(xf) / xs  # X[:, N] = xf
         tic = time.perf_counter()
@@ -164,10 +165,12 @@ class CollocationOCP:
     refinement makes T and the switches exact). Exact Hessian: 24 IPOPT iterations instead of 60.
     Same interface and result as DirectOCP."""
 
-    def __init__(self, robot, limits, *, N: int, tol: float, max_iter: int, max_wall_time: float = 30.0, **_):
+    def __init__(self, robot, limits, *, N: int, tol: float, max_iter: int, max_wall_time: float = 30.0,
+                 state_bounds=None, **_):
         n = robot.nq
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
         self.limits = np.asarray(limits, float)
+        self.state_lo, self.state_hi = _bounds(state_bounds, 2 * n)
         qk, vk, q1, v1, aL, aR, u = (ca.SX.sym(s, n) for s in ("qk", "vk", "q1", "v1", "aL", "aR", "u"))
         ID = robot.fn.id
         if hasattr(robot, "inverse_dynamics_sx"):  # a chain: one RNEA pass
@@ -210,6 +213,9 @@ class CollocationOCP:
         lbx[0], ubx[0] = 1e-3, 100.0
         iQ, iV, iU = 1, 1 + n * (N + 1), 1 + 2 * n * (N + 1) + 2 * n * N
         lbx[iU:], ubx[iU:] = -1.0, 1.0
+        lo, hi = self.state_lo, self.state_hi
+        lbx[iQ:iV], ubx[iQ:iV] = np.tile(lo[:n] / qs, N + 1), np.tile(hi[:n] / qs, N + 1)
+        lbx[iV:iV + n * (N + 1)], ubx[iV:iV + n * (N + 1)] = np.tile(lo[n:] / vs, N + 1), np.tile(hi[n:] / vs, N + 1)
         for i0, vals in ((iQ, np.asarray(x0)[:n] / qs), (iQ + n * N, np.asarray(xf)[:n] / qs),
                          (iV, np.asarray(x0)[n:] / vs), (iV + n * N, np.asarray(xf)[n:] / vs)):
             lbx[i0:i0 + n] = ubx[i0:i0 + n] = vals
@@ -229,12 +235,23 @@ class CollocationOCP:
 
 
 def direct_ocp(robot, limits, *, transcription: str, N: int, M: int, tol: float, max_iter: int, hessian: str,
-               max_wall_time: float):
+               max_wall_time: float, state_bounds=None):
     """The direct OCP of ``optimal.transcription``: 'shooting' (RK4 multiple shooting),
-    'collocation' (inverse dynamics), or 'auto' (collocation from 4 joints on)."""
+    'collocation' (inverse dynamics), or 'auto' (collocation from 4 joints on). ``state_bounds``
+    (lower, upper), each (2n,) with +-inf where free, bound the states at every grid node."""
     if transcription == "collocation" or (transcription == "auto" and robot.nq >= 4):
-        return CollocationOCP(robot, limits, N=N, tol=tol, max_iter=max_iter, max_wall_time=max_wall_time)
-    return DirectOCP(robot, limits, N=N, M=M, tol=tol, max_iter=max_iter, hessian=hessian, max_wall_time=max_wall_time)
+        return CollocationOCP(robot, limits, N=N, tol=tol, max_iter=max_iter, max_wall_time=max_wall_time,
+                              state_bounds=state_bounds)
+    return DirectOCP(robot, limits, N=N, M=M, tol=tol, max_iter=max_iter, hessian=hessian, max_wall_time=max_wall_time,
+                     state_bounds=state_bounds)
+
+
+def _bounds(state_bounds, nx: int) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) state bounds of the grid nodes, unbounded by default."""
+    if state_bounds is None:
+        return np.full(nx, -np.inf), np.full(nx, np.inf)
+    lo, hi = (np.asarray(b, float).reshape(nx) for b in state_bounds)
+    return lo, hi
 
 
 def cubic_state_guess(x0, xf, N: int, T0: float) -> np.ndarray:

@@ -12,6 +12,8 @@ import numpy as np
 
 from pipeline.control.laws import gains_for, velocity_rows
 from pipeline.optimal.solve import TimeOptimal, plan_of
+from pipeline.optimal.state_limited import StateLimitedOptimal
+from pipeline.sim.plan import Plan
 from pipeline.sim.runs import final_errors, run_law
 from pipeline.sim.trajectory import Trajectory, peak_abs_torque
 from pipeline.util.jsonify import per_joint
@@ -43,9 +45,7 @@ def tradeoff(problem, config, plant, x0: np.ndarray, digital_of, stage_plan=None
         if m == 0 and stage_plan is not None:
             plan = stage_plan
         else:
-            lim_m = limits * (1.0 - m) if m else limits
-            plan = plan_of(TimeOptimal(robot, lim_m, problem.x0, problem.xf, config.optimal, config.simulate,
-                                       cubic=False).solve(problem.q0, problem.qf))
+            plan = _plan(problem, config, limits * (1.0 - m) if m else limits)
         traj = run_law(plant, robot, plan, law=c.law, x0=x0, sim=config.simulate, label=f"{c.name}, margin {m:g}",
                        gains=gains, limits=limits, saturate=c.saturate, digital=digital_of(c),
                        **velocity_rows(c, problem.velocity_limits))
@@ -57,6 +57,16 @@ def tradeoff(problem, config, plant, x0: np.ndarray, digital_of, stage_plan=None
                      _fmt(entry["peak_torque"]), _fmt(entry["time_at_limit_s"])])
     head = ["margin", "T [s]", f"e(T) {c.name}", f"ed(T) {c.name}", "peak |Q|", "time at the limit [s]"]
     return {"controller": c.name, "rows": out}, (head, rows)
+
+
+def _plan(problem, config, limits) -> Plan:
+    """The time-optimal plan with these torque limits (and the robot's state limits, as the stage plans)."""
+    vel, pos = problem.velocity_limits, problem.position_limits
+    if problem.spec.stages.optimal.state_limits and (vel is not None or pos is not None):
+        return StateLimitedOptimal(problem.robot, limits, problem.x0, problem.xf, vel, pos, config.optimal,
+                                   config.simulate).solve().plan()
+    return plan_of(TimeOptimal(problem.robot, limits, problem.x0, problem.xf, config.optimal, config.simulate,
+                               cubic=False).solve(problem.q0, problem.qf))
 
 
 def _fmt(v) -> str:

@@ -64,6 +64,20 @@ def reference_from_schedule(model, schedule, x0) -> ReferenceModel:
                           np.asarray(schedule.breaks, float))
 
 
+def reference_from_modes(model, breaks, params, x0, mixed) -> ReferenceModel:
+    """Plan of a schedule with state arcs (optimal.arcs): piece k holds p_k = [Q_given; s], the
+    joints with s_i = 1 at the given torque, the others at qdd_i = 0; ``mixed(x, p) -> [xdot; Q]``."""
+    n = model.nq
+
+    def build(t, z, p):
+        out = mixed(z, p)
+        return out[:2 * n], z[:n], z[n:], out[n:2 * n], out[2 * n:]
+
+    ode, des, ff = _funcs(n, 2 * n, 2 * n, build)
+    return ReferenceModel(2 * n, np.asarray(x0, float), ode, des, ff, np.asarray(params, float),
+                          np.asarray(breaks, float))
+
+
 def reference_from_cubic(model, q0, qf, T) -> ReferenceModel:
     """q0 + (qf - q0)(3 s^2 - 2 s^3), s = t/T, with its inverse-dynamics feedforward."""
     n = model.nq

@@ -88,6 +88,8 @@ class OptimalSpec(Strict):
     torque_margin: Annotated[float, Field(ge=0, lt=1)] = Field(
         0.0, description="plan with (1 - margin) x torque limits; the controllers keep the full limits")
     margin_tradeoff: MarginTradeoffSpec | None = None
+    state_limits: bool = Field(True, description="plan within robot.velocity_limits / position_limits when the "
+                                                 "robot has them (false: torque limits only)")
 
 
 class SetpointSpec(Strict):

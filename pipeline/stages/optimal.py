@@ -12,6 +12,7 @@ import numpy as np
 
 from pipeline.optimal.cubic import cubic_dense
 from pipeline.optimal.solve import OptimalFailed, OptimalSolution, TimeOptimal, pattern, plan_of, verdict
+from pipeline.stages.optimal_state import has_state_limits, run_state_limited
 from pipeline.sim.trajectory import from_dense
 from pipeline.stages.result import OptimalResult, StageResult
 from pipeline.util.jsonify import per_joint
@@ -101,6 +102,8 @@ def run(problem, inputs: dict, config, progress=None) -> StageResult:
     spec, cfg, sim = problem.spec.stages.optimal, config.optimal, config.simulate
     robot, n = problem.robot, problem.robot.nq
     limits = problem.limits * (1.0 - spec.torque_margin) if spec.torque_margin else problem.limits
+    if has_state_limits(problem):
+        return run_state_limited(problem, limits, config, progress, tic)
     solver = TimeOptimal(robot, limits, problem.x0, problem.xf, cfg, sim, cubic=spec.cubic, progress=progress)
     try:
         sol = solver.solve(problem.q0, problem.qf)

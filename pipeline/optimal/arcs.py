@@ -1,0 +1,402 @@
+"""Time-optimal motion with velocity and position limits: arcs on the limits besides bang-bang arcs.
+
+With |qd_i| <= v_i and lo_i <= q_i <= hi_i besides |Q_i| <= Qmax_i, the optimum has arcs where a
+joint rides a state limit. On such an arc qdd_i = 0 (constant speed on a velocity limit; at rest
+on a position limit), and the joint's torque follows from the dynamics. Each phase j of a
+structure holds one mode per joint:
+
+    +1 / -1   torque at +Qmax / -Qmax (given),
+    +2 / -2   on the velocity limit +v / -v (qdd = 0, torque from the dynamics),
+    +3 / -3   on the upper / lower position limit (qd = qdd = 0, torque from the dynamics).
+
+On a phase the accelerations of the torque-given joints B follow from the others' qdd_A = 0:
+D_BB qdd_B = Q_B - b_B with b = H + G, and Q_A = D_AB qdd_B + b_A; written with the mask s
+(1 on B): (S D S + I - S) qdd = S (Q - b), one linear solve for any mode.
+
+Detection reads the modes off a direct solution whose grid nodes are bounded by the limits
+(optimal.direct, ``state_bounds``); refinement solves the multi-phase problem on the phase
+durations, min sum(tau) subject to the goal, the entry conditions of every state arc (qd_i = +-v_i
+on a velocity arc; q_i at the limit and qd_i = 0 on a position arc) and the limits at every
+phase boundary, each phase integrated by RK6, so junction times are exact to integrator
+tolerance. Its KKT residual is part of the certificate (optimal.state_limited).
+"""
+
+from __future__ import annotations
+
+import time
+import weakref
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from pipeline.optimal.bangbang import _phase_steps
+from pipeline.optimal.direct import DirectSolution, rk_step
+
+LABELS = {1: "+max", -1: "-max", 2: "on +v limit", -2: "on -v limit", 3: "on upper q limit",
+          -3: "on lower q limit", 0: "interior"}
+
+
+@dataclass(frozen=True)
+class ArcStructure:
+    """Modes per phase (``modes`` (J, n) ints, module docstring) and phase durations (J,) s;
+    ``refinable`` False if an interior (singular or constraint-free) arc was found."""
+
+    modes: np.ndarray
+    durations: np.ndarray
+    refinable: bool
+    message: str = ""
+
+    @property
+    def breaks(self) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(self.durations)])
+
+    @property
+    def has_state_arcs(self) -> bool:
+        return bool(np.any(np.abs(self.modes) >= 2))
+
+    def junction_times(self) -> list[list[float]]:
+        """Per joint, the instants where its mode changes (switches and arc junctions)."""
+        t = self.breaks
+        return [[float(t[j + 1]) for j in range(len(self.modes) - 1) if self.modes[j + 1, i] != self.modes[j, i]]
+                for i in range(self.modes.shape[1])]
+
+    def arcs(self) -> list[list[tuple[str, float, float]]]:
+        """Per joint, its sequence of arcs (label, start, end)."""
+        t, out = self.breaks, []
+        for i in range(self.modes.shape[1]):
+            seq: list[tuple[str, float, float]] = []
+            for j, m in enumerate(self.modes[:, i]):
+                if seq and seq[-1][0] == LABELS[int(m)]:
+                    seq[-1] = (seq[-1][0], seq[-1][1], float(t[j + 1]))
+                else:
+                    seq.append((LABELS[int(m)], float(t[j]), float(t[j + 1])))
+            out.append(seq)
+        return out
+
+    def pattern(self) -> str:
+        """'+ v - / + -': each joint's arc sequence (v, V: on the +/- velocity limit; p, P: upper/lower q)."""
+        sym = {1: "+", -1: "-", 2: "v", -2: "V", 3: "p", -3: "P", 0: "?"}
+        out = []
+        for i in range(self.modes.shape[1]):
+            m = self.modes[:, i]
+            seq = [m[0]] + [b for a, b in zip(m[:-1], m[1:]) if b != a]
+            out.append("".join(sym[int(v)] for v in seq))
+        return "/".join(out)
+
+
+def _flags(direct: DirectSolution, vel, pos, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per node and joint: +1/-1 at the upper/lower velocity limit, and +1/-1 at the position limits."""
+    n = direct.U.shape[1]
+    q, qd = direct.X[:, :n], direct.X[:, n:]
+    fv, fp = np.zeros(q.shape, int), np.zeros(q.shape, int)
+    if vel is not None:
+        v = np.asarray(vel, float)[None, :]
+        fv = np.where(qd >= v * (1 - tol), 1, np.where(qd <= -v * (1 - tol), -1, 0))
+    if pos is not None:
+        lo, hi = np.asarray(pos, float)[:, 0], np.asarray(pos, float)[:, 1]
+        span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)[None, :]
+        fp = np.where(q >= hi[None, :] - tol * span, 1, np.where(q <= lo[None, :] + tol * span, -1, 0))
+    return fv, fp
+
+
+def _runs(cls: np.ndarray) -> list[tuple[int, int, int]]:
+    out, k = [], 0
+    while k < len(cls):
+        j = k
+        while j < len(cls) and cls[j] == cls[k]:
+            j += 1
+        out.append((int(cls[k]), k, j))
+        k = j
+    return out
+
+
+def _joint_events(s, cls, h: float, T: float, sat_tol: float, max_transition: int, name: str):
+    """(first mode, [(time, new mode)], problems) of one joint from its interval classes ``cls``
+    (+-1 bang, +-2 / +-3 state arc, 0 interior) and scaled torques ``s``."""
+    N = len(cls)
+    runs = _runs(cls)
+    known = [r for r in runs if r[0] != 0]
+    if not known:
+        return 1, [], [f"{name}: never at a limit"]
+    first, events, problems = known[0][0], [], []
+    for r, (c, a, b) in enumerate(runs):
+        if c != 0:
+            if r > 0 and runs[r - 1][0] != 0:  # a change exactly on a grid node
+                events.append((a * h, c))
+            continue
+        L, t0, span = b - a, a * h, (b - a) * h
+        before = runs[r - 1][0] if r > 0 else None
+        after = runs[r + 1][0] if r + 1 < len(runs) else None
+        bangs = before in (1, -1) and after in (1, -1)
+        smeared = (bangs and before != after and L <= N // 4
+                   and bool(np.all(np.diff(np.r_[before, s[a:b], after]) * (after - before) >= -sat_tol)))
+        if L > max_transition and not smeared:
+            problems.append(f"{name}: interior arc over {L} intervals (t = {t0:.4g} ... {t0 + span:.4g} s)")
+            continue
+        mean = float(np.mean(s[a:b]))
+        if bangs and before != after:  # one switch, placed where the torque integral matches
+            events.append((t0 + (mean - after) / (before - after) * span, after))
+        elif before is not None and after is not None and before != after:
+            events.append((t0 + span / 2, after))  # the entry to or exit from a state arc
+        elif (before or after) in (1, -1):  # a short pulse of the opposite sign
+            b0 = before if before is not None else after
+            w = span * (b0 - mean) / (2 * b0)
+            if w <= 1e-12 * T:
+                continue
+            if before is None:
+                first = -b0
+                events.append((t0 + w, b0))
+            elif after is None:
+                events.append((t0 + span - w, -b0))
+            else:
+                c_ = t0 + span / 2
+                events += [(c_ - w / 2, -b0), (c_ + w / 2, b0)]
+    return first, events, problems
+
+
+def detect_arcs(direct: DirectSolution, limits, vel, pos, *, sat_tol: float, max_transition: int,
+                state_tol: float = 1e-4) -> ArcStructure:
+    """Read the modes off a state-bounded direct solution: an interval whose two nodes sit on a
+    velocity (position) limit is on that limit; the others are classified by their torque as
+    optimal.bangbang.detect does; a short interior run between two classes is one junction."""
+    U = direct.U / np.asarray(limits, float)[None, :]
+    N, n = U.shape
+    h = direct.T / N
+    fv, fp = _flags(direct, vel, pos, state_tol)
+    events: list[tuple[float, int, int]] = []
+    first = np.zeros(n, int)
+    problems: list[str] = []
+    for i in range(n):
+        s = U[:, i]
+        cls = np.where(s > 1 - sat_tol, 1, np.where(s < -1 + sat_tol, -1, 0))
+        for f, code in ((fv[:, i], 2), (fp[:, i], 3)):
+            both = (f[:-1] == f[1:]) & (f[:-1] != 0)
+            cls = np.where(both, code * f[:-1], cls)
+        first[i], ev, pr = _joint_events(s, cls, h, direct.T, sat_tol, max_transition, f"joint {i + 1}")
+        events += [(t, i, m) for t, m in ev]
+        problems += pr
+    events.sort()
+    times, modes = [0.0], [first.copy()]
+    for t, i, m in events:
+        nxt = modes[-1].copy()
+        nxt[i] = m
+        times.append(t)
+        modes.append(nxt)
+    times.append(direct.T)
+    return ArcStructure(np.array(modes), np.maximum(np.diff(times), 0.0), not problems, "; ".join(problems))
+
+
+# ---- phase dynamics --------------------------------------------------------------------------
+_MIXED: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def mixed_dynamics(robot) -> ca.Function:
+    """``f(x, p) -> [xdot; Q]`` with p = [Q_given (n); s (n)]: joints with s_i = 1 get the given
+    torque, the others qdd_i = 0 (module docstring); Q is the torque of every joint. Cached per model."""
+    cache = _MIXED.setdefault(robot, {})
+    if "f" not in cache:
+        n = robot.nq
+        x, p = ca.SX.sym("x", 2 * n), ca.SX.sym("p", 2 * n)
+        q, qd, u, s = x[:n], x[n:], p[:n], p[n:]
+        D = robot.fn.D(q)
+        b = robot.fn.id(q, qd, ca.SX.zeros(n))
+        S = ca.diag(s)
+        qdd = ca.solve(S @ D @ S + ca.diag(1 - s), s * (u - b))
+        cache["f"] = ca.Function("mixed", [x, p], [ca.vertcat(qd, qdd, D @ qdd + b)])
+    return cache["f"]
+
+
+def phase_params(modes: np.ndarray, limits) -> np.ndarray:
+    """p = [Q_given; s] of every phase (J, 2n)."""
+    lim = np.asarray(limits, float)[None, :]
+    given = (np.abs(modes) == 1).astype(float)
+    return np.hstack([np.where(given > 0, np.sign(modes) * lim, 0.0), given])
+
+
+def _phase_fn(robot, steps: int) -> ca.Function:
+    cache = _MIXED.setdefault(robot, {})
+    if steps not in cache:
+        n = robot.nq
+        f = mixed_dynamics(robot)
+        x, p = ca.SX.sym("x", 2 * n), ca.SX.sym("p", 2 * n)
+        ode = ca.Function("ode", [x, p], [f(x, p)[:2 * n]])
+        step = rk_step(ode, 2 * n, 2 * n, 1, "rk6")
+        xm, pm, tau = ca.MX.sym("x", 2 * n), ca.MX.sym("p", 2 * n), ca.MX.sym("tau")
+        cache[steps] = ca.Function("phase", [xm, pm, tau],
+                                   [step.fold(steps)(xm, ca.repmat(pm, 1, steps), ca.repmat(tau / steps, 1, steps))])
+    return cache[steps]
+
+
+@dataclass(frozen=True)
+class ArcRefined:
+    """The refined multi-phase optimum: structure with exact durations, the scaled residual of
+    the goal and entry conditions, the KKT stationarity residual (inf-norm, scaled), solver facts."""
+
+    structure: ArcStructure
+    T: float
+    residual: float
+    kkt_residual: float
+    iterations: int
+    status: str
+    wall_time: float
+    success: bool
+    dropped: list = field(default_factory=list)
+
+
+def _entry_conditions(modes, vel, pos, n: int):
+    """[(phase j, kind, joint i, target)] of every state arc entered at phase j >= 1."""
+    out = []
+    for j in range(1, len(modes)):
+        for i in range(n):
+            m = int(modes[j, i])
+            if abs(m) < 2 or m == modes[j - 1, i]:
+                continue
+            if abs(m) == 2:
+                out.append((j, "qd", i, float(np.sign(m) * vel[i])))
+            else:
+                out.append((j, "q", i, float(pos[i][1] if m > 0 else pos[i][0])))
+                out.append((j, "qd", i, 0.0))
+    return out
+
+
+def merge_modes(modes: np.ndarray, durations: np.ndarray, rel: float) -> tuple[ArcStructure, list[int]]:
+    """Phases shorter than ``rel`` x the total removed, equal neighbours merged."""
+    keep = durations > rel * max(float(durations.sum()), 1e-300)
+    md, du = modes[keep], durations[keep]
+    ms, ds = [md[0]], [du[0]]
+    for m_, d_ in zip(md[1:], du[1:]):
+        if np.array_equal(m_, ms[-1]):
+            ds[-1] += d_
+        else:
+            ms.append(m_)
+            ds.append(d_)
+    return ArcStructure(np.array(ms), np.array(ds), True), [int(j) for j in np.where(~keep)[0]]
+
+
+def refine_arcs(robot, x0, xf, limits, vel, pos, guess: ArcStructure, *, steps: int, tol: float,
+                max_step: float, x_scale, max_wall_time: float = 30.0) -> ArcRefined:
+    """min sum(tau) over the phase durations (module docstring) by IPOPT; collapsed phases are
+    removed and the problem solved once more on what is left."""
+    tic = time.perf_counter()
+    structure, dropped, out = guess, [], None
+    for _ in range(3):
+        out = _solve_phases(robot, x0, xf, limits, vel, pos, structure, steps, tol, max_step, x_scale, max_wall_time)
+        merged, gone = merge_modes(structure.modes, out.structure.durations, 1e-9)
+        if not gone or not out.success:
+            break
+        dropped += gone
+        structure = merged
+    assert out is not None
+    return ArcRefined(out.structure, out.T, out.residual, out.kkt_residual, out.iterations, out.status,
+                      time.perf_counter() - tic, out.success, dropped)
+
+
+def _phase_problem(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, max_step, xs):
+    """CasADi functions of the scaled durations sigma (tau = T0 sigma): (eq, eq Jacobian, ineq,
+    ineq Jacobian, ineq lower, ineq upper, T0) of the multi-phase problem (module docstring)."""
+    n, J = robot.nq, len(guess.durations)
+    qs, vs = xs[:n], xs[n:]
+    limits = np.asarray(limits, float)
+    P = phase_params(guess.modes, limits)
+    T0 = max(float(np.sum(guess.durations)), 1e-300)
+    phase_steps = _phase_steps(guess.durations, steps, max_step)
+    f = mixed_dynamics(robot)
+    sigma = ca.MX.sym("sigma", J)
+    x = ca.DM(np.asarray(x0, float))
+    starts, ends = [], []
+    for j in range(J):
+        starts.append(x)
+        x = _phase_fn(robot, phase_steps[j])(x, ca.DM(P[j]), T0 * sigma[j])
+        ends.append(x)
+    eq = [(x - ca.DM(np.asarray(xf, float))) / ca.DM(xs)]
+    for j, kind, i, target in _entry_conditions(guess.modes, vel, pos, n):
+        xj = starts[j]
+        eq.append((xj[i] - target) / qs[i] if kind == "q" else (xj[n + i] - target) / vs[i])
+    ineq, lo, hi = [], [], []
+    for j in range(J):  # the limits at every phase end, the arc torques at both ends of an arc
+        arc = np.where(np.abs(guess.modes[j]) >= 2)[0]
+        for k, xj in enumerate((starts[j], ends[j])):
+            if k == 1 or j == 0:
+                if vel is not None:
+                    ineq.append(xj[n:] / ca.DM(vel))
+                    lo += [-1.0] * n
+                    hi += [1.0] * n
+                if pos is not None:
+                    span = np.maximum(np.asarray(pos, float)[:, 1] - np.asarray(pos, float)[:, 0], 1e-12)
+                    ineq.append(xj[:n] / ca.DM(span))
+                    lo += [float(pos[i][0] / span[i]) for i in range(n)]
+                    hi += [float(pos[i][1] / span[i]) for i in range(n)]
+            if len(arc):
+                Qj = f(xj, ca.DM(P[j]))[2 * n:]
+                ineq.append(ca.vertcat(*[Qj[int(i)] / limits[i] for i in arc]))
+                lo += [-1.0] * len(arc)
+                hi += [1.0] * len(arc)
+    ge, gi = ca.vertcat(*eq), ca.vertcat(*ineq) if ineq else ca.MX(0, 1)
+    fe = ca.Function("arc_eq", [sigma], [ge, ca.jacobian(ge, sigma)])
+    fi = ca.Function("arc_ineq", [sigma], [gi, ca.jacobian(gi, sigma)])
+    return fe, fi, np.array(lo), np.array(hi), T0
+
+
+def kkt_residual(grad, Ae, Ai, gi, lo, hi, z, active_tol: float = 1e-8) -> tuple[float, float]:
+    """(stationarity residual, most negative multiplier) of min f s.t. eq, lo <= gi <= hi, z >= 0
+    at z: the multipliers of the equalities and of the active inequalities and bounds fitted by
+    least squares to grad f + A^T lambda = 0 (signed so that each must be >= 0 on its active side)."""
+    rows, signed = [Ae], []
+    for k in range(len(gi)):
+        if gi[k] >= hi[k] - active_tol:
+            rows.append(Ai[k:k + 1])          # g <= hi active: -lambda (dg) ... lambda >= 0 pushes down
+            signed.append(1.0)
+        elif gi[k] <= lo[k] + active_tol:
+            rows.append(-Ai[k:k + 1])
+            signed.append(1.0)
+    for j in np.where(z <= active_tol)[0]:
+        e = np.zeros((1, len(z)))
+        e[0, j] = -1.0
+        rows.append(e)
+        signed.append(1.0)
+    A = np.vstack(rows)
+    lam = np.linalg.lstsq(A.T, -grad, rcond=None)[0]
+    res = float(np.max(np.abs(grad + A.T @ lam)))
+    ineq = lam[Ae.shape[0]:]
+    return res, float(np.min(ineq, initial=0.0))
+
+
+def _solve_phases(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, tol, max_step, x_scale,
+                  max_wall_time) -> ArcRefined:
+    """SLSQP (scipy) on the scaled durations with CasADi's exact Jacobians of the RK6 maps, then
+    the KKT conditions checked independently of the solver (kkt_residual)."""
+    from scipy.optimize import minimize
+
+    xs = np.asarray(x_scale, float)
+    fe, fi, lo, hi, T0 = _phase_problem(robot, x0, xf, limits, vel, pos, guess, steps, max_step, xs)
+    deadline = time.monotonic() + max_wall_time
+
+    def ev(fn, z, k):
+        if time.monotonic() > deadline:
+            raise TimeoutError
+        out = fn(np.maximum(z, 0.0))
+        return np.array(out[k]).reshape(-1) if k == 0 else np.array(out[k])
+
+    cons = [{"type": "eq", "fun": lambda z: ev(fe, z, 0), "jac": lambda z: ev(fe, z, 1)}]
+    if len(lo):
+        cons += [{"type": "ineq", "fun": lambda z: np.r_[ev(fi, z, 0) - lo, hi - ev(fi, z, 0)],
+                  "jac": lambda z: np.vstack([ev(fi, z, 1), -ev(fi, z, 1)])}]
+    tic = time.perf_counter()
+    z0 = guess.durations / T0
+    try:
+        r = minimize(lambda z: float(np.sum(z)), z0, jac=lambda z: np.ones_like(z), method="SLSQP",
+                     bounds=[(0.0, None)] * len(z0), constraints=cons, options={"ftol": max(tol, 1e-15), "maxiter": 300})
+        z, status, iters = np.maximum(r.x, 0.0), f"SLSQP: {r.message}", int(r.nit)
+    except TimeoutError:
+        z, status, iters = z0, "SLSQP stopped: out of its wall time (optimal.max_wall_time)", -1
+    wall = time.perf_counter() - tic
+    ge, Ae = (np.array(v) for v in fe(z))
+    gi, Ai = (np.array(v) for v in fi(z))
+    ge, gi = ge.reshape(-1), gi.reshape(-1)
+    res = max(float(np.max(np.abs(ge))), float(np.max(np.maximum(lo - gi, gi - hi), initial=0.0)))
+    kkt, lam_min = kkt_residual(np.ones(len(z)), Ae, Ai, gi, lo, hi, z)
+    d = z * T0
+    ok = iters >= 0 and res < 1e-8 and kkt < 1e-6 and lam_min > -1e-6
+    return ArcRefined(ArcStructure(guess.modes.copy(), d, True), float(d.sum()), res, kkt,
+                      iters, status, wall, ok)

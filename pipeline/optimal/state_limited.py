@@ -1,0 +1,250 @@
+"""The time-optimal motion within torque, velocity and position limits, as named steps.
+
+1. ``multistart``: the direct OCP with every grid node bounded by the state limits, from the
+   same initial guesses as the torque-limited search (optimal.direct), exact Hessian;
+2. ``finer``: the best start re-solved on ``fallback_grid`` intervals (a state arc's entry and exit
+   take one interval each: a coarse grid blurs them into interior runs);
+3. ``refine``: the arc structure read off the finer grid (optimal.arcs.detect_arcs) and refined on
+   its phase durations (optimal.arcs.refine_arcs); a structure with interior (singular or
+   constraint-free) arcs is never forced: the finer direct solution is the answer, with its grid
+   error estimated from the two grids;
+4. ``plan``: the schedule integrated on the nominal model (CVODES, restarted at every junction);
+5. ``certificate``: the multi-phase problem's KKT conditions (checked apart from the solver),
+   every limit along the plan (junction instants included), the goal, and the gap to the finer
+   direct solution within its grid error. ``verified`` only when all hold.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
+from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, time_estimate
+from pipeline.optimal.solve import OptimalFailed, PlanCandidate
+from pipeline.sim.casadi_backend import reference_from_modes, reference_from_schedule
+from pipeline.sim.plan import Plan
+from pipeline.sim.runs import run_law
+from pipeline.sim.trajectory import TorqueSchedule, Trajectory
+from pipeline.spec.faults import SolverError
+from pipeline.util.parallel import available_workers, fork_map
+
+LIMIT_TOL = 1e-6  # relative: a plan sample beyond a limit by more than this fails the certificate
+
+
+def state_bounds(n: int, vel, pos) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) bounds of the state [q; qd] from the limits (+-inf where there is none)."""
+    lo, hi = np.full(2 * n, -np.inf), np.full(2 * n, np.inf)
+    if pos is not None:
+        lo[:n], hi[:n] = np.asarray(pos, float)[:, 0], np.asarray(pos, float)[:, 1]
+    if vel is not None:
+        lo[n:], hi[n:] = -np.asarray(vel, float), np.asarray(vel, float)
+    return lo, hi
+
+
+class ModeSchedule:
+    """``schedule(t, piece) -> Q``: the given torques of a mode plan, and on the state arcs the
+    torque of the nominal plan there (inverse dynamics of its dense solution): what an open-loop
+    replay applies."""
+
+    def __init__(self, robot, breaks, params, trajectory: Trajectory):
+        self.robot, self.breaks, self.params, self.trajectory = robot, np.asarray(breaks), np.asarray(params), trajectory
+        self.n = robot.nq
+
+    def piece(self, t: float) -> int:
+        k = int(np.searchsorted(self.breaks, t, side="right") - 1)
+        return min(max(k, 0), len(self.params) - 1)
+
+    def __call__(self, t: float, piece: int | None = None) -> np.ndarray:
+        k = self.piece(t) if piece is None else piece
+        u, s = self.params[k, :self.n], self.params[k, self.n:]
+        if s.all() or self.trajectory.dense is None:
+            return u.copy()
+        q, qd, qdd = self.trajectory.dense(t, k)
+        return np.where(s > 0, u, self.robot.inverse_dynamics(q, qd, qdd))
+
+
+@dataclass
+class StateLimitedSolution:
+    """What ``StateLimitedOptimal.solve`` found."""
+
+    candidate: PlanCandidate
+    coarse: DirectSolution
+    fine: DirectSolution
+    structure: ArcStructure
+    refined: ArcRefined | None
+    certificate: dict
+    starts: list[dict]
+    notes: list[str] = field(default_factory=list)
+    clock: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def verdict(self) -> str:
+        if self.refined is None:
+            return (f"direct grid solution (N={len(self.fine.U)}) within the state limits: "
+                    "structure not refined, junction times not defined")
+        kind = "with arcs on the state limits" if self.refined.structure.has_state_arcs else "bang-bang"
+        return f"{kind}, " + ("KKT and direct-gap certificate verified" if self.certificate["verified"]
+                              else "certificate NOT verified")
+
+    def plan(self) -> Plan:
+        c = self.candidate
+        return Plan(c.trajectory, c.schedule, c.reference, tuple(tuple(s) for s in c.switches), self.verdict, c.method)
+
+
+class StateLimitedOptimal:
+    """One time-optimal problem with state limits (same parameters as optimal.solve.TimeOptimal,
+    plus ``vel`` (n,) or None and ``pos`` (n, 2) or None)."""
+
+    def __init__(self, robot, limits, x0, xf, vel, pos, cfg, sim, progress: Callable[[str], None] | None = None):
+        self.robot, self.limits = robot, np.asarray(limits, float)
+        self.x0, self.xf = np.asarray(x0, float), np.asarray(xf, float)
+        self.vel = None if vel is None else np.asarray(vel, float)
+        self.pos = None if pos is None else np.asarray(pos, float)
+        self.cfg, self.sim = cfg, sim
+        self.say = progress or (lambda line: None)
+        self.n = robot.nq
+        self.bounds = state_bounds(self.n, self.vel, self.pos)
+        self.clock: dict[str, float] = {}
+        self._mark = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.clock[name] = self.clock.get(name, 0.0) + now - self._mark
+        self._mark = now
+
+    def _ocp(self, N: int, tol: float):
+        c = self.cfg
+        # exact Hessian: with the state bounds L-BFGS stalls (measured on exercise 8 with velocity
+        # limits: 300 iterations without converging, against 14-27 with the exact Hessian)
+        return direct_ocp(self.robot, self.limits, transcription=c.transcription, N=N, M=c.rk_steps, tol=tol,
+                          max_iter=c.max_iter, hessian="exact", max_wall_time=c.max_wall_time,
+                          state_bounds=self.bounds)
+
+    def multistart(self) -> tuple[list[dict], DirectSolution]:
+        c = self.cfg
+        ocp = self._ocp(c.grid, c.ipopt_tol)
+        lo, hi = self.bounds
+        guesses = [(label, T0, np.clip(X, lo, hi), U)
+                   for label, T0, X, U in initial_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, c.multistart)]
+        self.say(f"{len(guesses)} starts on a {c.grid}-interval grid within the state limits")
+
+        def start(g):
+            label, T0, X, U = g
+            try:
+                d = ocp.solve(self.x0, self.xf, T0, X, U)
+            except SolverError as exc:
+                return {"guess": label, "status": f"error: {exc}"}
+            return {"guess": label, "status": d.status, "iterations": d.iterations, "T_direct": d.T,
+                    "wall_time_s": d.wall_time, "direct": d}
+
+        workers = 1 if self.n == 1 else available_workers(c.workers)
+        starts = fork_map(start, guesses, workers, timeout=c.max_wall_time * len(guesses) + 30.0)
+        good = [r for r in starts if r.get("direct") is not None and r["direct"].success]
+        self.lap("multistart_direct")
+        if not good:
+            msgs = "; ".join(f"{r['guess']}: {r['status']}" for r in starts)
+            raise OptimalFailed(f"direct OCP within the state limits did not converge from any of {len(starts)} "
+                                f"guesses ({msgs}); the task may be infeasible within the limits", starts)
+        return starts, min(good, key=lambda r: r["direct"].T)["direct"]
+
+    def finer(self, coarse: DirectSolution) -> DirectSolution:
+        c = self.cfg
+        N = max(c.fallback_grid, c.grid)
+        if N == len(coarse.U):
+            return coarse
+        self.say(f"direct OCP on {N} intervals")
+        s_c, s_f = np.linspace(0, 1, len(coarse.X)), np.linspace(0, 1, N + 1)
+        X = np.column_stack([np.interp(s_f, s_c, coarse.X[:, j]) for j in range(coarse.X.shape[1])])
+        k = np.minimum(((np.arange(N) + 0.5) / N * len(coarse.U)).astype(int), len(coarse.U) - 1)
+        d = self._ocp(N, min(c.ipopt_tol, 1e-8)).solve(self.x0, self.xf, coarse.T, X, coarse.U[k])
+        self.lap("finer_direct")
+        if not d.success:
+            raise OptimalFailed(f"the {N}-interval direct OCP within the state limits failed (IPOPT {d.status})")
+        return d
+
+    def plan_for(self, refined: ArcRefined | None, direct: DirectSolution) -> PlanCandidate:
+        """The plan: the refined mode schedule (or the direct torques) on the nominal model, CVODES."""
+        sim = self.sim.model_copy(update={"backend": "casadi"})  # the mode plan's reference is compiled
+        if refined is not None:
+            st = refined.structure
+            P = phase_params(st.modes, self.limits)
+            reference = reference_from_modes(self.robot, st.breaks, P, self.x0, mixed_dynamics(self.robot))
+            T, switches, method = refined.T, st.junction_times(), "multi-phase shooting with state arcs (RK6, SLSQP)"
+            schedule: Any = TorqueSchedule(st.breaks, P[:, :self.n])
+        else:
+            schedule = TorqueSchedule(direct.t, direct.U)
+            reference = reference_from_schedule(self.robot, schedule, self.x0)
+            T, switches = direct.T, [[] for _ in range(self.n)]
+            method = f"direct, N={len(direct.U)}, within the state limits (no structure refined)"
+        traj = run_law(self.robot, self.robot, Plan(None, schedule, reference), law="open_loop", x0=self.x0, sim=sim,
+                       label="plan (time-optimal)", rtol=self.cfg.verify_rtol)
+        if refined is not None:
+            schedule = ModeSchedule(self.robot, refined.structure.breaks, P, traj)
+        residual = np.concatenate(traj.final()) - self.xf
+        xs = DirectOCP.state_scale(self.x0, self.xf, max(T, 1e-300))
+        return PlanCandidate(schedule, T, switches, method, reference, traj, residual,
+                             float(np.max(np.abs(residual) / xs)))
+
+    def limits_check(self, traj: Trajectory) -> dict:
+        """Largest excess over each limit along the plan, relative to the limit (<= 0: within)."""
+        out = {"torque": float(np.max(np.abs(traj.Q) / self.limits[None, :]) - 1.0)}
+        if self.vel is not None:
+            out["velocity"] = float(np.max(np.abs(traj.qd) / self.vel[None, :]) - 1.0)
+        if self.pos is not None:
+            lo, hi = self.pos[:, 0], self.pos[:, 1]
+            span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+            out["position"] = float(np.max(np.maximum(lo - traj.q, traj.q - hi) / span[None, :]))
+        return out
+
+    def certificate(self, cand: PlanCandidate, refined: ArcRefined | None, coarse, fine) -> dict:
+        """The checks of the module docstring, each with its number; ``verified`` when all hold."""
+        Nc, Nf = len(coarse.U), len(fine.U)
+        # first-order grid convergence (a junction inside an interval costs O(h)): T_Nf - T* ~ (T_Nc - T_Nf) Nc/(Nf - Nc)
+        err = abs(coarse.T - fine.T) * Nc / max(Nf - Nc, 1) if Nf > Nc else float("nan")
+        lim = self.limits_check(cand.trajectory)
+        out: dict = {"limits_excess": lim, "limits_ok": all(v <= LIMIT_TOL for v in lim.values()),
+                     "goal_residual_scaled": cand.miss, "goal_ok": cand.miss <= self.cfg.goal_tol,
+                     "direct": {"T_coarse": coarse.T, "N_coarse": Nc, "T_fine": fine.T, "N_fine": Nf,
+                                "grid_error_estimate": err}}
+        if refined is None:
+            out["verified"] = False
+            return out
+        gap = fine.T - refined.T
+        bound = max(2 * err, 1e-6 * refined.T) if np.isfinite(err) else 1e-6 * refined.T
+        out.update(multiphase_residual=refined.residual, kkt_residual=refined.kkt_residual,
+                   kkt_ok=refined.success, direct_gap=gap, direct_gap_bound=bound, direct_gap_ok=abs(gap) <= bound)
+        out["verified"] = bool(out["kkt_ok"] and out["limits_ok"] and out["goal_ok"] and out["direct_gap_ok"])
+        return out
+
+    def solve(self) -> StateLimitedSolution:
+        notes: list[str] = []
+        starts, coarse = self.multistart()
+        fine = self.finer(coarse)
+        c = self.cfg
+        structure = detect_arcs(fine, self.limits, self.vel, self.pos, sat_tol=c.saturation_tol,
+                                max_transition=c.max_transition)
+        refined = None
+        if structure.refinable and c.refine:
+            self.say(f"refinement of the structure {structure.pattern()}")
+            xs = DirectOCP.state_scale(self.x0, self.xf, max(time_estimate(self.robot, self.x0, self.xf, self.limits),
+                                                              1e-300))
+            rf = refine_arcs(self.robot, self.x0, self.xf, self.limits, self.vel, self.pos, structure,
+                             steps=c.refine_steps, tol=c.refine_tol, max_step=c.refine_max_step, x_scale=xs,
+                             max_wall_time=c.max_wall_time)
+            if rf.success:
+                refined = rf
+            else:
+                notes.append(f"the refinement of {structure.pattern()} failed ({rf.status}; residual "
+                             f"{rf.residual:.1e}, KKT {rf.kkt_residual:.1e}); reported the direct solution")
+        elif not structure.refinable:
+            notes.append(f"not refinable: {structure.message}; reported the {len(fine.U)}-interval direct solution")
+        self.lap("refine")
+        cand = self.plan_for(refined, fine)
+        self.lap("plan_integration")
+        cert = self.certificate(cand, refined, coarse, fine)
+        self.lap("certificate")
+        return StateLimitedSolution(cand, coarse, fine, structure, refined, cert, starts, notes, self.clock)
