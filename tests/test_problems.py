@@ -892,8 +892,28 @@ def check_panda_pick_place(A, run, tmp_path):
     _check_margin_rows(A, run, problem, T, [0.0, 0.1])
 
 
+def check_planar_2r_velocity_limits(A, run, tmp_path):
+    from tests.reference import state_arcs
+
+    res = run.stages["optimal"]
+    A.fact(res.summary["certificate"]["verified"], "certificate not verified")
+    modes = np.array(res.summary["phases"]["modes"])
+    # the structure the answer names, shot through tests.reference.planar_2r's own dynamics (scipy DOP853)
+    tau, err = state_arcs.solve_durations(planar_2r.make_model(), modes, [100.0, 100.0], [8.0, 8.0],
+                                          np.zeros(4), [math.pi / 2, 0, 0, 0], res.summary["phases"]["durations"])
+    A.fact(err < 1e-9, f"reference shooting residual {err:.1e}")
+    A.close("T_star", float(tau.sum()), rtol=0, atol=1e-8, src="tests.reference.state_arcs (scipy shooting)")
+    t = np.cumsum(tau)
+    for i in range(2):
+        ref = [float(t[j]) for j in range(len(modes) - 1) if modes[j + 1, i] != modes[j, i]]
+        A.close(f"junction_times_q{i + 1}", ref, rtol=0, atol=1e-8, src="tests.reference.state_arcs (scipy shooting)")
+    # on the velocity limit along the arcs, never beyond it (the plan's own samples)
+    A.fact(float(np.max(np.abs(res.plan.qd))) <= 8.0 * (1 + 1e-9), "plan beyond the velocity limit")
+    A.fact([a["arc"] for a in res.summary["arcs"][1]].count("on -v limit") == 1, "elbow arcs")
+
+
 CHECKS = {name[len("check_"):]: fn for name, fn in list(globals().items()) if name.startswith("check_")
-          and name[6:].startswith(("exercise_", "example_", "ur5_", "panda_"))}
+          and name[6:].startswith(("exercise_", "example_", "ur5_", "panda_", "planar_"))}
 
 
 @pytest.mark.parametrize("problem_id", PROBLEM_IDS, ids=PROBLEM_IDS)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import time
 import weakref
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -119,15 +120,18 @@ def _joint_events(s, cls, h: float, T: float, sat_tol: float, max_transition: in
     known = [r for r in runs if r[0] != 0]
     if not known:
         return 1, [], [f"{name}: never at a limit"]
-    first, events, problems = known[0][0], [], []
+    first: int = known[0][0]
+    events: list[tuple[float, int]] = []
+    problems: list[str] = []
     for r, (c, a, b) in enumerate(runs):
         if c != 0:
             if r > 0 and runs[r - 1][0] != 0:  # a change exactly on a grid node
                 events.append((a * h, c))
             continue
         L, t0, span = b - a, a * h, (b - a) * h
-        before = runs[r - 1][0] if r > 0 else None
-        after = runs[r + 1][0] if r + 1 < len(runs) else None
+        # the neighbouring classes (0: none, at either end; an interior run's neighbours are never 0)
+        before = runs[r - 1][0] if r > 0 else 0
+        after = runs[r + 1][0] if r + 1 < len(runs) else 0
         bangs = before in (1, -1) and after in (1, -1)
         smeared = (bangs and before != after and L <= N // 4
                    and bool(np.all(np.diff(np.r_[before, s[a:b], after]) * (after - before) >= -sat_tol)))
@@ -137,17 +141,17 @@ def _joint_events(s, cls, h: float, T: float, sat_tol: float, max_transition: in
         mean = float(np.mean(s[a:b]))
         if bangs and before != after:  # one switch, placed where the torque integral matches
             events.append((t0 + (mean - after) / (before - after) * span, after))
-        elif before is not None and after is not None and before != after:
+        elif before != 0 and after != 0 and before != after:
             events.append((t0 + span / 2, after))  # the entry to or exit from a state arc
         elif (before or after) in (1, -1):  # a short pulse of the opposite sign
-            b0 = before if before is not None else after
+            b0 = before or after
             w = span * (b0 - mean) / (2 * b0)
             if w <= 1e-12 * T:
                 continue
-            if before is None:
+            if before == 0:
                 first = -b0
                 events.append((t0 + w, b0))
-            elif after is None:
+            elif after == 0:
                 events.append((t0 + span - w, -b0))
             else:
                 c_ = t0 + span / 2
@@ -303,7 +307,7 @@ def _phase_problem(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, 
     phase_steps = _phase_steps(guess.durations, steps, max_step)
     f = mixed_dynamics(robot)
     sigma = ca.MX.sym("sigma", J)
-    x = ca.DM(np.asarray(x0, float))
+    x: Any = ca.DM(np.asarray(x0, float))
     starts, ends = [], []
     for j in range(J):
         starts.append(x)
@@ -338,28 +342,62 @@ def _phase_problem(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, 
     return fe, fi, np.array(lo), np.array(hi), T0
 
 
-def kkt_residual(grad, Ae, Ai, gi, lo, hi, z, active_tol: float = 1e-8) -> tuple[float, float]:
-    """(stationarity residual, most negative multiplier) of min f s.t. eq, lo <= gi <= hi, z >= 0
-    at z: the multipliers of the equalities and of the active inequalities and bounds fitted by
-    least squares to grad f + A^T lambda = 0 (signed so that each must be >= 0 on its active side)."""
-    rows, signed = [Ae], []
+def kkt_residual(grad, Ae, Ai, gi, lo, hi, z, active_tol: float = 1e-8) -> float:
+    """Stationarity residual of min f s.t. eq = 0, lo <= gi <= hi, z >= 0 at z: the smallest
+    |grad f + Ae^T lambda + sum mu_k n_k| over free lambda and mu >= 0 on the active inequalities
+    and bounds (n_k the outward normal of each), by bounded least squares (scipy lsq_linear). Sign-
+    constrained multipliers make redundant active constraints harmless (an arc's own limit rows)."""
+    from scipy.optimize import lsq_linear
+
+    rows, nonneg = [Ae], []
     for k in range(len(gi)):
         if gi[k] >= hi[k] - active_tol:
-            rows.append(Ai[k:k + 1])          # g <= hi active: -lambda (dg) ... lambda >= 0 pushes down
-            signed.append(1.0)
+            rows.append(Ai[k:k + 1])
         elif gi[k] <= lo[k] + active_tol:
             rows.append(-Ai[k:k + 1])
-            signed.append(1.0)
+        else:
+            continue
+        nonneg.append(True)
     for j in np.where(z <= active_tol)[0]:
         e = np.zeros((1, len(z)))
         e[0, j] = -1.0
         rows.append(e)
-        signed.append(1.0)
+        nonneg.append(True)
     A = np.vstack(rows)
-    lam = np.linalg.lstsq(A.T, -grad, rcond=None)[0]
-    res = float(np.max(np.abs(grad + A.T @ lam)))
-    ineq = lam[Ae.shape[0]:]
-    return res, float(np.min(ineq, initial=0.0))
+    lb = np.r_[np.full(Ae.shape[0], -np.inf), np.zeros(len(nonneg))]
+    sol = lsq_linear(A.T, -np.asarray(grad, float), bounds=(lb, np.full(len(lb), np.inf)), tol=1e-14,
+                     lsmr_tol="auto", max_iter=10000)
+    return float(np.max(np.abs(grad + A.T @ sol.x)))
+
+
+def _newton(fe, z0, deadline: float, max_iter: int = 30):
+    """Damped Newton on eq(z) = 0 when it is square (phases = conditions), else None; None too if
+    it does not converge with positive durations."""
+    z = np.asarray(z0, float).copy()
+    g, Jm = (np.array(v) for v in fe(z))
+    if Jm.shape[0] != Jm.shape[1]:
+        return None
+    g = g.reshape(-1)
+    for _ in range(max_iter):
+        err = float(np.max(np.abs(g)))
+        if err <= 1e-14 or time.monotonic() > deadline:
+            return z if err <= 1e-12 else None
+        try:
+            d = np.linalg.solve(Jm, -g)
+        except np.linalg.LinAlgError:
+            return None
+        alpha = 1.0
+        while alpha > 1e-4:
+            trial = z + alpha * d
+            if np.all(trial > 0):
+                gt, Jt = (np.array(v) for v in fe(trial))
+                if float(np.max(np.abs(gt))) < err:
+                    break
+            alpha /= 2
+        else:
+            return None
+        z, g, Jm = trial, gt.reshape(-1), Jt
+    return z if float(np.max(np.abs(g))) <= 1e-12 else None
 
 
 def _solve_phases(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, tol, max_step, x_scale,
@@ -384,9 +422,14 @@ def _solve_phases(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, t
                   "jac": lambda z: np.vstack([ev(fi, z, 1), -ev(fi, z, 1)])}]
     tic = time.perf_counter()
     z0 = guess.durations / T0
+    z_newton = _newton(fe, z0, deadline)  # as many phases as conditions: the durations are fixed by them
+    if z_newton is not None:
+        gi = np.array(fi(z_newton)[0]).reshape(-1)
+        if np.all(gi >= lo - 1e-12) and np.all(gi <= hi + 1e-12):
+            z0 = z_newton
     try:
         r = minimize(lambda z: float(np.sum(z)), z0, jac=lambda z: np.ones_like(z), method="SLSQP",
-                     bounds=[(0.0, None)] * len(z0), constraints=cons, options={"ftol": max(tol, 1e-15), "maxiter": 300})
+                     bounds=[(0.0, None)] * len(z0), constraints=cons, options={"ftol": max(tol, 1e-15), "maxiter": 100})
         z, status, iters = np.maximum(r.x, 0.0), f"SLSQP: {r.message}", int(r.nit)
     except TimeoutError:
         z, status, iters = z0, "SLSQP stopped: out of its wall time (optimal.max_wall_time)", -1
@@ -395,8 +438,8 @@ def _solve_phases(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, t
     gi, Ai = (np.array(v) for v in fi(z))
     ge, gi = ge.reshape(-1), gi.reshape(-1)
     res = max(float(np.max(np.abs(ge))), float(np.max(np.maximum(lo - gi, gi - hi), initial=0.0)))
-    kkt, lam_min = kkt_residual(np.ones(len(z)), Ae, Ai, gi, lo, hi, z)
+    kkt = kkt_residual(np.ones(len(z)), Ae, Ai, gi, lo, hi, z)
     d = z * T0
-    ok = iters >= 0 and res < 1e-8 and kkt < 1e-6 and lam_min > -1e-6
+    ok = iters >= 0 and res < 1e-8 and kkt < 1e-6
     return ArcRefined(ArcStructure(guess.modes.copy(), d, True), float(d.sum()), res, kkt,
                       iters, status, wall, ok)

@@ -109,6 +109,7 @@ class StateLimitedOptimal:
         self.n = robot.nq
         self.bounds = state_bounds(self.n, self.vel, self.pos)
         self.clock: dict[str, float] = {}
+        self.notes: list[str] = []
         self._mark = time.perf_counter()
 
     def lap(self, name: str) -> None:
@@ -160,10 +161,16 @@ class StateLimitedOptimal:
         s_c, s_f = np.linspace(0, 1, len(coarse.X)), np.linspace(0, 1, N + 1)
         X = np.column_stack([np.interp(s_f, s_c, coarse.X[:, j]) for j in range(coarse.X.shape[1])])
         k = np.minimum(((np.arange(N) + 0.5) / N * len(coarse.U)).astype(int), len(coarse.U) - 1)
-        d = self._ocp(N, min(c.ipopt_tol, 1e-8)).solve(self.x0, self.xf, coarse.T, X, coarse.U[k])
+        try:
+            d = self._ocp(N, min(c.ipopt_tol, 1e-8)).solve(self.x0, self.xf, coarse.T, X, coarse.U[k])
+        except SolverError as exc:
+            d = None
+            why = str(exc)
         self.lap("finer_direct")
-        if not d.success:
-            raise OptimalFailed(f"the {N}-interval direct OCP within the state limits failed (IPOPT {d.status})")
+        if d is None or not d.success:
+            self.notes.append(f"the {N}-interval direct OCP failed ({why if d is None else 'IPOPT ' + d.status}); "
+                              f"kept the {len(coarse.U)}-interval solution")
+            return coarse
         return d
 
     def plan_for(self, refined: ArcRefined | None, direct: DirectSolution) -> PlanCandidate:
@@ -180,7 +187,8 @@ class StateLimitedOptimal:
             reference = reference_from_schedule(self.robot, schedule, self.x0)
             T, switches = direct.T, [[] for _ in range(self.n)]
             method = f"direct, N={len(direct.U)}, within the state limits (no structure refined)"
-        traj = run_law(self.robot, self.robot, Plan(None, schedule, reference), law="open_loop", x0=self.x0, sim=sim,
+        plan_in = Plan(None, schedule, reference)  # type: ignore[arg-type]  # open loop: no trajectory needed
+        traj = run_law(self.robot, self.robot, plan_in, law="open_loop", x0=self.x0, sim=sim,
                        label="plan (time-optimal)", rtol=self.cfg.verify_rtol)
         if refined is not None:
             schedule = ModeSchedule(self.robot, refined.structure.breaks, P, traj)
@@ -221,7 +229,7 @@ class StateLimitedOptimal:
         return out
 
     def solve(self) -> StateLimitedSolution:
-        notes: list[str] = []
+        notes = self.notes
         starts, coarse = self.multistart()
         fine = self.finer(coarse)
         c = self.cfg

@@ -12,8 +12,8 @@ import numpy as np
 
 from pipeline.optimal.cubic import cubic_dense
 from pipeline.optimal.solve import OptimalFailed, OptimalSolution, TimeOptimal, pattern, plan_of, verdict
-from pipeline.stages.optimal_state import has_state_limits, run_state_limited
 from pipeline.sim.trajectory import from_dense
+from pipeline.stages.optimal_state import has_state_limits, run_state_limited
 from pipeline.stages.result import OptimalResult, StageResult
 from pipeline.util.jsonify import per_joint
 

@@ -4,6 +4,7 @@ the plan within every limit, its arcs per joint, and its certificate."""
 from __future__ import annotations
 
 import time
+from typing import Literal
 
 import numpy as np
 
@@ -14,8 +15,8 @@ from pipeline.stages.result import OptimalResult, StageResult
 from pipeline.util.jsonify import per_joint
 
 CERTIFICATE_METHOD = ("KKT conditions of the multi-phase problem min sum(tau) s.t. goal, arc entry conditions "
-                      "and limits at the phase boundaries (multipliers fitted by least squares at the SLSQP "
-                      "solution, signs checked), every limit along the CVODES plan (junction instants included), "
+                      "and limits at the phase boundaries (multipliers fitted by bounded least squares at the SLSQP "
+                      "solution, inequality multipliers >= 0), every limit along the CVODES plan (junction instants included), "
                       "and the gap to the finer direct solution within its grid-error estimate")
 
 
@@ -38,7 +39,7 @@ def _arc_rows(sol: StateLimitedSolution, names) -> list[list]:
     return rows
 
 
-def _summary(sol: StateLimitedSolution) -> dict:
+def _summary(sol: StateLimitedSolution, cfg) -> dict:
     c, rf = sol.candidate, sol.refined
     st = rf.structure if rf is not None else sol.structure
     return {
@@ -49,7 +50,9 @@ def _summary(sol: StateLimitedSolution) -> dict:
         "structure_message": sol.structure.message, "pattern": st.pattern(),
         "arcs": [[{"arc": lab, "start": a, "end": b} for lab, a, b in seq] for seq in st.arcs()],
         "direct": {"T": sol.fine.T, "grid": len(sol.fine.U), "T_coarse": sol.coarse.T, "grid_coarse": len(sol.coarse.U),
-                   "status": sol.fine.status, "junction_times_estimate": sol.structure.junction_times()},
+                   "status": sol.fine.status, "iterations": sol.fine.iterations,
+                   "junction_times_estimate": sol.structure.junction_times()},
+        "local_optima": [],
         "multistart": [{k: v for k, v in r.items() if k not in ("direct", "wall_time_s")} for r in sol.starts],
         "phases": None if rf is None else {"modes": rf.structure.modes.tolist(),
                                            "mode_codes": {str(k): v for k, v in LABELS.items()},
@@ -57,7 +60,8 @@ def _summary(sol: StateLimitedSolution) -> dict:
         "refined": None if rf is None else {"T": rf.T, "iterations": rf.iterations, "status": rf.status,
                                             "residual": rf.residual, "kkt_residual": rf.kkt_residual,
                                             "T_direct_minus_refined": sol.fine.T - rf.T},
-        "verification": {"final_state_residual_inf": float(np.max(np.abs(c.residual))),
+        "verification": {"method": f"casadi (CVODES) integration rtol={cfg.verify_rtol:g}, restarted at each junction",
+                         "final_state_residual_inf": float(np.max(np.abs(c.residual))),
                          "final_state_residual_scaled": c.miss},
         "plan_peak_torque": per_joint(np.max(np.abs(c.trajectory.Q), axis=0)),
         "plan_peak_speed": per_joint(np.max(np.abs(c.trajectory.qd), axis=0)),
@@ -78,7 +82,7 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
         times = sol.refined.structure.junction_times()
         answers.update({"junction_times": times[0]} if n == 1 else
                        {f"junction_times_q{i + 1}": ts for i, ts in enumerate(times)})
-    status = "ok" if sol.certificate["verified"] else "warning"
+    status: Literal["ok", "warning"] = "ok" if sol.certificate["verified"] else "warning"
     if sol.refined is not None and not sol.certificate["verified"]:
         notes.append("certificate not verified: " + ", ".join(
             k for k in ("kkt_ok", "limits_ok", "goal_ok", "direct_gap_ok") if not sol.certificate.get(k, True)))
@@ -86,7 +90,7 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
         d = sol.certificate["direct"]
         notes.append(f"direct solution: T {d['T_coarse']:.8g} s (N={d['N_coarse']}) -> {d['T_fine']:.8g} s "
                      f"(N={d['N_fine']}), grid error ~ {d['grid_error_estimate']:.1e} s")
-    summary = _summary(sol)
+    summary = _summary(sol, config.optimal)
     if spec.torque_margin:
         summary["torque_margin"] = {"margin": spec.torque_margin, "planning_limits": per_joint(limits)}
     summary["timing"] = {"steps_s": dict(sol.clock)}

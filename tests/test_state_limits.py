@@ -1,0 +1,147 @@
+"""The optimal stage within velocity and position limits (optimal.arcs, optimal.state_limited),
+each answer against an independent reference: closed forms, a scipy shooting solve on numpy
+dynamics, rockit on a fine grid, the torque-only optimum."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import yaml
+
+import pipeline
+from pipeline.optimal.state_limited import StateLimitedOptimal
+from tests.conftest import PROBLEMS
+from tests.reference import planar_2r, state_arcs
+
+EX08 = yaml.safe_load((PROBLEMS / "exercise_08.yaml").read_text())
+
+
+def _problem(robot_extra: dict, base: dict = EX08):
+    d = copy.deepcopy(base)
+    d["robot"].update(robot_extra)
+    return pipeline.load(d)
+
+
+def _solve(pr):
+    return StateLimitedOptimal(pr.robot, pr.limits, pr.x0, pr.xf, pr.velocity_limits, pr.position_limits,
+                               pr.config.optimal, pr.config.simulate).solve()
+
+
+def _slider(d: float, v: float, a: float):
+    """Rest-to-rest motion of a free unit mass (m x'' = f, |f| <= a, |x'| <= v) over d."""
+    return pipeline.load({
+        "title": "slider", "source": "test: a free unit mass", "robot": {"model": "mass_spring_damper", "params": {"m": 1.0},
+                                     "torque_limits": [a], "velocity_limits": [v]},
+        "task": {"start": {"q": [0.0], "qd": [0.0]}, "goal": {"q": [d], "qd": [0.0]}},
+        "stages": {"optimal": {"cubic": False}}})
+
+
+@pytest.mark.parametrize("d, v, a", [(3.0, 1.0, 1.0), (2.5, 0.8, 2.0)])
+def test_accelerate_cruise_brake_closed_form(d, v, a):
+    # closed form (v^2 / a < d): accelerate for v/a, cruise over d - v^2/a at v, brake for v/a:
+    # T = d/v + v/a, junctions at v/a and T - v/a
+    s = _solve(_slider(d, v, a))
+    T = d / v + v / a
+    assert s.certificate["verified"]
+    assert s.refined.structure.pattern() == "+v-"
+    assert s.candidate.T == pytest.approx(T, rel=1e-12, abs=0)
+    np.testing.assert_allclose(s.refined.structure.junction_times()[0], [v / a, T - v / a], rtol=1e-11, atol=0)
+    assert s.certificate["limits_excess"]["velocity"] <= 1e-9
+
+
+def test_cruise_speed_never_reached_closed_form():
+    # closed form (v^2 / a >= d): bang-bang, T = 2 sqrt(d / a), the switch at T/2, peak speed sqrt(a d) < v
+    d, v, a = 0.5, 1.0, 1.0
+    s = _solve(_slider(d, v, a))
+    T = 2 * np.sqrt(d / a)
+    assert s.certificate["verified"] and s.refined.structure.pattern() == "+-"
+    assert s.candidate.T == pytest.approx(T, rel=1e-12, abs=0)
+    np.testing.assert_allclose(s.refined.structure.junction_times()[0], [T / 2], rtol=1e-11)
+    assert np.max(np.abs(s.candidate.trajectory.qd)) == pytest.approx(np.sqrt(a * d), rel=1e-9)
+
+
+def test_2r_velocity_limits_junctions_against_scipy_shooting():
+    # the refined structure's junction times against a shooting solve written apart
+    # (tests.reference.state_arcs: scipy DOP853 at rtol 1e-13 through tests.reference.planar_2r's
+    # hand-written dynamics, fsolve on the goal and the arc entries; square: 6 phases, 4 + 2
+    # conditions); agreement to 1e-8 s
+    pr = _problem({"velocity_limits": [8, 8]})
+    s = _solve(pr)
+    st = s.refined.structure
+    assert s.certificate["verified"], s.certificate
+    tau, err = state_arcs.solve_durations(planar_2r.make_model(), st.modes, pr.limits, pr.velocity_limits,
+                                          pr.x0, pr.xf, st.durations)
+    assert err < 1e-9
+    np.testing.assert_allclose(np.cumsum(st.durations)[:-1], np.cumsum(tau)[:-1], rtol=0, atol=1e-8)
+    assert s.candidate.T == pytest.approx(tau.sum(), rel=0, abs=1e-8)
+
+
+def test_2r_velocity_limits_against_rockit_fine_grid():
+    # an independent direct solution: rockit, multiple shooting N = 200 (RK4, M = 2), velocity bounds
+    # on the whole path as rockit imposes them; T must lie within its grid error of ours (first order
+    # in h: the N = 100 -> 200 change) and never below ours by more than the integration tolerance
+    rockit = pytest.importorskip("rockit")
+    pr = _problem({"velocity_limits": [8, 8]})
+    s = _solve(pr)
+    Ts = {}
+    for N in (100, 200):
+        ocp = rockit.Ocp(T=rockit.FreeTime(0.5))
+        x, u = ocp.state(4), ocp.control(2)
+        ocp.set_der(x, pr.robot.fn.ode(x, u))
+        ocp.subject_to(-pr.limits <= (u <= pr.limits))
+        ocp.subject_to(-8 <= (x[2:] <= 8))
+        ocp.subject_to(ocp.at_t0(x) == pr.x0)
+        ocp.subject_to(ocp.at_tf(x) == pr.xf)
+        ocp.add_objective(ocp.T)
+        ocp.solver("ipopt", {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10})
+        ocp.method(rockit.MultipleShooting(N=N, M=2, intg="rk"))
+        ocp.set_initial(x, np.linspace(pr.x0, pr.xf, N + 1).T)
+        Ts[N] = float(ocp.solve().value(ocp.T))
+    err = abs(Ts[100] - Ts[200])
+    assert abs(Ts[200] - s.candidate.T) <= 2 * err
+    assert Ts[200] >= s.candidate.T - 1e-9
+
+
+def test_position_limit_clips_the_overshoot():
+    # the torque-only optimum of exercise 8 swings the elbow beyond |q2| = 1 rad (read off its own
+    # plan); within [-1, 1] the plan has an arc on the limit, every limit holds along it, the
+    # certificate is verified, and T is longer than the torque-only T (a restriction cannot be faster)
+    free = pipeline.run(pipeline.load("exercise_08"), stages=["optimal"]).stages["optimal"]
+    assert np.max(np.abs(free.plan.q[:, 1])) > 1.0
+    s = _solve(_problem({"position_limits": [[-10, 10], [-1.0, 1.0]]}))
+    assert s.certificate["verified"], s.certificate
+    assert s.refined.structure.has_state_arcs
+    assert np.max(np.abs(s.candidate.trajectory.q[:, 1])) <= 1.0 + 1e-9
+    assert s.candidate.T > free.plan.T
+    # the finer direct solution (node-bounded, N = 120) is within its grid error of the refined T
+    assert abs(s.certificate["direct_gap"]) <= s.certificate["direct_gap_bound"]
+
+
+def test_interior_arc_is_not_forced():
+    # velocity limit on the shoulder only: the elbow is free while the shoulder cruises (a singular,
+    # constraint-free arc), so no structure is refined: the answer is the fine direct solution within
+    # the limits, reported as such with its grid error, and the certificate is not claimed
+    s = _solve(_problem({"velocity_limits": [7, 100]}))
+    assert s.refined is None and not s.certificate["verified"]
+    assert "interior arc" in s.structure.message
+    assert s.certificate["direct"]["grid_error_estimate"] > 0
+    assert s.candidate.T == pytest.approx(s.fine.T, rel=1e-12)
+
+
+def test_stage_reports_arcs_and_certificate():
+    # through the stage: a velocity-limited exercise 8 ends ok with its arcs per joint in the summary
+    pr = _problem({"velocity_limits": [8, 8]})
+    res = pipeline.run(pr, stages=["optimal"]).stages["optimal"]
+    assert res.status == "ok", res.message
+    arcs = res.summary["arcs"]
+    assert [a["arc"] for a in arcs[1]] == ["-max", "on -v limit", "+max", "on +v limit", "-max"]
+    assert res.summary["certificate"]["verified"]
+    assert "arcs" in res.tables
+    # stages.optimal.state_limits: false plans with the torque limits only (the exercise's own T*)
+    d = copy.deepcopy(EX08)
+    d["robot"]["velocity_limits"] = [8, 8]
+    d["stages"]["optimal"]["state_limits"] = False
+    free = pipeline.run(pipeline.load(d), stages=["optimal"]).stages["optimal"]
+    assert free.answers["T_star"] < res.answers["T_star"]
