@@ -164,7 +164,9 @@ def test_qp_keeps_the_velocity_limits(ex08_robot_plan):
     vpk = np.abs(plan.qd).max(axis=0)
     doc = pipeline.load("exercise_08").spec.model_dump(mode="json", exclude_none=True)
     doc["robot"]["velocity_limits"] = (0.8 * vpk).tolist()
-    doc["stages"] = {"optimal": {}, "track": {"plant": "nominal", "controllers": [
+    # the torque-only plan (state_limits: false), which runs beyond the velocity limits: the law
+    # alone has to keep them
+    doc["stages"] = {"optimal": {"state_limits": False}, "track": {"plant": "nominal", "controllers": [
         {"name": "ctc", "law": "ctc", "omega": 20, "xi": 1},
         {"name": "qp_v", "law": "qp", "omega": 20, "xi": 1},
         {"name": "qp", "law": "qp", "omega": 20, "xi": 1, "velocity_limits": False}]}}
