@@ -910,6 +910,19 @@ def check_planar_2r_velocity_limits(A, run, tmp_path):
     # on the velocity limit along the arcs, never beyond it (the plan's own samples)
     A.fact(float(np.max(np.abs(res.plan.qd))) <= 8.0 * (1 + 1e-9), "plan beyond the velocity limit")
     A.fact([a["arc"] for a in res.summary["arcs"][1]].count("on -v limit") == 1, "elbow arcs")
+    # plan.csv (both sides of every junction as rows): within 8 rad/s and 100 N m, torque at the
+    # limit on the bang arcs, and on the elbow's velocity arcs the torque that holds qdd2 = 0
+    from pipeline.report.plan_table import plan_rows
+
+    _, rows = plan_rows(res.plan, ["q1", "q2"], 1000.0)
+    a = np.array(rows)
+    A.fact(float(np.max(np.abs(a[:, 3:5]))) <= 8.0 * (1 + 1e-9), "plan.csv beyond 8 rad/s")
+    A.fact(float(np.max(np.abs(a[:, 7:9]))) <= 100.0 * (1 + 1e-12), "plan.csv beyond 100 N m")
+    model = planar_2r.make_model()
+    on_arc = np.abs(np.abs(a[:, 4]) - 8.0) < 1e-9
+    tau2 = [model.D(r[1:3])[1] @ r[5:7] + (model.H(r[1:3], r[3:5]) + model.G(r[1:3]))[1] for r in a[on_arc]]
+    A.fact(bool(on_arc.sum() > 50) and np.allclose(tau2, a[on_arc, 8], rtol=1e-9, atol=1e-9),
+           "elbow torque on its velocity arcs is not the inverse dynamics with qdd2 = 0")
 
 
 CHECKS = {name[len("check_"):]: fn for name, fn in list(globals().items()) if name.startswith("check_")
