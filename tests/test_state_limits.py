@@ -145,3 +145,29 @@ def test_stage_reports_arcs_and_certificate():
     d["stages"]["optimal"]["state_limits"] = False
     free = pipeline.run(pipeline.load(d), stages=["optimal"]).stages["optimal"]
     assert free.answers["T_star"] < res.answers["T_star"]
+
+
+def test_baselines_take_the_velocity_limits():
+    # TOPP-RA on the slider's straight path (its only path): never below the closed form d/v + v/a
+    # (a feasible motion cannot beat the optimum) and converging to it at first order in the grid.
+    # ruckig (jerk-limited, both limits reached): T = d/v + v/a + a/j, the closed form of the
+    # S-curve with a, j from kinematic_limits (hand: v >= a^2/j and d >= v^2/a + v a/j hold here)
+    from pipeline.optimal.baselines import kinematic_limits, ruckig_kinematic, toppra_straight
+
+    d, v, a = 3.0, 1.0, 1.0
+    pr = _slider(d, v, a)
+    T_star = d / v + v / a
+    Tn = {}
+    for N in (200, 400):
+        b = toppra_straight(pr.robot, pr.q0, pr.qf, pr.limits, N, velocity_limits=pr.velocity_limits)
+        assert b.ok and b.feasible
+        assert np.max(np.abs(b.traj.qd)) <= v * (1 + 1e-9)
+        Tn[N] = b.T
+    assert Tn[200] >= T_star - 1e-9 and Tn[400] >= T_star - 1e-9
+    assert Tn[200] - T_star <= 3 * (Tn[200] - Tn[400]) + 1e-9  # first order: ~2x the change, 1.5x margin
+    lim = kinematic_limits(pr.robot, pr.q0, pr.qf, pr.limits)
+    r = ruckig_kinematic(pr.robot, pr.q0, pr.qf, pr.limits, velocity_limits=pr.velocity_limits)
+    a_k, j_k = float(lim["a_max"][0]), float(lim["j_max"][0])
+    assert a_k == pytest.approx(a, rel=1e-12)  # unit mass, no gravity: a_max = Qmax / m
+    assert r.T == pytest.approx(d / v + v / a_k + a_k / j_k, rel=1e-9)
+    assert np.max(np.abs(r.traj.qd)) <= v * (1 + 1e-9)

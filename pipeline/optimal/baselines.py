@@ -210,7 +210,8 @@ def _import_toppra():
     return algo, constraint
 
 
-def _toppra(robot, path, limits, grid, name, label, notes, tic, samples_per_interval=4) -> Baseline:
+def _toppra(robot, path, limits, grid, name, label, notes, tic, samples_per_interval=4,
+            velocity_limits=None) -> Baseline:
     algo, constraint = _import_toppra()
 
     limits = np.asarray(limits, float)
@@ -223,8 +224,13 @@ def _toppra(robot, path, limits, grid, name, label, notes, tic, samples_per_inte
     cons = constraint.JointTorqueConstraint(
         inv_dyn, np.column_stack([-limits, limits]), np.zeros(n),
         discretization_scheme=constraint.DiscretizationType.Interpolation)
+    constraints = [cons]
+    if velocity_limits is not None:  # |qd_i| <= v_i: toppra's own joint-velocity constraint
+        v = np.asarray(velocity_limits, float)
+        constraints.append(constraint.JointVelocityConstraint(np.column_stack([-v, v])))
+        notes = {**notes, "velocity_limits": v.tolist()}
     try:
-        instance = algo.TOPPRA([cons], path, gridpoints=grid, solver_wrapper="seidel")
+        instance = algo.TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel")
         _, sd, _ = instance.compute_parameterization(0.0, 0.0)
     except Exception as exc:  # toppra raises assorted errors on bad/uncontrollable instances
         return _failed(name, f"toppra raised {type(exc).__name__}: {exc}", tic, notes)
@@ -272,7 +278,7 @@ def _toppra(robot, path, limits, grid, name, label, notes, tic, samples_per_inte
     return _finish(robot, name, limits, tk[-1], tk[ks] + taus, q, qd, qdd, tk, dense, label, wall, notes)
 
 
-def toppra_straight(robot, q0, qf, limits, gridpoints: int = 200) -> Baseline:
+def toppra_straight(robot, q0, qf, limits, gridpoints: int = 200, velocity_limits=None) -> Baseline:
     """TOPP-RA along the straight joint-space line q0 -> qf, rest to rest.
 
     Parameters
@@ -295,10 +301,10 @@ def toppra_straight(robot, q0, qf, limits, gridpoints: int = 200) -> Baseline:
         return _failed(name, "start and goal coincide: the straight path has zero length", tic)
     grid = np.linspace(0.0, 1.0, int(gridpoints))
     return _toppra(robot, _StraightPath(q0, qf), limits, grid, name, "TOPP-RA, straight joint path",
-                   {"path": "straight joint-space line, s in [0, 1]"}, tic)
+                   {"path": "straight joint-space line, s in [0, 1]"}, tic, velocity_limits=velocity_limits)
 
 
-def toppra_along(robot, plan: Trajectory, limits, gridpoints: int = 200) -> Baseline:
+def toppra_along(robot, plan: Trajectory, limits, gridpoints: int = 200, velocity_limits=None) -> Baseline:
     """TOPP-RA along the geometric path of the free-path optimum ``plan``.
 
     The path is the plan's q(t) with the plan's time as path parameter (quintic Hermite on each
@@ -327,7 +333,8 @@ def toppra_along(robot, plan: Trajectory, limits, gridpoints: int = 200) -> Base
     grid[0], grid[-1] = a, b
     return _toppra(robot, path, limits, grid, name, "TOPP-RA, along the optimum's path",
                    {"path": "geometric path of the free-path optimum, s = plan time",
-                    "grid": "cosine-clustered at both ends", "plan_T": float(plan.T)}, tic)
+                    "grid": "cosine-clustered at both ends", "plan_T": float(plan.T)}, tic,
+                   velocity_limits=velocity_limits)
 
 
 # ---- ruckig -----------------------------------------------------------------------------------------
@@ -375,7 +382,8 @@ def kinematic_limits(robot, q0, qf, limits, jerk_fraction: float = 0.1, samples:
             "T_bb": T_bb, "jerk_fraction": float(jerk_fraction)}
 
 
-def ruckig_kinematic(robot, q0, qf, limits, jerk_fraction: float = 0.1, samples: int = 2001) -> Baseline:
+def ruckig_kinematic(robot, q0, qf, limits, jerk_fraction: float = 0.1, samples: int = 2001,
+                     velocity_limits=None) -> Baseline:
     """Synchronized time-optimal jerk-limited rest-to-rest motion (ruckig, offline).
 
     Limits from :func:`kinematic_limits`; all joints arrive together (time synchronization).
@@ -399,6 +407,8 @@ def ruckig_kinematic(robot, q0, qf, limits, jerk_fraction: float = 0.1, samples:
         lim = kinematic_limits(robot, q0, qf, limits, jerk_fraction)
     except ValueError as exc:
         return _failed(name, f"no kinematic limits: {exc}", tic)
+    if velocity_limits is not None:  # the robot's own velocity limits cap the derived ones
+        lim["v_max"] = np.minimum(lim["v_max"], np.asarray(velocity_limits, float))
     notes = {"rule": "a_max=(Qmax-max|G|)/max D_ii, v_max=sqrt(a_max*|dq|), "
                      "j_max=a_max/(jerk_fraction*T_bb) on the straight path",
              **{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in lim.items()}}
@@ -436,19 +446,21 @@ def ruckig_kinematic(robot, q0, qf, limits, jerk_fraction: float = 0.1, samples:
 
 # ---- all together --------------------------------------------------------------------------------
 def run_baselines(robot, q0, qf, limits, plan: Trajectory | None,
-                  names: Sequence[str] = BASELINE_NAMES, gridpoints: int = 200) -> list[Baseline]:
+                  names: Sequence[str] = BASELINE_NAMES, gridpoints: int = 200, velocity_limits=None) -> list[Baseline]:
     """The requested baselines, in order: 'toppra' gives toppra_straight then toppra_along
-    (failed if ``plan`` is None), 'ruckig' gives ruckig_kinematic. Unknown names raise ValueError."""
+    (failed if ``plan`` is None), 'ruckig' gives ruckig_kinematic. Unknown names raise ValueError.
+    ``velocity_limits`` (n,) bound |qd_i| in each (toppra's JointVelocityConstraint; ruckig's max_velocity)."""
     unknown = [nm for nm in names if nm not in BASELINE_NAMES]
     if unknown:
         raise ValueError(f"unknown baseline(s) {unknown}; known: {list(BASELINE_NAMES)}")
     out: list[Baseline] = []
     for nm in dict.fromkeys(names):
         if nm == "toppra":
-            out.append(_guard("toppra_straight", toppra_straight, robot, q0, qf, limits, gridpoints))
-            out.append(_guard("toppra_along_optimum", toppra_along, robot, plan, limits, gridpoints))
+            out.append(_guard("toppra_straight", toppra_straight, robot, q0, qf, limits, gridpoints, velocity_limits))
+            out.append(_guard("toppra_along_optimum", toppra_along, robot, plan, limits, gridpoints, velocity_limits))
         elif nm == "ruckig":
-            out.append(_guard("ruckig_kinematic", ruckig_kinematic, robot, q0, qf, limits))
+            out.append(_guard("ruckig_kinematic", ruckig_kinematic, robot, q0, qf, limits, 0.1, 2001,
+                              velocity_limits))
     return out
 
 

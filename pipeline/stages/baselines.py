@@ -21,11 +21,14 @@ def run(problem, inputs: dict, config) -> StageResult:
     tic = time.perf_counter()
     opt = inputs["optimal"]
     plan, T_star, limits = opt.plan.trajectory, opt.answers["T_star"], problem.limits
+    # the velocity limits the optimal stage planned within, given to the baselines too
+    vel = problem.velocity_limits if problem.spec.stages.optimal.state_limits else None
     bl = run_baselines(problem.robot, problem.q0, problem.qf, limits, plan, problem.spec.stages.optimal.baselines,
-                       gridpoints=config.optimal.baseline_gridpoints)
+                       gridpoints=config.optimal.baseline_gridpoints, velocity_limits=vel)
     # the dense evaluators are closures (not picklable, not needed by the report)
     bl = [b if b.traj is None else dataclasses.replace(b, traj=dataclasses.replace(b.traj, dense=None)) for b in bl]
-    optimum_note = "free path, bang-bang" if opt.summary.get("bang_bang") else "free path, direct grid"
+    optimum_note = ("free path, within the velocity / position limits" if opt.summary.get("state_limits") else
+                    "free path, bang-bang" if opt.summary.get("bang_bang") else "free path, direct grid")
     tables = {"baselines": table(bl, T_star, float(np.max(np.abs(plan.Q) / limits[None, :])), optimum_note)}
     failures = [b.name for b in bl if not b.ok]
     message = f"failed: {', '.join(failures)} (see the table)" if failures else ""
