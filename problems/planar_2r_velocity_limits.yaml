@@ -15,4 +15,4 @@ task:
   start: {q: [0, 0], qd: [0, 0]}
   goal: {q: ["90 deg", 0], qd: [0, 0]}
 stages:
-  optimal: {cubic: false}
+  optimal: {cubic: false, baselines: [toppra, ruckig]}
