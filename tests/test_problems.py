@@ -765,12 +765,14 @@ def check_example_396(A, run, tmp_path):
     A.close("modified_pd_final_error_q", [0.0, 0.0], rtol=0, atol=1e-6, src="(15.98): e -> 0")
 
 
-def _check_arm_tracking(A, problem, edges, u_of, *, omega: float, xi: float, frame: str):
+def _check_arm_tracking(A, problem, edges, u_of, *, omega: float, xi: float, frame: str, motion=None):
     """Replay and computed torque (15.34) of a URDF arm re-simulated on Pinocchio alone: the plant
     (the perturbed model) and the plan (the nominal model under the bang-bang schedule u_of) as
     one scipy DOP853 system restarted at every switch; CTC as M(q) (qdd_d - kD ed - kP e) +
     h(q, qd) = pin.rnea(nominal, q, qd, .), clipped for the saturated law. Peak torques sampled
-    at 400 points per piece (under-estimate ~ (dt)^2 |Q''|/8: rtol 1e-4)."""
+    at 400 points per piece (under-estimate ~ (dt)^2 |Q''|/8: rtol 1e-4). ``motion(t, k) -> (q,
+    qd, qdd)``, if given, is the plan itself on piece k of ``edges`` (a plan given as a motion, not
+    as torques): the feedforward is then pin.rnea along it and only the plant is integrated."""
     import pinocchio as pin
 
     nom, plant = problem.robot.model, problem.plant.model
@@ -778,11 +780,18 @@ def _check_arm_tracking(A, problem, edges, u_of, *, omega: float, xi: float, fra
     n, lim = problem.robot.nq, problem.limits
     kP, kD = omega**2, 2 * xi * omega
 
-    def torque(law, y, u):
-        q, v, qr, vr = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+    def reference(t, k, y, u):
+        if motion is not None:
+            qr, vr, ar = motion(t, k)
+            return qr, vr, ar, pin.rnea(nom, dn, qr, vr, ar)
+        qr, vr = y[2 * n:3 * n], y[3 * n:]
+        return qr, vr, pin.aba(nom, dn, qr, vr, u), u
+
+    def torque(law, t, k, y, u):
+        q, v = y[:n], y[n:2 * n]
+        qr, vr, ar, ff = reference(t, k, y, u)
         if law == "open_loop":
-            return u
-        ar = pin.aba(nom, dn, qr, vr, u)
+            return ff
         Q = pin.rnea(nom, dn, q, v, ar - kD * (v - vr) - kP * (q - qr))
         if law == "qp":  # min (Q - Q_ctc)^T D^-1 (Q - Q_ctc) on the box: BVLS on ||L^-1 (Q - Q_ctc)||, D = L L^T
             if np.all(np.abs(Q) <= lim):
@@ -798,20 +807,23 @@ def _check_arm_tracking(A, problem, edges, u_of, *, omega: float, xi: float, fra
 
     x0 = problem.x0
     for law in ("open_loop", "ctc", "ctc_saturated", "qp"):
-        y, peak = np.concatenate([x0, x0]), np.zeros(n)
-        for a, b in zip(edges[:-1], edges[1:]):
-            u = u_of(0.5 * (a + b))
+        y, peak = (x0.copy() if motion is not None else np.concatenate([x0, x0])), np.zeros(n)
+        for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+            u = None if motion is not None else u_of(0.5 * (a + b))
 
-            def rhs(t, y, u=u, law=law):
-                Q = torque(law, y, u)
-                return np.concatenate([y[n:2 * n], pin.aba(plant, dp, y[:n], y[n:2 * n], Q),
-                                       y[3 * n:], pin.aba(nom, dn, y[2 * n:3 * n], y[3 * n:], u)])
+            def rhs(t, y, u=u, law=law, k=k):
+                Q = torque(law, t, k, y, u)
+                out = [y[n:2 * n], pin.aba(plant, dp, y[:n], y[n:2 * n], Q)]
+                if motion is None:
+                    out += [y[3 * n:], pin.aba(nom, dn, y[2 * n:3 * n], y[3 * n:], u)]
+                return np.concatenate(out)
 
             sol = solve_ivp(rhs, (a, b), y, method="DOP853", rtol=1e-11, atol=1e-12, dense_output=True)
-            for tk in np.linspace(a, b, 400):
-                peak = np.maximum(peak, np.abs(torque(law, sol.sol(tk), u)))
+            for tk in np.linspace(a, b, 400 if motion is None else 40):
+                peak = np.maximum(peak, np.abs(torque(law, tk, k, sol.sol(tk), u)))
             y = sol.y[:, -1]
-        q, v, qr, vr = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+        q, v = y[:n], y[n:2 * n]
+        qr, vr = (motion(edges[-1], len(edges) - 2)[:2] if motion is not None else (y[2 * n:3 * n], y[3 * n:]))
         src = f"pin.aba/pin.rnea + DOP853 {law}" + (" + scipy BVLS" if law == "qp" else "")
         # errors 1e-4..1 rad: both integrations at ~1e-11 relative: rtol 1e-6, atol 1e-9; qp: the
         # law is only Lipschitz where the active set changes and OSQP stops at its tolerance: 1e-5
@@ -890,6 +902,42 @@ def check_panda_pick_place(A, run, tmp_path):
     A.fact(problem.robot.nq == 7, "the two finger joints are locked: 7 joints remain")
     A.fact(problem.robot.joint_names[-1] == "panda_joint7", "the arm's joints, fingers removed")
     _check_margin_rows(A, run, problem, T, [0.0, 0.1])
+
+
+def check_ur5_pick_place_velocity_limits(A, run, tmp_path):
+    """The UR5 within its URDF's torque and velocity limits: the answer is the direct collocation
+    solution (its free joints make the optimum non-unique: no structure refined), checked by
+    bounds and a second method rather than an exact reference: T above the hand bound
+    max_i |dq_i| / v_i, below TOPP-RA's straight path (a feasible motion within the same limits)
+    and within the grid error of TOPP-RA along the plan's own path; the plan within the limits at
+    its nodes and at the goal; replay and tracking re-simulated on Pinocchio alone."""
+    from pipeline.loading import load_problem
+
+    problem = load_problem(PROBLEMS / "ur5_pick_place_velocity_limits.yaml")
+    res, T, n = run.stages["optimal"], run.answers["T_star"], 6
+    v = np.asarray(problem.velocity_limits)
+    np.testing.assert_allclose(v, [3.15, 3.15, 3.15, 3.2, 3.2, 3.2], rtol=0, atol=0)  # the URDF's <limit velocity>
+    np.testing.assert_allclose(problem.limits, [150.0] * 3 + [28.0] * 3, rtol=0, atol=0)
+    A.that("T_star", T >= float(np.max(np.abs(problem.qf - problem.q0) / v)), "above max |dq_i| / v_i")
+    rows = {r[0]: r for r in run.stages["baselines"].tables["baselines"][1]}
+    err = res.summary["certificate"]["residuals"]["direct"]["grid_error_estimate"]
+    A.that("T_star", T < float(rows["toppra_straight"][2]), "faster than TOPP-RA's straight path")
+    A.that("T_star", abs(float(rows["toppra_along_optimum"][2]) - T) <= 2 * err,
+           "within the grid error of TOPP-RA along its own path")
+    d = res.direct
+    A.fact(np.all(np.abs(d.X[:, n:]) <= v * (1 + 1e-6)), "nodes beyond the velocity limits")
+    A.fact(np.all(np.abs(d.U) <= problem.limits * (1 + 1e-6)), "node torques beyond the limits")
+    A.fact(bool(np.allclose(np.concatenate(res.plan.trajectory.final()), problem.xf, rtol=0, atol=1e-9)),
+           "the plan misses the goal")
+    h = d.T / len(d.U)
+
+    def motion(t, k):
+        tau = t - d.t[k]
+        q0, v0, aL, aR = d.X[k, :n], d.X[k, n:], d.A[k, 0], d.A[k, 1]
+        j = (aR - aL) / h
+        return q0 + v0 * tau + aL * tau**2 / 2 + j * tau**3 / 6, v0 + aL * tau + j * tau**2 / 2, aL + j * tau
+
+    _check_arm_tracking(A, problem, d.t, None, omega=20.0, xi=1.0, frame="tool0", motion=motion)
 
 
 def check_planar_2r_velocity_limits(A, run, tmp_path):

@@ -178,6 +178,8 @@ def detect_arcs(direct: DirectSolution, limits, vel, pos, *, sat_tol: float, max
             both = (f[:-1] == f[1:]) & (f[:-1] != 0)
             cls = np.where(both, code * f[:-1], cls)
         first[i], ev, pr = _joint_events(s, cls, h, direct.T, sat_tol, max_transition, f"joint {i + 1}")
+        if pr:  # not resolved into arcs: the joint is shown as interior throughout, never guessed
+            first[i], ev = 0, []
         events += [(t, i, m) for t, m in ev]
         problems += pr
     events.sort()

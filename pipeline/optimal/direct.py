@@ -22,7 +22,9 @@ from pipeline.spec.faults import SolverError
 
 @dataclass(frozen=True)
 class DirectSolution:
-    """Direct-method optimum. ``t`` (N+1,), ``X`` (N+1, 2n), ``U`` (N, n), ``T`` s."""
+    """Direct-method optimum. ``t`` (N+1,), ``X`` (N+1, 2n), ``U`` (N, n), ``T`` s; ``A`` (N, 2, n)
+    the accelerations at both ends of each interval (collocation only: the motion is then the
+    cubic q_k + v_k tau + aL tau^2/2 + (aR - aL) tau^3/(6 h) on each interval)."""
 
     T: float
     t: np.ndarray
@@ -32,6 +34,7 @@ class DirectSolution:
     status: str
     wall_time: float
     success: bool
+    A: np.ndarray | None = None
 
 
 # Butcher tableaus of the explicit schemes used here: classical RK4, and Butcher's 7-stage
@@ -230,8 +233,12 @@ class CollocationOCP:
         T = float(wv[0]) * T0
         Xo = np.hstack([wv[iQ:iV].reshape(N + 1, n) * qs, wv[iV:iV + n * (N + 1)].reshape(N + 1, n) * vs])
         Uo = wv[iU:].reshape(N, n) * lim[None, :]
+        iA = 1 + 2 * n * (N + 1)
+        a_s = 2 * vs / T0  # the NLP's acceleration scale
+        AL = wv[iA:iA + n * N].reshape(N, n) * a_s
+        AR = wv[iA + n * N:iA + 2 * n * N].reshape(N, n) * a_s
         return DirectSolution(T, np.linspace(0, T, N + 1), Xo, Uo, int(st.get("iter_count", -1)),
-                              str(st.get("return_status")), wall, bool(st.get("success")))
+                              str(st.get("return_status")), wall, bool(st.get("success")), np.stack([AL, AR], 1))
 
 
 def direct_ocp(robot, limits, *, transcription: str, N: int, M: int, tol: float, max_iter: int, hessian: str,

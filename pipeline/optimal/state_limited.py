@@ -25,10 +25,10 @@ import numpy as np
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
 from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, time_estimate
 from pipeline.optimal.solve import OptimalFailed, PlanCandidate
-from pipeline.sim.casadi_backend import reference_from_modes, reference_from_schedule
+from pipeline.sim.casadi_backend import reference_from_modes, reference_from_pieces, reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
-from pipeline.sim.trajectory import TorqueSchedule, Trajectory
+from pipeline.sim.trajectory import TorqueSchedule, Trajectory, from_dense
 from pipeline.spec.faults import SolverError
 from pipeline.util.parallel import available_workers, fork_map
 
@@ -65,6 +65,40 @@ class ModeSchedule:
             return u.copy()
         q, qd, qdd = self.trajectory.dense(t, k)
         return np.where(s > 0, u, self.robot.inverse_dynamics(q, qd, qdd))
+
+
+class CollocationMotion:
+    """The motion of a collocation solution (optimal.direct.CollocationOCP): on interval k the
+    acceleration is linear from aL_k to aR_k, so q, qd are its exact integrals from the node; the
+    nodes are matched exactly (the transcription's own constraints). ``dense(t, k)``, ``many``,
+    ``params()`` for sim.casadi_backend.reference_from_pieces, and ``schedule(t, k)`` the inverse
+    dynamics along it (the feedforward an open-loop replay applies)."""
+
+    def __init__(self, robot, direct: DirectSolution):
+        self.robot, self.n = robot, robot.nq
+        self.t = np.asarray(direct.t, float)
+        self.X, self.A = np.asarray(direct.X, float), np.asarray(direct.A, float)
+
+    def many(self, ts, k: int):
+        n, h = self.n, self.t[k + 1] - self.t[k]
+        tau = np.asarray(ts, float)[:, None] - self.t[k]
+        q0, v0, aL, aR = self.X[k, :n], self.X[k, n:], self.A[k, 0], self.A[k, 1]
+        j = (aR - aL) / h
+        return (q0 + v0 * tau + aL * tau**2 / 2 + j * tau**3 / 6, v0 + aL * tau + j * tau**2 / 2, aL + j * tau)
+
+    def __call__(self, t: float, k: int = 0):
+        q, qd, qdd = self.many([t], k)
+        return q[0], qd[0], qdd[0]
+
+    def params(self) -> np.ndarray:
+        n = self.n
+        return np.hstack([self.X[:-1, :n], self.X[:-1, n:], self.A[:, 0], self.A[:, 1], self.t[:-1, None],
+                          np.diff(self.t)[:, None]])
+
+    def schedule(self, t: float, piece: int | None = None) -> np.ndarray:
+        k = piece if piece is not None else min(max(int(np.searchsorted(self.t, t, side="right") - 1), 0),
+                                                len(self.t) - 2)
+        return self.robot.inverse_dynamics(*self(t, k))
 
 
 @dataclass
@@ -182,6 +216,19 @@ class StateLimitedOptimal:
             reference = reference_from_modes(self.robot, st.breaks, P, self.x0, mixed_dynamics(self.robot))
             T, switches, method = refined.T, st.junction_times(), "multi-phase shooting with state arcs (RK6, SLSQP)"
             schedule: Any = TorqueSchedule(st.breaks, P[:, :self.n])
+        elif direct.A is not None:
+            # a collocation solution: its own motion is the plan (integrating its piecewise-constant
+            # torques on an open-loop unstable arm drifts off the goal by the transcription's error)
+            motion = CollocationMotion(self.robot, direct)
+            traj = from_dense(self.robot, direct.t, motion, self.sim.samples, "plan (time-optimal, direct)")
+            reference = reference_from_pieces(self.robot, direct.t, motion.params())
+            residual = np.concatenate(traj.final()) - self.xf
+            xs = DirectOCP.state_scale(self.x0, self.xf, max(direct.T, 1e-300))
+            feedforward: Any = motion.schedule
+            return PlanCandidate(feedforward, direct.T, [[] for _ in range(self.n)],
+                                 f"direct collocation, N={len(direct.U)}, within the state limits (its cubic "
+                                 "motion; torques by inverse dynamics along it)", reference, traj, residual,
+                                 float(np.max(np.abs(residual) / xs)))
         else:
             schedule = TorqueSchedule(direct.t, direct.U)
             reference = reference_from_schedule(self.robot, schedule, self.x0)

@@ -78,6 +78,25 @@ def reference_from_modes(model, breaks, params, x0, mixed) -> ReferenceModel:
                           np.asarray(breaks, float))
 
 
+def reference_from_pieces(model, breaks, params) -> ReferenceModel:
+    """A piecewise-cubic motion: piece k holds p_k = [q_k; v_k; aL_k; aR_k; t_k; h_k] (4n + 2), the
+    acceleration linear from aL_k to aR_k over [t_k, t_k + h_k] (a collocation solution,
+    optimal.direct); its feedforward is the inverse dynamics (15.33) along it."""
+    n = model.nq
+
+    def build(t, z, p):
+        q0, v0, aL, aR, t0, h = p[:n], p[n:2 * n], p[2 * n:3 * n], p[3 * n:4 * n], p[4 * n], p[4 * n + 1]
+        tau = t - t0
+        jerk = (aR - aL) / h
+        q = q0 + v0 * tau + aL * tau**2 / 2 + jerk * tau**3 / 6
+        qd = v0 + aL * tau + jerk * tau**2 / 2
+        qdd = aL + jerk * tau
+        return ca.SX(0, 1), q, qd, qdd, model.fn.id(q, qd, qdd)
+
+    ode, des, ff = _funcs(n, 0, 4 * n + 2, build)
+    return ReferenceModel(0, np.zeros(0), ode, des, ff, np.asarray(params, float), np.asarray(breaks, float))
+
+
 def reference_from_cubic(model, q0, qf, T) -> ReferenceModel:
     """q0 + (qf - q0)(3 s^2 - 2 s^3), s = t/T, with its inverse-dynamics feedforward."""
     n = model.nq

@@ -1,0 +1,29 @@
+title: "UR5: the pick-and-place swing within the URDF's torque and velocity limits, 2 kg payload"
+source: "example-robot-data ur5_robot.urdf (Universal Robots UR5); torque and velocity limits from its <limit effort velocity> (issue 10)"
+notes:
+  - "The same swing as ur5_pick_place, planned within the URDF's velocity limits (3.15 rad/s shoulder and elbow, 3.2 rad/s wrist): the torque-only optimum turns the shoulder at 26 rad/s."
+  - "The shoulder rides its velocity limit; the other joints are free while it cruises, so the optimum is not unique and no structure is refined: the answer is the 48-interval direct collocation solution within the limits, reported with its grid-error estimate (status warning)."
+assumptions:
+  - "Torque and velocity limits are the URDF's <limit effort> and <limit velocity>; position limits its <limit lower upper>."
+  - "Rigid links and ideal actuators as in the URDF's inertial data; no joint friction; gravity 9.81 m/s^2 along -z of the base."
+  - "Rest to rest; the payload is a point mass at the tool0 frame."
+robot:
+  model: urdf
+  urdf: "example-robot-data:ur_description/urdf/ur5_robot.urdf"
+  params: {ee_frame: tool0}
+task:
+  start: {q: [0, -1.57, 0, -1.57, 0, 0]}
+  goal: {q: [1.2, -1.0, 1.0, -1.2, 1.0, 0.8]}
+perturbation:
+  params: {payload: 2.0}
+  description: "2 kg payload in the gripper"
+config:
+  optimal: {fallback_grid: 48}   # the finer direct grid: 120 intervals of a 6-joint arm exceed max_wall_time
+stages:
+  optimal: {cubic: false, baselines: [toppra, ruckig]}
+  replay: {plant: perturbed}
+  track:
+    controllers:
+      - {name: ctc, law: ctc, omega: 20, xi: 1}
+      - {name: ctc_saturated, law: ctc, omega: 20, xi: 1, saturate: true}
+      - {name: qp, law: qp, omega: 20, xi: 1, velocity_limits: false}   # the box QP (its check: BVLS)
