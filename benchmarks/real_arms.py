@@ -3,9 +3,12 @@ limits and task, and the optimal stage's cost against the number of joints.
 
     python benchmarks/real_arms.py [--no-rockit] [--rockit-timeout S]
 
-Cases: problems/ur5_pick_place.yaml (example-robot-data UR5, URDF torque limits) and
+Cases: problems/ur5_pick_place.yaml (example-robot-data UR5, URDF torque limits),
 problems/panda_pick_place.yaml (Franka Panda, fingers locked; its optimum has wrist pulses the
-coarse grid does not resolve, found by rounds of pulse insertion).
+coarse grid does not resolve, found by rounds of pulse insertion), and
+problems/ur5_pick_place_velocity_limits.yaml (the UR5 within the URDF's torque and velocity
+limits, which rockit, TOPP-RA and ruckig get too; our answer there is a direct solution, not
+certified: its distance column is empty).
 
 Per case:
 * **ours**: the whole optimal stage (multi-start, refinement, maximum-principle check) in a fresh
@@ -33,7 +36,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 CASES = [("UR5 (6 joints)", ROOT / "problems" / "ur5_pick_place.yaml"),
-         ("Panda (7 joints)", ROOT / "problems" / "panda_pick_place.yaml")]
+         ("Panda (7 joints)", ROOT / "problems" / "panda_pick_place.yaml"),
+         ("UR5 within its velocity limits", ROOT / "problems" / "ur5_pick_place_velocity_limits.yaml")]
 SCALING = [("exercise 6 (1 joint)", ROOT / "problems" / "exercise_06.yaml"),
            ("exercise 8 (2R planar)", ROOT / "problems" / "exercise_08.yaml"),
            ("UR5, wrist locked (3 joints)", None),
@@ -87,10 +91,14 @@ def baselines(path: Path) -> list[dict]:
     res = optimal.run(p, {}, p.config)
     rows = []
     plan = res.plan.trajectory if res.plan is not None else None
-    calls = [("TOPP-RA, straight joint path", lambda: bl.toppra_straight(p.robot, p.q0, p.qf, p.limits)),
-             ("ruckig, kinematic limits from the torque limits", lambda: bl.ruckig_kinematic(p.robot, p.q0, p.qf, p.limits))]
+    vel = p.velocity_limits if p.spec.stages.optimal.state_limits else None  # the limits our stage planned within
+    calls = [("TOPP-RA, straight joint path", lambda: bl.toppra_straight(p.robot, p.q0, p.qf, p.limits,
+                                                                          velocity_limits=vel)),
+             ("ruckig, kinematic limits from the torque limits",
+              lambda: bl.ruckig_kinematic(p.robot, p.q0, p.qf, p.limits, velocity_limits=vel))]
     if plan is not None:
-        calls.insert(1, ("TOPP-RA, along our optimum's path", lambda: bl.toppra_along(p.robot, plan, p.limits)))
+        calls.insert(1, ("TOPP-RA, along our optimum's path", lambda: bl.toppra_along(p.robot, plan, p.limits,
+                                                                                     velocity_limits=vel)))
     for name, fn in calls:
         t0 = time.perf_counter()
         b = fn()

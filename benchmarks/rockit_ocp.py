@@ -33,7 +33,7 @@ import numpy as np
 
 
 def solve(robot, x0, xf, limits, *, N: int, M: int = 2, T0: float | None = None,
-          ipopt_options: dict | None = None) -> dict:
+          ipopt_options: dict | None = None, velocity_limits=None) -> dict:
     """Build and solve the rockit OCP. Returns a dict with T, wall times and IPOPT stats.
 
     ``wall_time_s`` covers everything from ``Ocp(...)`` to ``sol.value(ocp.T)``: problem
@@ -54,6 +54,9 @@ def solve(robot, x0, xf, limits, *, N: int, M: int = 2, T0: float | None = None,
     u = ocp.control(n)
     ocp.set_der(x, robot.fn.ode(x, u))
     ocp.subject_to(-limits <= (u <= limits))
+    if velocity_limits is not None:  # |qd_i| <= v_i on rockit's grid, as our direct OCP bounds its nodes
+        v = np.asarray(velocity_limits, float)
+        ocp.subject_to(-v <= (x[n:] <= v))
     ocp.subject_to(ocp.at_t0(x) == x0)
     ocp.subject_to(ocp.at_tf(x) == xf)
     ocp.add_objective(ocp.T)
@@ -92,7 +95,8 @@ def main(argv=None) -> int:
     from pipeline.loading import load_problem
 
     prob = load_problem(a.problem)
-    r = solve(prob.robot, prob.x0, prob.xf, prob.limits, N=a.N, M=a.M)
+    vel = prob.velocity_limits if prob.spec.stages.optimal.state_limits else None  # as our stage plans
+    r = solve(prob.robot, prob.x0, prob.xf, prob.limits, N=a.N, M=a.M, velocity_limits=vel)
     r.pop("U")
     r["process_wall_s_after_start"] = time.perf_counter() - tic
     print(json.dumps(r))

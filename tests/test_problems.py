@@ -929,15 +929,27 @@ def check_ur5_pick_place_velocity_limits(A, run, tmp_path):
     A.fact(np.all(np.abs(d.U) <= problem.limits * (1 + 1e-6)), "node torques beyond the limits")
     A.fact(bool(np.allclose(np.concatenate(res.plan.trajectory.final()), problem.xf, rtol=0, atol=1e-9)),
            "the plan misses the goal")
+    # the plan is the collocation motion slowed by alpha (q(t / alpha)): alpha >= 1, T = alpha T_direct,
+    # and plan.csv (1 kHz and both sides of every node) within every limit
+    alpha = res.summary["certificate"]["residuals"]["direct"]["time_scale"]
+    A.fact(1.0 <= alpha < 1.05, f"time scale {alpha}")
+    A.close("T_star", alpha * d.T, rtol=1e-14, atol=0, src="alpha x the direct T")
+    from pipeline.report.plan_table import plan_rows
+
+    _, rows = plan_rows(res.plan, problem.robot.joint_names, 1000.0)
+    a = np.array(rows)
+    A.fact(bool(np.all(np.abs(a[:, 1 + n:1 + 2 * n]) <= v * (1 + 1e-6))), "plan.csv beyond the velocity limits")
+    A.fact(bool(np.all(np.abs(a[:, 1 + 3 * n:]) <= problem.limits * (1 + 1e-6))), "plan.csv beyond the torque limits")
     h = d.T / len(d.U)
 
-    def motion(t, k):
-        tau = t - d.t[k]
+    def motion(t, k):  # the plan: the direct solution's cubic on interval k, slowed by alpha
+        tau = t / alpha - d.t[k]
         q0, v0, aL, aR = d.X[k, :n], d.X[k, n:], d.A[k, 0], d.A[k, 1]
         j = (aR - aL) / h
-        return q0 + v0 * tau + aL * tau**2 / 2 + j * tau**3 / 6, v0 + aL * tau + j * tau**2 / 2, aL + j * tau
+        return (q0 + v0 * tau + aL * tau**2 / 2 + j * tau**3 / 6, (v0 + aL * tau + j * tau**2 / 2) / alpha,
+                (aL + j * tau) / alpha**2)
 
-    _check_arm_tracking(A, problem, d.t, None, omega=20.0, xi=1.0, frame="tool0", motion=motion)
+    _check_arm_tracking(A, problem, alpha * d.t, None, omega=20.0, xi=1.0, frame="tool0", motion=motion)
 
 
 def check_planar_2r_velocity_limits(A, run, tmp_path):

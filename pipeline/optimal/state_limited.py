@@ -101,6 +101,39 @@ class CollocationMotion:
         return self.robot.inverse_dynamics(*self(t, k))
 
 
+def time_scale(robot, motion: CollocationMotion, limits, vel, per_interval: int = 100, margin: float = 1e-5) -> float:
+    """The least alpha >= 1 such that q(t / alpha) keeps |Q| <= limits and |qd| <= vel at
+    ``per_interval`` instants of every interval (ends included), alpha^2 raised by ``margin``
+    relative for what lies between those instants. Slowing a motion by alpha divides qd by alpha
+    and D qdd + H by alpha^2 (H is quadratic in qd); gravity stays: the torque is
+    G + (Q - G) / alpha^2. Returns inf if gravity alone breaks a limit somewhere."""
+    lim = np.asarray(limits, float)
+    need = 1.0
+    for k in range(len(motion.t) - 1):
+        q, qd, qdd = motion.many(np.linspace(motion.t[k], motion.t[k + 1], per_interval), k)
+        N = len(q)
+        Q = np.array(robot.mapped("id", N)(q.T, qd.T, qdd.T)).T.reshape(N, -1)
+        G = np.array(robot.mapped("G", N)(q.T)).T.reshape(N, -1)
+        if np.any(np.abs(G) > lim[None, :]):
+            return float("inf")
+        d = Q - G
+        room = np.where(d > 0, lim[None, :] - G, lim[None, :] + G)  # > 0: gravity is within the limit
+        need = max(need, float(np.max(np.abs(d) / np.maximum(room, 1e-300))))
+        if vel is not None:
+            need = max(need, float(np.max(np.abs(qd) / np.asarray(vel, float)[None, :])) ** 2)
+    return float(np.sqrt(need * (1 + margin))) if need > 1.0 else 1.0
+
+
+def scaled_in_time(direct: DirectSolution, alpha: float) -> DirectSolution:
+    """The collocation solution's motion slowed by alpha: t -> alpha t, qd / alpha, qdd / alpha^2."""
+    n = direct.X.shape[1] // 2
+    X = direct.X.copy()
+    X[:, n:] /= alpha
+    assert direct.A is not None
+    return DirectSolution(alpha * direct.T, alpha * np.asarray(direct.t), X, direct.U, direct.iterations,
+                          direct.status, direct.wall_time, direct.success, direct.A / alpha**2)
+
+
 @dataclass
 class StateLimitedSolution:
     """What ``StateLimitedOptimal.solve`` found."""
@@ -144,6 +177,7 @@ class StateLimitedOptimal:
         self.bounds = state_bounds(self.n, self.vel, self.pos)
         self.clock: dict[str, float] = {}
         self.notes: list[str] = []
+        self.time_scale = 1.0  # of a direct collocation plan (plan_for)
         self._mark = time.perf_counter()
 
     def lap(self, name: str) -> None:
@@ -218,16 +252,20 @@ class StateLimitedOptimal:
             schedule: Any = TorqueSchedule(st.breaks, P[:, :self.n])
         elif direct.A is not None:
             # a collocation solution: its own motion is the plan (integrating its piecewise-constant
-            # torques on an open-loop unstable arm drifts off the goal by the transcription's error)
-            motion = CollocationMotion(self.robot, direct)
-            traj = from_dense(self.robot, direct.t, motion, self.sim.samples, "plan (time-optimal, direct)")
-            reference = reference_from_pieces(self.robot, direct.t, motion.params())
+            # torques on an open-loop unstable arm drifts off the goal by the transcription's error),
+            # slowed by the least time scale that holds every limit between the nodes too
+            self.time_scale = time_scale(self.robot, CollocationMotion(self.robot, direct), self.limits, self.vel)
+            scaled = scaled_in_time(direct, self.time_scale)
+            motion = CollocationMotion(self.robot, scaled)
+            traj = from_dense(self.robot, scaled.t, motion, self.sim.samples, "plan (time-optimal, direct)")
+            reference = reference_from_pieces(self.robot, scaled.t, motion.params())
             residual = np.concatenate(traj.final()) - self.xf
             xs = DirectOCP.state_scale(self.x0, self.xf, max(direct.T, 1e-300))
             feedforward: Any = motion.schedule
-            return PlanCandidate(feedforward, direct.T, [[] for _ in range(self.n)],
+            return PlanCandidate(feedforward, scaled.T, [[] for _ in range(self.n)],
                                  f"direct collocation, N={len(direct.U)}, within the state limits (its cubic "
-                                 "motion; torques by inverse dynamics along it)", reference, traj, residual,
+                                 f"motion, slowed by {self.time_scale:.6f} to hold the limits between the nodes; "
+                                 "torques by inverse dynamics along it)", reference, traj, residual,
                                  float(np.max(np.abs(residual) / xs)))
         else:
             schedule = TorqueSchedule(direct.t, direct.U)
@@ -264,7 +302,7 @@ class StateLimitedOptimal:
         out: dict = {"limits_excess": lim, "limits_ok": all(v <= LIMIT_TOL for v in lim.values()),
                      "goal_residual_scaled": cand.miss, "goal_ok": cand.miss <= self.cfg.goal_tol,
                      "direct": {"T_coarse": coarse.T, "N_coarse": Nc, "T_fine": fine.T, "N_fine": Nf,
-                                "grid_error_estimate": err}}
+                                "grid_error_estimate": err, "time_scale": self.time_scale}}
         if refined is None:
             out["verified"] = False
             return out
