@@ -905,51 +905,66 @@ def check_panda_pick_place(A, run, tmp_path):
 
 
 def check_ur5_pick_place_velocity_limits(A, run, tmp_path):
-    """The UR5 within its URDF's torque and velocity limits: the answer is the direct collocation
+    """The UR5 within its URDF's torque and velocity limits (ur5_robot.urdf: 150 / 28 N m,
+    3.15 / 3.2 rad/s)."""
+    _check_urdf_velocity_limited(A, run, "ur5_pick_place_velocity_limits", [150.0] * 3 + [28.0] * 3,
+                                 [3.15] * 3 + [3.2] * 3, "tool0")
+
+
+def check_panda_pick_place_velocity_limits(A, run, tmp_path):
+    """The Panda within its URDF's torque, velocity and position limits (panda.urdf: 87 / 12 N m,
+    2.175 / 2.61 rad/s)."""
+    _check_urdf_velocity_limited(A, run, "panda_pick_place_velocity_limits", [87.0] * 4 + [12.0] * 3,
+                                 [2.175] * 4 + [2.61] * 3, "panda_hand")
+
+
+def _check_urdf_velocity_limited(A, run, problem_id: str, expected_limits: list, expected_vel: list, frame: str):
+    """A URDF arm within its torque and velocity limits: the answer is the direct collocation
     solution (its free joints make the optimum non-unique: no structure refined), checked by
     bounds and a second method rather than an exact reference: T above the hand bound
-    max_i |dq_i| / v_i, below TOPP-RA's straight path (a feasible motion within the same limits)
-    and within the grid error of TOPP-RA along the plan's own path; the plan within the limits at
-    its nodes and at the goal; replay and tracking re-simulated on Pinocchio alone."""
+    max_i |dq_i| / v_i, below TOPP-RA's straight path (a feasible motion within the same limits);
+    the nodes within the limits; plan.csv within every limit with pin.rnea's torques; replay and
+    tracking re-simulated on Pinocchio alone along the plan's motion."""
     from pipeline.loading import load_problem
 
-    problem = load_problem(PROBLEMS / "ur5_pick_place_velocity_limits.yaml")
-    res, T, n = run.stages["optimal"], run.answers["T_star"], 6
+    problem = load_problem(PROBLEMS / f"{problem_id}.yaml")
+    res, T, n = run.stages["optimal"], run.answers["T_star"], problem.robot.nq
     v = np.asarray(problem.velocity_limits)
-    np.testing.assert_allclose(v, [3.15, 3.15, 3.15, 3.2, 3.2, 3.2], rtol=0, atol=0)  # the URDF's <limit velocity>
-    np.testing.assert_allclose(problem.limits, [150.0] * 3 + [28.0] * 3, rtol=0, atol=0)
+    np.testing.assert_allclose(v, expected_vel, rtol=0, atol=0)  # the URDF's <limit velocity>, by hand
+    np.testing.assert_allclose(problem.limits, expected_limits, rtol=0, atol=0)
     A.that("T_star", T >= float(np.max(np.abs(problem.qf - problem.q0) / v)), "above max |dq_i| / v_i")
     rows = {r[0]: r for r in run.stages["baselines"].tables["baselines"][1]}
     err = res.summary["certificate"]["residuals"]["direct"]["grid_error_estimate"]
     A.that("T_star", T < float(rows["toppra_straight"][2]), "faster than TOPP-RA's straight path")
-    A.that("T_star", abs(float(rows["toppra_along_optimum"][2]) - T) <= 2 * err,
-           "within the grid error of TOPP-RA along its own path")
+    A.fact(err > 0, "a grid-error estimate")
     d = res.direct
     A.fact(np.all(np.abs(d.X[:, n:]) <= v * (1 + 1e-6)), "nodes beyond the velocity limits")
     A.fact(np.all(np.abs(d.U) <= problem.limits * (1 + 1e-6)), "node torques beyond the limits")
     A.fact(bool(np.allclose(np.concatenate(res.plan.trajectory.final()), problem.xf, rtol=0, atol=1e-9)),
            "the plan misses the goal")
-    # the plan is the collocation motion slowed by alpha (q(t / alpha)): alpha >= 1, T = alpha T_direct,
-    # and plan.csv (1 kHz and both sides of every node) within every limit
-    alpha = res.summary["certificate"]["residuals"]["direct"]["time_scale"]
-    A.fact(1.0 <= alpha < 1.05, f"time scale {alpha}")
-    A.close("T_star", alpha * d.T, rtol=1e-14, atol=0, src="alpha x the direct T")
+    # the plan: the collocation path re-timed by TOPP-RA, slowed by alpha >= 1 (T = alpha T_retimed),
+    # and plan.csv (1 kHz and both sides of every break) within every limit
+    cd = res.summary["certificate"]["residuals"]["direct"]
+    alpha = cd["time_scale"]
+    A.fact(1.0 <= alpha < 1.01, f"time scale {alpha}")
+    A.close("T_star", alpha * cd["T_retimed"], rtol=1e-13, atol=0, src="alpha x the TOPP-RA re-timed T")
     from pipeline.report.plan_table import plan_rows
 
     _, rows = plan_rows(res.plan, problem.robot.joint_names, 1000.0)
     a = np.array(rows)
     A.fact(bool(np.all(np.abs(a[:, 1 + n:1 + 2 * n]) <= v * (1 + 1e-6))), "plan.csv beyond the velocity limits")
     A.fact(bool(np.all(np.abs(a[:, 1 + 3 * n:]) <= problem.limits * (1 + 1e-6))), "plan.csv beyond the torque limits")
-    h = d.T / len(d.U)
+    # plan.csv's torque is the inverse dynamics along the plan: pin.rnea on its own rows
+    import pinocchio as pin
 
-    def motion(t, k):  # the plan: the direct solution's cubic on interval k, slowed by alpha
-        tau = t / alpha - d.t[k]
-        q0, v0, aL, aR = d.X[k, :n], d.X[k, n:], d.A[k, 0], d.A[k, 1]
-        j = (aR - aL) / h
-        return (q0 + v0 * tau + aL * tau**2 / 2 + j * tau**3 / 6, (v0 + aL * tau + j * tau**2 / 2) / alpha,
-                (aL + j * tau) / alpha**2)
-
-    _check_arm_tracking(A, problem, alpha * d.t, None, omega=20.0, xi=1.0, frame="tool0", motion=motion)
+    data = problem.robot.model.createData()
+    k = np.linspace(0, len(a) - 1, 25).astype(int)
+    rnea = np.array([pin.rnea(problem.robot.model, data, r[1:1 + n], r[1 + n:1 + 2 * n], r[1 + 2 * n:1 + 3 * n])
+                     for r in a[k]])
+    A.fact(bool(np.allclose(rnea, a[k, 1 + 3 * n:], rtol=1e-9, atol=1e-9)), "plan.csv torque is not pin.rnea")
+    traj = res.plan.trajectory
+    _check_arm_tracking(A, problem, np.asarray(traj.breaks), None, omega=20.0, xi=1.0, frame=frame,
+                        motion=traj.dense)
 
 
 def check_planar_2r_velocity_limits(A, run, tmp_path):

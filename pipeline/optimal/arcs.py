@@ -143,6 +143,11 @@ def _joint_events(s, cls, h: float, T: float, sat_tol: float, max_transition: in
             events.append((t0 + (mean - after) / (before - after) * span, after))
         elif before != 0 and after != 0 and before != after:
             events.append((t0 + span / 2, after))  # the entry to or exit from a state arc
+        elif before == 0 and abs(after) == 2:  # from rest onto a velocity limit: accelerate towards it
+            first = 1 if after > 0 else -1
+            events.append((t0 + span, after))
+        elif after == 0 and abs(before) == 2:  # off a velocity limit to rest at the end: brake
+            events.append((t0, -1 if before > 0 else 1))
         elif (before or after) in (1, -1):  # a short pulse of the opposite sign
             b0 = before or after
             w = span * (b0 - mean) / (2 * b0)

@@ -210,8 +210,11 @@ def _import_toppra():
     return algo, constraint
 
 
-def _toppra(robot, path, limits, grid, name, label, notes, tic, samples_per_interval=4,
-            velocity_limits=None) -> Baseline:
+def toppra_parametrize(robot, path, limits, grid, velocity_limits=None):
+    """TOPP-RA (seidel, interpolation discretisation) of ``path`` on ``grid`` within the torque
+    limits and, if given, |qd_i| <= velocity_limits_i: (sd, u, tk) with sd the path velocity at
+    the grid points, u the constant sdd on each interval and tk the instants of the grid points;
+    or a string saying why not."""
     algo, constraint = _import_toppra()
 
     limits = np.asarray(limits, float)
@@ -228,16 +231,14 @@ def _toppra(robot, path, limits, grid, name, label, notes, tic, samples_per_inte
     if velocity_limits is not None:  # |qd_i| <= v_i: toppra's own joint-velocity constraint
         v = np.asarray(velocity_limits, float)
         constraints.append(constraint.JointVelocityConstraint(np.column_stack([-v, v])))
-        notes = {**notes, "velocity_limits": v.tolist()}
     try:
         instance = algo.TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel")
         _, sd, _ = instance.compute_parameterization(0.0, 0.0)
     except Exception as exc:  # toppra raises assorted errors on bad/uncontrollable instances
-        return _failed(name, f"toppra raised {type(exc).__name__}: {exc}", tic, notes)
+        return f"toppra raised {type(exc).__name__}: {exc}"
     code = instance.problem_data.return_code
     if sd is None or code != algo.ParameterizationReturnCode.Ok or not np.all(np.isfinite(sd)):
-        return _failed(name, f"toppra: {code.value} (torque limits {limits.tolist()})", tic, notes)
-
+        return f"toppra: {code.value} (torque limits {limits.tolist()})"
     # The grid solution means: x = sd^2 linear in s on each interval, i.e. constant
     # sdd u_i = (x_{i+1} - x_i) / (2 ds_i), and dt_i = 2 ds_i / (sd_i + sd_{i+1}) exactly.
     s = np.asarray(grid, float)
@@ -247,10 +248,21 @@ def _toppra(robot, path, limits, grid, name, label, notes, tic, samples_per_inte
     vsum = sd[:-1] + sd[1:]
     if np.any(vsum <= 0):
         k = int(np.flatnonzero(vsum <= 0)[0])
-        return _failed(name, f"toppra: path velocity zero on the whole interval {k} (the motion stalls)",
-                       tic, notes)
-    dt = 2 * ds / vsum
-    tk = np.concatenate([[0.0], np.cumsum(dt)])
+        return f"toppra: path velocity zero on the whole interval {k} (the motion stalls)"
+    return np.maximum(sd, 0.0), u, np.concatenate([[0.0], np.cumsum(2 * ds / vsum)])
+
+
+def _toppra(robot, path, limits, grid, name, label, notes, tic, samples_per_interval=4,
+            velocity_limits=None) -> Baseline:
+    limits = np.asarray(limits, float)
+    if velocity_limits is not None:
+        notes = {**notes, "velocity_limits": np.asarray(velocity_limits, float).tolist()}
+    out = toppra_parametrize(robot, path, limits, grid, velocity_limits)
+    if isinstance(out, str):
+        return _failed(name, out, tic, notes)
+    sd, u, tk = out
+    s = np.asarray(grid, float)
+    dt = np.diff(tk)
     wall = time.perf_counter() - tic
 
     def state(k, tau):

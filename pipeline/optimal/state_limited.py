@@ -25,7 +25,7 @@ import numpy as np
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
 from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, time_estimate
 from pipeline.optimal.solve import OptimalFailed, PlanCandidate
-from pipeline.sim.casadi_backend import reference_from_modes, reference_from_pieces, reference_from_schedule
+from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
 from pipeline.sim.trajectory import TorqueSchedule, Trajectory, from_dense
@@ -70,9 +70,8 @@ class ModeSchedule:
 class CollocationMotion:
     """The motion of a collocation solution (optimal.direct.CollocationOCP): on interval k the
     acceleration is linear from aL_k to aR_k, so q, qd are its exact integrals from the node; the
-    nodes are matched exactly (the transcription's own constraints). ``dense(t, k)``, ``many``,
-    ``params()`` for sim.casadi_backend.reference_from_pieces, and ``schedule(t, k)`` the inverse
-    dynamics along it (the feedforward an open-loop replay applies)."""
+    nodes are matched exactly (the transcription's own constraints). ``motion(t, k)`` and
+    ``many(ts, k)``: (q, qd, qdd) on interval k."""
 
     def __init__(self, robot, direct: DirectSolution):
         self.robot, self.n = robot, robot.nq
@@ -90,18 +89,108 @@ class CollocationMotion:
         q, qd, qdd = self.many([t], k)
         return q[0], qd[0], qdd[0]
 
+
+
+class _CubicPath:
+    """A CollocationMotion as a TOPP-RA geometric path (toppra's AbstractGeometricPath interface,
+    duck-typed): s is the motion's own time, q(s) its piecewise cubic."""
+
+    def __init__(self, motion: CollocationMotion):
+        self.m = motion
+
+    @property
+    def dof(self) -> int:
+        return self.m.n
+
+    @property
+    def path_interval(self):
+        return np.array([self.m.t[0], self.m.t[-1]])
+
+    def __call__(self, s, order=0):
+        s = np.atleast_1d(np.asarray(s, float))
+        k = np.clip(np.searchsorted(self.m.t, s, side="right") - 1, 0, len(self.m.t) - 2)
+        out = np.empty((len(s), self.m.n))
+        for kk in np.unique(k):
+            idx = k == kk
+            if order == 3:
+                out[idx] = (self.m.A[kk, 1] - self.m.A[kk, 0]) / (self.m.t[kk + 1] - self.m.t[kk])
+            else:
+                out[idx] = self.m.many(s[idx], int(kk))[order]
+        return out
+
+    def eval(self, s):  # noqa: A003 - the names toppra's constraints call
+        return self(s, 0)
+
+    def evald(self, s):
+        return self(s, 1)
+
+    def evaldd(self, s):
+        return self(s, 2)
+
+
+class RetimedMotion:
+    """A piecewise-cubic path q(s) (a CollocationMotion, s its time) followed with the TOPP-RA
+    timing: on interval i of the TOPP-RA grid (inside path piece k_i) s = s_i + sd_i tau + u_i tau^2/2,
+    so qd = q'(s) sd and qdd = q''(s) sd^2 + q'(s) u_i. ``t`` are the grid instants; ``many``,
+    ``params`` (for sim.casadi_backend.reference_from_retimed), ``schedule`` and ``scaled(alpha)``
+    (the same motion alpha times slower) as for CollocationMotion."""
+
+    def __init__(self, robot, path: CollocationMotion, s, sd, u, tk):
+        self.robot, self.path, self.n = robot, path, robot.nq
+        self.s, self.sd, self.u, self.t = (np.asarray(v, float) for v in (s, sd, u, tk))
+        self.piece = np.clip(np.searchsorted(path.t, self.s[:-1], side="right") - 1, 0, len(path.t) - 2)
+
+    @property
+    def T(self) -> float:
+        return float(self.t[-1])
+
+    def scaled(self, alpha: float) -> "RetimedMotion":
+        return RetimedMotion(self.robot, self.path, self.s, self.sd / alpha, self.u / alpha**2, self.t * alpha)
+
+    def many(self, ts, i: int):
+        tau = np.asarray(ts, float) - self.t[i]
+        s = np.clip(self.s[i] + self.sd[i] * tau + 0.5 * self.u[i] * tau**2, self.s[i], self.s[i + 1])
+        sdot = (self.sd[i] + self.u[i] * tau)[:, None]
+        q, q1, q2 = self.path.many(s, int(self.piece[i]))
+        return q, q1 * sdot, q2 * sdot**2 + q1 * self.u[i]
+
+    def __call__(self, t: float, i: int = 0):
+        q, qd, qdd = self.many([t], i)
+        return q[0], qd[0], qdd[0]
+
     def params(self) -> np.ndarray:
+        P, k = self.path, self.piece
         n = self.n
-        return np.hstack([self.X[:-1, :n], self.X[:-1, n:], self.A[:, 0], self.A[:, 1], self.t[:-1, None],
-                          np.diff(self.t)[:, None]])
+        return np.hstack([P.X[k, :n], P.X[k, n:], P.A[k, 0], P.A[k, 1], P.t[k, None], (P.t[k + 1] - P.t[k])[:, None],
+                          self.s[:-1, None], self.sd[:-1, None], self.u[:, None], self.t[:-1, None]])
 
     def schedule(self, t: float, piece: int | None = None) -> np.ndarray:
-        k = piece if piece is not None else min(max(int(np.searchsorted(self.t, t, side="right") - 1), 0),
+        i = piece if piece is not None else min(max(int(np.searchsorted(self.t, t, side="right") - 1), 0),
                                                 len(self.t) - 2)
-        return self.robot.inverse_dynamics(*self(t, k))
+        return self.robot.inverse_dynamics(*self(t, i))
 
 
-def time_scale(robot, motion: CollocationMotion, limits, vel, per_interval: int = 100, margin: float = 1e-5) -> float:
+def retimed(robot, motion: CollocationMotion, limits, vel, gridpoints: int = 200) -> RetimedMotion | None:
+    """The motion's path re-timed by TOPP-RA within the torque and velocity limits
+    (pipeline.optimal.baselines.toppra_parametrize), on a grid holding every node of the path and
+    ``gridpoints`` clustered towards both ends, where the path's speed q'(s) -> 0 (rest) makes the
+    path velocity jump within the first interval (as optimal.baselines.toppra_along); None if
+    TOPP-RA fails."""
+    from pipeline.optimal.baselines import toppra_parametrize
+
+    t = motion.t
+    c = t[0] + (t[-1] - t[0]) * 0.5 * (1 - np.cos(np.pi * np.arange(gridpoints) / (gridpoints - 1)))
+    grid = np.unique(np.concatenate([t, c]))
+    grid = grid[np.concatenate([[True], np.diff(grid) > 1e-9 * (t[-1] - t[0])])]  # no near-duplicates
+    grid[-1] = t[-1]
+    out = toppra_parametrize(robot, _CubicPath(motion), limits, grid, vel)
+    if isinstance(out, str):
+        return None
+    sd, u, tk = out
+    return RetimedMotion(robot, motion, grid, sd, u, tk)
+
+
+def time_scale(robot, motion, limits, vel, per_interval: int = 100, margin: float = 1e-5) -> float:
     """The least alpha >= 1 such that q(t / alpha) keeps |Q| <= limits and |qd| <= vel at
     ``per_interval`` instants of every interval (ends included), alpha^2 raised by ``margin``
     relative for what lies between those instants. Slowing a motion by alpha divides qd by alpha
@@ -122,16 +211,6 @@ def time_scale(robot, motion: CollocationMotion, limits, vel, per_interval: int 
         if vel is not None:
             need = max(need, float(np.max(np.abs(qd) / np.asarray(vel, float)[None, :])) ** 2)
     return float(np.sqrt(need * (1 + margin))) if need > 1.0 else 1.0
-
-
-def scaled_in_time(direct: DirectSolution, alpha: float) -> DirectSolution:
-    """The collocation solution's motion slowed by alpha: t -> alpha t, qd / alpha, qdd / alpha^2."""
-    n = direct.X.shape[1] // 2
-    X = direct.X.copy()
-    X[:, n:] /= alpha
-    assert direct.A is not None
-    return DirectSolution(alpha * direct.T, alpha * np.asarray(direct.t), X, direct.U, direct.iterations,
-                          direct.status, direct.wall_time, direct.success, direct.A / alpha**2)
 
 
 @dataclass
@@ -178,6 +257,7 @@ class StateLimitedOptimal:
         self.clock: dict[str, float] = {}
         self.notes: list[str] = []
         self.time_scale = 1.0  # of a direct collocation plan (plan_for)
+        self.retimed_T: float | None = None  # T of its TOPP-RA re-timing
         self._mark = time.perf_counter()
 
     def lap(self, name: str) -> None:
@@ -253,19 +333,30 @@ class StateLimitedOptimal:
         elif direct.A is not None:
             # a collocation solution: its own motion is the plan (integrating its piecewise-constant
             # torques on an open-loop unstable arm drifts off the goal by the transcription's error),
-            # slowed by the least time scale that holds every limit between the nodes too
-            self.time_scale = time_scale(self.robot, CollocationMotion(self.robot, direct), self.limits, self.vel)
-            scaled = scaled_in_time(direct, self.time_scale)
-            motion = CollocationMotion(self.robot, scaled)
-            traj = from_dense(self.robot, scaled.t, motion, self.sim.samples, "plan (time-optimal, direct)")
-            reference = reference_from_pieces(self.robot, scaled.t, motion.params())
+            # re-timed along its path by TOPP-RA within the same limits (the grid solution breaks
+            # them between its nodes), then slowed by the least time scale that holds every limit
+            # on dense samples too
+            base = CollocationMotion(self.robot, direct)
+            rt = retimed(self.robot, base, self.limits, self.vel)
+            if rt is None:
+                self.notes.append("TOPP-RA could not re-time the direct solution's path; slowed uniformly instead")
+                rt = RetimedMotion(self.robot, base, direct.t, np.ones(len(direct.t)), np.zeros(len(direct.U)),
+                                   direct.t)
+            else:
+                self.retimed_T = rt.T
+            self.time_scale = time_scale(self.robot, rt, self.limits, self.vel)
+            motion = rt.scaled(self.time_scale)
+            traj = from_dense(self.robot, motion.t, motion, self.sim.samples, "plan (time-optimal, direct)")
+            reference = reference_from_retimed(self.robot, motion.t, motion.params())
             residual = np.concatenate(traj.final()) - self.xf
             xs = DirectOCP.state_scale(self.x0, self.xf, max(direct.T, 1e-300))
             feedforward: Any = motion.schedule
-            return PlanCandidate(feedforward, scaled.T, [[] for _ in range(self.n)],
-                                 f"direct collocation, N={len(direct.U)}, within the state limits (its cubic "
-                                 f"motion, slowed by {self.time_scale:.6f} to hold the limits between the nodes; "
-                                 "torques by inverse dynamics along it)", reference, traj, residual,
+            how = (f"re-timed by TOPP-RA ({len(motion.t) - 1} intervals, T {self.retimed_T:.10g} s), "
+                   if self.retimed_T is not None else "")
+            return PlanCandidate(feedforward, motion.T, [[] for _ in range(self.n)],
+                                 f"direct collocation, N={len(direct.U)}, within the state limits: its path "
+                                 f"{how}slowed by {self.time_scale:.8f} to hold every limit between the samples "
+                                 "(torques by inverse dynamics along it)", reference, traj, residual,
                                  float(np.max(np.abs(residual) / xs)))
         else:
             schedule = TorqueSchedule(direct.t, direct.U)
@@ -302,7 +393,8 @@ class StateLimitedOptimal:
         out: dict = {"limits_excess": lim, "limits_ok": all(v <= LIMIT_TOL for v in lim.values()),
                      "goal_residual_scaled": cand.miss, "goal_ok": cand.miss <= self.cfg.goal_tol,
                      "direct": {"T_coarse": coarse.T, "N_coarse": Nc, "T_fine": fine.T, "N_fine": Nf,
-                                "grid_error_estimate": err, "time_scale": self.time_scale}}
+                                "grid_error_estimate": err, "T_retimed": self.retimed_T,
+                                "time_scale": self.time_scale}}
         if refined is None:
             out["verified"] = False
             return out

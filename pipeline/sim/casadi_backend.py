@@ -78,22 +78,27 @@ def reference_from_modes(model, breaks, params, x0, mixed) -> ReferenceModel:
                           np.asarray(breaks, float))
 
 
-def reference_from_pieces(model, breaks, params) -> ReferenceModel:
-    """A piecewise-cubic motion: piece k holds p_k = [q_k; v_k; aL_k; aR_k; t_k; h_k] (4n + 2), the
-    acceleration linear from aL_k to aR_k over [t_k, t_k + h_k] (a collocation solution,
-    optimal.direct); its feedforward is the inverse dynamics (15.33) along it."""
+def reference_from_retimed(model, breaks, params) -> ReferenceModel:
+    """A piecewise-cubic path q(s) followed with a TOPP-RA timing (optimal.state_limited.RetimedMotion):
+    piece i holds p_i = [q_k; v_k; aL_k; aR_k; t_k; h_k; s_i; sd_i; u_i; t_i] (4n + 6): the path
+    piece (acceleration in s linear from aL_k to aR_k over [t_k, t_k + h_k]) and the timing
+    s = s_i + sd_i tau + u_i tau^2/2, tau = t - t_i; the feedforward is the inverse dynamics (15.33)."""
     n = model.nq
 
     def build(t, z, p):
-        q0, v0, aL, aR, t0, h = p[:n], p[n:2 * n], p[2 * n:3 * n], p[3 * n:4 * n], p[4 * n], p[4 * n + 1]
-        tau = t - t0
+        q0, v0, aL, aR = p[:n], p[n:2 * n], p[2 * n:3 * n], p[3 * n:4 * n]
+        tk, h, s0, sd0, u, ti = (p[4 * n + j] for j in range(6))
+        tau = t - ti
+        sdot = sd0 + u * tau
+        sig = s0 + sd0 * tau + u * tau**2 / 2 - tk
         jerk = (aR - aL) / h
-        q = q0 + v0 * tau + aL * tau**2 / 2 + jerk * tau**3 / 6
-        qd = v0 + aL * tau + jerk * tau**2 / 2
-        qdd = aL + jerk * tau
+        q = q0 + v0 * sig + aL * sig**2 / 2 + jerk * sig**3 / 6
+        q1 = v0 + aL * sig + jerk * sig**2 / 2
+        q2 = aL + jerk * sig
+        qd, qdd = q1 * sdot, q2 * sdot**2 + q1 * u
         return ca.SX(0, 1), q, qd, qdd, model.fn.id(q, qd, qdd)
 
-    ode, des, ff = _funcs(n, 0, 4 * n + 2, build)
+    ode, des, ff = _funcs(n, 0, 4 * n + 6, build)
     return ReferenceModel(0, np.zeros(0), ode, des, ff, np.asarray(params, float), np.asarray(breaks, float))
 
 
