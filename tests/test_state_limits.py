@@ -171,3 +171,24 @@ def test_baselines_take_the_velocity_limits():
     assert a_k == pytest.approx(a, rel=1e-12)  # unit mass, no gravity: a_max = Qmax / m
     assert r.T == pytest.approx(d / v + v / a_k + a_k / j_k, rel=1e-9)
     assert np.max(np.abs(r.traj.qd)) <= v * (1 + 1e-9)
+
+
+def test_time_scale_against_hand_values():
+    # slowing q(t) to q(t / alpha) divides qd by alpha and D qdd + H by alpha^2, gravity stays.
+    # A pendulum (I = m l^2 = 1, g = 9.81) held at theta = 90 deg (G = 9.81 N m) and accelerated
+    # at a = 40.76 rad/s^2 needs Q = 50.57 N m; with |Q| <= 20 the least alpha solves
+    # 9.81 + 40.76 / alpha^2 = 20: alpha = sqrt(40.76 / 10.19) = 2 (hand). With the same motion
+    # and |qd| <= 0.25 a t_end instead, alpha = 4 (speed). Gravity beyond the limit: no alpha.
+    from pipeline.optimal.direct import DirectSolution
+    from pipeline.optimal.state_limited import CollocationMotion, time_scale
+    from pipeline.robots.registry import build_robot
+
+    robot = build_robot("pendulum", {"m": 1.0, "l": 1.0, "g": 9.81})
+    a, h = 40.76, 1e-3  # a millisecond: theta stays at 90 deg to 2e-5 rad, G to 2e-9 relative
+    q0 = np.pi / 2
+    X = np.array([[q0, 0.0], [q0 + a * h**2 / 2, a * h]])
+    d = DirectSolution(h, np.array([0.0, h]), X, np.zeros((1, 1)), 0, "", 0.0, True, np.array([[[a], [a]]]))
+    m = CollocationMotion(robot, d)
+    assert time_scale(robot, m, [20.0], None, margin=0.0) == pytest.approx(2.0, rel=1e-6)
+    assert time_scale(robot, m, [100.0], [0.25 * a * h], margin=0.0) == pytest.approx(4.0, rel=1e-12)
+    assert time_scale(robot, m, [9.0], None) == float("inf")

@@ -31,7 +31,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from pipeline.optimal.bangbang import _phase_steps
+from pipeline.optimal.bangbang import _phase_steps, merge_phases
 from pipeline.optimal.direct import DirectSolution, rk_step
 
 LABELS = {1: "+max", -1: "-max", 2: "on +v limit", -2: "on -v limit", 3: "on upper q limit",
@@ -273,22 +273,14 @@ def _entry_conditions(modes, vel, pos, n: int):
 
 def merge_modes(modes: np.ndarray, durations: np.ndarray, rel: float) -> tuple[ArcStructure, list[int]]:
     """Phases shorter than ``rel`` x the total removed, equal neighbours merged."""
-    keep = durations > rel * max(float(durations.sum()), 1e-300)
-    md, du = modes[keep], durations[keep]
-    ms, ds = [md[0]], [du[0]]
-    for m_, d_ in zip(md[1:], du[1:]):
-        if np.array_equal(m_, ms[-1]):
-            ds[-1] += d_
-        else:
-            ms.append(m_)
-            ds.append(d_)
-    return ArcStructure(np.array(ms), np.array(ds), True), [int(j) for j in np.where(~keep)[0]]
+    ms, ds, dropped = merge_phases(modes, durations, rel)
+    return ArcStructure(ms, ds, True), dropped
 
 
 def refine_arcs(robot, x0, xf, limits, vel, pos, guess: ArcStructure, *, steps: int, tol: float,
                 max_step: float, x_scale, max_wall_time: float = 30.0) -> ArcRefined:
-    """min sum(tau) over the phase durations (module docstring) by IPOPT; collapsed phases are
-    removed and the problem solved once more on what is left."""
+    """min sum(tau) over the phase durations (module docstring) by Newton (when square) or SLSQP;
+    collapsed phases are removed and the problem solved once more on what is left."""
     tic = time.perf_counter()
     structure, dropped, out = guess, [], None
     for _ in range(3):

@@ -340,10 +340,11 @@ def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float, m
     return _refine_nlp(robot, x0, xf, limits, guess, phase_steps, xs, tol, max_wall_time)
 
 
-def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Structure, list[int]]:
-    """Phases shorter than ``rel`` x the total removed, equal neighbours merged."""
+def merge_phases(rows: np.ndarray, durations: np.ndarray, rel: float) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """(rows, durations, dropped): phases shorter than ``rel`` x the total removed (their indices
+    in ``dropped``), equal neighbouring rows (sign or mode vectors) merged."""
     keep = durations > rel * max(float(durations.sum()), 1e-300)
-    sg, du = signs[keep], durations[keep]
+    sg, du = rows[keep], durations[keep]
     ms, md = [sg[0]], [du[0]]
     for s_, d_ in zip(sg[1:], du[1:]):
         if np.array_equal(s_, ms[-1]):
@@ -351,7 +352,13 @@ def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Struct
         else:
             ms.append(s_)
             md.append(d_)
-    return Structure(np.array(ms), np.array(md), True), [int(j) for j in np.where(~keep)[0]]
+    return np.array(ms), np.array(md), [int(j) for j in np.where(~keep)[0]]
+
+
+def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Structure, list[int]]:
+    """Phases shorter than ``rel`` x the total removed, equal neighbours merged."""
+    ms, md, dropped = merge_phases(signs, durations, rel)
+    return Structure(ms, md, True), dropped
 
 
 class _OutOfTime(Exception):
