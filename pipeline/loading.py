@@ -198,6 +198,8 @@ def _validate(spec: Problem, where: str, data: dict | None = None):
     if robot is not None and spec.task is not None:
         _check_task(spec, robot, faults)
         _check_inertia(spec, robot, plant, faults)
+        if not faults:
+            _check_task_within_limits(spec, robot, faults)
     _check_stages(spec, robot, faults)
     if spec.sweep is not None:
         _check_sweep(spec, robot, faults)
@@ -475,6 +477,27 @@ def _check_task(spec: Problem, robot, faults):
     if len(s.q) == len(g.q) and np.allclose(s.q, g.q, rtol=0, atol=1e-12) and \
             np.allclose(s.qd or [0] * n, g.qd or [0] * n, rtol=0, atol=1e-12):
         faults.append(("task.goal", f"equals the start, nothing to move (got q={list(g.q)})"))
+
+
+def _check_task_within_limits(spec: Problem, robot, faults) -> None:
+    """When the optimal stage plans within the state limits, the start and the goal must lie
+    within them: a task beyond them has no admissible motion (said before any solve)."""
+    opt = spec.stages.optimal
+    if opt is None or not opt.state_limits:
+        return
+    vel, vsrc, pos, psrc = state_limits(spec, robot)
+    n = robot.nq
+    for side in ("start", "goal"):
+        st = getattr(spec.task, side)
+        q, qd = np.asarray(st.q, float), np.asarray(st.qd or [0.0] * n, float)
+        for i in range(n):
+            if pos is not None and not pos[i, 0] <= q[i] <= pos[i, 1]:
+                faults.append((f"task.{side}.q[{i}]", f"infeasible: beyond the position limits "
+                               f"[{pos[i, 0]:g}, {pos[i, 1]:g}] ({psrc[i]}) (got {q[i]:g}); "
+                               "stages.optimal.state_limits: false plans with the torque limits only"))
+            if vel is not None and abs(qd[i]) > vel[i]:
+                faults.append((f"task.{side}.qd[{i}]", f"infeasible: beyond the velocity limit {vel[i]:g} "
+                               f"({vsrc[i]}) (got {qd[i]:g})"))
 
 
 def _check_holding(spec: Problem, robot, path: str):

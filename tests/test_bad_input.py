@@ -136,3 +136,15 @@ def test_config_types_are_strict(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "config.optimal.multistart: input should be a valid integer (got True)" in err
     assert "config.optimal.grid: input should be a valid integer (got 2.5)" in err
+
+
+def test_goal_beyond_the_position_limits_is_infeasible_before_any_solve(tmp_path):
+    # exercise 6's goal is -45 deg = -0.785398 rad; position limits [-0.5, 1] put it outside (hand)
+    f = tmp_path / "beyond.yaml"
+    f.write_text(GOOD.replace("torque_limits: [120]", "torque_limits: [120]\n  position_limits: [[-0.5, 1.0]]"))
+    with pytest.raises(InfeasibleError, match=r"task\.goal\.q\[0\]: infeasible: beyond the position limits "
+                                              r"\[-0\.5, 1\] \(problem file\) \(got -0\.785398\)"):
+        load_problem(f)
+    # planning with the torque limits only, the same file loads (the limits are then only reported)
+    f.write_text(f.read_text().replace("optimal: {cubic: true,", "optimal: {state_limits: false, cubic: true,"))
+    assert load_problem(f).position_limits is not None

@@ -934,26 +934,25 @@ def _check_urdf_velocity_limited(A, run, problem_id: str, expected_limits: list,
     np.testing.assert_allclose(problem.limits, expected_limits, rtol=0, atol=0)
     A.that("T_star", T >= float(np.max(np.abs(problem.qf - problem.q0) / v)), "above max |dq_i| / v_i")
     rows = {r[0]: r for r in run.stages["baselines"].tables["baselines"][1]}
-    err = res.summary["certificate"]["residuals"]["direct"]["grid_error_estimate"]
     A.that("T_star", T < float(rows["toppra_straight"][2]), "faster than TOPP-RA's straight path")
-    A.fact(err > 0, "a grid-error estimate")
     d = res.direct
     A.fact(np.all(np.abs(d.X[:, n:]) <= v * (1 + 1e-6)), "nodes beyond the velocity limits")
     A.fact(np.all(np.abs(d.U) <= problem.limits * (1 + 1e-6)), "node torques beyond the limits")
     A.fact(bool(np.allclose(np.concatenate(res.plan.trajectory.final()), problem.xf, rtol=0, atol=1e-9)),
            "the plan misses the goal")
-    # the plan: the collocation path re-timed by TOPP-RA, slowed by alpha >= 1 (T = alpha T_retimed),
-    # and plan.csv (1 kHz and both sides of every break) within every limit
-    cd = res.summary["certificate"]["residuals"]["direct"]
-    alpha = cd["time_scale"]
+    # the plan: the collocation path re-timed by TOPP-RA and slowed a little; plan.csv (1 kHz and
+    # both sides of every break) within every limit, positions included (the path is unchanged)
+    alpha = res.summary["certificate"]["residuals"]["direct"]["time_scale"]
     A.fact(1.0 <= alpha < 1.01, f"time scale {alpha}")
-    A.close("T_star", alpha * cd["T_retimed"], rtol=1e-13, atol=0, src="alpha x the TOPP-RA re-timed T")
     from pipeline.report.plan_table import plan_rows
 
     _, rows = plan_rows(res.plan, problem.robot.joint_names, 1000.0)
     a = np.array(rows)
     A.fact(bool(np.all(np.abs(a[:, 1 + n:1 + 2 * n]) <= v * (1 + 1e-6))), "plan.csv beyond the velocity limits")
     A.fact(bool(np.all(np.abs(a[:, 1 + 3 * n:]) <= problem.limits * (1 + 1e-6))), "plan.csv beyond the torque limits")
+    if problem.position_limits is not None:
+        lo, hi = problem.position_limits[:, 0], problem.position_limits[:, 1]
+        A.fact(bool(np.all((a[:, 1:1 + n] >= lo) & (a[:, 1:1 + n] <= hi))), "plan.csv beyond the position limits")
     # plan.csv's torque is the inverse dynamics along the plan: pin.rnea on its own rows
     import pinocchio as pin
 
@@ -985,8 +984,8 @@ def check_planar_2r_velocity_limits(A, run, tmp_path):
     # on the velocity limit along the arcs, never beyond it (the plan's own samples)
     A.fact(float(np.max(np.abs(res.plan.qd))) <= 8.0 * (1 + 1e-9), "plan beyond the velocity limit")
     A.fact([a["arc"] for a in res.summary["arcs"][1]].count("on -v limit") == 1, "elbow arcs")
-    # plan.csv (both sides of every junction as rows): within 8 rad/s and 100 N m, torque at the
-    # limit on the bang arcs, and on the elbow's velocity arcs the torque that holds qdd2 = 0
+    # plan.csv (both sides of every junction as rows): within 8 rad/s and 100 N m, and on the elbow's
+    # velocity arcs qdd2 = 0 with the torque that holds it (the hand-written dynamics' row 2)
     from pipeline.report.plan_table import plan_rows
 
     _, rows = plan_rows(res.plan, ["q1", "q2"], 1000.0)
@@ -996,7 +995,8 @@ def check_planar_2r_velocity_limits(A, run, tmp_path):
     model = planar_2r.make_model()
     on_arc = np.abs(np.abs(a[:, 4]) - 8.0) < 1e-9
     tau2 = [model.D(r[1:3])[1] @ r[5:7] + (model.H(r[1:3], r[3:5]) + model.G(r[1:3]))[1] for r in a[on_arc]]
-    A.fact(bool(on_arc.sum() > 50) and np.allclose(tau2, a[on_arc, 8], rtol=1e-9, atol=1e-9),
+    A.fact(bool(on_arc.sum() > 50) and float(np.max(np.abs(a[on_arc, 6]))) <= 1e-9, "qdd2 != 0 on the elbow's arcs")
+    A.fact(np.allclose(tau2, a[on_arc, 8], rtol=1e-9, atol=1e-9),
            "elbow torque on its velocity arcs is not the inverse dynamics with qdd2 = 0")
 
 

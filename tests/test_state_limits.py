@@ -80,8 +80,9 @@ def test_2r_velocity_limits_junctions_against_scipy_shooting():
 
 def test_2r_velocity_limits_against_rockit_fine_grid():
     # an independent direct solution: rockit, multiple shooting N = 200 (RK4, M = 2), velocity bounds
-    # on the whole path as rockit imposes them; T must lie within its grid error of ours (first order
-    # in h: the N = 100 -> 200 change) and never below ours by more than the integration tolerance
+    # at its nodes; T must lie within its grid error of ours (first order in h: the N = 100 -> 200
+    # change) and not below ours beyond what bounding the speed only at the nodes can gain (the speed
+    # between nodes of a bang phase entering the limit: O(h^2), below 1e-9 s here)
     rockit = pytest.importorskip("rockit")
     pr = _problem({"velocity_limits": [8, 8]})
     s = _solve(pr)

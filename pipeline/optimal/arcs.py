@@ -148,6 +148,12 @@ def _joint_events(s, cls, h: float, T: float, sat_tol: float, max_transition: in
             events.append((t0 + span, after))
         elif after == 0 and abs(before) == 2:  # off a velocity limit to rest at the end: brake
             events.append((t0, -1 if before > 0 else 1))
+        elif before == 0 and abs(after) == 3:  # from rest onto a position limit: towards it, then brake
+            first = 1 if after > 0 else -1
+            events += [(t0 + span / 2, -first), (t0 + span, after)]
+        elif after == 0 and abs(before) == 3:  # off a position limit to rest at the end: away, then brake
+            away = -1 if before > 0 else 1
+            events += [(t0, away), (t0 + span / 2, -away)]
         elif (before or after) in (1, -1):  # a short pulse of the opposite sign
             b0 = before or after
             w = span * (b0 - mean) / (2 * b0)
@@ -253,6 +259,7 @@ class ArcRefined:
     wall_time: float
     success: bool
     dropped: list = field(default_factory=list)
+    square: bool = False  # as many phases as equality conditions: KKT holds trivially (durations fixed)
 
 
 def _entry_conditions(modes, vel, pos, n: int):
@@ -286,13 +293,13 @@ def refine_arcs(robot, x0, xf, limits, vel, pos, guess: ArcStructure, *, steps: 
     for _ in range(3):
         out = _solve_phases(robot, x0, xf, limits, vel, pos, structure, steps, tol, max_step, x_scale, max_wall_time)
         merged, gone = merge_modes(structure.modes, out.structure.durations, 1e-9)
-        if not gone or not out.success:
+        if not gone:  # (a failed solve with collapsed phases is retried without them too)
             break
         dropped += gone
         structure = merged
     assert out is not None
     return ArcRefined(out.structure, out.T, out.residual, out.kkt_residual, out.iterations, out.status,
-                      time.perf_counter() - tic, out.success, dropped)
+                      time.perf_counter() - tic, out.success, dropped, out.square)
 
 
 def _phase_problem(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, max_step, xs):
@@ -325,11 +332,13 @@ def _phase_problem(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, 
                     ineq.append(xj[n:] / ca.DM(vel))
                     lo += [-1.0] * n
                     hi += [1.0] * n
-                if pos is not None:
-                    span = np.maximum(np.asarray(pos, float)[:, 1] - np.asarray(pos, float)[:, 0], 1e-12)
-                    ineq.append(xj[:n] / ca.DM(span))
-                    lo += [float(pos[i][0] / span[i]) for i in range(n)]
-                    hi += [float(pos[i][1] / span[i]) for i in range(n)]
+                if pos is not None:  # rows only for the joints with a finite range (a continuous joint has none)
+                    P = np.asarray(pos, float)
+                    for i in np.where(np.isfinite(P[:, 1] - P[:, 0]))[0]:
+                        span = max(float(P[i, 1] - P[i, 0]), 1e-12)
+                        ineq.append(xj[int(i)] / span)
+                        lo.append(float(P[i, 0] / span))
+                        hi.append(float(P[i, 1] / span))
             if len(arc):
                 Qj = f(xj, ca.DM(P[j]))[2 * n:]
                 ineq.append(ca.vertcat(*[Qj[int(i)] / limits[i] for i in arc]))
@@ -441,4 +450,4 @@ def _solve_phases(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, t
     d = z * T0
     ok = iters >= 0 and res < 1e-8 and kkt < 1e-6
     return ArcRefined(ArcStructure(guess.modes.copy(), d, True), float(d.sum()), res, kkt,
-                      iters, status, wall, ok)
+                      iters, status, wall, ok, square=Ae.shape[0] >= len(z))

@@ -180,9 +180,8 @@ def retimed(robot, motion: CollocationMotion, limits, vel, gridpoints: int = 200
 
     t = motion.t
     c = t[0] + (t[-1] - t[0]) * 0.5 * (1 - np.cos(np.pi * np.arange(gridpoints) / (gridpoints - 1)))
-    grid = np.unique(np.concatenate([t, c]))
-    grid = grid[np.concatenate([[True], np.diff(grid) > 1e-9 * (t[-1] - t[0])])]  # no near-duplicates
-    grid[-1] = t[-1]
+    near = np.min(np.abs(c[:, None] - t[None, :]), axis=1) <= 1e-9 * (t[-1] - t[0])
+    grid = np.unique(np.concatenate([t, c[~near]]))  # every path node kept: no interval spans two pieces
     out = toppra_parametrize(robot, _CubicPath(motion), limits, grid, vel)
     if isinstance(out, str):
         return None
@@ -190,27 +189,37 @@ def retimed(robot, motion: CollocationMotion, limits, vel, gridpoints: int = 200
     return RetimedMotion(robot, motion, grid, sd, u, tk)
 
 
-def time_scale(robot, motion, limits, vel, per_interval: int = 100, margin: float = 1e-5) -> float:
-    """The least alpha >= 1 such that q(t / alpha) keeps |Q| <= limits and |qd| <= vel at
-    ``per_interval`` instants of every interval (ends included), alpha^2 raised by ``margin``
-    relative for what lies between those instants. Slowing a motion by alpha divides qd by alpha
-    and D qdd + H by alpha^2 (H is quadratic in qd); gravity stays: the torque is
-    G + (Q - G) / alpha^2. Returns inf if gravity alone breaks a limit somewhere."""
-    lim = np.asarray(limits, float)
-    need = 1.0
-    for k in range(len(motion.t) - 1):
-        q, qd, qdd = motion.many(np.linspace(motion.t[k], motion.t[k + 1], per_interval), k)
-        N = len(q)
-        Q = np.array(robot.mapped("id", N)(q.T, qd.T, qdd.T)).T.reshape(N, -1)
-        G = np.array(robot.mapped("G", N)(q.T)).T.reshape(N, -1)
-        if np.any(np.abs(G) > lim[None, :]):
+def time_scale(robot, motion, limits, vel, samples: int = 5000, margin: float = 1e-5) -> float:
+    """The least alpha >= 1 (to 1e-10 relative) such that q(t / alpha) keeps |Q_i| <= (1 - margin)
+    Qmax_i and |qd_i| <= (1 - margin) v_i at about ``samples`` instants (every interval's ends
+    included; the margin covers what lies between them). Slowed by alpha, the motion has speed
+    qd / alpha and acceleration qdd / alpha^2; its torque is the inverse dynamics of those, so
+    damping (linear in qd) and gravity (constant) are as they are: found by bisection on the
+    model's own inverse dynamics. inf if no alpha will do (gravity alone beyond a limit)."""
+    lim = np.asarray(limits, float)[:, None]
+    per = max(8, samples // max(len(motion.t) - 1, 1))
+    parts = [motion.many(np.linspace(motion.t[k], motion.t[k + 1], per), k) for k in range(len(motion.t) - 1)]
+    q, qd, qdd = (np.vstack([p[j] for p in parts]).T for j in range(3))
+    ID = robot.mapped("id", q.shape[1])
+    v = None if vel is None else np.asarray(vel, float)[:, None]
+
+    def ok(alpha: float) -> bool:
+        Q = np.array(ID(q, qd / alpha, qdd / alpha**2))
+        if np.max(np.abs(Q) / lim) > 1 - margin:
+            return False
+        return v is None or float(np.max(np.abs(qd) / (alpha * v))) <= 1 - margin
+
+    if ok(1.0):
+        return 1.0
+    lo, hi = 1.0, 2.0
+    while not ok(hi):
+        lo, hi = hi, 2 * hi
+        if hi > 1e6:
             return float("inf")
-        d = Q - G
-        room = np.where(d > 0, lim[None, :] - G, lim[None, :] + G)  # > 0: gravity is within the limit
-        need = max(need, float(np.max(np.abs(d) / np.maximum(room, 1e-300))))
-        if vel is not None:
-            need = max(need, float(np.max(np.abs(qd) / np.asarray(vel, float)[None, :])) ** 2)
-    return float(np.sqrt(need * (1 + margin))) if need > 1.0 else 1.0
+    while hi / lo - 1 > 1e-10:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi
 
 
 @dataclass
@@ -233,7 +242,9 @@ class StateLimitedSolution:
             return (f"direct grid solution (N={len(self.fine.U)}) within the state limits: "
                     "structure not refined, junction times not defined")
         kind = "with arcs on the state limits" if self.refined.structure.has_state_arcs else "bang-bang"
-        return f"{kind}, " + ("KKT and direct-gap certificate verified" if self.certificate["verified"]
+        checks = ("durations fixed by the conditions (square), direct-gap" if self.refined.square
+                  else "KKT and direct-gap")
+        return f"{kind}, " + (f"{checks} certificate verified" if self.certificate["verified"]
                               else "certificate NOT verified")
 
     def plan(self) -> Plan:
@@ -345,6 +356,9 @@ class StateLimitedOptimal:
             else:
                 self.retimed_T = rt.T
             self.time_scale = time_scale(self.robot, rt, self.limits, self.vel)
+            if not np.isfinite(self.time_scale):
+                raise OptimalFailed("the direct solution's path cannot be timed within the torque limits: gravity "
+                                    "alone exceeds a limit between its nodes")
             motion = rt.scaled(self.time_scale)
             traj = from_dense(self.robot, motion.t, motion, self.sim.samples, "plan (time-optimal, direct)")
             reference = reference_from_retimed(self.robot, motion.t, motion.params())
@@ -355,8 +369,9 @@ class StateLimitedOptimal:
                    if self.retimed_T is not None else "")
             return PlanCandidate(feedforward, motion.T, [[] for _ in range(self.n)],
                                  f"direct collocation, N={len(direct.U)}, within the state limits: its path "
-                                 f"{how}slowed by {self.time_scale:.8f} to hold every limit between the samples "
-                                 "(torques by inverse dynamics along it)", reference, traj, residual,
+                                 f"{how}slowed by {self.time_scale:.8f} to hold the torque and velocity limits between "
+                                 "the samples (the path, hence the positions, unchanged; torques by inverse dynamics "
+                                 "along it)", reference, traj, residual,
                                  float(np.max(np.abs(residual) / xs)))
         else:
             schedule = TorqueSchedule(direct.t, direct.U)
@@ -400,8 +415,10 @@ class StateLimitedOptimal:
             return out
         gap = fine.T - refined.T
         bound = max(2 * err, 1e-6 * refined.T) if np.isfinite(err) else 1e-6 * refined.T
+        # square (as many phases as conditions): the durations are fixed by the conditions and the
+        # KKT residual is zero by construction; the optimality evidence is then the direct gap alone
         out.update(multiphase_residual=refined.residual, kkt_residual=refined.kkt_residual,
-                   kkt_ok=refined.success, direct_gap=gap, direct_gap_bound=bound, direct_gap_ok=abs(gap) <= bound)
+                   kkt_square=refined.square, kkt_ok=refined.success, direct_gap=gap, direct_gap_bound=bound, direct_gap_ok=abs(gap) <= bound)
         out["verified"] = bool(out["kkt_ok"] and out["limits_ok"] and out["goal_ok"] and out["direct_gap_ok"])
         return out
 

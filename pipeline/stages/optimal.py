@@ -150,7 +150,9 @@ def run(problem, inputs: dict, config, progress=None) -> StageResult:
 CERTIFICATE_METHOD = ("KKT conditions of the multi-phase problem min sum(tau) s.t. goal, arc entry conditions "
                       "and limits at the phase boundaries (multipliers fitted by bounded least squares at the SLSQP "
                       "solution, inequality multipliers >= 0), every limit along the CVODES plan (junction instants included), "
-                      "and the gap to the finer direct solution within its grid-error estimate")
+                      "and the gap to the finer direct solution within its grid-error estimate; when the structure "
+                      "is square (as many phases as conditions, kkt_square) the KKT conditions hold by construction "
+                      "and the evidence of optimality is that gap alone")
 
 
 def has_state_limits(problem) -> bool:
@@ -231,7 +233,8 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
     tables = {"arcs": (["joint", "arcs [s]"], _arc_rows(sol, robot.joint_names)),
               "certificate": (["check", "value"], [[f"largest excess over the {k} limit (relative)", v]
                                                    for k, v in lim.items()] +
-                              [[k, sol.certificate[k]] for k in ("kkt_residual", "multiphase_residual", "direct_gap",
+                              [[k, sol.certificate[k]] for k in ("kkt_residual", "kkt_square", "multiphase_residual",
+                                                                 "direct_gap",
                                                                  "direct_gap_bound") if k in sol.certificate] +
                               [["verified", sol.certificate["verified"]]])}
     return OptimalResult("optimal", status, "; ".join(notes), time.perf_counter() - tic, answers, summary, tables,
