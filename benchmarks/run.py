@@ -686,9 +686,12 @@ def bench_scripts(args, report: dict, section: str):
     out = report.setdefault("scripts", [])
     for title, cmd in SCRIPTS[section]:
         say(f"[{section}] {title}")
-        # the sweep runs 10^4 samples twice (1 and 2 workers): give it its own, longer limit
+        # the sweep runs 10^4 samples twice (1 and 2 workers), the real arms three rockit cases at
+        # N = 100 and 400 (up to 10 min each): give them their own, longer limits (measured: the
+        # three real-arm cases passed 1800 s)
+        long = {"sweep": 1800.0, "realarms": 4800.0}.get(section, 0.0)
         proc = subprocess.run([sys.executable, *cmd], cwd=ROOT, env=env, capture_output=True, text=True,
-                              timeout=max(args.timeout, 1800.0 if section in ("sweep", "realarms") else 0.0))
+                              timeout=max(args.timeout, long))
         text = (proc.stdout + (proc.stderr if proc.returncode else "")).strip()
         for line in text.splitlines()[-4:]:
             say("    " + line)

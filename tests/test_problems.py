@@ -993,7 +993,11 @@ def check_planar_2r_velocity_limits(A, run, tmp_path):
     A.fact(float(np.max(np.abs(a[:, 3:5]))) <= 8.0 * (1 + 1e-9), "plan.csv beyond 8 rad/s")
     A.fact(float(np.max(np.abs(a[:, 7:9]))) <= 100.0 * (1 + 1e-12), "plan.csv beyond 100 N m")
     model = planar_2r.make_model()
-    on_arc = np.abs(np.abs(a[:, 4]) - 8.0) < 1e-9
+    # rows on the elbow's velocity arcs, the junction rows (both sides of a break) left out: the
+    # left side of an arc's entry is still the bang phase, at the same speed
+    breaks = np.asarray(res.plan.trajectory.breaks)
+    at_break = np.min(np.abs(a[:, :1] - breaks[None, :]), axis=1) < 1e-12
+    on_arc = (np.abs(np.abs(a[:, 4]) - 8.0) < 1e-9) & ~at_break
     tau2 = [model.D(r[1:3])[1] @ r[5:7] + (model.H(r[1:3], r[3:5]) + model.G(r[1:3]))[1] for r in a[on_arc]]
     A.fact(bool(on_arc.sum() > 50) and float(np.max(np.abs(a[on_arc, 6]))) <= 1e-9, "qdd2 != 0 on the elbow's arcs")
     A.fact(np.allclose(tau2, a[on_arc, 8], rtol=1e-9, atol=1e-9),

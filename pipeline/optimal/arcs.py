@@ -333,12 +333,12 @@ def _phase_problem(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, 
                     lo += [-1.0] * n
                     hi += [1.0] * n
                 if pos is not None:  # rows only for the joints with a finite range (a continuous joint has none)
-                    P = np.asarray(pos, float)
-                    for i in np.where(np.isfinite(P[:, 1] - P[:, 0]))[0]:
-                        span = max(float(P[i, 1] - P[i, 0]), 1e-12)
+                    rng = np.asarray(pos, float)
+                    for i in np.where(np.isfinite(rng[:, 1] - rng[:, 0]))[0]:
+                        span = max(float(rng[i, 1] - rng[i, 0]), 1e-12)
                         ineq.append(xj[int(i)] / span)
-                        lo.append(float(P[i, 0] / span))
-                        hi.append(float(P[i, 1] / span))
+                        lo.append(float(rng[i, 0] / span))
+                        hi.append(float(rng[i, 1] / span))
             if len(arc):
                 Qj = f(xj, ca.DM(P[j]))[2 * n:]
                 ineq.append(ca.vertcat(*[Qj[int(i)] / limits[i] for i in arc]))
