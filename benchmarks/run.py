@@ -680,6 +680,23 @@ SCRIPTS = {  # section -> (title, command line); each script prints its targets 
 }
 
 
+def _run_group(cmd: list[str], env: dict, timeout: float) -> subprocess.CompletedProcess:
+    """subprocess.run in a session of its own: on timeout the whole process group is ended (a
+    script's own children, e.g. real_arms.py's rockit solves, would outlive a plain kill and load
+    the machine for the sections after it), then the timeout is raised as subprocess.run does."""
+    import signal
+
+    with subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          start_new_session=True) as p:
+        try:
+            out, err = p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)  # the group we started, nothing else
+            p.communicate()
+            raise
+    return subprocess.CompletedProcess(cmd, p.returncode, out, err)
+
+
 def bench_scripts(args, report: dict, section: str):
     """Run each script of ``section`` in a fresh process; keep its printout for the report."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
@@ -690,8 +707,7 @@ def bench_scripts(args, report: dict, section: str):
         # N = 100 and 400 (up to 10 min each): give them their own, longer limits (measured: the
         # three real-arm cases passed 1800 s)
         long = {"sweep": 1800.0, "realarms": 4800.0}.get(section, 0.0)
-        proc = subprocess.run([sys.executable, *cmd], cwd=ROOT, env=env, capture_output=True, text=True,
-                              timeout=max(args.timeout, long))
+        proc = _run_group([sys.executable, *cmd], env, max(args.timeout, long))
         text = (proc.stdout + (proc.stderr if proc.returncode else "")).strip()
         for line in text.splitlines()[-4:]:
             say("    " + line)
