@@ -23,6 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
+from pipeline.optimal.baselines import _Path
 from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, time_estimate
 from pipeline.optimal.solve import OptimalFailed, PlanCandidate
 from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
@@ -91,9 +92,9 @@ class CollocationMotion:
 
 
 
-class _CubicPath:
-    """A CollocationMotion as a TOPP-RA geometric path (toppra's AbstractGeometricPath interface,
-    duck-typed): s is the motion's own time, q(s) its piecewise cubic."""
+class _CubicPath(_Path):
+    """A CollocationMotion as a TOPP-RA geometric path (optimal.baselines._Path: toppra's
+    AbstractGeometricPath interface, duck-typed): s is the motion's own time, q(s) its piecewise cubic."""
 
     def __init__(self, motion: CollocationMotion):
         self.m = motion
@@ -117,15 +118,6 @@ class _CubicPath:
             else:
                 out[idx] = self.m.many(s[idx], int(kk))[order]
         return out
-
-    def eval(self, s):  # noqa: A003 - the names toppra's constraints call
-        return self(s, 0)
-
-    def evald(self, s):
-        return self(s, 1)
-
-    def evaldd(self, s):
-        return self(s, 2)
 
 
 class RetimedMotion:
