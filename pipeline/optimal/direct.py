@@ -261,6 +261,15 @@ def _bounds(state_bounds, nx: int) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+def resampled(coarse: DirectSolution, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """(X (N+1, 2n), U (N, n)): a coarse solution on an N-interval grid, to warm-start a finer solve
+    (states interpolated linearly, each interval's torque that of the coarse interval holding its midpoint)."""
+    s_c, s_f = np.linspace(0, 1, len(coarse.X)), np.linspace(0, 1, N + 1)
+    X = np.column_stack([np.interp(s_f, s_c, coarse.X[:, j]) for j in range(coarse.X.shape[1])])
+    k = np.minimum(((np.arange(N) + 0.5) / N * len(coarse.U)).astype(int), len(coarse.U) - 1)
+    return X, coarse.U[k]
+
+
 def cubic_state_guess(x0, xf, N: int, T0: float) -> np.ndarray:
     """States of the rest-to-rest cubic on the grid, shape (N+1, 2n)."""
     n = len(x0) // 2

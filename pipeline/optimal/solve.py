@@ -31,7 +31,7 @@ import numpy as np
 
 from pipeline.optimal.bangbang import Refined, Structure, detect, refine
 from pipeline.optimal.cubic import cubic_min_time
-from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, time_estimate
+from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, resampled, time_estimate
 from pipeline.optimal.phase_flow import flow_for
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
@@ -341,11 +341,8 @@ class TimeOptimal:
         N = max(c.fallback_grid, c.grid)
         ocp = direct_ocp(self.robot, self.limits, transcription=c.transcription, N=N, M=c.rk_steps,
                          tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=c.hessian, max_wall_time=c.max_wall_time)
-        s_c, s_f = np.linspace(0, 1, len(coarse.X)), np.linspace(0, 1, N + 1)
-        X = np.column_stack([np.interp(s_f, s_c, coarse.X[:, j]) for j in range(coarse.X.shape[1])])
-        mid = (np.arange(N) + 0.5) / N
-        k = np.minimum((mid * len(coarse.U)).astype(int), len(coarse.U) - 1)
-        d = ocp.solve(self.x0, self.xf, coarse.T, X, coarse.U[k])
+        X, U = resampled(coarse, N)
+        d = ocp.solve(self.x0, self.xf, coarse.T, X, U)
         if not d.success:
             raise SolverError(f"IPOPT {d.status}")
         return d
