@@ -126,18 +126,28 @@ def test_degenerate_sweep_equals_single_run_and_worst_file_reproduces(tmp_path):
     assert np.atleast_1d(again["ctc_final_error_q"])[0] == ans["ctc_final_error_q"][0]  # exact: the file reproduces the sample
 
 
-def test_failing_samples_recorded_and_sweep_goes_on(monkeypatch, tmp_path):
-    from pipeline.sim import runs
+@pytest.mark.parametrize("stack", [1, 8])
+def test_failing_samples_recorded_and_sweep_goes_on(monkeypatch, tmp_path, stack):
+    """stack 1: every sample on its own; stack 8: a stack that fails is redone sample by sample,
+    so only the failing sample fails."""
+    from pipeline.sim import batch, runs
+    from pipeline.spec.faults import SolverError
 
-    real = runs.run_law
+    real, real_batch = runs.run_law, batch.integrate_batch
 
     def flaky(plant, *args, **kw):
         if plant.params["m"] == 1.2:
             raise RuntimeError("simulated solver crash")
         return real(plant, *args, **kw)
 
-    monkeypatch.setattr(runs, "run_law", flaky)  # in process (--workers 1), so the patch applies
-    doc = ex7_doc(samples=16, seed=5, params={"m": {"choice": [1.0, 1.2, -1.0]}}, gains={})
+    def flaky_batch(cl, y0, breaks, params, thetas, **kw):
+        if np.any(thetas == 1.2):
+            raise SolverError("simulated stack failure")
+        return real_batch(cl, y0, breaks, params, thetas, **kw)
+
+    monkeypatch.setattr(runs, "run_law", flaky)  # in process (--workers 1), so the patches apply
+    monkeypatch.setattr(batch, "integrate_batch", flaky_batch)
+    doc = ex7_doc(samples=16, seed=5, params={"m": {"choice": [1.0, 1.2, -1.0]}}, gains={}, stack=stack)
     res = sweep(doc, workers=1)
     folder = write_sweep(res, tmp_path)
     rows = rows_of((folder / "samples.csv").read_text())
@@ -211,6 +221,26 @@ def test_killed_worker_loses_no_sample(serial):
     assert [(r["sample"], r["gain_point"]) for r in res.rows] == [(i, g) for i in range(12) for g in (0, 1)]
     assert all(r["status"] == "ok" for r in res.rows)
     assert csv_text(res.rows) == csv_text(serial.rows)  # and the same values as in process
+
+
+def test_stacked_samples_equal_their_single_runs_within_the_tolerance_and_any_worker_count():
+    """Samples integrated as one stacked ODE (sweep.stack) against the same samples one by one
+    (stack 1, each equal to `pipeline run` to the bit, test above): the stacked error control
+    is per sample that of a single run (tolerances / sqrt(K)), so they agree to the integration
+    error of the loop, here bounded by 1e-9 (rtol 1e-12 on a 1-DOF loop over ~1 s); and the
+    stacks are fixed by the sample index, so 2 workers with other task sizes give the same bits."""
+    one = sweep(pipeline.load(ex7_doc(samples=20, stack=1)), workers=1)
+    stacked = sweep(pipeline.load(ex7_doc(samples=20, stack=8)), workers=1)
+    assert [(r["sample"], r["gain_point"]) for r in one.rows] == [(r["sample"], r["gain_point"]) for r in stacked.rows]
+    cols = [k for k in one.rows[0] if k.startswith(("open_loop_", "ctc_")) and not k.endswith("_ratio")]
+    assert len(cols) >= 8
+    for a, b in zip(one.rows, stacked.rows):
+        assert a["status"] == b["status"] == "ok"
+        for k in cols:
+            assert abs(float(a[k]) - float(b[k])) <= 1e-9 + 1e-9 * abs(float(a[k])), k
+    assert any(float(a[k]) != float(b[k]) for a, b in zip(one.rows, stacked.rows) for k in cols)  # really stacked
+    two = sweep(pipeline.load(ex7_doc(samples=20, stack=8)), workers=2, batch=3)  # tasks rounded to whole stacks
+    assert csv_text(two.rows) == csv_text(stacked.rows)
 
 
 @pytest.mark.parametrize("which", ["ex7", "ex8"])

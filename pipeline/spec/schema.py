@@ -239,6 +239,10 @@ class SweepSpec(Strict):
     gains: dict[str, dict[str, Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=1)]]] = {}
     success: SuccessSpec = SuccessSpec()
     worst: Annotated[int, Field(ge=0, le=100)] = 5
+    # samples integrated together as one stacked ODE (pipeline.sim.batch): each sample's error
+    # control is that of a run of its own, its values equal `pipeline run` to the tolerances;
+    # 1 integrates every sample alone (equal to `pipeline run` to the bit)
+    stack: Annotated[int, Field(ge=1, le=1024)] = 32
 
 
 class Problem(Strict):

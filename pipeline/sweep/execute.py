@@ -230,22 +230,41 @@ def run_batch(text: str, problem_id: str, names: list[str], values: np.ndarray, 
 
 
 def _run_batch(problem, plan_result, names, values, indices, points) -> list[Row]:
+    from pipeline.sweep import batched
+
+    samples = [{k: float(v) for k, v in zip(names, vals)} for vals in values]
+    results: list[list[tuple[str, str, Row]] | None] = [None] * len(samples)
+    if batched.batchable(problem):
+        chunk = np.asarray(indices) // batched.stack_size(problem)  # by the global index, never the task
+        for c in np.unique(chunk):
+            at = np.flatnonzero(chunk == c)
+            got = _guarded(lambda: batched.evaluate_chunk(problem, plan_result, [samples[j] for j in at], points))
+            if isinstance(got, list):
+                for j, res in zip(at, got):
+                    results[j] = res
     rows = []
-    for idx, vals in zip(indices, values):
-        sample = {k: float(v) for k, v in zip(names, vals)}
-        shared: dict = {}  # the replay of this sample, the same for every grid point
-        for g, point in enumerate(points):
-            try:
-                status, reason, metrics = evaluate_lean(problem, plan_result, sample, point, shared)
-            except (KeyboardInterrupt, SystemExit):
-                raise
-            except Exception as exc:  # one sample's failure never ends the sweep
-                status, reason, metrics = "failed", f"internal error: {type(exc).__name__}: {exc}", {}
-                if os.environ.get("PIPELINE_SWEEP_DEBUG"):
-                    traceback.print_exc()
+    for j, (idx, sample) in enumerate(zip(indices, samples)):
+        per = results[j]
+        if per is None:  # the per-sample path
+            shared: dict = {}  # the replay of this sample, the same for every grid point
+            per = [_guarded(lambda: evaluate_lean(problem, plan_result, sample, point, shared), failed=True)
+                   for point in points]
+        for g, (status, reason, metrics) in enumerate(per):
             rows.append({"sample": int(idx), "gain_point": g, "params": sample, "status": status,
                          "reason": reason, "metrics": metrics})
     return rows
+
+
+def _guarded(fn: Callable[[], Any], failed: bool = False) -> Any:
+    """``fn()``; an exception (never an interrupt) becomes a failed sample (``failed``) or None."""
+    try:
+        return fn()
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:  # one sample's failure never ends the sweep
+        if os.environ.get("PIPELINE_SWEEP_DEBUG"):
+            traceback.print_exc()
+        return ("failed", f"internal error: {type(exc).__name__}: {exc}", {}) if failed else None
 
 
 def batch_size(samples: int, workers: int, requested: int | None = None) -> int:
@@ -254,6 +273,15 @@ def batch_size(samples: int, workers: int, requested: int | None = None) -> int:
     if requested is not None:
         return max(int(requested), 1)
     return int(min(200, max(1, math.ceil(samples / (4 * max(workers, 1))))))
+
+
+def task_size(problem, samples: int, workers: int, requested: int | None = None) -> int:
+    """:func:`batch_size` rounded up to whole stacks (sweep.stack), so that a sample's companions in
+    its stacked integration never depend on how the samples were split into tasks."""
+    from pipeline.sweep.batched import stack_size
+
+    k = stack_size(problem)
+    return k * math.ceil(batch_size(samples, workers, requested) / k)
 
 
 def usable_cores() -> int:
@@ -289,7 +317,7 @@ def execute(problem, names: list[str], values: np.ndarray, points: list[dict[str
     n = len(values)
     idx = np.arange(n)
     if scheduler is None and workers == 1:
-        bs = batch_size(n, 1, batch)
+        bs = task_size(problem, n, 1, batch)
         rows: list[Row] = []
         with tqdm(total=n, desc=f"sweep {problem.id}", unit="sample", file=sys.stderr, disable=quiet) as bar:
             for s in range(0, n, bs):
@@ -313,7 +341,7 @@ def execute(problem, names: list[str], values: np.ndarray, points: list[dict[str
         nw = max(len(client.scheduler_info().get("workers", {})), 1)
         if on_cluster is not None:
             on_cluster(client)
-        bs = batch_size(n, nw, batch)
+        bs = task_size(problem, n, nw, batch)
         futures = {client.submit(run_batch, text, problem.id, names, values[s:s + bs], idx[s:s + bs], points,
                                  pure=False): min(bs, n - s) for s in range(0, n, bs)}
         rows = []
