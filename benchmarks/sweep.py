@@ -2,7 +2,8 @@
 1 worker (in process) and 2 workers (a dask LocalCluster, its start-up excluded: the cluster's
 first tasks, which also compute the plan and compile the loops, warm it up), the total time of
 the sweep against the 60 s target of issue 13 (10^4 samples on 2 cores), and the overhead per
-sample against the bare closed-loop simulations of the same plant (run_law alone, 3 runs).
+sample against the bare closed-loop simulations: stacked as the sweep integrates them
+(pipeline.sim.batch), and one by one as `pipeline run` does (run_law, 3 runs).
 
     python benchmarks/sweep.py [--samples N] [--no-jit]
 """
@@ -33,6 +34,36 @@ def doc(samples: int) -> dict:
                   "params": {"m1": {"uniform": [0.9, 1.1]}, "m2": {"normal": [1.0, 0.05]}},
                   "success": {"final_error_q": 0.05, "peak_torque_ratio": 1.0}}
     return d
+
+
+def stacked(problem, values, names, samples: int) -> float:
+    """s per sample of the stacked closed-loop simulations alone (pipeline.sweep.batched._loop_runs:
+    the replay's and both controllers' stacked integrations, peaks included) on the first
+    ``samples`` samples, in the sweep's stacks, without the sweep's bookkeeping."""
+    from pipeline.control.laws import gains_for
+    from pipeline.sim.casadi_backend import set_jit
+    from pipeline.stages.track import clip_bound
+    from pipeline.sweep.batched import _loop_runs, stack_size
+    from pipeline.sweep.execute import prepared, worker_document
+
+    wp, plan = prepared(json.dumps(worker_document(problem), sort_keys=True), problem.id)
+    ctrls, n, k = wp.spec.stages.track.controllers, wp.robot.nq, stack_size(wp)
+    plants = [wp.robot.with_params(**dict(zip(names, map(float, v)))) for v in values[:samples]]
+    old = set_jit(os.environ.get("PIPELINE_SWEEP_JIT", "1") != "0")
+    try:
+        def once(ps):
+            _loop_runs(wp, plan, "open_loop", ps, wp.x0, peaks=False)
+            for c in ctrls:
+                _loop_runs(wp, plan, c.law, ps, wp.x0, gains=gains_for(c, n), saturate=c.saturate,
+                           bound=clip_bound(c, wp.limits))
+
+        once(plants[:k])  # warm: the stacks' integrators
+        t0 = time.perf_counter()
+        for s in range(0, len(plants), k):
+            once(plants[s:s + k])
+        return (time.perf_counter() - t0) / len(plants)
+    finally:
+        set_jit(old)
 
 
 def bare(problem, values, names, reps: int) -> tuple[float, float]:
@@ -67,6 +98,12 @@ def bare(problem, values, names, reps: int) -> tuple[float, float]:
     return float(np.median(sims[1:])), float(np.median(peaks[1:]))
 
 
+def _warm(text: str, problem_id: str, names, values) -> None:
+    from pipeline.sweep.execute import run_batch
+
+    run_batch(text, problem_id, names, values, np.arange(len(values)), [{}])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=10000)
@@ -75,7 +112,7 @@ def main() -> None:
     if args.no_jit:
         os.environ["PIPELINE_SWEEP_JIT"] = "0"
     import pipeline
-    from pipeline.sweep.execute import execute
+    from pipeline.sweep.execute import execute, worker_document
     from pipeline.sweep.sampling import draw_samples
 
     N = args.samples
@@ -85,14 +122,17 @@ def main() -> None:
     names, values = draw_samples(problem.spec.sweep)
     execute(problem, names, values[:2], [{}], workers=1, quiet=True)  # warm: plan and compiled functions
     sim_s, peak_s = bare(problem, values, names, 41)
+    stack_s = stacked(problem, values, names, 640)
     t = time.perf_counter()
     execute(problem, names, values, [{}], workers=1, quiet=True)
     t1 = time.perf_counter() - t
     per = t1 / N
     print(f"1 worker (in process): {N / t1:.1f} samples/s, {t1:.1f} s ({per * 1e3:.2f} ms/sample)")
-    print(f"  bare closed-loop simulations (3 x run_law): {sim_s * 1e3:.2f} ms/sample; peak-torque refinement "
-          f"(2 x peak_abs_torque): {peak_s * 1e3:.2f} ms; sweep overhead beyond run_law: "
-          f"{(per - sim_s) * 1e3:.2f} ms/sample ({(per - sim_s - peak_s) * 1e3:.2f} ms beyond both)")
+    print(f"  bare closed-loop simulations, stacked as the sweep runs them (sweep.stack "
+          f"{problem.spec.sweep.stack}, peaks included): {stack_s * 1e3:.2f} ms/sample; sweep overhead beyond them: "
+          f"{(per - stack_s) * 1e3:.2f} ms/sample")
+    print(f"  one by one (3 x run_law, as `pipeline run`): {sim_s * 1e3:.2f} ms/sample + peak-torque refinement "
+          f"(2 x peak_abs_torque) {peak_s * 1e3:.2f} ms: stacking is {(sim_s + peak_s) / stack_s:.1f}x faster")
 
     from distributed import Client, LocalCluster
 
@@ -100,8 +140,9 @@ def main() -> None:
                       host="127.0.0.1", env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                                              "MKL_NUM_THREADS": "1"}) as cluster, Client(cluster) as client:
         addr = cluster.scheduler_address
-        client.run(lambda: None)
-        execute(problem, names, values[:4], [{}], scheduler=addr, batch=1, quiet=True)  # warm both workers
+        # warm every worker (plan, compiled loops, the stacks' integrators) outside the clock
+        client.run(_warm, json.dumps(worker_document(problem), sort_keys=True), problem.id, names, values[:64])
+        execute(problem, names, values[:4], [{}], scheduler=addr, batch=1, quiet=True)
         t = time.perf_counter()
         rows = execute(problem, names, values, [{}], scheduler=addr, quiet=True).rows
         t2 = time.perf_counter() - t

@@ -533,6 +533,13 @@ def check_exercise_08(A, run, tmp_path):
     A.close("qp_peak_torque", [100.0, 100.0], rtol=1e-12, atol=0, src="bounded by |Q_i| <= 100, reached")
 
 
+def check_exercise_08_sweep(A, run, tmp_path):
+    """The single run of the swept file is exercise 8's plan, replay and CTC runs (the same
+    references), without the QP law and the margin trade-off."""
+    _check_planar(A, planar_2r, cubic_T=lambda: cubic_min_time(
+        lambda q, qd, qdd: r2_torque_vec(q, qd, qdd, EX08), [0.0, 0.0], [math.pi / 2, 0.0], [100.0, 100.0]))
+
+
 def check_exercise_09(A, run, tmp_path):
     r = planar_pr.time_optimal()
     A.fact(r["structure"] == "Q1: +-+-, Q2: +-", f"reference structure {r['structure']}")

@@ -294,3 +294,25 @@ def test_peak_of_a_saturated_run_needs_no_refinement_at_the_limit():
                        label="", gains=gains_for(c, 2), limits=problem.limits, saturate=True)
         full, fast = peak_abs_torque(traj), peak_abs_torque(traj, problem.limits)
         assert np.array_equal(full, fast) and np.all(full <= problem.limits)
+
+
+def test_shipped_sweep_file_runs_as_the_readme_says(tmp_path):
+    """`pipeline sweep exercise_08_sweep` (README): the shipped sweep, 8 samples, in process.
+    Sample 0's ctc run against the stage's own run of the same plant: within 1e-9 rad (stacked
+    integration, rtol 1e-12), and the success rate equal to a count of the rows' own errors."""
+    cp = subprocess.run([PY, "-m", "pipeline", "sweep", "exercise_08_sweep", "--samples", "8", "--workers", "1",
+                         "--out", str(tmp_path), "-q"], capture_output=True, text=True, timeout=600)
+    assert cp.returncode == 0, cp.stderr
+    folder = tmp_path / "exercise_08_sweep" / "sweep"
+    rows = rows_of((folder / "samples.csv").read_text())
+    assert len(rows) == 24 and all(r["status"] == "ok" for r in rows)  # 8 samples x 3 gain points
+    ok = [max(abs(float(r[f"{c}_final_error_q_{i}"])) for c in ("ctc", "ctc_saturated") for i in (1, 2)) <= 0.05
+          for r in rows]
+    assert json.loads((folder / "summary.json").read_text())["success_rate"] == sum(ok) / len(ok)
+    r0 = rows[0]
+    doc, _ = read_yaml(ROOT / "problems" / "exercise_08_sweep.yaml")
+    del doc["sweep"]
+    doc["perturbation"] = {"params": {"m1": float(r0["m1"]), "m2": float(r0["m2"])}}
+    ans = pipeline.run(doc, stages=["optimal", "track"]).answers
+    for i in (1, 2):
+        assert abs(float(r0[f"ctc_final_error_q_{i}"]) - ans["ctc_final_error_q"][i - 1]) <= 1e-9

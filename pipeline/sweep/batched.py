@@ -29,14 +29,11 @@ def stack_size(problem) -> int:
 
 def batchable(problem) -> bool:
     """Whether the stacked path applies to any run of this problem."""
-    st, sim = problem.spec.stages, problem.config.simulate
+    sim = problem.config.simulate
     if stack_size(problem) == 1:
         return False
-    if sim.backend != "casadi" or problem.robot.parametric_fd() is None:
-        return False
-    # the workers' document has no trade-off (execute.worker_document); a problem with one
-    # evaluates through the stages (execute.evaluate)
-    return st.optimal is None or st.optimal.margin_tradeoff is None
+    # (the workers' document has no torque-margin trade-off: execute.worker_document)
+    return sim.backend == "casadi" and problem.robot.parametric_fd() is not None
 
 
 def _stacked(c) -> bool:
@@ -61,7 +58,7 @@ def _loop_runs(problem, plan_result, law: str, plants: list, x0, *, gains=(None,
 
     pl, sim, robot = plan_result.plan, problem.config.simulate, problem.robot
     ref = pl.reference
-    cl = _closed_loop(pl, plants[0], robot, law, *gains, problem.limits, saturate)
+    cl = _closed_loop(pl, plants[0], robot, law, gains[0], gains[1], gains[2], problem.limits, saturate)
     y0 = np.concatenate([np.asarray(x0, float), ref.z0, np.zeros(cl.n_int)])
     size = min(SATURATED_STACK, stack_size(problem)) if saturate else stack_size(problem)
     qs, qds, pks = [], [], []
@@ -93,7 +90,9 @@ def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]],
         if tr is not None and (tr.plant != "perturbed" or not all(_stacked(c) for c in tr.controllers)):
             return None
     out: list[list[tuple[str, str, Row]]] = [[] for _ in samples]
-    plants, where, keys = [], [], {}
+    plants: list[Any] = []
+    where: list[tuple[int, int]] = []
+    keys: dict[tuple, int] = {}
     for j, vals in enumerate(samples):
         bad = _physical_faults(vals, "params")
         if bad:
@@ -136,6 +135,7 @@ def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]],
                     bound = clip_bound(c, problem.limits)
                     q, qd, pk = _loop_runs(problem, plan_result, c.law, plants, x0, gains=gains_for(c, n),
                                            saturate=c.saturate, bound=bound)
+                    assert pk is not None
                     for u, r in enumerate(rows):
                         _put(r, c.name, q[u], qd[u], qdes, qddes)
                         for i, x in enumerate(pk[u], 1):

@@ -45,6 +45,17 @@ def csv_text(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
+def stack_note(problem) -> str:
+    """How the samples were integrated, and so how exactly `pipeline run` reproduces them."""
+    from pipeline.sweep.batched import batchable, stack_size
+
+    if not batchable(problem):
+        return "every sample on its own, as `pipeline run` integrates it (its values reproduce to the bit)"
+    return (f"stacks of {stack_size(problem)} samples as one CVODES problem (sweep.stack), each sample's error "
+            "control that of a run of its own: `pipeline run` reproduces its values to the integration "
+            "tolerances; sweep.stack: 1 makes them equal to the bit")
+
+
 def worst_rows(result, k: int) -> list[dict]:
     """The ``k`` worst rows: failed first, then by the judged runs' largest final error."""
     runs = result.summary["judged_runs"]
@@ -150,12 +161,14 @@ def write_sweep(result, out_dir: str | Path) -> Path:
         for k, row in enumerate(worst):
             (tmp / f"worst_{k}.yaml").write_text(
                 f"# reproduces sweep sample {row['sample']} (grid point {row['gain_point']}): pipeline run worst_{k}.yaml\n"
+                f"# ({stack_note(result.problem)})\n"
                 + yaml.safe_dump(reproducer(result, row), sort_keys=False, allow_unicode=True))
         figs = figures(result)
         for name, svg in figs.items():
             (tmp / f"{name}.svg").write_text(svg)
         metric_cols = [c for c in result.summary["judged_runs"]]
         ctx = {"r": result, "s": result.summary, "worst": worst, "names": result.names, "runs": metric_cols,
+               "stack_note": stack_note(result.problem),
                "figs": list(figs), "problem_yaml": yaml.safe_dump(result.problem.resolved["problem"], sort_keys=False)}
         md = Environment(autoescape=False, keep_trailing_newline=True).from_string(MD)
         (tmp / "report.md").write_text(md.render(**ctx))

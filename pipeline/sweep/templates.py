@@ -9,6 +9,7 @@ MD = """# Sweep: {{ r.problem.id }}
 - failed simulations: {{ s.failed }}
 - success rate: {{ "%.4f" | format(s.success_rate) if s.success_rate is not none else "-" }} (criteria {{ s.success }} on {{ s.judged_runs | join(", ") }})
 - plan: {{ s.plan.stage }}, T = {{ "%.6g" | format(s.plan.T) }} s ({{ s.plan.verdict }})
+- integration: {{ stack_note }}
 
 ## Metrics (rows that simulated)
 
@@ -45,6 +46,7 @@ td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}pre{background:#f6f6f
 <li>failed simulations: {{ s.failed }}</li>
 <li>success rate: {{ "%.4f" | format(s.success_rate) if s.success_rate is not none else "-" }} (criteria {{ s.success }} on {{ s.judged_runs | join(", ") }})</li>
 <li>plan: {{ s.plan.stage }}, T = {{ "%.6g" | format(s.plan.T) }} s ({{ s.plan.verdict }})</li>
+<li>integration: {{ stack_note }}</li>
 </ul>
 <h2>Metrics</h2>
 <table><tr><th>metric</th><th>mean</th><th>p5</th><th>p50</th><th>p95</th><th>max</th></tr>
