@@ -195,6 +195,14 @@ def test_outputs_and_statistics_match_numpy_on_the_csv(tmp_path):
     assert "<script>alert" not in html and "&lt;script&gt;alert(1)&lt;/script&gt;" in html
     assert html.count("<svg") == 3 and (folder / "report.md").exists()
     assert len(list(folder.glob("worst_*.yaml"))) == 5
+    # a later `pipeline run` of the same problem replaces its own files and keeps the sweep's
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    cp = subprocess.run([PY, "-m", "pipeline", "run", str(src), "--out", str(out), "-q", "--no-index"],
+                        env={**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}, capture_output=True,
+                        text=True, timeout=120)
+    assert cp.returncode == 0, cp.stderr
+    assert (out / "ex7s" / "summary.json").exists()
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
 
 
 def test_killed_worker_loses_no_sample(serial):

@@ -114,8 +114,11 @@ def write_results(result: Result, out_dir: str | Path) -> Path:
 
 
 def _replace(tmp: Path, final: Path, out_dir: Path, name: str) -> None:
-    """Move the finished folder into place; the old one is removed only after the rename."""
+    """Move the finished folder into place; the old one is removed only after the rename. The
+    old folder's ``sweep/`` (written by ``pipeline sweep``, not by this run) moves into the new one."""
     if final.exists():
+        if (final / "sweep").is_dir() and not (tmp / "sweep").exists():
+            (final / "sweep").rename(tmp / "sweep")
         old = Path(tempfile.mkdtemp(prefix=f".{name}.old.", dir=out_dir))
         final.rename(old / "x")
         tmp.rename(final)
