@@ -40,16 +40,6 @@ def _stacked(c) -> bool:
     return c.law != "qp" and c.rate is None
 
 
-def _put(metrics: Row, run: str, q, qd, qdes, qddes) -> None:
-    from pipeline.sweep.execute import _norm
-
-    for k, v in (("final_error_q", q - qdes), ("final_error_qd", qd - qddes)):
-        v = np.atleast_1d(np.asarray(v, float))
-        metrics[f"{run}_{k}"] = _norm(v)
-        for i, x in enumerate(v, 1):
-            metrics[f"{run}_{k}_{i}"] = float(x)
-
-
 def _loop_runs(problem, plan_result, law: str, plants: list, x0, *, gains=(None, None, None), saturate=False,
                bound=None, peaks: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """(q(T), qd(T), peak |Q|) of every plant (rows) under one compiled loop, in stacks."""
@@ -82,7 +72,7 @@ def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]],
     from pipeline.loading import _physical_faults
     from pipeline.spec.faults import ModelError, SolverError
     from pipeline.stages.track import clip_bound
-    from pipeline.sweep.execute import _with_gains
+    from pipeline.sweep.execute import _with_gains, put_final_errors
 
     st, pl = problem.spec.stages, plan_result.plan
     for point in points:
@@ -120,7 +110,7 @@ def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]],
             q, qd, _ = _loop_runs(problem, plan_result, "open_loop", rp, problem.x0, peaks=False)
             for u in range(len(plants)):
                 v = u if perturbed else 0
-                _put(base[u], "open_loop", q[v], qd[v], qdes, qddes)
+                put_final_errors(base[u], "open_loop", q[v], qd[v], qdes, qddes)
         per_point: list[list[Row]] = []
         for point in points:
             rows = [dict(b) for b in base]
@@ -137,7 +127,7 @@ def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]],
                                            saturate=c.saturate, bound=bound)
                     assert pk is not None
                     for u, r in enumerate(rows):
-                        _put(r, c.name, q[u], qd[u], qdes, qddes)
+                        put_final_errors(r, c.name, q[u], qd[u], qdes, qddes)
                         for i, x in enumerate(pk[u], 1):
                             r[f"{c.name}_peak_torque_{i}"] = float(x)
                         if problem.limits is not None:

@@ -81,6 +81,15 @@ def _norm(v) -> float:
     return float(np.max(np.abs(np.atleast_1d(np.asarray(v, float)))))
 
 
+def put_final_errors(metrics: Row, run: str, q, qd, qdes, qddes) -> None:
+    """``<run>_final_error_q`` / ``_qd`` (max |.| over joints) and per joint ``..._<i>`` (i from 1)."""
+    for k, v in (("final_error_q", q - qdes), ("final_error_qd", qd - qddes)):
+        v = np.atleast_1d(np.asarray(v, float))
+        metrics[f"{run}_{k}"] = _norm(v)
+        for i, x in enumerate(v, 1):
+            metrics[f"{run}_{k}_{i}"] = float(x)
+
+
 def evaluate(problem, plan_result, values: dict[str, float], point: dict[str, dict[str, float]]) -> tuple[str, str, Row]:
     """Replay and track of one sampled plant: (status 'ok' | 'failed', reason, metrics).
 
@@ -158,11 +167,7 @@ def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[st
     metrics: Row = {}
 
     def put(run: str, q, qd) -> None:
-        for k, v in (("final_error_q", q - qdes), ("final_error_qd", qd - qddes)):
-            v = np.atleast_1d(np.asarray(v, float))
-            metrics[f"{run}_{k}"] = _norm(v)
-            for i, x in enumerate(v, 1):
-                metrics[f"{run}_{k}_{i}"] = float(x)
+        put_final_errors(metrics, run, q, qd, qdes, qddes)
 
     if st.replay is not None:
         if replay_cache is not None and "replay" in replay_cache:
