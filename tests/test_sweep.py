@@ -324,3 +324,27 @@ def test_shipped_sweep_file_runs_as_the_readme_says(tmp_path):
     ans = pipeline.run(doc, stages=["optimal", "track"]).answers
     for i in (1, 2):
         assert abs(float(r0[f"ctc_final_error_q_{i}"]) - ans["ctc_final_error_q"][i - 1]) <= 1e-9
+
+
+def test_urdf_payload_sweep_runs_each_sample_like_pipeline_run(monkeypatch):
+    """A URDF arm (no parametric model: a loop per sample) sweeps its payload on the per-sample
+    path, without compiling a loop that serves one run (a 6-joint loop took minutes in gcc), and
+    a sample's metrics equal `pipeline run` of that plant to the bit (the same stage code)."""
+    from pipeline.sim import casadi_backend
+
+    def no_compile(rhs):
+        raise AssertionError("a per-sample loop was compiled")
+
+    monkeypatch.setattr(casadi_backend, "_jitted_ode", no_compile)
+    doc, _ = read_yaml(ROOT / "problems" / "ur5_pick_place.yaml")
+    doc["stages"]["optimal"].pop("margin_tradeoff", None)
+    doc["stages"]["track"]["controllers"] = [c for c in doc["stages"]["track"]["controllers"] if c["name"] == "ctc"]
+    doc["sweep"] = {"samples": 1, "seed": 2, "params": {"payload": {"uniform": [1.0, 3.0]}},
+                    "success": {"final_error_q": 0.05}}
+    res = sweep(pipeline.load(doc), workers=1)
+    (row,) = res.rows
+    assert row["status"] == "ok", row["reason"]
+    single = dict(doc, perturbation={"params": {"payload": row["payload"]}})
+    del single["sweep"]
+    ans = pipeline.run(single, stages=["optimal", "track"]).answers
+    assert [row[f"ctc_final_error_q_{i}"] for i in range(1, 7)] == list(ans["ctc_final_error_q"])

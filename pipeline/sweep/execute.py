@@ -225,8 +225,12 @@ def run_batch(text: str, problem_id: str, names: list[str], values: np.ndarray, 
 
     problem, plan_result = prepared(text, problem_id)
     # the sampled runs integrate the same loops thousands of times: their right-hand sides are
-    # compiled to C once per process (bit-identical, casadi_backend.set_jit); PIPELINE_SWEEP_JIT=0 disables
-    jit = os.environ.get("PIPELINE_SWEEP_JIT", "1") != "0" and shutil.which("gcc") is not None
+    # compiled to C once per process (bit-identical, casadi_backend.set_jit); PIPELINE_SWEEP_JIT=0
+    # disables it. Only a parametric plant shares one loop among its samples: any other (a
+    # Pinocchio chain, a URDF) builds a loop per sample, whose compilation would cost far more
+    # than the one run it serves (minutes for a 6-joint arm)
+    jit = (os.environ.get("PIPELINE_SWEEP_JIT", "1") != "0" and shutil.which("gcc") is not None
+           and problem.robot.parametric_fd() is not None)
     old = set_jit(jit)
     try:
         return _run_batch(problem, plan_result, names, values, indices, points)
