@@ -69,10 +69,9 @@ def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]],
     """(status, reason, metrics) per sample and grid point, as evaluate_lean gives them, or None
     when this chunk must take the per-sample path (then nothing of it is kept)."""
     from pipeline.control.laws import gains_for
-    from pipeline.loading import _physical_faults
-    from pipeline.spec.faults import ModelError, SolverError
+    from pipeline.spec.faults import SolverError
     from pipeline.stages.track import clip_bound
-    from pipeline.sweep.execute import _with_gains, put_final_errors
+    from pipeline.sweep.execute import _with_gains, put_final_errors, sampled_plant
 
     st, pl = problem.spec.stages, plan_result.plan
     for point in points:
@@ -84,16 +83,11 @@ def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]],
     where: list[tuple[int, int]] = []
     keys: dict[tuple, int] = {}
     for j, vals in enumerate(samples):
-        bad = _physical_faults(vals, "params")
-        if bad:
-            out[j] = [("failed", "; ".join(f"{k}: {m}" for k, m in bad), {})] * len(points)
-            continue
         key = tuple(sorted(vals.items()))
         if key not in keys:
-            try:
-                plant = problem.robot.with_params(**vals)
-            except ModelError as exc:
-                out[j] = [("failed", f"plant: {exc}", {})] * len(points)
+            plant, why = sampled_plant(problem, vals)
+            if plant is None:
+                out[j] = [("failed", why, {})] * len(points)
                 continue
             keys[key] = len(plants)
             plants.append(plant)

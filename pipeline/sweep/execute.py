@@ -81,6 +81,19 @@ def _norm(v) -> float:
     return float(np.max(np.abs(np.atleast_1d(np.asarray(v, float)))))
 
 
+def sampled_plant(problem, values: dict[str, float]) -> tuple[Any, str]:
+    """(the plant of a sample, "") or (None, why it has none: an unphysical value, a model error)."""
+    from pipeline.loading import _physical_faults
+
+    bad = _physical_faults(values, "params")
+    if bad:
+        return None, "; ".join(f"{k}: {m}" for k, m in bad)
+    try:
+        return problem.robot.with_params(**values), ""
+    except ModelError as exc:
+        return None, f"plant: {exc}"
+
+
 def put_final_errors(metrics: Row, run: str, q, qd, qdes, qddes) -> None:
     """``<run>_final_error_q`` / ``_qd`` (max |.| over joints) and per joint ``..._<i>`` (i from 1)."""
     for k, v in (("final_error_q", q - qdes), ("final_error_qd", qd - qddes)):
@@ -98,16 +111,11 @@ def evaluate(problem, plan_result, values: dict[str, float], point: dict[str, di
     and for the controllers ``<run>_peak_torque_<i>`` and ``<run>_peak_torque_ratio``
     (max_i peak |Q_i| / limit_i, when the robot has torque limits).
     """
-    from pipeline.loading import _physical_faults
     from pipeline.stages import replay, track
 
-    bad = _physical_faults(values, "params")
-    if bad:
-        return "failed", "; ".join(f"{k}: {m}" for k, m in bad), {}
-    try:
-        plant = problem.robot.with_params(**values)
-    except ModelError as exc:
-        return "failed", f"plant: {exc}", {}
+    plant, why = sampled_plant(problem, values)
+    if plant is None:
+        return "failed", why, {}
     light = copy.copy(problem)
     light.plant, light.spec = plant, _with_gains(problem.spec, point)
     inputs, metrics = {"plan": plan_result}, {}
@@ -145,7 +153,6 @@ def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[st
     sample, shared by its grid points (the replay does not depend on the gains).
     """
     from pipeline.control.laws import gains_for, velocity_rows
-    from pipeline.loading import _physical_faults
     from pipeline.sim.runs import run_law
     from pipeline.sim.trajectory import peak_abs_torque
     from pipeline.spec.faults import SolverError
@@ -154,13 +161,9 @@ def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[st
     st = problem.spec.stages
     if st.optimal is not None and st.optimal.margin_tradeoff is not None:
         return evaluate(problem, plan_result, values, point)
-    bad = _physical_faults(values, "params")
-    if bad:
-        return "failed", "; ".join(f"{k}: {m}" for k, m in bad), {}
-    try:
-        plant = problem.robot.with_params(**values)
-    except ModelError as exc:
-        return "failed", f"plant: {exc}", {}
+    plant, why = sampled_plant(problem, values)
+    if plant is None:
+        return "failed", why, {}
     pl = plan_result.plan
     qdes, qddes = pl.trajectory.final()
     sim, limits, robot = problem.config.simulate, problem.limits, problem.robot
@@ -287,9 +290,9 @@ def batch_size(samples: int, workers: int, requested: int | None = None) -> int:
 def task_size(problem, samples: int, workers: int, requested: int | None = None) -> int:
     """:func:`batch_size` rounded up to whole stacks (sweep.stack), so that a sample's companions in
     its stacked integration never depend on how the samples were split into tasks."""
-    from pipeline.sweep.batched import stack_size
+    from pipeline.sweep.batched import batchable, stack_size
 
-    k = stack_size(problem)
+    k = stack_size(problem) if batchable(problem) else 1  # per-sample problems keep --batch as given
     return k * math.ceil(batch_size(samples, workers, requested) / k)
 
 
