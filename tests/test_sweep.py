@@ -348,3 +348,26 @@ def test_urdf_payload_sweep_runs_each_sample_like_pipeline_run(monkeypatch):
     del single["sweep"]
     ans = pipeline.run(single, stages=["optimal", "track"]).answers
     assert [row[f"ctc_final_error_q_{i}"] for i in range(1, 7)] == list(ans["ctc_final_error_q"])
+
+
+def test_ctrl_c_caught_by_casadi_is_raised_again_not_a_failed_sample(monkeypatch):
+    """CasADi turns a KeyboardInterrupt raised in its right-hand side into a RuntimeError; with a
+    signal pending, the stacked integration raises the interrupt again instead of a SolverError
+    (which the sweep would record as a failed sample and go on, as it did)."""
+    from pipeline.sim import batch
+    from pipeline.util import interrupt
+
+    def crashing(*args):
+        def call(*a):
+            raise RuntimeError("rhs failed: KeyboardInterrupt")
+        return call
+
+    monkeypatch.setattr(batch, "_piece_fn", crashing)
+    monkeypatch.setattr(interrupt, "_pending", signal.SIGINT)
+    cl = type("Loop", (), {"rhs": None, "outputs": None, "n": 1})()
+    with pytest.raises(KeyboardInterrupt):
+        batch._step(cl, np.zeros((2, 2)), np.zeros(2), np.ones(2), np.zeros((2, 1)), 1, 1e-8, 1e-9)
+    monkeypatch.setattr(interrupt, "_pending", None)  # no signal: a solver failure, as before
+    from pipeline.spec.faults import SolverError
+    with pytest.raises(SolverError):
+        batch._step(cl, np.zeros((2, 2)), np.zeros(2), np.ones(2), np.zeros((2, 1)), 1, 1e-8, 1e-9)

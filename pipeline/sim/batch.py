@@ -29,6 +29,7 @@ import numpy as np
 from pipeline.sim import casadi_backend as cb
 from pipeline.sim.trajectory import sample_times
 from pipeline.spec.faults import SolverError
+from pipeline.util import interrupt
 
 
 @lru_cache(maxsize=64)
@@ -99,6 +100,7 @@ def _step(cl, Y0: np.ndarray, a: np.ndarray, h: np.ndarray, P: np.ndarray, m: in
     try:
         res = fn(Y0.ravel(), p.ravel(), tt)
     except RuntimeError as exc:
+        interrupt.check()  # a Ctrl-C CasADi caught in the right-hand side is no solver failure
         raise SolverError(f"CVODES failed on a batch of {K}: {exc}") from None
     xf, Q = (res[0], res[1]) if t is not None and m > 1 else (res if isinstance(res, ca.DM) else res[0], None)
     Y = np.array(xf).reshape(k, ny, -1)[:K]

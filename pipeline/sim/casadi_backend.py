@@ -23,6 +23,7 @@ import numpy as np
 from pipeline.control.laws import law_sx
 from pipeline.sim.trajectory import Trajectory, sample_times
 from pipeline.spec.faults import SolverError
+from pipeline.util import interrupt
 
 
 @dataclass(frozen=True)
@@ -294,6 +295,7 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
         try:
             Yk = np.array(I(x0=y, p=np.concatenate([[a, b - a], pk]))["xf"])
         except RuntimeError as exc:
+            interrupt.check()  # a Ctrl-C CasADi caught in the right-hand side is no solver failure
             raise SolverError(f"CVODES failed on [{a:.6g}, {b:.6g}] s: {exc}") from None
         Yk = np.hstack([y[:, None], Yk])
         starts.append((k, a, y.copy(), pk, tt, Yk))

@@ -268,12 +268,17 @@ def _run_batch(problem, plan_result, names, values, indices, points) -> list[Row
 
 
 def _guarded(fn: Callable[[], Any], failed: bool = False) -> Any:
-    """``fn()``; an exception (never an interrupt) becomes a failed sample (``failed``) or None."""
+    """``fn()``; an exception (never an interrupt) becomes a failed sample (``failed``) or None.
+    A signal that CasADi turned into a solver error (it catches the KeyboardInterrupt raised in
+    its callbacks) is raised again here, so Ctrl-C never becomes a failed sample."""
+    from pipeline.util import interrupt
+
     try:
         return fn()
     except (KeyboardInterrupt, SystemExit):
         raise
     except Exception as exc:  # one sample's failure never ends the sweep
+        interrupt.check()
         if os.environ.get("PIPELINE_SWEEP_DEBUG"):
             traceback.print_exc()
         return ("failed", f"internal error: {type(exc).__name__}: {exc}", {}) if failed else None
