@@ -1,36 +1,41 @@
 """Mutation testing of the numerical core: how many deliberately planted bugs do the tests catch?
 
-    python benchmarks/mutation.py                                   # every module of MODULES (long)
-    python benchmarks/mutation.py pipeline/spec/units.py pipeline/control/laws.py
-    python benchmarks/mutation.py --report-only                     # re-render results/mutation.md
+    pip install -e '.[mutation]'                          # coverage.py (used by the first phase)
+    python benchmarks/mutation.py                         # the whole core (~1 h on 2 cores)
+    python benchmarks/mutation.py pipeline/control/laws.py pipeline/spec/units.py
+    python benchmarks/mutation.py --report-only           # re-render results/mutation.md
 
-A small self-contained runner (no mutmut): each module is parsed with ``ast``, and one mutation
-at a time is applied to a copy of the repository in a temporary folder (``PYTHONPATH`` points
-there, the working tree is never touched), then the module's test subset (``TESTS``) runs with
-``pytest -x`` under a timeout (3 x the unmutated run + 10 s). A mutant is *killed* when the tests
-fail, *survives* when they pass, *timed out* when they hang. Operators (mutmut's classic set):
+Every mutant is one small change of one module (operators in benchmarks/mutants.py: mutmut's
+classic set). It is *killed* when a test fails, *survives* when its tests pass, *times out*
+when they hang (3 x their unmutated time + 10 s; counted as not killed), and has *no tests*
+when no test runs its line (counted as survived). Score = killed / all but errors.
 
-    +  <-> -        *  <-> /        ** -> *        //  -> /        %  -> *
-    <  <-> <=       >  <-> >=       == <-> !=      is  <-> is not  in <-> not in
-    and <-> or      not x -> x      -x -> x        True <-> False
-    integer n -> n + 1              float x -> 2 x (0.0 -> 1.0)
+Two phases, as mutmut 3 does them, in a self-contained runner:
 
-Docstrings, f-strings, string constants, annotations and ``__all__`` are left alone.
-Results go to results/mutation.json (raw) and results/mutation.md (per module: mutants,
-killed, survived, timed out, score; every survivor with its line and a reason from REASONS:
-equivalent, or not yet killed). Not part of .ci/run: one mutant costs one pytest start
-(~2-10 s), so the whole core takes hours; run the modules you changed.
+1. **coverage** (one pytest run of TESTS under coverage.py, ~15 min): which tests run each line.
+   Results that tests share through ``lru_cache`` (a shipped problem solved once per session)
+   count for every test that uses them. Cached in ``.mutation/`` until a source file changes.
+2. **mutate**: the tests are collected once, in a process that imports the unmutated package.
+   Each mutant runs in a forked child that swaps the mutated function's code object in and runs
+   only the tests that cover its line, cheapest first (their cost measured in phase 1, shared
+   cached results counted once), until one fails or ``--budget`` seconds of tests have run.
+   Two children at a time. Mutants outside function bodies, or in code run at import, are run
+   in a fresh pytest process on a copy of the repository holding the mutated file.
 
-mutmut (``pip install mutmut``, 3.x: ``mutmut run`` / ``mutmut results`` with ``[tool.mutmut]``
-in pyproject.toml) is the general tool; it is not used here because its trampolined copies of
-every function change the call overhead of the CasADi-heavy core and its forked runner
-competes with the pipeline's own forked multi-start.
+The budget makes a survivor mean "no test within the budget caught it": the report says how many
+of its covering tests ran. Results: results/mutation.json (one record per mutant) and
+results/mutation.md (per module: mutants, killed, survived, timed out, score; every survivor with
+its line and a reason from REASONS, else "not yet killed"). Not part of .ci/run.
+
+mutmut itself (``pip install mutmut``) is not used: its trampolined copy of every function
+changes the call overhead of the CasADi-heavy core, its runner re-forks per test instead of per
+mutant, and it has no notion of results shared through caches.
 """
 
 from __future__ import annotations
 
 import argparse
-import ast
+import hashlib
 import json
 import os
 import shutil
@@ -39,267 +44,245 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mutants import Mutant, mutants_of  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT_JSON = ROOT / "results" / "mutation.json"
 OUT_MD = ROOT / "results" / "mutation.md"
+CACHE = ROOT / ".mutation"
 
-# the numerical core, and the tests that should kill its mutants
-MODULES = [
-    "pipeline/spec/units.py",
-    "pipeline/control/laws.py",
-    "pipeline/optimal/baselines.py",
-    "pipeline/optimal/pmp.py",
-    "pipeline/optimal/bangbang.py",
-    "pipeline/optimal/solve.py",
-    "pipeline/optimal/direct.py",
-    "pipeline/optimal/cubic.py",
-    "pipeline/sim/scipy_backend.py",
-    "pipeline/sim/casadi_backend.py",
-    "pipeline/sim/runs.py",
-    "pipeline/sim/trajectory.py",
-    "pipeline/robots/textbook.py",
-    "pipeline/robots/robot.py",
-    "pipeline/robots/chain.py",
-]
-_CORE_TESTS = ["tests/test_problems.py", "tests/test_mutation_backends.py", "tests/test_mutation_thresholds.py",
-               "tests/test_mutation_estimates.py"]
-TESTS = {
-    "pipeline/spec/units.py": ["tests/test_mutation_units.py", "tests/test_mutation_validation.py",
-                               "tests/test_bad_input.py", "tests/test_units_bounds.py"],
-    "pipeline/control/laws.py": ["tests/test_mutation_backends.py",
-                                 "-k", "2r_arm or exponential or closed_form or on_the_limit or test_gains"],
-    "pipeline/optimal/baselines.py": ["tests/test_baselines.py", "tests/test_mutation_thresholds.py"],
-    "pipeline/optimal/pmp.py": ["tests/test_pmp.py", "tests/test_mutation_thresholds.py"],
-    "pipeline/optimal/bangbang.py": ["tests/test_bangbang.py", "tests/test_mutation_estimates.py"],
-    "pipeline/robots/textbook.py": ["tests/test_identities.py", "tests/test_mutation_backends.py"],
-    "pipeline/robots/chain.py": ["tests/test_chain_pinocchio.py", "tests/test_chain_problem.py"],
-}
-DEFAULT_TESTS = _CORE_TESTS
+# the numerical core (issue 14: robots, control, optimal, sim, spec/units)
+MODULES = sorted(str(p.relative_to(ROOT)) for pkg in ("robots", "control", "optimal", "sim")
+                 for p in (ROOT / "pipeline" / pkg).glob("*.py") if p.name != "__init__.py") \
+    + ["pipeline/spec/units.py"]
+# every test but the packaging (builds a wheel) and browser ones: they check no numbers
+TESTS = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("test_*.py")
+               if p.name not in ("test_packaging.py", "test_browser.py"))
 
-# survivors inspected by hand: (module, line, column, mutation) -> reason (else: "not yet killed")
-REASONS: dict[tuple[str, int, int, str], str] = {
-    ("pipeline/control/laws.py", 61, 90, "False -> True"):
-        "equivalent in the package: the default of `saturate` is never used (pipeline/sim/runs.py, the only "
-        "caller, and the tests pass it explicitly)",
-    ("pipeline/control/laws.py", 42, 94, "Mult -> Div"):
-        "caught as a hang, not a wrong number: `kD / ed` divides by the velocity error, which crosses 0, the closed "
-        "loop turns infinitely stiff and DOP853 crawls; counted as not killed",
-    ("pipeline/control/laws.py", 40, 53, "Mult -> Div"):
-        "caught as a hang, as above (`kD / ed` in computed torque)",
-}
+# survivors inspected by hand: (module, source line stripped, mutation) -> reason
+REASONS: dict[tuple[str, str, str], str] = {}
 
 
-@dataclass
-class Mutant:
-    module: str
-    index: int
-    line: int
-    col: int
-    op: str          # e.g. "Add -> Sub"
-    original: str    # the source line
-    status: str = "" # killed | survived | timeout | error
-    seconds: float = 0.0
+# ---- phase 1: coverage -------------------------------------------------------------------------
+def _fingerprint(tests: list[str]) -> str:
+    h = hashlib.sha256()
+    for p in sorted((ROOT / "pipeline").rglob("*.py")) + sorted((ROOT / "tests").rglob("*.py")) \
+            + sorted((ROOT / "problems").glob("*.yaml")):
+        h.update(str(p.relative_to(ROOT)).encode())
+        h.update(p.read_bytes())
+    h.update(json.dumps([tests, MODULES]).encode())
+    return h.hexdigest()[:16]
 
 
-# ---- operators ---------------------------------------------------------------------------------
-_BIN = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.Pow: ast.Mult,
-        ast.FloorDiv: ast.Div, ast.Mod: ast.Mult}
-_CMP = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq,
-        ast.NotEq: ast.Eq, ast.Is: ast.IsNot, ast.IsNot: ast.Is, ast.In: ast.NotIn, ast.NotIn: ast.In}
-_BOOL = {ast.And: ast.Or, ast.Or: ast.And}
+def _env(**extra: str) -> dict[str, str]:
+    path = os.pathsep.join([str(ROOT / "benchmarks"), str(ROOT)])
+    return dict(os.environ, PYTHONPATH=path, MPLBACKEND="Agg", PYTHONDONTWRITEBYTECODE="1", **extra)
 
 
-def _skip_ids(tree: ast.AST) -> set[int]:
-    """ids of nodes never mutated: docstrings, f-strings, annotations, __all__."""
-    skip: set[int] = set()
-
-    def mark(node):
-        for n in ast.walk(node):
-            skip.add(id(n))
-
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.Module, ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-            body = node.body
-            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
-                    and isinstance(body[0].value.value, str):
-                mark(body[0])
-        if isinstance(node, ast.JoinedStr):
-            mark(node)
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            if node.returns is not None:
-                mark(node.returns)
-            for a in node.args.args + node.args.kwonlyargs + node.args.posonlyargs:
-                if a.annotation is not None:
-                    mark(a.annotation)
-        if isinstance(node, ast.AnnAssign):
-            mark(node.annotation)
-        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets):
-            mark(node)
-    return skip
-
-
-def _sites(tree: ast.AST):
-    """Every (node, description, apply) where apply(node) mutates that node in place."""
-    skip = _skip_ids(tree)
-    out = []
-    for node in ast.walk(tree):
-        if id(node) in skip:
-            continue
-        if isinstance(node, ast.BinOp) and type(node.op) in _BIN:
-            new = _BIN[type(node.op)]
-            out.append((node, f"{type(node.op).__name__} -> {new.__name__}", lambda n, new=new: setattr(n, "op", new())))
-        elif isinstance(node, ast.AugAssign) and type(node.op) in _BIN:
-            new = _BIN[type(node.op)]
-            out.append((node, f"{type(node.op).__name__}= -> {new.__name__}=",
-                        lambda n, new=new: setattr(n, "op", new())))
-        elif isinstance(node, ast.Compare):
-            for k, op in enumerate(node.ops):
-                if type(op) in _CMP:
-                    new = _CMP[type(op)]
-
-                    def apply(n, k=k, new=new):
-                        n.ops[k] = new()
-                    out.append((node, f"{type(op).__name__} -> {new.__name__}", apply))
-        elif isinstance(node, ast.BoolOp):
-            new = _BOOL[type(node.op)]
-            out.append((node, f"{type(node.op).__name__} -> {new.__name__}", lambda n, new=new: setattr(n, "op", new())))
-        elif isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.Not)):
-            out.append((node, f"{type(node.op).__name__} removed", lambda n: setattr(n, "op", ast.UAdd())
-                        if isinstance(n.op, ast.USub) else setattr(n, "op", _Identity())))
-        elif isinstance(node, ast.Constant) and type(node.value) in (bool, int, float):
-            v = node.value
-            if isinstance(v, bool):
-                out.append((node, f"{v} -> {not v}", lambda n: setattr(n, "value", not n.value)))
-            elif isinstance(v, int):
-                out.append((node, f"{v} -> {v + 1}", lambda n: setattr(n, "value", n.value + 1)))
-            else:
-                out.append((node, f"{v!r} -> {2 * v if v else 1.0!r}",
-                            lambda n: setattr(n, "value", 2 * n.value if n.value else 1.0)))
-    return out
-
-
-class _Identity(ast.UAdd):
-    """``not x`` -> ``x``: rendered by _Unparser as nothing."""
-
-
-def _unparse(tree: ast.AST) -> str:
-    class Strip(ast.NodeTransformer):
-        def visit_UnaryOp(self, node):
-            self.generic_visit(node)
-            return node.operand if isinstance(node.op, _Identity) else node
-
-    return ast.unparse(ast.fix_missing_locations(Strip().visit(tree)))
-
-
-def mutants_of(module: str) -> list[tuple[Mutant, str]]:
-    src = (ROOT / module).read_text()
-    lines = src.splitlines()
-    n_sites = len(_sites(ast.parse(src)))
-    out = []
-    for i in range(n_sites):
-        tree = ast.parse(src)           # a fresh tree per mutant: exactly one change each
-        node, desc, apply = _sites(tree)[i]
-        line, col = getattr(node, "lineno", 0), getattr(node, "col_offset", 0)
-        apply(node)
-        out.append((Mutant(module, i, line, col, desc, lines[line - 1].strip() if line else ""), _unparse(tree)))
-    return out
-
-
-# ---- running -----------------------------------------------------------------------------------
-def _copy_tree(dst: Path) -> None:
-    ignore = shutil.ignore_patterns(".git", "results", "__pycache__", ".pytest_cache", "*.egg-info", ".ci-venv")
-    shutil.copytree(ROOT, dst, ignore=ignore, dirs_exist_ok=True)
-    (dst / "results").mkdir(exist_ok=True)
-
-
-def _pytest(copy_root: Path, args: list[str], timeout: float) -> tuple[str, float]:
-    env = dict(os.environ, PYTHONPATH=str(copy_root), MPLBACKEND="Agg", PYTHONDONTWRITEBYTECODE="1")
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly", *args]
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, cwd=copy_root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+def _run(cmd: list[str], env: dict[str, str], log) -> int:
+    """A child pytest in its own session; Ctrl-C / SIGTERM here end it and all it started."""
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, start_new_session=True)
     try:
-        code = proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)  # pytest and any worker it forked (its own session)
-        proc.wait()
-        return "timeout", time.perf_counter() - t0
+        return proc.wait()
     except BaseException:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
         raise
-    dt = time.perf_counter() - t0
-    if code == 0:
-        return "survived", dt
-    if code == 1:
-        return "killed", dt
-    # 2: interrupted / collection error (a mutant that breaks the import counts as killed), 5: none ran
-    return ("killed" if code == 2 else "error"), dt
 
 
-def run_module(module: str, copy_root: Path, max_mutants: int | None, log) -> list[Mutant]:
-    tests = TESTS.get(module, DEFAULT_TESTS)
-    status, base = _pytest(copy_root, tests, timeout=1800)
-    if status != "survived":
-        raise SystemExit(f"{module}: the unmutated test subset does not pass ({status}); fix that first")
-    timeout = 3 * base + 10
-    log(f"{module}: tests {' '.join(tests)} pass unmutated in {base:.1f} s; timeout {timeout:.0f} s")
-    target = copy_root / module
-    original = target.read_text()
-    done = []
-    try:
-        for m, text in mutants_of(module)[:max_mutants]:
-            target.write_text(text)
-            m.status, m.seconds = _pytest(copy_root, tests, timeout)
-            done.append(m)
-            log(f"  #{m.index:3d} line {m.line:4d} {m.op:22s} {m.status:8s} {m.seconds:5.1f} s  {m.original[:60]}")
-    finally:
-        target.write_text(original)
-    return done
+def coverage_map(tests: list[str], log) -> dict:
+    CACHE.mkdir(exist_ok=True)
+    path = CACHE / f"coverage-{_fingerprint(tests)}.json"
+    if path.exists():
+        log(f"coverage: reusing {path.relative_to(ROOT)}")
+        return json.loads(path.read_text())
+    log(f"coverage: running {len(tests)} test files once under coverage.py ...")
+    t0 = time.perf_counter()
+    tmp = path.with_suffix(".tmp")
+    code = _run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutation_plugin", *tests],
+                _env(MUTATION_MODE="coverage", MUTATION_FILES=json.dumps(MODULES), MUTATION_OUT=str(tmp)), log)
+    if not tmp.exists():
+        raise SystemExit(f"coverage phase wrote nothing (pytest exit {code})")
+    tmp.replace(path)
+    data = json.loads(path.read_text())
+    log(f"coverage: {time.perf_counter() - t0:.0f} s, {len(data['durations'])} tests, "
+        f"{len(data['failed'])} failing (never used to kill)")
+    return data
+
+
+# ---- test selection ----------------------------------------------------------------------------
+class Selector:
+    """Which tests cover a line, and at what cost each, given the shared cached results."""
+
+    def __init__(self, cov: dict):
+        self.cov = cov
+        self.excl = cov["exclusive"]
+        uses = cov["uses"]
+        failed = set(cov["failed"])
+        self.tests = [t for t in cov["durations"] if t not in failed]
+        self.closure: dict[str, set[str]] = {}
+        for t in self.tests:
+            seen: set[str] = set()
+            todo = list(uses.get(t, ()))
+            while todo:
+                e = todo.pop()
+                if e not in seen:
+                    seen.add(e)
+                    todo += uses.get(e, ())
+            self.closure[t] = seen
+        self.users: dict[str, set[str]] = {}
+        for t, es in self.closure.items():
+            for e in es:
+                self.users.setdefault(e, set()).add(t)
+        self.cost = {t: self.excl.get(t, 0.0) + sum(self.excl.get(e, 0.0) for e in self.closure[t])
+                     for t in self.tests}
+        self.ok = set(self.tests)
+        self.module_users: dict[str, set[str]] = {}
+
+    def _tests_of(self, contexts) -> set[str]:
+        out: set[str] = set()
+        for ctx in contexts:
+            if ctx.startswith("cache:"):
+                out |= self.users.get(ctx, set())
+            elif ctx in self.ok:
+                out.add(ctx)
+        return out
+
+    def covering(self, module: str, first: int, last: int) -> tuple[set[str], bool]:
+        """(tests running any line first..last, whether any of those lines runs at import).
+
+        A line run only at import (a module-level table, a default value) is covered by every
+        test that runs any line of the module: each of those uses what the import built."""
+        lines = self.cov["lines"].get(module, {})
+        ctxs = {c for ln in range(first, last + 1) for c in lines.get(str(ln), ())}
+        out = self._tests_of(ctxs - {""})
+        if not out and "" in ctxs:
+            if module not in self.module_users:
+                self.module_users[module] = self._tests_of({c for cs in lines.values() for c in cs} - {""})
+            out = self.module_users[module]
+        return out, "" in ctxs
+
+    def pick(self, tests: set[str], budget: float) -> tuple[list[str], float]:
+        """Cheapest first, each cached result paid once, until the budget is spent (at least one)."""
+        chosen: list[str] = []
+        paid: set[str] = set()
+        total = 0.0
+        for t in sorted(tests, key=lambda t: (self.cost[t], t)):
+            marginal = self.excl.get(t, 0.0) + sum(self.excl.get(e, 0.0) for e in self.closure[t] - paid)
+            if chosen and total + marginal > budget:
+                continue
+            chosen.append(t)
+            paid |= self.closure[t]
+            total += marginal
+        return chosen, total
+
+
+def plan(modules: list[str], sel: Selector, budget: float, max_mutants: int | None) -> tuple[list[dict], list[Mutant]]:
+    runs, untested = [], []
+    for mod in modules:
+        for m, _ in mutants_of(mod, ROOT)[:max_mutants]:
+            tests, at_import = sel.covering(mod, m.line, m.end_line)
+            m.tests_covering = len(tests)
+            if not tests:
+                m.status = "no tests"
+                untested.append(m)
+                continue
+            chosen, cost = sel.pick(tests, budget)
+            m.tests_run = len(chosen)
+            m.how = "patched" if m.scope is not None and not at_import else "reimport"
+            rec = asdict(m)
+            rec.update(tests=chosen, cost=cost, timeout=3 * cost + (10 if m.how == "patched" else 30))
+            runs.append(rec)
+    # controls: the unmutated module, run exactly as the first mutant of each kind (must pass)
+    for mod in modules:
+        for how in ("patched", "reimport"):
+            first = next((r for r in runs if r["module"] == mod and r["how"] == how and not r.get("control")), None)
+            if first is not None:
+                runs.insert(0, dict(first, index=-1, op="none (control)", control=True))
+    return runs, untested
+
+
+# ---- phase 2: mutate ---------------------------------------------------------------------------
+def _copy_tree(dst: Path) -> None:
+    ignore = shutil.ignore_patterns(".git", "results", "__pycache__", ".pytest_cache", "*.egg-info", ".ci-venv",
+                                    ".mutation", "build", "dist")
+    shutil.copytree(ROOT, dst, ignore=ignore, dirs_exist_ok=True)
+    (dst / "results").mkdir(exist_ok=True)
+
+
+def mutate(runs: list[dict], jobs: int, log) -> list[dict]:
+    if not runs:
+        return []
+    files = sorted({t.split("::")[0] for r in runs for t in r["tests"]})
+    with tempfile.TemporaryDirectory(prefix="mutation-") as tmp:
+        slots = []  # a patched mutant may turn out to need a re-import: always ready
+        for k in range(jobs):
+            slots.append(Path(tmp) / f"repo{k}")
+            _copy_tree(slots[-1])
+        plan_path, out_path = Path(tmp) / "plan.json", Path(tmp) / "out.jsonl"
+        plan_path.write_text(json.dumps({"mutants": runs}))
+        log(f"mutate: at most {sum(r['cost'] for r in runs) / jobs / 60:.0f} min of tests if every mutant survived")
+        log(f"mutate: {len(runs)} mutants ({sum(r['how'] == 'reimport' for r in runs)} by re-import), "
+            f"{len(files)} test files, {jobs} at a time")
+        _run([sys.executable, "-m", "pytest", "-q", "-s", "-p", "no:cacheprovider", "-p", "mutation_plugin", *files],
+             _env(MUTATION_MODE="mutate", MUTATION_PLAN=str(plan_path), MUTATION_OUT=str(out_path),
+                  MUTATION_JOBS=str(jobs), MUTATION_SLOTS=json.dumps([str(s) for s in slots])), log)
+        return [json.loads(line) for line in out_path.read_text().splitlines()] if out_path.exists() else []
 
 
 # ---- report ------------------------------------------------------------------------------------
-def render(results: list[dict], partial_note: str) -> str:
+_NOT_KILLED = ("survived", "timeout", "no tests")
+
+
+def _score(rs: list[dict]) -> tuple[int, int, int, int, int, str]:
+    k = sum(r["status"] == "killed" for r in rs)
+    s = sum(r["status"] == "survived" for r in rs)
+    t = sum(r["status"] == "timeout" for r in rs)
+    n = sum(r["status"] == "no tests" for r in rs)
+    e = sum(r["status"] == "error" for r in rs)
+    d = k + s + t + n
+    return k, s, t, n, e, (f"{100 * k / d:.1f} %" if d else "-")
+
+
+def render(results: list[dict], meta: dict) -> str:
     by_mod: dict[str, list[dict]] = {}
-    for r in results:
+    for r in sorted(results, key=lambda r: (r["module"], r["index"])):
         by_mod.setdefault(r["module"], []).append(r)
     lines = ["# Mutation testing of the numerical core", "",
-             "Generated by `python benchmarks/mutation.py` (self-contained AST runner: one mutation at a time on a "
-             "copy of the repository, the module's test subset with `pytest -x`; operators in the script's "
-             "docstring). Score = killed / (killed + survived + timed out); a timeout counts as not killed.", ""]
-    if partial_note:
-        lines += [f"**Partial:** {partial_note}", ""]
-    lines += ["| module | tests | mutants | killed | survived | timed out | errors | score |",
-              "|---|---|---:|---:|---:|---:|---:|---:|"]
-    tot = dict(n=0, k=0, s=0, t=0, e=0)
+             "Generated by `python benchmarks/mutation.py` (coverage-guided: each mutant runs the tests that "
+             "execute its line, cheapest first, in a forked child with the mutated function swapped in; "
+             "details in the script's docstring). Score = killed / (killed + survived + timed out + no tests).",
+             "", f"Tests: {meta.get('tests', '')}. Budget per mutant: {meta.get('budget', '?')} s of tests "
+             "(a survivor ran the covering tests that fit; the table of survivors says how many of how many).", ""]
+    if meta.get("controls"):
+        lines += [f"Controls (each module's unmutated code run exactly as its mutants are, which must pass): "
+                  f"{meta['controls']}.", ""]
+    if meta.get("partial"):
+        lines += [f"**Partial:** {meta['partial']}", ""]
+    lines += ["| module | mutants | killed | survived | timed out | no tests | errors | score |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for mod, rs in by_mod.items():
-        k = sum(r["status"] == "killed" for r in rs)
-        s = sum(r["status"] == "survived" for r in rs)
-        t = sum(r["status"] == "timeout" for r in rs)
-        e = sum(r["status"] == "error" for r in rs)
-        denom = k + s + t
-        tests = " ".join(a for a in TESTS.get(mod, DEFAULT_TESTS) if a.startswith("tests/"))
-        lines.append(f"| `{mod}` | {tests} | {len(rs)} | {k} | {s} | {t} | {e} | "
-                     f"{100 * k / denom:.1f} % |" if denom else f"| `{mod}` | {tests} | {len(rs)} | 0 | 0 | 0 | {e} | - |")
-        for key, v in zip("nkste", (len(rs), k, s, t, e)):
-            tot[key] += v
-    d = tot["k"] + tot["s"] + tot["t"]
-    if len(by_mod) > 1 and d:
-        lines.append(f"| **all** | | {tot['n']} | {tot['k']} | {tot['s']} | {tot['t']} | {tot['e']} | "
-                     f"{100 * tot['k'] / d:.1f} % |")
-    lines += ["", "## Surviving mutants", ""]
-    surv = [r for r in results if r["status"] in ("survived", "timeout")]
+        k, s, t, n, e, sc = _score(rs)
+        lines.append(f"| `{mod}` | {len(rs)} | {k} | {s} | {t} | {n} | {e} | {sc} |")
+    if len(by_mod) > 1:
+        k, s, t, n, e, sc = _score(results)
+        lines.append(f"| **all** | {len(results)} | {k} | {s} | {t} | {n} | {e} | {sc} |")
+    lines += ["", "## Mutants not killed", ""]
+    surv = [r for mod in by_mod.values() for r in mod if r["status"] in _NOT_KILLED]
     if not surv:
         lines.append("None.")
     else:
-        lines += ["| module | line:col | mutation | source line | status | reason |", "|---|---:|---|---|---|---|"]
+        lines += ["| module | line | mutation | source line | status | tests run / covering | reason |",
+                  "|---|---:|---|---|---|---:|---|"]
         for r in surv:
-            reason = REASONS.get((r["module"], r["line"], r["col"], r["op"]), "not yet killed")
-            src = r["original"].replace("|", "\\|")
-            lines.append(f"| `{r['module']}` | {r['line']}:{r['col']} | {r['op']} | `{src[:90]}` | {r['status']} | {reason} |")
+            reason = REASONS.get((r["module"], r["original"], r["op"]), "not yet killed")
+            src = r["original"].replace("|", "\\|")[:90]
+            lines.append(f"| `{r['module']}` | {r['line']} | {r['op']} | `{src}` | {r['status']} | "
+                         f"{r.get('tests_run', 0)} / {r.get('tests_covering', 0)} | {reason} |")
     return "\n".join(lines) + "\n"
 
 
@@ -309,32 +292,51 @@ def _interrupt(signum, frame):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("modules", nargs="*", help="modules to mutate (default: all of MODULES)")
+    ap.add_argument("modules", nargs="*", help="modules to mutate (default: the whole core, MODULES)")
+    ap.add_argument("--budget", type=float, default=10.0, help="seconds of (unmutated) test time per mutant")
+    ap.add_argument("--jobs", type=int, default=2, help="mutants run at once")
     ap.add_argument("--max-mutants", type=int, default=None, help="first N mutants per module (a smoke run)")
+    ap.add_argument("--tests", nargs="+", default=TESTS, help="test files (default: TESTS)")
+    ap.add_argument("--coverage-only", action="store_true", help="phase 1 only (fills the cache)")
     ap.add_argument("--report-only", action="store_true", help="re-render results/mutation.md from mutation.json")
-    ap.add_argument("--partial", default="", help="note printed at the top of the report")
     args = ap.parse_args(argv)
+    log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     if args.report_only:
         data = json.loads(OUT_JSON.read_text())
-        OUT_MD.write_text(render(data["mutants"], args.partial or data.get("partial", "")))
+        OUT_MD.write_text(render(data["mutants"], data["meta"]))
         return 0
-    # SIGTERM unwinds like Ctrl-C: the running pytest is killed and the temporary copy removed
-    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM unwinds like Ctrl-C: children killed, copies removed
+    unknown = [m for m in args.modules if m not in MODULES]
+    if unknown:
+        raise SystemExit(f"not in the numerical core (MODULES): {', '.join(unknown)}")
     modules = args.modules or MODULES
-    results = []
-    if OUT_JSON.exists():  # keep other modules' earlier results; replace the ones run now
-        results = [r for r in json.loads(OUT_JSON.read_text())["mutants"] if r["module"] not in modules]
-    with tempfile.TemporaryDirectory(prefix="mutation-") as tmp:
-        root = Path(tmp) / "repo"
-        _copy_tree(root)
-        for mod in modules:
-            results += [asdict(m) for m in run_module(mod, root, args.max_mutants, lambda s: print(s, flush=True))]
-            covered = sorted({r["module"] for r in results})
-            partial = args.partial or (f"modules covered: {', '.join(covered)}; not yet run: "
-                                       f"{', '.join(m for m in MODULES if m not in covered) or 'none'}")
-            OUT_JSON.write_text(json.dumps({"partial": partial, "mutants": results}, indent=1) + "\n")
-            OUT_MD.write_text(render(results, partial))
-    print(f"wrote {OUT_MD.relative_to(ROOT)}")
+    t0 = time.perf_counter()
+    sel = Selector(coverage_map(args.tests, log))
+    if args.coverage_only:
+        return 0
+    runs, untested = plan(modules, sel, args.budget, args.max_mutants)
+    done = mutate(runs, args.jobs, log)
+    controls = [r for r in done if r.get("control")]
+    done = [r for r in done if not r.get("control")]
+    bad = [f"{r['module']} ({r['how']}: {r['status']})" for r in controls if r["status"] != "survived"]
+    if bad:
+        log(f"CONTROL FAILED: the unmutated code did not pass its tests in {', '.join(bad)}; "
+            "those modules' kills are not trustworthy")
+    results = [r for r in (json.loads(OUT_JSON.read_text())["mutants"] if OUT_JSON.exists() else [])
+               if r["module"] not in modules and "how" in r] + done + [asdict(m) for m in untested]
+    covered = sorted({r["module"] for r in results})
+    missing = [m for m in MODULES if m not in covered]
+    meta = {"controls": f"{len(controls) - len(bad)} of {len(controls)} passed" + (f" (failed: {', '.join(bad)})" if bad else ""),
+            "tests": "all of tests/ but test_packaging.py and test_browser.py" if args.tests == TESTS
+            else " ".join(args.tests), "budget": args.budget,
+            "partial": f"not yet run: {', '.join(missing)}" if missing else ""}
+    n_runs = sum(not r.get("control") for r in runs)
+    if len(done) < n_runs:
+        meta["partial"] = (meta["partial"] + "; " if meta["partial"] else "") + \
+            f"interrupted after {len(done)} of {n_runs} mutants"
+    OUT_JSON.write_text(json.dumps({"meta": meta, "mutants": results}, indent=0) + "\n")
+    OUT_MD.write_text(render(results, meta))
+    log(f"wrote {OUT_MD.relative_to(ROOT)} ({time.perf_counter() - t0:.0f} s)")
     return 0
 
 
