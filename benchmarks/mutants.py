@@ -39,6 +39,7 @@ class Mutant:
     index: int
     line: int
     end_line: int
+    first_line: int              # first line of the statement holding the site (what coverage records)
     col: int
     op: str                      # e.g. "Add -> Sub"
     original: str                # the source line
@@ -209,8 +210,12 @@ def mutants_of(module: str, root: Path) -> list[tuple[Mutant, str]]:
         scope = _scope(node, par, quals)
         line, col = getattr(node, "lineno", 0), getattr(node, "col_offset", 0)
         end = getattr(node, "end_lineno", line) or line
+        stmt = node
+        while not isinstance(stmt, ast.stmt) and id(stmt) in par:
+            stmt = par[id(stmt)]
+        first = min(getattr(stmt, "lineno", line), line)
         undo = apply(node)             # one change at a time on the one tree, undone after unparsing
         text = _unparse(tree)
         undo()
-        out.append((Mutant(module, i, line, end, col, desc, lines[line - 1].strip() if line else "", scope), text))
+        out.append((Mutant(module, i, line, end, first, col, desc, lines[line - 1].strip() if line else "", scope), text))
     return out

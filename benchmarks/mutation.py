@@ -89,8 +89,12 @@ def _run(cmd: list[str], env: dict[str, str], log) -> int:
     try:
         return proc.wait()
     except BaseException:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+        os.killpg(proc.pid, signal.SIGTERM)  # the plugin then kills the mutants it runs
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
         raise
 
 
@@ -185,7 +189,7 @@ def plan(modules: list[str], sel: Selector, budget: float, max_mutants: int | No
     runs, untested = [], []
     for mod in modules:
         for m, _ in mutants_of(mod, ROOT)[:max_mutants]:
-            tests, at_import = sel.covering(mod, m.line, m.end_line)
+            tests, at_import = sel.covering(mod, m.first_line, m.end_line)
             m.tests_covering = len(tests)
             if not tests:
                 m.status = "no tests"
@@ -208,10 +212,9 @@ def plan(modules: list[str], sel: Selector, budget: float, max_mutants: int | No
 
 # ---- phase 2: mutate ---------------------------------------------------------------------------
 def _copy_tree(dst: Path) -> None:
-    ignore = shutil.ignore_patterns(".git", "results", "__pycache__", ".pytest_cache", "*.egg-info", ".ci-venv",
+    ignore = shutil.ignore_patterns(".git", "__pycache__", ".pytest_cache", "*.egg-info", ".ci-venv",
                                     ".mutation", "build", "dist")
-    shutil.copytree(ROOT, dst, ignore=ignore, dirs_exist_ok=True)
-    (dst / "results").mkdir(exist_ok=True)
+    shutil.copytree(ROOT, dst, ignore=ignore, dirs_exist_ok=True)  # results/ too: tests compare with it
 
 
 def mutate(runs: list[dict], jobs: int, log) -> list[dict]:

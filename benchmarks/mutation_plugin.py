@@ -176,6 +176,11 @@ def _child(items: list, source_code: types.CodeType, qualname: str, functions: l
     from _pytest.runner import runtestprotocol
 
     os.setpgid(0, 0)
+    try:   # die with the parent (Linux): a killed run leaves no test running
+        import ctypes
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
     null = os.open(os.devnull, os.O_RDWR)
     os.dup2(null, 1)
     os.dup2(null, 2)
@@ -198,10 +203,21 @@ def _reimport_job(m: dict, source: str, slot_root: Path, timeout: float) -> _Job
     (slot_root / m["module"]).write_text(source)
     env = dict(os.environ, PYTHONPATH=str(slot_root), MPLBACKEND="Agg", PYTHONDONTWRITEBYTECODE="1",
                MUTATION_MODE="")
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly", *m["tests"]]
-    proc = subprocess.Popen(cmd, cwd=slot_root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-rfE", "-p", "no:cacheprovider", *m["tests"]]
+    log = open(slot_root / ".mutant.log", "w")
+    proc = subprocess.Popen(cmd, cwd=slot_root, env=env, stdout=log, stderr=subprocess.STDOUT,
                             start_new_session=True)
+    log.close()
     return _Job(m, proc.pid, None, proc, timeout)
+
+
+def _first_failure(log: Path) -> str:
+    """The first FAILED/ERROR node id in a pytest -rfE summary (or its last line)."""
+    text = log.read_text(errors="replace") if log.exists() else ""
+    for line in text.splitlines():
+        if line.startswith(("FAILED ", "ERROR ")):
+            return line.split(" ", 1)[1].split(" - ")[0]
+    return text.strip().splitlines()[-1][:200] if text.strip() else ""
 
 
 if MODE == "mutate":
@@ -271,6 +287,7 @@ if MODE == "mutate":
                 msg = os.read(job.fd, 1 << 16).decode(errors="replace") if code is not None else ""
                 os.close(job.fd)
             if hasattr(job, "slot"):
+                msg = _first_failure(job.slot / ".mutant.log")
                 (job.slot / m["module"]).write_text((ROOT / m["module"]).read_text())
                 free_slots.append(job.slot)
             if code is None:
@@ -297,21 +314,35 @@ if MODE == "mutate":
             print(f"[{n_done}/{n_total}] {m['module']}:{m['line']} {m['op']:16s} {status:8s} "
                   f"{rec['seconds']:6.1f} s  {m['how']}", file=sys.__stderr__, flush=True)
 
-        while pending or running:
-            while pending and len(running) < jobs_max:
-                job = start(pending.pop(0))
-                if job is None:
-                    break
-                running.append(job)
-            time.sleep(0.01)
-            for job in list(running):
-                code = job.poll()
-                if code is None and time.perf_counter() > job.deadline:
-                    job.kill()
-                    running.remove(job)
-                    finish(job, None)
-                elif code is not None:
-                    running.remove(job)
-                    finish(job, code)
-        out.close()
+        signal.signal(signal.SIGTERM, _interrupt)
+        try:
+            _loop(pending, running, jobs_max, start, finish)
+        finally:
+            for job in running:
+                job.kill()
+            out.close()
         return True
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _loop(pending: list, running: list, jobs_max: int, start, finish) -> None:
+    """Keep ``jobs_max`` mutants running; end those past their deadline (a timeout)."""
+    while pending or running:
+        while pending and len(running) < jobs_max:
+            job = start(pending.pop(0))
+            if job is None:
+                break
+            running.append(job)
+        time.sleep(0.01)
+        for job in list(running):
+            code = job.poll()
+            if code is None and time.perf_counter() > job.deadline:
+                job.kill()
+                running.remove(job)
+                finish(job, None)
+            elif code is not None:
+                running.remove(job)
+                finish(job, code)
