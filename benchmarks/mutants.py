@@ -219,3 +219,8 @@ def mutants_of(module: str, root: Path) -> list[tuple[Mutant, str]]:
         undo()
         out.append((Mutant(module, i, line, end, first, col, desc, lines[line - 1].strip() if line else "", scope), text))
     return out
+
+
+def count(module: str, root: Path) -> int:
+    """How many mutants ``mutants_of`` gives, without unparsing them."""
+    return len(_sites(ast.parse((root / module).read_text())))

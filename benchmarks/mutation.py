@@ -48,12 +48,13 @@ from dataclasses import asdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from mutants import Mutant, mutants_of  # noqa: E402
+from mutants import Mutant, count, mutants_of  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT_JSON = ROOT / "results" / "mutation.json"
 OUT_MD = ROOT / "results" / "mutation.md"
 CACHE = ROOT / ".mutation"
+STORE = CACHE / "results.jsonl"   # every result so far, one JSON record per line (resumable)
 
 # the numerical core (issue 14: robots, control, optimal, sim, spec/units)
 MODULES = sorted(str(p.relative_to(ROOT)) for pkg in ("robots", "control", "optimal", "sim")
@@ -64,7 +65,17 @@ TESTS = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("test_*.p
                if p.name not in ("test_packaging.py", "test_browser.py"))
 
 # survivors inspected by hand: (module, source line stripped, mutation) -> reason
-REASONS: dict[tuple[str, str, str], str] = {}
+_LAWS = "pipeline/control/laws.py"
+_HANG = ("caught as a hang, not a wrong number: `kD / ed` divides by the velocity error, which crosses 0; the "
+         "closed loop turns infinitely stiff and the integrator crawls (counted as not killed)")
+REASONS: dict[tuple[str, str, str], str] = {
+    (_LAWS, "def __init__(self, law, model, reference, schedule, kP, kD, kI, limits=None, saturate=False):",
+     "False -> True"): "equivalent in the package: the default of `saturate` is never used (pipeline/sim/runs.py, "
+                       "the only caller, passes it)",
+    (_LAWS, "return ca.mtimes(f.D(q), qdddes - kD_ * ed - kP_ * e) + f.H(q, qd) + f.G(q)", "Mult -> Div"): _HANG,
+    (_LAWS, "return ca.mtimes(f.D(q), qdddes) + ca.mtimes(f.C(q, qd), qddes) + f.G(q) - kD_ * ed - kP_ * e",
+     "Mult -> Div"): _HANG,
+}
 
 
 # ---- phase 1: coverage -------------------------------------------------------------------------
@@ -217,16 +228,17 @@ def _copy_tree(dst: Path) -> None:
     shutil.copytree(ROOT, dst, ignore=ignore, dirs_exist_ok=True)  # results/ too: tests compare with it
 
 
-def mutate(runs: list[dict], jobs: int, log) -> list[dict]:
+def mutate(runs: list[dict], jobs: int, log) -> None:
+    """Run the planned mutants; each result is appended to STORE as it comes."""
     if not runs:
-        return []
+        return
     files = sorted({t.split("::")[0] for r in runs for t in r["tests"]})
     with tempfile.TemporaryDirectory(prefix="mutation-") as tmp:
         slots = []  # a patched mutant may turn out to need a re-import: always ready
         for k in range(jobs):
             slots.append(Path(tmp) / f"repo{k}")
             _copy_tree(slots[-1])
-        plan_path, out_path = Path(tmp) / "plan.json", Path(tmp) / "out.jsonl"
+        plan_path, out_path = Path(tmp) / "plan.json", STORE
         plan_path.write_text(json.dumps({"mutants": runs}))
         log(f"mutate: at most {sum(r['cost'] for r in runs) / jobs / 60:.0f} min of tests if every mutant survived")
         log(f"mutate: {len(runs)} mutants ({sum(r['how'] == 'reimport' for r in runs)} by re-import), "
@@ -234,7 +246,6 @@ def mutate(runs: list[dict], jobs: int, log) -> list[dict]:
         _run([sys.executable, "-m", "pytest", "-q", "-s", "-p", "no:cacheprovider", "-p", "mutation_plugin", *files],
              _env(MUTATION_MODE="mutate", MUTATION_PLAN=str(plan_path), MUTATION_OUT=str(out_path),
                   MUTATION_JOBS=str(jobs), MUTATION_SLOTS=json.dumps([str(s) for s in slots])), log)
-        return [json.loads(line) for line in out_path.read_text().splitlines()] if out_path.exists() else []
 
 
 # ---- report ------------------------------------------------------------------------------------
@@ -260,7 +271,9 @@ def render(results: list[dict], meta: dict) -> str:
              "execute its line, cheapest first, in a forked child with the mutated function swapped in; "
              "details in the script's docstring). Score = killed / (killed + survived + timed out + no tests).",
              "", f"Tests: {meta.get('tests', '')}. Budget per mutant: {meta.get('budget', '?')} s of tests "
-             "(a survivor ran the covering tests that fit; the table of survivors says how many of how many).", ""]
+             "(a survivor ran the covering tests that fit; the table of survivors says how many of how many). "
+             f"Test time spent on these results: {meta.get('test_seconds', 0) / 60:.0f} min "
+             "(2 cores, 2 mutants at a time; AMD EPYC, see results/benchmarks.md for the machine).", ""]
     if meta.get("controls"):
         lines += [f"Controls (each module's unmutated code run exactly as its mutants are, which must pass): "
                   f"{meta['controls']}.", ""]
@@ -293,20 +306,65 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _src_hash(module: str) -> str:
+    return hashlib.sha256((ROOT / module).read_bytes()).hexdigest()[:12]
+
+
+def _store() -> dict[tuple[str, int], dict]:
+    """The latest record of every mutant (and control, index -1 / -2) of each module as it is now."""
+    now = {m: _src_hash(m) for m in MODULES}
+    latest: dict[tuple[str, int], dict] = {}
+    if STORE.exists():
+        for line in STORE.read_text().splitlines():
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError:  # a line cut by a hard stop
+                continue
+            if r.get("src") == now.get(r["module"]):
+                key = (r["module"], r["index"] if not r.get("control") else (-1 if r["how"] == "patched" else -2))
+                latest[key] = r
+    return latest
+
+
+def report(log) -> None:
+    latest = _store()
+    results = [r for k, r in latest.items() if k[1] >= 0]
+    controls = [r for k, r in latest.items() if k[1] < 0]
+    bad = [f"{r['module']} ({r['how']}: {r['status']})" for r in controls if r["status"] != "survived"]
+    total = {m: count(m, ROOT) for m in MODULES}
+    seen = {m: sum(r["module"] == m for r in results) for m in MODULES}
+    missing = [f"{m} ({total[m] - seen[m]} of {total[m]})" for m in MODULES if seen[m] < total[m]]
+    budgets = sorted({r.get("budget") for r in results if r.get("budget") is not None})
+    meta = {"controls": f"{len(controls) - len(bad)} of {len(controls)} passed"
+                        + (f" (failed: {', '.join(bad)})" if bad else ""),
+            "tests": "all of tests/ but test_packaging.py and test_browser.py",
+            "budget": ", ".join(f"{b:g}" for b in budgets) or "?",
+            "partial": f"not yet measured: {', '.join(missing)}" if missing else "",
+            "test_seconds": round(sum(r.get("seconds", 0.0) for r in results + controls))}
+    if bad:
+        log(f"CONTROL FAILED: the unmutated code did not pass its tests in {', '.join(bad)}")
+    slim = [{k: v for k, v in r.items() if k not in ("tests", "timeout", "cost", "src", "scope")} for r in results]
+    OUT_JSON.write_text(json.dumps({"meta": meta, "mutants": sorted(slim, key=lambda r: (r["module"], r["index"]))},
+                                   indent=0) + "\n")
+    OUT_MD.write_text(render(slim, meta))
+    log(f"wrote {OUT_MD.relative_to(ROOT)}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("modules", nargs="*", help="modules to mutate (default: the whole core, MODULES)")
-    ap.add_argument("--budget", type=float, default=10.0, help="seconds of (unmutated) test time per mutant")
+    ap.add_argument("--budget", type=float, default=5.0, help="seconds of (unmutated) test time per mutant")
     ap.add_argument("--jobs", type=int, default=2, help="mutants run at once")
     ap.add_argument("--max-mutants", type=int, default=None, help="first N mutants per module (a smoke run)")
     ap.add_argument("--tests", nargs="+", default=TESTS, help="test files (default: TESTS)")
+    ap.add_argument("--recheck", action="store_true", help="run again the mutants not killed last time")
+    ap.add_argument("--fresh", action="store_true", help="forget earlier results of these modules")
     ap.add_argument("--coverage-only", action="store_true", help="phase 1 only (fills the cache)")
-    ap.add_argument("--report-only", action="store_true", help="re-render results/mutation.md from mutation.json")
+    ap.add_argument("--report-only", action="store_true", help="re-render results/mutation.{md,json} from .mutation/")
     args = ap.parse_args(argv)
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     if args.report_only:
-        data = json.loads(OUT_JSON.read_text())
-        OUT_MD.write_text(render(data["mutants"], data["meta"]))
+        report(log)
         return 0
     signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM unwinds like Ctrl-C: children killed, copies removed
     unknown = [m for m in args.modules if m not in MODULES]
@@ -317,29 +375,27 @@ def main(argv=None) -> int:
     sel = Selector(coverage_map(args.tests, log))
     if args.coverage_only:
         return 0
+    latest = {} if args.fresh else _store()
+    keep = lambda r: r["status"] == "killed" or not args.recheck  # noqa: E731
     runs, untested = plan(modules, sel, args.budget, args.max_mutants)
-    done = mutate(runs, args.jobs, log)
-    controls = [r for r in done if r.get("control")]
-    done = [r for r in done if not r.get("control")]
-    bad = [f"{r['module']} ({r['how']}: {r['status']})" for r in controls if r["status"] != "survived"]
-    if bad:
-        log(f"CONTROL FAILED: the unmutated code did not pass its tests in {', '.join(bad)}; "
-            "those modules' kills are not trustworthy")
-    results = [r for r in (json.loads(OUT_JSON.read_text())["mutants"] if OUT_JSON.exists() else [])
-               if r["module"] not in modules and "how" in r] + done + [asdict(m) for m in untested]
-    covered = sorted({r["module"] for r in results})
-    missing = [m for m in MODULES if m not in covered]
-    meta = {"controls": f"{len(controls) - len(bad)} of {len(controls)} passed" + (f" (failed: {', '.join(bad)})" if bad else ""),
-            "tests": "all of tests/ but test_packaging.py and test_browser.py" if args.tests == TESTS
-            else " ".join(args.tests), "budget": args.budget,
-            "partial": f"not yet run: {', '.join(missing)}" if missing else ""}
-    n_runs = sum(not r.get("control") for r in runs)
-    if len(done) < n_runs:
-        meta["partial"] = (meta["partial"] + "; " if meta["partial"] else "") + \
-            f"interrupted after {len(done)} of {n_runs} mutants"
-    OUT_JSON.write_text(json.dumps({"meta": meta, "mutants": results}, indent=0) + "\n")
-    OUT_MD.write_text(render(results, meta))
-    log(f"wrote {OUT_MD.relative_to(ROOT)} ({time.perf_counter() - t0:.0f} s)")
+    todo = [r for r in runs if r.get("control") or not ((r["module"], r["index"]) in latest
+                                                        and keep(latest[(r["module"], r["index"])]))]
+    untested = [m for m in untested if not ((m.module, m.index) in latest and keep(latest[(m.module, m.index)]))]
+    if len(todo) == sum(bool(r.get("control")) for r in todo):
+        todo = []   # nothing left to measure: no controls either
+    log(f"plan: {len(runs)} mutants with tests, {len(todo)} to run (the rest measured before), "
+        f"{len(untested)} without tests")
+    src = {m: _src_hash(m) for m in modules}
+    with open(STORE, "a") as f:
+        for m in untested:
+            f.write(json.dumps(dict(asdict(m), src=src[m.module], budget=args.budget)) + "\n")
+    for r in todo:
+        r.update(src=src[r["module"]], budget=args.budget)
+    try:
+        mutate(todo, args.jobs, log)
+    finally:
+        report(log)
+        log(f"{time.perf_counter() - t0:.0f} s")
     return 0
 
 

@@ -250,9 +250,11 @@ if MODE == "mutate":
 
         def start(m):
             timeout = m["timeout"]
-            past = killers.get((m["module"], tuple(m["scope"] or ())), [])
-            if past:   # the same tests, those that killed this function's mutants first
-                m["tests"] = [t for t in past if t in m["tests"]] + [t for t in m["tests"] if t not in past]
+            # the same tests, those that killed this function's mutants first, then the module's
+            past = killers.get((m["module"], tuple(m["scope"] or ())), []) + killers.get((m["module"],), [])
+            if past:
+                first = list(dict.fromkeys(t for t in past if t in m["tests"]))
+                m["tests"] = first + [t for t in m["tests"] if t not in first]
             if m["how"] == "patched":
                 qual = ".".join(m["scope"])
                 fn_key = (m["module"], qual)
@@ -307,6 +309,7 @@ if MODE == "mutate":
             n_done += 1
             if status == "killed" and msg and not m.get("control"):
                 killers.setdefault((m["module"], tuple(m["scope"] or ())), []).insert(0, msg)
+                killers.setdefault((m["module"],), []).insert(0, msg)
             rec = dict(m, status=status, seconds=round(time.perf_counter() - job.t0, 2), killed_by=msg if status == "killed" else "")
             rec.pop("tests", None)
             out.write(json.dumps(rec) + "\n")
