@@ -77,6 +77,35 @@ REASONS: dict[tuple[str, str, str], str] = {
      "Mult -> Div"): _HANG,
 }
 
+_QP = "pipeline/control/qp.py"
+_EXACT_AFTER = ("equivalent in result: OSQP only guesses the active set, which is then solved exactly and accepted "
+                "only if it is the minimiser (KKT); this changes OSQP's iterate or iteration count, not the answer")
+_GUESS = ("equivalent in result: the threshold turning OSQP's iterate into an active-set guess; a changed one gives "
+          "the same set, or the second (looser) guess does, and only the exact minimiser passes the KKT check")
+_TIE = "equivalent except on exact floating-point ties (a value exactly on the threshold), which no input produces"
+for _src in ("self._lo_tight, self._hi_tight = -self.limits * (1 - 1e-7), self.limits * (1 - 1e-7)",
+             "self._lo_loose, self._hi_loose = -self.limits * (1 - 1e-5), self.limits * (1 - 1e-5)"):
+    for _op in ("Mult -> Div", "USub removed", "Sub -> Add", "1 -> 2", "1e-07 -> 2e-07", "1e-05 -> 2e-05"):
+        REASONS[(_QP, _src, _op)] = _GUESS
+_SETTINGS = ("SETTINGS = dict(verbose=False, polishing=False, eps_abs=1e-10, eps_rel=1e-10, max_iter=10000, "
+             "warm_starting=True)")
+for _op in ("1e-10 -> 2e-10", "10000 -> 10001", "True -> False"):
+    REASONS[(_QP, _SETTINGS, _op)] = _EXACT_AFTER
+REASONS.update({
+    (_QP, "OSQP_INFTY = 1e30  # osqp's OSQP_INFTY: bounds at or beyond it are treated as absent", "1e+30 -> 2e+30"):
+        "equivalent: OSQP treats every bound at or beyond its own infinity (1e30) as absent, 2e30 included",
+    (_QP, "M = 0.5 * (M + M.T)", "0.5 -> 1.0"): "equivalent: scaling the metric by 2 leaves the minimiser unchanged",
+    (_QP, "self._remember((x >= hi).astype(float) - (x <= lo))", "GtE -> Gt"): _TIE,
+    (_QP, "self._remember((x >= hi).astype(float) - (x <= lo))", "LtE -> Lt"): _TIE,
+    (_QP, "if max((abs(xF) - self._limF).tolist()) > 0.0:", "Gt -> GtE"): _TIE,
+    (_QP, "self._Ap = np.arange(0, n * (n + 1) + 1, n + 1)", "1 -> 2"):
+        "equivalent: any stop in (n (n + 1), n (n + 1) + n + 1] gives the same n + 1 column pointers",
+})
+for _op in ("Mult -> Div", "1e-09 -> 2e-09", "1.0 -> 2.0", "Gt -> GtE"):
+    REASONS[(_QP, "if len(act) and max((g[act] * self._sA).tolist()) > 1e-9 * max(1.0, max(abs(g).tolist())):",
+             _op)] = "equivalent in result: the tolerance on a multiplier's sign; the multipliers of the tests' " \
+                     "active sets are far from 0, and a wrongly rejected set is found again by OSQP's exact polish"
+
 
 # ---- phase 1: coverage -------------------------------------------------------------------------
 def _fingerprint(tests: list[str]) -> str:

@@ -92,7 +92,6 @@ class TorqueQP:
         self._lo, self._hi = -self.limits, self.limits
         self._lo_tight, self._hi_tight = -self.limits * (1 - 1e-7), self.limits * (1 - 1e-7)
         self._lo_loose, self._hi_loose = -self.limits * (1 - 1e-5), self.limits * (1 - 1e-5)
-        self._lim_tol = self.limits * (1 + 1e-12)
         self.iterations: list[int] = []
         self.solve_times: list[float] = []  # OSQP update + warm start + solve, s
         self.interior = 0  # calls answered by Q_ref itself (admissible)
