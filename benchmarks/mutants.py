@@ -13,8 +13,14 @@ Docstrings, f-strings, string constants, annotations and ``__all__`` are left al
 holds the site, when that function is reachable from the module through classes only. Such a
 mutant is applied by swapping that function's code object (``__code__``) in a process that has
 imported the unmutated package: nothing else of the module changes, since the mutation only
-alters code that runs when the function is called. Other sites (module-level statements, class
-bodies, default values, decorators) have no scope and need the module re-imported.
+alters code that runs when the function is called.
+
+``Mutant.rebind`` covers two kinds of sites outside function bodies: a module-level assignment
+(``{"kind": "assign", "stmt": k}``, k its index in the module's body: the mutated statement and
+the module-level assignments after it are executed again in the live module, and names other
+modules imported from it are rebound) and a function's default value (``{"kind": "defaults",
+"path": [...]}``: the mutated ``def`` is executed alone and its defaults copied onto the live
+function). The rest (class bodies, decorators) needs the module re-imported.
 """
 
 from __future__ import annotations
@@ -43,7 +49,8 @@ class Mutant:
     col: int
     op: str                      # e.g. "Add -> Sub"
     original: str                # the source line
-    scope: list[str] | None      # e.g. ["TimeOptimal", "solve"]; None: needs a re-import
+    scope: list[str] | None      # e.g. ["TimeOptimal", "solve"]; None: not inside a function body
+    rebind: dict | None = None   # module-level assignment / default value that can be re-executed
     status: str = ""             # killed | survived | timeout | no tests | error
     seconds: float = 0.0
     tests_run: int = 0
@@ -186,6 +193,24 @@ def _scope(node: ast.AST, par: dict[int, ast.AST], qualnames: Counter) -> list[s
     return path
 
 
+def _rebind(node: ast.AST, stmt: ast.AST, tree: ast.Module, par: dict[int, ast.AST], quals: Counter) -> dict | None:
+    parent = par.get(id(stmt))
+    if parent is tree and isinstance(stmt, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+        return {"kind": "assign", "stmt": tree.body.index(stmt)}  # type: ignore[arg-type]
+    if isinstance(stmt, _FUNC):
+        defaults = stmt.args.defaults + [d for d in stmt.args.kw_defaults if d is not None]
+        if any(node is d or any(node is n for n in ast.walk(d)) for d in defaults):
+            chain, n = [], stmt
+            while id(n) in par:
+                n = par[id(n)]
+                chain.append(n)
+            if all(isinstance(c, (ast.ClassDef, ast.Module)) for c in chain):
+                path = [c.name for c in reversed(chain) if isinstance(c, ast.ClassDef)] + [stmt.name]
+                if quals[".".join(path)] == 1:
+                    return {"kind": "defaults", "path": path}
+    return None
+
+
 def _qualnames(tree: ast.Module) -> Counter:
     out: Counter = Counter()
 
@@ -214,10 +239,12 @@ def mutants_of(module: str, root: Path) -> list[tuple[Mutant, str]]:
         while not isinstance(stmt, ast.stmt) and id(stmt) in par:
             stmt = par[id(stmt)]
         first = min(getattr(stmt, "lineno", line), line)
+        rebind = None if scope is not None else _rebind(node, stmt, tree, par, quals)
         undo = apply(node)             # one change at a time on the one tree, undone after unparsing
         text = _unparse(tree)
         undo()
-        out.append((Mutant(module, i, line, end, first, col, desc, lines[line - 1].strip() if line else "", scope), text))
+        out.append((Mutant(module, i, line, end, first, col, desc, lines[line - 1].strip() if line else "", scope,
+                           rebind), text))
     return out
 
 

@@ -19,8 +19,9 @@ Two phases, as mutmut 3 does them, in a self-contained runner:
    Each mutant runs in a forked child that swaps the mutated function's code object in and runs
    only the tests that cover its line, cheapest first (their cost measured in phase 1, shared
    cached results counted once), until one fails or ``--budget`` seconds of tests have run.
-   Two children at a time. Mutants outside function bodies, or in code run at import, are run
-   in a fresh pytest process on a copy of the repository holding the mutated file.
+   Two children at a time. A mutated module-level assignment or default value is re-executed in
+   the child instead; class bodies, decorators and code run at import get a fresh pytest process
+   on a copy of the repository holding the mutated file.
 
 The budget makes a survivor mean "no test within the budget caught it": the report says how many
 of its covering tests ran. Results: results/mutation.json (one record per mutant) and
@@ -54,7 +55,8 @@ ROOT = Path(__file__).resolve().parent.parent
 OUT_JSON = ROOT / "results" / "mutation.json"
 OUT_MD = ROOT / "results" / "mutation.md"
 CACHE = ROOT / ".mutation"
-STORE = CACHE / "results.jsonl"   # every result so far, one JSON record per line (resumable)
+STORE = Path(os.environ.get("MUTATION_STORE", CACHE / "results.jsonl"))  # every result so far, one JSON
+# record per line (resumable); MUTATION_STORE=elsewhere for a trial run that must not count
 
 # the numerical core (issue 14: robots, control, optimal, sim, spec/units)
 MODULES = sorted(str(p.relative_to(ROOT)) for pkg in ("robots", "control", "optimal", "sim")
@@ -89,8 +91,8 @@ for _src in ("self._lo_tight, self._hi_tight = -self.limits * (1 - 1e-7), self.l
         REASONS[(_QP, _src, _op)] = _GUESS
 _SETTINGS = ("SETTINGS = dict(verbose=False, polishing=False, eps_abs=1e-10, eps_rel=1e-10, max_iter=10000, "
              "warm_starting=True)")
-for _op in ("1e-10 -> 2e-10", "10000 -> 10001", "True -> False"):
-    REASONS[(_QP, _SETTINGS, _op)] = _EXACT_AFTER
+for _op in ("1e-10 -> 2e-10", "10000 -> 10001", "True -> False", "False -> True"):
+    REASONS[(_QP, _SETTINGS, _op)] = _EXACT_AFTER  # False -> True: the survivor is polishing=True (verbose is killed)
 REASONS.update({
     (_QP, "OSQP_INFTY = 1e30  # osqp's OSQP_INFTY: bounds at or beyond it are treated as absent", "1e+30 -> 2e+30"):
         "equivalent: OSQP treats every bound at or beyond its own infinity (1e30) as absent, 2e30 included",
@@ -237,13 +239,14 @@ def plan(modules: list[str], sel: Selector, budget: float, max_mutants: int | No
                 continue
             chosen, cost = sel.pick(tests, budget)
             m.tests_run = len(chosen)
-            m.how = "patched" if m.scope is not None and not at_import else "reimport"
+            m.how = ("patched" if m.scope is not None and not at_import
+                     else "rebind" if m.rebind is not None else "reimport")
             rec = asdict(m)
             rec.update(tests=chosen, cost=cost, timeout=3 * cost + (10 if m.how == "patched" else 30))
             runs.append(rec)
     # controls: the unmutated module, run exactly as the first mutant of each kind (must pass)
     for mod in modules:
-        for how in ("patched", "reimport"):
+        for how in ("patched", "rebind", "reimport"):
             first = next((r for r in runs if r["module"] == mod and r["how"] == how and not r.get("control")), None)
             if first is not None:
                 runs.insert(0, dict(first, index=-1, op="none (control)", control=True))
@@ -339,6 +342,9 @@ def _src_hash(module: str) -> str:
     return hashlib.sha256((ROOT / module).read_bytes()).hexdigest()[:12]
 
 
+_HOWS = ("patched", "rebind", "reimport")
+
+
 def _store() -> dict[tuple[str, int], dict]:
     """The latest record of every mutant (and control, index -1 / -2) of each module as it is now."""
     now = {m: _src_hash(m) for m in MODULES}
@@ -350,7 +356,7 @@ def _store() -> dict[tuple[str, int], dict]:
             except json.JSONDecodeError:  # a line cut by a hard stop
                 continue
             if r.get("src") == now.get(r["module"]):
-                key = (r["module"], r["index"] if not r.get("control") else (-1 if r["how"] == "patched" else -2))
+                key = (r["module"], r["index"] if not r.get("control") else -1 - _HOWS.index(r["how"]))
                 latest[key] = r
     return latest
 

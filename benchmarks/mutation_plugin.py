@@ -9,14 +9,17 @@ entry was computed counts as covered by every test that used it. The pipeline's 
 switched off (``os.fork`` removed) so that no covered line runs in a child coverage cannot see.
 
 ``MUTATION_MODE=mutate``: collect the tests once (the unmutated package imported), then for each
-planned mutant fork a child that swaps the mutated function's code object in and runs that
-mutant's tests with ``runtestprotocol``, stopping at the first failure. Two children run at once
-(``MUTATION_JOBS``). Mutants that cannot be swapped in (module-level code, code run at import)
-run in a fresh ``pytest`` process on a copy of the repository holding the mutated file.
+planned mutant fork a child that swaps the mutated function's code object in (or re-executes a
+mutated module-level assignment or default value, mutants.py) and runs that mutant's tests with
+``runtestprotocol``, stopping at the first failure. Two children run at once
+(``MUTATION_JOBS``). Mutants that cannot be applied so (class bodies, decorators, code run at
+import) run in a fresh ``pytest`` process on a copy of the repository holding the mutated file.
 """
 
 from __future__ import annotations
 
+import ast
+import copy
 import functools
 import gc
 import importlib
@@ -171,8 +174,50 @@ class _Job:
             os.waitpid(self.pid, 0)
 
 
-def _child(items: list, source_code: types.CodeType, qualname: str, functions: list, w: int) -> None:
-    """In the forked child: swap the code in, run the tests, exit 0 (all pass) or 1 (a failure)."""
+def _swap_code(source_code: types.CodeType, qualname: str, functions: list) -> None:
+    new = _code_of(source_code, qualname)
+    for f in functions:
+        f.__code__ = new
+
+
+def _rebind(module_path: str, source: str, rebind: dict) -> None:
+    """Apply a module-level mutant in the live package (mutants.py docstring: ``rebind``)."""
+    mod = importlib.import_module(module_path[:-3].replace("/", "."))
+    filename = str(ROOT / module_path)
+    tree = ast.parse(source)
+    ns = vars(mod)
+    if rebind["kind"] == "assign":
+        body = [s for s in tree.body[rebind["stmt"]:] if isinstance(s, (ast.Assign, ast.AnnAssign, ast.AugAssign))]
+        before = dict(ns)
+        exec(compile(ast.Module(body=body, type_ignores=[]), filename, "exec"), ns)  # noqa: S102 - our own source
+        changed = {n: old for n, old in before.items() if ns.get(n) is not old}
+        for other in list(sys.modules.values()):  # names other modules imported from this one
+            name = getattr(other, "__name__", None) or ""
+            if other is mod or not name.startswith(("pipeline", "tests", "conftest")):
+                continue
+            d = vars(other)
+            for n, old in changed.items():
+                if n in d and d[n] is old:
+                    d[n] = ns[n]
+        return
+    node: ast.AST = tree
+    for part in rebind["path"]:
+        node = next(s for s in node.body if isinstance(s, (ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))  # type: ignore[attr-defined]
+                    and s.name == part)
+    fn = copy.copy(node)
+    fn.decorator_list = []  # type: ignore[attr-defined]
+    scratch = dict(ns)
+    exec(compile(ast.Module(body=[fn], type_ignores=[]), filename, "exec"), scratch)  # noqa: S102
+    new = scratch[fn.name]  # type: ignore[attr-defined]
+    live = _live_functions(filename, ".".join(rebind["path"]))
+    if not live:
+        raise LookupError("no live function")
+    for f in live:
+        f.__defaults__, f.__kwdefaults__ = new.__defaults__, new.__kwdefaults__
+
+
+def _child(items: list, apply, w: int) -> None:
+    """In the forked child: apply the mutant, run the tests, exit 0 (all pass) or 1 (a failure)."""
     from _pytest.runner import runtestprotocol
 
     os.setpgid(0, 0)
@@ -185,9 +230,7 @@ def _child(items: list, source_code: types.CodeType, qualname: str, functions: l
     os.dup2(null, 1)
     os.dup2(null, 2)
     try:
-        new = _code_of(source_code, qualname)
-        for f in functions:
-            f.__code__ = new
+        apply()
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which re-runs by re-import
         os.write(w, f"patch: {exc}".encode())
         os._exit(3)
@@ -269,10 +312,22 @@ if MODE == "mutate":
                     pid = os.fork()
                     if pid == 0:
                         os.close(r)
-                        _child(items, code, qual, live[fn_key], w)
+                        _child(items, lambda: _swap_code(code, qual, live[fn_key]), w)
                     os.close(w)
                     return _Job(m, pid, r, None, timeout)
                 m["how"] = "reimport"          # no live function (never imported): re-import instead
+            if m["how"] == "rebind":
+                src = source_of(m)
+                items = [by_id[t] for t in m["tests"] if t in by_id]
+                r, w = os.pipe()
+                sys.stdout.flush()
+                sys.stderr.flush()
+                pid = os.fork()
+                if pid == 0:
+                    os.close(r)
+                    _child(items, lambda: _rebind(m["module"], src, m["rebind"]), w)
+                os.close(w)
+                return _Job(m, pid, r, None, timeout)
             if not free_slots:
                 pending.insert(0, m)
                 return None
@@ -300,7 +355,7 @@ if MODE == "mutate":
                 status = "killed"   # a test failed (2: the mutated module does not even import)
             elif code < 0:
                 status, msg = "killed", f"crashed (signal {-code})"  # e.g. a segfault in the solver
-            elif code == 3 and m["how"] == "patched":
+            elif code == 3 and m["how"] in ("patched", "rebind"):
                 m["how"] = "reimport"
                 pending.insert(0, m)
                 return

@@ -95,8 +95,9 @@ def test_row_qp_hand_solutions():
 
 
 class _Diag:
-    """A 2-joint model with constant inertia diag(2, 4), H = 0 and G = [1, -1] (CasADi functions
-    as Robot.fn provides them): torques and accelerations then follow by hand."""
+    """A 2-joint model with constant inertia diag(1, 4), H = 0 and G = [1, -1] (CasADi functions
+    as Robot.fn provides them): torques and accelerations then follow by hand, and the Cholesky
+    factor diag(1, 2) is exact, so D^-1 is too."""
 
     nq = 2
 
@@ -104,7 +105,7 @@ class _Diag:
         import casadi as ca
 
         q, qd = ca.SX.sym("q", 2), ca.SX.sym("qd", 2)
-        D = ca.diag(ca.DM([2.0, 4.0]))
+        D = ca.diag(ca.DM([1.0, 4.0]))
         fn = type("Fn", (), {})()
         fn.D = ca.Function("D", [q], [D + 0 * q[0]])
         fn.H = ca.Function("H", [q, qd], [ca.DM.zeros(2) + 0 * q[0]])
@@ -118,27 +119,27 @@ def test_qp_controller_metric_defaults_and_velocity_rows():
     kP, kD = np.array([4.0, 4.0]), np.array([0.0, 0.0])
     c = QPController(model, None, kP, kD, np.array([100.0, 100.0]))
     assert c.n_aux == 0 and c.horizon == 0.005 and c.rows is None
-    D = np.diag([2.0, 4.0])
-    np.testing.assert_allclose(c.metric(D), np.diag([0.5, 0.25]), **EXACT)           # inertia: D^-1
+    D = np.diag([1.0, 4.0])
+    np.testing.assert_allclose(c.metric(D), np.diag([1.0, 0.25]), **EXACT)           # inertia: D^-1
     a = QPController(model, None, kP, kD, np.array([100.0, 100.0]), weight="acceleration")
-    np.testing.assert_allclose(a.metric(D), np.diag([0.25, 0.0625]), **EXACT)        # D^-2
-    # computed torque (15.34) at q = [1, 0], q_d = 0: qdd = -kP q = [-4, 0], Q = D qdd + G = [-7, -1]
+    np.testing.assert_allclose(a.metric(D), np.diag([1.0, 0.0625]), **EXACT)        # D^-2
+    # computed torque (15.34) at q = [1, 0], q_d = 0: qdd = -kP q = [-4, 0], Q = D qdd + G = [-3, -1]
     z = np.zeros(2)
     Q, Qc = c.torque(np.array([1.0, 0.0]), z, z, z, z)
-    np.testing.assert_allclose(Qc, [-7.0, -1.0], **EXACT)
-    np.testing.assert_allclose(Q, [-7.0, -1.0], **EXACT)
+    np.testing.assert_allclose(Qc, [-3.0, -1.0], **EXACT)
+    np.testing.assert_allclose(Q, [-3.0, -1.0], **EXACT)
     # velocity rows, v = [1, 1], horizon h = 0.5, at qd = [0.5, 0]: joint 1 may accelerate at most
     # (v - qd) / h = 1 rad/s^2. The target qdd = kP (q_d - q) = [4, 0] at q = [-1, 0] breaks it: the
-    # row binds, qdd1 = 1 -> Q1 = 2 * 1 + 1 = 3 (a diagonal metric decouples the joints); Q2 = -1.
+    # row binds, qdd1 = 1 -> Q1 = 1 * 1 + 1 = 2 (a diagonal metric decouples the joints); Q2 = -1.
     v = QPController(model, None, kP, kD, np.array([100.0, 100.0]), velocity_limits=[1.0, 1.0], velocity_horizon=0.5)
     Q, Qc = v.torque(np.array([-1.0, 0.0]), np.array([0.5, 0.0]), z, z, z)
-    np.testing.assert_allclose(Qc, [9.0, -1.0], **EXACT)
-    np.testing.assert_allclose(Q, [3.0, -1.0], **EXACT)
-    # the lower row: qd = [-0.5, 0], target qdd = [-4, 0]: qdd1 >= (-v - qd) / h = -1 -> Q1 = -1
+    np.testing.assert_allclose(Qc, [5.0, -1.0], **EXACT)
+    np.testing.assert_allclose(Q, [2.0, -1.0], **EXACT)
+    # the lower row: qd = [-0.5, 0], target qdd = [-4, 0]: qdd1 >= (-v - qd) / h = -1 -> Q1 = 0
     Q, _ = v.torque(np.array([1.0, 0.0]), np.array([-0.5, 0.0]), z, z, z)
-    np.testing.assert_allclose(Q, [-1.0, -1.0], **EXACT)
+    np.testing.assert_allclose(Q, [0.0, -1.0], **EXACT)
     # exactly on the row (qdd1 = 1 wanted, 1 allowed): the box solution, no row solve
     Q, _ = v.torque(np.array([-0.25, 0.0]), np.array([0.5, 0.0]), z, z, z)
-    np.testing.assert_allclose(Q, [3.0, -1.0], **EXACT)
+    np.testing.assert_allclose(Q, [2.0, -1.0], **EXACT)
     st = v.stats()
     assert st["velocity_row_calls"] == 2 and st["velocity_rows_infeasible"] == 0 and st["velocity_horizon_s"] == 0.5
