@@ -75,7 +75,9 @@ def test_row_qp_hand_solutions():
     lim = np.array([1.0, 1.0])
     C = np.array([[1.0, 1.0], [0.0, 1.0]])
     free = np.array([-10.0, -10.0]), np.array([10.0, 10.0])
-    qp = RowQP(lim)
+    # OSQP at a loose 1e-6 (its iterate is then off by ~1e-11 or more on these): 1e-13 is the exact
+    # active-set solve's doing, never OSQP's
+    qp = RowQP(lim, eps_abs=1e-6, eps_rel=1e-6)
     # x1 + x2 <= 0.6 binding, M = I: the projection of r = [0.5, 0.5] on the half-plane,
     # r - ((a.r - b) / |a|^2) a = [0.5, 0.5] - 0.2 [1, 1] = [0.3, 0.3]
     np.testing.assert_allclose(qp.solve(np.eye(2), np.array([0.5, 0.5]), C, free[0], np.array([0.6, 10.0])),
@@ -131,7 +133,8 @@ def test_qp_controller_metric_defaults_and_velocity_rows():
     # velocity rows, v = [1, 1], horizon h = 0.5, at qd = [0.5, 0]: joint 1 may accelerate at most
     # (v - qd) / h = 1 rad/s^2. The target qdd = kP (q_d - q) = [4, 0] at q = [-1, 0] breaks it: the
     # row binds, qdd1 = 1 -> Q1 = 1 * 1 + 1 = 2 (a diagonal metric decouples the joints); Q2 = -1.
-    v = QPController(model, None, kP, kD, np.array([100.0, 100.0]), velocity_limits=[1.0, 1.0], velocity_horizon=0.5)
+    v = QPController(model, None, kP, kD, np.array([100.0, 100.0]), velocity_limits=[1.0, 1.0], velocity_horizon=0.5,
+                     eps_abs=1e-6, eps_rel=1e-6)   # loose OSQP: exactness from the active-set solve
     Q, Qc = v.torque(np.array([-1.0, 0.0]), np.array([0.5, 0.0]), z, z, z)
     np.testing.assert_allclose(Qc, [5.0, -1.0], **EXACT)
     np.testing.assert_allclose(Q, [2.0, -1.0], **EXACT)
