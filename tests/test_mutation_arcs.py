@@ -1,0 +1,105 @@
+"""Issue 14: the arc-structure pieces of pipeline.optimal.arcs on hand-made inputs.
+
+benchmarks/mutation.py found their plausible bugs caught only through whole state-limited solves
+(or not at all). Each case here is small enough to derive by hand in the comment beside it.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from pipeline.optimal.arcs import ArcStructure, _joint_events, _runs, detect_arcs, kkt_residual
+
+
+def test_runs_are_maximal_constant_blocks():
+    # [1 1 0 -1 -1 -1 2] -> (class, first, end) blocks
+    assert _runs(np.array([1, 1, 0, -1, -1, -1, 2])) == [(1, 0, 2), (0, 2, 3), (-1, 3, 6), (2, 6, 7)]
+    assert _runs(np.array([0])) == [(0, 0, 1)]
+
+
+def test_arc_labels_and_pattern_for_every_mode():
+    # one phase per mode code of the module docstring, 1 s each
+    codes = [1, -1, 2, -2, 3, -3, 0]
+    s = ArcStructure(np.array(codes)[:, None], np.ones(7), False)
+    labels = [a[0] for a in s.arcs()[0]]
+    assert labels == ["+max", "-max", "on +v limit", "on -v limit", "on upper q limit", "on lower q limit", "interior"]
+    assert [a[1:] for a in s.arcs()[0]][:2] == [(0.0, 1.0), (1.0, 2.0)]
+    assert s.pattern() == "+-vVpP?"
+    assert s.junction_times() == [[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]]
+    assert s.has_state_arcs and not ArcStructure(np.array([[1], [-1]]), np.ones(2), True).has_state_arcs
+
+
+def test_joint_events_place_a_smeared_switch_by_the_torque_integral():
+    # + + + 0 - - - -: one interior interval between two opposite bangs, its scaled torque 0.5:
+    # the switch t0 + (mean - after) / (before - after) h = 0.3 + (0.5 + 1) / 2 * 0.1 = 0.375
+    cls = np.array([1, 1, 1, 0, -1, -1, -1, -1])
+    s = np.array([1, 1, 1, 0.5, -1, -1, -1, -1], float)
+    first, events, problems = _joint_events(s, cls, 0.1, 0.8, 1e-3, 2, "j")
+    assert first == 1 and problems == []
+    assert len(events) == 1 and events[0][1] == -1
+    assert events[0][0] == pytest.approx(0.375, abs=1e-15)
+
+
+def test_joint_events_enter_a_velocity_arc_at_the_middle_of_the_transition():
+    # + + 0 v v v: a bang, one transition interval, then the velocity arc (class 2). Not two bangs,
+    # so no torque-integral placement: the entry is the transition's midpoint 0.2 + 0.1 / 2 = 0.25
+    cls = np.array([1, 1, 0, 2, 2, 2])
+    s = np.array([1, 1, 0.5, 0.2, 0.2, 0.2])
+    first, events, problems = _joint_events(s, cls, 0.1, 0.6, 1e-3, 2, "j")
+    assert first == 1 and problems == []
+    assert events == [(pytest.approx(0.25, abs=1e-15), 2)]
+    # a change exactly on a node (no transition interval): the node itself
+    first, events, _ = _joint_events(np.array([1, 1, 0.2, 0.2]), np.array([1, 1, 2, 2]), 0.1, 0.4, 1e-3, 2, "j")
+    assert events == [(pytest.approx(0.2, abs=1e-15), 2)]
+
+
+def _direct(X, U, T):
+    return SimpleNamespace(X=np.asarray(X, float), U=np.asarray(U, float), T=float(T))
+
+
+def test_detect_arcs_reads_a_cruise_on_the_velocity_limit():
+    # one joint, v = 1, 9 intervals of 0.1 s: full torque for 3, on the limit (qd = 1 at nodes 3..6)
+    # for 3, full braking for 3 -> modes +max / on +v limit / -max with junctions at 0.3 and 0.6 s
+    qd = [0, 1 / 3, 2 / 3, 1, 1, 1, 1, 2 / 3, 1 / 3, 0]
+    X = np.c_[np.zeros(10), qd]
+    U = np.array([1, 1, 1, 0.2, 0.2, 0.2, -1, -1, -1])[:, None]
+    s = detect_arcs(_direct(X, U, 0.9), [1.0], [1.0], None, sat_tol=1e-3, max_transition=2)
+    assert s.refinable
+    assert s.pattern() == "+v-"
+    np.testing.assert_allclose(s.junction_times()[0], [0.3, 0.6], atol=1e-15)
+    # the node speed counts as on the limit within state_tol (default 1e-4 relative): 1 - 0.5e-4 is on
+    # it, 1 - 1.5e-4 is not (then the cruise is an interior arc, not refinable)
+    on = detect_arcs(_direct(np.c_[np.zeros(10), np.where(np.array(qd) == 1, 1 - 0.5e-4, qd)], U, 0.9),
+                     [1.0], [1.0], None, sat_tol=1e-3, max_transition=2)
+    off = detect_arcs(_direct(np.c_[np.zeros(10), np.where(np.array(qd) == 1, 1 - 1.5e-4, qd)], U, 0.9),
+                      [1.0], [1.0], None, sat_tol=1e-3, max_transition=2)
+    assert on.pattern() == "+v-" and not off.refinable
+
+
+def test_kkt_residual_hand_cases():
+    z = np.array([0.5, 0.5])
+    no_eq, no_in = np.zeros((0, 2)), (np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0))
+    # min z1 + z2 s.t. z1 + z2 = 1: grad + lambda [1, 1] = 0 at lambda = -1 -> 0
+    assert kkt_residual(np.ones(2), np.array([[1.0, 1.0]]), *no_in, z) == pytest.approx(0.0, abs=1e-12)
+    # grad [1, 0] with the inequality z1 <= 1 active (g = 1 = hi): mu >= 0 on +[1, 0] cannot cancel
+    # +1 -> residual 1; with z1 >= 1 active (g = lo) the row is -[1, 0] and mu = 1 cancels it -> 0
+    Ai = np.array([[1.0, 0.0]])
+    g = np.array([1.0])
+    assert kkt_residual(np.array([1.0, 0.0]), no_eq, Ai, g, np.array([-5.0]), np.array([1.0]), z) \
+        == pytest.approx(1.0, abs=1e-12)
+    assert kkt_residual(np.array([1.0, 0.0]), no_eq, Ai, g, np.array([1.0]), np.array([5.0]), z) \
+        == pytest.approx(0.0, abs=1e-12)
+    # active means within active_tol = 1e-8 of the bound: at hi - 1e-8 it is, at hi - 1.5e-8 it is not
+    for gap, active in ((1e-8, True), (1.5e-8, False)):
+        r = kkt_residual(np.array([-1.0, 0.0]), no_eq, Ai, np.array([1.0 - gap]), np.array([-5.0]),
+                         np.array([1.0]), z)
+        # grad [-1, 0] + mu [1, 0] = 0 at mu = 1 when the bound is active, else 1 is left
+        assert r == pytest.approx(0.0 if active else 1.0, abs=1e-12)
+    # a duration at its bound z1 = 0: the bound's row is -e1, so grad [1, 0] is cancelled (mu = 1) -> 0,
+    # while grad [-1, 0] is not -> 1
+    z0 = np.array([0.0, 0.5])
+    assert kkt_residual(np.array([1.0, 0.0]), no_eq, *no_in, z0) == pytest.approx(0.0, abs=1e-12)
+    assert kkt_residual(np.array([-1.0, 0.0]), no_eq, *no_in, z0) == pytest.approx(1.0, abs=1e-12)
