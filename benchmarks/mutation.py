@@ -60,9 +60,9 @@ STORE = Path(os.environ.get("MUTATION_STORE", CACHE / "results.jsonl"))  # every
 # record per line (resumable); MUTATION_STORE=elsewhere for a trial run that must not count
 
 # the numerical core (issue 14: robots, control, optimal, sim, spec/units)
-MODULES = sorted(str(p.relative_to(ROOT)) for pkg in ("robots", "control", "optimal", "sim")
-                 for p in (ROOT / "pipeline" / pkg).glob("*.py") if p.name != "__init__.py") \
-    + ["pipeline/spec/units.py"]
+# (cheapest tests first: an interrupted run has measured the most modules)
+MODULES = ["pipeline/spec/units.py"] + [str(p.relative_to(ROOT)) for pkg in ("sim", "robots", "control", "optimal")
+                                        for p in sorted((ROOT / "pipeline" / pkg).glob("*.py")) if p.name != "__init__.py"]
 # every test but the packaging (builds a wheel) and browser ones: they check no numbers
 TESTS = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("test_*.py")
                if p.name not in ("test_packaging.py", "test_browser.py"))
@@ -125,14 +125,19 @@ for _op in ("Mult -> Div", "1e-09 -> 2e-09", "1.0 -> 2.0", "Gt -> GtE"):
 
 
 # ---- phase 1: coverage -------------------------------------------------------------------------
-def _fingerprint(tests: list[str]) -> str:
+def _hash(paths) -> str:
     h = hashlib.sha256()
-    for p in sorted((ROOT / "pipeline").rglob("*.py")) + sorted((ROOT / "tests").rglob("*.py")) \
-            + sorted((ROOT / "problems").glob("*.yaml")):
+    for p in paths:
         h.update(str(p.relative_to(ROOT)).encode())
         h.update(p.read_bytes())
-    h.update(json.dumps([tests, MODULES]).encode())
     return h.hexdigest()[:16]
+
+
+def _fingerprint() -> str:
+    """What every test's coverage depends on: the package, the problems, the shared test code."""
+    shared = [p for p in sorted((ROOT / "tests").rglob("*.py")) if not p.name.startswith("test_")]
+    return _hash(sorted((ROOT / "pipeline").rglob("*.py")) + sorted((ROOT / "problems").glob("*.yaml")) + shared) \
+        + hashlib.sha256(json.dumps(MODULES).encode()).hexdigest()[:4]
 
 
 def _env(**extra: str) -> dict[str, str]:
@@ -155,23 +160,59 @@ def _run(cmd: list[str], env: dict[str, str], log) -> int:
         raise
 
 
-def coverage_map(tests: list[str], log) -> dict:
-    CACHE.mkdir(exist_ok=True)
-    path = CACHE / f"coverage-{_fingerprint(tests)}.json"
-    if path.exists():
-        log(f"coverage: reusing {path.relative_to(ROOT)}")
-        return json.loads(path.read_text())
-    log(f"coverage: running {len(tests)} test files once under coverage.py ...")
+def _coverage_run(tests: list[str], tag: str, log) -> dict:
+    tmp = CACHE / f"coverage-{tag}.tmp"
     t0 = time.perf_counter()
-    tmp = path.with_suffix(".tmp")
+    log(f"coverage: running {len(tests)} test files once under coverage.py ...")
     code = _run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutation_plugin", *tests],
-                _env(MUTATION_MODE="coverage", MUTATION_FILES=json.dumps(MODULES), MUTATION_OUT=str(tmp)), log)
+                _env(MUTATION_MODE="coverage", MUTATION_FILES=json.dumps(MODULES), MUTATION_OUT=str(tmp),
+                     MUTATION_RUN=tag), log)
     if not tmp.exists():
         raise SystemExit(f"coverage phase wrote nothing (pytest exit {code})")
-    tmp.replace(path)
-    data = json.loads(path.read_text())
+    data = json.loads(tmp.read_text())
+    tmp.unlink()
     log(f"coverage: {time.perf_counter() - t0:.0f} s, {len(data['durations'])} tests, "
         f"{len(data['failed'])} failing (never used to kill)")
+    return data
+
+
+def _merge(old: dict, new: dict, files: set[str]) -> dict:
+    """``old`` with the tests of ``files`` replaced by ``new``'s (cache entries are tagged per run)."""
+    gone = lambda ctx: ctx.split("::")[0] in files  # noqa: E731 - a test of a re-run file
+    lines = {m: {ln: [c for c in cs if not gone(c)] for ln, cs in ls.items()} for m, ls in old["lines"].items()}
+    for m, ls in new["lines"].items():
+        for ln, cs in ls.items():
+            lines.setdefault(m, {}).setdefault(ln, [])
+            lines[m][ln] = sorted(set(lines[m][ln]) | set(cs))
+    keep = lambda d: {k: v for k, v in d.items() if not gone(k)}  # noqa: E731
+    return {"lines": lines, "uses": {**keep(old["uses"]), **new["uses"]},
+            "exclusive": {**keep(old["exclusive"]), **new["exclusive"]},
+            "durations": {**keep(old["durations"]), **new["durations"]},
+            "failed": sorted({t for t in old["failed"] if not gone(t)} | set(new["failed"])), "files": new["files"]}
+
+
+def coverage_map(tests: list[str], log) -> dict:
+    """Phase 1, cached per state of the package: only test files changed since are run again."""
+    CACHE.mkdir(exist_ok=True)
+    fp = _fingerprint()
+    path = CACHE / f"coverage-{fp}.json"
+    hashes = {t: _hash([ROOT / t]) for t in tests}
+    old = json.loads(path.read_text()) if path.exists() else None
+    if old is not None and "files" in old:
+        stale = sorted(t for t in tests if old["files"].get(t) != hashes[t])
+        dropped = set(old["files"]) - set(tests)
+        if not stale and not dropped:
+            log(f"coverage: reusing {path.relative_to(ROOT)}")
+            return old
+        new = _coverage_run(stale, f"r{len(old['files'])}{int(time.time())}", log) if stale else \
+            {"lines": {}, "uses": {}, "exclusive": {}, "durations": {}, "failed": []}
+        new["files"] = hashes
+        data = _merge(old, new, set(stale) | dropped)
+        log(f"coverage: {len(stale)} changed test files re-run, the rest reused")
+    else:
+        data = _coverage_run(tests, "r0", log)
+        data["files"] = hashes
+    path.write_text(json.dumps(data))
     return data
 
 

@@ -50,6 +50,7 @@ if MODE == "coverage":
     _durations: dict[str, float] = {}
     _failed: set[str] = set()
     _orig_lru = functools.lru_cache
+    _RUN = os.environ.get("MUTATION_RUN", "r0")
 
     def _enter(ctx: str) -> None:
         _stack.append(ctx)
@@ -72,7 +73,7 @@ if MODE == "coverage":
             def wrapper(*args, **kwargs):
                 key = functools._make_key(args, kwargs, typed)
                 if key not in store:
-                    eid = f"cache:{len(_incl)}:{fn.__qualname__}"
+                    eid = f"cache:{_RUN}:{len(_incl)}:{fn.__qualname__}"  # unique across merged runs
                     _incl[eid] = 0.0
                     parent = _stack[-1]
                     _uses.setdefault(parent, set()).add(eid)
