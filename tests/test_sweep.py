@@ -231,12 +231,12 @@ def test_killed_worker_loses_no_sample(serial):
     assert csv_text(res.rows) == csv_text(serial.rows)  # and the same values as in process
 
 
-def test_stacked_samples_equal_their_single_runs_within_the_tolerance_and_any_worker_count():
+def test_stacked_samples_equal_their_single_runs_within_the_tolerance():
     """Samples integrated as one stacked ODE (sweep.stack) against the same samples one by one
     (stack 1, each equal to `pipeline run` to the bit, test above): the stacked error control
     is per sample that of a single run (tolerances / sqrt(K)), so they agree to the integration
-    error of the loop, here bounded by 1e-9 (rtol 1e-12 on a 1-DOF loop over ~1 s); and the
-    stacks are fixed by the sample index, so 2 workers with other task sizes give the same bits."""
+    error of the loop, here bounded by 1e-9 (rtol 1e-12 on a 1-DOF loop over ~1 s). In process:
+    the worker count is the next test's."""
     one = sweep(pipeline.load(ex7_doc(samples=20, stack=1)), workers=1)
     stacked = sweep(pipeline.load(ex7_doc(samples=20, stack=8)), workers=1)
     assert [(r["sample"], r["gain_point"]) for r in one.rows] == [(r["sample"], r["gain_point"]) for r in stacked.rows]
@@ -247,6 +247,11 @@ def test_stacked_samples_equal_their_single_runs_within_the_tolerance_and_any_wo
         for k in cols:
             assert abs(float(a[k]) - float(b[k])) <= 1e-9 + 1e-9 * abs(float(a[k])), k
     assert any(float(a[k]) != float(b[k]) for a, b in zip(one.rows, stacked.rows) for k in cols)  # really stacked
+
+
+def test_stacked_values_do_not_depend_on_the_worker_count():
+    """The stacks are fixed by the sample index, so 2 workers with other task sizes give the bits of one."""
+    stacked = sweep(pipeline.load(ex7_doc(samples=20, stack=8)), workers=1)
     two = sweep(pipeline.load(ex7_doc(samples=20, stack=8)), workers=2, batch=3)  # tasks rounded to whole stacks
     assert csv_text(two.rows) == csv_text(stacked.rows)
 
