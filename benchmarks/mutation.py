@@ -468,7 +468,8 @@ def main(argv=None) -> int:
     if args.coverage_only:
         return 0
     latest = {} if args.fresh else _store()
-    keep = lambda r: r["status"] == "killed" or not args.recheck  # noqa: E731
+    # a kill stands; "no tests" is re-planned against the current coverage map every time
+    keep = lambda r: r["status"] == "killed" or (not args.recheck and r["status"] != "no tests")  # noqa: E731
     runs, untested = plan(modules, sel, args.budget, args.max_mutants)
     todo = [r for r in runs if r.get("control") or not ((r["module"], r["index"]) in latest
                                                         and keep(latest[(r["module"], r["index"])]))]
