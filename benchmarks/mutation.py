@@ -195,7 +195,8 @@ def coverage_map(tests: list[str], log) -> dict:
     """Phase 1, cached per state of the package: only test files changed since are run again."""
     CACHE.mkdir(exist_ok=True)
     fp = _fingerprint()
-    path = CACHE / f"coverage-{fp}.json"
+    which = "all" if tests == TESTS else hashlib.sha256(json.dumps(sorted(tests)).encode()).hexdigest()[:8]
+    path = CACHE / f"coverage-{fp}-{which}.json"  # a trial on a few test files keeps its own map
     hashes = {t: _hash([ROOT / t]) for t in tests}
     old = json.loads(path.read_text()) if path.exists() else None
     if old is not None and "files" in old:

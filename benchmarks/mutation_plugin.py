@@ -290,6 +290,19 @@ if MODE == "mutate":
                 sources[m["module"]] = [s for _, s in mutants_of(m["module"], ROOT)]
             return sources[m["module"]][m["index"]]
 
+        def fork_job(m, apply) -> _Job:
+            """A forked child that applies the mutant (``apply()``) and runs its tests."""
+            items = [by_id[t] for t in m["tests"] if t in by_id]
+            r, w = os.pipe()
+            sys.stdout.flush()
+            sys.stderr.flush()
+            pid = os.fork()
+            if pid == 0:
+                os.close(r)
+                _child(items, apply, w)
+            os.close(w)
+            return _Job(m, pid, r, None, m["timeout"])
+
         killers: dict[tuple, list[str]] = {}  # (module, function) -> tests that killed its mutants
 
         def start(m):
@@ -306,29 +319,11 @@ if MODE == "mutate":
                     live[fn_key] = _live_functions(str(ROOT / m["module"]), qual)
                 if live[fn_key]:
                     code = compile(source_of(m), str(ROOT / m["module"]), "exec")
-                    items = [by_id[t] for t in m["tests"] if t in by_id]
-                    r, w = os.pipe()
-                    sys.stdout.flush()
-                    sys.stderr.flush()
-                    pid = os.fork()
-                    if pid == 0:
-                        os.close(r)
-                        _child(items, lambda: _swap_code(code, qual, live[fn_key]), w)
-                    os.close(w)
-                    return _Job(m, pid, r, None, timeout)
+                    return fork_job(m, lambda: _swap_code(code, qual, live[fn_key]))
                 m["how"] = "reimport"          # no live function (never imported): re-import instead
             if m["how"] == "rebind":
                 src = source_of(m)
-                items = [by_id[t] for t in m["tests"] if t in by_id]
-                r, w = os.pipe()
-                sys.stdout.flush()
-                sys.stderr.flush()
-                pid = os.fork()
-                if pid == 0:
-                    os.close(r)
-                    _child(items, lambda: _rebind(m["module"], src, m["rebind"]), w)
-                os.close(w)
-                return _Job(m, pid, r, None, timeout)
+                return fork_job(m, lambda: _rebind(m["module"], src, m["rebind"]))
             if not free_slots:
                 pending.insert(0, m)
                 return None
