@@ -69,15 +69,10 @@ TESTS = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("test_*.p
 
 # survivors inspected by hand: (module, source line stripped, mutation) -> reason
 _LAWS = "pipeline/control/laws.py"
-_HANG = ("caught as a hang, not a wrong number: `kD / ed` divides by the velocity error, which crosses 0; the "
-         "closed loop turns infinitely stiff and the integrator crawls")
 REASONS: dict[tuple[str, str, str], str] = {
     (_LAWS, "def __init__(self, law, model, reference, schedule, kP, kD, kI, limits=None, saturate=False):",
      "False -> True"): "equivalent in the package: the default of `saturate` is never used (pipeline/sim/runs.py, "
                        "the only caller, passes it)",
-    (_LAWS, "return ca.mtimes(f.D(q), qdddes - kD_ * ed - kP_ * e) + f.H(q, qd) + f.G(q)", "Mult -> Div"): _HANG,
-    (_LAWS, "return ca.mtimes(f.D(q), qdddes) + ca.mtimes(f.C(q, qd), qddes) + f.G(q) - kD_ * ed - kP_ * e",
-     "Mult -> Div"): _HANG,
 }
 
 _QP = "pipeline/control/qp.py"
