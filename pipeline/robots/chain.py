@@ -138,8 +138,12 @@ def _inertia(value, where, faults):
     else:
         faults.append(f"{where}: must be a scalar, [Ixx, Iyy, Izz] or a 3x3 matrix (got {short(value)})")
         return np.zeros((3, 3))
-    if np.min(np.linalg.eigvalsh(I)) < -1e-12:
+    w, V = np.linalg.eigh(I)
+    if np.min(w) < -1e-12:
         faults.append(f"{where}: must be positive semi-definite (got {short(value)})")
+    elif np.min(w) < 0:  # rounding of a singular inertia: Pinocchio refuses any negative moment
+        I = V @ np.diag(np.maximum(w, 0.0)) @ V.T
+        I = 0.5 * (I + I.T)
     return I
 
 
