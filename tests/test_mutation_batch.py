@@ -1,0 +1,139 @@
+"""The stacked (batch) integrator on masses whose motion is known in closed form, and its peak
+refinement against a brute-force scan of single runs (written from mutation survivors of
+sim/batch.py).
+
+Plant m_s x'' = Q (textbook (15.6) with c = k = 0). Open loop, Q = P_k on piece k, so sample s
+moves as x = x_a + v_a (t - a) + P_k (t - a)^2 / (2 m_s): the batch must give that for every
+sample, whatever its companions, its padding or the number of samples in the stack.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.robots import build_robot
+from pipeline.sim import batch
+from pipeline.sim import casadi_backend as cb
+from pipeline.sim.trajectory import TorqueSchedule, sample_times
+
+BREAKS, P, Y0 = np.array([0.0, 0.4, 1.0]), [1.0, -3.0], [0.1, -0.3]
+MASSES = (1.0, 2.0, 4.0)
+SAMPLES = 12
+TIGHT = dict(rtol=1e-9, atol=1e-10)  # CVODES at rtol = atol = 1e-12 (shared steps: within tolerance)
+
+
+def _exact(t, m, piece):
+    x, v = Y0
+    for k, (a, b) in enumerate(zip(BREAKS[:-1], BREAKS[1:])):
+        if k == piece:
+            s = t - a
+            return x + v * s + P[k] * s * s / (2 * m), v + P[k] * s / m
+        x, v = x + v * (b - a) + P[k] * (b - a) ** 2 / (2 * m), v + P[k] * (b - a) / m
+    raise AssertionError
+
+
+@pytest.fixture(scope="module")
+def setup():
+    model = build_robot("mass_spring_damper", {"m": 2.0})
+    ref = cb.reference_from_schedule(model, TorqueSchedule(BREAKS, np.array([[p] for p in P])), Y0)
+    cl = cb.closed_loop(model, model, ref, "open_loop")
+    assert cl.n_theta == 3  # a parametric loop: (m, c, k) of each plant enters as theta
+    thetas = np.array([model.with_params(m=m).theta() for m in MASSES])
+    return model, ref, cl, thetas
+
+
+def _run(setup, **kw):
+    model, ref, cl, thetas = setup
+    return batch.integrate_batch(cl, Y0 * 2, BREAKS, ref.params, kw.pop("thetas", thetas), rtol=1e-12,
+                                 atol=1e-12, samples=SAMPLES, **kw)
+
+
+@pytest.mark.parametrize("pad_to", [1, 5])
+def test_every_sample_follows_its_own_closed_form(setup, pad_to):
+    run = _run(setup, pad_to=pad_to)
+    tts = sample_times(BREAKS, SAMPLES)
+    lengths = [len(tt) for tt in tts]
+    assert run.pieces == [(0, 0, lengths[0]), (1, lengths[0], sum(lengths))]
+    np.testing.assert_array_equal(run.t, np.concatenate(tts))
+    assert run.Y.shape == (3, 4, len(run.t)) and run.Q.shape == (3, 1, len(run.t))
+    assert run.P.shape == (3, len(run.t), 1 + 3)
+    for s, m in enumerate(MASSES):
+        for k, lo, hi in run.pieces:
+            for c in range(lo, hi):
+                np.testing.assert_allclose(run.Y[s, :2, c], _exact(run.t[c], m, k), **TIGHT)
+                assert run.Q[s, 0, c] == P[k] and run.P[s, c, 0] == P[k]
+                assert run.P[s, c, 1] == m
+        q, qd = run.final()
+        np.testing.assert_allclose([q[s, 0], qd[s, 0]], _exact(1.0, m, 1), **TIGHT)
+
+
+def test_without_torques_the_states_are_the_same(setup):
+    full, bare = _run(setup), _run(setup, torques=False)
+    assert bare.Q.shape == (3, 1, 0)
+    np.testing.assert_allclose(bare.Y, full.Y, rtol=0, atol=1e-13)
+
+
+def test_a_batch_of_one_is_the_single_run_to_the_bit(setup):
+    model, ref, cl, thetas = setup
+    one = _run(setup, thetas=thetas[1:2], pad_to=4)   # a single sample is never padded
+    traj, yT = cb.integrate(cl, Y0 * 2, BREAKS, ref.params, rtol=1e-12, atol=1e-12, samples=SAMPLES,
+                            theta=thetas[1])
+    np.testing.assert_array_equal(one.Y[0, :2].T, np.hstack([traj.q, traj.qd]))
+    np.testing.assert_array_equal(one.Q[0].T, traj.Q)
+    np.testing.assert_array_equal(one.Y[0, :, -1], yT)
+
+
+def test_one_parameter_row_serves_every_piece(setup):
+    model, ref, cl, thetas = setup
+    run = batch.integrate_batch(cl, Y0 * 2, BREAKS, ref.params[:1], thetas, rtol=1e-12, atol=1e-12, samples=SAMPLES)
+    for s, m in enumerate(MASSES):   # P[0] throughout: one parabola over [0, 1]
+        x = Y0[0] + Y0[1] + P[0] / (2 * m)
+        np.testing.assert_allclose(run.final()[0][s, 0], x, **TIGHT)
+
+
+@pytest.fixture(scope="module")
+def tracking(setup):
+    """A PD law on masses other than the model's, from the plan's start: the torque peaks
+    inside a piece (the error grows from zero)."""
+    model, ref, _, thetas = setup
+    cl = cb.closed_loop(model, model, ref, "pd", kP=[60.0], kD=[4.0])
+    run = batch.integrate_batch(cl, [0.1, -0.3, 0.1, -0.3], BREAKS, ref.params, thetas, rtol=1e-12, atol=1e-12,
+                                samples=SAMPLES)
+    return cl, ref, thetas, run
+
+
+def _scanned_peak(cl, ref, theta, points=4001):
+    """Brute force: the single run's exact torque evaluator on a fine grid of every piece."""
+    traj, _ = cb.integrate(cl, [0.1, -0.3, 0.1, -0.3], BREAKS, ref.params, rtol=1e-12, atol=1e-12,
+                           samples=SAMPLES, theta=theta)
+    best = 0.0
+    for k, (a, b) in enumerate(zip(BREAKS[:-1], BREAKS[1:])):
+        best = max(best, float(np.max(np.abs(traj.torque_span(a, b, points, k)))))
+    return best
+
+
+@pytest.mark.parametrize("pad_to", [1, 4])
+def test_refined_peaks_match_a_fine_scan(tracking, pad_to):
+    cl, ref, thetas, run = tracking
+    peaks = batch.peaks_batch(cl, run, BREAKS, None, rtol=1e-12, atol=1e-12, pad_to=pad_to)
+    sampled = np.max(np.abs(run.Q), axis=2)
+    assert np.any(peaks[:, 0] > sampled[:, 0] + 1e-6)   # some peak lay between samples: refined
+    for s in range(len(thetas)):
+        ref_peak = _scanned_peak(cl, ref, thetas[s])
+        # the scan's grid (1e-4 s) misses the peak by ~h^2 |Q''| / 8 < 1e-6; the zoom does better
+        assert peaks[s, 0] >= ref_peak - 1e-9
+        np.testing.assert_allclose(peaks[s, 0], ref_peak, rtol=1e-6)
+
+
+def test_a_peak_at_the_bound_is_not_refined(tracking):
+    cl, ref, thetas, run = tracking
+    sampled = np.max(np.abs(run.Q), axis=2)
+    top = int(np.argmax(sampled[:, 0]))
+    bound = np.array([sampled[top, 0]])      # one sample reaches it; the others are refined
+    peaks = batch.peaks_batch(cl, run, BREAKS, bound, rtol=1e-12, atol=1e-12)
+    free = batch.peaks_batch(cl, run, BREAKS, None, rtol=1e-12, atol=1e-12)
+    assert peaks[top, 0] == sampled[top, 0]
+    others = np.arange(len(thetas)) != top
+    # a stack of two instead of three shares other steps: equal within the tolerances (module doc)
+    np.testing.assert_allclose(peaks[others], free[others], rtol=1e-9)
