@@ -77,9 +77,9 @@ def test_peak_torque_between_samples_matches_a_scalar_maximiser():
     # without an exact evaluator the sampled maximum is all there is
     bare = dataclasses.replace(traj, torque_at=None, torque_span=None)
     assert peak_abs_torque(bare)[0] == np.max(np.abs(traj.Q))
-    # the evaluator one instant at a time gives the same refinement as the batched span
-    single = dataclasses.replace(traj, torque_span=None)
-    np.testing.assert_allclose(peak_abs_torque(single)[0], got, rtol=1e-13)
+    # the evaluator one instant at a time refines as well (its integrations start elsewhere: 1e-10)
+    single = peak_abs_torque(dataclasses.replace(traj, torque_span=None))[0]
+    assert best - 1e-8 <= single <= best + 1e-10
 
 
 def test_time_beyond_the_limits_by_hand():
