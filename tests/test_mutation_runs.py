@@ -1,0 +1,113 @@
+"""sim.runs.run_law's choices on a mass (written from mutation survivors of sim/runs.py): which
+path runs, what the defaults mean, and that a parametric plant's loop is compiled once per plan.
+
+The plan is the model m = 2 under a two-piece force; every expected value is either the closed
+form of that motion (open loop on the nominal plant) or the same run with the default spelled out.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.robots import build_robot
+from pipeline.sim import casadi_backend as cb
+from pipeline.sim.plan import Plan
+from pipeline.sim.runs import run_law
+from pipeline.sim.trajectory import TorqueSchedule
+from pipeline.spec.config import SimulateConfig
+
+BREAKS, P, X0 = np.array([0.0, 0.4, 1.0]), [1.0, -3.0], [0.1, -0.3]
+
+
+def _sim(backend="casadi", sampled="fixed"):
+    return SimulateConfig(backend=backend, method="DOP853", rtol=1e-11, atol=1e-11, samples=40,
+                          max_wall_time=60.0, sampled=sampled)
+
+
+@pytest.fixture()
+def setup():
+    model = build_robot("mass_spring_damper", {"m": 2.0})
+    schedule = TorqueSchedule(BREAKS, np.array([[p] for p in P]))
+    ref = cb.reference_from_schedule(model, schedule, X0)
+    cl = cb.closed_loop(model, model, ref, "open_loop")
+    traj, _ = cb.integrate(cl, X0 * 2, BREAKS, ref.params, rtol=1e-12, atol=1e-12, samples=40, theta=model.theta())
+    return model, Plan(traj, schedule, ref)
+
+
+def _final_exact(m):
+    x, v = X0
+    for k, (a, b) in enumerate(zip(BREAKS[:-1], BREAKS[1:])):
+        h = b - a
+        x, v = x + v * h + P[k] * h * h / (2 * m), v + P[k] * h / m
+    return x, v
+
+
+@pytest.mark.parametrize("backend", ["casadi", "scipy"])
+def test_open_loop_replay_on_a_heavier_plant_is_the_closed_form(setup, backend):
+    model, plan = setup
+    run = run_law(model.with_params(m=3.0), model, plan, law="open_loop", x0=X0, sim=_sim(backend), label="replay")
+    np.testing.assert_allclose([run.q[-1, 0], run.qd[-1, 0]], _final_exact(3.0), rtol=1e-9, atol=1e-10)
+    # the compiled path (casadi, not law qp, not digital) hands on its batched evaluator
+    assert (run.span is not None) is (backend == "casadi")
+    assert run.ee is not None   # end-effector path by default
+
+
+def test_lean_run_has_no_end_effector_path(setup):
+    model, plan = setup
+    run = run_law(model, model, plan, law="pd", x0=X0, sim=_sim(), label="lean", gains=([50.0], [5.0], None), ee=False)
+    assert run.ee is None
+
+
+def test_limits_clip_only_when_saturate_is_asked(setup):
+    model, plan = setup
+    kw = dict(law="pd", x0=[0.6, 0.0], sim=_sim(), label="pd", gains=([400.0], [5.0], None), limits=[1.0])
+    free = run_law(model, model, plan, **kw)
+    clipped = run_law(model, model, plan, **kw, saturate=True)
+    assert np.max(np.abs(free.Q)) > 100.0                   # 400 * 0.5 at the start
+    assert np.max(np.abs(clipped.Q)) <= 1.0
+
+
+def test_pid_without_an_integral_gain_is_pd_plus_feedforward(setup):
+    model, plan = setup
+    kw = dict(x0=[0.3, 0.0], sim=_sim("scipy"), label="pid", limits=None)
+    pid = run_law(model.with_params(m=2.5), model, plan, law="pid", gains=([50.0], [5.0], None), **kw)
+    zero = run_law(model.with_params(m=2.5), model, plan, law="pid", gains=([50.0], [5.0], [0.0]), **kw)
+    ff_pd = run_law(model.with_params(m=2.5), model, plan, law="ff_pd", gains=([50.0], [5.0], None), **kw)
+    np.testing.assert_array_equal(pid.q, zero.q)
+    np.testing.assert_allclose(pid.q, ff_pd.q, rtol=0, atol=1e-9)
+
+
+def test_digital_defaults_are_no_noise_seed_0_and_no_delay(setup):
+    model, plan = setup
+    kw = dict(law="pd", x0=[0.3, 0.0], sim=_sim(), label="digital", gains=([50.0], [5.0], None))
+    bare = run_law(model, model, plan, digital={"rate": 50.0}, **kw)
+    spelled = run_law(model, model, plan, digital={"rate": 50.0, "noise_std": 0.0, "seed": 0, "delay": 0}, **kw)
+    np.testing.assert_array_equal(bare.q, spelled.q)
+    noisy = run_law(model, model, plan, digital={"rate": 50.0, "noise_std": 1e-3}, **kw)
+    seeded = run_law(model, model, plan, digital={"rate": 50.0, "noise_std": 1e-3, "seed": 0}, **kw)
+    np.testing.assert_array_equal(noisy.q, seeded.q)
+    assert not np.array_equal(noisy.q, bare.q)
+
+
+def test_a_parametric_plant_class_shares_one_compiled_loop_per_plan(setup):
+    model, plan = setup
+    kw = dict(law="pd", x0=X0, sim=_sim(), label="pd", gains=([50.0], [5.0], None))
+    run_law(model.with_params(m=2.5), model, plan, **kw)
+    assert len(plan.loops) == 1
+    loop = next(iter(plan.loops.values()))
+    run_law(model.with_params(m=3.5), model, plan, **kw)
+    assert len(plan.loops) == 1 and next(iter(plan.loops.values())) is loop
+    run_law(model, model, plan, **{**kw, "gains": ([60.0], [5.0], None)})
+    assert len(plan.loops) == 2
+
+
+def test_a_chain_plant_compiles_its_own_loop(setup):
+    # a Pinocchio chain has no parametric dynamics: nothing is cached on the plan
+    from pipeline.robots.chain import ChainRobot
+
+    model, plan = setup
+    chain = ChainRobot.from_spec({"links": [{"type": "prismatic", "axis": "x", "mass": 2.0}], "gravity": [0, -9.81, 0]})
+    run = run_law(chain, model, plan, law="open_loop", x0=X0, sim=_sim(), label="chain")
+    assert plan.loops == {}
+    np.testing.assert_allclose([run.q[-1, 0], run.qd[-1, 0]], _final_exact(2.0), rtol=1e-9, atol=1e-10)
