@@ -165,3 +165,111 @@ def test_planar_classification_follows_the_docstring(change, planar):
     robot = ChainRobot.from_spec(spec)
     assert robot.planar is planar
     assert robot.ee(np.zeros(2)).shape == ((2,) if planar else (3,))
+
+
+def test_axis_null_is_the_default_z():
+    model, *_ = build_model([{"type": "revolute", "axis": None}])
+    assert model.joints[1].shortname() == "JointModelRZ"
+
+
+def test_gravity_free_needs_every_axis_along_gravity_in_its_own_frame():
+    g = [0.0, -9.81, 0.0]
+    vertical = [{"type": "revolute", "axis": "y", "mass": 1.0, "com": [0.5, 0, 0]},
+                # joint 2's frame is turned by 90 deg about x: its local z is the world's -y
+                {"type": "revolute", "axis": "z", "origin": [1.0, 0, 0], "rpy": [np.pi / 2, 0, 0], "mass": 1.0,
+                 "com": [0.5, 0, 0]}]
+    robot = ChainRobot.from_spec({"links": vertical, "gravity": g})
+    assert robot.gravity_free()
+    np.testing.assert_allclose(robot.G([0.4, -0.8]), [0.0, 0.0], atol=1e-12)
+    tilted = [dict(vertical[0]), dict(vertical[1], rpy=[np.pi / 4, 0, 0])]
+    assert not ChainRobot.from_spec({"links": tilted, "gravity": g}).gravity_free()
+    first_off = [dict(vertical[0], axis="z"), dict(vertical[1])]
+    assert not ChainRobot.from_spec({"links": first_off, "gravity": g}).gravity_free()
+    # unit gravity is gravity too: a horizontal axis then feels it
+    weak = ChainRobot.from_spec({"links": [{"type": "revolute", "mass": 1.0, "com": [0.5, 0, 0]}],
+                                 "gravity": [0.0, -1.0, 0.0]})
+    assert not weak.gravity_free()
+    np.testing.assert_allclose(weak.G([0.0]), [0.5], rtol=1e-12)     # m g r cos 0
+    assert ChainRobot.from_spec({"links": [{"type": "revolute"}], "gravity": [0, 0, 0]}).gravity_free()
+
+
+def test_gravity_below_one_and_zero_gravity_keep_their_direction():
+    link = [{"type": "revolute", "mass": 2.0, "com": [0.5, 0, 0]}]
+    weak = ChainRobot.from_spec({"links": link, "gravity": [0.0, -0.5, 0.0]})
+    np.testing.assert_allclose(weak.G([0.0]), [2.0 * 0.5 * 0.5], rtol=1e-12)
+    assert weak.params["g"] == 0.5
+    zero = ChainRobot.from_spec({"links": link, "gravity": [0.0, 0.0, 0.0]})
+    assert zero.params["g"] == 0.0 and zero.G([0.3]).tolist() == [0.0]
+    # with_params(gravity=...) sets the direction and the magnitude, zero included
+    moved = zero.with_params(gravity=[0.0, -0.5, 0.0])
+    np.testing.assert_allclose(moved.G([0.0]), [0.5], rtol=1e-12)
+    assert weak.with_params(gravity=[0.0, 0.0, 0.0]).G([0.3]).tolist() == [0.0]
+
+
+def test_mass_parameters_rescale_inertia_and_refuse_negative_values():
+    link = [{"type": "revolute", "mass": 0.8, "com": [0.5, 0, 0], "inertia": [0.0, 0.0, 0.04]},
+            {"type": "revolute", "origin": [1.0, 0, 0], "mass": 0.0, "inertia": [0.0, 0.0, 0.1]}]
+    robot = ChainRobot.from_spec(link)
+    heavier = robot.with_params(mass_scale=1.5, m2=0.5)
+    # link 1: mass 1.2, inertia x 1.5; link 2 had no mass: it gets 0.75 and keeps its inertia
+    assert heavier.model.inertias[1].mass == pytest.approx(1.2, rel=1e-15)
+    np.testing.assert_allclose(heavier.model.inertias[1].inertia[2, 2], 0.06, rtol=1e-14)
+    assert heavier.model.inertias[2].mass == pytest.approx(0.75, rel=1e-15)
+    np.testing.assert_allclose(heavier.model.inertias[2].inertia[2, 2], 0.1, rtol=1e-14)
+    np.testing.assert_allclose(robot.with_params(mass_scale=1.1).model.inertias[2].inertia[2, 2], 0.1, rtol=1e-14)
+    for bad in ({"m1": -0.1}, {"mass_scale": 0.0}, {"payload": -1.0}):
+        with pytest.raises(ModelError, match="must be"):
+            robot.with_params(**bad)
+
+
+def test_payload_is_a_point_mass_at_the_tip_and_the_tip_defaults_to_the_last_joint():
+    links = [{"type": "revolute", "mass": 1.0, "com": [0.5, 0, 0]},
+             {"type": "revolute", "origin": [1.0, 0, 0], "mass": 1.0, "com": [0.5, 0, 0], "name": "elbow"}]
+    plain = ChainRobot.from_spec(links)
+    assert plain.ee_frame_name == "elbow"
+    tip = ChainRobot.from_spec({"links": links, "ee": [0.7, 0.0, 0.0]})
+    q = np.array([0.3, -0.9])
+    # hand: a point mass p at the tip adds p J^T J to D, J the tip's planar Jacobian
+    p, l1, l2 = 0.5, 1.0, 0.7
+    s1, s12, c1, c12 = np.sin(q[0]), np.sin(q.sum()), np.cos(q[0]), np.cos(q.sum())
+    J = np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
+    np.testing.assert_allclose(tip.with_params(payload=p).D(q) - tip.D(q), p * J.T @ J, rtol=1e-12, atol=1e-12)
+    assert tip.with_params(payload=0.0).D(q).tolist() == tip.D(q).tolist()
+
+
+def test_damping_enters_the_one_pass_inverse_dynamics():
+    import casadi as ca
+
+    robot = ChainRobot.from_spec([{"type": "revolute", "mass": 1.0, "com": [0.5, 0, 0], "damping": 0.3},
+                                  {"type": "prismatic", "axis": "x", "mass": 0.5, "damping": 2.0}])
+    q, qd, qdd = np.array([0.2, 0.1]), np.array([-0.7, 1.5]), np.array([0.4, -0.2])
+    got = np.array(ca.evalf(robot.inverse_dynamics_sx(ca.DM(q), ca.DM(qd), ca.DM(qdd)))).ravel()
+    ref = pin.rnea(robot.model, robot.model.createData(), q, qd, qdd) + np.array([0.3, 2.0]) * qd
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+
+
+def _urdf(tmp_path, robot_name, stem):
+    text = f"""<robot name="{robot_name}">
+  <link name="base"/>
+  <link name="arm"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0.01"/></inertial></link>
+  <link name="tip"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit effort="10" velocity="2" lower="-3" upper="3"/></joint>
+  <joint name="fix" type="fixed"><parent link="arm"/><child link="tip"/><origin xyz="1 0 0"/></joint>
+</robot>"""
+    path = tmp_path / f"{stem}.urdf"
+    path.write_text(text)
+    return path
+
+
+def test_urdf_name_tip_frame_and_relative_path(tmp_path, monkeypatch):
+    named = ChainRobot.from_urdf(_urdf(tmp_path, "two_link", "file_a"))
+    assert named.name == "two_link"
+    # the default end-effector frame is the model's last frame (the fixed joint's child, 'tip')
+    assert named.ee_frame_name == "tip"
+    np.testing.assert_allclose(named.ee([0.0]), [1.0, 0.0, 0.0], atol=1e-15)  # gravity -z: spatial
+    unnamed = ChainRobot.from_urdf(_urdf(tmp_path, "", "file_b"))
+    assert unnamed.name == "file_b"
+    monkeypatch.chdir(tmp_path)     # a relative path without base_dir: from the working folder
+    assert ChainRobot.from_urdf("file_a.urdf").name == "two_link"
