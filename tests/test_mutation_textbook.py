@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pipeline.robots.pin_equivalents import pinocchio_equivalent
-from pipeline.robots.textbook import InvertedPendulum, MassSpringDamper, Pendulum, PlanarPR
+from pipeline.robots.textbook import InvertedPendulum, MassSpringDamper, Pendulum, Planar2R, PlanarPR
 
 TOL = dict(rtol=1e-13, atol=1e-13)
 q1, qd1 = 0.7, -1.3
@@ -73,3 +73,28 @@ def test_pendulum_twin_accepts_a_point_mass_within_rounding_and_refuses_less():
     pinocchio_equivalent(Pendulum(dict(m=m, l=l, I=m * l * l - 1e-12)))
     with pytest.raises(Exception, match="no rigid body"):
         pinocchio_equivalent(Pendulum(dict(m=m, l=l, I=m * l * l - 1.5e-12)))
+
+
+ODD = [Pendulum(dict(m=1.7, l=0.6, I=0.9, c=0.2)), InvertedPendulum(dict(m=1.7, l=0.6, c=0.1)),
+       PlanarPR(dict(m1=1.4, m2=0.8, l2=0.55)), MassSpringDamper(dict(m=2.0, c=0.3, k=5.0)),
+       Planar2R(dict(m1=1.3, m2=0.7, l1=0.9, l2=0.6, r1=0.4, r2=0.3, I1=0.05, I2=0.02))]
+
+
+@pytest.mark.parametrize("model", ODD, ids=lambda m: m.name)
+def test_parametric_forward_dynamics_and_coriolis_matrix(model):
+    # fd(q, qd, Q, theta) with the model's own theta is its forward dynamics D^-1 (Q - H - G), and
+    # C(q, qd) qd = H(q, qd) holds exactly, viscous terms included (robot.py, (15.65))
+    fd = model.parametric_fd()
+    rng = np.random.default_rng(4)
+    for _ in range(4):
+        q, qd, Q = (rng.uniform(-2, 2, model.nq) for _ in range(3))
+        want = np.linalg.solve(model.D(q), Q - model.H(q, qd) - model.G(q))
+        np.testing.assert_allclose(np.array(fd(q, qd, Q, model.theta())).ravel(), want, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(model.forward_dynamics(q, qd, Q), want, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(model.C(q, qd) @ qd, model.H(q, qd), rtol=1e-12, atol=1e-12)
+
+
+def test_info_states_the_planar_end_effector():
+    info = ODD[-1].info()
+    assert info == {"joints": ["theta1", "theta2"], "kinds": ["revolute", "revolute"],
+                    "ee": "end of the last link, x-y plane (2,)"}
