@@ -51,6 +51,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mutants import Mutant, count, mutants_of  # noqa: E402
+from mutation_reasons import REASONS  # noqa: E402  (survivors inspected by hand)
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT_JSON = ROOT / "results" / "mutation.json"
@@ -66,58 +67,6 @@ MODULES = ["pipeline/spec/units.py"] + [str(p.relative_to(ROOT)) for pkg in ("si
 # every test but the packaging (builds a wheel) and browser ones: they check no numbers
 TESTS = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("test_*.py")
                if p.name not in ("test_packaging.py", "test_browser.py"))
-
-# survivors inspected by hand: (module, source line stripped, mutation) -> reason
-_LAWS = "pipeline/control/laws.py"
-REASONS: dict[tuple[str, str, str], str] = {
-    (_LAWS, "def __init__(self, law, model, reference, schedule, kP, kD, kI, limits=None, saturate=False):",
-     "False -> True"): "equivalent in the package: the default of `saturate` is never used (pipeline/sim/runs.py, "
-                       "the only caller, passes it)",
-}
-
-_QP = "pipeline/control/qp.py"
-_EXACT_AFTER = ("equivalent in result: OSQP only guesses the active set, which is then solved exactly and accepted "
-                "only if it is the minimiser (KKT); this changes OSQP's iterate or iteration count, not the answer")
-_GUESS = ("equivalent in result: the threshold turning OSQP's iterate into an active-set guess; a changed one gives "
-          "the same set, or the second (looser) guess does, and only the exact minimiser passes the KKT check")
-_TIE = "equivalent except on exact floating-point ties (a value exactly on the threshold), which no input produces"
-for _src in ("self._lo_tight, self._hi_tight = -self.limits * (1 - 1e-7), self.limits * (1 - 1e-7)",
-             "self._lo_loose, self._hi_loose = -self.limits * (1 - 1e-5), self.limits * (1 - 1e-5)"):
-    for _op in ("Mult -> Div", "USub removed", "Sub -> Add", "1 -> 2", "1e-07 -> 2e-07", "1e-05 -> 2e-05"):
-        REASONS[(_QP, _src, _op)] = _GUESS
-_SETTINGS = ("SETTINGS = dict(verbose=False, polishing=False, eps_abs=1e-10, eps_rel=1e-10, max_iter=10000, "
-             "warm_starting=True)")
-for _op in ("1e-10 -> 2e-10", "10000 -> 10001", "True -> False", "False -> True"):
-    REASONS[(_QP, _SETTINGS, _op)] = _EXACT_AFTER  # False -> True: the survivor is polishing=True (verbose is killed)
-REASONS.update({
-    (_QP, "OSQP_INFTY = 1e30  # osqp's OSQP_INFTY: bounds at or beyond it are treated as absent", "1e+30 -> 2e+30"):
-        "equivalent: OSQP treats every bound at or beyond its own infinity (1e30) as absent, 2e30 included",
-    (_QP, "M = 0.5 * (M + M.T)", "0.5 -> 1.0"): "equivalent: scaling the metric by 2 leaves the minimiser unchanged",
-    (_QP, "self._remember((x >= hi).astype(float) - (x <= lo))", "GtE -> Gt"): _TIE,
-    (_QP, "self._remember((x >= hi).astype(float) - (x <= lo))", "LtE -> Lt"): _TIE,
-    (_QP, "if max((abs(xF) - self._limF).tolist()) > 0.0:", "Gt -> GtE"): _TIE,
-    (_QP, "self._Ap = np.arange(0, n * (n + 1) + 1, n + 1)", "1 -> 2"):
-        "equivalent: any stop in (n (n + 1), n (n + 1) + n + 1] gives the same n + 1 column pointers",
-})
-_ARCS = "pipeline/optimal/arcs.py"
-_FROZEN = ("equivalent in the package: no code assigns to or hashes these result objects (frozen=True only "
-           "guards against it)")
-REASONS.update({
-    (_ARCS, "@dataclass(frozen=True)", "True -> False"): _FROZEN,
-    (_ARCS, "square: bool = False  # as many phases as equality conditions: KKT holds trivially (durations fixed)",
-     "False -> True"): "equivalent in the package: every ArcRefined is built with `square` given",
-    (_ARCS, "max_step: float, x_scale, max_wall_time: float = 30.0) -> ArcRefined:", "30.0 -> 60.0"):
-        "equivalent in the package: the only caller (optimal/state_limited.py) passes max_wall_time",
-    (_ARCS, "def _newton(fe, z0, deadline: float, max_iter: int = 30):", "30 -> 31"):
-        "equivalent in result: a cap on damped-Newton iterations that converge quadratically in far fewer",
-    (_ARCS, "T0 = max(float(np.sum(guess.durations)), 1e-300)", "1e-300 -> 2e-300"):
-        "equivalent: a floor against a zero total duration, which a structure read off a plan (T > 0) never has",
-})
-for _op in ("Mult -> Div", "1e-09 -> 2e-09", "1.0 -> 2.0", "Gt -> GtE"):
-    REASONS[(_QP, "if len(act) and max((g[act] * self._sA).tolist()) > 1e-9 * max(1.0, max(abs(g).tolist())):",
-             _op)] = "equivalent in result: the tolerance on a multiplier's sign; the multipliers of the tests' " \
-                     "active sets are far from 0, and a wrongly rejected set is found again by OSQP's exact polish"
-
 
 # ---- phase 1: coverage -------------------------------------------------------------------------
 def _hash(paths) -> str:
@@ -336,14 +285,22 @@ def mutate(runs: list[dict], jobs: int, log) -> None:
 _NOT_KILLED = ("survived", "no tests")
 
 
-def _score(rs: list[dict]) -> tuple[int, int, int, int, int, str]:
+def _equivalent(r: dict) -> bool:
+    return r["status"] in _NOT_KILLED and (r["module"], r["original"], r["op"]) in REASONS
+
+
+def _score(rs: list[dict]) -> tuple[int, int, int, int, int, int, str, str]:
+    """killed, survived, timed out, no tests, errors, equivalent (of the survivors), score, and the
+    score without the equivalent mutants (which no test can kill: the usual mutation score)."""
     k = sum(r["status"] == "killed" for r in rs)
     s = sum(r["status"] == "survived" for r in rs)
     t = sum(r["status"] == "timeout" for r in rs)
     n = sum(r["status"] == "no tests" for r in rs)
     e = sum(r["status"] == "error" for r in rs)
+    q = sum(_equivalent(r) for r in rs)
     d = k + s + t + n
-    return k, s, t, n, e, (f"{100 * (k + t) / d:.1f} %" if d else "-")
+    pct = lambda a, b: f"{100 * a / b:.1f} %" if b else "-"  # noqa: E731
+    return k, s, t, n, e, q, pct(k + t, d), pct(k + t, d - q)
 
 
 def render(results: list[dict], meta: dict) -> str:
@@ -364,14 +321,17 @@ def render(results: list[dict], meta: dict) -> str:
                   f"{meta['controls']}.", ""]
     if meta.get("partial"):
         lines += [f"**Partial:** {meta['partial']}", ""]
-    lines += ["| module | mutants | killed | survived | timed out | no tests | errors | score |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    lines += ["Equivalent: survivors that no test can kill, each with its reason below (benchmarks/"
+              "mutation_reasons.py); the last column leaves them out, as the usual mutation score does.", "",
+              "| module | mutants | killed | survived | timed out | no tests | errors | of them equivalent | score "
+              "| score without equivalents |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for mod, rs in by_mod.items():
-        k, s, t, n, e, sc = _score(rs)
-        lines.append(f"| `{mod}` | {len(rs)} | {k} | {s} | {t} | {n} | {e} | {sc} |")
+        k, s, t, n, e, q, sc, sq = _score(rs)
+        lines.append(f"| `{mod}` | {len(rs)} | {k} | {s} | {t} | {n} | {e} | {q} | {sc} | {sq} |")
     if len(by_mod) > 1:
-        k, s, t, n, e, sc = _score(results)
-        lines.append(f"| **all** | {len(results)} | {k} | {s} | {t} | {n} | {e} | {sc} |")
+        k, s, t, n, e, q, sc, sq = _score(results)
+        lines.append(f"| **all** | {len(results)} | {k} | {s} | {t} | {n} | {e} | {q} | {sc} | {sq} |")
     lines += ["", "## Mutants not killed", ""]
     surv = [r for mod in by_mod.values() for r in mod if r["status"] in _NOT_KILLED]
     if not surv:
@@ -432,6 +392,9 @@ def report(log) -> None:
     if bad:
         log(f"CONTROL FAILED: the unmutated code did not pass its tests in {', '.join(bad)}")
     slim = [{k: v for k, v in r.items() if k not in ("tests", "timeout", "cost", "src", "scope")} for r in results]
+    for r in slim:
+        if _equivalent(r):
+            r["equivalent"] = REASONS[(r["module"], r["original"], r["op"])]
     OUT_JSON.write_text(json.dumps({"meta": meta, "mutants": sorted(slim, key=lambda r: (r["module"], r["index"]))},
                                    indent=0) + "\n")
     OUT_MD.write_text(render(slim, meta))

@@ -1,0 +1,221 @@
+"""Survivors of benchmarks/mutation.py inspected by hand: why each is equivalent.
+
+``REASONS[(module, stripped source line, mutation)] = reason``. A key is written with
+:func:`_on`, which finds the one source line containing a fragment (leading spaces count), so a line that changes
+(or disappears) raises here instead of leaving a stale reason behind. A reason says why no test
+can tell the mutant from the original (in the package as it is called, or in result); every
+survivor without one is listed as "not yet killed".
+
+A line may hold several mutants with the same description (two ``0.0``s); a reason is shown
+only for those of them that survive, and each reason below was checked against the survivors'
+columns.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+REASONS: dict[tuple[str, str, str], str] = {}
+
+
+def _on(module: str, fragment: str, ops: tuple[str, ...] | str, reason: str) -> None:
+    lines = [s.strip() for s in (ROOT / module).read_text().splitlines() if fragment in s]
+    if len(set(lines)) != 1:
+        raise ValueError(f"{module}: {len(set(lines))} lines contain {fragment!r} (want exactly one)")
+    for op in (ops,) if isinstance(ops, str) else ops:
+        REASONS[(module, lines[0], op)] = reason
+
+
+# ---- reasons shared by many lines ----------------------------------------------------------------
+CACHE = "equivalent: a cache's capacity; the values are the same, only how many stay compiled"
+STEP_CAP = "equivalent: a cap on CVODES's steps per piece that these non-stiff runs never approach"
+CLOCK = ("equivalent: > or >= against time.monotonic() differ only when the clock reads the deadline "
+         "to the nanosecond, which no test can arrange")
+TIE = "equivalent except on exact floating-point ties (a value exactly on the threshold), which no input produces"
+ROUNDING = ("equivalent for every input not within a factor of 2 of a rounding allowance on unit-size "
+            "quantities (1e-12 or 1e-9); the allowance itself is tested on both sides by orders of magnitude")
+PASSED = "equivalent in the package: every caller passes this argument"
+FROZEN = "equivalent in the package: no code assigns to or hashes these records (frozen=True only guards against it)"
+FIELD = ("equivalent in the package: no code compares (==) or prints (repr) these records; with numpy "
+         "fields an == would raise anyway")
+FINER = ("equivalent in result: a finer setting of the same refinement (more instants or one more zoom) moves "
+         "the peak estimate towards the true maximum by less than the refinement's resolution (~1e-9 relative)")
+SATURATED = ("equivalent (the docstring's own argument): a sample already at the bound is saturated, so its "
+             "refinement cannot exceed the bound; skipping it only saves integrations")
+ZERO_LENGTH = "equivalent: a step (or integration) of length 0 returns its start exactly"
+AFTER_FAULT = ("equivalent: a placeholder returned after a fault is recorded; build_model raises on any fault, "
+               "so the value is never used")
+DIFFLIB = "equivalent: difflib.get_close_matches returns the best match first and only [0] is used"
+NEG_RESHAPE = "equivalent: numpy's reshape reads any negative size as 'the rest' (-2 as -1)"
+EMPTY_ARG = ("equivalent: CasADi reads an empty argument as zeros of the declared size, and this reference "
+             "ignores z (and p): the declared size is never observed")
+GRID2 = "equivalent: no call has m = 2 with a different grid (for m = 2, grid[1:] is [1.0])"
+
+# ---- control ------------------------------------------------------------------------------------
+_LAWS = "pipeline/control/laws.py"
+_on(_LAWS, "def __init__(self, law, model, reference, schedule, kP, kD, kI, limits=None, saturate=False):",
+    "False -> True", "equivalent in the package: the default of `saturate` is never used (pipeline/sim/runs.py, "
+                     "the only caller, passes it)")
+
+_QP = "pipeline/control/qp.py"
+_EXACT_AFTER = ("equivalent in result: OSQP only guesses the active set, which is then solved exactly and accepted "
+                "only if it is the minimiser (KKT); this changes OSQP's iterate or iteration count, not the answer")
+_GUESS = ("equivalent in result: the threshold turning OSQP's iterate into an active-set guess; a changed one gives "
+          "the same set, or the second (looser) guess does, and only the exact minimiser passes the KKT check")
+for _frag in ("self._lo_tight, self._hi_tight = -self.limits * (1 - 1e-7)",
+              "self._lo_loose, self._hi_loose = -self.limits * (1 - 1e-5)"):
+    _on(_QP, _frag, ("Mult -> Div", "USub removed", "Sub -> Add", "1 -> 2", "1e-07 -> 2e-07", "1e-05 -> 2e-05"), _GUESS)
+_on(_QP, "SETTINGS = dict(verbose=False, polishing=False",
+    ("1e-10 -> 2e-10", "10000 -> 10001", "True -> False", "False -> True"), _EXACT_AFTER)
+_on(_QP, "OSQP_INFTY = 1e30", "1e+30 -> 2e+30",
+    "equivalent: OSQP treats every bound at or beyond its own infinity (1e30) as absent, 2e30 included")
+_on(_QP, "M = 0.5 * (M + M.T)", "0.5 -> 1.0", "equivalent: scaling the metric by 2 leaves the minimiser unchanged")
+_on(_QP, "self._remember((x >= hi).astype(float) - (x <= lo))", ("GtE -> Gt", "LtE -> Lt"), TIE)
+_on(_QP, "if max((abs(xF) - self._limF).tolist()) > 0.0:", "Gt -> GtE", TIE)
+_on(_QP, "self._Ap = np.arange(0, n * (n + 1) + 1, n + 1)", "1 -> 2",
+    "equivalent: any stop in (n (n + 1), n (n + 1) + n + 1] gives the same n + 1 column pointers")
+_on(_QP, "if len(act) and max((g[act] * self._sA).tolist()) > 1e-9 * max(1.0, max(abs(g).tolist())):",
+    ("Mult -> Div", "1e-09 -> 2e-09", "1.0 -> 2.0", "Gt -> GtE"),
+    "equivalent in result: the tolerance on a multiplier's sign; the multipliers of the tests' active sets are "
+    "far from 0, and a wrongly rejected set is found again by OSQP's exact polish")
+
+# ---- optimal ------------------------------------------------------------------------------------
+_ARCS = "pipeline/optimal/arcs.py"
+REASONS[(_ARCS, "@dataclass(frozen=True)", "True -> False")] = FROZEN
+_on(_ARCS, "square: bool = False  # as many phases", "False -> True",
+    "equivalent in the package: every ArcRefined is built with `square` given")
+_on(_ARCS, "max_step: float, x_scale, max_wall_time: float = 30.0) -> ArcRefined:", "30.0 -> 60.0",
+    "equivalent in the package: the only caller (optimal/state_limited.py) passes max_wall_time")
+_on(_ARCS, "def _newton(fe, z0, deadline: float, max_iter: int = 30):", "30 -> 31",
+    "equivalent in result: a cap on damped-Newton iterations that converge quadratically in far fewer")
+_on(_ARCS, "T0 = max(float(np.sum(guess.durations)), 1e-300)", "1e-300 -> 2e-300",
+    "equivalent: a floor against a zero total duration, which a structure read off a plan (T > 0) never has")
+
+# ---- robots -------------------------------------------------------------------------------------
+_PIN = "pipeline/robots/pin_equivalents.py"
+_PLANAR_Z = ("equivalent: about z axes with gravity in the x-y plane, only the x-y position of a centre of mass, "
+             "tip or joint origin and the Izz moment enter the dynamics; a z component (or Ixx, Iyy) does not")
+for _frag in ('"ee": [0.0, -p["l"], 0.0]', '"axis": "z", "mass": p["m"], "com": [0.0, -p["l"], 0.0]',
+              '"inertia": [0.0, 0.0, max(Ic, 0.0)]', '"ee": [0.0, p["l"], 0.0]',
+              '"axis": "-z", "mass": p["m"], "com": [0.0, p["l"], 0.0]', '"name": "planar_2r_pin"',
+              '"mass": p["m1"], "com": [p["r1"], 0.0, 0.0]', '"inertia": [0.0, p["I1"], p["I1"]]',
+              '"origin": [p["l1"], 0.0, 0.0]', '"mass": p["m2"], "com": [p["r2"], 0.0, 0.0]',
+              '"inertia": [0.0, p["I2"], p["I2"]]', '"name": "planar_pr_pin"', '"com": [p["l2"], 0.0, 0.0]}]}'):
+    _on(_PIN, _frag, "0.0 -> 1.0", _PLANAR_Z)
+
+_CHAIN = "pipeline/robots/chain.py"
+for _frag in ("hint = difflib.get_close_matches(str(k), allowed, n=1)", "hints = [difflib.get_close_matches(j, names",
+              "hint = difflib.get_close_matches(ee_frame, names, n=1)"):
+    _on(_CHAIN, _frag, "1 -> 2", DIFFLIB)
+_on(_CHAIN, "names = list(model.names[1:])", "1 -> 2",
+    "equivalent: the joint names only feed the did-you-mean hint, and 'universe' (index 0) is never the closest")
+_on(_CHAIN, "v = np.asarray(value, float).reshape(-1)", "1 -> 2", NEG_RESHAPE)
+_on(_CHAIN, "return np.array([0.0, 0.0, 1.0])", ("0.0 -> 1.0", "1.0 -> 2.0"), AFTER_FAULT)
+_on(_CHAIN, "        return np.zeros((3, 3))", "3 -> 4", AFTER_FAULT)
+_on(_CHAIN, "a, al = [-g] + [z3] * (nj - 1), [z3] * nj", "Sub -> Add",
+    "equivalent: the list grows by two entries that are never read (indices 0 .. nj - 1 are)")
+_on(_CHAIN, "if abs(R[2, 2] - 1) > 1e-12 or np.linalg.norm(R[2, :2]) > 1e-12:", "Gt -> GtE", TIE)
+_on(_CHAIN, "if abs(R[2, 2] - 1) > 1e-12 or np.linalg.norm(R[2, :2]) > 1e-12:", "1e-12 -> 2e-12", ROUNDING)
+_on(_CHAIN, 'if (kind == "revolute" and abs(abs(axis[2]) - 1) > 1e-12) or', ("Gt -> GtE",), TIE)
+_on(_CHAIN, 'if (kind == "revolute" and abs(abs(axis[2]) - 1) > 1e-12) or', "1e-12 -> 2e-12", ROUNDING)
+_on(_CHAIN, '(kind == "prismatic" and abs(axis[2]) > 1e-12):', "Gt -> GtE", TIE)
+_on(_CHAIN, '(kind == "prismatic" and abs(axis[2]) > 1e-12):', "1e-12 -> 2e-12", ROUNDING)
+_on(_CHAIN, "        kind, axis = info[i - 1]", "1 -> 2",
+    "equivalent where it survives (_is_planar): the axis test runs over every joint either way (info[i - 2] "
+    "visits the same joints, the last one first) and does not depend on the joint frame it is paired with")
+_on(_CHAIN, 'if (kind == "revolute" and along < 1 - 1e-9) or (kind == "prismatic" and along > 1e-9):',
+    ("Lt -> LtE", "Gt -> GtE"), TIE)
+_on(_CHAIN, 'if (kind == "revolute" and along < 1 - 1e-9) or (kind == "prismatic" and along > 1e-9):',
+    "1e-09 -> 2e-09", ROUNDING)
+_on(_CHAIN, "if self.params[\"payload\"] > 0:", "Gt -> GtE", "equivalent: adding a point mass of 0 kg changes nothing")
+_on(_CHAIN, "zero = ca.DM.zeros(n, 1)", "1 -> 2",
+    "equivalent: the transcription reads qd[k] and qdd[k] element-wise, so zeros of shape (n, 2) act as (n, 1)")
+_on(_CHAIN, "@dataclass(frozen=True)", "True -> False", FROZEN)
+
+_ROBOT = "pipeline/robots/robot.py"
+_on(_ROBOT, "return np.array(self.fn.ee(q)).reshape(-1)", "1 -> 2", NEG_RESHAPE)
+_on(_ROBOT, 'out["ee"] = "end of the last link, "', "3 -> 4",
+    "equivalent in the package: every textbook model is planar (2,), and ChainRobot.info replaces this line")
+
+# ---- sim ----------------------------------------------------------------------------------------
+_CB = "pipeline/sim/casadi_backend.py"
+for _frag in ("@lru_cache(maxsize=512)", "@lru_cache(maxsize=64)", "@lru_cache(maxsize=256)"):
+    _on(_CB, _frag, ("512 -> 513", "64 -> 65", "256 -> 257"), CACHE)
+_on(_CB, '"nonlinear_solver_iteration": "functional", "max_num_steps": 200000}', "200000 -> 200001", STEP_CAP)
+_on(_CB, "if time.monotonic() > deadline:", "Gt -> GtE", CLOCK)
+_on(_CB, '"jit": True, "compiler": "shell", "jit_cleanup": False,', ("True -> False", "False -> True"),
+    "equivalent in result: whether CasADi compiles this function, or keeps its C files; the same numbers "
+    "(set_jit's promise, tested to the bit)")
+_on(_CB, '"jit_options": {"flags": ["-O2"], "verbose": False', "False -> True",
+    "equivalent in result: compiler chatter and clean-up of its own files; the compiled code is the same")
+for _frag in ("ode, des, ff = _funcs(n, 0, 4 * n + 6, build)", "ode, des, ff = _funcs(n, 0, 0, build)",
+              "ode, des, ff = _funcs(n, 0, n, build)"):
+    _on(_CB, _frag, "0 -> 1", EMPTY_ARG)
+_on(_CB, "integ = ca.integrator(\"I\", \"cvodes\"", "1 -> 2", GRID2)
+_on(_CB, "if tq <= t0:", "LtE -> Lt", ZERO_LENGTH)
+_on(_CB, "n_theta: int = 0", "0 -> 1", PASSED)
+_on(_CB, "max_wall_time: float = 300.0) -> tuple[Trajectory, np.ndarray]:", "300.0 -> 600.0", PASSED)
+_on(_CB, "    if f is not None:", "IsNot -> Is",
+    "equivalent in result: when the compiled C files are deleted (they are loaded already)")
+
+_BATCH = "pipeline/sim/batch.py"
+for _frag in ("@lru_cache(maxsize=64)", "@lru_cache(maxsize=128)"):
+    _on(_BATCH, _frag, ("64 -> 65", "128 -> 129"), CACHE)
+_on(_BATCH, '"nonlinear_solver_iteration": "functional", "max_num_steps": 200000}', "200000 -> 200001", STEP_CAP)
+_on(_BATCH, "if time.monotonic() > deadline:", "Gt -> GtE", CLOCK)
+_on(_BATCH, 'integ = ca.integrator("IB", "cvodes"', "1 -> 2", GRID2)
+_on(_BATCH, "if torques and m > 1:", ("Gt -> GtE", "1 -> 2"),
+    "equivalent in the package: no call has torques with m = 1 or m = 2 (pieces have >= 3 instants, zooms 21)")
+_on(_BATCH, "if torques and m > 1:", "And -> Or",
+    "equivalent in result: the torques computed without output instants are discarded (t is None: Q = None)")
+_on(_BATCH, "t: np.ndarray | None = None, pad_to: int = 1)", "1 -> 2", PASSED)
+_on(_BATCH, "if k > K:", "Gt -> GtE", "equivalent: padding with 0 copies is no padding")
+_on(_BATCH, "samples: int, max_wall_time: float = 300.0, torques: bool = True, pad_to: int = 1)",
+    ("300.0 -> 600.0",), PASSED)
+_on(_BATCH, "samples: int, max_wall_time: float = 300.0, torques: bool = True, pad_to: int = 1)", "1 -> 2",
+    "equivalent: a stack of two or more is never padded to two (max(K, 2) = K) and one sample never is")
+_on(_BATCH, "def peaks_batch(", "21 -> 22", FINER)
+_on(_BATCH, "zooms: int = 3, pad_to: int = 1) -> np.ndarray:", "3 -> 4", FINER)
+_on(_BATCH, "zooms: int = 3, pad_to: int = 1) -> np.ndarray:", "1 -> 2",
+    "equivalent: the only caller (sweep/batched.py) passes pad_to")
+_on(_BATCH, "if bound is not None and peaks[s, i] >= bound[i]:", "GtE -> Gt", SATURATED)
+_on(_BATCH, "if tq_ > tt[j]:", "Gt -> GtE", ZERO_LENGTH)
+
+_DIG = "pipeline/sim/digital.py"
+_WHOLE = "equivalent: this array holds exactly [q; qd] (2n entries), so the slice ends 2n and 3n select the same"
+_on(_DIG, "q, qd = y[:n].copy(), y[n:2 * n].copy()", "2 -> 3", _WHOLE)
+_on(_DIG, "qs, qds = Y[:, :n], Y[:, n:2 * n]", "2 -> 3", _WHOLE)
+_on(_DIG, "q, qd = yk[:n], yk[n:2 * n]", "2 -> 3", _WHOLE)
+_on(_DIG, "if self.noise_std > 0:", "Gt -> GtE",
+    "equivalent: with noise_std = 0 the draws add exact zeros, and the generator is used for nothing else")
+_on(_DIG, "if C.A[i, j] != 0:", "0 -> 1", "equivalent: no DOP853 coefficient equals 1, and a zero term adds nothing")
+_on(_DIG, "if C.B[i] != 0:", "0 -> 1", "equivalent: no DOP853 weight equals 1, and a zero term adds nothing")
+_on(_DIG, "if b <= a:", "LtE -> Lt", "equivalent: the breaks come from sample_breaks (np.unique): never equal")
+_on(_DIG, "if dt <= 0:", "LtE -> Lt", ZERO_LENGTH)
+_on(_DIG, "samples: int = 400, label: str = \"\", h_max: float = H_MAX):", "400 -> 401", PASSED)
+_on(_DIG, "H_MAX = 1e-3", "0.001 -> 0.002",
+    "equivalent in result: DOP853's local error at steps <= 2 ms on these arms (~h^9) is below round-off, so "
+    "halving the step count changes the states by ~1e-15; at 1 kHz both take one step per sample")
+for _frag in ("m = max(1, int(np.ceil((b - a) / h_max - 1e-9)))", "m = max(1, int(np.ceil(dt / h_max - 1e-9)))",
+              "ms = np.maximum(1, np.ceil(dts / h_max - 1e-9).astype(int))"):
+    _on(_DIG, _frag, "1e-09 -> 2e-09", ROUNDING)
+
+_TRAJ = "pipeline/sim/trajectory.py"
+_on(_TRAJ, "if bound is not None and peaks[i] >= bound[i]:", "GtE -> Gt", SATURATED)
+_on(_TRAJ, "peaks[i] = max(peaks[i], zoom_argmax(f, lo, hi, samples=21, zooms=3)[1])", ("21 -> 22", "3 -> 4"), FINER)
+for _frag in ("dense: Callable | None = field(", "torque_at: Callable | None = field(",
+              "torque_span: Callable | None = field(", "    span: Callable | None = field("):
+    _on(_TRAJ, _frag, "False -> True", FIELD)
+_on(_TRAJ, "if hi - lo <= 0:", ("LtE -> Lt", "Sub -> Add"),
+    "equivalent: a bracket of zero width holds one sample, whose value the sampled peak already has")
+
+_PLAN = "pipeline/sim/plan.py"
+for _frag in ("schedule: Callable[..., np.ndarray] = field(repr=False)", "reference: Any = field(repr=False)",
+              "loops: dict = field(default_factory=dict, repr=False, compare=False)"):
+    _on(_PLAN, _frag, "False -> True", FIELD)
+
+_SCIPY = "pipeline/sim/scipy_backend.py"
+_on(_SCIPY, "atol: float, method: str = \"DOP853\", samples: int = 400", "400 -> 401", PASSED)
+_on(_SCIPY, "max_wall_time: float = 300.0) -> Trajectory:", "300.0 -> 600.0", PASSED)
+_on(_SCIPY, "if time.monotonic() > deadline:", "Gt -> GtE", CLOCK)
