@@ -103,3 +103,32 @@ def test_kkt_residual_hand_cases():
     z0 = np.array([0.0, 0.5])
     assert kkt_residual(np.array([1.0, 0.0]), no_eq, *no_in, z0) == pytest.approx(0.0, abs=1e-12)
     assert kkt_residual(np.array([-1.0, 0.0]), no_eq, *no_in, z0) == pytest.approx(1.0, abs=1e-12)
+
+
+# ---- refine_arcs on a free unit mass (closed forms as in test_state_limits.py) --------------------
+def _refine(d, v, a, modes, durations):
+    from pipeline.optimal.arcs import refine_arcs
+    from pipeline.optimal.direct import DirectOCP
+    from pipeline.robots import build_robot
+
+    robot = build_robot("mass_spring_damper", {"m": 1.0})
+    x0, xf = np.zeros(2), np.array([d, 0.0])
+    guess = ArcStructure(np.array(modes), np.array(durations, float), True)
+    return refine_arcs(robot, x0, xf, [a], np.array([v]), None, guess, steps=64, tol=1e-13, max_step=2.5e-3,
+                       x_scale=DirectOCP.state_scale(x0, xf, sum(durations)))
+
+
+@pytest.mark.parametrize("d, v, a", [(3.0, 1.0, 1.0), (2.5, 0.8, 2.0)])
+def test_refine_accelerate_cruise_brake_from_a_rough_guess(d, v, a):
+    # closed form: v/a at +max, (d - v^2/a)/v on the velocity limit, v/a at -max
+    rf = _refine(d, v, a, [[1], [2], [-1]], [0.8, 1.5, 1.3])
+    assert rf.success and rf.square and rf.dropped == []
+    np.testing.assert_allclose(rf.structure.durations, [v / a, d / v - v / a, v / a], rtol=1e-12, atol=1e-13)
+    assert rf.T == pytest.approx(d / v + v / a, rel=1e-12)
+    assert rf.residual < 1e-12 and rf.kkt_residual < 1e-12 and rf.iterations >= 0
+
+
+def test_refine_reports_a_wrong_structure_as_failed():
+    # +max then the velocity limit and nothing to brake with: the goal at rest cannot be met
+    rf = _refine(3.0, 1.0, 1.0, [[1], [2]], [1.0, 2.0])
+    assert not rf.success and rf.residual > 1e-6
