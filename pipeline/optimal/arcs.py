@@ -418,10 +418,15 @@ def _solve_phases(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, t
     fe, fi, lo, hi, T0 = _phase_problem(robot, x0, xf, limits, vel, pos, guess, steps, max_step, xs)
     deadline = time.monotonic() + max_wall_time
 
+    last: dict = {}  # SLSQP asks for a constraint and its Jacobian at the same z: one RK6 pass for both
+
     def ev(fn, z, k):
         if time.monotonic() > deadline:
             raise TimeoutError
-        out = fn(np.maximum(z, 0.0))
+        key = np.asarray(z, float).tobytes()
+        if key not in last.setdefault(fn, {}):
+            last[fn] = {key: fn(np.maximum(z, 0.0))}
+        out = last[fn][key]
         return np.array(out[k]).reshape(-1) if k == 0 else np.array(out[k])
 
     cons = [{"type": "eq", "fun": lambda z: ev(fe, z, 0), "jac": lambda z: ev(fe, z, 1)}]
