@@ -80,6 +80,26 @@ _on(_QP, "if len(act) and max((g[act] * self._sA).tolist()) > 1e-9 * max(1.0, ma
     "equivalent in result: the tolerance on a multiplier's sign; the multipliers of the tests' active sets are "
     "far from 0, and a wrongly rejected set is found again by OSQP's exact polish")
 
+# the velocity rows: the same guess-then-exact-solve scheme as the torque box
+_on(_QP, "for rel in (1e-7, 1e-5):  # rows OSQP's x reaches", ("1e-07 -> 2e-07", "1e-05 -> 2e-05"), _GUESS)
+_on(_QP, "side = ((Ax >= u - np.maximum(1.0, np.abs(u)) * rel).astype(float)", ("GtE -> Gt", "1.0 -> 2.0"), _GUESS)
+_on(_QP, "- (Ax <= l + np.maximum(1.0, np.abs(l)) * rel))", ("LtE -> Lt", "1.0 -> 2.0"), _GUESS)
+_on(_QP, "AS, bS = A[S], np.where(side[S] > 0, u[S], l[S])", "Gt -> GtE",
+    "equivalent: side is +1 or -1 on the active rows S, never 0")
+_on(_QP, "if np.any(lam * side[S] < -1e-9 * max(1.0, float(np.abs(lam).max()))):",
+    ("Lt -> LtE", "Mult -> Div", "1e-09 -> 2e-09", "1.0 -> 2.0"),
+    "equivalent in result: the tolerance on a multiplier's sign; the multipliers of the tests' active sets are "
+    "far from 0, and a wrongly rejected set leaves OSQP's clipped iterate, equal to tolerance")
+_on(_QP, "if np.any(Ax > u + 1e-10 * np.maximum(1.0, np.abs(u))) or np.any(Ax < l - 1e-10",
+    ("Gt -> GtE", "Lt -> LtE", "Mult -> Div", "1e-10 -> 2e-10", "1.0 -> 2.0"),
+    "equivalent in result: the feasibility tolerance of an exact active-set solution; a correct set meets its "
+    "rows to rounding (~1e-15 |u|), inside any of these tolerances")
+_on(_QP, "    n_aux = 0", "0 -> 1",
+    "equivalent: the class default is read only on the digital path (no reference model), where the sampler "
+    "keeps the state and the law returns no derivative for it")
+_on(_QP, "n, p = self.n, self._params[piece if len(self._params) > 1 else 0]", "Gt -> GtE",
+    "equivalent: a reference has one parameter row per piece, so with one row the piece is always 0")
+
 # ---- optimal ------------------------------------------------------------------------------------
 _ARCS = "pipeline/optimal/arcs.py"
 REASONS[(_ARCS, "@dataclass(frozen=True)", "True -> False")] = FROZEN

@@ -111,3 +111,11 @@ def test_a_chain_plant_compiles_its_own_loop(setup):
     run = run_law(chain, model, plan, law="open_loop", x0=X0, sim=_sim(), label="chain")
     assert plan.loops == {}
     np.testing.assert_allclose([run.q[-1, 0], run.qd[-1, 0]], _final_exact(2.0), rtol=1e-9, atol=1e-10)
+
+
+def test_plan_is_immutable(setup):
+    import dataclasses
+
+    _, plan = setup
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        plan.verdict = "changed"  # type: ignore[misc]
