@@ -196,6 +196,8 @@ def _scope(node: ast.AST, par: dict[int, ast.AST], qualnames: Counter) -> list[s
 def _rebind(node: ast.AST, stmt: ast.AST, tree: ast.Module, par: dict[int, ast.AST], quals: Counter) -> dict | None:
     parent = par.get(id(stmt))
     if parent is tree and isinstance(stmt, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+        if _import_time_uses(tree, _assigned(stmt)):
+            return None  # a default value or class body captured the old value: re-import
         return {"kind": "assign", "stmt": tree.body.index(stmt)}  # type: ignore[arg-type]
     if isinstance(stmt, _FUNC):
         defaults = stmt.args.defaults + [d for d in stmt.args.kw_defaults if d is not None]
@@ -209,6 +211,31 @@ def _rebind(node: ast.AST, stmt: ast.AST, tree: ast.Module, par: dict[int, ast.A
                 if quals[".".join(path)] == 1:
                     return {"kind": "defaults", "path": path}
     return None
+
+
+def _assigned(stmt: ast.AST) -> set[str]:
+    targets = stmt.targets if isinstance(stmt, ast.Assign) else [stmt.target]  # type: ignore[attr-defined]
+    return {n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)}
+
+
+def _import_time_uses(tree: ast.Module, names: set[str]) -> bool:
+    """Does code that runs once at import (a default value, a decorator, a class body or base)
+    read one of ``names``? Then re-executing the assignment would not reach it."""
+    def reads(nodes) -> bool:
+        return any(isinstance(n, ast.Name) and n.id in names for x in nodes for n in ast.walk(x))
+
+    def scan(body) -> bool:
+        for s in body:
+            if isinstance(s, _FUNC):
+                if reads(s.args.defaults + [d for d in s.args.kw_defaults if d is not None] + s.decorator_list):
+                    return True
+            elif isinstance(s, ast.ClassDef):
+                if reads(s.bases + s.decorator_list) or scan(s.body):
+                    return True
+            elif body is not tree.body and reads([s]):  # a class-level statement
+                return True
+        return False
+    return scan(tree.body)
 
 
 def _qualnames(tree: ast.Module) -> Counter:
