@@ -7,6 +7,7 @@ that asks and only looked up by the others; so every lru_cache of the package an
 replaced by one that records who computed and who used each entry, and a line run while an
 entry was computed counts as covered by every test that used it. The pipeline's own forking is
 switched off (``os.fork`` removed) so that no covered line runs in a child coverage cannot see.
+The package's plain-dict caches (``_DICT_CACHES``) are emptied before every test for the same reason.
 
 ``MUTATION_MODE=mutate``: collect the tests once (the unmutated package imported), then for each
 planned mutant fork a child that swaps the mutated function's code object in (or re-executes a
@@ -102,8 +103,19 @@ if MODE == "coverage":
         del os.fork                     # pipeline.util.parallel then computes everything in process
     _cov.start()
 
+    # the package's caches that are plain dicts, not lru_cache (per model class or robot): emptied
+    # before every test, so that each test that needs an entry runs (and is credited with) its lines
+    _DICT_CACHES = (("pipeline.robots.robot", "_PARAMETRIC"), ("pipeline.optimal.arcs", "_MIXED"))
+
+    def _clear_dict_caches() -> None:
+        import importlib
+
+        for mod, name in _DICT_CACHES:
+            getattr(importlib.import_module(mod), name).clear()
+
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(item, nextitem):
+        _clear_dict_caches()
         t0 = time.perf_counter()
         _enter(item.nodeid)
         try:
