@@ -153,6 +153,20 @@ _on(_CHAIN, "zero = ca.DM.zeros(n, 1)", "1 -> 2",
     "equivalent: the transcription reads qd[k] and qdd[k] element-wise, so zeros of shape (n, 2) act as (n, 1)")
 _on(_CHAIN, "@dataclass(frozen=True)", "True -> False", FROZEN)
 
+_on(_CHAIN, "        v = np.zeros(0)", "0 -> 1", "equivalent: any placeholder that is not 3 numbers gives the same fault")
+_on(_CHAIN, "a = _vec3(value, where, faults, default=(0, 0, 1))", "1 -> 2",
+    "equivalent where it survives (the last entry): the axis is normalised, and (0, 0, 2) is z")
+_on(_CHAIN, "if not np.all(np.isfinite(a)) or np.max(np.abs(a), initial=0) > MAX_INERTIA:", "0 -> 1",
+    "equivalent: `initial` matters only for an empty array, whose maximum 0 or 1 is within the bound either way "
+    "(and an empty inertia is refused by its shape next)")
+_on(_CHAIN, "elif np.min(w) < 0:  # rounding of a singular inertia", ("Lt -> LtE", "0 -> 1"),
+    "equivalent in result: the clip recomposes V diag(max(w, 0)) V^T, which is I to rounding (1e-16) when no "
+    "eigenvalue is negative")
+_on(_CHAIN, "if np.allclose(axis, a, atol=0, rtol=0):", "0 -> 1",
+    "equivalent where it survives (rtol): with atol = 0 the zero entries of e_k must match exactly, so a "
+    "normalised axis still matches only +e_k (-e_k is 2 away, beyond rtol = 1)")
+_on(_PIN, "if Ic < -1e-12:", "Lt -> LtE", TIE)
+
 _ROBOT = "pipeline/robots/robot.py"
 _on(_ROBOT, "return np.array(self.fn.ee(q)).reshape(-1)", "1 -> 2", NEG_RESHAPE)
 _on(_ROBOT, 'out["ee"] = "end of the last link, "', "3 -> 4",
