@@ -137,3 +137,33 @@ def test_a_peak_at_the_bound_is_not_refined(tracking):
     others = np.arange(len(thetas)) != top
     # a stack of two instead of three shares other steps: equal within the tolerances (module doc)
     np.testing.assert_allclose(peaks[others], free[others], rtol=1e-9)
+
+
+def _pid_cubic_reference_solution(m_s, t_end, kP, kD, kI, M_model=2.0, T=1.0, y0=(0.2, 0.0, 0.0)):
+    """The PID loop (15.91) on the mass m_s tracking the cubic q_d = 3 s^2 - 2 s^3 (s = t / T) with
+    the model's feedforward M_model q_d'', written out by hand and integrated by scipy's DOP853."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(t, y):
+        s = t / T
+        qd_, vd, ad = 3 * s**2 - 2 * s**3, (6 * s - 6 * s**2) / T, (6 - 12 * s) / T**2
+        q, v, xi = y
+        Q = -kD * (v - vd) - kP * (q - qd_) + M_model * ad - kI * xi
+        return [v, Q / m_s, q - qd_]
+    return solve_ivp(rhs, (0.0, t_end), y0, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+
+
+def test_time_dependent_reference_with_an_integral_state_against_a_hand_ode(setup):
+    # the cubic reference reads t explicitly, and breaks at 0.4 make the pieces start later than 0:
+    # the stacked right-hand side must map tau to a + h tau; the PID state makes ny (3) differ from
+    # the parameter count (0 + 3)
+    model = setup[0]
+    ref = cb.reference_from_cubic(model, [0.0], [1.0], 1.0)
+    cl = cb.closed_loop(model, model, ref, "pid", kP=[40.0], kD=[6.0], kI=[20.0])
+    assert cl.n_int == 1 and cl.rhs.size1_in(1) == 3
+    thetas = np.array([model.with_params(m=m).theta() for m in MASSES])
+    run = batch.integrate_batch(cl, [0.2, 0.0, 0.0], [0.0, 0.4, 1.0], ref.params, thetas, rtol=1e-12, atol=1e-12,
+                                samples=SAMPLES)
+    for s, m in enumerate(MASSES):
+        np.testing.assert_allclose(run.Y[s, :, -1], _pid_cubic_reference_solution(m, 1.0, 40.0, 6.0, 20.0),
+                                   rtol=1e-9, atol=1e-10)

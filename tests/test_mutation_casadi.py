@@ -163,16 +163,20 @@ def test_one_parameter_row_serves_every_piece(mass):
 
 
 def test_jit_path_gives_the_same_numbers(mass, monkeypatch):
-    # set_jit's promise: the compiled right-hand side performs the same operations (bit-equal)
+    # set_jit's promise: the compiled right-hand side performs the same operations (bit-equal);
+    # a cubic reference (explicit t) split at 0.3 checks the compiled time map a + h tau too,
+    # against the PD loop written out by hand (scipy DOP853)
+    from scipy.integrate import solve_ivp
+
     if shutil.which("gcc") is None and shutil.which("cc") is None:
         pytest.skip("no C compiler on this machine: the JIT path falls back to the interpreted one")
     registered = []
     monkeypatch.setattr(cb, "_JIT_DIR", [])
     monkeypatch.setattr("atexit.register", lambda *a: registered.append(a))
     breaks = np.array([0.0, 0.3, 0.8])
-    ref = cb.reference_from_schedule(mass, TorqueSchedule(breaks, np.array([[1.0], [-2.0]])), [0.1, -0.3])
+    ref = cb.reference_from_cubic(mass, [0.0], [1.0], 0.8)
     cl = cb.closed_loop(mass, mass, ref, "pd", kP=[30.0], kD=[5.0])
-    run = lambda: cb.integrate(cl, [0.2, 0.0, 0.1, -0.3], breaks, ref.params, rtol=1e-10, atol=1e-10,  # noqa: E731
+    run = lambda: cb.integrate(cl, [0.2, 0.0], breaks, ref.params, rtol=1e-11, atol=1e-11,  # noqa: E731
                                samples=10, theta=mass.theta())
     old = cb.set_jit(False)
     try:
@@ -184,3 +188,10 @@ def test_jit_path_gives_the_same_numbers(mass, monkeypatch):
     np.testing.assert_array_equal(jitted.q, plain.q)
     np.testing.assert_array_equal(jitted.qd, plain.qd)
     assert registered == [(shutil.rmtree, cb._JIT_DIR[0], True)]   # the folder goes at exit, errors ignored
+
+    def pd(t, y):
+        s = t / 0.8
+        qd_, vd = 3 * s**2 - 2 * s**3, (6 * s - 6 * s**2) / 0.8
+        return [y[1], (-5.0 * (y[1] - vd) - 30.0 * (y[0] - qd_)) / M]
+    ref_end = solve_ivp(pd, (0.0, 0.8), [0.2, 0.0], method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+    np.testing.assert_allclose([jitted.q[-1, 0], jitted.qd[-1, 0]], ref_end, rtol=1e-8, atol=1e-9)
