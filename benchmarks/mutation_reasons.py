@@ -253,3 +253,6 @@ _SCIPY = "pipeline/sim/scipy_backend.py"
 _on(_SCIPY, "atol: float, method: str = \"DOP853\", samples: int = 400", "400 -> 401", PASSED)
 _on(_SCIPY, "max_wall_time: float = 300.0) -> Trajectory:", "300.0 -> 600.0", PASSED)
 _on(_SCIPY, "if time.monotonic() > deadline:", "Gt -> GtE", CLOCK)
+_on(_SCIPY, 'na = int(getattr(controller, "n_aux", 0))', "0 -> 1",
+    "equivalent in the package: every controller declares n_aux (OpenLoop, TrackingController, QPController, "
+    "SampledController), so the default is never read")

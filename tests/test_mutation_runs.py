@@ -119,3 +119,51 @@ def test_plan_is_immutable(setup):
     _, plan = setup
     with pytest.raises(dataclasses.FrozenInstanceError):
         plan.verdict = "changed"  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("sampled, path", [("fixed", "simulate_sampled"), ("adaptive", "simulate")])
+def test_digital_runs_take_the_path_the_setting_names(setup, monkeypatch, sampled, path):
+    import pipeline.sim.runs as runs
+
+    model, plan = setup
+    called = []
+    for name in ("simulate_sampled", "simulate"):
+        real = getattr(runs, name)
+        monkeypatch.setattr(runs, name, lambda *a, _real=real, _name=name, **k: called.append(_name) or _real(*a, **k))
+    run_law(model, model, plan, law="pd", x0=X0, sim=_sim(sampled=sampled), label="d", gains=([50.0], [5.0], None),
+            digital={"rate": 20.0})
+    assert called == [path]
+
+
+@pytest.mark.parametrize("digital, horizon", [(None, 0.005), ({"rate": 50.0}, 0.02)])
+def test_qp_velocity_horizon_defaults_to_the_sample_period_or_5_ms(setup, digital, horizon):
+    model, plan = setup
+    info: dict = {}
+    run_law(model, model, plan, law="qp", x0=X0, sim=_sim(), label="qp", gains=([50.0], [5.0], None), limits=[10.0],
+            velocity_limits=[5.0], digital=digital, info=info)
+    assert info["qp"]["velocity_horizon_s"] == pytest.approx(horizon, rel=1e-15)
+
+
+def test_a_zero_length_piece_is_skipped_by_every_integrator(setup):
+    # two switches at one instant leave a piece of length 0: it adds no samples and changes nothing
+    from pipeline.sim import batch
+    from pipeline.sim.scipy_backend import OpenLoop, simulate
+
+    model, _ = setup
+    dup, plain = np.array([0.0, 0.4, 0.4, 1.0]), np.array([0.0, 0.4, 1.0])
+    vals_dup, vals = np.array([[1.0], [7.0], [-3.0]]), np.array([[1.0], [-3.0]])
+    out = {}
+    for key, br, vals_ in (("dup", dup, vals_dup), ("plain", plain, vals)):
+        sched = TorqueSchedule(br, vals_)
+        ref = cb.reference_from_schedule(model, sched, X0)
+        cl = cb.closed_loop(model, model, ref, "open_loop")
+        tr, _ = cb.integrate(cl, X0 * 2, br, ref.params, rtol=1e-12, atol=1e-12, samples=40, theta=model.theta())
+        sp = simulate(model, X0, br, OpenLoop(sched), rtol=1e-12, atol=1e-12, samples=40)
+        bt = batch.integrate_batch(cl, X0 * 2, br, ref.params, np.array([model.theta()] * 2), rtol=1e-12,
+                                   atol=1e-12, samples=40)
+        out[key] = (tr, sp, bt)
+    for a, b in zip(out["dup"], out["plain"]):
+        np.testing.assert_array_equal(a.t, b.t)
+    np.testing.assert_allclose(out["dup"][0].q[-1], _final_exact(2.0)[:1], rtol=1e-10)
+    np.testing.assert_allclose(out["dup"][1].q[-1], _final_exact(2.0)[:1], rtol=1e-10)
+    np.testing.assert_allclose(out["dup"][2].Y[0, 0, -1], _final_exact(2.0)[0], rtol=1e-10)
