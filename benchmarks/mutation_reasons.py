@@ -221,6 +221,9 @@ _WHOLE = "equivalent: this array holds exactly [q; qd] (2n entries), so the slic
 _on(_DIG, "q, qd = y[:n].copy(), y[n:2 * n].copy()", "2 -> 3", _WHOLE)
 _on(_DIG, "qs, qds = Y[:, :n], Y[:, n:2 * n]", "2 -> 3", _WHOLE)
 _on(_DIG, "q, qd = yk[:n], yk[n:2 * n]", "2 -> 3", _WHOLE)
+_on(_DIG, "ts = ts[ts < T - tol]", ("Lt -> LtE", "Sub -> Add"),
+    "equivalent: a sample within tol of the end is snapped to T, which starts no piece, so keeping it changes "
+    "neither the breaks nor the flags")
 _on(_DIG, "if self.noise_std > 0:", "Gt -> GtE",
     "equivalent: with noise_std = 0 the draws add exact zeros, and the generator is used for nothing else")
 _on(_DIG, "if C.A[i, j] != 0:", "0 -> 1", "equivalent: no DOP853 coefficient equals 1, and a zero term adds nothing")

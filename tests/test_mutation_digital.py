@@ -9,6 +9,7 @@ import pytest
 
 from pipeline.robots import build_robot
 from pipeline.sim.digital import SampledController, dop853_step, sample_breaks, simulate_sampled
+from pipeline.sim.trajectory import sample_times
 
 EXACT = dict(rtol=0, atol=1e-15)  # instants on a 1/rate grid: rounding only
 
@@ -135,5 +136,17 @@ def test_fast_path_takes_ceil_length_over_h_max_equal_steps(pendulum, h_max):
     for _ in range(m):
         ya = np.array(step(ya, ctrl.held[k], (t - a) / m)).ravel()
     q, qd, _ = traj.dense(t, k)
-    np.testing.assert_allclose(np.concatenate([q, qd]), ya, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(np.concatenate([q, qd]), ya)
+    # every output sample inside an interval: the rule on its distance from the interval's start
+    # (samples at an interval's ends are the stored states)
+    row = 0
+    for k, (a, tt) in enumerate(zip(breaks[:-1], sample_times(breaks, 20))):
+        q0, qd0, _ = traj.dense(a, k)
+        for j, tj in enumerate(tt[1:-1], start=1):
+            yj = np.concatenate([q0, qd0])
+            m = int(np.ceil((tj - a) / h_max - 1e-9))
+            for _ in range(m):
+                yj = np.array(step(yj, ctrl.held[k], (tj - a) / m)).ravel()
+            np.testing.assert_array_equal(np.concatenate([traj.q[row + j], traj.qd[row + j]]), yj)
+        row += len(tt)
 

@@ -41,6 +41,7 @@ def test_piece_lookup_and_schedule_sides():
     s = TorqueSchedule(np.array([0.0, 1.0, 2.0]), np.array([[1.0, 2.0], [3.0, 4.0]]))
     assert s(0.5).tolist() == [1.0, 2.0] and s(1.0).tolist() == [3.0, 4.0] and s(7.0).tolist() == [3.0, 4.0]
     assert s(1.0, 0).tolist() == [1.0, 2.0]      # the left side of the break, when asked
+    assert s.T == 2.0
 
 
 def test_records_are_immutable():
