@@ -132,3 +132,102 @@ def test_refine_reports_a_wrong_structure_as_failed():
     # +max then the velocity limit and nothing to brake with: the goal at rest cannot be met
     rf = _refine(3.0, 1.0, 1.0, [[1], [2]], [1.0, 2.0])
     assert not rf.success and rf.residual > 1e-6
+
+
+# ---- the remaining branches of _joint_events, by hand (h = 0.1 s) ---------------------------------
+def test_from_rest_onto_a_velocity_limit_and_off_it_to_rest():
+    # 0 0 v v v v - -: from rest, accelerate (first = +max) until the arc at 0.2 s; onto -max on a node
+    first, ev, pr = _joint_events(np.array([0.3, 0.3, 0.1, 0.1, 0.1, 0.1, -1, -1]),
+                                  np.array([0, 0, 2, 2, 2, 2, -1, -1]), 0.1, 0.8, 1e-3, 2, "j")
+    assert (first, pr) == (1, [])
+    assert ev == [(pytest.approx(0.2, abs=1e-15), 2), (pytest.approx(0.6, abs=1e-15), -1)]
+    # the same towards the lower limit: first = -max
+    first, ev, _ = _joint_events(np.zeros(4), np.array([0, 0, -2, -2]), 0.1, 0.4, 1e-3, 2, "j")
+    assert first == -1 and ev == [(pytest.approx(0.2, abs=1e-15), -2)]
+    # + v v v 0 0: off the upper velocity limit to rest at the end: brake (-max) from 0.4 s
+    first, ev, pr = _joint_events(np.array([1, 0.1, 0.1, 0.1, 0.0, 0.0]), np.array([1, 2, 2, 2, 0, 0]),
+                                  0.1, 0.6, 1e-3, 2, "j")
+    assert (first, pr) == (1, [])
+    assert ev == [(pytest.approx(0.1, abs=1e-15), 2), (pytest.approx(0.4, abs=1e-15), -1)]
+    _, ev, _ = _joint_events(np.zeros(4), np.array([-2, -2, 0, 0]), 0.1, 0.4, 1e-3, 2, "j")
+    assert ev == [(pytest.approx(0.2, abs=1e-15), 1)]
+
+
+def test_position_arcs_from_and_to_rest():
+    # 0 0 p p: towards the upper limit from rest (first +max), brake at the middle, on the limit at 0.2
+    first, ev, _ = _joint_events(np.zeros(4), np.array([0, 0, 3, 3]), 0.1, 0.4, 1e-3, 2, "j")
+    assert first == 1 and ev == [(pytest.approx(0.1, abs=1e-15), -1), (pytest.approx(0.2, abs=1e-15), 3)]
+    # P P 0 0: off the lower limit to rest at the end: away (+max) at 0.2, brake at 0.3
+    first, ev, _ = _joint_events(np.zeros(4), np.array([-3, -3, 0, 0]), 0.1, 0.4, 1e-3, 2, "j")
+    assert first == -3 and ev == [(pytest.approx(0.2, abs=1e-15), 1), (pytest.approx(0.3, abs=1e-15), -1)]
+
+
+def test_a_long_transition_is_one_switch_only_when_short_and_monotone():
+    # N = 12, 3 interior intervals (L = N // 4, longer than max_transition = 2) between + and -
+    cls = np.array([1] * 4 + [0] * 3 + [-1] * 5)
+    mono = np.array([1] * 4 + [0.5, 0.5, -0.5] + [-1] * 5, float)       # monotone, with a flat step
+    first, ev, pr = _joint_events(mono, cls, 0.1, 1.2, 1e-3, 2, "j")
+    # one switch where the torque integral matches: 0.4 + (mean + 1) / 2 * 0.3, mean = 1/6
+    assert pr == [] and ev == [(pytest.approx(0.4 + (1 / 6 + 1) / 2 * 0.3, abs=1e-15), -1)]
+    wavy = np.array([1] * 4 + [0.5, -0.5, 0.5] + [-1] * 5, float)       # not monotone: an interior arc
+    _, ev, pr = _joint_events(wavy, cls, 0.1, 1.2, 1e-3, 2, "j")
+    assert ev == [] and pr == ["j: interior arc over 3 intervals (t = 0.4 ... 0.7 s)"]
+    # L = N // 4 + 1 is too long even when monotone
+    cls4 = np.array([1] * 4 + [0] * 4 + [-1] * 4)
+    _, ev, pr = _joint_events(np.array([1] * 4 + [0.6, 0.2, -0.2, -0.6] + [-1] * 4, float), cls4, 0.1, 1.2,
+                              1e-3, 2, "j")
+    assert len(pr) == 1 and ev == []
+    # a non-monotone run of exactly max_transition intervals is still one switch
+    cls2 = np.array([1] * 4 + [0] * 2 + [-1] * 4)
+    _, ev, pr = _joint_events(np.array([1] * 4 + [-0.5, 0.5] + [-1] * 4, float), cls2, 0.1, 1.0, 1e-3, 2, "j")
+    assert pr == [] and ev == [(pytest.approx(0.4 + (0.0 + 1) / 2 * 0.2, abs=1e-15), -1)]
+    # between two bangs of the same sign it is a pulse, not a switch
+    cls_same = np.array([1] * 4 + [0] * 3 + [1] * 5)
+    _, ev, pr = _joint_events(np.array([1] * 4 + [0.5, 0.5, 0.5] + [1] * 5, float), cls_same, 0.1, 1.2, 1e-3, 2, "j")
+    assert pr == ["j: interior arc over 3 intervals (t = 0.4 ... 0.7 s)"]
+
+
+def test_state_flags_within_their_tolerance():
+    from pipeline.optimal.arcs import _flags
+
+    # q within tol * span of a finite limit is on it; with one limit infinite the span is 1 (absolute)
+    tol = 1e-4
+    q = np.array([[2.0 - 0.5e-4 * 4, -1.0 + 0.5e-4], [2.0 - 2e-4 * 4, -1.0 + 1.5e-4], [0.0, 0.0]])
+    X = np.c_[q, np.zeros_like(q)]
+    fv, fp = _flags(_direct(X, np.zeros((3, 2)), 1.0), None, [[-2.0, 2.0], [-1.0, np.inf]], tol)
+    assert fp[:, 0].tolist() == [1, 0, 0] and fp[:, 1].tolist() == [-1, 0, 0]
+    assert not fv.any()
+    qd = np.array([[3.0 * (1 - 0.5e-4)], [-3.0 * (1 - 0.5e-4)], [3.0 * (1 - 1.5e-4)]])
+    fv, fp = _flags(_direct(np.c_[np.zeros(3), qd], np.zeros((3, 1)), 1.0), [3.0], None, tol)
+    assert fv[:, 0].tolist() == [1, -1, 0] and not fp.any()
+
+
+def test_detect_arcs_codes_position_arcs_3_and_leaves_unresolved_joints_interior():
+    # joint 1: rest -> upper position limit (q = 1 at nodes 4..8) ; joint 2: never at a limit
+    q1 = [0, 0.1, 0.4, 0.8, 1, 1, 1, 1, 1]
+    X = np.c_[q1, np.zeros(9), np.zeros(9), np.zeros(9)]
+    U = np.c_[[1, 1, -1, -1, 0, 0, 0, 0], [0.1] * 8]
+    s = detect_arcs(_direct(X, U, 0.8), [1.0, 1.0], None, [[-1.0, 1.0], [-5.0, 5.0]], sat_tol=1e-3,
+                    max_transition=2)
+    assert 3 in s.modes[:, 0].tolist() and not s.refinable
+    assert s.modes[0, 1] == 0 and set(s.modes[:, 1].tolist()) == {0}
+
+
+def test_newton_by_hand():
+    import time
+
+    import casadi as ca
+
+    from pipeline.optimal.arcs import _newton
+
+    z = ca.MX.sym("z", 2)
+    g = ca.vertcat(z[0] ** 2 - 2, z[1] - 0.5)
+    fe = ca.Function("fe", [z], [g, ca.jacobian(g, z)])
+    far = time.monotonic() + 60
+    np.testing.assert_allclose(_newton(fe, [1.0, 1.0], far), [np.sqrt(2), 0.5], rtol=0, atol=1e-15)
+    # the only root with positive durations... here there is none: z0 = -sqrt(2) is refused
+    g2 = ca.vertcat(z[0] + 1, z[1] - 0.5)
+    assert _newton(ca.Function("fe", [z], [g2, ca.jacobian(g2, z)]), [1.0, 1.0], far) is None
+    # not square (one condition, two durations): no Newton, SLSQP decides
+    g3 = z[0] + z[1] - 1
+    assert _newton(ca.Function("fe", [z], [g3, ca.jacobian(g3, z)]), [0.4, 0.4], far) is None
