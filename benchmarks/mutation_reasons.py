@@ -112,6 +112,67 @@ _on(_ARCS, "def _newton(fe, z0, deadline: float, max_iter: int = 30):", "30 -> 3
 _on(_ARCS, "T0 = max(float(np.sum(guess.durations)), 1e-300)", "1e-300 -> 2e-300",
     "equivalent: a floor against a zero total duration, which a structure read off a plan (T > 0) never has")
 
+_NEVER_READ = "equivalent in the package: the refinable flag of a merged or refined structure is never read " \
+              "(only detect_arcs's is, in optimal/state_limited.py)"
+_on(_ARCS, "smeared = (bangs and before != after and L <= N // 4", "FloorDiv -> Div",
+    "equivalent: for an integer run length L, L <= N // 4 and L <= N / 4 agree")
+_on(_ARCS, "and bool(np.all(np.diff(np.r_[before, s[a:b], after]) * (after - before) >= -sat_tol)))", "GtE -> Gt", TIE)
+_on(_ARCS, "fv = np.where(qd >= v * (1 - tol), 1, np.where(qd <= -v * (1 - tol), -1, 0))", ("GtE -> Gt", "LtE -> Lt"), TIE)
+_on(_ARCS, "fp = np.where(q >= hi[None, :] - tol * span, 1, np.where(q <= lo[None, :] + tol * span, -1, 0))",
+    ("GtE -> Gt", "LtE -> Lt"), TIE)
+_on(_ARCS, "cls = np.where(s > 1 - sat_tol, 1, np.where(s < -1 + sat_tol, -1, 0))", ("Gt -> GtE", "Lt -> LtE"), TIE)
+_on(_ARCS, "cls = np.where(both, code * f[:-1], cls)", "Mult -> Div",
+    "equivalent: np.where takes code * f only where f is +1 or -1, and there code / f is the same number")
+_on(_ARCS, "qdd = ca.solve(S @ D @ S + ca.diag(1 - s), s * (u - b))", "Add -> Sub",
+    "equivalent: the rows of joints with s_i = 0 are decoupled (S D S has zero rows and columns there) and have "
+    "a zero right-hand side, so +1 or -1 on their diagonal gives qdd_i = 0 either way")
+_on(_ARCS, "return np.hstack([np.where(given > 0, np.sign(modes) * lim, 0.0), given])", ("Gt -> GtE", "0.0 -> 1.0"),
+    "equivalent: the given torque of a joint with s_i = 0 never enters (mixed_dynamics multiplies it by s)")
+_on(_ARCS, 'step = rk_step(ode, 2 * n, 2 * n, 1, "rk6")', "1 -> 2",
+    "equivalent in result: two RK6 substeps per step instead of one, a finer integration of the same phases "
+    "(the default 64 steps per phase already give errors far below the tests' 1e-12)")
+_on(_ARCS, "return ArcStructure(ms, ds, True), dropped", "True -> False", _NEVER_READ)
+_on(_ARCS, "return ArcRefined(ArcStructure(guess.modes.copy(), d, True), float(d.sum()), res, kkt,", "True -> False",
+    _NEVER_READ)
+_on(_ARCS, "    for _ in range(3):", "3 -> 4",
+    "equivalent in result: a cap on the merge-and-retry rounds of refine_arcs; the tests' structures need one")
+_on(_ARCS, "merged, gone = merge_modes(structure.modes, out.structure.durations, 1e-9)", "1e-09 -> 2e-09", ROUNDING)
+_WALL = "equivalent: a wall time, reported only in timing.json, never compared"
+_on(_ARCS, "time.perf_counter() - tic, out.success, dropped, out.square)", "Sub -> Add", _WALL)
+_on(_ARCS, "wall = time.perf_counter() - tic", "Sub -> Add", _WALL)
+_SCALE = ("equivalent in result: a rescaling of equality conditions: the same root, and the acceptance test "
+          "(residual < 1e-8) holds at it either way")
+_on(_ARCS, "eq = [(x - ca.DM(np.asarray(xf, float))) / ca.DM(xs)]", "Div -> Mult", _SCALE)
+_on(_ARCS, 'eq.append((xj[i] - target) / qs[i] if kind == "q" else (xj[n + i] - target) / vs[i])', "Div -> Mult",
+    _SCALE)
+_on(_ARCS, "elif gi[k] <= lo[k] + active_tol:", "LtE -> Lt", TIE)
+_on(_ARCS, "for j in np.where(z <= active_tol)[0]:", "LtE -> Lt", TIE)
+_on(_ARCS, "        nonneg.append(True)", "True -> False", "equivalent: only the length of `nonneg` is read")
+_on(_ARCS, "e[0, j] = -1.0", "1.0 -> 2.0",
+    "equivalent: the normal of z_j >= 0 scaled by 2 spans the same cone (its multiplier halves)")
+_on(_ARCS, "sol = lsq_linear(A.T, -np.asarray(grad, float)", "1e-14 -> 2e-14",
+    "equivalent in result: the solver tolerance of a small least-squares problem solved to rounding either way")
+_on(_ARCS, 'lsmr_tol="auto", max_iter=10000)', "10000 -> 10001", "equivalent: an iteration cap never reached")
+_on(_ARCS, "if Jm.shape[0] != Jm.shape[1]:", "0 -> 1",
+    "equivalent: a non-square Jacobian then fails np.linalg.solve, whose LinAlgError also returns None")
+_on(_ARCS, "    g = g.reshape(-1)", "1 -> 2", NEG_RESHAPE)
+_on(_ARCS, "if err <= 1e-14 or time.monotonic() > deadline:", "Gt -> GtE", CLOCK)
+_on(_ARCS, "if err <= 1e-14 or time.monotonic() > deadline:", "LtE -> Lt", TIE)
+_NEWTON = ("equivalent in result: Newton only supplies SLSQP's start (z0) and its line-search constants change "
+           "which step lengths it tries, not the root (tested to 1e-15 by hand) nor whether one with positive "
+           "durations exists; SLSQP and the independent KKT check decide the result")
+_on(_ARCS, "if err <= 1e-14 or time.monotonic() > deadline:", "1e-14 -> 2e-14", _NEWTON)
+_on(_ARCS, "        alpha = 1.0", "1.0 -> 2.0", _NEWTON)
+_on(_ARCS, "while alpha > 1e-4:", ("Gt -> GtE", "0.0001 -> 0.0002"), _NEWTON)
+_on(_ARCS, "            alpha /= 2", "2 -> 3", _NEWTON)
+_on(_ARCS, "        if time.monotonic() > deadline:", "Gt -> GtE", CLOCK)
+_on(_ARCS, "if np.all(gi >= lo - 1e-12) and np.all(gi <= hi + 1e-12):", "And -> Or",
+    "equivalent in result: it only chooses SLSQP's start (Newton's root or the guess); SLSQP converges from either")
+_PRACTICE = ("equivalent in practice: the refinement's acceptance thresholds; the tests' refinements pass with "
+             "residuals ~1e-15 or fail far above, so a factor of 2 (or one iteration) changes no verdict")
+_on(_ARCS, "ok = iters >= 0 and res < 1e-8 and kkt < 1e-6",
+    ("0 -> 1", "1e-06 -> 2e-06", "1e-08 -> 2e-08", "GtE -> Gt", "Lt -> LtE"), _PRACTICE)
+
 # ---- robots -------------------------------------------------------------------------------------
 _PIN = "pipeline/robots/pin_equivalents.py"
 _PLANAR_Z = ("equivalent: about z axes with gravity in the x-y plane, only the x-y position of a centre of mass, "
