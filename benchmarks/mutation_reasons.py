@@ -173,6 +173,26 @@ _PRACTICE = ("equivalent in practice: the refinement's acceptance thresholds; th
 _on(_ARCS, "ok = iters >= 0 and res < 1e-8 and kkt < 1e-6",
     ("0 -> 1", "1e-06 -> 2e-06", "1e-08 -> 2e-08", "GtE -> Gt", "Lt -> LtE"), _PRACTICE)
 
+for _frag in ("z, g, Jm = trial, gt.reshape(-1), Jt", "return np.array(out[k]).reshape(-1) if k == 0 else",
+              "gi = np.array(fi(z_newton)[0]).reshape(-1)", "ge, gi = ge.reshape(-1), gi.reshape(-1)"):
+    _on(_ARCS, _frag, "1 -> 2", NEG_RESHAPE)
+_on(_ARCS, "return z if err <= 1e-12 else None", ("LtE -> Lt", "1e-12 -> 2e-12"), _NEWTON)
+_on(_ARCS, "return z if float(np.max(np.abs(g))) <= 1e-12 else None", ("LtE -> Lt", "1e-12 -> 2e-12"), _NEWTON)
+_on(_ARCS, "if np.all(trial > 0):", "Gt -> GtE", _NEWTON)
+_on(_ARCS, "if float(np.max(np.abs(gt))) < err:", "Lt -> LtE", _NEWTON)
+_on(_ARCS, "if np.all(gi >= lo - 1e-12) and np.all(gi <= hi + 1e-12):",
+    ("GtE -> Gt", "LtE -> Lt", "Sub -> Add", "Add -> Sub", "1e-12 -> 2e-12"),
+    "equivalent in result: it only chooses SLSQP's start (Newton's root or the guess); SLSQP converges from either")
+_on(_ARCS, 'bounds=[(0.0, None)] * len(z0), constraints=cons, options={"ftol": max(tol, 1e-15), "maxiter": 100})',
+    ("100 -> 101", "1e-15 -> 2e-15"),
+    "equivalent in result: an iteration cap SLSQP does not reach here, and a floor below the configured "
+    "refine_tol (1e-13) that is never taken")
+_on(_ARCS, "ge, gi = ca.vertcat(*eq), ca.vertcat(*ineq) if ineq else ca.MX(0, 1)", ("0 -> 1", "1 -> 2"),
+    "equivalent in the package: refine_arcs runs only for problems with velocity or position limits, whose rows "
+    "are always there, so `ineq` is never empty")
+_on(_ARCS, 'out.append((j, "q", i, float(pos[i][1] if m > 0 else pos[i][0])))', "Gt -> GtE",
+    "equivalent: m is +-3 here, never 0")
+
 # ---- robots -------------------------------------------------------------------------------------
 _PIN = "pipeline/robots/pin_equivalents.py"
 _PLANAR_Z = ("equivalent: about z axes with gravity in the x-y plane, only the x-y position of a centre of mass, "

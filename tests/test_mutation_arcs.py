@@ -231,3 +231,38 @@ def test_newton_by_hand():
     # not square (one condition, two durations): no Newton, SLSQP decides
     g3 = z[0] + z[1] - 1
     assert _newton(ca.Function("fe", [z], [g3, ca.jacobian(g3, z)]), [0.4, 0.4], far) is None
+
+
+def test_refine_collapses_superfluous_phases_and_solves_what_is_left():
+    # +max -max +max -max from rest to rest over 0.5: the optimum is +max -max, T = 2 sqrt(d / a);
+    # the two phases that shrink to nothing are dropped and the rest solved again
+    rf = _refine(0.5, 1.0, 1.0, [[1], [-1], [1], [-1]], [0.4, 0.3, 0.3, 0.4])
+    assert rf.success and rf.dropped == [1, 2]
+    assert rf.structure.modes.tolist() == [[1], [-1]]
+    np.testing.assert_allclose(rf.structure.durations, [np.sqrt(0.5)] * 2, rtol=1e-12)
+
+
+def test_mixed_dynamics_on_a_damped_spring_mass():
+    # m x'' + c x' + k x = Q: at the given torque (s = 1) x'' = (u - c x' - k x) / m and Q = u; on a
+    # state arc (s = 0) x'' = 0 and Q = c x' + k x, the torque that holds the arc
+    from pipeline.optimal.arcs import mixed_dynamics
+    from pipeline.robots import build_robot
+
+    m, c, k = 2.0, 0.5, 3.0
+    f = mixed_dynamics(build_robot("mass_spring_damper", {"m": m, "c": c, "k": k}))
+    x, v, u = 0.4, -1.2, 1.5
+    np.testing.assert_allclose(np.array(f([x, v], [u, 1.0])).ravel(), [v, (u - c * v - k * x) / m, u], rtol=1e-14)
+    np.testing.assert_allclose(np.array(f([x, v], [u, 0.0])).ravel(), [v, 0.0, c * v + k * x], rtol=1e-14)
+
+
+def test_entry_conditions_of_state_arcs():
+    from pipeline.optimal.arcs import _entry_conditions
+
+    vel, pos = [2.0], [[-1.0, 3.0]]
+    # onto +v at phase 1 (speed = +v), then onto the upper position limit at phase 2 (q = 3, at rest)
+    assert _entry_conditions(np.array([[1], [2], [3]]), vel, pos, 1) == [(1, "qd", 0, 2.0), (2, "q", 0, 3.0),
+                                                                       (2, "qd", 0, 0.0)]
+    assert _entry_conditions(np.array([[-1], [-2], [-3]]), vel, pos, 1) == [(1, "qd", 0, -2.0), (2, "q", 0, -1.0),
+                                                                          (2, "qd", 0, 0.0)]
+    # staying on an arc (or a bang) adds nothing
+    assert _entry_conditions(np.array([[2], [2], [1]]), vel, pos, 1) == []
