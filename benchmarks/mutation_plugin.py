@@ -105,7 +105,9 @@ if MODE == "coverage":
 
     # the package's caches that are plain dicts, not lru_cache (per model class or robot): emptied
     # before every test, so that each test that needs an entry runs (and is credited with) its lines
-    _DICT_CACHES = (("pipeline.robots.robot", "_PARAMETRIC"), ("pipeline.optimal.arcs", "_MIXED"))
+    _DICT_CACHES = (("pipeline.robots.robot", "_PARAMETRIC"), ("pipeline.optimal.arcs", "_MIXED"),
+                    ("pipeline.optimal.bangbang", "_PHASE_MAPS"), ("pipeline.optimal.bangbang", "_SENS_MAPS"),
+                    ("pipeline.optimal.pmp", "_FUNCTIONS"))
 
     def _clear_dict_caches() -> None:
         import importlib
