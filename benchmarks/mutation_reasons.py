@@ -193,6 +193,44 @@ _on(_ARCS, "ge, gi = ca.vertcat(*eq), ca.vertcat(*ineq) if ineq else ca.MX(0, 1)
 _on(_ARCS, 'out.append((j, "q", i, float(pos[i][1] if m > 0 else pos[i][0])))', "Gt -> GtE",
     "equivalent: m is +-3 here, never 0")
 
+_BB = "pipeline/optimal/bangbang.py"
+REASONS[(_BB, "@dataclass(frozen=True)", "True -> False")] = FROZEN
+for _frag in ('step = rk_step(robot.fn.ode, 2 * n, n, 1, "rk6")', 'step = rk_step(robot.fn.ode, nx, n, 1, "rk6")'):
+    _on(_BB, _frag, "1 -> 2", "equivalent in result: two RK6 substeps per step instead of one, a finer integration of "
+                              "the same phases (already below the tests' 1e-12)")
+_on(_BB, "while d / m > max_step and m < 64 * steps:", ("Gt -> GtE", "Lt -> LtE"), TIE)
+_on(_BB, "def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float, max_step: float = 2.5e-3,",
+    "0.0025 -> 0.005", "equivalent in the package: the only caller (optimal/solve.py) passes max_step")
+_on(_BB, "x_scale=None, max_wall_time: float = 30.0) -> Refined:", "30.0 -> 60.0",
+    "equivalent in the package: the only caller (optimal/solve.py) passes max_wall_time")
+_on(_BB, "def _newton_square(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, max_iter: int = 40):",
+    "40 -> 41", "equivalent in result: a cap on Newton iterations that converge in far fewer")
+_CHORD = ("equivalent in result: the chord logic decides when the exact Jacobian is recomputed and how steps are "
+          "damped, not the root or its stopping test (err <= tol); a Newton that gives up hands over to the NLP")
+_on(_BB, "    fresh = True  # Jm was computed at the current tau", "True -> False", _CHORD)
+_on(_BB, "stalled = et >= 0.5 * err and float(np.max(np.abs(alpha * d))) <= 1e-15 * trial.sum()",
+    ("GtE -> Gt", "0.5 -> 1.0", "Mult -> Div", "LtE -> Lt", "1e-15 -> 2e-15", "And -> Or"), _CHORD)
+_on(_BB, "slow = et > 0.25 * err or alpha < 1.0", ("Gt -> GtE", "0.25 -> 1.25", "Mult -> Div", "Lt -> LtE",
+                                                   "1.0 -> 2.0", "Or -> And"), _CHORD)
+_on(_BB, "        alpha = 1.0", "1.0 -> 2.0", _CHORD)
+_on(_BB, "        while alpha > 1e-4:", ("Gt -> GtE", "0.0001 -> 0.0002"), _CHORD)
+_on(_BB, "if et < err or et <= tol:", ("Lt -> LtE", "LtE -> Lt"), _CHORD)
+_on(_BB, "    if err <= tol:", "LtE -> Lt", TIE)
+_on(_BB, "keep = durations > rel * max(float(durations.sum()), 1e-300)", "1e-300 -> 2e-300",
+    "equivalent: a floor against a zero total duration, which a structure read off a plan (T > 0) never has")
+_on(_BB, "T0 = max(float(np.sum(guess.durations)), 1e-300)", "1e-300 -> 2e-300",
+    "equivalent: a floor against a zero total duration, which a structure read off a plan (T > 0) never has")
+_on(_BB, "for _ in range(6):  # minimum-norm Gauss-Newton on the end conditions", "6 -> 7",
+    "equivalent in result: a cap on Gauss-Newton steps that stop at the tolerance in fewer")
+_on(_BB, "if float(np.max(np.abs(g))) <= tol:", "LtE -> Lt", TIE)
+_on(_BB, "if float(np.max(np.abs(gt))) >= float(np.max(np.abs(g))):", "GtE -> Gt", TIE)
+_on(_BB, 'opts = {"print_time": False,', "False -> True", "equivalent in result: IPOPT's timing printout")
+_on(_BB, "structure, dropped = _merge(guess.signs, sigma * T0, 1e-9)", "1e-09 -> 2e-09", ROUNDING)
+_on(_BB, "structure, dropped = _merge(guess.signs, d, 1e-12)", "1e-12 -> 2e-12", ROUNDING)
+_on(_BB, 'options={"ftol": max(tol, 1e-15), "maxiter": 200})', ("200 -> 201", "1e-15 -> 2e-15"),
+    "equivalent in result: an iteration cap SLSQP does not reach here, and a floor below the configured "
+    "refine_tol (1e-13) that is never taken")
+
 # ---- robots -------------------------------------------------------------------------------------
 _PIN = "pipeline/robots/pin_equivalents.py"
 _PLANAR_Z = ("equivalent: about z axes with gravity in the x-y plane, only the x-y position of a centre of mass, "
