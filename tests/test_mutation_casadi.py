@@ -168,8 +168,7 @@ def test_jit_path_gives_the_same_numbers(mass, monkeypatch):
     # against the PD loop written out by hand (scipy DOP853)
     from scipy.integrate import solve_ivp
 
-    if shutil.which("gcc") is None and shutil.which("cc") is None:
-        pytest.skip("no C compiler on this machine: the JIT path falls back to the interpreted one")
+    # (without a C compiler the JIT path falls back to the interpreted one: equal numbers still)
     registered = []
     monkeypatch.setattr(cb, "_JIT_DIR", [])
     monkeypatch.setattr("atexit.register", lambda *a: registered.append(a))
