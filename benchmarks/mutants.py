@@ -20,7 +20,9 @@ alters code that runs when the function is called.
 the module-level assignments after it are executed again in the live module, and names other
 modules imported from it are rebound) and a function's default value (``{"kind": "defaults",
 "path": [...]}``: the mutated ``def`` is executed alone and its defaults copied onto the live
-function). The rest (class bodies, decorators) needs the module re-imported.
+function). The rest (class bodies, decorators) needs the module re-imported, and so does a
+module-level assignment whose name code run at import reads (a default value, a class body): re-
+executing the assignment could not reach the value captured there.
 """
 
 from __future__ import annotations
