@@ -18,7 +18,8 @@ alters code that runs when the function is called.
 ``Mutant.rebind`` covers two kinds of sites outside function bodies: a module-level assignment
 (``{"kind": "assign", "stmt": k}``, k its index in the module's body: the mutated statement and
 the module-level assignments after it are executed again in the live module, and names other
-modules imported from it are rebound) and a function's default value (``{"kind": "defaults",
+modules imported from it are rebound; ``readers`` are the line spans of the functions that read the
+assigned names, whose tests are the ones run) and a function's default value (``{"kind": "defaults",
 "path": [...]}``: the mutated ``def`` is executed alone and its defaults copied onto the live
 function). The rest (class bodies, decorators) needs the module re-imported, and so does a
 module-level assignment whose name code run at import reads (a default value, a class body): re-
@@ -198,9 +199,11 @@ def _scope(node: ast.AST, par: dict[int, ast.AST], qualnames: Counter) -> list[s
 def _rebind(node: ast.AST, stmt: ast.AST, tree: ast.Module, par: dict[int, ast.AST], quals: Counter) -> dict | None:
     parent = par.get(id(stmt))
     if parent is tree and isinstance(stmt, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
-        if _import_time_uses(tree, _assigned(stmt)):
+        names = _assigned(stmt)
+        if _import_time_uses(tree, names):
             return None  # a default value or class body captured the old value: re-import
-        return {"kind": "assign", "stmt": tree.body.index(stmt)}  # type: ignore[arg-type]
+        return {"kind": "assign", "stmt": tree.body.index(stmt),  # type: ignore[arg-type]
+                "readers": _readers(tree, names)}
     if isinstance(stmt, _FUNC):
         defaults = stmt.args.defaults + [d for d in stmt.args.kw_defaults if d is not None]
         if any(node is d or any(node is n for n in ast.walk(d)) for d in defaults):
@@ -218,6 +221,17 @@ def _rebind(node: ast.AST, stmt: ast.AST, tree: ast.Module, par: dict[int, ast.A
 def _assigned(stmt: ast.AST) -> set[str]:
     targets = stmt.targets if isinstance(stmt, ast.Assign) else [stmt.target]  # type: ignore[attr-defined]
     return {n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)}
+
+
+def _readers(tree: ast.Module, names: set[str]) -> list[list[int]]:
+    """[first, last] lines of every function that reads one of ``names`` (the tests that run
+    those lines are the ones a mutated module-level value can reach)."""
+    out = []
+    for f in ast.walk(tree):
+        if isinstance(f, _FUNC) and any(isinstance(n, ast.Name) and n.id in names and isinstance(n.ctx, ast.Load)
+                                        for n in ast.walk(f)):
+            out.append([f.lineno, f.end_lineno or f.lineno])
+    return out
 
 
 def _import_time_uses(tree: ast.Module, names: set[str]) -> bool:

@@ -233,6 +233,10 @@ def plan(modules: list[str], sel: Selector, budget: float, max_mutants: int | No
     for mod in modules:
         for m, _ in mutants_of(mod, ROOT)[:max_mutants]:
             tests, at_import = sel.covering(mod, m.first_line, m.end_line)
+            readers = (m.rebind or {}).get("readers") or []
+            if readers:  # a module-level value: the tests running the functions that read it
+                near = set().union(*(sel.covering(mod, a, b)[0] for a, b in readers))
+                tests = near or tests
             m.tests_covering = len(tests)
             if not tests:
                 m.status = "no tests"
