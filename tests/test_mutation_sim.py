@@ -113,3 +113,14 @@ def test_error_curves_on_the_same_and_on_other_instants():
     np.testing.assert_allclose(error_curves(other, plan)[:, 0], [1.0, 0.91, 0.19], rtol=1e-15)
     scaled = _traj([0.0, 0.75, 1.5], [1.0, 1.0, 1.0])   # same count, other instants
     np.testing.assert_allclose(error_curves(scaled, plan)[:, 0], [1.0, 1 - 0.5625, 1 - 2.25], rtol=1e-15)
+
+
+def test_time_at_the_torque_limit_by_hand():
+    from pipeline.optimal.margins import time_at_limit
+
+    # 5 samples 0.1 s apart (0.1 s each): at the limit within 1e-9 relative counts, 2e-9 below does not
+    t = np.linspace(0.0, 0.4, 5)
+    Q = np.array([[2.0], [2.0 * (1 - 5e-10)], [2.0 * (1 - 2e-9)], [-2.5], [0.0]])
+    tr = Trajectory(t, np.zeros((5, 1)), np.zeros((5, 1)), np.zeros((5, 1)), Q, np.array([0.0, 0.4]))
+    np.testing.assert_allclose(time_at_limit(tr, np.array([2.0])), 0.3, rtol=1e-14)
+    assert time_at_limit(tr, None) is None
