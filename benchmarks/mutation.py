@@ -1,7 +1,7 @@
 """Mutation testing of the numerical core: how many deliberately planted bugs do the tests catch?
 
     pip install -e '.[mutation]'                          # coverage.py (used by the first phase)
-    python benchmarks/mutation.py                         # the whole core (~1 h on 2 cores)
+    python benchmarks/mutation.py                         # the whole core (resumable; ~3 h on 2 cores today)
     python benchmarks/mutation.py pipeline/control/laws.py pipeline/spec/units.py
     python benchmarks/mutation.py --report-only           # re-render results/mutation.md
 
@@ -13,7 +13,7 @@ out) / all but errors.
 
 Two phases, as mutmut 3 does them, in a self-contained runner:
 
-1. **coverage** (one pytest run of TESTS under coverage.py, ~15 min): which tests run each line.
+1. **coverage** (one pytest run of TESTS under coverage.py, ~9 min): which tests run each line.
    Results that tests share through ``lru_cache`` (a shipped problem solved once per session)
    count for every test that uses them. Cached in ``.mutation/`` until a source file changes.
 2. **mutate**: the tests are collected once, in a process that imports the unmutated package.
