@@ -335,6 +335,12 @@ _on(_BATCH, "zooms: int = 3, pad_to: int = 1) -> np.ndarray:", "1 -> 2",
 _on(_BATCH, "if bound is not None and peaks[s, i] >= bound[i]:", "GtE -> Gt", SATURATED)
 _on(_BATCH, "if tq_ > tt[j]:", "Gt -> GtE", ZERO_LENGTH)
 
+_on(_BATCH, "Y = np.array(xf).reshape(k, ny, -1)[:K]", "1 -> 2", NEG_RESHAPE)
+_on(_BATCH, "xf, Q = (res[0], res[1]) if t is not None and m > 1 else", "Gt -> GtE",
+    "equivalent in the package: no call passes output instants with m = 1 (pieces have >= 3, zooms 21)")
+_on(_BATCH, "    if m > 1:", "Gt -> GtE",
+    "equivalent in the package: with m = 1 (state_at) only the last column is read, which is the same")
+
 _DIG = "pipeline/sim/digital.py"
 _WHOLE = "equivalent: this array holds exactly [q; qd] (2n entries), so the slice ends 2n and 3n select the same"
 _on(_DIG, "q, qd = y[:n].copy(), y[n:2 * n].copy()", "2 -> 3", _WHOLE)
