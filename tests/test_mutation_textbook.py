@@ -3,7 +3,8 @@ of robots/textbook.py: with m = l = 1 a product and a quotient, l^2 and l^3, loo
 
 Expected values are the model equations as the chapter writes them (15.6), (15.50), (15.80) and
 the PR arm's Lagrange equations in textbook.py's docstring, evaluated by hand; the Pinocchio
-twins (pin_equivalents.py) are checked at the same odd parameters as a second derivation.
+twins (pin_equivalents.py) are checked at the same odd parameters as a second derivation, and the
+parametric forward dynamics (one compiled function per model class, robot.py) against D^-1 (Q - H - G).
 """
 
 from __future__ import annotations
