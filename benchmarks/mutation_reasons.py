@@ -291,6 +291,12 @@ _on(_ROBOT, "return np.array(self.fn.ee(q)).reshape(-1)", "1 -> 2", NEG_RESHAPE)
 _on(_ROBOT, 'out["ee"] = "end of the last link, "', "3 -> 4",
     "equivalent in the package: every textbook model is planar (2,), and ChainRobot.info replaces this line")
 
+_on(_ROBOT, "acc = ca.solve(D, Q - H - G) if n > 1 else (Q - H - G) / D", "Gt -> GtE",
+    "equivalent in result: for one joint ca.solve of the 1 x 1 system is the division, to rounding")
+_on(_ROBOT, 'sym.__dict__.update({k: v for k, v in self.__dict__.items() if k not in ("fn", "_maps")})', "NotIn -> In",
+    "equivalent in the package: the parametric dynamics exist only for the textbook models, whose dynamics_sx "
+    "reads nothing but `params`, which is set on the copy right after")
+
 # ---- sim ----------------------------------------------------------------------------------------
 _CB = "pipeline/sim/casadi_backend.py"
 for _frag in ("@lru_cache(maxsize=512)", "@lru_cache(maxsize=64)", "@lru_cache(maxsize=256)"):
