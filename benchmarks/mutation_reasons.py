@@ -231,6 +231,33 @@ _on(_BB, 'options={"ftol": max(tol, 1e-15), "maxiter": 200})', ("200 -> 201", "1
     "equivalent in result: an iteration cap SLSQP does not reach here, and a floor below the configured "
     "refine_tol (1e-13) that is never taken")
 
+_SOLVE = "pipeline/optimal/solve.py"
+_WORKERS = ("equivalent in result: how many processes share the starts; the solve is deterministic whatever the "
+            "worker count (module docstring; tests/test_mutation_solve.py runs 1 and 2 workers on the same rows)")
+_on(_SOLVE, "if self.n == 1:  # a fork costs", ("Eq -> NotEq", "1 -> 2"), _WORKERS)
+_on(_SOLVE, "            workers = 1", "1 -> 2", _WORKERS)
+_on(_SOLVE, "child = Forked(lambda: self._check(self._refined[i]), enabled=self.n >= 4)", ("GtE -> Gt", "4 -> 5"),
+    "equivalent in result: whether the check runs in a forked child or in line; Forked returns fn()'s value "
+    "either way (util/parallel.py)")
+_PREFETCH = ("equivalent in result: whether scipy.optimize is imported ahead in a thread (joined before any "
+             "later fork); SLSQP imports it anyway when first called")
+_on(_SOLVE, "if not prefetch and os.getpid() == parent and flow_for(self.robot) is not None:",
+    ("Not removed", "Eq -> NotEq", "IsNot -> Is"), _PREFETCH)
+_on(_SOLVE, "prefetch.append(threading.Thread(target=importlib.import_module,", "True -> False", _PREFETCH)
+_on(_SOLVE, "done = fork_map(start, items, workers, timeout=c.max_wall_time * len(guesses) + 30.0,", "30.0 -> 60.0",
+    "equivalent in practice: the pool's slack beyond the sum of the per-solve limits, reached only by a worker "
+    "that hangs past IPOPT's own max_wall_time (the lower bound is tested)")
+_on(_SOLVE, "self.xs = DirectOCP.state_scale(x0, xf, max(time_estimate(robot, x0, xf, self.limits), 1e-300))",
+    "1e-300 -> 2e-300", "equivalent: time_estimate returns 1.0 instead of 0 (optimal/direct.py), so the floor "
+                        "never binds")
+_on(_SOLVE, "def __init__(self, robot, limits, x0, xf, cfg, sim, cubic: bool = True,", "True -> False",
+    "equivalent in the package: both callers (stages/optimal.py, optimal/margins.py) pass cubic")
+_on(_SOLVE, "return self._start(g, ocp, q0, qf, guesses[0][1])", "0 -> 1",
+    "equivalent: every initial guess has the same T0 (direct.initial_guesses), so guess 1's is guess 0's")
+_on(_SOLVE, "tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter,", "1e-08 -> 2e-08",
+    "equivalent in practice: IPOPT's tolerance on the fallback grid, whose T carries the grid's O(T/N) error, "
+    "orders of magnitude above a change from 1e-8 to 2e-8")
+
 # ---- robots -------------------------------------------------------------------------------------
 _PIN = "pipeline/robots/pin_equivalents.py"
 _PLANAR_Z = ("equivalent: about z axes with gravity in the x-y plane, only the x-y position of a centre of mass, "

@@ -1,0 +1,434 @@
+"""The multi-start orchestration of optimal/solve.py step by step (written from mutation survivors).
+
+Each step of ``TimeOptimal`` is exercised on hand-made rows (the dicts the multi-start produces),
+with the numerical steps it calls replaced by recorders, so the expected outcome of every branch
+(which structure is refined, from which start, which optimum is selected, when a pulse is kept)
+follows by hand from the rows. The numerical steps themselves are tested against closed forms
+elsewhere (test_mutation_bangbang, test_pmp, test_ocp).
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import yaml
+
+import pipeline
+from pipeline.optimal import solve as solve_mod
+from pipeline.optimal.bangbang import Structure
+from pipeline.optimal.cubic import cubic_min_time
+from pipeline.optimal.direct import initial_guesses
+from pipeline.optimal.solve import OptimalFailed, TimeOptimal, insert_pulses, pattern, plan_of, verdict
+from pipeline.spec.faults import SolverError
+from tests.conftest import PROBLEMS
+
+
+def _problem(**params):
+    doc = yaml.safe_load((PROBLEMS / "exercise_06.yaml").read_text())
+    doc["robot"]["params"].update(params)
+    return pipeline.load(doc)
+
+
+@pytest.fixture(scope="module")
+def ex06():
+    return _problem()
+
+
+def _solver(p, progress=None, cubic=True, **cfg):
+    c = p.config.optimal.model_copy(update=cfg)
+    return TimeOptimal(p.robot, p.limits, p.x0, p.xf, c, p.config.simulate, cubic=cubic, progress=progress)
+
+
+def _ok(T):
+    return SimpleNamespace(success=True, T=T, status="Solve_Succeeded")
+
+
+def _row(T_direct, pat="+-", bb=True, direct_ok=True, refined=None, src=0):
+    st = Structure(np.array([[1], [-1]]), np.array([T_direct / 2, T_direct / 2]), bb,
+                   "" if bb else "interior arc")
+    r = {"guess": pat, "status": "Solve_Succeeded", "T_direct": T_direct, "pattern": pat, "bang_bang": bb,
+         "structure": st, "direct": SimpleNamespace(success=direct_ok, T=T_direct)}
+    if refined is not None:
+        r.update(refined=refined, refined_from=src)
+    return r
+
+
+# ---- pattern and insert_pulses ------------------------------------------------------------------------
+
+def test_pattern_is_each_joints_sign_sequence():
+    # joint 1: + - - +  -> "+-+" ; joint 2: - - + +  -> "-+" (the first row differs from the second in joint 1)
+    signs = np.array([[1, -1], [-1, -1], [-1, 1], [1, 1]])
+    assert pattern(signs) == "+-+/-+"
+    assert pattern(np.array([[-1], [-1]])) == "-"
+
+
+def test_insert_pulses_by_hand():
+    # phases [+,+], [-,+], [-,-] of 1 s each: joint 1 switches at 1, joint 2 at 2. A missed switch of
+    # joint 2 at 0.5 s, width 0.2: it flips at 0.4 and back at 0.6
+    st = Structure(np.array([[1, 1], [-1, 1], [-1, -1]]), np.array([1.0, 1.0, 1.0]), True)
+    out = insert_pulses(st, [(1, 0.5)], 0.2)
+    assert out.bang_bang is True
+    assert out.signs.tolist() == [[1, 1], [1, -1], [1, 1], [-1, 1], [-1, -1]]
+    np.testing.assert_allclose(out.durations, [0.4, 0.2, 0.4, 1.0, 1.0], rtol=0, atol=1e-15)
+    # pulses at the ends are clipped to [0, T]: joint 1 at 0.05 (width 0.2 -> [0, 0.15]) and at 2.95
+    # (-> [2.85, 3]); the phases of zero length they leave stay (durations >= 0)
+    out = insert_pulses(st, [(0, 0.05), (0, 2.95)], 0.2)
+    np.testing.assert_allclose(out.durations, [0.0, 0.15, 0.85, 1.0, 0.85, 0.15, 0.0], rtol=0, atol=1e-15)
+    # events (time, joint), sorted: (0, 1) (0.15, 1) (1, 1) (2, 2) (2.85, 1) (3, 1), joint 1 flipping at each
+    assert out.signs.tolist() == [[1, 1], [-1, 1], [1, 1], [-1, 1], [-1, -1], [1, -1], [-1, -1]]
+
+
+def test_optimal_failed_keeps_the_rows():
+    assert OptimalFailed("x").starts == []
+    rows = [{"guess": "a"}]
+    assert OptimalFailed("x", rows).starts == rows and OptimalFailed("x", rows).starts is not rows
+
+
+# ---- verdict ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("refined, pmp, words", [
+    (None, None, "direct grid solution: not bang-bang, switch times not defined"),
+    (object(), None, "bang-bang, maximum principle not checked"),
+    (object(), SimpleNamespace(ok=True), "bang-bang, maximum principle verified"),
+    (object(), SimpleNamespace(ok=False), "bang-bang, maximum principle NOT verified"),
+])
+def test_verdict_in_words(refined, pmp, words):
+    assert verdict(SimpleNamespace(refined=refined, pmp=pmp)) == words
+
+
+def test_plan_of_carries_switches_verdict_and_method():
+    cand = SimpleNamespace(trajectory="traj", schedule="sched", reference="ref", switches=[[0.5], []],
+                           method="multi-phase shooting (RK6)")
+    plan = plan_of(SimpleNamespace(candidate=cand, refined=None, pmp=None))
+    assert plan.switch_times == ((0.5,), ())
+    assert plan.verdict == "direct grid solution: not bang-bang, switch times not defined"
+    assert plan.method == "multi-phase shooting (RK6)"
+
+
+# ---- bookkeeping ------------------------------------------------------------------------------------
+
+def test_lap_adds_the_time_since_the_last_lap(ex06, monkeypatch):
+    s = _solver(ex06)
+    ticks = iter([10.0, 10.5, 12.0])
+    s._mark = 9.0
+    monkeypatch.setattr(solve_mod.time, "perf_counter", lambda: next(ticks))
+    s.lap("a")   # 10 - 9
+    s.lap("b")   # 10.5 - 10
+    s.lap("a")   # 12 - 10.5, added to a
+    assert s.clock == {"a": 2.5, "b": 0.5}
+
+
+def test_checked_and_refined_from_compute_once(ex06):
+    s = _solver(ex06)
+    calls = []
+    s._refine = lambda st: calls.append(("refine", st)) or _ok(1.0)
+    s._check = lambda rf: calls.append(("check", rf)) or "pmp"
+    s.starts = {0: {"structure": "S0"}}
+    rf = s.refined_from(0)
+    assert s.refined_from(0) is rf
+    assert s.checked(0) == "pmp" and s.checked(0) == "pmp"
+    assert calls == [("refine", "S0"), ("check", rf)]
+
+
+def test_check_and_plan_memoises_and_respects_pmp_check(ex06):
+    for pmp_check, prechecked, expect_check in [(True, False, True), (True, True, False), (False, False, False)]:
+        s = _solver(ex06, pmp_check=pmp_check)
+        log = []
+        s._refined[2] = "R2"
+        if prechecked:
+            s._checks[2] = "old"
+        s._check = lambda rf, log=log: log.append(("check", rf)) or "new"
+        s.plan_for = lambda rf, key=None, log=log: log.append(("plan", rf, key))
+        s.check_and_plan(2)
+        assert ("check", "R2") in log if expect_check else ("check", "R2") not in log
+        assert ("plan", "R2", 2) in log
+        assert s._checks.get(2) == ("new" if expect_check else "old" if prechecked else None)
+
+
+def test_accept_at_the_goal_tolerance(ex06):
+    s = _solver(ex06, goal_tol=1e-6)
+    cand = SimpleNamespace(miss=1e-6, T=1.0, method="m")
+    assert s._accept(cand, []) is cand  # on the tolerance: accepted
+    with pytest.raises(OptimalFailed, match="misses the goal"):
+        s._accept(SimpleNamespace(miss=1.0000001e-6, T=1.0, method="m"), [{"guess": "a"}])
+
+
+def test_plan_for_memoised_by_key_only(ex06):
+    s = _solver(ex06)
+    T = 0.3
+    rf = SimpleNamespace(structure=Structure(np.array([[-1], [1]]), np.array([T / 2, T / 2]), True), T=T)
+    a = s.plan_for(rf, key=3)
+    assert s.plan_for(rf, key=3) is a and list(s._plans) == [3]
+    b = s.plan_for(rf)
+    assert b is not a and list(s._plans) == [3]
+    # the plan is the schedule itself: -120 then +120 N m, switch at T/2, integrated to T
+    assert a.T == T and a.switches == [[T / 2]] and a.method == "multi-phase shooting (RK6)"
+    np.testing.assert_allclose(a.schedule.values[:, 0], [-120.0, 120.0], rtol=0, atol=0)
+    assert a.miss == pytest.approx(float(np.max(np.abs(a.residual) / s.xs)), rel=1e-15)
+
+
+# ---- step 1: multi-start -----------------------------------------------------------------------------
+
+def test_multistart_rows_in_guess_order_and_the_cubic_beside_them(ex06):
+    # damped (c = 0.5): the cubic's bisection starts at the hint (the guesses' T0)
+    p = _problem(c=0.5)
+    for workers in (1, 2):
+        s = _solver(p, workers=workers, multistart=3)
+        starts, cubic_T = s.multistart(p.q0, p.qf)
+        guesses = initial_guesses(p.robot, p.x0, p.xf, p.limits, s.cfg.grid, 3)
+        assert [r["guess"] for r in starts] == [g[0] for g in guesses]
+        assert cubic_T == pytest.approx(cubic_min_time(p.robot, p.q0, p.qf, p.limits, guesses[0][1]), rel=1e-12)
+        assert sorted(s.starts) == list(range(len(starts)))
+        assert all(s.starts[i] is starts[i] for i in range(len(starts)))
+    s = _solver(p, cubic=False, multistart=2)
+    starts, cubic_T = s.multistart(p.q0, p.qf)
+    assert cubic_T is None and len(starts) == 2 and all(isinstance(r, dict) for r in starts)
+
+
+def test_multistart_gives_the_pool_at_least_every_solves_wall_time(ex06, monkeypatch):
+    seen = {}
+
+    def fake_map(fn, items, workers, timeout, idle):
+        seen["timeout"] = timeout
+        return [fn(items[0])] + ["cubic"] + [fn(g) for g in items[2:]]
+
+    monkeypatch.setattr(solve_mod, "fork_map", fake_map)
+    s = _solver(ex06, multistart=2, max_wall_time=100.0)
+    s.multistart(ex06.q0, ex06.qf)
+    # a pool that cut the starts before IPOPT's own limit on each of them would lose solves
+    assert seen["timeout"] >= 100.0 * 2
+
+
+# ---- the parent's idle time ------------------------------------------------------------------------------
+
+def test_idle_refines_the_parents_best_start_with_the_cubic_at_item_1(ex06):
+    s = _solver(ex06)
+    log = []
+    s._refine = lambda st: log.append(("refine", st)) or _ok(1.0)
+    s.check_and_plan = lambda i: log.append(("plan", i))
+    r0, r1, r2 = _row(2.0), _row(1.0), _row(1.0)
+    # items: 0 = start 0, 1 = the cubic (a float), 2 = start 1, 3 = start 2; item 4 not done yet
+    s._idle({0: r0, 1: 1.7, 2: r1, 3: r2}, 5)
+    assert s.starts == {1: r1}  # T 1.0, the tie with start 2 goes to the lower index
+    assert log == [("refine", r1["structure"]), ("plan", 1)]
+
+
+def test_idle_without_the_cubic_and_its_no_op_cases(ex06):
+    s = _solver(ex06, cubic=False)
+    log = []
+    s._refine = lambda st: log.append("refine") or _ok(1.0)
+    s.check_and_plan = lambda i: log.append(("plan", i))
+    r0, r1 = _row(2.0), _row(1.5)
+    s._idle({0: r0, 1: r1}, 3)
+    assert s.starts == {1: r1} and log == ["refine", ("plan", 1)]
+    for done, n_items, cfg in [({0: r0, 1: r1}, 2, {}),                  # all done: serial, nothing to overlap
+                               ({0: _row(1.0, bb=False)}, 3, {}),        # nothing bang-bang
+                               ({0: r0}, 3, {"refine": False}),          # refinement off
+                               ({}, 3, {})]:
+        s = _solver(ex06, cubic=False, **cfg)
+        s._refine = lambda st: log.append("refine") or _ok(1.0)
+        log.clear()
+        s._idle(done, n_items)
+        assert s.starts == {} and log == []
+    s = _solver(ex06, cubic=False)
+    s._refine = lambda st: SimpleNamespace(success=False, T=None)
+    s.check_and_plan = lambda i: log.append(("plan", i))
+    log.clear()
+    s._idle({0: r0}, 3)
+    assert s.starts == {0: r0} and log == []  # a failed refinement is neither checked nor planned
+
+
+# ---- step 2: refinement ------------------------------------------------------------------------------
+
+def test_refine_candidates_once_per_structure_within_the_margin(ex06):
+    lines = []
+    s = _solver(ex06, progress=lines.append, refine_margin=0.5)
+    refined = []
+    s._refine = lambda st: refined.append(st) or _ok(0.9 * st.durations.sum())
+    starts = [_row(2.0, "+-"), _row(2.0, "-+", bb=False), _row(3.0, "+-"), _row(3.0, "-+"), _row(3.5, "-+"),
+              {"guess": "x", "status": "error: failed"}]
+    s.starts = dict(enumerate(starts))
+    s.refine_candidates(starts)
+    # best direct T 2.0, margin 0.5 -> 3.0 is still refined (on the bound), 3.5 is not
+    assert [st.durations.sum() for st in refined] == [2.0, 3.0]
+    assert starts[0]["refined_from"] == 0 and starts[2]["refined_from"] == 0
+    assert starts[3]["refined_from"] == 3
+    assert starts[0]["T_refined"] == pytest.approx(1.8) and starts[3]["T_refined"] == pytest.approx(2.7)
+    assert "refined" not in starts[1]  # not bang-bang: never refined
+    assert starts[4]["T_refined"] is None and starts[4]["note"] == "not refined: direct T 75.00 % above the best"
+    assert lines == ["refinement of start 1 (structure +-)", "refinement of start 4 (structure -+)"]
+    s = _solver(ex06, refine=False)
+    rows = [_row(2.0)]
+    s.refine_candidates(rows)
+    assert "refined" not in rows[0] and "T_refined" not in rows[0]
+
+
+def test_refine_candidates_failed_refinement_has_no_T(ex06):
+    s = _solver(ex06)
+    s._refine = lambda st: SimpleNamespace(success=False, T=1.0)
+    rows = [_row(2.0)]
+    s.starts = {0: rows[0]}
+    s.refine_candidates(rows)
+    assert rows[0]["T_refined"] is None and rows[0]["refined_from"] == 0
+
+
+# ---- step 3: selection -------------------------------------------------------------------------------
+
+def test_select_the_best_refined_optimum(ex06):
+    s = _solver(ex06)
+    a, b = _row(2.0, "+-", refined=_ok(1.9), src=0), _row(2.1, "-+", refined=_ok(1.8), src=1)
+    notes = []
+    out = s.select([a, b], notes)
+    assert out == (b["refined"], b["direct"], b["structure"], 1) and notes == []
+
+
+def test_select_notes_a_failed_refinement_of_the_best_direct_structure(ex06):
+    s = _solver(ex06)
+    bad = SimpleNamespace(success=False, T=None, status="Restoration_Failed")
+    a, b = _row(2.0, "+-", refined=bad), _row(2.1, "-+", refined=_ok(1.8), src=1)
+    notes = []
+    assert s.select([a, b], notes)[3] == 1
+    assert notes == ["the refinement of the best direct structure +- failed (IPOPT Restoration_Failed); "
+                     "reported the best structure that refined, -+"]
+
+
+def test_select_a_bang_bang_optimum_against_a_faster_interior_direct_solution(ex06, monkeypatch):
+    # the best direct solution (T 2.0) is not bang-bang; margin 0.5: a refined T up to 3.0 still wins
+    def pick(T_ref):
+        s = _solver(ex06, refine_margin=0.5)
+        s.finer_direct = lambda coarse: (_ for _ in ()).throw(SolverError("IPOPT Infeasible"))
+        rows = [_row(2.0, "+-", bb=False), _row(4.0, "-+", refined=_ok(T_ref), src=1)]
+        notes = []
+        return s.select(rows, notes), notes
+
+    (rf, direct, st, src), _ = pick(3.0)
+    assert src == 1 and rf.T == 3.0
+    (rf, direct, st, src), notes = pick(3.5)
+    assert rf is None and src is None and direct.T == 2.0
+    assert notes == ["not bang-bang and the finer direct solve failed (IPOPT Infeasible); kept the coarse grid solution"]
+
+
+def test_select_falls_back_to_the_finer_grid(ex06):
+    s = _solver(ex06, fallback_grid=60, grid=24)
+    coarse = _row(2.0, "+-", bb=False)
+    fine_direct = SimpleNamespace(success=True, T=1.95)
+    s.finer_direct = lambda c: fine_direct
+    s.refine_finer = lambda d, st, notes: None
+    notes = []
+    assert s.select([coarse], notes) == (None, fine_direct, coarse["structure"], None)
+    assert notes == ["not bang-bang: interior arc; reported the direct solution re-solved on a 60-interval grid "
+                     "(T 2 -> 1.95 s), switch times not defined"]
+    fine = SimpleNamespace(structure="fine structure", T=1.9)
+    s.refine_finer = lambda d, st, notes: fine
+    assert s.select([coarse], []) == (fine, fine_direct, "fine structure", "finer")
+    # a bang-bang best whose refinement failed, and nothing else: the same fallback, worded so
+    s.refine_finer = lambda d, st, notes: None
+    notes = []
+    s.select([_row(2.0, refined=SimpleNamespace(success=False, T=None, status="x"))], notes)
+    assert notes[0].startswith("the bang-bang refinement failed; reported the direct solution re-solved on a "
+                               "60-interval grid")
+
+
+def test_select_without_a_converged_start(ex06):
+    s = _solver(ex06)
+    rows = [{"guess": "+-", "status": "error: boom"}, _row(2.0, direct_ok=False) | {"status": "Infeasible"}]
+    with pytest.raises(OptimalFailed, match=r"did not converge from any of 2 guesses \(\+-: error: boom; "
+                                            r"\+-: Infeasible\)") as info:
+        s.select(rows, [])
+    assert info.value.starts == rows
+
+
+def test_refine_finer_only_when_the_finer_grid_reveals_a_bang_bang_structure(ex06, monkeypatch):
+    bb = Structure(np.array([[1], [-1]]), np.array([1.0, 1.0]), True)
+    smeared = Structure(np.array([[1], [-1]]), np.array([1.0, 1.0]), False, "interior arc at 1.0 s")
+    direct = SimpleNamespace(U=np.zeros((60, 1)), T=2.0)
+    cases = [  # (finer structure, coarse structure, refine on, refinement succeeds) -> refined?
+        (bb, smeared, True, True, True), (bb, bb, True, True, False), (smeared, smeared, True, True, False),
+        (bb, smeared, False, True, False), (bb, smeared, True, False, False)]
+    for fine, coarse, refine_on, ok, expect in cases:
+        monkeypatch.setattr(solve_mod, "detect", lambda d, lim, sat_tol, max_transition, fine=fine: fine)
+        s = _solver(ex06, refine=refine_on)
+        s._refine = lambda st, ok=ok: SimpleNamespace(success=ok, T=1.99, structure=st)
+        notes = []
+        rf = s.refine_finer(direct, coarse, notes)
+        assert (rf is not None) == expect
+        assert ("finer" in s._refined) == expect and bool(notes) == expect
+        if expect:
+            assert s._refined["finer"] is rf
+            assert notes == ["the 24-interval grid did not resolve the structure (interior arc at 1.0 s); the "
+                             "60-interval grid does (+-): refined T 1.99 s (direct 2 s)"]
+
+
+# ---- step 5: pulses --------------------------------------------------------------------------------------
+
+def _verify(ex06, trials, missed=((0, 0.5),), rounds=3):
+    s = _solver(ex06, pulse_rounds=rounds)
+    refined = SimpleNamespace(structure=Structure(np.array([[1], [-1]]), np.array([1.0, 1.0]), True), T=2.0)
+    seen = []
+    queue = list(trials)
+
+    def fake_refine(st):
+        seen.append(st)
+        return queue.pop(0)
+
+    s.checked = lambda src: SimpleNamespace(missed_switches=list(missed))
+    s._refine = fake_refine
+    s._check = lambda rf: SimpleNamespace(missed_switches=list(missed) if queue else [])
+    s.plan_for = lambda rf, *a, **k: SimpleNamespace(miss=0.0, T=rf.T, method="m", rf=rf)
+    notes = []
+    return s.verify(refined, 0, [], notes), refined, seen, notes
+
+
+def test_verify_keeps_a_pulse_that_lowers_T(ex06):
+    trial = SimpleNamespace(success=True, T=1.5, structure="S")
+    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [trial])
+    assert rf is trial and cand.rf is trial and pmp.missed_switches == []
+    # width 1e-3 T = 2 ms around 0.5 s: + on [0, 0.499], - on [0.499, 0.501], + to 1, - to 2
+    np.testing.assert_allclose(seen[0].durations, [0.499, 0.002, 0.499, 1.0], rtol=0, atol=1e-15)
+    assert notes == ["inserted 1 pulse(s) asked for by the switching functions: T 2 -> 1.5 s"]
+
+
+@pytest.mark.parametrize("T_trial, success, kept", [
+    (2.0 - 1e-12, True, False),      # exactly 1e-12 below: not kept (the gain must exceed it)
+    (2.0 - 1.5e-12, True, True),     # more than 1e-12 below: kept
+    (2.0 + 0.5e-12, True, False),    # above: never
+    (1.0, False, False),             # a failed refinement: never, however short
+])
+def test_verify_keeps_only_a_shorter_successful_trial(ex06, T_trial, success, kept):
+    trial = SimpleNamespace(success=success, T=T_trial, structure="S")
+    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [trial])
+    assert (rf is trial) == kept and (cand is not None) == kept and bool(notes) == kept
+    if not kept:
+        assert rf is refined and pmp.missed_switches == [(0, 0.5)]
+
+
+def test_verify_without_missed_switches_or_rounds(ex06):
+    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [], missed=())
+    assert rf is refined and cand is None and seen == []
+    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [SimpleNamespace(success=True, T=1.0)], rounds=0)
+    assert rf is refined and seen == []
+
+
+# ---- the whole solve ----------------------------------------------------------------------------------
+
+def _solve_with(ex06, selected, rows):
+    s = _solver(ex06, pmp_check=False)
+    log = []
+    s.multistart = lambda q0, qf: (rows, 1.25)
+    s.refine_candidates = lambda starts: None
+    s.select = lambda starts, notes: selected
+    s.check_and_plan = lambda i: log.append(("check_and_plan", i))
+    s.plan_for = lambda rf, d=None, key=None: SimpleNamespace(miss=0.0, T=1.0, method="m", key=key)
+    return s.solve(ex06.q0, ex06.qf), log
+
+
+def test_solve_checks_and_plans_the_selected_refinement_and_lists_local_optima(ex06):
+    rows = [_row(2.0, "+-", refined=_ok(1.9)), _row(2.1, "-+", refined=_ok(1.8), src=1),
+            _row(2.2, "++", refined=SimpleNamespace(success=False, T=1.0)), _row(2.3, "--")]
+    sol, log = _solve_with(ex06, (rows[1]["refined"], rows[1]["direct"], rows[1]["structure"], 1), rows)
+    assert log == [("check_and_plan", 1)] and sol.candidate.key == 1
+    assert sol.local_optima == [("-+", 1.8), ("+-", 1.9)] and sol.cubic_T == 1.25 and sol.pmp is None
+    sol, log = _solve_with(ex06, (None, rows[0]["direct"], rows[0]["structure"], None), rows)
+    assert log == [] and sol.candidate.key is None and sol.refined is None
