@@ -234,6 +234,14 @@ _on(_BB, 'options={"ftol": max(tol, 1e-15), "maxiter": 200})', ("200 -> 201", "1
 _SOLVE = "pipeline/optimal/solve.py"
 _WORKERS = ("equivalent in result: how many processes share the starts; the solve is deterministic whatever the "
             "worker count (module docstring; tests/test_mutation_solve.py runs 1 and 2 workers on the same rows)")
+_on(_SOLVE, "if refined is not None and source is not None:", "And -> Or",
+    "equivalent: select returns a source exactly when it returns a refinement (both None otherwise)")
+_on(_SOLVE, "t_edges = np.concatenate([[0.0], np.cumsum(structure.durations)])", "0.0 -> 1.0",
+    "equivalent: insert_pulses never reads t_edges[0] (switches are at t_edges[j], j >= 1, and the end at [-1])")
+_on(_SOLVE, "mine = {k - (self.cubic and k > 1): r for k, r in done.items()", "Gt -> GtE",
+    "equivalent: with the cubic, item 1 is its float (or message), which the dict filter drops before k is used")
+_on(_SOLVE, 'out.append("".join("+" if v > 0 else "-" for v in s))', "Gt -> GtE",
+    "equivalent: structure signs are +1 or -1, never 0 (bangbang.detect gives a joint never at its limit +1)")
 _on(_SOLVE, "if self.n == 1:  # a fork costs", ("Eq -> NotEq", "1 -> 2"), _WORKERS)
 _on(_SOLVE, "            workers = 1", "1 -> 2", _WORKERS)
 _on(_SOLVE, "child = Forked(lambda: self._check(self._refined[i]), enabled=self.n >= 4)", ("GtE -> Gt", "4 -> 5"),

@@ -187,6 +187,20 @@ def test_multistart_rows_in_guess_order_and_the_cubic_beside_them(ex06):
     assert cubic_T is None and len(starts) == 2 and all(isinstance(r, dict) for r in starts)
 
 
+def test_multistart_puts_the_cubic_second_and_hints_it_with_the_first_guess(ex06, monkeypatch):
+    # serial pool and recorded starts: the order of the items and the rows, without solving anything
+    monkeypatch.setattr(solve_mod, "direct_ocp", lambda *a, **k: "ocp")
+    monkeypatch.setattr(solve_mod, "fork_map", lambda fn, items, workers, timeout, idle: [fn(g) for g in items])
+    s = _solver(ex06, multistart=2)
+    items = []
+    s._start = lambda g, ocp, q0, qf, hint: items.append(g) or (("cubic", hint) if g == "cubic" else {"guess": g[0]})
+    starts, cubic_T = s.multistart(ex06.q0, ex06.qf)
+    guesses = initial_guesses(ex06.robot, ex06.x0, ex06.xf, ex06.limits, s.cfg.grid, 2)
+    assert len(guesses) == 2 and [g if g == "cubic" else g[0] for g in items] == [guesses[0][0], "cubic", guesses[1][0]]
+    assert starts == [{"guess": guesses[0][0]}, {"guess": guesses[1][0]}]
+    assert cubic_T[0] == "cubic" and cubic_T[1] == guesses[0][1]  # the hint: the first guess's T0
+
+
 def test_multistart_gives_the_pool_at_least_every_solves_wall_time(ex06, monkeypatch):
     seen = {}
 
@@ -213,6 +227,11 @@ def test_idle_refines_the_parents_best_start_with_the_cubic_at_item_1(ex06):
     s._idle({0: r0, 1: 1.7, 2: r1, 3: r2}, 5)
     assert s.starts == {1: r1}  # T 1.0, the tie with start 2 goes to the lower index
     assert log == [("refine", r1["structure"]), ("plan", 1)]
+    s = _solver(ex06)
+    s._refine = lambda st: _ok(1.0)
+    s.check_and_plan = lambda i: None
+    s._idle({0: r1, 1: 1.7, 2: r0}, 5)  # start 0 (item 0) is the best: index 0, not shifted by the cubic
+    assert s.starts == {0: r1}
 
 
 def test_idle_without_the_cubic_and_its_no_op_cases(ex06):

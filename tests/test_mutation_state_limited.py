@@ -1,0 +1,396 @@
+"""optimal/state_limited.py piece by piece against closed forms (written from mutation survivors).
+
+The motions are polynomials whose derivatives are known exactly: q = t^3 has qdd = 6 t, linear,
+which is what a collocation interval holds (acceleration linear from aL to aR), so every
+interpolant below must reproduce t^3, 3 t^2, 6 t (and the jerk 6) to rounding. The time scale of a
+free or damped mass follows from one quadratic; the certificate's numbers are derived by hand
+from the rows given to it. The orchestration steps are exercised with their numerical calls
+replaced by recorders (the numerics are tested in test_state_limits.py against references).
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import pipeline
+from pipeline.optimal import state_limited as sl
+from pipeline.optimal.arcs import ArcStructure
+from pipeline.optimal.solve import OptimalFailed
+from pipeline.optimal.state_limited import (
+    LIMIT_TOL,
+    CollocationMotion,
+    ModeSchedule,
+    RetimedMotion,
+    StateLimitedOptimal,
+    StateLimitedSolution,
+    _CubicPath,
+    retimed,
+    state_bounds,
+    time_scale,
+)
+from pipeline.robots.textbook import InvertedPendulum, MassSpringDamper
+from pipeline.spec.faults import SolverError
+
+MARGIN = 1e-5  # time_scale's default margin
+
+
+def _cubic_motion(nodes=(0.0, 1.0, 2.0)):
+    """Joint 1: q = t^3 (X = [t^3, 3 t^2], A = [6 t_k, 6 t_k+1]); joint 2: q = t^2 (acceleration 2)."""
+    t = np.asarray(nodes, float)
+    X = np.column_stack([t**3, t**2, 3 * t**2, 2 * t])
+    A = np.array([[[6 * a, 2.0], [6 * b, 2.0]] for a, b in zip(t[:-1], t[1:])])
+    return CollocationMotion(SimpleNamespace(nq=2), SimpleNamespace(t=t, X=X, A=A))
+
+
+def _mass_motion(m=2.0, c=0.0, nodes=(0.0, 1.0, 2.0)):
+    """q = t^3 on a mass (1 joint), as a CollocationMotion."""
+    t = np.asarray(nodes, float)
+    robot = MassSpringDamper({"m": m, "c": c, "k": 0.0})
+    X = np.column_stack([t**3, 3 * t**2])
+    A = np.array([[[6 * a], [6 * b]] for a, b in zip(t[:-1], t[1:])])
+    return robot, CollocationMotion(robot, SimpleNamespace(t=t, X=X, A=A))
+
+
+# ---- interpolants --------------------------------------------------------------------------------
+
+def test_state_bounds_from_the_limits():
+    lo, hi = state_bounds(2, [3.0, 4.0], [[-1.0, 2.0], [-np.inf, 5.0]])
+    assert lo.tolist() == [-1.0, -np.inf, -3.0, -4.0] and hi.tolist() == [2.0, 5.0, 3.0, 4.0]
+    lo, hi = state_bounds(1, None, None)
+    assert lo.tolist() == [-np.inf, -np.inf] and hi.tolist() == [np.inf, np.inf]
+
+
+def test_collocation_motion_is_the_exact_cubic():
+    m = _cubic_motion()
+    ts = np.array([1.0, 1.25, 1.7, 2.0])
+    q, qd, qdd = m.many(ts, 1)
+    np.testing.assert_allclose(q, np.column_stack([ts**3, ts**2]), rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(qd, np.column_stack([3 * ts**2, 2 * ts]), rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(qdd, np.column_stack([6 * ts, 2 + 0 * ts]), rtol=1e-14, atol=1e-14)
+    q, qd, qdd = m(0.5, 0)
+    np.testing.assert_allclose([q, qd, qdd], [[0.125, 0.25], [0.75, 1.0], [3.0, 2.0]], rtol=1e-14, atol=1e-15)
+
+
+def test_cubic_path_orders_and_pieces():
+    p = _CubicPath(_cubic_motion())
+    assert p.dof == 2 and p.path_interval.tolist() == [0.0, 2.0]
+    s = np.array([0.0, 0.5, 1.0, 1.5, 2.0])  # 1.0 is piece 1 (right side); 2.0 clipped into the last piece
+    np.testing.assert_allclose(p(s), np.column_stack([s**3, s**2]), rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(p(s, 1), np.column_stack([3 * s**2, 2 * s]), rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(p(s, 2), np.column_stack([6 * s, 2 + 0 * s]), rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(p(s, 3), np.column_stack([6 + 0 * s, 0 * s]), rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(p(0.5), [[0.125, 0.25]], rtol=1e-14)
+    # unequal pieces: the jerk is (aR - aL) / h with h the piece's own length
+    p = _CubicPath(_cubic_motion((0.0, 0.5, 2.0)))
+    np.testing.assert_allclose(p(np.array([0.25, 1.0]), 3), [[6.0, 0.0], [6.0, 0.0]], rtol=1e-14, atol=1e-14)
+
+
+def test_retimed_motion_follows_its_path_with_the_timing():
+    robot, path = _mass_motion(m=2.0, c=0.5)
+    # s = 2 t on [0, 1] (sd = 2, u = 0) with the grid s = 0, 0.5, 1.5, 2 (crossing the path node at 1)
+    s = np.array([0.0, 0.5, 1.5, 2.0])
+    rm = RetimedMotion(robot, path, s, 2 * np.ones(4), np.zeros(3), s / 2)
+    assert rm.piece.tolist() == [0, 0, 1] and rm.T == 1.0
+    # grid interval 1 (t in [0.25, 0.75]) starts in path piece 0, whose cubic it reads (here the one
+    # polynomial t^3 everywhere, so reading past the node is still exact)
+    tt = np.array([0.25, 0.5])
+    q, qd, qdd = rm.many(tt, 1)
+    ss = 2 * tt
+    np.testing.assert_allclose(q[:, 0], ss**3, rtol=1e-14)
+    np.testing.assert_allclose(qd[:, 0], 2 * 3 * ss**2, rtol=1e-14)
+    np.testing.assert_allclose(qdd[:, 0], 4 * 6 * ss, rtol=1e-14)
+    # the schedule is the inverse dynamics there: m qdd + c qd; t = 0.9 is in interval 2 (t >= 0.75)
+    Q = rm.schedule(0.9)
+    assert Q[0] == pytest.approx(2.0 * 4 * 6 * 1.8 + 0.5 * 2 * 3 * 1.8**2, rel=1e-13)
+    np.testing.assert_allclose(rm.schedule(0.9, 2), Q, rtol=1e-15)
+    q, qd, qdd = rm(0.9, 2)
+    assert q[0] == pytest.approx(1.8**3, rel=1e-14)
+    # with acceleration u: s = s_i + sd tau + u tau^2 / 2, so qd = q' (sd + u tau), qdd = q'' sd^2 + q' u
+    rm = RetimedMotion(robot, path, np.array([0.0, 2.0]), np.array([0.0, 2.0]), np.array([1.0]), np.array([0.0, 2.0]))
+    q, qd, qdd = rm.many(np.array([1.0]), 0)  # s = 0.5, sd = 1
+    assert (q[0, 0], qd[0, 0], qdd[0, 0]) == pytest.approx((0.125, 0.75, 3.0 + 0.75), rel=1e-14)
+    # s is clipped to its interval (rounding of a long tau never leaves the path)
+    q, _, _ = rm.many(np.array([3.0]), 0)
+    assert q[0, 0] == pytest.approx(8.0, rel=1e-14)
+
+
+def test_retimed_motion_scaled_is_the_same_path_slower():
+    robot, path = _mass_motion()
+    s = np.array([0.0, 1.0, 2.0])
+    rm = RetimedMotion(robot, path, s, np.array([1.0, 1.0, 1.0]), np.zeros(2), s)
+    sc = rm.scaled(2.0)
+    assert sc.T == 4.0
+    q, qd, qdd = sc.many(np.array([3.0]), 1)  # at t = 3 it is where rm is at 1.5, half as fast
+    assert (q[0, 0], qd[0, 0], qdd[0, 0]) == pytest.approx((1.5**3, 3 * 1.5**2 / 2, 6 * 1.5 / 4), rel=1e-14)
+    # params(): one row per grid interval, the path piece's data then the timing
+    P = rm.params()
+    assert P.shape == (2, 2 + 1 + 1 + 1 + 1 + 4)
+    np.testing.assert_allclose(P[1], [1.0, 3.0, 6.0, 12.0, 1.0, 1.0, 1.0, 1.0, 0.0, 1.0], rtol=0, atol=0)
+
+
+def test_mode_schedule_pieces_and_state_arcs():
+    robot = SimpleNamespace(nq=2, inverse_dynamics=lambda q, qd, qdd: np.array([0.0, 200 + q[0] + 10 * q[1]]))
+    traj = SimpleNamespace(dense=lambda t, k: (np.array([t, k]), np.zeros(2), np.zeros(2)))
+    # piece 0: both joints on given torques; piece 1: joint 2 on a state arc (flag 0)
+    params = np.array([[1.0, 2.0, 1, 1], [3.0, 4.0, 1, 0]])
+    ms = ModeSchedule(robot, [0.0, 1.0, 2.0], params, traj)
+    assert [ms.piece(t) for t in (-1.0, 0.0, 0.5, 1.0, 1.5, 2.0, 5.0)] == [0, 0, 0, 1, 1, 1, 1]
+    np.testing.assert_allclose(ms(0.5), [1.0, 2.0], rtol=0, atol=0)
+    np.testing.assert_allclose(ms(1.5), [3.0, 211.5], rtol=0, atol=0)  # ID of the dense state at (1.5, piece 1)
+    np.testing.assert_allclose(ms(0.5, 1), [3.0, 210.5], rtol=0, atol=0)  # the piece given wins over t
+    out = ms(0.5)
+    out[0] = 99.0
+    assert params[0, 0] == 1.0  # a copy, not a view of the plan
+    ms = ModeSchedule(robot, [0.0, 1.0, 2.0], params, SimpleNamespace(dense=None))
+    np.testing.assert_allclose(ms(1.5), [3.0, 4.0], rtol=0, atol=0)  # no dense solution: the given torques
+
+
+# ---- retiming grid and time scale --------------------------------------------------------------------
+
+def test_retimed_grid_keeps_every_node_and_drops_coinciding_cluster_points(monkeypatch):
+    robot, path = _mass_motion(nodes=(0.0, 0.5, 1.0, 1.5, 2.0))
+    seen = {}
+
+    def fake_toppra(robot, p, limits, grid, vel):
+        seen["grid"] = grid
+        return "failed"
+
+    import pipeline.optimal.baselines as bl
+    monkeypatch.setattr(bl, "toppra_parametrize", fake_toppra)
+    assert retimed(robot, path, [10.0], [5.0], gridpoints=5) is None
+    # cos-clustered points on [0, 2]: 0, 1 - cos(pi/4), 1, 1 + cos(pi/4), 2; 0, 1, 2 coincide with nodes
+    r = np.cos(np.pi / 4)
+    np.testing.assert_allclose(seen["grid"], [0.0, 1 - r, 0.5, 1.0, 1.5, 1 + r, 2.0], rtol=0, atol=1e-15)
+
+
+def test_retimed_hands_toppras_timing_on():
+    robot, path = _mass_motion(m=1.0)
+    rt = retimed(robot, path, [1e3], [1e3], gridpoints=20)
+    assert isinstance(rt, RetimedMotion) and rt.s[0] == 0.0 and rt.s[-1] == 2.0
+    assert set(path.t.tolist()) <= set(rt.s.tolist())
+
+
+def _least_alpha(m, c, Qmax, v=None):
+    # q = t^3 on [0, 2]: qdd = 6 t and qd = 3 t^2 are largest at t = 2 (12 each), so the torque of the
+    # slowed motion, m qdd / a^2 + c qd / a, is largest there; with x = 1/a the least a solves
+    # 12 m x^2 + 12 c x - (1 - margin) Qmax = 0; and the speed 12 / a <= (1 - margin) v
+    Qm = (1 - MARGIN) * Qmax
+    x = (-12 * c + np.sqrt(144 * c**2 + 48 * m * Qm)) / (24 * m)
+    alpha = max(1.0, 1 / x)
+    if v is not None:
+        alpha = max(alpha, 12 / ((1 - MARGIN) * v))
+    return alpha
+
+
+@pytest.mark.parametrize("m, c, Qmax, v", [
+    (2.0, 0.0, 6.0, None),    # torque decides: a = sqrt(4 / (1 - margin)) ~ 2
+    (2.0, 0.0, 12.0, None),   # a in (1, 2): inside the first bracket
+    (2.0, 0.0, 6.0, 3.0),     # speed decides: 4 / (1 - margin)
+    (2.0, 1.0, 6.0, None),    # damped: the quadratic's root
+    (2.0, 1.0, 1e-3, 1e3),    # a far beyond the first brackets
+])
+def test_time_scale_is_the_least_alpha_within_the_limits(m, c, Qmax, v):
+    robot, motion = _mass_motion(m, c)
+    want = _least_alpha(m, c, Qmax, v)
+    got = time_scale(robot, motion, [Qmax], None if v is None else [v])
+    assert got >= want * (1 - 1e-12)           # the bisection returns the feasible end ...
+    assert got == pytest.approx(want, rel=1e-10)  # ... to 1e-10 relative (the docstring's promise)
+
+
+def test_time_scale_one_when_within_and_inf_when_gravity_alone_breaks_a_limit():
+    robot, motion = _mass_motion()
+    assert time_scale(robot, motion, [1e3], [1e3]) == 1.0
+    # inverted pendulum, m l^2 = 1, m g l = 9.81: through q = t^3 (0 .. 8 rad) gravity reaches
+    # 9.81 |sin q| > 1 N m whatever the speed
+    pend = InvertedPendulum({"m": 1.0, "l": 1.0})
+    motion = CollocationMotion(pend, SimpleNamespace(t=motion.t, X=motion.X, A=motion.A))
+    assert time_scale(pend, motion, [1.0], None) == float("inf")
+
+
+# ---- the solver's steps -------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def problem():
+    return pipeline.load("exercise_06")
+
+
+def _solver(p, vel=(10.0,), pos=None, progress=None, **cfg):
+    c = p.config.optimal.model_copy(update=cfg)
+    return StateLimitedOptimal(p.robot, p.limits, p.x0, p.xf, None if vel is None else list(vel), pos, c,
+                               p.config.simulate, progress=progress)
+
+
+def test_limits_check_relative_excess(problem):
+    s = _solver(problem, vel=(4.0,), pos=[[-1.0, 1.0]])
+    traj = SimpleNamespace(Q=np.array([[60.0], [-132.0]]), qd=np.array([[-2.0], [5.0]]), q=np.array([[0.5], [1.5]]))
+    out = s.limits_check(traj)
+    # torque 132 / 120 - 1 = 0.1; speed 5 / 4 - 1 = 0.25; position (1.5 - 1) / span 2 = 0.25
+    assert out == pytest.approx({"torque": 0.1, "velocity": 0.25, "position": 0.25}, rel=1e-14)
+    s = _solver(problem, vel=None, pos=[[-np.inf, 1.0]])
+    out = s.limits_check(SimpleNamespace(Q=np.array([[60.0]]), qd=np.array([[9.0]]), q=np.array([[-3.0]])))
+    # no speed limit; an infinite span counts as 1: max(-inf - q, q - 1) = -4
+    assert out == pytest.approx({"torque": -0.5, "position": -4.0}, rel=1e-14)
+
+
+def _cand(Q=120.0, miss=0.0):
+    traj = SimpleNamespace(Q=np.array([[Q]]), qd=np.array([[1.0]]), q=np.array([[0.0]]))
+    return SimpleNamespace(trajectory=traj, miss=miss)
+
+
+def _rf(T, success=True, square=False):
+    return SimpleNamespace(T=T, residual=1e-14, kkt_residual=1e-12, square=square, success=success)
+
+
+def test_certificate_by_hand(problem):
+    s = _solver(problem, goal_tol=1e-6)
+    coarse, fine = SimpleNamespace(T=1.1, U=np.zeros((24, 1))), SimpleNamespace(T=1.02, U=np.zeros((120, 1)))
+    # grid error (1.1 - 1.02) 24 / 96 = 0.02; bound max(2 err, 1e-6 T) = 0.04; gap 1.02 - 0.99 = 0.03
+    out = s.certificate(_cand(), _rf(0.99), coarse, fine)
+    assert out["direct"]["grid_error_estimate"] == pytest.approx(0.02, rel=1e-12)
+    assert out["direct_gap"] == pytest.approx(0.03, rel=1e-12)
+    assert out["direct_gap_bound"] == pytest.approx(0.04, rel=1e-12)
+    assert out["direct"]["time_scale"] == 1.0 and out["direct"]["T_retimed"] is None
+    assert out["limits_ok"] and out["goal_ok"] and out["kkt_ok"] and out["direct_gap_ok"] and out["verified"]
+    assert out["direct"]["N_coarse"] == 24 and out["direct"]["N_fine"] == 120
+    # gap 0.05 beyond the bound 0.04 (the exact tie is in test_certificate_gap_on_its_bound)
+    assert s.certificate(_cand(), _rf(0.97), coarse, fine)["direct_gap_ok"] is False
+    # a plan within LIMIT_TOL of the torque limit holds, 1.5 LIMIT_TOL beyond it not; the goal on goal_tol holds
+    assert s.certificate(_cand(Q=120.0 * (1 + 0.5 * LIMIT_TOL)), _rf(0.99), coarse, fine)["limits_ok"]
+    assert not s.certificate(_cand(Q=120.0 * (1 + 1.5 * LIMIT_TOL)), _rf(0.99), coarse, fine)["verified"]
+    assert s.certificate(_cand(miss=1e-6), _rf(0.99), coarse, fine)["goal_ok"]
+    assert not s.certificate(_cand(miss=2e-6), _rf(0.99), coarse, fine)["verified"]
+    assert s.certificate(_cand(), _rf(0.99, success=False), coarse, fine)["verified"] is False
+    # one grid only: no grid error; the bound is 1e-6 T (a gap of 1.0e-6 T' holds, 1.5e-6 does not)
+    out = s.certificate(_cand(), _rf(1.1 - 1.0e-6), coarse, coarse)
+    assert np.isnan(out["direct"]["grid_error_estimate"])
+    assert out["direct_gap_bound"] == pytest.approx(1e-6 * (1.1 - 1e-6), rel=1e-12) and out["direct_gap_ok"]
+    assert not s.certificate(_cand(), _rf(1.1 - 1.5e-6), coarse, coarse)["direct_gap_ok"]
+    # tiny grid error (2.5e-10): the bound is still 1e-6 T
+    fine2 = SimpleNamespace(T=1.1 - 1e-9, U=np.zeros((120, 1)))
+    out = s.certificate(_cand(), _rf(fine2.T - 1.0e-6), coarse, fine2)
+    assert out["direct"]["grid_error_estimate"] == pytest.approx(2.5e-10, rel=1e-6)
+    assert out["direct_gap_bound"] == pytest.approx(1e-6 * (fine2.T - 1e-6), rel=1e-12) and out["direct_gap_ok"]
+    assert not s.certificate(_cand(), _rf(fine2.T - 1.5e-6), coarse, fine2)["direct_gap_ok"]
+    # grids one interval apart: err = |dT| Nc / 1
+    out = s.certificate(_cand(), _rf(0.9), SimpleNamespace(T=1.0, U=np.zeros((4, 1))),
+                        SimpleNamespace(T=0.99, U=np.zeros((5, 1))))
+    assert out["direct"]["grid_error_estimate"] == pytest.approx(0.04, rel=1e-12)
+    # without a refinement: never verified
+    out = s.certificate(_cand(), None, coarse, fine)
+    assert out["verified"] is False and "direct_gap" not in out
+
+
+def test_certificate_gap_on_its_bound(problem):
+    s = _solver(problem)
+    # err = (1.5 - 1.25) 4 / 4 = 0.25 (exact in binary); bound 0.5; refined T 0.75: gap 0.5 on the bound
+    coarse, fine = SimpleNamespace(T=1.5, U=np.zeros((4, 1))), SimpleNamespace(T=1.25, U=np.zeros((8, 1)))
+    out = s.certificate(_cand(), _rf(0.75), coarse, fine)
+    assert out["direct_gap"] == 0.5 and out["direct_gap_bound"] == 0.5 and out["direct_gap_ok"]
+    assert s.certificate(_cand(), _rf(1.25 + 0.5), coarse, fine)["direct_gap_ok"]  # |gap|: a T above fine too
+    assert not s.certificate(_cand(), _rf(0.74), coarse, fine)["direct_gap_ok"]
+
+
+def test_verdict_in_words():
+    fine = SimpleNamespace(U=np.zeros((120, 1)))
+    sol = StateLimitedSolution(None, None, fine, None, None, {"verified": False}, [])
+    assert sol.verdict == ("direct grid solution (N=120) within the state limits: structure not refined, "
+                           "junction times not defined")
+    arcs = SimpleNamespace(has_state_arcs=True)
+    sol = StateLimitedSolution(None, None, fine, None, SimpleNamespace(structure=arcs, square=False),
+                               {"verified": True}, [])
+    assert sol.verdict == "with arcs on the state limits, KKT and direct-gap certificate verified"
+    sol = StateLimitedSolution(None, None, fine, None,
+                               SimpleNamespace(structure=SimpleNamespace(has_state_arcs=False), square=True),
+                               {"verified": False}, [])
+    assert sol.verdict == "bang-bang, certificate NOT verified"
+    sol.certificate["verified"] = True
+    assert sol.verdict == "bang-bang, durations fixed by the conditions (square), direct-gap certificate verified"
+
+
+def test_lap_adds_the_time_since_the_last_lap(problem, monkeypatch):
+    s = _solver(problem)
+    ticks = iter([10.0, 10.5, 12.0])
+    s._mark = 9.0
+    monkeypatch.setattr(sl.time, "perf_counter", lambda: next(ticks))
+    s.lap("a")
+    s.lap("b")
+    s.lap("a")
+    assert s.clock == {"a": 2.5, "b": 0.5}
+
+
+def test_multistart_picks_the_fastest_converged_start(problem, monkeypatch):
+    seen = {}
+
+    def fake_map(fn, items, workers, timeout):
+        seen["timeout"], seen["n"] = timeout, len(items)
+        return [{"guess": "a", "status": "error: x"},
+                {"guess": "b", "status": "ok", "direct": SimpleNamespace(success=True, T=2.0)},
+                {"guess": "c", "status": "ok", "direct": SimpleNamespace(success=True, T=1.5)},
+                {"guess": "d", "status": "Infeasible", "direct": SimpleNamespace(success=False, T=1.0)}]
+
+    monkeypatch.setattr(sl, "fork_map", fake_map)
+    s = _solver(problem, multistart=2, max_wall_time=100.0)
+    starts, best = s.multistart()
+    assert best.T == 1.5 and len(starts) == 4
+    assert seen["timeout"] >= 100.0 * seen["n"]  # never cut a start IPOPT itself would let run
+    monkeypatch.setattr(sl, "fork_map", lambda fn, items, workers, timeout: [
+        {"guess": "a", "status": "error: x"}, {"guess": "b", "status": "Infeasible",
+                                               "direct": SimpleNamespace(success=False, T=1.0)}])
+    with pytest.raises(OptimalFailed, match=r"did not converge from any of 2 guesses \(a: error: x; b: Infeasible\)"):
+        s.multistart()
+
+
+def test_finer_keeps_the_coarse_solution_when_it_fails_or_is_already_fine(problem, monkeypatch):
+    coarse = SimpleNamespace(T=1.0, U=np.zeros((24, 1)), t=np.linspace(0, 1, 25), X=np.zeros((25, 2)), A=None)
+    s = _solver(problem, fallback_grid=24, grid=24)
+    assert s.finer(coarse) is coarse and s.notes == []
+    monkeypatch.setattr(sl, "resampled", lambda d, N: (None, None))
+    for outcome, why in [(SolverError("boom"), "boom"), (SimpleNamespace(success=False, status="Infeasible"),
+                                                          "IPOPT Infeasible")]:
+        s = _solver(problem, fallback_grid=60, grid=24)
+
+        def solve(*a, outcome=outcome):
+            if isinstance(outcome, Exception):
+                raise outcome
+            return outcome
+
+        s._ocp = lambda N, tol, solve=solve: SimpleNamespace(solve=solve)
+        assert s.finer(coarse) is coarse
+        assert s.notes == [f"the 60-interval direct OCP failed ({why}); kept the 24-interval solution"]
+    s = _solver(problem, fallback_grid=60, grid=24)
+    good = SimpleNamespace(success=True)
+    s._ocp = lambda N, tol: SimpleNamespace(solve=lambda *a: good)
+    assert s.finer(coarse) is good and s.notes == []
+
+
+def _solve_with(problem, monkeypatch, refinable, refine_on=True, success=True):
+    s = _solver(problem, refine=refine_on)
+    log = []
+    st = ArcStructure(np.array([[1], [-1]]), np.array([0.5, 0.5]), refinable, "" if refinable else "interior arc")
+    fine = SimpleNamespace(T=1.0, U=np.zeros((120, 1)))
+    s.multistart = lambda: ([], fine)
+    s.finer = lambda coarse: fine
+    monkeypatch.setattr(sl, "detect_arcs", lambda *a, **k: st)
+    rf = SimpleNamespace(success=success, status="Solve_Succeeded" if success else "Infeasible", residual=1e-3,
+                         kkt_residual=2e-2)
+    monkeypatch.setattr(sl, "refine_arcs", lambda *a, **k: log.append("refine") or rf)
+    s.plan_for = lambda refined, direct: log.append(("plan", refined)) or "cand"
+    s.certificate = lambda cand, refined, coarse, f: {"verified": refined is not None}
+    return s.solve(), rf, log
+
+
+def test_solve_refines_only_a_refinable_structure(problem, monkeypatch):
+    sol, rf, log = _solve_with(problem, monkeypatch, True)
+    assert sol.refined is rf and log == ["refine", ("plan", rf)] and sol.notes == []
+    sol, rf, log = _solve_with(problem, monkeypatch, False)
+    assert sol.refined is None and log == [("plan", None)]
+    assert sol.notes == ["not refinable: interior arc; reported the 120-interval direct solution"]
+    sol, rf, log = _solve_with(problem, monkeypatch, True, refine_on=False)
+    assert sol.refined is None and log == [("plan", None)] and sol.notes == []
+    sol, rf, log = _solve_with(problem, monkeypatch, True, success=False)
+    assert sol.refined is None and log == ["refine", ("plan", None)]
+    assert sol.notes == ["the refinement of +- failed (Infeasible; residual 1.0e-03, KKT 2.0e-02); reported the "
+                         "direct solution"]
