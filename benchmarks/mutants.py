@@ -21,7 +21,8 @@ the module-level assignments after it are executed again in the live module, and
 modules imported from it are rebound; ``readers`` are the line spans of the functions that read the
 assigned names, whose tests are the ones run) and a function's default value (``{"kind": "defaults",
 "path": [...]}``: the mutated ``def`` is executed alone and its defaults copied onto the live
-function). The rest (class bodies, decorators) needs the module re-imported, and so does a
+function; its ``readers`` are the function's body, since the ``def`` line itself runs only at import, in
+whichever test imports the module first). The rest (class bodies, decorators) needs the module re-imported, and so does a
 module-level assignment whose name code run at import reads (a default value, a class body): re-
 executing the assignment could not reach the value captured there.
 """
@@ -213,8 +214,9 @@ def _rebind(node: ast.AST, stmt: ast.AST, tree: ast.Module, par: dict[int, ast.A
                 chain.append(n)
             if all(isinstance(c, (ast.ClassDef, ast.Module)) for c in chain):
                 path = [c.name for c in reversed(chain) if isinstance(c, ast.ClassDef)] + [stmt.name]
-                if quals[".".join(path)] == 1:
-                    return {"kind": "defaults", "path": path}
+                if quals[".".join(path)] == 1:  # readers: the body (the def line runs only at import)
+                    return {"kind": "defaults", "path": path,
+                            "readers": [[stmt.body[0].lineno, stmt.end_lineno or stmt.lineno]]}
     return None
 
 

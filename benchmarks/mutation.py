@@ -19,7 +19,8 @@ Two phases, as mutmut 3 does them, in a self-contained runner:
 2. **mutate**: the tests are collected once, in a process that imports the unmutated package.
    Each mutant runs in a forked child that swaps the mutated function's code object in and runs
    only the tests that cover its line, cheapest first (their cost measured in phase 1, shared
-   cached results counted once), until one fails or ``--budget`` seconds of tests have run.
+   cached results counted once), until one fails or ``--budget`` seconds of tests have run; a test
+   that killed the same mutation before (results/mutation.json) runs first.
    Two children at a time. A mutated module-level assignment or default value is re-executed in
    the child instead; class bodies, decorators and code run at import get a fresh pytest process
    on a copy of the repository holding the mutated file.
@@ -213,12 +214,14 @@ class Selector:
             out = self.module_users[module]
         return out, "" in ctxs
 
-    def pick(self, tests: set[str], budget: float) -> tuple[list[str], float]:
-        """Cheapest first, each cached result paid once, until the budget is spent (at least one)."""
+    def pick(self, tests: set[str], budget: float, first: list[str] | tuple = ()) -> tuple[list[str], float]:
+        """Cheapest first, each cached result paid once, until the budget is spent (at least one);
+        the tests in ``first`` (those that killed the same mutation before) go ahead of the rest."""
         chosen: list[str] = []
         paid: set[str] = set()
         total = 0.0
-        for t in sorted(tests, key=lambda t: (self.cost[t], t)):
+        ahead = [t for t in dict.fromkeys(first) if t in tests]
+        for t in ahead + sorted(tests - set(ahead), key=lambda t: (self.cost[t], t)):
             marginal = self.excl.get(t, 0.0) + sum(self.excl.get(e, 0.0) for e in self.closure[t] - paid)
             if chosen and total + marginal > budget:
                 continue
@@ -228,8 +231,26 @@ class Selector:
         return chosen, total
 
 
+def _killers() -> dict[tuple[str, str, str], list[str]]:
+    """(module, source line, mutation) -> the tests that killed it in earlier runs (results/mutation.json,
+    committed, then the local store): run first, a kill usually costs one test instead of a budget's worth."""
+    out: dict[tuple[str, str, str], list[str]] = {}
+    records = json.loads(OUT_JSON.read_text())["mutants"] if OUT_JSON.exists() else []
+    if STORE.exists():
+        for line in STORE.read_text().splitlines():
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+    for r in reversed(records):  # the latest kill first
+        if r.get("status") == "killed" and r.get("killed_by"):
+            out.setdefault((r["module"], r["original"], r["op"]), []).append(r["killed_by"])
+    return out
+
+
 def plan(modules: list[str], sel: Selector, budget: float, max_mutants: int | None) -> tuple[list[dict], list[Mutant]]:
     runs, untested = [], []
+    killers = _killers()
     for mod in modules:
         for m, _ in mutants_of(mod, ROOT)[:max_mutants]:
             tests, at_import = sel.covering(mod, m.first_line, m.end_line)
@@ -242,7 +263,7 @@ def plan(modules: list[str], sel: Selector, budget: float, max_mutants: int | No
                 m.status = "no tests"
                 untested.append(m)
                 continue
-            chosen, cost = sel.pick(tests, budget)
+            chosen, cost = sel.pick(tests, budget, killers.get((mod, m.original, m.op), ()))
             m.tests_run = len(chosen)
             m.how = ("patched" if m.scope is not None and not at_import
                      else "rebind" if m.rebind is not None else "reimport")

@@ -266,6 +266,58 @@ _on(_SOLVE, "tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter,", "1e-08 -> 2e-08"
     "equivalent in practice: IPOPT's tolerance on the fallback grid, whose T carries the grid's O(T/N) error, "
     "orders of magnitude above a change from 1e-8 to 2e-8")
 
+_SL = "pipeline/optimal/state_limited.py"
+_on(_SL, "workers = 1 if self.n == 1 else available_workers(c.workers)", ("1 -> 2", "Eq -> NotEq"), _WORKERS)
+_on(_SL, "starts = fork_map(start, guesses, workers, timeout=c.max_wall_time * len(guesses) + 30.0)", "30.0 -> 60.0",
+    "equivalent in practice: the pool's slack beyond the sum of the per-solve limits, reached only by a worker "
+    "that hangs past IPOPT's own max_wall_time (the lower bound is tested)")
+_on(_SL, "d = self._ocp(N, min(c.ipopt_tol, 1e-8)).solve(self.x0, self.xf, coarse.T, X, U)", "1e-08 -> 2e-08",
+    "equivalent in practice: IPOPT's tolerance on the finer grid, whose T carries the grid's O(T/N) error, "
+    "orders of magnitude above a change from 1e-8 to 2e-8")
+for _frag in ("xs = DirectOCP.state_scale(self.x0, self.xf, max(direct.T, 1e-300))",
+              "xs = DirectOCP.state_scale(self.x0, self.xf, max(T, 1e-300))", "                          1e-300))"):
+    _on(_SL, _frag, "1e-300 -> 2e-300", "equivalent: a floor under a motion time that is positive (a direct "
+                                        "solution's T, or time_estimate, which returns 1.0 instead of 0)")
+_on(_SL, "span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)", "Sub -> Add",
+    "equivalent (the first hi - lo): hi + lo is finite exactly when hi - lo is, i.e. when both limits are finite")
+_on(_SL, 'out: dict = {"limits_excess": lim, "limits_ok": all(v <= LIMIT_TOL for v in lim.values()),', "LtE -> Lt",
+    TIE)
+_on(_SL, "near = np.min(np.abs(c[:, None] - t[None, :]), axis=1) <= 1e-9 * (t[-1] - t[0])",
+    ("LtE -> Lt", "Mult -> Div", "1e-09 -> 2e-09", "Sub -> Add", "USub removed", "0 -> 1", "1 -> 2"),
+    "equivalent in practice: the tolerance deciding that a clustered grid point coincides with a path node; "
+    "coinciding points are equal to rounding (~1e-16 T), inside every one of these thresholds, and no other "
+    "point of the tests' grids is within 1e-9 T of a node")
+_on(_SL, "c = t[0] + (t[-1] - t[0]) * 0.5 * (1 - np.cos(np.pi * np.arange(gridpoints) / (gridpoints - 1)))",
+    "Sub -> Add", "equivalent: t[0] = 0 (every motion starts at 0), and 1 + cos(pi k/(g-1)) is the same set of "
+                  "points as 1 - cos, mirrored")
+_on(_SL, "self.piece = np.clip(np.searchsorted(path.t, self.s[:-1], side=\"right\") - 1, 0, len(path.t) - 2)",
+    "Sub -> Add", "equivalent (the upper clip): s[:-1] < T, so searchsorted - 1 never exceeds len(path.t) - 2")
+_on(_SL, "per = max(8, samples // max(len(motion.t) - 1, 1))", ("1 -> 2", "8 -> 9", "Sub -> Add"),
+    "equivalent in practice: the sample density of the time-scale test; the tests' motions reach their largest "
+    "torque and speed at interval ends, which are always sampled")
+_on(_SL, "def time_scale(robot, motion, limits, vel, samples: int = 5000, margin: float = 1e-5) -> float:",
+    "5000 -> 5001", "equivalent in practice: the sample density of the time-scale test (5001 // K = 5000 // K for "
+                    "the tests' interval counts)")
+_on(_SL, "def retimed(robot, motion: CollocationMotion, limits, vel, gridpoints: int = 200)", "200 -> 201",
+    "equivalent in practice: one more TOPP-RA grid point moves the re-timed T by TOPP-RA's discretisation error, "
+    "which the references (the bang-bang time) bound only to a percent")
+_BRACKET = ("equivalent in result: another initial bracket or growth factor of the bisection; it converges to the "
+            "same least alpha within its 1e-10 tolerance")
+_on(_SL, "    lo, hi = 1.0, 2.0", "2.0 -> 4.0", _BRACKET)
+_on(_SL, "        lo, hi = hi, 2 * hi", "2 -> 3", _BRACKET)
+_on(_SL, "        if hi > 1e6:", "1000000.0 -> 2000000.0",
+    "equivalent in practice: the cut-off above which no slow-down is tried; the impossible case (gravity beyond a "
+    "limit) is inf under any cut-off, and no test motion needs a slow-down near 1e6")
+_on(_SL, "        if hi > 1e6:", "Gt -> GtE", "equivalent: hi is a power of 2, never exactly 1e6")
+_on(_SL, "    while hi / lo - 1 > 1e-10:", "Gt -> GtE", TIE)
+_on(_SL, "        if np.max(np.abs(Q) / lim) > 1 - margin:", "Gt -> GtE", TIE)
+for _frag in ("    def __call__(self, t: float, k: int = 0):", "    def __call__(self, t: float, i: int = 0):"):
+    _on(_SL, _frag, "0 -> 1", "equivalent in the package: every caller of a dense motion passes the piece "
+                              "(sim/trajectory.py, ModeSchedule)")
+_on(_SL, "float(np.max(np.abs(residual) / xs)))", "Div -> Mult",
+    "equivalent in practice: a collocation plan follows its own path to the end node, so its residual is 0 "
+    "to rounding and |r| / xs and |r| xs are both ~0 (the integrated branches are tested)")
+
 # ---- robots -------------------------------------------------------------------------------------
 _PIN = "pipeline/robots/pin_equivalents.py"
 _PLANAR_Z = ("equivalent: about z axes with gravity in the x-y plane, only the x-y position of a centre of mass, "

@@ -72,6 +72,9 @@ def test_collocation_motion_is_the_exact_cubic():
     np.testing.assert_allclose(qdd, np.column_stack([6 * ts, 2 + 0 * ts]), rtol=1e-14, atol=1e-14)
     q, qd, qdd = m(0.5, 0)
     np.testing.assert_allclose([q, qd, qdd], [[0.125, 0.25], [0.75, 1.0], [3.0, 2.0]], rtol=1e-14, atol=1e-15)
+    # unequal intervals: the jerk (aR - aL) / h uses the interval's own length h = 1.5
+    q, qd, qdd = _cubic_motion((0.0, 0.5, 2.0)).many(np.array([1.25]), 1)
+    np.testing.assert_allclose([q[0, 0], qd[0, 0], qdd[0, 0]], [1.25**3, 3 * 1.25**2, 6 * 1.25], rtol=1e-14)
 
 
 def test_cubic_path_orders_and_pieces():
@@ -106,6 +109,10 @@ def test_retimed_motion_follows_its_path_with_the_timing():
     Q = rm.schedule(0.9)
     assert Q[0] == pytest.approx(2.0 * 4 * 6 * 1.8 + 0.5 * 2 * 3 * 1.8**2, rel=1e-13)
     np.testing.assert_allclose(rm.schedule(0.9, 2), Q, rtol=1e-15)
+    # the interval of t found by itself, first and last intervals included (t = T: the last one)
+    for t in (0.0, 0.1, 0.5, 1.0):
+        ss = 2 * t
+        assert rm.schedule(t)[0] == pytest.approx(2.0 * 4 * 6 * ss + 0.5 * 2 * 3 * ss**2, rel=1e-13, abs=1e-13)
     q, qd, qdd = rm(0.9, 2)
     assert q[0] == pytest.approx(1.8**3, rel=1e-14)
     # with acceleration u: s = s_i + sd tau + u tau^2 / 2, so qd = q' (sd + u tau), qdd = q'' sd^2 + q' u
@@ -200,6 +207,18 @@ def test_time_scale_is_the_least_alpha_within_the_limits(m, c, Qmax, v):
     assert got == pytest.approx(want, rel=1e-10)  # ... to 1e-10 relative (the docstring's promise)
 
 
+def test_time_scale_reads_each_interval_with_its_own_cubic():
+    # q = t^3 on [0, 1], then the cubic with qdd = 6 - 12 (t - 1) on [1, 2] (q, qd continuous at 1):
+    # |qdd| <= 6, reached at the nodes t = 1 and 2; a free mass m = 2 then needs a = sqrt(12 / (1 - margin) Qmax)
+    t = np.array([0.0, 1.0, 2.0])
+    X = np.array([[0.0, 0.0], [1.0, 3.0], [2.0, 3.0]])
+    A = np.array([[[0.0], [6.0]], [[6.0], [-6.0]]])
+    robot = MassSpringDamper({"m": 2.0, "c": 0.0, "k": 0.0})
+    motion = CollocationMotion(robot, SimpleNamespace(t=t, X=X, A=A))
+    want = np.sqrt(12.0 / ((1 - MARGIN) * 3.0))
+    assert time_scale(robot, motion, [3.0], None) == pytest.approx(want, rel=1e-10)
+
+
 def test_time_scale_one_when_within_and_inf_when_gravity_alone_breaks_a_limit():
     robot, motion = _mass_motion()
     assert time_scale(robot, motion, [1e3], [1e3]) == 1.0
@@ -229,6 +248,10 @@ def test_limits_check_relative_excess(problem):
     out = s.limits_check(traj)
     # torque 132 / 120 - 1 = 0.1; speed 5 / 4 - 1 = 0.25; position (1.5 - 1) / span 2 = 0.25
     assert out == pytest.approx({"torque": 0.1, "velocity": 0.25, "position": 0.25}, rel=1e-14)
+    # above the upper limit by 0.5 of the span 3 (the lower side, lo - q, is the one that is negative)
+    s = _solver(problem, vel=None, pos=[[-1.0, 2.0]])
+    out = s.limits_check(SimpleNamespace(Q=np.array([[60.0]]), qd=np.array([[9.0]]), q=np.array([[0.5], [2.5]])))
+    assert out["position"] == pytest.approx(0.5 / 3, rel=1e-14)
     s = _solver(problem, vel=None, pos=[[-np.inf, 1.0]])
     out = s.limits_check(SimpleNamespace(Q=np.array([[60.0]]), qd=np.array([[9.0]]), q=np.array([[-3.0]])))
     # no speed limit; an infinite span counts as 1: max(-inf - q, q - 1) = -4
@@ -394,3 +417,39 @@ def test_solve_refines_only_a_refinable_structure(problem, monkeypatch):
     assert sol.refined is None and log == ["refine", ("plan", None)]
     assert sol.notes == ["the refinement of +- failed (Infeasible; residual 1.0e-03, KKT 2.0e-02); reported the "
                          "direct solution"]
+
+
+# ---- plan_for: the direct-solution branches on a free mass ---------------------------------------------------
+
+def _mass_solver(problem, Qmax, vel):
+    robot = MassSpringDamper({"m": 2.0, "c": 0.0, "k": 0.0})
+    c = problem.config.optimal
+    return StateLimitedOptimal(robot, [Qmax], [0.0, 0.0], [4.0, 0.0], vel, None, c, problem.config.simulate)
+
+
+def test_plan_of_a_collocation_solution_is_its_path_retimed_near_the_bang_bang_time(problem):
+    # q = 3 t^2 - t^3 on [0, 2] (qdd = 6 - 6 t, linear: a collocation motion), rest to rest from 0 to 4.
+    # Along this (monotone) path of one joint the fastest timing is the bang-bang one of the mass:
+    # T* = 2 sqrt(D m / Qmax) = 2 sqrt(4 * 2 / 8) = 2 s, which TOPP-RA approaches from above
+    s = _mass_solver(problem, 8.0, [100.0])
+    t = np.array([0.0, 1.0, 2.0])
+    X = np.column_stack([3 * t**2 - t**3, 6 * t - 3 * t**2])
+    A = np.array([[[6.0], [0.0]], [[0.0], [-6.0]]])
+    direct = SimpleNamespace(t=t, X=X, A=A, U=np.zeros((2, 1)), T=2.5)
+    cand = s.plan_for(None, direct)
+    assert 2.0 <= cand.T <= 2.0 * 1.02
+    assert cand.miss < 1e-9 and np.max(np.abs(cand.residual)) < 1e-9
+    assert s.retimed_T is not None and cand.T == pytest.approx(s.retimed_T * s.time_scale, rel=1e-12)
+    assert f"re-timed by TOPP-RA ({len(cand.trajectory.breaks) - 1} intervals, T {s.retimed_T:.10g} s)" in cand.method
+    assert np.max(np.abs(cand.trajectory.Q)) <= 8.0 * (1 + 1e-9)
+
+
+def test_plan_of_direct_torques_integrates_them(problem):
+    # +8 then -8 N on m = 2 for 1 s each: from rest at 0 to rest at 4 exactly
+    s = _mass_solver(problem, 8.0, None)
+    direct = SimpleNamespace(t=np.array([0.0, 1.0, 2.0]), U=np.array([[8.0], [-8.0]]), A=None, T=2.0)
+    cand = s.plan_for(None, direct)
+    assert cand.T == 2.0 and cand.method == "direct, N=2, within the state limits (no structure refined)"
+    np.testing.assert_allclose(cand.residual, 0.0, atol=1e-9)
+    xs = sl.DirectOCP.state_scale(s.x0, s.xf, 2.0)
+    assert cand.miss == pytest.approx(float(np.max(np.abs(cand.residual) / xs)), rel=1e-12, abs=1e-300)
