@@ -318,6 +318,45 @@ _on(_SL, "float(np.max(np.abs(residual) / xs)))", "Div -> Mult",
     "equivalent in practice: a collocation plan follows its own path to the end node, so its residual is 0 "
     "to rounding and |r| / xs and |r| xs are both ~0 (the integrated branches are tested)")
 
+_CUBIC = "pipeline/optimal/cubic.py"
+for _frag in ("    def dense(t, piece=0):", "dense.many = lambda ts, piece=0:"):
+    _on(_CUBIC, _frag, "0 -> 1", "equivalent: the cubic is one piece; its dense motion ignores the piece argument")
+_DAMPED = ("equivalent in result: a model wrongly taken for a damped one goes to the bisection on the peak ratio, "
+           "which finds the same T as the closed form (to its 1e-14 bracket; the tests compare at 1e-12)")
+_on(_CUBIC, "if np.allclose(Q2 - G, (Q1 - G) / 4, rtol=1e-10, atol=1e-12 * np.max(np.abs(Q1 - G))):",
+    ("1e-10 -> 2e-10", "1e-12 -> 2e-12", "4 -> 5", "Div -> Mult", "Mult -> Div", "Sub -> Add"), _DAMPED)
+_on(_CUBIC, "    Q1, G = _torques(robot, q0, qf, 1.0, s)", "1.0 -> 2.0", _DAMPED)
+_on(_CUBIC, "    Q2, _ = _torques(robot, q0, qf, 2.0, s)", "2.0 -> 4.0", _DAMPED)
+_on(_CUBIC, "    s = np.linspace(0, 1, 801)", "801 -> 802",
+    "equivalent in result: one more instant in the gravity and damping tests, which hold on any grid")
+_on(_CUBIC, "    if np.any(np.abs(G) > lim * (1 + 1e-12)):", ("1e-12 -> 2e-12", "Add -> Sub", "Gt -> GtE", "Mult -> Div"),
+    ROUNDING)
+_on(_CUBIC, "u = np.where(np.abs(A) > 0, (lim - np.sign(A) * Gs) / np.abs(A), np.inf)", "Gt -> GtE",
+    "equivalent: where A = 0 both give inf (the division is by 0 under errstate(divide='ignore'))")
+_on(_CUBIC, "        if not np.isfinite(m) or m >= 0:", ("GtE -> Gt", "0 -> 1"),
+    "equivalent except where gravity equals a limit to the last bit (m = 0 exactly), which the gravity test "
+    "before it (|G| > lim) leaves as the only way to reach m >= 0")
+_on(_CUBIC, "    for _ in range(60):", "60 -> 61", "equivalent: a cap on doublings of T that stop after a few")
+_on(_CUBIC, "        if peak_ratio(robot, q0, qf, limits, hi) <= 1:", "LtE -> Lt", TIE)
+_on(_CUBIC, "        lo, hi = hi, 2 * hi", "2 -> 3", "equivalent in result: a faster growth of the bracket; the "
+                                                   "bisection converges to the same T within 1e-14")
+_on(_CUBIC, "    while peak_ratio(robot, q0, qf, limits, lo) <= 1 and lo > 1e-9:", ("LtE -> Lt", "Gt -> GtE"), TIE)
+_on(_CUBIC, "    while peak_ratio(robot, q0, qf, limits, lo) <= 1 and lo > 1e-9:", "1e-09 -> 2e-09",
+    "equivalent in practice: a floor under the halving of T that only a motion faster than 2 ns would reach")
+_on(_CUBIC, "    for _ in range(80):", "80 -> 81", "equivalent: the bisection stops at 1e-14 after ~47 halvings")
+_on(_CUBIC, "        lo, hi = (mid, hi) if peak_ratio(robot, q0, qf, limits, mid) > 1 else (lo, mid)", "Gt -> GtE",
+    TIE)
+_on(_CUBIC, "        if hi - lo <= 1e-14 * hi:", ("1e-14 -> 2e-14", "LtE -> Lt", "Mult -> Div", "Sub -> Add"),
+    "equivalent in result: when the bisection stops; from 1e-14 relative on (or after 80 halvings, at the "
+    "resolution of a double) its T agrees with every reference to better than the tests' 1e-9")
+
+_MARGINS = "pipeline/optimal/margins.py"
+_on(_MARGINS, "sat = np.abs(traj.Q) >= limits[None, :] * (1 - 1e-9)", "GtE -> Gt",
+    "equivalent: a torque at its limit (saturated: exactly the limit) is above limit (1 - 1e-9) either way")
+_on(_MARGINS, "if m == 0 and stage_plan is not None:", "0 -> 1",
+    "equivalent in result: margin 0 solved again instead of reusing the stage's plan of the same problem; "
+    "the solve is deterministic, so only the time differs")
+
 # ---- robots -------------------------------------------------------------------------------------
 _PIN = "pipeline/robots/pin_equivalents.py"
 _PLANAR_Z = ("equivalent: about z axes with gravity in the x-y plane, only the x-y position of a centre of mass, "

@@ -62,3 +62,49 @@ def test_gravity_beyond_the_limit_has_no_cubic():
     robot = build_robot("pendulum", {"m": 1.0, "l": 1.0})
     with pytest.raises(SolverError, match="gravity alone exceeds"):
         cubic_min_time(robot, np.array([0.0]), np.array([np.pi / 2]), [9.0], 1.0)
+
+
+def test_small_accelerations_are_not_mistaken_for_none():
+    # m = 0.01: |A| = m |dx| |6 - 12 s| <= 0.06 everywhere, yet T_min = sqrt(6 m |dx| / Qmax) = sqrt(0.3)
+    robot = build_robot("mass_spring_damper", {"m": 0.01})
+    T = cubic_min_time(robot, np.array([0.0]), np.array([1.0]), [0.2], 1.0)
+    assert T == pytest.approx(np.sqrt(0.3), rel=1e-12)
+
+
+def test_no_motion_has_no_cubic_duration():
+    robot = build_robot("mass_spring_damper", {"m": 1.0})
+    with pytest.raises(SolverError, match="no cubic duration"):
+        cubic_min_time(robot, np.array([0.5]), np.array([0.5]), [1.0], 1.0)
+
+
+@pytest.mark.parametrize("c, Qmax", [(2.5, 4.0), (0.5, 0.7)])
+@pytest.mark.parametrize("hint", [0.1, 1.0, 10.0])
+def test_damped_minimum_time_whatever_the_hint(c, Qmax, hint):
+    # the bisection brackets T from the hint up (doubling) or down (halving): the same T from any
+    # hint, against brentq on the torque of the damped cubic scanned finely (as above)
+    m, dx = 1.0, 1.0
+    robot = build_robot("mass_spring_damper", {"m": m, "c": c})
+    s = np.linspace(0.0, 1.0, 200001)
+
+    def excess(T_):
+        return np.max(np.abs(m * dx * (6 - 12 * s) / T_**2 + c * dx * (6 * s - 6 * s**2) / T_)) - Qmax
+    ref = brentq(excess, 0.1, 50.0, xtol=1e-14)
+    T = cubic_min_time(robot, np.array([0.0]), np.array([dx]), [Qmax], hint)
+    assert T == pytest.approx(ref, rel=1e-9)
+
+
+def test_two_joints_minimum_over_both_against_a_fine_scan():
+    # the 2R of exercise 8 (gravity, coupling): T_min = 1 / sqrt(min over s and joints of
+    # (Qmax_i - sign(A_i) G_i) / |A_i|), here minimised by brute force on 20001 instants of
+    # the model's own inverse dynamics instead of the zoomed search
+    robot = build_robot("planar_2r", {"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0, "g": 9.81})
+    q0, qf, lim = np.array([0.0, 0.0]), np.array([np.pi / 2, np.pi / 3]), np.array([100.0, 60.0])
+    T = cubic_min_time(robot, q0, qf, lim, 1.0)
+    s = np.linspace(0.0, 1.0, 20001)
+    q, qd, qdd = cubic_states(q0, qf, 1.0, s)
+    Q = np.array(robot.mapped("id", len(s))(q.T, qd.T, qdd.T)).T
+    G = np.array(robot.mapped("G", len(s))(q.T)).T
+    A = Q - G
+    with np.errstate(divide="ignore"):
+        u = np.where(np.abs(A) > 0, (lim - np.sign(A) * G) / np.abs(A), np.inf)
+    assert T == pytest.approx(1 / np.sqrt(u.min()), rel=1e-7)
