@@ -231,10 +231,10 @@ class Selector:
         return chosen, total
 
 
-def _killers() -> dict[tuple[str, str, str], list[str]]:
-    """(module, source line, mutation) -> the tests that killed it in earlier runs (results/mutation.json,
+def _killers() -> dict[tuple[str, str, str, int], list[str]]:
+    """(module, source line, mutation, column) -> the tests that killed it in earlier runs (results/mutation.json,
     committed, then the local store): run first, a kill usually costs one test instead of a budget's worth."""
-    out: dict[tuple[str, str, str], list[str]] = {}
+    out: dict[tuple[str, str, str, int], list[str]] = {}
     records = json.loads(OUT_JSON.read_text())["mutants"] if OUT_JSON.exists() else []
     if STORE.exists():
         for line in STORE.read_text().splitlines():
@@ -244,7 +244,7 @@ def _killers() -> dict[tuple[str, str, str], list[str]]:
                 continue
     for r in reversed(records):  # the latest kill first
         if r.get("status") == "killed" and r.get("killed_by"):
-            out.setdefault((r["module"], r["original"], r["op"]), []).append(r["killed_by"])
+            out.setdefault((r["module"], r["original"], r["op"], r["col"]), []).append(r["killed_by"])
     return out
 
 
@@ -263,7 +263,7 @@ def plan(modules: list[str], sel: Selector, budget: float, max_mutants: int | No
                 m.status = "no tests"
                 untested.append(m)
                 continue
-            chosen, cost = sel.pick(tests, budget, killers.get((mod, m.original, m.op), ()))
+            chosen, cost = sel.pick(tests, budget, killers.get((mod, m.original, m.op, m.col), ()))
             m.tests_run = len(chosen)
             m.how = ("patched" if m.scope is not None and not at_import
                      else "rebind" if m.rebind is not None else "reimport")

@@ -19,8 +19,10 @@ ROOT = Path(__file__).resolve().parent.parent
 REASONS: dict[tuple[str, str, str], str] = {}
 
 
-def _on(module: str, fragment: str, ops: tuple[str, ...] | str, reason: str) -> None:
-    lines = [s.strip() for s in (ROOT / module).read_text().splitlines() if fragment in s]
+def _on(module: str, fragment: str, ops: tuple[str, ...] | str, reason: str, whole: bool = False) -> None:
+    """``whole``: the fragment is the whole stripped line (when it is also part of a longer one)."""
+    lines = [s.strip() for s in (ROOT / module).read_text().splitlines()
+             if (s.strip() == fragment.strip() if whole else fragment in s)]
     if len(set(lines)) != 1:
         raise ValueError(f"{module}: {len(set(lines))} lines contain {fragment!r} (want exactly one)")
     for op in (ops,) if isinstance(ops, str) else ops:
@@ -356,6 +358,49 @@ _on(_MARGINS, "sat = np.abs(traj.Q) >= limits[None, :] * (1 - 1e-9)", "GtE -> Gt
 _on(_MARGINS, "if m == 0 and stage_plan is not None:", "0 -> 1",
     "equivalent in result: margin 0 solved again instead of reusing the stage's plan of the same problem; "
     "the solve is deterministic, so only the time differs")
+
+_DIRECT = "pipeline/optimal/direct.py"
+_PRINT = "equivalent in result: what IPOPT prints"
+_ACCEPT = ("equivalent in practice: IPOPT's acceptable-level stop, used only when the tolerance is not reached within "
+           "15 acceptable iterations; the tests' solves converge at tol")
+_on(_DIRECT, 'opts = {"print_time": False, "show_eval_warnings": False,  # no expand', "False -> True", _PRINT)
+_on(_DIRECT, '"ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,', "0 -> 1", _PRINT, whole=True)
+_on(_DIRECT, '"acceptable_tol": tol * 10, "mu_strategy": "adaptive",', ("10 -> 11", "Mult -> Div"), _ACCEPT)
+_on(_DIRECT, 'opts = {"print_time": False, "show_eval_warnings": False,', "False -> True", _PRINT, whole=True)
+_on(_DIRECT, '"ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter, "acceptable_tol": tol * 10,',
+    "0 -> 1", _PRINT)
+_on(_DIRECT, '"ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter, "acceptable_tol": tol * 10,',
+    ("10 -> 11", "Mult -> Div"), _ACCEPT)
+_GUESS = ("equivalent in result: the initial guess of the NLP (scaled T, states, accelerations); IPOPT converges to "
+          "the same optimum from it (the free-mass tests start from several)")
+_on(_DIRECT, "w0 = np.concatenate([[1.0], (X_guess / xs[None, :]).ravel(),", ("1.0 -> 2.0", "Div -> Mult"), _GUESS)
+_on(_DIRECT, "        as_ = 2 * vs / T0", ("2 -> 3", "Div -> Mult", "Mult -> Div"), _GUESS)
+_on(_DIRECT, "A = np.diff(X[:, n:], axis=0) / (T0 / N)", "Div -> Mult", _GUESS)
+_on(_DIRECT, "w0 = np.concatenate([[1.0], (X[:, :n] / qs).ravel(), (X[:, n:] / vs).ravel(), (A / as_).ravel(),",
+    ("1.0 -> 2.0", "Div -> Mult"), _GUESS)
+_on(_DIRECT, "(A / as_).ravel(), (np.asarray(U_guess) / lim[None, :]).ravel()])", "Div -> Mult", _GUESS)
+_TBOUND = "equivalent: a bound on the scaled T (T / T0 in [1e-3, 100]) that no solve approaches"
+_on(_DIRECT, "lbx = np.concatenate([[1e-3], np.tile(self.state_lo / xs, N + 1), -np.ones(n * N)])", "0.001 -> 0.002",
+    _TBOUND)
+_on(_DIRECT, "ubx = np.concatenate([[100.0], np.tile(self.state_hi / xs, N + 1), np.ones(n * N)])", "100.0 -> 200.0",
+    _TBOUND)
+_on(_DIRECT, "lbx[0], ubx[0] = 1e-3, 100.0", ("0.001 -> 0.002", "100.0 -> 200.0"), _TBOUND)
+_on(_DIRECT, "lbx[0], ubx[0] = 1e-3, 100.0", "0 -> 1",
+    "equivalent: index 1 is the first joint's start position, whose bounds the boundary condition sets after")
+_on(_DIRECT, "lbx, ubx = -np.inf * np.ones(nw), np.inf * np.ones(nw)", "Mult -> Div", "equivalent: +-inf / 1 = +-inf")
+for _frag in ("return DirectSolution(T, np.linspace(0, T, N + 1), Xs, Us, int(st.get(\"iter_count\", -1)),",
+              "return DirectSolution(T, np.linspace(0, T, N + 1), Xo, Uo, int(st.get(\"iter_count\", -1)),"):
+    _on(_DIRECT, _frag, ("1 -> 2", "USub removed"), "equivalent: IPOPT's stats always hold iter_count; the default "
+                                                    "is never used")
+_on(_DIRECT, "max_wall_time: float = 30.0, state_bounds=None):", "30.0 -> 60.0",
+    "equivalent in practice: a wall-time cap (direct_ocp passes the configured one; test_pmp's helper solves in "
+    "well under a second)")
+_on(_DIRECT, "def __init__(self, robot, limits, *, N: int, tol: float, max_iter: int, max_wall_time: float = 30.0,",
+    "30.0 -> 60.0", "equivalent in the package: direct_ocp, its only caller, passes max_wall_time")
+_on(_DIRECT, "T0 = T_guess or 1.3 * time_estimate(robot, x0, xf, limits)", ("1.3 -> 2.6", "Mult -> Div"),
+    "equivalent in result: the initial T of test_pmp's helper solve; IPOPT converges to the same optimum")
+_on(_DIRECT, "-np.asarray(limits), np.asarray(limits))", "USub removed",
+    "equivalent in result: the initial torque guess of test_pmp's helper solve; IPOPT converges to the same optimum")
 
 # ---- robots -------------------------------------------------------------------------------------
 _PIN = "pipeline/robots/pin_equivalents.py"
