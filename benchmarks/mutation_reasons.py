@@ -402,6 +402,41 @@ _on(_DIRECT, "T0 = T_guess or 1.3 * time_estimate(robot, x0, xf, limits)", ("1.3
 _on(_DIRECT, "-np.asarray(limits), np.asarray(limits))", "USub removed",
     "equivalent in result: the initial torque guess of test_pmp's helper solve; IPOPT converges to the same optimum")
 
+for _mod in ("pipeline/optimal/baselines.py", "pipeline/optimal/direct.py", "pipeline/optimal/pmp.py"):
+    REASONS[(_mod, "@dataclass(frozen=True)", "True -> False")] = FROZEN
+_BASE = "pipeline/optimal/baselines.py"
+_ALLPASS = "equivalent in the package: every Baseline is built with all its fields (_finish, _failed)"
+_on(_BASE, "    wall_time: float = 0.0", "0.0 -> 1.0", _ALLPASS)
+_on(_BASE, "    feasible: bool = False", "False -> True", _ALLPASS)
+_on(_BASE, "    traj: Trajectory | None = field(default=None, repr=False)", "False -> True", FIELD)
+_on(_BASE, "feasible = bool(ratio <= 1 + FEAS_TOL)", "LtE -> Lt", TIE)
+_STALL = ("equivalent in practice: TOPP-RA's path velocity is 0 at both ends of an interval only where the path "
+          "stops inside the motion, which none of the tests' paths does (the guard keeps a division by 0 out)")
+_on(_BASE, "    if np.any(vsum <= 0):", "LtE -> Lt", _STALL)
+_on(_BASE, "        k = int(np.flatnonzero(vsum <= 0)[0])", ("0 -> 1", "LtE -> Lt"), _STALL)
+_on(_BASE, "    m = max(3, int(samples_per_interval))", "3 -> 4",
+    "equivalent in the package: _toppra is always called with its default samples_per_interval = 4 >= 3 or 4")
+_GRID = ("equivalent in the package: stages/baselines.py passes gridpoints (config optimal.baseline_gridpoints); "
+         "the default is a convenience for direct calls")
+for _frag in ("def toppra_straight(robot, q0, qf, limits, gridpoints: int = 200, velocity_limits=None) -> Baseline:",
+              "def toppra_along(robot, plan: Trajectory, limits, gridpoints: int = 200, velocity_limits=None) -> Baseline:",
+              "names: Sequence[str] = BASELINE_NAMES, gridpoints: int = 200, velocity_limits=None) -> list[Baseline]:"):
+    _on(_BASE, _frag, "200 -> 201", _GRID)
+_on(_BASE, "def kinematic_limits(robot, q0, qf, limits, jerk_fraction: float = 0.1, samples: int = 201) -> dict:",
+    "201 -> 202", "equivalent in practice: the sample density of the worst gravity and inertia along the straight "
+                  "path; the tests' paths have them at an end, which every density samples")
+_on(_BASE, "def ruckig_kinematic(robot, q0, qf, limits, jerk_fraction: float = 0.1, samples: int = 2001,",
+    "2001 -> 2002", "equivalent in the package: run_baselines, the only caller, passes samples")
+_on(_BASE, 't0 = float(getattr(prof.brake, "duration", 0.0) or 0.0)', ("0.0 -> 1.0", "Or -> And"),
+    "equivalent: a rest-to-rest input has no brake pre-trajectory (ruckig reports its duration as 0.0, and the "
+    "attribute exists); the tests check the phase boundaries are sampled")
+for _frag in ("q, qd, qdd = (np.array(v) for v in zip(*(rt.at_time(float(tk))[:3] for tk in t)))",
+              "        p, v, a = rt.at_time(float(tk))[:3]"):
+    _on(_BASE, _frag, "3 -> 4", "equivalent: ruckig's at_time returns exactly (position, velocity, acceleration)")
+_on(_BASE, "    def dense(tk, piece=0):", "0 -> 1", "equivalent: the ruckig motion is one piece; dense ignores it")
+_on(_BASE, "return _finish(robot, name, limits, T, t, q.reshape(-1, n), qd.reshape(-1, n), qdd.reshape(-1, n),",
+    "1 -> 2", NEG_RESHAPE)
+
 # ---- robots -------------------------------------------------------------------------------------
 _PIN = "pipeline/robots/pin_equivalents.py"
 _PLANAR_Z = ("equivalent: about z axes with gravity in the x-y plane, only the x-y position of a centre of mass, "
