@@ -212,8 +212,61 @@ _CHORD = ("equivalent in result: the chord logic decides when the exact Jacobian
 _on(_BB, "    fresh = True  # Jm was computed at the current tau", "True -> False", _CHORD)
 _on(_BB, "stalled = et >= 0.5 * err and float(np.max(np.abs(alpha * d))) <= 1e-15 * trial.sum()",
     ("GtE -> Gt", "0.5 -> 1.0", "Mult -> Div", "LtE -> Lt", "1e-15 -> 2e-15", "And -> Or"), _CHORD)
-_on(_BB, "slow = et > 0.25 * err or alpha < 1.0", ("Gt -> GtE", "0.25 -> 1.25", "Mult -> Div", "Lt -> LtE",
-                                                   "1.0 -> 2.0", "Or -> And"), _CHORD)
+_on(_BB, "slow = et > 0.25 * err or alpha < 1.0", ("Gt -> GtE", "0.25 -> 1.25", "0.25 -> 0.5", "Mult -> Div",
+                                                   "Lt -> LtE", "1.0 -> 2.0", "Or -> And"), _CHORD)
+_on(_BB, "            alpha /= 2", "2 -> 3", _CHORD)
+_on(_BB, "            Jm, fresh = jacobian(tau), True  # a stale chord failed", "True -> False", _CHORD)
+_on(_BB, "Jm, fresh = jacobian(tau), True", "True -> False", _CHORD, whole=True)
+_on(_BB, "            fresh = False", "False -> True", _CHORD)
+_on(_BB, "        if et <= tol or stalled:", "Or -> And", _CHORD)
+_on(_BB, "        if et <= tol or stalled:", "LtE -> Lt", TIE)
+_on(_BB, "            if np.all(trial > 0):", "Gt -> GtE", TIE)
+_on(_BB, "    for it in range(1, max_iter + 1):", ("1 -> 2", "Add -> Sub"),
+    "equivalent in result: the numbering and cap of Newton's iterations (it converges in ~13 of its 40); "
+    "only the reported count moves")
+_on(_BB, "t = np.concatenate([[0.0], np.cumsum(self.durations)])", "0.0 -> 1.0",
+    "equivalent: joint_switch_times reads t[j + 1] only, never t[0]")
+_on(_BB, "cls = np.where(s > 1 - sat_tol, 1, np.where(s < -1 + sat_tol, -1, 0))", ("Gt -> GtE", "Lt -> LtE"), TIE)
+_on(_BB, "smeared = (before is not None and after is not None and before != after and L <= N // 4", "FloorDiv -> Div",
+    "equivalent: L is an integer, and L <= N / 4 exactly when L <= floor(N / 4)")
+_on(_BB, "and bool(np.all(np.diff(np.r_[before, s[a:b], after]) * (after - before) >= -sat_tol)))", "GtE -> Gt", TIE)
+_on(_BB, "w = span * (b0 - mean) / (2 * b0)", "Mult -> Div", "equivalent (2 * b0): 2 / b0 = 2 b0 for b0 = +-1")
+_on(_BB, "if w <= 1e-12 * direct.T:", ("1e-12 -> 2e-12", "LtE -> Lt", "Mult -> Div"),
+    "equivalent: an interior run has |u| < 1 - sat_tol of its limit, so w >= span sat_tol / 2, never near 1e-12 T")
+for _frag in ("return (x - xf) / xs", "return (x - xf) / xs, Jm / xs[:, None]"):
+    _on(_BB, _frag, "Div -> Mult", whole=True, reason="equivalent in result: how the end conditions are scaled; the root (and the "
+                                   "optimum) is the same and is reached to rounding either way")
+_on(_BB, "out = _newton_square(robot, x0, xf, limits, guess, phase_steps, xs, max(tol, 1e-14))", "1e-14 -> 2e-14",
+    "equivalent in practice: a floor under refine_tol that the configured 1e-13 is above")
+_SUCCESS = ("equivalent in practice: the 1e-8 threshold on the end conditions' residual of a converged "
+            "refinement, whose residual is ~1e-14 (a failed one is orders above)")
+_on(_BB, '"Newton (square: phases = states)", time.perf_counter() - tic, res < 1e-8)', ("1e-08 -> 2e-08", "Lt -> LtE"),
+    _SUCCESS)
+_on(_BB, "time.perf_counter() - tic, res_ < 1e-8, dropped=dropped)", ("1e-08 -> 2e-08", "Lt -> LtE"), _SUCCESS)
+_on(_BB, 'wall, bool(st.get("success")) and res < 1e-8, dropped=dropped)', ("1e-08 -> 2e-08", "Lt -> LtE", "And -> Or"),
+    _SUCCESS)
+_on(_BB, "keep = durations > rel * max(float(durations.sum()), 1e-300)", "Gt -> GtE", TIE)
+_on(_BB, "        if time.monotonic() > deadline:", "Gt -> GtE", CLOCK)
+_on(_BB, 'return sigma, -1, "stopped: out of its wall time (optimal.max_wall_time)"', "1 -> 2",
+    "equivalent: any negative iteration count marks the stop (iters < 0)")
+_COARSE = ("equivalent in result: the step counts of the coarse map SLSQP iterates on; the Gauss-Newton polish on "
+           "the full step counts makes the end conditions hold to rounding from any of them")
+_on(_BB, "max_wall_time: float, coarse: int = 4) -> Refined:", "4 -> 5", _COARSE)
+_on(_BB, "coarse_steps = [max(2, m // coarse) for m in _phase_steps(guess.durations, steps, max_step)]", "2 -> 3",
+    _COARSE)
+_on(_BB, "Jm = _shooting(robot, x0, xf, U, [max(2, m // coarse) for m in fine], xs)[1](d)[1]", "2 -> 3", _COARSE)
+_on(_BB, "sigma, iters, status = _slsqp(robot, x0, xf, U, coarse_steps, xs, T0, guess.durations / T0, tol,",
+    "Div -> Mult", "equivalent in result: SLSQP's starting point; it converges to the same optimum")
+_on(_BB, "        if np.any(trial <= 0):", "LtE -> Lt", TIE)
+_on(_BB, '"ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": 300,', "0 -> 1",
+    "equivalent in result: what IPOPT prints")
+_on(_BB, '"ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": 300,', "300 -> 301",
+    "equivalent in practice: an iteration cap the refinements stay far below")
+_on(_BB, '"constr_viol_tol": tol, "acceptable_tol": 1e-10,', "1e-10 -> 2e-10",
+    "equivalent in practice: IPOPT's acceptable-level stop, used only when tol is not reached within 15 "
+    "acceptable iterations; the refinements converge at tol")
+_on(_BB, 'return Refined(structure, float(d.sum()), res, int(st.get("iter_count", -1)), str(st.get("return_status")),',
+    ("1 -> 2", "USub removed"), "equivalent: IPOPT's stats always hold iter_count; the default is never used")
 _on(_BB, "        alpha = 1.0", "1.0 -> 2.0", _CHORD)
 _on(_BB, "        while alpha > 1e-4:", ("Gt -> GtE", "0.0001 -> 0.0002"), _CHORD)
 _on(_BB, "if et < err or et <= tol:", ("Lt -> LtE", "LtE -> Lt"), _CHORD)

@@ -37,3 +37,144 @@ def test_switch_times_per_joint_and_immutability():
     assert s.joint_switch_times() == [[0.75], [0.5, 1.75]]
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.message = "x"  # type: ignore[misc]
+
+
+# ---- detect: every branch of the reader, by hand (T = 1, N = 10 unless said: h = 0.1; limit 2) ----------------
+
+def _detect(s, T=1.0, limit=2.0, max_transition=2):
+    from pipeline.optimal.bangbang import detect
+    from pipeline.optimal.direct import DirectSolution
+
+    s = np.asarray(s, float).reshape(len(s), -1)
+    N = len(s)
+    d = DirectSolution(T, np.linspace(0, T, N + 1), np.zeros((N + 1, 2 * s.shape[1])), limit * s, 0, "", 0.0, True)
+    return detect(d, [limit] * s.shape[1], sat_tol=0.02, max_transition=max_transition)
+
+
+def _is(st, signs, durations, bang_bang=True):
+    assert st.bang_bang is bang_bang
+    assert st.signs.tolist() == signs
+    np.testing.assert_allclose(st.durations, durations, rtol=0, atol=1e-12)
+
+
+def test_detect_switch_on_a_node_and_inside_an_interval():
+    _is(_detect([1] * 5 + [-1] * 5), [[1], [-1]], [0.5, 0.5])
+    # one interior interval (0.2) between +1 and -1: switch where the mean torque puts it,
+    # 0.4 + 0.1 (0.2 + 1) / 2 = 0.46
+    _is(_detect([1] * 4 + [0.2] + [-1] * 5), [[1], [-1]], [0.46, 0.54])
+    # two interior intervals (= max_transition), not monotone: still one switch, at 0.3 + 0.2 (0.55 + 1) / 2
+    _is(_detect([1] * 3 + [0.5, 0.6] + [-1] * 5), [[1], [-1]], [0.455, 0.545])
+
+
+def test_detect_pulses_at_the_start_the_end_and_inside():
+    # deficit of a run against its bang: w = span (b0 - mean) / (2 b0)
+    _is(_detect([0.5] + [1] * 9), [[-1], [1]], [0.025, 0.975])        # at the start: -1 on [0, w]
+    _is(_detect([1] * 9 + [0.5]), [[1], [-1]], [0.975, 0.025])        # at the end: -1 on [T - w, T]
+    _is(_detect([-1] * 9 + [-0.5]), [[-1], [1]], [0.975, 0.025])      # the same below
+    _is(_detect([1] * 4 + [0.0] + [1] * 5), [[1], [-1], [1]], [0.425, 0.05, 0.525])  # centred, w = 0.05
+
+
+def test_detect_interior_arcs_and_a_joint_never_at_its_limit():
+    st = _detect([1, 1, 0.3, 0.2, 0.1, 0.0] + [-1] * 4)
+    assert not st.bang_bang and st.message == "joint 1: interior arc over 4 intervals (t = 0.2 ... 0.6 s)"
+    st = _detect([0.5] * 10)
+    assert not st.bang_bang and st.message == "joint 1: never at its limit" and st.signs.tolist() == [[1]]
+
+
+def test_detect_a_smeared_monotone_switch_is_one_switch():
+    # N = 40, T = 4 (h = 0.1): a monotone run of 10 intervals (= N // 4) from +1 to -1, mean 0: the
+    # switch at 1.0 + 0.5 x 1.0 = 1.5; a flat step inside is still monotone
+    run = [0.8, 0.6, 0.6, 0.4, 0.2, -0.2, -0.4, -0.6, -0.6, -0.8]
+    _is(_detect([1] * 10 + run + [-1] * 20, T=4.0), [[1], [-1]], [1.5, 2.5])
+    # a bump of 0.02 (in units of the limit) against the direction breaks monotonicity (its diff times
+    # (after - before) = -0.04 < -sat_tol): an interior arc
+    bumped = [0.8, 0.6, 0.62, 0.4, 0.2, -0.2, -0.4, -0.6, -0.6, -0.8]
+    assert not _detect([1] * 10 + bumped + [-1] * 20, T=4.0).bang_bang
+    # one interval longer than N // 4: an interior arc even when monotone
+    assert not _detect([1] * 10 + [0.9] + run + [-1] * 19, T=4.0).bang_bang
+    # between two bangs of the same sign a long run is an interior arc, never a switch
+    assert not _detect([1] * 10 + [0.5] * 10 + [1] * 20, T=4.0).bang_bang
+
+
+def test_detect_two_joints_events_in_time_order():
+    s = np.c_[[1] * 3 + [-1] * 7, [1] * 6 + [-1] * 4]
+    _is(_detect(s), [[1, 1], [-1, 1], [-1, -1]], [0.3, 0.3, 0.4])
+
+
+def test_switch_times_ignore_the_first_edge():
+    s = Structure(np.array([[1], [-1], [1]]), np.array([0.25, 0.5, 0.25]), True)
+    assert s.joint_switch_times() == [[0.25, 0.75]]
+
+
+# ---- refine: the free mass, whose optimum is closed form ---------------------------------------------------
+
+M, D, QMAX = 2.0, 3.0, 5.0
+T_STAR = 2 * np.sqrt(M * D / QMAX)
+
+
+def _refine_mass(robot, signs, durations, **kw):
+    import time
+
+    from pipeline.optimal.bangbang import refine
+    from pipeline.optimal.direct import DirectOCP
+
+    x0, xf = np.array([1.0, 0.0]), np.array([1.0 + D, 0.0])
+    xs = DirectOCP.state_scale(x0, xf, T_STAR)  # [3, ...]: away from 1
+    tic = time.perf_counter()
+    rf = refine(robot, x0, xf, [QMAX], Structure(np.array(signs), np.array(durations), True), steps=16, tol=1e-13,
+                x_scale=xs, **kw)
+    return rf, time.perf_counter() - tic
+
+
+def _mass(kind):
+    from pipeline.robots import build_robot
+    from pipeline.robots.chain import ChainRobot
+
+    if kind == "textbook":
+        return build_robot("mass_spring_damper", {"m": M})
+    return ChainRobot.from_spec({"links": [{"type": "prismatic", "axis": "x", "mass": M}], "gravity": [0, 0, -9.81]})
+
+
+@pytest.mark.parametrize("kind", ["textbook", "chain"])
+def test_refine_square_is_newton_to_the_closed_form(kind):
+    rf, elapsed = _refine_mass(_mass(kind), [[1], [-1]], [1.0, 1.4])
+    assert rf.success and rf.status == "Newton (square: phases = states)" and rf.structure.bang_bang
+    assert rf.T == pytest.approx(T_STAR, rel=1e-12)
+    np.testing.assert_allclose(rf.structure.durations, [T_STAR / 2] * 2, rtol=1e-12)
+    assert rf.residual < 1e-12 and 1 <= rf.iterations <= 40 and 0 <= rf.wall_time <= elapsed  # 40: its cap
+    # started at the optimum: no Newton step at all
+    rf, _ = _refine_mass(_mass(kind), [[1], [-1]], [T_STAR / 2, T_STAR / 2])
+    assert rf.iterations == 0 and rf.success
+
+
+def test_refine_square_newton_with_phases_shorter_than_a_second():
+    # m = 2, d = 3, Qmax = 24: T* = 1, phases of 0.5 s (durations must stay positive, not above 1)
+    from pipeline.optimal.bangbang import refine
+
+    robot = _mass("textbook")
+    x0, xf = np.array([1.0, 0.0]), np.array([1.0 + D, 0.0])
+    rf = refine(robot, x0, xf, [24.0], Structure(np.array([[1], [-1]]), np.array([0.4, 0.7]), True), steps=16,
+                tol=1e-13, x_scale=np.array([3.0, 6.0]))
+    assert rf.status == "Newton (square: phases = states)" and rf.T == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_allclose(rf.structure.durations, [0.5, 0.5], rtol=1e-12)
+
+
+
+
+@pytest.mark.parametrize("kind", ["textbook", "chain"])
+def test_refine_more_phases_than_states_collapses_the_extra_one(kind):
+    # [+, -, +]: the optimum has no last phase; IPOPT (closed-form model) or SLSQP (chain) drives it
+    # to 0, it is dropped, and the two others are the closed form
+    rf, elapsed = _refine_mass(_mass(kind), [[1], [-1], [1]], [1.0, 1.2, 0.2])
+    assert rf.success and rf.structure.bang_bang and rf.dropped == [2]
+    assert rf.structure.signs.tolist() == [[1], [-1]]
+    assert rf.T == pytest.approx(T_STAR, rel=1e-9)
+    np.testing.assert_allclose(rf.structure.durations, [T_STAR / 2] * 2, rtol=1e-8)
+    assert rf.residual < 1e-8 and 0 <= rf.wall_time <= elapsed
+
+
+def test_refine_sqp_out_of_time_is_a_failure_that_says_so():
+    rf, elapsed = _refine_mass(_mass("chain"), [[1], [-1], [1]], [1.0, 1.2, 0.2], max_wall_time=1e-9)
+    assert not rf.success and rf.status == "SLSQP stopped: out of its wall time (optimal.max_wall_time)"
+    assert 0 <= rf.wall_time <= elapsed and rf.iterations == 0
+    assert rf.residual == float("inf") and rf.T == pytest.approx(2.4, rel=1e-15)
