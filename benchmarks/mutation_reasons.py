@@ -490,6 +490,91 @@ _on(_BASE, "    def dense(tk, piece=0):", "0 -> 1", "equivalent: the ruckig moti
 _on(_BASE, "return _finish(robot, name, limits, T, t, q.reshape(-1, n), qd.reshape(-1, n), qdd.reshape(-1, n),",
     "1 -> 2", NEG_RESHAPE)
 
+_PMP = "pipeline/optimal/pmp.py"
+_THRESH = ("equivalent in practice: a threshold of PMPCheck.ok; the tests' extremals meet it by orders of magnitude "
+           "(1e-12 or better) and their wrong structures miss it by as much")
+_on(_PMP, "SWITCH_TOL = 1e-6", "1e-06 -> 2e-06", _THRESH)
+_on(_PMP, "HAMILTONIAN_TOL = 1e-6", "1e-06 -> 2e-06", _THRESH)
+_on(_PMP, "COND_LIMIT = 1e10", "10000000000.0 -> 20000000000.0", _THRESH)
+for _frag in ("    if res_sw > SWITCH_TOL:", "    if H_dev > HAMILTONIAN_TOL:",
+              "    if final_err is not None and final_err > FINAL_STATE_TOL:",
+              "    normal = bool(np.isfinite(cond) and cond <= COND_LIMIT)"):
+    _on(_PMP, _frag, ("Gt -> GtE", "LtE -> Lt"), TIE)
+_BUILT = "equivalent in the package: verify_bang_bang builds every PMPCheck with all its fields"
+_on(_PMP, "    ok: bool = False", "False -> True", _BUILT)
+_on(_PMP, "    window: float = 0.0", "0.0 -> 1.0", _BUILT)
+_on(_PMP, "    T: float = 0.0", "0.0 -> 1.0", _BUILT)
+_on(_PMP, 'x, u = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n)', ("2 -> 3", "Mult -> Div"),
+    "equivalent in result: a wrongly sized SX symbol makes the model raise, and the MX branch below builds the "
+    "same f, A and B")
+_on(_PMP, "def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-12,", "1e-12 -> 2e-12",
+    "equivalent in practice: the default CVODES tolerance (the optimal stage passes optimal.verify_rtol); the "
+    "tests' checks hold at either by orders of magnitude")
+_on(_PMP, "                     grid: int = 2000) -> PMPCheck:", "2000 -> 2001",
+    "equivalent in practice: one more test instant (the optimal stage passes optimal.pmp_grid)")
+_on(_PMP, "    atol = rtol * 1e-1", ("0.1 -> 0.2", "Mult -> Div"),
+    "equivalent in practice: CVODES's absolute tolerance next to rtol = 1e-12 on states of order 1; the checks' "
+    "residuals (1e-12 against thresholds of 1e-6) do not notice")
+_on(_PMP, "        return ph_[min(np.searchsorted(ts_, t), len(ts_) - 1)]", ("1 -> 2", "Sub -> Add"),
+    "equivalent: phi_at is asked only for a phase's own sample times (its probes), found exactly, so the clamp "
+    "never binds")
+_SINGULAR = ("equivalent in practice: phi vanishing identically (a singular arc) is decided by this threshold; no test "
+             "case has a switching function within many orders of 1e-14 of the largest, or exactly 0")
+_on(_PMP, "singular = [i for i in range(n) if scale[i] <= 1e-14 * max(np.max(scale), 1e-300)]",
+    ("1e-14 -> 2e-14", "1e-300 -> 2e-300", "LtE -> Lt", "Mult -> Div"), _SINGULAR)
+_on(_PMP, "    scale = np.where(scale > 0, scale, 1.0)", ("1.0 -> 2.0", "Gt -> GtE"), _SINGULAR)
+_on(_PMP, "H_dev = float(np.max(np.abs(Hg))) if lam0 == 1.0 else float(np.max(np.abs(Hg)) / max(np.max(Hs), 1e-300))",
+    ("1e-300 -> 2e-300", "Div -> Mult"),
+    "equivalent in practice: for an abnormal multiplier H = lambda^T f vanishes to rounding, so how it is "
+    "normalised only scales ~1e-16")
+_on(_PMP, "    window = max(2.0 * T / (grid - 1), 1e-6 * T)", "1e-06 -> 2e-06",
+    "equivalent in the package: the floor binds only beyond 2e6 test instants; optimal.pmp_grid is at most 1e5")
+for _frag in ("    Pb = [None] * (sc.J + 1)",):
+    _on(_PMP, _frag, "1 -> 2", "equivalent: an extra trailing slot that nothing reads")
+_CHUNKS = ("equivalent in result: whether runs of equally spaced instants share one call of the chunk integrator "
+           "(a speed-up); otherwise each instant is one call of the single-output integrator, to the same "
+           "CVODES tolerance")
+_on(_PMP, "dt=float(sc.tg[1] - sc.tg[0]) if len(sc.tg) > 1 else 0.0)",
+    ("0 -> 1", "0.0 -> 1.0", "1 -> 2", "Gt -> GtE", "Sub -> Add"), _CHUNKS)
+_on(_PMP, "if dt > 0 and len(nxt) == CHUNK and all(abs((t - v) - (k + 1) * dt) <= 1e-9 * dt for k, v in enumerate(nxt)):",
+    ("0 -> 1", "1 -> 2", "1e-09 -> 2e-09", "Add -> Sub", "Gt -> GtE", "LtE -> Lt", "Mult -> Div", "Sub -> Add"),
+    _CHUNKS)
+_on(_PMP, "        nxt = times[i:i + CHUNK]", "Add -> Sub", _CHUNKS)
+_on(_PMP, "CHUNK = 20  # grid instants per call of the chunk integrator", "20 -> 21", _CHUNKS)
+_on(_PMP, "def _phase_backward(fns, x_end, P_end, u, t_end, h, times_desc, rtol, atol, dt: float = 0.0):", "0.0 -> 1.0",
+    "equivalent in the package: the only caller passes dt")
+for _frag in ("        if t - tq > 0.0:", "    if t - t_start > 0.0:"):
+    _on(_PMP, _frag, ("Gt -> GtE", "Sub -> Add"), ZERO_LENGTH)
+_on(_PMP, "Y = np.array(out).T if out else np.zeros((nx + nx * nx, 0))", ("0 -> 1", "Add -> Sub", "Mult -> Div"),
+    "equivalent: every phase has samples (a probe next to each switch, grid instants), so out is never empty")
+_on(_PMP, '"nonlinear_solver_iteration": "functional", "max_num_steps": 100000}', "100000 -> 100001", STEP_CAP)
+_on(_PMP, "            if tk > t:", "Gt -> GtE", ZERO_LENGTH)
+_on(_PMP, "x, P, _ = flow.phase_sensitivity(x, sc.U[j], tk - t, 1)", "1 -> 2",
+    "equivalent in result: two RK6 steps per hop instead of one, a finer integration (one is already ~1e-14)")
+_on(_PMP, "Phij = np.array([np.linalg.solve(Fj[k].T, Pb[j]) for k in order]) if len(tj) else np.zeros((0, nx, nx))",
+    "0 -> 1", "equivalent: every phase has samples, so the empty branch is never taken")
+_on(_PMP, "samples[j] = (tj[order], Xj[order].T if len(tj) else np.zeros((nx, 0)), Phij)", "0 -> 1",
+    "equivalent: every phase has samples, so the empty branch is never taken")
+_on(_PMP, "        if len(tj) == 0:", "0 -> 1",
+    "equivalent: every phase has at least two samples (a probe at each of its switches and grid instants)")
+_ZERO_ROW = ("equivalent in practice: only an identically zero row (a switch where B_i^T Phi vanishes) or column of "
+             "the condition matrix is affected; no test system has one")
+_on(_PMP, "    rn[rn == 0] = 1.0", ("0 -> 1", "1.0 -> 2.0"), _ZERO_ROW)
+_on(_PMP, "    cn[cn == 0] = 1.0", ("0 -> 1", "1.0 -> 2.0"), _ZERO_ROW)
+_on(_PMP, 'cond = float(sv[0] / sv[-1]) if (m_rows >= nx and sv[-1] > 0) else float("inf")', "Gt -> GtE",
+    "equivalent: a zero smallest singular value gives inf either way (float division of numpy scalars)")
+_on(_PMP, "        Hn = np.linalg.norm(lam, axis=1) * np.linalg.norm(Fm, axis=1)", "Mult -> Div",
+    "equivalent in practice: |lambda| |f| normalises H only for an abnormal multiplier, where H vanishes to rounding")
+_on(_PMP, "    share = float(agree.sum() / max(mask.sum(), 1))", "1 -> 2",
+    "equivalent: the mask holds many more than 2 instants (the grid outside the switch windows)")
+_on(_PMP, "        if flipped.sum() > agree.sum():", "Gt -> GtE", TIE)
+_on(_PMP, "        for k in np.nonzero(s[:-1] * s[1:] < 0)[0]:", ("0 -> 1", "Lt -> LtE", "Mult -> Div"),
+    "equivalent except where phi is exactly 0 at a test instant (sign 0), which no test case produces")
+_on(_PMP, "            if not any(abs(tc - ts) <= sc.window for ts in sc.sw_of[i]):", "LtE -> Lt", TIE)
+_on(_PMP, "        if np.sign(phi_at(ts - d, j)[i]) * np.sign(phi_at(ts + d, j + 1)[i]) >= 0:",
+    ("0 -> 1", "GtE -> Gt", "Mult -> Div"),
+    "equivalent except where phi is exactly 0 at a probe (sign 0), which no test case produces")
+
 # ---- robots -------------------------------------------------------------------------------------
 _PIN = "pipeline/robots/pin_equivalents.py"
 _PLANAR_Z = ("equivalent: about z axes with gravity in the x-y plane, only the x-y position of a centre of mass, "
