@@ -195,6 +195,17 @@ _on(_ARCS, "ge, gi = ca.vertcat(*eq), ca.vertcat(*ineq) if ineq else ca.MX(0, 1)
 _on(_ARCS, 'out.append((j, "q", i, float(pos[i][1] if m > 0 else pos[i][0])))', "Gt -> GtE",
     "equivalent: m is +-3 here, never 0")
 
+_VDOM = "equivalent: the neighbouring class here is a velocity arc, +-2, so > 0, > 1 and >= 0 agree"
+_PDOM = "equivalent: the neighbouring class here is a position arc, +-3, so > 0, > 1 and >= 0 agree"
+_on(_ARCS, "            first = 1 if after > 0 else -1", ("0 -> 1", "Gt -> GtE"),
+    "equivalent: after is a velocity or position arc here (+-2 or +-3), so > 0, > 1 and >= 0 agree")
+_on(_ARCS, "events.append((t0, -1 if before > 0 else 1))", ("0 -> 1", "Gt -> GtE"), _VDOM)
+_on(_ARCS, "away = -1 if before > 0 else 1", ("0 -> 1", "Gt -> GtE"), _PDOM)
+_on(_ARCS, 'out.append((j, "q", i, float(pos[i][1] if m > 0 else pos[i][0])))', "0 -> 1", _PDOM)
+_on(_ARCS, "            if w <= 1e-12 * T:", ("1e-12 -> 2e-12", "LtE -> Lt", "Mult -> Div"),
+    "equivalent: an interior run has |u| < 1 - sat_tol of its limit, so w >= span sat_tol / 2, never near 1e-12 T")
+_on(_ARCS, "span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)[None, :]", "Sub -> Add",
+    "equivalent (the first hi - lo): hi + lo is finite exactly when hi - lo is, i.e. when both limits are finite")
 _BB = "pipeline/optimal/bangbang.py"
 REASONS[(_BB, "@dataclass(frozen=True)", "True -> False")] = FROZEN
 for _frag in ('step = rk_step(robot.fn.ode, 2 * n, n, 1, "rk6")', 'step = rk_step(robot.fn.ode, nx, n, 1, "rk6")'):

@@ -266,3 +266,54 @@ def test_entry_conditions_of_state_arcs():
                                                                           (2, "qd", 0, 0.0)]
     # staying on an arc (or a bang) adds nothing
     assert _entry_conditions(np.array([[2], [2], [1]]), vel, pos, 1) == []
+
+
+# ---- third round: the branches left (pulses, the lower side, merged arcs) -----------------------------
+
+def test_has_state_arcs_and_merged_arc_sequences():
+    t = ArcStructure(np.array([[1, 1], [1, -1], [2, -1]]), np.array([1.0, 1.0, 1.0]), True)
+    assert t.has_state_arcs  # a velocity arc (mode 2) counts, not only position arcs
+    assert not ArcStructure(np.array([[1], [-1]]), np.array([1.0, 1.0]), True).has_state_arcs
+    # joint 1 stays at +max over two phases: one arc [0, 2]
+    assert t.arcs() == [[("+max", 0.0, 2.0), ("on +v limit", 2.0, 3.0)], [("+max", 0.0, 1.0), ("-max", 1.0, 3.0)]]
+
+
+def test_never_at_a_limit_starts_at_plus_max():
+    assert _joint_events(np.zeros(4), np.zeros(4, int), 0.1, 0.4, 1e-3, 2, "j") == (1, [], ["j: never at a limit"])
+
+
+def test_pulses_at_the_start_the_end_and_inside():
+    # deficit w = span (b0 - mean) / (2 b0) against the neighbouring bang b0 (h = 0.1)
+    first, ev, pr = _joint_events(np.array([0.5, 1, 1, 1.0]), np.array([0, 1, 1, 1]), 0.1, 0.4, 1e-3, 2, "j")
+    assert (first, pr) == (-1, []) and ev == [(pytest.approx(0.025, abs=1e-15), 1)]
+    first, ev, _ = _joint_events(np.array([1, 1, 1, 0.5]), np.array([1, 1, 1, 0]), 0.1, 0.4, 1e-3, 2, "j")
+    assert first == 1 and ev == [(pytest.approx(0.375, abs=1e-15), -1)]
+    _, ev, _ = _joint_events(np.array([1, 1, 0.0, 1, 1]), np.array([1, 1, 0, 1, 1]), 0.1, 0.5, 1e-3, 2, "j")
+    assert ev == [(pytest.approx(0.225, abs=1e-15), -1), (pytest.approx(0.275, abs=1e-15), 1)]
+    # below: b0 = -1, mean -0.5 -> w = 0.025
+    _, ev, _ = _joint_events(np.array([-1, -1, -0.5, -1]), np.array([-1, -1, 0, -1]), 0.1, 0.4, 1e-3, 2, "j")
+    assert ev == [(pytest.approx(0.2375, abs=1e-15), 1), (pytest.approx(0.2625, abs=1e-15), -1)]
+
+
+def test_switch_from_minus_to_plus_by_the_torque_integral():
+    # -1 -1 (-0.2) 1 1: 0.2 + (mean - after) / (before - after) x 0.1 = 0.2 + 0.06
+    first, ev, pr = _joint_events(np.array([-1, -1, -0.2, 1, 1]), np.array([-1, -1, 0, 1, 1]), 0.1, 0.5, 1e-3, 2, "j")
+    assert (first, pr) == (-1, []) and ev == [(pytest.approx(0.26, abs=1e-15), 1)]
+
+
+def test_position_arcs_on_the_other_sides():
+    # 0 0 P P: towards the lower limit from rest (first -max), brake at the middle, on the limit at 0.2
+    first, ev, _ = _joint_events(np.zeros(4), np.array([0, 0, -3, -3]), 0.1, 0.4, 1e-3, 2, "j")
+    assert first == -1 and ev == [(pytest.approx(0.1, abs=1e-15), 1), (pytest.approx(0.2, abs=1e-15), -3)]
+    # p p 0 0: off the upper limit to rest: away (-max) at 0.2, brake (+max) at 0.3
+    first, ev, _ = _joint_events(np.zeros(4), np.array([3, 3, 0, 0]), 0.1, 0.4, 1e-3, 2, "j")
+    assert first == 3 and ev == [(pytest.approx(0.2, abs=1e-15), -1), (pytest.approx(0.3, abs=1e-15), 1)]
+
+
+def test_state_flags_near_the_lower_limit_scale_with_the_span():
+    from pipeline.optimal.arcs import _flags
+
+    # span 4: within 1e-4 x 4 of the lower limit -2 is on it, 2e-4 x 4 away is not
+    q = np.array([[-2.0 + 0.5e-4 * 4], [-2.0 + 2e-4 * 4]])
+    _, fp = _flags(_direct(np.c_[q, np.zeros_like(q)], np.zeros((2, 1)), 1.0), None, [[-2.0, 2.0]], 1e-4)
+    assert fp[:, 0].tolist() == [-1, 0]
