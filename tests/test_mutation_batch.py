@@ -167,3 +167,24 @@ def test_time_dependent_reference_with_an_integral_state_against_a_hand_ode(setu
     for s, m in enumerate(MASSES):
         np.testing.assert_allclose(run.Y[s, :, -1], _pid_cubic_reference_solution(m, 1.0, 40.0, 6.0, 20.0),
                                    rtol=1e-9, atol=1e-10)
+
+
+def test_a_stack_of_identical_samples_is_at_least_as_accurate_as_one_run():
+    # x'' + 4 x = 0 from (1, 0): x = cos 2t. CVODES's WRMS error test over K stacked copies equals that
+    # of one copy, and the stack divides its tolerances by sqrt(K) (each sample's share as in a run of
+    # its own), so identical samples come out at least as accurate as the single run at the same
+    # (loose) tolerance, never looser
+    breaks = np.array([0.0, 10.0])
+    model = build_robot("mass_spring_damper", {"m": 1.0, "k": 4.0})
+    ref = cb.reference_from_schedule(model, TorqueSchedule(breaks, np.array([[0.0]])), [1.0, 0.0])
+    cl = cb.closed_loop(model, model, ref, "open_loop")
+    theta = np.array([model.theta()])
+
+    def worst(K):
+        run = batch.integrate_batch(cl, [1.0, 0.0, 1.0, 0.0], breaks, ref.params, np.repeat(theta, K, 0),
+                                    rtol=1e-6, atol=1e-6, samples=50)
+        return np.max(np.abs(run.Y[:, 0, :] - np.cos(2 * run.t)[None, :]))
+
+    single = worst(1)
+    assert 1e-7 < single < 1e-3  # loose enough for the tolerance to show
+    assert worst(4) <= single and worst(9) <= single
