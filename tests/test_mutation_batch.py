@@ -188,3 +188,20 @@ def test_a_stack_of_identical_samples_is_at_least_as_accurate_as_one_run():
     single = worst(1)
     assert 1e-7 < single < 1e-3  # loose enough for the tolerance to show
     assert worst(4) <= single and worst(9) <= single
+
+
+def test_a_pid_stack_has_more_states_than_parameters_and_matches_single_runs():
+    # PID adds the integral state: 5 states against 4 parameters per sample, so the stack's reshapes
+    # must use each size where it belongs; every stacked sample equals its own single run
+    breaks = np.array([0.0, 2.0])
+    model = build_robot("mass_spring_damper", {"m": 1.0, "k": 4.0})
+    ref = cb.reference_from_schedule(model, TorqueSchedule(breaks, np.array([[1.0]])), [0.0, 0.0])
+    cl = cb.closed_loop(model.with_params(m=1.3), model, ref, "pid", kP=np.array([9.0]), kD=np.array([6.0]),
+                        kI=np.array([2.0]))
+    assert cl.rhs.size1_in(1) == 5 and cl.rhs.size1_in(2) == 4
+    y0 = [0.1, 0.0, 0.0, 0.0, 0.0]
+    thetas = np.array([model.with_params(m=m).theta() for m in (1.0, 1.6)])
+    both = batch.integrate_batch(cl, y0, breaks, ref.params, thetas, rtol=1e-11, atol=1e-12, samples=20)
+    for k in range(2):
+        one = batch.integrate_batch(cl, y0, breaks, ref.params, thetas[k:k + 1], rtol=1e-11, atol=1e-12, samples=20)
+        np.testing.assert_allclose(both.Y[k], one.Y[0], rtol=1e-8, atol=1e-9)
