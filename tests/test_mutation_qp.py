@@ -146,3 +146,18 @@ def test_qp_controller_metric_defaults_and_velocity_rows():
     np.testing.assert_allclose(Q, [2.0, -1.0], **EXACT)
     st = v.stats()
     assert st["velocity_row_calls"] == 2 and st["velocity_rows_infeasible"] == 0 and st["velocity_horizon_s"] == 0.5
+
+
+def test_kkt_rows_by_hand():
+    # min |x - r|^2 / 2 (M = I) in the box [-1, 1]^2 with r = (3, 0): the upper row of x1 is active,
+    # multiplier 3 - 1 = 2 >= 0, x = (1, 0). Without it the unconstrained x = r breaks only the upper
+    # bound of x1 (which is enough to refuse it); on the lower row instead the multiplier is negative
+    from pipeline.control.qp import _kkt_rows
+
+    M, r, A = np.eye(2), np.array([3.0, 0.0]), np.eye(2)
+    lo, hi = -np.ones(2), np.ones(2)
+    np.testing.assert_allclose(_kkt_rows(M, r, A, lo, hi, np.array([1.0, 0.0])), [1.0, 0.0], rtol=0, atol=1e-15)
+    assert _kkt_rows(M, r, A, lo, hi, np.zeros(2)) is None
+    assert _kkt_rows(M, -r, A, lo, hi, np.zeros(2)) is None    # only the lower bound broken
+    assert _kkt_rows(M, r, A, lo, hi, np.array([-1.0, 0.0])) is None
+    np.testing.assert_allclose(_kkt_rows(M, np.array([0.5, -0.2]), A, lo, hi, np.zeros(2)), [0.5, -0.2], rtol=0)
