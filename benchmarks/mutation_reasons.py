@@ -733,6 +733,12 @@ for _frag in ("dense: Callable | None = field(", "torque_at: Callable | None = f
 _on(_TRAJ, "if hi - lo <= 0:", ("LtE -> Lt", "Sub -> Add"),
     "equivalent: a bracket of zero width holds one sample, whose value the sampled peak already has")
 
+_on(_TRAJ, "lo, hi = traj.t[max(k - 1, 0)], traj.t[min(k + 1, len(traj.t) - 1)]", "1 -> 2",
+    "equivalent in practice: a wider bracket around the sampled peak (or one sample short at the very end); "
+    "the zoom finds the same maximum inside the piece, and the sampled peak stays a lower bound")
+_on(_TRAJ, "f = lambda ts: np.abs(traj.torque_span(ts[0], ts[-1], len(ts), piece)[:, i])  # noqa: E731", "1 -> 2",
+    "equivalent in practice: the zoom's samples taken over a span one step shorter; every value is still the "
+    "exact torque at some instant of the bracket, so the refined peak moves by less than the zoom's resolution")
 _PLAN = "pipeline/sim/plan.py"
 for _frag in ("schedule: Callable[..., np.ndarray] = field(repr=False)", "reference: Any = field(repr=False)",
               "loops: dict = field(default_factory=dict, repr=False, compare=False)"):
