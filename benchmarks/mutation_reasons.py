@@ -739,6 +739,18 @@ _on(_TRAJ, "lo, hi = traj.t[max(k - 1, 0)], traj.t[min(k + 1, len(traj.t) - 1)]"
 _on(_TRAJ, "f = lambda ts: np.abs(traj.torque_span(ts[0], ts[-1], len(ts), piece)[:, i])  # noqa: E731", "1 -> 2",
     "equivalent in practice: the zoom's samples taken over a span one step shorter; every value is still the "
     "exact torque at some instant of the bracket, so the refined peak moves by less than the zoom's resolution")
+_PF = "pipeline/optimal/phase_flow.py"
+for _frag in ("aK = (ai @ K[:i].reshape(i, -1)).reshape(B, nx)",
+              "Z = Z0 + hz * (ai @ KZ[:i].reshape(i, -1)).reshape(B, nx, nx + 1)",
+              "step = Z0 + hz * (self.b @ KZ.reshape(S, -1)).reshape(B, nx, nx + 1)",
+              "step[:, :, -1] += (self.b @ K.reshape(S, -1)).reshape(B, nx)",
+              "X = X + hb * (self.b @ K.reshape(S, -1)).reshape(B, nx)"):
+    _on(_PF, _frag, "1 -> 2", NEG_RESHAPE)
+_on("pipeline/sim/limits.py", "_time_where(traj, np.abs(traj.qd) > np.asarray(velocity_limits, float)[None, :] * (1 + 1e-12)))",
+    "Gt -> GtE", TIE)
+_on("pipeline/sim/runs.py", "if run.t.shape == plan.t.shape and np.allclose(run.t, plan.t, rtol=0, atol=1e-12):",
+    "1e-12 -> 2e-12", "equivalent: a run's sample times are the plan's to the bit or differ by far more "
+                      "(other breaks or sample counts), never by 1e-12 to 2e-12 s")
 _PLAN = "pipeline/sim/plan.py"
 for _frag in ("schedule: Callable[..., np.ndarray] = field(repr=False)", "reference: Any = field(repr=False)",
               "loops: dict = field(default_factory=dict, repr=False, compare=False)"):

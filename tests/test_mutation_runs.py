@@ -167,3 +167,16 @@ def test_a_zero_length_piece_is_skipped_by_every_integrator(setup):
     np.testing.assert_allclose(out["dup"][0].q[-1], _final_exact(2.0)[:1], rtol=1e-10)
     np.testing.assert_allclose(out["dup"][1].q[-1], _final_exact(2.0)[:1], rtol=1e-10)
     np.testing.assert_allclose(out["dup"][2].Y[0, 0, -1], _final_exact(2.0)[0], rtol=1e-10)
+
+
+def test_scipy_dense_output_is_the_sampled_motion_with_an_integral_state(setup):
+    # PID carries an integral state after [q, qd]: the dense evaluator must split the state as the
+    # samples do (q, qd, then the controller's own states) and give the same motion at the sample times
+    model, plan = setup
+    run = run_law(model.with_params(m=2.5), model, plan, law="pid", gains=([50.0], [5.0], [20.0]), x0=[0.3, 0.0],
+                  sim=_sim("scipy"), label="pid")
+    for row in (3, 17, 35):
+        piece = run.piece(run.t[row])
+        q, qd, qdd = run.dense(run.t[row], piece)
+        np.testing.assert_allclose(np.r_[q, qd, qdd], np.r_[run.q[row], run.qd[row], run.qdd[row]], rtol=1e-12,
+                                   atol=1e-12)
