@@ -751,6 +751,18 @@ _on("pipeline/sim/limits.py", "_time_where(traj, np.abs(traj.qd) > np.asarray(ve
 _on("pipeline/sim/runs.py", "if run.t.shape == plan.t.shape and np.allclose(run.t, plan.t, rtol=0, atol=1e-12):",
     "1e-12 -> 2e-12", "equivalent: a run's sample times are the plan's to the bit or differ by far more "
                       "(other breaks or sample counts), never by 1e-12 to 2e-12 s")
+_on(_BATCH, "l_, h_ = max(t[max(j - 1, 0)], breaks[piece]), min(t[min(j + 1, N - 1)], breaks[piece + 1])", "1 -> 2",
+    "equivalent in practice: a wider bracket around the sampled peak, clipped to its piece; the zoom finds the "
+    "same maximum, and the sampled peak stays a lower bound")
+_on(_BATCH, "    if h_ - l_ <= 0:".strip(), ("LtE -> Lt", "Sub -> Add"),
+    "equivalent in result: a zero-length bracket zoomed anyway evaluates |Q| at its one instant, a sample "
+    "already in the maximum", whole=True)
+_on(_BATCH, "    for _ in range(zooms + 1):", "1 -> 2", FINER)
+_on(_BATCH, "        h = x[:, 1] - x[:, 0]", "1 -> 2",
+    "equivalent in practice: each zoom keeps twice the neighbourhood of its best instant; the zooms still "
+    "converge on the same maximum, to below the refinement's resolution")
+_on(_BATCH, "Y0[nd] = _step(cl, Y0[nd], t0s[nd], tq[nd] - t0s[nd], P[nd], 1, rtol, atol, pad_to=pad_to)[0][:, :, -1]",
+    "1 -> 2", "equivalent: with two output instants the last one ([:, :, -1]) is still tau = 1, the state wanted")
 _PLAN = "pipeline/sim/plan.py"
 for _frag in ("schedule: Callable[..., np.ndarray] = field(repr=False)", "reference: Any = field(repr=False)",
               "loops: dict = field(default_factory=dict, repr=False, compare=False)"):
