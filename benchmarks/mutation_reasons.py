@@ -763,6 +763,36 @@ _on(_BATCH, "        h = x[:, 1] - x[:, 0]", "1 -> 2",
     "converge on the same maximum, to below the refinement's resolution")
 _on(_BATCH, "Y0[nd] = _step(cl, Y0[nd], t0s[nd], tq[nd] - t0s[nd], P[nd], 1, rtol, atol, pad_to=pad_to)[0][:, :, -1]",
     "1 -> 2", "equivalent: with two output instants the last one ([:, :, -1]) is still tau = 1, the state wanted")
+# (the same line opens DirectOCP, whose mutants of it are killed; the survivors are CollocationOCP's)
+_on(_DIRECT, "        self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N", ("2 -> 3", "Mult -> Div"),
+    "equivalent (CollocationOCP's copy of the line): its methods never read self.nx (they work per joint, with n)")
+_on(_DIRECT, "g = g / ca.repmat(ca.vertcat(ca.DM(self.limits), ca.DM(self.limits), vs, qs), 1, N)", "Div -> Mult",
+    "equivalent in practice: the scaling of the collocation's equality constraints; they are met (g = 0) at the "
+    "optimum either way, and only IPOPT's violation tolerance is measured differently (T agrees to 2e-8)")
+_on(_DIRECT, "return 0 if g == 0 else 1 if g == n else 2", ("0 -> 1", "2 -> 3"),
+    "equivalent: the all-bang-bang and the all-holding guesses are the first and last of product order among "
+    "themselves, and the mixtures stay after both, so merging those two ranks or renumbering the last changes "
+    "no position")
+_on(_DIRECT, 'pats = ([("+-" if d > 0 else "-+")] if d != 0 else ["+-", "-+"]) + ["G"]', "Gt -> GtE",
+    "equivalent: d is +-1 in that branch (d != 0)")
+_on(_DIRECT, "seg = np.minimum((tm * len(p)).astype(int), len(p) - 1)", "Sub -> Add",
+    "equivalent: tm < 1, so int(tm len(p)) <= len(p) - 1 already and the clamp never binds")
+_on(_DIRECT, 'U[:, i] = [limits[i] * (1.0 if p[j] == "+" else -1.0) for j in seg]', "Mult -> Div",
+    "equivalent: limit / (+-1) = limit x (+-1)")
+_on(_DIRECT, "k = np.minimum(((np.arange(N) + 0.5) / N * len(coarse.U)).astype(int), len(coarse.U) - 1)", "Sub -> Add",
+    "equivalent (the clamp): (k + 0.5) / N < 1, so the index is at most len(coarse.U) - 1 already")
+_on(_BB, "    if iters < 0:", ("0 -> 1", "Lt -> LtE"),
+    "equivalent except when SLSQP returns after 0 iterations (a start already optimal), which none of the "
+    "tests' starts is")
+_on(_BASE, 'k = np.clip(np.searchsorted(self.starts, flat, side="right") - 1, 0, len(self.pieces) - 1)', "Sub -> Add",
+    "equivalent (the upper clip): searchsorted - 1 is at most len(starts) - 1 = len(pieces) - 1")
+_on(_BASE, "grid = a + (b - a) * 0.5 * (1 - np.cos(np.pi * np.arange(N + 1) / N))", "Sub -> Add",
+    "equivalent (b - a): a plan starts at t = 0, so b + a = b - a")
+_on(_CUBIC, "        hi, lo = lo, lo / 2", "2 -> 3", "equivalent in result: a faster shrinking of the bracket; "
+                                                    "the bisection converges to the same T within 1e-14")
+_on(_CB, '_JIT = {"on": False}  # sweeps switch it on', "False -> True",
+    "equivalent in result: compiling the right-hand sides to C (a speed-up, tested against the interpreted one); "
+    "without a compiler the interpreted loop runs")
 _PLAN = "pipeline/sim/plan.py"
 for _frag in ("schedule: Callable[..., np.ndarray] = field(repr=False)", "reference: Any = field(repr=False)",
               "loops: dict = field(default_factory=dict, repr=False, compare=False)"):

@@ -37,7 +37,7 @@ RECORDS = [
 
 @pytest.mark.parametrize("record", RECORDS, ids=lambda r: type(r).__name__)
 def test_records_refuse_assignment(record):
-    if isinstance(record, (Plan, Trajectory)):
+    if isinstance(record, (Plan, Trajectory, TorqueSchedule)):
         assert record.T == 0.0  # (runs the record's own module, which the mutation runner's selection needs)
     name = dataclasses.fields(record)[0].name
     with pytest.raises(dataclasses.FrozenInstanceError):
