@@ -1,7 +1,7 @@
 """Mutation testing of the numerical core: how many deliberately planted bugs do the tests catch?
 
     pip install -e '.[mutation]'                          # coverage.py (used by the first phase)
-    python benchmarks/mutation.py                         # the whole core (resumable; ~3 h on 2 cores today)
+    python benchmarks/mutation.py                         # the whole core (resumable; 62 min from scratch on 2 cores)
     python benchmarks/mutation.py pipeline/control/laws.py pipeline/spec/units.py
     python benchmarks/mutation.py --report-only           # re-render results/mutation.md
 
