@@ -109,11 +109,19 @@ def test_plan_of_carries_switches_verdict_and_method():
 
 # ---- bookkeeping ------------------------------------------------------------------------------------
 
-def test_lap_adds_the_time_since_the_last_lap(ex06, monkeypatch):
-    s = _solver(ex06)
+@pytest.mark.parametrize("state_limited", [False, True])
+def test_lap_adds_the_time_since_the_last_lap(ex06, monkeypatch, state_limited):
+    # both solvers keep the same stopwatch (TimeOptimal.lap, StateLimitedOptimal.lap)
+    from pipeline.optimal import state_limited as sl
+
+    if state_limited:
+        c = ex06.config
+        s = sl.StateLimitedOptimal(ex06.robot, ex06.limits, ex06.x0, ex06.xf, [10.0], None, c.optimal, c.simulate)
+    else:
+        s = _solver(ex06)
     ticks = iter([10.0, 10.5, 12.0])
     s._mark = 9.0
-    monkeypatch.setattr(solve_mod.time, "perf_counter", lambda: next(ticks))
+    monkeypatch.setattr((sl if state_limited else solve_mod).time, "perf_counter", lambda: next(ticks))
     s.lap("a")   # 10 - 9
     s.lap("b")   # 10.5 - 10
     s.lap("a")   # 12 - 10.5, added to a

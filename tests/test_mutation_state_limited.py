@@ -333,17 +333,6 @@ def test_verdict_in_words():
     assert sol.verdict == "bang-bang, durations fixed by the conditions (square), direct-gap certificate verified"
 
 
-def test_lap_adds_the_time_since_the_last_lap(problem, monkeypatch):
-    s = _solver(problem)
-    ticks = iter([10.0, 10.5, 12.0])
-    s._mark = 9.0
-    monkeypatch.setattr(sl.time, "perf_counter", lambda: next(ticks))
-    s.lap("a")
-    s.lap("b")
-    s.lap("a")
-    assert s.clock == {"a": 2.5, "b": 0.5}
-
-
 def test_multistart_picks_the_fastest_converged_start(problem, monkeypatch):
     seen = {}
 
