@@ -805,3 +805,43 @@ _on(_SCIPY, "if time.monotonic() > deadline:", "Gt -> GtE", CLOCK)
 _on(_SCIPY, 'na = int(getattr(controller, "n_aux", 0))', "0 -> 1",
     "equivalent in the package: every controller declares n_aux (OpenLoop, TrackingController, QPController, "
     "SampledController), so the default is never read")
+
+# ---- session 11: the last survivors, each read against the code --------------------------------
+_on(_ARCS, "w = span * (b0 - mean) / (2 * b0)", "Mult -> Div",
+    "equivalent: b0 is a bang's class, +1 or -1, so 2 * b0 == 2 / b0")
+_on(_ARCS, "for i in np.where(np.isfinite(rng[:, 1] - rng[:, 0]))[0]:", "Sub -> Add",
+    "equivalent: upper - lower and upper + lower are finite for the same ranges (both bounds finite); "
+    "an infinite bound makes both inf or nan")
+_on(_ARCS, "span = max(float(rng[i, 1] - rng[i, 0]), 1e-12)", "1e-12 -> 2e-12",
+    "equivalent: a floor against division by zero; the schema requires lower < upper, and no range is "
+    "narrower than 2e-12 rad")
+_on(_PMP, "tj = list(sc.tg[sc.phase_g == j]) + [t for t, jj in sc.probes if jj == j]", "Eq -> NotEq",
+    "equivalent except at rounding level: a probe of another phase lies outside this one, and "
+    "_phase_backward clamps it to this phase's end or start. The probe of this phase is then missing, "
+    "and phi_at reads the nearest later sample instead. When the probe is two grid spacings from the "
+    "switch (the usual case), that sample is a grid point on the same side: the same sign. Only when "
+    "no grid point lies between probe and switch does it read phi at the switch itself, ~1e-16 of phi's "
+    "scale, whose sign is rounding (the same verdicts in test_switch_before_the_first_grid_spacing_..., "
+    "made to exercise it)")
+_on(_PMP, 'cond = float(sv[0] / sv[-1]) if (m_rows >= nx and sv[-1] > 0) else float("inf")', ("USub removed", "1 -> 2"),
+    "equivalent for the second sv[-1] only (the first is killed): sv[-1] > 0 and sv[1] > 0 or sv[-2] > 0 "
+    "differ only if the smallest singular value is exactly 0.0 while a larger one is not. An SVD in "
+    "floating point of these rows never returns an exact 0 (an exactly rank-deficient case in "
+    "test_two_joints_abnormal_multiplier_by_hand gives ~1e-17)")
+_on(_PMP, "return -mu, -phi, float(flipped.sum() / max(mask.sum(), 1))", "1 -> 2",
+    "equivalent: max(mask.sum(), 1) only avoids a division by zero; the mask keeps at least grid - 4 >= 6 "
+    "instants per joint (the window covers +-2 grid spacings per switch)")
+_on(_BATCH, "xf, Q = (res[0], res[1]) if t is not None and m > 1 else (res if isinstance(res, ca.DM) else res[0], None)",
+    "0 -> 1",
+    "equivalent: dead code. This branch runs when the function was built without torques, so with one "
+    "output, and a CasADi Function with one output returns that DM itself: res[0] is never reached")
+_on(_BATCH, 'j = max(int(np.searchsorted(tt, tq_, side="right")) - 1, 0)', "1 -> 2",
+    "equivalent in result: it integrates from the stored sample before the right one, on the same piece, "
+    "so it gives the same state to CVODES's tolerance (rtol 1e-12 in the tests; killed by "
+    "test_a_peak_inside_the_first_sample_interval_... is the 0 -> 1 sibling)")
+_on(_CB, 'return np.array(_integrator(cl.rhs, 1, rtol, atol)(x0=y0, p=np.concatenate([[t0, tq - t0], pk]))["xf"]).ravel(), pk',
+    "1 -> 2", GRID2)
+_on(_DIG, "elif j == len(tt) - 1:", "Sub -> Add",
+    "equivalent in result: the last sample of an interval (t = b) is then integrated in the mapped batch. "
+    "That is the same DOP853 step function, taking the same ceil((b - a) / h_max) steps of (b - a) / m from "
+    "the same start as the loop that gave ends[k], so it agrees to round-off")

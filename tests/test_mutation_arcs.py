@@ -317,3 +317,112 @@ def test_state_flags_near_the_lower_limit_scale_with_the_span():
     q = np.array([[-2.0 + 0.5e-4 * 4], [-2.0 + 2e-4 * 4]])
     _, fp = _flags(_direct(np.c_[q, np.zeros_like(q)], np.zeros((2, 1)), 1.0), None, [[-2.0, 2.0]], 1e-4)
     assert fp[:, 0].tolist() == [-1, 0]
+
+
+# ---- the multi-phase problem itself: every row of _phase_problem in closed form --------------------
+# A damped mass m x'' + c x' = Q (k = 0) has closed-form phases: at Q = u from speed v0 the speed
+# relaxes to u / c with time constant m / c; on a state arc (s = 0) x'' = 0 and Q = c x'.
+_M, _C, _U = 2.0, 0.5, 3.0
+
+
+def _bang(x, v, u, t):
+    """(x, v) after t s at the constant force u, from (x, v): the closed form of m v' = u - c v."""
+    vinf, e = u / _C, np.exp(-_C * t / _M)
+    return x + vinf * t + (v - vinf) * _M / _C * (1 - e), vinf + (v - vinf) * e
+
+
+def _phase_rows(modes, durations, vel, pos, xf):
+    from pipeline.optimal.arcs import _phase_problem
+    from pipeline.robots import build_robot
+
+    robot = build_robot("mass_spring_damper", {"m": _M, "c": _C})
+    guess = ArcStructure(np.array(modes), np.array(durations, float), True)
+    xs = np.array([1.7, 0.6])  # any state scale: every row is divided by it
+    fe, fi, lo, hi, T0 = _phase_problem(robot, np.zeros(2), np.array(xf, float), [_U], vel, pos, guess, 64,
+                                        2.5e-3, xs)
+    sigma = np.array(durations) / T0
+    return (np.array(fe(sigma)[0]).ravel(), np.array(fi(sigma)[0]).ravel(), lo, hi, T0, xs,
+            np.array(fe(sigma)[1]), np.array(fi(sigma)[1]))
+
+
+def test_phase_problem_rows_on_a_velocity_arc_with_position_limits():
+    # +max 0.4 s, on the velocity limit V 1.0 s, -max 0.5 s; q in [-1, 4] (span 5). The phase maps are
+    # RK6 with 64+ steps, so the closed form holds to ~1e-12.
+    V, d = 0.9, 3.0
+    x1, v1 = _bang(0.0, 0.0, _U, 0.4)
+    x2, v2 = x1 + v1 * 1.0, v1                      # the arc: x'' = 0
+    x3, v3 = _bang(x2, v2, -_U, 0.5)
+    ge, gi, lo, hi, T0, xs, Je, Ji = _phase_rows([[1], [2], [-1]], [0.4, 1.0, 0.5], np.array([V]),
+                                                 [[-1.0, 4.0]], [d, 0.0])
+    assert T0 == pytest.approx(1.9, rel=1e-15)
+    # the end state, then the entry to the arc: its speed on V
+    np.testing.assert_allclose(ge, [(x3 - d) / xs[0], v3 / xs[1], (v1 - V) / xs[1]], rtol=1e-10, atol=1e-12)
+    # phase 0 at its start and end, phase 1 (the arc) at its end with the arc torque c v / U at both
+    # ends, phase 2 at its end: each as (speed / V, position / span), the arc torque after the state rows
+    Q = _C * v1 / _U
+    np.testing.assert_allclose(gi, [0.0, 0.0, v1 / V, x1 / 5, Q, v2 / V, x2 / 5, Q, v3 / V, x3 / 5],
+                               rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(lo, [-1, -0.2, -1, -0.2, -1, -1, -0.2, -1, -1, -0.2])
+    np.testing.assert_array_equal(hi, [1, 0.8, 1, 0.8, 1, 1, 0.8, 1, 1, 0.8])
+    # Jacobians: d(end speed)/d(sigma_2) = T0 x (-U - c v3) / m, by the dynamics at the end
+    assert Je.shape == (3, 3) and Ji.shape == (10, 3)
+    assert Je[1, 2] == pytest.approx(T0 * (-_U - _C * v3) / _M / xs[1], rel=1e-9)
+
+
+def test_phase_problem_rows_of_a_position_arc_and_of_missing_limits():
+    # +max 0.5 s, -max 0.3 s, then on the upper position limit 2.0 (entry: q = 2.0 and q' = 0)
+    x1, v1 = _bang(0.0, 0.0, _U, 0.5)
+    x2, v2 = _bang(x1, v1, -_U, 0.3)
+    ge, gi, lo, hi, _, xs, *_ = _phase_rows([[1], [-1], [3]], [0.5, 0.3, 0.4], None, [[-1.0, 2.0]], [2.0, 0.0])
+    np.testing.assert_allclose(ge, [(x2 + v2 * 0.4 - 2.0) / xs[0], v2 / xs[1], (x2 - 2.0) / xs[0], v2 / xs[1]],
+                               rtol=1e-10, atol=1e-12)
+    # no velocity rows (vel None); positions / 3 at the phase ends; the arc torque c v / U at both ends
+    Q = _C * v2 / _U
+    np.testing.assert_allclose(gi, [0.0, x1 / 3, x2 / 3, Q, (x2 + v2 * 0.4) / 3, Q], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(lo, [-1 / 3, -1 / 3, -1 / 3, -1, -1 / 3, -1], rtol=1e-15)
+    np.testing.assert_allclose(hi, [2 / 3, 2 / 3, 2 / 3, 1, 2 / 3, 1], rtol=1e-15)
+    # a range open on one side is no finite range: no position rows, only the velocity rows
+    _, gi, lo, hi, *_ = _phase_rows([[1], [-1]], [0.5, 0.5], np.array([2.0]), [[-np.inf, 2.0]], [1.0, 0.0])
+    xa, va = _bang(0.0, 0.0, _U, 0.5)
+    _, vb = _bang(xa, va, -_U, 0.5)
+    np.testing.assert_allclose(gi, [0.0, va / 2, vb / 2], rtol=1e-10, atol=1e-12)
+    assert lo.tolist() == [-1.0] * 3 and hi.tolist() == [1.0] * 3
+
+
+def _solve(d, V, modes, durations, pos=None, wall=30.0):
+    from pipeline.optimal.arcs import _solve_phases
+    from pipeline.optimal.direct import DirectOCP
+    from pipeline.robots import build_robot
+
+    robot = build_robot("mass_spring_damper", {"m": 1.0})
+    x0, xf = np.zeros(2), np.array([d, 0.0])
+    guess = ArcStructure(np.array(modes), np.array(durations, float), True)
+    return _solve_phases(robot, x0, xf, [1.0], np.array([V]), pos, guess, 64, 1e-13, 2.5e-3,
+                         DirectOCP.state_scale(x0, xf, sum(durations)), wall)
+
+
+def test_slsqp_keeps_the_speed_on_its_upper_limit_when_phases_outnumber_conditions():
+    # + - + - from rest to d = 1.5 with a = 1 and V = 1 (free unit mass): four durations, two end
+    # conditions. The speed zig-zags V -> v1 -> V -> 0 with both peaks on V (the upper limit rows
+    # active); the distance V^2 + V^2 - v1^2 = d gives v1 = sqrt(2 V^2 - d) and T = 2 V + 2 (V - v1).
+    v1 = np.sqrt(0.5)
+    rf = _solve(1.5, 1.0, [[1], [-1], [1], [-1]], [0.9, 0.2, 0.2, 0.9])
+    assert rf.success and not rf.square
+    np.testing.assert_allclose(rf.structure.durations, [1.0, 1 - v1, 1 - v1, 1.0], rtol=1e-7, atol=1e-8)
+    assert rf.T == pytest.approx(4 - 2 * v1, rel=1e-9)
+    assert rf.residual < 1e-8 and rf.kkt_residual < 1e-6
+
+
+def test_residual_counts_position_rows_from_both_sides():
+    # accelerate-cruise-brake (closed form as above) inside q in [-1, 4]: every row within its bounds,
+    # the residual is the end conditions' (~0) though the positions pass 1/5 of the span
+    rf = _solve(3.0, 1.0, [[1], [2], [-1]], [0.8, 1.5, 1.3], pos=[[-1.0, 4.0]])
+    np.testing.assert_allclose(rf.structure.durations, [1.0, 2.0, 1.0], rtol=1e-12, atol=1e-13)
+    assert rf.success and rf.square and rf.residual < 1e-12
+
+
+def test_slsqp_out_of_its_wall_time_keeps_the_guess_and_says_so():
+    rf = _solve(3.0, 1.0, [[1], [2], [-1]], [0.8, 1.5, 1.3], wall=0.0)
+    assert rf.status == "SLSQP stopped: out of its wall time (optimal.max_wall_time)"
+    assert rf.iterations == -1 and not rf.success
+    np.testing.assert_allclose(rf.structure.durations, [0.8, 1.5, 1.3], rtol=1e-15)

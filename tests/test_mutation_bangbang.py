@@ -178,3 +178,39 @@ def test_refine_sqp_out_of_time_is_a_failure_that_says_so():
     assert not rf.success and rf.status == "SLSQP stopped: out of its wall time (optimal.max_wall_time)"
     assert 0 <= rf.wall_time <= elapsed and rf.iterations == 0
     assert rf.residual == float("inf") and rf.T == pytest.approx(2.4, rel=1e-15)
+
+
+@pytest.mark.parametrize("kind", ["textbook", "chain"])
+def test_shooting_residual_and_jacobian_by_hand(kind):
+    # m = 2, Qmax = 5 (a = 2.5) from (1, 0): +a for 0.6 s -> (1.45, 1.5), then -a for 0.3 s ->
+    # (1.7875, 0.75). Residual (x_J - xf) / xs; columns d x_J / d tau_1 = f(x_J, u_1) = (0.75, -2.5)
+    # and d x_J / d tau_0 = Phi(tau_1) f(x_1, u_0) = [[1, 0.3], [0, 1]] (1.5, 2.5) = (2.25, 2.5).
+    # The Jacobian's own residual is the same residual (its callers may use either)
+    from pipeline.optimal.bangbang import _shooting
+
+    xs, xf, tau = np.array([3.0, 6.0]), np.array([4.0, 0.0]), np.array([0.6, 0.3])
+    residual, jac_pair = _shooting(_mass(kind), np.array([1.0, 0.0]), xf, np.array([[QMAX], [-QMAX]]), [16, 16], xs)
+    r_expected = (np.array([1.7875, 0.75]) - xf) / xs
+    r_jac, Jm = jac_pair(tau)  # first, before any residual call
+    np.testing.assert_allclose(r_jac, r_expected, rtol=1e-13)
+    np.testing.assert_allclose(residual(tau), r_expected, rtol=1e-13)
+    np.testing.assert_allclose(jac_pair(tau)[0], r_expected, rtol=1e-13)
+    np.testing.assert_allclose(Jm, np.array([[2.25, 0.75], [2.5, -2.5]]) / xs[:, None], rtol=1e-12)
+
+
+def test_chain_sqp_that_collapses_below_the_end_conditions_says_so():
+    # from (1, 0), +Qmax alone for 1 s reaches (1 + a/2, a) = (2.25, 2.5): guessed [+, -, +] the
+    # middle phase collapses and the two + phases merge into one, too few for two end conditions
+    import time
+
+    from pipeline.optimal.bangbang import _refine_sqp
+
+    x0, xf = np.array([1.0, 0.0]), np.array([2.25, 2.5])
+    tic = time.perf_counter()
+    rf = _refine_sqp(_mass("chain"), x0, xf, [QMAX], Structure(np.array([[1], [-1], [1]]), np.array([0.5, 0.2, 0.5]), True),
+                     16, 2.5e-3, np.array([1.25, 2.5]), 1e-12, 30.0)
+    elapsed = time.perf_counter() - tic
+    assert rf.status == "SLSQP: 1 phases collapsed, 1 left for 2 end conditions"
+    assert not rf.success and rf.residual == float("inf") and rf.dropped == [1] and rf.iterations > 0
+    assert rf.structure.signs.tolist() == [[1]] and rf.T == pytest.approx(1.0, rel=1e-6)
+    assert 0 <= rf.wall_time <= elapsed

@@ -209,3 +209,15 @@ def test_summary_table_and_failures_by_hand():
     assert rows[0][4:6] == ["", ""]
     _, rows = table([], T_star=4.0, optimum_peak=1 + 2 * FEAS_TOL)
     assert rows[0][5] == "no"
+
+
+def test_kinematic_limits_names_the_joint_without_acceleration_among_two():
+    # prismatic x then z (D = diag(m1 + m2, m2) = diag(3, 2), G = (0, m2 g)): joint 1 keeps
+    # a = 1.5 / 3 = 0.5 (positive but below 1), joint 2 holds exactly its weight 2 x 9.81 = its limit
+    from pipeline.robots.chain import ChainRobot
+
+    robot = ChainRobot.from_spec({"links": [{"type": "prismatic", "axis": "x", "mass": 1.0},
+                                            {"type": "prismatic", "axis": "z", "mass": 2.0}],
+                                  "gravity": [0, 0, -9.81]})
+    with pytest.raises(ValueError, match=r"joint 2: gravity load 19\.62 reaches the torque limit 19\.62"):
+        kinematic_limits(robot, [0.0, 0.0], [1.0, 1.0], [1.5, 19.62])

@@ -205,3 +205,47 @@ def test_a_pid_stack_has_more_states_than_parameters_and_matches_single_runs():
     for k in range(2):
         one = batch.integrate_batch(cl, y0, breaks, ref.params, thetas[k:k + 1], rtol=1e-11, atol=1e-12, samples=20)
         np.testing.assert_allclose(both.Y[k], one.Y[0], rtol=1e-8, atol=1e-9)
+
+
+def test_a_peak_inside_the_first_sample_interval_of_the_first_piece(setup):
+    # a stiff PD (kP 2000, kD 20: omega ~ 32 rad/s on m = 2) from a state off the plan: the torque
+    # starts at kP 0.01 + kD 0.5 = 30, rises for ~10 ms and is back below 30 by the next sample
+    # (80 ms), so the largest sample is the first one (t = 0) for two of the masses and the true
+    # peak lies between it and the next. Reference: the single runs' exact torque on a 1e-4 s scan.
+    model, ref, _, thetas = setup
+    cl = cb.closed_loop(model, model, ref, "pd", kP=[2000.0], kD=[20.0])
+    y0 = [0.09, -0.8, 0.1, -0.3]
+    run = batch.integrate_batch(cl, y0, BREAKS, ref.params, thetas, rtol=1e-12, atol=1e-12, samples=SAMPLES)
+    first = np.argmax(np.abs(run.Q[:, 0, :]), axis=1)
+    assert first.tolist()[:2] == [0, 0]
+    np.testing.assert_allclose(np.abs(run.Q[:, 0, 0]), 30.0, rtol=1e-12)
+    peaks = batch.peaks_batch(cl, run, BREAKS, None, rtol=1e-12, atol=1e-12)
+    for s in range(len(thetas)):
+        traj, _ = cb.integrate(cl, y0, BREAKS, ref.params, rtol=1e-12, atol=1e-12, samples=SAMPLES, theta=thetas[s])
+        scan = max(float(np.max(np.abs(traj.torque_span(a, b, 4001, k))))
+                   for k, (a, b) in enumerate(zip(BREAKS[:-1], BREAKS[1:])))
+        # the scan misses the peak by ~h^2 |Q''| / 8 ~ 1e-6 (|Q''| ~ omega^2 x 40); the zoom does better
+        assert scan - 1e-9 <= peaks[s, 0] <= scan * (1 + 1e-5) and peaks[s, 0] > 30.5
+
+
+@pytest.mark.parametrize("torques", [True, False])
+def test_a_step_with_two_instants_is_its_start_and_its_end(setup, torques):
+    # m = 2 instants on [a, a + h]: tau = 0 (the start itself) and tau = 1, for each mass the
+    # parabola of piece 0 (Q = P[0] = 1) from its own start; with t the torque at both instants
+    model, ref, cl, thetas = setup
+    Y0s = np.array([[0.1, -0.3, 0.1, -0.3], [0.2, 0.5, 0.2, 0.5], [0.0, 0.0, 0.0, 0.0]])
+    a, h = np.array([0.0, 0.1, 0.2]), np.array([0.3, 0.2, 0.1])
+    Pm = np.c_[np.full(3, P[0]), thetas]
+    t = np.c_[a, a + h] if torques else None
+    Y, Q = batch._step(cl, Y0s, a, h, Pm, 2, 1e-12, 1e-12, t=t)
+    assert Y.shape == (3, 4, 2)
+    np.testing.assert_array_equal(Y[:, :, 0], Y0s)
+    for s, m in enumerate(MASSES):
+        x, v = Y0s[s, :2]
+        np.testing.assert_allclose(Y[s, :2, 1], [x + v * h[s] + P[0] * h[s] ** 2 / (2 * m), v + P[0] * h[s] / m],
+                                   **TIGHT)
+    if torques:
+        assert Q.shape == (3, 1, 2)
+        np.testing.assert_array_equal(Q, P[0])
+    else:
+        assert Q is None

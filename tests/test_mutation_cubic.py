@@ -108,3 +108,21 @@ def test_two_joints_minimum_over_both_against_a_fine_scan():
     with np.errstate(divide="ignore"):
         u = np.where(np.abs(A) > 0, (lim - np.sign(A) * G) / np.abs(A), np.inf)
     assert T == pytest.approx(1 / np.sqrt(u.min()), rel=1e-7)
+
+
+def test_pendulum_whose_worst_instant_is_inside_the_motion():
+    # no velocity-dependent torque (the 1/T^2 branch), pendulum m = l = 1 from 0.3 to 3.0 rad with
+    # Qmax = 10, just above the peak gravity torque 9.81 on the way: the worst instant is inside
+    # the motion (s ~ 0.447, not an end), so the zoomed search must resolve it. Reference: brute
+    # force on 200001 instants of the model's inverse dynamics (its own resolution ~1e-10)
+    robot = build_robot("pendulum", {"m": 1.0, "l": 1.0})
+    q0, qf, L = np.array([0.3]), np.array([3.0]), 10.0
+    s = np.linspace(0.0, 1.0, 200001)
+    q, qd, qdd = cubic_states(q0, qf, 1.0, s)
+    Q = np.array(robot.mapped("id", len(s))(q.T, qd.T, qdd.T)).ravel()
+    G = np.array(robot.mapped("G", len(s))(q.T)).ravel()
+    A = Q - G
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(np.abs(A) > 0, (L - np.sign(A) * G) / np.abs(A), np.inf)
+    assert 0.4 < s[np.argmin(u)] < 0.5
+    assert cubic_min_time(robot, q0, qf, [L], 1.0) == pytest.approx(1 / np.sqrt(u.min()), rel=1e-8)

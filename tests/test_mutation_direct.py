@@ -180,3 +180,64 @@ def test_state_scale_floors():
     np.testing.assert_allclose(xs, [10.0, 0.01, 10.0, 0.01], rtol=1e-15)
     # nothing moves: the absolute floor 1e-12
     np.testing.assert_allclose(DirectOCP.state_scale(np.zeros(2), np.zeros(2), 2.0), [1e-12, 1e-12], rtol=1e-15)
+
+
+class _Recorder:
+    """Stands in for the collocation's IPOPT: records the bounds it is given, returns the guess."""
+
+    def __call__(self, **kw):
+        self.kw = kw
+        return {"x": kw["x0"]}
+
+    def stats(self):
+        return {"iter_count": 0, "return_status": "recorded", "success": True}
+
+
+def test_collocation_bounds_unscaled_are_the_problems_bounds():
+    # two joints with different scales (travel 2 and 0.5 -> q scales [2, 2], speed scales from
+    # 2 q / T0 and the boundary speeds): every node's bounds, times its scale, must be the problem's
+    # state bounds, and the end nodes are pinned to x0 and xf (nonzero speeds, so a scale applied the
+    # wrong way shows)
+    robot = ChainRobot.from_spec({"links": [{"type": "prismatic", "axis": "x", "mass": 1.0},
+                                            {"type": "prismatic", "axis": "y", "mass": 2.0}],
+                                  "gravity": [0, 0, -9.81]})
+    lo, hi = np.array([-3.0, -1.0, -4.0, -5.0]), np.array([3.0, 2.5, 4.0, 5.0])
+    ocp = CollocationOCP(robot, [1.0, 1.0], N=4, tol=1e-8, max_iter=10, state_bounds=(lo, hi))
+    ocp.solver = rec = _Recorder()
+    x0, xf, T0 = np.array([0.0, 0.5, 3.0, -1.0]), np.array([2.0, 0.0, 0.5, 2.0]), 2.0
+    ocp.solve(x0, xf, T0, np.linspace(x0, xf, 5), np.zeros((4, 2)))
+    xs = DirectOCP.state_scale(x0, xf, T0)
+    assert not np.allclose(xs, 1.0)
+    n, Nn = 2, 5
+    lbx, ubx = np.asarray(rec.kw["lbx"]), np.asarray(rec.kw["ubx"])
+    q_lo, q_hi = lbx[1:1 + n * Nn].reshape(Nn, n) * xs[:n], ubx[1:1 + n * Nn].reshape(Nn, n) * xs[:n]
+    v_lo = lbx[1 + n * Nn:1 + 2 * n * Nn].reshape(Nn, n) * xs[n:]
+    v_hi = ubx[1 + n * Nn:1 + 2 * n * Nn].reshape(Nn, n) * xs[n:]
+    np.testing.assert_allclose(q_lo[1:-1], np.tile(lo[:n], (3, 1)), rtol=1e-15)
+    np.testing.assert_allclose(q_hi[1:-1], np.tile(hi[:n], (3, 1)), rtol=1e-15)
+    np.testing.assert_allclose(v_lo[1:-1], np.tile(lo[n:], (3, 1)), rtol=1e-15)
+    np.testing.assert_allclose(v_hi[1:-1], np.tile(hi[n:], (3, 1)), rtol=1e-15)
+    for b in (q_lo, q_hi):
+        np.testing.assert_allclose(b[[0, -1]], [x0[:n], xf[:n]], rtol=1e-15, atol=1e-15)
+    for b in (v_lo, v_hi):
+        np.testing.assert_allclose(b[[0, -1]], [x0[n:], xf[n:]], rtol=1e-15, atol=1e-15)
+
+
+def test_rk6_tableau_local_error_is_of_seventh_order():
+    # one RK6 step of the pendulum x'' = -9.81 sin x + 0.5 from (1, 0), against DOP853 at 1e-14:
+    # halving h divides a sixth-order method's local error by 2^7 = 128 (any wrong coefficient of
+    # the tableau leaves a lower order: a ratio of 32 or less)
+    import casadi as ca
+    from scipy.integrate import solve_ivp
+
+    from pipeline.optimal.direct import rk_step
+
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    ode = ca.Function("ode", [x, u], [ca.vertcat(x[1], -9.81 * ca.sin(x[0]) + u)])
+    F = rk_step(ode, 2, 1, 1, "rk6")
+    errs = []
+    for h in (0.2, 0.1):
+        ref = solve_ivp(lambda t, y: [y[1], -9.81 * np.sin(y[0]) + 0.5], (0, h), [1.0, 0.0], method="DOP853",
+                        rtol=2.5e-14, atol=1e-16).y[:, -1]
+        errs.append(np.max(np.abs(np.array(F([1.0, 0.0], 0.5, h)).ravel() - ref)))
+    assert errs[0] / errs[1] > 90, errs

@@ -161,3 +161,143 @@ def test_schedule_and_probes_by_hand():
     # the phase of each instant, a break belonging to the phase it starts: T = 2.5, spacing 0.25, break 0.5
     sc = _schedule(Structure(np.array([[1], [-1]]), np.array([0.5, 2.0]), True), np.array([1.0]), 11, 1)
     assert sc.phase_g.tolist() == [0, 0] + [1] * 9
+
+
+# ---- a switch close to the start: the probes lie between grid points ------------------------------
+@pytest.mark.parametrize("kind", ["textbook", "chain"])
+def test_switch_before_the_first_grid_spacing_is_read_at_its_own_probes(kind):
+    # +U for ts = 0.01 s, then -U to rest at T = 2 (v0 = A (T - 2 ts)): an extremal by construction
+    # (square, phi linear with its zero at ts). Grid spacing 0.02 > ts, so the probes ts -+ ts/4 are
+    # the only samples of phi near the switch on each side: each must be read on its own phase
+    ts, T = 0.01, 2.0
+    v0 = A * (T - 2 * ts)
+    x1, v1 = v0 * ts + A * ts**2 / 2, v0 + A * ts
+    tau = T - ts
+    xf = np.array([x1 + v1 * tau - A * tau**2 / 2, v1 - A * tau])
+    c = verify_bang_bang(_mass(kind), np.array([0.0, v0]), Structure(np.array([[1], [-1]]), np.array([ts, tau]), True),
+                         [U], xf=xf, grid=101)
+    assert abs(xf[1]) < 1e-12
+    assert c.ok and not c.extra_switches and not c.missed_switches, c.message
+
+
+# ---- two decoupled joints (prismatic x then y: D = diag(m1 + m2, m2)), costate by hand --------------
+M1, M2, U1, U2 = 3.0, 2.0, 3.0, 4.0
+
+
+def _xy():
+    return ChainRobot.from_spec({"links": [{"type": "prismatic", "axis": "x", "mass": 1.0},
+                                           {"type": "prismatic", "axis": "y", "mass": 2.0}],
+                                 "gravity": [0, 0, -9.81]})
+
+
+@pytest.mark.parametrize("path", ["RK6", "CVODES"])
+def test_two_joints_square_and_underdetermined_by_hand(path, monkeypatch):
+    # x = [q1, q2, v1, v2]: lambda_q constant, lambda_v(t) = mu_v + mu_q (T - t), phi_i = lambda_vi / Mi.
+    # Joint 1 switches at 0.5, joint 2 at 0.8 and 1.2, T = 1.5: rows [(T - ts)/Mi, 1/Mi] in the
+    # joint's (q, v) columns, and H(T): f(x(T), u(T-)) = [v1(T), v2(T), -U1/M1, U2/M2] with
+    # v1(T) = 1 (0.5) - 1 (1.0) = -0.5 and v2(T) = 2 (0.8 - 0.4 + 0.3) = 1.4
+    import pipeline.optimal.phase_flow as pf
+
+    if path == "CVODES":
+        monkeypatch.setattr(pf, "flow_for", lambda robot: None)
+    st = Structure(np.array([[1, 1], [-1, 1], [-1, -1], [-1, 1]]), np.array([0.5, 0.3, 0.4, 0.3]), True)
+    c = verify_bang_bang(_xy(), np.zeros(4), st, [U1, U2], grid=151)
+    rows = [[1.0 / M1, 0, 1 / M1, 0], [0, 0.7 / M2, 0, 1 / M2], [0, 0.3 / M2, 0, 1 / M2], [-0.5, 1.4, -U1 / M1, U2 / M2]]
+    mu, cond = _lsq(rows, [0, 0, 0, -1])
+    np.testing.assert_allclose(c.costate_final, mu, rtol=1e-8, atol=1e-10)
+    assert c.condition_number == pytest.approx(cond, rel=1e-8)
+    assert "3 switch conditions + H(T)=0 for 4 unknowns" in c.message
+    assert c.integrator == ("CVODES" if path == "CVODES" else "RK6 on Pinocchio's ABA derivatives, one step per test-grid hop")
+    # one switch: 2 conditions for 4 unknowns, no condition number
+    c = verify_bang_bang(_xy(), np.zeros(4), Structure(np.array([[1, 1], [-1, 1]]), np.array([0.5, 0.5]), True),
+                         [U1, U2], grid=51)
+    assert c.condition_number == np.inf and not c.ok
+    assert "only 2 conditions for 4 costate unknowns" in c.message
+
+
+def test_two_joints_abnormal_multiplier_by_hand():
+    # joint 1 as in test_abnormal_multiplier_by_hand (A1 = U1 / M1 = 1, switch at 0.5, v0 = -A1 0.5):
+    # its switch row [2/M1, 1/M1] and the joint-1 part of H(T), [v1(T), -A1] = [-2, -1], are parallel;
+    # joint 2 switches at 1 and 2 (its rows span its own two columns). The null space of the four
+    # rows is then mu = (1, 0, -2, 0) / sqrt(5) up to sign, and the signs of joint 1 pick -(1, 0, -2, 0)
+    st = Structure(np.array([[1, 1], [-1, 1], [-1, -1], [-1, 1]]), np.array([0.5, 0.5, 1.0, 0.5]), True)
+    c = verify_bang_bang(_xy(), np.array([0.0, 0.0, -0.5, 0.0]), st, [U1, U2], grid=101)
+    assert not c.ok and c.condition_number > 1e10 and ", abnormal multiplier;" in c.message
+    np.testing.assert_allclose(c.costate_final, np.array([-1.0, 0.0, 2.0, 0.0]) / np.sqrt(5), atol=1e-7)
+
+
+# ---- the pieces: orientation, crossings, faults, an MX-only model ---------------------------------
+def _sc25():
+    # T = 2.5, grid 11 (spacing 0.25, window 0.5, all dyadic: |t - 1| = 0.5 is exact at 0.5 and 1.5)
+    return _schedule(Structure(np.array([[1], [-1]]), np.array([1.0, 1.5]), True), np.array([U]), 11, 1)
+
+
+def test_orient_window_is_inclusive_and_an_abnormal_multiplier_takes_the_signs_side():
+    from pipeline.optimal.pmp import _orient
+
+    sc = _sc25()
+    tg = sc.tg
+    phi = (tg - 1.0)[:, None]  # u = -U sign(phi): +U before 1, -U after, as scheduled
+    mu = np.array([0.3, -0.7])
+    # within +-0.5 (inclusive) of the switch the sign is not tested: wrong signs there change nothing
+    bad = phi.copy()
+    bad[[2, 6], 0] *= -1  # t = 0.5 and 1.5, exactly on the window's edge
+    assert _orient(sc, bad, mu, 1.0)[2] == 1.0
+    # all wrong outside the window (6 instants: 0, 0.25, 1.75 ... 2.5): a normal multiplier keeps its
+    # orientation and reports 0; an abnormal one (lambda0 = 0) flips to the signs' side
+    m, p, share = _orient(sc, -phi, mu, 1.0)
+    assert share == 0.0 and m is mu
+    m, p, share = _orient(sc, -phi, mu, 0.0)
+    assert share == 1.0
+    np.testing.assert_array_equal(m, -mu)
+    np.testing.assert_array_equal(p, phi)
+    # half wrong: 3 of the 6 agree either way, no flip
+    half = phi.copy()
+    half[9:, 0] *= -1  # t = 2.25, 2.5
+    half[0, 0] *= -1   # t = 0
+    assert _orient(sc, half, mu, 0.0)[2] == pytest.approx(3 / 6)
+
+
+def test_crossings_by_hand():
+    from pipeline.optimal.pmp import _crossings
+
+    sc = _sc25()  # the switch at 1.0; its probes at 1 -+ min(0.5, 0.25 x 1.0) = 0.75 and 1.25
+    # phi crossing zero at the switch: nothing missed, nothing extra
+    assert _crossings(sc, (sc.tg - 1.0)[:, None], lambda t, j: np.array([t - 1.0]), 1) == ([], [])
+    # zero at 1.3, beyond the probe at 1.25: the switch is extra; on the grid the crossing between
+    # 1.25 and 1.5 at 1.3 lies within the window of the switch, so it is not missed
+    missed, extra = _crossings(sc, (sc.tg - 1.3)[:, None], lambda t, j: np.array([t - 1.3]), 1)
+    assert extra == [(0, 1.0)] and missed == []
+    # a second zero at 2.1 (between 2.0 and 2.25, linear interpolation exact), no switch near it: missed
+    phi = ((sc.tg - 1.0) * (sc.tg - 2.1))[:, None]
+    missed, _ = _crossings(sc, -phi, lambda t, j: np.array([t - 1.0]), 1)
+    assert len(missed) == 1 and missed[0][0] == 0
+    # phi = -(t - 1)(t - 2.1) is 0.1 at 2.0 and -0.1875 at 2.25: the interpolated zero
+    assert missed[0][1] == pytest.approx(2.0 + 0.25 * 0.1 / (0.1 + 0.1875), rel=1e-12)
+
+
+def test_faults_name_singular_joints_from_one():
+    from pipeline.optimal.pmp import _faults
+
+    sc = _schedule(Structure(np.array([[1, 1, 1], [-1, -1, -1]]), np.array([1.0, 1.0]), True), np.ones(3), 11, 3)
+    assert _faults(sc, 6, True, 1.0, [0, 2], 0.0, 0.0, 1.0, [], [], None) == \
+        ["phi vanishes identically for joint(s) 1, 3 (singular arc?)"]
+
+
+def test_functions_of_an_mx_only_model():
+    # a model whose ode accepts only MX (as a Pinocchio-CasADi model may): f = [v, u / m] for two joints
+    from types import SimpleNamespace
+
+    import casadi as ca
+
+    from pipeline.optimal.pmp import _Functions
+
+    def ode(x, u):
+        if isinstance(x, ca.SX):
+            raise NotImplementedError("MX only")
+        return ca.vertcat(x[2:], u / ca.DM([2.0, 4.0]))
+
+    fns = _Functions(SimpleNamespace(nq=2, fn=SimpleNamespace(ode=ode)))
+    assert (fns.nx, fns.nu) == (4, 2)
+    np.testing.assert_allclose(np.array(fns.f([1, 2, 3, 4], [2, 8])).ravel(), [3, 4, 1, 2], rtol=1e-15)
+    np.testing.assert_allclose(np.array(fns.B([1, 2, 3, 4], [2, 8])), [[0, 0], [0, 0], [0.5, 0], [0, 0.25]], rtol=1e-15)

@@ -161,3 +161,19 @@ def test_kkt_rows_by_hand():
     assert _kkt_rows(M, -r, A, lo, hi, np.zeros(2)) is None    # only the lower bound broken
     assert _kkt_rows(M, r, A, lo, hi, np.array([-1.0, 0.0])) is None
     np.testing.assert_allclose(_kkt_rows(M, np.array([0.5, -0.2]), A, lo, hi, np.zeros(2)), [0.5, -0.2], rtol=0)
+
+
+def test_row_qp_without_an_exact_active_set_returns_osqps_iterate_in_the_box(monkeypatch):
+    # when no active set passes the exact solve, OSQP's own x is returned, clipped to |Q| <= limits:
+    # here the rows and the box are inactive (M = I), so that is r itself, to OSQP's tolerance
+    import pipeline.control.qp as qp_mod
+
+    monkeypatch.setattr(qp_mod, "_kkt_rows", lambda *a, **k: None)
+    qp = RowQP(np.array([1.0, 2.0]))
+    C = np.array([[1.0, 1.0], [0.0, 1.0]])
+    x = qp.solve(np.eye(2), np.array([0.2, -0.3]), C, np.array([-10.0, -10.0]), np.array([10.0, 10.0]))
+    np.testing.assert_allclose(x, [0.2, -0.3], atol=1e-6)
+    # r outside the box on both sides: OSQP's x sits on the box, and the clip keeps it there
+    x = qp.solve(np.eye(2), np.array([3.0, -5.0]), C, np.array([-10.0, -10.0]), np.array([10.0, 10.0]))
+    np.testing.assert_allclose(x, [1.0, -2.0], atol=1e-6)
+    assert np.all(np.abs(x) <= [1.0, 2.0])
