@@ -248,6 +248,15 @@ def _killers() -> dict[tuple[str, str, str, int], list[str]]:
     return out
 
 
+def _known_equivalents() -> set[tuple[str, str, str, int]]:
+    """(module, source line, mutation, column) of every survivor of results/mutation.json that has a
+    reason in REASONS. A reason is keyed by the line's text, so a changed line is a new key and runs
+    again; ``--verify-equivalents`` runs them all."""
+    records = json.loads(OUT_JSON.read_text())["mutants"] if OUT_JSON.exists() else []
+    return {(r["module"], r["original"], r["op"], r["col"]) for r in records
+            if r["status"] in _NOT_KILLED and (r["module"], r["original"], r["op"]) in REASONS}
+
+
 def plan(modules: list[str], sel: Selector, budget: float, max_mutants: int | None) -> tuple[list[dict], list[Mutant]]:
     runs, untested = [], []
     killers = _killers()
@@ -347,7 +356,11 @@ def render(results: list[dict], meta: dict) -> str:
     if meta.get("partial"):
         lines += [f"**Partial:** {meta['partial']}", ""]
     lines += ["Equivalent: survivors that no test can kill, each with its reason below (benchmarks/"
-              "mutation_reasons.py); the last column leaves them out, as the usual mutation score does.", "",
+              "mutation_reasons.py); the last column leaves them out, as the usual mutation score does."
+              + (f" {sum(bool(r.get('not_rerun')) for r in results)} of them were recorded, not run again: "
+                 "the same line, mutation and column survived in the previous results with this reason "
+                 "(a changed line runs again; `--verify-equivalents` runs them all)."
+                 if any(r.get("not_rerun") for r in results) else ""), "",
               "| module | mutants | killed | survived | timed out | no tests | errors | of them equivalent | score "
               "| score without equivalents |",
               "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -435,6 +448,8 @@ def main(argv=None) -> int:
     ap.add_argument("--tests", nargs="+", default=TESTS, help="test files (default: TESTS)")
     ap.add_argument("--recheck", action="store_true", help="run again the mutants not killed last time")
     ap.add_argument("--fresh", action="store_true", help="forget earlier results of these modules")
+    ap.add_argument("--verify-equivalents", action="store_true",
+                    help="run the survivors with a recorded reason too (by default they are recorded as before)")
     ap.add_argument("--coverage-only", action="store_true", help="phase 1 only (fills the cache)")
     ap.add_argument("--report-only", action="store_true", help="re-render results/mutation.{md,json} from .mutation/")
     args = ap.parse_args(argv)
@@ -458,14 +473,20 @@ def main(argv=None) -> int:
     todo = [r for r in runs if r.get("control") or not ((r["module"], r["index"]) in latest
                                                         and keep(latest[(r["module"], r["index"])]))]
     untested = [m for m in untested if not ((m.module, m.index) in latest and keep(latest[(m.module, m.index)]))]
+    known = set() if args.verify_equivalents else _known_equivalents()
+    equivalent = [r for r in todo if not r.get("control") and (r["module"], r["original"], r["op"], r["col"]) in known]
+    todo = [r for r in todo if r.get("control") or (r["module"], r["original"], r["op"], r["col"]) not in known]
     if len(todo) == sum(bool(r.get("control")) for r in todo):
         todo = []   # nothing left to measure: no controls either
     log(f"plan: {len(runs)} mutants with tests, {len(todo)} to run (the rest measured before), "
-        f"{len(untested)} without tests")
+        f"{len(untested)} without tests, {len(equivalent)} known equivalent (not run: --verify-equivalents)")
     src = {m: _src_hash(m) for m in modules}
     with open(STORE, "a") as f:
         for m in untested:
             f.write(json.dumps(dict(asdict(m), src=src[m.module], budget=args.budget)) + "\n")
+        for r in equivalent:  # a survivor whose reason was read against this very line: recorded, not re-run
+            f.write(json.dumps(dict(r, status="survived", seconds=0.0, tests_run=0, killed_by="", not_rerun=True,
+                                    src=src[r["module"]], budget=args.budget)) + "\n")
     for r in todo:
         r.update(src=src[r["module"]], budget=args.budget)
     try:

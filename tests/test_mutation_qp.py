@@ -177,3 +177,32 @@ def test_row_qp_without_an_exact_active_set_returns_osqps_iterate_in_the_box(mon
     x = qp.solve(np.eye(2), np.array([3.0, -5.0]), C, np.array([-10.0, -10.0]), np.array([10.0, 10.0]))
     np.testing.assert_allclose(x, [1.0, -2.0], atol=1e-6)
     assert np.all(np.abs(x) <= [1.0, 2.0])
+
+
+def test_row_qp_retries_cold_when_the_warm_solver_hits_its_iteration_cap(monkeypatch):
+    # the warm OSQP object is made to report its iteration cap once; the retry on a fresh object
+    # solves the instance: the projection of r = [0.5, 0.5] on x1 + x2 <= 0.6 is [0.3, 0.3] (by hand,
+    # as in test_row_qp_hand_solutions), and the cold restart is counted
+    from types import SimpleNamespace
+
+    import pipeline.control.qp as qp_mod
+
+    lim, C = np.array([1.0, 1.0]), np.array([[1.0, 1.0], [0.0, 1.0]])
+    lo, hi = np.array([-10.0, -10.0]), np.array([0.6, 10.0])
+    qp = RowQP(lim)
+    np.testing.assert_allclose(qp.solve(np.eye(2), np.array([0.5, 0.5]), C, lo, hi), [0.3, 0.3], **EXACT)
+    warm = qp._prob
+    capped = SimpleNamespace(info=SimpleNamespace(status_val=qp_mod._MAX_ITER, status="maximum iterations reached",
+                                                  iter=10000), x=np.zeros(2))
+    warm.solve = lambda raise_error=False: capped
+    np.testing.assert_allclose(qp.solve(np.eye(2), np.array([0.5, 0.5]), C, lo, hi), [0.3, 0.3], **EXACT)
+    assert qp.cold_restarts == 1 and qp._prob is not warm
+    # a cap on the cold object too, with no exact active set to certify its iterate: a solver error
+    class Capped(qp_mod.osqp.OSQP):
+        def solve(self, raise_error=False):
+            return capped
+
+    qp2 = RowQP(lim)
+    monkeypatch.setattr(qp_mod.osqp, "OSQP", Capped)
+    with pytest.raises(qp_mod.SolverError, match="maximum iterations reached, and no active set"):
+        qp2.solve(np.eye(2), np.array([0.5, 0.5]), C, lo, hi)

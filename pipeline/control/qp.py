@@ -238,6 +238,7 @@ class RowQP:
         self.iterations: list[int] = []
         self.solve_times: list[float] = []
         self.infeasible = 0
+        self.cold_restarts = 0
 
     def _A(self, C: np.ndarray) -> np.ndarray:
         """A's numeric values in CSC order: 1 then C[:, j], column by column."""
@@ -251,19 +252,27 @@ class RowQP:
         l = np.concatenate([-self.limits, np.clip(lo, -OSQP_INFTY, OSQP_INFTY)])
         u = np.concatenate([self.limits, np.clip(hi, -OSQP_INFTY, OSQP_INFTY)])
         tic = time.perf_counter()
-        if self._prob is None:
-            self._prob = osqp.OSQP()
-            self._prob.setup(self._pattern.matrix(Px), -M @ r, sp.csc_matrix((self._A(C), self._Ai, self._Ap), shape=(2 * n, n)),
-                             l, u, **self._settings)
-        else:
-            self._prob.update(Px=Px, q=-M @ r, Ax=self._A(C), l=l, u=u)
-        sol = self._prob.solve(raise_error=False)
+        for cold in (self._prob is None, True):
+            if cold:
+                self._prob = osqp.OSQP()
+                self._prob.setup(self._pattern.matrix(Px), -M @ r, sp.csc_matrix((self._A(C), self._Ai, self._Ap),
+                                 shape=(2 * n, n)), l, u, **self._settings)
+            else:
+                self._prob.update(Px=Px, q=-M @ r, Ax=self._A(C), l=l, u=u)
+            sol = self._prob.solve(raise_error=False)
+            # the persistent solver carries its step size (rho) and iterates from the previous
+            # instants; from them ADMM can stall on an instance a cold start solves in a few hundred
+            # iterations (measured on exercise 8: 10000 warm vs 300 cold), so a cap gets one cold retry
+            if sol.info.status_val != _MAX_ITER or cold:
+                break
+            self.cold_restarts += 1
         self.solve_times.append(time.perf_counter() - tic)
         self.iterations.append(int(sol.info.iter))
         if sol.info.status_val in _INFEASIBLE:
             self.infeasible += 1
             return None
-        if sol.info.status_val not in _SOLVED:
+        capped = sol.info.status_val == _MAX_ITER
+        if sol.info.status_val not in _SOLVED and not capped:
             raise SolverError(f"OSQP (velocity rows): {sol.info.status}")
         x = np.array(sol.x)
         A = np.vstack([np.eye(n), C])
@@ -274,6 +283,9 @@ class RowQP:
             xp = _kkt_rows(M, r, A, l, u, side)
             if xp is not None:
                 return xp
+        if capped:  # OSQP's iterate is then neither converged nor certified by an exact active set
+            raise SolverError(f"OSQP (velocity rows): {sol.info.status}, and no active set of its iterate "
+                              "satisfies the KKT conditions")
         return np.minimum(np.maximum(x, -self.limits), self.limits)
 
 
@@ -302,6 +314,9 @@ def _kkt_rows(M, r, A, l, u, side) -> np.ndarray | None:
 
 _INFEASIBLE = (int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE), int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE))
 _SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
+# at its iteration cap an iterate is still used when the exact active-set solve certifies it (the
+# KKT conditions of a convex QP: the global minimiser, whatever OSQP's own convergence)
+_MAX_ITER = int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
 
 
 def _core_of(prob: osqp.OSQP):

@@ -361,6 +361,12 @@ def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Struct
     return Structure(ms, md, True), dropped
 
 
+# SLSQP restarts after its iteration limit: a restart resets the quasi-Newton Hessian, which on many
+# phases (a Panda with inserted pulses, 39 phases) can stall short of the optimum (measured: stuck
+# at T + 3e-5 s after 1000 iterations without restarts, converged in 221 with one)
+RESTARTS = 4
+
+
 class _OutOfTime(Exception):
     pass
 
@@ -390,14 +396,19 @@ def _slsqp(robot, x0, xf, U, phase_steps, xs, T0: float, sigma: np.ndarray, tol:
             memo[key] = (r, Jm * T0)
         return memo[key][1]
 
+    z, iters = np.asarray(sigma, float), 0
     try:
-        res = minimize(lambda z: float(np.sum(z)), sigma, jac=lambda z: np.ones_like(z), method="SLSQP",
-                       bounds=[(0.0, None)] * len(sigma),
-                       constraints=[{"type": "eq", "fun": g, "jac": jac}],
-                       options={"ftol": max(tol, 1e-15), "maxiter": 200})
+        for _ in range(RESTARTS + 1):
+            res = minimize(lambda z: float(np.sum(z)), z, jac=lambda z: np.ones_like(z), method="SLSQP",
+                           bounds=[(0.0, None)] * len(sigma),
+                           constraints=[{"type": "eq", "fun": g, "jac": jac}],
+                           options={"ftol": max(tol, 1e-15), "maxiter": 200})
+            z, iters = np.maximum(res.x, 0.0), iters + int(res.nit)
+            if res.status != 9:  # 9: iteration limit
+                break
     except _OutOfTime:
         return sigma, -1, "stopped: out of its wall time (optimal.max_wall_time)"
-    return np.maximum(res.x, 0.0), int(res.nit), str(res.message)
+    return z, iters, str(res.message)
 
 
 def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: float, xs, tol: float,
