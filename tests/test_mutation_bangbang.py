@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -214,3 +215,36 @@ def test_chain_sqp_that_collapses_below_the_end_conditions_says_so():
     assert not rf.success and rf.residual == float("inf") and rf.dropped == [1] and rf.iterations > 0
     assert rf.structure.signs.tolist() == [[1]] and rf.T == pytest.approx(1.0, rel=1e-6)
     assert 0 <= rf.wall_time <= elapsed
+
+
+def test_slsqp_restarts_from_where_its_iteration_limit_stopped_it(monkeypatch):
+    # SLSQP is made to stop at its iteration limit (status 9) twice, then to converge: each restart
+    # starts from the previous x, the iterations add up, and the last message is reported; after
+    # RESTARTS restarts the last capped result stands
+    import scipy.optimize
+
+    from pipeline.optimal import bangbang
+
+    calls = []
+
+    def fake(fun, x0, **kw):
+        calls.append(np.array(x0, float))
+        k = len(calls)
+        done = k == 3
+        return SimpleNamespace(x=np.array(x0, float) + 0.1, nit=200 if not done else 17, status=0 if done else 9,
+                               message="Optimization terminated successfully" if done else "Iteration limit reached")
+
+    monkeypatch.setattr(scipy.optimize, "minimize", fake)
+    U = np.array([[QMAX], [-QMAX]])
+    z, iters, msg = bangbang._slsqp(_mass("chain"), np.zeros(2), np.array([1.0, 0.0]), U, [4, 4], np.ones(2), 1.0,
+                                    np.array([0.5, 0.5]), 1e-12)
+    assert len(calls) == 3 and iters == 417 and msg == "Optimization terminated successfully"
+    np.testing.assert_allclose(calls[1], [0.6, 0.6], rtol=1e-15)
+    np.testing.assert_allclose(calls[2], [0.7, 0.7], rtol=1e-15)
+    np.testing.assert_allclose(z, [0.8, 0.8], rtol=1e-15)
+    calls.clear()
+    monkeypatch.setattr(scipy.optimize, "minimize", lambda fun, x0, **kw: (calls.append(1), SimpleNamespace(
+        x=np.array(x0, float), nit=200, status=9, message="Iteration limit reached"))[1])
+    _, iters, msg = bangbang._slsqp(_mass("chain"), np.zeros(2), np.array([1.0, 0.0]), U, [4, 4], np.ones(2), 1.0,
+                                    np.array([0.5, 0.5]), 1e-12)
+    assert len(calls) == bangbang.RESTARTS + 1 == 5 and iters == 1000 and msg == "Iteration limit reached"
