@@ -204,7 +204,7 @@ def _rebind(node: ast.AST, stmt: ast.AST, tree: ast.Module, par: dict[int, ast.A
         if _import_time_uses(tree, names):
             return None  # a default value or class body captured the old value: re-import
         return {"kind": "assign", "stmt": tree.body.index(stmt),  # type: ignore[arg-type]
-                "readers": _readers(tree, names)}
+                "readers": _readers(tree, _derived(tree, stmt, names))}
     if isinstance(stmt, _FUNC):
         defaults = stmt.args.defaults + [d for d in stmt.args.kw_defaults if d is not None]
         if any(node is d or any(node is n for n in ast.walk(d)) for d in defaults):
@@ -223,6 +223,18 @@ def _rebind(node: ast.AST, stmt: ast.AST, tree: ast.Module, par: dict[int, ast.A
 def _assigned(stmt: ast.AST) -> set[str]:
     targets = stmt.targets if isinstance(stmt, ast.Assign) else [stmt.target]  # type: ignore[attr-defined]
     return {n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)}
+
+
+def _derived(tree: ast.Module, stmt: ast.AST, names: set[str]) -> set[str]:
+    """``names`` and every module-level name assigned after ``stmt`` from one of them (a table
+    built from a table at import: the rebind re-executes those assignments too, so the functions
+    reading the derived names are readers as well)."""
+    out = set(names)
+    for s in tree.body[tree.body.index(stmt) + 1:]:  # type: ignore[arg-type]
+        if isinstance(s, (ast.Assign, ast.AnnAssign, ast.AugAssign)) and s.value is not None and any(
+                isinstance(n, ast.Name) and n.id in out for n in ast.walk(s.value)):
+            out |= _assigned(s)
+    return out
 
 
 def _readers(tree: ast.Module, names: set[str]) -> list[list[int]]:

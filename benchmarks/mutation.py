@@ -1,8 +1,10 @@
 """Mutation testing of the numerical core: how many deliberately planted bugs do the tests catch?
 
     pip install -e '.[mutation]'                          # coverage.py (used by the first phase)
-    python benchmarks/mutation.py                         # the whole core (resumable; 62 min from scratch on 2 cores)
+    python benchmarks/mutation.py                         # the whole core (resumable; see "Cost" below)
     python benchmarks/mutation.py pipeline/control/laws.py pipeline/spec/units.py
+    python benchmarks/mutation.py --recheck               # only what is not killed (and changed modules)
+    python benchmarks/mutation.py --verify-equivalents    # also the survivors recorded as equivalent
     python benchmarks/mutation.py --report-only           # re-render results/mutation.md
 
 Every mutant is one small change of one module (operators in benchmarks/mutants.py: mutmut's
@@ -29,6 +31,17 @@ The budget makes a survivor mean "no test within the budget caught it": the repo
 of its covering tests ran. Results: results/mutation.json (one record per mutant) and
 results/mutation.md (per module: mutants, killed, survived, timed out, score; every survivor with
 its line and a reason from REASONS, else "not yet killed"). Not part of .ci/run.
+
+Survivors that results/mutation.json records with a reason in mutation_reasons.REASONS (same
+line text, mutation and column) are recorded again without being run; a changed line is a new key
+and runs. ``--verify-equivalents`` runs them too.
+
+Cost, measured on 2 cores (these figures are for one machine each and not comparable):
+- Session 10's machine: from scratch, with every mutant run, 62 min. Coverage took 7.2 min and the
+  4155 mutants and controls 53.8 min.
+- A slower machine, where .ci/run takes 11 min instead of 7: the coverage phase alone took 11.5 min.
+  Its mutants ran at 30-45 a minute on the simulation modules, so a pass from scratch there takes
+  well over an hour. Rechecks and module subsets are the everyday use.
 
 mutmut itself (``pip install mutmut``) is not used: its trampolined copy of every function
 changes the call overhead of the CasADi-heavy core, its runner re-forks per test instead of per
@@ -216,11 +229,13 @@ class Selector:
 
     def pick(self, tests: set[str], budget: float, first: list[str] | tuple = ()) -> tuple[list[str], float]:
         """Cheapest first, each cached result paid once, until the budget is spent (at least one);
-        the tests in ``first`` (those that killed the same mutation before) go ahead of the rest."""
+        the tests in ``first`` (those that killed the same mutation before) go ahead of the rest,
+        covering or not (a kill is a kill: the coverage of a module-level line, which runs at
+        import, says little about which tests read it)."""
         chosen: list[str] = []
         paid: set[str] = set()
         total = 0.0
-        ahead = [t for t in dict.fromkeys(first) if t in tests]
+        ahead = [t for t in dict.fromkeys(first) if t in self.ok]
         for t in ahead + sorted(tests - set(ahead), key=lambda t: (self.cost[t], t)):
             marginal = self.excl.get(t, 0.0) + sum(self.excl.get(e, 0.0) for e in self.closure[t] - paid)
             if chosen and total + marginal > budget:

@@ -845,3 +845,13 @@ _on(_DIG, "elif j == len(tt) - 1:", "Sub -> Add",
     "equivalent in result: the last sample of an interval (t = b) is then integrated in the mapped batch. "
     "That is the same DOP853 step function, taking the same ceil((b - a) / h_max) steps of (b - a) / m from "
     "the same start as the loop that gave ends[k], so it agrees to round-off")
+_on(_QP, "if np.any(lam * side[S] < -1e-9 * max(1.0, float(np.abs(lam).max()))):", "USub removed",
+    "equivalent in result: the sign tolerance becomes +1e-9 x max |lam| instead of -1e-9 x max |lam|, so only "
+    "a set with a multiplier within 1e-9 of its largest, relative, is judged differently. The tests' active "
+    "sets have multipliers far from 0, and a wrongly rejected set leaves OSQP's clipped iterate, equal to "
+    "the exact one to OSQP's tolerance")
+_on(_BB, "g = (x - ca.DM(xf)) / ca.DM(xs)", "Div -> Mult",
+    "equivalent in result at the scales the package passes: the same zero set, with each row's tolerance "
+    "changed by xs^2. The package passes DirectOCP.state_scale, the travel and speed, O(1) to O(10). "
+    "Measured on the free mass: T to 4e-13 at xs = [3, 6] either way. At xs 1000 x the states the mutant "
+    "fails where the original succeeds (and at 1e-3 the reverse), scales no caller passes")

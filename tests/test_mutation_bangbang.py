@@ -248,3 +248,29 @@ def test_slsqp_restarts_from_where_its_iteration_limit_stopped_it(monkeypatch):
     _, iters, msg = bangbang._slsqp(_mass("chain"), np.zeros(2), np.array([1.0, 0.0]), U, [4, 4], np.ones(2), 1.0,
                                     np.array([0.5, 0.5]), 1e-12)
     assert len(calls) == bangbang.RESTARTS + 1 == 5 and iters == 1000 and msg == "Iteration limit reached"
+
+
+def test_slsqp_is_given_the_derivative_of_its_constraint(monkeypatch):
+    # the Jacobian handed to SLSQP must be d(constraint)/dz of the constraint handed to it (the
+    # unknowns are sigma = tau / T0, so the shooting Jacobian is scaled by T0): checked against
+    # central differences of that constraint at the start, with T0 = 2.5 away from 1
+    import scipy.optimize
+
+    from pipeline.optimal import bangbang
+
+    seen = {}
+
+    def fake(fun, x0, constraints, **kw):
+        c = constraints[0]
+        z = np.array(x0, float)
+        J = np.array(c["jac"](z))
+        h = 1e-6
+        fd = np.column_stack([(c["fun"](z + h * e) - c["fun"](z - h * e)) / (2 * h) for e in np.eye(len(z))])
+        seen["J"], seen["fd"] = J, fd
+        return SimpleNamespace(x=z, nit=0, status=0, message="checked")
+
+    monkeypatch.setattr(scipy.optimize, "minimize", fake)
+    U = np.array([[QMAX], [-QMAX]])
+    bangbang._slsqp(_mass("chain"), np.zeros(2), np.array([1.0, 0.0]), U, [16, 16], np.array([3.0, 6.0]), 2.5,
+                    np.array([0.4, 0.6]), 1e-12)
+    np.testing.assert_allclose(seen["J"], seen["fd"], rtol=1e-7, atol=1e-9)

@@ -197,6 +197,10 @@ def test_row_qp_retries_cold_when_the_warm_solver_hits_its_iteration_cap(monkeyp
     warm.solve = lambda raise_error=False: capped
     np.testing.assert_allclose(qp.solve(np.eye(2), np.array([0.5, 0.5]), C, lo, hi), [0.3, 0.3], **EXACT)
     assert qp.cold_restarts == 1 and qp._prob is not warm
+    # a warm solve that converges keeps its (warm) object and counts no restart
+    fresh = qp._prob
+    np.testing.assert_allclose(qp.solve(np.eye(2), np.array([0.2, 0.2]), C, lo, hi), [0.2, 0.2], **EXACT)
+    assert qp.cold_restarts == 1 and qp._prob is fresh
     # a cap on the cold object too, with no exact active set to certify its iterate: a solver error
     class Capped(qp_mod.osqp.OSQP):
         def solve(self, raise_error=False):
