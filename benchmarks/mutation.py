@@ -368,6 +368,11 @@ def render(results: list[dict], meta: dict) -> str:
     if meta.get("controls"):
         lines += [f"Controls (each module's unmutated code run exactly as its mutants are, which must pass): "
                   f"{meta['controls']}.", ""]
+    carried = sorted({r["seeded"] for r in results if r.get("seeded")})
+    if carried:
+        n = sum(bool(r.get("seeded")) for r in results)
+        lines += [f"Carried over: {n} of these records come from {', '.join(carried)}, for modules whose source "
+                  "has not changed since (same file hash); the rest were measured again.", ""]
     if meta.get("partial"):
         lines += [f"**Partial:** {meta['partial']}", ""]
     lines += ["Equivalent: survivors that no test can kill, each with its reason below (benchmarks/"

@@ -855,3 +855,5 @@ _on(_BB, "g = (x - ca.DM(xf)) / ca.DM(xs)", "Div -> Mult",
     "changed by xs^2. The package passes DirectOCP.state_scale, the travel and speed, O(1) to O(10). "
     "Measured on the free mass: T to 4e-13 at xs = [3, 6] either way. At xs 1000 x the states the mutant "
     "fails where the original succeeds (and at 1e-3 the reverse), scales no caller passes")
+_on(_BATCH, "tt = np.zeros((1, k * m)) if t is None else t.reshape(1, -1)", "1 -> 2",
+    NEG_RESHAPE + " (the survivor is column 62, reshape(1, -2); the zeros((2, ...)) sibling is killed)")
