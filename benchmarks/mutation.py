@@ -15,7 +15,10 @@ out) / all but errors.
 
 Two phases, as mutmut 3 does them, in a self-contained runner:
 
-1. **coverage** (one pytest run of TESTS under coverage.py, ~9 min): which tests run each line.
+1. **coverage** (one pytest run of TESTS under coverage.py, 7-12 min; ``--coverage-jobs 2`` splits
+   it in two processes balanced by the files' earlier cost: measured 9.0 instead of 11.5 min,
+   the same 4260 covered lines, but each test's cost measured ~1/3 higher under the shared
+   cores and shared results computed once per process): which tests run each line.
    Results that tests share through ``lru_cache`` (a shipped problem solved once per session)
    count for every test that uses them. Cached in ``.mutation/`` until a source file changes.
 2. **mutate**: the tests are collected once, in a process that imports the unmutated package.
@@ -68,6 +71,7 @@ from mutants import Mutant, count, mutants_of  # noqa: E402
 from mutation_reasons import REASONS  # noqa: E402  (survivors inspected by hand)
 
 ROOT = Path(__file__).resolve().parent.parent
+JOBS = {"coverage": 1}  # pytest processes of the coverage phase (--coverage-jobs)
 OUT_JSON = ROOT / "results" / "mutation.json"
 OUT_MD = ROOT / "results" / "mutation.md"
 CACHE = ROOT / ".mutation"
@@ -106,6 +110,7 @@ def _env(**extra: str) -> dict[str, str]:
 def _run(cmd: list[str], env: dict[str, str], log) -> int:
     """A child pytest in its own session; Ctrl-C / SIGTERM here end it and all it started."""
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, start_new_session=True)
+    _CHILDREN.add(proc)
     try:
         return proc.wait()
     except BaseException:
@@ -116,6 +121,11 @@ def _run(cmd: list[str], env: dict[str, str], log) -> int:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
         raise
+    finally:
+        _CHILDREN.discard(proc)
+
+
+_CHILDREN: set = set()  # the running child pytest processes (the coverage phase runs several from threads)
 
 
 def _coverage_run(tests: list[str], tag: str, log) -> dict:
@@ -131,6 +141,45 @@ def _coverage_run(tests: list[str], tag: str, log) -> dict:
     tmp.unlink()
     log(f"coverage: {time.perf_counter() - t0:.0f} s, {len(data['durations'])} tests, "
         f"{len(data['failed'])} failing (never used to kill)")
+    return data
+
+
+def _file_seconds() -> dict[str, float]:
+    """Seconds each test file took in the newest coverage map here, else as results/mutation.json
+    recorded them (committed: a fresh clone balances its first coverage phase with them)."""
+    maps = sorted(CACHE.glob("coverage-*-all.json"), key=lambda q: q.stat().st_mtime) if CACHE.exists() else []
+    if maps:
+        out: dict[str, float] = {}
+        for t, sec in json.loads(maps[-1].read_text())["durations"].items():
+            out[t.split("::")[0]] = out.get(t.split("::")[0], 0.0) + sec
+        return out
+    return json.loads(OUT_JSON.read_text())["meta"].get("file_seconds", {}) if OUT_JSON.exists() else {}
+
+
+def _coverage_parallel(tests: list[str], tag: str, log, jobs: int) -> dict:
+    """Phase 1 as ``jobs`` pytest processes at once on test files balanced by their earlier cost
+    (greedy, longest first); the maps merge as an incremental re-run's do. A result shared through
+    a cache is then computed once per process that needs it, and is counted in each."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    cost = _file_seconds()
+    groups: list[list[str]] = [[] for _ in range(jobs)]
+    load = [0.0] * jobs
+    for t in sorted(tests, key=lambda t: (-cost.get(t, 1.0), t)):
+        k = load.index(min(load))
+        groups[k].append(t)
+        load[k] += cost.get(t, 1.0)
+    groups = [g for g in groups if g]
+    with ThreadPoolExecutor(len(groups)) as ex:
+        try:
+            parts = list(ex.map(lambda kg: _coverage_run(kg[1], f"{tag}p{kg[0]}", log), enumerate(groups)))
+        except BaseException:  # Ctrl-C / SIGTERM reach this thread only: end the children the workers wait on
+            for proc in list(_CHILDREN):
+                os.killpg(proc.pid, signal.SIGTERM)
+            raise
+    data = dict(parts[0], files={})
+    for g, part in zip(groups[1:], parts[1:]):
+        data = _merge(data, dict(part, files={}), set(g))
     return data
 
 
@@ -169,7 +218,7 @@ def coverage_map(tests: list[str], log) -> dict:
         data = _merge(old, new, set(stale) | dropped)
         log(f"coverage: {len(stale)} changed test files re-run, the rest reused")
     else:
-        data = _coverage_run(tests, "r0", log)
+        data = _coverage_parallel(tests, "r0", log, JOBS["coverage"])
         data["files"] = hashes
     path.write_text(json.dumps(data))
     return data
@@ -446,7 +495,8 @@ def report(log) -> None:
             "tests": "all of tests/ but test_packaging.py and test_browser.py",
             "budget": ", ".join(f"{b:g}" for b in budgets) or "?",
             "partial": f"not yet measured: {', '.join(missing)}" if missing else "",
-            "test_seconds": round(sum(r.get("seconds", 0.0) for r in results + controls))}
+            "test_seconds": round(sum(r.get("seconds", 0.0) for r in results + controls)),
+            "file_seconds": {t: round(v, 1) for t, v in sorted(_file_seconds().items())}}
     if bad:
         log(f"CONTROL FAILED: the unmutated code did not pass its tests in {', '.join(bad)}")
     slim = [{k: v for k, v in r.items() if k not in ("tests", "timeout", "cost", "src", "scope")} for r in results]
@@ -464,6 +514,9 @@ def main(argv=None) -> int:
     ap.add_argument("modules", nargs="*", help="modules to mutate (default: the whole core, MODULES)")
     ap.add_argument("--budget", type=float, default=5.0, help="seconds of (unmutated) test time per mutant")
     ap.add_argument("--jobs", type=int, default=2, help="mutants run at once")
+    ap.add_argument("--coverage-jobs", type=int, default=1,
+                    help="pytest processes of a full coverage phase (2: 9.0 instead of 11.5 min here, but the "
+                         "tests' measured costs come out ~1/3 higher, so fewer fit in a mutant's budget)")
     ap.add_argument("--max-mutants", type=int, default=None, help="first N mutants per module (a smoke run)")
     ap.add_argument("--tests", nargs="+", default=TESTS, help="test files (default: TESTS)")
     ap.add_argument("--recheck", action="store_true", help="run again the mutants not killed last time")
@@ -483,6 +536,7 @@ def main(argv=None) -> int:
         raise SystemExit(f"not in the numerical core (MODULES): {', '.join(unknown)}")
     modules = args.modules or MODULES
     t0 = time.perf_counter()
+    JOBS["coverage"] = max(1, args.coverage_jobs)
     sel = Selector(coverage_map(args.tests, log))
     if args.coverage_only:
         return 0
