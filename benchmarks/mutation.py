@@ -153,7 +153,12 @@ def _file_seconds() -> dict[str, float]:
         for t, sec in json.loads(maps[-1].read_text())["durations"].items():
             out[t.split("::")[0]] = out.get(t.split("::")[0], 0.0) + sec
         return out
-    return json.loads(OUT_JSON.read_text())["meta"].get("file_seconds", {}) if OUT_JSON.exists() else {}
+    return _previous()["meta"].get("file_seconds", {})
+
+
+def _previous() -> dict:
+    """results/mutation.json as committed (or last written): {"meta": ..., "mutants": [...]}."""
+    return json.loads(OUT_JSON.read_text()) if OUT_JSON.exists() else {"meta": {}, "mutants": []}
 
 
 def _coverage_parallel(tests: list[str], tag: str, log, jobs: int) -> dict:
@@ -299,7 +304,7 @@ def _killers() -> dict[tuple[str, str, str, int], list[str]]:
     """(module, source line, mutation, column) -> the tests that killed it in earlier runs (results/mutation.json,
     committed, then the local store): run first, a kill usually costs one test instead of a budget's worth."""
     out: dict[tuple[str, str, str, int], list[str]] = {}
-    records = json.loads(OUT_JSON.read_text())["mutants"] if OUT_JSON.exists() else []
+    records = _previous()["mutants"]
     if STORE.exists():
         for line in STORE.read_text().splitlines():
             try:
@@ -316,8 +321,7 @@ def _known_equivalents() -> set[tuple[str, str, str, int]]:
     """(module, source line, mutation, column) of every survivor of results/mutation.json that has a
     reason in REASONS. A reason is keyed by the line's text, so a changed line is a new key and runs
     again; ``--verify-equivalents`` runs them all."""
-    records = json.loads(OUT_JSON.read_text())["mutants"] if OUT_JSON.exists() else []
-    return {(r["module"], r["original"], r["op"], r["col"]) for r in records
+    return {(r["module"], r["original"], r["op"], r["col"]) for r in _previous()["mutants"]
             if r["status"] in _NOT_KILLED and (r["module"], r["original"], r["op"]) in REASONS}
 
 
