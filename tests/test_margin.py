@@ -8,6 +8,7 @@ T(m) = 2 sqrt(d / ((1 - m) u)) = T(0) / sqrt(1 - m); and the committed answers o
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -85,3 +86,41 @@ def test_tradeoff_margin_zero_is_re_solved_when_the_stage_plans_with_a_margin():
     np.testing.assert_allclose(r.answers["T_star"], 2 * math.sqrt(D / (0.81 * U)), rtol=1e-8, atol=0)
     np.testing.assert_allclose([row["T"] for row in rows], [2 * math.sqrt(D / U), 2 * math.sqrt(D / (0.9 * U))],
                                rtol=1e-8, atol=0)
+
+
+def test_tradeoff_continuation_matches_the_full_multi_start():
+    # second method: each margin's plan re-solved from scratch by the optimal stage's multi-start
+    # (margins._plan); the continuation must land on the same optimum (both refine the same
+    # switching structure to ~1e-13, so T agrees to rounding) and say how it was solved
+    from pipeline.optimal import margins
+
+    r = run_cached("exercise_08")
+    p = pipeline.load("exercise_08")
+    rows = r.stages["track"].summary["margin_tradeoff"]["rows"]
+    assert [row["solved_by"] for row in rows] == ["the optimal stage's plan"] + ["continuation"] * 4
+    for row in rows[1:]:
+        full = margins._plan(p, p.config, p.limits * (1 - row["margin"]))
+        np.testing.assert_allclose(row["T"], full.T, rtol=1e-12, atol=0, err_msg=f"margin {row['margin']}")
+
+
+def test_continuation_declines_what_it_cannot_verify():
+    # a wrong structure (one sign for the whole motion: it cannot reach the goal at rest) is
+    # refused, so the caller solves in full; a plan without switches is not continued at all
+    from pipeline.optimal import margins
+    from pipeline.optimal.bangbang import Structure
+    from pipeline.optimal.solve import TimeOptimal
+
+    p = pipeline.load(_double_integrator({}))
+    to = TimeOptimal(p.robot, p.limits, p.x0, p.xf, p.config.optimal, p.config.simulate, cubic=False)
+    assert to.continued(Structure(np.array([[1.0]]), np.array([1.0]), True)) is None
+    good = to.continued(Structure(np.array([[1.0], [-1.0]]), np.array([0.4, 0.4]), True))
+    # closed form T = 2 sqrt(d / u), switch at T / 2
+    np.testing.assert_allclose(good.candidate.T, 2 * math.sqrt(D / U), rtol=1e-10, atol=0)
+    np.testing.assert_allclose(good.candidate.switches, [[math.sqrt(D / U)]], rtol=1e-10, atol=0)
+    plan = pipeline.run(p, stages=["optimal"]).plan
+    given = dataclasses.replace(plan, switch_times=((),))
+    assert margins._continued(p, p.config, p.limits * 0.9, given, 1.0, 0.9) is None
+    unverified = dataclasses.replace(plan, verdict="bang-bang, maximum principle NOT verified")
+    assert margins._continued(p, p.config, p.limits * 0.9, unverified, 1.0, 0.9) is None
+    cont = margins._continued(p, p.config, p.limits * 0.9, plan, 1.0, 0.9)
+    np.testing.assert_allclose(cont.T, 2 * math.sqrt(D / (0.9 * U)), rtol=1e-10, atol=0)

@@ -442,3 +442,27 @@ def test_plan_of_direct_torques_integrates_them(problem):
     np.testing.assert_allclose(cand.residual, 0.0, atol=1e-9)
     xs = sl.DirectOCP.state_scale(s.x0, s.xf, 2.0)
     assert cand.miss == pytest.approx(float(np.max(np.abs(cand.residual) / xs)), rel=1e-12, abs=1e-300)
+
+
+def test_retimed_reference_in_casadi_is_the_retimed_motion():
+    # sim.casadi_backend.reference_from_retimed writes RetimedMotion.many (and the inverse dynamics
+    # m qdd + c qd) as CasADi expressions of t and the piece's parameters: both against the hand
+    # values of q = s^3 with s = s_i + sd_i tau + u_i tau^2 / 2 (q' = 3 s^2, q'' = 6 s)
+    from pipeline.sim.casadi_backend import reference_from_retimed
+
+    robot, path = _mass_motion(m=2.0, c=0.5, nodes=(0.0, 0.5, 2.0))  # unequal pieces: h = 0.5, 1.5
+    s = np.array([0.0, 0.3, 1.1, 2.0])
+    sd, u = np.array([0.5, 1.0, 1.4, 0.0]), np.array([1.0, 0.6, -2.0])
+    tk = np.array([0.0, 0.4, 1.0, 1.6])
+    rm = RetimedMotion(robot, path, s, sd, u, tk)
+    ref = reference_from_retimed(robot, rm.t, rm.params())
+    assert ref.nz == 0 and ref.params.shape == (3, 10) and ref.breaks.tolist() == tk.tolist()
+    for i, t in ((0, 0.3), (1, 0.7), (2, 1.2)):
+        tau = t - tk[i]
+        si, sdot = s[i] + sd[i] * tau + u[i] * tau**2 / 2, sd[i] + u[i] * tau
+        q, qd, qdd = si**3, 3 * si**2 * sdot, 6 * si * sdot**2 + 3 * si**2 * u[i]
+        d = [float(v) for v in ref.desired(t, [], rm.params()[i])]
+        np.testing.assert_allclose(d, [q, qd, qdd], rtol=1e-12, atol=1e-14, err_msg=f"interval {i}")
+        np.testing.assert_allclose([v[0, 0] for v in rm.many([t], i)], [q, qd, qdd], rtol=1e-12, atol=1e-14)
+        ff = float(ref.feedforward(t, [], rm.params()[i]))
+        np.testing.assert_allclose(ff, 2.0 * qdd + 0.5 * qd, rtol=1e-12, atol=1e-13)

@@ -1,9 +1,16 @@
 """Planning with a torque margin: the trade-off between the plan's duration and tracking.
 
-For each margin m the time-optimal plan is re-solved with (1 - m) x limits (TimeOptimal, as the
-optimal stage does) and tracked by one controller of the track stage, which keeps the FULL limits
-(its saturation, or the QP's bounds). Reported per margin: T, the final errors, the peak torque
-and the time at the limits. Part of the track stage (``stages.optimal.margin_tradeoff``).
+For each margin m the time-optimal plan is re-solved with (1 - m) x limits and tracked by one
+controller of the track stage, which keeps the FULL limits (its saturation, or the QP's bounds).
+Reported per margin: T, the final errors, the peak torque, the time at the limits and how the
+plan was solved. Part of the track stage (``stages.optimal.margin_tradeoff``).
+
+The re-solve is a continuation: the previous margin's bang-bang optimum (the optimal stage's to
+begin with), its durations stretched by sqrt((1 - m_prev) / (1 - m)) (exact for a free inertia,
+T ~ 1 / sqrt(U)), refined with the new limits and accepted only if Pontryagin's check verifies it
+(TimeOptimal.continued). Where it does not (the structure changed, a state-limited or a direct
+plan), the full multi-start of the optimal stage runs. Measured on exercise 8: the same T as the
+multi-start to 1e-12 (tests/test_margin.py) at ~1/20 of its cost.
 """
 
 from __future__ import annotations
@@ -11,11 +18,12 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.control.laws import gains_for, velocity_rows
+from pipeline.optimal.bangbang import Structure
 from pipeline.optimal.solve import TimeOptimal, plan_of
 from pipeline.optimal.state_limited import StateLimitedOptimal
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import final_errors, run_law
-from pipeline.sim.trajectory import Trajectory, peak_abs_torque
+from pipeline.sim.trajectory import TorqueSchedule, Trajectory, peak_abs_torque
 from pipeline.util.jsonify import per_joint
 
 
@@ -41,21 +49,26 @@ def tradeoff(problem, config, plant, x0: np.ndarray, digital_of, stage_plan=None
     c, robot, limits, n = by_name[spec.controller], problem.robot, problem.limits, problem.robot.nq
     gains = gains_for(c, n)
     out, rows = [], []
+    base = None if stage_plan is None else (stage_plan, 1.0)  # (plan, its limits / the full limits)
     for m in spec.margins:
         if m == 0 and stage_plan is not None:
-            plan = stage_plan
+            plan, how = stage_plan, "the optimal stage's plan"
         else:
-            plan = _plan(problem, config, limits * (1.0 - m) if m else limits)
+            scaled = limits * (1.0 - m) if m else limits
+            plan, how = (None if base is None else _continued(problem, config, scaled, *base, 1.0 - m)), "continuation"
+            if plan is None:
+                plan, how = _plan(problem, config, scaled), "multi-start"
+        base = (plan, 1.0 - m)
         traj = run_law(plant, robot, plan, law=c.law, x0=x0, sim=config.simulate, label=f"{c.name}, margin {m:g}",
                        gains=gains, limits=limits, saturate=c.saturate, digital=digital_of(c),
                        **velocity_rows(c, problem.velocity_limits))
         errs = final_errors(traj, plan.trajectory, plant, robot)
         entry = {"margin": m, "T": plan.T, **errs, "peak_torque": per_joint(peak_abs_torque(traj)),
-                 "time_at_limit_s": time_at_limit(traj, limits)}
+                 "time_at_limit_s": time_at_limit(traj, limits), "solved_by": how}
         out.append(entry)
         rows.append([f"{m:g}", f"{plan.T:.10f}", _fmt(errs["final_error_q"]), _fmt(errs["final_error_qd"]),
-                     _fmt(entry["peak_torque"]), _fmt(entry["time_at_limit_s"])])
-    head = ["margin", "T [s]", f"e(T) {c.name}", f"ed(T) {c.name}", "peak |Q|", "time at the limit [s]"]
+                     _fmt(entry["peak_torque"]), _fmt(entry["time_at_limit_s"]), how])
+    head = ["margin", "T [s]", f"e(T) {c.name}", f"ed(T) {c.name}", "peak |Q|", "time at the limit [s]", "plan solved by"]
     return {"controller": c.name, "rows": out}, (head, rows)
 
 
@@ -67,6 +80,22 @@ def _plan(problem, config, limits) -> Plan:
                                    config.simulate).solve().plan()
     return plan_of(TimeOptimal(problem.robot, limits, problem.x0, problem.xf, config.optimal, config.simulate,
                                cubic=False).solve(problem.q0, problem.qf))
+
+
+def _continued(problem, config, limits, base: Plan, base_factor: float, factor: float) -> Plan | None:
+    """The plan for ``limits`` (= factor x the full limits) continued from ``base``, a plan for
+    base_factor x the full limits; None unless ``base`` is a verified bang-bang plan and
+    TimeOptimal.continued accepts the result."""
+    vel, pos = problem.velocity_limits, problem.position_limits
+    if problem.spec.stages.optimal.state_limits and (vel is not None or pos is not None):
+        return None  # state-limited plans have arcs on a limit, not a torque sign pattern
+    if not any(base.switch_times) or "maximum principle verified" not in base.verdict or not isinstance(base.schedule, TorqueSchedule):
+        return None
+    sched = base.schedule
+    guess = Structure(np.sign(sched.values), np.diff(sched.breaks) * np.sqrt(base_factor / factor), True)
+    sol = TimeOptimal(problem.robot, limits, problem.x0, problem.xf, config.optimal, config.simulate,
+                      cubic=False).continued(guess)
+    return None if sol is None else plan_of(sol)
 
 
 def _fmt(v) -> str:

@@ -68,7 +68,7 @@ class OptimalSolution:
     """What ``TimeOptimal.solve`` found (library-level; the stage turns it into a report)."""
 
     candidate: PlanCandidate
-    direct: DirectSolution
+    direct: DirectSolution | None  # None for a continuation (``TimeOptimal.continued``)
     structure: Structure
     refined: Refined | None
     pmp: Any
@@ -398,6 +398,28 @@ class TimeOptimal:
             refined, pmp = trial, self._check(trial)
             cand = self._accept(self.plan_for(trial), starts)
         return refined, pmp, cand
+
+    # ---- continuation -----------------------------------------------------------------------
+    def continued(self, guess: Structure) -> OptimalSolution | None:
+        """The optimum of these limits by continuation from a known optimum of nearby limits:
+        its switching structure ``guess`` (durations rescaled by the caller) refined, checked
+        and planned, without a multi-start. None unless the refinement converges, Pontryagin's
+        check verifies it (no missed or extra switch: the structure has not changed) and the
+        plan reaches the goal; the caller then solves in full."""
+        if not (self.cfg.refine and self.cfg.pmp_check):
+            return None
+        rf = self._refine(guess)
+        if not rf.success:
+            return None
+        pmp = self._check(rf)
+        if not pmp.ok:
+            return None
+        cand = self.plan_for(rf)
+        if cand.miss > self.cfg.goal_tol:
+            return None
+        label = pattern(rf.structure.signs)
+        return OptimalSolution(cand, None, rf.structure, rf, pmp, [], [(label, rf.T)], None,
+                               [f"continued from the structure {label} of nearby limits"], self.clock)
 
     # ---- the whole solve ---------------------------------------------------------------------
     def solve(self, q0, qf) -> OptimalSolution:
