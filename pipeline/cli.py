@@ -238,7 +238,8 @@ def _run(args) -> int:
     for k, prob in enumerate(loaded, 1):
         say(f"[{k}/{len(loaded)}] {prob.id}: {prob.spec.title}")
         try:
-            result = run_problem(prob, progress=lambda stage, line: say(f"    {stage:<9} {line}"), defer=True)
+            result = run_problem(prob, progress=lambda stage, line: say(f"    {stage:<9} {line}"), defer=True,
+                                 preload=("pipeline.report.figures",) if prob.config.report.figures else ())
             folder = write_results(result, args.out)
             interrupt.check()
         except (KeyboardInterrupt, _Terminated, BrokenPipeError):

@@ -8,12 +8,12 @@ The misprint checks the problem declares ride along in a forked process.
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import time
 import traceback
 from dataclasses import dataclass, field
 from functools import partial
+from importlib import import_module
 from typing import Callable, Iterable
 
 from pipeline.loading import LoadedProblem
@@ -44,7 +44,7 @@ def enabled(problem: LoadedProblem, name: str) -> bool:
 def _run_stage(name: str, problem: LoadedProblem, inputs: dict, progress: Progress | None = None) -> StageResult:
     """One stage; any exception becomes a failed result (the batch and the report go on).
     A stage whose ``run`` takes ``progress`` reports its steps through it."""
-    mod = importlib.import_module(f"pipeline.stages.{name}")
+    mod = import_module(f"pipeline.stages.{name}")
     t0 = time.perf_counter()
     kw = {}
     if progress is not None and "progress" in inspect.signature(mod.run).parameters:
@@ -164,13 +164,15 @@ def _inputs(result: Result, name: str) -> dict | None:
 
 
 def run_problem(problem: LoadedProblem, progress: Progress | None = None, defer: bool = False,
-                stages: Iterable[str] | None = None) -> Result:
+                stages: Iterable[str] | None = None, preload: Iterable[str] = ()) -> Result:
     """Run the problem's stages in order; ``progress(stage, status_line)`` is told of each.
 
     ``stages`` limits the run to these stage names (and whatever they need is still required
     to be among them). Background stages (and the misprint checks) run in forked processes
     meanwhile; with ``defer`` they are still pending when this returns (the writer renders what
-    it can first, then calls ``Result.finish``), otherwise they are collected here."""
+    it can first, then calls ``Result.finish``), otherwise they are collected here. ``preload``:
+    modules the caller will import anyway (the report's figures), imported before the first
+    fork so that a child that needs them too (toppra imports matplotlib.pyplot) inherits them."""
     chosen = None if stages is None else set(stages)
     if chosen is not None:
         unknown = sorted(chosen - set(STAGE_ORDER))
@@ -179,14 +181,14 @@ def run_problem(problem: LoadedProblem, progress: Progress | None = None, defer:
                                                             f"(known: {', '.join(STAGE_ORDER)})")])
     result = Result(problem, started=time.perf_counter(), progress=progress)
     try:
-        _run_stages(result, problem, chosen, progress)
+        _run_stages(result, problem, chosen, progress, tuple(preload))
     except BaseException:  # interrupted: the background children are stopped, not orphaned
         result.cancel()
         raise
     return result if defer else result.finish()
 
 
-def _run_stages(result: Result, problem: LoadedProblem, chosen: set | None, progress) -> None:
+def _run_stages(result: Result, problem: LoadedProblem, chosen: set | None, progress, preload: tuple = ()) -> None:
     parallel = available_workers(problem.config.optimal.workers) > 1
     for name in STAGE_ORDER:
         if not enabled(problem, name) or (chosen is not None and name not in chosen):
@@ -199,6 +201,8 @@ def _run_stages(result: Result, problem: LoadedProblem, chosen: set | None, prog
                 progress(name, "running in the background" if parallel else "running")
             # the misprint checks ride along: they share scipy's imports with toppra, and the
             # child then needs about as long as the parent's plant stages and figures
+            for module in preload if parallel else ():
+                import_module(module)
             job = Forked(partial(_stage_and_misprints, name, problem, inputs), enabled=parallel)
             result.pending[name] = (job, time.perf_counter())
             result.stages[name] = None  # keeps the stage order of the report

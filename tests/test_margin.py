@@ -12,6 +12,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 import yaml
 
 import pipeline
@@ -122,5 +123,53 @@ def test_continuation_declines_what_it_cannot_verify():
     assert margins._continued(p, p.config, p.limits * 0.9, given, 1.0, 0.9) is None
     unverified = dataclasses.replace(plan, verdict="bang-bang, maximum principle NOT verified")
     assert margins._continued(p, p.config, p.limits * 0.9, unverified, 1.0, 0.9) is None
+    other = dataclasses.replace(plan, schedule=lambda t, piece=None: np.array([U]))  # not a torque sign schedule
+    assert margins._continued(p, p.config, p.limits * 0.9, other, 1.0, 0.9) is None
     cont = margins._continued(p, p.config, p.limits * 0.9, plan, 1.0, 0.9)
     np.testing.assert_allclose(cont.T, 2 * math.sqrt(D / (0.9 * U)), rtol=1e-10, atol=0)
+
+
+def test_continuation_needs_refinement_a_verified_check_and_the_goal(monkeypatch):
+    # TimeOptimal.continued by hand on the double integrator: off when refinement or Pontryagin's
+    # check is switched off; None when the check fails or the plan misses the goal; else the
+    # solution of the refined structure (closed form T = 2 sqrt(d / u)) with its pattern as the
+    # only local optimum
+    from types import SimpleNamespace
+
+    from pipeline.optimal.bangbang import Structure
+    from pipeline.optimal.solve import TimeOptimal
+
+    p = pipeline.load(_double_integrator({}))
+    guess = Structure(np.array([[1.0], [-1.0]]), np.array([0.4, 0.4]), True)
+
+    def solver(**cfg):
+        return TimeOptimal(p.robot, p.limits, p.x0, p.xf, p.config.optimal.model_copy(update=cfg),
+                           p.config.simulate, cubic=False)
+
+    assert solver(refine=False).continued(guess) is None
+    assert solver(pmp_check=False).continued(guess) is None
+    sol = solver().continued(guess)
+    T = 2 * math.sqrt(D / U)
+    assert sol.local_optima == [("+-", pytest.approx(T, rel=1e-10))] and sol.starts == [] and sol.direct is None
+    assert sol.cubic_T is None and sol.pmp.ok and sol.notes == ["continued from the structure +- of nearby limits"]
+    to = solver()
+    monkeypatch.setattr(to, "_check", lambda rf: SimpleNamespace(ok=False))
+    assert to.continued(guess) is None
+    to = solver()
+    real = to.plan_for
+    monkeypatch.setattr(to, "plan_for", lambda rf: dataclasses.replace(real(rf), miss=2 * to.cfg.goal_tol))
+    assert to.continued(guess) is None
+    monkeypatch.setattr(to, "plan_for", lambda rf: dataclasses.replace(real(rf), miss=to.cfg.goal_tol))
+    assert to.continued(guess) is not None  # at the tolerance itself: accepted
+
+
+def test_tradeoff_falls_back_to_the_multi_start(monkeypatch):
+    # a continuation that declines: every re-plan is the multi-start's, with the closed-form T(m)
+    from pipeline.optimal import margins
+
+    monkeypatch.setattr(margins, "_continued", lambda *a: None)
+    margins_ = [0.0, 0.1]
+    r = pipeline.run(pipeline.load(_double_integrator({"margin_tradeoff": {"margins": margins_, "controller": "ctc"}})))
+    rows = r.stages["track"].summary["margin_tradeoff"]["rows"]
+    assert [row["solved_by"] for row in rows] == ["the optimal stage's plan", "multi-start"]
+    np.testing.assert_allclose(rows[1]["T"], 2 * math.sqrt(D / (0.9 * U)), rtol=1e-8, atol=0)

@@ -118,3 +118,34 @@ def test_idle_sees_the_parents_results_while_children_finish():
     seen.clear()
     fork_map(slow_square, [1, 2], 1, idle=lambda done: seen.append(dict(done)))
     assert seen == [{0: 1, 1: 4}]  # serial: after the last item, with every result
+
+
+def test_preloaded_modules_are_imported_before_the_background_fork(monkeypatch):
+    """run_problem(preload=...) imports the caller's modules before forking a background stage
+    (the child then inherits them), and only when there is a fork (workers > 1)."""
+    from types import SimpleNamespace
+
+    from pipeline import runner
+    from pipeline.loading import load_problem
+
+    events: list = []
+    monkeypatch.setattr(runner, "import_module", lambda name: events.append(("import", name)))
+
+    class _Job:
+        def __init__(self, fn, enabled):
+            events.append(("fork", enabled))
+
+        def result(self):
+            return None
+
+    monkeypatch.setattr(runner, "Forked", _Job)
+    monkeypatch.setattr(runner, "_run_stage", lambda name, *a, **k: events.append(("stage", name)) or
+                        SimpleNamespace(ok=True, status="ok", message=""))
+    for w, expected in ((2, [("stage", "optimal"), ("import", "json.tool"), ("fork", True)]),
+                        (1, [("stage", "optimal"), ("fork", False)])):
+        events.clear()
+        pr = load_problem(PROBLEMS / "exercise_06.yaml")
+        pr.config = pr.config.model_copy(update={"optimal": pr.config.optimal.model_copy(update={"workers": w})})
+        monkeypatch.setattr(runner, "available_workers", lambda _w, w=w: w)
+        runner.run_problem(pr, defer=True, stages=["optimal", "baselines"], preload=("json.tool",))
+        assert events[:3] == expected, (w, events)
