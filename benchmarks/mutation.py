@@ -287,25 +287,26 @@ class Selector:
         covering or not (a kill is a kill: the coverage of a module-level line, which runs at
         import, says little about which tests read it), behind only the covering tests that cost
         under 1/10 of the cheapest of them (at most half its cost in all): a cheap test written
-        since the last run gets its chance before a slow end-to-end killer."""
+        since the last run gets its chance before a slow end-to-end killer. The cheapest known
+        killer runs whatever the budget."""
         chosen: list[str] = []
         paid: set[str] = set()
         total = 0.0
-        ahead = [t for t in dict.fromkeys(first) if t in self.ok]
+        # known killers cheapest first (a line's text may recur in the module: its killers merge)
+        ahead = sorted((t for t in dict.fromkeys(first) if t in self.ok), key=lambda t: (self.cost[t], t))
         rest = sorted(tests - set(ahead), key=lambda t: (self.cost[t], t))
         if ahead:  # covering tests far cheaper than the known killer probe first (a test added since may kill)
-            k_cost, spent, probes = min(self.cost.get(t, 0.0) for t in ahead), 0.0, []
+            k_cost, spent, probes = self.cost[ahead[0]], 0.0, []
             for t in rest:
                 if self.cost[t] > k_cost / 10 or spent + self.cost[t] > k_cost / 2:
                     break
                 probes.append(t)
                 spent += self.cost[t]
             rest = probes + ahead + rest[len(probes):]
-        else:
-            rest = ahead + rest
+        must = ahead[0] if ahead else None  # the cheapest known killer runs whatever the budget
         for t in rest:
             marginal = self.excl.get(t, 0.0) + sum(self.excl.get(e, 0.0) for e in self.closure[t] - paid)
-            if chosen and total + marginal > budget:
+            if chosen and total + marginal > budget and t != must:
                 continue
             chosen.append(t)
             paid |= self.closure[t]

@@ -173,3 +173,54 @@ def test_tradeoff_falls_back_to_the_multi_start(monkeypatch):
     rows = r.stages["track"].summary["margin_tradeoff"]["rows"]
     assert [row["solved_by"] for row in rows] == ["the optimal stage's plan", "multi-start"]
     np.testing.assert_allclose(rows[1]["T"], 2 * math.sqrt(D / (0.9 * U)), rtol=1e-8, atol=0)
+
+
+def test_continuation_guess_is_the_previous_plan_stretched_by_sqrt_of_the_limit_ratio(monkeypatch):
+    # each margin's guess is the previous margin's durations x sqrt((1 - m_prev) / (1 - m)): for a
+    # free mass the durations are sqrt(d / ((1 - m) u)) each (closed form), so the guess for m =
+    # 0.1 is sqrt(d / u) sqrt(1 / 0.9) and for m = 0.2 sqrt(d / (0.9 u)) sqrt(0.9 / 0.8): both
+    # exact; every re-plan is a TimeOptimal without the cubic
+    from pipeline.optimal import margins
+    from pipeline.optimal.solve import TimeOptimal
+
+    seen: dict = {"kwargs": [], "guesses": []}
+
+    class _Recorder(TimeOptimal):
+        def __init__(self, *args, **kwargs):
+            seen["kwargs"].append(kwargs)
+            super().__init__(*args, **kwargs)
+
+        def continued(self, guess):
+            seen["guesses"].append(guess)
+            return super().continued(guess)
+
+    monkeypatch.setattr(margins, "TimeOptimal", _Recorder)
+    ms = [0.0, 0.1, 0.2]
+    r = pipeline.run(pipeline.load(_double_integrator({"margin_tradeoff": {"margins": ms, "controller": "ctc"}})))
+    rows = r.stages["track"].summary["margin_tradeoff"]["rows"]
+    assert [row["solved_by"] for row in rows] == ["the optimal stage's plan", "continuation", "continuation"]
+    assert seen["kwargs"] == [{"cubic": False}, {"cubic": False}]
+    for guess, m in zip(seen["guesses"], ms[1:]):
+        assert guess.bang_bang and guess.signs.tolist() == [[1.0], [-1.0]]
+        np.testing.assert_allclose(guess.durations, [math.sqrt(D / ((1 - m) * U))] * 2, rtol=1e-9, atol=0)
+    # without a margin-0 row the first guess comes from the stage's own plan (full limits)
+    seen["guesses"].clear()
+    pipeline.run(pipeline.load(_double_integrator({"margin_tradeoff": {"margins": [0.1], "controller": "ctc"}})))
+    np.testing.assert_allclose(seen["guesses"][0].durations, [math.sqrt(D / (0.9 * U))] * 2, rtol=1e-9, atol=0)
+
+
+def test_continuation_never_applies_to_a_state_limited_problem():
+    # even from a verified bang-bang plan: a problem planned within velocity (or position) limits
+    # has arcs on them, which a torque-sign continuation would ignore
+    from pipeline.optimal import margins
+
+    plan = pipeline.run(pipeline.load(_double_integrator({})), stages=["optimal"]).plan
+    for limits in ({"velocity_limits": [10.0]}, {"position_limits": [[-10.0, 10.0]]}):
+        d = _double_integrator({"state_limits": True})
+        d["robot"].update(limits)
+        p = pipeline.load(d)
+        assert margins._continued(p, p.config, p.limits * 0.9, plan, 1.0, 0.9) is None, limits
+        d["stages"]["optimal"]["state_limits"] = False  # planned within the torque limits only: continued
+        p = pipeline.load(d)
+        np.testing.assert_allclose(margins._continued(p, p.config, p.limits * 0.9, plan, 1.0, 0.9).T,
+                                   2 * math.sqrt(D / (0.9 * U)), rtol=1e-10, atol=0)

@@ -466,3 +466,54 @@ def test_retimed_reference_in_casadi_is_the_retimed_motion():
         np.testing.assert_allclose([v[0, 0] for v in rm.many([t], i)], [q, qd, qdd], rtol=1e-12, atol=1e-14)
         ff = float(ref.feedforward(t, [], rm.params()[i]))
         np.testing.assert_allclose(ff, 2.0 * qdd + 0.5 * qd, rtol=1e-12, atol=1e-13)
+
+
+def test_cubic_path_reads_the_piece_of_s():
+    # two different cubics: q = s^3 on [0, 1] and the straight line q = 1 + 3 (s - 1) on [1, 2]
+    # (node 1 shared: q = 1, q' = 3; piece 1 has zero acceleration): each s reads its own piece,
+    # s = 2 the last one (clipped), s < 0 the first
+    t = np.array([0.0, 1.0, 2.0])
+    X = np.array([[0.0, 0.0], [1.0, 3.0], [4.0, 3.0]])
+    A = np.array([[[0.0], [6.0]], [[0.0], [0.0]]])
+    p = _CubicPath(CollocationMotion(SimpleNamespace(nq=1), SimpleNamespace(t=t, X=X, A=A)))
+    s = np.array([-0.5, 0.5, 1.0, 1.5, 2.0])
+    np.testing.assert_allclose(p(s)[:, 0], [-0.125, 0.125, 1.0, 2.5, 4.0], rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(p(s, 2)[:, 0], [-3.0, 3.0, 0.0, 0.0, 0.0], rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(p(s, 3)[:, 0], [6.0, 6.0, 0.0, 0.0, 0.0], rtol=1e-14, atol=1e-14)
+
+
+def test_retimed_motion_scaled_divides_the_path_acceleration_by_alpha_squared():
+    # s = s_i + sd tau + u tau^2 / 2: alpha times slower is sd / alpha, u / alpha^2 at t alpha;
+    # on q = s^3 at s = 0.5 (tau = 1 for sd = 0, u = 1: sdot = 1): qd = q' sdot = 0.75 and
+    # qdd = q'' sdot^2 + q' u = 3 + 0.75; alpha = 3 (so that alpha^2, 2 alpha and alpha^3 differ)
+    robot, path = _mass_motion()
+    rm = RetimedMotion(robot, path, np.array([0.0, 2.0]), np.array([0.0, 2.0]), np.array([1.0]), np.array([0.0, 2.0]))
+    sc = rm.scaled(3.0)
+    q, qd, qdd = sc.many(np.array([3.0]), 0)  # tau = 3 here is tau = 1 of rm
+    assert (q[0, 0], qd[0, 0], qdd[0, 0]) == pytest.approx((0.125, 0.75 / 3, 3.0 / 9 + 0.75 / 9), rel=1e-14)
+
+
+def test_retimed_reference_of_two_joints_indexes_its_parameters():
+    # two joints (q1 = s^3, q2 = s^2 of _cubic_motion): the timing sits after the 4 n = 8 path
+    # entries; no reference states (z0 empty, zdot 0 x 1); feedforward of a stand-in model
+    # Q = 2 qdd + 0.5 qd, by hand
+    from pipeline.sim.casadi_backend import reference_from_retimed
+
+    path = _cubic_motion()
+    model = SimpleNamespace(nq=2, fn=SimpleNamespace(id=lambda q, qd, qdd: 2 * qdd + 0.5 * qd))
+    rm = RetimedMotion(SimpleNamespace(nq=2), path, np.array([0.0, 0.5, 2.0]), np.array([0.5, 1.0, 2.0]),
+                       np.array([1.0, 0.4]), np.array([0.0, 0.5, 1.5]))
+    ref = reference_from_retimed(model, rm.t, rm.params())
+    assert ref.z0.shape == (0,) and ref.ode.size_out(0) == (0, 1)
+    i, t = 1, 0.9
+    tau = t - 0.5
+    s, sdot, u = 0.5 + tau + 0.4 * tau**2 / 2, 1.0 + 0.4 * tau, 0.4
+    want_q = [s**3, s**2]
+    want_qd = [3 * s**2 * sdot, 2 * s * sdot]
+    want_qdd = [6 * s * sdot**2 + 3 * s**2 * u, 2 * sdot**2 + 2 * s * u]
+    q, qd, qdd = (np.array(v).ravel() for v in ref.desired(t, [], rm.params()[i]))
+    np.testing.assert_allclose(q, want_q, rtol=1e-12)
+    np.testing.assert_allclose(qd, want_qd, rtol=1e-12)
+    np.testing.assert_allclose(qdd, want_qdd, rtol=1e-12)
+    ff = np.array(ref.feedforward(t, [], rm.params()[i])).ravel()
+    np.testing.assert_allclose(ff, 2 * np.array(want_qdd) + 0.5 * np.array(want_qd), rtol=1e-12)
