@@ -39,12 +39,18 @@ Survivors that results/mutation.json records with a reason in mutation_reasons.R
 line text, mutation and column) are recorded again without being run; a changed line is a new key
 and runs. ``--verify-equivalents`` runs them too.
 
-Cost, measured on 2 cores (these figures are for one machine each and not comparable):
-- Session 10's machine: from scratch, with every mutant run, 62 min. Coverage took 7.2 min and the
-  4155 mutants and controls 53.8 min.
-- A slower machine, where .ci/run takes 11 min instead of 7: the coverage phase alone took 11.5 min.
-  Its mutants ran at 30-45 a minute on the simulation modules, so a pass from scratch there takes
-  well over an hour. Rechecks and module subsets are the everyday use.
+Cost, measured on 2 cores (AMD EPYC; .ci/run takes 10-11 min on this machine):
+- **A full pass from a fresh clone: 31 min** (``python benchmarks/mutation.py --coverage-jobs 2``,
+  2026-12-22, /usr/bin/time: 31:08 wall, 185 % CPU, 3.3 GB peak). Coverage 8.9 min (552 + 301
+  tests in two processes), then 3579 mutants and 59 controls in 21.4 min. The 633 survivors that
+  results/mutation.json records with a reason were recorded, not run (``--verify-equivalents`` runs
+  them). Before the cheap-probe rule a pass spent 27 min of test time on 135 mutants killed only by
+  one 12 s end-to-end run (the UR5 within its velocity limits); cheap tests written for those lines
+  now kill 131 of them in 69 s in all. (That pass let a probe crowd out a slow known killer, so 8
+  mutants survived that had been killed; the cheapest known killer now always runs, which would
+  have added about 3 min. Cheap tests for those 8 have been written since.)
+- Earlier, without the known-equivalent skip and the probes: 62 min (session 10's machine, coverage
+  7.2 min, 4155 mutants and controls 53.8 min). Rechecks and module subsets are the everyday use.
 
 mutmut itself (``pip install mutmut``) is not used: its trampolined copy of every function
 changes the call overhead of the CasADi-heavy core, its runner re-forks per test instead of per
