@@ -232,7 +232,7 @@ def test_crashed_controller_fails_the_stage(tmp_path, capsys, monkeypatch):
     text = EX08.replace("baselines: [toppra, ruckig]", "baselines: []")
     code, err, f, out = _run(tmp_path, text, capsys)
     assert code == 3, err
-    assert "stages.track: failed: failed: ctc_saturated: integrator diverged" in err
+    assert "stages.track: failed: ctc_saturated: integrator diverged" in err
     s = json.loads((out / "p" / "summary.json").read_text())
     assert s["stages"]["track"]["status"] == "failed" and "ctc_final_error_q" in s["answers"]
 

@@ -107,7 +107,7 @@ def run(problem, inputs: dict, config) -> StageResult:
         return failed("track", "; ".join(failures), time.perf_counter() - tic)
     # a controller that crashed is a failed stage (exit 3), not a warning: its answers are missing
     status = "failed" if failures else "ok"
-    return SimulationResult("track", status, "; ".join(f"failed: {f}" for f in failures), time.perf_counter() - tic,
+    return SimulationResult("track", status, "; ".join(failures), time.perf_counter() - tic,
                             answers, summary, tables, trajectories, errors=errors)
 
 
