@@ -39,8 +39,13 @@ Survivors that results/mutation.json records with a reason in mutation_reasons.R
 line text, mutation and column) are recorded again without being run; a changed line is a new key
 and runs. ``--verify-equivalents`` runs them too.
 
-Cost, measured on 2 cores (AMD EPYC; .ci/run takes 10-11 min on this machine):
-- **A full pass from a fresh clone: 31 min** (``python benchmarks/mutation.py --coverage-jobs 2``,
+Cost, measured on 2 cores (AMD EPYC; the same machine ran .ci/run in 5 to 11 min depending on the hour):
+- **A full pass from a fresh clone of the committed runner and tests: 19 min** (2026-12-22, 19:08
+  wall, 186 % CPU, 4.5 GB peak; coverage 4.4 min, 3579 mutants and 59 controls 14.2 min, 0 not yet
+  killed: the results/mutation.{md,json} of this commit). The machine was faster at that hour
+  (.ci/run's tests 4.5 min); the same command earlier that day, before the cheap tests below and
+  the runner fix, took 31 min:
+- The earlier pass from a fresh clone: 31 min (``python benchmarks/mutation.py --coverage-jobs 2``,
   2026-12-22, /usr/bin/time: 31:08 wall, 185 % CPU, 3.3 GB peak). Coverage 8.9 min (552 + 301
   tests in two processes), then 3579 mutants and 59 controls in 21.4 min. The 633 survivors that
   results/mutation.json records with a reason were recorded, not run (``--verify-equivalents`` runs
