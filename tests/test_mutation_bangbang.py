@@ -235,25 +235,27 @@ def test_slsqp_restarts_from_where_its_iteration_limit_stopped_it(monkeypatch):
                                message="Optimization terminated successfully" if done else "Iteration limit reached")
 
     monkeypatch.setattr(scipy.optimize, "minimize", fake)
-    U = np.array([[QMAX], [-QMAX]])
-    z, iters, msg = bangbang._slsqp(_mass("chain"), np.zeros(2), np.array([1.0, 0.0]), U, [4, 4], np.ones(2), 1.0,
-                                    np.array([0.5, 0.5]), 1e-12)
+    guess = Structure(np.array([[1], [-1]]), np.array([0.5, 0.5]), True)  # z = (t_1, T) / T0 = (0.5, 1)
+    st, iters, msg = bangbang._slsqp(_mass("chain"), np.zeros(2), np.array([1.0, 0.0]), [QMAX], guess, [4, 4],
+                                     np.ones(2), 1e-12)
     assert len(calls) == 3 and iters == 417 and msg == "Optimization terminated successfully"
-    np.testing.assert_allclose(calls[1], [0.6, 0.6], rtol=1e-15)
-    np.testing.assert_allclose(calls[2], [0.7, 0.7], rtol=1e-15)
-    np.testing.assert_allclose(z, [0.8, 0.8], rtol=1e-15)
+    np.testing.assert_allclose(calls[1], [0.6, 1.1], rtol=1e-15)
+    np.testing.assert_allclose(calls[2], [0.7, 1.2], rtol=1e-15)
+    np.testing.assert_allclose(st.durations, [0.8, 0.5], rtol=1e-14)  # z = (0.8, 1.3)
+    assert st.signs.tolist() == [[1], [-1]]
     calls.clear()
     monkeypatch.setattr(scipy.optimize, "minimize", lambda fun, x0, **kw: (calls.append(1), SimpleNamespace(
         x=np.array(x0, float), nit=200, status=9, message="Iteration limit reached"))[1])
-    _, iters, msg = bangbang._slsqp(_mass("chain"), np.zeros(2), np.array([1.0, 0.0]), U, [4, 4], np.ones(2), 1.0,
-                                    np.array([0.5, 0.5]), 1e-12)
+    _, iters, msg = bangbang._slsqp(_mass("chain"), np.zeros(2), np.array([1.0, 0.0]), [QMAX], guess, [4, 4],
+                                    np.ones(2), 1e-12)
     assert len(calls) == bangbang.RESTARTS + 1 == 5 and iters == 1000 and msg == "Iteration limit reached"
 
 
 def test_slsqp_is_given_the_derivative_of_its_constraint(monkeypatch):
     # the Jacobian handed to SLSQP must be d(constraint)/dz of the constraint handed to it (the
-    # unknowns are sigma = tau / T0, so the shooting Jacobian is scaled by T0): checked against
-    # central differences of that constraint at the start, with T0 = 2.5 away from 1
+    # unknowns are the switch instants and T over T0, so the shooting Jacobian is chained and scaled
+    # by T0): checked against central differences of that constraint at the start, with T0 = 2.5
+    # away from 1; the inequality rows keep the switch before T (z_1 <= z_2)
     import scipy.optimize
 
     from pipeline.optimal import bangbang
@@ -266,11 +268,14 @@ def test_slsqp_is_given_the_derivative_of_its_constraint(monkeypatch):
         J = np.array(c["jac"](z))
         h = 1e-6
         fd = np.column_stack([(c["fun"](z + h * e) - c["fun"](z - h * e)) / (2 * h) for e in np.eye(len(z))])
-        seen["J"], seen["fd"] = J, fd
+        seen["J"], seen["fd"], seen["z"] = J, fd, z
+        seen["A"] = np.array(constraints[1]["jac"](z))
         return SimpleNamespace(x=z, nit=0, status=0, message="checked")
 
     monkeypatch.setattr(scipy.optimize, "minimize", fake)
-    U = np.array([[QMAX], [-QMAX]])
-    bangbang._slsqp(_mass("chain"), np.zeros(2), np.array([1.0, 0.0]), U, [16, 16], np.array([3.0, 6.0]), 2.5,
-                    np.array([0.4, 0.6]), 1e-12)
+    guess = Structure(np.array([[1], [-1]]), np.array([1.0, 1.5]), True)
+    bangbang._slsqp(_mass("chain"), np.zeros(2), np.array([1.0, 0.0]), [QMAX], guess, [16, 16], np.array([3.0, 6.0]),
+                    1e-12)
+    np.testing.assert_allclose(seen["z"], [0.4, 1.0], rtol=1e-15)
+    np.testing.assert_array_equal(seen["A"], [[-1.0, 1.0]])
     np.testing.assert_allclose(seen["J"], seen["fd"], rtol=1e-7, atol=1e-9)

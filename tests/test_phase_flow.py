@@ -78,7 +78,8 @@ def test_slsqp_on_pinocchio_equals_ipopt_on_casadi(arm3):
     d = CollocationOCP(arm3, lim, N=24, tol=1e-8, max_iter=300).solve(x0, xf, T0, X, U)
     st = detect(d, lim, sat_tol=0.02, max_transition=2)
     # a short opposite pulse of joint 1 in the middle of a phase: more phases than states, so
-    # both solvers have to optimise (the pulse is not optimal and must collapse)
+    # both solvers have to optimise (this task's optimum has an interior arc of joint 1 at T
+    # ~0.2601 s: with the order free, the pulse is used, not collapsed)
     j = int(np.argmax(st.durations))
     a = st.durations[j] / 2
     pulse = st.signs[j].copy()
@@ -87,12 +88,21 @@ def test_slsqp_on_pinocchio_equals_ipopt_on_casadi(arm3):
     durs = np.concatenate([st.durations[:j], [a - 5e-4, 1e-3, a - 5e-4], st.durations[j + 1:]])
     guess = Structure(signs, durs, True)
     steps = [64] * len(durs)
-    ref = _refine_nlp(arm3, x0, xf, lim, guess, steps, xs, 1e-13, 60.0)   # reference: IPOPT, CasADi RK6
+    fixed = _refine_nlp(arm3, x0, xf, lim, guess, steps, xs, 1e-13, 60.0)  # IPOPT on the guess's order
     got = _refine_sqp(arm3, x0, xf, lim, guess, 64, 1e300, xs, 1e-13, 60.0)
-    assert ref.success and got.success, (ref.status, got.status)
-    assert got.T == pytest.approx(ref.T, rel=1e-11)
-    assert len(got.structure.durations) == len(st.durations)  # the pulse removed, its neighbours merged
+    assert fixed.success and got.success, (fixed.status, got.status)
+    # SLSQP's switch instants may change the order of two joints' switches, which the durations
+    # cannot: its optimum is no longer than the fixed-order one (here 0.26048 < 0.26147 s)
+    assert got.T <= fixed.T * (1 + 1e-12)
     assert got.residual < 1e-12
+    # reference: IPOPT on the CasADi RK6 map with durations as the unknowns, started 1 % off on the
+    # order SLSQP found; the optimum of that order is the same point to the solvers' tolerance
+    start = Structure(got.structure.signs, got.structure.durations * np.linspace(0.99, 1.01, len(got.structure.durations)),
+                      True)
+    ref = _refine_nlp(arm3, x0, xf, lim, start, [64] * len(start.durations), xs, 1e-13, 60.0)
+    assert ref.success, ref.status
+    assert got.T == pytest.approx(ref.T, rel=1e-11)
+    np.testing.assert_allclose(got.structure.durations, ref.structure.durations, rtol=1e-7, atol=1e-9)
 
 
 def test_pmp_transition_by_rk6_hops_equals_cvodes(arm3):

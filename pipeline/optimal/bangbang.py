@@ -13,7 +13,9 @@ Refinement: phases are the intervals between consecutive switch instants (of any
 holds the constant torque sigma_j * Qmax. Unknowns tau_j >= 0; solve
     min sum(tau)  s.t.  Phi_J(...Phi_1(x0; tau_1)...; tau_J) = xf
 with each phase integrated by RK6 over a fixed number of steps scaled by tau_j, so the result
-is exact to integrator tolerance, not to the grid.
+is exact to integrator tolerance, not to the grid. For a Pinocchio chain the SLSQP iterations take
+each joint's switch instants as the unknowns instead (optimal.switch_times), so that switches of
+different joints may change their order; the final Gauss-Newton polish is on the durations.
 """
 
 from __future__ import annotations
@@ -362,8 +364,9 @@ def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Struct
 
 
 # SLSQP restarts after its iteration limit: a restart resets the quasi-Newton Hessian, which on many
-# phases (a Panda with inserted pulses, 39 phases) can stall short of the optimum (measured: stuck
-# at T + 3e-5 s after 1000 iterations without restarts, converged in 221 with one)
+# phases (a Panda with inserted pulses, 39 phases) could stall short of the optimum (measured with
+# durations as the unknowns: stuck at T + 3e-5 s after 1000 iterations without restarts, converged
+# in 221 with one)
 RESTARTS = 4
 
 
@@ -371,74 +374,95 @@ class _OutOfTime(Exception):
     pass
 
 
-def _slsqp(robot, x0, xf, U, phase_steps, xs, T0: float, sigma: np.ndarray, tol: float, deadline: float = np.inf):
-    """One SLSQP solve of min sum(sigma) s.t. x_J(T0 sigma) = xf, sigma >= 0: (sigma, iterations,
-    message); stopped at ``deadline`` (time.monotonic) with the message saying so."""
+def _slsqp(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, deadline: float = np.inf):
+    """One SLSQP solve of min T over each joint's switch instants (optimal.switch_times) s.t.
+    x(T) = xf: (structure of the result, iterations, message); stopped at ``deadline``
+    (time.monotonic) with the message saying so. Phase p of the sorted layout is integrated with
+    ``phase_steps[p]`` RK6 steps (a phase of zero length, where two instants cross, is the identity)."""
     from scipy.optimize import minimize
 
-    residual, jac_pair = _shooting(robot, x0, xf, U, phase_steps, xs)
-    memo: dict = {}
+    from pipeline.optimal.switch_times import SwitchTimes
 
-    def g(z):  # a line-search trial needs the end state only; the Jacobian only at accepted points
+    par, z0 = SwitchTimes.of(guess)
+    E, limits = par.E, np.asarray(limits, float)
+    maps: dict = {}  # the shooting functions of each order of the switches met
+    memo: dict = {}  # a line-search trial needs the end state only; the Jacobian only at accepted points
+
+    def at(z):
         if time.monotonic() > deadline:
             raise _OutOfTime
         key = z.tobytes()
         if key not in memo:
             memo.clear()
-            memo[key] = (residual(np.maximum(z, 0.0) * T0), None)
-        return memo[key][0]
+            order, d, signs = par.layout(z)
+            okey = order.tobytes()
+            if okey not in maps:
+                maps[okey] = _shooting(robot, x0, xf, signs * limits[None, :], phase_steps, xs)
+            memo[key] = {"order": order, "d": d, "fns": maps[okey]}
+        return memo[key]
+
+    def g(z):
+        m = at(z)
+        if "r" not in m:
+            m["r"] = m["fns"][0](m["d"])
+        return m["r"]
 
     def jac(z):
-        key = z.tobytes()
-        if memo.get(key, (None, None))[1] is None:
-            memo.clear()
-            r, Jm = jac_pair(np.maximum(z, 0.0) * T0)
-            memo[key] = (r, Jm * T0)
-        return memo[key][1]
+        m = at(z)
+        if "J" not in m:
+            m["r"], J_tau = m["fns"][1](m["d"])
+            m["J"] = par.chain(m["order"], J_tau)
+        return m["J"]
 
-    z, iters = np.asarray(sigma, float), 0
+    A = par.ordering()
+    unit_T = np.eye(E + 1)[E]
+    z, iters = z0, 0
     try:
         for _ in range(RESTARTS + 1):
-            res = minimize(lambda z: float(np.sum(z)), z, jac=lambda z: np.ones_like(z), method="SLSQP",
-                           bounds=[(0.0, None)] * len(sigma),
-                           constraints=[{"type": "eq", "fun": g, "jac": jac}],
+            res = minimize(lambda z: float(z[E]), z, jac=lambda z: unit_T, method="SLSQP",
+                           bounds=[(0.0, None)] * (E + 1),
+                           constraints=[{"type": "eq", "fun": g, "jac": jac},
+                                        {"type": "ineq", "fun": lambda z: A @ z, "jac": lambda z: A}],
                            options={"ftol": max(tol, 1e-15), "maxiter": 200})
             z, iters = np.maximum(res.x, 0.0), iters + int(res.nit)
             if res.status != 9:  # 9: iteration limit
                 break
     except _OutOfTime:
-        return sigma, -1, "stopped: out of its wall time (optimal.max_wall_time)"
-    return z, iters, str(res.message)
+        return guess, -1, "stopped: out of its wall time (optimal.max_wall_time)"
+    return par.structure(z), iters, str(res.message)
 
 
 def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: float, xs, tol: float,
                 max_wall_time: float, coarse: int = 4) -> Refined:
-    """min sum(tau) s.t. x_J(tau) = xf, tau >= 0 by SLSQP (scipy) with the exact shooting
-    Jacobian of a Pinocchio chain (optimal.phase_flow), for a chain's many phases.
+    """min T s.t. x(T) = xf over each joint's switch instants by SLSQP (scipy), with the exact
+    shooting Jacobian of a Pinocchio chain (optimal.phase_flow), for a chain's many phases.
 
+    The switch instants, not the phase durations, are the unknowns, so that the switches of
+    different joints may pass each other (optimal.switch_times: with durations a phase between two
+    joints' switches that should swap collapses, and the solver stops short of the optimum).
     The iterations run on 1/``coarse`` of the RK6 steps per phase (~8e-10 state error on a UR5 at
     16 steps; the switching conditions of the result then hold to ~1e-9, first order in that error:
     at 8 steps a 3R arm's reached 1.1e-6, above the maximum-principle check's 1e-6). Phases that
-    collapse (< 1e-9 T: the bound tau_j >= 0 active; a solver leaves them at ~1e-12, which the
-    maximum-principle check would read as a switch) are removed. Then
+    collapse (< 1e-9 T: a pulse whose two switches met, or a switch at 0 or T; a solver leaves them
+    at ~1e-12, which the maximum-principle check would read as a switch) are removed. Then
     minimum-norm Gauss-Newton steps on the full step counts make the end conditions hold to
     rounding: they move tau by delta = O(coarse error) across the feasible set, and T is
     stationary there, so T changes by O(delta^2) ~ 1e-15 from the optimum of the fine map
     (measured on the UR5: 1e-15 from IPOPT's fine-map optimum). Stopped after ``max_wall_time``."""
     tic = time.perf_counter()
     limits = np.asarray(limits, float)
-    U = guess.signs * limits[None, :]
     T0 = max(float(np.sum(guess.durations)), 1e-300)
     coarse_steps = [max(2, m // coarse) for m in _phase_steps(guess.durations, steps, max_step)]
-    sigma, iters, status = _slsqp(robot, x0, xf, U, coarse_steps, xs, T0, guess.durations / T0, tol,
-                                  deadline=time.monotonic() + max_wall_time)
+    layout, iters, status = _slsqp(robot, x0, xf, limits, guess, _steps_by_position(guess, coarse_steps), xs, tol,
+                                   deadline=time.monotonic() + max_wall_time)
     if iters < 0:
         return Refined(guess, T0, float("inf"), 0, f"SLSQP {status}", time.perf_counter() - tic, False)
-    # a collapsed phase sits on its bound tau_j = 0 (an active-set solver puts it there exactly or
-    # at ~1e-12): removing it leaves the other phases' optimality conditions as they are
-    structure, dropped = _merge(guess.signs, sigma * T0, 1e-9)
+    # a collapsed phase has length 0 (an active-set solver puts it there exactly or at ~1e-12):
+    # removing it leaves the other phases' optimality conditions as they are
+    structure, dropped = _merge(layout.signs, layout.durations, 1e-9)
+    T_sqp = float(layout.durations.sum())
     if len(structure.durations) < len(x0):  # fewer phases than end conditions: this structure cannot fit
-        return Refined(structure, float(sigma.sum() * T0), float("inf"), iters,
+        return Refined(structure, T_sqp, float("inf"), iters,
                        f"SLSQP: {len(dropped)} phases collapsed, {len(structure.durations)} left for {len(x0)} "
                        "end conditions", time.perf_counter() - tic, False, dropped=dropped)
     d = structure.durations.copy()
@@ -462,6 +486,16 @@ def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: f
     res_ = float(np.max(np.abs(g)))
     return Refined(Structure(structure.signs.copy(), d, True), float(d.sum()), res_, iters, f"SLSQP ({status})",
                    time.perf_counter() - tic, res_ < 1e-8, dropped=dropped)
+
+
+def _steps_by_position(guess: Structure, phase_steps: list[int]) -> list[int]:
+    """RK6 steps for each phase of the switch-instant layout (optimal.switch_times), which has one
+    phase per switch of any joint plus one: the guess's count of the phase each layout phase
+    starts in (a boundary where k joints switch at once opens k - 1 phases of zero length)."""
+    out = [phase_steps[0]]
+    for j in range(1, len(guess.durations)):
+        out += [phase_steps[j]] * int(np.count_nonzero(guess.signs[j] != guess.signs[j - 1]))
+    return out
 
 
 def _refine_nlp(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, max_wall_time: float) -> Refined:

@@ -1,0 +1,82 @@
+"""The switch-instant parametrisation of a bang-bang schedule (optimal.switch_times), by hand and
+against finite differences of the shooting map."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.optimal.bangbang import Structure, _shooting, _steps_by_position
+from pipeline.optimal.switch_times import SwitchTimes
+
+# two joints: + + | + - | - - (joint 2 at 1.0 s, joint 1 at 1.5 s), T = 4 s
+TWO = Structure(np.array([[1, 1], [1, -1], [-1, -1]], float), np.array([1.0, 0.5, 2.5]), True)
+
+
+def test_of_lists_each_switch_with_its_joint_and_scales_by_T():
+    par, z0 = SwitchTimes.of(TWO)
+    assert par.joints.tolist() == [1, 0] and par.first.tolist() == [1, 1] and par.T0 == 4.0
+    np.testing.assert_allclose(z0, [1.0 / 4, 1.5 / 4, 1.0], rtol=0, atol=0)
+    # a boundary where both joints switch at once is two switches at the same instant
+    both = Structure(np.array([[1, 1], [-1, -1]], float), np.array([1.0, 1.0]), True)
+    par, z0 = SwitchTimes.of(both)
+    assert par.joints.tolist() == [0, 1]
+    np.testing.assert_allclose(z0, [0.5, 0.5, 1.0], rtol=0, atol=0)
+
+
+def test_layout_follows_the_instants_when_two_joints_swap():
+    par, _ = SwitchTimes.of(TWO)
+    # joint 1's switch (0.5 s) now before joint 2's (2 s), T = 3 s: + + | - + | - -
+    order, d, signs = par.layout(np.array([2.0, 0.5, 3.0]) / 4)
+    assert order.tolist() == [1, 0]
+    np.testing.assert_allclose(d, [0.5, 1.5, 1.0], rtol=1e-15)
+    assert signs.tolist() == [[1, 1], [-1, 1], [-1, -1]]
+    # at the crossing the middle phase has length zero; ties keep the guess order
+    order, d, signs = par.layout(np.array([1.0, 1.0, 3.0]) / 4)
+    assert order.tolist() == [0, 1] and d.tolist() == [1.0, 0.0, 2.0]
+    assert signs.tolist() == [[1, 1], [1, -1], [-1, -1]]
+    st = par.structure(np.array([2.0, 0.5, 3.0]) / 4)
+    assert st.joint_switch_times() == [[0.5], [2.0]]
+
+
+def test_ordering_rows_keep_each_joints_switches_in_order_and_before_T():
+    # joint 1 switches twice (events 0 and 2), joint 2 once (event 1): rows z2 - z0, z3 - z2, z3 - z1
+    st = Structure(np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float), np.array([1.0, 1.0, 1.0, 1.0]), True)
+    par, z0 = SwitchTimes.of(st)
+    assert par.joints.tolist() == [0, 1, 0]
+    A = par.ordering()
+    expected = np.array([[-1, 0, 1, 0], [0, 0, -1, 1], [0, -1, 0, 1]], float)
+    np.testing.assert_array_equal(A, expected)
+    np.testing.assert_allclose(A @ z0, [0.5, 0.25, 0.5], rtol=1e-15)
+
+
+def test_steps_by_position_repeat_a_phase_count_for_each_joint_switching_into_it():
+    both = Structure(np.array([[1, 1], [-1, -1], [1, -1]], float), np.array([1.0, 1.0, 1.0]), True)
+    # phase 1 opens with two switches: a zero-length phase, then phase 1 itself; phase 2 with one
+    assert _steps_by_position(both, [8, 16, 32]) == [8, 16, 16, 32]
+
+
+def test_chain_rule_equals_differences_of_the_shooting_map_in_the_instants():
+    # the free mass of test_mutation_bangbang (m = 2, no spring or damper) under |u| <= 2: the end
+    # state after the layout of z, differentiated by central differences in z, against chain() of
+    # the duration Jacobian
+    from tests.test_mutation_bangbang import _mass
+
+    robot = _mass("textbook")
+    one = Structure(np.array([[1], [-1], [1]], float), np.array([0.4, 0.7, 0.3]), True)
+    par, z0 = SwitchTimes.of(one)
+    x0, xf, xs = np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([1.0, 2.0])
+    lim = np.array([2.0])
+
+    def end(z):
+        _, d, signs = par.layout(z)
+        return _shooting(robot, x0, xf, signs * lim[None, :], [8] * 3, xs)[0](d)
+
+    order, d, signs = par.layout(z0)
+    J_tau = _shooting(robot, x0, xf, signs * lim[None, :], [8] * 3, xs)[1](d)[1]
+    h = 1e-6
+    fd = np.column_stack([(end(z0 + h * e) - end(z0 - h * e)) / (2 * h) for e in np.eye(3)])
+    np.testing.assert_allclose(par.chain(order, J_tau), fd, rtol=1e-7, atol=1e-8)
+    # by hand: v(T) = sum_p u_p tau_p / m, so moving the +2 -> -2 switch later gives dv/dt_1 =
+    # (2 - (-2)) / m = 2, times T0 = 1.4 (z = t / T0) over the speed scale xs_v = 2
+    assert par.chain(order, J_tau)[1, 0] == pytest.approx(2.0 * 1.4 / 2.0, rel=1e-12)
