@@ -18,10 +18,6 @@ task:
 perturbation:
   params: {payload: 1.0}
   description: "1 kg payload in the hand"
-config:
-  # s per solve, a safety stop: the refinement with the inserted wrist pulses (39 phases) takes
-  # 25-35 s on 2 cores (SLSQP, about 220 iterations), beyond the default 30 s
-  optimal: {max_wall_time: 120}
 stages:
   # margin_tradeoff: re-plan with (1 - m) x limits, track each plan with the saturated law (full limits)
   # state_limits: false plans with the torque limits only. Within the URDF's velocity limits the
