@@ -258,7 +258,7 @@ _on(_BB, 'wall, bool(st.get("success")) and res < 1e-8, dropped=dropped)', ("1e-
     _SUCCESS)
 _on(_BB, "keep = durations > rel * max(float(durations.sum()), 1e-300)", "Gt -> GtE", TIE)
 _on(_BB, "        if time.monotonic() > deadline:", "Gt -> GtE", CLOCK)
-_on(_BB, 'return sigma, -1, "stopped: out of its wall time (optimal.max_wall_time)"', "1 -> 2",
+_on(_BB, 'return guess, -1, "stopped: out of its wall time (optimal.max_wall_time)"', "1 -> 2",
     "equivalent: any negative iteration count marks the stop (iters < 0)")
 _COARSE = ("equivalent in result: the step counts of the coarse map SLSQP iterates on; the Gauss-Newton polish on "
            "the full step counts makes the end conditions hold to rounding from any of them")
@@ -266,8 +266,6 @@ _on(_BB, "max_wall_time: float, coarse: int = 4) -> Refined:", "4 -> 5", _COARSE
 _on(_BB, "coarse_steps = [max(2, m // coarse) for m in _phase_steps(guess.durations, steps, max_step)]", "2 -> 3",
     _COARSE)
 _on(_BB, "Jm = _shooting(robot, x0, xf, U, [max(2, m // coarse) for m in fine], xs)[1](d)[1]", "2 -> 3", _COARSE)
-_on(_BB, "sigma, iters, status = _slsqp(robot, x0, xf, U, coarse_steps, xs, T0, guess.durations / T0, tol,",
-    "Div -> Mult", "equivalent in result: SLSQP's starting point; it converges to the same optimum")
 _on(_BB, "        if np.any(trial <= 0):", "LtE -> Lt", TIE)
 _on(_BB, '"ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": 300,', "0 -> 1",
     "equivalent in result: what IPOPT prints")
@@ -291,7 +289,7 @@ _on(_BB, "for _ in range(6):  # minimum-norm Gauss-Newton on the end conditions"
 _on(_BB, "if float(np.max(np.abs(g))) <= tol:", "LtE -> Lt", TIE)
 _on(_BB, "if float(np.max(np.abs(gt))) >= float(np.max(np.abs(g))):", "GtE -> Gt", TIE)
 _on(_BB, 'opts = {"print_time": False,', "False -> True", "equivalent in result: IPOPT's timing printout")
-_on(_BB, "structure, dropped = _merge(guess.signs, sigma * T0, 1e-9)", "1e-09 -> 2e-09", ROUNDING)
+_on(_BB, "structure, dropped = _merge(layout.signs, layout.durations, 1e-9)", "1e-09 -> 2e-09", ROUNDING)
 _on(_BB, "structure, dropped = _merge(guess.signs, d, 1e-12)", "1e-12 -> 2e-12", ROUNDING)
 _on(_BB, 'options={"ftol": max(tol, 1e-15), "maxiter": 200})', ("200 -> 201", "1e-15 -> 2e-15"),
     "equivalent in result: an iteration cap SLSQP does not reach here, and a floor below the configured "
