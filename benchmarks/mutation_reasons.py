@@ -855,3 +855,12 @@ _on(_BB, "g = (x - ca.DM(xf)) / ca.DM(xs)", "Div -> Mult",
     "fails where the original succeeds (and at 1e-3 the reverse), scales no caller passes")
 _on(_BATCH, "tt = np.zeros((1, k * m)) if t is None else t.reshape(1, -1)", "1 -> 2",
     NEG_RESHAPE + " (the survivor is column 62, reshape(1, -2); the zeros((2, ...)) sibling is killed)")
+
+_ST = "pipeline/optimal/switch_times.py"
+REASONS[(_ST, "@dataclass(frozen=True)", "True -> False")] = FROZEN
+_on(_ST, "T0 = max(float(t[-1]), 1e-300)", "1e-300 -> 2e-300",
+    "equivalent: a floor against a zero total duration, which a structure read off a plan (T > 0) never has")
+_on(_ST, "t = np.concatenate([[0.0], np.cumsum(structure.durations)])", "0.0 -> 1.0",
+    "equivalent: t[0] is never read (the switches are at t[j], j >= 1, and T is t[-1])")
+_on(_ST, "signs[p + 1, self.joints[e]] *= -1", "Mult= -> Div=",
+    "equivalent: the signs are +-1, and s / -1 = s * -1")

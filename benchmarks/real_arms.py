@@ -4,15 +4,16 @@ limits and task, and the optimal stage's cost against the number of joints.
     python benchmarks/real_arms.py [--no-rockit] [--rockit-timeout S]
 
 Cases: problems/ur5_pick_place.yaml (example-robot-data UR5, URDF torque limits),
-problems/panda_pick_place.yaml (Franka Panda, fingers locked; its optimum has wrist pulses the
-coarse grid does not resolve, found by rounds of pulse insertion), and
+problems/panda_pick_place.yaml (Franka Panda, fingers locked; the refinement moves switches of
+different joints past each other, optimal.switch_times), and
 problems/ur5_pick_place_velocity_limits.yaml (the UR5 within the URDF's torque and velocity
 limits, which rockit, TOPP-RA and ruckig get too; our answer there is a direct solution, not
 certified: its distance column is empty).
 
 Per case:
 * **ours**: the whole optimal stage (multi-start, refinement, maximum-principle check) in a fresh
-  process with the shipped configuration (forked starts on the usable cores);
+  process with the shipped configuration (forked starts on the usable cores), the median of
+  REPEATS = 3 such processes;
 * **rockit N = 100**: benchmarks/rockit_ocp.py, the same dynamics (``robot.fn.ode``), free T,
   multiple shooting with RK4 (M = 2), IPOPT, in a fresh process with a time limit; N = 400 is
   run only when N = 100 took under 150 s (IPOPT's time grows ~N^1.5..2: 400 would pass 10 min);
@@ -45,6 +46,9 @@ SCALING = [("exercise 6 (1 joint)", ROOT / "problems" / "exercise_06.yaml"),
            ("Panda (7 joints)", ROOT / "problems" / "panda_pick_place.yaml")]
 
 
+REPEATS = 3  # fresh processes per case of ours
+
+
 def child(cmd: list[str], timeout: float) -> tuple[dict | None, float, str]:
     """Run a child process; (its last JSON line or None, wall s, why not)."""
     t0 = time.perf_counter()
@@ -65,8 +69,14 @@ def ours(path: Path, timeout: float = 600.0) -> dict:
             "w = time.perf_counter() - t; s = r.summary or {}; "
             "print(json.dumps({'status': r.status, 'wall': w, 'T': s.get('T_star'), 'n': p.robot.nq, "
             "'verified': (s.get('certificate') or {}).get('verified'), 'message': r.message[:160]}))")
-    out, wall, why = child(["-c", code, str(path)], timeout)
-    return out or {"status": "error", "message": why, "wall": wall}
+    runs = []
+    for _ in range(REPEATS):  # the machine's speed varies by the hour: the median of fresh processes
+        out, wall, why = child(["-c", code, str(path)], timeout)
+        if out is None:
+            return {"status": "error", "message": why, "wall": wall}
+        runs.append(out)
+    walls = sorted(r["wall"] for r in runs)
+    return {**runs[-1], "wall": walls[len(walls) // 2], "walls": [r["wall"] for r in runs]}
 
 
 def locked_ur5(tmp: Path) -> Path:
@@ -160,7 +170,8 @@ def main(argv=None) -> int:
     print()
     for label, o in headline:
         met = o.get("status") == "ok" and o.get("verified") and (o.get("wall") or 1e9) <= 5.0
-        print(f"{label}: optimal stage {fmt(o.get('wall'), '.2f')} s, status {o.get('status')}, certified "
+        runs = ", ".join(fmt(w, '.2f') for w in o.get("walls", []))
+        print(f"{label}: optimal stage {fmt(o.get('wall'), '.2f')} s (median of {runs}), status {o.get('status')}, certified "
               f"{fmt(o.get('verified'))}; target 5 s, ok, certified (issue 9): {'met' if met else 'not met'}")
     return 0
 

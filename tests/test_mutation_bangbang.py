@@ -262,9 +262,10 @@ def test_slsqp_is_given_the_derivative_of_its_constraint(monkeypatch):
 
     seen = {}
 
-    def fake(fun, x0, constraints, **kw):
+    def fake(fun, x0, constraints, jac, **kw):
         c = constraints[0]
         z = np.array(x0, float)
+        seen["f"], seen["grad"] = fun(z), np.array(jac(z))  # the objective T / T0 and its gradient
         J = np.array(c["jac"](z))
         h = 1e-6
         fd = np.column_stack([(c["fun"](z + h * e) - c["fun"](z - h * e)) / (2 * h) for e in np.eye(len(z))])
@@ -278,4 +279,6 @@ def test_slsqp_is_given_the_derivative_of_its_constraint(monkeypatch):
                     1e-12)
     np.testing.assert_allclose(seen["z"], [0.4, 1.0], rtol=1e-15)
     np.testing.assert_array_equal(seen["A"], [[-1.0, 1.0]])
+    assert seen["f"] == 1.0
+    np.testing.assert_array_equal(seen["grad"], [0.0, 1.0])
     np.testing.assert_allclose(seen["J"], seen["fd"], rtol=1e-7, atol=1e-9)

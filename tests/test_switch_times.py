@@ -36,7 +36,7 @@ def test_layout_follows_the_instants_when_two_joints_swap():
     assert order.tolist() == [0, 1] and d.tolist() == [1.0, 0.0, 2.0]
     assert signs.tolist() == [[1, 1], [1, -1], [-1, -1]]
     st = par.structure(np.array([2.0, 0.5, 3.0]) / 4)
-    assert st.joint_switch_times() == [[0.5], [2.0]]
+    assert st.joint_switch_times() == [[0.5], [2.0]] and st.bang_bang
 
 
 def test_ordering_rows_keep_each_joints_switches_in_order_and_before_T():
