@@ -433,14 +433,15 @@ def _slsqp(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float,
 
 
 def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: float, xs, tol: float,
-                max_wall_time: float, coarse: int = 4) -> Refined:
+                max_wall_time: float, coarse: int = 4, presolve: int = 4) -> Refined:
     """min T s.t. x(T) = xf over each joint's switch instants by SLSQP (scipy), with the exact
     shooting Jacobian of a Pinocchio chain (optimal.phase_flow), for a chain's many phases.
 
     The switch instants, not the phase durations, are the unknowns, so that the switches of
     different joints may pass each other (optimal.switch_times: with durations a phase between two
     joints' switches that should swap collapses, and the solver stops short of the optimum).
-    The iterations run on 1/``coarse`` of the RK6 steps per phase (~8e-10 state error on a UR5 at
+    A first solve runs on 1/(``coarse`` x ``presolve``) of the RK6 steps per phase (at least 2), to
+    start the next one near its optimum. The iterations then run on 1/``coarse`` of the RK6 steps per phase (~8e-10 state error on a UR5 at
     16 steps; the switching conditions of the result then hold to ~1e-9, first order in that error:
     at 8 steps a 3R arm's reached 1.1e-6, above the maximum-principle check's 1e-6). Phases that
     collapse (< 1e-9 T: a pulse whose two switches met, or a switch at 0 or T; a solver leaves them
@@ -452,11 +453,20 @@ def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: f
     tic = time.perf_counter()
     limits = np.asarray(limits, float)
     T0 = max(float(np.sum(guess.durations)), 1e-300)
-    coarse_steps = [max(2, m // coarse) for m in _phase_steps(guess.durations, steps, max_step)]
-    layout, iters, status = _slsqp(robot, x0, xf, limits, guess, _steps_by_position(guess, coarse_steps), xs, tol,
-                                   deadline=time.monotonic() + max_wall_time)
-    if iters < 0:
-        return Refined(guess, T0, float("inf"), 0, f"SLSQP {status}", time.perf_counter() - tic, False)
+    deadline = time.monotonic() + max_wall_time
+    start, iters = guess, 0
+    for div in (coarse * presolve, coarse):
+        # most iterations run on a map with 1/presolve of the steps, whose optimum is within its
+        # error of the coarse one: the coarse solve from there then needs few (Panda: 55 + 2
+        # iterations in 0.6 s instead of 57 in 2.0 s, the same T to 1e-15)
+        by_phase = [max(2, m // div) for m in _phase_steps(start.durations, steps, max_step)]
+        if div != coarse and by_phase == [max(2, m // coarse) for m in _phase_steps(start.durations, steps, max_step)]:
+            continue  # no fewer steps to presolve on
+        layout, its, status = _slsqp(robot, x0, xf, limits, start, _steps_by_position(start, by_phase), xs, tol,
+                                     deadline=deadline)
+        if its < 0:
+            return Refined(guess, T0, float("inf"), 0, f"SLSQP {status}", time.perf_counter() - tic, False)
+        start, iters = layout, iters + its
     # a collapsed phase has length 0 (an active-set solver puts it there exactly or at ~1e-12):
     # removing it leaves the other phases' optimality conditions as they are
     structure, dropped = _merge(layout.signs, layout.durations, 1e-9)
