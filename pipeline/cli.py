@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import signal
 import sys
 import time
 import traceback
@@ -90,12 +91,13 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
         return EXIT_OK
     except KeyboardInterrupt:
-        print("interrupted; nothing half-written was left behind", file=sys.stderr)
-        return 130
+        return main_interrupted(signal.SIGINT)
     except _Terminated:
-        print("terminated; nothing half-written was left behind", file=sys.stderr)
-        return 143
+        return main_interrupted(signal.SIGTERM)
     except Exception as exc:  # a bug, not bad input: short line unless --verbose
+        sig = interrupt.pending()
+        if sig is not None:  # the signal's exception came out wrapped (see _run): still an interruption
+            return main_interrupted(sig)
         if getattr(args, "verbose", False):
             traceback.print_exc()
         else:
@@ -107,6 +109,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 _Terminated = interrupt.Terminated
+
+
+def main_interrupted(signum: int) -> int:
+    """The line and exit status (130 SIGINT, 143 SIGTERM) of an interrupted command."""
+    if signum == signal.SIGTERM:
+        print("terminated; nothing half-written was left behind", file=sys.stderr)
+        return 143
+    print("interrupted; nothing half-written was left behind", file=sys.stderr)
+    return 130
 
 
 def _list(args) -> int:
@@ -245,6 +256,10 @@ def _run(args) -> int:
         except (KeyboardInterrupt, _Terminated, BrokenPipeError):
             raise
         except Exception as exc:  # one problem's internal error does not abort the batch
+            # a signal's exception raised inside an import or a class body comes out wrapped (measured:
+            # SIGTERM during matplotlib's import as "RuntimeError: Error calling __set_name__"): the
+            # signal, not the wrapper, decides
+            interrupt.check()
             print(clean(f"{prob.path}: internal error: {type(exc).__name__}: {exc}"), file=sys.stderr)
             if args.verbose:
                 traceback.print_exc()

@@ -286,6 +286,39 @@ def test_signal_during_run_leaves_nothing_half_written(tmp_path, sig, code, grou
             assert json.loads(summary.read_text())["answers"] == ref["answers"]
 
 
+@pytest.mark.parametrize("sig, code, word", [("SIGINT", 130, "interrupted"), ("SIGTERM", 143, "terminated")])
+def test_a_signal_that_comes_out_wrapped_is_still_the_interruption(tmp_path, capsys, monkeypatch, sig, code, word):
+    # measured: SIGTERM during matplotlib's import (a class body) came out as "RuntimeError: Error
+    # calling __set_name__ ...", and the run ended as an internal error (exit 1). Here the signal is
+    # recorded as the handler records it, and the exception that reaches the CLI is a wrapper
+    import signal
+
+    import pipeline.runner
+    from pipeline.util import interrupt
+
+    def wrapped(*a, **k):
+        interrupt._pending = getattr(signal, sig)
+        raise RuntimeError("Error calling __set_name__ on 'cached_property' instance")
+
+    monkeypatch.setattr(pipeline.runner, "run_problem", wrapped)
+    out = tmp_path / "out"
+    assert main(["run", "exercise_06", "--out", str(out)]) == code
+    err = capsys.readouterr().err
+    assert f"{word}; nothing half-written was left behind" in err and "internal error" not in err
+    assert not out.exists() or not any(out.iterdir())
+    # outside a run's batch loop (e.g. in `pipeline list`) the same holds
+    import pipeline.cli
+
+    monkeypatch.setattr(pipeline.cli, "_list", wrapped)
+    assert main(["list"]) == code
+    err = capsys.readouterr().err
+    assert word in err and "internal error" not in err
+    # without a signal the wrapper is what it is: an internal error
+    monkeypatch.setattr(pipeline.cli, "_list", lambda args: (_ for _ in ()).throw(RuntimeError("a bug")))
+    assert main(["list"]) == 1
+    assert "internal error: RuntimeError: a bug" in capsys.readouterr().err
+
+
 def test_interrupted_child_is_recomputed_not_recorded():
     import os
     import signal

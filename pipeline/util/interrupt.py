@@ -29,6 +29,11 @@ def handler(signum, frame):
     _raise(signum)
 
 
+def pending() -> int | None:
+    """The signal that arrived since :func:`install`, if any."""
+    return _pending
+
+
 def check() -> None:
     """Raise KeyboardInterrupt / Terminated if a signal arrived, even one a solver swallowed."""
     if _pending is not None:
