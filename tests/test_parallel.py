@@ -149,3 +149,49 @@ def test_preloaded_modules_are_imported_before_the_background_fork(monkeypatch):
         monkeypatch.setattr(runner, "available_workers", lambda _w, w=w: w)
         runner.run_problem(pr, defer=True, stages=["optimal", "baselines"], preload=("json.tool",))
         assert events[:3] == expected, (w, events)
+
+
+_ARMED: list = []  # the fork hook below fires once per item put here (hooks cannot be unregistered)
+
+
+def _signal_in_fork_hook():
+    import signal
+
+    if _ARMED:
+        _ARMED.pop()
+        os.kill(os.getpid(), signal.SIGINT)
+
+
+os.register_at_fork(after_in_parent=_signal_in_fork_hook)
+
+
+def test_a_signal_during_the_fork_is_raised_after_it_with_no_child_left(capfd, monkeypatch):
+    # measured: SIGTERM inside logging's fork hook was printed as "Exception ignored ... Traceback"
+    # and lost. Here SIGINT arrives inside a fork hook of the parent: held across the fork, it must
+    # come out of Forked() as KeyboardInterrupt, with the child it had started stopped and reaped
+    from pipeline.util import interrupt
+    from pipeline.util.parallel import Forked
+
+    real, pids = os.fork, []
+
+    def fork():
+        pid = real()
+        if pid:
+            pids.append(pid)
+        return pid
+
+    monkeypatch.setattr(os, "fork", fork)
+    previous = interrupt.install()
+    try:
+        _ARMED.append(1)
+        with pytest.raises(KeyboardInterrupt):
+            Forked(lambda: 1)
+    finally:
+        _ARMED.clear()
+        interrupt.restore(previous)
+    assert len(pids) == 1
+    with pytest.raises(ChildProcessError):  # reaped already
+        os.waitpid(pids[0], os.WNOHANG)
+    assert "Exception ignored" not in capfd.readouterr().err
+    # and with no signal, the same fork gives the value
+    assert Forked(lambda: 2).result() == 2

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import pickle
 import select
+import signal
 import sys
 import time
 from typing import Callable, Sequence
@@ -115,10 +116,15 @@ class Forked:
         sys.stdout.flush()
         sys.stderr.flush()
         r, w = os.pipe()
+        # SIGINT / SIGTERM held across the fork: the interrupt handler's exception raised inside a
+        # fork hook is printed as "Exception ignored" with a traceback and lost (measured: SIGTERM in
+        # logging's _releaseLock); held, it is delivered right after, in the parent's code below
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, (signal.SIGINT, signal.SIGTERM))
         pid = os.fork()
         if pid == 0:
             os.close(r)
             try:
+                signal.pthread_sigmask(signal.SIG_SETMASK, held)  # inside the try: never back into the parent's code
                 value = fn()
                 interrupt.check()  # a signal swallowed by a solver in the child: not a result
                 payload = pickle.dumps(("ok", value), protocol=pickle.HIGHEST_PROTOCOL)
@@ -131,6 +137,11 @@ class Forked:
                 os._exit(0)
         os.close(w)
         self.pid, self.fd = pid, r
+        try:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)  # a held signal's handler raises here
+        except BaseException:
+            self.cancel()  # known to no caller yet: stop it here
+            raise
 
     def cancel(self) -> None:
         """Stop the child (SIGKILL) and reap it; its result is then never used. Idempotent."""
