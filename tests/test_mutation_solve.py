@@ -390,14 +390,17 @@ def test_refine_finer_only_when_the_finer_grid_reveals_a_bang_bang_structure(ex0
 
 # ---- step 5: pulses --------------------------------------------------------------------------------------
 
-def _verify(ex06, trials, missed=((0, 0.5),), rounds=3):
+def _verify(ex06, trials, missed=((0, 0.5),), rounds=3, wall=1.0, budgets=None):
     s = _solver(ex06, pulse_rounds=rounds)
-    refined = SimpleNamespace(structure=Structure(np.array([[1], [-1]]), np.array([1.0, 1.0]), True), T=2.0)
+    refined = SimpleNamespace(structure=Structure(np.array([[1], [-1]]), np.array([1.0, 1.0]), True), T=2.0,
+                              wall_time=wall)
     seen = []
     queue = list(trials)
 
-    def fake_refine(st):
+    def fake_refine(st, max_wall_time=None):
         seen.append(st)
+        if budgets is not None:
+            budgets.append(max_wall_time)
         return queue.pop(0)
 
     s.checked = lambda src: SimpleNamespace(missed_switches=list(missed))
@@ -409,9 +412,11 @@ def _verify(ex06, trials, missed=((0, 0.5),), rounds=3):
 
 
 def test_verify_keeps_a_pulse_that_lowers_T(ex06):
-    trial = SimpleNamespace(success=True, T=1.5, structure="S")
-    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [trial])
+    trial = SimpleNamespace(success=True, T=1.5, structure="S", wall_time=0.1)
+    budgets: list = []
+    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [trial], budgets=budgets)
     assert rf is trial and cand.rf is trial and pmp.missed_switches == []
+    assert budgets == [5.0]  # PULSE_BUDGET x the 1 s refinement it starts from
     # width 1e-3 T = 2 ms around 0.5 s: + on [0, 0.499], - on [0.499, 0.501], + to 1, - to 2
     np.testing.assert_allclose(seen[0].durations, [0.499, 0.002, 0.499, 1.0], rtol=0, atol=1e-15)
     assert notes == ["inserted 1 pulse(s) asked for by the switching functions: T 2 -> 1.5 s"]
@@ -424,11 +429,29 @@ def test_verify_keeps_a_pulse_that_lowers_T(ex06):
     (1.0, False, False),             # a failed refinement: never, however short
 ])
 def test_verify_keeps_only_a_shorter_successful_trial(ex06, T_trial, success, kept):
-    trial = SimpleNamespace(success=success, T=T_trial, structure="S")
+    trial = SimpleNamespace(success=success, T=T_trial, structure="S", iterations=7, status="SLSQP (why)", wall_time=1.0)
     (rf, pmp, cand), refined, seen, notes = _verify(ex06, [trial])
-    assert (rf is trial) == kept and (cand is not None) == kept and bool(notes) == kept
+    assert (rf is trial) == kept and (cand is not None) == kept and len(notes) == 1
     if not kept:
         assert rf is refined and pmp.missed_switches == [(0, 0.5)]
+        assert notes == ["inserting 1 pulse(s) asked for by the switching functions did not converge to a shorter "
+                         "schedule (SLSQP (why)); kept T 2 s"]
+
+
+def test_a_pulse_round_has_a_budget_of_five_refinements_and_at_least_two_seconds(ex06):
+    # the refinement it starts from took 0.1 s: 5 x 0.1 = 0.5 s is below the 2 s floor
+    stopped = SimpleNamespace(success=False, T=2.0, structure="S", iterations=0,
+                              status="SLSQP stopped: out of its wall time (optimal.max_wall_time)")
+    budgets: list = []
+    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [stopped], wall=0.1, budgets=budgets)
+    assert budgets == [2.0] and rf is refined and cand is None
+    assert notes == ["inserting 1 pulse(s) asked for by the switching functions did not converge to a shorter "
+                     "schedule (stopped at its time budget, 5 x the refinement's); kept T 2 s"]
+    # a solver that stopped after some iterations says its own status
+    late = SimpleNamespace(**{**vars(stopped), "iterations": 3})
+    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [late], wall=0.5, budgets=budgets)
+    assert budgets[-1] == 2.5 and notes[0].endswith("(SLSQP stopped: out of its wall time (optimal.max_wall_time)); "
+                                                    "kept T 2 s")
 
 
 def test_verify_without_missed_switches_or_rounds(ex06):
@@ -459,3 +482,16 @@ def test_solve_checks_and_plans_the_selected_refinement_and_lists_local_optima(e
     assert sol.local_optima == [("-+", 1.8), ("+-", 1.9)] and sol.cubic_T == 1.25 and sol.pmp is None
     sol, log = _solve_with(ex06, (None, rows[0]["direct"], rows[0]["structure"], None), rows)
     assert log == [] and sol.candidate.key is None and sol.refined is None
+
+
+def test_refine_is_given_the_smaller_of_a_budget_and_max_wall_time(ex06, monkeypatch):
+    import pipeline.optimal.solve as solve_mod
+
+    got = []
+    monkeypatch.setattr(solve_mod, "refine", lambda *a, **k: got.append(k["max_wall_time"]))
+    s = _solver(ex06, max_wall_time=7.0)
+    st = Structure(np.array([[1], [-1]]), np.array([1.0, 1.0]), True)
+    s._refine(st)
+    s._refine(st, max_wall_time=3.0)
+    s._refine(st, max_wall_time=9.0)
+    assert got == [7.0, 3.0, 7.0]

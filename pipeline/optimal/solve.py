@@ -107,6 +107,10 @@ def insert_pulses(structure: Structure, missed, width: float) -> Structure:
     return Structure(np.array(signs), np.maximum(np.diff(times), 0.0), True)
 
 
+PULSE_BUDGET = 5.0      # a pulse round's wall time: at most this many times its refinement's ...
+PULSE_BUDGET_MIN = 2.0  # ... but at least this (s); both capped by optimal.max_wall_time
+
+
 class TimeOptimal:
     """One time-optimal problem: robot, torque limits, boundary states and numerical settings.
 
@@ -142,10 +146,11 @@ class TimeOptimal:
         self.clock[name] = self.clock.get(name, 0.0) + now - self._mark
         self._mark = now
 
-    def _refine(self, structure: Structure) -> Refined:
+    def _refine(self, structure: Structure, max_wall_time: float | None = None) -> Refined:
         c = self.cfg
+        wall = c.max_wall_time if max_wall_time is None else min(max_wall_time, c.max_wall_time)
         return refine(self.robot, self.x0, self.xf, self.limits, structure, steps=c.refine_steps, tol=c.refine_tol,
-                      max_step=c.refine_max_step, x_scale=self.xs, max_wall_time=c.max_wall_time)
+                      max_step=c.refine_max_step, x_scale=self.xs, max_wall_time=wall)
 
     def refined_from(self, i: int) -> Refined:
         """The refinement of start i's structure (a pure function of the start), computed once."""
@@ -390,8 +395,17 @@ class TimeOptimal:
         for _ in range(self.cfg.pulse_rounds):
             if not pmp.missed_switches:
                 break
-            trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches, 1e-3 * refined.T))
+            # a round may not take much longer than the refinement it starts from: pulses that do not
+            # pay can keep SLSQP busy to its iteration limit (measured on a UR5 task: 1000 iterations,
+            # 60 s, for T lower by 1e-7 relative, the check still failing)
+            budget = max(PULSE_BUDGET * refined.wall_time, PULSE_BUDGET_MIN)
+            trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches, 1e-3 * refined.T),
+                                 max_wall_time=budget)
             if not (trial.success and trial.T < refined.T - 1e-12):
+                why = (f"stopped at its time budget, {PULSE_BUDGET:g} x the refinement's" if trial.iterations == 0
+                       and "wall time" in trial.status else trial.status)
+                notes.append(f"inserting {len(pmp.missed_switches)} pulse(s) asked for by the switching functions "
+                             f"did not converge to a shorter schedule ({why}); kept T {refined.T:.12g} s")
                 break
             notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
                          f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
