@@ -262,9 +262,10 @@ _on(_BB, 'return guess, -1, "stopped: out of its wall time (optimal.max_wall_tim
     "equivalent: any negative iteration count marks the stop (iters < 0)")
 _COARSE = ("equivalent in result: the step counts of the coarse map SLSQP iterates on; the Gauss-Newton polish on "
            "the full step counts makes the end conditions hold to rounding from any of them")
-_on(_BB, "max_wall_time: float, coarse: int = 4) -> Refined:", "4 -> 5", _COARSE)
-_on(_BB, "coarse_steps = [max(2, m // coarse) for m in _phase_steps(guess.durations, steps, max_step)]", "2 -> 3",
-    _COARSE)
+_on(_BB, "max_wall_time: float, coarse: int = 4, presolve: int = 4) -> Refined:", "4 -> 5",
+    _COARSE + "; so do those of the presolve, which only gives the coarse solve its start")
+_on(_BB, "by_phase = [max(2, m // div) for m in _phase_steps(start.durations, steps, max_step)]", "2 -> 3",
+    _COARSE + "; so do those of the presolve, which only gives the coarse solve its start")
 _on(_BB, "Jm = _shooting(robot, x0, xf, U, [max(2, m // coarse) for m in fine], xs)[1](d)[1]", "2 -> 3", _COARSE)
 _on(_BB, "        if np.any(trial <= 0):", "LtE -> Lt", TIE)
 _on(_BB, '"ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": 300,', "0 -> 1",
@@ -779,7 +780,7 @@ _on(_DIRECT, 'U[:, i] = [limits[i] * (1.0 if p[j] == "+" else -1.0) for j in seg
     "equivalent: limit / (+-1) = limit x (+-1)")
 _on(_DIRECT, "k = np.minimum(((np.arange(N) + 0.5) / N * len(coarse.U)).astype(int), len(coarse.U) - 1)", "Sub -> Add",
     "equivalent (the clamp): (k + 0.5) / N < 1, so the index is at most len(coarse.U) - 1 already")
-_on(_BB, "    if iters < 0:", ("0 -> 1", "Lt -> LtE"),
+_on(_BB, "        if its < 0:", ("0 -> 1", "Lt -> LtE"),
     "equivalent except when SLSQP returns after 0 iterations (a start already optimal), which none of the "
     "tests' starts is")
 _on(_BASE, 'k = np.clip(np.searchsorted(self.starts, flat, side="right") - 1, 0, len(self.pieces) - 1)', "Sub -> Add",
