@@ -282,3 +282,29 @@ def test_slsqp_is_given_the_derivative_of_its_constraint(monkeypatch):
     assert seen["f"] == 1.0
     np.testing.assert_array_equal(seen["grad"], [0.0, 1.0])
     np.testing.assert_allclose(seen["J"], seen["fd"], rtol=1e-7, atol=1e-9)
+
+
+def test_refine_sqp_presolves_on_fewer_steps_only_when_there_are_fewer(monkeypatch):
+    # SLSQP itself stood in for (it returns its start and 5 iterations): which step counts each
+    # solve gets, and the iterations of both added up. The free mass's closed-form optimum is the
+    # start, so the Gauss-Newton polish has nothing to do
+    from pipeline.optimal import bangbang
+    from pipeline.optimal.direct import DirectOCP
+
+    calls = []
+
+    def fake(robot, x0, xf, limits, guess, phase_steps, xs, tol, deadline=np.inf):
+        calls.append(list(phase_steps))
+        return guess, 5, "fake"
+
+    monkeypatch.setattr(bangbang, "_slsqp", fake)
+    x0, xf = np.array([1.0, 0.0]), np.array([1.0 + D, 0.0])
+    xs = DirectOCP.state_scale(x0, xf, T_STAR)
+    guess = Structure(np.array([[1], [-1]]), np.array([T_STAR / 2] * 2), True)
+    rf = bangbang._refine_sqp(_mass("chain"), x0, xf, [QMAX], guess, 64, 1e300, xs, 1e-12, 30.0)
+    # 64 steps per phase: the coarse solve on 64 // 4 = 16, the presolve on 64 // 16 = 4
+    assert calls == [[4, 4], [16, 16]] and rf.iterations == 10 and rf.success
+    calls.clear()
+    # 10 steps: coarse max(2, 10 // 4) = 2, presolve max(2, 10 // 16) = 2, nothing fewer: no presolve
+    rf = bangbang._refine_sqp(_mass("chain"), x0, xf, [QMAX], guess, 10, 1e300, xs, 1e-12, 30.0)
+    assert calls == [[2, 2]] and rf.iterations == 5
