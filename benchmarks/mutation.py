@@ -40,9 +40,13 @@ line text, mutation and column) are recorded again without being run; a changed 
 and runs. ``--verify-equivalents`` runs them too.
 
 Cost, measured on 2 cores (AMD EPYC; the same machine ran .ci/run in 5 to 11 min depending on the hour):
-- **A full pass from a fresh clone of the committed runner and tests: 19 min** (2026-12-22, 19:08
+- **A full pass from a fresh clone: 15 min** (2026-12-24, /usr/bin/time: 14:42 wall, 189 % CPU,
+  5.5 GB peak; 3659 mutants and 61 controls after the coverage phase). It left 4 mutants of a new
+  loop not yet killed; a test written for them and ``--recheck`` (4.5 min) give the committed
+  results/mutation.{md,json}: 4234 mutants, 0 not yet killed.
+- The pass before: 19 min (2026-12-22, 19:08
   wall, 186 % CPU, 4.5 GB peak; coverage 4.4 min, 3579 mutants and 59 controls 14.2 min, 0 not yet
-  killed: the results/mutation.{md,json} of this commit). The machine was faster at that hour
+  killed). The machine was faster at that hour
   (.ci/run's tests 4.5 min); the same command earlier that day, before the cheap tests below and
   the runner fix, took 31 min:
 - The earlier pass from a fresh clone: 31 min (``python benchmarks/mutation.py --coverage-jobs 2``,
