@@ -5,7 +5,8 @@
 2. ``finer``: the best start re-solved on ``fallback_grid`` intervals (a state arc's entry and exit
    take one interval each: a coarse grid blurs them into interior runs);
 3. ``refine``: the arc structure read off the finer grid (optimal.arcs.detect_arcs) and refined on
-   its phase durations (optimal.arcs.refine_arcs); a structure with interior (singular or
+   its phase durations (optimal.arcs.refine_arcs), or for a Pinocchio chain on each joint's
+   junction instants (optimal.arc_times); a structure with interior (singular or
    constraint-free) arcs is never forced: the finer direct solution is the answer, with its grid
    error estimated from the two grids;
 4. ``plan``: the schedule integrated on the nominal model (CVODES, restarted at every junction);
@@ -18,13 +19,16 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any, Callable
 
 import numpy as np
 
+from pipeline.optimal.arc_times import refine_arc_times
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
 from pipeline.optimal.baselines import _Path
 from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, resampled, time_estimate
+from pipeline.optimal.phase_flow import flow_for
 from pipeline.optimal.solve import OptimalFailed, PlanCandidate
 from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
 from pipeline.sim.plan import Plan
@@ -424,9 +428,10 @@ class StateLimitedOptimal:
             self.say(f"refinement of the structure {structure.pattern()}")
             xs = DirectOCP.state_scale(self.x0, self.xf, max(time_estimate(self.robot, self.x0, self.xf, self.limits),
                                                               1e-300))
-            rf = refine_arcs(self.robot, self.x0, self.xf, self.limits, self.vel, self.pos, structure,
-                             steps=c.refine_steps, tol=c.refine_tol, max_step=c.refine_max_step, x_scale=xs,
-                             max_wall_time=c.max_wall_time)
+            flow = flow_for(self.robot)  # a chain: Pinocchio's derivatives, junctions free to cross (optimal.arc_times)
+            how = (partial(refine_arc_times, flow) if flow is not None else partial(refine_arcs, self.robot))
+            rf = how(self.x0, self.xf, self.limits, self.vel, self.pos, structure, steps=c.refine_steps,
+                     tol=c.refine_tol, max_step=c.refine_max_step, x_scale=xs, max_wall_time=c.max_wall_time)
             if rf.success:
                 refined = rf
             else:
