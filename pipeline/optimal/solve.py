@@ -138,6 +138,9 @@ class TimeOptimal:
         self._checks: dict[Any, Any] = {}
         self._plans: dict[Any, PlanCandidate] = {}
         self._prefetch: list[threading.Thread] = []
+        self.retimed_T: float | None = None  # a collocation plan's TOPP-RA re-timing (plan_for) ...
+        self.time_scale = 1.0  # ... and the slow-down that holds the limits between its samples
+        self.plan_notes: list[str] = []
 
     # ---- bookkeeping --------------------------------------------------------------------------
     def lap(self, name: str) -> None:
@@ -363,6 +366,16 @@ class TimeOptimal:
             breaks = np.concatenate([[0.0], np.cumsum(final.durations)])
             schedule = TorqueSchedule(breaks, final.signs * self.limits[None, :])
             T, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
+        elif direct is not None and direct.A is not None:  # a collocation solution: its own motion
+            from pipeline.optimal.state_limited import collocation_plan  # (that module builds on this one)
+
+            out, self.retimed_T, self.time_scale, said = collocation_plan(
+                self.robot, direct, self.limits, None, self.x0, self.xf, self.sim.samples,
+                "no bang-bang structure refined")
+            self.plan_notes += said
+            if key is not None:
+                self._plans[key] = out
+            return out
         else:
             schedule = TorqueSchedule(direct.t, direct.U)
             T, method = direct.T, f"direct, N={len(direct.U)} (no bang-bang structure refined)"
@@ -447,6 +460,7 @@ class TimeOptimal:
         if refined is not None and source is not None:
             self.check_and_plan(source)  # both memoised: computed here unless the idle time did it
         cand = self._accept(self.plan_for(refined, direct, key=source), starts)
+        notes += self.plan_notes
         self.lap("plan_integration")
         pmp = None
         if refined is not None and self.cfg.pmp_check:

@@ -1,0 +1,121 @@
+"""A collocation solution as the plan (optimal.state_limited.collocation_plan) and the time scale
+that holds the limits between its samples, against closed forms and a brute-force bisection."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import pipeline
+from pipeline.optimal.state_limited import CollocationMotion, time_scale
+from pipeline.robots.pin_equivalents import pinocchio_equivalent
+from pipeline.robots.registry import build_robot
+
+# Two decoupled rotors: a yaw joint (z) carrying, 1 m out, a roll joint (x) whose body has its
+# centre on the roll axis and isotropic inertia, so the mass matrix is constant and diagonal and
+# no Coriolis or gravity torque acts. Yaw inertia by hand: link 1 (Izz 0.1 + 1 kg x 0.5^2) plus
+# link 2 (0.01 + 2 kg x 1^2) = 2.36 kg m^2.
+ROTORS = {
+    "title": "two decoupled rotors", "source": "test: the roll joint is free while the yaw joint decides T",
+    "robot": {"model": "chain", "torque_limits": [10, 10],
+              "chain": {"links": [
+                  {"type": "revolute", "axis": "z", "mass": 1.0, "com": [0.5, 0, 0], "inertia": [0.0, 0.1, 0.1]},
+                  {"type": "revolute", "axis": "x", "origin": [1, 0, 0], "mass": 2.0, "com": [0, 0, 0],
+                   "inertia": [0.01, 0.01, 0.01]}],
+                  "gravity": [0, 0, -9.81], "ee": [0, 0, 0]}},
+    "task": {"start": {"q": [0, 0]}, "goal": {"q": [1.0, 0.1]}},
+    "config": {"optimal": {"transcription": "collocation"}},
+    "stages": {"optimal": {"cubic": False, "baselines": []}},
+}
+
+
+def test_free_joint_plan_is_the_retimed_collocation_motion():
+    # the roll joint is free (any motion inside T), so no bang-bang structure is refined and the
+    # plan is the collocation motion re-timed by TOPP-RA. The optimum is the yaw joint's own
+    # bang-bang, T* = 2 sqrt(d I / Qmax) = 2 sqrt(2.36 / 10) (closed form): a feasible plan is
+    # never below it, and the grid and the time scale leave it within 1e-4 relative above
+    res = pipeline.run(pipeline.load(ROTORS), stages=["optimal"])
+    opt = res.stages["optimal"]
+    T_star = 2 * np.sqrt(1.0 * 2.36 / 10)
+    assert opt.status == "warning" and "re-timed by TOPP-RA" in opt.summary["method"]
+    T = opt.summary["T_star"]
+    assert T_star * (1 - 1e-9) <= T <= T_star * (1 + 1e-4)
+    plan = opt.plan
+    np.testing.assert_allclose(plan.q[-1], [1.0, 0.1], rtol=0, atol=1e-9)  # its own motion ends on the goal
+    np.testing.assert_allclose(plan.qd[-1], [0.0, 0.0], rtol=0, atol=1e-9)
+    assert np.max(np.abs(plan.trajectory.Q) / 10.0) <= 1.0
+
+
+def _brute_force(robot, motion, limits, vel, samples=5000, margin=1e-5):
+    """The least alpha by bisection with the inverse dynamics evaluated at every trial (what
+    time_scale did before it split the torque into its terms)."""
+    lim = np.asarray(limits, float)[:, None]
+    per = max(8, samples // max(len(motion.t) - 1, 1))
+    parts = [motion.many(np.linspace(motion.t[k], motion.t[k + 1], per), k) for k in range(len(motion.t) - 1)]
+    q, qd, qdd = (np.vstack([p[j] for p in parts]).T for j in range(3))
+    ID = robot.mapped("id", q.shape[1])
+
+    def ok(a):
+        if np.max(np.abs(np.array(ID(q, qd / a, qdd / a**2))) / lim) > 1 - margin:
+            return False
+        return vel is None or float(np.max(np.abs(qd) / (a * np.asarray(vel, float)[:, None]))) <= 1 - margin
+
+    lo, hi = 1.0, 2.0
+    if ok(1.0):
+        return 1.0
+    while not ok(hi):
+        lo, hi = hi, 2 * hi
+    while hi / lo - 1 > 1e-10:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi
+
+
+def _motion(n, seed=1, nodes=6, T=0.4):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, T, nodes)
+    A = rng.normal(size=(nodes - 1, 2, n)) * 40
+    A[1:, 0] = A[:-1, 1]  # continuous acceleration
+    X = np.zeros((nodes, 2 * n))
+    X[0, n:] = rng.normal(size=n) * 3
+    for k in range(nodes - 1):  # the exact integrals of the linear acceleration (CollocationMotion)
+        h = t[k + 1] - t[k]
+        aL, aR = A[k, 0], A[k, 1]
+        X[k + 1, :n] = X[k, :n] + X[k, n:] * h + aL * h**2 / 2 + (aR - aL) * h**2 / 6
+        X[k + 1, n:] = X[k, n:] + (aL + aR) * h / 2
+    return SimpleNamespace(t=t, X=X, A=A)
+
+
+@pytest.mark.parametrize("Qmax", [30.0, 80.0])
+def test_time_scale_split_equals_bisection_on_the_dynamics(Qmax):
+    # a Pinocchio 2R (Coriolis quadratic in qd, gravity in q) moving fast: the split torque
+    # G + (V2 + A) / alpha^2 + V1 / alpha gives the alpha of the brute-force bisection to 1e-10
+    robot = pinocchio_equivalent(build_robot("planar_2r", {"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0}))
+    motion = CollocationMotion(robot, _motion(2))
+    got, want = time_scale(robot, motion, [Qmax, Qmax], [20.0, 20.0]), _brute_force(robot, motion, [Qmax, Qmax],
+                                                                                  [20.0, 20.0])
+    assert want > 1.0
+    assert got == pytest.approx(want, rel=2e-10)
+
+
+class _Cubic:
+    """A 1-DOF model whose torque has a term cubic in the speed: not of the rigid-body form."""
+
+    nq = 1
+
+    def mapped(self, name, N):
+        q, qd, qdd = ca.SX.sym("q", 1, N), ca.SX.sym("qd", 1, N), ca.SX.sym("qdd", 1, N)
+        return ca.Function("id", [q, qd, qdd], [qdd + 0.5 * qd**3 + 2.0 * qd**2])
+
+
+def test_time_scale_evaluates_a_model_not_of_rigid_body_form():
+    # the alpha = 1.7 probe finds the cubic term and the bisection evaluates the model at every
+    # trial: the same alpha as the brute force
+    robot = _Cubic()
+    motion = CollocationMotion(SimpleNamespace(nq=1), _motion(1, seed=4))
+    got, want = time_scale(robot, motion, [5.0], None), _brute_force(robot, motion, [5.0], None)
+    assert want > 1.0
+    assert got == pytest.approx(want, rel=2e-10)
