@@ -263,7 +263,8 @@ def collocation_plan(robot, direct: DirectSolution, limits, vel, x0, xf, samples
     xs = DirectOCP.state_scale(np.asarray(x0, float), np.asarray(xf, float), max(direct.T, 1e-300))
     how = f"re-timed by TOPP-RA ({len(motion.t) - 1} intervals, T {retimed_T:.10g} s), " if retimed_T is not None else ""
     limits_held = "torque and velocity limits" if vel is not None else "torque limits"
-    cand = PlanCandidate(motion.schedule, motion.T, [[] for _ in range(robot.nq)],
+    feedforward: Any = motion.schedule  # (t, piece) -> Q, as a TorqueSchedule is called
+    cand = PlanCandidate(feedforward, motion.T, [[] for _ in range(robot.nq)],
                          f"direct collocation, N={len(direct.U)}, {within}: its path {how}slowed by {alpha:.8f} to "
                          f"hold the {limits_held} between the samples (the path, hence the positions, unchanged; "
                          "torques by inverse dynamics along it)", reference, traj, residual,
