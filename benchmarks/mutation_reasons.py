@@ -339,7 +339,7 @@ _on(_SL, "starts = fork_map(start, guesses, workers, timeout=c.max_wall_time * l
 _on(_SL, "d = self._ocp(N, min(c.ipopt_tol, 1e-8)).solve(self.x0, self.xf, coarse.T, X, U)", "1e-08 -> 2e-08",
     "equivalent in practice: IPOPT's tolerance on the finer grid, whose T carries the grid's O(T/N) error, "
     "orders of magnitude above a change from 1e-8 to 2e-8")
-for _frag in ("xs = DirectOCP.state_scale(self.x0, self.xf, max(direct.T, 1e-300))",
+for _frag in ("xs = DirectOCP.state_scale(np.asarray(x0, float), np.asarray(xf, float), max(direct.T, 1e-300))",
               "xs = DirectOCP.state_scale(self.x0, self.xf, max(T, 1e-300))", "                          1e-300))"):
     _on(_SL, _frag, "1e-300 -> 2e-300", "equivalent: a floor under a motion time that is positive (a direct "
                                         "solution's T, or time_estimate, which returns 1.0 instead of 0)")
@@ -363,7 +363,7 @@ _on(_SL, "per = max(8, samples // max(len(motion.t) - 1, 1))", ("1 -> 2", "8 -> 
 _on(_SL, "def time_scale(robot, motion, limits, vel, samples: int = 5000, margin: float = 1e-5) -> float:",
     "5000 -> 5001", "equivalent in practice: the sample density of the time-scale test (5001 // K = 5000 // K for "
                     "the tests' interval counts)")
-_on(_SL, "def retimed(robot, motion: CollocationMotion, limits, vel, gridpoints: int = 200)", "200 -> 201",
+_on(_SL, "def retimed(robot, motion: CollocationMotion, limits, vel, gridpoints: int = 1000)", "1000 -> 1001",
     "equivalent in practice: one more TOPP-RA grid point moves the re-timed T by TOPP-RA's discretisation error, "
     "which the references (the bang-bang time) bound only to a percent")
 _BRACKET = ("equivalent in result: another initial bracket or growth factor of the bisection; it converges to the "
@@ -375,7 +375,7 @@ _on(_SL, "        if hi > 1e6:", "1000000.0 -> 2000000.0",
     "limit) is inf under any cut-off, and no test motion needs a slow-down near 1e6")
 _on(_SL, "        if hi > 1e6:", "Gt -> GtE", "equivalent: hi is a power of 2, never exactly 1e6")
 _on(_SL, "    while hi / lo - 1 > 1e-10:", "Gt -> GtE", TIE)
-_on(_SL, "        if np.max(np.abs(Q) / lim) > 1 - margin:", "Gt -> GtE", TIE)
+_on(_SL, "        if np.max(np.abs(torque(alpha)) / lim) > 1 - margin:", "Gt -> GtE", TIE)
 for _frag in ("    def __call__(self, t: float, k: int = 0):", "    def __call__(self, t: float, i: int = 0):"):
     _on(_SL, _frag, "0 -> 1", "equivalent in the package: every caller of a dense motion passes the piece "
                               "(sim/trajectory.py, ModeSchedule)")
