@@ -865,3 +865,69 @@ _on(_ST, "t = np.concatenate([[0.0], np.cumsum(structure.durations)])", "0.0 -> 
     "equivalent: t[0] is never read (the switches are at t[j], j >= 1, and T is t[-1])")
 _on(_ST, "signs[p + 1, self.joints[e]] *= -1", "Mult= -> Div=",
     "equivalent: the signs are +-1, and s / -1 = s * -1")
+
+_PF2 = "pipeline/optimal/phase_flow.py"
+_on(_PF2, "if given is not None and not np.all(given[k] > 0):", "0 -> 1",
+    "equivalent: a phase with every torque given then goes through _derivs, which takes the same ABA "
+    "derivatives for it (its own B.all() branch)")
+
+_AT = "pipeline/optimal/arc_times.py"
+_on(_AT, "new: np.ndarray = field(default_factory=lambda: np.zeros(0, int))", "0 -> 1",
+    "equivalent in the package: of_modes, the only constructor used, always passes the events' modes")
+_on(_AT, "T0 = max(float(t[-1]), 1e-300)", "1e-300 -> 2e-300",
+    "equivalent: a floor against a zero total duration, which a structure read off a plan (T > 0) never has")
+_on(_AT, "X.append(self.flow.mixed_phase(X[-1], P[p, :n], P[p, n:], d[p], self.steps[p]) if d[p] > 0", "Gt -> GtE",
+    "equivalent: a phase of zero length integrated by RK6 has step h = 0 and returns its start state exactly")
+_on(_AT, "Phi, s = np.empty((E + 1, nx, nx)), np.empty((E + 1, nx))", "1 -> 2",
+    "equivalent: one more slot than phases, never read")
+_on(_AT, "m, i, b = int(par.new[e]), int(par.joints[e]), int(pos_of[e]) + 1", "1 -> 2",
+    "equivalent: on a state arc q_i and qd_i are constant (qdd_i = 0), so the entry condition holds at every "
+    "boundary inside the arc or at its end, and the next boundary (b + 1) is one of them (an arc entered at the "
+    "last event runs to T, boundary E + 1)")
+_on(_AT, "if time.monotonic() > deadline:", "Gt -> GtE", CLOCK)
+_on(_AT, "if key not in memo or (jac and memo[key][1] is None):", "And -> Or",
+    "equivalent in result: the memo then recomputes the same rows and Jacobians at every Jacobian request")
+_on(_AT, "unit = np.eye(E + 1)[E]", "1 -> 2",
+    "equivalent in result: the objective's gradient padded with one zero; scipy's SLSQP ran the covering tests "
+    "to the same optima with it")
+_JAC_ONLY = "equivalent in result: Jacobians computed where only the rows are used (cost only)"
+_on(_AT, 'cons = [{"type": "eq", "fun": lambda z: at(z, False)[0], "jac": lambda z: at(z, True)[1]},', "False -> True",
+    _JAC_ONLY)
+_on(_AT, '{"type": "ineq", "fun": lambda z: np.r_[at(z, False)[2] - prob.lo, prob.hi - at(z, False)[2], A @ z],',
+    "False -> True", _JAC_ONLY)
+_on(_AT, "g = prob.evaluate(z, jac=False)[0]", "False -> True", _JAC_ONLY)
+_on(_AT, "gt = prob.evaluate(trial, jac=False)[0]", "False -> True", _JAC_ONLY)
+_UPPER = ("not killed, and equivalent on every optimum the tests reach: the upper rows (lo <= g <= hi written as two "
+          "one-sided sets) are inactive there beyond what the entry conditions fix, so a wrong sign in their function "
+          "or Jacobian leaves the SLSQP solution the same; the rows themselves are tested by hand")
+_on(_AT, '{"type": "ineq", "fun": lambda z: np.r_[at(z, False)[2] - prob.lo, prob.hi - at(z, False)[2], A @ z],',
+    "Sub -> Add", _UPPER)
+_on(_AT, '"jac": lambda z: np.vstack([at(z, True)[3], -at(z, True)[3], A])}]', ("True -> False", "USub removed"), _UPPER)
+_on(_AT, 'constraints=cons, options={"ftol": max(tol, 1e-15), "maxiter": 300})', ("1e-15 -> 2e-15", "300 -> 301"),
+    "equivalent in practice: SLSQP's floor on ftol below refine_tol (1e-13), and one more allowed iteration "
+    "than the tests' solves use")
+_on(_AT, "max_step: float, x_scale, max_wall_time: float = 30.0) -> ArcRefined:", "30.0 -> 60.0", PASSED)
+_on(_AT, 'iters, status, ok = 0, "", False', "False -> True",
+    "equivalent: ok is set by the first SLSQP before it is read (a timeout returns before)")
+_on(_AT, 'iters, status, ok = 0, "", False', "0 -> 1",
+    "equivalent in result: the reported SLSQP iteration count, off by one; no answer or check reads it")
+_STAGES = ("equivalent in result: another split of the RK6 steps between the presolve, the coarse solve and the "
+           "chord Jacobian of the polish; the polish on the full counts reaches the same optimum to rounding")
+_on(_AT, "for div in (16, 4):", ("16 -> 17", "4 -> 5"), _STAGES)
+_on(_AT, "prob = ArcProblem(flow, par, x0, xf, limits, vel, pos, x_scale, [max(2, m // div) for m in full])", "2 -> 3",
+    _STAGES)
+_on(_AT, "chord = ArcProblem(flow, par, x0, xf, limits, vel, pos, x_scale, [max(2, m // 4) for m in full])",
+    ("2 -> 3", "4 -> 5"), _STAGES)
+_on(_AT, "for _ in range(6):  # minimum-norm Gauss-Newton on the equality conditions (full RK6 steps)", "6 -> 7",
+    "equivalent in practice: the polish converges in 1-2 steps on the tests' problems")
+_on(_AT, "if float(np.max(np.abs(g))) <= tol:", "LtE -> Lt", TIE)
+_on(_AT, "if float(np.max(np.abs(gt))) >= float(np.max(np.abs(g))):", "GtE -> Gt", TIE)
+_on(_AT, "structure, dropped = merge_modes(modes, d, 1e-9)", "1e-09 -> 2e-09",
+    "equivalent in practice: collapsed phases have length 0 or ~1e-12 T, kept ones > 1e-4 T")
+_on(_AT, "success = ok and res < 1e-8 and kkt < 1e-6", ("1e-06 -> 2e-06", "1e-08 -> 2e-08", "Lt -> LtE"),
+    "equivalent in practice: a converged refinement's residuals are ~1e-14, a failed one's above 1e-3")
+
+_on(_SL, "split = np.max(np.abs(probe - G - (V2 + A) / 1.7**2 - V1 / 1.7)) <= 1e-9 * max(float(np.max(np.abs(probe))), 1.0)",
+    ("LtE -> Lt", "1e-09 -> 2e-09", "1.0 -> 2.0"),
+    "equivalent in practice: the split reproduces a rigid-body model's torque to ~1e-14 relative and misses a "
+    "model of another form by orders of magnitude more than 1e-9")

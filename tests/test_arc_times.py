@@ -18,6 +18,7 @@ from pipeline.optimal.direct import DirectOCP, time_estimate
 from pipeline.optimal.phase_flow import PinocchioFlow
 from pipeline.optimal.state_limited import StateLimitedOptimal
 from pipeline.robots.pin_equivalents import pinocchio_equivalent
+from pipeline.robots.registry import build_robot
 from tests.conftest import PROBLEMS
 from tests.reference import planar_2r, state_arcs
 
@@ -116,7 +117,8 @@ def test_junction_instants_against_scipy_shooting(vel2r, closed_form_optimum):
     st = closed_form_optimum.refined.structure
     guess = ArcStructure(st.modes, st.durations * (1 + 0.03 * np.cos(np.arange(len(st.durations)))), True)
     rf = _refine_twin(pr, twin, guess)
-    assert rf.success and rf.residual < 1e-8 and rf.kkt_residual < 1e-8, rf
+    assert rf.success and rf.residual <= 1e-13 and rf.kkt_residual < 1e-8, rf
+    assert rf.square and rf.iterations > 0  # 6 phases, 4 + 2 conditions (test_state_limits)
     tau, err = _reference(pr, st.modes, st.durations)
     assert err < 1e-9
     np.testing.assert_array_equal(rf.structure.modes, st.modes)
@@ -154,3 +156,243 @@ def test_state_limited_stage_uses_the_instants_on_a_chain(vel2r, closed_form_opt
     assert s.refined is not None and "junction instants" in s.refined.status
     assert s.certificate["verified"], s.certificate
     assert s.candidate.T == pytest.approx(closed_form_optimum.candidate.T, rel=0, abs=1e-9)
+
+
+# ---- the constraint rows of ArcProblem, and the refinement's other branches ------------------------
+@pytest.fixture(scope="module")
+def pos2r():
+    """Exercise 8 with |q2| <= 1 rad (its torque-only optimum swings the elbow beyond): the
+    closed-form model's refined optimum, with an arc on the position limit, and the twin."""
+    # (the shoulder's range is asymmetric and far from the motion: a row whose bounds are not +-)
+    pr = _problem({"position_limits": [[-1.5, 18.5], [-1.0, 1.0]]})
+    s = StateLimitedOptimal(pr.robot, pr.limits, pr.x0, pr.xf, pr.velocity_limits, pr.position_limits,
+                            pr.config.optimal, pr.config.simulate).solve()
+    assert s.certificate["verified"] and np.any(np.abs(s.refined.structure.modes) == 3)
+    return pr, pinocchio_equivalent(pr.robot), s
+
+
+def _arc_problem(pr, twin, structure, steps=8):
+    from pipeline.optimal.arc_times import ArcProblem
+
+    par, z = ModeTimes.of_modes(structure)
+    xs = DirectOCP.state_scale(pr.x0, pr.xf, time_estimate(pr.robot, pr.x0, pr.xf, pr.limits))
+    return ArcProblem(PinocchioFlow(twin), par, pr.x0, pr.xf, pr.limits, pr.velocity_limits, pr.position_limits,
+                      xs, [steps] * (par.E + 1)), par, z, xs
+
+
+def test_position_arc_refined_on_the_instants_equals_the_closed_form(pos2r):
+    # the twin's refinement from the closed-form optimum's structure (durations 2 % off) lands on
+    # the closed-form model's refined optimum (optimal.arcs on the durations, CasADi; verified by
+    # test_state_limits against the torque-only optimum and its own certificate): T and junctions
+    # to 1e-9 s, the equality conditions to rounding (the Gauss-Newton polish)
+    pr, twin, s = pos2r
+    st = s.refined.structure
+    guess = ArcStructure(st.modes, st.durations * (1 + 0.02 * np.sin(np.arange(len(st.durations)) + 1)), True)
+    rf = _refine_twin(pr, twin, guess)
+    assert rf.success and rf.iterations > 0 and rf.kkt_residual < 1e-8 and 0.0 < rf.wall_time < 60.0
+    assert rf.residual <= 1e-13
+    assert rf.T == pytest.approx(s.refined.T, rel=0, abs=1e-9)
+    np.testing.assert_array_equal(rf.structure.modes, st.modes)
+    np.testing.assert_allclose(np.cumsum(rf.structure.durations), np.cumsum(st.durations), rtol=0, atol=1e-9)
+    assert rf.square == s.refined.square
+
+
+def _rows_by_hand(pr, twin, st):
+    """(problem, z, rows by hand, bounds by hand) at a point 1 % off ``st``'s instants."""
+    prob, par, z, xs = _arc_problem(pr, twin, st)
+    z = z * (1 + 0.01 * np.cos(np.arange(len(z))))
+    order, d, modes = par.layout(z)
+    flow, n = PinocchioFlow(twin), 2
+    from pipeline.optimal.arcs import phase_params
+
+    P = phase_params(modes, pr.limits)
+    X = [np.asarray(pr.x0, float)]
+    for p in range(par.E + 1):
+        X.append(flow.mixed_phase(X[-1], P[p, :n], P[p, n:], d[p], 8))
+    X = np.array(X)
+    pos_of = np.argsort(order)
+    eq = list((X[-1] - pr.xf) / xs)
+    for e in range(par.E):
+        m, i, b = par.new[e], par.joints[e], pos_of[e] + 1
+        if abs(m) == 2:
+            eq.append((X[b, n + i] - np.sign(m) * pr.velocity_limits[i]) / xs[n + i])
+        elif abs(m) == 3:
+            lim = pr.position_limits[i][1] if m > 0 else pr.position_limits[i][0]
+            eq += [(X[b, i] - lim) / xs[i], X[b, n + i] / xs[n + i]]
+    gi, lo, hi = [], [], []
+    for b in range(1, par.E + 2):
+        if pr.velocity_limits is not None:
+            gi += list(X[b, n:] / np.asarray(pr.velocity_limits))
+            lo += [-1.0] * n
+            hi += [1.0] * n
+        if pr.position_limits is not None:
+            rng = np.asarray(pr.position_limits, float)
+            span = rng[:, 1] - rng[:, 0]
+            gi += list(X[b, :n] / span)
+            lo += list(rng[:, 0] / span)
+            hi += list(rng[:, 1] / span)
+    for i, a, c in par.arcs():
+        b0, b1 = (0 if a < 0 else pos_of[a] + 1), (par.E + 1 if c >= par.E else pos_of[c] + 1)
+        for b, p in ((b0, min(b0, par.E)), (b1, b1 - 1)):
+            gi.append(flow.torque(X[b], P[p, :n], P[p, n:])[0][i] / pr.limits[i])
+            lo.append(-1.0)
+            hi.append(1.0)
+    return prob, z, eq, gi, lo, hi
+
+
+@pytest.mark.parametrize("case", ["velocity", "position"])
+def test_constraint_rows_by_hand_and_their_jacobians(case, vel2r, closed_form_optimum, pos2r):
+    # at a point off the optimum: every row against its definition from the boundary states (the
+    # goal over the state scale, each entry condition, the velocity and position rows at every
+    # junction, the arc torques at both ends in the arc's own mode), the bounds, and the Jacobians
+    # against central differences of the rows themselves
+    if case == "velocity":
+        (pr, twin), st = vel2r, closed_form_optimum.refined.structure
+    else:
+        pr, twin, s = pos2r
+        st = s.refined.structure
+    prob, z, want_eq, want_gi, lo, hi = _rows_by_hand(pr, twin, st)
+    eq, Je, gi, Ji = prob.evaluate(z)
+    np.testing.assert_allclose(eq, want_eq, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(gi, want_gi, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(prob.lo, lo, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(prob.hi, hi, rtol=0, atol=1e-15)
+    h = 1e-7
+    fd_e = np.column_stack([(prob.evaluate(z + h * u, False)[0] - prob.evaluate(z - h * u, False)[0]) / (2 * h)
+                            for u in np.eye(len(z))])
+    fd_i = np.column_stack([(prob.evaluate(z + h * u, False)[2] - prob.evaluate(z - h * u, False)[2]) / (2 * h)
+                            for u in np.eye(len(z))])
+    np.testing.assert_allclose(Je, fd_e, rtol=0, atol=1e-6 * np.max(np.abs(fd_e)))
+    np.testing.assert_allclose(Ji, fd_i, rtol=0, atol=1e-6 * np.max(np.abs(fd_i)))
+
+
+def test_coinciding_instants_are_a_phase_of_zero_length(vel2r, closed_form_optimum):
+    # two events at one instant: the phase between them has zero length and the states on either
+    # side are the same, so the rows equal those of the structure without it
+    pr, twin = vel2r
+    st = closed_form_optimum.refined.structure
+    prob, par, z, _ = _arc_problem(pr, twin, st)
+    z = z.copy()
+    z[1] = z[0]  # the second event moved onto the first
+    order, d, modes = par.layout(z)
+    assert np.min(d) == 0.0
+    eq = prob.evaluate(z, False)[0]
+    keep = d > 0
+    merged = ArcStructure(modes[keep], d[keep], True)
+    prob2, _, z2, _ = _arc_problem(pr, twin, merged)
+    # the merged structure has one event less: its goal rows are the same end state
+    np.testing.assert_allclose(prob2.evaluate(z2, False)[0][:4], eq[:4], rtol=0, atol=1e-13)
+
+
+def test_arc_from_the_start_and_to_the_end_by_hand():
+    # joint 0 starts on its +v limit (a moving start) and leaves it at event 0; joint 1 enters -v at
+    # event 1 and stays to T: the arcs are (0, -1 (t = 0), 0) and (1, 1, E = 2)
+    st = ArcStructure(np.array([[2, 1], [-1, 1], [-1, -2]]), np.array([0.1, 0.2, 0.3]), True)
+    par, _ = ModeTimes.of_modes(st)
+    assert par.arcs() == [(0, -1, 0), (1, 1, 2)]
+
+
+def test_out_of_wall_time_returns_the_guess_as_failed(vel2r, closed_form_optimum):
+    pr, twin = vel2r
+    st = closed_form_optimum.refined.structure
+    c = pr.config.optimal
+    xs = DirectOCP.state_scale(pr.x0, pr.xf, time_estimate(pr.robot, pr.x0, pr.xf, pr.limits))
+    rf = refine_arc_times(PinocchioFlow(twin), pr.x0, pr.xf, pr.limits, pr.velocity_limits, None, st,
+                          steps=c.refine_steps, tol=c.refine_tol, max_step=c.refine_max_step, x_scale=xs,
+                          max_wall_time=0.0)
+    assert not rf.success and rf.iterations == -1 and "out of its wall time" in rf.status
+    assert rf.T == pytest.approx(float(np.sum(st.durations)), rel=1e-15) and rf.residual == float("inf")
+    assert rf.structure is st and 0.0 <= rf.wall_time < 60.0
+
+
+# A damped spatial 3-joint chain (z, y, y axes, offsets): two given joints and one on an arc
+# exercise the off-diagonal mass matrix and the damping in every mixed-mode formula
+DAMPED = {"name": "damped_3r", "gravity": [0.0, 0.0, -9.81], "ee": [0.3, 0.0, 0.0], "links": [
+    {"type": "revolute", "axis": "z", "mass": 2.0, "com": [0.0, 0.0, 0.1], "inertia": [0.02, 0.02, 0.01],
+     "damping": 0.7},
+    {"type": "revolute", "axis": "y", "origin": [0.0, 0.1, 0.2], "mass": 1.5, "com": [0.2, 0.0, 0.0],
+     "inertia": [0.01, 0.03, 0.03], "damping": 0.3},
+    {"type": "revolute", "axis": "y", "origin": [0.4, 0.0, 0.0], "mass": 1.0, "com": [0.15, 0.02, 0.0],
+     "inertia": [0.005, 0.01, 0.01], "damping": 0.2}]}
+
+
+@pytest.mark.parametrize("given", [[1, 1, 0], [1, 0, 1], [0, 1, 1], [0, 0, 0], [1, 1, 1]])
+def test_mixed_modes_of_a_damped_chain_against_its_casadi_model(given):
+    # the chain's CasADi model (its own RNEA transcription plus damping, optimal.arcs.mixed_dynamics)
+    # against the numeric Pinocchio flow: accelerations and torques to 1e-11, the torque's state
+    # derivative and the phase map's derivatives against central differences; with every torque
+    # given, the torque rows are the given torques (zero derivative) and the map is the ABA one
+    from pipeline.robots.chain import ChainRobot
+
+    robot = ChainRobot.from_spec(DAMPED)
+    flow, f = PinocchioFlow(robot), mixed_dynamics(robot)
+    s = np.array(given, float)
+    rng = np.random.default_rng(7)
+    x, u = rng.normal(size=6), rng.normal(size=3) * 10
+    ref = np.array(f(x, np.r_[u * s, s])).ravel()
+    np.testing.assert_allclose(flow._accel(x[:3], x[3:], u, s)[0], ref[3:6], rtol=0, atol=1e-11)
+    Q, dQ = flow.torque(x, u, s)
+    np.testing.assert_allclose(Q, ref[6:], rtol=0, atol=1e-11)
+    e = 1e-6
+    fd = np.column_stack([(flow.torque(x + e * k, u, s)[0] - flow.torque(x - e * k, u, s)[0]) / (2 * e)
+                          for k in np.eye(6)])
+    np.testing.assert_allclose(dQ, fd, rtol=0, atol=1e-6 * max(np.max(np.abs(fd)), 1.0))
+    X, Phi, sv = flow.phases_sensitivity(x[None], u[None], [0.04], 6, given=s[None])
+    np.testing.assert_allclose(X[0], flow.mixed_phase(x, u, s, 0.04, 6), rtol=1e-14, atol=1e-14)  # rounding
+    fd = np.column_stack([(flow.mixed_phase(x + e * k, u, s, 0.04, 6) - flow.mixed_phase(x - e * k, u, s, 0.04, 6))
+                          / (2 * e) for k in np.eye(6)])
+    np.testing.assert_allclose(Phi[0], fd, rtol=0, atol=1e-7 * np.max(np.abs(fd)))
+    if s.all():
+        np.testing.assert_allclose(Q, u, rtol=1e-13, atol=0)  # the inverse dynamics of the ABA acceleration
+        np.testing.assert_allclose(dQ, 0.0, atol=1e-12)
+        np.testing.assert_array_equal(flow.mixed_phase(x, u, s, 0.04, 6), flow.phase(x, u, 0.04, 6))
+
+
+def test_an_extra_pulse_is_not_square_and_never_beats_the_optimum(vel2r, closed_form_optimum):
+    # two extra events (a 1 ms pulse of the opposite torque in joint 1's first phase): 8 unknowns for
+    # 6 conditions, so not square. SLSQP stops with the pulse at 0.18 ms, on the bound of its two
+    # ordered instants, where the stationarity conditions fail (KKT residual 0.26): reported as not
+    # a success, and its T is no shorter than the optimum's
+    pr, twin = vel2r
+    st = closed_form_optimum.refined.structure
+    modes = [st.modes[0].copy(), st.modes[0].copy(), st.modes[0].copy()] + [m.copy() for m in st.modes[1:]]
+    modes[1][0] = -modes[1][0]
+    d0 = st.durations[0]
+    guess = ArcStructure(np.array(modes), np.r_[0.4 * d0, 1e-3, 0.6 * d0 - 1e-3, st.durations[1:]], True)
+    rf = _refine_twin(pr, twin, guess)
+    assert not rf.square and not rf.success and rf.kkt_residual > 1e-3
+    assert rf.residual < 1e-12  # the goal and the entries hold: a feasible schedule
+    assert rf.T >= closed_form_optimum.refined.T - 1e-12
+
+
+def test_a_structure_that_cannot_reach_the_goal_is_not_a_success(vel2r, closed_form_optimum):
+    # joint 1 never brakes: no durations reach the goal, whatever the solver's KKT fit says
+    pr, twin = vel2r
+    st = closed_form_optimum.refined.structure
+    modes = st.modes.copy()
+    modes[:, 0] = modes[0, 0]
+    rf = _refine_twin(pr, twin, ArcStructure(modes, st.durations, True))
+    assert not rf.success and rf.residual > 1e-3
+
+
+def test_infinite_ranges_have_no_rows():
+    # a continuous joint (an infinite range) gets no position rows; a finite one gets one per junction
+    from pipeline.optimal.arc_times import ArcProblem
+
+    st = ArcStructure(np.array([[1, 1], [-1, 1], [-1, -1]]), np.array([0.1, 0.1, 0.1]), True)
+    par, _ = ModeTimes.of_modes(st)
+    twin = pinocchio_equivalent(build_robot("planar_2r", {"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0}))
+    prob = ArcProblem(PinocchioFlow(twin), par, np.zeros(4), np.zeros(4), [10.0, 10.0], None,
+                      [[-np.inf, np.inf], [-1.0, 3.0]], np.ones(4), [4, 4, 4])
+    assert prob.ranged == [1]
+    np.testing.assert_allclose(prob.lo, [-0.25] * 3)
+    np.testing.assert_allclose(prob.hi, [0.75] * 3)
+
+
+def test_steps_by_position_by_hand():
+    # phases with 8, 16, 32 steps; both joints change at the second boundary: the layout has the
+    # zero-length phase between those two events, counted as the phase it starts in
+    from pipeline.optimal.arc_times import _steps_by_position
+
+    st = ArcStructure(np.array([[1, 1], [-1, 1], [1, -1]]), np.array([0.1, 0.2, 0.3]), True)
+    assert _steps_by_position(st, [8, 16, 32]) == [8, 16, 32, 32]

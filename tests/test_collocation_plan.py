@@ -41,6 +41,7 @@ def test_free_joint_plan_is_the_retimed_collocation_motion():
     opt = res.stages["optimal"]
     T_star = 2 * np.sqrt(1.0 * 2.36 / 10)
     assert opt.status == "warning" and "re-timed by TOPP-RA" in opt.summary["method"]
+    assert "to hold the torque limits between the samples" in opt.summary["method"]  # no velocity limits here
     T = opt.summary["T_star"]
     assert T_star * (1 - 1e-9) <= T <= T_star * (1 + 1e-4)
     plan = opt.plan
@@ -119,3 +120,48 @@ def test_time_scale_evaluates_a_model_not_of_rigid_body_form():
     got, want = time_scale(robot, motion, [5.0], None), _brute_force(robot, motion, [5.0], None)
     assert want > 1.0
     assert got == pytest.approx(want, rel=2e-10)
+
+
+def test_collocation_plan_is_memoised_by_its_key():
+    # the torque-only solver plans a candidate once per key (the check and the report reuse it)
+    from pipeline.optimal.solve import TimeOptimal
+
+    pr = pipeline.load(ROTORS)
+    opt = TimeOptimal(pr.robot, pr.limits, pr.x0, pr.xf, pr.config.optimal, pr.config.simulate, cubic=False)
+    starts, _ = opt.multistart(pr.q0, pr.qf)
+    opt.refine_candidates(starts)
+    refined, direct, _, _ = opt.select(starts, [])
+    assert refined is None and direct.A is not None
+    first = opt.plan_for(None, direct, key="k")
+    assert opt.plan_for(None, direct, key="k") is first
+    assert opt.plan_for(None, direct) is not first  # no key: planned afresh
+
+
+class _Counting:
+    """A robot whose inverse-dynamics map counts its calls."""
+
+    def __init__(self, robot):
+        self.robot, self.nq, self.calls = robot, robot.nq, 0
+
+    def mapped(self, name, N):
+        fn = self.robot.mapped(name, N)
+
+        def call(*args):
+            self.calls += 1
+            return fn(*args)
+
+        return call
+
+
+def test_time_scale_evaluates_a_rigid_body_model_five_times():
+    # the split form is used for a rigid-body model: G, two speed probes, the full torque and the
+    # check at alpha = 1.7, then the bisection without the dynamics (a model not of that form is
+    # evaluated at every trial: more calls)
+    robot = _Counting(pinocchio_equivalent(build_robot("planar_2r", {"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0})))
+    motion = CollocationMotion(robot.robot, _motion(2))
+    assert time_scale(robot, motion, [30.0, 30.0], [20.0, 20.0]) > 1.0
+    assert robot.calls == 5
+    cubic = _Counting(_Cubic())
+    cubic.nq = 1
+    assert time_scale(cubic, CollocationMotion(SimpleNamespace(nq=1), _motion(1, seed=4)), [5.0], None) > 1.0
+    assert cubic.calls > 20

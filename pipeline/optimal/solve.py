@@ -138,9 +138,7 @@ class TimeOptimal:
         self._checks: dict[Any, Any] = {}
         self._plans: dict[Any, PlanCandidate] = {}
         self._prefetch: list[threading.Thread] = []
-        self.retimed_T: float | None = None  # a collocation plan's TOPP-RA re-timing (plan_for) ...
-        self.time_scale = 1.0  # ... and the slow-down that holds the limits between its samples
-        self.plan_notes: list[str] = []
+        self.plan_notes: list[str] = []  # what planning a collocation solution found (plan_for)
 
     # ---- bookkeeping --------------------------------------------------------------------------
     def lap(self, name: str) -> None:
@@ -369,7 +367,7 @@ class TimeOptimal:
         elif direct is not None and direct.A is not None:  # a collocation solution: its own motion
             from pipeline.optimal.state_limited import collocation_plan  # (that module builds on this one)
 
-            out, self.retimed_T, self.time_scale, said = collocation_plan(
+            out, _, _, said = collocation_plan(
                 self.robot, direct, self.limits, None, self.x0, self.xf, self.sim.samples,
                 "no bang-bang structure refined")
             self.plan_notes += said
