@@ -931,3 +931,13 @@ _on(_SL, "split = np.max(np.abs(probe - G - (V2 + A) / 1.7**2 - V1 / 1.7)) <= 1e
     ("LtE -> Lt", "1e-09 -> 2e-09", "1.0 -> 2.0"),
     "equivalent in practice: the split reproduces a rigid-body model's torque to ~1e-14 relative and misses a "
     "model of another form by orders of magnitude more than 1e-9")
+_on(_AT, "self.ranged = [] if self.pos is None else [int(i) for i in np.where(np.isfinite(self.pos[:, 1] - self.pos[:, 0]))[0]]",
+    "Sub -> Add", "equivalent: hi + lo is finite exactly when hi - lo is, i.e. when both limits are finite")
+for _frag in ("span = max(float(rng[i, 1] - rng[i, 0]), 1e-12)", "span = max(float(self.pos[i, 1] - self.pos[i, 0]), 1e-12)"):
+    _on(_AT, _frag, "1e-12 -> 2e-12", "equivalent: a floor against a zero range, which a validated position limit "
+                                      "(lower < upper) never has")
+_on(_AT, "target = self.pos[i, 1] if m > 0 else self.pos[i, 0]", "Gt -> GtE",
+    "equivalent: a position arc's mode is +3 or -3, never 0")
+_on(_AT, "target = self.pos[i, 1] if m > 0 else self.pos[i, 0]", "0 -> 1",
+    "equivalent (the first 0, m > 1): a position arc's mode is +3 or -3 (the second 0, the lower limit's column, "
+    "is killed by the mirrored schedule of tests/test_arc_times.py)")

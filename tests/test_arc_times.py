@@ -95,12 +95,29 @@ def _reference(pr, modes, guess):
     return state_arcs.solve_durations(planar_2r.make_model(), modes, pr.limits, pr.velocity_limits, pr.x0, pr.xf, guess)
 
 
+def _closed_form(pr, modes, durations):
+    """The closed-form model's refinement (optimal.arcs.refine_arcs: CasADi SX, the phase durations
+    as unknowns) from a guess; its structure and T are what the twin's refinement is compared with."""
+    from types import SimpleNamespace
+
+    from pipeline.optimal.arcs import refine_arcs
+
+    c = pr.config.optimal
+    xs = DirectOCP.state_scale(pr.x0, pr.xf, time_estimate(pr.robot, pr.x0, pr.xf, pr.limits))
+    rf = refine_arcs(pr.robot, pr.x0, pr.xf, pr.limits, pr.velocity_limits, pr.position_limits,
+                     ArcStructure(np.array(modes), np.array(durations), True), steps=c.refine_steps, tol=c.refine_tol,
+                     max_step=c.refine_max_step, x_scale=xs)
+    assert rf.success, rf
+    return SimpleNamespace(refined=rf)
+
+
 @pytest.fixture(scope="module")
 def closed_form_optimum(vel2r):
-    """The pipeline's refined optimum of the closed-form model (optimal.arcs: CasADi, durations)."""
+    """The closed-form 2R's optimum within |qd| <= 8 rad/s, from the structure the pipeline's
+    direct solution shows (+-/-V+v-, test_state_limits) with durations rounded to 1 ms as the guess."""
     pr, _ = vel2r
-    return StateLimitedOptimal(pr.robot, pr.limits, pr.x0, pr.xf, pr.velocity_limits, pr.position_limits,
-                               pr.config.optimal, pr.config.simulate).solve()
+    return _closed_form(pr, [[1, -1], [1, -2], [1, 1], [-1, 1], [-1, 2], [-1, -1]],
+                        [0.012, 0.184, 0.092, 0.006, 0.183, 0.027])
 
 
 def _refine_twin(pr, twin, guess):
@@ -155,19 +172,18 @@ def test_state_limited_stage_uses_the_instants_on_a_chain(vel2r, closed_form_opt
                             pr.config.optimal, pr.config.simulate).solve()
     assert s.refined is not None and "junction instants" in s.refined.status
     assert s.certificate["verified"], s.certificate
-    assert s.candidate.T == pytest.approx(closed_form_optimum.candidate.T, rel=0, abs=1e-9)
+    assert s.candidate.T == pytest.approx(closed_form_optimum.refined.T, rel=0, abs=1e-9)
 
 
 # ---- the constraint rows of ArcProblem, and the refinement's other branches ------------------------
 @pytest.fixture(scope="module")
 def pos2r():
-    """Exercise 8 with |q2| <= 1 rad (its torque-only optimum swings the elbow beyond): the
-    closed-form model's refined optimum, with an arc on the position limit, and the twin."""
-    # (the shoulder's range is asymmetric and far from the motion: a row whose bounds are not +-)
+    """Exercise 8 with |q2| <= 1 rad (its torque-only optimum swings the elbow beyond), the
+    shoulder's range asymmetric and far from the motion (a row whose bounds are not +-): the
+    closed-form optimum from the structure the pipeline reads off its direct solution (+-/+-p-+,
+    an arc on the elbow's upper limit; durations rounded to 1 ms as the guess), and the twin."""
     pr = _problem({"position_limits": [[-1.5, 18.5], [-1.0, 1.0]]})
-    s = StateLimitedOptimal(pr.robot, pr.limits, pr.x0, pr.xf, pr.velocity_limits, pr.position_limits,
-                            pr.config.optimal, pr.config.simulate).solve()
-    assert s.certificate["verified"] and np.any(np.abs(s.refined.structure.modes) == 3)
+    s = _closed_form(pr, [[1, 1], [1, -1], [1, 3], [-1, 3], [-1, -1], [-1, 1]], [0.07, 0.041, 0.212, 0.108, 0.089, 0.029])
     return pr, pinocchio_equivalent(pr.robot), s
 
 
@@ -240,7 +256,7 @@ def _rows_by_hand(pr, twin, st):
     return prob, z, eq, gi, lo, hi
 
 
-@pytest.mark.parametrize("case", ["velocity", "position"])
+@pytest.mark.parametrize("case", ["velocity", "position", "lower position"])
 def test_constraint_rows_by_hand_and_their_jacobians(case, vel2r, closed_form_optimum, pos2r):
     # at a point off the optimum: every row against its definition from the boundary states (the
     # goal over the state scale, each entry condition, the velocity and position rows at every
@@ -251,6 +267,9 @@ def test_constraint_rows_by_hand_and_their_jacobians(case, vel2r, closed_form_op
     else:
         pr, twin, s = pos2r
         st = s.refined.structure
+        if case == "lower position":  # the mirrored schedule: the elbow's arc on its lower limit
+            st = ArcStructure(-st.modes, st.durations, True)
+            assert np.any(st.modes == -3)
     prob, z, want_eq, want_gi, lo, hi = _rows_by_hand(pr, twin, st)
     eq, Je, gi, Ji = prob.evaluate(z)
     np.testing.assert_allclose(eq, want_eq, rtol=0, atol=1e-13)
@@ -273,7 +292,7 @@ def test_coinciding_instants_are_a_phase_of_zero_length(vel2r, closed_form_optim
     st = closed_form_optimum.refined.structure
     prob, par, z, _ = _arc_problem(pr, twin, st)
     z = z.copy()
-    z[1] = z[0]  # the second event moved onto the first
+    z[3] = z[2]  # the fourth event moved onto the third (a zero-length phase after the second)
     order, d, modes = par.layout(z)
     assert np.min(d) == 0.0
     eq = prob.evaluate(z, False)[0]
@@ -350,9 +369,10 @@ def test_mixed_modes_of_a_damped_chain_against_its_casadi_model(given):
 
 def test_an_extra_pulse_is_not_square_and_never_beats_the_optimum(vel2r, closed_form_optimum):
     # two extra events (a 1 ms pulse of the opposite torque in joint 1's first phase): 8 unknowns for
-    # 6 conditions, so not square. SLSQP stops with the pulse at 0.18 ms, on the bound of its two
-    # ordered instants, where the stationarity conditions fail (KKT residual 0.26): reported as not
-    # a success, and its T is no shorter than the optimum's
+    # 6 conditions, so not square. SLSQP drives the pulse towards zero length, the bound of its two
+    # ordered instants; where it stops depends on its path (measured: at 0.18 ms with the KKT
+    # residual 0.26, reported as no success; or at ~1e-7 s, T 5e-9 s above the optimum, KKT 3e-8).
+    # Either way the schedule is feasible and never shorter than the optimum
     pr, twin = vel2r
     st = closed_form_optimum.refined.structure
     modes = [st.modes[0].copy(), st.modes[0].copy(), st.modes[0].copy()] + [m.copy() for m in st.modes[1:]]
@@ -360,9 +380,13 @@ def test_an_extra_pulse_is_not_square_and_never_beats_the_optimum(vel2r, closed_
     d0 = st.durations[0]
     guess = ArcStructure(np.array(modes), np.r_[0.4 * d0, 1e-3, 0.6 * d0 - 1e-3, st.durations[1:]], True)
     rf = _refine_twin(pr, twin, guess)
-    assert not rf.square and not rf.success and rf.kkt_residual > 1e-3
+    T_opt = closed_form_optimum.refined.T
+    assert not rf.square
     assert rf.residual < 1e-12  # the goal and the entries hold: a feasible schedule
-    assert rf.T >= closed_form_optimum.refined.T - 1e-12
+    assert T_opt - 1e-12 <= rf.T <= T_opt + 1e-3
+    assert rf.success == (rf.kkt_residual < 1e-6)
+    if rf.success:
+        assert rf.T <= T_opt + 1e-8
 
 
 def test_a_structure_that_cannot_reach_the_goal_is_not_a_success(vel2r, closed_form_optimum):
@@ -376,7 +400,8 @@ def test_a_structure_that_cannot_reach_the_goal_is_not_a_success(vel2r, closed_f
 
 
 def test_infinite_ranges_have_no_rows():
-    # a continuous joint (an infinite range) gets no position rows; a finite one gets one per junction
+    # a continuous joint (an infinite range) and one bounded on one side get no position rows; a
+    # finite one gets one per junction
     from pipeline.optimal.arc_times import ArcProblem
 
     st = ArcStructure(np.array([[1, 1], [-1, 1], [-1, -1]]), np.array([0.1, 0.1, 0.1]), True)
@@ -387,6 +412,9 @@ def test_infinite_ranges_have_no_rows():
     assert prob.ranged == [1]
     np.testing.assert_allclose(prob.lo, [-0.25] * 3)
     np.testing.assert_allclose(prob.hi, [0.75] * 3)
+    prob = ArcProblem(PinocchioFlow(twin), par, np.zeros(4), np.zeros(4), [10.0, 10.0], None,
+                      [[-1.0, 3.0], [-np.inf, 3.0]], np.ones(4), [4, 4, 4])
+    assert prob.ranged == [0]
 
 
 def test_steps_by_position_by_hand():

@@ -90,14 +90,24 @@ def _motion(n, seed=1, nodes=6, T=0.4):
     return SimpleNamespace(t=t, X=X, A=A)
 
 
-@pytest.mark.parametrize("Qmax", [30.0, 80.0])
-def test_time_scale_split_equals_bisection_on_the_dynamics(Qmax):
-    # a Pinocchio 2R (Coriolis quadratic in qd, gravity in q) moving fast: the split torque
-    # G + (V2 + A) / alpha^2 + V1 / alpha gives the alpha of the brute-force bisection to 1e-10
-    robot = pinocchio_equivalent(build_robot("planar_2r", {"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0}))
-    motion = CollocationMotion(robot, _motion(2))
-    got, want = time_scale(robot, motion, [Qmax, Qmax], [20.0, 20.0]), _brute_force(robot, motion, [Qmax, Qmax],
-                                                                                  [20.0, 20.0])
+def _robot(kind):
+    if kind == "2r":
+        return pinocchio_equivalent(build_robot("planar_2r", {"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0}))
+    from pipeline.robots.chain import ChainRobot
+    from tests.test_arc_times import DAMPED
+
+    return ChainRobot.from_spec(DAMPED)  # a damped spatial 3-joint chain: the term linear in qd too
+
+
+@pytest.mark.parametrize("kind, Qmax", [("2r", 30.0), ("2r", 80.0), ("damped", 12.0), ("damped", 20.0)])
+def test_time_scale_split_equals_bisection_on_the_dynamics(kind, Qmax):
+    # a Pinocchio chain (Coriolis quadratic in qd, gravity in q, damping linear in qd) moving fast:
+    # the split torque G + (V2 + A) / alpha^2 + V1 / alpha gives the alpha of the brute-force
+    # bisection to 1e-10
+    robot = _robot(kind)
+    n = robot.nq
+    motion = CollocationMotion(robot, _motion(n))
+    got, want = time_scale(robot, motion, [Qmax] * n, [20.0] * n), _brute_force(robot, motion, [Qmax] * n, [20.0] * n)
     assert want > 1.0
     assert got == pytest.approx(want, rel=2e-10)
 
@@ -157,10 +167,12 @@ def test_time_scale_evaluates_a_rigid_body_model_five_times():
     # the split form is used for a rigid-body model: G, two speed probes, the full torque and the
     # check at alpha = 1.7, then the bisection without the dynamics (a model not of that form is
     # evaluated at every trial: more calls)
-    robot = _Counting(pinocchio_equivalent(build_robot("planar_2r", {"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0})))
-    motion = CollocationMotion(robot.robot, _motion(2))
-    assert time_scale(robot, motion, [30.0, 30.0], [20.0, 20.0]) > 1.0
-    assert robot.calls == 5
+    for kind, Qmax in (("2r", 30.0), ("damped", 20.0)):
+        robot = _Counting(_robot(kind))
+        n = robot.nq
+        motion = CollocationMotion(robot.robot, _motion(n))
+        assert 1.0 < time_scale(robot, motion, [Qmax] * n, [20.0] * n) < np.inf
+        assert robot.calls == 5
     cubic = _Counting(_Cubic())
     cubic.nq = 1
     assert time_scale(cubic, CollocationMotion(SimpleNamespace(nq=1), _motion(1, seed=4)), [5.0], None) > 1.0
