@@ -928,9 +928,9 @@ _on(_AT, "success = ok and res < 1e-8 and kkt < 1e-6", ("1e-06 -> 2e-06", "1e-08
     "equivalent in practice: a converged refinement's residuals are ~1e-14, a failed one's above 1e-3")
 
 _on(_SL, "split = np.max(np.abs(probe - G - (V2 + A) / 1.7**2 - V1 / 1.7)) <= 1e-9 * max(float(np.max(np.abs(probe))), 1.0)",
-    ("LtE -> Lt", "1e-09 -> 2e-09", "1.0 -> 2.0"),
-    "equivalent in practice: the split reproduces a rigid-body model's torque to ~1e-14 relative and misses a "
-    "model of another form by orders of magnitude more than 1e-9")
+    ("LtE -> Lt", "1e-09 -> 2e-09", "1.0 -> 2.0", "Mult -> Div"),
+    "equivalent in practice: the split reproduces a rigid-body model's torque to ~1e-14 relative, and misses a "
+    "model of another form by orders of magnitude more than 1e-9 (or 1e-9 / |Q|, the Div)")
 _on(_AT, "self.ranged = [] if self.pos is None else [int(i) for i in np.where(np.isfinite(self.pos[:, 1] - self.pos[:, 0]))[0]]",
     "Sub -> Add", "equivalent: hi + lo is finite exactly when hi - lo is, i.e. when both limits are finite")
 for _frag in ("span = max(float(rng[i, 1] - rng[i, 0]), 1e-12)", "span = max(float(self.pos[i, 1] - self.pos[i, 0]), 1e-12)"):
@@ -941,3 +941,5 @@ _on(_AT, "target = self.pos[i, 1] if m > 0 else self.pos[i, 0]", "Gt -> GtE",
 _on(_AT, "target = self.pos[i, 1] if m > 0 else self.pos[i, 0]", "0 -> 1",
     "equivalent (the first 0, m > 1): a position arc's mode is +3 or -3 (the second 0, the lower limit's column, "
     "is killed by the mirrored schedule of tests/test_arc_times.py)")
+_on(_AT, "for b, ph in ((0 if a < 0 else int(pos_of[a]) + 1, None), (par.E + 1 if c >= par.E else int(pos_of[c]) + 1, -1)):",
+    "USub removed", "equivalent: the marker of the arc's end is only compared with None")

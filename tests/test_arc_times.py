@@ -256,7 +256,7 @@ def _rows_by_hand(pr, twin, st):
     return prob, z, eq, gi, lo, hi
 
 
-@pytest.mark.parametrize("case", ["velocity", "position", "lower position"])
+@pytest.mark.parametrize("case", ["velocity", "position", "lower position", "arcs at both ends"])
 def test_constraint_rows_by_hand_and_their_jacobians(case, vel2r, closed_form_optimum, pos2r):
     # at a point off the optimum: every row against its definition from the boundary states (the
     # goal over the state scale, each entry condition, the velocity and position rows at every
@@ -264,6 +264,9 @@ def test_constraint_rows_by_hand_and_their_jacobians(case, vel2r, closed_form_op
     # against central differences of the rows themselves
     if case == "velocity":
         (pr, twin), st = vel2r, closed_form_optimum.refined.structure
+    elif case == "arcs at both ends":  # joint 1 on +v from t = 0 to event 1; joint 2 on -v from event 0 to T
+        pr, twin = vel2r
+        st = ArcStructure(np.array([[2, 1], [2, -2], [-1, -2]]), np.array([0.1, 0.15, 0.2]), True)
     else:
         pr, twin, s = pos2r
         st = s.refined.structure
@@ -290,17 +293,19 @@ def test_coinciding_instants_are_a_phase_of_zero_length(vel2r, closed_form_optim
     # side are the same, so the rows equal those of the structure without it
     pr, twin = vel2r
     st = closed_form_optimum.refined.structure
-    prob, par, z, _ = _arc_problem(pr, twin, st)
+    prob, par, z, xs = _arc_problem(pr, twin, st)
     z = z.copy()
     z[3] = z[2]  # the fourth event moved onto the third (a zero-length phase after the second)
     order, d, modes = par.layout(z)
     assert np.min(d) == 0.0
     eq = prob.evaluate(z, False)[0]
-    keep = d > 0
-    merged = ArcStructure(modes[keep], d[keep], True)
-    prob2, _, z2, _ = _arc_problem(pr, twin, merged)
-    # the merged structure has one event less: its goal rows are the same end state
-    np.testing.assert_allclose(prob2.evaluate(z2, False)[0][:4], eq[:4], rtol=0, atol=1e-13)
+    # the end state integrated phase by phase over the phases of nonzero length only
+    from pipeline.optimal.arcs import phase_params
+
+    flow, P, x = PinocchioFlow(twin), phase_params(modes, pr.limits), np.asarray(pr.x0, float)
+    for p in np.nonzero(d > 0)[0]:
+        x = flow.mixed_phase(x, P[p, :2], P[p, 2:], d[p], 8)
+    np.testing.assert_allclose(eq[:4], (x - pr.xf) / xs, rtol=0, atol=1e-13)
 
 
 def test_arc_from_the_start_and_to_the_end_by_hand():

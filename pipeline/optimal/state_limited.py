@@ -194,8 +194,8 @@ def time_scale(robot, motion, limits, vel, samples: int = 5000, margin: float = 
     (G: terms of q alone, gravity and springs; V2: Coriolis and centrifugal, quadratic in qd; V1:
     damping, linear in qd; A = D(q) qdd), each term from the model's own inverse dynamics at alpha
     = 1 and 2, and checked at alpha = 1.7 (a model not of this form is bisected on its inverse
-    dynamics directly). The bisection then costs no dynamics evaluations (measured on the Panda:
-    0.1 s instead of 2.1 s). inf if no alpha will do (gravity alone beyond a limit)."""
+    dynamics directly). The bisection then needs no dynamics (measured on the Panda's velocity-limited
+    plan, 200 TOPP-RA points: 0.4 s instead of 2.1 s). inf if no alpha will do (gravity beyond a limit)."""
     lim = np.asarray(limits, float)[:, None]
     per = max(8, samples // max(len(motion.t) - 1, 1))
     parts = [motion.many(np.linspace(motion.t[k], motion.t[k + 1], per), k) for k in range(len(motion.t) - 1)]
