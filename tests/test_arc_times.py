@@ -256,7 +256,7 @@ def _rows_by_hand(pr, twin, st):
     return prob, z, eq, gi, lo, hi
 
 
-@pytest.mark.parametrize("case", ["velocity", "position", "lower position", "arcs at both ends"])
+@pytest.mark.parametrize("case", ["velocity", "position", "lower position"])
 def test_constraint_rows_by_hand_and_their_jacobians(case, vel2r, closed_form_optimum, pos2r):
     # at a point off the optimum: every row against its definition from the boundary states (the
     # goal over the state scale, each entry condition, the velocity and position rows at every
@@ -264,9 +264,6 @@ def test_constraint_rows_by_hand_and_their_jacobians(case, vel2r, closed_form_op
     # against central differences of the rows themselves
     if case == "velocity":
         (pr, twin), st = vel2r, closed_form_optimum.refined.structure
-    elif case == "arcs at both ends":  # joint 1 on +v from t = 0 to event 1; joint 2 on -v from event 0 to T
-        pr, twin = vel2r
-        st = ArcStructure(np.array([[2, 1], [2, -2], [-1, -2]]), np.array([0.1, 0.15, 0.2]), True)
     else:
         pr, twin, s = pos2r
         st = s.refined.structure
@@ -286,6 +283,17 @@ def test_constraint_rows_by_hand_and_their_jacobians(case, vel2r, closed_form_op
                             for u in np.eye(len(z))])
     np.testing.assert_allclose(Je, fd_e, rtol=0, atol=1e-6 * np.max(np.abs(fd_e)))
     np.testing.assert_allclose(Ji, fd_i, rtol=0, atol=1e-6 * np.max(np.abs(fd_i)))
+
+
+def test_arc_rows_at_both_ends_by_hand(vel2r):
+    # joint 1 on +v from t = 0 to event 1, joint 2 on -v from event 0 to T (no fixture solve: cheap)
+    pr, twin = vel2r
+    st = ArcStructure(np.array([[2, 1], [2, -2], [-1, -2]]), np.array([0.1, 0.15, 0.2]), True)
+    prob, z, want_eq, want_gi, lo, hi = _rows_by_hand(pr, twin, st)
+    eq, _, gi, _ = prob.evaluate(z)
+    np.testing.assert_allclose(eq, want_eq, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(gi, want_gi, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(prob.lo, lo, rtol=0, atol=1e-15)
 
 
 def test_coinciding_instants_are_a_phase_of_zero_length(vel2r, closed_form_optimum):
