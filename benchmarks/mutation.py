@@ -40,7 +40,11 @@ line text, mutation and column) are recorded again without being run; a changed 
 and runs. ``--verify-equivalents`` runs them too.
 
 Cost, measured on 2 cores (AMD EPYC; the same machine ran .ci/run in 5 to 11 min depending on the hour):
-- **A full pass from a fresh clone: 15 min** (2026-12-24, /usr/bin/time: 14:42 wall, 189 % CPU,
+- **A full pass from a fresh clone: 21 min** (2026-12-24, session 14, /usr/bin/time: 21:06 wall, 183 % CPU,
+  5.8 GB peak; 3958 mutants and 64 controls, a new module of 256 mutants among them). It left 165
+  not yet killed, in the new lines; tests written for them and three ``--recheck`` runs (8.8, 5.0
+  and 4.8 min) give the committed results/mutation.{md,json}: 4574 mutants, 0 not yet killed.
+- The pass before: 15 min (2026-12-24, /usr/bin/time: 14:42 wall, 189 % CPU,
   5.5 GB peak; 3659 mutants and 61 controls after the coverage phase). It left 4 mutants of a new
   loop not yet killed; a test written for them and ``--recheck`` (4.5 min) give the committed
   results/mutation.{md,json}: 4234 mutants, 0 not yet killed.

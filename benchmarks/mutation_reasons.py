@@ -942,4 +942,5 @@ _on(_AT, "target = self.pos[i, 1] if m > 0 else self.pos[i, 0]", "0 -> 1",
     "equivalent (the first 0, m > 1): a position arc's mode is +3 or -3 (the second 0, the lower limit's column, "
     "is killed by the mirrored schedule of tests/test_arc_times.py)")
 _on(_AT, "for b, ph in ((0 if a < 0 else int(pos_of[a]) + 1, None), (par.E + 1 if c >= par.E else int(pos_of[c]) + 1, -1)):",
-    "USub removed", "equivalent: the marker of the arc's end is only compared with None")
+    ("USub removed", "1 -> 2"), "equivalent (on the -1 marking the arc's end, the last 1 of the line; the "
+                                "other 1s are killed): the marker is only compared with None")
