@@ -172,7 +172,8 @@ def main(argv=None) -> int:
         met = o.get("status") == "ok" and o.get("verified") and (o.get("wall") or 1e9) <= 5.0
         runs = ", ".join(fmt(w, '.2f') for w in o.get("walls", []))
         print(f"{label}: optimal stage {fmt(o.get('wall'), '.2f')} s (median of {runs}), status {o.get('status')}, certified "
-              f"{fmt(o.get('verified'))}; target 5 s, ok, certified (issue 9): {'met' if met else 'not met'}")
+              f"{fmt(o.get('verified'))}; target 5 s, ok, certified ({'issue 10' if 'velocity' in label else 'issue 9'}): "
+              f"{'met' if met else 'not met'}")
     return 0
 
 
