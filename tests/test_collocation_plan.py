@@ -177,3 +177,18 @@ def test_time_scale_evaluates_a_rigid_body_model_five_times():
     cubic.nq = 1
     assert time_scale(cubic, CollocationMotion(SimpleNamespace(nq=1), _motion(1, seed=4)), [5.0], None) > 1.0
     assert cubic.calls > 20
+
+
+def test_a_path_that_no_slow_down_can_time_is_refused_with_the_reason():
+    # a velocity limit of 1e-300 rad/s on the yaw joint: TOPP-RA cannot re-time the path, no uniform
+    # slow-down up to 1e6 x holds the limit, and the stage says so instead of planning beyond it
+    from pipeline.optimal.solve import OptimalFailed, TimeOptimal
+    from pipeline.optimal.state_limited import collocation_plan
+
+    pr = pipeline.load(ROTORS)
+    opt = TimeOptimal(pr.robot, pr.limits, pr.x0, pr.xf, pr.config.optimal, pr.config.simulate, cubic=False)
+    starts, _ = opt.multistart(pr.q0, pr.qf)
+    opt.refine_candidates(starts)
+    _, direct, _, _ = opt.select(starts, [])
+    with pytest.raises(OptimalFailed, match="velocity limit too small"):
+        collocation_plan(pr.robot, direct, pr.limits, np.array([1e-300, 10.0]), pr.x0, pr.xf, 100, "test")

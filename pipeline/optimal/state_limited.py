@@ -254,8 +254,8 @@ def collocation_plan(robot, direct: DirectSolution, limits, vel, x0, xf, samples
         retimed_T = rt.T
     alpha = time_scale(robot, rt, limits, vel)
     if not np.isfinite(alpha):
-        raise OptimalFailed("the direct solution's path cannot be timed within the torque limits: gravity "
-                            "alone exceeds a limit between its nodes")
+        raise OptimalFailed("the direct solution's path cannot be timed within the limits: no slow-down up to "
+                            "1e6 x holds them (gravity alone beyond a torque limit, or a velocity limit too small)")
     motion = rt.scaled(alpha)
     traj = from_dense(robot, motion.t, motion, samples, "plan (time-optimal, direct)")
     reference = reference_from_retimed(robot, motion.t, motion.params())
