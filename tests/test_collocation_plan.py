@@ -42,6 +42,9 @@ def test_free_joint_plan_is_the_retimed_collocation_motion():
     T_star = 2 * np.sqrt(1.0 * 2.36 / 10)
     assert opt.status == "warning" and "re-timed by TOPP-RA" in opt.summary["method"]
     assert "to hold the torque limits between the samples" in opt.summary["method"]  # no velocity limits here
+    # the summary names the 120-interval grid the plan came from, and a check that is no integration
+    assert opt.summary["direct"]["grid"] == 120 and opt.summary["direct"]["T"] < T_star * (1 + 1e-4)
+    assert opt.summary["verification"]["method"].startswith("the end state of the plan's own motion")
     T = opt.summary["T_star"]
     assert T_star * (1 - 1e-9) <= T <= T_star * (1 + 1e-4)
     plan = opt.plan

@@ -16,7 +16,7 @@ from pipeline.optimal.arcs import LABELS
 from pipeline.optimal.cubic import cubic_dense
 from pipeline.optimal.solve import OptimalFailed, OptimalSolution, TimeOptimal, pattern, plan_of, verdict
 from pipeline.optimal.state_limited import StateLimitedOptimal, StateLimitedSolution
-from pipeline.sim.trajectory import from_dense
+from pipeline.sim.trajectory import TorqueSchedule, from_dense
 from pipeline.stages.result import OptimalResult, StageResult
 from pipeline.util.jsonify import per_joint
 
@@ -68,7 +68,7 @@ def _summary(sol: OptimalSolution, cfg, sim) -> dict:
         "switch_times_defined": refined is not None, "verdict": verdict(sol), "certificate": certificate(sol),
         "structure_message": sol.structure.message,
         "pattern": pattern(refined.structure.signs) if refined is not None else None,
-        "direct": {"T": direct.T, "grid": cfg.grid, "rk4_substeps": cfg.rk_steps, "iterations": direct.iterations,
+        "direct": {"T": direct.T, "grid": len(direct.U), "rk4_substeps": cfg.rk_steps, "iterations": direct.iterations,
                    "status": direct.status, "switch_times_estimate": sol.structure.joint_switch_times()},
         "multistart": _multistart_summary(sol.starts),
         "local_optima": [{"pattern": p, "T": t} for p, t in sol.local_optima],
@@ -78,7 +78,10 @@ def _summary(sol: OptimalSolution, cfg, sim) -> dict:
             "T": refined.T, "iterations": refined.iterations, "status": refined.status,
             "rk6_steps": cfg.refine_steps, "shooting_residual": refined.residual,
             "T_direct_minus_refined": direct.T - refined.T},
-        "verification": {"method": f"{sim.backend} integration rtol={cfg.verify_rtol:g}, restarted at each switch",
+        # a collocation plan is its own motion (optimal.state_limited.collocation_plan), never integrated
+        "verification": {"method": (f"{sim.backend} integration rtol={cfg.verify_rtol:g}, restarted at each switch"
+                                    if isinstance(c.schedule, TorqueSchedule) else
+                                    "the end state of the plan's own motion (a collocation path, re-timed)"),
                          "final_state_residual_inf": float(np.max(np.abs(c.residual))),
                          "final_state_residual_scaled": c.miss},
         "pmp": None if pmp is None else {
@@ -195,7 +198,9 @@ def _state_summary(sol: StateLimitedSolution, cfg) -> dict:
         "refined": None if rf is None else {"T": rf.T, "iterations": rf.iterations, "status": rf.status,
                                             "residual": rf.residual, "kkt_residual": rf.kkt_residual,
                                             "T_direct_minus_refined": sol.fine.T - rf.T},
-        "verification": {"method": f"casadi (CVODES) integration rtol={cfg.verify_rtol:g}, restarted at each junction",
+        "verification": {"method": (f"casadi (CVODES) integration rtol={cfg.verify_rtol:g}, restarted at each junction"
+                                    if rf is not None or sol.fine.A is None else
+                                    "the end state of the plan's own motion (a collocation path, re-timed)"),
                          "final_state_residual_inf": float(np.max(np.abs(c.residual))),
                          "final_state_residual_scaled": c.miss},
         "plan_peak_torque": per_joint(np.max(np.abs(c.trajectory.Q), axis=0)),
