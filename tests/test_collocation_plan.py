@@ -135,8 +135,8 @@ def test_time_scale_evaluates_a_model_not_of_rigid_body_form():
     assert got == pytest.approx(want, rel=2e-10)
 
 
-def test_collocation_plan_is_memoised_by_its_key():
-    # the torque-only solver plans a candidate once per key (the check and the report reuse it)
+def _rotors_direct():
+    """(problem, torque-only solver, its selection: refined (None here) and the direct solution)."""
     from pipeline.optimal.solve import TimeOptimal
 
     pr = pipeline.load(ROTORS)
@@ -144,6 +144,12 @@ def test_collocation_plan_is_memoised_by_its_key():
     starts, _ = opt.multistart(pr.q0, pr.qf)
     opt.refine_candidates(starts)
     refined, direct, _, _ = opt.select(starts, [])
+    return pr, opt, refined, direct
+
+
+def test_collocation_plan_is_memoised_by_its_key():
+    # the torque-only solver plans a candidate once per key (the check and the report reuse it)
+    _, opt, refined, direct = _rotors_direct()
     assert refined is None and direct.A is not None
     first = opt.plan_for(None, direct, key="k")
     assert opt.plan_for(None, direct, key="k") is first
@@ -185,13 +191,9 @@ def test_time_scale_evaluates_a_rigid_body_model_five_times():
 def test_a_path_that_no_slow_down_can_time_is_refused_with_the_reason():
     # a velocity limit of 1e-300 rad/s on the yaw joint: TOPP-RA cannot re-time the path, no uniform
     # slow-down up to 1e6 x holds the limit, and the stage says so instead of planning beyond it
-    from pipeline.optimal.solve import OptimalFailed, TimeOptimal
+    from pipeline.optimal.solve import OptimalFailed
     from pipeline.optimal.state_limited import collocation_plan
 
-    pr = pipeline.load(ROTORS)
-    opt = TimeOptimal(pr.robot, pr.limits, pr.x0, pr.xf, pr.config.optimal, pr.config.simulate, cubic=False)
-    starts, _ = opt.multistart(pr.q0, pr.qf)
-    opt.refine_candidates(starts)
-    _, direct, _, _ = opt.select(starts, [])
+    pr, _, _, direct = _rotors_direct()
     with pytest.raises(OptimalFailed, match="velocity limit too small"):
         collocation_plan(pr.robot, direct, pr.limits, np.array([1e-300, 10.0]), pr.x0, pr.xf, 100, "test")
