@@ -58,7 +58,7 @@ class ModeTimes(SwitchTimes):
         return order, np.maximum(np.diff(edges), 0.0) * self.T0, modes
 
     def arcs(self) -> list[tuple[int, int, int]]:
-        """(joint, start event or -1 at t = 0, end event or E at T) of every arc on a state limit or coasting."""
+        """(joint, start event or -1 at t = 0, end event or E at T) of every arc on a velocity or position limit."""
         out = []
         for i in range(len(self.first)):
             seq = list(np.nonzero(self.joints == i)[0])

@@ -12,7 +12,7 @@ are chained exactly, so the result is the derivative of the same discrete map as
 
     f(x, u) = [v; aba(q, v, u - c v)],   A = df/dx = [[0, I], [dqdd/dq, dqdd/dv - Minv c]]
 
-Mixed modes (optimal.arcs: joints A on a state arc or coasting keep qdd_A = 0, the others B get
+Mixed modes (optimal.arcs: joints A on a velocity or position limit keep qdd_A = 0, the others B get
 their torque): M_BB qdd_B = u_B - b_B with b = nle(q, v) + c v, and Q_A = (M qdd + b)_A.
 Differentiating the inverse dynamics tau(q, v, qdd) = M qdd + b along the motion (the analytical
 RNEA derivatives, one call per stage) gives d qdd_B = -M_BB^-1 (dtau/dq dq + dtau/dv dv)_B and
