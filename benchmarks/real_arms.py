@@ -6,9 +6,9 @@ limits and task, and the optimal stage's cost against the number of joints.
 Cases: problems/ur5_pick_place.yaml (example-robot-data UR5, URDF torque limits),
 problems/panda_pick_place.yaml (Franka Panda, fingers locked; the refinement moves switches of
 different joints past each other, optimal.switch_times), and
-problems/ur5_pick_place_velocity_limits.yaml (the UR5 within the URDF's torque and velocity
-limits, which rockit, TOPP-RA and ruckig get too; our answer there is a direct solution, not
-certified: its distance column is empty).
+problems/ur5_pick_place_velocity_limits.yaml and problems/panda_pick_place_velocity_limits.yaml
+(the arms within the URDF's torque and velocity limits, and the Panda's joint ranges, which
+rockit, TOPP-RA and ruckig get too; our answer there is a direct solution, not certified).
 
 Per case:
 * **ours**: the whole optimal stage (multi-start, refinement, maximum-principle check) in a fresh
@@ -21,8 +21,15 @@ Per case:
   per-joint kinematic limits derived from the torque limits (pipeline.optimal.baselines): T, the
   peak of the true inverse-dynamics torque over its limit, wall time.
 
-"distance" is T - T* of our certified optimum (the finest solution: exact switch times, verified
-by the maximum principle), relative. Prints a markdown table; nothing is asserted.
+* **fine grids** (velocity-limited cases): benchmarks/fine_grid.py, the same collocation OCP on
+  96 and 192 intervals (IPOPT up to 600 s each), each path re-timed within every limit as our
+  stage does; rockit's row gives the peak |qd| / v on its integrator grid refined 8 x (its limits
+  hold at the nodes only).
+
+"distance" is T - T_ref, relative: T_ref is our certified optimum where there is one (the finest
+solution: exact switch times, verified by the maximum principle); for the velocity-limited cases,
+whose optimum is not certified, it is the smallest T of a plan verified within every limit in the
+table (an upper bound on T*, not T*). Prints markdown tables; nothing is asserted.
 """
 
 from __future__ import annotations
@@ -38,7 +45,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 CASES = [("UR5 (6 joints)", ROOT / "problems" / "ur5_pick_place.yaml"),
          ("Panda (7 joints)", ROOT / "problems" / "panda_pick_place.yaml"),
-         ("UR5 within its velocity limits", ROOT / "problems" / "ur5_pick_place_velocity_limits.yaml")]
+         ("UR5 within its velocity limits", ROOT / "problems" / "ur5_pick_place_velocity_limits.yaml"),
+         ("Panda within its velocity limits", ROOT / "problems" / "panda_pick_place_velocity_limits.yaml")]
+FINE_GRIDS = "96,192"  # benchmarks/fine_grid.py on the velocity-limited cases
 SCALING = [("exercise 6 (1 joint)", ROOT / "problems" / "exercise_06.yaml"),
            ("exercise 8 (2R planar)", ROOT / "problems" / "exercise_08.yaml"),
            ("UR5, wrist locked (3 joints)", None),
@@ -68,7 +77,8 @@ def ours(path: Path, timeout: float = 600.0) -> dict:
             "p = load_problem(sys.argv[1]); t = time.perf_counter(); r = optimal.run(p, {}, p.config); "
             "w = time.perf_counter() - t; s = r.summary or {}; "
             "print(json.dumps({'status': r.status, 'wall': w, 'T': s.get('T_star'), 'n': p.robot.nq, "
-            "'verified': (s.get('certificate') or {}).get('verified'), 'message': r.message[:160]}))")
+            "'verified': (s.get('certificate') or {}).get('verified'), "
+            "'limits_ok': (s.get('certificate') or {}).get('limits_ok'), 'message': r.message[:160]}))")
     runs = []
     for _ in range(REPEATS):  # the machine's speed varies by the hour: the median of fresh processes
         out, wall, why = child(["-c", code, str(path)], timeout)
@@ -117,6 +127,34 @@ def baselines(path: Path) -> list[dict]:
     return rows
 
 
+def fine_grid(path: Path) -> list[dict]:
+    """Rows of benchmarks/fine_grid.py (its plans are feasible: verified within every limit)."""
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run([sys.executable, "benchmarks/fine_grid.py", str(path), "--grids", FINE_GRIDS,
+                               "--timeout", "600"], cwd=ROOT, capture_output=True, text=True, timeout=2400)
+    except subprocess.TimeoutExpired:
+        return [{"method": "fine grids", "T": None, "wall": time.perf_counter() - t0, "status": "stopped after 2400 s"}]
+    rows = []
+    for line in proc.stdout.splitlines():
+        try:
+            g = json.loads(line)
+        except ValueError:
+            continue
+        if g.get("T_plan") is None:
+            continue
+        excess = max(g["limits_excess"].values())
+        ok = excess <= 1e-6 and g["goal_residual_scaled"] <= 1e-8
+        rows.append({"method": f"our collocation N = {g['N']}, its path re-timed (fine_grid.py)", "T": g["T_plan"],
+                     "wall": g["solve_wall_s"], "feasible": ok,
+                     "status": f"IPOPT {g['status']} ({g['iterations']} iterations), direct T {g['T_direct']:.10g}; "
+                               f"plan {'within' if ok else 'NOT within'} every limit (largest excess {excess:+.1e})"})
+    if not rows:
+        rows.append({"method": "fine grids", "T": None, "wall": time.perf_counter() - t0,
+                     "status": "failed: " + ((proc.stderr.strip().splitlines() or ["no output"])[-1][:120])})
+    return rows
+
+
 def fmt(v, spec=".6g") -> str:
     return "-" if v is None else (format(v, spec) if isinstance(v, (int, float)) else str(v))
 
@@ -129,31 +167,38 @@ def main(argv=None) -> int:
     import tempfile
 
     print("### Ours against rockit, TOPP-RA and ruckig\n")
-    print("| robot | method | T [s] | T - T* (relative) | wall [s] | status |")
+    print("| robot | method | T [s] | T - T_ref (relative) | wall [s] | status |")
     print("|---|---|---|---|---|---|")
     headline = []
     for label, path in CASES:
         o = ours(path)
         headline.append((label, o))
-        Ts = o.get("T") if o.get("verified") else None
+        velocity = "velocity" in label
         rows = [{"method": "ours (optimal stage, certified)" if o.get("verified") else "ours (optimal stage)",
-                 "T": o.get("T"), "wall": o.get("wall"),
+                 "T": o.get("T"), "wall": o.get("wall"), "feasible": bool(o.get("limits_ok")),
                  "status": o.get("status") + ("" if o.get("verified") else f": {o.get('message', '')}")}]
         if not a.no_rockit:
             for N in (100, 400):
                 r, wall, why = child(["benchmarks/rockit_ocp.py", str(path), "--N", str(N)], a.rockit_timeout)
+                peak = (r or {}).get("peak_speed_ratio")
                 rows.append({"method": f"rockit N = {N} (RK4, M = 2)", "T": (r or {}).get("T"),
-                             "wall": (r or {}).get("wall_time_s", wall), "status": (r or {}).get("status", why)})
+                             "wall": (r or {}).get("wall_time_s", wall),
+                             "status": (r or {}).get("status", why) + ("" if peak is None else
+                                                                     f", peak speed / limit {peak:.4f} between its nodes")})
                 if r is None or (r.get("wall_time_s") or wall) > 150.0:
                     rows.append({"method": "rockit N = 400", "T": None, "wall": None,
                                  "status": "not run: N = 100 took over 150 s (400 would exceed 10 min)"}) if N == 100 else None
                     break
+        if velocity:
+            rows += fine_grid(path)
         try:
             for b in baselines(path):
                 b["status"] = f"{b['status']}, peak torque / limit {fmt(b['peak_ratio'], '.3f')}"
                 rows.append(b)
         except Exception as exc:  # noqa: BLE001 - a benchmark row, not a result
             rows.append({"method": "baselines", "T": None, "wall": None, "status": f"failed: {exc}"[:120]})
+        Ts = o.get("T") if o.get("verified") else min(
+            (r["T"] for r in rows if r.get("feasible") and r.get("T") is not None), default=None)
         for r in rows:
             dist = None if Ts is None or r.get("T") is None else (r["T"] - Ts) / Ts
             print(f"| {label} | {r['method']} | {fmt(r.get('T'), '.10g')} | {fmt(dist, '+.2e')} | "

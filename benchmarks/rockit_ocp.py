@@ -38,7 +38,8 @@ def solve(robot, x0, xf, limits, *, N: int, M: int = 2, T0: float | None = None,
 
     ``wall_time_s`` covers everything from ``Ocp(...)`` to ``sol.value(ocp.T)``: problem
     construction, transcription and the IPOPT solve (rockit's import is excluded; it is timed
-    by the caller once).
+    by the caller once). ``peak_speed_ratio`` (with ``velocity_limits``): the largest |qd_i| / v_i on
+    rockit's integrator grid refined 8 x, where the limit, imposed at the nodes only, may be exceeded.
     """
     from rockit import FreeTime, MultipleShooting, Ocp
 
@@ -67,12 +68,16 @@ def solve(robot, x0, xf, limits, *, N: int, M: int = 2, T0: float | None = None,
     s = np.linspace(0.0, 1.0, N + 1)
     ocp.set_initial(x, x0[:, None] * (1 - s)[None, :] + xf[:, None] * s[None, :])
     t_setup = time.perf_counter() - tic
+    peak_speed = None
     try:
         sol = ocp.solve()
         T = float(sol.value(ocp.T))
         stats = sol.stats
         status, ok = str(stats.get("return_status")), bool(stats.get("success"))
         _, U = sol.sample(u, grid="control")
+        if velocity_limits is not None:  # imposed at the nodes only: measure it between them
+            _, Xr = sol.sample(x, grid="integrator", refine=8)
+            peak_speed = float(np.max(np.abs(np.asarray(Xr)[:, n:]) / np.asarray(velocity_limits, float)[None, :]))
     except RuntimeError as exc:  # IPOPT failure: rockit raises, the partial iterate is still there
         stats, status, ok, U = {}, f"error: {str(exc).splitlines()[-1][:80]}", False, None
         try:
@@ -82,7 +87,8 @@ def solve(robot, x0, xf, limits, *, N: int, M: int = 2, T0: float | None = None,
     wall = time.perf_counter() - tic
     return {"T": T, "wall_time_s": wall, "setup_s": t_setup, "status": status, "success": ok,
             "iterations": int(stats.get("iter_count", -1)), "N": N, "M": M, "T0": float(T0),
-            "U": None if U is None else np.asarray(U).reshape(-1, n)}
+            "U": None if U is None else np.asarray(U).reshape(-1, n),
+            "peak_speed_ratio": peak_speed}
 
 
 def main(argv=None) -> int:
