@@ -3,6 +3,7 @@ source: "example-robot-data panda.urdf (Franka Emika Panda); torque, velocity an
 notes:
   - "The same swing as panda_pick_place, planned within the URDF's velocity limits (2.175 rad/s joints 1-4, 2.61 rad/s joints 5-7) and joint ranges."
   - "The slowest joint rides its velocity limit and the others are free meanwhile, so the optimum is not unique and no structure is refined: the answer is the 48-interval direct collocation solution within the limits, slowed by the least time scale that holds them between the nodes too, with its grid-error estimate (status warning)."
+  - "Finer grids of the same collocation reach shorter plans, and none converges within seconds: benchmarks/fine_grid.py (96 and 192 intervals, in results/benchmarks.md) measures how far; the distance from the optimum stated here is a two-grid estimate, not a bound. config.optimal.fallback_grid: 96 trades seconds for a shorter plan."
 assumptions:
   - "Torque, velocity and position limits are the URDF's <limit effort>, <limit velocity> and <limit lower upper>."
   - "The two finger joints are locked at 0.02 m (a reduced Pinocchio model); rigid links and ideal actuators as in the URDF's inertial data; no joint friction; gravity 9.81 m/s^2 along -z of the base."

@@ -3,6 +3,7 @@ source: "example-robot-data ur5_robot.urdf (Universal Robots UR5); torque and ve
 notes:
   - "The same swing as ur5_pick_place, planned within the URDF's velocity limits (3.15 rad/s shoulder and elbow, 3.2 rad/s wrist): the torque-only optimum turns the shoulder at 26 rad/s."
   - "The shoulder rides its velocity limit; the other joints are free while it cruises, so the optimum is not unique and no structure is refined: the answer is the 48-interval direct collocation solution within the limits, reported with its grid-error estimate (status warning)."
+  - "Finer grids of the same collocation reach shorter plans, and none converges within seconds: benchmarks/fine_grid.py (96 and 192 intervals, in results/benchmarks.md) measures how far; the distance from the optimum stated here is a two-grid estimate, not a bound. config.optimal.fallback_grid: 96 trades seconds for a shorter plan."
 assumptions:
   - "Torque and velocity limits are the URDF's <limit effort> and <limit velocity>; position limits its <limit lower upper>."
   - "Rigid links and ideal actuators as in the URDF's inertial data; no joint friction; gravity 9.81 m/s^2 along -z of the base."

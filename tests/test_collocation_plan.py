@@ -53,6 +53,30 @@ def test_free_joint_plan_is_the_retimed_collocation_motion():
     assert np.max(np.abs(plan.trajectory.Q) / 10.0) <= 1.0
 
 
+def test_unrefined_plan_states_its_distance_from_the_optimum():
+    # the yaw joint within a velocity limit v = 1 rad/s: accelerate, cruise, brake (closed form,
+    # decoupled rotors: T* = d/v + v/a, a = Qmax / I = 10 / 2.36); the roll joint is free, so the
+    # answer is the re-timed collocation motion, and the summary states how far above T* it may be:
+    # its excess over the direct T plus that T's grid error. The plan is feasible (never below T*)
+    # and on this closed form the estimate covers its true distance
+    import copy
+
+    d = copy.deepcopy(ROTORS)
+    d["robot"]["velocity_limits"] = [1.0, 100.0]
+    opt = pipeline.run(pipeline.load(d), stages=["optimal"]).stages["optimal"]
+    T_star = 1.0 / 1.0 + 1.0 / (10 / 2.36)
+    T = opt.summary["T_star"]
+    g = opt.summary["certificate"]["residuals"]["direct"]
+    assert opt.status == "warning" and "above the optimum by these two grids" in opt.message
+    assert g["plan_minus_direct"] == pytest.approx(T - opt.summary["direct"]["T"], rel=1e-12, abs=1e-15)
+    assert g["plan_minus_optimum_estimate"] == pytest.approx(g["plan_minus_direct"] + g["grid_error_estimate"],
+                                                             rel=1e-12)
+    assert T >= T_star * (1 - 1e-9)
+    assert T - T_star <= g["plan_minus_optimum_estimate"]
+    rows = dict((r[0], r[1]) for r in opt.tables["certificate"][1])
+    assert rows["plan T - direct T [s]"] == g["plan_minus_direct"]
+
+
 def _brute_force(robot, motion, limits, vel, samples=5000, margin=1e-5):
     """The least alpha by bisection with the inverse dynamics evaluated at every trial (what
     time_scale did before it split the torque into its terms)."""

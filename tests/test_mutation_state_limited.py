@@ -258,9 +258,9 @@ def test_limits_check_relative_excess(problem):
     assert out == pytest.approx({"torque": -0.5, "position": -4.0}, rel=1e-14)
 
 
-def _cand(Q=120.0, miss=0.0):
+def _cand(Q=120.0, miss=0.0, T=1.03):
     traj = SimpleNamespace(Q=np.array([[Q]]), qd=np.array([[1.0]]), q=np.array([[0.0]]))
-    return SimpleNamespace(trajectory=traj, miss=miss)
+    return SimpleNamespace(trajectory=traj, miss=miss, T=T)
 
 
 def _rf(T, success=True, square=False):
@@ -301,9 +301,12 @@ def test_certificate_by_hand(problem):
     out = s.certificate(_cand(), _rf(0.9), SimpleNamespace(T=1.0, U=np.zeros((4, 1))),
                         SimpleNamespace(T=0.99, U=np.zeros((5, 1))))
     assert out["direct"]["grid_error_estimate"] == pytest.approx(0.04, rel=1e-12)
-    # without a refinement: never verified
+    # without a refinement: never verified; the plan (T 1.03) is 0.01 above the fine direct T, and
+    # with the grid error 0.02 an estimated 0.03 above T*
     out = s.certificate(_cand(), None, coarse, fine)
     assert out["verified"] is False and "direct_gap" not in out
+    assert out["direct"]["plan_minus_direct"] == pytest.approx(0.01, rel=1e-12)
+    assert out["direct"]["plan_minus_optimum_estimate"] == pytest.approx(0.03, rel=1e-12)
 
 
 def test_certificate_gap_on_its_bound(problem):

@@ -127,8 +127,13 @@ def test_interior_arc_is_not_forced():
     s = _solve(_problem({"velocity_limits": [7, 100]}))
     assert s.refined is None and not s.certificate["verified"]
     assert "interior arc" in s.structure.message
-    assert s.certificate["direct"]["grid_error_estimate"] > 0
+    d = s.certificate["direct"]
+    assert d["grid_error_estimate"] > 0
     assert s.candidate.T == pytest.approx(s.fine.T, rel=1e-12)
+    # the plan is the fine direct solution's torques (shooting: no re-timing), so its excess over the
+    # direct T is nil and its estimated distance from T* is that T's grid error (definition)
+    assert d["plan_minus_direct"] == pytest.approx(0.0, abs=1e-12)
+    assert d["plan_minus_optimum_estimate"] == pytest.approx(d["grid_error_estimate"], rel=1e-9)
 
 
 def test_stage_reports_arcs_and_certificate():

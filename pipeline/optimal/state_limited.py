@@ -433,6 +433,10 @@ class StateLimitedOptimal:
                                 "grid_error_estimate": err, "T_retimed": self.retimed_T,
                                 "time_scale": self.time_scale}}
         if refined is None:
+            # how far the plan may be from T*: its excess over the fine direct T (the re-timing that holds
+            # the limits between the nodes too) plus that T's grid error; from two grids, an estimate only
+            gap = cand.T - fine.T
+            out["direct"].update(plan_minus_direct=gap, plan_minus_optimum_estimate=gap + err)
             out["verified"] = False
             return out
         gap = fine.T - refined.T

@@ -208,6 +208,14 @@ def _state_summary(sol: StateLimitedSolution, cfg) -> dict:
     }
 
 
+def _direct_rows(d: dict) -> list[list]:
+    """Certificate rows of an unrefined answer: the direct T, its grid error, the plan's excess over it."""
+    return [[f"direct T, N = {d['N_coarse']} [s]", d["T_coarse"]], [f"direct T, N = {d['N_fine']} [s]", d["T_fine"]],
+            ["grid-error estimate of that T [s]", d["grid_error_estimate"]],
+            ["plan T - direct T [s]", d["plan_minus_direct"]],
+            ["plan T - T*, estimated from the two grids (not a bound) [s]", d["plan_minus_optimum_estimate"]]]
+
+
 def run_state_limited(problem, limits, config, progress, tic: float) -> StageResult:
     spec, robot, n = problem.spec.stages.optimal, problem.robot, problem.robot.nq
     try:
@@ -229,7 +237,10 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
     if sol.refined is None:
         d = sol.certificate["direct"]
         notes.append(f"direct solution: T {d['T_coarse']:.8g} s (N={d['N_coarse']}) -> {d['T_fine']:.8g} s "
-                     f"(N={d['N_fine']}), grid error ~ {d['grid_error_estimate']:.1e} s")
+                     f"(N={d['N_fine']}), grid error ~ {d['grid_error_estimate']:.1e} s" +
+                     (f"; the plan, timed within the limits between the nodes too, is {d['plan_minus_direct']:.1e} s "
+                      f"longer: ~{d['plan_minus_optimum_estimate']:.1e} s above the optimum by these two grids "
+                      "(an estimate, not a bound)" if d["plan_minus_direct"] else ""))
     summary = _state_summary(sol, config.optimal)
     if spec.torque_margin:
         summary["torque_margin"] = {"margin": spec.torque_margin, "planning_limits": per_joint(limits)}
@@ -241,6 +252,7 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
                               [[k, sol.certificate[k]] for k in ("kkt_residual", "kkt_square", "multiphase_residual",
                                                                  "direct_gap",
                                                                  "direct_gap_bound") if k in sol.certificate] +
+                              ([] if sol.refined is not None else _direct_rows(sol.certificate["direct"])) +
                               [["verified", sol.certificate["verified"]]])}
     return OptimalResult("optimal", status, "; ".join(notes), time.perf_counter() - tic, answers, summary, tables,
                          {"plan": c.trajectory}, plan=sol.plan(), direct=sol.fine, structure=sol.structure,
