@@ -198,3 +198,19 @@ def test_time_scale_against_hand_values():
     assert time_scale(robot, m, [20.0], None, margin=0.0) == pytest.approx(2.0, rel=1e-6)
     assert time_scale(robot, m, [100.0], [0.25 * a * h], margin=0.0) == pytest.approx(4.0, rel=1e-12)
     assert time_scale(robot, m, [9.0], None) == float("inf")
+
+
+def test_direct_note_names_the_plan_excess_only_when_there_is_one():
+    # the message of an unrefined answer (stages.optimal._direct_note), by hand: a shooting plan is the
+    # direct solution itself (no excess named); a re-timed one names its excess and the estimate;
+    # a shorter re-timing says so; one grid only (no grid error) gives no estimate
+    from pipeline.stages.optimal import _direct_note
+
+    d = {"T_coarse": 1.1, "N_coarse": 24, "T_fine": 1.02, "N_fine": 120, "grid_error_estimate": 0.02,
+         "plan_minus_direct": 0.0, "plan_minus_optimum_estimate": 0.02}
+    assert "plan" not in _direct_note(d) and "grid error ~ 2.0e-02 s" in _direct_note(d)
+    assert _direct_note({**d, "plan_minus_direct": 0.01, "plan_minus_optimum_estimate": 0.03}).endswith(
+        "is 1.0e-02 s longer: ~3.0e-02 s above the optimum by these two grids (an estimate, not a bound)")
+    assert "is 1.0e-03 s shorter:" in _direct_note({**d, "plan_minus_direct": -0.001, "plan_minus_optimum_estimate": 0.019})
+    assert _direct_note({**d, "plan_minus_direct": 0.01, "plan_minus_optimum_estimate": float("nan")}).endswith(
+        "is 1.0e-02 s longer")

@@ -208,6 +208,19 @@ def _state_summary(sol: StateLimitedSolution, cfg) -> dict:
     }
 
 
+def _direct_note(d: dict) -> str:
+    """The message of an unrefined answer: the two grids, and how far above T* the plan may be."""
+    out = (f"direct solution: T {d['T_coarse']:.8g} s (N={d['N_coarse']}) -> {d['T_fine']:.8g} s "
+           f"(N={d['N_fine']}), grid error ~ {d['grid_error_estimate']:.1e} s")
+    gap, est = d["plan_minus_direct"], d["plan_minus_optimum_estimate"]
+    if gap:  # a re-timed collocation path (a shooting plan is the direct solution itself)
+        out += (f"; the plan, timed within the limits between the nodes too, is {abs(gap):.1e} s "
+                f"{'longer' if gap > 0 else 'shorter'}")
+        if np.isfinite(est):
+            out += f": ~{est:.1e} s above the optimum by these two grids (an estimate, not a bound)"
+    return out
+
+
 def _direct_rows(d: dict) -> list[list]:
     """Certificate rows of an unrefined answer: the direct T, its grid error, the plan's excess over it."""
     return [[f"direct T, N = {d['N_coarse']} [s]", d["T_coarse"]], [f"direct T, N = {d['N_fine']} [s]", d["T_fine"]],
@@ -236,11 +249,7 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
             k for k in ("kkt_ok", "limits_ok", "goal_ok", "direct_gap_ok") if not sol.certificate.get(k, True)))
     if sol.refined is None:
         d = sol.certificate["direct"]
-        notes.append(f"direct solution: T {d['T_coarse']:.8g} s (N={d['N_coarse']}) -> {d['T_fine']:.8g} s "
-                     f"(N={d['N_fine']}), grid error ~ {d['grid_error_estimate']:.1e} s" +
-                     (f"; the plan, timed within the limits between the nodes too, is {d['plan_minus_direct']:.1e} s "
-                      f"longer: ~{d['plan_minus_optimum_estimate']:.1e} s above the optimum by these two grids "
-                      "(an estimate, not a bound)" if d["plan_minus_direct"] else ""))
+        notes.append(_direct_note(d))
     summary = _state_summary(sol, config.optimal)
     if spec.torque_margin:
         summary["torque_margin"] = {"margin": spec.torque_margin, "planning_limits": per_joint(limits)}
