@@ -5,9 +5,10 @@ optimal stage's answer is from what finer grids of the same direct method reach.
 
 Where the optimum has interior arcs (joints with slack while another rides its velocity limit),
 no structure is refined and the optimal stage answers with the plan of its 48-interval direct
-solution. This script solves the same collocation OCP (optimal.direct.CollocationOCP, the stage's
-own bounds, warm-started from the previous grid: 24 -> 48 -> each of ``--grids``) and re-times each
-grid's path within every limit as the stage does (optimal.state_limited.collocation_plan: TOPP-RA,
+solution. This script solves the stage's own direct OCP (its transcription: collocation for an
+arm of 4 or more joints, whose path it can re-time; its bounds), up to 3000 IPOPT iterations,
+warm-started from the previous grid: 24 -> 48 -> each of ``--grids``, and re-times each
+collocation grid's path within every limit as the stage does (optimal.state_limited.collocation_plan: TOPP-RA,
 then the least slow-down that holds every limit on dense samples). Each re-timed plan is feasible,
 so the smallest plan T is an upper bound on T*; the direct T_N are not bounds (the grid enforces
 the limits at its nodes only). One JSON line per grid; nothing is asserted.
@@ -34,13 +35,15 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=600.0, help="IPOPT wall time per grid (s)")
     a = ap.parse_args(argv)
     from pipeline.loading import load_problem
-    from pipeline.optimal.direct import direct_ocp, resampled
+    from pipeline.optimal.direct import resampled
     from pipeline.optimal.state_limited import StateLimitedOptimal, collocation_plan
 
     p = load_problem(a.problem)
     lim, vel = np.asarray(p.limits, float), np.asarray(p.velocity_limits, float)
     c = p.config.optimal
-    so = StateLimitedOptimal(p.robot, lim, p.x0, p.xf, vel, p.position_limits, c, p.config.simulate)
+    # the stage's own OCP (transcription, bounds), with room for the fine grids to converge
+    so = StateLimitedOptimal(p.robot, lim, p.x0, p.xf, vel, p.position_limits,
+                             c.model_copy(update={"max_iter": 3000, "max_wall_time": a.timeout}), p.config.simulate)
     tic = time.perf_counter()
     _, coarse = so.multistart()
     grids = [(coarse, time.perf_counter() - tic)]
@@ -50,9 +53,7 @@ def main(argv=None) -> int:
         prev = grids[-1][0]
         X, U = resampled(prev, N)
         tic = time.perf_counter()
-        d = direct_ocp(p.robot, lim, transcription="collocation", N=N, M=c.rk_steps, tol=min(c.ipopt_tol, 1e-8),
-                       max_iter=3000, hessian="exact", max_wall_time=a.timeout,
-                       state_bounds=so.bounds).solve(p.x0, p.xf, prev.T, X, U)
+        d = so._ocp(N, min(c.ipopt_tol, 1e-8)).solve(p.x0, p.xf, prev.T, X, U)
         grids.append((d, time.perf_counter() - tic))
     for d, wall in grids:
         row = {"N": len(d.U), "T_direct": d.T, "status": d.status, "iterations": d.iterations, "solve_wall_s": wall}
