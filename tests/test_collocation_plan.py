@@ -68,6 +68,7 @@ def test_unrefined_plan_states_its_distance_from_the_optimum():
     T = opt.summary["T_star"]
     g = opt.summary["certificate"]["residuals"]["direct"]
     assert opt.status == "warning" and "above the optimum by these two grids" in opt.message
+    assert opt.summary["certificate"]["method"].startswith("none: no structure was refined")  # no KKT claimed
     assert g["plan_minus_direct"] == pytest.approx(T - opt.summary["direct"]["T"], rel=1e-12, abs=1e-15)
     assert g["plan_minus_optimum_estimate"] == pytest.approx(g["plan_minus_direct"] + g["grid_error_estimate"],
                                                              rel=1e-12)

@@ -156,6 +156,9 @@ CERTIFICATE_METHOD = ("KKT conditions of the multi-phase problem min sum(tau) s.
                       "and the gap to the finer direct solution within its grid-error estimate; when the structure "
                       "is square (as many phases as conditions, kkt_square) the KKT conditions hold by construction "
                       "and the evidence of optimality is that gap alone")
+UNREFINED_METHOD = ("none: no structure was refined (an interior arc, or its refinement failed), so no optimality "
+                    "conditions were checked; the plan is checked within every limit along it, and its distance "
+                    "from T* is estimated from two direct grids (the direct rows of the certificate), not bounded")
 
 
 def has_state_limits(problem) -> bool:
@@ -183,7 +186,8 @@ def _state_summary(sol: StateLimitedSolution, cfg) -> dict:
     return {
         "method": c.method, "T_star": c.T, "bang_bang": False, "switch_times_defined": rf is not None,
         "verdict": sol.verdict, "state_limits": True,
-        "certificate": {"verified": bool(sol.certificate["verified"]), "method": CERTIFICATE_METHOD,
+        "certificate": {"verified": bool(sol.certificate["verified"]),
+                        "method": CERTIFICATE_METHOD if rf is not None else UNREFINED_METHOD,
                         "residuals": {k: v for k, v in sol.certificate.items() if k != "verified"}},
         "structure_message": sol.structure.message, "pattern": st.pattern(),
         "arcs": [[{"arc": lab, "start": a, "end": b} for lab, a, b in seq] for seq in st.arcs()],
