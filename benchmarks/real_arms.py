@@ -74,7 +74,8 @@ def child(cmd: list[str], timeout: float) -> tuple[dict | None, float, str]:
 
 def ours(path: Path, timeout: float = 600.0) -> dict:
     code = ("import json, sys, time; from pipeline.loading import load_problem; from pipeline.stages import optimal; "
-            "p = load_problem(sys.argv[1]); t = time.perf_counter(); r = optimal.run(p, {}, p.config); "
+            "from pipeline.stages.inputs import StageInputs; "
+            "p = load_problem(sys.argv[1]); t = time.perf_counter(); r = optimal.run(p, StageInputs(), p.config); "
             "w = time.perf_counter() - t; s = r.summary or {}; "
             "print(json.dumps({'status': r.status, 'wall': w, 'T': s.get('T_star'), 'n': p.robot.nq, "
             "'verified': (s.get('certificate') or {}).get('verified'), "
@@ -106,9 +107,10 @@ def baselines(path: Path) -> list[dict]:
     from pipeline.loading import load_problem
     from pipeline.optimal import baselines as bl
     from pipeline.stages import optimal
+    from pipeline.stages.inputs import StageInputs
 
     p = load_problem(path)
-    res = optimal.run(p, {}, p.config)
+    res = optimal.run(p, StageInputs(), p.config)
     rows = []
     plan = res.plan.trajectory if res.plan is not None else None
     vel = p.velocity_limits if p.spec.stages.optimal.state_limits else None  # the limits our stage planned within

@@ -371,6 +371,7 @@ def stage_profile(problem_path: str, grid: int | None, multistart: int | None = 
     """Run the optimal stage once with the breakdown timers; JSON-able summary."""
     from pipeline.loading import load_problem
     from pipeline.stages import optimal
+    from pipeline.stages.inputs import StageInputs
 
     prob = load_problem(problem_path)
     changes = {k: v for k, v in (("grid", grid), ("multistart", multistart)) if v is not None}
@@ -378,7 +379,7 @@ def stage_profile(problem_path: str, grid: int | None, multistart: int | None = 
     cfg = with_grid(prob.config, workers=1, **changes)
     with breakdown(log) as parts:
         c0, w0 = time.process_time(), time.perf_counter()
-        res = optimal.run(prob, {}, cfg)
+        res = optimal.run(prob, StageInputs(), cfg)
         wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     s = res.summary or {}
     ms = s.get("multistart", [])
@@ -539,10 +540,11 @@ def bench_simcost(args, report: dict):
 
     from pipeline.loading import load_problem
     from pipeline.stages import optimal
+    from pipeline.stages.inputs import StageInputs
 
     say("[simulation] exercise_08 CTC on the perturbed plant, rtol 1e-10")
     prob = load_problem(ROOT / "problems" / "exercise_08.yaml")
-    res = optimal.run(prob, {}, prob.config)
+    res = optimal.run(prob, StageInputs(), prob.config)
     from tests.reference import planar_2r
 
     r = planar_2r.ctc_final_errors()
@@ -580,14 +582,15 @@ def render_simcost(report) -> str:
 def bench_profile(args, report: dict):
     from pipeline.loading import load_problem
     from pipeline.stages import optimal
+    from pipeline.stages.inputs import StageInputs
 
     say("[profile] optimal stage, exercise_08")
     prob = load_problem(ROOT / "problems" / "exercise_08.yaml")
-    optimal.run(prob, {}, prob.config)  # warm
+    optimal.run(prob, StageInputs(), prob.config)  # warm
     pr = cProfile.Profile()
     w0 = time.perf_counter()
     pr.enable()
-    optimal.run(prob, {}, prob.config)
+    optimal.run(prob, StageInputs(), prob.config)
     pr.disable()
     wall = time.perf_counter() - w0
     buf = io.StringIO()
@@ -785,11 +788,12 @@ def main(argv=None) -> int:
     if args.stage_timing:  # child mode of bench_exercises: the optimal stage alone, warm
         from pipeline.loading import load_problem
         from pipeline.stages import optimal
+        from pipeline.stages.inputs import StageInputs
 
         prob = load_problem(args.stage_timing)
         cfg = with_grid(prob.config, workers=args.workers if args.workers == "auto" else int(args.workers))
-        optimal.run(prob, {}, cfg)  # warm-up: IPOPT loaded, per-model functions built
-        _, t_ = timed(lambda: optimal.run(prob, {}, cfg), repeat=args.repeat_stage)
+        optimal.run(prob, StageInputs(), cfg)  # warm-up: IPOPT loaded, per-model functions built
+        _, t_ = timed(lambda: optimal.run(prob, StageInputs(), cfg), repeat=args.repeat_stage)
         print(json.dumps({"median": t_.median, "best": t_.best, "walls": t_.wall, "cpu": t_.cpu}))
         return 0
     if args.stage_json:  # child mode of stage_profile_subprocess

@@ -8,7 +8,6 @@ The misprint checks the problem declares ride along in a forked process.
 
 from __future__ import annotations
 
-import inspect
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -18,8 +17,10 @@ from typing import Callable, Iterable
 
 from pipeline.loading import LoadedProblem
 from pipeline.sim.plan import Plan
+from pipeline.spec.config import Config
 from pipeline.spec.faults import InputError, PipelineError
-from pipeline.stages.result import PlanResult, StageResult, failed
+from pipeline.stages.inputs import StageInputs
+from pipeline.stages.result import OptimalResult, PlanResult, StageResult, failed
 from pipeline.util import interrupt
 from pipeline.util.parallel import Forked, available_workers
 
@@ -32,6 +33,7 @@ PLAN_PROVIDERS = ("optimal", "reference")
 BACKGROUND = ("baselines",)
 
 Progress = Callable[[str, str], None]
+StageFunction = Callable[[LoadedProblem, StageInputs, Config], StageResult]
 
 
 def enabled(problem: LoadedProblem, name: str) -> bool:
@@ -41,16 +43,18 @@ def enabled(problem: LoadedProblem, name: str) -> bool:
     return getattr(st, name) is not None
 
 
-def _run_stage(name: str, problem: LoadedProblem, inputs: dict, progress: Progress | None = None) -> StageResult:
-    """One stage; any exception becomes a failed result (the batch and the report go on).
-    A stage whose ``run`` takes ``progress`` reports its steps through it."""
-    mod = import_module(f"pipeline.stages.{name}")
+def _stage_function(name: str) -> StageFunction:
+    """The ``run`` of stage module ``pipeline.stages.<name>`` (imported on first use: the
+    analysis-only problems never load CasADi's solvers)."""
+    run: StageFunction = import_module(f"pipeline.stages.{name}").run
+    return run
+
+
+def _run_stage(name: str, problem: LoadedProblem, inputs: StageInputs) -> StageResult:
+    """One stage; any exception becomes a failed result (the batch and the report go on)."""
     t0 = time.perf_counter()
-    kw = {}
-    if progress is not None and "progress" in inspect.signature(mod.run).parameters:
-        kw["progress"] = lambda line: progress(name, line)
     try:
-        return mod.run(problem, inputs, problem.config, **kw)
+        return _stage_function(name)(problem, inputs, problem.config)
     except PipelineError as exc:
         return failed(name, str(exc), time.perf_counter() - t0)
     except (KeyboardInterrupt, SystemExit):
@@ -146,21 +150,25 @@ def _tell(progress: Progress | None, name: str, res: StageResult, t0: float) -> 
         progress(name, f"{res.status} in {time.perf_counter() - t0:.2f} s" + (f": {res.message}" if res.message else ""))
 
 
-def _inputs(result: Result, name: str) -> dict | None:
+def _inputs(result: Result, name: str, progress: Progress | None) -> StageInputs | None:
     """The stage results ``name`` consumes, or None (recorded as failed) when one is missing."""
-    inputs = {}
+    found: dict[str, StageResult] = {}
     for d in DEPENDS[name]:
         src = next((p for p in PLAN_PROVIDERS if p in result.stages), None) if d == "plan" else d
         r = result.stages.get(src) if src is not None else None
         if r is not None and r.ok:
-            inputs[d] = r
-    missing = [d for d in DEPENDS[name] if d not in inputs]
+            found[d] = r
+    missing = [d for d in DEPENDS[name] if d not in found]
     if missing:
         result.stages[name] = failed(name, f"not run: needs stage(s) {', '.join(missing)}")
         return None
-    if name == "analysis":  # analysis items may quote the evidence of earlier stages
-        inputs.update({k: v for k, v in result.stages.items() if v is not None})
-    return inputs
+    plan, optimal = found.get("plan"), found.get("optimal")
+    return StageInputs(
+        plan=plan if isinstance(plan, PlanResult) else None,
+        optimal=optimal if isinstance(optimal, OptimalResult) else None,
+        # analysis items may quote the evidence of earlier stages
+        earlier={k: v for k, v in result.stages.items() if v is not None} if name == "analysis" else {},
+        **({"progress": lambda line: progress(name, line)} if progress is not None else {}))
 
 
 def run_problem(problem: LoadedProblem, progress: Progress | None = None, defer: bool = False,
@@ -193,7 +201,7 @@ def _run_stages(result: Result, problem: LoadedProblem, chosen: set | None, prog
     for name in STAGE_ORDER:
         if not enabled(problem, name) or (chosen is not None and name not in chosen):
             continue
-        inputs = _inputs(result, name)
+        inputs = _inputs(result, name, progress if name not in BACKGROUND else None)
         if inputs is None:
             continue
         if name in BACKGROUND:
@@ -210,7 +218,7 @@ def _run_stages(result: Result, problem: LoadedProblem, chosen: set | None, prog
         if progress:
             progress(name, "running")
         t0 = time.perf_counter()
-        res = _run_stage(name, problem, inputs, progress)
+        res = _run_stage(name, problem, inputs)
         interrupt.check()  # a signal a solver swallowed: the stage's result is not an answer
         result.stages[name] = res
         _tell(progress, name, res, t0)
@@ -224,7 +232,7 @@ def _start_misprints(result: Result, parallel: bool) -> None:
     result.pending["misprints"] = (Forked(partial(_misprints, result.problem), enabled=parallel), time.perf_counter())
 
 
-def _stage_and_misprints(name: str, problem: LoadedProblem, inputs: dict):
+def _stage_and_misprints(name: str, problem: LoadedProblem, inputs: StageInputs):
     return _run_stage(name, problem, inputs), _misprints(problem)
 
 

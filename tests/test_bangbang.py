@@ -8,6 +8,7 @@ import pytest
 
 from pipeline.optimal.bangbang import detect
 from pipeline.optimal.direct import DirectSolution
+from pipeline.stages.inputs import StageInputs
 
 
 def _direct(u: np.ndarray, T: float = 1.0) -> DirectSolution:
@@ -68,7 +69,7 @@ def test_stage_falls_back_to_a_finer_direct_solution_when_not_bang_bang(monkeypa
     f = tmp_path / "p.yaml"
     f.write_text(text + "config: {optimal: {fallback_grid: 90}}\n")
     P = load_problem(f)
-    res = optimal.run(P, {}, P.config)
+    res = optimal.run(P, StageInputs(), P.config)
     assert res.ok and res.summary["bang_bang"] is False and res.summary["refined"] is None
     assert "not bang-bang" in res.message and "90-interval grid" in res.message
     assert res.answers["switch_times"] == []
@@ -115,6 +116,6 @@ def test_a_fine_grid_still_reveals_the_bang_bang_structure():
 
     pr = load_problem(PROBLEMS / "exercise_08.yaml")
     cfg = pr.config.model_copy(update={"optimal": pr.config.optimal.model_copy(update={"grid": 800})})
-    res = optimal.run(pr, {}, cfg)
+    res = optimal.run(pr, StageInputs(), cfg)
     assert res.status == "ok" and res.summary["bang_bang"], res.message
     np.testing.assert_allclose(res.answers["T_star"], planar_2r.time_optimal()["T_star"], rtol=1e-10, atol=0)

@@ -20,6 +20,7 @@ import pytest
 
 from pipeline.optimal import baselines as B
 from pipeline.robots.textbook import InvertedPendulum, Planar2R
+from pipeline.stages.inputs import StageInputs
 from tests.reference import one_link as _ref1  # noqa: E402
 from tests.reference import planar_2r as _ref2
 
@@ -50,7 +51,7 @@ def _plan(path):
     from pipeline.stages import optimal
 
     P = load_problem(path)
-    res = optimal.run(P, {}, P.config)
+    res = optimal.run(P, StageInputs(), P.config)
     assert res.ok, res.message
     return P, res.answers["T_star"], res.trajectories["plan"]
 

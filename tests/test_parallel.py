@@ -8,6 +8,7 @@ import os
 import numpy as np
 import pytest
 
+from pipeline.stages.inputs import StageInputs
 from pipeline.util.parallel import available_workers, fork_map
 from tests.conftest import PROBLEMS
 
@@ -64,7 +65,7 @@ def test_optimal_stage_is_the_same_serial_and_forked():
     runs = {}
     for w in (1, 2):
         cfg = pr.config.model_copy(update={"optimal": pr.config.optimal.model_copy(update={"workers": w})})
-        runs[w] = optimal.run(pr, {}, cfg)
+        runs[w] = optimal.run(pr, StageInputs(), cfg)
     a, b = runs[1], runs[2]
     assert a.status == b.status == "ok"
     # same solves in the same order: identical multi-start table and refined optimum (bitwise,

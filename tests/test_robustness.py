@@ -12,6 +12,7 @@ import pytest
 from pipeline.cli import main
 from pipeline.loading import load_problem
 from pipeline.stages import optimal
+from pipeline.stages.inputs import StageInputs
 
 ROOT = Path(__file__).resolve().parent.parent
 GOOD = (ROOT / "problems" / "exercise_06.yaml").read_text().replace("baselines: [toppra, ruckig]", "baselines: []")
@@ -21,7 +22,7 @@ def _run_optimal(tmp_path, text):
     f = tmp_path / "p.yaml"
     f.write_text(text)
     P = load_problem(f)
-    return optimal.run(P, {}, P.config)
+    return optimal.run(P, StageInputs(), P.config)
 
 
 def test_huge_torque_limit_is_solved_in_relative_terms(tmp_path):

@@ -12,8 +12,11 @@ import time
 import numpy as np
 
 from pipeline import analysis as la
+from pipeline.loading import LoadedProblem
 from pipeline.spec.analysis_items import parse_items
+from pipeline.spec.config import Config
 from pipeline.spec.faults import PipelineError
+from pipeline.stages.inputs import StageInputs
 from pipeline.stages.result import AnalysisResult, StageResult, failed
 from pipeline.util.jsonify import per_joint
 
@@ -148,7 +151,7 @@ def _control_law(it, ctx):
 
 
 def _torque_question(it, ctx):
-    rep = ctx["inputs"].get("replay")
+    rep = ctx["inputs"].earlier.get("replay")
     if rep is None or not rep.ok:
         raise PipelineError("torque_question needs a successful replay stage in the same problem")
     s = rep.summary
@@ -174,7 +177,7 @@ HANDLERS = {"second_order": _second_order, "real_form": _real_form, "steady_stat
             "control_law": _control_law, "torque_question": _torque_question, "method_survey": _survey}
 
 
-def run(problem, inputs: dict, config) -> StageResult:
+def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
     tic = time.perf_counter()
     items = parse_items(problem.spec.stages.analysis)
     ctx = {"problem": problem, "inputs": inputs, "rows": [], "curves": [], "checks": [], "tables": {}}

@@ -13,13 +13,16 @@ import time
 
 import numpy as np
 
+from pipeline.loading import LoadedProblem
 from pipeline.optimal.baselines import run_baselines, table
+from pipeline.spec.config import Config
+from pipeline.stages.inputs import StageInputs
 from pipeline.stages.result import BaselinesResult, StageResult
 
 
-def run(problem, inputs: dict, config) -> StageResult:
+def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
     tic = time.perf_counter()
-    opt = inputs["optimal"]
+    opt = inputs.need_optimal()
     plan, T_star, limits = opt.plan.trajectory, opt.answers["T_star"], problem.limits
     # the velocity limits the optimal stage planned within, given to the baselines too
     vel = problem.velocity_limits if problem.spec.stages.optimal.state_limits else None

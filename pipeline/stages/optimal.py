@@ -12,11 +12,14 @@ from typing import Literal
 
 import numpy as np
 
+from pipeline.loading import LoadedProblem
 from pipeline.optimal.arcs import LABELS
 from pipeline.optimal.cubic import cubic_dense
 from pipeline.optimal.solve import OptimalFailed, OptimalSolution, TimeOptimal, pattern, plan_of, verdict
 from pipeline.optimal.state_limited import StateLimitedOptimal, StateLimitedSolution
 from pipeline.sim.trajectory import TorqueSchedule, from_dense
+from pipeline.spec.config import Config
+from pipeline.stages.inputs import StageInputs
 from pipeline.stages.result import OptimalResult, StageResult
 from pipeline.util.jsonify import per_joint
 
@@ -102,8 +105,9 @@ def _timing(sol: OptimalSolution) -> dict:
     return out
 
 
-def run(problem, inputs: dict, config, progress=None) -> StageResult:
-    """``progress(line)``, if given, hears each step (start k of n, refinement, checks)."""
+def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
+    """``inputs.progress(line)`` hears each step (start k of n, refinement, checks)."""
+    progress = inputs.progress
     tic = time.perf_counter()
     spec, cfg, sim = problem.spec.stages.optimal, config.optimal, config.simulate
     robot, n = problem.robot, problem.robot.nq

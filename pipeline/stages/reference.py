@@ -12,10 +12,13 @@ import time
 
 import numpy as np
 
+from pipeline.loading import LoadedProblem
 from pipeline.optimal.cubic import cubic_dense
 from pipeline.sim.casadi_backend import reference_from_cubic, reference_from_setpoints
 from pipeline.sim.plan import Plan
 from pipeline.sim.trajectory import Trajectory, from_dense
+from pipeline.spec.config import Config
+from pipeline.stages.inputs import StageInputs
 from pipeline.stages.result import PlanResult, StageResult
 from pipeline.util.jsonify import per_joint
 
@@ -42,7 +45,7 @@ def _setpoints(sps):
     return breaks, dense
 
 
-def run(problem, inputs: dict, config) -> StageResult:
+def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
     tic = time.perf_counter()
     spec, robot = problem.spec.stages.reference, problem.robot
     if spec.kind == "cubic":

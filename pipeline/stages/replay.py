@@ -11,16 +11,19 @@ import time
 
 import numpy as np
 
+from pipeline.loading import LoadedProblem
 from pipeline.sim.limits import beyond_table, time_beyond
 from pipeline.sim.runs import error_curves, final_errors, run_law
+from pipeline.spec.config import Config
 from pipeline.spec.faults import SolverError
+from pipeline.stages.inputs import StageInputs
 from pipeline.stages.result import SimulationResult, StageResult, failed
 from pipeline.util.jsonify import per_joint
 
 
-def run(problem, inputs: dict, config) -> StageResult:
+def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
     tic = time.perf_counter()
-    pl = inputs["plan"].plan
+    pl = inputs.need_plan().plan
     plan = pl.trajectory
     spec = problem.spec.stages.replay
     plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()

@@ -14,18 +14,21 @@ import numpy as np
 
 from pipeline.analysis.error_dynamics import error_matrix
 from pipeline.control.laws import gains_for, velocity_rows
+from pipeline.loading import LoadedProblem
 from pipeline.optimal.margins import time_at_limit, tradeoff
 from pipeline.sim.limits import beyond_table, time_beyond
 from pipeline.sim.runs import error_curves, final_errors, run_law
 from pipeline.sim.trajectory import peak_abs_torque
+from pipeline.spec.config import Config
 from pipeline.spec.faults import SolverError
+from pipeline.stages.inputs import StageInputs
 from pipeline.stages.result import SimulationResult, StageResult, failed
 from pipeline.util.jsonify import per_joint
 
 
-def run(problem, inputs: dict, config) -> StageResult:
+def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
     tic = time.perf_counter()
-    pl = inputs["plan"].plan
+    pl = inputs.need_plan().plan
     plan = pl.trajectory
     spec = problem.spec.stages.track
     sim, limits, n = config.simulate, problem.limits, problem.robot.nq
