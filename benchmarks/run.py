@@ -1,7 +1,11 @@
 """Benchmarks of the pipeline against independent references, rockit, toppra, and itself.
 
-    python benchmarks/run.py            # everything, ~10 min on 2 cores; writes results/benchmarks.md
-    python benchmarks/run.py --quick    # fewer repeats and grid sizes (a smoke run, ~3 min)
+    python benchmarks/run.py            # everything; writes results/benchmarks.md
+    python benchmarks/run.py --quick    # fewer repeats and grid sizes (a smoke run)
+
+A full run took 3025 s (about 50 min) for the committed results/benchmarks.md (2026-12-24, 2 cores,
+AMD EPYC), most of it the real arms of section 6 (rockit on the UR5 and the Panda, and the finer
+grids of benchmarks/fine_grid.py); ``--sections`` runs a subset.
 
 Sections (benchmarks/README.md explains every table):
 
@@ -13,7 +17,11 @@ Sections (benchmarks/README.md explains every table):
    planar, 6R spatial from benchmarks/robots.py), with a breakdown of where its time goes;
 4. the cost of one closed-loop simulation (scipy + Python RHS, scipy + compiled CasADi RHS,
    CasADi integrator) at rtol 1e-10;
-5. a cProfile of the optimal stage on exercise 8.
+5. a cProfile of the optimal stage on exercise 8;
+6. stand-alone scripts run in fresh processes: one QP step of law qp (qp_step.py), a 1 s closed
+   loop of a 6-joint arm at 1 kHz (closed_loop_6dof.py), a 10^4-sample sweep (sweep.py), and the
+   UR5 and the Panda against rockit, TOPP-RA and ruckig, within their velocity limits too
+   (real_arms.py, fine_grid.py).
 
 Nothing is written except results/benchmarks.md (pipeline runs write into a temporary folder
 that is deleted). rockit is imported only here (``pip install rockit-meco``).
@@ -773,8 +781,9 @@ def render(report) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="pipeline benchmarks (writes results/benchmarks.md)")
     ap.add_argument("--quick", action="store_true", help="fewer repeats and grids (smoke run)")
-    ap.add_argument("--out", type=Path, default=OUT)
-    ap.add_argument("--sections", default="exercises,process,scaling,simcost,profile,tracking,sweep,realarms")
+    ap.add_argument("--out", type=Path, default=OUT, help="the markdown to write (default: results/benchmarks.md)")
+    ap.add_argument("--sections", default="exercises,process,scaling,simcost,profile,tracking,sweep,realarms",
+                    help="comma-separated subset (realarms is most of the 3025 s the committed full run took)")
     ap.add_argument("--timeout", type=float, default=300.0, help="per scaling case, seconds (then killed)")
     ap.add_argument("--no-6r", action="store_true", help="skip the 6-joint arm")
     ap.add_argument("--stage-json", help=argparse.SUPPRESS)
