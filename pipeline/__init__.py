@@ -16,7 +16,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
-__version__ = "0.2.0"
+from pipeline.version import __version__
+
 __all__ = ["load", "run", "write", "Plan", "Result", "StageResult", "PipelineError", "InputError",
            "__version__"]
 

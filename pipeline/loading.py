@@ -339,9 +339,9 @@ def _build_robots(spec: Problem, path: Path, faults):
                                                                       else f" (known: {', '.join(MODEL_NAMES)})")))
         return None, None
     key = {"urdf": "robot.urdf", "chain": "robot.chain"}.get(r.model, "robot.params")
-    bad = _physical_faults(r.params, "robot.params")
+    bad = physical_faults(r.params, "robot.params")
     if bad:  # no robot to build; the plant's own physical faults are still reported (all at once)
-        faults.extend(bad + _physical_faults(spec.perturbation.params, "perturbation.params"))
+        faults.extend(bad + physical_faults(spec.perturbation.params, "perturbation.params"))
         return None, None
     try:
         params = dict(r.params)
@@ -359,7 +359,7 @@ def _build_robots(spec: Problem, path: Path, faults):
             hint = difflib.get_close_matches(k, list(robot.params), n=1)
             faults.append((f"perturbation.params.{k}", "not a parameter of the model" +
                            (f", did you mean '{hint[0]}'?" if hint else f" (known: {', '.join(robot.params)})")))
-    bad = _physical_faults(spec.perturbation.params, "perturbation.params")
+    bad = physical_faults(spec.perturbation.params, "perturbation.params")
     faults.extend(bad)
     try:
         plant = None if bad else robot.with_params(
@@ -385,7 +385,10 @@ _PARAM_KIND = {"m": "mass", "l": "length", "r": "length", "I": "number", "c": "n
 _UPPER = {"m": 1e5, "l": 1e3, "r": 1e3, "I": 1e5, "c": 1e6, "k": 1e8, "g": 1e3, "mass_scale": 1e3}
 
 
-def _physical_faults(params: dict, prefix: str) -> list[tuple[str, str]]:
+def physical_faults(params: Mapping[str, Any], prefix: str) -> list[tuple[str, str]]:
+    """(``prefix.name``, message) for each scalar parameter that no physical arm has: masses and
+    lengths (m, m1, l2 ...) <= 0, inertias, radii, dampers and springs < 0, magnitudes beyond
+    ``_UPPER``. Non-scalar entries (gravity vectors, frame names) are left to the model."""
     out = []
     for k, v in params.items():
         if not isinstance(v, (int, float)):

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .second_order import _check_mck, characteristic_roots, sort_roots
+from .second_order import characteristic_roots, check_mck, sort_roots
 
 __all__ = [
     "PIDDesign",
@@ -83,7 +83,7 @@ def pid_closed_loop_poly(m: float, c: float, k: float, kP: float, kD: float, kI:
     tuple of float, length 4
         Coefficients, highest power first (from m e''' + (c+kD) e'' + (k+kP) e' + kI e = 0).
     """
-    m, c, k = _check_mck(m, c, k)
+    m, c, k = check_mck(m, c, k)
     return (m, c + float(kD), k + float(kP), float(kI))
 
 
@@ -131,7 +131,7 @@ def pid_from_xi_omega_beta(m: float, c: float, k: float, xi: float, omega: float
         kD = m (2 xi w + beta) - c, kP = m (w^2 + 2 xi w beta) - k, kI = m w^2 beta;
         designed_poles = roots of l^2 + 2 xi w l + w^2 (closed form) and -beta.
     """
-    m, c, k = _check_mck(m, c, k)
+    m, c, k = check_mck(m, c, k)
     xi, w, beta = float(xi), float(omega), float(beta)
     for name, v in (("xi", xi), ("omega", w), ("beta", beta)):
         if not math.isfinite(v):
@@ -169,7 +169,7 @@ def place_pid(m: float, c: float, k: float, desired_poles) -> PIDDesign:
     ValueError
         If there are not exactly three finite poles or they are not closed under conjugation.
     """
-    m, c, k = _check_mck(m, c, k)
+    m, c, k = check_mck(m, c, k)
     p = np.asarray(desired_poles, dtype=complex).ravel()
     if p.size != 3 or not np.all(np.isfinite(p)):
         raise ValueError(f"desired_poles: need 3 finite poles, got {desired_poles!r}")
@@ -193,5 +193,5 @@ def printed_exercise3_roots(m: float, c: float, k: float, kP: float, kD: float, 
     numpy.ndarray of complex, shape (2,)
         Sorted by (real, imag), in 1/s.
     """
-    m, c, k = _check_mck(m, c, k)
+    m, c, k = check_mck(m, c, k)
     return characteristic_roots([m, c + float(kD), k + float(kP) + float(kI)])

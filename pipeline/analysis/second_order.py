@@ -119,7 +119,11 @@ class SecondOrder:
     damping_class: str
 
 
-def _check_mck(m: float, c: float, k: float) -> tuple[float, float, float]:
+def check_mck(m: float, c: float, k: float) -> tuple[float, float, float]:
+    """(m, c, k) as floats, after checking that all are finite and the mass m > 0.
+
+    Raises ValueError naming the coefficient (``m: must be > 0, got -1.0``).
+    """
     m, c, k = float(m), float(c), float(k)
     for name, v in (("m", m), ("c", c), ("k", k)):
         if not math.isfinite(v):
@@ -182,7 +186,7 @@ def damping(m: float, c: float, k: float) -> SecondOrder:
     ValueError
         If m <= 0, a value is not finite, or k == 0 (omega_n = 0 leaves xi undefined).
     """
-    m, c, k = _check_mck(m, c, k)
+    m, c, k = check_mck(m, c, k)
     if k == 0.0:
         raise ValueError("k: must be nonzero (omega_n = 0 leaves the damping ratio undefined)")
     roots = _roots_mck(m, c, k)
@@ -245,7 +249,7 @@ def free_response_coefficients(m: float, c: float, k: float, x0: float, v0: floa
     -------
     FreeResponseCoefficients
     """
-    m, c, k = _check_mck(m, c, k)
+    m, c, k = check_mck(m, c, k)
     x0, v0 = float(x0), float(v0)
     r1, r2 = _roots_mck(m, c, k)
     disc, is_double = _discriminant(m, c, k)
@@ -339,7 +343,7 @@ def free_response_numeric(m: float, c: float, k: float, x0: float, v0: float, t,
     RuntimeError
         If the integrator fails.
     """
-    m, c, k = _check_mck(m, c, k)
+    m, c, k = check_mck(m, c, k)
     t_arr = np.asarray(t, dtype=float)
     flat = t_arr.ravel()
     if flat.size == 0:

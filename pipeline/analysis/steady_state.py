@@ -44,6 +44,10 @@ __all__ = [
 ]
 
 
+# solve_ivp's rtol and atol for simulate_step_error
+STEP_TOL = 1e-12
+
+
 def _finite(**kw) -> None:
     for name, v in kw.items():
         if not math.isfinite(float(v)):
@@ -235,7 +239,7 @@ def step_steady_state_error(m: float, c: float, k: float, kP: float = 0.0, kD: f
     m, c, k, kP, kD, kI, xd = (float(v) for v in (m, c, k, kP, kD, kI, xd))
     name = "".join(s for s, g in (("P", kP), ("I", kI), ("D", kD)) if g != 0.0) or "none"
     if kI != 0.0:
-        poly = (m, c + kD, k + kP, kI)  # m e''' + (c+kD) e'' + (k+kP) e' + kI e = 0
+        poly: tuple[float, ...] = (m, c + kD, k + kP, kI)  # m e''' + (c+kD) e'' + (k+kP) e' + kI e = 0
         stable = _hurwitz(poly)
         return StepError(name, 0.0 if stable else float("nan"), stable, poly, "0")
     poly = (m, c + kD, k + kP)  # m e'' + (c+kD) e' + (k+kP) e = -k xd
@@ -245,12 +249,12 @@ def step_steady_state_error(m: float, c: float, k: float, kP: float = 0.0, kD: f
 
 
 def simulate_step_error(m: float, c: float, k: float, kP: float, kD: float, t,
-                        kI: float = 0.0, xd: float = 1.0, rtol: float = 1e-12,
-                        atol: float = 1e-12) -> np.ndarray:
+                        kI: float = 0.0, xd: float = 1.0) -> np.ndarray:
     """Simulated error e(t) = x(t) - xd of the closed loop, from rest at x = 0.
 
     Integrates m x'' + c x' + k x = -kP e - kD x' - kI z, z' = e, with x(0) = x'(0) = z(0) = 0,
-    using solve_ivp DOP853.
+    using solve_ivp DOP853 at rtol = atol = 1e-12 (``STEP_TOL``: tight enough that the result
+    stands in for the closed form in the tests).
 
     Parameters
     ----------
@@ -264,8 +268,6 @@ def simulate_step_error(m: float, c: float, k: float, kP: float, kD: float, t,
         Integral gain N/(m s) (0: modified PD of exercise 2).
     xd : float
         Step size in m.
-    rtol, atol : float
-        Integrator tolerances.
 
     Returns
     -------
@@ -298,7 +300,7 @@ def simulate_step_error(m: float, c: float, k: float, kP: float, kD: float, t,
 
         with np.errstate(all="ignore"):  # a diverging response fails below, with one message
             sol = solve_ivp(rhs, (0.0, float(ts[-1])), [0.0, 0.0, 0.0], method="DOP853",
-                            t_eval=ts, rtol=rtol, atol=atol)
+                            t_eval=ts, rtol=STEP_TOL, atol=STEP_TOL)
         if not sol.success:
             raise SolverError(f"solve_ivp failed: {sol.message}")
         out[order] = sol.y[0] - xd

@@ -83,9 +83,9 @@ def _norm(v) -> float:
 
 def sampled_plant(problem, values: dict[str, float]) -> tuple[Any, str]:
     """(the plant of a sample, "") or (None, why it has none: an unphysical value, a model error)."""
-    from pipeline.loading import _physical_faults
+    from pipeline.loading import physical_faults
 
-    bad = _physical_faults(values, "params")
+    bad = physical_faults(values, "params")
     if bad:
         return None, "; ".join(f"{k}: {m}" for k, m in bad)
     try:
