@@ -7,7 +7,9 @@ apart by line style as well as colour.
 
 from __future__ import annotations
 
+import functools
 import io
+from typing import TYPE_CHECKING, Callable
 
 import matplotlib
 
@@ -15,6 +17,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import LogLocator, NullLocator  # noqa: E402
+
+if TYPE_CHECKING:
+    from pipeline.sim.trajectory import Trajectory
 
 plt.rcParams.update({"svg.fonttype": "none", "font.size": 10, "axes.grid": True, "grid.alpha": 0.3,
                      "legend.fontsize": 9, "figure.dpi": 100, "svg.hashsalt": "pipeline",
@@ -59,10 +64,12 @@ def _controller_style(k: int, label: str) -> dict:
     return dict(color=PALETTE[k % len(PALETTE)], lw=1.4, ls=DASHES[(k + 1) % len(DASHES)], label=label)
 
 
-def _runs(results) -> list[tuple[str, object, dict]]:
+def _runs(results) -> list[tuple[str, Trajectory, dict]]:
+    """(name, trajectory, line style) of the plan, the open-loop replay and every controller."""
     out = []
-    if _plan(results) is not None:
-        out.append(("plan", _plan(results).trajectories["plan"], STYLE["plan"]))
+    plan = _plan(results)
+    if plan is not None:
+        out.append(("plan", plan.trajectories["plan"], STYLE["plan"]))
     if "replay" in results and results["replay"].ok:
         out.append(("open_loop", results["replay"].trajectories["open_loop"], STYLE["open_loop"]))
     if "track" in results and results["track"].ok:
@@ -195,15 +202,15 @@ def margin_tradeoff(tradeoff: dict, limits) -> str:
 
 def cartesian(results, robot) -> str | None:
     """End-effector path in the plane (multi-joint arms)."""
-    runs = [r for r in _runs(results) if r[1].ee is not None]
-    if not runs or robot.nq < 2:
+    paths = [(tr.ee, st) for _, tr, st in _runs(results) if tr.ee is not None]
+    if not paths or robot.nq < 2:
         return None
-    if runs[0][1].ee.shape[1] == 3:
-        return _cartesian_3d(runs)
+    if paths[0][0].shape[1] == 3:
+        return _cartesian_3d(paths)
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
-    for name, tr, st in runs:
-        ax.plot(tr.ee[:, 0], tr.ee[:, 1], **st)
-        ax.plot(tr.ee[-1, 0], tr.ee[-1, 1], "o", color=st["color"], ms=4)
+    for ee, st in paths:
+        ax.plot(ee[:, 0], ee[:, 1], **st)
+        ax.plot(ee[-1, 0], ee[-1, 1], "o", color=st["color"], ms=4)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -211,13 +218,14 @@ def cartesian(results, robot) -> str | None:
     return _svg(fig)
 
 
-def _cartesian_3d(runs) -> str:
-    """A spatial end-effector path as its three projections (top, front, side views)."""
+def _cartesian_3d(paths: list[tuple[np.ndarray, dict]]) -> str:
+    """Spatial end-effector paths ((N, 3) each, with their line styles) as three projections
+    (top, front, side views)."""
     fig, axes = plt.subplots(1, 3, figsize=(WIDTH, 4.2), squeeze=False)
     for ax, (a, b) in zip(axes[0], ((0, 1), (0, 2), (1, 2))):
-        for _, tr, st in runs:
-            ax.plot(tr.ee[:, a], tr.ee[:, b], **st)
-            ax.plot(tr.ee[-1, a], tr.ee[-1, b], "o", color=st["color"], ms=4)
+        for ee, st in paths:
+            ax.plot(ee[:, a], ee[:, b], **st)
+            ax.plot(ee[-1, a], ee[-1, b], "o", color=st["color"], ms=4)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel(f"{'xyz'[a]} [m]")
         ax.set_ylabel(f"{'xyz'[b]} [m]")
@@ -271,7 +279,8 @@ def all_figures(run, ready_only: bool = False, done: dict | None = None) -> dict
     ``done``: figures rendered earlier, reused as they are."""
     res, p = {k: v for k, v in run.stages.items() if v is not None}, run.problem
     done = done or {}
-    jobs = []  # (name, needs, caption, render)
+    # (name, the stages it needs ready, caption, render -> svg or None when there is nothing to draw)
+    jobs: list[tuple[str, tuple[str, ...], str, Callable[[], str | None]]] = []
     if _plan(res) is not None and p.robot is not None:
         plan_kind = "time-optimal plan" if "optimal" in res else "reference"
         jobs.append(("paths", (), f"Joint positions (top) and velocities (bottom): the {plan_kind} against the "
@@ -299,7 +308,7 @@ def all_figures(run, ready_only: bool = False, done: dict | None = None) -> dict
                      lambda: margin_tradeoff(tradeoff, p.limits)))
     if "analysis" in res and res["analysis"].ok:
         for k, c in enumerate(res["analysis"].curves):
-            jobs.append((f"analysis_{k + 1}", (), c["title"], lambda c=c: curve(c)))
+            jobs.append((f"analysis_{k + 1}", (), c["title"], functools.partial(curve, c)))
     out = {}
     for name, needs, caption, render in jobs:
         if name in done:

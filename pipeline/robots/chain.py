@@ -303,7 +303,7 @@ def rnea_sx(model: pin.Model, q, qd, qdd, gravity=True, info=None, transforms=No
     g = ca.DM(model.gravity.linear) if gravity else ca.DM.zeros(3, 1)
     v, w = [z3] * nj, [z3] * nj
     a, al = [-g] + [z3] * (nj - 1), [z3] * nj  # base acceleration -g: gravity as a fictitious lift
-    f, n = [None] * nj, [None] * nj
+    f, n = [z3] * nj, [z3] * nj  # link i's force and moment, all set in the forward pass
     for i in range(1, nj):
         p_ = model.parents[i]
         R, p = X[i - 1]
@@ -333,7 +333,7 @@ def rnea_sx(model: pin.Model, q, qd, qdd, gravity=True, info=None, transforms=No
         fa_ang = ca.mtimes(Ic, ali) + ca.cross(c, fa_lin)
         f[i] = fa_lin + ca.cross(wi, h_lin)
         n[i] = fa_ang + ca.cross(wi, h_ang) + ca.cross(vi, h_lin)
-    tau = [None] * model.nv
+    tau = [ca.SX.zeros(1, 1)] * model.nv  # each entry set in the backward pass (1-DOF joints)
     for i in range(nj - 1, 0, -1):
         kind, axis = info[i - 1]
         s = ca.DM(axis)
@@ -415,7 +415,7 @@ class ChainRobot(Robot):
 
     # ---- construction ------------------------------------------------------------------------
     @staticmethod
-    def _split(params):
+    def _split(params: Mapping | None) -> tuple[dict, object]:
         params = dict(params or {})
         gravity = params.pop("gravity", None)
         return params, gravity

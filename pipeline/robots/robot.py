@@ -8,6 +8,7 @@ and viscous-damping terms. A perturbed plant is the same class with changed para
 
 from __future__ import annotations
 
+import enum
 from functools import cached_property
 from typing import Mapping, Sequence
 
@@ -16,8 +17,15 @@ import numpy as np
 
 from pipeline.spec.faults import ModelError
 
-DERIVED = object()
-_PARAMETRIC: dict[type, ca.Function] = {}  # model class -> fd(q, qd, Q, theta)  # PARAMS default: computed by Robot._derived from the other parameters
+
+class Derived(enum.Enum):
+    """The PARAMS default of a parameter computed by Robot._derived from the others (I = m l^2)."""
+
+    DERIVED = "derived"
+
+
+DERIVED = Derived.DERIVED
+_PARAMETRIC: dict[type, ca.Function] = {}  # model class -> fd(q, qd, Q, theta)
 
 
 class Robot:
@@ -31,7 +39,7 @@ class Robot:
     """
 
     name: str = "robot"
-    PARAMS: Mapping[str, float | None] = {}
+    PARAMS: Mapping[str, float | Derived | None] = {}
     JOINTS: tuple[str, ...] = ()
     JOINT_NAMES: tuple[str, ...] | None = None
     DESCRIPTION: str = ""
@@ -41,14 +49,15 @@ class Robot:
         unknown = sorted(set(given) - set(self.PARAMS))
         if unknown:
             raise ModelError(f"{self.name}: unknown parameter(s) {unknown}; known: {sorted(self.PARAMS)}")
-        merged = {k: v for k, v in self.PARAMS.items() if v is not DERIVED}
+        merged: dict[str, float | None] = {k: v for k, v in self.PARAMS.items() if not isinstance(v, Derived)}
         merged.update(given)
         missing = sorted(k for k, v in merged.items() if v is None)
         if missing:
             raise ModelError(f"{self.name}: missing parameter(s) {missing}")
         self._given = given  # a perturbed plant re-derives what was not given (I = m l^2 follows m)
-        merged.update({k: v for k, v in self._derived(merged).items() if k not in merged})
-        self.params = {k: float(merged[k]) for k in self.PARAMS}
+        values = {k: v for k, v in merged.items() if v is not None}  # all of them: none is missing
+        values.update({k: v for k, v in self._derived(values).items() if k not in values})
+        self.params = {k: float(values[k]) for k in self.PARAMS}
 
     # ---- subclass hooks -------------------------------------------------------------------
     def _derived(self, p: dict) -> dict:
@@ -92,7 +101,8 @@ class Robot:
             theta = ca.SX.sym("theta", len(self.PARAMS))
             sym = object.__new__(cls)
             sym.__dict__.update({k: v for k, v in self.__dict__.items() if k not in ("fn", "_maps")})
-            sym.params = {k: theta[i] for i, k in enumerate(self.PARAMS)}
+            # the symbolic copy holds SX entries where a model holds floats
+            sym.params = {k: theta[i] for i, k in enumerate(self.PARAMS)}  # type: ignore[misc]
             q, qd, Q = (ca.SX.sym(s, n) for s in ("q", "qd", "Q"))
             D, H, G = sym.dynamics_sx(q, qd)
             D = ca.SX(D)
@@ -119,13 +129,13 @@ class Robot:
         return cache[(name, N)]
 
     # ---- numeric API -------------------------------------------------------------------------
-    def D(self, q: Sequence[float]) -> np.ndarray:
+    def D(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
         return np.array(self.fn.D(q)).reshape(self.nq, self.nq)
 
-    def H(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
+    def H(self, q: Sequence[float] | np.ndarray, qd: Sequence[float] | np.ndarray) -> np.ndarray:
         return np.array(self.fn.H(q, qd)).reshape(self.nq)
 
-    def G(self, q: Sequence[float]) -> np.ndarray:
+    def G(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
         return np.array(self.fn.G(q)).reshape(self.nq)
 
     def C(self, q, qd) -> np.ndarray:

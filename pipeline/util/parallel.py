@@ -34,7 +34,7 @@ def available_workers(requested: int | str) -> int:
 
 
 def _read_all(fd: int, deadline: float) -> bytes | None:
-    chunks = []
+    chunks: list[bytes] = []
     while True:
         left = deadline - time.monotonic()
         if left <= 0:
@@ -96,7 +96,7 @@ def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0
     finally:  # whatever happens here, no child is left behind
         collected = [child.collect() for child in children]
     for ok, res in collected:
-        if ok:
+        if ok and isinstance(res, dict):  # a child's value is its work(): index -> result
             results.update(res)
     interrupt.check()
     return [results[i] if i in results else fn(items[i]) for i in range(len(items))]
@@ -110,7 +110,9 @@ class Forked:
     value is the one ``fn()`` returns."""
 
     def __init__(self, fn: Callable, enabled: bool = True, timeout: float = 600.0):
-        self.fn, self.timeout, self.pid, self.fd = fn, timeout, None, None
+        self.fn, self.timeout = fn, timeout
+        self.pid: int | None = None  # the child's process id and the read end of its pipe, while it runs
+        self.fd: int | None = None
         if not (enabled and hasattr(os, "fork")):
             return
         sys.stdout.flush()
@@ -145,29 +147,31 @@ class Forked:
 
     def cancel(self) -> None:
         """Stop the child (SIGKILL) and reap it; its result is then never used. Idempotent."""
-        if self.pid is None:
+        pid, fd = self.pid, self.fd
+        if pid is None or fd is None:
             return
         try:
-            os.kill(self.pid, 9)
+            os.kill(pid, 9)
         except ProcessLookupError:
             pass
-        os.close(self.fd)
-        os.waitpid(self.pid, 0)
-        self.pid = None
+        os.close(fd)
+        os.waitpid(pid, 0)
+        self.pid = self.fd = None
 
     def collect(self) -> tuple[bool, object]:
         """(True, the child's value), or (False, None) if it failed, timed out or never ran."""
-        if self.pid is None:
+        pid, fd = self.pid, self.fd
+        if pid is None or fd is None:
             return False, None
-        data = _read_all(self.fd, time.monotonic() + self.timeout)
-        os.close(self.fd)
+        data = _read_all(fd, time.monotonic() + self.timeout)
+        os.close(fd)
         if data is None:  # timed out: stop it
             try:
-                os.kill(self.pid, 9)
+                os.kill(pid, 9)
             except ProcessLookupError:
                 pass
-        os.waitpid(self.pid, 0)
-        self.pid = None
+        os.waitpid(pid, 0)
+        self.pid = self.fd = None
         status, value = pickle.loads(data) if data else ("error", "no result")
         return status == "ok", value
 
