@@ -15,7 +15,7 @@ import hashlib
 import json
 from importlib.resources.abc import Traversable
 from pathlib import Path
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 from pydantic import BaseModel, ValidationError
@@ -23,8 +23,12 @@ from pydantic import BaseModel, ValidationError
 from pipeline.spec.config import Config, deep_merge
 from pipeline.spec.faults import InfeasibleError, InputError, ModelError, validation_faults
 from pipeline.spec.resources import default_config, shipped_problem
-from pipeline.spec.schema import Problem, StagesSpec
+from pipeline.spec.schema import Problem, RobotSpec, StagesSpec, SweepSpec, TaskSpec
+from pipeline.spec.text import control_character_faults
 from pipeline.spec.yaml_io import read_yaml
+
+if TYPE_CHECKING:
+    from pipeline.robots.robot import Robot
 
 
 class LoadedProblem:
@@ -158,10 +162,13 @@ def load_problem(source: str | Path | Traversable | Mapping, config_path: str | 
         raise InputError(where, [("", "file is empty (expected a mapping with title, source, stages ...)")])
     if not isinstance(data, dict):
         raise InputError(where, [("", f"top level must be a mapping of keys, got a YAML {type(data).__name__}")])
+    text_faults = control_character_faults(data)  # reported with the schema's faults, all at once
     try:
         spec = Problem.model_validate(data)
     except ValidationError as exc:
-        raise InputError(where, validation_faults(exc, lambda loc: fields_at(Problem, loc))) from None
+        raise InputError(where, text_faults + validation_faults(exc, lambda loc: fields_at(Problem, loc))) from None
+    if text_faults:
+        raise InputError(where, text_faults)
     config, cfg_text = _config(spec, config_path, where)
     problem_id = id or Path(where).stem
     robot, plant = _validate(spec, where, data)
@@ -176,6 +183,8 @@ def _config(spec: Problem, config_path, where: str) -> tuple[Config, str]:
     cfg_data, cfg_text = read_yaml(cfg_file)
     if not isinstance(cfg_data, dict):
         raise InputError(str(cfg_file), [("", "a config file is a mapping of sections (optimal, simulate, report)")])
+    if control_character_faults(cfg_data):
+        raise InputError(str(cfg_file), control_character_faults(cfg_data))
     try:
         return Config.model_validate(deep_merge(cfg_data, spec.config)), cfg_text
     except ValidationError as exc:
@@ -190,19 +199,19 @@ def _validate(spec: Problem, where: str, data: dict | None = None):
     if data is not None:
         _param_unit_faults(data, faults)
     if spec.robot is not None and not faults:
-        robot, plant = _build_robots(spec, Path(where), faults)
+        robot, plant = _build_robots(spec, spec.robot, Path(where), faults)
     if robot is not None and data is not None:
         _joint_unit_faults(data, robot, faults)
     if spec.task is not None and spec.robot is None:
         faults.append(("task", "a task needs a robot"))
     if robot is not None and spec.task is not None:
-        _check_task(spec, robot, faults)
+        _check_task(spec.task, robot, faults)
         _check_inertia(spec, robot, plant, faults)
         if not faults:
             _check_task_within_limits(spec, robot, faults)
     _check_stages(spec, robot, faults)
     if spec.sweep is not None:
-        _check_sweep(spec, robot, faults)
+        _check_sweep(spec, spec.sweep, robot, faults)
     if faults:
         infeasible = all(m.startswith("infeasible") for _, m in faults)
         raise (InfeasibleError if infeasible else InputError)(where, faults)
@@ -276,10 +285,10 @@ def _did_you_mean(name: str, known: list[str]) -> str:
     return f", did you mean '{hint[0]}'?" if hint else f" (known: {', '.join(known) or 'none'})"
 
 
-def _check_sweep(spec: Problem, robot, faults) -> None:
+def _check_sweep(spec: Problem, sw: SweepSpec, robot: Robot | None, faults: list[tuple[str, str]]) -> None:
     """The sweep's parameters are the model's, its gain grid names the track controllers' settings."""
-    sw, st = spec.sweep, spec.stages
-    if robot is None or spec.task is None or (st.optimal is None) == (st.reference is None):
+    st = spec.stages
+    if robot is None or spec.robot is None or spec.task is None or (st.optimal is None) == (st.reference is None):
         faults.append(("sweep", "needs a robot, a task and exactly one plan (stages.optimal or stages.reference)"))
         return
     if st.replay is None and st.track is None:
@@ -329,10 +338,11 @@ def _item_size_faults(items: list[dict], robot) -> list[tuple[str, str]]:
     return out
 
 
-def _build_robots(spec: Problem, path: Path, faults):
+def _build_robots(spec: Problem, r: RobotSpec, path: Path,
+                  faults: list[tuple[str, str]]) -> tuple[Robot | None, Robot | None]:
+    """(model, perturbed plant) built from ``r`` (spec.robot), or Nones with the faults appended."""
     from pipeline.robots import MODEL_NAMES, build_robot
 
-    r = spec.robot
     if r.model not in MODEL_NAMES:
         hint = difflib.get_close_matches(r.model, MODEL_NAMES, n=1)
         faults.append(("robot.model", f"unknown model {r.model!r}" + (f", did you mean '{hint[0]}'?" if hint
@@ -344,7 +354,7 @@ def _build_robots(spec: Problem, path: Path, faults):
         faults.extend(bad + physical_faults(spec.perturbation.params, "perturbation.params"))
         return None, None
     try:
-        params = dict(r.params)
+        params: dict[str, Any] = dict(r.params)
         if r.gravity is not None:
             params["gravity"] = list(r.gravity)
         if r.ee_frame is not None:
@@ -377,7 +387,7 @@ def _build_robots(spec: Problem, path: Path, faults):
 
 # masses, lengths and inertias must be physical; springs and dampers must not feed energy in
 _POSITIVE = ("m", "l")          # names starting with these (m, m1, l2, ...) must be > 0
-_NONNEGATIVE = ("I", "r", "c", "k", "mass_scale")
+_NONNEGATIVE = ("I", "r", "c", "k", "g", "mass_scale")  # g: a gravity magnitude (its direction is the model's)
 # the kind of a parameter by its name (m1 a mass, l2 and r2 lengths), its units checked against it
 _PARAM_KIND = {"m": "mass", "l": "length", "r": "length", "I": "number", "c": "number", "k": "number",
                "g": "number", "mass_scale": "number"}
@@ -438,9 +448,10 @@ def _param_unit_faults(data: dict, faults) -> None:
                 _unit_fault(v, kind, f"{section}.params.{k}", faults)
 
 
-def _joint_unit_faults(data: dict, robot, faults) -> None:
+def _joint_unit_faults(data: dict, robot: Robot, faults: list[tuple[str, str]]) -> None:
     """Joint coordinates written with a unit: an angle for a revolute joint, a length for a prismatic one."""
     kinds = ["length" if j == "prismatic" else "angle" for j in robot.JOINTS]
+    lists: list[tuple[tuple[str | int, ...], str]]
     lists = [(("task", side, name), f"task.{side}.{name}") for side in ("start", "goal") for name in ("q", "qd")]
     lists += [(("stages", "track", k), f"stages.track.{k}") for k in ("initial_error", "initial_error_qd")]
     sps = _raw(data, "stages", "reference", "setpoints")
@@ -468,15 +479,15 @@ def _check_inertia(spec: Problem, robot, plant, faults):
                                     f"(eigenvalues {np.round(ev, 6).tolist()})"))
 
 
-def _check_task(spec: Problem, robot, faults):
+def _check_task(task: TaskSpec, robot: Robot, faults: list[tuple[str, str]]) -> None:
     n = robot.nq
     for side in ("start", "goal"):
-        st = getattr(spec.task, side)
+        st = getattr(task, side)
         for name in ("q", "qd"):
             v = getattr(st, name)
             if v is not None and len(v) != n:
                 faults.append((f"task.{side}.{name}", f"needs {n} value(s), one per joint (got {len(v)})"))
-    s, g = spec.task.start, spec.task.goal
+    s, g = task.start, task.goal
     if len(s.q) == len(g.q) and np.allclose(s.q, g.q, rtol=0, atol=1e-12) and \
             np.allclose(s.qd or [0] * n, g.qd or [0] * n, rtol=0, atol=1e-12):
         faults.append(("task.goal", f"equals the start, nothing to move (got q={list(g.q)})"))
@@ -503,9 +514,11 @@ def _check_task_within_limits(spec: Problem, robot, faults) -> None:
                                f"({vsrc[i]}) (got {qd[i]:g})"))
 
 
-def _check_holding(spec: Problem, robot, path: str):
+def _check_holding(spec: Problem, robot: Robot, path: str) -> None:
     """A rest state needs |G_i(q)| <= limit_i, or the arm cannot even hold it (15.33 with qd=qdd=0)."""
     lim = torque_limits(spec, robot)[0]
+    if lim is None:  # no limits, nothing to hold against
+        return
     faults = []
     for side in ("start", "goal"):
         st = getattr(spec.task, side)

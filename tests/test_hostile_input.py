@@ -1,5 +1,6 @@
 """Hostile problem files: markup in text fields, non-finite or huge numbers, units of the wrong
-kind, duplicate names, signals, fuzzed documents, determinism (issue 11)."""
+kind, duplicate names (controllers, chain joints, URDF joints and links), signals, fuzzed
+documents, determinism."""
 
 from __future__ import annotations
 
@@ -214,6 +215,51 @@ def test_duplicate_controller_names_are_input_errors(tmp_path, capsys):
     text = EX08.replace("name: ctc_saturated,", "name: ctc,")
     _expect_input_error(tmp_path, capsys, text, r"stages\.track\.controllers\[1\]\.name",
                         r"duplicate of controllers\[0\] \(got 'ctc'\)")
+
+
+CHAIN_TWO_LINKS = """\
+title: two links
+source: test
+robot:
+  model: chain
+  chain:
+    - {type: revolute, mass: 1.0, com: [0.5, 0, 0], name: shoulder}
+    - {type: revolute, origin: [1, 0, 0], mass: 1.0, com: [0.5, 0, 0], name: shoulder}
+stages: {analysis: [{kind: method_survey}]}
+"""
+
+
+def test_duplicate_joint_names_of_a_chain_are_input_errors(tmp_path, capsys):
+    # joint names address joints (locked_joints, the reports' rows): two of one name are ambiguous
+    _expect_input_error(tmp_path, capsys, CHAIN_TWO_LINKS, r"robot\.chain",
+                        r"^.*: chain\[1\]\.name: duplicate of chain\[0\] \(got 'shoulder'\)$")
+
+
+URDF_TWO_LINKS = """<robot name="two">
+  <link name="base"/>
+  <link name="{l1}"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0.01"/></inertial></link>
+  <link name="{l2}"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="{j1}" type="revolute"><parent link="base"/><child link="{l1}"/><axis xyz="0 0 1"/>
+    <limit effort="10" velocity="2" lower="-3" upper="3"/></joint>
+  <joint name="{j2}" type="revolute"><parent link="{l1}"/><child link="{l2}"/><origin xyz="1 0 0"/>
+    <axis xyz="0 0 1"/><limit effort="10" velocity="2" lower="-3" upper="3"/></joint>
+</robot>"""
+
+
+@pytest.mark.parametrize("names, tag, name", [
+    (dict(l1="arm", l2="forearm", j1="j", j2="j"), "joint", "j"),
+    (dict(l1="arm", l2="arm", j1="j1", j2="j2"), "link", "arm")])
+def test_duplicate_joint_or_link_names_of_a_urdf_are_one_line_naming_the_file(tmp_path, capsys, names, tag, name):
+    # urdfdom only says "not a valid URDF model" (and prints the reason on the C++ stderr)
+    urdf = tmp_path / "two.urdf"
+    urdf.write_text(URDF_TWO_LINKS.format(**names))
+    text = ("title: t\nsource: s\nrobot: {model: urdf, urdf: two.urdf}\n"
+            "stages: {analysis: [{kind: method_survey}]}\n")
+    _expect_input_error(tmp_path, capsys, text, r"robot\.urdf",
+                        rf"^.*: robot\.urdf: urdf: {re.escape(str(urdf))}: {tag} name '{name}' is given to "
+                        rf"more than one <{tag}>$")
 
 
 # ---- 2b. a controller that crashes makes the CLI exit non-zero ------------------------------------------

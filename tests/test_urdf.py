@@ -161,3 +161,68 @@ def test_replay_reports_the_time_beyond_the_velocity_limit():
         disc = 1 - 4 * v * T / (6 * d)
         expected = T * np.sqrt(disc) if disc > 0 else 0.0
         assert s[i] == pytest.approx(expected, abs=2 * T / 400), i  # within two of the 400 samples
+
+
+CONTINUOUS = """<robot name="wheel_arm">
+  <link name="base"/>
+  <link name="wheel"><inertial><origin xyz="0.3 0.1 0"/><mass value="1.5"/>
+    <inertia ixx="0.02" ixy="0.001" ixz="0" iyy="0.03" iyz="0" izz="0.04"/></inertial></link>
+  <link name="arm"><inertial><origin xyz="0.4 0 0.1"/><mass value="0.8"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial></link>
+  <joint name="spin" type="continuous"><parent link="base"/><child link="wheel"/><axis xyz="0 0 1"/>
+    {limit}</joint>
+  <joint name="lift" type="revolute"><parent link="wheel"/><child link="arm"/><origin xyz="1 0 0" rpy="0.3 0 0"/>
+    <axis xyz="0 1 1"/><limit effort="20" velocity="2" lower="-2" upper="2"/></joint>
+</robot>"""
+
+
+@pytest.mark.parametrize("limit", ['<limit effort="50" velocity="3"/>', ""], ids=["with_limits", "bare"])
+def test_a_continuous_joint_is_one_angle_with_the_dynamics_of_pinocchios_unbounded_joint(tmp_path, limit):
+    # reference: Pinocchio's own model of the file, where the continuous joint is an unbounded
+    # revolute joint (nq = 2: cos th, sin th); at q = (cos th, sin th, q2) its rnea, crba and aba
+    # must equal those of the one-angle model at (th, q2), numeric and CasADi paths alike
+    urdf = tmp_path / "wheel.urdf"
+    urdf.write_text(CONTINUOUS.format(limit=limit))
+    reference = pin.buildModelFromUrdf(str(urdf))
+    assert (reference.nq, reference.nv) == (3, 2)
+    robot = ChainRobot.from_urdf(urdf, {"gravity": [0.0, -9.81, 0.0]})
+    reference.gravity.linear = np.array([0.0, -9.81, 0.0])
+    data = reference.createData()
+    assert robot.nq == 2 and robot.JOINTS == ("revolute", "revolute") and robot.JOINT_NAMES == ("spin", "lift")
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        q, qd, qdd, tau = rng.uniform(-7, 7, 2), rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)
+        qc = np.array([np.cos(q[0]), np.sin(q[0]), q[1]])
+        ref = pin.rnea(reference, data, qc, qd, qdd)
+        np.testing.assert_allclose(robot.inverse_dynamics(q, qd, qdd), ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.array(robot.fn.id(q, qd, qdd)).ravel(), ref, rtol=1e-10, atol=1e-10)
+        M = pin.crba(reference, data, qc)
+        np.testing.assert_allclose(robot.D(q), np.triu(M) + np.triu(M, 1).T, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(robot.forward_dynamics(q, qd, tau), pin.aba(reference, data, qc, qd, tau),
+                                   rtol=1e-10, atol=1e-10)
+    # the angle is unbounded (Pinocchio's "no limit", the largest double); effort and velocity are the file's
+    lim = robot.urdf_limits
+    assert lim["lower"][0] == -np.finfo(float).max and lim["upper"][0] == np.finfo(float).max
+    assert lim["lower"][1] == -2.0 and lim["upper"][1] == 2.0
+    want = ([50.0, 20.0], [3.0, 2.0]) if limit else ([0.0, 20.0], [0.0, 2.0])  # 0: "not given"
+    np.testing.assert_array_equal(lim["torque"], want[0])
+    np.testing.assert_array_equal(lim["velocity"], want[1])
+
+
+def test_a_problem_moves_a_continuous_joint_past_a_full_turn(tmp_path):
+    # the task's angle is the joint's own coordinate, beyond 2 pi too; a continuous joint can be locked
+    import pipeline
+
+    urdf = tmp_path / "wheel.urdf"
+    urdf.write_text(CONTINUOUS.format(limit='<limit effort="50" velocity="3"/>'))
+    doc = {"title": "spin", "source": "test", "robot": {"model": "urdf", "urdf": str(urdf)},
+           "task": {"start": {"q": [0, 0]}, "goal": {"q": ["400 deg", 0.5]}},
+           "stages": {"analysis": [{"kind": "method_survey"}]}}
+    p = pipeline.load(doc)
+    np.testing.assert_allclose(p.qf, [400 * np.pi / 180, 0.5], rtol=1e-15)
+    assert p.position_limits is None  # no URDF limits for the continuous joint: none are taken from it
+    locked = ChainRobot.from_urdf(urdf, locked_joints={"spin": 0.7})
+    assert locked.JOINT_NAMES == ("lift",)
+    full = ChainRobot.from_urdf(urdf)
+    # locking at 0.7 rad: the remaining joint's gravity torque is the full model's at (0.7, q2)
+    np.testing.assert_allclose(locked.G([0.4]), full.G([0.7, 0.4])[1:], rtol=1e-12, atol=1e-12)

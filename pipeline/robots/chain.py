@@ -75,6 +75,15 @@ _AXES = {"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1),
 _SUPPORTED = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
               "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
 
+# what a URDF or a person calls the joints that are refused (Pinocchio's class names otherwise)
+_KIND_NAMES = {"JointModelFreeFlyer": "floating", "JointModelPlanar": "planar",
+               "JointModelSpherical": "spherical", "JointModelSphericalZYX": "spherical",
+               "JointModelTranslation": "3-D translation", "JointModelRUBX": "continuous",
+               "JointModelRUBY": "continuous", "JointModelRUBZ": "continuous",
+               "JointModelRevoluteUnboundedUnaligned": "continuous",
+               "JointModelHelicalX": "helical", "JointModelHelicalY": "helical", "JointModelHelicalZ": "helical",
+               "JointModelHelicalUnaligned": "helical", "JointModelUniversal": "universal"}
+
 
 # ---- spec parsing ------------------------------------------------------------------------------
 def _unknown(keys, allowed, where, faults):
@@ -178,6 +187,7 @@ def build_model(chain) -> tuple[pin.Model, int | None, np.ndarray, str]:
     model = pin.Model()
     model.name = str(name)
     damping, parent = [], 0
+    named: dict[str, int] = {}  # joint name -> first link index (names address joints: locked_joints, reports)
     for i, link in enumerate(links):
         where = f"{prefix}[{i}]"
         if not isinstance(link, Mapping):
@@ -199,10 +209,13 @@ def build_model(chain) -> tuple[pin.Model, int | None, np.ndarray, str]:
                 faults.append(f"{where}.{key}: must be a number >= 0 (got {short(val)})")
             elif not val <= top:
                 faults.append(f"{where}.{key}: must be <= {top:g} (SI) for a physical arm (got {short(val)})")
+        jname = str(link.get("name", f"q{i + 1}"))
+        if jname in named:
+            faults.append(f"{where}.name: duplicate of {prefix}[{named[jname]}] (got {short(jname)})")
+        named.setdefault(jname, i)
         if faults:
             continue
         placement = pin.SE3(pin.rpy.rpyToMatrix(*rpy), origin)
-        jname = str(link.get("name", f"q{i + 1}"))
         jid = model.addJoint(parent, _joint_model(kind, axis), placement, jname)
         model.inertias[jid] = pin.Inertia(float(mass), com, I)
         model.addJointFrame(jid)
@@ -248,9 +261,8 @@ def _joint_info(model: pin.Model):
     for i in range(1, model.njoints):
         short = model.joints[i].shortname()
         if short not in _SUPPORTED:
-            raise ModelError(f"{model.name}: joint {i} '{model.names[i]}' is {short}; only "
-                             "revolute/prismatic joints with one DOF are supported (a URDF "
-                             "'continuous' joint must be written as 'revolute' with limits)")
+            raise ModelError(f"{model.name}: joint {i} '{model.names[i]}' is a {_KIND_NAMES.get(short, short)} "
+                             "joint; only revolute (or continuous), prismatic and fixed joints are supported")
         S = np.asarray(data.joints[i].S).reshape(6)
         out.append(("revolute", S[3:]) if np.linalg.norm(S[3:]) > 0 else ("prismatic", S[:3]))
     return out
@@ -446,7 +458,8 @@ class ChainRobot(Robot):
     def from_urdf(cls, path, params: Mapping | None = None, base_dir=None,
                   ee_frame: str | None = None, locked_joints: Mapping[str, float] | None = None) -> "ChainRobot":
         """Build from a URDF file via ``pin.buildModelFromUrdf`` (fixed joints merge into links;
-        no meshes are read).
+        no meshes are read; a ``continuous`` joint is a revolute joint without position limits,
+        one angle coordinate: robots.urdf_source.urdf_model).
 
         ``path`` is a file (relative to ``base_dir``) or ``example-robot-data:<subpath>``
         (robots.urdf_source). ``ee_frame`` (or ``params['ee_frame']``) names the end-effector
@@ -455,15 +468,13 @@ class ChainRobot(Robot):
         at that value through ``pin.buildReducedModel`` (e.g. a Panda's fingers). The file's
         ``<limit effort velocity lower upper>`` are kept in :attr:`urdf_limits`.
         """
-        from pipeline.robots.urdf_source import resolve_urdf
+        from pipeline.robots.urdf_source import resolve_urdf, urdf_model
 
         params, gravity = cls._split(params)
         ee_frame = params.pop("ee_frame", ee_frame)
-        path = os.fspath(resolve_urdf(os.fspath(path), base_dir))
-        try:
-            model = pin.buildModelFromUrdf(path)
-        except Exception as exc:  # pinocchio raises ValueError/RuntimeError with its message
-            raise ModelError(f"urdf: {path}: {exc}") from exc
+        file = resolve_urdf(os.fspath(path), base_dir)
+        path = os.fspath(file)
+        model = urdf_model(file)  # a 'continuous' joint comes back revolute, without position limits
         if locked_joints:
             model = _reduced(model, locked_joints)
         if ee_frame is None:

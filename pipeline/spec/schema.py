@@ -97,12 +97,16 @@ class SetpointSpec(Strict):
     until: Annotated[Time, Field(gt=0)]
 
 
+MIN_DURATION = 1e-3  # s: the shortest reference duration (the upper bound is spec.units.BOUNDS["time"])
+
+
 class ReferenceSpec(Strict):
     """A given (not optimised) desired motion: a rest-to-rest cubic of the task, or a sequence
     of constant set points (regulation)."""
 
     kind: Literal["cubic", "setpoints"]
-    duration: Annotated[Time, Field(gt=0)] | None = None
+    # at least 1 ms: a shorter cubic asks for accelerations ~ 1/T^2 that overflow any arm's torques
+    duration: Annotated[Time, Field(ge=MIN_DURATION)] | None = None
     setpoints: list[SetpointSpec] | None = None
 
     @model_validator(mode="after")

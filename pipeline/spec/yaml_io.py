@@ -2,7 +2,7 @@
 
 ``yaml.SafeLoader`` never executes tags, but it lets a small file describe a huge document
 (nested aliases: 2 KB can stand for gigabytes once walked) and silently keeps the last of two
-equal keys. This loader refuses both, reads YAML 1.2 floats such as ``2e0`` as numbers (YAML 1.1
+equal keys. This loader refuses both, accepts merge keys (``<<: *defaults``, plain data), reads YAML 1.2 floats such as ``2e0`` as numbers (YAML 1.1
 resolvers read them as strings, so the same spelling would be a number in one field and text in
 another), and bounds the text size.
 """
@@ -20,6 +20,7 @@ from pipeline.spec.faults import InputError
 
 MAX_BYTES = 1 << 20          # a problem file is a page of text; 1 MiB is generous
 MAX_NODES = 200_000          # nodes of the document with every alias expanded
+MERGE_TAG = "tag:yaml.org,2002:merge"
 
 _FLOAT_12 = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)?
     |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
@@ -38,6 +39,8 @@ class _Loader(yaml.SafeLoader):
     def construct_mapping(self, node, deep=False):  # noqa: D102 - PyYAML hook
         seen: dict[Any, int] = {}
         for key_node, _ in node.value:
+            if key_node.tag == MERGE_TAG:  # ``<<: *defaults``: SafeConstructor merges it below
+                continue
             key = self.construct_object(key_node, deep=True)
             try:
                 hash(key)
@@ -49,6 +52,8 @@ class _Loader(yaml.SafeLoader):
                     None, None, f"duplicate key {str(key)[:40]!r} (first at line {seen[key] + 1})",
                     key_node.start_mark)
             seen[key] = key_node.start_mark.line
+        # flattens merge keys first: the mapping's own keys override the merged ones (YAML's merge
+        # key type), which is why only the own keys are checked for duplicates above
         return super().construct_mapping(node, deep=deep)
 
 
@@ -107,7 +112,7 @@ def parse_yaml(text: str, where: str) -> Any:
         tag = getattr(exc, "problem", "") or ""
         mark = exc.problem_mark
         where_line = f" at line {mark.line + 1}" if mark else ""
-        if "duplicate key" in tag or "mapping key" in tag:
+        if "duplicate key" in tag or "mapping key" in tag or "merging" in tag:
             raise InputError(where, [("", f"{tag}{where_line}")]) from None
         raise InputError(where, [("", f"YAML tag refused{where_line}: {tag[:80]} (only plain data is accepted)")]) \
             from None
@@ -120,6 +125,9 @@ def parse_yaml(text: str, where: str) -> Any:
 def read_yaml(path: Path | Traversable) -> tuple[Any, str]:
     """Safe-load a YAML file: (data, text); InputError with a one-line message otherwise."""
     where = str(path)
+    if isinstance(path, Path) and path.exists() and not path.is_file():  # never read a pipe or a device
+        what = "a folder" if path.is_dir() else "not a regular file (a device, a pipe or a socket)"
+        raise InputError(where, [("", f"exists but is {what}, not a YAML file")])
     try:
         if isinstance(path, Path) and path.is_file() and path.stat().st_size > MAX_BYTES:
             raise InputError(where, [("", f"file too large ({path.stat().st_size} bytes > {MAX_BYTES})")])

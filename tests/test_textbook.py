@@ -1,5 +1,5 @@
-"""The closed-form textbook models with parameters that are not 1 (written from mutation survivors
-of robots/textbook.py: with m = l = 1 a product and a quotient, l^2 and l^3, look alike).
+"""The closed-form textbook models (robots/textbook.py) at parameters that are not 1 (with
+m = l = 1 a product and a quotient, l^2 and l^3, look alike).
 
 Expected values are the model equations as the chapter writes them (15.6), (15.50), (15.80) and
 the PR arm's Lagrange equations in textbook.py's docstring, evaluated by hand; the Pinocchio
