@@ -226,3 +226,16 @@ def test_a_problem_moves_a_continuous_joint_past_a_full_turn(tmp_path):
     full = ChainRobot.from_urdf(urdf)
     # locking at 0.7 rad: the remaining joint's gravity torque is the full model's at (0.7, q2)
     np.testing.assert_allclose(locked.G([0.4]), full.G([0.7, 0.4])[1:], rtol=1e-12, atol=1e-12)
+
+
+def test_a_left_over_undeclared_xacro_prefix_is_read_as_urdfdom_reads_it(tmp_path):
+    # urdfdom ignores unknown elements and does not process namespaces; the same file without the
+    # <gazebo> block is the reference
+    with_block, without = tmp_path / "a.urdf", tmp_path / "b.urdf"
+    text = CONTINUOUS.format(limit='<limit effort="50" velocity="3"/>')
+    with_block.write_text(text.replace("</robot>", "<gazebo><xacro:thing value='1'/></gazebo></robot>"))
+    without.write_text(text)
+    a, b = ChainRobot.from_urdf(with_block), ChainRobot.from_urdf(without)
+    q = np.array([7.0, -0.3])
+    np.testing.assert_array_equal(a.D(q), b.D(q))
+    np.testing.assert_array_equal(a.G(q), b.G(q))

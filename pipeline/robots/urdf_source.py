@@ -17,6 +17,7 @@ import sys
 import xml.etree.ElementTree as ET
 from importlib import metadata
 from pathlib import Path
+from xml.parsers import expat
 
 import pinocchio as pin
 
@@ -70,8 +71,22 @@ def _duplicates(root: ET.Element, tag: str) -> list[str]:
     return [n for n, k in seen.items() if k > 1]
 
 
-def _parse(path: Path) -> ET.Element:
-    """The ``<robot>`` element of the file; ModelError naming the file for anything else."""
+def _xml_tree(text: str) -> ET.Element:
+    """The element tree of ``text`` read without namespace processing, as urdfdom reads it (a
+    left-over ``xacro:`` prefix without its declaration is a plain tag name); ExpatError if the
+    text is not well-formed XML."""
+    builder = ET.TreeBuilder()
+    parser = expat.ParserCreate()  # no namespace_separator: prefixes stay part of the names
+    parser.StartElementHandler = builder.start
+    parser.EndElementHandler = builder.end
+    parser.CharacterDataHandler = builder.data
+    parser.Parse(text, True)
+    return builder.close()
+
+
+def _parse(path: Path) -> ET.Element | None:
+    """The ``<robot>`` element of the file, or None if it is not well-formed XML (Pinocchio's
+    parser then says what is wrong); ModelError naming the file for what is read but refused."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -79,9 +94,9 @@ def _parse(path: Path) -> ET.Element:
     if "<!ENTITY" in text:  # urdfdom expands none either; refused before any parser sees them
         raise ModelError(f"urdf: {path}: XML entity declarations are not supported in a URDF")
     try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise ModelError(f"urdf: {path}: not valid XML ({exc})") from None
+        root = _xml_tree(text)
+    except expat.ExpatError:
+        return None
     if root.tag != "robot":
         raise ModelError(f"urdf: {path}: the top element must be <robot> (got <{root.tag[:40]}>)")
     return root
@@ -117,16 +132,16 @@ def urdf_model(path: Path) -> pin.Model:
     double). The dynamics are the same: rnea on this model at angle th equals rnea on the
     continuous model at (cos th, sin th). Its effort and velocity limits are the file's.
 
-    Raises ModelError, one line per fault, naming the file: duplicate joint or link names,
-    invalid XML, or Pinocchio's own message.
+    Raises ModelError, one line per fault, naming the file: duplicate joint or link names, or
+    Pinocchio's own message.
     """
     root = _parse(path)
     faults = [f"urdf: {path}: {tag} name {name!r} is given to more than one <{tag}>"
-              for tag in ("joint", "link") for name in _duplicates(root, tag)]
+              for tag in ("joint", "link") for name in (_duplicates(root, tag) if root is not None else ())]
     if faults:
         raise ModelError("\n".join(faults))
     try:
-        if _unbounded_to_revolute(root):
+        if root is not None and _unbounded_to_revolute(root):
             return pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
         return pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # pinocchio raises ValueError/RuntimeError with its message
