@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
-from pipeline.version import __version__
+from pipeline.util.version import __version__
 
 __all__ = ["load", "run", "write", "Plan", "Result", "StageResult", "PipelineError", "InputError",
            "__version__"]

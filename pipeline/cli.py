@@ -33,7 +33,7 @@ def clean(text: Any, limit: int = 2000) -> str:
 
 
 def _version() -> str:
-    from pipeline.version import __version__
+    from pipeline.util.version import __version__
 
     return f"pipeline {__version__}"
 

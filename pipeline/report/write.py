@@ -33,7 +33,7 @@ def versions() -> dict:
     try:
         out["pipeline"] = metadata.version("robot-control-pipeline")
     except metadata.PackageNotFoundError:
-        from pipeline.version import __version__
+        from pipeline.util.version import __version__
 
         out["pipeline"] = __version__
     return out
