@@ -4,6 +4,7 @@ One row per control instant at a stated rate (default 1 kHz, ``config.report.pla
 two rows at every break of the plan (each switch instant): the left and the right limit, so the
 torque steps exactly where the optimum switches. Columns ``t, q_<joint>..., qd_<joint>...,
 qdd_<joint>..., tau_<joint>...`` with the model's joint names; SI units (rad or m, s, N m or N).
+The same rows go to joint_trajectory.json (pipeline.report.joint_trajectory) for a robot stack.
 """
 
 from __future__ import annotations
@@ -11,15 +12,17 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
+from pipeline.report.joint_trajectory import write_joint_trajectory
 from pipeline.sim.plan import Plan
 
 MAX_ROWS = 2_000_000  # 2e6 rows x 4n columns: a few hundred MB at most; refuse beyond
 
 
-def plan_rows(plan: Plan, joint_names, rate: float) -> tuple[list[str], list[list[float]]]:
+def plan_rows(plan: Plan, joint_names: Sequence[str], rate: float) -> tuple[list[str], list[list[float]]]:
     """(header, rows) of the plan sampled at ``rate`` Hz with both sides of every break."""
     traj, T = plan.trajectory, plan.T
     count = int(math.floor(T * rate + 1e-9)) + 1
@@ -65,9 +68,21 @@ def _states(traj, points, rate: float) -> list:
     return [out[i] if i in out else traj.at(t, k) for i, (t, k) in enumerate(points)]
 
 
-def write_plan_csv(plan: Plan, joint_names, rate: float, path: Path) -> None:
+def write_plan_csv(plan: Plan, joint_names: Sequence[str], rate: float, path: Path) -> None:
+    """plan.csv alone (see :func:`write_plan_files` for it and joint_trajectory.json)."""
     header, rows = plan_rows(plan, joint_names, rate)
-    with path.open("w", newline="") as f:
+    _write_csv(header, rows, path)
+
+
+def write_plan_files(plan: Plan, joint_names: Sequence[str], rate: float, folder: Path) -> None:
+    """plan.csv and joint_trajectory.json in ``folder``, from the same rows (sampled once)."""
+    header, rows = plan_rows(plan, joint_names, rate)
+    _write_csv(header, rows, Path(folder) / "plan.csv")
+    write_joint_trajectory(header, rows, joint_names, Path(folder) / "joint_trajectory.json")
+
+
+def _write_csv(header: list[str], rows: list[list[float]], path: Path) -> None:
+    with Path(path).open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(header)
         w.writerows([[repr(float(v)) for v in r] for r in rows])
