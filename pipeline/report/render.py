@@ -12,6 +12,7 @@ import numpy as np
 from jinja2 import Environment, PackageLoader, StrictUndefined
 
 from pipeline.report.figures import all_figures
+from pipeline.report.wording import certificate_line, figure_caption, limit_kinds, verdict_kind
 
 
 def _autoescape(name: str | None) -> bool:
@@ -48,6 +49,7 @@ _MD_BREAK = re.compile(r"[\x00-\x1f\x7f\u2028\u2029]")
 _ENV.filters["mdline"] = lambda v: _MD_BREAK.sub(" ", fmt(v))
 _ENV.filters["md"] = lambda v: _MD_BREAK.sub(" ", fmt(v)).replace("|", "\\|")
 _ENV.filters["tojson_pretty"] = lambda v: json.dumps(v, indent=2)
+_ENV.globals.update(limit_kinds=limit_kinds, certificate_line=certificate_line, verdict_kind=verdict_kind)
 
 
 def _context(run, summary: dict, figures: dict) -> dict:
@@ -59,17 +61,36 @@ def _context(run, summary: dict, figures: dict) -> dict:
             "misprints": summary["misprints"], "ok": run.ok}
 
 
+def report_figures(run, ready_only: bool = False, done: dict | None = None) -> dict[str, tuple[str, str]]:
+    """name -> (caption, svg) of the report's figures (pipeline.report.figures.all_figures), each
+    caption worded from the stages that ran (pipeline.report.wording.figure_caption)."""
+    figures = all_figures(run, ready_only=ready_only, done=done)
+    return {name: (figure_caption(name, run, caption), svg) for name, (caption, svg) in figures.items()}
+
+
+def render_text(run, summary: dict, figures: dict | None = None) -> tuple[str, str]:
+    """(report.md, report.html) of ``run`` and its ``summary`` (report.write.summary_dict), with
+    ``figures`` (name -> (caption, svg)) inlined in the HTML and linked from the Markdown."""
+    ctx = _context(run, summary, figures or {})
+    return _ENV.get_template("report.md.j2").render(**ctx), _ENV.get_template("report.html.j2").render(**ctx)
+
+
+def render_template(name: str, **context) -> str:
+    """Any template of pipeline/report/templates (``*.html.j2`` autoescaped) with ``context``."""
+    return _ENV.get_template(name).render(**context)
+
+
 def render_report(run, summary: dict, folder: Path, figures: dict | None = None) -> None:
     """Write report.md, report.html and one SVG per figure into ``folder``; ``figures`` are the
     ones already rendered (while background stages ran), the rest are rendered here."""
     cfg = run.problem.config.report
-    figures = all_figures(run, done=figures) if cfg.figures else {}
+    figures = report_figures(run, done=figures) if cfg.figures else {}
     for name, (_, svg) in figures.items():
         (folder / f"{name}.svg").write_text(svg)
-    ctx = _context(run, summary, figures)
-    write_atomic(folder / "report.md", _ENV.get_template("report.md.j2").render(**ctx))
+    md, html = render_text(run, summary, figures)
+    write_atomic(folder / "report.md", md)
     if cfg.html:
-        write_atomic(folder / "report.html", _ENV.get_template("report.html.j2").render(**ctx))
+        write_atomic(folder / "report.html", html)
 
 
 def render_index(rows: list[dict], folder: Path, extra: dict | None = None) -> None:

@@ -1,4 +1,5 @@
-"""summary.json, report.md, report.html, figures and timing.json of one problem, written atomically.
+"""summary.json, report.md, report.html, figures, timing.json, plan.csv and joint_trajectory.json of one
+problem, written atomically.
 
 Results go to a temporary folder beside the target, renamed into place when complete, so a
 failed or interrupted run never leaves a half-written report. summary.json and report.md carry
@@ -15,6 +16,7 @@ import tempfile
 from importlib import metadata
 from pathlib import Path
 
+from pipeline.report.wording import state_limits_in_the_optimum
 from pipeline.runner import Result
 from pipeline.util import interrupt
 from pipeline.util.jsonify import to_json
@@ -61,9 +63,8 @@ def summary_dict(result: Result) -> dict:
             "velocity_limit_sources": p.velocity_limit_sources,
             "position_limits": None if p.position_limits is None else p.position_limits.tolist(),
             "position_limit_sources": p.position_limit_sources,
-            **({"state_limits_in_the_optimum": "not enforced: the optimal stage plans within the torque limits "
-                "only; replay and track report the time each run spends beyond them"}
-               if p.velocity_limits is not None or p.position_limits is not None else {})},
+            **({"state_limits_in_the_optimum": state_limits}
+               if (state_limits := state_limits_in_the_optimum(result)) is not None else {})},
         "plant": None if p.plant is None else p.plant.describe(),
     })
 
@@ -101,10 +102,10 @@ def write_results(result: Result, out_dir: str | Path) -> Path:
         (tmp / "timing.json").write_text(json.dumps(timing_dict(result), indent=2) + "\n")
         render_report(result, summary, tmp, figures)
         if result.plan is not None and result.problem.robot is not None:
-            from pipeline.report.plan_table import write_plan_csv
+            from pipeline.report.plan_table import write_plan_files
 
-            write_plan_csv(result.plan, result.problem.robot.joint_names, result.problem.config.report.plan_rate,
-                           tmp / "plan.csv")
+            write_plan_files(result.plan, result.problem.robot.joint_names, result.problem.config.report.plan_rate,
+                             tmp)
         interrupt.check()  # never rename a run a signal cut short into place
         _replace(tmp, final, out_dir, result.problem.id)
     except BaseException:
