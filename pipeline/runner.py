@@ -144,6 +144,13 @@ class Result:
                 return r.plan
         return None
 
+    def _repr_html_(self) -> str:
+        """Jupyter's rich display: status, answers and the key figures (pipeline.report.notebook).
+        Looked up by name at display time, as the stage modules are: the report layer sits above
+        the runner, which never imports it (a plain import would run upward)."""
+        html: str = import_module("pipeline.report.notebook").result_html(self)
+        return html
+
 
 def _tell(progress: Progress | None, name: str, res: StageResult, t0: float) -> None:
     if progress:
