@@ -240,3 +240,22 @@ def test_no_figures_and_no_assumptions_leave_no_empty_sections():
     assert "## Assumptions" not in md and "<h2>Assumptions</h2>" not in html
     md, html, _ = _texts(Result(pipeline.load("exercise_06"), stages=result.stages))
     assert "## Assumptions" in md and "- Rest-to-rest: zero joint velocity at the start and at the goal." in md
+
+
+# ---- the index of a results folder ----------------------------------------------------------
+def test_the_index_describes_the_folder_it_lists(tmp_path):
+    from pipeline.chapter.survey import METHODS
+    from pipeline.report.render import render_index
+
+    row = {"id": "my_arm", "title": "my arm", "status": "ok", "key_answers": ["T_star = 1"], "source": "",
+           "group": "Exercises", "misprints": 0}
+    render_index([row], tmp_path, {"methods": METHODS})
+    md, html = (tmp_path / "index.md").read_text(), (tmp_path / "index.html").read_text()
+    assert "1 problem, each run by `pipeline run` into this folder" in md
+    for text in (md, html):
+        assert "Examples" not in text and "Exercises" in text  # no empty group
+        assert "every example and exercise" not in text and "problems/*.yaml" not in text
+        assert "Example 391" not in text  # its survey table only beside example_391 itself
+    render_index([row, {**row, "id": "example_391", "group": "Examples"}], tmp_path, {"methods": METHODS})
+    md = (tmp_path / "index.md").read_text()
+    assert "2 problems" in md and "## Examples" in md and "Robot control methods at a glance (Example 391)" in md
