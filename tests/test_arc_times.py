@@ -17,6 +17,7 @@ from pipeline.optimal.arcs import ArcStructure, mixed_dynamics
 from pipeline.optimal.direct import DirectOCP, time_estimate
 from pipeline.optimal.phase_flow import PinocchioFlow
 from pipeline.optimal.state_limited import StateLimitedOptimal
+from pipeline.optimal.structure import MotionTask
 from pipeline.robots.pin_equivalents import pinocchio_equivalent
 from pipeline.robots.registry import build_robot
 from tests.conftest import PROBLEMS
@@ -192,8 +193,8 @@ def _arc_problem(pr, twin, structure, steps=8):
 
     par, z = ModeTimes.of_modes(structure)
     xs = DirectOCP.state_scale(pr.x0, pr.xf, time_estimate(pr.robot, pr.x0, pr.xf, pr.limits))
-    return ArcProblem(PinocchioFlow(twin), par, pr.x0, pr.xf, pr.limits, pr.velocity_limits, pr.position_limits,
-                      xs, [steps] * (par.E + 1)), par, z, xs
+    task = MotionTask.of(pr.x0, pr.xf, pr.limits, xs, pr.velocity_limits, pr.position_limits)
+    return ArcProblem(PinocchioFlow(twin), par, task, [steps] * (par.E + 1)), par, z, xs
 
 
 def test_position_arc_refined_on_the_instants_equals_the_closed_form(pos2r):
@@ -420,13 +421,13 @@ def test_infinite_ranges_have_no_rows():
     st = ArcStructure(np.array([[1, 1], [-1, 1], [-1, -1]]), np.array([0.1, 0.1, 0.1]), True)
     par, _ = ModeTimes.of_modes(st)
     twin = pinocchio_equivalent(build_robot("planar_2r", {"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0}))
-    prob = ArcProblem(PinocchioFlow(twin), par, np.zeros(4), np.zeros(4), [10.0, 10.0], None,
-                      [[-np.inf, np.inf], [-1.0, 3.0]], np.ones(4), [4, 4, 4])
+    task = MotionTask.of(np.zeros(4), np.zeros(4), [10.0, 10.0], np.ones(4), None, [[-np.inf, np.inf], [-1.0, 3.0]])
+    prob = ArcProblem(PinocchioFlow(twin), par, task, [4, 4, 4])
     assert prob.ranged == [1]
     np.testing.assert_allclose(prob.lo, [-0.25] * 3)
     np.testing.assert_allclose(prob.hi, [0.75] * 3)
-    prob = ArcProblem(PinocchioFlow(twin), par, np.zeros(4), np.zeros(4), [10.0, 10.0], None,
-                      [[-1.0, 3.0], [-np.inf, 3.0]], np.ones(4), [4, 4, 4])
+    task = MotionTask.of(np.zeros(4), np.zeros(4), [10.0, 10.0], np.ones(4), None, [[-1.0, 3.0], [-np.inf, 3.0]])
+    prob = ArcProblem(PinocchioFlow(twin), par, task, [4, 4, 4])
     assert prob.ranged == [0]
 
 

@@ -108,8 +108,8 @@ def test_continuation_declines_what_it_cannot_verify():
     # a wrong structure (one sign for the whole motion: it cannot reach the goal at rest) is
     # refused, so the caller solves in full; a plan without switches is not continued at all
     from pipeline.optimal import margins
-    from pipeline.optimal.bangbang import Structure
     from pipeline.optimal.solve import TimeOptimal
+    from pipeline.optimal.structure import Structure
 
     p = pipeline.load(_double_integrator({}))
     to = TimeOptimal(p.robot, p.limits, p.x0, p.xf, p.config.optimal, p.config.simulate, cubic=False)
@@ -136,8 +136,8 @@ def test_continuation_needs_refinement_a_verified_check_and_the_goal(monkeypatch
     # only local optimum
     from types import SimpleNamespace
 
-    from pipeline.optimal.bangbang import Structure
     from pipeline.optimal.solve import TimeOptimal
+    from pipeline.optimal.structure import Structure
 
     p = pipeline.load(_double_integrator({}))
     guess = Structure(np.array([[1.0], [-1.0]]), np.array([0.4, 0.4]), True)

@@ -17,10 +17,10 @@ import yaml
 
 import pipeline
 from pipeline.optimal import solve as solve_mod
-from pipeline.optimal.bangbang import Structure
 from pipeline.optimal.cubic import cubic_min_time
 from pipeline.optimal.direct import initial_guesses
 from pipeline.optimal.solve import OptimalFailed, TimeOptimal, insert_pulses, pattern, plan_of, verdict
+from pipeline.optimal.structure import Structure
 from pipeline.spec.faults import SolverError
 from tests.conftest import PROBLEMS
 

@@ -7,9 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.optimal.bangbang import Structure, _phase_sensitivity, _refine_nlp, _refine_sqp, detect
+from pipeline.optimal.bangbang import _phase_map, _phase_sensitivity, _refine_nlp, _refine_sqp, detect
 from pipeline.optimal.direct import CollocationOCP, DirectOCP, initial_guesses, time_estimate
 from pipeline.optimal.phase_flow import flow_for
+from pipeline.optimal.structure import MotionTask, RefineSettings, Structure
 from pipeline.robots.chain import ChainRobot
 
 UR5 = "example-robot-data:ur_description/urdf/ur5_robot.urdf"
@@ -88,8 +89,9 @@ def test_slsqp_on_pinocchio_equals_ipopt_on_casadi(arm3):
     durs = np.concatenate([st.durations[:j], [a - 5e-4, 1e-3, a - 5e-4], st.durations[j + 1:]])
     guess = Structure(signs, durs, True)
     steps = [64] * len(durs)
-    fixed = _refine_nlp(arm3, x0, xf, lim, guess, steps, xs, 1e-13, 60.0)  # IPOPT on the guess's order
-    got = _refine_sqp(arm3, x0, xf, lim, guess, 64, 1e300, xs, 1e-13, 60.0)
+    task, settings = MotionTask.of(x0, xf, lim, xs), RefineSettings(steps=64, tol=1e-13, max_step=1e300, max_wall_time=60.0)
+    fixed = _refine_nlp(arm3, task, guess, steps, settings)  # IPOPT on the guess's order
+    got = _refine_sqp(arm3, task, guess, settings)
     assert fixed.success and got.success, (fixed.status, got.status)
     # SLSQP's switch instants may change the order of two joints' switches, which the durations
     # cannot: its optimum is no longer than the fixed-order one (here 0.26048 < 0.26147 s)
@@ -99,7 +101,7 @@ def test_slsqp_on_pinocchio_equals_ipopt_on_casadi(arm3):
     # order SLSQP found; the optimum of that order is the same point to the solvers' tolerance
     start = Structure(got.structure.signs, got.structure.durations * np.linspace(0.99, 1.01, len(got.structure.durations)),
                       True)
-    ref = _refine_nlp(arm3, x0, xf, lim, start, [64] * len(start.durations), xs, 1e-13, 60.0)
+    ref = _refine_nlp(arm3, task, start, [64] * len(start.durations), settings)
     assert ref.success, ref.status
     assert got.T == pytest.approx(ref.T, rel=1e-11)
     np.testing.assert_allclose(got.structure.durations, ref.structure.durations, rtol=1e-7, atol=1e-9)
@@ -125,3 +127,43 @@ def test_pmp_transition_by_rk6_hops_equals_cvodes(arm3):
         np.testing.assert_allclose(tf, tc, rtol=0, atol=1e-15)
         np.testing.assert_allclose(Xf, Xc, rtol=0, atol=1e-9)
         np.testing.assert_allclose(Pf, Pc, rtol=0, atol=1e-8 * scale)
+
+
+# ---- the Pinocchio phase maps against the CasADi ones, damping included ------------------------------
+
+DAMPED = ChainRobot.from_spec({"links": [
+    {"type": "revolute", "mass": 1.2, "com": [0.4, 0.05, 0], "inertia": 0.02, "damping": 0.3},
+    {"type": "revolute", "origin": [0.8, 0, 0], "mass": 0.7, "com": [0.3, 0, 0], "inertia": 0.01, "damping": 0.1}]})
+X0, U, TAU, M = np.array([0.3, -0.5, 0.8, -0.4]), np.array([2.0, -1.0]), 0.37, 8
+
+
+def test_phase_matches_the_casadi_map_of_the_same_chain():
+    flow = flow_for(DAMPED)
+    assert flow is not None and flow._damped
+    ref = np.array(_phase_map(DAMPED, M)(X0, U, TAU)).ravel()
+    np.testing.assert_allclose(flow.phase(X0, U, TAU, M), ref, rtol=1e-12, atol=1e-12)
+
+
+def test_sensitivities_match_central_differences():
+    flow = flow_for(DAMPED)
+    x, P, s = flow.phase_sensitivity(X0, U, TAU, M)
+    np.testing.assert_allclose(x, flow.phase(X0, U, TAU, M), rtol=1e-13, atol=1e-13)
+    eps = 1e-6
+    P_fd = np.column_stack([(flow.phase(X0 + eps * e, U, TAU, M) - flow.phase(X0 - eps * e, U, TAU, M)) / (2 * eps)
+                            for e in np.eye(4)])
+    s_fd = (flow.phase(X0, U, TAU + eps, M) - flow.phase(X0, U, TAU - eps, M)) / (2 * eps)
+    # central differences: error ~ eps^2 |x'''| ~ 1e-10 (rounding ~ 1e-16 / eps = 1e-10)
+    np.testing.assert_allclose(P, P_fd, rtol=1e-7, atol=1e-8)
+    np.testing.assert_allclose(s, s_fd, rtol=1e-7, atol=1e-8)
+    # several phases at once equal one by one
+    X, Ps, ss = flow.phases_sensitivity(np.vstack([X0, X0 * 0.5]), np.vstack([U, -U]), [TAU, 0.2], M)
+    x2, P2, s2 = flow.phase_sensitivity(X0 * 0.5, -U, 0.2, M)
+    np.testing.assert_allclose(X[1], x2, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(Ps[1], P2, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(ss[1], s2, rtol=1e-13, atol=1e-13)
+
+
+def test_textbook_models_have_no_flow():
+    from pipeline.robots import build_robot
+
+    assert flow_for(build_robot("pendulum", {"m": 1.0, "l": 1.0})) is None

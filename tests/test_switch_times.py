@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.optimal.bangbang import Structure, _shooting, _steps_by_position
+from pipeline.optimal.bangbang import _shooting, _steps_by_position
+from pipeline.optimal.structure import MotionTask, Structure
 from pipeline.optimal.switch_times import SwitchTimes
 
 # two joints: + + | + - | - - (joint 2 at 1.0 s, joint 1 at 1.5 s), T = 4 s
@@ -57,10 +58,10 @@ def test_steps_by_position_repeat_a_phase_count_for_each_joint_switching_into_it
 
 
 def test_chain_rule_equals_differences_of_the_shooting_map_in_the_instants():
-    # the free mass of test_mutation_bangbang (m = 2, no spring or damper) under |u| <= 2: the end
+    # the free mass of tests/test_bangbang.py (m = 2, no spring or damper) under |u| <= 2: the end
     # state after the layout of z, differentiated by central differences in z, against chain() of
     # the duration Jacobian
-    from tests.test_mutation_bangbang import _mass
+    from tests.test_bangbang import _mass
 
     robot = _mass("textbook")
     one = Structure(np.array([[1], [-1], [1]], float), np.array([0.4, 0.7, 0.3]), True)
@@ -70,10 +71,10 @@ def test_chain_rule_equals_differences_of_the_shooting_map_in_the_instants():
 
     def end(z):
         _, d, signs = par.layout(z)
-        return _shooting(robot, x0, xf, signs * lim[None, :], [8] * 3, xs)[0](d)
+        return _shooting(robot, MotionTask.of(x0, xf, lim, xs), signs * lim[None, :], [8] * 3)[0](d)
 
     order, d, signs = par.layout(z0)
-    J_tau = _shooting(robot, x0, xf, signs * lim[None, :], [8] * 3, xs)[1](d)[1]
+    J_tau = _shooting(robot, MotionTask.of(x0, xf, lim, xs), signs * lim[None, :], [8] * 3)[1](d)[1]
     h = 1e-6
     fd = np.column_stack([(end(z0 + h * e) - end(z0 - h * e)) / (2 * h) for e in np.eye(3)])
     np.testing.assert_allclose(par.chain(order, J_tau), fd, rtol=1e-7, atol=1e-8)

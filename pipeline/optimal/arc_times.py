@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, kkt_residual, merge_modes, phase_params
-from pipeline.optimal.bangbang import _phase_steps
 from pipeline.optimal.phase_flow import PinocchioFlow
+from pipeline.optimal.structure import MotionTask, RefineSettings, rk6_steps
 from pipeline.optimal.switch_times import SwitchTimes
 
 
@@ -71,14 +71,15 @@ class ModeTimes(SwitchTimes):
 
 
 class ArcProblem:
-    """Constraints of the multi-phase problem at z (module docstring), with their Jacobians."""
+    """Constraints of the multi-phase problem at z (module docstring), with their Jacobians:
+    ``task`` the goal, limits and state scale, ``steps`` the RK6 steps of each layout phase."""
 
-    def __init__(self, flow: PinocchioFlow, par: ModeTimes, x0, xf, limits, vel, pos, xs, steps: list[int]):
+    def __init__(self, flow: PinocchioFlow, par: ModeTimes, task: MotionTask, steps: list[int]):
         self.flow, self.par, self.steps = flow, par, steps
-        self.x0, self.xf = np.asarray(x0, float), np.asarray(xf, float)
-        self.limits, self.xs = np.asarray(limits, float), np.asarray(xs, float)
-        self.vel: Any = None if vel is None else np.asarray(vel, float)
-        self.pos: Any = None if pos is None else np.asarray(pos, float)
+        self.x0, self.xf = task.x0, task.xf
+        self.limits, self.xs = task.limits, task.x_scale
+        self.vel: Any = task.vel
+        self.pos: Any = task.pos
         self.n = len(self.limits)
         n = self.n
         self.ranged = [] if self.pos is None else [int(i) for i in np.where(np.isfinite(self.pos[:, 1] - self.pos[:, 0]))[0]]
@@ -199,22 +200,27 @@ def _slsqp(prob: ArcProblem, z0, tol: float, deadline: float):
     return np.maximum(r.x, 0.0), int(r.nit), str(r.message), r.status == 0
 
 
-def refine_arc_times(flow: PinocchioFlow, x0, xf, limits, vel, pos, guess: ArcStructure, *, steps: int, tol: float,
-                     max_step: float, x_scale, max_wall_time: float = 30.0) -> ArcRefined:
+def refine_arc_times(flow: PinocchioFlow, x0, xf, limits, vel, pos, guess: ArcStructure, **settings) -> ArcRefined:
     """The multi-phase optimum on the junction instants (module docstring), its KKT residual at the
-    result (optimal.arcs.kkt_residual) and the structure with collapsed phases removed."""
+    result (optimal.arcs.kkt_residual) and the structure with collapsed phases removed.
+
+    Arguments as for optimal.arcs.refine_arcs, with the chain's Pinocchio ``flow`` for the robot;
+    ``**settings`` the fields of :class:`~pipeline.optimal.structure.RefineSettings`."""
+    cfg = RefineSettings(**settings)
+    task = MotionTask.of(x0, xf, limits, cfg.x_scale, vel, pos)
+    tol = cfg.tol
     tic = time.perf_counter()
-    deadline = time.monotonic() + max_wall_time
+    deadline = time.monotonic() + cfg.max_wall_time
     par, z = ModeTimes.of_modes(guess)
-    full = _steps_by_position(guess, _phase_steps(guess.durations, steps, max_step))
+    full = _steps_by_position(guess, rk6_steps(guess.durations, cfg.steps, cfg.max_step))
     iters, status, ok = 0, "", False
     try:
         for div in (16, 4):
-            prob = ArcProblem(flow, par, x0, xf, limits, vel, pos, x_scale, [max(2, m // div) for m in full])
+            prob = ArcProblem(flow, par, task, [max(2, m // div) for m in full])
             z, its, status, ok = _slsqp(prob, z, tol, deadline)
             iters += its
-        prob = ArcProblem(flow, par, x0, xf, limits, vel, pos, x_scale, full)
-        chord = ArcProblem(flow, par, x0, xf, limits, vel, pos, x_scale, [max(2, m // 4) for m in full])
+        prob = ArcProblem(flow, par, task, full)
+        chord = ArcProblem(flow, par, task, [max(2, m // 4) for m in full])
         Je = chord.evaluate(z)[1]
         g = prob.evaluate(z, jac=False)[0]
         for _ in range(6):  # minimum-norm Gauss-Newton on the equality conditions (full RK6 steps)

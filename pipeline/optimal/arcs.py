@@ -24,15 +24,15 @@ tolerance. Its KKT residual is part of the certificate (optimal.state_limited).
 from __future__ import annotations
 
 import time
-import weakref
 from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from pipeline.optimal.bangbang import _phase_steps, merge_phases
+from pipeline.optimal.compiled import compiled
 from pipeline.optimal.direct import DirectSolution, rk_step
+from pipeline.optimal.structure import MotionTask, RefineSettings, merge_phases, rk6_steps
 
 LABELS = {1: "+max", -1: "-max", 2: "on +v limit", -2: "on -v limit", 3: "on upper q limit",
           -3: "on lower q limit", 0: "interior"}
@@ -205,14 +205,12 @@ def detect_arcs(direct: DirectSolution, limits, vel, pos, *, sat_tol: float, max
 
 
 # ---- phase dynamics --------------------------------------------------------------------------
-_MIXED: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
 def mixed_dynamics(robot) -> ca.Function:
     """``f(x, p) -> [xdot; Q]`` with p = [Q_given (n); s (n)]: joints with s_i = 1 get the given
-    torque, the others qdd_i = 0 (module docstring); Q is the torque of every joint. Cached per model."""
-    cache = _MIXED.setdefault(robot, {})
-    if "f" not in cache:
+    torque, the others qdd_i = 0 (module docstring); Q is the torque of every joint. Built once
+    per model (kept on the robot: optimal.compiled)."""
+    cache = compiled(robot)
+    if cache.mixed_dynamics is None:
         n = robot.nq
         x, p = ca.SX.sym("x", 2 * n), ca.SX.sym("p", 2 * n)
         q, qd, u, s = x[:n], x[n:], p[:n], p[n:]
@@ -220,8 +218,8 @@ def mixed_dynamics(robot) -> ca.Function:
         b = robot.fn.id(q, qd, ca.SX.zeros(n))
         S = ca.diag(s)
         qdd = ca.solve(S @ D @ S + ca.diag(1 - s), s * (u - b))
-        cache["f"] = ca.Function("mixed", [x, p], [ca.vertcat(qd, qdd, D @ qdd + b)])
-    return cache["f"]
+        cache.mixed_dynamics = ca.Function("mixed", [x, p], [ca.vertcat(qd, qdd, D @ qdd + b)])
+    return cache.mixed_dynamics
 
 
 def phase_params(modes: np.ndarray, limits) -> np.ndarray:
@@ -232,7 +230,9 @@ def phase_params(modes: np.ndarray, limits) -> np.ndarray:
 
 
 def _phase_fn(robot, steps: int) -> ca.Function:
-    cache = _MIXED.setdefault(robot, {})
+    """``Phi(x, p, tau)``: the state after tau seconds in the mode p (RK6, ``steps``), built once
+    per model and step count."""
+    cache = compiled(robot).mixed_phase_maps
     if steps not in cache:
         n = robot.nq
         f = mixed_dynamics(robot)
@@ -284,14 +284,27 @@ def merge_modes(modes: np.ndarray, durations: np.ndarray, rel: float) -> tuple[A
     return ArcStructure(ms, ds, True), dropped
 
 
-def refine_arcs(robot, x0, xf, limits, vel, pos, guess: ArcStructure, *, steps: int, tol: float,
-                max_step: float, x_scale, max_wall_time: float = 30.0) -> ArcRefined:
+def refine_arcs(robot, x0, xf, limits, vel, pos, guess: ArcStructure, **settings) -> ArcRefined:
     """min sum(tau) over the phase durations (module docstring) by Newton (when square) or SLSQP;
-    collapsed phases are removed and the problem solved once more on what is left."""
+    collapsed phases are removed and the problem solved once more on what is left.
+
+    Parameters
+    ----------
+    robot : Robot
+    x0, xf : (2n,) start and goal states [q; qd]
+    limits : (n,) torque limits Qmax (N m or N)
+    vel : (n,) velocity limits |qd_i| <= vel_i, or None
+    pos : (n, 2) position limits [lower, upper] (+-inf where free), or None
+    guess : the mode structure to refine
+    **settings : the fields of :class:`~pipeline.optimal.structure.RefineSettings` (``steps``,
+        ``tol``, ``max_step`` s, ``x_scale`` (2n,), ``max_wall_time`` s); an unknown name raises TypeError.
+    """
+    cfg = RefineSettings(**settings)
+    task = MotionTask.of(x0, xf, limits, cfg.x_scale, vel, pos)
     tic = time.perf_counter()
     structure, dropped, out = guess, [], None
     for _ in range(3):
-        out = _solve_phases(robot, x0, xf, limits, vel, pos, structure, steps, tol, max_step, x_scale, max_wall_time)
+        out = _solve_phases(robot, task, structure, cfg)
         merged, gone = merge_modes(structure.modes, out.structure.durations, 1e-9)
         if not gone:  # (a failed solve with collapsed phases is retried without them too)
             break
@@ -302,24 +315,24 @@ def refine_arcs(robot, x0, xf, limits, vel, pos, guess: ArcStructure, *, steps: 
                       time.perf_counter() - tic, out.success, dropped, out.square)
 
 
-def _phase_problem(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, max_step, xs):
+def _phase_problem(robot, task: MotionTask, guess: ArcStructure, settings: RefineSettings):
     """CasADi functions of the scaled durations sigma (tau = T0 sigma): (eq, eq Jacobian, ineq,
     ineq Jacobian, ineq lower, ineq upper, T0) of the multi-phase problem (module docstring)."""
     n, J = robot.nq, len(guess.durations)
+    xs, vel, pos, limits = task.x_scale, task.vel, task.pos, task.limits
     qs, vs = xs[:n], xs[n:]
-    limits = np.asarray(limits, float)
     P = phase_params(guess.modes, limits)
     T0 = max(float(np.sum(guess.durations)), 1e-300)
-    phase_steps = _phase_steps(guess.durations, steps, max_step)
+    phase_steps = rk6_steps(guess.durations, settings.steps, settings.max_step)
     f = mixed_dynamics(robot)
     sigma = ca.MX.sym("sigma", J)
-    x: Any = ca.DM(np.asarray(x0, float))
+    x: Any = ca.DM(task.x0)
     starts, ends = [], []
     for j in range(J):
         starts.append(x)
         x = _phase_fn(robot, phase_steps[j])(x, ca.DM(P[j]), T0 * sigma[j])
         ends.append(x)
-    eq = [(x - ca.DM(np.asarray(xf, float))) / ca.DM(xs)]
+    eq = [(x - ca.DM(task.xf)) / ca.DM(xs)]
     for j, kind, i, target in _entry_conditions(guess.modes, vel, pos, n):
         xj = starts[j]
         eq.append((xj[i] - target) / qs[i] if kind == "q" else (xj[n + i] - target) / vs[i])
@@ -408,15 +421,14 @@ def _newton(fe, z0, deadline: float, max_iter: int = 30):
     return z if float(np.max(np.abs(g))) <= 1e-12 else None
 
 
-def _solve_phases(robot, x0, xf, limits, vel, pos, guess: ArcStructure, steps, tol, max_step, x_scale,
-                  max_wall_time) -> ArcRefined:
+def _solve_phases(robot, task: MotionTask, guess: ArcStructure, settings: RefineSettings) -> ArcRefined:
     """SLSQP (scipy) on the scaled durations with CasADi's exact Jacobians of the RK6 maps, then
     the KKT conditions checked independently of the solver (kkt_residual)."""
     from scipy.optimize import minimize
 
-    xs = np.asarray(x_scale, float)
-    fe, fi, lo, hi, T0 = _phase_problem(robot, x0, xf, limits, vel, pos, guess, steps, max_step, xs)
-    deadline = time.monotonic() + max_wall_time
+    fe, fi, lo, hi, T0 = _phase_problem(robot, task, guess, settings)
+    deadline = time.monotonic() + settings.max_wall_time
+    tol = settings.tol
 
     last: dict = {}  # SLSQP asks for a constraint and its Jacobian at the same z: one RK6 pass for both
 

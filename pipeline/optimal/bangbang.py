@@ -21,34 +21,15 @@ different joints may change their order; the final Gauss-Newton polish is on the
 from __future__ import annotations
 
 import time
-import weakref
-from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from pipeline.optimal.compiled import compiled
 from pipeline.optimal.direct import DirectSolution, rk_step
-
-
-@dataclass(frozen=True)
-class Structure:
-    """Switching structure. ``signs[j]`` (n,) is the torque sign vector on phase j, ``durations``
-    (J,) their lengths (s); ``bang_bang`` False if an interior arc was found (``message`` says
-    where)."""
-
-    signs: np.ndarray
-    durations: np.ndarray
-    bang_bang: bool
-    message: str = ""
-
-    def joint_switch_times(self) -> list[list[float]]:
-        """Per joint, the instants where its torque changes sign."""
-        t = np.concatenate([[0.0], np.cumsum(self.durations)])
-        out = []
-        for i in range(self.signs.shape[1]):
-            s = self.signs[:, i]
-            out.append([float(t[j + 1]) for j in range(len(s) - 1) if s[j + 1] != s[j]])
-        return out
+from pipeline.optimal.structure import MotionTask, Refined, RefineSettings, Structure, merge_phases, rk6_steps
+from pipeline.optimal.switch_times import SwitchTimes
 
 
 def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: int) -> Structure:
@@ -102,6 +83,7 @@ def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: in
             else:
                 # a short pulse of the opposite sign inside (or at the end of) the run
                 b0 = before if before is not None else after
+                assert b0 is not None  # a joint with a bang has one next to each of its interior runs
                 w = span * (b0 - mean) / (2 * b0)
                 if w <= 1e-12 * direct.T:
                     continue
@@ -124,28 +106,10 @@ def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: in
     return Structure(np.array(signs), durations, not problems, "; ".join(problems))
 
 
-@dataclass(frozen=True)
-class Refined:
-    """Exact bang-bang optimum: ``structure`` with refined durations, its final-state residual
-    (RK6 shooting, inf-norm relative to the state scale), iterations, wall time."""
-
-    structure: Structure
-    T: float
-    residual: float
-    iterations: int
-    status: str
-    wall_time: float
-    success: bool
-    dropped: list = field(default_factory=list)
-
-
-_PHASE_MAPS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
 def _phase_map(robot, steps: int) -> ca.Function:
     """``Phi(x, u, tau)``: the state after tau seconds of constant torque u (RK6, ``steps``);
-    built once per model and step count (a module-level cache that does not touch the model)."""
-    cache = _PHASE_MAPS.setdefault(robot, {})
+    built once per model and step count (kept on the robot: optimal.compiled)."""
+    cache = compiled(robot).phase_maps
     if steps not in cache:
         n = robot.nq
         step = rk_step(robot.fn.ode, 2 * n, n, 1, "rk6")
@@ -155,15 +119,12 @@ def _phase_map(robot, steps: int) -> ca.Function:
     return cache[steps]
 
 
-_SENS_MAPS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
 def _phase_sensitivity(robot, steps: int) -> ca.Function:
     """``S(x, u, tau) -> (x(tau), dx(tau)/dx, dx(tau)/dtau)`` of the same RK6 phase map as
     :func:`_phase_map`, differentiated step by step (the exact derivative of the discrete map):
     the augmented state [x, Phi, s] is folded over the steps, Phi <- A Phi, s <- A s + b / steps
     with A = d step / dx and b = d step / dh of one SX step. Cached per model and step count."""
-    cache = _SENS_MAPS.setdefault(robot, {})
+    cache = compiled(robot).phase_sensitivities
     if steps not in cache:
         n = robot.nq
         nx = 2 * n
@@ -182,17 +143,6 @@ def _phase_sensitivity(robot, steps: int) -> ca.Function:
         cache[steps] = ca.Function("phase_sens", [x0, um, tm],
                                    [zf0[:nx], ca.reshape(zf0[nx:nx + nx * nx], nx, nx), zf0[nx + nx * nx:]])
     return cache[steps]
-
-
-def _phase_steps(durations, steps: int, max_step: float) -> list[int]:
-    """RK6 steps per phase: ``steps``, doubled until the step is below ``max_step``."""
-    out = []
-    for d in durations:
-        m = steps
-        while d / m > max_step and m < 64 * steps:
-            m *= 2
-        out.append(m)
-    return out
 
 
 def _phase_fns(robot, phase_steps):
@@ -215,11 +165,11 @@ def _phase_fns(robot, phase_steps):
     return (lambda j, x, u, tau: np.array(maps[j](x, u, tau)).ravel()), sens_j, None
 
 
-def _shooting(robot, x0, xf, U, phase_steps, xs):
+def _shooting(robot, task: MotionTask, U, phase_steps):
     """(residual(tau), jacobian(tau) -> (residual, d residual / d tau)) of the multi-phase
-    shooting map x_J(tau) - xf, divided by the state scale ``xs``."""
+    shooting map x_J(tau) - xf from x0 under the torques ``U`` (J, n), divided by the state scale."""
     phase, sens, flow = _phase_fns(robot, phase_steps)
-    xf = np.asarray(xf, float)
+    x0, xf, xs = task.x0, task.xf, task.x_scale
 
     last: dict = {}  # the phase start states of the latest forward pass, which a Jacobian at the same tau reuses
 
@@ -260,7 +210,7 @@ def _shooting(robot, x0, xf, U, phase_steps, xs):
     return residual, jacobian
 
 
-def _newton_square(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, max_iter: int = 40):
+def _newton_square(robot, task: MotionTask, guess: Structure, phase_steps, tol: float, max_iter: int = 40):
     """Damped Newton (chord steps while they contract) on the square system x_J(tau) = xf.
 
     With as many phases as states the durations are (locally) determined by the end conditions
@@ -269,8 +219,8 @@ def _newton_square(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol
     contracts the residual by less than 4x; the other steps cost one RK6 pass. Returns
     (durations, scaled residual, linear solves) or None if the iteration does not converge with
     positive durations (the caller then solves the NLP)."""
-    U = guess.signs * np.asarray(limits, float)[None, :]
-    residual, jac_pair = _shooting(robot, x0, xf, U, phase_steps, xs)
+    U = guess.signs * task.limits[None, :]
+    residual, jac_pair = _shooting(robot, task, U, phase_steps)
 
     def jacobian(tau):
         return jac_pair(tau)[1]
@@ -312,9 +262,18 @@ def _newton_square(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol
     return None
 
 
-def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float, max_step: float = 2.5e-3,
-           x_scale=None, max_wall_time: float = 30.0) -> Refined:
+def refine(robot, x0, xf, limits, guess: Structure, **settings) -> Refined:
     """Multi-phase shooting on the phase durations (module docstring).
+
+    Parameters
+    ----------
+    robot : Robot
+    x0, xf : (2n,) start and goal states [q; qd]
+    limits : (n,) torque limits Qmax (N m or N)
+    guess : the structure to refine (signs and guessed durations)
+    **settings : the fields of :class:`~pipeline.optimal.structure.RefineSettings` (``steps`` and
+        ``tol`` required; ``max_step`` s, ``x_scale`` (2n,), ``max_wall_time`` s); an unknown
+        name raises TypeError.
 
     Phase j is integrated by RK6 with ``steps`` steps, doubled until the step tau_j/steps is
     below ``max_step`` (s) for the guessed duration: single shooting through a long phase of
@@ -322,39 +281,28 @@ def refine(robot, x0, xf, limits, guess: Structure, *, steps: int, tol: float, m
     Unknowns are the durations over their guessed total, and the final-state conditions are
     divided by ``x_scale`` (the typical size of each state), so tolerances are relative.
     As many phases as states: damped Newton on the end conditions (square, so the durations are
-    fixed by them); more phases: the minimum-time NLP by IPOPT. Newton that fails hands over to IPOPT.
+    fixed by them); more phases: the minimum-time NLP by IPOPT (SLSQP on the switch instants for
+    a Pinocchio chain). Newton that fails hands over to them.
     """
-    J = len(guess.durations)
-    limits = np.asarray(limits, float)
-    xs = np.ones(len(x0)) if x_scale is None else np.asarray(x_scale, float)
-    phase_steps = _phase_steps(guess.durations, steps, max_step)
-    if J == len(x0):
+    cfg = RefineSettings(**settings)
+    return refine_task(robot, MotionTask.of(x0, xf, limits, cfg.x_scale), guess, cfg)
+
+
+def refine_task(robot, task: MotionTask, guess: Structure, settings: RefineSettings) -> Refined:
+    """:func:`refine` of a task and settings given as records."""
+    from pipeline.optimal.phase_flow import flow_for
+
+    counts = rk6_steps(guess.durations, settings.steps, settings.max_step)
+    if len(guess.durations) == len(task.x0):
         tic = time.perf_counter()
-        out = _newton_square(robot, x0, xf, limits, guess, phase_steps, xs, max(tol, 1e-14))
+        out = _newton_square(robot, task, guess, counts, max(settings.tol, 1e-14))
         if out is not None:
             d, res, it = out
             return Refined(Structure(guess.signs.copy(), d, True), float(d.sum()), res, it,
                            "Newton (square: phases = states)", time.perf_counter() - tic, res < 1e-8)
-    from pipeline.optimal.phase_flow import flow_for
-
     if flow_for(robot) is not None:
-        return _refine_sqp(robot, x0, xf, limits, guess, steps, max_step, xs, tol, max_wall_time)
-    return _refine_nlp(robot, x0, xf, limits, guess, phase_steps, xs, tol, max_wall_time)
-
-
-def merge_phases(rows: np.ndarray, durations: np.ndarray, rel: float) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    """(rows, durations, dropped): phases shorter than ``rel`` x the total removed (their indices
-    in ``dropped``), equal neighbouring rows (sign or mode vectors) merged."""
-    keep = durations > rel * max(float(durations.sum()), 1e-300)
-    sg, du = rows[keep], durations[keep]
-    ms, md = [sg[0]], [du[0]]
-    for s_, d_ in zip(sg[1:], du[1:]):
-        if np.array_equal(s_, ms[-1]):
-            md[-1] += d_
-        else:
-            ms.append(s_)
-            md.append(d_)
-    return np.array(ms), np.array(md), [int(j) for j in np.where(~keep)[0]]
+        return _refine_sqp(robot, task, guess, settings)
+    return _refine_nlp(robot, task, guess, counts, settings)
 
 
 def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Structure, list[int]]:
@@ -374,17 +322,15 @@ class _OutOfTime(Exception):
     pass
 
 
-def _slsqp(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, deadline: float = np.inf):
+def _slsqp(robot, task: MotionTask, guess: Structure, phase_steps, tol: float, deadline: float = np.inf):
     """One SLSQP solve of min T over each joint's switch instants (optimal.switch_times) s.t.
     x(T) = xf: (structure of the result, iterations, message); stopped at ``deadline``
     (time.monotonic) with the message saying so. Phase p of the sorted layout is integrated with
     ``phase_steps[p]`` RK6 steps (a phase of zero length, where two instants cross, is the identity)."""
     from scipy.optimize import minimize
 
-    from pipeline.optimal.switch_times import SwitchTimes
-
     par, z0 = SwitchTimes.of(guess)
-    E, limits = par.E, np.asarray(limits, float)
+    E, limits = par.E, task.limits
     maps: dict = {}  # the shooting functions of each order of the switches met
     memo: dict = {}  # a line-search trial needs the end state only; the Jacobian only at accepted points
 
@@ -397,7 +343,7 @@ def _slsqp(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float,
             order, d, signs = par.layout(z)
             okey = order.tobytes()
             if okey not in maps:
-                maps[okey] = _shooting(robot, x0, xf, signs * limits[None, :], phase_steps, xs)
+                maps[okey] = _shooting(robot, task, signs * limits[None, :], phase_steps)
             memo[key] = {"order": order, "d": d, "fns": maps[okey]}
         return memo[key]
 
@@ -432,8 +378,8 @@ def _slsqp(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float,
     return par.structure(z), iters, str(res.message)
 
 
-def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: float, xs, tol: float,
-                max_wall_time: float, coarse: int = 4, presolve: int = 4) -> Refined:
+def _refine_sqp(robot, task: MotionTask, guess: Structure, settings: RefineSettings, coarse: int = 4,
+                presolve: int = 4) -> Refined:
     """min T s.t. x(T) = xf over each joint's switch instants by SLSQP (scipy), with the exact
     shooting Jacobian of a Pinocchio chain (optimal.phase_flow), for a chain's many phases.
 
@@ -451,40 +397,61 @@ def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: f
     stationary there, so T changes by O(delta^2) ~ 1e-15 from the optimum of the fine map
     (measured on the UR5: 1e-15 from IPOPT's fine-map optimum). Stopped after ``max_wall_time``."""
     tic = time.perf_counter()
-    limits = np.asarray(limits, float)
     T0 = max(float(np.sum(guess.durations)), 1e-300)
-    deadline = time.monotonic() + max_wall_time
-    start, iters = guess, 0
-    for div in (coarse * presolve, coarse):
-        # most iterations run on a map with 1/presolve of the steps, whose optimum is within its
-        # error of the coarse one: the coarse solve from there then needs few (Panda: 55 + 2
-        # iterations in 0.6 s instead of 57 in 2.0 s, the same T to 1e-15)
-        by_phase = [max(2, m // div) for m in _phase_steps(start.durations, steps, max_step)]
-        if div != coarse and by_phase == [max(2, m // coarse) for m in _phase_steps(start.durations, steps, max_step)]:
-            continue  # no fewer steps to presolve on
-        layout, its, status = _slsqp(robot, x0, xf, limits, start, _steps_by_position(start, by_phase), xs, tol,
-                                     deadline=deadline)
-        if its < 0:
-            return Refined(guess, T0, float("inf"), 0, f"SLSQP {status}", time.perf_counter() - tic, False)
-        start, iters = layout, iters + its
+    deadline = time.monotonic() + settings.max_wall_time
+    layout, iters, status = _presolved(robot, task, guess, settings, (coarse * presolve, coarse), deadline)
+    if iters < 0:
+        return Refined(guess, T0, float("inf"), 0, f"SLSQP {status}", time.perf_counter() - tic, False)
     # a collapsed phase has length 0 (an active-set solver puts it there exactly or at ~1e-12):
     # removing it leaves the other phases' optimality conditions as they are
     structure, dropped = _merge(layout.signs, layout.durations, 1e-9)
     T_sqp = float(layout.durations.sum())
-    if len(structure.durations) < len(x0):  # fewer phases than end conditions: this structure cannot fit
+    if len(structure.durations) < len(task.x0):  # fewer phases than end conditions: this structure cannot fit
         return Refined(structure, T_sqp, float("inf"), iters,
-                       f"SLSQP: {len(dropped)} phases collapsed, {len(structure.durations)} left for {len(x0)} "
+                       f"SLSQP: {len(dropped)} phases collapsed, {len(structure.durations)} left for {len(task.x0)} "
                        "end conditions", time.perf_counter() - tic, False, dropped=dropped)
+    d, res_ = _polish(robot, task, structure, settings, coarse)
+    return Refined(Structure(structure.signs.copy(), d, True), float(d.sum()), res_, iters, f"SLSQP ({status})",
+                   time.perf_counter() - tic, res_ < 1e-8, dropped=dropped)
+
+
+def _presolved(robot, task: MotionTask, guess: Structure, settings: RefineSettings, divisors: tuple[int, int],
+               deadline: float) -> tuple[Structure, int, str]:
+    """(layout, SLSQP iterations or -1 when out of time, SLSQP's message) of the solves on
+    1/divisor of the RK6 steps per phase (at least 2), each started from the last."""
+    steps, max_step = settings.steps, settings.max_step
+    coarse = divisors[-1]
+    start, iters, layout, status = guess, 0, guess, ""
+    for div in divisors:
+        # most iterations run on a map with 1/presolve of the steps, whose optimum is within its
+        # error of the coarse one: the coarse solve from there then needs few (Panda: 55 + 2
+        # iterations in 0.6 s instead of 57 in 2.0 s, the same T to 1e-15)
+        by_phase = [max(2, m // div) for m in rk6_steps(start.durations, steps, max_step)]
+        if div != coarse and by_phase == [max(2, m // coarse) for m in rk6_steps(start.durations, steps, max_step)]:
+            continue  # no fewer steps to presolve on
+        layout, its, status = _slsqp(robot, task, start, _steps_by_position(start, by_phase), settings.tol,
+                                     deadline=deadline)
+        if its < 0:
+            return layout, -1, status
+        start, iters = layout, iters + its
+    return layout, iters, status
+
+
+def _polish(robot, task: MotionTask, structure: Structure, settings: RefineSettings, coarse: int
+            ) -> tuple[np.ndarray, float]:
+    """(durations, scaled residual): minimum-norm Gauss-Newton steps on the end conditions with
+    the full RK6 step counts, from the structure's durations (at most 6, each accepted only if it
+    reduces the residual and keeps every duration positive)."""
     d = structure.durations.copy()
-    fine = _phase_steps(d, steps, max_step)
-    U = structure.signs * limits[None, :]
-    residual = _shooting(robot, x0, xf, U, fine, xs)[0]
+    fine = rk6_steps(d, settings.steps, settings.max_step)
+    U = structure.signs * task.limits[None, :]
+    residual = _shooting(robot, task, U, fine)[0]
     # chord steps: the coarse map's Jacobian differs from the fine one's by ~ its error, so each
     # step contracts the residual by about that factor and one fine RK6 pass per step suffices
-    Jm = _shooting(robot, x0, xf, U, [max(2, m // coarse) for m in fine], xs)[1](d)[1]
+    Jm = _shooting(robot, task, U, [max(2, m // coarse) for m in fine])[1](d)[1]
     g = residual(d)
     for _ in range(6):  # minimum-norm Gauss-Newton on the end conditions
-        if float(np.max(np.abs(g))) <= tol:
+        if float(np.max(np.abs(g))) <= settings.tol:
             break
         trial = d - np.linalg.lstsq(Jm, g, rcond=None)[0]
         if np.any(trial <= 0):
@@ -493,9 +460,7 @@ def _refine_sqp(robot, x0, xf, limits, guess: Structure, steps: int, max_step: f
         if float(np.max(np.abs(gt))) >= float(np.max(np.abs(g))):
             break
         d, g = trial, gt
-    res_ = float(np.max(np.abs(g)))
-    return Refined(Structure(structure.signs.copy(), d, True), float(d.sum()), res_, iters, f"SLSQP ({status})",
-                   time.perf_counter() - tic, res_ < 1e-8, dropped=dropped)
+    return d, float(np.max(np.abs(g)))
 
 
 def _steps_by_position(guess: Structure, phase_steps: list[int]) -> list[int]:
@@ -508,22 +473,23 @@ def _steps_by_position(guess: Structure, phase_steps: list[int]) -> list[int]:
     return out
 
 
-def _refine_nlp(robot, x0, xf, limits, guess: Structure, phase_steps, xs, tol: float, max_wall_time: float) -> Refined:
+def _refine_nlp(robot, task: MotionTask, guess: Structure, phase_steps, settings: RefineSettings) -> Refined:
     """min sum(tau) s.t. x_J(tau) = xf, tau >= 0 by IPOPT (any number of phases)."""
     J = len(guess.durations)
     T0 = max(float(np.sum(guess.durations)), 1e-300)
     sigma = ca.MX.sym("sigma", J)
-    x = ca.DM(x0)
+    x: Any = ca.DM(task.x0)
     for j in range(J):
-        x = _phase_map(robot, phase_steps[j])(x, ca.DM(guess.signs[j] * limits), T0 * sigma[j])
-    g = (x - ca.DM(xf)) / ca.DM(xs)
-    nlp = {"x": sigma, "f": ca.sum1(sigma), "g": g}
+        x = _phase_map(robot, phase_steps[j])(x, ca.DM(guess.signs[j] * task.limits), T0 * sigma[j])
+    g = (x - ca.DM(task.xf)) / ca.DM(task.x_scale)
+    tol = settings.tol
+    nlp: dict[str, Any] = {"x": sigma, "f": ca.sum1(sigma), "g": g}
     # quasi-Newton Hessian: exact second derivatives through the folded RK6 cost more than they
     # save on a problem with a handful of unknowns; convergence to tol is still reached.
-    opts = {"print_time": False,
+    opts: dict[str, Any] = {"print_time": False,
             "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": 300,
                       "constr_viol_tol": tol, "acceptable_tol": 1e-10,
-                      "hessian_approximation": "limited-memory", "max_wall_time": max_wall_time}}
+                      "hessian_approximation": "limited-memory", "max_wall_time": settings.max_wall_time}}
     solver = ca.nlpsol("refine", "ipopt", nlp, opts)
     tic = time.perf_counter()
     sol = solver(x0=guess.durations / T0, lbx=0, ubx=np.inf, lbg=0, ubg=0)

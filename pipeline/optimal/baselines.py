@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Literal, Sequence
+from typing import Callable, Literal, Sequence
 
 import numpy as np
 
@@ -97,23 +97,41 @@ def _true_torques(robot, q, qd, qdd) -> np.ndarray:
     return np.array(robot.mapped("id", N)(q.T, qd.T, qdd.T)).T.reshape(N, robot.nq)
 
 
-def _finish(robot, name, limits, T, t, q, qd, qdd, breaks, dense, label, wall, notes) -> Baseline:
+@dataclass(frozen=True)
+class Motion:
+    """A baseline's motion before its torque check: duration ``T`` (s), samples at ``t`` (N,)
+    of ``q``, ``qd``, ``qdd`` (N, n), the instants ``breaks`` where qdd may jump, ``dense(t,
+    piece) -> (q, qd, qdd)`` the exact motion between samples (or None), and its ``label``."""
+
+    T: float
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    breaks: np.ndarray
+    dense: Callable | None
+    label: str
+
+
+def _finish(robot, name: str, limits, motion: Motion, wall: float, notes: dict) -> Baseline:
     """Attach the true-dynamics torques, the end-effector path and the feasibility verdict."""
     limits = np.asarray(limits, float)
-    Q = _true_torques(robot, q, qd, qdd)
+    q = motion.q
+    Q = _true_torques(robot, q, motion.qd, motion.qdd)
     ee = np.array(robot.mapped("ee", len(q))(q.T)).T if robot.has_ee else None
-    traj = Trajectory(t, q, qd, qdd, Q, np.asarray(breaks, float), dense, label, ee)
+    traj = Trajectory(motion.t, q, motion.qd, motion.qdd, Q, np.asarray(motion.breaks, float), motion.dense,
+                      motion.label, ee)
     per_joint = np.max(np.abs(Q) / limits[None, :], axis=0)
     ratio, i = float(np.max(per_joint)), int(np.argmax(per_joint))
     feasible = bool(ratio <= 1 + FEAS_TOL)
     msg = (f"within the torque limits (peak {ratio:.6f} Qmax)" if feasible else
            f"exceeds the torque limit of joint {i + 1} ({robot.joint_names[i]}): "
            f"peak |Q|/Qmax = {ratio:.6f}")
-    return Baseline(name, float(T), "ok", msg, wall, traj, feasible, ratio, notes)
+    return Baseline(name, float(motion.T), "ok", msg, wall, traj, feasible, ratio, notes)
 
 
 # ---- geometric paths for toppra (the AbstractGeometricPath interface: __call__(s, order)) -------
-class _Path:
+class GeometricPath:
     """Duck-typed toppra geometric path (toppra.interpolator.AbstractGeometricPath's interface),
     so that importing this module does not import toppra (which imports matplotlib.pyplot)."""
 
@@ -129,7 +147,7 @@ class _Path:
         return self(s, 2)
 
 
-class _StraightPath(_Path):
+class _StraightPath(GeometricPath):
     """q(s) = q0 + s (qf - q0), s in [0, 1]: q' = qf - q0, q'' = 0 (exact, no spline)."""
 
     def __init__(self, q0, qf):
@@ -155,7 +173,7 @@ class _StraightPath(_Path):
         raise ValueError(f"order {order} not supported")
 
 
-class _PiecewiseHermitePath(_Path):
+class _PiecewiseHermitePath(GeometricPath):
     """The path of a sampled Trajectory with its time as path parameter s = t.
 
     On every smooth piece (between two breaks) a quintic Hermite interpolant matches the samples'
@@ -170,14 +188,15 @@ class _PiecewiseHermitePath(_Path):
 
         t = np.asarray(traj.t, float)
         cut = np.flatnonzero(np.diff(t) <= 0) + 1  # duplicated instants start a new piece
-        self.pieces, self.starts = [], []
+        self.pieces: list = []
+        starts = []
         for idx in np.split(np.arange(len(t)), cut):
             if len(idx) < 2:
                 continue
             yi = np.stack([traj.q[idx], traj.qd[idx], traj.qdd[idx]], axis=1)  # (m, 3, n)
             self.pieces.append([BPoly.from_derivatives(t[idx], yi[:, :, j]) for j in range(traj.n)])
-            self.starts.append(t[idx[0]])
-        self.starts = np.array(self.starts)
+            starts.append(t[idx[0]])
+        self.starts = np.array(starts)
         self._interval = np.array([t[0], t[-1]])
         self._n = traj.n
 
@@ -252,8 +271,21 @@ def toppra_parametrize(robot, path, limits, grid, velocity_limits=None):
     return np.maximum(sd, 0.0), u, np.concatenate([[0.0], np.cumsum(2 * ds / vsum)])
 
 
-def _toppra(robot, path, limits, grid, name, label, notes, tic, samples_per_interval=4,
-            velocity_limits=None) -> Baseline:
+@dataclass(frozen=True)
+class _Run:
+    """Who a TOPP-RA baseline is: its ``name``, the trajectory ``label``, the method ``notes``, and
+    ``tic`` (time.perf_counter) when its set-up started."""
+
+    name: str
+    label: str
+    notes: dict
+    tic: float
+
+
+def _toppra(robot, path, limits, grid, run: _Run, velocity_limits=None, samples_per_interval: int = 4) -> Baseline:
+    """TOPP-RA of ``path`` on ``grid`` (toppra_parametrize), its motion sampled at
+    ``samples_per_interval`` points of every interval, both ends included, then checked (_finish)."""
+    name, label, notes, tic = run.name, run.label, run.notes, run.tic
     limits = np.asarray(limits, float)
     if velocity_limits is not None:
         notes = {**notes, "velocity_limits": np.asarray(velocity_limits, float).tolist()}
@@ -287,7 +319,7 @@ def _toppra(robot, path, limits, grid, name, label, notes, tic, samples_per_inte
     q, qd, qdd = path(ss, 0), p1 * sdot[:, None], path(ss, 2) * sdot[:, None] ** 2 + p1 * u[ks][:, None]
     notes = {**notes, "gridpoints": int(len(s)), "discretization": "interpolation",
              "solver_wrapper": "seidel", "samples_per_interval": m}
-    return _finish(robot, name, limits, tk[-1], tk[ks] + taus, q, qd, qdd, tk, dense, label, wall, notes)
+    return _finish(robot, name, limits, Motion(tk[-1], tk[ks] + taus, q, qd, qdd, tk, dense, label), wall, notes)
 
 
 def toppra_straight(robot, q0, qf, limits, gridpoints: int = 200, velocity_limits=None) -> Baseline:
@@ -312,8 +344,8 @@ def toppra_straight(robot, q0, qf, limits, gridpoints: int = 200, velocity_limit
     if np.allclose(q0, qf):
         return _failed(name, "start and goal coincide: the straight path has zero length", tic)
     grid = np.linspace(0.0, 1.0, int(gridpoints))
-    return _toppra(robot, _StraightPath(q0, qf), limits, grid, name, "TOPP-RA, straight joint path",
-                   {"path": "straight joint-space line, s in [0, 1]"}, tic, velocity_limits=velocity_limits)
+    run = _Run(name, "TOPP-RA, straight joint path", {"path": "straight joint-space line, s in [0, 1]"}, tic)
+    return _toppra(robot, _StraightPath(q0, qf), limits, grid, run, velocity_limits=velocity_limits)
 
 
 def toppra_along(robot, plan: Trajectory, limits, gridpoints: int = 200, velocity_limits=None) -> Baseline:
@@ -343,10 +375,10 @@ def toppra_along(robot, plan: Trajectory, limits, gridpoints: int = 200, velocit
     N = int(gridpoints) - 1
     grid = a + (b - a) * 0.5 * (1 - np.cos(np.pi * np.arange(N + 1) / N))
     grid[0], grid[-1] = a, b
-    return _toppra(robot, path, limits, grid, name, "TOPP-RA, along the optimum's path",
-                   {"path": "geometric path of the free-path optimum, s = plan time",
-                    "grid": "cosine-clustered at both ends", "plan_T": float(plan.T)}, tic,
-                   velocity_limits=velocity_limits)
+    run = _Run(name, "TOPP-RA, along the optimum's path",
+               {"path": "geometric path of the free-path optimum, s = plan time",
+                "grid": "cosine-clustered at both ends", "plan_T": float(plan.T)}, tic)
+    return _toppra(robot, path, limits, grid, run, velocity_limits=velocity_limits)
 
 
 # ---- ruckig -----------------------------------------------------------------------------------------
@@ -441,19 +473,20 @@ def ruckig_kinematic(robot, q0, qf, limits, jerk_fraction: float = 0.1, samples:
     T = float(rt.duration)
     wall = time.perf_counter() - tic
 
-    t = [np.linspace(0.0, T, samples)]
+    instants = [np.linspace(0.0, T, samples)]
     for prof in rt.profiles[0]:
         t0 = float(getattr(prof.brake, "duration", 0.0) or 0.0)
-        t.append(np.clip(t0 + np.cumsum(prof.t), 0.0, T))
-    t = np.unique(np.concatenate(t))
+        instants.append(np.clip(t0 + np.cumsum(prof.t), 0.0, T))
+    t = np.unique(np.concatenate(instants))
     q, qd, qdd = (np.array(v) for v in zip(*(rt.at_time(float(tk))[:3] for tk in t)))
 
     def dense(tk, piece=0):
         p, v, a = rt.at_time(float(tk))[:3]
         return np.array(p), np.array(v), np.array(a)
 
-    return _finish(robot, name, limits, T, t, q.reshape(-1, n), qd.reshape(-1, n), qdd.reshape(-1, n),
-                   np.array([0.0, T]), dense, "ruckig, kinematic limits", wall, notes)
+    motion = Motion(T, t, q.reshape(-1, n), qd.reshape(-1, n), qdd.reshape(-1, n), np.array([0.0, T]), dense,
+                    "ruckig, kinematic limits")
+    return _finish(robot, name, limits, motion, wall, notes)
 
 
 # ---- all together --------------------------------------------------------------------------------

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -37,10 +38,24 @@ class DirectSolution:
     A: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class DirectSettings:
+    """The transcription's grid and IPOPT's budget: ``N`` intervals, ``M`` RK4 substeps per
+    interval (shooting only), IPOPT's ``tol`` and ``max_iter``, its ``hessian`` ('limited-memory'
+    or 'exact', shooting only; collocation always uses the exact one) and ``max_wall_time`` (s)."""
+
+    N: int
+    M: int
+    tol: float
+    max_iter: int
+    hessian: str = "limited-memory"
+    max_wall_time: float = 30.0
+
+
 # Butcher tableaus of the explicit schemes used here: classical RK4, and Butcher's 7-stage
 # sixth-order method (rational coefficients; order 6 verified by a convergence test in
 # tests/test_ocp.py). The refinement uses RK6 so that a few hundred steps reach ~1e-13.
-TABLEAUS = {
+TABLEAUS: dict[str, tuple[list[list[float]], list[float]]] = {
     "rk4": ([[], [1 / 2], [0, 1 / 2], [0, 0, 1]], [1 / 6, 1 / 3, 1 / 3, 1 / 6]),
     "rk6": ([[], [1 / 3], [0, 2 / 3], [1 / 12, 1 / 3, -1 / 12], [-1 / 16, 9 / 8, -3 / 16, -3 / 8],
              [0, 9 / 8, -3 / 8, -3 / 4, 1 / 2], [9 / 44, -9 / 11, 63 / 44, 18 / 11, 0, -16 / 11]],
@@ -55,7 +70,7 @@ def rk_step(ode: ca.Function, nx: int, nu: int, M: int, scheme: str = "rk4") -> 
     dt = h / M
     xk = x
     for _ in range(M):
-        k = []
+        k: list = []
         for i in range(len(b)):
             xi = xk
             for j, a in enumerate(A[i]):
@@ -90,11 +105,15 @@ class DirectOCP:
     """The transcribed NLP of one robot, grid and limits, built once and solved from any guess.
 
     Boundary states and torque limits enter through the variable bounds, so one solver serves
-    every initial guess of a multi-start search.
+    every initial guess of a multi-start search. ``**settings``: the fields of
+    :class:`DirectSettings` (N, M, tol, max_iter required); ``state_bounds`` (lower, upper), each
+    (2n,) with +-inf where free, bound the states at every grid node.
     """
 
-    def __init__(self, robot, limits, *, N: int, M: int, tol: float, max_iter: int, hessian: str = "limited-memory",
-                 max_wall_time: float = 30.0, state_bounds=None):
+    def __init__(self, robot, limits, *, state_bounds=None, **settings):
+        cfg = DirectSettings(**settings)
+        N, M, tol, max_iter = cfg.N, cfg.M, cfg.tol, cfg.max_iter
+        hessian, max_wall_time = cfg.hessian, cfg.max_wall_time
         n = robot.nq
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
         self.limits = np.asarray(limits, float)
@@ -111,7 +130,7 @@ class DirectOCP:
         U = Us * ca.repmat(ca.DM(self.limits), 1, N)
         gaps = (F(X[:, :-1], U, ca.repmat(Tref * tau / N, 1, N)) - X[:, 1:]) / ca.repmat(xs, 1, N)
         nlp = {"x": ca.vertcat(tau, ca.vec(Xs), ca.vec(Us)), "f": tau, "g": ca.vec(gaps), "p": p}
-        opts = {"print_time": False, "show_eval_warnings": False,  # no expand: 6x faster to build, as fast to solve
+        opts: dict[str, Any] = {"print_time": False, "show_eval_warnings": False,  # no expand: 6x faster to build, as fast to solve
                 "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
                           "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
                           "hessian_approximation": hessian, "max_wall_time": max_wall_time}}
@@ -195,7 +214,7 @@ class CollocationOCP:
         g = G(Q[:, :-1], V[:, :-1], Q[:, 1:], V[:, 1:], AL, AR, U, ca.repmat(Tref * tau / N, 1, N))
         g = g / ca.repmat(ca.vertcat(ca.DM(self.limits), ca.DM(self.limits), vs, qs), 1, N)
         w = ca.vertcat(tau, ca.vec(Qs), ca.vec(Vs), ca.vec(ALs), ca.vec(ARs), ca.vec(Us))
-        opts = {"print_time": False, "show_eval_warnings": False,
+        opts: dict[str, Any] = {"print_time": False, "show_eval_warnings": False,
                 "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter, "acceptable_tol": tol * 10,
                           "mu_strategy": "adaptive", "hessian_approximation": "exact", "max_wall_time": max_wall_time}}
         self.solver = ca.nlpsol("collocation", "ipopt", {"x": w, "f": tau, "g": ca.vec(g), "p": p}, opts)
@@ -241,16 +260,17 @@ class CollocationOCP:
                               str(st.get("return_status")), wall, bool(st.get("success")), np.stack([AL, AR], 1))
 
 
-def direct_ocp(robot, limits, *, transcription: str, N: int, M: int, tol: float, max_iter: int, hessian: str,
-               max_wall_time: float, state_bounds=None):
+def direct_ocp(robot, limits, *, transcription: str, state_bounds=None, **settings):
     """The direct OCP of ``optimal.transcription``: 'shooting' (RK4 multiple shooting),
-    'collocation' (inverse dynamics), or 'auto' (collocation from 4 joints on). ``state_bounds``
-    (lower, upper), each (2n,) with +-inf where free, bound the states at every grid node."""
+    'collocation' (inverse dynamics), or 'auto' (collocation from 4 joints on). ``**settings``:
+    the fields of :class:`DirectSettings`, all given; ``state_bounds`` (lower, upper), each (2n,)
+    with +-inf where free, bound the states at every grid node."""
+    cfg = DirectSettings(**settings)
     if transcription == "collocation" or (transcription == "auto" and robot.nq >= 4):
-        return CollocationOCP(robot, limits, N=N, tol=tol, max_iter=max_iter, max_wall_time=max_wall_time,
-                              state_bounds=state_bounds)
-    return DirectOCP(robot, limits, N=N, M=M, tol=tol, max_iter=max_iter, hessian=hessian, max_wall_time=max_wall_time,
-                     state_bounds=state_bounds)
+        return CollocationOCP(robot, limits, N=cfg.N, tol=cfg.tol, max_iter=cfg.max_iter,
+                              max_wall_time=cfg.max_wall_time, state_bounds=state_bounds)
+    return DirectOCP(robot, limits, N=cfg.N, M=cfg.M, tol=cfg.tol, max_iter=cfg.max_iter, hessian=cfg.hessian,
+                     max_wall_time=cfg.max_wall_time, state_bounds=state_bounds)
 
 
 def _bounds(state_bounds, nx: int) -> tuple[np.ndarray, np.ndarray]:
@@ -317,11 +337,13 @@ def initial_guesses(robot, x0, xf, limits, N: int, count: int) -> list[tuple[str
     return out[:count]
 
 
-def solve_direct(robot, x0, xf, limits, *, N: int, M: int, tol: float, max_iter: int,
-                 T_guess: float | None = None, U_guess: np.ndarray | None = None,
-                 X_guess: np.ndarray | None = None, hessian: str = "limited-memory") -> DirectSolution:
-    """One direct solve from the default guess (cubic states, holding torques)."""
-    ocp = DirectOCP(robot, limits, N=N, M=M, tol=tol, max_iter=max_iter, hessian=hessian)
+def solve_direct(robot, x0, xf, limits, *, T_guess: float | None = None, U_guess: np.ndarray | None = None,
+                 X_guess: np.ndarray | None = None, **settings) -> DirectSolution:
+    """One shooting solve from a guess: by default the cubic's states, the holding torques along
+    them and 1.3 x :func:`time_estimate`. ``**settings``: the fields of :class:`DirectSettings`
+    (N, M, tol, max_iter required)."""
+    ocp = DirectOCP(robot, limits, **settings)
+    N = ocp.N
     T0 = T_guess or 1.3 * time_estimate(robot, x0, xf, limits)
     if X_guess is None:
         X_guess = cubic_state_guess(x0, xf, N, T0)

@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.control.laws import gains_for, velocity_rows
-from pipeline.optimal.bangbang import Structure
 from pipeline.optimal.solve import TimeOptimal, plan_of
 from pipeline.optimal.state_limited import StateLimitedOptimal
+from pipeline.optimal.structure import Structure
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import final_errors, run_law
 from pipeline.sim.trajectory import TorqueSchedule, Trajectory, peak_abs_torque

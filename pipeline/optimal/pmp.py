@@ -40,11 +40,12 @@ tests the signs with that multiplier, and says so in the message instead of fail
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+
+from pipeline.optimal.compiled import compiled
 
 # ---- thresholds of PMPCheck.ok (documented in verify_bang_bang) ----------------------------------
 SWITCH_TOL = 1e-6        # max |phi_i(t_s)| / max_t |phi_i(t)|
@@ -111,17 +112,16 @@ class _Functions:
         self.f = ca.Function("f", [x, u], [f])
         self.A = ca.Function("A", [x, u], [ca.jacobian(f, x)])  # (2n, 2n)
         self.B = ca.Function("B", [x, u], [ca.jacobian(f, u)])  # (2n, n)
-        self.cache = {}
-
-
-_FUNCTIONS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+        self.cache: dict[tuple, ca.Function] = {}  # the CVODES integrators, by direction, tolerances, outputs
 
 
 def _functions(robot) -> _Functions:
-    """The model's f, A, B and its fixed-grid integrators, built once per model."""
-    if robot not in _FUNCTIONS:
-        _FUNCTIONS[robot] = _Functions(robot)
-    return _FUNCTIONS[robot]
+    """The model's f, A, B and its fixed-grid integrators, built once per model (kept on the
+    robot: optimal.compiled)."""
+    cache = compiled(robot)
+    if not isinstance(cache.pmp, _Functions):
+        cache.pmp = _Functions(robot)
+    return cache.pmp
 
 
 def _clean_phases(signs, durations):
@@ -179,20 +179,13 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     max(2 T / (grid - 1), 1e-6 T), where a grid point may sit on the wrong side of an exact zero.
     Short pulses between two grid points (a double zero of phi_i) are not resolved.
     """
+    from pipeline.optimal.phase_flow import flow_for
+
     n = robot.nq
-    x0 = np.asarray(x0, float).ravel()
-    limits = np.asarray(limits, float).ravel()
-    if x0.shape != (2 * n,):
-        raise ValueError(f"x0: expected shape ({2 * n},), got {x0.shape}")
-    if limits.shape != (n,) or np.any(limits <= 0):
-        raise ValueError(f"limits: expected {n} positive values, got {limits.tolist()}")
-    if grid < 10:
-        raise ValueError(f"grid: must be >= 10, got {grid}")
+    x0, limits = _validated(x0, limits, grid, n)
     sc = _schedule(structure, limits, grid, n)
     fns = _functions(robot)
     atol = rtol * 1e-1
-    from pipeline.optimal.phase_flow import flow_for
-
     flow = flow_for(robot)
     if flow is not None:
         xb, Pb, samples = _state_and_transition_flow(flow, sc, x0)
@@ -217,23 +210,57 @@ def verify_bang_bang(robot, x0, structure, limits, *, xf=None, rtol: float = 1e-
     res_sw = max([abs(phi_at(ts, j)[i]) / scale[i] for i, ts, j in sc.switches], default=0.0)
     H_dev = float(np.max(np.abs(Hg))) if lam0 == 1.0 else float(np.max(np.abs(Hg)) / max(np.max(Hs), 1e-300))
     missed, extra = _crossings(sc, phi, phi_at, n)
-    faults = _faults(sc, m_rows, normal, cond, singular, res_sw, H_dev, sign_agreement, missed, extra, final_err)
-    ok = not faults
-    kind = "normal" if lam0 == 1.0 else "abnormal"
-    ends = "goal not checked" if final_err is None else f"|x(T)-xf| {final_err:.1e}"
-    nx = 2 * n
-    square = len(sc.switches) + 1 == nx
-    summary = (f"{len(sc.switches)} switch conditions + H(T)=0 for {nx} unknowns (cond {cond:.3g}"
-               + ("; square: these hold by construction, the sign and goal tests discriminate" if square else "")
-               + f"), {kind} "
-               f"multiplier; max|phi(t_s)|/scale {res_sw:.1e}, max|H| {H_dev:.1e} on {grid} points, "
-               f"signs agree {100 * sign_agreement:.2f}% outside +-{sc.window:.2g} s of switches, "
-               f"{len(missed)} missed / {len(extra)} extra switches, {ends}")
-    message = ("PMP verified: " if ok else "PMP check FAILED (" + "; ".join(faults) + "): ") + summary
+    found = _Findings(m_rows, normal, cond, singular, float(res_sw), H_dev, sign_agreement, missed, extra, final_err)
+    faults = _faults(sc, found)
+    message = ("PMP verified: " if not faults else "PMP check FAILED (" + "; ".join(faults) + "): ") + \
+        _summary(sc, found, lam0, grid)
     return PMPCheck(costate_final=np.array(mu), residual_switch=float(res_sw), hamiltonian_max_dev=H_dev,
-                    sign_agreement=sign_agreement, missed_switches=missed, extra_switches=extra, ok=ok,
+                    sign_agreement=sign_agreement, missed_switches=missed, extra_switches=extra, ok=not faults,
                     message=message, condition_number=cond, final_state_error=final_err, window=sc.window, T=sc.T,
                     integrator="CVODES" if flow is None else "RK6 on Pinocchio's ABA derivatives, one step per test-grid hop")
+
+
+def _validated(x0, limits, grid: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(x0 (2n,), limits (n,)) as float vectors; ValueError naming the argument if one is malformed."""
+    x0 = np.asarray(x0, float).ravel()
+    limits = np.asarray(limits, float).ravel()
+    if x0.shape != (2 * n,):
+        raise ValueError(f"x0: expected shape ({2 * n},), got {x0.shape}")
+    if limits.shape != (n,) or np.any(limits <= 0):
+        raise ValueError(f"limits: expected {n} positive values, got {limits.tolist()}")
+    if grid < 10:
+        raise ValueError(f"grid: must be >= 10, got {grid}")
+    return x0, limits
+
+
+@dataclass(frozen=True)
+class _Findings:
+    """What the check measured, before the thresholds judge it (:func:`_faults`)."""
+
+    m_rows: int                # number of linear conditions on mu
+    normal: bool               # well-conditioned: a unique normal multiplier
+    cond: float                # condition number of the scaled least-squares matrix
+    singular: list             # joints whose phi vanishes identically (0-based)
+    res_sw: float              # max |phi_i(t_s)| / max_t |phi_i(t)|
+    H_dev: float               # max |H| on the grid
+    sign_agreement: float      # share of the grid where u = -umax sign(phi)
+    missed: list               # (joint, t): sign changes of phi_i without a switch
+    extra: list                # (joint, t): switches without a sign change of phi_i
+    final_err: float | None    # max |x(T) - xf|, None if xf was not given
+
+
+def _summary(sc: "_Schedule", found: _Findings, lam0: float, grid: int) -> str:
+    """The measured figures in one line (the message after the verdict)."""
+    kind = "normal" if lam0 == 1.0 else "abnormal"
+    ends = "goal not checked" if found.final_err is None else f"|x(T)-xf| {found.final_err:.1e}"
+    nx = 2 * len(sc.sw_of)
+    square = len(sc.switches) + 1 == nx
+    return (f"{len(sc.switches)} switch conditions + H(T)=0 for {nx} unknowns (cond {found.cond:.3g}"
+            + ("; square: these hold by construction, the sign and goal tests discriminate" if square else "")
+            + f"), {kind} "
+            f"multiplier; max|phi(t_s)|/scale {found.res_sw:.1e}, max|H| {found.H_dev:.1e} on {grid} points, "
+            f"signs agree {100 * found.sign_agreement:.2f}% outside +-{sc.window:.2g} s of switches, "
+            f"{len(found.missed)} missed / {len(found.extra)} extra switches, {ends}")
 
 
 @dataclass(frozen=True)
@@ -289,14 +316,11 @@ def _state_and_transition(fns, sc: _Schedule, x0, rtol, atol):
     for j in range(sc.J):
         xb.append(_phase_end(fns, xb[-1], sc.U[j], sc.durations[j], rtol, atol))
     P = np.eye(2 * fns.nu)
-    Pb = [None] * (sc.J + 1)
-    Pb[sc.J] = P
+    Pb: list[np.ndarray] = [P] * (sc.J + 1)  # Phi(t_j, T) at every phase start; each set below
     samples = {}  # phase -> (times, X (nx, m), Phi (m, nx, nx))
     for j in reversed(range(sc.J)):
-        tj = list(sc.tg[sc.phase_g == j]) + [t for t, jj in sc.probes if jj == j]
-        tj = np.array(sorted(tj, reverse=True))
-        Xj, Phij, P = _phase_backward(fns, xb[j + 1], P, sc.U[j], sc.breaks[j + 1], sc.durations[j], tj, rtol, atol,
-                                      dt=float(sc.tg[1] - sc.tg[0]) if len(sc.tg) > 1 else 0.0)
+        tj = np.array(sorted(list(sc.tg[sc.phase_g == j]) + [t for t, jj in sc.probes if jj == j], reverse=True))
+        Xj, Phij, P = _phase_backward(fns, sc, j, xb[j + 1], P, tj, rtol, atol)
         Pb[j] = P
         samples[j] = (tj, Xj, Phij)
     return xb, Pb, samples
@@ -315,8 +339,8 @@ def _state_and_transition_flow(flow, sc: _Schedule, x0):
     fwd = []  # per phase: (times ascending, X (m, nx), F (m, nx, nx), F_end)
     for j in range(sc.J):
         a, b = float(sc.breaks[j]), float(sc.breaks[j + 1])
-        tj = sorted([float(t) for t in sc.tg[sc.phase_g == j]] + [t for t, jj in sc.probes if jj == j])
-        tj = [min(max(t, a), b) for t in tj]
+        tj = [min(max(t, a), b) for t in sorted([float(t) for t in sc.tg[sc.phase_g == j]]
+                                                + [t for t, jj in sc.probes if jj == j])]
         x, F, t = xb[-1], np.eye(nx), a
         Xs, Fs = [], []
         for tk in tj + [b]:
@@ -327,15 +351,14 @@ def _state_and_transition_flow(flow, sc: _Schedule, x0):
             Fs.append(F)
         xb.append(x)
         fwd.append((np.array(tj), np.array(Xs[:-1]), np.array(Fs[:-1]), Fs[-1]))
-    Pb = [None] * (sc.J + 1)
-    Pb[sc.J] = np.eye(nx)
+    Pb: list[np.ndarray] = [np.eye(nx)] * (sc.J + 1)  # Phi(t_j, T) at every phase start; each set below
     samples = {}
     for j in reversed(range(sc.J)):
-        tj, Xj, Fj, Fend = fwd[j]
+        ts, Xj, Fj, Fend = fwd[j]
         Pb[j] = Fend.T @ Pb[j + 1]
-        order = np.argsort(-tj, kind="stable")  # descending, as the CVODES path returns them
-        Phij = np.array([np.linalg.solve(Fj[k].T, Pb[j]) for k in order]) if len(tj) else np.zeros((0, nx, nx))
-        samples[j] = (tj[order], Xj[order].T if len(tj) else np.zeros((nx, 0)), Phij)
+        order = np.argsort(-ts, kind="stable")  # descending, as the CVODES path returns them
+        Phij = np.array([np.linalg.solve(Fj[k].T, Pb[j]) for k in order]) if len(ts) else np.zeros((0, nx, nx))
+        samples[j] = (ts[order], Xj[order].T if len(ts) else np.zeros((nx, 0)), Phij)
     return xb, Pb, samples
 
 
@@ -431,9 +454,12 @@ def _crossings(sc: _Schedule, phi, phi_at, n: int):
     return missed, extra
 
 
-def _faults(sc, m_rows, normal, cond, singular, res_sw, H_dev, sign_agreement, missed, extra, final_err) -> list[str]:
+def _faults(sc: _Schedule, found: _Findings) -> list[str]:
     """Every necessary condition that does not hold, in words (empty: verified)."""
     nx = 2 * len(sc.sw_of)
+    m_rows, normal, cond, singular = found.m_rows, found.normal, found.cond, found.singular
+    res_sw, H_dev, sign_agreement = found.res_sw, found.H_dev, found.sign_agreement
+    missed, extra, final_err = found.missed, found.extra, found.final_err
     faults = []
     if m_rows < nx:
         faults.append(f"only {m_rows} conditions for {nx} costate unknowns: mu not unique, "
@@ -464,7 +490,7 @@ def _integrator(fns, backward: bool, m_grid, rtol, atol, with_phi: bool):
     """CVODES on tau in [0, 1]: t = t_a + s h tau (s = -1 backwards); p = [h, u]."""
     nx, nu = fns.nx, fns.nu
     x = ca.SX.sym("x", nx)
-    Phi = ca.SX.sym("Phi", nx, nx) if with_phi else None
+    Phi = ca.SX.sym("Phi", nx, nx)  # a symbol of the integrated state only when with_phi
     p = ca.SX.sym("p", 1 + nu)
     h, u = p[0], p[1:]
     sgn = -1.0 if backward else 1.0
@@ -502,14 +528,17 @@ def _backward(fns, rtol, atol, m: int = 1):
     return fns.cache[key]
 
 
-def _phase_backward(fns, x_end, P_end, u, t_end, h, times_desc, rtol, atol, dt: float = 0.0):
-    """x and Phi at ``times_desc`` (descending, inside the phase) and Phi at the phase start.
+def _phase_backward(fns, sc: _Schedule, j: int, x_end, P_end, times_desc, rtol, atol):
+    """x and Phi at ``times_desc`` (descending, inside phase j) and Phi at the phase start, from
+    the state ``x_end`` and transition matrix ``P_end`` at the phase end.
 
     Two cached integrators serve every phase (one CVODES integrator per phase with its own output
     grid cost ~0.4 s to build for 6 joints, and a restart per instant ~6 ms): runs of CHUNK
     instants spaced by the test grid's ``dt`` take one call of the chunk integrator, any other
     instant (a probe, the first grid point, the phase start) one call of the single-output one."""
     nx = fns.nx
+    u, t_end, h = sc.U[j], sc.breaks[j + 1], sc.durations[j]
+    dt = float(sc.tg[1] - sc.tg[0]) if len(sc.tg) > 1 else 0.0
     one, chunk = _backward(fns, rtol, atol), _backward(fns, rtol, atol, CHUNK)
     y, t = np.concatenate([x_end, P_end.ravel(order="F")]), float(t_end)
     t_start = t_end - h

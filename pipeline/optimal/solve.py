@@ -29,10 +29,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from pipeline.optimal.bangbang import Refined, Structure, detect, refine
+from pipeline.optimal.bangbang import detect, refine
 from pipeline.optimal.cubic import cubic_min_time
 from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, resampled, time_estimate
 from pipeline.optimal.phase_flow import flow_for
+from pipeline.optimal.structure import Refined, Structure
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law

@@ -26,7 +26,7 @@ import numpy as np
 
 from pipeline.optimal.arc_times import refine_arc_times
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
-from pipeline.optimal.baselines import _Path
+from pipeline.optimal.baselines import GeometricPath as _Path
 from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, resampled, time_estimate
 from pipeline.optimal.phase_flow import flow_for
 from pipeline.optimal.solve import OptimalFailed, PlanCandidate

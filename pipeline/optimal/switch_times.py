@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.optimal.bangbang import Structure
+from pipeline.optimal.structure import Structure
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,9 @@
-"""Issue 14: the arc-structure pieces of pipeline.optimal.arcs on hand-made inputs.
-
-benchmarks/mutation.py found their plausible bugs caught only through whole state-limited solves
-(or not at all). Each case here is small enough to derive by hand in the comment beside it.
+"""The state-arc pieces of pipeline.optimal.arcs on hand-made inputs: runs, labels and patterns of
+a mode structure, the events each joint's torques and state flags give (switches, pulses, entries
+to and exits from velocity and position arcs), detect_arcs on a direct solution, the mixed-mode
+dynamics, the entry conditions, every row of the multi-phase problem, the KKT residual, Newton and
+SLSQP on the phase durations, and refine_arcs on a free mass. Each case is small enough to derive
+by hand (or in closed form) in the comment beside it.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import numpy as np
 import pytest
 
 from pipeline.optimal.arcs import ArcStructure, _joint_events, _runs, detect_arcs, kkt_residual
+from pipeline.optimal.structure import MotionTask, RefineSettings
 
 
 def test_runs_are_maximal_constant_blocks():
@@ -268,7 +271,7 @@ def test_entry_conditions_of_state_arcs():
     assert _entry_conditions(np.array([[2], [2], [1]]), vel, pos, 1) == []
 
 
-# ---- third round: the branches left (pulses, the lower side, merged arcs) -----------------------------
+# ---- pulses, the lower side of the limits, merged arcs -------------------------------------------------
 
 def test_has_state_arcs_and_merged_arc_sequences():
     t = ArcStructure(np.array([[1, 1], [1, -1], [2, -1]]), np.array([1.0, 1.0, 1.0]), True)
@@ -338,8 +341,8 @@ def _phase_rows(modes, durations, vel, pos, xf):
     robot = build_robot("mass_spring_damper", {"m": _M, "c": _C})
     guess = ArcStructure(np.array(modes), np.array(durations, float), True)
     xs = np.array([1.7, 0.6])  # any state scale: every row is divided by it
-    fe, fi, lo, hi, T0 = _phase_problem(robot, np.zeros(2), np.array(xf, float), [_U], vel, pos, guess, 64,
-                                        2.5e-3, xs)
+    task = MotionTask.of(np.zeros(2), np.array(xf, float), [_U], xs, vel, pos)
+    fe, fi, lo, hi, T0 = _phase_problem(robot, task, guess, RefineSettings(steps=64, tol=1e-13, max_step=2.5e-3))
     sigma = np.array(durations) / T0
     return (np.array(fe(sigma)[0]).ravel(), np.array(fi(sigma)[0]).ravel(), lo, hi, T0, xs,
             np.array(fe(sigma)[1]), np.array(fi(sigma)[1]))
@@ -397,8 +400,8 @@ def _solve(d, V, modes, durations, pos=None, wall=30.0):
     robot = build_robot("mass_spring_damper", {"m": 1.0})
     x0, xf = np.zeros(2), np.array([d, 0.0])
     guess = ArcStructure(np.array(modes), np.array(durations, float), True)
-    return _solve_phases(robot, x0, xf, [1.0], np.array([V]), pos, guess, 64, 1e-13, 2.5e-3,
-                         DirectOCP.state_scale(x0, xf, sum(durations)), wall)
+    task = MotionTask.of(x0, xf, [1.0], DirectOCP.state_scale(x0, xf, sum(durations)), np.array([V]), pos)
+    return _solve_phases(robot, task, guess, RefineSettings(steps=64, tol=1e-13, max_step=2.5e-3, max_wall_time=wall))
 
 
 def test_slsqp_keeps_the_speed_on_its_upper_limit_when_phases_outnumber_conditions():

@@ -1,4 +1,4 @@
-"""The result records are immutable (written from mutation survivors: frozen=True removed).
+"""The records the optimal-control modules hand on are immutable.
 
 Stages hand these records to each other and the report reads them after the fact; a stage that
 changed one in place would change what every later reader sees. Each is built here from
@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from pipeline.optimal.arcs import ArcRefined, ArcStructure
-from pipeline.optimal.bangbang import Refined, Structure
-from pipeline.optimal.baselines import Baseline
-from pipeline.optimal.direct import DirectSolution
+from pipeline.optimal.baselines import Baseline, Motion
+from pipeline.optimal.direct import DirectSettings, DirectSolution
 from pipeline.optimal.pmp import PMPCheck
+from pipeline.optimal.structure import MotionTask, Refined, RefineSettings, Structure
 from pipeline.sim.plan import Plan
 from pipeline.sim.trajectory import TorqueSchedule, Trajectory
 
@@ -32,13 +32,17 @@ RECORDS = [
     TorqueSchedule(Z, np.zeros((1, 1))),
     Trajectory(Z, Z, Z, Z, Z, Z),
     Plan(Trajectory(Z, Z, Z, Z, Z, Z), None, None),
+    MotionTask.of(Z, Z, np.ones(1)),
+    RefineSettings(steps=1, tol=1.0),
+    DirectSettings(N=1, M=1, tol=1.0, max_iter=1),
+    Motion(1.0, Z, Z, Z, Z, Z, None, ""),
 ]
 
 
 @pytest.mark.parametrize("record", RECORDS, ids=lambda r: type(r).__name__)
 def test_records_refuse_assignment(record):
     if isinstance(record, (Plan, Trajectory, TorqueSchedule)):
-        assert record.T == 0.0  # (runs the record's own module, which the mutation runner's selection needs)
+        assert record.T == 0.0  # a property of the record's own module (the motion's duration)
     name = dataclasses.fields(record)[0].name
     with pytest.raises(dataclasses.FrozenInstanceError):
         setattr(record, name, None)

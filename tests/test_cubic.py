@@ -1,4 +1,5 @@
-"""The cubic baseline on cases with closed forms (written from mutation survivors of optimal/cubic.py).
+"""The shortest cubic rest-to-rest motion within the torque limits (pipeline.optimal.cubic) on cases
+with closed forms.
 
 A free mass m x'' = Q along x = x0 + dx (3 s^2 - 2 s^3), s = t / T, needs |Q| = m |dx| |6 - 12 s| / T^2,
 largest at the ends: T_min = sqrt(6 m |dx| / Qmax). With damping c the torque is

@@ -1,0 +1,60 @@
+"""The shared records and rules of the switching-structure modules (pipeline.optimal.structure), by
+hand: a structure's switch instants per joint, the merge of short and equal phases, the RK6 steps
+each phase gets, and the task record's defaults."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pipeline.optimal.structure import MotionTask, RefineSettings, Structure, merge_phases, rk6_steps
+
+
+def test_merge_phases_drops_short_phases_and_joins_equal_neighbours():
+    # phase 2 (1e-10 of the total 6) is dropped; then phases 1 and 3 (both +1) are neighbours: joined
+    rows = np.array([[1], [-1], [1], [1], [-1]])
+    d = np.array([1.0, 6e-10, 2.0, 1.0, 2.0])
+    ms, md, dropped = merge_phases(rows, d, 1e-9)
+    assert dropped == [1]
+    assert ms.tolist() == [[1], [-1]]
+    np.testing.assert_allclose(md, [4.0, 2.0], rtol=0, atol=0)
+    # the threshold is relative to the total (6): at rel = 1e-10 the phase sits on it and is dropped
+    # (kept only when strictly longer); at 5e-11 it is kept
+    assert merge_phases(rows, d, 1e-10)[2] == [1]
+    ms, md, dropped = merge_phases(rows, d, 5e-11)
+    assert dropped == [] and ms.tolist() == [[1], [-1], [1], [-1]]
+    np.testing.assert_allclose(md, [1.0, 6e-10, 3.0, 2.0], rtol=0, atol=0)
+
+
+def test_rk6_steps_double_until_below_max_step_and_stop_at_64_times():
+    # 0.1 s at 16 steps: 6.25 ms > 2.5 ms -> 32 (3.1 ms) -> 64 (1.6 ms); 1 s -> 512 (1.95 ms);
+    # 100 s would need 65536: capped at 64 x 16 = 1024; 0.04 s: 16 steps of exactly 2.5 ms stay 16
+    assert rk6_steps([0.1, 1.0, 100.0, 0.04], 16, 2.5e-3) == [64, 512, 1024, 16]
+
+
+def test_switch_times_per_joint_and_immutability():
+    s = Structure(np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]), np.array([0.5, 0.25, 1.0, 0.25]), True)
+    assert s.joint_switch_times() == [[0.75], [0.5, 1.75]]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.message = "x"  # type: ignore[misc]
+
+
+def test_a_task_without_a_state_scale_divides_by_one():
+    # x_scale None: the end conditions are absolute (ones); every array becomes float, the state
+    # limits stay None when not given
+    t = MotionTask.of([0, 1], [2, 3], [4])
+    np.testing.assert_array_equal(t.x_scale, [1.0, 1.0])
+    assert t.x0.dtype == t.xf.dtype == t.limits.dtype == float and t.vel is None and t.pos is None and t.n == 1
+    t = MotionTask.of([0, 1], [2, 3], [4], [5, 6], [7], [[-1, 1]])
+    np.testing.assert_array_equal(t.x_scale, [5.0, 6.0])
+    assert t.vel.tolist() == [7.0] and t.pos.shape == (1, 2)
+
+
+def test_refine_settings_defaults_and_required_fields():
+    # the defaults the refinement documents: steps doubled until below 2.5 ms, 30 s of wall time
+    s = RefineSettings(steps=16, tol=1e-12)
+    assert (s.max_step, s.x_scale, s.max_wall_time) == (2.5e-3, None, 30.0)
+    with pytest.raises(TypeError):
+        RefineSettings(steps=16)  # type: ignore[call-arg]
