@@ -200,7 +200,7 @@ def _slsqp(prob: ArcProblem, z0, tol: float, deadline: float):
     return np.maximum(r.x, 0.0), int(r.nit), str(r.message), r.status == 0
 
 
-def refine_arc_times(flow: PinocchioFlow, x0, xf, limits, vel, pos, guess: ArcStructure, **settings) -> ArcRefined:
+def refine_arc_times(flow: PinocchioFlow, x0, xf, limits, vel, pos, guess: ArcStructure, **settings: Any) -> ArcRefined:
     """The multi-phase optimum on the junction instants (module docstring), its KKT residual at the
     result (optimal.arcs.kkt_residual) and the structure with collapsed phases removed.
 

@@ -284,7 +284,7 @@ def merge_modes(modes: np.ndarray, durations: np.ndarray, rel: float) -> tuple[A
     return ArcStructure(ms, ds, True), dropped
 
 
-def refine_arcs(robot, x0, xf, limits, vel, pos, guess: ArcStructure, **settings) -> ArcRefined:
+def refine_arcs(robot, x0, xf, limits, vel, pos, guess: ArcStructure, **settings: Any) -> ArcRefined:
     """min sum(tau) over the phase durations (module docstring) by Newton (when square) or SLSQP;
     collapsed phases are removed and the problem solved once more on what is left.
 

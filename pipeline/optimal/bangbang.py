@@ -262,7 +262,7 @@ def _newton_square(robot, task: MotionTask, guess: Structure, phase_steps, tol: 
     return None
 
 
-def refine(robot, x0, xf, limits, guess: Structure, **settings) -> Refined:
+def refine(robot, x0, xf, limits, guess: Structure, **settings: Any) -> Refined:
     """Multi-phase shooting on the phase durations (module docstring).
 
     Parameters

@@ -110,7 +110,7 @@ class DirectOCP:
     (2n,) with +-inf where free, bound the states at every grid node.
     """
 
-    def __init__(self, robot, limits, *, state_bounds=None, **settings):
+    def __init__(self, robot, limits, *, state_bounds=None, **settings: Any):
         cfg = DirectSettings(**settings)
         N, M, tol, max_iter = cfg.N, cfg.M, cfg.tol, cfg.max_iter
         hessian, max_wall_time = cfg.hessian, cfg.max_wall_time
@@ -260,7 +260,7 @@ class CollocationOCP:
                               str(st.get("return_status")), wall, bool(st.get("success")), np.stack([AL, AR], 1))
 
 
-def direct_ocp(robot, limits, *, transcription: str, state_bounds=None, **settings):
+def direct_ocp(robot, limits, *, transcription: str, state_bounds=None, **settings: Any) -> "DirectOCP | CollocationOCP":
     """The direct OCP of ``optimal.transcription``: 'shooting' (RK4 multiple shooting),
     'collocation' (inverse dynamics), or 'auto' (collocation from 4 joints on). ``**settings``:
     the fields of :class:`DirectSettings`, all given; ``state_bounds`` (lower, upper), each (2n,)
@@ -338,7 +338,7 @@ def initial_guesses(robot, x0, xf, limits, N: int, count: int) -> list[tuple[str
 
 
 def solve_direct(robot, x0, xf, limits, *, T_guess: float | None = None, U_guess: np.ndarray | None = None,
-                 X_guess: np.ndarray | None = None, **settings) -> DirectSolution:
+                 X_guess: np.ndarray | None = None, **settings: Any) -> DirectSolution:
     """One shooting solve from a guess: by default the cubic's states, the holding torques along
     them and 1.3 x :func:`time_estimate`. ``**settings``: the fields of :class:`DirectSettings`
     (N, M, tol, max_iter required)."""
