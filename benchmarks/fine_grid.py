@@ -36,13 +36,14 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from pipeline.loading import load_problem
     from pipeline.optimal.direct import resampled
+    from pipeline.optimal.records import OptimalTask
     from pipeline.optimal.state_limited import StateLimitedOptimal, collocation_plan
 
     p = load_problem(a.problem)
     lim, vel = np.asarray(p.limits, float), np.asarray(p.velocity_limits, float)
     c = p.config.optimal
     # the stage's own OCP (transcription, bounds), with room for the fine grids to converge
-    so = StateLimitedOptimal(p.robot, lim, p.x0, p.xf, vel, p.position_limits,
+    so = StateLimitedOptimal(OptimalTask(p.robot, lim, p.x0, p.xf, vel, p.position_limits),
                              c.model_copy(update={"max_iter": 3000, "max_wall_time": a.timeout}), p.config.simulate)
     tic = time.perf_counter()
     _, coarse = so.multistart()
@@ -53,7 +54,7 @@ def main(argv=None) -> int:
         prev = grids[-1][0]
         X, U = resampled(prev, N)
         tic = time.perf_counter()
-        d = so._ocp(N, min(c.ipopt_tol, 1e-8)).solve(p.x0, p.xf, prev.T, X, U)
+        d = so.ocp(N, min(c.ipopt_tol, 1e-8)).solve(p.x0, p.xf, prev.T, X, U)
         grids.append((d, time.perf_counter() - tic))
     for d, wall in grids:
         row = {"N": len(d.U), "T_direct": d.T, "status": d.status, "iterations": d.iterations, "solve_wall_s": wall}

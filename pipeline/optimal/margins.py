@@ -89,7 +89,7 @@ def _continued(problem, config, limits, base: Plan, base_factor: float, factor: 
     vel, pos = problem.velocity_limits, problem.position_limits
     if problem.spec.stages.optimal.state_limits and (vel is not None or pos is not None):
         return None  # state-limited plans have arcs on a limit, not a torque sign pattern
-    if not any(base.switch_times) or "maximum principle verified" not in base.verdict or not isinstance(base.schedule, TorqueSchedule):
+    if not any(base.switch_times) or not base.verdict.verified or not isinstance(base.schedule, TorqueSchedule):
         return None
     sched = base.schedule
     guess = Structure(np.sign(sched.values), np.diff(sched.breaks) * np.sqrt(base_factor / factor), True)

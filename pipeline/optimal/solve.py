@@ -23,60 +23,58 @@ from __future__ import annotations
 import importlib
 import os
 import threading
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
 
 from pipeline.optimal.bangbang import Refined, Structure, detect, refine
 from pipeline.optimal.cubic import cubic_min_time
-from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, resampled, time_estimate
+from pipeline.optimal.direct import DirectOCP, DirectSolution, initial_guesses, time_estimate
 from pipeline.optimal.phase_flow import flow_for
+from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL, PMPCheck, verify_bang_bang
+from pipeline.optimal.records import (
+    Certificate,
+    Check,
+    OptimalFailed,
+    OptimalTask,
+    PlanCandidate,
+    StartRow,
+    no_convergence,
+)
+from pipeline.optimal.solver_base import SolverBase
+from pipeline.optimal.state_limited import collocation_plan
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
-from pipeline.sim.trajectory import TorqueSchedule, Trajectory
+from pipeline.sim.trajectory import TorqueSchedule
+from pipeline.sim.verdict import Verdict, VerdictKind
 from pipeline.spec.faults import SolverError
 from pipeline.util.parallel import Forked, available_workers, fork_map
 
-
-class OptimalFailed(SolverError):
-    """The optimal stage could not produce a trusted plan; ``starts`` keeps the multi-start rows."""
-
-    def __init__(self, message: str, starts: list | None = None):
-        super().__init__(message)
-        self.starts = list(starts or [])
-
-
-@dataclass
-class PlanCandidate:
-    """A torque schedule integrated on the nominal model, with its miss of the goal."""
-
-    schedule: TorqueSchedule
-    T: float
-    switches: list[list[float]]
-    method: str
-    reference: Any
-    trajectory: Trajectory
-    residual: np.ndarray
-    miss: float  # max |x(T) - xf| / state scale
+__all__ = ["OptimalFailed", "OptimalSolution", "PlanCandidate", "TimeOptimal", "certificate_of", "insert_pulses",
+           "pattern", "plan_of", "verdict"]
 
 
 @dataclass
 class OptimalSolution:
-    """What ``TimeOptimal.solve`` found (library-level; the stage turns it into a report)."""
+    """What ``TimeOptimal.solve`` found (library-level; the stage turns it into a report).
+
+    ``certificate`` is the maximum principle's check as a Certificate (``certificate_of``);
+    ``starts`` the multi-start rows, refined ones with their refined T.
+    """
 
     candidate: PlanCandidate
     direct: DirectSolution | None  # None for a continuation (``TimeOptimal.continued``)
     structure: Structure
     refined: Refined | None
-    pmp: Any
-    starts: list[dict]
+    pmp: PMPCheck | None
+    starts: list[StartRow]
     local_optima: list[tuple[str, float]]
     cubic_T: float | str | None
     notes: list[str] = field(default_factory=list)
     clock: dict[str, float] = field(default_factory=dict)
+    certificate: Certificate | None = None
 
 
 def pattern(signs: np.ndarray) -> str:
@@ -111,7 +109,7 @@ PULSE_BUDGET = 5.0      # a pulse round's wall time: at most this many times its
 PULSE_BUDGET_MIN = 2.0  # ... but at least this (s); both capped by optimal.max_wall_time
 
 
-class TimeOptimal:
+class TimeOptimal(SolverBase):
     """One time-optimal problem: robot, torque limits, boundary states and numerical settings.
 
     Parameters
@@ -122,31 +120,24 @@ class TimeOptimal:
     cfg                    spec.config.OptimalConfig
     sim                    spec.config.SimulateConfig (the plan's integration backend)
     cubic : bool           also find the shortest admissible cubic (in a worker's idle time)
+    progress : callable    hears one line per step (the CLI prints them), or None
     """
+
+    SAYS_STARTS = True
 
     def __init__(self, robot, limits, x0, xf, cfg, sim, cubic: bool = True,
                  progress: Callable[[str], None] | None = None):
-        self.robot, self.limits, self.x0, self.xf = robot, np.asarray(limits, float), x0, xf
-        self.cfg, self.sim, self.cubic = cfg, sim, cubic
-        self.say = progress or (lambda line: None)  # one line per step (the CLI prints them)
-        self.n = robot.nq
-        self.clock: dict[str, float] = {}
-        self._mark = time.perf_counter()
+        super().__init__(OptimalTask(robot, limits, x0, xf), cfg, sim, progress)
+        self.cubic = cubic
         self.xs = DirectOCP.state_scale(x0, xf, max(time_estimate(robot, x0, xf, self.limits), 1e-300))
-        self.starts: dict[int, dict] = {}
+        self.starts: dict[int, StartRow] = {}
         self._refined: dict[Any, Refined] = {}  # by start index, or "finer" (select)
         self._checks: dict[Any, Any] = {}
         self._plans: dict[Any, PlanCandidate] = {}
         self._prefetch: list[threading.Thread] = []
         self.plan_notes: list[str] = []  # what planning a collocation solution found (plan_for)
 
-    # ---- bookkeeping --------------------------------------------------------------------------
-    def lap(self, name: str) -> None:
-        """Add the time since the last lap to ``clock[name]`` (for the benchmarks' breakdown)."""
-        now = time.perf_counter()
-        self.clock[name] = self.clock.get(name, 0.0) + now - self._mark
-        self._mark = now
-
+    # ---- memoised steps -----------------------------------------------------------------------
     def _refine(self, structure: Structure, max_wall_time: float | None = None) -> Refined:
         c = self.cfg
         wall = c.max_wall_time if max_wall_time is None else min(max_wall_time, c.max_wall_time)
@@ -156,12 +147,10 @@ class TimeOptimal:
     def refined_from(self, i: int) -> Refined:
         """The refinement of start i's structure (a pure function of the start), computed once."""
         if i not in self._refined:
-            self._refined[i] = self._refine(self.starts[i]["structure"])
+            self._refined[i] = self._refine(self.starts[i].structure)
         return self._refined[i]
 
-    def _check(self, refined: Refined):
-        from pipeline.optimal.pmp import verify_bang_bang
-
+    def _check(self, refined: Refined) -> PMPCheck:
         return verify_bang_bang(self.robot, self.x0, refined.structure, self.limits, xf=self.xf,
                                 rtol=self.cfg.verify_rtol, grid=self.cfg.pmp_grid)
 
@@ -173,24 +162,17 @@ class TimeOptimal:
 
     # ---- step 1: multi-start -----------------------------------------------------------------
     def _start(self, guess, ocp: DirectOCP, q0, qf, hint_U):
-        """One multi-start solve and its structure; runs in a forked worker."""
+        """One multi-start solve and its structure (a StartRow), or for the item "cubic" the
+        shortest admissible cubic's T (or why not); runs in a forked worker."""
         if guess == "cubic":  # the cubic needs nothing else: it fills a worker's idle time
             try:
                 return cubic_min_time(self.robot, q0, qf, self.limits, hint_U)
             except SolverError as exc:
                 return str(exc)
-        label, T0, X, U = guess
-        try:
-            d = ocp.solve(self.x0, self.xf, T0, X, U)
-        except SolverError as exc:
-            self.say(f"start {label}: {exc}")
-            return {"guess": label, "status": f"error: {exc}"}
-        self.say(f"start {label}: {d.status}, T = {d.T:.6g} s, {d.iterations} iterations")
-        row = {"guess": label, "status": d.status, "iterations": d.iterations, "T_direct": d.T,
-               "wall_time_s": d.wall_time, "direct": d}
-        if d.success:
-            st = detect(d, self.limits, sat_tol=self.cfg.saturation_tol, max_transition=self.cfg.max_transition)
-            row.update(structure=st, pattern=pattern(st.signs), bang_bang=st.bang_bang)
+        row = self.start_row(guess, ocp)
+        if row.converged:
+            st = detect(row.direct, self.limits, sat_tol=self.cfg.saturation_tol, max_transition=self.cfg.max_transition)
+            row = replace(row, structure=st, pattern=pattern(st.signs), bang_bang=st.bang_bang)
         return row
 
     def _idle(self, done: dict, n_items: int) -> None:
@@ -198,10 +180,10 @@ class TimeOptimal:
         start ahead of time (usually the structure that wins; if not, only idle time was spent)."""
         # item k of the pool is start k, or k - 1 behind the cubic at item 1
         mine = {k - (self.cubic and k > 1): r for k, r in done.items()
-                if isinstance(r, dict) and r.get("bang_bang") and self.cfg.refine}
+                if isinstance(r, StartRow) and r.bang_bang and self.cfg.refine}
         if not mine or len(done) == n_items:  # serial: nothing to overlap
             return
-        i = min(mine, key=lambda k: (mine[k]["T_direct"], k))
+        i = min(mine, key=lambda k: (mine[k].T_direct, k))
         self.starts[i] = mine[i]
         if self.refined_from(i).success:
             self.check_and_plan(i)
@@ -219,12 +201,11 @@ class TimeOptimal:
         self.plan_for(self._refined[i], key=i)
         self._checks[i] = child.result()
 
-    def multistart(self, q0, qf) -> tuple[list[dict], float | str | None]:
+    def multistart(self, q0, qf) -> tuple[list[StartRow], float | str | None]:
         """Every initial guess solved on the coarse grid: (rows in guess order, cubic T or why not)."""
         c = self.cfg
         try:
-            ocp = direct_ocp(self.robot, self.limits, transcription=c.transcription, N=c.grid, M=c.rk_steps,
-                             tol=c.ipopt_tol, max_iter=c.max_iter, hessian=c.hessian, max_wall_time=c.max_wall_time)
+            ocp = self.ocp(c.grid, c.ipopt_tol)
         except (RuntimeError, SolverError) as exc:
             raise OptimalFailed(f"could not build the direct OCP: {exc}") from None
         self.lap("build_direct_nlp")
@@ -262,52 +243,57 @@ class TimeOptimal:
         return starts, cubic_T
 
     # ---- step 2: refinement ------------------------------------------------------------------
-    def refine_candidates(self, starts: list[dict]) -> None:
+    def refine_candidates(self, starts: list[StartRow]) -> list[StartRow]:
         """Refine each distinct structure whose direct T is within refine_margin of the best (the
         direct T over-estimates every structure's optimum by about the same O(T/N) amount), from
-        the first start (in guess order) that found it; the rows get T_refined / refined_from."""
+        the first start (in guess order) that found it. Returns the rows, those considered with
+        T_refined and refined_from (or a note why not)."""
         c = self.cfg
-        solved = [i for i, r in enumerate(starts) if r.get("structure") is not None]
-        best_direct = min((starts[i]["T_direct"] for i in solved), default=np.inf)
+        # a row with a structure converged: its direct T and pattern are set
+        solved = {i: (r.T_direct, r.pattern) for i, r in enumerate(starts)
+                  if r.structure is not None and r.T_direct is not None and r.pattern is not None}
+        best_direct = min((T for T, _ in solved.values()), default=np.inf)
         source: dict[str, int] = {}  # pattern -> index of the start it is refined from
-        for i in solved:
+        out = list(starts)
+        for i, (T, pat) in solved.items():
             r = starts[i]
-            if not (r["bang_bang"] and c.refine):
+            if not (r.bang_bang and c.refine):
                 continue
-            if r["T_direct"] > best_direct * (1 + c.refine_margin):
-                r["T_refined"] = None
-                r["note"] = f"not refined: direct T {100 * (r['T_direct'] / best_direct - 1):.2f} % above the best"
+            if T > best_direct * (1 + c.refine_margin):
+                out[i] = replace(r, T_refined=None,
+                                 note=f"not refined: direct T {100 * (T / best_direct - 1):.2f} % above the best")
                 continue
-            source.setdefault(r["pattern"], i)
-            if source[r["pattern"]] not in self._refined:
-                self.say(f"refinement of start {source[r['pattern']] + 1} (structure {r['pattern']})")
-            rf = self.refined_from(source[r["pattern"]])
-            r.update(T_refined=rf.T if rf.success else None, refined=rf, refined_from=source[r["pattern"]])
+            src = source.setdefault(pat, i)
+            if src not in self._refined:
+                self.say(f"refinement of start {src + 1} (structure {pat})")
+            rf = self.refined_from(src)
+            out[i] = replace(r, T_refined=rf.T if rf.success else None, refined=rf, refined_from=src)
         self.lap("refine")
+        return out
 
     # ---- step 3: selection -------------------------------------------------------------------
-    def select(self, starts: list[dict], notes: list[str]):
+    def select(self, starts: list[StartRow], notes: list[str]):
         """(refined or None, direct solution, structure, index of the refined start or None)."""
-        good = [r for r in starts if r.get("direct") is not None and r["direct"].success]
+        good = [r for r in starts if r.converged]
         if not good:
-            msgs = "; ".join(f"{r['guess']}: {r['status']}" for r in starts)
-            raise OptimalFailed(f"direct OCP did not converge from any of {len(starts)} guesses ({msgs})", starts)
-        with_ref = [r for r in good if r.get("refined") is not None and r["refined"].success]
-        best_direct = min(good, key=lambda r: r["direct"].T)
-        best_ref = min(with_ref, key=lambda r: r["refined"].T) if with_ref else None
+            raise OptimalFailed(f"direct OCP did not converge from any of {len(starts)} guesses "
+                                f"({no_convergence(starts)})", starts)
+        with_ref = [r for r in good if r.refined is not None and r.refined.success]
+        best_direct = min(good, key=lambda r: r.direct.T)
+        best_ref = min(with_ref, key=lambda r: r.refined.T) if with_ref else None
         # a non-bang-bang direct solution wins only if it is clearly faster: its T carries the grid's
         # error and IPOPT's constraint tolerance summed over the gaps (on a fine grid it can dip below
         # the exact bang-bang optimum by 1e-5 relative, as N = 800 on exercise 8 does)
-        if best_ref is not None and (best_direct["bang_bang"] or
-                                     best_ref["refined"].T <= best_direct["direct"].T * (1 + self.cfg.refine_margin)):
-            bd = best_direct.get("refined")
+        if best_ref is not None and (best_direct.bang_bang or
+                                     best_ref.refined.T <= best_direct.direct.T * (1 + self.cfg.refine_margin)):
+            bd = best_direct.refined
             if bd is not None and not bd.success:
-                notes.append(f"the refinement of the best direct structure {best_direct['pattern']} failed "
-                             f"(IPOPT {bd.status}); reported the best structure that refined, {best_ref['pattern']}")
-            return best_ref["refined"], best_ref["direct"], best_ref["structure"], best_ref["refined_from"]
+                notes.append(f"the refinement of the best direct structure {best_direct.pattern} failed "
+                             f"(IPOPT {bd.status}); reported the best structure that refined, {best_ref.pattern}")
+            return best_ref.refined, best_ref.direct, best_ref.structure, best_ref.refined_from
         # no (better) bang-bang structure: never force one; re-solve the direct OCP on a finer grid
-        structure, coarse = best_direct["structure"], best_direct["direct"]
-        N = max(self.cfg.fallback_grid, self.cfg.grid)
+        structure, coarse = best_direct.structure, best_direct.direct
+        N = self.finer_grid
         try:
             direct = self.finer_direct(coarse)
             fine = self.refine_finer(direct, structure, notes)
@@ -342,16 +328,8 @@ class TimeOptimal:
 
     def finer_direct(self, coarse: DirectSolution) -> DirectSolution:
         """The direct OCP on ``fallback_grid`` intervals (at least the multi-start grid),
-        warm-started from a coarse solution."""
-        c = self.cfg
-        N = max(c.fallback_grid, c.grid)
-        ocp = direct_ocp(self.robot, self.limits, transcription=c.transcription, N=N, M=c.rk_steps,
-                         tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=c.hessian, max_wall_time=c.max_wall_time)
-        X, U = resampled(coarse, N)
-        d = ocp.solve(self.x0, self.xf, coarse.T, X, U)
-        if not d.success:
-            raise SolverError(f"IPOPT {d.status}")
-        return d
+        warm-started from a coarse solution; raises SolverError unless IPOPT converges."""
+        return self.solve_finer(coarse)
 
     # ---- step 4: the plan --------------------------------------------------------------------
     def plan_for(self, refined: Refined | None, direct: DirectSolution | None = None, key: Any = None) -> PlanCandidate:
@@ -365,8 +343,6 @@ class TimeOptimal:
             schedule = TorqueSchedule(breaks, final.signs * self.limits[None, :])
             T, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
         elif direct is not None and direct.A is not None:  # a collocation solution: its own motion
-            from pipeline.optimal.state_limited import collocation_plan  # (that module builds on this one)
-
             out, _, _, said = collocation_plan(
                 self.robot, direct, self.limits, None, self.x0, self.xf, self.sim.samples,
                 "no bang-bang structure refined")
@@ -374,12 +350,14 @@ class TimeOptimal:
             if key is not None:
                 self._plans[key] = out
             return out
-        else:
+        elif direct is not None:
             schedule = TorqueSchedule(direct.t, direct.U)
             T, method = direct.T, f"direct, N={len(direct.U)} (no bang-bang structure refined)"
             switches = [[] for _ in range(self.n)]
+        else:
+            raise ValueError("plan_for needs a refined schedule or a direct solution")
         reference = reference_from_schedule(self.robot, schedule, self.x0)
-        plan_in = Plan(None, schedule, reference)  # open loop: the schedule is all it needs
+        plan_in = Plan(None, schedule, reference)  # type: ignore[arg-type]  # open loop: the schedule is all it needs
         traj = run_law(self.robot, self.robot, plan_in, law="open_loop", x0=self.x0, sim=self.sim,
                        label="plan (time-optimal)", rtol=self.cfg.verify_rtol)
         residual = np.concatenate(traj.final()) - self.xf
@@ -389,7 +367,7 @@ class TimeOptimal:
             self._plans[key] = out
         return out
 
-    def _accept(self, cand: PlanCandidate, starts: list[dict]) -> PlanCandidate:
+    def _accept(self, cand: PlanCandidate, starts: list[StartRow]) -> PlanCandidate:
         if cand.miss > self.cfg.goal_tol:
             raise OptimalFailed(f"the plan misses the goal: |x(T) - xf| / scale = {cand.miss:.2e} > "
                                 f"{self.cfg.goal_tol:g} (T = {cand.T:.6g} s, method {cand.method}); the integration "
@@ -398,7 +376,7 @@ class TimeOptimal:
         return cand
 
     # ---- step 5: maximum principle -----------------------------------------------------------
-    def verify(self, refined: Refined, source: int, starts: list[dict], notes: list[str]):
+    def verify(self, refined: Refined, source: Any, starts: list[StartRow], notes: list[str]):
         """(refined, PMP check, plan candidate or None): Pontryagin's check of the selected
         optimum, and up to ``pulse_rounds`` rounds of pulse insertion where the switching
         functions ask for it (each kept only if it lowers T)."""
@@ -444,14 +422,15 @@ class TimeOptimal:
             return None
         label = pattern(rf.structure.signs)
         return OptimalSolution(cand, None, rf.structure, rf, pmp, [], [(label, rf.T)], None,
-                               [f"continued from the structure {label} of nearby limits"], self.clock)
+                               [f"continued from the structure {label} of nearby limits"], self.clock,
+                               certificate_of(cand, rf, pmp, self.cfg.goal_tol))
 
     # ---- the whole solve ---------------------------------------------------------------------
     def solve(self, q0, qf) -> OptimalSolution:
         """Steps 1-5; raises OptimalFailed (with the multi-start rows) when no plan can be trusted."""
         notes: list[str] = []
         starts, cubic_T = self.multistart(q0, qf)
-        self.refine_candidates(starts)
+        starts = self.refine_candidates(starts)
         refined, direct, structure, source = self.select(starts, notes)
         # (measured: Pontryagin's check in a forked process beside the plan and the cubic is slower
         # than in line, ~30 instead of ~20 ms, from copy-on-write faults; so it runs here)
@@ -466,22 +445,62 @@ class TimeOptimal:
             refined, pmp, newer = self.verify(refined, source, starts, notes)
             cand = newer or cand
             self.lap("pmp_check")
-        with_ref = [r for r in starts if r.get("refined") is not None and r["refined"].success
-                    and r.get("direct") is not None and r["direct"].success]
-        optima = sorted({r["pattern"]: r["refined"].T for r in with_ref}.items(), key=lambda kv: kv[1])
-        return OptimalSolution(cand, direct, structure, refined, pmp, starts, optima, cubic_T, notes, self.clock)
+        return OptimalSolution(cand, direct, structure, refined, pmp, starts, local_optima(starts), cubic_T, notes,
+                               self.clock, certificate_of(cand, refined, pmp, self.cfg.goal_tol))
 
 
-def verdict(sol: OptimalSolution) -> str:
-    """How far the solution is known to be optimal, in words."""
+def local_optima(starts: list[StartRow]) -> list[tuple[str, float]]:
+    """(pattern, refined T) of every structure that refined, shortest first."""
+    with_ref = [r for r in starts if r.refined is not None and r.refined.success and r.converged]
+    return sorted({str(r.pattern): float(r.refined.T) for r in with_ref}.items(), key=lambda kv: kv[1])
+
+
+PMP_METHOD = ("Pontryagin's minimum principle for min T s.t. |Q_i| <= Qmax_i: the costate lambda(t) = "
+              "Phi(t, T)^T mu integrated backwards (CVODES) along the refined schedule, mu from the switch "
+              "and H(T) = 0 conditions; checked: phi_i = B_i^T lambda vanishes at every switch of joint i, "
+              "Q_i = -Qmax_i sign(phi_i) on the test grid, H = 0 along the motion, no sign change of phi_i "
+              "without a switch (missed pulse) and none of a switch without one, goal reached")
+UNREFINED = "none: a direct-grid solution has no switching structure to check"
+UNCHECKED = "not checked (config optimal.pmp_check is false)"
+
+
+def certificate_of(cand: PlanCandidate, refined: Refined | None, pmp: PMPCheck | None, goal_tol: float) -> Certificate:
+    """The certificate of a torque-limited solution: the plan's goal, and when a structure was
+    refined and checked, the maximum principle's conditions (optimal.pmp's thresholds).
+    ``verified`` is the principle's own conclusion (``pmp.ok``: also a unique normal multiplier
+    and no singular arc); False when nothing was checked."""
+    goal = Check("goal", cand.miss, goal_tol, cand.miss <= goal_tol, key="final_state_scaled")
+    if refined is None or pmp is None:
+        return Certificate(False, UNREFINED if refined is None else UNCHECKED, (goal,))
+    n_missed, n_extra = len(pmp.missed_switches), len(pmp.extra_switches)
+    checks = (
+        Check("switching_function", pmp.residual_switch, SWITCH_TOL, pmp.residual_switch <= SWITCH_TOL,
+              key="switching_function_at_switches"),
+        Check("hamiltonian", pmp.hamiltonian_max_dev, HAMILTONIAN_TOL, pmp.hamiltonian_max_dev <= HAMILTONIAN_TOL,
+              key="hamiltonian_max_abs"),
+        Check("sign_agreement", pmp.sign_agreement, SIGN_TOL, pmp.sign_agreement >= SIGN_TOL, key="sign_agreement"),
+        Check("missed_switches", n_missed, 0, n_missed == 0, key="missed_switches"),
+        Check("extra_switches", n_extra, 0, n_extra == 0, key="extra_switches"),
+        goal,
+        Check("conditioning", pmp.condition_number, COND_LIMIT, bool(pmp.condition_number <= COND_LIMIT),
+              key="condition_number"),
+    )
+    return Certificate(bool(pmp.ok), PMP_METHOD.replace("(CVODES)", f"({pmp.integrator})"), checks)
+
+
+def verdict(sol: OptimalSolution) -> Verdict:
+    """How far the solution is known to be optimal: a kind, and the sentence for the report."""
     if sol.refined is None:
-        return "direct grid solution: not bang-bang, switch times not defined"
+        return Verdict(VerdictKind.DIRECT, "direct grid solution: not bang-bang, switch times not defined")
     if sol.pmp is None:
-        return "bang-bang, maximum principle not checked"
-    return "bang-bang, maximum principle verified" if sol.pmp.ok else "bang-bang, maximum principle NOT verified"
+        return Verdict(VerdictKind.NOT_CHECKED, "bang-bang, maximum principle not checked")
+    if sol.pmp.ok:
+        return Verdict(VerdictKind.VERIFIED, "bang-bang, maximum principle verified")
+    return Verdict(VerdictKind.NOT_VERIFIED, "bang-bang, maximum principle NOT verified")
 
 
 def plan_of(sol: OptimalSolution) -> Plan:
     """The Plan handed to the later stages from a TimeOptimal solution."""
     c = sol.candidate
-    return Plan(c.trajectory, c.schedule, c.reference, tuple(tuple(s) for s in c.switches), verdict(sol), c.method)
+    return Plan(c.trajectory, c.schedule, c.reference, tuple(tuple(s) for s in c.switches),
+                verdict(sol), c.method)  # type: ignore[arg-type]  # Plan.verdict becomes a Verdict (sim.plan)

@@ -17,7 +17,6 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from functools import partial
 from typing import Any, Callable
@@ -27,27 +26,29 @@ import numpy as np
 from pipeline.optimal.arc_times import refine_arc_times
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
 from pipeline.optimal.baselines import _Path
-from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, resampled, time_estimate
+from pipeline.optimal.direct import DirectOCP, DirectSolution, initial_guesses, time_estimate
 from pipeline.optimal.phase_flow import flow_for
-from pipeline.optimal.solve import OptimalFailed, PlanCandidate
+from pipeline.optimal.records import (
+    Certificate,
+    Check,
+    OptimalFailed,
+    OptimalTask,
+    PlanCandidate,
+    Reported,
+    StartRow,
+    no_convergence,
+)
+from pipeline.optimal.solver_base import SolverBase
 from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
 from pipeline.sim.trajectory import TorqueSchedule, Trajectory, from_dense
+from pipeline.sim.verdict import Verdict, VerdictKind
 from pipeline.spec.faults import SolverError
 from pipeline.util.parallel import available_workers, fork_map
 
 LIMIT_TOL = 1e-6  # relative: a plan sample beyond a limit by more than this fails the certificate
-
-
-def state_bounds(n: int, vel, pos) -> tuple[np.ndarray, np.ndarray]:
-    """(lower, upper) bounds of the state [q; qd] from the limits (+-inf where there is none)."""
-    lo, hi = np.full(2 * n, -np.inf), np.full(2 * n, np.inf)
-    if pos is not None:
-        lo[:n], hi[:n] = np.asarray(pos, float)[:, 0], np.asarray(pos, float)[:, 1]
-    if vel is not None:
-        lo[n:], hi[n:] = -np.asarray(vel, float), np.asarray(vel, float)
-    return lo, hi
+KKT_TOL = 1e-6    # the refinements' own bound: they succeed iff KKT < 1e-6 and residual < 1e-8 (optimal.arcs, arc_times)
 
 
 class ModeSchedule:
@@ -272,112 +273,144 @@ def collocation_plan(robot, direct: DirectSolution, limits, vel, x0, xf, samples
     return cand, retimed_T, alpha, notes
 
 
+@dataclass(frozen=True)
+class DirectGrids:
+    """The two direct solutions of a state-limited solve and what they estimate.
+
+    Attributes
+    ----------
+    T_coarse, T_fine : float           the direct T on the multi-start and the finer grid [s]
+    N_coarse, N_fine : int             their intervals
+    grid_error_estimate : float        first-order estimate of T_fine - T* [s] (nan: one grid only)
+    T_retimed : float or None          T of a collocation plan's TOPP-RA re-timing [s]
+    time_scale : float                 the slow-down of a collocation plan that holds every limit
+    plan_minus_direct : float or None  (unrefined answers) plan T - T_fine [s]
+    plan_minus_optimum_estimate : float or None  (unrefined answers) plan T - T*, estimated [s]
+    """
+
+    T_coarse: float
+    N_coarse: int
+    T_fine: float
+    N_fine: int
+    grid_error_estimate: float
+    T_retimed: float | None
+    time_scale: float
+    plan_minus_direct: float | None = None
+    plan_minus_optimum_estimate: float | None = None
+
+    def to_summary(self) -> dict:
+        """The certificate's "direct" entry of summary.json."""
+        out = {"T_coarse": self.T_coarse, "N_coarse": self.N_coarse, "T_fine": self.T_fine, "N_fine": self.N_fine,
+               "grid_error_estimate": self.grid_error_estimate, "T_retimed": self.T_retimed,
+               "time_scale": self.time_scale}
+        if self.plan_minus_direct is not None:
+            out.update(plan_minus_direct=self.plan_minus_direct,
+                       plan_minus_optimum_estimate=self.plan_minus_optimum_estimate)
+        return out
+
+
+CERTIFICATE_METHOD = ("KKT conditions of the multi-phase problem min sum(tau) s.t. goal, arc entry conditions "
+                      "and limits at the phase boundaries (multipliers fitted by bounded least squares at the SLSQP "
+                      "solution, inequality multipliers >= 0), every limit along the CVODES plan (junction instants included), "
+                      "and the gap to the finer direct solution within its grid-error estimate; when the structure "
+                      "is square (as many phases as conditions, kkt_square) the KKT conditions hold by construction "
+                      "and the evidence of optimality is that gap alone")
+UNREFINED_METHOD = ("none: no structure was refined (an interior arc, or its refinement failed), so no optimality "
+                    "conditions were checked; the plan is checked within every limit along it, and its distance "
+                    "from T* is estimated from two direct grids (the direct rows of the certificate), not bounded")
+
+
 @dataclass
 class StateLimitedSolution:
-    """What ``StateLimitedOptimal.solve`` found."""
+    """What ``StateLimitedOptimal.solve`` found: the plan, both direct solutions, the arc structure
+    (refined, or None), the certificate and its direct grids, and the multi-start rows."""
 
     candidate: PlanCandidate
     coarse: DirectSolution
     fine: DirectSolution
     structure: ArcStructure
     refined: ArcRefined | None
-    certificate: dict
-    starts: list[dict]
+    certificate: Certificate
+    grids: DirectGrids
+    starts: list[StartRow]
     notes: list[str] = field(default_factory=list)
     clock: dict[str, float] = field(default_factory=dict)
 
     @property
-    def verdict(self) -> str:
+    def verdict(self) -> Verdict:
+        """How far the plan is known to be optimal: a kind, and the sentence for the report."""
         if self.refined is None:
-            return (f"direct grid solution (N={len(self.fine.U)}) within the state limits: "
-                    "structure not refined, junction times not defined")
+            return Verdict(VerdictKind.DIRECT, f"direct grid solution (N={len(self.fine.U)}) within the state limits: "
+                                               "structure not refined, junction times not defined")
         kind = "with arcs on the state limits" if self.refined.structure.has_state_arcs else "bang-bang"
         checks = ("durations fixed by the conditions (square), direct-gap" if self.refined.square
                   else "KKT and direct-gap")
-        return f"{kind}, " + (f"{checks} certificate verified" if self.certificate["verified"]
-                              else "certificate NOT verified")
+        if self.certificate.verified:
+            return Verdict(VerdictKind.VERIFIED, f"{kind}, {checks} certificate verified")
+        return Verdict(VerdictKind.NOT_VERIFIED, f"{kind}, certificate NOT verified")
 
     def plan(self) -> Plan:
         c = self.candidate
-        return Plan(c.trajectory, c.schedule, c.reference, tuple(tuple(s) for s in c.switches), self.verdict, c.method)
+        return Plan(c.trajectory, c.schedule, c.reference, tuple(tuple(s) for s in c.switches),
+                    self.verdict, c.method)  # type: ignore[arg-type]  # Plan.verdict becomes a Verdict (sim.plan)
 
 
-class StateLimitedOptimal:
-    """One time-optimal problem with state limits (same parameters as optimal.solve.TimeOptimal,
-    plus ``vel`` (n,) or None and ``pos`` (n, 2) or None)."""
+class StateLimitedOptimal(SolverBase):
+    """One time-optimal problem with state limits: the task's ``vel`` (n,) and ``pos`` (n, 2),
+    either None (parameters as optimal.solver_base.SolverBase)."""
 
-    def __init__(self, robot, limits, x0, xf, vel, pos, cfg, sim, progress: Callable[[str], None] | None = None):
-        self.robot, self.limits = robot, np.asarray(limits, float)
-        self.x0, self.xf = np.asarray(x0, float), np.asarray(xf, float)
-        self.vel = None if vel is None else np.asarray(vel, float)
-        self.pos = None if pos is None else np.asarray(pos, float)
-        self.cfg, self.sim = cfg, sim
-        self.say = progress or (lambda line: None)
-        self.n = robot.nq
-        self.bounds = state_bounds(self.n, self.vel, self.pos)
-        self.clock: dict[str, float] = {}
+    def __init__(self, task: OptimalTask, cfg, sim, progress: Callable[[str], None] | None = None):
+        super().__init__(task, cfg, sim, progress)
+        self.vel, self.pos = task.vel, task.pos
+        self._bounds = task.state_bounds()
         self.notes: list[str] = []
         self.time_scale = 1.0  # of a direct collocation plan (plan_for)
         self.retimed_T: float | None = None  # T of its TOPP-RA re-timing
-        self._mark = time.perf_counter()
 
-    def lap(self, name: str) -> None:
-        now = time.perf_counter()
-        self.clock[name] = self.clock.get(name, 0.0) + now - self._mark
-        self._mark = now
-
-    def _ocp(self, N: int, tol: float):
-        c = self.cfg
+    @property
+    def hessian(self) -> str:
         # exact Hessian: with the state bounds L-BFGS stalls (measured on exercise 8 with velocity
         # limits: 300 iterations without converging, against 14-27 with the exact Hessian)
-        return direct_ocp(self.robot, self.limits, transcription=c.transcription, N=N, M=c.rk_steps, tol=tol,
-                          max_iter=c.max_iter, hessian="exact", max_wall_time=c.max_wall_time,
-                          state_bounds=self.bounds)
+        return "exact"
 
-    def multistart(self) -> tuple[list[dict], DirectSolution]:
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper), each (2n,): the state limits, bounding every grid node."""
+        return self._bounds
+
+    def multistart(self) -> tuple[list[StartRow], DirectSolution]:
+        """Every initial guess (clipped into the bounds) solved on the coarse grid: (rows in guess
+        order, the fastest converged solution); OptimalFailed if none converged."""
         c = self.cfg
-        ocp = self._ocp(c.grid, c.ipopt_tol)
+        ocp = self.ocp(c.grid, c.ipopt_tol)
         lo, hi = self.bounds
         guesses = [(label, T0, np.clip(X, lo, hi), U)
                    for label, T0, X, U in initial_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, c.multistart)]
         self.say(f"{len(guesses)} starts on a {c.grid}-interval grid within the state limits")
-
-        def start(g):
-            label, T0, X, U = g
-            try:
-                d = ocp.solve(self.x0, self.xf, T0, X, U)
-            except SolverError as exc:
-                return {"guess": label, "status": f"error: {exc}"}
-            return {"guess": label, "status": d.status, "iterations": d.iterations, "T_direct": d.T,
-                    "wall_time_s": d.wall_time, "direct": d}
-
         workers = 1 if self.n == 1 else available_workers(c.workers)
-        starts = fork_map(start, guesses, workers, timeout=c.max_wall_time * len(guesses) + 30.0)
-        good = [r for r in starts if r.get("direct") is not None and r["direct"].success]
+        starts = fork_map(partial(self.start_row, ocp=ocp), guesses, workers,
+                          timeout=c.max_wall_time * len(guesses) + 30.0)
+        good = [r for r in starts if r.converged]
         self.lap("multistart_direct")
         if not good:
-            msgs = "; ".join(f"{r['guess']}: {r['status']}" for r in starts)
             raise OptimalFailed(f"direct OCP within the state limits did not converge from any of {len(starts)} "
-                                f"guesses ({msgs}); the task may be infeasible within the limits", starts)
-        return starts, min(good, key=lambda r: r["direct"].T)["direct"]
+                                f"guesses ({no_convergence(starts)}); the task may be infeasible within the limits",
+                                starts)
+        return starts, min(good, key=lambda r: r.direct.T).direct
 
     def finer(self, coarse: DirectSolution) -> DirectSolution:
-        c = self.cfg
-        N = max(c.fallback_grid, c.grid)
+        """The best start re-solved on the finer grid; the coarse one if that fails (noted)."""
+        N = self.finer_grid
         if N == len(coarse.U):
             return coarse
         self.say(f"direct OCP on {N} intervals")
-        X, U = resampled(coarse, N)
         try:
-            d = self._ocp(N, min(c.ipopt_tol, 1e-8)).solve(self.x0, self.xf, coarse.T, X, U)
+            d = self.solve_finer(coarse)
         except SolverError as exc:
-            d = None
-            why = str(exc)
-        self.lap("finer_direct")
-        if d is None or not d.success:
-            self.notes.append(f"the {N}-interval direct OCP failed ({why if d is None else 'IPOPT ' + d.status}); "
-                              f"kept the {len(coarse.U)}-interval solution")
+            self.lap("finer_direct")
+            self.notes.append(f"the {N}-interval direct OCP failed ({exc}); kept the {len(coarse.U)}-interval solution")
             return coarse
+        self.lap("finer_direct")
         return d
 
     def plan_for(self, refined: ArcRefined | None, direct: DirectSolution) -> PlanCandidate:
@@ -421,59 +454,79 @@ class StateLimitedOptimal:
             out["position"] = float(np.max(np.maximum(lo - traj.q, traj.q - hi) / span[None, :]))
         return out
 
-    def certificate(self, cand: PlanCandidate, refined: ArcRefined | None, coarse, fine) -> dict:
-        """The checks of the module docstring, each with its number; ``verified`` when all hold."""
+    def direct_grids(self, cand: PlanCandidate, refined: ArcRefined | None, coarse, fine) -> DirectGrids:
+        """The two direct grids, their first-order error estimate and (unrefined) the plan's distance."""
         Nc, Nf = len(coarse.U), len(fine.U)
         # first-order grid convergence (a junction inside an interval costs O(h)): T_Nf - T* ~ (T_Nc - T_Nf) Nc/(Nf - Nc)
         err = abs(coarse.T - fine.T) * Nc / max(Nf - Nc, 1) if Nf > Nc else float("nan")
+        grids = DirectGrids(coarse.T, Nc, fine.T, Nf, err, self.retimed_T, self.time_scale)
+        if refined is not None:
+            return grids
+        # how far the plan may be from T*: its excess over the fine direct T (the re-timing that holds
+        # the limits between the nodes too) plus that T's grid error; from two grids, an estimate only
+        gap = cand.T - fine.T
+        return DirectGrids(coarse.T, Nc, fine.T, Nf, err, self.retimed_T, self.time_scale, gap, gap + err)
+
+    def certificate(self, cand: PlanCandidate, refined: ArcRefined | None, grids: DirectGrids) -> Certificate:
+        """The checks of the module docstring, each with its residual and tolerance; ``verified``
+        when a structure was refined and all hold."""
         lim = self.limits_check(cand.trajectory)
-        out: dict = {"limits_excess": lim, "limits_ok": all(v <= LIMIT_TOL for v in lim.values()),
-                     "goal_residual_scaled": cand.miss, "goal_ok": cand.miss <= self.cfg.goal_tol,
-                     "direct": {"T_coarse": coarse.T, "N_coarse": Nc, "T_fine": fine.T, "N_fine": Nf,
-                                "grid_error_estimate": err, "T_retimed": self.retimed_T,
-                                "time_scale": self.time_scale}}
+        goal_tol = self.cfg.goal_tol
+        items: list[Check | Reported] = [
+            Check("limits", lim, LIMIT_TOL, all(v <= LIMIT_TOL for v in lim.values()), key="limits_excess",
+                  passed_key="limits_ok"),
+            Check("goal", cand.miss, goal_tol, cand.miss <= goal_tol, key="goal_residual_scaled", passed_key="goal_ok"),
+            Reported("direct", grids.to_summary())]
         if refined is None:
-            # how far the plan may be from T*: its excess over the fine direct T (the re-timing that holds
-            # the limits between the nodes too) plus that T's grid error; from two grids, an estimate only
-            gap = cand.T - fine.T
-            out["direct"].update(plan_minus_direct=gap, plan_minus_optimum_estimate=gap + err)
-            out["verified"] = False
-            return out
-        gap = fine.T - refined.T
+            return Certificate(False, UNREFINED_METHOD, tuple(items))
+        err = grids.grid_error_estimate
+        gap = grids.T_fine - refined.T
         bound = max(2 * err, 1e-6 * refined.T) if np.isfinite(err) else 1e-6 * refined.T
         # square (as many phases as conditions): the durations are fixed by the conditions and the
         # KKT residual is zero by construction; the optimality evidence is then the direct gap alone
-        out.update(multiphase_residual=refined.residual, kkt_residual=refined.kkt_residual,
-                   kkt_square=refined.square, kkt_ok=refined.success, direct_gap=gap, direct_gap_bound=bound, direct_gap_ok=abs(gap) <= bound)
-        out["verified"] = bool(out["kkt_ok"] and out["limits_ok"] and out["goal_ok"] and out["direct_gap_ok"])
-        return out
+        items += [Reported("multiphase_residual", refined.residual),
+                  Check("kkt", refined.kkt_residual, KKT_TOL, bool(refined.success), key="kkt_residual",
+                        passed_key="kkt_ok", context=(("kkt_square", refined.square),)),
+                  Check("direct_gap", gap, bound, abs(gap) <= bound, key="direct_gap", tolerance_key="direct_gap_bound",
+                        passed_key="direct_gap_ok")]
+        checks = [i for i in items if isinstance(i, Check)]
+        return Certificate(bool(all(c.passed for c in checks)), CERTIFICATE_METHOD, tuple(items))
+
+    def refine(self, structure: ArcStructure, fine: DirectSolution) -> ArcRefined | None:
+        """The arc structure refined (on its phase durations, or for a Pinocchio chain on the
+        junction instants); None, with a note why, unless it is refinable and converges."""
+        c = self.cfg
+        if not structure.refinable:
+            self.notes.append(f"not refinable: {structure.message}; reported the {len(fine.U)}-interval direct solution")
+            return None
+        if not c.refine:
+            return None
+        self.say(f"refinement of the structure {structure.pattern()}")
+        xs = DirectOCP.state_scale(self.x0, self.xf, max(time_estimate(self.robot, self.x0, self.xf, self.limits),
+                                                          1e-300))
+        flow = flow_for(self.robot)  # a chain: Pinocchio's derivatives, junctions free to cross (optimal.arc_times)
+        how = (partial(refine_arc_times, flow) if flow is not None else partial(refine_arcs, self.robot))
+        rf = how(self.x0, self.xf, self.limits, self.vel, self.pos, structure, steps=c.refine_steps,
+                 tol=c.refine_tol, max_step=c.refine_max_step, x_scale=xs, max_wall_time=c.max_wall_time)
+        if rf.success:
+            return rf
+        self.notes.append(f"the refinement of {structure.pattern()} failed ({rf.status}; residual "
+                          f"{rf.residual:.1e}, KKT {rf.kkt_residual:.1e}); reported the direct solution")
+        return None
 
     def solve(self) -> StateLimitedSolution:
-        notes = self.notes
+        """Steps 1-5 of the module docstring; raises OptimalFailed when no start converges."""
         starts, coarse = self.multistart()
         fine = self.finer(coarse)
         c = self.cfg
         structure = detect_arcs(fine, self.limits, self.vel, self.pos, sat_tol=c.saturation_tol,
                                 max_transition=c.max_transition)
-        refined = None
-        if structure.refinable and c.refine:
-            self.say(f"refinement of the structure {structure.pattern()}")
-            xs = DirectOCP.state_scale(self.x0, self.xf, max(time_estimate(self.robot, self.x0, self.xf, self.limits),
-                                                              1e-300))
-            flow = flow_for(self.robot)  # a chain: Pinocchio's derivatives, junctions free to cross (optimal.arc_times)
-            how = (partial(refine_arc_times, flow) if flow is not None else partial(refine_arcs, self.robot))
-            rf = how(self.x0, self.xf, self.limits, self.vel, self.pos, structure, steps=c.refine_steps,
-                     tol=c.refine_tol, max_step=c.refine_max_step, x_scale=xs, max_wall_time=c.max_wall_time)
-            if rf.success:
-                refined = rf
-            else:
-                notes.append(f"the refinement of {structure.pattern()} failed ({rf.status}; residual "
-                             f"{rf.residual:.1e}, KKT {rf.kkt_residual:.1e}); reported the direct solution")
-        elif not structure.refinable:
-            notes.append(f"not refinable: {structure.message}; reported the {len(fine.U)}-interval direct solution")
+        refined = self.refine(structure, fine)
         self.lap("refine")
         cand = self.plan_for(refined, fine)
         self.lap("plan_integration")
-        cert = self.certificate(cand, refined, coarse, fine)
+        grids = self.direct_grids(cand, refined, coarse, fine)
+        cert = self.certificate(cand, refined, grids)
         self.lap("certificate")
-        return StateLimitedSolution(cand, coarse, fine, structure, refined, cert, starts, notes, self.clock)
+        return StateLimitedSolution(cand, coarse, fine, structure, refined, cert, grids, starts, self.notes,
+                                    self.clock)

@@ -22,11 +22,13 @@ from pipeline.stages.result import BaselinesResult, StageResult
 
 def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
     tic = time.perf_counter()
-    opt = inputs.need_optimal()
-    plan, T_star, limits = opt.plan.trajectory, opt.answers["T_star"], problem.limits
+    opt, spec, limits = inputs.need_optimal(), problem.spec.stages.optimal, problem.limits
+    # the stage runs after an optimal stage that planned, with limits and its spec
+    assert opt.plan is not None and spec is not None and limits is not None
+    plan, T_star = opt.plan.trajectory, opt.answers["T_star"]
     # the velocity limits the optimal stage planned within, given to the baselines too
-    vel = problem.velocity_limits if problem.spec.stages.optimal.state_limits else None
-    bl = run_baselines(problem.robot, problem.q0, problem.qf, limits, plan, problem.spec.stages.optimal.baselines,
+    vel = problem.velocity_limits if spec.state_limits else None
+    bl = run_baselines(problem.robot, problem.q0, problem.qf, limits, plan, spec.baselines,
                        gridpoints=config.optimal.baseline_gridpoints, velocity_limits=vel)
     # the dense evaluators are closures (not picklable, not needed by the report)
     bl = [b if b.traj is None else dataclasses.replace(b, traj=dataclasses.replace(b.traj, dense=None)) for b in bl]

@@ -8,16 +8,18 @@ TOPP-RA / ruckig baselines are the next stage (stages/baselines.py).
 from __future__ import annotations
 
 import time
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from pipeline.loading import LoadedProblem
 from pipeline.optimal.arcs import LABELS
 from pipeline.optimal.cubic import cubic_dense
+from pipeline.optimal.records import OptimalTask, StartRow
 from pipeline.optimal.solve import OptimalFailed, OptimalSolution, TimeOptimal, pattern, plan_of, verdict
-from pipeline.optimal.state_limited import StateLimitedOptimal, StateLimitedSolution
+from pipeline.optimal.state_limited import DirectGrids, StateLimitedOptimal, StateLimitedSolution
 from pipeline.sim.trajectory import TorqueSchedule, from_dense
+from pipeline.sim.verdict import Verdict
 from pipeline.spec.config import Config
 from pipeline.stages.inputs import StageInputs
 from pipeline.stages.result import OptimalResult, StageResult
@@ -30,45 +32,28 @@ def _switch_answers(n: int, per_joint_times) -> dict:
     return {f"switch_times_q{i + 1}": ts for i, ts in enumerate(per_joint_times)}
 
 
-def _multistart_table(starts: list[dict]) -> tuple[list[str], list[list]]:
+def _multistart_table(starts: list[StartRow]) -> tuple[list[str], list[list]]:
     return (["initial guess", "IPOPT status", "iterations", "T direct [s]", "structure", "T refined [s]", "note"],
-            [[r["guess"], r["status"], r.get("iterations", "-"), r.get("T_direct"), r.get("pattern", "-"),
-              r.get("T_refined") or "-", r.get("note", "")] for r in starts])
+            [[r.guess, r.status, "-" if r.iterations is None else r.iterations, r.T_direct,
+              "-" if r.pattern is None else r.pattern, r.T_refined or "-", r.note or ""] for r in starts])
 
 
-def _multistart_summary(starts: list[dict]) -> list[dict]:
-    return [{k: v for k, v in r.items() if k not in ("direct", "structure", "refined", "wall_time_s")} for r in starts]
+def _multistart_summary(starts: list[StartRow]) -> list[dict]:
+    return [r.to_summary() for r in starts]
 
 
-PMP_METHOD = ("Pontryagin's minimum principle for min T s.t. |Q_i| <= Qmax_i: the costate lambda(t) = "
-              "Phi(t, T)^T mu integrated backwards (CVODES) along the refined schedule, mu from the switch "
-              "and H(T) = 0 conditions; checked: phi_i = B_i^T lambda vanishes at every switch of joint i, "
-              "Q_i = -Qmax_i sign(phi_i) on the test grid, H = 0 along the motion, no sign change of phi_i "
-              "without a switch (missed pulse) and none of a switch without one, goal reached")
+def _verdict_entries(v: Verdict) -> dict:
+    """summary.json's "verdict" (the sentence, as before) and "verdict_kind" (the enum's value)."""
+    return {"verdict": str(v), "verdict_kind": v.kind.value}
 
 
-def certificate(sol: OptimalSolution) -> dict:
-    """Which necessary conditions of optimality were checked, whether they hold, and their residuals."""
-    c, pmp = sol.candidate, sol.pmp
-    if sol.refined is None:
-        return {"verified": False, "method": "none: a direct-grid solution has no switching structure to check",
-                "residuals": {"final_state_scaled": c.miss}}
-    if pmp is None:
-        return {"verified": False, "method": "not checked (config optimal.pmp_check is false)",
-                "residuals": {"final_state_scaled": c.miss}}
-    return {"verified": bool(pmp.ok), "method": PMP_METHOD.replace("(CVODES)", f"({pmp.integrator})"),
-            "residuals": {"switching_function_at_switches": pmp.residual_switch,
-                          "hamiltonian_max_abs": pmp.hamiltonian_max_dev,
-                          "sign_agreement": pmp.sign_agreement, "missed_switches": len(pmp.missed_switches),
-                          "extra_switches": len(pmp.extra_switches), "final_state_scaled": c.miss,
-                          "condition_number": pmp.condition_number}}
-
-
-def _summary(sol: OptimalSolution, cfg, sim) -> dict:
+def _summary(sol: OptimalSolution, cfg, sim) -> dict[str, Any]:
     c, refined, direct, pmp = sol.candidate, sol.refined, sol.direct, sol.pmp
+    assert direct is not None and sol.certificate is not None  # always, from TimeOptimal.solve
     return {
         "method": c.method, "T_star": c.T, "bang_bang": refined is not None,
-        "switch_times_defined": refined is not None, "verdict": verdict(sol), "certificate": certificate(sol),
+        "switch_times_defined": refined is not None, **_verdict_entries(verdict(sol)),
+        "certificate": sol.certificate.to_summary(),
         "structure_message": sol.structure.message,
         "pattern": pattern(refined.structure.signs) if refined is not None else None,
         "direct": {"T": direct.T, "grid": len(direct.U), "rk4_substeps": cfg.rk_steps, "iterations": direct.iterations,
@@ -98,8 +83,9 @@ def _summary(sol: OptimalSolution, cfg, sim) -> dict:
 
 def _timing(sol: OptimalSolution) -> dict:
     """Wall times of the steps and solves (timing.json, never summary.json)."""
+    assert sol.direct is not None  # always, from TimeOptimal.solve
     out = {"steps_s": dict(sol.clock), "direct_s": sol.direct.wall_time,
-           "multistart_s": [r.get("wall_time_s") for r in sol.starts]}
+           "multistart_s": [r.wall_time_s for r in sol.starts]}
     if sol.refined is not None:
         out["refine_s"] = sol.refined.wall_time
     return out
@@ -110,6 +96,7 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
     progress = inputs.progress
     tic = time.perf_counter()
     spec, cfg, sim = problem.spec.stages.optimal, config.optimal, config.simulate
+    assert spec is not None and problem.limits is not None  # the stage runs only when asked for, with limits
     robot, n = problem.robot, problem.robot.nq
     limits = problem.limits * (1.0 - spec.torque_margin) if spec.torque_margin else problem.limits
     if has_state_limits(problem):
@@ -119,8 +106,8 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
         sol = solver.solve(problem.q0, problem.qf)
     except OptimalFailed as exc:
         tables = {"multi-start": _multistart_table(exc.starts)} if exc.starts else {}
-        summary = {"multistart": _multistart_summary(exc.starts)} if exc.starts else {}
-        return OptimalResult("optimal", "failed", str(exc), time.perf_counter() - tic, summary=summary, tables=tables)
+        failed: dict[str, Any] = {"multistart": _multistart_summary(exc.starts)} if exc.starts else {}
+        return OptimalResult("optimal", "failed", str(exc), time.perf_counter() - tic, summary=failed, tables=tables)
     c, notes = sol.candidate, list(sol.notes)
     answers = {"T_star": c.T, **_switch_answers(n, c.switches)}
     summary = _summary(sol, cfg, sim)
@@ -134,7 +121,7 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
         summary["cubic"] = {"T": Tc, "ratio_to_T_star": Tc / c.T}
     elif sol.cubic_T is not None:
         notes.append(f"cubic: {sol.cubic_T}")
-    status = "ok"
+    status: Literal["ok", "warning"] = "ok"
     if sol.pmp is not None and not sol.pmp.ok:
         notes.append(f"maximum-principle check not passed: {sol.pmp.message}")
         status = "warning"
@@ -154,17 +141,6 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
 
 
 # ---- within velocity / position limits (pipeline.optimal.state_limited) ----------------------
-CERTIFICATE_METHOD = ("KKT conditions of the multi-phase problem min sum(tau) s.t. goal, arc entry conditions "
-                      "and limits at the phase boundaries (multipliers fitted by bounded least squares at the SLSQP "
-                      "solution, inequality multipliers >= 0), every limit along the CVODES plan (junction instants included), "
-                      "and the gap to the finer direct solution within its grid-error estimate; when the structure "
-                      "is square (as many phases as conditions, kkt_square) the KKT conditions hold by construction "
-                      "and the evidence of optimality is that gap alone")
-UNREFINED_METHOD = ("none: no structure was refined (an interior arc, or its refinement failed), so no optimality "
-                    "conditions were checked; the plan is checked within every limit along it, and its distance "
-                    "from T* is estimated from two direct grids (the direct rows of the certificate), not bounded")
-
-
 def has_state_limits(problem) -> bool:
     """The optimal stage plans within velocity / position limits (robot keys, URDF defaults)."""
     return bool(problem.spec.stages.optimal.state_limits) and (
@@ -172,8 +148,9 @@ def has_state_limits(problem) -> bool:
 
 
 def solve_state_limited(problem, limits, config, progress=None) -> StateLimitedSolution:
-    return StateLimitedOptimal(problem.robot, limits, problem.x0, problem.xf, problem.velocity_limits,
-                               problem.position_limits, config.optimal, config.simulate, progress=progress).solve()
+    """The state-limited optimum of ``problem`` within the torque ``limits`` (n,) and its own state limits."""
+    task = OptimalTask(problem.robot, limits, problem.x0, problem.xf, problem.velocity_limits, problem.position_limits)
+    return StateLimitedOptimal(task, config.optimal, config.simulate, progress=progress).solve()
 
 
 def _arc_rows(sol: StateLimitedSolution, names) -> list[list]:
@@ -184,22 +161,20 @@ def _arc_rows(sol: StateLimitedSolution, names) -> list[list]:
     return rows
 
 
-def _state_summary(sol: StateLimitedSolution, cfg) -> dict:
+def _state_summary(sol: StateLimitedSolution, cfg) -> dict[str, Any]:
     c, rf = sol.candidate, sol.refined
     st = rf.structure if rf is not None else sol.structure
     return {
         "method": c.method, "T_star": c.T, "bang_bang": False, "switch_times_defined": rf is not None,
-        "verdict": sol.verdict, "state_limits": True,
-        "certificate": {"verified": bool(sol.certificate["verified"]),
-                        "method": CERTIFICATE_METHOD if rf is not None else UNREFINED_METHOD,
-                        "residuals": {k: v for k, v in sol.certificate.items() if k != "verified"}},
+        **_verdict_entries(sol.verdict), "state_limits": True,
+        "certificate": sol.certificate.to_summary(),
         "structure_message": sol.structure.message, "pattern": st.pattern(),
         "arcs": [[{"arc": lab, "start": a, "end": b} for lab, a, b in seq] for seq in st.arcs()],
         "direct": {"T": sol.fine.T, "grid": len(sol.fine.U), "T_coarse": sol.coarse.T, "grid_coarse": len(sol.coarse.U),
                    "status": sol.fine.status, "iterations": sol.fine.iterations,
                    "junction_times_estimate": sol.structure.junction_times()},
         "local_optima": [],
-        "multistart": [{k: v for k, v in r.items() if k not in ("direct", "wall_time_s")} for r in sol.starts],
+        "multistart": _multistart_summary(sol.starts),
         "phases": None if rf is None else {"modes": rf.structure.modes.tolist(),
                                            "mode_codes": {str(k): v for k, v in LABELS.items()},
                                            "durations": rf.structure.durations.tolist()},
@@ -216,25 +191,37 @@ def _state_summary(sol: StateLimitedSolution, cfg) -> dict:
     }
 
 
-def _direct_note(d: dict) -> str:
+def _direct_note(d: DirectGrids) -> str:
     """The message of an unrefined answer: the two grids, and how far above T* the plan may be."""
-    out = (f"direct solution: T {d['T_coarse']:.8g} s (N={d['N_coarse']}) -> {d['T_fine']:.8g} s "
-           f"(N={d['N_fine']}), grid error ~ {d['grid_error_estimate']:.1e} s")
-    gap, est = d["plan_minus_direct"], d["plan_minus_optimum_estimate"]
+    out = (f"direct solution: T {d.T_coarse:.8g} s (N={d.N_coarse}) -> {d.T_fine:.8g} s "
+           f"(N={d.N_fine}), grid error ~ {d.grid_error_estimate:.1e} s")
+    gap, est = d.plan_minus_direct, d.plan_minus_optimum_estimate
     if gap:  # a re-timed collocation path (a shooting plan is the direct solution itself)
         out += (f"; the plan, timed within the limits between the nodes too, is {abs(gap):.1e} s "
                 f"{'longer' if gap > 0 else 'shorter'}")
-        if np.isfinite(est):
+        if est is not None and np.isfinite(est):
             out += f": ~{est:.1e} s above the optimum by these two grids (an estimate, not a bound)"
     return out
 
 
-def _direct_rows(d: dict) -> list[list]:
+def _direct_rows(d: DirectGrids) -> list[list]:
     """Certificate rows of an unrefined answer: the direct T, its grid error, the plan's excess over it."""
-    return [[f"direct T, N = {d['N_coarse']} [s]", d["T_coarse"]], [f"direct T, N = {d['N_fine']} [s]", d["T_fine"]],
-            ["grid-error estimate of that T [s]", d["grid_error_estimate"]],
-            ["plan T - direct T [s]", d["plan_minus_direct"]],
-            ["plan T - T*, estimated from the two grids (not a bound) [s]", d["plan_minus_optimum_estimate"]]]
+    return [[f"direct T, N = {d.N_coarse} [s]", d.T_coarse], [f"direct T, N = {d.N_fine} [s]", d.T_fine],
+            ["grid-error estimate of that T [s]", d.grid_error_estimate],
+            ["plan T - direct T [s]", d.plan_minus_direct],
+            ["plan T - T*, estimated from the two grids (not a bound) [s]", d.plan_minus_optimum_estimate]]
+
+
+def _certificate_rows(sol: StateLimitedSolution) -> list[list]:
+    """The certificate table: the excess over each limit, the refinement's checks, the grids, verified."""
+    cert = sol.certificate
+    res = cert.residuals()
+    rows = [[f"largest excess over the {k} limit (relative)", v] for k, v in cert.check("limits").residual.items()]
+    rows += [[k, res[k]] for k in ("kkt_residual", "kkt_square", "multiphase_residual", "direct_gap",
+                                   "direct_gap_bound") if k in res]
+    if sol.refined is None:
+        rows += _direct_rows(sol.grids)
+    return rows + [["verified", cert.verified]]
 
 
 def run_state_limited(problem, limits, config, progress, tic: float) -> StageResult:
@@ -243,7 +230,7 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
         sol = solve_state_limited(problem, limits, config, progress)
     except OptimalFailed as exc:
         return OptimalResult("optimal", "failed", str(exc), time.perf_counter() - tic)
-    c, notes = sol.candidate, list(sol.notes)
+    c, notes, cert = sol.candidate, list(sol.notes), sol.certificate
     if spec.cubic:
         notes.append("cubic: not computed within velocity / position limits")
     answers: dict = {"T_star": c.T}
@@ -251,26 +238,19 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
         times = sol.refined.structure.junction_times()
         answers.update({"junction_times": times[0]} if n == 1 else
                        {f"junction_times_q{i + 1}": ts for i, ts in enumerate(times)})
-    status: Literal["ok", "warning"] = "ok" if sol.certificate["verified"] else "warning"
-    if sol.refined is not None and not sol.certificate["verified"]:
+    status: Literal["ok", "warning"] = "ok" if cert.verified else "warning"
+    if sol.refined is not None and not cert.verified:
+        failed = cert.failed()
         notes.append("certificate not verified: " + ", ".join(
-            k for k in ("kkt_ok", "limits_ok", "goal_ok", "direct_gap_ok") if not sol.certificate.get(k, True)))
+            f"{name}_ok" for name in ("kkt", "limits", "goal", "direct_gap") if name in failed))
     if sol.refined is None:
-        d = sol.certificate["direct"]
-        notes.append(_direct_note(d))
+        notes.append(_direct_note(sol.grids))
     summary = _state_summary(sol, config.optimal)
     if spec.torque_margin:
         summary["torque_margin"] = {"margin": spec.torque_margin, "planning_limits": per_joint(limits)}
     summary["timing"] = {"steps_s": dict(sol.clock)}
-    lim = sol.certificate["limits_excess"]
     tables = {"arcs": (["joint", "arcs [s]"], _arc_rows(sol, robot.joint_names)),
-              "certificate": (["check", "value"], [[f"largest excess over the {k} limit (relative)", v]
-                                                   for k, v in lim.items()] +
-                              [[k, sol.certificate[k]] for k in ("kkt_residual", "kkt_square", "multiphase_residual",
-                                                                 "direct_gap",
-                                                                 "direct_gap_bound") if k in sol.certificate] +
-                              ([] if sol.refined is not None else _direct_rows(sol.certificate["direct"])) +
-                              [["verified", sol.certificate["verified"]]])}
+              "certificate": (["check", "value"], _certificate_rows(sol))}
     return OptimalResult("optimal", status, "; ".join(notes), time.perf_counter() - tic, answers, summary, tables,
                          {"plan": c.trajectory}, plan=sol.plan(), direct=sol.fine, structure=sol.structure,
                          refined=sol.refined)
