@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import pipeline
+from pipeline.sim.verdict import VerdictKind
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
@@ -36,7 +37,7 @@ def test_plan_is_typed_and_consistent():
     assert plan.q.shape == plan.qd.shape == plan.qdd.shape == plan.tau.shape == (n, 1)
     assert plan.T == pytest.approx(result.answers["T_star"], rel=0, abs=1e-15)
     assert plan.switch_times == (tuple(result.answers["switch_times"]),)
-    assert plan.verdict == "bang-bang, maximum principle verified"
+    assert plan.verdict.kind is VerdictKind.VERIFIED and str(plan.verdict) == "bang-bang, maximum principle verified"
     # bang-bang: the torque is on a limit everywhere (exercise 6: |Q| = 120 N m)
     np.testing.assert_allclose(np.abs(plan.tau), 120.0, rtol=1e-12)
 

@@ -16,6 +16,7 @@ from pipeline.optimal.arc_times import ModeTimes, refine_arc_times
 from pipeline.optimal.arcs import ArcStructure, mixed_dynamics
 from pipeline.optimal.direct import DirectOCP, time_estimate
 from pipeline.optimal.phase_flow import PinocchioFlow
+from pipeline.optimal.records import OptimalTask
 from pipeline.optimal.state_limited import StateLimitedOptimal
 from pipeline.robots.pin_equivalents import pinocchio_equivalent
 from pipeline.robots.registry import build_robot
@@ -168,10 +169,10 @@ def test_state_limited_stage_uses_the_instants_on_a_chain(vel2r, closed_form_opt
     # the whole state-limited solve on the twin: refined on the instants, verified, and the same T
     # as the closed-form model's refinement on the durations (two dynamics, two parametrisations)
     pr, twin = vel2r
-    s = StateLimitedOptimal(twin, pr.limits, pr.x0, pr.xf, pr.velocity_limits, pr.position_limits,
+    s = StateLimitedOptimal(OptimalTask(twin, pr.limits, pr.x0, pr.xf, pr.velocity_limits, pr.position_limits),
                             pr.config.optimal, pr.config.simulate).solve()
     assert s.refined is not None and "junction instants" in s.refined.status
-    assert s.certificate["verified"], s.certificate
+    assert s.certificate.verified, s.certificate
     assert s.candidate.T == pytest.approx(closed_form_optimum.refined.T, rel=0, abs=1e-9)
 
 

@@ -167,7 +167,7 @@ def _rotors_direct():
     pr = pipeline.load(ROTORS)
     opt = TimeOptimal(pr.robot, pr.limits, pr.x0, pr.xf, pr.config.optimal, pr.config.simulate, cubic=False)
     starts, _ = opt.multistart(pr.q0, pr.qf)
-    opt.refine_candidates(starts)
+    starts = opt.refine_candidates(starts)
     refined, direct, _, _ = opt.select(starts, [])
     return pr, opt, refined, direct
 

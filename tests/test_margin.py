@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 import pipeline
+from pipeline.sim.verdict import Verdict, VerdictKind
 from tests.conftest import PROBLEMS, run_cached
 
 D, U = 0.5, 2.0  # distance (m) and force limit (N) of the double integrator
@@ -121,7 +122,7 @@ def test_continuation_declines_what_it_cannot_verify():
     plan = pipeline.run(p, stages=["optimal"]).plan
     given = dataclasses.replace(plan, switch_times=((),))
     assert margins._continued(p, p.config, p.limits * 0.9, given, 1.0, 0.9) is None
-    unverified = dataclasses.replace(plan, verdict="bang-bang, maximum principle NOT verified")
+    unverified = dataclasses.replace(plan, verdict=Verdict(VerdictKind.NOT_VERIFIED, "bang-bang, maximum principle NOT verified"))
     assert margins._continued(p, p.config, p.limits * 0.9, unverified, 1.0, 0.9) is None
     other = dataclasses.replace(plan, schedule=lambda t, piece=None: np.array([U]))  # not a torque sign schedule
     assert margins._continued(p, p.config, p.limits * 0.9, other, 1.0, 0.9) is None

@@ -1,14 +1,16 @@
-"""The multi-start orchestration of optimal/solve.py step by step (written from mutation survivors).
+"""The torque-limited time-optimal solver (optimal.solve.TimeOptimal), its steps one by one, and
+the records it hands on (optimal.records: the multi-start row, the certificate; the verdict).
 
-Each step of ``TimeOptimal`` is exercised on hand-made rows (the dicts the multi-start produces),
-with the numerical steps it calls replaced by recorders, so the expected outcome of every branch
-(which structure is refined, from which start, which optimum is selected, when a pulse is kept)
-follows by hand from the rows. The numerical steps themselves are tested against closed forms
-elsewhere (test_mutation_bangbang, test_pmp, test_ocp).
+Each step of ``TimeOptimal`` is exercised on hand-made rows (StartRow, what the multi-start
+produces), with the numerical steps it calls replaced by recorders, so the expected outcome of
+every branch (which structure is refined, from which start, which optimum is selected, when a
+pulse is kept) follows by hand from the rows. The numerical steps themselves are tested against
+closed forms elsewhere (test_mutation_bangbang, test_pmp, test_ocp).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -17,10 +19,22 @@ import yaml
 
 import pipeline
 from pipeline.optimal import solve as solve_mod
+from pipeline.optimal import solver_base
 from pipeline.optimal.bangbang import Structure
 from pipeline.optimal.cubic import cubic_min_time
 from pipeline.optimal.direct import initial_guesses
-from pipeline.optimal.solve import OptimalFailed, TimeOptimal, insert_pulses, pattern, plan_of, verdict
+from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL
+from pipeline.optimal.records import Certificate, Check, OptimalTask, Reported, StartRow
+from pipeline.optimal.solve import (
+    OptimalFailed,
+    TimeOptimal,
+    certificate_of,
+    insert_pulses,
+    pattern,
+    plan_of,
+    verdict,
+)
+from pipeline.sim.verdict import VerdictKind
 from pipeline.spec.faults import SolverError
 from tests.conftest import PROBLEMS
 
@@ -48,11 +62,9 @@ def _ok(T):
 def _row(T_direct, pat="+-", bb=True, direct_ok=True, refined=None, src=0):
     st = Structure(np.array([[1], [-1]]), np.array([T_direct / 2, T_direct / 2]), bb,
                    "" if bb else "interior arc")
-    r = {"guess": pat, "status": "Solve_Succeeded", "T_direct": T_direct, "pattern": pat, "bang_bang": bb,
-         "structure": st, "direct": SimpleNamespace(success=direct_ok, T=T_direct)}
-    if refined is not None:
-        r.update(refined=refined, refined_from=src)
-    return r
+    return StartRow(pat, "Solve_Succeeded", iterations=9, T_direct=T_direct, pattern=pat, bang_bang=bb, structure=st,
+                    direct=SimpleNamespace(success=direct_ok, T=T_direct), refined=refined,
+                    refined_from=None if refined is None else src)
 
 
 # ---- pattern and insert_pulses ------------------------------------------------------------------------
@@ -82,20 +94,102 @@ def test_insert_pulses_by_hand():
 
 def test_optimal_failed_keeps_the_rows():
     assert OptimalFailed("x").starts == []
-    rows = [{"guess": "a"}]
+    rows = [StartRow("a", "error: x")]
     assert OptimalFailed("x", rows).starts == rows and OptimalFailed("x", rows).starts is not rows
+
+
+# ---- the records: the multi-start row, the certificate ---------------------------------------------------
+
+def test_a_start_row_is_frozen_and_refining_makes_a_new_one():
+    row = _row(2.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        row.note = "changed"  # type: ignore[misc]
+    later = dataclasses.replace(row, T_refined=1.9, refined_from=0)
+    assert row.T_refined is None and row.refined_from is None and later.T_refined == 1.9
+
+
+def test_start_row_summary_keys_by_what_the_row_holds():
+    # summary.json's "multistart" rows, by hand: an error has its label and status only; a solve adds
+    # its iterations and direct T; a structure its pattern; the refinement step T_refined with the
+    # start it refined from, or with the note why not. Solver objects and wall times never appear.
+    assert StartRow("a", "error: boom").to_summary() == {"guess": "a", "status": "error: boom"}
+    failed = StartRow("b", "Infeasible", iterations=3, T_direct=1.5, wall_time_s=0.2,
+                      direct=SimpleNamespace(success=False))
+    assert failed.to_summary() == {"guess": "b", "status": "Infeasible", "iterations": 3, "T_direct": 1.5}
+    row = _row(2.0)
+    assert list(row.to_summary()) == ["guess", "status", "iterations", "T_direct", "pattern", "bang_bang"]
+    refined = dataclasses.replace(row, T_refined=None, refined=SimpleNamespace(success=False), refined_from=0)
+    assert list(refined.to_summary())[-2:] == ["T_refined", "refined_from"]
+    assert refined.to_summary()["T_refined"] is None
+    far = dataclasses.replace(row, note="not refined")
+    assert far.to_summary() == {**row.to_summary(), "T_refined": None, "note": "not refined"}
+
+
+def test_certificate_summary_in_item_order_with_tolerances_and_context():
+    # a check writes its residual, its tolerance (when it has a key), its context, then passed
+    cert = Certificate(False, "m", (
+        Check("limits", {"torque": -0.1}, 1e-6, True, key="limits_excess", passed_key="limits_ok"),
+        Reported("direct", {"T_fine": 1.0}),
+        Check("kkt", 1e-3, 1e-6, False, key="kkt_residual", passed_key="kkt_ok", context=(("kkt_square", True),)),
+        Check("gap", 0.5, 0.25, False, key="direct_gap", tolerance_key="direct_gap_bound", passed_key="direct_gap_ok"),
+    ))
+    assert cert.to_summary() == {"verified": False, "method": "m", "residuals": {
+        "limits_excess": {"torque": -0.1}, "limits_ok": True, "direct": {"T_fine": 1.0}, "kkt_residual": 1e-3,
+        "kkt_square": True, "kkt_ok": False, "direct_gap": 0.5, "direct_gap_bound": 0.25, "direct_gap_ok": False}}
+    assert list(cert.residuals()) == ["limits_excess", "limits_ok", "direct", "kkt_residual", "kkt_square", "kkt_ok",
+                                      "direct_gap", "direct_gap_bound", "direct_gap_ok"]
+    assert cert.failed() == ["kkt", "gap"] and cert.check("gap").tolerance == 0.25
+    with pytest.raises(KeyError):
+        cert.check("hamiltonian")
+
+
+def _pmp(**kw):
+    base = dict(ok=True, residual_switch=1e-9, hamiltonian_max_dev=2e-9, sign_agreement=1.0, missed_switches=[],
+                extra_switches=[], condition_number=40.0, integrator="CVODES")
+    return SimpleNamespace(**{**base, **kw})
+
+
+def test_certificate_of_a_checked_bang_bang_solution():
+    # every threshold is optimal.pmp's; the goal is the plan's miss against goal_tol. verified is the
+    # principle's own conclusion (pmp.ok), whatever the listed checks say
+    cand = SimpleNamespace(miss=3e-7)
+    cert = certificate_of(cand, object(), _pmp(), 1e-6)
+    assert cert.verified is True and cert.failed() == []
+    assert cert.method.startswith("Pontryagin's minimum principle") and "(CVODES)" in cert.method
+    assert [(c.name, c.tolerance) for c in cert.checks] == [
+        ("switching_function", SWITCH_TOL), ("hamiltonian", HAMILTONIAN_TOL), ("sign_agreement", SIGN_TOL),
+        ("missed_switches", 0), ("extra_switches", 0), ("goal", 1e-6), ("conditioning", COND_LIMIT)]
+    assert cert.residuals() == {"switching_function_at_switches": 1e-9, "hamiltonian_max_abs": 2e-9,
+                                "sign_agreement": 1.0, "missed_switches": 0, "extra_switches": 0,
+                                "final_state_scaled": 3e-7, "condition_number": 40.0}
+    # a missed pulse: the count fails its check and the principle says NOT verified
+    bad = certificate_of(cand, object(), _pmp(ok=False, missed_switches=[(0, 0.5)], integrator="RK6"), 1e-6)
+    assert bad.verified is False and bad.failed() == ["missed_switches"] and "(RK6)" in bad.method
+    # on the threshold: a switching residual of exactly SWITCH_TOL passes, sign agreement below 1 fails
+    edge = certificate_of(cand, object(), _pmp(residual_switch=SWITCH_TOL, sign_agreement=0.99), 1e-6)
+    assert edge.failed() == ["sign_agreement"]
+
+
+def test_certificate_of_an_unrefined_or_unchecked_solution_has_the_goal_only():
+    cand = SimpleNamespace(miss=2e-6)
+    for refined, pmp, method in [(None, None, "none: a direct-grid"), (object(), None, "not checked")]:
+        cert = certificate_of(cand, refined, pmp, 1e-6)
+        assert cert.verified is False and cert.method.startswith(method)
+        assert cert.to_summary()["residuals"] == {"final_state_scaled": 2e-6}
+        assert cert.failed() == ["goal"]  # 2e-6 > 1e-6
 
 
 # ---- verdict ----------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("refined, pmp, words", [
-    (None, None, "direct grid solution: not bang-bang, switch times not defined"),
-    (object(), None, "bang-bang, maximum principle not checked"),
-    (object(), SimpleNamespace(ok=True), "bang-bang, maximum principle verified"),
-    (object(), SimpleNamespace(ok=False), "bang-bang, maximum principle NOT verified"),
+@pytest.mark.parametrize("refined, pmp, kind, words", [
+    (None, None, VerdictKind.DIRECT, "direct grid solution: not bang-bang, switch times not defined"),
+    (object(), None, VerdictKind.NOT_CHECKED, "bang-bang, maximum principle not checked"),
+    (object(), SimpleNamespace(ok=True), VerdictKind.VERIFIED, "bang-bang, maximum principle verified"),
+    (object(), SimpleNamespace(ok=False), VerdictKind.NOT_VERIFIED, "bang-bang, maximum principle NOT verified"),
 ])
-def test_verdict_in_words(refined, pmp, words):
-    assert verdict(SimpleNamespace(refined=refined, pmp=pmp)) == words
+def test_verdict_kind_and_words(refined, pmp, kind, words):
+    v = verdict(SimpleNamespace(refined=refined, pmp=pmp))
+    assert v.kind is kind and str(v) == words and v.verified == (kind is VerdictKind.VERIFIED)
 
 
 def test_plan_of_carries_switches_verdict_and_method():
@@ -103,7 +197,8 @@ def test_plan_of_carries_switches_verdict_and_method():
                            method="multi-phase shooting (RK6)")
     plan = plan_of(SimpleNamespace(candidate=cand, refined=None, pmp=None))
     assert plan.switch_times == ((0.5,), ())
-    assert plan.verdict == "direct grid solution: not bang-bang, switch times not defined"
+    assert plan.verdict.kind is VerdictKind.DIRECT
+    assert str(plan.verdict) == "direct grid solution: not bang-bang, switch times not defined"
     assert plan.method == "multi-phase shooting (RK6)"
 
 
@@ -111,17 +206,18 @@ def test_plan_of_carries_switches_verdict_and_method():
 
 @pytest.mark.parametrize("state_limited", [False, True])
 def test_lap_adds_the_time_since_the_last_lap(ex06, monkeypatch, state_limited):
-    # both solvers keep the same stopwatch (TimeOptimal.lap, StateLimitedOptimal.lap)
+    # both solvers keep the same stopwatch (optimal.solver_base.SolverBase.lap)
     from pipeline.optimal import state_limited as sl
 
     if state_limited:
         c = ex06.config
-        s = sl.StateLimitedOptimal(ex06.robot, ex06.limits, ex06.x0, ex06.xf, [10.0], None, c.optimal, c.simulate)
+        s = sl.StateLimitedOptimal(OptimalTask(ex06.robot, ex06.limits, ex06.x0, ex06.xf, [10.0]), c.optimal,
+                                   c.simulate)
     else:
         s = _solver(ex06)
     ticks = iter([10.0, 10.5, 12.0])
     s._mark = 9.0
-    monkeypatch.setattr((sl if state_limited else solve_mod).time, "perf_counter", lambda: next(ticks))
+    monkeypatch.setattr(solver_base.time, "perf_counter", lambda: next(ticks))
     s.lap("a")   # 10 - 9
     s.lap("b")   # 10.5 - 10
     s.lap("a")   # 12 - 10.5, added to a
@@ -133,7 +229,7 @@ def test_checked_and_refined_from_compute_once(ex06):
     calls = []
     s._refine = lambda st: calls.append(("refine", st)) or _ok(1.0)
     s._check = lambda rf: calls.append(("check", rf)) or "pmp"
-    s.starts = {0: {"structure": "S0"}}
+    s.starts = {0: StartRow("g", "Solve_Succeeded", structure="S0")}
     rf = s.refined_from(0)
     assert s.refined_from(0) is rf
     assert s.checked(0) == "pmp" and s.checked(0) == "pmp"
@@ -160,7 +256,7 @@ def test_accept_at_the_goal_tolerance(ex06):
     cand = SimpleNamespace(miss=1e-6, T=1.0, method="m")
     assert s._accept(cand, []) is cand  # on the tolerance: accepted
     with pytest.raises(OptimalFailed, match="misses the goal"):
-        s._accept(SimpleNamespace(miss=1.0000001e-6, T=1.0, method="m"), [{"guess": "a"}])
+        s._accept(SimpleNamespace(miss=1.0000001e-6, T=1.0, method="m"), [StartRow("a", "error: x")])
 
 
 def test_plan_for_memoised_by_key_only(ex06):
@@ -186,26 +282,27 @@ def test_multistart_rows_in_guess_order_and_the_cubic_beside_them(ex06):
         s = _solver(p, workers=workers, multistart=3)
         starts, cubic_T = s.multistart(p.q0, p.qf)
         guesses = initial_guesses(p.robot, p.x0, p.xf, p.limits, s.cfg.grid, 3)
-        assert [r["guess"] for r in starts] == [g[0] for g in guesses]
+        assert [r.guess for r in starts] == [g[0] for g in guesses]
         assert cubic_T == pytest.approx(cubic_min_time(p.robot, p.q0, p.qf, p.limits, guesses[0][1]), rel=1e-12)
         assert sorted(s.starts) == list(range(len(starts)))
         assert all(s.starts[i] is starts[i] for i in range(len(starts)))
     s = _solver(p, cubic=False, multistart=2)
     starts, cubic_T = s.multistart(p.q0, p.qf)
-    assert cubic_T is None and len(starts) == 2 and all(isinstance(r, dict) for r in starts)
+    assert cubic_T is None and len(starts) == 2 and all(isinstance(r, StartRow) for r in starts)
 
 
 def test_multistart_puts_the_cubic_second_and_hints_it_with_the_first_guess(ex06, monkeypatch):
     # serial pool and recorded starts: the order of the items and the rows, without solving anything
-    monkeypatch.setattr(solve_mod, "direct_ocp", lambda *a, **k: "ocp")
+    monkeypatch.setattr(solver_base, "direct_ocp", lambda *a, **k: "ocp")
     monkeypatch.setattr(solve_mod, "fork_map", lambda fn, items, workers, timeout, idle: [fn(g) for g in items])
     s = _solver(ex06, multistart=2)
     items = []
-    s._start = lambda g, ocp, q0, qf, hint: items.append(g) or (("cubic", hint) if g == "cubic" else {"guess": g[0]})
+    s._start = lambda g, ocp, q0, qf, hint: items.append(g) or (("cubic", hint) if g == "cubic" else
+                                                                 StartRow(g[0], "ok"))
     starts, cubic_T = s.multistart(ex06.q0, ex06.qf)
     guesses = initial_guesses(ex06.robot, ex06.x0, ex06.xf, ex06.limits, s.cfg.grid, 2)
     assert len(guesses) == 2 and [g if g == "cubic" else g[0] for g in items] == [guesses[0][0], "cubic", guesses[1][0]]
-    assert starts == [{"guess": guesses[0][0]}, {"guess": guesses[1][0]}]
+    assert starts == [StartRow(guesses[0][0], "ok"), StartRow(guesses[1][0], "ok")]
     assert cubic_T[0] == "cubic" and cubic_T[1] == guesses[0][1]  # the hint: the first guess's T0
 
 
@@ -234,7 +331,7 @@ def test_idle_refines_the_parents_best_start_with_the_cubic_at_item_1(ex06):
     # items: 0 = start 0, 1 = the cubic (a float), 2 = start 1, 3 = start 2; item 4 not done yet
     s._idle({0: r0, 1: 1.7, 2: r1, 3: r2}, 5)
     assert s.starts == {1: r1}  # T 1.0, the tie with start 2 goes to the lower index
-    assert log == [("refine", r1["structure"]), ("plan", 1)]
+    assert log == [("refine", r1.structure), ("plan", 1)]
     s = _solver(ex06)
     s._refine = lambda st: _ok(1.0)
     s.check_and_plan = lambda i: None
@@ -274,22 +371,24 @@ def test_refine_candidates_once_per_structure_within_the_margin(ex06):
     s = _solver(ex06, progress=lines.append, refine_margin=0.5)
     refined = []
     s._refine = lambda st: refined.append(st) or _ok(0.9 * st.durations.sum())
-    starts = [_row(2.0, "+-"), _row(2.0, "-+", bb=False), _row(3.0, "+-"), _row(3.0, "-+"), _row(3.5, "-+"),
-              {"guess": "x", "status": "error: failed"}]
-    s.starts = dict(enumerate(starts))
-    s.refine_candidates(starts)
+    given = [_row(2.0, "+-"), _row(2.0, "-+", bb=False), _row(3.0, "+-"), _row(3.0, "-+"), _row(3.5, "-+"),
+             StartRow("x", "error: failed")]
+    s.starts = dict(enumerate(given))
+    starts = s.refine_candidates(given)
     # best direct T 2.0, margin 0.5 -> 3.0 is still refined (on the bound), 3.5 is not
     assert [st.durations.sum() for st in refined] == [2.0, 3.0]
-    assert starts[0]["refined_from"] == 0 and starts[2]["refined_from"] == 0
-    assert starts[3]["refined_from"] == 3
-    assert starts[0]["T_refined"] == pytest.approx(1.8) and starts[3]["T_refined"] == pytest.approx(2.7)
-    assert "refined" not in starts[1]  # not bang-bang: never refined
-    assert starts[4]["T_refined"] is None and starts[4]["note"] == "not refined: direct T 75.00 % above the best"
+    assert starts[0].refined_from == 0 and starts[2].refined_from == 0
+    assert starts[3].refined_from == 3
+    assert starts[0].T_refined == pytest.approx(1.8) and starts[3].T_refined == pytest.approx(2.7)
+    assert starts[1] is given[1] and starts[5] is given[5]  # not bang-bang, not solved: never refined
+    assert starts[4].T_refined is None and starts[4].note == "not refined: direct T 75.00 % above the best"
     assert lines == ["refinement of start 1 (structure +-)", "refinement of start 4 (structure -+)"]
+    # the given rows are not changed: the refined ones are new rows
+    assert all(r.refined is None and not r.considered for r in given)
     s = _solver(ex06, refine=False)
     rows = [_row(2.0)]
-    s.refine_candidates(rows)
-    assert "refined" not in rows[0] and "T_refined" not in rows[0]
+    out = s.refine_candidates(rows)
+    assert out == rows and out[0].refined is None and not out[0].considered
 
 
 def test_refine_candidates_failed_refinement_has_no_T(ex06):
@@ -297,8 +396,8 @@ def test_refine_candidates_failed_refinement_has_no_T(ex06):
     s._refine = lambda st: SimpleNamespace(success=False, T=1.0)
     rows = [_row(2.0)]
     s.starts = {0: rows[0]}
-    s.refine_candidates(rows)
-    assert rows[0]["T_refined"] is None and rows[0]["refined_from"] == 0
+    out = s.refine_candidates(rows)
+    assert out[0].T_refined is None and out[0].refined_from == 0 and out[0].considered
 
 
 # ---- step 3: selection -------------------------------------------------------------------------------
@@ -308,7 +407,7 @@ def test_select_the_best_refined_optimum(ex06):
     a, b = _row(2.0, "+-", refined=_ok(1.9), src=0), _row(2.1, "-+", refined=_ok(1.8), src=1)
     notes = []
     out = s.select([a, b], notes)
-    assert out == (b["refined"], b["direct"], b["structure"], 1) and notes == []
+    assert out == (b.refined, b.direct, b.structure, 1) and notes == []
 
 
 def test_select_notes_a_failed_refinement_of_the_best_direct_structure(ex06):
@@ -344,7 +443,7 @@ def test_select_falls_back_to_the_finer_grid(ex06):
     s.finer_direct = lambda c: fine_direct
     s.refine_finer = lambda d, st, notes: None
     notes = []
-    assert s.select([coarse], notes) == (None, fine_direct, coarse["structure"], None)
+    assert s.select([coarse], notes) == (None, fine_direct, coarse.structure, None)
     assert notes == ["not bang-bang: interior arc; reported the direct solution re-solved on a 60-interval grid "
                      "(T 2 -> 1.95 s), switch times not defined"]
     fine = SimpleNamespace(structure="fine structure", T=1.9)
@@ -360,7 +459,7 @@ def test_select_falls_back_to_the_finer_grid(ex06):
 
 def test_select_without_a_converged_start(ex06):
     s = _solver(ex06)
-    rows = [{"guess": "+-", "status": "error: boom"}, _row(2.0, direct_ok=False) | {"status": "Infeasible"}]
+    rows = [StartRow("+-", "error: boom"), dataclasses.replace(_row(2.0, direct_ok=False), status="Infeasible")]
     with pytest.raises(OptimalFailed, match=r"did not converge from any of 2 guesses \(\+-: error: boom; "
                                             r"\+-: Infeasible\)") as info:
         s.select(rows, [])
@@ -467,7 +566,7 @@ def _solve_with(ex06, selected, rows):
     s = _solver(ex06, pmp_check=False)
     log = []
     s.multistart = lambda q0, qf: (rows, 1.25)
-    s.refine_candidates = lambda starts: None
+    s.refine_candidates = lambda starts: starts
     s.select = lambda starts, notes: selected
     s.check_and_plan = lambda i: log.append(("check_and_plan", i))
     s.plan_for = lambda rf, d=None, key=None: SimpleNamespace(miss=0.0, T=1.0, method="m", key=key)
@@ -477,10 +576,10 @@ def _solve_with(ex06, selected, rows):
 def test_solve_checks_and_plans_the_selected_refinement_and_lists_local_optima(ex06):
     rows = [_row(2.0, "+-", refined=_ok(1.9)), _row(2.1, "-+", refined=_ok(1.8), src=1),
             _row(2.2, "++", refined=SimpleNamespace(success=False, T=1.0)), _row(2.3, "--")]
-    sol, log = _solve_with(ex06, (rows[1]["refined"], rows[1]["direct"], rows[1]["structure"], 1), rows)
+    sol, log = _solve_with(ex06, (rows[1].refined, rows[1].direct, rows[1].structure, 1), rows)
     assert log == [("check_and_plan", 1)] and sol.candidate.key == 1
     assert sol.local_optima == [("-+", 1.8), ("+-", 1.9)] and sol.cubic_T == 1.25 and sol.pmp is None
-    sol, log = _solve_with(ex06, (None, rows[0]["direct"], rows[0]["structure"], None), rows)
+    sol, log = _solve_with(ex06, (None, rows[0].direct, rows[0].structure, None), rows)
     assert log == [] and sol.candidate.key is None and sol.refined is None
 
 
