@@ -224,6 +224,33 @@ def test_lap_adds_the_time_since_the_last_lap(ex06, monkeypatch, state_limited):
     assert s.clock == {"a": 2.5, "b": 0.5}
 
 
+def test_both_solvers_build_their_ocp_and_rows_in_the_shared_base(ex06, monkeypatch):
+    # SolverBase.ocp: the torque-limited search takes the configured Hessian and no state bounds,
+    # the state-limited one the exact Hessian and the bounds of its limits (|qd| <= 10 here)
+    from pipeline.optimal.state_limited import StateLimitedOptimal
+
+    seen = []
+    monkeypatch.setattr(solver_base, "direct_ocp", lambda robot, limits, **kw: seen.append(kw) or "ocp")
+    c = ex06.config
+    _solver(ex06, hessian="limited-memory").ocp(24, 1e-9)
+    StateLimitedOptimal(OptimalTask(ex06.robot, ex06.limits, ex06.x0, ex06.xf, [10.0]), c.optimal, c.simulate).ocp(
+        30, 1e-7)
+    assert (seen[0]["N"], seen[0]["tol"], seen[0]["hessian"], seen[0]["state_bounds"]) == (
+        24, 1e-9, "limited-memory", None)
+    lo, hi = seen[1]["state_bounds"]
+    assert (seen[1]["N"], seen[1]["hessian"]) == (30, "exact")
+    assert lo.tolist() == [-np.inf, -10.0] and hi.tolist() == [np.inf, 10.0]
+    # SolverBase.start_row: a raised solve is an error row; a solve is a row with its numbers
+    lines = []
+    s = _solver(ex06, progress=lines.append)
+    d = SimpleNamespace(status="Solve_Succeeded", T=1.25, iterations=7, wall_time=0.5, success=True)
+    boom = SimpleNamespace(solve=lambda *a: (_ for _ in ()).throw(SolverError("boom")))
+    assert s.start_row(("a", 1.0, None, None), boom) == StartRow("a", "error: boom")
+    row = s.start_row(("b", 1.0, None, None), SimpleNamespace(solve=lambda *a: d))
+    assert row == StartRow("b", "Solve_Succeeded", iterations=7, T_direct=1.25, wall_time_s=0.5, direct=d)
+    assert row.converged and lines == ["start a: boom", "start b: Solve_Succeeded, T = 1.25 s, 7 iterations"]
+
+
 def test_checked_and_refined_from_compute_once(ex06):
     s = _solver(ex06)
     calls = []

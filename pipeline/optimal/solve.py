@@ -13,9 +13,12 @@
 5. ``verify``: Pontryagin's necessary conditions (optimal.pmp); a pulse the switching functions
    ask for but the structure lacks is inserted and the refinement (and the plan) repeated.
 
-Everything a step computes is memoised per start index, so the parent's idle-time work while
-forked workers finish (``_idle``) is reused, never repeated. Deterministic: a structure is
-always refined from the first start, in guess order, that found it, whatever the worker count.
+The steps hand on frozen records (optimal.records): a ``StartRow`` per start (the refinement
+step returns new rows, never changes them), a ``Certificate`` of the maximum principle's checks
+(``certificate_of``), and a ``Verdict`` (``verdict``). Everything a step computes is memoised
+per start index, so the parent's idle-time work while forked workers finish (``_idle``) is
+reused, never repeated. Deterministic: a structure is always refined from the first start, in
+guess order, that found it, whatever the worker count.
 """
 
 from __future__ import annotations
@@ -53,7 +56,7 @@ from pipeline.spec.faults import SolverError
 from pipeline.util.parallel import Forked, available_workers, fork_map
 
 __all__ = ["OptimalFailed", "OptimalSolution", "PlanCandidate", "TimeOptimal", "certificate_of", "insert_pulses",
-           "pattern", "plan_of", "verdict"]
+           "local_optima", "pattern", "plan_of", "verdict"]
 
 
 @dataclass

@@ -9,10 +9,16 @@
    junction instants (optimal.arc_times); a structure with interior (singular or
    constraint-free) arcs is never forced: the finer direct solution is the answer, with its grid
    error estimated from the two grids;
-4. ``plan``: the schedule integrated on the nominal model (CVODES, restarted at every junction);
+4. ``plan_for``: the schedule integrated on the nominal model (CVODES, restarted at every junction);
 5. ``certificate``: the multi-phase problem's KKT conditions (checked apart from the solver),
    every limit along the plan (junction instants included), the goal, and the gap to the finer
-   direct solution within its grid error. ``verified`` only when all hold.
+   direct solution within its grid error (``direct_grids``), each a named Check of one
+   optimal.records.Certificate. ``verified`` only when all hold.
+
+What it shares with the torque-limited solver (the stopwatch, the direct OCP, one multi-start
+row, the finer-grid solve) is optimal.solver_base.SolverBase. A collocation solution's own
+motion, re-timed within the limits (``collocation_plan``), is the plan of both solvers when no
+structure is refined.
 """
 
 from __future__ import annotations
