@@ -18,17 +18,13 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-
-def velocity_rows(spec, velocity_limits) -> dict:
-    """run_law's keyword arguments for law qp's velocity rows: the robot's velocity limits when
-    the controller keeps them (``velocity_limits: true``, the default), and its horizon."""
-    keep = spec.law == "qp" and spec.velocity_limits and velocity_limits is not None
-    return {"velocity_limits": velocity_limits if keep else None, "velocity_horizon": spec.velocity_horizon}
+from pipeline.control.settings import Gains, Law, Sampling
+from pipeline.spec.faults import SolverError
 
 
 def gains_for(spec, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """kP, kD, kI vectors (n,): from omega, xi by (15.40)-(15.41), or given directly."""
-    vec = lambda v: np.full(n, float(v)) if np.isscalar(v) else np.asarray(v, float)  # noqa: E731
+    vec = lambda v: np.full(n, float(v)) if np.isscalar(v) else np.asarray(v, float)  # type: ignore[arg-type]  # noqa: E731
     if spec.omega is not None:
         w, z = vec(spec.omega), vec(spec.xi)
         kP, kD = w**2, 2 * z * w
@@ -38,11 +34,30 @@ def gains_for(spec, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return kP, kD, kI
 
 
-def law_sx(law: str, model, q, qd, qdes, qddes, qdddes, kP, kD):
+def law_of(spec, n: int, limits=None, velocity_limits=None) -> Law:
+    """The Law of a controller spec (pipeline.spec.schema.ControllerSpec) on an n-joint arm with
+    these torque limits (n,) and velocity limits (n,) (either None when the robot has none).
+
+    Law qp keeps the robot's velocity limits as rows when the spec asks for them
+    (``velocity_limits: true``, the default). Raises SolverError for law qp without torque limits
+    (it has no box to solve in)."""
+    if spec.law == "qp" and limits is None:
+        raise SolverError("law 'qp' needs robot.torque_limits")
+    keep = spec.law == "qp" and spec.velocity_limits and velocity_limits is not None
+    return Law(spec.law, Gains(*gains_for(spec, n)), None if limits is None else np.asarray(limits, float),
+               bool(spec.saturate), Sampling.of(spec), np.asarray(velocity_limits, float) if keep else None,
+               spec.velocity_horizon)
+
+
+def law_sx(law: str, model, q, qd, desired, gains: Gains):
     """The feedback part of a law as a CasADi expression (feedforward Q_c and the integral term
-    of 'pid' / 'ff_pd' are added by the caller, who knows the plan)."""
+    of 'pid' / 'ff_pd' are added by the caller, who knows the plan).
+
+    ``q, qd`` (n,) the measured state, ``desired = (q_d, qd_d, qdd_d)`` the plan's, all SX or MX;
+    ``gains.kP``, ``gains.kD`` (n,)."""
+    qdes, qddes, qdddes = desired
     e, ed = q - qdes, qd - qddes
-    kP_, kD_ = ca.DM(np.asarray(kP, float)), ca.DM(np.asarray(kD, float))
+    kP_, kD_ = ca.DM(np.asarray(gains.kP, float)), ca.DM(np.asarray(gains.kD, float))
     f = model.fn
     if law == "ctc":                                                                   # (15.34)
         return ca.mtimes(f.D(q), qdddes - kD_ * ed - kP_ * e) + f.H(q, qd) + f.G(q)
@@ -58,24 +73,25 @@ class TrackingController:
 
     Parameters
     ----------
-    law : str               one of the laws in the module docstring
+    law : Law               its kind (one of the laws in the module docstring), gains (kI: zeros
+                            when None), the limits to clip to when ``saturate``
     model : Robot           the nominal model the controller uses
     reference : Trajectory  the plan (dense), giving q_d, qd_d, qdd_d
-    schedule : TorqueSchedule or None   the plan's torques Q_c (feedforward of 'pid')
-    kP, kD, kI : (n,) gains
-    limits : (n,) or None   clip when saturate
+    schedule : TorqueSchedule or None   the plan's torques Q_c (feedforward of 'pid', 'ff_pd')
     """
 
-    def __init__(self, law, model, reference, schedule, kP, kD, kI, limits=None, saturate=False):
-        self.law, self.reference, self.schedule = law, reference, schedule
-        self.kP, self.kD, self.kI = (np.asarray(k, float) for k in (kP, kD, kI))
-        self.limits = None if limits is None else np.asarray(limits, float)
-        self.saturate = bool(saturate)
-        self.n_aux = model.nq if law == "pid" else 0
+    def __init__(self, law: Law, model, reference, schedule):
         n = model.nq
+        self.law, self.reference, self.schedule = law.kind, reference, schedule
+        g = law.gains
+        self.kP, self.kD = np.asarray(g.kP, float), np.asarray(g.kD, float)
+        self.kI = np.zeros(n) if g.kI is None else np.asarray(g.kI, float)
+        self.limits = None if law.limits is None else np.asarray(law.limits, float)
+        self.saturate = bool(law.saturate)
+        self.n_aux = n if law.kind == "pid" else 0
         q, qd, qdes, qddes, qdddes = (ca.SX.sym(s, n) for s in ("q", "qd", "q_d", "qd_d", "qdd_d"))
-        Q = law_sx(law, model, q, qd, qdes, qddes, qdddes, self.kP, self.kD)
-        self._Q = ca.Function(law, [q, qd, qdes, qddes, qdddes], [Q])
+        Q = law_sx(law.kind, model, q, qd, (qdes, qddes, qdddes), Gains(self.kP, self.kD))
+        self._Q = ca.Function(law.kind, [q, qd, qdes, qddes, qdddes], [Q])
 
     def __call__(self, t, q, qd, z, piece):
         qdes, qddes, qdddes = self.reference.at(t, piece)

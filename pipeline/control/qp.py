@@ -39,6 +39,7 @@ import scipy.sparse as sp
 from scipy.linalg.lapack import dposv as _dposv
 
 from pipeline.control.laws import law_sx
+from pipeline.control.settings import Law
 from pipeline.spec.faults import SolverError
 
 # OSQP's own polishing prints to stdout (C printf) when it finds no active bound; the active set is
@@ -253,13 +254,14 @@ class RowQP:
         u = np.concatenate([self.limits, np.clip(hi, -OSQP_INFTY, OSQP_INFTY)])
         tic = time.perf_counter()
         for cold in (self._prob is None, True):
-            if cold:
-                self._prob = osqp.OSQP()
-                self._prob.setup(self._pattern.matrix(Px), -M @ r, sp.csc_matrix((self._A(C), self._Ai, self._Ap),
-                                 shape=(2 * n, n)), l, u, **self._settings)
+            prob = self._prob
+            if cold or prob is None:
+                prob = self._prob = osqp.OSQP()
+                prob.setup(self._pattern.matrix(Px), -M @ r, sp.csc_matrix((self._A(C), self._Ai, self._Ap),
+                           shape=(2 * n, n)), l, u, **self._settings)
             else:
-                self._prob.update(Px=Px, q=-M @ r, Ax=self._A(C), l=l, u=u)
-            sol = self._prob.solve(raise_error=False)
+                prob.update(Px=Px, q=-M @ r, Ax=self._A(C), l=l, u=u)
+            sol = prob.solve(raise_error=False)
             # the persistent solver carries its step size (rho) and iterates from the previous
             # instants; from them ADMM can stall on an instance a cold start solves in a few hundred
             # iterations (measured on exercise 8: 10000 warm vs 300 cold), so a cap gets one cold retry
@@ -338,30 +340,33 @@ class QPController:
     ----------
     model : Robot           the nominal model (D, H, G)
     reference : Trajectory  the plan (dense): q_d, qd_d, qdd_d
-    kP, kD : (n,) gains of (15.34)
-    limits : (n,) torque limits (N m, N)
+    law : Law               gains kP, kD of (15.34) (``law.gains``), torque limits (n,) (N m, N;
+                            required), velocity limits (n,) or None (no rows) and their horizon
     weight : 'inertia' (W = D, metric D^-1; default) or 'acceleration' (W = I, metric D^-2)
+    reference_model : ReferenceModel or None   the plan as CasADi expressions, integrated beside
+                            the plant (continuous runs); None: read ``reference`` at each call
     """
 
     n_aux = 0
 
-    def __init__(self, model, reference, kP, kD, limits, weight: Literal["inertia", "acceleration"] = "inertia",
-                 reference_model=None, velocity_limits=None, velocity_horizon: float = 0.005, **settings):
-        if limits is None:
+    def __init__(self, model, reference, law: Law, weight: Literal["inertia", "acceleration"] = "inertia",
+                 reference_model=None, **settings):
+        if law.limits is None:
             raise ValueError("law 'qp' needs torque limits")
+        limits = np.asarray(law.limits, float)
         self.reference, self.weight = reference, weight
-        self.qp = TorqueQP(np.asarray(limits, float), **settings)
+        self.qp = TorqueQP(limits, **settings)
         n = model.nq
         self._eye = np.eye(n)
         # velocity rows: |qd_i + h qdd_i| <= v_i, i.e. the acceleration keeps each joint from
         # crossing its velocity limit within the horizon h (continuous time: |qd_i| -> v_i no
         # faster than exp(-t/h), never beyond it while the torque box allows)
-        self.vlim = None if velocity_limits is None else np.asarray(velocity_limits, float)
-        self.horizon = float(velocity_horizon)
-        self.rows = None if self.vlim is None else RowQP(np.asarray(limits, float), **settings)
+        self.vlim = None if law.velocity_limits is None else np.asarray(law.velocity_limits, float)
+        self.horizon = law.horizon
+        self.rows = None if self.vlim is None else RowQP(limits, **settings)
         self.row_calls = 0  # calls on which a velocity row was active
         q, qd, qdes, qddes, qdddes = (ca.SX.sym(s, n) for s in ("q", "qd", "q_d", "qd_d", "qdd_d"))
-        Q = law_sx("ctc", model, q, qd, qdes, qddes, qdddes, kP, kD)
+        Q = law_sx("ctc", model, q, qd, (qdes, qddes, qdddes), law.gains)
         # one stacked input and one stacked output [Q_ctc; vec(D); H + G]: each CasADi argument and
         # result costs a numpy <-> DM conversion (~5 us), which dominated the call (60 -> 22 us for n = 6)
         self.n = n
@@ -416,6 +421,7 @@ class QPController:
             return Q
         self.row_calls += 1
         Dh = Dinv @ h
+        assert self.rows is not None  # set with vlim
         Qv = self.rows.solve(self._metric_of(Dinv), Qc, Dinv, a_lo + Dh, a_hi + Dh)
         return Q if Qv is None else Qv  # rows incompatible with the box: the torque limits come first
 

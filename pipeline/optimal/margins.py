@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.control.laws import gains_for, velocity_rows
 from pipeline.optimal.bangbang import Structure
 from pipeline.optimal.solve import TimeOptimal, plan_of
 from pipeline.optimal.state_limited import StateLimitedOptimal
 from pipeline.sim.plan import Plan
-from pipeline.sim.runs import final_errors, run_law
-from pipeline.sim.trajectory import TorqueSchedule, Trajectory, peak_abs_torque
+from pipeline.sim.runs import final_errors
+from pipeline.sim.tracking import Tracking, track_controller
+from pipeline.sim.trajectory import TorqueSchedule, Trajectory
 from pipeline.util.jsonify import per_joint
 
 
@@ -36,8 +36,9 @@ def time_at_limit(traj: Trajectory, limits: np.ndarray | None) -> list | float |
     return per_joint([float(np.sum(dt[sat[:, i]])) for i in range(traj.n)])
 
 
-def tradeoff(problem, config, plant, x0: np.ndarray, digital_of, stage_plan=None) -> tuple[dict, tuple[list, list]]:
-    """Summary per margin and the report table; ``digital_of(c)`` gives a controller's sampling.
+def tradeoff(problem, config, plant, x0: np.ndarray, stage_plan=None) -> tuple[dict, tuple[list, list]]:
+    """Summary per margin and the report table: the controller runs on ``plant`` from ``x0`` (the
+    track stage's initial state) through the track stage's own kernel (sim.tracking.track_controller).
     ``stage_plan``: the optimal stage's plan when it was solved with the full limits; margin 0
     is then that plan, not a second solve of the same problem."""
 
@@ -46,8 +47,8 @@ def tradeoff(problem, config, plant, x0: np.ndarray, digital_of, stage_plan=None
     if spec.controller not in by_name:
         raise ValueError(f"margin_tradeoff.controller {spec.controller!r} is not a track controller "
                          f"({', '.join(by_name)})")
-    c, robot, limits, n = by_name[spec.controller], problem.robot, problem.limits, problem.robot.nq
-    gains = gains_for(c, n)
+    c, robot, limits = by_name[spec.controller], problem.robot, problem.limits
+    setup = Tracking(config.simulate, limits, problem.velocity_limits)
     out, rows = [], []
     base = None if stage_plan is None else (stage_plan, 1.0)  # (plan, its limits / the full limits)
     for m in spec.margins:
@@ -59,11 +60,12 @@ def tradeoff(problem, config, plant, x0: np.ndarray, digital_of, stage_plan=None
             if plan is None:
                 plan, how = _plan(problem, config, scaled), "multi-start"
         base = (plan, 1.0 - m)
-        traj = run_law(plant, robot, plan, law=c.law, x0=x0, sim=config.simulate, label=f"{c.name}, margin {m:g}",
-                       gains=gains, limits=limits, saturate=c.saturate, digital=digital_of(c),
-                       **velocity_rows(c, problem.velocity_limits))
+        run = track_controller(plant, robot, plan, c, x0, setup, label=f"{c.name}, margin {m:g}")
+        traj = run.trajectory
+        assert traj is not None  # a single run keeps its trajectory
         errs = final_errors(traj, plan.trajectory, plant, robot)
-        entry = {"margin": m, "T": plan.T, **errs, "peak_torque": per_joint(peak_abs_torque(traj)),
+        # the kernel's peak skips refining a peak already at the clip (exact: a clipped torque never exceeds it)
+        entry = {"margin": m, "T": plan.T, **errs, "peak_torque": per_joint(run.peak_torque),
                  "time_at_limit_s": time_at_limit(traj, limits), "solved_by": how}
         out.append(entry)
         rows.append([f"{m:g}", f"{plan.T:.10f}", _fmt(errs["final_error_q"]), _fmt(errs["final_error_qd"]),

@@ -22,11 +22,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from pipeline.sim import casadi_backend as cb
+from pipeline.sim.settings import Integration
 from pipeline.sim.trajectory import sample_times
 from pipeline.spec.faults import SolverError
 from pipeline.util import interrupt
@@ -49,10 +51,10 @@ def _batch_integrator(rhs: ca.Function, K: int, m: int, rtol: float, atol: float
         one = ca.Function("ode", [tau_s, y_s, p_s], [p_s[1] * rhs(p_s[0] + p_s[1] * tau_s, y_s, p_s[2:])])
     tau, Y, P = ca.MX.sym("tau"), ca.MX.sym("Y", ny * K), ca.MX.sym("P", (npar + 2) * K)
     out = one.map(K)(tau, ca.reshape(Y, ny, K), ca.reshape(P, npar + 2, K))
-    dae = {"x": Y, "p": P, "t": tau, "ode": ca.reshape(out, ny * K, 1)}
+    dae: dict[str, Any] = {"x": Y, "p": P, "t": tau, "ode": ca.reshape(out, ny * K, 1)}
     grid = np.linspace(0.0, 1.0, m)
     s = float(np.sqrt(K))  # each sample's share of the WRMS test as in a run of its own
-    opts = {"abstol": atol / s, "reltol": rtol / s, "linear_multistep_method": "adams",
+    opts: dict[str, Any] = {"abstol": atol / s, "reltol": rtol / s, "linear_multistep_method": "adams",
             "nonlinear_solver_iteration": "functional", "max_num_steps": 200000}
     integ = ca.integrator("IB", "cvodes", dae, 0.0, grid[1:] if m > 1 else [1.0], opts)
     cb._clear_jit_dir()
@@ -79,14 +81,16 @@ def _piece_fn(rhs: ca.Function, outputs: ca.Function, K: int, m: int, rtol: floa
     return ca.Function("piece", [x0, p, t], outs)
 
 
-def _step(cl, Y0: np.ndarray, a: np.ndarray, h: np.ndarray, P: np.ndarray, m: int, rtol: float, atol: float, *,
+def _step(cl, Y0: np.ndarray, span: tuple[np.ndarray, np.ndarray], P: np.ndarray, m: int, tol: Integration, *,
           t: np.ndarray | None = None, pad_to: int = 1) -> tuple[np.ndarray, np.ndarray | None]:
-    """K samples from Y0 (K, ny), each on [a_k, a_k + h_k] with parameters P (K, np): their states
-    at the m instants of tau in [0, 1] (start included; shape (K, ny, m)), or at tau = 1 alone for
-    m = 1 (shape (K, ny, 1)); with ``t`` (K, m), the instants' times, also the torques there
-    (K, n, m). Fewer than ``pad_to`` samples are padded with resting copies (h = 0: no error,
-    no steps), so that one integrator per stack size serves every subset; a single sample never
-    is (it runs on the single run's own integrator)."""
+    """K samples from Y0 (K, ny), each on [a_k, a_k + h_k] (``span = (a, h)``, each (K,)) with
+    parameters P (K, np): their states at the m instants of tau in [0, 1] (start included; shape
+    (K, ny, m)), or at tau = 1 alone for m = 1 (shape (K, ny, 1)); with ``t`` (K, m), the
+    instants' times, also the torques there (K, n, m). ``tol``: its rtol and atol. Fewer than
+    ``pad_to`` samples are padded with resting copies (h = 0: no error, no steps), so that one
+    integrator per stack size serves every subset; a single sample never is (it runs on the
+    single run's own integrator)."""
+    a, h = span
     K, ny = Y0.shape
     k = K if K == 1 else max(K, pad_to)
     if k > K:
@@ -94,7 +98,7 @@ def _step(cl, Y0: np.ndarray, a: np.ndarray, h: np.ndarray, P: np.ndarray, m: in
         a, h = np.concatenate([a, np.repeat(a[:1], k - K)]), np.concatenate([h, np.zeros(k - K)])
         if t is not None:
             t = np.vstack([t, np.repeat(t[:1], k - K, 0)])
-    fn = _piece_fn(cl.rhs, cl.outputs, k, m, rtol, atol, cb._JIT["on"], t is not None)
+    fn = _piece_fn(cl.rhs, cl.outputs, k, m, tol.rtol, tol.atol, cb._JIT["on"], t is not None)
     p = np.hstack([a[:, None], h[:, None], P])
     tt = np.zeros((1, k * m)) if t is None else t.reshape(1, -1)
     try:
@@ -127,30 +131,32 @@ class BatchRun:
         return self.Y[:, :self.n, -1], self.Y[:, self.n:2 * self.n, -1]
 
 
-def integrate_batch(cl, y0: np.ndarray, breaks, params, thetas: np.ndarray, *, rtol: float, atol: float,
-                    samples: int, max_wall_time: float = 300.0, torques: bool = True, pad_to: int = 1) -> BatchRun:
+def integrate_batch(cl, y0: np.ndarray, breaks, params, thetas: np.ndarray, steps: Integration, *,
+                    torques: bool = True, pad_to: int = 1) -> BatchRun:
     """Every sample (a row of ``thetas``, the plant vectors of a parametric loop) from ``y0``,
-    piece by piece as :func:`casadi_backend.integrate` does; the same output instants.
-    ``torques=False`` leaves ``Q`` empty (a run whose final state alone is wanted)."""
+    piece by piece as :func:`casadi_backend.integrate` does; the same output instants
+    (``steps``: tolerances, samples, wall-time bound). ``torques=False`` leaves ``Q`` empty (a run
+    whose final state alone is wanted). ``pad_to``: see ``_step``."""
     K = len(thetas)
     breaks = np.asarray(breaks, float)
-    deadline = time.monotonic() + max_wall_time
+    deadline = time.monotonic() + steps.max_wall_time
     Y = np.tile(np.asarray(y0, float), (K, 1))
     T_, Y_, Q_, P_, pieces, col = [], [], [], [], [], 0
-    for k, tt in enumerate(sample_times(breaks, samples)):
+    for k, tt in enumerate(sample_times(breaks, steps.samples)):
         a, b = float(breaks[k]), float(breaks[k + 1])
         if b <= a:
             continue
         if time.monotonic() > deadline:
             raise SolverError(f"batch of {K}: stopped at t = {a:.6g} s after simulate.max_wall_time "
-                              f"= {max_wall_time:g} s of computing")
+                              f"= {steps.max_wall_time:g} s of computing")
         pk = np.asarray(params[k if len(params) > 1 else 0], float)
         Pk = np.hstack([np.tile(pk, (K, 1)), thetas])
-        Yk, Qk = _step(cl, Y, np.full(K, a), np.full(K, b - a), Pk, len(tt), rtol, atol,
+        Yk, Qk = _step(cl, Y, (np.full(K, a), np.full(K, b - a)), Pk, len(tt), steps,
                        t=np.tile(tt, (K, 1)) if torques else None, pad_to=pad_to)
         T_.append(tt)
         Y_.append(Yk)
-        Q_.append(Qk)
+        if Qk is not None:
+            Q_.append(Qk)
         P_.append(np.repeat(Pk[:, None, :], len(tt), axis=1))
         pieces.append((k, col, col + len(tt)))
         col += len(tt)
@@ -176,16 +182,19 @@ def _torque_fn(outputs: ca.Function, jit: bool) -> ca.Function:
     return ca.Function("torque", [t, y, p], [outputs(t, y, p)[0]])
 
 
-def peaks_batch(cl, run: BatchRun, breaks, bound, *, rtol: float, atol: float, zoom_samples: int = 21,
-                zooms: int = 3, pad_to: int = 1) -> np.ndarray:
+ZOOM_SAMPLES, ZOOMS = 21, 3  # as peak_abs_torque: 21 instants per zoom, 3 zooms after the first look
+
+
+def peaks_batch(cl, run: BatchRun, breaks, bound, tol: Integration, *, pad_to: int = 1) -> np.ndarray:
     """max_t |Q_i(t)| per sample and joint, (K, n): :func:`peak_abs_torque` on every sample, the
-    zooms of all samples that need one integrated together (padded to ``pad_to``)."""
+    zooms of all samples that need one integrated together (padded to ``pad_to``); ``bound``
+    (n,) or None as there; ``tol``: the tolerances of the zooms' integrations."""
     breaks = np.asarray(breaks, float)
     K, n = run.Q.shape[0], run.n
     peaks = np.max(np.abs(run.Q), axis=2)
     t, N = run.t, len(run.t)
     piece_of = np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, len(breaks) - 2)
-    cols = {k: (lo, hi) for k, lo, hi in run.pieces}
+    lock = _Lockstep(cl, run, {k: (lo, hi) for k, lo, hi in run.pieces}, tol, pad_to)
     for i in range(n):
         todo, lo, hi, pc = [], [], [], []
         for s in range(K):
@@ -201,46 +210,60 @@ def peaks_batch(cl, run: BatchRun, breaks, bound, *, rtol: float, atol: float, z
             hi.append(h_)
             pc.append(piece)
         if todo:
-            best = _zoom(cl, run, cols, np.array(todo), np.array(lo), np.array(hi), np.array(pc), i,
-                         zoom_samples, zooms, rtol, atol, pad_to)
+            best = lock.zoom(np.array(todo), (np.array(lo), np.array(hi)), np.array(pc), i)
             peaks[todo, i] = np.maximum(peaks[todo, i], best)
     return peaks
 
 
-def _zoom(cl, run, cols, S, lo, hi, pc, i, m, zooms, rtol, atol, pad_to) -> np.ndarray:
-    """:func:`pipeline.util.numerics.zoom_argmax` of |Q_i| for the samples S in lockstep."""
-    best = np.full(len(S), -np.inf)
-    for _ in range(zooms + 1):
-        x = np.linspace(lo, hi, m, axis=1)                      # (k, m)
-        y_lo, P = _state_at(cl, run, cols, S, lo, pc, rtol, atol, pad_to)
-        _, Qm = _step(cl, y_lo, lo, hi - lo, P, m, rtol, atol, t=x, pad_to=pad_to)  # (k, n, m)
-        y = np.abs(Qm[:, i, :])
-        k_ = len(y)
-        j = np.argmax(y, axis=1)
-        r = np.arange(k_)
-        best = np.maximum(best, y[r, j])
-        h = x[:, 1] - x[:, 0]
-        lo, hi = np.maximum(x[r, j] - h, lo), np.minimum(x[r, j] + h, hi)
-    return best
+@dataclass(frozen=True, eq=False)
+class _Lockstep:
+    """Samples of one BatchRun integrated together from its stored samples (``cols``: per piece
+    its columns in ``run.t``), as ``integrate``'s dense evaluators do for a single run."""
 
+    cl: Any
+    run: BatchRun
+    cols: dict
+    tol: Integration
+    pad_to: int
 
-def _state_at(cl, run, cols, S, tq, pc, rtol, atol, pad_to) -> tuple[np.ndarray, np.ndarray]:
-    """(y(tq), p) of samples S, each integrated from its last stored sample at or before tq on
-    its piece (as ``integrate``'s state_at does); samples already at a stored instant are not
-    integrated."""
-    ys, Ps, need = [], [], []
-    t0s = np.empty(len(S))
-    for r, (s, tq_, k) in enumerate(zip(S, tq, pc)):
-        c0, c1 = cols[int(k)]
-        tt = run.t[c0:c1]
-        j = max(int(np.searchsorted(tt, tq_, side="right")) - 1, 0)
-        t0s[r] = tt[j]
-        ys.append(run.Y[s, :, c0 + j])
-        Ps.append(run.P[s, c0 + j])
-        if tq_ > tt[j]:
-            need.append(r)
-    Y0, P = np.array(ys), np.array(Ps)
-    if need:
-        nd = np.array(need)
-        Y0[nd] = _step(cl, Y0[nd], t0s[nd], tq[nd] - t0s[nd], P[nd], 1, rtol, atol, pad_to=pad_to)[0][:, :, -1]
-    return Y0, P
+    def zoom(self, S, window: tuple[np.ndarray, np.ndarray], pc, i) -> np.ndarray:
+        """:func:`pipeline.util.numerics.zoom_argmax` of |Q_i| for the samples S on their windows
+        ``(lo, hi)`` of pieces ``pc``, in lockstep."""
+        lo, hi = window
+        best = np.full(len(S), -np.inf)
+        for _ in range(ZOOMS + 1):
+            x = np.linspace(lo, hi, ZOOM_SAMPLES, axis=1)                      # (k, m)
+            y_lo, P = self.state_at(S, lo, pc)
+            _, Qm = _step(self.cl, y_lo, (lo, hi - lo), P, ZOOM_SAMPLES, self.tol, t=x, pad_to=self.pad_to)
+            assert Qm is not None  # asked for with t
+            y = np.abs(Qm[:, i, :])
+            k_ = len(y)
+            j = np.argmax(y, axis=1)
+            r = np.arange(k_)
+            best = np.maximum(best, y[r, j])
+            h = x[:, 1] - x[:, 0]
+            lo, hi = np.maximum(x[r, j] - h, lo), np.minimum(x[r, j] + h, hi)
+        return best
+
+    def state_at(self, S, tq, pc) -> tuple[np.ndarray, np.ndarray]:
+        """(y(tq), p) of samples S, each integrated from its last stored sample at or before tq on
+        its piece (as ``integrate``'s state_at does); samples already at a stored instant are not
+        integrated."""
+        run = self.run
+        ys, Ps, need = [], [], []
+        t0s = np.empty(len(S))
+        for r, (s, tq_, k) in enumerate(zip(S, tq, pc)):
+            c0, c1 = self.cols[int(k)]
+            tt = run.t[c0:c1]
+            j = max(int(np.searchsorted(tt, tq_, side="right")) - 1, 0)
+            t0s[r] = tt[j]
+            ys.append(run.Y[s, :, c0 + j])
+            Ps.append(run.P[s, c0 + j])
+            if tq_ > tt[j]:
+                need.append(r)
+        Y0, P = np.array(ys), np.array(Ps)
+        if need:
+            nd = np.array(need)
+            Y0[nd] = _step(self.cl, Y0[nd], (t0s[nd], tq[nd] - t0s[nd]), P[nd], 1, self.tol,
+                           pad_to=self.pad_to)[0][:, :, -1]
+        return Y0, P

@@ -16,11 +16,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from pipeline.control.laws import law_sx
+from pipeline.control.settings import Law
+from pipeline.sim.settings import Integration
 from pipeline.sim.trajectory import Trajectory, sample_times
 from pipeline.spec.faults import SolverError
 from pipeline.util import interrupt
@@ -145,12 +148,12 @@ class ClosedLoop:
     n_theta: int = 0
 
 
-def closed_loop(plant, model, ref: ReferenceModel, law: str, kP=None, kD=None, kI=None, limits=None,
-                saturate: bool = False) -> ClosedLoop:
+def closed_loop(plant, model, ref: ReferenceModel, law: Law | str = "open_loop") -> ClosedLoop:
     """Plant under ``law`` ('open_loop' replays the feedforward, (15.37); others as in
-    pipeline.control.laws), the controller using ``model``."""
+    pipeline.control.laws, clipped to ``law.limits`` when ``law.saturate``), the controller using ``model``."""
+    law = Law(law) if isinstance(law, str) else law
     n = plant.nq
-    n_int = n if law == "pid" else 0
+    n_int = n if law.kind == "pid" else 0
     fd_theta = plant.parametric_fd()
     n_theta = 0 if fd_theta is None else fd_theta.size1_in(3)
     t = ca.SX.sym("t")
@@ -160,16 +163,16 @@ def closed_loop(plant, model, ref: ReferenceModel, law: str, kP=None, kD=None, k
     q, qd, z, xi = y[:n], y[n:2 * n], y[2 * n:2 * n + ref.nz], y[2 * n + ref.nz:]
     qdes, qddes, qdddes = ref.desired(t, z, p)
     ff = ref.feedforward(t, z, p)
-    if law == "open_loop":
+    if law.kind == "open_loop":
         Q = ff
     else:
-        Q = law_sx(law, model, q, qd, qdes, qddes, qdddes, kP, kD)
-        if law in ("pid", "ff_pd"):
+        Q = law_sx(law.kind, model, q, qd, (qdes, qddes, qdddes), law.gains)
+        if law.kind in ("pid", "ff_pd"):
             Q = Q + ff
-        if law == "pid":
-            Q = Q - ca.DM(np.asarray(kI, float)) * xi
-    if saturate and limits is not None:
-        lim = ca.DM(np.asarray(limits, float))
+        if law.kind == "pid":
+            Q = Q - ca.DM(np.asarray(law.gains.kI, float)) * xi
+    if law.saturate and law.limits is not None:
+        lim = ca.DM(np.asarray(law.limits, float))
         Q = ca.fmin(ca.fmax(Q, -lim), lim)
     # a parametric plant enters through theta, so every plant of its class shares this loop
     acc = plant.fn.fd(q, qd, Q) if fd_theta is None else fd_theta(q, qd, Q, theta)
@@ -254,15 +257,16 @@ def _integrator_of(rhs: ca.Function, m: int, rtol: float, atol: float, jit: bool
             f = _jitted_ode(rhs)
         except RuntimeError:  # no working C compiler: the interpreted path (the same numbers)
             f = None
+    dae: dict[str, Any]
     if f is not None:
-        tau, y, p = ca.MX.sym("tau"), ca.MX.sym("y", ny), ca.MX.sym("p", npar + 2)
-        dae = {"x": y, "p": p, "t": tau, "ode": f(tau, y, p)}
+        taum, ym, pm = ca.MX.sym("tau"), ca.MX.sym("y", ny), ca.MX.sym("p", npar + 2)
+        dae = {"x": ym, "p": pm, "t": taum, "ode": f(taum, ym, pm)}
     else:
         tau, y, p = ca.SX.sym("tau"), ca.SX.sym("y", ny), ca.SX.sym("p", npar + 2)
         a, h = p[0], p[1]
         dae = {"x": y, "p": p, "t": tau, "ode": h * rhs(a + h * tau, y, p[2:])}
     grid = np.linspace(0.0, 1.0, m)
-    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
+    opts: dict[str, Any] = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
             "nonlinear_solver_iteration": "functional", "max_num_steps": 200000}
     integ = ca.integrator("I", "cvodes", dae, 0.0, grid[1:] if m > 1 else [1.0], opts)
     if f is not None:
@@ -270,28 +274,53 @@ def _integrator_of(rhs: ca.Function, m: int, rtol: float, atol: float, jit: bool
     return integ
 
 
-def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, samples: int,
-              label: str = "", robot_for_ee=None, theta=None,
-              max_wall_time: float = 300.0) -> tuple[Trajectory, np.ndarray]:
+def integrate(cl: ClosedLoop, y0, breaks, params, steps: Integration, *, label: str = "", robot_for_ee=None,
+              theta=None) -> tuple[Trajectory, np.ndarray]:
     """Integrate piece by piece; returns the sampled Trajectory (dense: integrate from the
-    piece's start) and the final full state y(T). ``theta``: the plant's parameters, for a
-    loop built on a parametric plant (ClosedLoop.n_theta > 0)."""
+    piece's start) and the final full state y(T).
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+    y0 : (ny,) the loop's initial state [q; qd; z; xi]
+    breaks : (K+1,) s, params : (K, np) or (1, np) the pieces and their reference parameters
+    steps : Integration (rtol, atol, samples, max_wall_time)
+    robot_for_ee : Robot or None, the plant whose end-effector path is sampled
+    theta : (n_theta,) the plant's parameters, for a loop built on a parametric plant (ClosedLoop.n_theta > 0)
+    """
     if cl.n_theta:
         theta = np.asarray(theta, float).reshape(cl.n_theta)
         params = [np.concatenate([np.asarray(pk, float), theta]) for pk in params]
     n = cl.n
-    deadline = time.monotonic() + max_wall_time
-    y = np.asarray(y0, float)
-    starts, T_, Y_, P_ = [], [], [], []
-    for k, tt in enumerate(sample_times(np.asarray(breaks, float), samples)):
+    starts, y = _pieces(cl, np.asarray(y0, float), np.asarray(breaks, float), params, steps, label)
+    t = np.concatenate([tt for _, _, _, _, tt, _ in starts])
+    Y = np.hstack([Yk for *_, Yk in starts])
+    Pm = np.hstack([np.repeat(pk[:, None], len(tt), axis=1) for _, _, _, pk, tt, _ in starts])
+    N = len(t)
+    Q, acc, _, _ = (np.array(v) for v in _mapped(cl.outputs, N)(t[None, :], Y, Pm))
+    q, qd = Y[:n].T, Y[n:2 * n].T
+    ee = None
+    if robot_for_ee is not None and robot_for_ee.has_ee:
+        ee = np.array(robot_for_ee.mapped("ee", N)(q.T)).T
+    dense = _Dense(cl, starts, steps.rtol, steps.atol)
+    return Trajectory(t, q, qd, acc.T, Q.T, np.asarray(breaks, float), dense.qqdqdd, label, ee, dense.torque_at,
+                      dense.torque_span, dense.span), y
+
+
+def _pieces(cl: ClosedLoop, y: np.ndarray, breaks: np.ndarray, params, steps: Integration, label: str):
+    """Every non-empty piece integrated through its sample instants: ([(k, a, y_a, p_k, t (m,),
+    Y (ny, m))], y(T)), each piece starting where the previous one ended."""
+    deadline = time.monotonic() + steps.max_wall_time
+    starts = []
+    for k, tt in enumerate(sample_times(breaks, steps.samples)):
         a, b = float(breaks[k]), float(breaks[k + 1])
         if b <= a:
             continue
         pk = np.asarray(params[k if len(params) > 1 else 0], float)
         if time.monotonic() > deadline:  # within a piece CVODES is bounded by its step count
             raise SolverError(f"{label or 'simulation'}: stopped at t = {a:.6g} s after simulate.max_wall_time "
-                              f"= {max_wall_time:g} s of computing")
-        I = _integrator(cl.rhs, len(tt), rtol, atol)
+                              f"= {steps.max_wall_time:g} s of computing")
+        I = _integrator(cl.rhs, len(tt), steps.rtol, steps.atol)
         try:
             Yk = np.array(I(x0=y, p=np.concatenate([[a, b - a], pk]))["xf"])
         except RuntimeError as exc:
@@ -299,22 +328,24 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
             raise SolverError(f"CVODES failed on [{a:.6g}, {b:.6g}] s: {exc}") from None
         Yk = np.hstack([y[:, None], Yk])
         starts.append((k, a, y.copy(), pk, tt, Yk))
-        T_.append(tt); Y_.append(Yk); P_.append(np.repeat(pk[:, None], len(tt), axis=1))
         y = Yk[:, -1]
-    t = np.concatenate(T_)
-    Y, Pm = np.hstack(Y_), np.hstack(P_)
-    N = len(t)
-    Q, acc, _, _ = (np.array(v) for v in _mapped(cl.outputs, N)(t[None, :], Y, Pm))
-    q, qd = Y[:n].T, Y[n:2 * n].T
-    ee = None
-    if robot_for_ee is not None and robot_for_ee.has_ee:
-        ee = np.array(robot_for_ee.mapped("ee", N)(q.T)).T
+    return starts, y
 
-    def state_at(tq, piece):
+
+@dataclass(frozen=True, eq=False)
+class _Dense:
+    """The exact evaluators of an integrated loop, from its stored samples (``_pieces``)."""
+
+    cl: ClosedLoop
+    starts: list
+    rtol: float
+    atol: float
+
+    def state_at(self, tq, piece):
         """(y(tq), pk) on ``piece``: integrated from the last stored sample at or before tq (a
         pure function of tq: the samples are fixed), not from the piece's start, so that a
         controller querying the plan at every right-hand side call pays a short integration."""
-        for k, a, ys, pk, tt, Yk in starts:
+        for k, a, ys, pk, tt, Yk in self.starts:
             if k == piece:
                 j = int(np.searchsorted(tt, tq, side="right")) - 1
                 if j < 0:
@@ -322,31 +353,34 @@ def integrate(cl: ClosedLoop, y0, breaks, params, *, rtol: float, atol: float, s
                 t0, y0 = float(tt[j]), Yk[:, j]
                 if tq <= t0:
                     return y0, pk
-                return np.array(_integrator(cl.rhs, 1, rtol, atol)(x0=y0, p=np.concatenate([[t0, tq - t0], pk]))["xf"]).ravel(), pk
+                integ = _integrator(self.cl.rhs, 1, self.rtol, self.atol)
+                return np.array(integ(x0=y0, p=np.concatenate([[t0, tq - t0], pk]))["xf"]).ravel(), pk
         raise ValueError(f"no piece {piece}")
 
-    def dense(tq, piece):
-        yq, pk = state_at(tq, piece)
-        _, accq, _, _ = cl.outputs(tq, yq, pk)
+    def qqdqdd(self, tq, piece):
+        n = self.cl.n
+        yq, pk = self.state_at(tq, piece)
+        _, accq, _, _ = self.cl.outputs(tq, yq, pk)
         return yq[:n], yq[n:2 * n], np.array(accq).ravel()
 
-    def torque_at(tq, piece):
-        yq, pk = state_at(tq, piece)
-        return np.array(cl.outputs(tq, yq, pk)[0]).ravel()
+    def torque_at(self, tq, piece):
+        yq, pk = self.state_at(tq, piece)
+        return np.array(self.cl.outputs(tq, yq, pk)[0]).ravel()
 
-    def span(lo, hi, m, piece):
+    def span(self, lo, hi, m, piece):
         """(q, qd, qdd, Q) at m equally spaced instants of [lo, hi] inside ``piece``, each (m, n):
         two integrations (to lo, then through the m instants) instead of one per instant."""
-        y_lo, pk = state_at(lo, piece)
+        n = self.cl.n
+        y_lo, pk = self.state_at(lo, piece)
         if m == 1:
             Ym = y_lo[:, None]
         else:
-            Ym = np.array(_integrator(cl.rhs, m, rtol, atol)(x0=y_lo, p=np.concatenate([[lo, hi - lo], pk]))["xf"])
+            integ = _integrator(self.cl.rhs, m, self.rtol, self.atol)
+            Ym = np.array(integ(x0=y_lo, p=np.concatenate([[lo, hi - lo], pk]))["xf"])
             Ym = np.hstack([y_lo[:, None], Ym])[:, :m]
         tm = np.linspace(lo, hi, m)
-        Qm, accm, _, _ = _mapped(cl.outputs, m)(tm[None, :], Ym, np.repeat(pk[:, None], m, axis=1))
+        Qm, accm, _, _ = _mapped(self.cl.outputs, m)(tm[None, :], Ym, np.repeat(pk[:, None], m, axis=1))
         return Ym[:n].T, Ym[n:2 * n].T, np.array(accm).T, np.array(Qm).T
 
-    traj = Trajectory(t, q, qd, acc.T, Q.T, np.asarray(breaks, float), dense, label, ee, torque_at,
-                      lambda lo, hi, m, piece: span(lo, hi, m, piece)[3], span)
-    return traj, y
+    def torque_span(self, lo, hi, m, piece):
+        return self.span(lo, hi, m, piece)[3]

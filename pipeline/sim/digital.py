@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.control.settings import Sampling
+
 
 def sample_breaks(plan_breaks: np.ndarray, rate: float, tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """Restart instants (M+1,) = plan breaks and sample instants merged, and a flag (M,) per piece:
@@ -39,16 +41,15 @@ class SampledController:
     inner : Controller        the continuous law (called with the plan's piece index)
     plan_breaks : (K+1,) s    the plan's breaks (for the piece index of ``inner``)
     breaks : (M+1,) s, is_sample : (M,) bool   from ``sample_breaks``
-    rate : Hz; noise_std : rad (and rad/s for qd); seed : int; delay : whole samples >= 0
+    sampling : Sampling   rate (Hz), delay (whole samples >= 0), noise std (rad, and rad/s for qd), seed
     """
 
     n_aux = 0
 
-    def __init__(self, inner, plan_breaks, breaks, is_sample, rate: float, noise_std: float = 0.0,
-                 seed: int = 0, delay: int = 0):
-        self.inner, self.rate, self.delay = inner, float(rate), int(delay)
+    def __init__(self, inner, plan_breaks, breaks, is_sample, sampling: Sampling):
+        self.inner, self.rate, self.delay = inner, float(sampling.rate), int(sampling.delay)
         self.plan_breaks, self.breaks, self.is_sample = np.asarray(plan_breaks), np.asarray(breaks), is_sample
-        self.noise_std, self.rng = float(noise_std), np.random.default_rng(seed)
+        self.noise_std, self.rng = float(sampling.noise_std), np.random.default_rng(sampling.seed)
         self.z = np.zeros(int(getattr(inner, "n_aux", 0)))
         self.outputs: list[np.ndarray] = []
         self.held: dict[int, np.ndarray] = {}
@@ -126,81 +127,101 @@ def simulate_sampled(plant, x0: np.ndarray, breaks: np.ndarray, controller: Samp
     intervals the split into steps <= h_max keeps the local error ~ h^9 (tests/test_digital.py
     checks the agreement with the adaptive path).
     """
-    from pipeline.sim.trajectory import Trajectory, sample_times
+    from pipeline.sim.trajectory import Trajectory
 
     n = plant.nq
-    step = dop853_step(plant)
-    y = np.asarray(x0, float).copy()
-    starts: dict[int, tuple[float, np.ndarray]] = {}
-    kept = []  # (k, a, b)
-    for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])):
-        if b <= a:
-            continue
-        controller.sample(k, a, y)
-        Q = controller.held[k]
-        starts[k] = (a, y)
-        m = max(1, int(np.ceil((b - a) / h_max - 1e-9)))
-        hh = (b - a) / m
-        for _ in range(m):
-            y = np.array(step(y, Q, hh)).ravel()
-        kept.append((k, a, b))
-    ends = {}
-    # the state at the end of each interval, for the sample at b (the next interval's start, or the final y)
-    for (k, a, b), nxt in zip(kept, kept[1:] + [None]):
-        ends[k] = starts[nxt[0]][1] if nxt is not None else y
-
-    def state(t, k):
-        a, ya = starts[k]
-        dt = t - a
-        if dt <= 0:
-            return ya
-        m = max(1, int(np.ceil(dt / h_max - 1e-9)))
-        yk = ya
-        for _ in range(m):
-            yk = np.array(step(yk, controller.held[k], dt / m)).ravel()
-        return yk
-
-    # output samples: per interval the instants of sample_times; interior ones by one mapped batch
-    tts = sample_times(np.array([a for _, a, _ in kept] + [kept[-1][2]]), samples)
-    ts, Y, Qs, todo = [], [], [], []  # todo: (row, k, t) of the interior samples
-    for (k, a, b), tt in zip(kept, tts):
-        for j, t in enumerate(tt):
-            ts.append(t)
-            Qs.append(controller.held[k])
-            if j == 0:
-                Y.append(starts[k][1])
-            elif j == len(tt) - 1:
-                Y.append(ends[k])
-            else:
-                Y.append(None)
-                todo.append((len(Y) - 1, k, t))
-    if todo:
-        N = len(todo)
-        Ya = np.array([starts[k][1] for _, k, _ in todo]).T
-        U = np.array([controller.held[k] for _, k, _ in todo]).T
-        dts = np.array([t - starts[k][0] for _, k, t in todo])
-        ms = np.maximum(1, np.ceil(dts / h_max - 1e-9).astype(int))
-        smap = step.map(N)
-        for j in range(int(ms.max())):
-            Ya = np.array(smap(Ya, U, np.where(j < ms, dts / ms, 0.0)))
-        for (row, _, _), col in zip(todo, Ya.T):
-            Y[row] = col
-    Y = np.array(Y)
-    Qa = np.array(Qs, float)
+    run = _HeldRun(dop853_step(plant), controller, h_max)
+    run.advance(np.asarray(x0, float).copy(), breaks)
+    ts, Y = run.samples(samples)
+    Qa = np.array([controller.held[k] for k in run.piece_of_sample], float)
     qs, qds = Y[:, :n], Y[:, n:2 * n]
     qdds = np.array(plant.mapped("fd", len(ts))(qs.T, qds.T, Qa.T)).T
     ee = np.array(plant.mapped("ee", len(ts))(qs.T)).T if plant.has_ee else None
 
     def dense(t, piece):
-        if piece not in starts:
+        if piece not in run.starts:
             raise ValueError(f"no piece {piece}")
-        yk = state(t, piece)
+        yk = run.state(t, piece)
         q, qd = yk[:n], yk[n:2 * n]
         return q, qd, np.array(plant.fn.fd(q, qd, controller.held[piece])).reshape(n)
 
     def torque_at(t, piece):
-        if piece not in starts:
+        if piece not in run.starts:
             raise ValueError(f"no piece {piece}")
         return np.asarray(controller.held[piece], float)
 
-    return Trajectory(np.array(ts), qs, qds, qdds, Qa, np.asarray(breaks, float), dense, label, ee, torque_at)
+    return Trajectory(ts, qs, qds, qdds, Qa, np.asarray(breaks, float), dense, label, ee, torque_at)
+
+
+class _HeldRun:
+    """The plant under a held torque, advanced by fixed DOP853 steps of at most ``h_max``."""
+
+    def __init__(self, step, controller: SampledController, h_max: float):
+        self.step, self.controller, self.h_max = step, controller, h_max
+        self.starts: dict[int, tuple[float, np.ndarray]] = {}   # piece -> (start time, state there)
+        self.ends: dict[int, np.ndarray] = {}                    # piece -> state at its end
+        self.kept: list[tuple[int, float, float]] = []           # (k, a, b) of the non-empty pieces
+        self.piece_of_sample: list[int] = []
+
+    def _steps(self, dt: float) -> int:
+        return max(1, int(np.ceil(dt / self.h_max - 1e-9)))
+
+    def advance(self, y: np.ndarray, breaks: np.ndarray) -> None:
+        """Every interval of ``breaks``: sample the law at its start, then hold its torque."""
+        for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])):
+            if b <= a:
+                continue
+            self.controller.sample(k, a, y)
+            Q = self.controller.held[k]
+            self.starts[k] = (a, y)
+            m = self._steps(b - a)
+            for _ in range(m):
+                y = np.array(self.step(y, Q, (b - a) / m)).ravel()
+            self.kept.append((k, a, b))
+        # the state at the end of each interval: the next interval's start, or the final y
+        for (k, a, b), nxt in zip(self.kept, self.kept[1:] + [None]):
+            self.ends[k] = self.starts[nxt[0]][1] if nxt is not None else y
+
+    def state(self, t: float, k: int) -> np.ndarray:
+        a, ya = self.starts[k]
+        dt = t - a
+        if dt <= 0:
+            return ya
+        m = self._steps(dt)
+        yk = ya
+        for _ in range(m):
+            yk = np.array(self.step(yk, self.controller.held[k], dt / m)).ravel()
+        return yk
+
+    def samples(self, samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """(t (N,), y (N, 2n)) at the instants of sample_times per interval; the interior ones
+        by one mapped batch of steps."""
+        from pipeline.sim.trajectory import sample_times
+
+        kept, held = self.kept, self.controller.held
+        tts = sample_times(np.array([a for _, a, _ in kept] + [kept[-1][2]]), samples)
+        ts: list[float] = []
+        Y: list[np.ndarray | None] = []
+        todo: list[tuple[int, int, float]] = []  # (row, k, t) of the interior samples
+        for (k, a, b), tt in zip(kept, tts):
+            for j, t in enumerate(tt):
+                ts.append(t)
+                self.piece_of_sample.append(k)
+                if j == 0:
+                    Y.append(self.starts[k][1])
+                elif j == len(tt) - 1:
+                    Y.append(self.ends[k])
+                else:
+                    Y.append(None)
+                    todo.append((len(Y) - 1, k, t))
+        if todo:
+            Ya = np.array([self.starts[k][1] for _, k, _ in todo]).T
+            U = np.array([held[k] for _, k, _ in todo]).T
+            dts = np.array([t - self.starts[k][0] for _, k, t in todo])
+            ms = np.maximum(1, np.ceil(dts / self.h_max - 1e-9).astype(int))
+            smap = self.step.map(len(todo))
+            for j in range(int(ms.max())):
+                Ya = np.array(smap(Ya, U, np.where(j < ms, dts / ms, 0.0)))
+            for (row, _, _), col in zip(todo, Ya.T):
+                Y[row] = col
+        return np.array(ts), np.array(Y, dtype=float)

@@ -8,6 +8,7 @@ from typing import Any, Callable
 import numpy as np
 
 from pipeline.sim.trajectory import Trajectory
+from pipeline.sim.verdict import Verdict
 
 
 @dataclass(frozen=True)
@@ -27,9 +28,10 @@ class Plan:
     switch_times : tuple of tuple of float
         Per joint, the instants its torque switches between its limits (s); empty when the
         plan has no bang-bang structure (a given reference, a direct-grid solution).
-    verdict : str
-        How far the plan is known to be optimal, in words (e.g. 'bang-bang, maximum principle
-        verified'), or 'given reference'.
+    verdict : Verdict or None
+        How far the plan is known to be optimal: ``verdict.kind`` for code, ``str(verdict)`` in
+        words (e.g. 'bang-bang, maximum principle verified'; pipeline.sim.verdict.GIVEN_REFERENCE
+        for a given reference); None for an intermediate plan (a candidate's open-loop check).
     method : str
         How it was computed.
     """
@@ -38,9 +40,9 @@ class Plan:
     schedule: Callable[..., np.ndarray] = field(repr=False)
     reference: Any = field(repr=False)
     switch_times: tuple[tuple[float, ...], ...] = ()
-    verdict: str = ""
+    verdict: Verdict | None = None
     method: str = ""
-    loops: dict = field(default_factory=dict, repr=False, compare=False)  # compiled closed loops (sim.runs)
+    loops: dict = field(default_factory=dict, repr=False, compare=False)  # compiled closed loops (sim.runs.compiled_loop)
 
     @property
     def T(self) -> float:

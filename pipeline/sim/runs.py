@@ -8,83 +8,94 @@ CasADi ODE of plant + plan + law (pipeline.sim.casadi_backend). Tests run both a
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from pipeline.control.laws import TrackingController
 from pipeline.control.qp import QPController
-from pipeline.sim.casadi_backend import closed_loop, integrate
+from pipeline.control.settings import Law
+from pipeline.sim.casadi_backend import ClosedLoop, closed_loop, integrate
 from pipeline.sim.digital import SampledController, sample_breaks, simulate_sampled
 from pipeline.sim.plan import Plan
 from pipeline.sim.scipy_backend import Controller, OpenLoop, simulate
+from pipeline.sim.settings import Integration
+from pipeline.sim.trajectory import Trajectory
 from pipeline.util.jsonify import per_joint
 
 
-def run_law(plant, model, plan: Plan, *, law: str, x0, sim, label: str, gains=(None, None, None), limits=None,
-            saturate: bool = False, rtol: float | None = None, info: dict | None = None,
-            digital: dict | None = None, ee: bool = True, velocity_limits=None, velocity_horizon: float | None = None):
-    """Simulate ``plant`` from ``x0`` under ``law`` tracking ``plan`` (its ReferenceModel for the
-    compiled backend; its schedule Q_c and dense trajectory for the scipy backend).
+@dataclass(frozen=True)
+class LawRun:
+    """One simulated run: its Trajectory (sampled on the plan's pieces) and, for law qp, the
+    OSQP statistics of its controller (pipeline.control.qp.QPController.stats), else None."""
 
-    ``law == 'qp'`` (OSQP called from Python, pipeline.control.qp) always runs on the scipy path,
-    whatever ``sim.backend``; its OSQP figures go to ``info['qp']`` when ``info`` is given.
-    ``digital = {rate, noise_std, seed, delay}`` (rate in Hz) samples the law with a zero-order
-    hold (pipeline.sim.digital), on its fixed-step path (``sim.sampled == 'fixed'``: each held-torque
-    interval by DOP853 steps <= 1 ms, pipeline.sim.digital.simulate_sampled) or on the scipy path.
+    trajectory: Trajectory
+    qp_stats: dict | None = None
 
-    Returns a Trajectory sampled on the plan's pieces. ``ee=False`` skips the end-effector path
-    on the compiled path (the sweep's lean runs; the joint-space answers do not change).
-    ``velocity_limits`` (law qp only) adds the QP's velocity rows with horizon ``velocity_horizon``
-    (s; default the sample period when digital, else 5 ms).
+
+def simulate_law(plant, model, plan: Plan, law: Law, x0, sim, *, label: str = "", ee: bool = True) -> LawRun:
+    """Simulate ``plant`` from ``x0`` (2n,) under ``law`` tracking ``plan`` (its ReferenceModel for
+    the compiled backend; its schedule Q_c and dense trajectory for the scipy backend), the
+    controller using the nominal ``model``; ``sim`` is config.simulate.
+
+    Law qp (OSQP called from Python, pipeline.control.qp) always runs on the scipy path, whatever
+    ``sim.backend``. A sampled law (``law.sampling``) is held between samples (pipeline.sim.digital),
+    on its fixed-step path (``sim.sampled == 'fixed'``: each held-torque interval by DOP853 steps
+    <= 1 ms) or on the scipy path. ``ee=False`` skips the end-effector path on the compiled path
+    (the sweep's lean runs; the joint-space answers do not change).
     """
-    rtol = sim.rtol if rtol is None else rtol
     ref = plan.reference
-    kP, kD, kI = gains
-    if sim.backend == "casadi" and law != "qp" and digital is None:
-        cl = _closed_loop(plan, plant, model, law, kP, kD, kI, limits, saturate)
+    steps = Integration.of(sim)
+    if sim.backend == "casadi" and law.kind != "qp" and law.sampling is None:
+        cl = compiled_loop(plan, plant, model, law)
         y0 = np.concatenate([np.asarray(x0, float), ref.z0, np.zeros(cl.n_int)])
-        traj, _ = integrate(cl, y0, ref.breaks, ref.params, rtol=rtol, atol=sim.atol, samples=sim.samples,
-                            label=label, robot_for_ee=plant if ee else None, theta=plant.theta() if cl.n_theta else None,
-                            max_wall_time=sim.max_wall_time)
-        return traj
-    ctrl: Controller
-    if law == "open_loop":
-        ctrl = OpenLoop(plan.schedule)
-    elif law == "qp":  # sampled: the plan is read at the samples; continuous: integrated beside the plant
-        horizon = velocity_horizon or (1.0 / digital["rate"] if digital else 0.005)
-        ctrl = QPController(model, plan.trajectory, kP, kD, limits, reference_model=None if digital else ref,
-                            velocity_limits=velocity_limits, velocity_horizon=horizon)
-    else:
-        n = model.nq
-        ctrl = TrackingController(law, model, plan.trajectory, plan.schedule, kP, kD,
-                                  kI if kI is not None else np.zeros(n), limits, saturate)
+        traj, _ = integrate(cl, y0, ref.breaks, ref.params, steps, label=label, robot_for_ee=plant if ee else None,
+                            theta=plant.theta() if cl.n_theta else None)
+        return LawRun(traj)
+    ctrl = _controller(model, plan, law)
     breaks = ref.breaks
-    if digital is not None:
-        breaks, is_sample = sample_breaks(ref.breaks, digital["rate"])
-        ctrl = SampledController(ctrl, ref.breaks, breaks, is_sample, digital["rate"], digital.get("noise_std", 0.0),
-                                 digital.get("seed", 0), digital.get("delay", 0))
-    if digital is not None and sim.sampled == "fixed":
+    if law.sampling is not None:
+        breaks, is_sample = sample_breaks(ref.breaks, law.sampling.rate)
+        ctrl = SampledController(ctrl, ref.breaks, breaks, is_sample, law.sampling)
+    if isinstance(ctrl, SampledController) and sim.sampled == "fixed":
         traj = simulate_sampled(plant, x0, breaks, ctrl, samples=sim.samples, label=label)
     else:
-        traj = simulate(plant, x0, breaks, ctrl, rtol=rtol, atol=sim.atol, method=sim.method,
-                        samples=sim.samples, label=label, max_wall_time=sim.max_wall_time)
+        traj = simulate(plant, x0, breaks, ctrl, steps, label=label)
     inner = ctrl.inner if isinstance(ctrl, SampledController) else ctrl
-    if info is not None and isinstance(inner, QPController):
-        info["qp"] = inner.stats()
-    return traj
+    return LawRun(traj, inner.stats() if isinstance(inner, QPController) else None)
 
 
-def _closed_loop(plan: Plan, plant, model, law, kP, kD, kI, limits, saturate):
+def run_law(plant, model, plan: Plan, law: Law | str = "open_loop", *, x0, sim, label: str = "",
+            rtol: float | None = None) -> Trajectory:
+    """The Trajectory of :func:`simulate_law` (``law`` a Law, or a kind without settings such as
+    'open_loop'); ``rtol`` overrides ``sim.rtol`` (the plan's own verification runs tighter)."""
+    if rtol is not None:
+        sim = sim.model_copy(update={"rtol": rtol})
+    return simulate_law(plant, model, plan, Law(law) if isinstance(law, str) else law, x0, sim, label=label).trajectory
+
+
+def _controller(model, plan: Plan, law: Law) -> Controller:
+    """The scipy path's continuous controller of ``law``."""
+    if law.kind == "open_loop":
+        return OpenLoop(plan.schedule)
+    if law.kind == "qp":  # sampled: the plan is read at the samples; continuous: integrated beside the plant
+        return QPController(model, plan.trajectory, law, reference_model=None if law.sampling else plan.reference)
+    return TrackingController(law, model, plan.trajectory, plan.schedule)
+
+
+def compiled_loop(plan: Plan, plant, model, law: Law) -> ClosedLoop:
     """The compiled loop of ``law`` around ``plan``; a parametric plant's loop is built once per
     plan and reused for every plant of its class (its integrators too), as a sweep needs."""
     if plant.parametric_fd() is None:
-        return closed_loop(plant, model, plan.reference, law, kP, kD, kI, limits, saturate)
+        return closed_loop(plant, model, plan.reference, law)
 
     def key(v):
         return None if v is None else tuple(np.atleast_1d(np.asarray(v, float)).tolist())
 
-    k = (type(plant), law, key(kP), key(kD), key(kI), key(limits), bool(saturate))
+    g = law.gains
+    k = (type(plant), law.kind, key(g.kP), key(g.kD), key(g.kI), key(law.limits), bool(law.saturate))
     if k not in plan.loops:
-        plan.loops[k] = closed_loop(plant, model, plan.reference, law, kP, kD, kI, limits, saturate)
+        plan.loops[k] = closed_loop(plant, model, plan.reference, law)
     return plan.loops[k]
 
 

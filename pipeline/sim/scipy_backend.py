@@ -11,6 +11,7 @@ from typing import Protocol
 
 import numpy as np
 
+from pipeline.sim.settings import Integration
 from pipeline.sim.trajectory import Trajectory, sample_times
 from pipeline.spec.faults import SolverError
 
@@ -24,9 +25,8 @@ class Controller(Protocol):
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, z: np.ndarray, piece: int): ...
 
 
-def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, *, rtol: float,
-             atol: float, method: str = "DOP853", samples: int = 400, label: str = "",
-             max_wall_time: float = 300.0) -> Trajectory:
+def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, steps: Integration, *,
+             label: str = "") -> Trajectory:
     """Integrate ``D(q) qdd + H + G = Q`` of ``plant`` from state ``x0 = [q0; qd0]``.
 
     Parameters
@@ -35,8 +35,9 @@ def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, 
     x0 : (2n,) initial state
     breaks : (K+1,) restart instants 0 = t0 < ... < tK = T
     controller : Controller
-    rtol, atol : integrator tolerances
-    max_wall_time : s; a simulation still running then stops with SolverError (never hangs)
+    steps : Integration
+        rtol, atol, solve_ivp's method, output samples, and max_wall_time (s; a simulation
+        still running then stops with SolverError, never hangs)
 
     Returns
     -------
@@ -48,6 +49,7 @@ def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, 
     na = int(getattr(controller, "n_aux", 0))
     fd = plant.fn.fd
 
+    rtol, atol, method, samples, max_wall_time = steps.rtol, steps.atol, steps.method, steps.samples, steps.max_wall_time
     deadline = time.monotonic() + max_wall_time
 
     def rhs(t, y, piece):

@@ -121,10 +121,11 @@ def peak_abs_torque(traj: Trajectory, bound=None) -> np.ndarray:
         lo, hi = max(lo, a), min(hi, b)
         if hi - lo <= 0:
             continue
-        if traj.torque_span is not None:  # zoom_argmax asks for equally spaced instants
-            f = lambda ts: np.abs(traj.torque_span(ts[0], ts[-1], len(ts), piece)[:, i])  # noqa: E731
+        span, at = traj.torque_span, traj.torque_at
+        if span is not None:  # zoom_argmax asks for equally spaced instants
+            f = lambda ts: np.abs(span(ts[0], ts[-1], len(ts), piece)[:, i])  # noqa: E731
         else:
-            f = lambda ts: [abs(traj.torque_at(t, piece)[i]) for t in ts]  # noqa: E731
+            f = lambda ts: [abs(at(t, piece)[i]) for t in ts]  # noqa: E731
         peaks[i] = max(peaks[i], zoom_argmax(f, lo, hi, samples=21, zooms=3)[1])
     return peaks
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from pipeline.loading import LoadedProblem
 from pipeline.optimal.cubic import cubic_dense
+from pipeline.sim import verdict
 from pipeline.sim.casadi_backend import reference_from_cubic, reference_from_setpoints
 from pipeline.sim.plan import Plan
 from pipeline.sim.trajectory import Trajectory, from_dense
@@ -62,4 +63,4 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
     if problem.limits is not None:
         summary["feedforward_within_limits"] = bool(np.all(np.max(np.abs(Q), axis=0) <= problem.limits * (1 + 1e-9)))
     return PlanResult("reference", "ok", "", time.perf_counter() - tic, {}, summary, trajectories={"plan": plan},
-                      plan=Plan(plan, Feedforward(robot, plan), ref, verdict="given reference", method=label))
+                      plan=Plan(plan, Feedforward(robot, plan), ref, verdict=verdict.GIVEN_REFERENCE, method=label))

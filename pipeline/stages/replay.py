@@ -24,8 +24,9 @@ from pipeline.util.jsonify import per_joint
 def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
     tic = time.perf_counter()
     pl = inputs.need_plan().plan
-    plan = pl.trajectory
     spec = problem.spec.stages.replay
+    assert pl is not None and spec is not None  # the runner runs this stage only with both
+    plan = pl.trajectory
     plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()
     sim = config.simulate
     try:

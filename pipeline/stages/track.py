@@ -9,135 +9,128 @@ time spent at the limit, and the eigenvalues of the error-dynamics matrix (15.36
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
 from pipeline.analysis.error_dynamics import error_matrix
-from pipeline.control.laws import gains_for, velocity_rows
 from pipeline.loading import LoadedProblem
 from pipeline.optimal.margins import time_at_limit, tradeoff
 from pipeline.sim.limits import beyond_table, time_beyond
-from pipeline.sim.runs import error_curves, final_errors, run_law
-from pipeline.sim.trajectory import peak_abs_torque
+from pipeline.sim.runs import error_curves, final_errors
+from pipeline.sim.tracking import ControllerFailure, ControllerRun, Tracking, initial_state, track_all
 from pipeline.spec.config import Config
 from pipeline.spec.faults import SolverError
 from pipeline.stages.inputs import StageInputs
 from pipeline.stages.result import SimulationResult, StageResult, failed
 from pipeline.util.jsonify import per_joint
 
+QP_HEAD = ["controller", "OSQP calls (active set changed)", "calls on the previous active set (exact KKT, no OSQP)",
+           "calls with Q_ctc admissible (no QP)", "mean iterations", "max iterations",
+           "calls with a velocity row active"]
+
+
+@dataclass(frozen=True)
+class TrackResult(SimulationResult):
+    """The track stage's result: per controller that ran, its ControllerRun (final state, peak
+    torque, trajectory, OSQP statistics), by name in the problem's order."""
+
+    controllers: dict[str, ControllerRun] = field(default_factory=dict)
+
 
 def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
     tic = time.perf_counter()
     pl = inputs.need_plan().plan
-    plan = pl.trajectory
     spec = problem.spec.stages.track
-    sim, limits, n = config.simulate, problem.limits, problem.robot.nq
+    assert pl is not None and spec is not None  # the runner runs this stage only with both
     plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()
-    x0 = problem.x0.copy()
-    if spec.initial_error is not None:
-        x0[:n] += np.asarray(spec.initial_error, float)
-    if spec.initial_error_qd is not None:
-        x0[n:] += np.asarray(spec.initial_error_qd, float)
-    answers, summary, trajectories, errors, rows = {}, {"plant": plant.describe(), "x0": x0}, {}, {}, []
-    failures, qp_rows, timing = [], [], {}
-    for c in spec.controllers:
-        desc, label = describe(c)
-        kP, kD, kI = gains_for(c, n)
-        info: dict = {}
-        try:
-            if c.law == "qp" and limits is None:
-                raise SolverError("law 'qp' needs robot.torque_limits")
-            traj = run_law(plant, problem.robot, pl, law=c.law, x0=x0, sim=sim, label=label, gains=(kP, kD, kI),
-                           limits=limits, saturate=c.saturate, info=info, digital=_digital(c),
-                           **velocity_rows(c, problem.velocity_limits))
-        except SolverError as exc:  # this controller failed; the others still run
-            failures.append(f"{c.name}: {exc}")
-            rows.append([c.name, desc, "failed", str(exc)[:80], "-", "-"])
+    x0 = initial_state(problem.x0, spec)
+    setup = Tracking(config.simulate, problem.limits, problem.velocity_limits)
+    runs = track_all(plant, problem.robot, pl, spec, problem.x0, setup)
+    done = {r.name: r for r in runs if isinstance(r, ControllerRun)}
+    failures = [f"{r.name}: {r.message}" for r in runs if isinstance(r, ControllerFailure)]
+    summary: dict = {"plant": plant.describe(), "x0": x0}
+    answers, rows, timing = {}, [], {}
+    for r in runs:
+        if isinstance(r, ControllerFailure):
+            rows.append([r.name, r.description, "failed", r.message[:80], "-", "-"])
             continue
-        errs = final_errors(traj, plan, plant, problem.robot)
-        e = error_curves(traj, plan)
-        peak = peak_abs_torque(traj, clip_bound(c, limits))
-        at_limit = time_at_limit(traj, limits)
-        # (15.36) is the error dynamics of computed torque with an exact model; other laws differ
-        eig = np.linalg.eigvals(error_matrix(kP, kD)) if c.law == "ctc" else None
-        eig = None if eig is None else eig[np.lexsort((eig.imag, eig.real))]
-        entry = {**errs, "peak_torque": per_joint(peak), "max_abs_error_q": per_joint(np.max(np.abs(e), axis=0)),
-                 "time_at_limit_s": at_limit, "kP": per_joint(kP), "kD": per_joint(kD),
-                 "error_matrix_eigenvalues": None if eig is None else [[float(z.real), float(z.imag)] for z in eig],
-                 "law": c.law, "saturate": c.saturate,
-                 **time_beyond(traj, problem.velocity_limits, problem.position_limits)}
-        if c.rate is not None:
-            entry["sampling"] = _digital(c)
-        if c.law == "pid":
-            entry["kI"] = per_joint(kI)
-        if "qp" in info:
-            entry["osqp"], timing[c.name] = _qp_figures(info["qp"])
-            o = entry["osqp"]
-            qp_rows.append([c.name, o["osqp_calls"], o.get("active_set_reused_calls", 0), o["interior_calls"],
-                            o.get("iterations_mean", "-"), o.get("iterations_max", "-"),
-                            "off" if "velocity_row_calls" not in o else
-                            f"{o['velocity_row_calls']} ({o['velocity_rows_infeasible']} beyond the torque box), "
-                            f"h = {o['velocity_horizon_s']:g} s"])
-        summary[c.name] = entry
-        answers.update({f"{c.name}_{k}": entry[k] for k in ("final_error_q", "final_error_qd", "peak_torque")})
-        for key in ("final_error_xy", "final_error_ee"):  # planar (2,) or spatial (3,) end-effector error
-            if key in errs:
-                answers[f"{c.name}_{key}"] = errs[key]
-        trajectories[c.name] = traj
-        errors[c.name] = e
-        rows.append([c.name, desc, _fmt(errs["final_error_q"]), _fmt(errs["final_error_qd"]), _fmt(entry["peak_torque"]),
-                     _fmt(at_limit) if at_limit is not None else "-"])
-    tables = {"controllers": (["controller", "law", "e(T)", "ed(T)", "peak |Q|", "time at or over the limit [s]"],
-                              rows)}
-    beyond = beyond_table({c.name: summary[c.name] for c in spec.controllers if c.name in summary})
-    if beyond:
-        tables["state limits"] = beyond
-    if qp_rows:
-        tables["OSQP (law qp; solve times in timing.json)"] = (
-            ["controller", "OSQP calls (active set changed)", "calls on the previous active set (exact KKT, no OSQP)",
-             "calls with Q_ctc admissible (no QP)", "mean iterations", "max iterations",
-             "calls with a velocity row active"], qp_rows)
+        entry, times = _entry(r, problem, plant, pl.trajectory)
+        if times is not None:
+            timing[r.name] = times
+        summary[r.name] = entry
+        answers.update(_answers(r.name, entry))
+        rows.append([r.name, r.description, _fmt(entry["final_error_q"]), _fmt(entry["final_error_qd"]),
+                     _fmt(entry["peak_torque"]), _fmt(entry["time_at_limit_s"]) if problem.limits is not None else "-"])
+    tables = _tables(rows, summary, done)
     opt = problem.spec.stages.optimal
     if opt is not None and opt.margin_tradeoff is not None:
         try:
             summary["margin_tradeoff"], tables["torque margin trade-off (plan re-solved per margin)"] = tradeoff(
-                problem, config, plant, x0, _digital, stage_plan=None if opt.torque_margin else pl)
+                problem, config, plant, x0, stage_plan=None if opt.torque_margin else pl)
         except (SolverError, ValueError) as exc:
             failures.append(f"margin trade-off: {exc}")
     if timing:
         summary["timing"] = {"osqp": timing}
-    if failures and not trajectories:
+    if failures and not done:
         return failed("track", "; ".join(failures), time.perf_counter() - tic)
     # a controller that crashed is a failed stage (exit 3), not a warning: its answers are missing
-    status = "failed" if failures else "ok"
-    return SimulationResult("track", status, "; ".join(failures), time.perf_counter() - tic,
-                            answers, summary, tables, trajectories, errors=errors)
+    status: Literal["ok", "failed"] = "failed" if failures else "ok"
+    return TrackResult("track", status, "; ".join(failures), time.perf_counter() - tic,
+                       answers, summary, tables, {k: r.trajectory for k, r in done.items()},
+                       errors={k: error_curves(r.trajectory, pl.trajectory) for k, r in done.items()}, controllers=done)
 
 
-def describe(c) -> tuple[str, str]:
-    """(description, run label) of controller spec ``c``."""
-    desc = c.law + (", saturated" if c.saturate else "") + (" (OSQP, |Q| <= limits)" if c.law == "qp" else "")
-    if c.rate is not None:
-        desc += f", {c.rate:g} Hz ZOH" + (f", delay {c.delay}" if c.delay else "") + (
-            f", noise {c.noise.std:g}" if c.noise else "")
-    label = c.name if c.name == c.law else f"{c.name} ({desc})"
-    if c.name == c.law and c.saturate:
-        label = f"{c.name} (saturated)"
-    return desc, label
+def _entry(r: ControllerRun, problem: LoadedProblem, plant, plan) -> tuple[dict, dict | None]:
+    """summary.json's figures of one controller, and its OSQP wall times (timing.json; None but for law qp)."""
+    traj, law, g = r.trajectory, r.law, r.law.gains
+    assert traj is not None  # a single run keeps its trajectory
+    # (15.36) is the error dynamics of computed torque with an exact model; other laws differ
+    eig = np.linalg.eigvals(error_matrix(g.kP, g.kD)) if law.kind == "ctc" else None
+    eig = None if eig is None else eig[np.lexsort((eig.imag, eig.real))]
+    entry = {**final_errors(traj, plan, plant, problem.robot), "peak_torque": per_joint(r.peak_torque),
+             "max_abs_error_q": per_joint(np.max(np.abs(error_curves(traj, plan)), axis=0)),
+             "time_at_limit_s": time_at_limit(traj, problem.limits), "kP": per_joint(g.kP), "kD": per_joint(g.kD),
+             "error_matrix_eigenvalues": None if eig is None else [[float(z.real), float(z.imag)] for z in eig],
+             "law": law.kind, "saturate": law.saturate,
+             **time_beyond(traj, problem.velocity_limits, problem.position_limits)}
+    if law.sampling is not None:
+        entry["sampling"] = law.sampling.as_dict()
+    if law.kind == "pid":
+        entry["kI"] = per_joint(g.kI)
+    times = None
+    if r.qp_stats is not None:
+        entry["osqp"], times = _qp_figures(r.qp_stats)
+    return entry, times
 
 
-def clip_bound(c, limits):
-    """The limits a run of controller spec ``c`` meets exactly (its torque clipped to them), or
-    None: for peak_abs_torque, which needs not refine a peak already at the limit."""
-    return np.asarray(limits, float) if c.saturate and c.law != "qp" and limits is not None else None
+def _answers(name: str, entry: dict) -> dict:
+    """The answers of one controller: its final errors (joint space, and the planar (2,) or
+    spatial (3,) end-effector error when the robot has one) and its peak torque."""
+    keys = ("final_error_q", "final_error_qd", "peak_torque", "final_error_xy", "final_error_ee")
+    return {f"{name}_{k}": entry[k] for k in keys if k in entry}
 
 
-def _digital(c) -> dict | None:
-    """The sampling of controller spec ``c`` for run_law, or None (continuous)."""
-    if c.rate is None:
-        return None
-    noise = c.noise
-    return {"rate": c.rate, "delay": c.delay, "noise_std": noise.std if noise else 0.0, "seed": noise.seed if noise else 0}
+def _tables(rows: list, summary: dict, done: dict[str, ControllerRun]) -> dict:
+    """The report's tables: the controllers, the state limits (when any), law qp's OSQP figures."""
+    tables = {"controllers": (["controller", "law", "e(T)", "ed(T)", "peak |Q|", "time at or over the limit [s]"],
+                              rows)}
+    beyond = beyond_table({k: summary[k] for k in done})
+    if beyond:
+        tables["state limits"] = beyond
+    qp_rows = [_qp_row(k, summary[k]["osqp"]) for k in done if "osqp" in summary[k]]
+    if qp_rows:
+        tables["OSQP (law qp; solve times in timing.json)"] = (QP_HEAD, qp_rows)
+    return tables
+
+
+def _qp_row(name: str, o: dict) -> list:
+    return [name, o["osqp_calls"], o.get("active_set_reused_calls", 0), o["interior_calls"],
+            o.get("iterations_mean", "-"), o.get("iterations_max", "-"),
+            "off" if "velocity_row_calls" not in o else
+            f"{o['velocity_row_calls']} ({o['velocity_rows_infeasible']} beyond the torque box), "
+            f"h = {o['velocity_horizon_s']:g} s"]
 
 
 def _qp_figures(stats: dict) -> tuple[dict, dict]:

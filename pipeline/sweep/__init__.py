@@ -82,7 +82,7 @@ def sweep(problem: "Any | str | Path | Mapping[str, Any]", *, samples: int | Non
     from pipeline.loading import LoadedProblem, load_problem
     from pipeline.spec.faults import InputError
     from pipeline.sweep.aggregate import judge, success_runs, summarize
-    from pipeline.sweep.execute import execute, flatten, plan_stage, prepared, worker_document
+    from pipeline.sweep.execute import Dispatch, execute, flatten, plan_stage, prepared, worker_document
     from pipeline.sweep.sampling import draw_samples, gain_label, gain_points
 
     if not isinstance(problem, LoadedProblem):
@@ -97,7 +97,7 @@ def sweep(problem: "Any | str | Path | Mapping[str, Any]", *, samples: int | Non
     names, values = draw_samples(spec, samples, seed)
     points = gain_points(spec)
     t1 = time.perf_counter()
-    exe = execute(problem, names, values, points, workers=workers, scheduler=scheduler, batch=batch, quiet=quiet,
+    exe = execute(problem, names, values, points, Dispatch(workers, scheduler, batch), quiet=quiet,
                   on_cluster=on_cluster)
     t_run = time.perf_counter() - t1
     runs = success_runs(problem.spec, spec.success)
@@ -114,7 +114,7 @@ def sweep(problem: "Any | str | Path | Mapping[str, Any]", *, samples: int | Non
             "seed": spec.seed if seed is None else int(seed),
             "params": {k: v.model_dump(exclude_none=True) for k, v in spec.params.items()},
             "gains": spec.gains, "success": spec.success.model_dump(exclude_none=True),
-            "plan": {"stage": plan_stage(problem), "T": plan.T, "verdict": plan.verdict,
+            "plan": {"stage": plan_stage(problem), "T": plan.T, "verdict": str(plan.verdict),
                      "switch_times": [list(s) for s in plan.switch_times]}}
     summary = summarize(rows, points, runs, meta)
     timing = {"plan_s": t_plan, "samples_s": t_run, "rows": len(rows),

@@ -13,11 +13,13 @@ digital control, the scipy backend) or a chunk whose stacked integration fails t
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
-import numpy as np
-
-SATURATED_STACK = 4    # a saturated loop's kinks shorten the shared steps: fewer per stack
+from pipeline.control.settings import Law
+from pipeline.sim.tracking import Tracking, initial_state, run_stacked, stackable, track_stacked
+from pipeline.spec.faults import SolverError
+from pipeline.sweep.metrics import put_controller, put_final_errors
+from pipeline.sweep.sampling import with_gains
 
 Row = dict[str, Any]
 
@@ -36,47 +38,14 @@ def batchable(problem) -> bool:
     return sim.backend == "casadi" and problem.robot.parametric_fd() is not None
 
 
-def _stacked(c) -> bool:
-    return c.law != "qp" and c.rate is None
-
-
-def _loop_runs(problem, plan_result, law: str, plants: list, x0, *, gains=(None, None, None), saturate=False,
-               bound=None, peaks: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """(q(T), qd(T), peak |Q|) of every plant (rows) under one compiled loop, in stacks."""
-    from pipeline.sim.batch import integrate_batch, peaks_batch
-    from pipeline.sim.runs import _closed_loop
-
-    pl, sim, robot = plan_result.plan, problem.config.simulate, problem.robot
-    ref = pl.reference
-    cl = _closed_loop(pl, plants[0], robot, law, gains[0], gains[1], gains[2], problem.limits, saturate)
-    y0 = np.concatenate([np.asarray(x0, float), ref.z0, np.zeros(cl.n_int)])
-    size = min(SATURATED_STACK, stack_size(problem)) if saturate else stack_size(problem)
-    qs, qds, pks = [], [], []
-    for s in range(0, len(plants), size):
-        th = np.array([p.theta() for p in plants[s:s + size]])
-        run = integrate_batch(cl, y0, ref.breaks, ref.params, th, rtol=sim.rtol, atol=sim.atol, samples=sim.samples,
-                              max_wall_time=sim.max_wall_time, torques=peaks, pad_to=size)
-        q, qd = run.final()
-        qs.append(q)
-        qds.append(qd)
-        if peaks:
-            pks.append(peaks_batch(cl, run, ref.breaks, bound, rtol=sim.rtol, atol=sim.atol, pad_to=size))
-    return np.vstack(qs), np.vstack(qds), (np.vstack(pks) if peaks else None)
-
-
-def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]],
-                   points: list[dict[str, dict[str, float]]]) -> list[list[tuple[str, str, Row]]] | None:
-    """(status, reason, metrics) per sample and grid point, as evaluate_lean gives them, or None
-    when this chunk must take the per-sample path (then nothing of it is kept)."""
-    from pipeline.control.laws import gains_for
-    from pipeline.spec.faults import SolverError
-    from pipeline.stages.track import clip_bound
-    from pipeline.sweep.execute import _with_gains, put_final_errors, sampled_plant
-
-    st, pl = problem.spec.stages, plan_result.plan
+def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]], points: list[dict[str, dict[str, float]]],
+                   plant_of: Callable[[Any, dict[str, float]], tuple[Any, str]]) -> list[list[tuple[str, str, Row]]] | None:
+    """(status, reason, metrics) per sample and grid point, as execute.evaluate_lean gives them,
+    or None when this chunk must take the per-sample path (then nothing of it is kept).
+    ``plant_of(problem, values)``: (the sample's plant, "") or (None, why it has none)."""
     for point in points:
-        tr = _with_gains(problem.spec, point).stages.track
-        if tr is not None and (tr.plant != "perturbed" or not all(_stacked(c) for c in tr.controllers)):
+        tr = with_gains(problem.spec, point).stages.track
+        if tr is not None and (tr.plant != "perturbed" or not all(stackable(c) for c in tr.controllers)):
             return None
     out: list[list[tuple[str, str, Row]]] = [[] for _ in samples]
     plants: list[Any] = []
@@ -85,7 +54,7 @@ def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]],
     for j, vals in enumerate(samples):
         key = tuple(sorted(vals.items()))
         if key not in keys:
-            plant, why = sampled_plant(problem, vals)
+            plant, why = plant_of(problem, vals)
             if plant is None:
                 out[j] = [("failed", why, {})] * len(points)
                 continue
@@ -94,41 +63,42 @@ def evaluate_chunk(problem, plan_result, samples: list[dict[str, float]],
         where.append((j, keys[key]))
     if not plants:
         return out
-    qdes, qddes = pl.trajectory.final()
-    n = problem.robot.nq
     try:
-        base: list[Row] = [{} for _ in plants]
-        if st.replay is not None:
-            perturbed = st.replay.plant == "perturbed"
-            rp = plants if perturbed else [problem.robot.with_params()]  # the nominal plant: one run
-            q, qd, _ = _loop_runs(problem, plan_result, "open_loop", rp, problem.x0, peaks=False)
-            for u in range(len(plants)):
-                v = u if perturbed else 0
-                put_final_errors(base[u], "open_loop", q[v], qd[v], qdes, qddes)
-        per_point: list[list[Row]] = []
-        for point in points:
-            rows = [dict(b) for b in base]
-            if st.track is not None:
-                spec = _with_gains(problem.spec, point).stages.track
-                x0 = problem.x0.copy()
-                if spec.initial_error is not None:
-                    x0[:n] += np.asarray(spec.initial_error, float)
-                if spec.initial_error_qd is not None:
-                    x0[n:] += np.asarray(spec.initial_error_qd, float)
-                for c in spec.controllers:
-                    bound = clip_bound(c, problem.limits)
-                    q, qd, pk = _loop_runs(problem, plan_result, c.law, plants, x0, gains=gains_for(c, n),
-                                           saturate=c.saturate, bound=bound)
-                    assert pk is not None
-                    for u, r in enumerate(rows):
-                        put_final_errors(r, c.name, q[u], qd[u], qdes, qddes)
-                        for i, x in enumerate(pk[u], 1):
-                            r[f"{c.name}_peak_torque_{i}"] = float(x)
-                        if problem.limits is not None:
-                            r[f"{c.name}_peak_torque_ratio"] = float(np.max(pk[u] / problem.limits))
-            per_point.append(rows)
+        base = _replay_rows(problem, plan_result.plan, plants)
+        per_point = [_point_rows(problem, plan_result.plan, plants, point, base) for point in points]
     except SolverError:
         return None
     for j, u in where:
         out[j] = [("ok", "", per_point[g][u]) for g in range(len(points))]
     return out
+
+
+def _replay_rows(problem, pl, plants: list) -> list[Row]:
+    """The replay's metrics of every plant (empty rows without a replay stage); they do not
+    depend on the gains, so one run serves every grid point."""
+    st, robot = problem.spec.stages, problem.robot
+    rows: list[Row] = [{} for _ in plants]
+    if st.replay is None:
+        return rows
+    desired = pl.trajectory.final()
+    perturbed = st.replay.plant == "perturbed"
+    rp = plants if perturbed else [robot.with_params()]  # the nominal plant: one run
+    rep = run_stacked(rp, robot, pl, Law(), problem.x0, problem.config.simulate, stack_size(problem), peaks=False)
+    for u, r in enumerate(rows):
+        v = u if perturbed else 0
+        put_final_errors(r, "open_loop", rep.q_final[v], rep.qd_final[v], *desired)
+    return rows
+
+
+def _point_rows(problem, pl, plants: list, point: dict[str, dict[str, float]], base: list[Row]) -> list[Row]:
+    """The metrics of every plant at one grid point: the replay's (``base``), then each controller's."""
+    rows = [dict(b) for b in base]
+    if problem.spec.stages.track is not None:
+        spec = with_gains(problem.spec, point).stages.track
+        x0 = initial_state(problem.x0, spec)
+        setup = Tracking(problem.config.simulate, problem.limits, problem.velocity_limits, ee=False)
+        desired = pl.trajectory.final()
+        for c in spec.controllers:
+            for r, run in zip(rows, track_stacked(plants, problem.robot, pl, c, x0, setup, stack_size(problem))):
+                put_controller(r, run, desired, problem.limits)
+    return rows

@@ -22,7 +22,12 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from pipeline.spec.faults import ModelError
+from pipeline.control.settings import Law
+from pipeline.sim.runs import simulate_law
+from pipeline.sim.tracking import ControllerFailure, ControllerRun, Tracking, track_all
+from pipeline.spec.faults import ModelError, SolverError
+from pipeline.sweep.metrics import put_controller, put_final_errors
+from pipeline.sweep.sampling import with_gains
 
 Row = dict[str, Any]
 _CACHE: dict[str, tuple[Any, Any]] = {}   # per process: hash of the problem text -> (LoadedProblem, plan result)
@@ -68,19 +73,6 @@ def prepared(text: str, problem_id: str) -> tuple[Any, Any]:
     return _CACHE[key]
 
 
-def _with_gains(spec, point: dict[str, dict[str, float]]):
-    """The problem spec with the grid point's controller settings."""
-    if not point or spec.stages.track is None:
-        return spec
-    ctrls = [c.model_copy(update=point.get(c.name, {})) for c in spec.stages.track.controllers]
-    track = spec.stages.track.model_copy(update={"controllers": ctrls})
-    return spec.model_copy(update={"stages": spec.stages.model_copy(update={"track": track})})
-
-
-def _norm(v) -> float:
-    return float(np.max(np.abs(np.atleast_1d(np.asarray(v, float)))))
-
-
 def sampled_plant(problem, values: dict[str, float]) -> tuple[Any, str]:
     """(the plant of a sample, "") or (None, why it has none: an unphysical value, a model error)."""
     from pipeline.loading import _physical_faults
@@ -94,70 +86,46 @@ def sampled_plant(problem, values: dict[str, float]) -> tuple[Any, str]:
         return None, f"plant: {exc}"
 
 
-def put_final_errors(metrics: Row, run: str, q, qd, qdes, qddes) -> None:
-    """``<run>_final_error_q`` / ``_qd`` (max |.| over joints) and per joint ``..._<i>`` (i from 1)."""
-    for k, v in (("final_error_q", q - qdes), ("final_error_qd", qd - qddes)):
-        v = np.atleast_1d(np.asarray(v, float))
-        metrics[f"{run}_{k}"] = _norm(v)
-        for i, x in enumerate(v, 1):
-            metrics[f"{run}_{k}_{i}"] = float(x)
-
-
 def evaluate(problem, plan_result, values: dict[str, float], point: dict[str, dict[str, float]]) -> tuple[str, str, Row]:
-    """Replay and track of one sampled plant: (status 'ok' | 'failed', reason, metrics).
-
-    Metrics per run (``open_loop`` and each controller): ``<run>_final_error_q`` and
-    ``_final_error_qd`` (max |.| over joints), per joint ``<run>_final_error_q_<i>`` (i from 1),
-    and for the controllers ``<run>_peak_torque_<i>`` and ``<run>_peak_torque_ratio``
-    (max_i peak |Q_i| / limit_i, when the robot has torque limits).
-    """
+    """Replay and track of one sampled plant by the stages themselves: (status 'ok' | 'failed',
+    reason, metrics), the metrics of :mod:`pipeline.sweep.metrics` read from the stages' typed
+    results (the replay's trajectory, the track stage's ControllerRun records)."""
     from pipeline.stages import replay, track
+    from pipeline.stages.inputs import StageInputs
 
     plant, why = sampled_plant(problem, values)
     if plant is None:
         return "failed", why, {}
     light = copy.copy(problem)
-    light.plant, light.spec = plant, _with_gains(problem.spec, point)
-    inputs, metrics = {"plan": plan_result}, {}
+    light.plant, light.spec = plant, with_gains(problem.spec, point)
+    inputs = StageInputs(plan=plan_result)
+    metrics: Row = {}
     st = light.spec.stages
-    for name, mod, on in (("replay", replay, st.replay), ("track", track, st.track)):
-        if on is None:
-            continue
-        res = mod.run(light, inputs, light.config)
-        if res.status == "failed" or (name == "track" and res.message):
-            return "failed", f"{name}: {res.message}", metrics
-        runs = ["open_loop"] if name == "replay" else [c.name for c in st.track.controllers]
-        for r in runs:
-            src = res.summary if name == "replay" else res.summary[r]
-            for k in ("final_error_q", "final_error_qd"):
-                v = np.atleast_1d(np.asarray(src[k], float))
-                metrics[f"{r}_{k}"] = _norm(v)
-                for i, x in enumerate(v, 1):
-                    metrics[f"{r}_{k}_{i}"] = float(x)
-            if name == "track":
-                peak = np.atleast_1d(np.asarray(src["peak_torque"], float))
-                for i, x in enumerate(peak, 1):
-                    metrics[f"{r}_peak_torque_{i}"] = float(x)
-                if problem.limits is not None:
-                    metrics[f"{r}_peak_torque_ratio"] = float(np.max(peak / problem.limits))
+    desired = plan_result.plan.trajectory.final()
+    if st.replay is not None:
+        res = replay.run(light, inputs, light.config)
+        if res.status == "failed":
+            return "failed", f"replay: {res.message}", metrics
+        put_final_errors(metrics, "open_loop", *res.trajectories["open_loop"].final(), *desired)
+    if st.track is not None:
+        res = track.run(light, inputs, light.config)
+        if res.status == "failed" or res.message:
+            return "failed", f"track: {res.message}", metrics
+        assert isinstance(res, track.TrackResult)
+        for c in st.track.controllers:
+            put_controller(metrics, res.controllers[c.name], desired, problem.limits)
     return "ok", "", metrics
 
 
 def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[str, dict[str, float]],
                   replay_cache: dict | None = None) -> tuple[str, str, Row]:
-    """:func:`evaluate` computing only the sweep's metrics: the same calls of the same numerical
-    functions as the replay and track stages (run_law, the final state, peak_abs_torque), so the
-    metrics are equal to the bit, without what the sweep discards (copies of the problem,
-    summaries, tables, error curves, eigenvalues, end-effector paths). A problem with a torque
-    margin trade-off takes :func:`evaluate`. ``replay_cache``: the open-loop metrics of this
-    sample, shared by its grid points (the replay does not depend on the gains).
+    """:func:`evaluate` computing only the sweep's metrics: the same kernel as the replay and
+    track stages (sim.runs.run_law, sim.tracking.track_all), so the metrics are equal to the
+    bit, without what the sweep discards (copies of the problem, summaries, tables, error
+    curves, eigenvalues, end-effector paths). A problem with a torque margin trade-off takes
+    :func:`evaluate`. ``replay_cache``: the open-loop final state of this sample, shared by its
+    grid points (the replay does not depend on the gains).
     """
-    from pipeline.control.laws import gains_for, velocity_rows
-    from pipeline.sim.runs import run_law
-    from pipeline.sim.trajectory import peak_abs_torque
-    from pipeline.spec.faults import SolverError
-    from pipeline.stages.track import _digital, clip_bound, describe
-
     st = problem.spec.stages
     if st.optimal is not None and st.optimal.margin_tradeoff is not None:
         return evaluate(problem, plan_result, values, point)
@@ -165,60 +133,44 @@ def evaluate_lean(problem, plan_result, values: dict[str, float], point: dict[st
     if plant is None:
         return "failed", why, {}
     pl = plan_result.plan
-    qdes, qddes = pl.trajectory.final()
-    sim, limits, robot = problem.config.simulate, problem.limits, problem.robot
+    desired = pl.trajectory.final()
     metrics: Row = {}
-
-    def put(run: str, q, qd) -> None:
-        put_final_errors(metrics, run, q, qd, qdes, qddes)
-
     if st.replay is not None:
-        if replay_cache is not None and "replay" in replay_cache:
-            out = replay_cache["replay"]
-        else:
-            rp = plant if st.replay.plant == "perturbed" else robot.with_params()
-            try:
-                out = ("ok", run_law(rp, robot, pl, law="open_loop", x0=problem.x0, sim=sim,
-                                     label=f"open loop on the {st.replay.plant} plant", ee=False).final())
-            except SolverError as exc:
-                out = ("failed", str(exc))
-            if replay_cache is not None:
-                replay_cache["replay"] = out
+        out = _replay_final(problem, pl, plant, replay_cache)
         if out[0] == "failed":
             return "failed", f"replay: {out[1]}", metrics
-        put("open_loop", *out[1])
+        put_final_errors(metrics, "open_loop", *out[1], *desired)
     if st.track is None:
         return "ok", "", metrics
-    spec = _with_gains(problem.spec, point).stages.track
-    n = robot.nq
-    tp = plant if spec.plant == "perturbed" else robot.with_params()
-    x0 = problem.x0.copy()
-    if spec.initial_error is not None:
-        x0[:n] += np.asarray(spec.initial_error, float)
-    if spec.initial_error_qd is not None:
-        x0[n:] += np.asarray(spec.initial_error_qd, float)
-    failures = []
-    for c in spec.controllers:
-        try:
-            if c.law == "qp" and limits is None:
-                raise SolverError("law 'qp' needs robot.torque_limits")
-            traj = run_law(tp, robot, pl, law=c.law, x0=x0, sim=sim, label=describe(c)[1], gains=gains_for(c, n),
-                           limits=limits, saturate=c.saturate, digital=_digital(c), ee=False,
-                           **velocity_rows(c, problem.velocity_limits))
-        except SolverError as exc:
-            failures.append(f"{c.name}: {exc}")
-            continue
-        put(c.name, *traj.final())
-        peak = np.asarray(peak_abs_torque(traj, clip_bound(c, limits)), float)
-        for i, x in enumerate(peak, 1):
-            metrics[f"{c.name}_peak_torque_{i}"] = float(x)
-        if limits is not None:
-            metrics[f"{c.name}_peak_torque_ratio"] = float(np.max(peak / limits))
+    spec = with_gains(problem.spec, point).stages.track
+    tp = plant if spec.plant == "perturbed" else problem.robot.with_params()
+    setup = Tracking(problem.config.simulate, problem.limits, problem.velocity_limits, ee=False)
+    runs = track_all(tp, problem.robot, pl, spec, problem.x0, setup)
+    failures = [f"{r.name}: {r.message}" for r in runs if isinstance(r, ControllerFailure)]
+    for r in runs:
+        if isinstance(r, ControllerRun):
+            put_controller(metrics, r, desired, problem.limits)
     if failures:
         msg = "; ".join(failures) if len(failures) == len(spec.controllers) else \
             "; ".join(f"failed: {f}" for f in failures)
         return "failed", f"track: {msg}", metrics
     return "ok", "", metrics
+
+
+def _replay_final(problem, pl, plant, cache: dict | None) -> tuple:
+    """("ok", (q(T), qd(T))) of the sample's open-loop replay, or ("failed", why); kept in ``cache``."""
+    if cache is not None and "replay" in cache:
+        return cache["replay"]
+    spec, robot = problem.spec.stages.replay, problem.robot
+    rp = plant if spec.plant == "perturbed" else robot.with_params()
+    try:
+        out: tuple = ("ok", simulate_law(rp, robot, pl, Law(), problem.x0, problem.config.simulate,
+                                         label=f"open loop on the {spec.plant} plant", ee=False).trajectory.final())
+    except SolverError as exc:
+        out = ("failed", str(exc))
+    if cache is not None:
+        cache["replay"] = out
+    return out
 
 
 def run_batch(text: str, problem_id: str, names: list[str], values: np.ndarray, indices: np.ndarray,
@@ -250,10 +202,11 @@ def _run_batch(problem, plan_result, names, values, indices, points) -> list[Row
         chunk = np.asarray(indices) // batched.stack_size(problem)  # by the global index, never the task
         for c in np.unique(chunk):
             at = np.flatnonzero(chunk == c)
-            got = _guarded(lambda: batched.evaluate_chunk(problem, plan_result, [samples[j] for j in at], points))
+            got = _guarded(lambda: batched.evaluate_chunk(problem, plan_result, [samples[j] for j in at], points,
+                                                          sampled_plant))
             if isinstance(got, list):
-                for j, res in zip(at, got):
-                    results[j] = res
+                for at_j, res in zip(at, got):
+                    results[at_j] = res
     rows = []
     for j, (idx, sample) in enumerate(zip(indices, samples)):
         per = results[j]
@@ -319,15 +272,27 @@ class Execution:
     extra: dict = field(default_factory=dict)
 
 
-def execute(problem, names: list[str], values: np.ndarray, points: list[dict[str, dict[str, float]]], *,
-            workers: int | None = None, scheduler: str | None = None, batch: int | None = None,
-            quiet: bool = False, on_cluster: Callable[[Any], None] | None = None) -> Execution:
-    """Run every sample: ``workers=1`` in this process; else a dask LocalCluster of ``workers``
-    (default: the usable cores) single-threaded processes on 127.0.0.1; or the dask cluster at
-    ``scheduler`` (an address like ``tcp://127.0.0.1:8786``, or a scheduler file's path).
+@dataclass(frozen=True)
+class Dispatch:
+    """Where the samples run: ``workers`` processes (1: in this process, without dask; k > 1: a
+    dask LocalCluster of k; None: one per usable core), or the dask cluster at ``scheduler`` (an
+    address like ``tcp://127.0.0.1:8786``, or a scheduler file's path); ``batch`` samples per
+    task (None: :func:`task_size`)."""
+
+    workers: int | None = None
+    scheduler: str | None = None
+    batch: int | None = None
+
+
+def execute(problem, names: list[str], values: np.ndarray, points: list[dict[str, dict[str, float]]],
+            dispatch: Dispatch = Dispatch(), *, quiet: bool = False,
+            on_cluster: Callable[[Any], None] | None = None) -> Execution:
+    """Run every sample (rows of ``values``, columns ``names``) at every grid point, as ``dispatch``
+    says (single-threaded dask workers on 127.0.0.1 for a LocalCluster).
 
     ``on_cluster(client)`` is called once the client is up (tests use it to kill a worker).
     """
+    workers, scheduler, batch = dispatch.workers, dispatch.scheduler, dispatch.batch
     from tqdm import tqdm
 
     text = json.dumps(worker_document(problem), sort_keys=True)

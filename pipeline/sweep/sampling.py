@@ -71,3 +71,12 @@ def gain_points(spec: SweepSpec) -> list[dict[str, dict[str, float]]]:
 def gain_label(point: dict[str, dict[str, float]]) -> str:
     """``'ctc.omega=20'`` style label of a grid point ('nominal' without a grid)."""
     return ", ".join(f"{c}.{g}={v:g}" for c, gs in point.items() for g, v in gs.items()) or "nominal"
+
+
+def with_gains(spec, point: dict[str, dict[str, float]]):
+    """The problem spec with a gain-grid point's controller settings (``{controller: {setting: value}}``)."""
+    if not point or spec.stages.track is None:
+        return spec
+    ctrls = [c.model_copy(update=point.get(c.name, {})) for c in spec.stages.track.controllers]
+    track = spec.stages.track.model_copy(update={"controllers": ctrls})
+    return spec.model_copy(update={"stages": spec.stages.model_copy(update={"track": track})})

@@ -1,0 +1,29 @@
+"""How a plant is integrated: tolerances, output samples and a wall-time bound, as one frozen record."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Integration:
+    """Integrator settings shared by the CVODES, stacked-CVODES and scipy paths.
+
+    Attributes
+    ----------
+    rtol, atol : float        relative and absolute tolerances
+    samples : int             output samples per run (spread over the pieces by their length)
+    max_wall_time : float     s of computing after which a run stops with SolverError
+    method : str              scipy's solve_ivp method (the scipy path only)
+    """
+
+    rtol: float
+    atol: float
+    samples: int = 400
+    max_wall_time: float = 300.0
+    method: str = "DOP853"
+
+    @classmethod
+    def of(cls, sim, rtol: float | None = None) -> Integration:
+        """The settings of ``config.simulate`` (pipeline.spec.config.SimulateConfig); ``rtol`` overrides its rtol."""
+        return cls(sim.rtol if rtol is None else rtol, sim.atol, sim.samples, sim.max_wall_time, sim.method)
