@@ -6,14 +6,16 @@ import numpy as np
 import pytest
 
 from pipeline.control.laws import TrackingController
+from pipeline.control.settings import Gains, Law
 from pipeline.sim.scipy_backend import OpenLoop, simulate
+from pipeline.sim.settings import Integration
 
 
 def test_replay_on_nominal_plant_reaches_the_goal(ex06):
     """The refined torques (found with RK4) replayed by DOP853 on the unperturbed plant."""
     p = ex06.problem
     sched = ex06.stages["optimal"].plan.schedule
-    tr = simulate(p.robot.with_params(), p.x0, sched.breaks, OpenLoop(sched), rtol=1e-12, atol=1e-13)
+    tr = simulate(p.robot.with_params(), p.x0, sched.breaks, OpenLoop(sched), Integration(1e-12, 1e-13))
     np.testing.assert_allclose(np.concatenate(tr.final()), p.xf, rtol=0, atol=1e-8)
 
 
@@ -21,8 +23,8 @@ def test_ctc_with_exact_model_tracks_to_integrator_precision(ex06):
     p = ex06.problem
     plan = ex06.stages["optimal"].trajectories["plan"]
     sched = ex06.stages["optimal"].plan.schedule
-    ctrl = TrackingController("ctc", p.robot, plan, sched, [400.0], [40.0], [0.0])
-    tr = simulate(p.robot.with_params(), p.x0, plan.breaks, ctrl, rtol=1e-12, atol=1e-13)
+    ctrl = TrackingController(Law("ctc", Gains([400.0], [40.0], [0.0])), p.robot, plan, sched)
+    tr = simulate(p.robot.with_params(), p.x0, plan.breaks, ctrl, Integration(1e-12, 1e-13))
     assert np.max(np.abs(tr.q - plan.q)) <= 1e-8
     assert np.max(np.abs(tr.qd - plan.qd)) <= 1e-8
 
@@ -34,9 +36,9 @@ def test_ctc_error_decays_as_critically_damped_closed_form(ex06, e0):
     plan = ex06.stages["optimal"].trajectories["plan"]
     sched = ex06.stages["optimal"].plan.schedule
     w = 20.0
-    ctrl = TrackingController("ctc", p.robot, plan, sched, [w**2], [2 * w], [0.0])
+    ctrl = TrackingController(Law("ctc", Gains([w**2], [2 * w], [0.0])), p.robot, plan, sched)
     x0 = p.x0 + np.array([e0, 0.0])
-    tr = simulate(p.robot.with_params(), x0, plan.breaks, ctrl, rtol=1e-12, atol=1e-13)
+    tr = simulate(p.robot.with_params(), x0, plan.breaks, ctrl, Integration(1e-12, 1e-13))
     e = (tr.q - plan.q)[:, 0]
     np.testing.assert_allclose(e, e0 * (1 + w * tr.t) * np.exp(-w * tr.t), rtol=0, atol=1e-9)
 

@@ -3,19 +3,22 @@
 References: the closed form of the rest-to-rest time-optimal double integrator, T = 2 sqrt(d / u)
 (accelerate at +u for T/2, brake at -u: d = u (T/2)^2), so with the limit (1 - m) u the time is
 T(m) = 2 sqrt(d / ((1 - m) u)) = T(0) / sqrt(1 - m); and the committed answers of exercise 8
-(checked against tests/reference in test_problems.py) for margin 0.
+(checked against tests/reference in test_problems.py) for margin 0. Which solver re-plans a
+margin (state-limited or torque-limited) is checked with recording stand-ins for both.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import yaml
 
 import pipeline
+from pipeline.optimal import margins
 from tests.conftest import PROBLEMS, run_cached
 
 D, U = 0.5, 2.0  # distance (m) and force limit (N) of the double integrator
@@ -224,3 +227,53 @@ def test_continuation_never_applies_to_a_state_limited_problem():
         p = pipeline.load(d)
         np.testing.assert_allclose(margins._continued(p, p.config, p.limits * 0.9, plan, 1.0, 0.9).T,
                                    2 * math.sqrt(D / (0.9 * U)), rtol=1e-10, atol=0)
+
+
+# ---- which solver re-plans a margin ------------------------------------------------------------------
+
+
+class _Recorder:
+    calls: list = []
+
+    def __init__(self, *args, **kwargs):
+        _Recorder.calls.append((type(self).__name__, args, kwargs))
+
+    def solve(self, *args):
+        return self
+
+    def plan(self):
+        return "state-limited plan"
+
+
+class _SL(_Recorder):
+    pass
+
+
+class _TO(_Recorder):
+    pass
+
+
+@pytest.mark.parametrize("state_limits, vel, pos, solver", [
+    (True, [1.0], None, "_SL"),
+    (True, None, [[-1.0, 1.0]], "_SL"),
+    (True, [1.0], [[-1.0, 1.0]], "_SL"),
+    (True, None, None, "_TO"),       # no state limits to respect
+    (False, [1.0], [[-1.0, 1.0]], "_TO"),  # the stage plans within torque limits only
+])
+def test_plan_uses_the_state_limited_solver_only_with_state_limits(monkeypatch, state_limits, vel, pos, solver):
+    monkeypatch.setattr(margins, "StateLimitedOptimal", _SL)
+    monkeypatch.setattr(margins, "TimeOptimal", _TO)
+    monkeypatch.setattr(margins, "plan_of", lambda sol: "torque-limited plan")
+    _Recorder.calls = []
+    problem = SimpleNamespace(spec=SimpleNamespace(stages=SimpleNamespace(optimal=SimpleNamespace(
+        state_limits=state_limits))), velocity_limits=vel, position_limits=pos, robot="robot",
+        x0=np.zeros(2), xf=np.ones(2), q0=np.zeros(1), qf=np.ones(1))
+    config = SimpleNamespace(optimal="optimal config", simulate="simulate config")
+    plan = margins._plan(problem, config, np.array([5.0]))
+    (name, args, kwargs), = _Recorder.calls
+    assert name == solver
+    if solver == "_SL":
+        assert plan == "state-limited plan" and args[4] is vel and args[5] is pos
+    else:
+        assert plan == "torque-limited plan" and kwargs == {"cubic": False}  # no cubic for a margin's re-plan
+    assert args[1].tolist() == [5.0]

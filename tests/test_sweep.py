@@ -130,23 +130,27 @@ def test_degenerate_sweep_equals_single_run_and_worst_file_reproduces(tmp_path):
 def test_failing_samples_recorded_and_sweep_goes_on(monkeypatch, tmp_path, stack):
     """stack 1: every sample on its own; stack 8: a stack that fails is redone sample by sample,
     so only the failing sample fails."""
-    from pipeline.sim import batch, runs
+    from pipeline.sim import batch, runs, tracking
     from pipeline.spec.faults import SolverError
+    from pipeline.sweep import execute
 
-    real, real_batch = runs.run_law, batch.integrate_batch
+    real, real_batch = runs.simulate_law, batch.integrate_batch
 
     def flaky(plant, *args, **kw):
         if plant.params["m"] == 1.2:
             raise RuntimeError("simulated solver crash")
         return real(plant, *args, **kw)
 
-    def flaky_batch(cl, y0, breaks, params, thetas, **kw):
+    def flaky_batch(cl, y0, breaks, params, thetas, *args, **kw):
         if np.any(thetas == 1.2):
             raise SolverError("simulated stack failure")
-        return real_batch(cl, y0, breaks, params, thetas, **kw)
+        return real_batch(cl, y0, breaks, params, thetas, *args, **kw)
 
-    monkeypatch.setattr(runs, "run_law", flaky)  # in process (--workers 1), so the patches apply
-    monkeypatch.setattr(batch, "integrate_batch", flaky_batch)
+    # in process (--workers 1), so the patches apply: every single run (the replay, the kernel's
+    # controller runs) goes through simulate_law, every stack through integrate_batch
+    monkeypatch.setattr(tracking, "simulate_law", flaky)
+    monkeypatch.setattr(execute, "simulate_law", flaky)
+    monkeypatch.setattr(tracking, "integrate_batch", flaky_batch)
     doc = ex7_doc(samples=16, seed=5, params={"m": {"choice": [1.0, 1.2, -1.0]}}, gains={}, stack=stack)
     res = sweep(doc, workers=1)
     folder = write_sweep(res, tmp_path)
@@ -293,7 +297,7 @@ def test_lean_evaluation_equals_the_stages_to_the_bit(which):
 
 def test_peak_of_a_saturated_run_needs_no_refinement_at_the_limit():
     """peak_abs_torque(traj, bound): the same peaks to the bit as the full refinement."""
-    from pipeline.control.laws import gains_for
+    from pipeline.control.laws import law_of
     from pipeline.sim.runs import run_law
     from pipeline.sim.trajectory import peak_abs_torque
 
@@ -303,8 +307,8 @@ def test_peak_of_a_saturated_run_needs_no_refinement_at_the_limit():
     c = next(c for c in problem.spec.stages.track.controllers if c.saturate)
     for m in (1.1, 0.9):
         plant = problem.robot.with_params(m1=m, m2=m)
-        traj = run_law(plant, problem.robot, plan, law=c.law, x0=problem.x0, sim=problem.config.simulate,
-                       label="", gains=gains_for(c, 2), limits=problem.limits, saturate=True)
+        traj = run_law(plant, problem.robot, plan, law_of(c, 2, problem.limits), x0=problem.x0,
+                       sim=problem.config.simulate)
         full, fast = peak_abs_torque(traj), peak_abs_torque(traj, problem.limits)
         assert np.array_equal(full, fast) and np.all(full <= problem.limits)
 
@@ -360,6 +364,7 @@ def test_ctrl_c_caught_by_casadi_is_raised_again_not_a_failed_sample(monkeypatch
     signal pending, the stacked integration raises the interrupt again instead of a SolverError
     (which the sweep would record as a failed sample and go on, as it did)."""
     from pipeline.sim import batch
+    from pipeline.sim.settings import Integration
     from pipeline.util import interrupt
 
     def crashing(*args):
@@ -371,8 +376,8 @@ def test_ctrl_c_caught_by_casadi_is_raised_again_not_a_failed_sample(monkeypatch
     monkeypatch.setattr(interrupt, "_pending", signal.SIGINT)
     cl = type("Loop", (), {"rhs": None, "outputs": None, "n": 1})()
     with pytest.raises(KeyboardInterrupt):
-        batch._step(cl, np.zeros((2, 2)), np.zeros(2), np.ones(2), np.zeros((2, 1)), 1, 1e-8, 1e-9)
+        batch._step(cl, np.zeros((2, 2)), (np.zeros(2), np.ones(2)), np.zeros((2, 1)), 1, Integration(1e-8, 1e-9))
     monkeypatch.setattr(interrupt, "_pending", None)  # no signal: a solver failure, as before
     from pipeline.spec.faults import SolverError
     with pytest.raises(SolverError):
-        batch._step(cl, np.zeros((2, 2)), np.zeros(2), np.ones(2), np.zeros((2, 1)), 1, 1e-8, 1e-9)
+        batch._step(cl, np.zeros((2, 2)), (np.zeros(2), np.ones(2)), np.zeros((2, 1)), 1, Integration(1e-8, 1e-9))

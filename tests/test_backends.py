@@ -1,4 +1,4 @@
-"""Issue 14, class 1: code that runs only under non-default settings.
+"""The simulation backends and the laws under non-default settings.
 
 (a) The scipy simulation backend (``simulate: {backend: scipy}``: pipeline.sim.scipy_backend +
     pipeline.control.laws.TrackingController) with every law the schema allows, saturated or
@@ -22,6 +22,8 @@ import pytest
 import yaml
 from scipy.linalg import expm
 
+from pipeline.control.settings import Gains, Law
+from pipeline.sim.settings import Integration
 from tests.conftest import PROBLEMS
 
 LAWS = [
@@ -144,8 +146,8 @@ def _simulate(law, ref, schedule, x0, T, *, c=C, limits=None, saturate=False, kI
     from pipeline.sim.scipy_backend import simulate
 
     robot = MassSpringDamper({"m": M, "c": c, "k": K})
-    ctrl = TrackingController(law, robot, ref, schedule, [KP], [KD], [kI], limits, saturate)
-    traj = simulate(robot, np.asarray(x0, float), np.array([0.0, T]), ctrl, rtol=1e-12, atol=1e-13, samples=50)
+    ctrl = TrackingController(Law(law, Gains([KP], [KD], [kI]), limits, saturate), robot, ref, schedule)
+    traj = simulate(robot, np.asarray(x0, float), np.array([0.0, T]), ctrl, Integration(1e-12, 1e-13, 50))
     q, qd = traj.final()
     return float(q[0]), float(qd[0])
 
@@ -212,8 +214,9 @@ def test_saturated_law_on_the_limit_hand_closed_form():
     T = 0.5
     outs = {}
     for sat in (True, False):
-        ctrl = TrackingController("pd", robot, _Ref(1.0, 0.0, 1.0), None, [KP], [KD], [0.0], [1.0], sat)
-        q, qd = simulate(robot, np.zeros(2), np.array([0.0, T]), ctrl, rtol=1e-12, atol=1e-13, samples=20).final()
+        ctrl = TrackingController(Law("pd", Gains([KP], [KD], [0.0]), np.array([1.0]), sat), robot, _Ref(1.0, 0.0, 1.0),
+                                  None)
+        q, qd = simulate(robot, np.zeros(2), np.array([0.0, T]), ctrl, Integration(1e-12, 1e-13, 20)).final()
         outs[sat] = (float(q[0]), float(qd[0]))
     assert outs[True][0] == pytest.approx(T**2 / 2, rel=1e-10)
     assert outs[True][1] == pytest.approx(T, rel=1e-10)
@@ -327,8 +330,8 @@ def test_every_law_on_the_2r_arm_against_numpy_reference(law, saturate):
         return mdl.D(q) @ qdd + mdl.H(q, qd) + mdl.G(q)
 
     x0, T = np.array([0.45, -0.2, 1.0, 2.0]), 0.35
-    ctrl = TrackingController(law, robot, ref, Qc, KP2, KD2, KI2 if law == "pid" else np.zeros(2), LIM2, saturate)
-    q, qd = simulate(robot, x0, np.array([0.0, T]), ctrl, rtol=1e-10, atol=1e-11, samples=5).final()
+    ctrl = TrackingController(Law(law, Gains(KP2, KD2, KI2 if law == "pid" else np.zeros(2)), LIM2, saturate), robot, ref, Qc)
+    q, qd = simulate(robot, x0, np.array([0.0, T]), ctrl, Integration(1e-10, 1e-11, 5)).final()
     expected = _reference_2r(law, saturate, x0, T)
     np.testing.assert_allclose(np.concatenate([q, qd]), expected, rtol=1e-7, atol=1e-8)
     if saturate:  # the limits bite: the unsaturated reference ends elsewhere (not a vacuous clip)

@@ -1,5 +1,5 @@
-"""The CasADi simulation backend on a mass whose motion is known in closed form (written from
-mutation survivors of sim/casadi_backend.py).
+"""The CasADi simulation backend (pipeline.sim.casadi_backend) on a mass whose motion is known in
+closed form.
 
 Plant and model: m x'' + c x' + k x = Q (textbook (15.6)). Under a piecewise-constant force P
 with c = k = 0 the motion is x(t) = x_a + v_a (t - a) + P (t - a)^2 / (2 m) on each piece, which
@@ -16,8 +16,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from pipeline.control.settings import Gains, Law
 from pipeline.robots import build_robot
 from pipeline.sim import casadi_backend as cb
+from pipeline.sim.settings import Integration
 from pipeline.sim.trajectory import TorqueSchedule, sample_times
 
 M = 2.0
@@ -52,7 +54,7 @@ def test_closed_loop_rhs_is_the_law_by_hand(law):
     plant = build_robot("mass_spring_damper", {"m": M, "c": c, "k": k})
     ref = cb.reference_from_schedule(plant, TorqueSchedule(np.array([0.0, 1.0]), np.array([[1.5]])), [0.0, 0.0])
     kP, kD, kI = [40.0], [9.0], [7.0]
-    cl = cb.closed_loop(plant, plant, ref, law, kP=kP, kD=kD, kI=kI)
+    cl = cb.closed_loop(plant, plant, ref, Law(law, Gains(kP, kD, kI)))
     assert (cl.n, cl.nz, cl.n_int) == (1, 2, 1 if law == "pid" else 0)
     q, qd, zq, zqd, xi, P = 0.2, -0.4, 0.05, 0.3, 0.02, 1.5
     zacc = (P - c * zqd - k * zq) / M                       # the plan: the model under P
@@ -72,7 +74,7 @@ def test_closed_loop_rhs_is_the_law_by_hand(law):
 def test_saturation_only_when_asked(mass, saturate, expected):
     ref = cb.reference_from_schedule(mass, TorqueSchedule(np.array([0.0, 1.0]), np.array([[5.0]])), [0.0, 0.0])
     kw = {} if saturate is None else {"saturate": saturate}
-    cl = cb.closed_loop(mass, mass, ref, "open_loop", limits=[2.0], **kw)
+    cl = cb.closed_loop(mass, mass, ref, Law("open_loop", limits=np.array([2.0]), **kw))
     theta = mass.theta() if cl.n_theta else []
     assert np.array(cl.outputs(0.0, [0.0] * 4, np.r_[5.0, theta])[0]).item() == expected
 
@@ -116,8 +118,7 @@ def replay(mass):
     breaks, P = np.array([0.0, 0.4, 1.0]), [1.0, -3.0]
     ref = cb.reference_from_schedule(mass, TorqueSchedule(breaks, np.array([[p] for p in P])), [0.1, -0.3])
     cl = cb.closed_loop(mass, mass, ref, "open_loop")
-    traj, yT = cb.integrate(cl, [0.1, -0.3, 0.1, -0.3], breaks, ref.params, rtol=1e-12, atol=1e-12,
-                            samples=20, robot_for_ee=mass, theta=mass.theta())
+    traj, yT = cb.integrate(cl, [0.1, -0.3, 0.1, -0.3], breaks, ref.params, Integration(1e-12, 1e-12, 20), robot_for_ee=mass, theta=mass.theta())
     return traj, yT, breaks, P
 
 
@@ -156,8 +157,7 @@ def test_one_parameter_row_serves_every_piece(mass):
     breaks = np.array([0.0, 0.5, 1.0])
     ref = cb.reference_from_schedule(mass, TorqueSchedule(np.array([0.0, 1.0]), np.array([[2.0]])), [0.1, -0.3])
     cl = cb.closed_loop(mass, mass, ref, "open_loop")
-    traj, yT = cb.integrate(cl, [0.1, -0.3, 0.1, -0.3], breaks, ref.params, rtol=1e-12, atol=1e-12,
-                            samples=10, theta=mass.theta())
+    traj, yT = cb.integrate(cl, [0.1, -0.3, 0.1, -0.3], breaks, ref.params, Integration(1e-12, 1e-12, 10), theta=mass.theta())
     np.testing.assert_allclose(yT[:2], _exact(1.0, [0.0, 1.0], [2.0])[:2], **TIGHT)
     assert traj.ee is None   # no robot_for_ee given
 
@@ -174,9 +174,9 @@ def test_jit_path_gives_the_same_numbers(mass, monkeypatch):
     monkeypatch.setattr("atexit.register", lambda *a: registered.append(a))
     breaks = np.array([0.0, 0.3, 0.8])
     ref = cb.reference_from_cubic(mass, [0.0], [1.0], 0.8)
-    cl = cb.closed_loop(mass, mass, ref, "pd", kP=[30.0], kD=[5.0])
-    run = lambda: cb.integrate(cl, [0.2, 0.0], breaks, ref.params, rtol=1e-11, atol=1e-11,  # noqa: E731
-                               samples=10, theta=mass.theta())
+    cl = cb.closed_loop(mass, mass, ref, Law("pd", Gains([30.0], [5.0])))
+    run = lambda: cb.integrate(cl, [0.2, 0.0], breaks, ref.params, Integration(1e-11, 1e-11, 10),  # noqa: E731
+                               theta=mass.theta())
     old = cb.set_jit(False)
     try:
         plain, _ = run()

@@ -1,5 +1,5 @@
-"""Trajectory helpers, limit bookkeeping and error curves on hand cases (written from mutation
-survivors of sim/trajectory.py, sim/limits.py and sim/runs.py)."""
+"""Trajectory helpers, limit bookkeeping and error curves on hand cases (pipeline.sim.trajectory,
+pipeline.sim.limits, pipeline.sim.runs)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
+from pipeline.control.settings import Gains, Law
 from pipeline.robots import build_robot
 from pipeline.sim import casadi_backend as cb
 from pipeline.sim.limits import beyond_table, time_beyond
 from pipeline.sim.runs import error_curves
+from pipeline.sim.settings import Integration
 from pipeline.sim.trajectory import TorqueSchedule, Trajectory, peak_abs_torque, sample_times
 
 
@@ -58,9 +60,8 @@ def test_peak_torque_between_samples_matches_a_scalar_maximiser():
     plant = model.with_params(m=3.0)
     breaks = np.array([0.0, 0.4, 1.0])
     ref = cb.reference_from_schedule(model, TorqueSchedule(breaks, np.array([[1.0], [-3.0]])), [0.1, -0.3])
-    cl = cb.closed_loop(plant, model, ref, "pd", kP=[400.0], kD=[2.0])
-    traj, _ = cb.integrate(cl, [0.1, -0.3, 0.1, -0.3], breaks, ref.params, rtol=1e-12, atol=1e-12,
-                           samples=12, theta=plant.theta())
+    cl = cb.closed_loop(plant, model, ref, Law("pd", Gains([400.0], [2.0])))
+    traj, _ = cb.integrate(cl, [0.1, -0.3, 0.1, -0.3], breaks, ref.params, Integration(1e-12, 1e-12, 12), theta=plant.theta())
     got = peak_abs_torque(traj)[0]
     best = 0.0
     for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])):

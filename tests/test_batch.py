@@ -1,6 +1,5 @@
 """The stacked (batch) integrator on masses whose motion is known in closed form, and its peak
-refinement against a brute-force scan of single runs (written from mutation survivors of
-sim/batch.py).
+refinement against a brute-force scan of single runs (pipeline.sim.batch).
 
 Plant m_s x'' = Q (textbook (15.6) with c = k = 0). Open loop, Q = P_k on piece k, so sample s
 moves as x = x_a + v_a (t - a) + P_k (t - a)^2 / (2 m_s): the batch must give that for every
@@ -12,9 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pipeline.control.settings import Gains, Law
 from pipeline.robots import build_robot
 from pipeline.sim import batch
 from pipeline.sim import casadi_backend as cb
+from pipeline.sim.settings import Integration
 from pipeline.sim.trajectory import TorqueSchedule, sample_times
 
 BREAKS, P, Y0 = np.array([0.0, 0.4, 1.0]), [1.0, -3.0], [0.1, -0.3]
@@ -45,8 +46,7 @@ def setup():
 
 def _run(setup, **kw):
     model, ref, cl, thetas = setup
-    return batch.integrate_batch(cl, Y0 * 2, BREAKS, ref.params, kw.pop("thetas", thetas), rtol=1e-12,
-                                 atol=1e-12, samples=SAMPLES, **kw)
+    return batch.integrate_batch(cl, Y0 * 2, BREAKS, ref.params, kw.pop("thetas", thetas), Integration(1e-12, 1e-12, SAMPLES), **kw)
 
 
 @pytest.mark.parametrize("pad_to", [1, 5])
@@ -77,7 +77,7 @@ def test_without_torques_the_states_are_the_same(setup):
 def test_a_batch_of_one_is_the_single_run_to_the_bit(setup):
     model, ref, cl, thetas = setup
     one = _run(setup, thetas=thetas[1:2], pad_to=4)   # a single sample is never padded
-    traj, yT = cb.integrate(cl, Y0 * 2, BREAKS, ref.params, rtol=1e-12, atol=1e-12, samples=SAMPLES,
+    traj, yT = cb.integrate(cl, Y0 * 2, BREAKS, ref.params, Integration(1e-12, 1e-12, SAMPLES),
                             theta=thetas[1])
     np.testing.assert_array_equal(one.Y[0, :2].T, np.hstack([traj.q, traj.qd]))
     np.testing.assert_array_equal(one.Q[0].T, traj.Q)
@@ -86,7 +86,7 @@ def test_a_batch_of_one_is_the_single_run_to_the_bit(setup):
 
 def test_one_parameter_row_serves_every_piece(setup):
     model, ref, cl, thetas = setup
-    run = batch.integrate_batch(cl, Y0 * 2, BREAKS, ref.params[:1], thetas, rtol=1e-12, atol=1e-12, samples=SAMPLES)
+    run = batch.integrate_batch(cl, Y0 * 2, BREAKS, ref.params[:1], thetas, Integration(1e-12, 1e-12, SAMPLES))
     for s, m in enumerate(MASSES):   # P[0] throughout: one parabola over [0, 1]
         x = Y0[0] + Y0[1] + P[0] / (2 * m)
         np.testing.assert_allclose(run.final()[0][s, 0], x, **TIGHT)
@@ -97,16 +97,14 @@ def tracking(setup):
     """A PD law on masses other than the model's, from the plan's start: the torque peaks
     inside a piece (the error grows from zero)."""
     model, ref, _, thetas = setup
-    cl = cb.closed_loop(model, model, ref, "pd", kP=[60.0], kD=[4.0])
-    run = batch.integrate_batch(cl, [0.1, -0.3, 0.1, -0.3], BREAKS, ref.params, thetas, rtol=1e-12, atol=1e-12,
-                                samples=SAMPLES)
+    cl = cb.closed_loop(model, model, ref, Law("pd", Gains([60.0], [4.0])))
+    run = batch.integrate_batch(cl, [0.1, -0.3, 0.1, -0.3], BREAKS, ref.params, thetas, Integration(1e-12, 1e-12, SAMPLES))
     return cl, ref, thetas, run
 
 
 def _scanned_peak(cl, ref, theta, points=4001):
     """Brute force: the single run's exact torque evaluator on a fine grid of every piece."""
-    traj, _ = cb.integrate(cl, [0.1, -0.3, 0.1, -0.3], BREAKS, ref.params, rtol=1e-12, atol=1e-12,
-                           samples=SAMPLES, theta=theta)
+    traj, _ = cb.integrate(cl, [0.1, -0.3, 0.1, -0.3], BREAKS, ref.params, Integration(1e-12, 1e-12, SAMPLES), theta=theta)
     best = 0.0
     for k, (a, b) in enumerate(zip(BREAKS[:-1], BREAKS[1:])):
         best = max(best, float(np.max(np.abs(traj.torque_span(a, b, points, k)))))
@@ -116,7 +114,7 @@ def _scanned_peak(cl, ref, theta, points=4001):
 @pytest.mark.parametrize("pad_to", [1, 4])
 def test_refined_peaks_match_a_fine_scan(tracking, pad_to):
     cl, ref, thetas, run = tracking
-    peaks = batch.peaks_batch(cl, run, BREAKS, None, rtol=1e-12, atol=1e-12, pad_to=pad_to)
+    peaks = batch.peaks_batch(cl, run, BREAKS, None, Integration(1e-12, 1e-12), pad_to=pad_to)
     sampled = np.max(np.abs(run.Q), axis=2)
     assert np.any(peaks[:, 0] > sampled[:, 0] + 1e-6)   # some peak lay between samples: refined
     for s in range(len(thetas)):
@@ -131,8 +129,8 @@ def test_a_peak_at_the_bound_is_not_refined(tracking):
     sampled = np.max(np.abs(run.Q), axis=2)
     top = int(np.argmax(sampled[:, 0]))
     bound = np.array([sampled[top, 0]])      # one sample reaches it; the others are refined
-    peaks = batch.peaks_batch(cl, run, BREAKS, bound, rtol=1e-12, atol=1e-12)
-    free = batch.peaks_batch(cl, run, BREAKS, None, rtol=1e-12, atol=1e-12)
+    peaks = batch.peaks_batch(cl, run, BREAKS, bound, Integration(1e-12, 1e-12))
+    free = batch.peaks_batch(cl, run, BREAKS, None, Integration(1e-12, 1e-12))
     assert peaks[top, 0] == sampled[top, 0]
     others = np.arange(len(thetas)) != top
     # a stack of two instead of three shares other steps: equal within the tolerances (module doc)
@@ -159,11 +157,10 @@ def test_time_dependent_reference_with_an_integral_state_against_a_hand_ode(setu
     # the parameter count (0 + 3)
     model = setup[0]
     ref = cb.reference_from_cubic(model, [0.0], [1.0], 1.0)
-    cl = cb.closed_loop(model, model, ref, "pid", kP=[40.0], kD=[6.0], kI=[20.0])
+    cl = cb.closed_loop(model, model, ref, Law("pid", Gains([40.0], [6.0], [20.0])))
     assert cl.n_int == 1 and cl.rhs.size1_in(1) == 3
     thetas = np.array([model.with_params(m=m).theta() for m in MASSES])
-    run = batch.integrate_batch(cl, [0.2, 0.0, 0.0], [0.0, 0.4, 1.0], ref.params, thetas, rtol=1e-12, atol=1e-12,
-                                samples=SAMPLES)
+    run = batch.integrate_batch(cl, [0.2, 0.0, 0.0], [0.0, 0.4, 1.0], ref.params, thetas, Integration(1e-12, 1e-12, SAMPLES))
     for s, m in enumerate(MASSES):
         np.testing.assert_allclose(run.Y[s, :, -1], _pid_cubic_reference_solution(m, 1.0, 40.0, 6.0, 20.0),
                                    rtol=1e-9, atol=1e-10)
@@ -182,7 +179,7 @@ def test_a_stack_of_identical_samples_is_at_least_as_accurate_as_one_run():
 
     def worst(K):
         run = batch.integrate_batch(cl, [1.0, 0.0, 1.0, 0.0], breaks, ref.params, np.repeat(theta, K, 0),
-                                    rtol=1e-6, atol=1e-6, samples=50)
+                                    Integration(1e-6, 1e-6, 50))
         return np.max(np.abs(run.Y[:, 0, :] - np.cos(2 * run.t)[None, :]))
 
     single = worst(1)
@@ -196,14 +193,14 @@ def test_a_pid_stack_has_more_states_than_parameters_and_matches_single_runs():
     breaks = np.array([0.0, 2.0])
     model = build_robot("mass_spring_damper", {"m": 1.0, "k": 4.0})
     ref = cb.reference_from_schedule(model, TorqueSchedule(breaks, np.array([[1.0]])), [0.0, 0.0])
-    cl = cb.closed_loop(model.with_params(m=1.3), model, ref, "pid", kP=np.array([9.0]), kD=np.array([6.0]),
-                        kI=np.array([2.0]))
+    cl = cb.closed_loop(model.with_params(m=1.3), model, ref,
+                        Law("pid", Gains(np.array([9.0]), np.array([6.0]), np.array([2.0]))))
     assert cl.rhs.size1_in(1) == 5 and cl.rhs.size1_in(2) == 4
     y0 = [0.1, 0.0, 0.0, 0.0, 0.0]
     thetas = np.array([model.with_params(m=m).theta() for m in (1.0, 1.6)])
-    both = batch.integrate_batch(cl, y0, breaks, ref.params, thetas, rtol=1e-11, atol=1e-12, samples=20)
+    both = batch.integrate_batch(cl, y0, breaks, ref.params, thetas, Integration(1e-11, 1e-12, 20))
     for k in range(2):
-        one = batch.integrate_batch(cl, y0, breaks, ref.params, thetas[k:k + 1], rtol=1e-11, atol=1e-12, samples=20)
+        one = batch.integrate_batch(cl, y0, breaks, ref.params, thetas[k:k + 1], Integration(1e-11, 1e-12, 20))
         np.testing.assert_allclose(both.Y[k], one.Y[0], rtol=1e-8, atol=1e-9)
 
 
@@ -213,15 +210,15 @@ def test_a_peak_inside_the_first_sample_interval_of_the_first_piece(setup):
     # (80 ms), so the largest sample is the first one (t = 0) for two of the masses and the true
     # peak lies between it and the next. Reference: the single runs' exact torque on a 1e-4 s scan.
     model, ref, _, thetas = setup
-    cl = cb.closed_loop(model, model, ref, "pd", kP=[2000.0], kD=[20.0])
+    cl = cb.closed_loop(model, model, ref, Law("pd", Gains([2000.0], [20.0])))
     y0 = [0.09, -0.8, 0.1, -0.3]
-    run = batch.integrate_batch(cl, y0, BREAKS, ref.params, thetas, rtol=1e-12, atol=1e-12, samples=SAMPLES)
+    run = batch.integrate_batch(cl, y0, BREAKS, ref.params, thetas, Integration(1e-12, 1e-12, SAMPLES))
     first = np.argmax(np.abs(run.Q[:, 0, :]), axis=1)
     assert first.tolist()[:2] == [0, 0]
     np.testing.assert_allclose(np.abs(run.Q[:, 0, 0]), 30.0, rtol=1e-12)
-    peaks = batch.peaks_batch(cl, run, BREAKS, None, rtol=1e-12, atol=1e-12)
+    peaks = batch.peaks_batch(cl, run, BREAKS, None, Integration(1e-12, 1e-12))
     for s in range(len(thetas)):
-        traj, _ = cb.integrate(cl, y0, BREAKS, ref.params, rtol=1e-12, atol=1e-12, samples=SAMPLES, theta=thetas[s])
+        traj, _ = cb.integrate(cl, y0, BREAKS, ref.params, Integration(1e-12, 1e-12, SAMPLES), theta=thetas[s])
         scan = max(float(np.max(np.abs(traj.torque_span(a, b, 4001, k))))
                    for k, (a, b) in enumerate(zip(BREAKS[:-1], BREAKS[1:])))
         # the scan misses the peak by ~h^2 |Q''| / 8 ~ 1e-6 (|Q''| ~ omega^2 x 40); the zoom does better
@@ -237,7 +234,7 @@ def test_a_step_with_two_instants_is_its_start_and_its_end(setup, torques):
     a, h = np.array([0.0, 0.1, 0.2]), np.array([0.3, 0.2, 0.1])
     Pm = np.c_[np.full(3, P[0]), thetas]
     t = np.c_[a, a + h] if torques else None
-    Y, Q = batch._step(cl, Y0s, a, h, Pm, 2, 1e-12, 1e-12, t=t)
+    Y, Q = batch._step(cl, Y0s, (a, h), Pm, 2, Integration(1e-12, 1e-12), t=t)
     assert Y.shape == (3, 4, 2)
     np.testing.assert_array_equal(Y[:, :, 0], Y0s)
     for s, m in enumerate(MASSES):
