@@ -2,8 +2,11 @@
 
 Each controller of the problem (computed torque (15.34), PD (15.93), modified PD (15.97), PID
 (15.91)), optionally saturated at the torque limits, uses the nominal model and tracks the plan
-from the same initial state. Reported per controller: errors at T*, maximum errors, peak torque,
-time spent at the limit, and the eigenvalues of the error-dynamics matrix (15.36).
+from the same initial state. The runs are the controller kernel's (pipeline.sim.tracking, the same
+code as both paths of ``pipeline sweep``); the stage returns them as typed records
+(``TrackResult.controllers``) and writes summary.json from them. Reported per controller: errors
+at T*, maximum errors, peak torque, time spent at the limit, and the eigenvalues of the
+error-dynamics matrix (15.36).
 """
 
 from __future__ import annotations
