@@ -1,5 +1,7 @@
 """One entry point for every simulated run of the stages (plan, open-loop replay, tracking),
-dispatching to the compiled CasADi/CVODES path or the scipy DOP853 path (``simulate.backend``).
+dispatching to the compiled CasADi/CVODES path or the scipy DOP853 path (``simulate.backend``):
+:func:`simulate_law` runs a Law (pipeline.control.settings) and returns a LawRun (the trajectory
+and, for law qp, the OSQP statistics); :func:`run_law` is its trajectory alone.
 
 The two backends share no integration code: the scipy path calls the controller from Python
 (pipeline.sim.scipy_backend, pipeline.control.laws.TrackingController), the compiled path builds one
