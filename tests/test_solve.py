@@ -20,7 +20,6 @@ import yaml
 import pipeline
 from pipeline.optimal import solve as solve_mod
 from pipeline.optimal import solver_base
-from pipeline.optimal.structure import Structure
 from pipeline.optimal.cubic import cubic_min_time
 from pipeline.optimal.direct import initial_guesses
 from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL
@@ -34,6 +33,7 @@ from pipeline.optimal.solve import (
     plan_of,
     verdict,
 )
+from pipeline.optimal.structure import Structure
 from pipeline.sim.verdict import VerdictKind
 from pipeline.spec.faults import SolverError
 from tests.conftest import PROBLEMS

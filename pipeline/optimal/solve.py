@@ -35,7 +35,6 @@ from pipeline.optimal.bangbang import detect, refine
 from pipeline.optimal.cubic import cubic_min_time
 from pipeline.optimal.direct import DirectOCP, DirectSolution, initial_guesses, time_estimate
 from pipeline.optimal.phase_flow import flow_for
-from pipeline.optimal.structure import Refined, Structure
 from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL, PMPCheck, verify_bang_bang
 from pipeline.optimal.records import (
     Certificate,
@@ -48,6 +47,7 @@ from pipeline.optimal.records import (
 )
 from pipeline.optimal.solver_base import SolverBase
 from pipeline.optimal.state_limited import collocation_plan
+from pipeline.optimal.structure import Refined, Structure
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
