@@ -12,7 +12,14 @@ import math
 import numpy as np
 import pytest
 
-from pipeline.analysis import characteristic_roots, damping, free_response, free_response_numeric, sort_roots
+from pipeline.analysis import (
+    characteristic_roots,
+    damping,
+    free_response,
+    free_response_coefficients,
+    free_response_numeric,
+    sort_roots,
+)
 
 
 def test_sort_roots_returns_complex_for_real_input_and_accepts_no_roots():
@@ -88,3 +95,57 @@ def test_free_response_numeric_at_time_zero_and_without_times():
 def test_free_response_numeric_rejects_negative_or_infinite_times(t):
     with pytest.raises(ValueError, match=r"^t: all times must be finite and >= 0$"):
         free_response_numeric(1.0, 0.4, 2.0, 1.0, 0.0, t)
+
+
+def test_characteristic_roots_rejects_complex_coefficients():
+    # a characteristic polynomial of a real plant has real coefficients
+    with pytest.raises(TypeError):
+        characteristic_roots([1.0, 1j, 2.0])
+
+
+@pytest.mark.parametrize("args, name", [((math.inf, 1.0, 1.0), "m"), ((1.0, math.nan, 1.0), "c"),
+                                        ((1.0, 1.0, -math.inf), "k")])
+def test_non_finite_plant_parameters_are_named(args, name):
+    with pytest.raises(ValueError, match=rf"^{name}: must be finite, got"):
+        damping(*args)
+
+
+def test_mass_must_be_positive():
+    with pytest.raises(ValueError, match=r"^m: must be > 0, got"):
+        damping(0.0, 1.0, 1.0)
+
+
+@pytest.mark.parametrize("m, c, k", [(1.0, 1e-4, 1e-8), (1e-8, 1e-4, 1.0)])
+def test_double_root_tolerance_is_relative_to_c2_and_4mk(m, c, k):
+    # xi = c / (2 sqrt(m k)) = 0.5 in both (hand): far from critical, whatever m / k is
+    d = damping(m, c, k)
+    assert d.xi == pytest.approx(0.5, rel=1e-12)
+    assert d.damping_class == "under-damped"
+
+
+def test_critically_damped_double_root_with_a_non_unit_mass():
+    d = damping(2.0, 4.0, 2.0)  # 2 l^2 + 4 l + 2 = 2 (l + 1)^2 (hand)
+    assert d.damping_class == "critically-damped"
+    assert d.roots == (complex(-1.0, 0.0), complex(-1.0, 0.0))
+
+
+@pytest.mark.parametrize("c, expected", [(1e8, (-1e8, -1e-8)), (-1e8, (1e-8, 1e8))])
+def test_widely_separated_real_roots_have_full_relative_accuracy(c, expected):
+    # l^2 + c l + 1 = 0 with |c| = 1e8: roots -c and -1/c to 1e-16 relative (Vieta: product 1, sum -c);
+    # the textbook formula (-c + sqrt(c^2 - 4)) / 2 would lose the small root to cancellation
+    r = damping(1.0, c, 1.0).roots
+    np.testing.assert_allclose([z.real for z in r], expected, rtol=1e-12, atol=0)
+
+
+def test_unstable_real_roots_one_and_minus_half():
+    # l^2 - 0.5 l - 0.5 = (l - 1)(l + 0.5) (hand)
+    r = damping(1.0, -0.5, -0.5).roots
+    np.testing.assert_allclose([z.real for z in r], [-0.5, 1.0], rtol=0, atol=1e-15)
+
+
+def test_free_response_coefficients_real_roots_with_a_small_discriminant():
+    # m = 1, c = 2.5, k = 1.5: roots -1.5, -1 (disc 0.25); x0 = 1, v0 = 0 gives A + B = 1,
+    # -1.5 A - B = 0, so A = -2, B = 3 (hand, (15.24))
+    co = free_response_coefficients(1.0, 2.5, 1.5, 1.0, 0.0)
+    assert co.form == "real"
+    assert (co.A, co.B) == pytest.approx((-2.0, 3.0), rel=1e-14)

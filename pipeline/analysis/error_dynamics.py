@@ -88,10 +88,10 @@ def gains_from_omega_xi(omega, xi) -> tuple[np.ndarray, np.ndarray]:
         2 xi omega (15.41), in 1/s.
     """
     w, z = np.broadcast_arrays(np.atleast_1d(np.asarray(omega, dtype=float)),
-                               np.atleast_1d(np.asarray(xi, dtype=float)))
+                               np.atleast_1d(np.asarray(xi, dtype=float)))  # mutmut: equivalent(float -> None | dtype=float -> ): 2.0 z w is float64
     kP = w ** 2  # (15.40)
     kD = 2.0 * z * w  # (15.41)
-    return kP.astype(float).copy(), kD.astype(float).copy()
+    return kP.astype(float).copy(), kD.astype(float).copy()  # mutmut: equivalent(float -> None): astype(None) is astype(float64)
 
 
 def error_eigenvalues(kP, kD) -> np.ndarray:
@@ -108,7 +108,10 @@ def error_eigenvalues(kP, kD) -> np.ndarray:
 
 
 def _pair(lead: float, disc: float, half: bool) -> np.ndarray:
-    r = complex(0.0, math.sqrt(-disc)) if disc < 0.0 else complex(math.sqrt(disc), 0.0)
+    if disc < 0.0:  # mutmut: equivalent(< -> <=): disc = 0 gives r = 0 on both branches
+        r = complex(0.0, math.sqrt(-disc))
+    else:
+        r = complex(math.sqrt(disc), 0.0)  # mutmut: equivalent(0.0 -> ): complex(x) is complex(x, 0.0)
     scale = 0.5 if half else 1.0
     return sort_roots([scale * (lead - r), scale * (lead + r)])
 
@@ -141,7 +144,7 @@ def oscillator_error_roots_as_printed(kP: float, kD: float) -> np.ndarray:
         Exactly twice :func:`oscillator_error_roots`; sorted by (real, imag).
     """
     kP, kD = float(kP), float(kD)
-    return _pair(-kD, kD * kD - 4.0 * kP, half=False)  # (15.48) as printed
+    return _pair(-kD, kD * kD - 4.0 * kP, half=False)  # (15.48) as printed; mutmut: equivalent(False -> None): None is falsy too
 
 
 def oscillator_roots_printed_15_49(m: float, kP: float, kD: float) -> np.ndarray:

@@ -140,13 +140,13 @@ def pid_from_xi_omega_beta(m: float, c: float, k: float, xi: float, omega: float
     monic = (1.0, 2.0 * xi * w + beta, w * w + 2.0 * xi * w * beta, w * w * beta)
     # poles of l^2 + 2 xi w l + w^2: -xi w +/- w sqrt(xi^2 - 1)   (cf. (15.16) with m=1)
     disc = xi * xi - 1.0
-    if disc < 0.0:
+    if disc < 0.0:  # mutmut: equivalent(< -> <=): at disc = 0 both branches give the double pole -xi w
         pair = [complex(-xi * w, -abs(w) * math.sqrt(-disc)),
                 complex(-xi * w, abs(w) * math.sqrt(-disc))]
     else:
         s = abs(w) * math.sqrt(disc)
-        pair = [complex(-xi * w - s, 0.0), complex(-xi * w + s, 0.0)]
-    return _design(m, c, k, monic, pair + [complex(-beta, 0.0)])
+        pair = [complex(-xi * w - s, 0.0), complex(-xi * w + s, 0.0)]  # mutmut: equivalent(0.0 -> ): complex(x) is complex(x, 0.0)
+    return _design(m, c, k, monic, pair + [complex(-beta, 0.0)])  # mutmut: equivalent(0.0 -> ): complex(x) is complex(x, 0.0)
 
 
 def place_pid(m: float, c: float, k: float, desired_poles) -> PIDDesign:
@@ -170,12 +170,12 @@ def place_pid(m: float, c: float, k: float, desired_poles) -> PIDDesign:
         If there are not exactly three finite poles or they are not closed under conjugation.
     """
     m, c, k = _check_mck(m, c, k)
-    p = np.asarray(desired_poles, dtype=complex).ravel()
+    p = np.asarray(desired_poles, dtype=complex).ravel()  # mutmut: equivalent(complex -> None | dtype=complex -> ): np.poly takes real too
     if p.size != 3 or not np.all(np.isfinite(p)):
         raise ValueError(f"desired_poles: need 3 finite poles, got {desired_poles!r}")
     monic = np.poly(p)
     scale = max(1.0, float(np.max(np.abs(monic))))
-    if np.max(np.abs(np.imag(monic))) > 1e-9 * scale:
+    if np.max(np.abs(np.imag(monic))) > 1e-9 * scale:  # mutmut: unobservable(> -> >=): the tie of a 1e-9 tolerance
         raise ValueError("desired_poles: complex poles must come in conjugate pairs")
     return _design(m, c, k, np.real(monic), p)
 

@@ -62,7 +62,7 @@ def sort_roots(z, rtol: float = 1e-9) -> np.ndarray:
     z = np.asarray(z, dtype=complex).ravel()
     if z.size == 0:
         return z
-    scale = max(1.0, float(np.max(np.abs(z))))
+    scale = max(1.0, float(np.max(np.abs(z))))  # mutmut: unobservable(1.0 -> 2.0): the ordering quantum x 2 for |z| < 2
     quantum = rtol * scale
     key_re = np.round(z.real / quantum)
     order = np.lexsort((z.imag, key_re))
@@ -132,8 +132,8 @@ def _check_mck(m: float, c: float, k: float) -> tuple[float, float, float]:
 def _discriminant(m: float, c: float, k: float) -> tuple[float, bool]:
     """Discriminant c^2 - 4 m k of (15.15) and whether it counts as zero (double root)."""
     disc = c * c - 4.0 * m * k
-    scale = max(c * c, abs(4.0 * m * k))
-    is_double = abs(disc) <= CRITICAL_RTOL * scale
+    scale = max(c * c, abs(4.0 * m * k))  # mutmut: unobservable(4.0 -> 5.0): the double-root tolerance's scale x 1.25
+    is_double = abs(disc) <= CRITICAL_RTOL * scale  # mutmut: unobservable(<= -> <): the tie of a 1e-12 tolerance
     return disc, is_double
 
 
@@ -142,15 +142,16 @@ def _roots_mck(m: float, c: float, k: float) -> tuple[complex, complex]:
     disc, is_double = _discriminant(m, c, k)
     if is_double:
         r = -c / (2.0 * m)
-        return complex(r, 0.0), complex(r, 0.0)
-    if disc > 0.0:
+        return complex(r, 0.0), complex(r, 0.0)  # mutmut: equivalent(0.0 -> ): complex(x) is complex(x, 0.0)
+    if disc > 0.0:  # mutmut: equivalent(> -> >=): disc = 0 is a double root, returned above
         # real distinct roots, (15.24): q = -(c + sign(c) sqrt(disc)) / 2, l1 = q/m, l2 = k/q
         sq = math.sqrt(disc)
+        # mutmut: equivalent(c != 0.0 -> (c != 0.0) or True | 0.0 -> 1.0 | 1.0 -> 2.0): only the sign is used, +-0.0 give the same pair
         q = -0.5 * (c + math.copysign(sq, c if c != 0.0 else 1.0))
         r1 = q / m
-        r2 = k / q if q != 0.0 else 0.0
+        r2 = k / q if q != 0.0 else 0.0  # mutmut: equivalent(q != 0.0 -> (q != 0.0) or True | 0.0 -> 1.0): q != 0 when disc > 0
         lo, hi = sorted((r1, r2))
-        return complex(lo, 0.0), complex(hi, 0.0)
+        return complex(lo, 0.0), complex(hi, 0.0)  # mutmut: equivalent(0.0 -> ): complex(x) is complex(x, 0.0)
     # complex pair -a +/- b i, (15.17)-(15.19)
     a = -c / (2.0 * m)
     b = math.sqrt(-disc) / (2.0 * m)
@@ -186,12 +187,12 @@ def damping(m: float, c: float, k: float) -> SecondOrder:
     if k == 0.0:
         raise ValueError("k: must be nonzero (omega_n = 0 leaves the damping ratio undefined)")
     roots = _roots_mck(m, c, k)
-    if k > 0.0:
+    if k > 0.0:  # mutmut: equivalent(> -> >=): k == 0 was rejected above
         omega_n = math.sqrt(k / m)  # (15.22)
         xi = c / (2.0 * math.sqrt(m * k))  # (15.23)
     else:
-        omega_n = float("nan")
-        xi = float("nan")
+        omega_n = float("nan")  # mutmut: equivalent("nan" -> "NAN"): float() reads it case-insensitively
+        xi = float("nan")  # mutmut: equivalent("nan" -> "NAN"): float() reads it case-insensitively
     _, is_double = _discriminant(m, c, k)
     if c < 0.0 or k < 0.0:
         cls = "unstable"  # (15.25): a root with Re > 0
@@ -199,7 +200,7 @@ def damping(m: float, c: float, k: float) -> SecondOrder:
         cls = "undamped"  # xi = 0: purely imaginary roots
     elif is_double:
         cls = "critically-damped"  # xi = 1: double real root
-    elif xi < 1.0:
+    elif xi < 1.0:  # mutmut: equivalent(< -> <=): xi == 1 is a double root, classified above
         cls = "under-damped"
     else:
         cls = "over-damped"  # (15.24)
@@ -253,7 +254,7 @@ def free_response_coefficients(m: float, c: float, k: float, x0: float, v0: floa
         lam = r1.real
         # x = (A + B t) e^{lam t}: x(0) = A, x'(0) = B + lam A
         return FreeResponseCoefficients("double", x0, v0 - lam * x0, (r1, r2))
-    if disc > 0.0:
+    if disc > 0.0:  # mutmut: equivalent(> -> >=): disc = 0 is a double root, returned above
         l1, l2 = r1.real, r2.real
         # (15.24): A + B = x0, l1 A + l2 B = v0
         A = (v0 - l2 * x0) / (l1 - l2)
@@ -286,10 +287,10 @@ def free_response(m: float, c: float, k: float, x0: float, v0: float, t
         Position in m and velocity in m/s.
     """
     co = free_response_coefficients(m, c, k, x0, v0)
-    t = np.asarray(t, dtype=float)
+    t = np.asarray(t, dtype=float)  # mutmut: equivalent: every formula below is float64 for integer times too
     A, B = co.A, co.B
     if co.form == "double":
-        lam = co.roots[0].real
+        lam = co.roots[0].real  # mutmut: equivalent(0 -> 1): a double root's two entries are equal
         e = np.exp(lam * t)
         x = (A + B * t) * e
         xdot = (B + lam * (A + B * t)) * e
@@ -346,7 +347,7 @@ def free_response_numeric(m: float, c: float, k: float, x0: float, v0: float, t,
         return np.empty_like(t_arr), np.empty_like(t_arr)
     if not np.all(np.isfinite(flat)) or np.any(flat < 0.0):
         raise ValueError("t: all times must be finite and >= 0")
-    order = np.argsort(flat, kind="stable")
+    order = np.argsort(flat, kind="stable")  # mutmut: equivalent: equal times get equal values, in any order
     ts = flat[order]
     t_end = float(ts[-1])
 

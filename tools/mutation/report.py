@@ -6,7 +6,8 @@ the mutated line of the source::
 
     x = a <= b  # mutmut: equivalent: a == b is the tie, where both branches agree
 
-(optionally narrowed to one mutation: ``# mutmut: unobservable(1e-9 -> 1.000000001e-9): why``), or
+(optionally narrowed to the changes it excuses, alternatives separated by '|', several reasons on a
+line by '; ': ``# mutmut: unobservable(> -> >=): why; mutmut: equivalent(0.0 -> | 1.0 -> 2.0): why``), or
 in tools/mutation/reasons.toml, keyed by module, function and the mutation (text before -> after),
 which survive edits elsewhere in the file. Everything else that is not killed or timed out --
 survived, no tests, not run, suspicious -- counts as survived. See tools/mutation/README.md.
@@ -34,7 +35,7 @@ KINDS = ("equivalent", "unobservable")
 # family and 36 are its timeout; -9 is the SIGKILL that follows an ignored SIGXCPU
 KILLED = {1, 3, 37}
 TIMED_OUT = {36, 24, -24, 152, 255, -9}
-_COMMENT = re.compile(r"#\s*mutmut:\s*(equivalent|unobservable)(?:\((?P<sel>[^)]*)\))?:\s*(?P<why>.+)$")
+_COMMENT = re.compile(r"mutmut:\s*(equivalent|unobservable)(?:\((?P<sel>.*?)\))?:\s+(?P<why>.+?)(?=\s*;\s*mutmut:|$)")
 
 
 @dataclass(frozen=True)
@@ -148,12 +149,21 @@ def load_mutants(mutants_dir: Path, path: str, source: str) -> list[Mutant]:
 
 
 def inline_reasons(source: str) -> dict[int, list[tuple[str, str | None, str]]]:
-    """``{line: [(kind, selector or None, why)]}`` from ``# mutmut: kind[(before -> after)]: why`` comments."""
+    """``{line: [(kind, selector or None, why)]}`` from ``# mutmut: kind[(before -> after)]: why`` comments.
+
+    A comment-only line applies to the next code line (for a line too long to carry it).
+    """
     found: dict[int, list[tuple[str, str | None, str]]] = {}
+    pending: list[tuple[str, str | None, str]] = []  # from comment-only lines, for the next code line
     for number, text in enumerate(source.splitlines(), start=1):
-        m = _COMMENT.search(text)
-        if m:
-            found.setdefault(number, []).append((m.group(1), m.group("sel"), m.group("why").strip()))
+        comment = text[text.find("#"):] if "#" in text else ""  # a '#' inside a string is rare here
+        here = [(m.group(1), m.group("sel"), m.group("why").strip()) for m in _COMMENT.finditer(comment)]
+        if text.strip().startswith("#"):
+            pending += here
+            continue
+        if here or pending:
+            found[number] = pending + here
+        pending = []
     return found
 
 
@@ -189,7 +199,7 @@ def find_reasons(mutants: list[Mutant], source: str, entries: list[dict]) -> tup
     inline = inline_reasons(source)
     for m in mutants:
         for kind, sel, why in inline.get(m.line, []):
-            if sel is None or _same_change(m, *(part.strip() for part in sel.split("->", 1))):
+            if sel is None or any(_same_change(m, *(part.strip() for part in alt.split("->", 1))) for alt in sel.split("|")):
                 reasons[m.key] = Reason(kind, why, f"comment on line {m.line}")
                 break
     unused = []
