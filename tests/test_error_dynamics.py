@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.analysis import example392_roots, gains_from_omega_xi, oscillator_error_roots
+from pipeline.analysis import error_matrix, example392_roots, gains_from_omega_xi, oscillator_error_roots
 from pipeline.analysis.error_dynamics import oscillator_roots_printed_15_49
 
 
@@ -45,3 +45,24 @@ def test_example392_printed_15_49_defaults_to_unit_mass():
     r = example392_roots(4.0, 2.0)  # l = -1 +/- i sqrt 3 (hand)
     np.testing.assert_allclose(r.printed_15_49, r.correct, rtol=0, atol=1e-15)
     np.testing.assert_allclose(r.correct, [-1 - 1j * np.sqrt(3.0), -1 + 1j * np.sqrt(3.0)], rtol=1e-15)
+
+
+def test_error_matrix_from_scalars_vectors_and_full_matrices():
+    # (15.36): [[0, I], [-kP, -kD]]; a scalar is a 1x1 gain, a vector the diagonal (hand)
+    np.testing.assert_array_equal(error_matrix(4.0, 2.0), [[0.0, 1.0], [-4.0, -2.0]])
+    KP = np.array([[4.0, 1.0], [1.0, 9.0]])
+    A = error_matrix(KP, [2.0, 3.0])
+    np.testing.assert_array_equal(A, [[0, 0, 1, 0], [0, 0, 0, 1], [-4, -1, -2, 0], [-1, -9, 0, -3]])
+
+
+@pytest.mark.parametrize("kP, kD, message", [
+    (np.ones((2, 3)), np.ones((2, 3)), r"^kP: must be a scalar, a vector of diagonal entries or a square matrix, got shape \(2, 3\)$"),
+    (np.ones((2, 2, 2)), np.ones((2, 2)), r"^kP: must be a scalar, .* got shape \(2, 2, 2\)$"),
+    ([1.0, 2.0], np.ones((3, 2)), r"^kD: must be a scalar, .* got shape \(3, 2\)$"),
+    ([1.0, np.inf], [1.0, 1.0], r"^kP: must be finite$"),
+    ([1.0, 1.0], [np.nan, 1.0], r"^kD: must be finite$"),
+    ([1.0, 2.0], [1.0, 2.0, 3.0], r"^kP, kD: shapes differ, \(2, 2\) vs \(3, 3\)$"),
+])
+def test_error_matrix_rejects_bad_gains_by_name(kP, kD, message):
+    with pytest.raises(ValueError, match=message):
+        error_matrix(kP, kD)

@@ -114,3 +114,19 @@ def test_report_recovers_the_mutation_text():
     assert report.replacement("a <= b", "a < b") == ("=", "")
     assert report.function_name("pipeline.m.x_clip__mutmut_3") == "clip"
     assert report.function_name("pipeline.m.xǁRobotǁdynamics__mutmut_12") == "Robot.dynamics"
+
+
+def test_inline_reasons_alternatives_several_per_line_and_the_line_above():
+    source = (
+        "x = 1\n"
+        "# mutmut: unobservable(1e-9 -> 2e-9): a tolerance\n"
+        "y = a > 1e-9  # mutmut: equivalent(> -> >= | a -> None): tie; mutmut: equivalent: all else\n"
+        "z = 2  # a plain comment\n"
+    )
+    found = report.inline_reasons(source)
+    assert sorted(found) == [3]  # the comment-only line 2 applies to line 3
+    assert found[3] == [("unobservable", "1e-9 -> 2e-9", "a tolerance"),
+                        ("equivalent", "> -> >= | a -> None", "tie"), ("equivalent", None, "all else")]
+    m = report.Mutant("k", "pipeline.toy", "f", 0, 3, "a > 1e-9", "a >= 1e-9")
+    reasons, _ = report.find_reasons([m], source, [])
+    assert reasons["k"].why == "tie"  # the first clause whose change matches

@@ -8,6 +8,7 @@ and the closed forms of pipeline.analysis.second_order.free_response (15.24), (1
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from pipeline.analysis import (
     free_response_numeric,
     sort_roots,
 )
+from pipeline.spec.faults import SolverError
 
 
 def test_sort_roots_returns_complex_for_real_input_and_accepts_no_roots():
@@ -149,3 +151,20 @@ def test_free_response_coefficients_real_roots_with_a_small_discriminant():
     co = free_response_coefficients(1.0, 2.5, 1.5, 1.0, 0.0)
     assert co.form == "real"
     assert (co.A, co.B) == pytest.approx((-2.0, 3.0), rel=1e-14)
+
+
+def test_free_response_numeric_keeps_the_shape_of_the_times():
+    t = np.array([[0.5, 1.0], [1.5, 2.0]])
+    x, v = free_response_numeric(1.0, 0.4, 2.0, 1.0, 0.0, t)
+    xr, vr = free_response(1.0, 0.4, 2.0, 1.0, 0.0, t)  # closed form (15.30)
+    assert x.shape == (2, 2) and v.shape == (2, 2)
+    np.testing.assert_allclose(x, xr, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(v, vr, rtol=1e-9, atol=1e-11)
+
+
+def test_free_response_numeric_diverging_fails_with_one_error_and_no_warnings():
+    # x0 = 1e300 growing like e^{50 t}: the state overflows; the caller gets one SolverError
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(SolverError, match=r"^solve_ivp failed"):
+            free_response_numeric(1.0, -50.0, 0.0, 1e300, 1e300, [20.0])

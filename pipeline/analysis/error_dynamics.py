@@ -34,7 +34,7 @@ __all__ = [
 
 
 def _gain_matrix(g, name: str) -> np.ndarray:
-    g = np.asarray(g, dtype=float)
+    g = np.asarray(g, dtype=float)  # mutmut: equivalent(float -> None | dtype=float -> ): int gains give the same float64 np.block
     if g.ndim == 0:
         g = g.reshape(1)
     if g.ndim == 1:

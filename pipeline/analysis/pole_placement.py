@@ -137,7 +137,7 @@ def pid_from_xi_omega_beta(m: float, c: float, k: float, xi: float, omega: float
         if not math.isfinite(v):
             raise ValueError(f"{name}: must be finite, got {v!r}")
     # monic target: l^3 + (2 xi w + beta) l^2 + (w^2 + 2 xi w beta) l + w^2 beta
-    monic = (1.0, 2.0 * xi * w + beta, w * w + 2.0 * xi * w * beta, w * w * beta)
+    monic = (1.0, 2.0 * xi * w + beta, w * w + 2.0 * xi * w * beta, w * w * beta)  # mutmut: equivalent(1.0 -> 2.0): _design reads monic[1:]
     # poles of l^2 + 2 xi w l + w^2: -xi w +/- w sqrt(xi^2 - 1)   (cf. (15.16) with m=1)
     disc = xi * xi - 1.0
     if disc < 0.0:  # mutmut: equivalent(< -> <=): at disc = 0 both branches give the double pole -xi w

@@ -194,7 +194,7 @@ def damping(m: float, c: float, k: float) -> SecondOrder:
         omega_n = float("nan")  # mutmut: equivalent("nan" -> "NAN"): float() reads it case-insensitively
         xi = float("nan")  # mutmut: equivalent("nan" -> "NAN"): float() reads it case-insensitively
     _, is_double = _discriminant(m, c, k)
-    if c < 0.0 or k < 0.0:
+    if c < 0.0 or k < 0.0:  # mutmut: equivalent(< -> <=): k == 0 was rejected above (c <= 0 is killed by a test)
         cls = "unstable"  # (15.25): a root with Re > 0
     elif c == 0.0:
         cls = "undamped"  # xi = 0: purely imaginary roots
