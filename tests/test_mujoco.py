@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import pipeline
+from pipeline.control.laws import TrackingController
 from pipeline.robots.chain import ChainRobot
 from pipeline.robots.textbook import Pendulum
 from pipeline.robots.urdf_source import resolve_urdf
@@ -28,8 +29,8 @@ from pipeline.sim.mujoco_plant import (
 )
 from pipeline.sim.runs import run_law
 from pipeline.sim.scipy_backend import OpenLoop, simulate
-from pipeline.sim.trajectory import TorqueSchedule, sample_times
-from pipeline.spec.faults import ModelError
+from pipeline.sim.trajectory import TorqueSchedule, from_dense, sample_times
+from pipeline.spec.faults import ModelError, SolverError
 
 FD_RTOL = 1e-6  # the bound; measured ~1e-14 (both sides exact up to rounding)
 
@@ -226,6 +227,32 @@ def test_feedback_law_converges_at_the_order_of_its_hold(hold, order):
                                                            samples=10).final()) - np.concatenate(ref.final())))
               for h in hs]
     np.testing.assert_allclose(_order(errors, hs), order, atol=0.3)  # measured 2.24, 2.11 and 1.00, 1.00
+
+
+def test_computed_torque_with_a_perfect_model_tracks_a_closed_form_motion():
+    # reference: q_d(t) = a sin(w t) in closed form; CTC (15.34) with the plant's own model and
+    # e(0) = 0 keeps e = 0 exactly in continuous time, so what remains is the midpoint hold's
+    # O(h^2) (3e-7 rad measured at h = 4e-4 s, 8e-8 at 2e-4)
+    robot = ChainRobot.from_spec(CHAIN)
+    amp, w = np.array([0.5, 0.1, -0.4, 0.3]), np.array([3.0, 5.0, 4.0, 6.0])
+
+    def desired(t, piece):
+        return amp * np.sin(w * t), amp * w * np.cos(w * t), -amp * w**2 * np.sin(w * t)
+
+    breaks = np.array([0.0, 0.25, 0.5])
+    ctrl = TrackingController("ctc", robot, from_dense(robot, breaks, desired, 20, "sine"), None,
+                              np.full(4, 400.0), np.full(4, 40.0), np.zeros(4))
+    tr = simulate_mujoco(robot, np.concatenate(desired(0.0, 0)[:2]), breaks, ctrl, MujocoSettings(4e-4), samples=20)
+    np.testing.assert_allclose(tr.q, [desired(t, 0)[0] for t in tr.t], rtol=0, atol=1e-6)
+
+
+def test_a_diverging_run_stops_with_a_solver_error():
+    # RK4 at h = 8e-3 s is outside the stability region of this loop's fastest mode (stable at
+    # h <= 1e-3, test above); MuJoCo would reset its state and go on: the simulator stops instead
+    robot = ChainRobot.from_spec(CHAIN)
+    with pytest.raises(SolverError, match="MuJoCo reports mjWARN_BAD"):
+        simulate_mujoco(robot, np.zeros(8), np.array([0.0, 0.5]), _PID(robot, [0.4, 0.1, -0.3, 0.2]),
+                        MujocoSettings(8e-3), samples=10)
 
 
 def test_digital_controller_is_held_exactly_between_its_samples():
