@@ -244,6 +244,9 @@ def test_computed_torque_with_a_perfect_model_tracks_a_closed_form_motion():
                               np.full(4, 400.0), np.full(4, 40.0), np.zeros(4))
     tr = simulate_mujoco(robot, np.concatenate(desired(0.0, 0)[:2]), breaks, ctrl, MujocoSettings(4e-4), samples=20)
     np.testing.assert_allclose(tr.q, [desired(t, 0)[0] for t in tr.t], rtol=0, atol=1e-6)
+    q, qd, _ = tr.at(0.3109)  # the dense evaluator between samples, the law's torque there
+    np.testing.assert_allclose(q, desired(0.3109, 1)[0], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(tr.torque_at(0.3109, 1), ctrl(0.3109, q, qd, np.zeros(0), 1)[0], rtol=0, atol=1e-12)
 
 
 def test_a_diverging_run_stops_with_a_solver_error():

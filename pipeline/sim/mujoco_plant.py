@@ -393,6 +393,8 @@ def simulate_mujoco(robot, x0: np.ndarray, breaks: np.ndarray, controller, setti
     plant.set_state(run.data, x0[:n], x0[n:2 * n])
     out = _Samples()
     kept = [k for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])) if b > a]
+    if not kept:
+        raise ValueError(f"simulate_mujoco: breaks must span a positive duration (got {breaks})")
     grids = sample_times(np.array([breaks[k] for k in kept] + [breaks[kept[-1] + 1]]), samples)
     for k, tt in zip(kept, grids):
         if hasattr(controller, "sample"):  # a sampled (digital) controller takes its measurement here
@@ -403,44 +405,37 @@ def simulate_mujoco(robot, x0: np.ndarray, breaks: np.ndarray, controller, setti
             m = steps_per_interval(b - a, settings.max_step)
             run.advance(float(a), (b - a) / m, m, k)
         out.record(run, float(tt[-1]), k)
-    dense = _dense(plant, controller, out.anchors, settings)
-
-    def torque_at(t, piece):
-        q, qd, _ = dense(t, piece)
-        return np.asarray(controller(t, q, qd, _z_at(out.anchors, t, piece), piece)[0], float)
-
+    dense, torque_at = _dense(plant, controller, out.anchors, settings)
     qs = np.array(out.q)
     ee = np.array(robot.mapped("ee", len(out.t))(qs.T)).T if robot.has_ee else None
     return Trajectory(np.array(out.t), qs, np.array(out.qd), np.array(out.qdd), np.array(out.Q), breaks,
                       dense, label, ee, torque_at)
 
 
-def _anchor(anchors: dict, t: float, piece: int) -> int:
-    if piece not in anchors:
-        raise ValueError(f"no piece {piece}")
-    times = anchors[piece][0]
-    return max(0, int(np.searchsorted(times, t, side="right")) - 1)
+def _dense(plant: MujocoPlant, controller, anchors: dict, settings: MujocoSettings) -> tuple[Callable, Callable]:
+    """``dense(t, piece) -> (q, qd, qdd)`` and ``torque_at(t, piece) -> Q (n,)``: equal steps
+    (<= settings.max_step) from the last stored sample of the piece at or before t, the
+    controller held as in the run; Q and qdd are the law's at t."""
 
-
-def _z_at(anchors: dict, t: float, piece: int) -> np.ndarray:
-    return anchors[piece][2][_anchor(anchors, t, piece)]
-
-
-def _dense(plant: MujocoPlant, controller, anchors: dict, settings: MujocoSettings) -> Callable:
-    """``dense(t, piece) -> (q, qd, qdd)``: equal steps (<= settings.max_step) from the last stored
-    sample of the piece at or before t, the controller held as in the run."""
-
-    def dense(t, piece):
-        i = _anchor(anchors, t, piece)
+    def run_to(t: float, piece: int) -> _Run:
+        if piece not in anchors:
+            raise ValueError(f"no piece {piece}")
         times, states, zs = anchors[piece]
+        i = max(0, int(np.searchsorted(times, t, side="right")) - 1)
         d = mujoco.MjData(plant.model)
         d.qpos[:], d.qvel[:] = states[i]
         run = _Run(plant, d, controller, zs[i].copy(), math.inf, "dense output", settings.hold)
         if t > times[i]:
             m = steps_per_interval(t - times[i], settings.max_step)
             run.advance(times[i], (t - times[i]) / m, m, piece)
-        q, qd = run.state()
-        Q, _ = run.command(t, piece)
-        return q, qd, run.acceleration(Q)
+        return run
 
-    return dense
+    def dense(t, piece):
+        run = run_to(t, piece)
+        q, qd = run.state()
+        return q, qd, run.acceleration(run.command(t, piece)[0])
+
+    def torque_at(t, piece):
+        return run_to(t, piece).command(t, piece)[0]
+
+    return dense, torque_at
