@@ -163,7 +163,7 @@ def test_planar_2r_poses_match_closed_form():
     t, q = _swing([0.0, 0.0], [1.4, -2.0], T=1.0, n=25)
     data = scene_data(robot, [("plan", t, q, 1.0)])
     F, B = data["frames"], data["bodies"]
-    assert data["source"] == "simple link shapes" and F == 31  # 30 frames per second, both ends
+    assert data["source"] == "simple link shapes" and F == 61  # 30 frames per second, at least 61
     times = data["t0"] + data["dt"] * np.arange(F)
     qs = resample(t, q, times)
     pos, quat = _decode(data["motions"][0]["pos"], (F, B, 3)), _decode(data["motions"][0]["quat"], (F, B, 4))
@@ -175,6 +175,7 @@ def test_planar_2r_poses_match_closed_form():
     # body 2 (joint q2) is rotated by q1 + q2 about z: quaternion (0, 0, sin(a/2), cos(a/2))
     np.testing.assert_allclose(quat[:, 2], np.c_[np.zeros((F, 2)), np.sin(q12 / 2), np.cos(q12 / 2)], atol=1e-6)
     assert data["up"] == pytest.approx([0, 1, 0])  # against the default gravity (0, -9.81, 0)
+    assert data["speed"] == pytest.approx(1 / 3)  # 1 s of motion plays in 3 s
 
 
 def test_simple_shapes_join_the_joints():
@@ -186,8 +187,10 @@ def test_simple_shapes_join_the_joints():
 
 
 def test_frame_times_and_resampling():
-    # hand-derived: 1.5 s at 30 frames/s gives 46 instants, both ends included
-    assert frame_times([("a", np.array([0.0, 1.5]), np.zeros((2, 1)), 1.0)]) == pytest.approx(np.linspace(0, 1.5, 46))
+    # hand-derived: 2.5 s at 30 frames/s gives 76 instants, both ends included; 0.4 s gives 13,
+    # raised to the minimum of 61
+    assert frame_times([("a", np.array([0.0, 2.5]), np.zeros((2, 1)), 1.0)]) == pytest.approx(np.linspace(0, 2.5, 76))
+    assert frame_times([("a", np.array([0.1, 0.5]), np.zeros((2, 1)), 1.0)]) == pytest.approx(np.linspace(0.1, 0.5, 61))
     # a long motion is capped at 300 frames; the grid spans every motion
     ft = frame_times([("a", np.array([0.0, 20.0]), np.zeros((2, 1)), 1.0), ("b", np.array([0.5, 30.0]), np.zeros((2, 1)), 1.0)])
     assert len(ft) == 300 and ft[0] == 0.0 and ft[-1] == 30.0
@@ -197,6 +200,11 @@ def test_frame_times_and_resampling():
     q = np.c_[2 * t, -t]
     times = np.array([0.0, 0.25, 0.5, 0.9, 1.2])
     np.testing.assert_allclose(resample(t, q, times), np.c_[2 * np.minimum(times, 1), -np.minimum(times, 1)], atol=1e-15)
+    # a diverged run (NaN from t = 0.75 on) is held at its last finite sample, t = 0.5
+    t = np.array([0.0, 0.5, 0.75, 1.0])
+    q = np.c_[2 * t, -t]
+    q[2:] = np.nan
+    np.testing.assert_allclose(resample(t, q, times), np.c_[2 * np.minimum(times, 0.5), -np.minimum(times, 0.5)], atol=1e-15)
 
 
 def test_labels_cannot_break_out_of_the_script():

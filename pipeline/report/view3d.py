@@ -38,7 +38,8 @@ from pipeline.robots.urdf_source import PREFIX, resolve_urdf, robots_folder
 from pipeline.spec.faults import ModelError
 
 Motion = tuple[str, np.ndarray, np.ndarray, float]  # (label, t (N,) s, q (N, nq), opacity in (0, 1])
-FPS, MAX_FRAMES = 30.0, 300          # frames per second of motion time, and at most this many frames
+FPS, MIN_FRAMES, MAX_FRAMES = 30.0, 61, 300  # frames per second of motion time, within these bounds
+MIN_PLAYBACK = 3.0                   # s: a shorter motion plays slowed down to last this long
 MAX_TRIANGLES = 60_000               # mesh budget (~1 MB of base64): above it, the next mesh set or simple shapes
 COLORS = (0x9aa7b4, 0xd62728, 0x1f77b4, 0x2ca02c, 0x9467bd, 0xff7f0e)  # solid arm, then the ghosts' tints
 _ids = itertools.count(1)
@@ -211,17 +212,25 @@ def simple_scene(robot: ChainRobot) -> Scene:
 # ---- motion -----------------------------------------------------------------------------------
 def frame_times(motions: Sequence[Motion], fps: float = FPS, max_frames: int = MAX_FRAMES) -> np.ndarray:
     """The common frame instants (F,) of all motions: ``fps`` per second of motion time, both
-    ends included, at most ``max_frames``."""
+    ends included, at least ``MIN_FRAMES`` (a short motion is played slowed down) and at most
+    ``max_frames``."""
     lo = min(float(np.asarray(m[1])[0]) for m in motions)
     hi = max(float(np.asarray(m[1])[-1]) for m in motions)
-    n = int(min(max(math.ceil((hi - lo) * fps) + 1, 2), max_frames)) if hi > lo else 1
+    n = int(min(max(math.ceil((hi - lo) * fps) + 1, MIN_FRAMES), max_frames)) if hi > lo else 1
     return np.linspace(lo, hi, n)
 
 
 def resample(t: np.ndarray, q: np.ndarray, times: np.ndarray) -> np.ndarray:
     """q (N, nq) sampled at t (N,) linearly interpolated at ``times`` (F,), held at the ends: (F, nq).
-    A break listed twice in t (the values just before and after) is harmless: q is continuous."""
+    A break listed twice in t (the values just before and after) is harmless: q is continuous.
+    A run that diverged (a non-finite sample) is shown up to its last finite sample, then held."""
     t, q = np.asarray(t, float), np.asarray(q, float)
+    bad = ~np.all(np.isfinite(q), axis=1) | ~np.isfinite(t)
+    if bad.any():
+        keep = int(np.argmax(bad))
+        if keep == 0:
+            raise ValueError("view3d: a motion starts with a non-finite sample")
+        t, q = t[:keep], q[:keep]
     return np.column_stack([np.interp(times, t, q[:, i]) for i in range(q.shape[1])])
 
 
@@ -277,7 +286,9 @@ def scene_data(robot: ChainRobot, motions: Sequence[Motion], urdf: str | os.Path
                     "pos": _b64(pos, "<f4"), "quat": _b64(quat, "<f4"), "ee": _b64(ee, "<f4")})
     up, cam = view_axes(robot)
     dt = float(times[1] - times[0]) if len(times) > 1 else 1.0
+    speed = min(1.0, float(times[-1] - times[0]) / MIN_PLAYBACK)
     return {"robot": robot.name, "source": scene.source, "frames": len(times), "t0": float(times[0]), "dt": dt,
+            "speed": speed if speed > 0 else 1.0,
             "up": up.tolist(), "camera_dir": cam.tolist(), "bodies": len(scene.bodies),
             "shapes": scene.shapes, "motions": out}
 
@@ -309,8 +320,9 @@ def view3d_fragment(robot: ChainRobot, motions: Sequence[Motion], urdf: str | os
     robot : ChainRobot (a YAML chain or a URDF; its ``model`` gives the kinematics).
     motions : [(label, t (N,) s, q (N, nq) rad or m, opacity)], drawn in this order; the first is
         usually the plan (opacity 1), the others ghosts (opacity ~0.3) tinted by their order.
-        They are resampled on one frame grid (30 per second of motion, at most 300 frames) and
-        hold their last pose after they end.
+        They are resampled on one frame grid (30 per second of motion, 61 to 300 frames) and
+        hold their last pose after they end. Play runs in real time, slowed down for a motion
+        shorter than 3 s so that it lasts 3 s.
     urdf : the URDF file the robot was built from, for its meshes (None: simple link shapes).
     element_id : the id of the root <div> (default ``view3d-<n>``, unique in this process).
 

@@ -73,14 +73,13 @@
     }
   }
 
-  // Camera distance from the bounding sphere of the arm at the first, middle and last frames.
+  // Camera distance from the bounding sphere of the first motion (the plan) at five frames: a
+  // ghost that drifts far away does not shrink the arm to a dot.
   function fitCamera(camera, controls, copies, data, scene) {
-    var box = new THREE.Box3();
-    [0, Math.floor((data.frames - 1) / 2), data.frames - 1].forEach(function (k) {
-      copies.forEach(function (c) {
-        setPoses(c, k);
-        c.bodies.forEach(function (o) { o.updateMatrixWorld(true); box.expandByObject(o); });
-      });
+    var box = new THREE.Box3(), c = copies[0];
+    [0, 0.25, 0.5, 0.75, 1].forEach(function (s) {
+      setPoses(c, Math.round(s * (data.frames - 1)));
+      c.bodies.forEach(function (o) { o.updateMatrixWorld(true); box.expandByObject(o); });
     });
     var sphere = box.getBoundingSphere(new THREE.Sphere());
     var r = Math.max(sphere.radius, 1e-3);
@@ -157,13 +156,14 @@
       copies.forEach(function (c) { setPoses(c, frame); });
       root.dataset.frame = String(frame);
       slider.value = String(frame);
-      label.textContent = "t = " + (data.t0 + frame * data.dt).toFixed(3) + " s of " + tEnd.toFixed(3) + " s";
+      label.textContent = "t = " + (data.t0 + frame * data.dt).toFixed(3) + " s of " + tEnd.toFixed(3) + " s" +
+        (data.speed < 1 ? " (plays at " + data.speed.toPrecision(2) + "x)" : "");
       render();
     }
     function setTime(t) { setFrame((t - data.t0) / data.dt); }
     function tick(now) {
       if (!playing) return;
-      var t = t0sim + (now - t0wall) / 1000;
+      var t = t0sim + data.speed * (now - t0wall) / 1000;
       setTime(t);
       if (t >= tEnd) { pause(); return; }
       requestAnimationFrame(tick);
