@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.optimal.records import OptimalTask
 from pipeline.optimal.solve import TimeOptimal, plan_of
 from pipeline.optimal.state_limited import StateLimitedOptimal
 from pipeline.optimal.structure import Structure
@@ -78,8 +79,8 @@ def _plan(problem, config, limits) -> Plan:
     """The time-optimal plan with these torque limits (and the robot's state limits, as the stage plans)."""
     vel, pos = problem.velocity_limits, problem.position_limits
     if problem.spec.stages.optimal.state_limits and (vel is not None or pos is not None):
-        return StateLimitedOptimal(problem.robot, limits, problem.x0, problem.xf, vel, pos, config.optimal,
-                                   config.simulate).solve().plan()
+        task = OptimalTask(problem.robot, limits, problem.x0, problem.xf, vel, pos)
+        return StateLimitedOptimal(task, config.optimal, config.simulate).solve().plan()
     return plan_of(TimeOptimal(problem.robot, limits, problem.x0, problem.xf, config.optimal, config.simulate,
                                cubic=False).solve(problem.q0, problem.qf))
 
@@ -91,7 +92,7 @@ def _continued(problem, config, limits, base: Plan, base_factor: float, factor: 
     vel, pos = problem.velocity_limits, problem.position_limits
     if problem.spec.stages.optimal.state_limits and (vel is not None or pos is not None):
         return None  # state-limited plans have arcs on a limit, not a torque sign pattern
-    if not any(base.switch_times) or not base.verdict.verified or not isinstance(base.schedule, TorqueSchedule):
+    if not any(base.switch_times) or base.verdict is None or not base.verdict.verified or not isinstance(base.schedule, TorqueSchedule):
         return None
     sched = base.schedule
     guess = Structure(np.sign(sched.values), np.diff(sched.breaks) * np.sqrt(base_factor / factor), True)

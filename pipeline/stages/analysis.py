@@ -8,6 +8,7 @@ curves (plotted by the report, not here).
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -179,8 +180,8 @@ HANDLERS = {"second_order": _second_order, "real_form": _real_form, "steady_stat
 
 def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
     tic = time.perf_counter()
-    items = parse_items(problem.spec.stages.analysis)
-    ctx = {"problem": problem, "inputs": inputs, "rows": [], "curves": [], "checks": [], "tables": {}}
+    items = parse_items(problem.spec.stages.analysis or [])
+    ctx: dict[str, Any] = {"problem": problem, "inputs": inputs, "rows": [], "curves": [], "checks": [], "tables": {}}
     answers = {}
     for i, it in enumerate(items):
         try:

@@ -49,14 +49,16 @@ def _setpoints(sps):
 def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
     tic = time.perf_counter()
     spec, robot = problem.spec.stages.reference, problem.robot
+    assert spec is not None  # the runner runs this stage only when the problem names it
     if spec.kind == "cubic":
         breaks, dense = np.array([0.0, spec.duration]), cubic_dense(problem.q0, problem.qf, spec.duration)
         label = f"cubic reference, T = {spec.duration:g} s"
         ref = reference_from_cubic(robot, problem.q0, problem.qf, spec.duration)
     else:
-        breaks, dense = _setpoints(spec.setpoints)
-        ref = reference_from_setpoints(robot, breaks, [sp.q for sp in spec.setpoints])
-        label = "set points " + ", ".join(f"{per_joint(sp.q)} until {sp.until:g} s" for sp in spec.setpoints)
+        sps = spec.setpoints or []  # the schema requires them for kind setpoints
+        breaks, dense = _setpoints(sps)
+        ref = reference_from_setpoints(robot, breaks, [sp.q for sp in sps])
+        label = "set points " + ", ".join(f"{per_joint(sp.q)} until {sp.until:g} s" for sp in sps)
     plan = from_dense(robot, breaks, dense, config.simulate.samples, label)
     Q = plan.Q
     summary = {"kind": spec.kind, "T": float(breaks[-1]), "feedforward_peak": per_joint(np.max(np.abs(Q), axis=0))}
