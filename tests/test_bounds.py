@@ -10,14 +10,15 @@ from pipeline.cli import main
 
 @pytest.mark.parametrize("backend", ["scipy", "casadi"])
 def test_a_simulation_stops_at_its_wall_time_limit(backend):
+    from pipeline.control.settings import Gains, Law
     from pipeline.sim.runs import run_law
 
     result = pipeline.run("exercise_06", stages=["optimal"])
     problem = result.problem
     sim = problem.config.simulate.model_copy(update={"backend": backend, "max_wall_time": 1e-9})
     with pytest.raises(pipeline.PipelineError, match="simulate.max_wall_time"):
-        run_law(problem.plant, problem.robot, result.plan, law="ctc", x0=problem.x0, sim=sim, label="ctc",
-                gains=(400.0, 40.0, None), limits=problem.limits)
+        law = Law("ctc", Gains(400.0, 40.0), limits=problem.limits)
+        run_law(problem.plant, problem.robot, result.plan, law, x0=problem.x0, sim=sim, label="ctc")
 
 
 def test_configured_work_is_bounded():
