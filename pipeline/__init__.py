@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
 from pipeline.util.version import __version__
 
-__all__ = ["load", "run", "write", "Plan", "Result", "StageResult", "PipelineError", "InputError",
+__all__ = ["load", "run", "write", "figures", "Plan", "Result", "StageResult", "PipelineError", "InputError",
            "__version__"]
 
 if TYPE_CHECKING:
@@ -61,6 +61,13 @@ def write(result: "Result", out_dir: "str | Path" = "results") -> "Path":
     from pipeline.report.write import write_results
 
     return write_results(result, out_dir)
+
+
+def figures(result: "Result") -> list:
+    """The report's figures of ``result`` as matplotlib Figures (for a notebook or a script)."""
+    from pipeline.report.notebook import figures as report_figures
+
+    return report_figures(result)
 
 
 _LAZY = {"Plan": ("pipeline.sim.plan", "Plan"), "Result": ("pipeline.runner", "Result"),

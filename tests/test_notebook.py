@@ -65,3 +65,13 @@ def test_figures_are_matplotlib_figures_named_as_in_the_report(result):
     finally:
         for f in figs:
             plt.close(f)
+
+
+def test_the_package_exports_figures(result):
+    # pipeline.figures is the notebook helper itself (issue 32 item 5 names it at the top level)
+    figs = pipeline.figures(result)
+    try:
+        assert [f.get_label() for f in figs][:2] == ["paths", "torques"]
+    finally:
+        for f in figs:
+            plt.close(f)
