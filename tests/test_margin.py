@@ -9,6 +9,8 @@ margin (state-limited or torque-limited) is checked with recording stand-ins for
 
 from __future__ import annotations
 
+import inspect
+
 import dataclasses
 import math
 from types import SimpleNamespace
@@ -262,6 +264,7 @@ class _TO(_Recorder):
     (False, [1.0], [[-1.0, 1.0]], "_TO"),  # the stage plans within torque limits only
 ])
 def test_plan_uses_the_state_limited_solver_only_with_state_limits(monkeypatch, state_limits, vel, pos, solver):
+    real = {"_SL": margins.StateLimitedOptimal, "_TO": margins.TimeOptimal}
     monkeypatch.setattr(margins, "StateLimitedOptimal", _SL)
     monkeypatch.setattr(margins, "TimeOptimal", _TO)
     monkeypatch.setattr(margins, "plan_of", lambda sol: "torque-limited plan")
@@ -273,8 +276,15 @@ def test_plan_uses_the_state_limited_solver_only_with_state_limits(monkeypatch, 
     plan = margins._plan(problem, config, np.array([5.0]))
     (name, args, kwargs), = _Recorder.calls
     assert name == solver
+    # the recorded call must fit the real solver's signature (a stand-in alone hid a stale call once)
+    inspect.signature(real[solver]).bind(*args, **kwargs)
     if solver == "_SL":
-        assert plan == "state-limited plan" and args[4] is vel and args[5] is pos
+        task = args[0]
+        assert plan == "state-limited plan"
+        assert (task.vel is None) == (vel is None) and (task.pos is None) == (pos is None)
+        assert vel is None or task.vel.tolist() == vel
+        assert pos is None or task.pos.tolist() == pos
+        assert task.limits.tolist() == [5.0]
     else:
         assert plan == "torque-limited plan" and kwargs == {"cubic": False}  # no cubic for a margin's re-plan
-    assert args[1].tolist() == [5.0]
+        assert args[1].tolist() == [5.0]
