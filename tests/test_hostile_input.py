@@ -81,7 +81,9 @@ def test_markup_in_every_text_field_is_escaped_in_html(tmp_path, capsys):
 def test_templates_mark_no_problem_text_safe():
     for t in (ROOT / "pipeline" / "report" / "templates").glob("*.html.j2"):
         uses = re.findall(r"\{\{([^}]*)\|\s*safe", t.read_text())
-        assert all(u.strip() == "svg" for u in uses), (t.name, uses)  # only the SVG figures we drew
+        # only the SVG figures we drew, and the 3-D view, whose fragment escapes every string it
+        # carries (html.escape; JSON with <, >, & as \\u escapes: tests/test_view3d.py)
+        assert all(u.strip() in ("svg", "view3d.fragment") for u in uses), (t.name, uses)
 
 
 # ---- 2. every number finite and within a physical bound, before any solve ----------------------------

@@ -233,10 +233,11 @@ def test_missing_meshes_fall_back_to_simple_shapes(tmp_path):
     assert data["source"] == "simple link shapes"
 
 
-def _run_with(robot, trajectories: dict, spec=None):
+def _run_with(robot, trajectories: dict, spec=None, plant=None):
     """A stand-in for a finished Run: stages with ok results holding Trajectory-like records."""
     stages = {name: SimpleNamespace(ok=True, trajectories=tr) for name, tr in trajectories.items()}
-    return SimpleNamespace(stages=stages, problem=SimpleNamespace(robot=robot, spec=spec or SimpleNamespace(robot=None),
+    return SimpleNamespace(stages=stages, problem=SimpleNamespace(robot=robot, plant=plant or robot,
+                                                                  spec=spec or SimpleNamespace(robot=None),
                                                                   path="<dict>"))
 
 
@@ -244,10 +245,24 @@ def test_run_motions_pick_plan_replay_and_first_tracked_run():
     robot = ChainRobot.from_spec(PLANAR_2R)
     t = np.linspace(0, 1, 5)
     tr = lambda c, label="": SimpleNamespace(t=t, q=np.full((5, 2), c), label=label)
-    run = _run_with(robot, {"optimal": {"plan": tr(0.0)}, "replay": {"open_loop": tr(1.0)},
-                            "track": {"ctc": tr(2.0, "computed torque"), "pd": tr(3.0)}})
+    runs = {"optimal": {"plan": tr(0.0)}, "replay": {"open_loop": tr(1.0)},
+            "track": {"ctc": tr(2.0, "computed torque"), "pd": tr(3.0)}}
+    heavier = ChainRobot.from_spec(PLANAR_2R, {"mass_scale": 1.1})
+    run = _run_with(robot, runs, plant=heavier)
     motions = run_motions(run)
-    assert [m[0] for m in motions] == ["plan", "open loop on the perturbed plant", "tracked: computed torque"]
+    assert [m[0] for m in motions] == ["plan", "open-loop replay on the perturbed plant",
+                                       "run tracked by computed torque on the perturbed plant"]
+    # the stages' own plant setting, or an empty perturbation (plant = model), says nominal
+    nominal = SimpleNamespace(robot=None, stages=SimpleNamespace(replay=SimpleNamespace(plant="nominal"),
+                                                                 track=SimpleNamespace(plant="perturbed")))
+    labels = [m[0] for m in run_motions(_run_with(robot, runs, spec=nominal, plant=heavier))]
+    assert labels[1:] == ["open-loop replay on the nominal model", "run tracked by computed torque on the perturbed plant"]
+    labels = [m[0] for m in run_motions(_run_with(robot, runs))]
+    assert labels[1:] == ["open-loop replay on the nominal model", "run tracked by computed torque on the nominal model"]
+    # a ghost that is not finite from its first sample is left out; the others stay
+    bad = {**runs, "replay": {"open_loop": SimpleNamespace(t=t, q=np.full((5, 2), np.nan), label="")}}
+    assert [m[0] for m in run_motions(_run_with(robot, bad, plant=heavier))] == [
+        "plan", "run tracked by computed torque on the perturbed plant"]
     assert [m[3] for m in motions] == [1.0, 0.3, 0.3]
     assert [float(m[2][0, 0]) for m in motions] == [0.0, 1.0, 2.0]
     assert run_view3d(run) is not None

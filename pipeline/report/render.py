@@ -12,6 +12,7 @@ import numpy as np
 from jinja2 import Environment, PackageLoader, StrictUndefined
 
 from pipeline.report.figures import all_figures
+from pipeline.report.view3d import RunView, run_view
 from pipeline.report.wording import certificate_line, figure_caption, limit_kinds, verdict_kind
 
 
@@ -52,13 +53,14 @@ _ENV.filters["tojson_pretty"] = lambda v: json.dumps(v, indent=2)
 _ENV.globals.update(limit_kinds=limit_kinds, certificate_line=certificate_line, verdict_kind=verdict_kind)
 
 
-def _context(run, summary: dict, figures: dict) -> dict:
+def _context(run, summary: dict, figures: dict, view: RunView | None) -> dict:
     stages = []
     for name, r in run.done.items():
         stages.append({"name": name, "status": r.status, "message": r.message,
                        "tables": r.tables, "summary": summary["stages"][name]})
     return {"s": summary, "stages": stages, "figures": figures, "answers": summary["answers"],
-            "misprints": summary["misprints"], "ok": run.ok}
+            "misprints": summary["misprints"], "ok": run.ok,
+            "view3d": view, "html_written": bool(run.problem.config.report.html)}
 
 
 def report_figures(run, ready_only: bool = False, done: dict | None = None) -> dict[str, tuple[str, str]]:
@@ -68,10 +70,16 @@ def report_figures(run, ready_only: bool = False, done: dict | None = None) -> d
     return {name: (figure_caption(name, run, caption), svg) for name, (caption, svg) in figures.items()}
 
 
-def render_text(run, summary: dict, figures: dict | None = None) -> tuple[str, str]:
+_UNSET = RunView(None, "")
+
+
+def render_text(run, summary: dict, figures: dict | None = None,
+                view: RunView | None = _UNSET) -> tuple[str, str]:
     """(report.md, report.html) of ``run`` and its ``summary`` (report.write.summary_dict), with
-    ``figures`` (name -> (caption, svg)) inlined in the HTML and linked from the Markdown."""
-    ctx = _context(run, summary, figures or {})
+    ``figures`` (name -> (caption, svg)) inlined in the HTML and linked from the Markdown, and the
+    3-D view of the motion (pipeline.report.view3d.run_view; computed here unless given, None:
+    no section) in the HTML, mentioned in the Markdown."""
+    ctx = _context(run, summary, figures or {}, run_view(run) if view is _UNSET else view)
     return _ENV.get_template("report.md.j2").render(**ctx), _ENV.get_template("report.html.j2").render(**ctx)
 
 
@@ -87,7 +95,7 @@ def render_report(run, summary: dict, folder: Path, figures: dict | None = None)
     figures = report_figures(run, done=figures) if cfg.figures else {}
     for name, (_, svg) in figures.items():
         (folder / f"{name}.svg").write_text(svg)
-    md, html = render_text(run, summary, figures)
+    md, html = render_text(run, summary, figures, run_view(run) if cfg.html else None)
     write_atomic(folder / "report.md", md)
     if cfg.html:
         write_atomic(folder / "report.html", html)

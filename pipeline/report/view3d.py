@@ -331,8 +331,12 @@ def view3d_fragment(robot: ChainRobot, motions: Sequence[Motion], urdf: str | os
     str : a <div> with the canvas and its controls, a <style>, the scene data as JSON, and an
     inline <script> with three.js; no external resources.
     """
+    return fragment_html(scene_data(robot, motions, urdf), element_id)
+
+
+def fragment_html(data: dict, element_id: str | None = None) -> str:
+    """The fragment of :func:`view3d_fragment` for scene data already computed (:func:`scene_data`)."""
     element_id = element_id or f"view3d-{next(_ids)}"
-    data = scene_data(robot, motions, urdf)
     eid = html.escape(element_id, quote=True)
     caption = f"{data['robot']}: {data['source']}; drag to rotate, scroll to zoom, right-drag to pan"
     return (f'<div class="view3d" id="{eid}" data-frame="0" data-frames="{data["frames"]}">\n'
@@ -344,7 +348,7 @@ def view3d_fragment(robot: ChainRobot, motions: Sequence[Motion], urdf: str | os
             + _STYLE
             + f'<script type="application/json" id="{eid}-data">{_json_script(data)}</script>\n'
             + "<script>\n" + library_js() + "\n</script>\n"
-            + f"<script>window.View3D.mount({json.dumps(element_id)});</script>\n")
+            + f"<script>window.View3D.mount({_json_script(element_id)});</script>\n")
 
 
 # ---- from a run -------------------------------------------------------------------------------
@@ -361,8 +365,23 @@ def problem_urdf(problem) -> Path | None:
         return None
 
 
+def _finite_start(q) -> bool:
+    q = np.asarray(q, float)
+    return q.ndim == 2 and len(q) > 0 and bool(np.all(np.isfinite(q[0])))
+
+
+def _plant_word(run, stage: str) -> str:
+    """'the perturbed plant' or 'the nominal model', as the stage's settings choose (the problem's
+    perturbation may be empty: then the plant is the model itself)."""
+    spec = getattr(getattr(getattr(run.problem.spec, "stages", None), stage, None), "plant", "perturbed")
+    p = run.problem
+    same = p.plant is None or p.robot is None or p.plant.describe() == p.robot.describe()
+    return "the perturbed plant" if spec == "perturbed" and not same else "the nominal model"
+
+
 def run_motions(run, ghost_opacity: float = 0.3) -> list[Motion]:
-    """The plan (solid), the open-loop replay and the first tracked run (ghosts) of a finished run."""
+    """The plan (solid), the open-loop replay and the first tracked run (ghosts) of a finished run.
+    A ghost whose first sample is not finite (a run that failed at once) is left out."""
     res = {k: v for k, v in run.stages.items() if v is not None and v.ok}
     out: list[Motion] = []
     for name in ("optimal", "reference"):
@@ -372,10 +391,12 @@ def run_motions(run, ghost_opacity: float = 0.3) -> list[Motion]:
             break
     if "replay" in res and "open_loop" in res["replay"].trajectories:
         tr = res["replay"].trajectories["open_loop"]
-        out.append(("open loop on the perturbed plant", tr.t, tr.q, ghost_opacity))
+        if _finite_start(tr.q):
+            out.append((f"open-loop replay on {_plant_word(run, 'replay')}", tr.t, tr.q, ghost_opacity))
     if "track" in res and res["track"].trajectories:
         name, tr = next(iter(res["track"].trajectories.items()))
-        out.append((f"tracked: {tr.label or name}", tr.t, tr.q, ghost_opacity))
+        if _finite_start(tr.q):
+            out.append((f"run tracked by {tr.label or name} on {_plant_word(run, 'track')}", tr.t, tr.q, ghost_opacity))
     return out
 
 
@@ -388,4 +409,50 @@ def run_view3d(run) -> str | None:
     motions = run_motions(run)
     if not motions or motions[0][0] != "plan":
         return None
-    return view3d_fragment(robot, motions, urdf=problem_urdf(run.problem))
+    return view3d_fragment(robot, motions, urdf=problem_urdf(run.problem), element_id=ELEMENT_ID)
+
+
+ELEMENT_ID = "view3d-motion"  # the view's root <div> in report.html (its section is #view3d)
+
+
+@dataclass(frozen=True)
+class RunView:
+    """The report's 3-D view of one run: the HTML fragment (None when there is none) and the
+    sentence the report prints, built from the run: what the view shows, or why it is absent."""
+
+    fragment: str | None
+    sentence: str
+
+
+def _no_plan_reason(run) -> str:
+    opt, ref = run.stages.get("optimal"), run.stages.get("reference")
+    if opt is not None and not opt.ok:
+        return "the optimal stage failed"
+    if ref is not None and not ref.ok:
+        return "the reference stage failed"
+    return "no plan stage ran"
+
+
+def run_view(run) -> RunView | None:
+    """The 3-D view of ``run`` and its sentence; None for a problem without a robot model."""
+    robot = run.problem.robot
+    if robot is None:
+        return None
+    if not isinstance(robot, ChainRobot):
+        model = getattr(getattr(run.problem.spec, "robot", None), "model", None) or type(robot).__name__
+        return RunView(None, f"No 3-D view of the motion: the robot is the closed-form model '{model}', "
+                             "which has no kinematic chain to draw (a robot given as 'model: chain' or "
+                             "'model: urdf' is shown moving).")
+    motions = run_motions(run)
+    if not motions or motions[0][0] != "plan":
+        return RunView(None, f"No 3-D view of the motion: there is no plan to show ({_no_plan_reason(run)}).")
+    data = scene_data(robot, motions, urdf=problem_urdf(run.problem))
+    fragment = fragment_html(data, ELEMENT_ID)
+    ghosts = [m[0] for m in motions[1:]]
+    with_ghosts = (f", with the {' and the '.join(ghosts)} as translucent ghosts" if ghosts
+                   else "; no ghost: there is no replay or tracked run to show")
+    opt = run.stages.get("optimal")
+    plan = "time-optimal plan" if opt is not None and opt.ok and "plan" in opt.trajectories else "reference motion"
+    return RunView(fragment, f"The arm '{robot.name}' ({data['source']}) moving along the {plan}{with_ghosts}. "
+                             "Play / Pause runs it, the slider scrubs, a link ending in #t=<seconds> "
+                             "opens it at that time.")
