@@ -205,7 +205,10 @@ def _validate(spec: Problem, where: str, data: dict | None = None):
     if spec.task is not None and spec.robot is None:
         faults.append(("task", "a task needs a robot"))
     if robot is not None and spec.task is not None:
-        _check_task(spec.task, robot, faults)
+        opt = spec.stages.optimal
+        if _check_task(spec.task, robot, faults) and opt is not None and opt.margin_tradeoff is not None:
+            faults.append(("stages.optimal.margin_tradeoff", "the goal is the start: T* = 0 with every margin, "
+                           "there is nothing to trade off (remove margin_tradeoff)"))
         _check_inertia(spec, robot, plant, faults)
         if not faults:
             _check_task_within_limits(spec, robot, faults)
@@ -479,7 +482,9 @@ def _check_inertia(spec: Problem, robot, plant, faults):
                                     f"(eigenvalues {np.round(ev, 6).tolist()})"))
 
 
-def _check_task(task: TaskSpec, robot: Robot, faults: list[tuple[str, str]]) -> None:
+def _check_task(task: TaskSpec, robot: Robot, faults: list[tuple[str, str]]) -> bool:
+    """Faults of the task's sizes and of a goal equal to the start in motion; True if the goal is
+    the start at rest (a task: T* = 0, the plan holds the pose)."""
     n = robot.nq
     for side in ("start", "goal"):
         st = getattr(task, side)
@@ -490,7 +495,11 @@ def _check_task(task: TaskSpec, robot: Robot, faults: list[tuple[str, str]]) -> 
     s, g = task.start, task.goal
     if len(s.q) == len(g.q) and np.allclose(s.q, g.q, rtol=0, atol=1e-12) and \
             np.allclose(s.qd or [0] * n, g.qd or [0] * n, rtol=0, atol=1e-12):
-        faults.append(("task.goal", f"equals the start, nothing to move (got q={list(g.q)})"))
+        if not np.any(np.asarray(s.qd or [0] * n, float)):
+            return True
+        faults.append(("task.goal", f"equals the start in motion (got q={list(g.q)}, qd={list(g.qd or [])}); "
+                                    "a goal equal to the start must be at rest (T* = 0, the plan holds the pose)"))
+    return False
 
 
 def _check_task_within_limits(spec: Problem, robot, faults) -> None:

@@ -32,7 +32,10 @@ CASES = {
     "not_a_list": (GOOD.replace("torque_limits: [120]", "torque_limits: 120"), r"robot\.torque_limits: input should be a valid list \(got 120\)"),
     "zero_limit": (GOOD.replace("torque_limits: [120]", "torque_limits: [0]"), r"robot\.torque_limits\[0\]: must be > 0 \(got 0\)"),
     "negative_limit": (GOOD.replace("torque_limits: [120]", "torque_limits: [-100]"), r"robot\.torque_limits\[0\]: must be > 0 \(got -100\)"),
-    "start_is_goal": (GOOD.replace('q: ["-45 deg"]', 'q: ["45 deg"]'), r"task\.goal: equals the start"),
+    # the goal equal to the start at rest is a task (T* = 0: tests/test_start_is_goal.py); in motion it is not
+    "start_is_goal_in_motion": (GOOD.replace('goal: {q: ["-45 deg"], qd: [0]}', 'goal: {q: ["45 deg"], qd: [1]}')
+                                .replace('start: {q: ["45 deg"], qd: [0]}', 'start: {q: ["45 deg"], qd: [1]}'),
+                                r"task\.goal: equals the start in motion"),
     "unknown_model": (GOOD.replace("model: inverted_pendulum", "model: inverted_pendulm"),
                       r"robot\.model: unknown model 'inverted_pendulm', did you mean 'inverted_pendulum'\?"),
     "unknown_param": (GOOD.replace("params: {m: 1.01}", "params: {mass: 1.01}"), r"perturbation\.params\.mass: not a parameter"),

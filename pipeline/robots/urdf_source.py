@@ -22,6 +22,7 @@ from xml.parsers import expat
 import pinocchio as pin
 
 from pipeline.spec.faults import ModelError
+from pipeline.spec.text import CONTROL
 
 # the position limits of an unbounded joint: Pinocchio's own "no limit" value, the largest double
 UNBOUNDED = repr(sys.float_info.max)
@@ -69,6 +70,20 @@ def _duplicates(root: ET.Element, tag: str) -> list[str]:
         name = el.get("name", "")
         seen[name] = seen.get(name, 0) + 1
     return [n for n, k in seen.items() if k > 1]
+
+
+def _control_faults(root: ET.Element, path: Path) -> list[str]:
+    """The robot, link and joint names that hold a control character (an XML character reference
+    such as ``&#13;`` or ``&#x85;`` puts one there): they would reach the reports and the terminal
+    raw, so they are refused as a problem file's text is (pipeline.spec.text); repr() shows them."""
+    out = []
+    for el in [root, *root.findall("link"), *root.findall("joint")]:
+        name = el.get("name", "")
+        m = CONTROL.search(name)
+        if m is not None:
+            out.append(f"urdf: {path}: <{el.tag}> name {name!r} contains the control character "
+                       f"U+{ord(m.group()):04X}; names may hold no control characters")
+    return out
 
 
 def _xml_tree(text: str) -> ET.Element:
@@ -138,11 +153,19 @@ def urdf_model(path: Path) -> pin.Model:
     root = _parse(path)
     faults = [f"urdf: {path}: {tag} name {name!r} is given to more than one <{tag}>"
               for tag in ("joint", "link") for name in (_duplicates(root, tag) if root is not None else ())]
+    faults += _control_faults(root, path) if root is not None else []
     if faults:
         raise ModelError("\n".join(faults))
     try:
         if root is not None and _unbounded_to_revolute(root):
             return pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
-        return pin.buildModelFromUrdf(str(path))
+        model = pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # pinocchio raises ValueError/RuntimeError with its message
         raise ModelError(f"urdf: {path}: {exc}") from exc
+    if root is None:  # not XML to expat (e.g. &#x1b;, which XML 1.0 forbids), yet urdfdom read it
+        names = dict.fromkeys([model.name, *(f.name for f in model.frames)])
+        faults = [f"urdf: {path}: name {name!r} contains the control character U+{ord(m.group()):04X}; "
+                  "names may hold no control characters" for name in names if (m := CONTROL.search(name))]
+        if faults:
+            raise ModelError("\n".join(faults))
+    return model

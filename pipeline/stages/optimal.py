@@ -2,7 +2,9 @@
 with its answers, tables and a verdict; the shortest admissible cubic beside it. Within velocity
 or position limits: pipeline.optimal.state_limited, with its arcs per joint and its certificate.
 
-TOPP-RA / ruckig baselines are the next stage (stages/baselines.py).
+TOPP-RA / ruckig baselines are the next stage (stages/baselines.py). A task whose goal is its
+start at rest has T* = 0 exactly; its plan holds the pose with the holding torque G(q) for
+HOLD seconds, so replay and track show whether the plant holds it too.
 """
 
 from __future__ import annotations
@@ -18,8 +20,10 @@ from pipeline.optimal.cubic import cubic_dense
 from pipeline.optimal.records import OptimalTask, StartRow
 from pipeline.optimal.solve import OptimalFailed, OptimalSolution, TimeOptimal, pattern, plan_of, verdict
 from pipeline.optimal.state_limited import DirectGrids, StateLimitedOptimal, StateLimitedSolution
+from pipeline.sim.casadi_backend import reference_from_setpoints
+from pipeline.sim.plan import Plan
 from pipeline.sim.trajectory import TorqueSchedule, from_dense
-from pipeline.sim.verdict import Verdict
+from pipeline.sim.verdict import Verdict, VerdictKind
 from pipeline.spec.config import Config
 from pipeline.stages.inputs import StageInputs
 from pipeline.stages.result import OptimalResult, StageResult
@@ -99,6 +103,8 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
     assert spec is not None and problem.limits is not None  # the stage runs only when asked for, with limits
     robot, n = problem.robot, problem.robot.nq
     limits = problem.limits * (1.0 - spec.torque_margin) if spec.torque_margin else problem.limits
+    if start_is_goal(problem):
+        return run_hold(problem, limits, config, tic)
     if has_state_limits(problem):
         return run_state_limited(problem, limits, config, progress, tic)
     solver = TimeOptimal(robot, limits, problem.x0, problem.xf, cfg, sim, cubic=spec.cubic, progress=progress)
@@ -138,6 +144,54 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
     return OptimalResult("optimal", status, "; ".join(notes), time.perf_counter() - tic, answers, summary, tables,
                          trajectories, plan=plan, direct=sol.direct, structure=sol.structure, refined=sol.refined,
                          pmp=sol.pmp)
+
+
+# ---- start = goal: nothing to move -------------------------------------------------------------
+HOLD = 0.5  # s: how long the plan of a start = goal task holds the pose (replay and track run over it)
+
+
+def start_is_goal(problem) -> bool:
+    """The goal is the start (to 1e-12, as pipeline.loading compares them), both at rest (the
+    loader refuses an equal state in motion)."""
+    x0, xf = np.asarray(problem.x0, float), np.asarray(problem.xf, float)
+    return bool(np.allclose(x0, xf, rtol=0, atol=1e-12) and not np.any(x0[problem.robot.nq:]))
+
+
+def run_hold(problem, limits, config, tic: float) -> StageResult:
+    """T* = 0: no motion is shorter than none. The plan holds q0 with G(q0) for HOLD s (the
+    loader has checked |G(q0)| against the torque limits)."""
+    from pipeline.stages.reference import Feedforward
+
+    robot, n = problem.robot, problem.robot.nq
+    q0, zero = np.asarray(problem.q0, float), np.zeros(n)
+    breaks = np.array([0.0, HOLD])
+    traj = from_dense(robot, breaks, lambda t, piece: (q0, zero, zero), config.simulate.samples,
+                      "plan: hold the start (= the goal)")
+    method = f"none needed: the goal is the start, at rest (T* = 0); the plan holds it with G(q) for {HOLD:g} s"
+    verdict_ = Verdict(VerdictKind.VERIFIED, "T* = 0: the goal is the start, no motion is shorter than none")
+    plan = Plan(traj, Feedforward(robot, traj), reference_from_setpoints(robot, breaks, [q0]),
+                tuple(() for _ in range(n)), verdict_, method)
+    peak = np.max(np.abs(traj.Q), axis=0)
+    summary: dict[str, Any] = {
+        "method": method, "T_star": 0.0, "bang_bang": False, "switch_times_defined": True,
+        **_verdict_entries(verdict_),
+        "certificate": {"verified": True, "method": "T* = 0 is the least duration there is (start = goal)"},
+        "structure_message": "no motion", "pattern": None, "direct": None, "multistart": [], "local_optima": [],
+        "phases": None, "refined": None, "hold": {"duration": HOLD, "torque": per_joint(traj.Q[0])},
+        "verification": {"method": "the plan's own state: q = start = goal, qd = 0",
+                         "final_state_residual_inf": 0.0, "final_state_residual_scaled": 0.0},
+        "plan_peak_torque": per_joint(peak), "timing": {"steps_s": {}}}
+    notes = [f"start = goal: T* = 0; the plan holds the pose for {HOLD:g} s with the holding torque G(q) = "
+             f"[{', '.join(f'{v:.6g}' for v in traj.Q[0])}]"]
+    if problem.spec.stages.optimal.cubic:
+        notes.append("cubic: none (nothing to move)")
+    if spec_margin := problem.spec.stages.optimal.torque_margin:
+        summary["torque_margin"] = {"margin": spec_margin, "planning_limits": per_joint(limits)}
+    answers = {"T_star": 0.0, **_switch_answers(n, [[] for _ in range(n)])}
+    rows = [[robot.joint_names[i], "none", "none"] for i in range(n)]
+    tables = {"switching": (["joint", "switch times (refined) [s]", "direct estimate [s]"], rows)}
+    return OptimalResult("optimal", "ok", "; ".join(notes), time.perf_counter() - tic, answers, summary, tables,
+                         {"plan": traj}, plan=plan)
 
 
 # ---- within velocity / position limits (pipeline.optimal.state_limited) ----------------------
