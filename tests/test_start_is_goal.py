@@ -63,6 +63,20 @@ def test_the_cli_runs_it_and_writes_t_star_zero(tmp_path, capsys):
         np.testing.assert_allclose(summary["answers"][f"{run}_final_error_qd"], 0.0, atol=1e-9)
     md = (tmp_path / "out" / "held" / "report.md").read_text()
     assert "start = goal: T* = 0; the plan holds the pose for 0.5 s with the holding torque G(q) = [29.43, 9.81]" in md
+    assert "No 3-D view of the motion: the robot is the closed-form model 'planar_2r'" in md  # exercise 8's model
+
+
+def test_a_chain_holding_its_pose_is_shown_holding_it(tmp_path):
+    from pipeline.report.view3d import run_view
+    from tests.test_report_view3d import CHAIN
+
+    f = tmp_path / "chain_held.yaml"
+    f.write_text(CHAIN.replace('goal: {q: ["90 deg", 0], qd: [0, 0]}', "goal: {q: [0, 0], qd: [0, 0]}"))
+    result = pipeline.run(f)
+    assert result.ok and result.answers["T_star"] == 0.0
+    view = run_view(result)
+    assert view is not None and view.fragment is not None
+    assert "(simple link shapes) holding the pose of the plan (the goal is the start: T* = 0), with the " in view.sentence
 
 
 def test_the_plan_holds_the_pose_with_the_holding_torque(held):
@@ -106,3 +120,16 @@ def test_what_it_cannot_be_is_one_line_exit_2(tmp_path, capsys, edit, key, patte
     lines = [ln for ln in err.splitlines() if ln.strip()]
     hit = [ln for ln in lines if re.match(rf"{re.escape(str(f))}: {key}: ", ln)]
     assert hit and re.search(pattern, hit[0]), err
+
+
+def test_within_velocity_limits_the_hold_is_planned_within_them(tmp_path):
+    # the hold has qd = 0 at a start inside every limit (the loader checks it): within the limits by hand
+    from pipeline.report.wording import state_limits_in_the_optimum
+
+    text = (ROOT / "problems" / "planar_2r_velocity_limits.yaml").read_text()
+    f = tmp_path / "held_vl.yaml"
+    f.write_text(text.replace('goal: {q: ["90 deg", 0], qd: [0, 0]}', "goal: {q: [0, 0], qd: [0, 0]}"))
+    result = pipeline.run(f, stages=["optimal"])
+    assert result.answers["T_star"] == 0.0 and result.stages["optimal"].summary["state_limits"] is True
+    assert state_limits_in_the_optimum(result) == \
+        "enforced: the optimal stage plans within the torque and velocity limits"

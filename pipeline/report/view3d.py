@@ -452,7 +452,9 @@ def run_view(run) -> RunView | None:
     with_ghosts = (f", with the {' and the '.join(ghosts)} as translucent ghosts" if ghosts
                    else "; no ghost: there is no replay or tracked run to show")
     opt = run.stages.get("optimal")
-    plan = "time-optimal plan" if opt is not None and opt.ok and "plan" in opt.trajectories else "reference motion"
-    return RunView(fragment, f"The arm '{robot.name}' ({data['source']}) moving along the {plan}{with_ghosts}. "
+    optimal = opt is not None and opt.ok and "plan" in opt.trajectories
+    doing = ("holding the pose of the plan (the goal is the start: T* = 0)" if optimal and opt.summary.get("hold")
+             else f"moving along the {'time-optimal plan' if optimal else 'reference motion'}")
+    return RunView(fragment, f"The arm '{robot.name}' ({data['source']}) {doing}{with_ghosts}. "
                              "Play / Pause runs it, the slider scrubs, a link ending in #t=<seconds> "
                              "opens it at that time.")

@@ -178,6 +178,7 @@ def run_hold(problem, limits, config, tic: float) -> StageResult:
         "certificate": {"verified": True, "method": "T* = 0 is the least duration there is (start = goal)"},
         "structure_message": "no motion", "pattern": None, "direct": None, "multistart": [], "local_optima": [],
         "phases": None, "refined": None, "hold": {"duration": HOLD, "torque": per_joint(traj.Q[0])},
+        "state_limits": has_state_limits(problem),  # at rest at a start checked within them: the hold keeps them
         "verification": {"method": "the plan's own state: q = start = goal, qd = 0",
                          "final_state_residual_inf": 0.0, "final_state_residual_scaled": 0.0},
         "plan_peak_torque": per_joint(peak), "timing": {"steps_s": {}}}
