@@ -160,8 +160,6 @@ def start_is_goal(problem) -> bool:
 def run_hold(problem, limits, config, tic: float) -> StageResult:
     """T* = 0: no motion is shorter than none. The plan holds q0 with G(q0) for HOLD s (the
     loader has checked |G(q0)| against the torque limits)."""
-    from pipeline.stages.reference import Feedforward
-
     robot, n = problem.robot, problem.robot.nq
     q0, zero = np.asarray(problem.q0, float), np.zeros(n)
     breaks = np.array([0.0, HOLD])
@@ -169,7 +167,8 @@ def run_hold(problem, limits, config, tic: float) -> StageResult:
                       "plan: hold the start (= the goal)")
     method = f"none needed: the goal is the start, at rest (T* = 0); the plan holds it with G(q) for {HOLD:g} s"
     verdict_ = Verdict(VerdictKind.VERIFIED, "T* = 0: the goal is the start, no motion is shorter than none")
-    plan = Plan(traj, Feedforward(robot, traj), reference_from_setpoints(robot, breaks, [q0]),
+    hold = TorqueSchedule(breaks, traj.Q[:1].copy())  # one piece: G(q0), constant
+    plan = Plan(traj, hold, reference_from_setpoints(robot, breaks, [q0]),
                 tuple(() for _ in range(n)), verdict_, method)
     peak = np.max(np.abs(traj.Q), axis=0)
     summary: dict[str, Any] = {
