@@ -10,7 +10,10 @@ optimal:
   hessian: limited-memory  # IPOPT Hessian of the direct NLP: L-BFGS builds 20x faster than exact here
   ipopt_tol: 1.0e-6     # the direct solution only has to reveal the structure
   max_iter: 300         # a guess that has not converged by then is dropped from the multi-start
-  max_wall_time: 30.0   # s per IPOPT solve; a solve that runs out is reported as failed, never hangs
+  max_wall_time: 600.0  # s per solve (direct or refinement): a hang guard only. Every answer is bounded by
+                        # iteration counts (max_iter, SLSQP's caps, pulse_rounds), so it is the same on any
+                        # machine; a solve that runs past this stops the stage with "out of wall time", never
+                        # with a coarser grid's answer or another start's
   refine: true          # multi-phase shooting on the switching times after the direct solve
   refine_margin: 0.005  # ... of every distinct structure whose direct T is within 0.5 % of the best (the
                         # grid over-estimates each structure by ~0.2 %: a structure 0.5 % slower is not refined)
@@ -26,7 +29,8 @@ optimal:
   pmp_check: true       # costates integrated backwards: switching functions, Hamiltonian, missed pulses
   pmp_grid: 1000        # ... tested on this many instants: resolution T/1000, the width of an inserted pulse
   pulse_rounds: 3       # a pulse the switching functions ask for is inserted and the switches refined again,
-                        # up to this many rounds while T decreases (a 7-joint wrist needs more than one)
+                        # up to this many rounds while T decreases (a 7-joint wrist needs more than one);
+                        # each round at most 5 x its refinement's iterations (at least 100)
   baseline_gridpoints: 200
   workers: auto          # processes sharing the multi-start solves (forked; 'auto' = usable cores, 1 = serial)
 simulate:

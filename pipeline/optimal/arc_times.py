@@ -23,6 +23,7 @@ from pipeline.optimal.arcs import ArcRefined, ArcStructure, kkt_residual, merge_
 from pipeline.optimal.phase_flow import PinocchioFlow
 from pipeline.optimal.structure import MotionTask, RefineSettings, rk6_steps
 from pipeline.optimal.switch_times import SwitchTimes
+from pipeline.optimal.wall import WallGuard
 
 
 @dataclass(frozen=True)
@@ -175,7 +176,7 @@ def _steps_by_position(structure: ArcStructure, phase_steps: list[int]) -> list[
     return out
 
 
-def _slsqp(prob: ArcProblem, z0, tol: float, deadline: float):
+def _slsqp(prob: ArcProblem, z0, tol: float, guard: WallGuard, maxiter: int = 300):
     from scipy.optimize import minimize
 
     E = prob.par.E
@@ -183,8 +184,7 @@ def _slsqp(prob: ArcProblem, z0, tol: float, deadline: float):
     memo: dict = {}
 
     def at(z, jac):
-        if time.monotonic() > deadline:
-            raise TimeoutError
+        guard.check()  # a hang guard only: it raises, never returns a cut iterate
         key = np.asarray(z, float).tobytes()
         if key not in memo or (jac and memo[key][1] is None):
             memo.clear()
@@ -196,7 +196,7 @@ def _slsqp(prob: ArcProblem, z0, tol: float, deadline: float):
             {"type": "ineq", "fun": lambda z: np.r_[at(z, False)[2] - prob.lo, prob.hi - at(z, False)[2], A @ z],
              "jac": lambda z: np.vstack([at(z, True)[3], -at(z, True)[3], A])}]
     r = minimize(lambda z: float(z[E]), z0, jac=lambda z: unit, method="SLSQP", bounds=[(0.0, None)] * (E + 1),
-                 constraints=cons, options={"ftol": max(tol, 1e-15), "maxiter": 300})
+                 constraints=cons, options={"ftol": max(tol, 1e-15), "maxiter": maxiter})
     return np.maximum(r.x, 0.0), int(r.nit), str(r.message), r.status == 0
 
 
@@ -210,30 +210,29 @@ def refine_arc_times(flow: PinocchioFlow, x0, xf, limits, vel, pos, guess: ArcSt
     task = MotionTask.of(x0, xf, limits, cfg.x_scale, vel, pos)
     tol = cfg.tol
     tic = time.perf_counter()
-    deadline = time.monotonic() + cfg.max_wall_time
+    guard = WallGuard(cfg.max_wall_time, "the refinement (SLSQP on the junction instants)")
     par, z = ModeTimes.of_modes(guess)
     full = _steps_by_position(guess, rk6_steps(guess.durations, cfg.steps, cfg.max_step))
     iters, status, ok = 0, "", False
-    try:
-        for div in (16, 4):
-            prob = ArcProblem(flow, par, task, [max(2, m // div) for m in full])
-            z, its, status, ok = _slsqp(prob, z, tol, deadline)
-            iters += its
-        prob = ArcProblem(flow, par, task, full)
-        chord = ArcProblem(flow, par, task, [max(2, m // 4) for m in full])
-        Je = chord.evaluate(z)[1]
-        g = prob.evaluate(z, jac=False)[0]
-        for _ in range(6):  # minimum-norm Gauss-Newton on the equality conditions (full RK6 steps)
-            if float(np.max(np.abs(g))) <= tol:
-                break
-            trial = np.maximum(z - np.linalg.lstsq(Je, g, rcond=None)[0], 0.0)
-            gt = prob.evaluate(trial, jac=False)[0]
-            if float(np.max(np.abs(gt))) >= float(np.max(np.abs(g))):
-                break
-            z, g = trial, gt
-    except TimeoutError:
-        return ArcRefined(guess, float(np.sum(guess.durations)), float("inf"), float("inf"), -1,
-                          "SLSQP stopped: out of its wall time (optimal.max_wall_time)", time.perf_counter() - tic, False)
+    for div in (16, 4):
+        prob = ArcProblem(flow, par, task, [max(2, m // div) for m in full])
+        maxiter = 300 if cfg.max_iter is None else cfg.max_iter - iters
+        if maxiter <= 0:
+            break
+        z, its, status, ok = _slsqp(prob, z, tol, guard, maxiter)
+        iters += its
+    prob = ArcProblem(flow, par, task, full)
+    chord = ArcProblem(flow, par, task, [max(2, m // 4) for m in full])
+    Je = chord.evaluate(z)[1]
+    g = prob.evaluate(z, jac=False)[0]
+    for _ in range(6):  # minimum-norm Gauss-Newton on the equality conditions (full RK6 steps)
+        if float(np.max(np.abs(g))) <= tol:
+            break
+        trial = np.maximum(z - np.linalg.lstsq(Je, g, rcond=None)[0], 0.0)
+        gt = prob.evaluate(trial, jac=False)[0]
+        if float(np.max(np.abs(gt))) >= float(np.max(np.abs(g))):
+            break
+        z, g = trial, gt
     ge, Ae, gi, Ai = prob.evaluate(z)
     A = par.ordering()
     lo, hi = np.r_[prob.lo, np.zeros(len(A))], np.r_[prob.hi, np.full(len(A), np.inf)]

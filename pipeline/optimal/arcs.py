@@ -33,6 +33,7 @@ import numpy as np
 from pipeline.optimal.compiled import compiled
 from pipeline.optimal.direct import DirectSolution, rk_step
 from pipeline.optimal.structure import MotionTask, RefineSettings, merge_phases, rk6_steps
+from pipeline.optimal.wall import WallGuard
 
 LABELS = {1: "+max", -1: "-max", 2: "on +v limit", -2: "on -v limit", 3: "on upper q limit",
           -3: "on lower q limit", 0: "interior"}
@@ -297,7 +298,8 @@ def refine_arcs(robot, x0, xf, limits, vel, pos, guess: ArcStructure, **settings
     pos : (n, 2) position limits [lower, upper] (+-inf where free), or None
     guess : the mode structure to refine
     **settings : the fields of :class:`~pipeline.optimal.structure.RefineSettings` (``steps``,
-        ``tol``, ``max_step`` s, ``x_scale`` (2n,), ``max_wall_time`` s); an unknown name raises TypeError.
+        ``tol``, ``max_step`` s, ``x_scale`` (2n,), ``max_wall_time`` s: a hang guard that raises
+        optimal.wall.OutOfWallTime); an unknown name raises TypeError.
     """
     cfg = RefineSettings(**settings)
     task = MotionTask.of(x0, xf, limits, cfg.x_scale, vel, pos)
@@ -391,7 +393,7 @@ def kkt_residual(grad, Ae, Ai, gi, lo, hi, z, active_tol: float = 1e-8) -> float
     return float(np.max(np.abs(grad + A.T @ sol.x)))
 
 
-def _newton(fe, z0, deadline: float, max_iter: int = 30):
+def _newton(fe, z0, guard: WallGuard, max_iter: int = 30):
     """Damped Newton on eq(z) = 0 when it is square (phases = conditions), else None; None too if
     it does not converge with positive durations."""
     z = np.asarray(z0, float).copy()
@@ -401,8 +403,9 @@ def _newton(fe, z0, deadline: float, max_iter: int = 30):
     g = g.reshape(-1)
     for _ in range(max_iter):
         err = float(np.max(np.abs(g)))
-        if err <= 1e-14 or time.monotonic() > deadline:
-            return z if err <= 1e-12 else None
+        guard.check()  # a hang guard only: it raises, never ends the iteration early
+        if err <= 1e-14:
+            return z
         try:
             d = np.linalg.solve(Jm, -g)
         except np.linalg.LinAlgError:
@@ -427,14 +430,13 @@ def _solve_phases(robot, task: MotionTask, guess: ArcStructure, settings: Refine
     from scipy.optimize import minimize
 
     fe, fi, lo, hi, T0 = _phase_problem(robot, task, guess, settings)
-    deadline = time.monotonic() + settings.max_wall_time
+    guard = WallGuard(settings.max_wall_time, "the refinement (SLSQP on the arc durations)")
     tol = settings.tol
 
     last: dict = {}  # SLSQP asks for a constraint and its Jacobian at the same z: one RK6 pass for both
 
     def ev(fn, z, k):
-        if time.monotonic() > deadline:
-            raise TimeoutError
+        guard.check()
         key = np.asarray(z, float).tobytes()
         if key not in last.setdefault(fn, {}):
             last[fn] = {key: fn(np.maximum(z, 0.0))}
@@ -447,17 +449,15 @@ def _solve_phases(robot, task: MotionTask, guess: ArcStructure, settings: Refine
                   "jac": lambda z: np.vstack([ev(fi, z, 1), -ev(fi, z, 1)])}]
     tic = time.perf_counter()
     z0 = guess.durations / T0
-    z_newton = _newton(fe, z0, deadline)  # as many phases as conditions: the durations are fixed by them
+    z_newton = _newton(fe, z0, guard)  # as many phases as conditions: the durations are fixed by them
     if z_newton is not None:
         gi = np.array(fi(z_newton)[0]).reshape(-1)
         if np.all(gi >= lo - 1e-12) and np.all(gi <= hi + 1e-12):
             z0 = z_newton
-    try:
-        r = minimize(lambda z: float(np.sum(z)), z0, jac=lambda z: np.ones_like(z), method="SLSQP",
-                     bounds=[(0.0, None)] * len(z0), constraints=cons, options={"ftol": max(tol, 1e-15), "maxiter": 100})
-        z, status, iters = np.maximum(r.x, 0.0), f"SLSQP: {r.message}", int(r.nit)
-    except TimeoutError:
-        z, status, iters = z0, "SLSQP stopped: out of its wall time (optimal.max_wall_time)", -1
+    maxiter = 100 if settings.max_iter is None else max(int(settings.max_iter), 1)
+    r = minimize(lambda z: float(np.sum(z)), z0, jac=lambda z: np.ones_like(z), method="SLSQP",
+                 bounds=[(0.0, None)] * len(z0), constraints=cons, options={"ftol": max(tol, 1e-15), "maxiter": maxiter})
+    z, status, iters = np.maximum(r.x, 0.0), f"SLSQP: {r.message}", int(r.nit)
     wall = time.perf_counter() - tic
     ge, Ae = (np.array(v) for v in fe(z))
     gi, Ai = (np.array(v) for v in fi(z))

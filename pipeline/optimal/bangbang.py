@@ -28,8 +28,10 @@ import numpy as np
 
 from pipeline.optimal.compiled import compiled
 from pipeline.optimal.direct import DirectSolution, rk_step
+from pipeline.optimal.quiet import nlpsol_options
 from pipeline.optimal.structure import MotionTask, Refined, RefineSettings, Structure, merge_phases, rk6_steps
 from pipeline.optimal.switch_times import SwitchTimes
+from pipeline.optimal.wall import WallGuard, ipopt_status_checked
 
 
 def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: int) -> Structure:
@@ -318,15 +320,16 @@ def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Struct
 RESTARTS = 4
 
 
-class _OutOfTime(Exception):
-    pass
+SLSQP_MAXITER = 200  # iterations per SLSQP run (then a restart, up to RESTARTS)
 
 
-def _slsqp(robot, task: MotionTask, guess: Structure, phase_steps, tol: float, deadline: float = np.inf):
+def _slsqp(robot, task: MotionTask, guess: Structure, phase_steps, tol: float, guard: WallGuard | None = None,
+           budget: int | None = None):
     """One SLSQP solve of min T over each joint's switch instants (optimal.switch_times) s.t.
-    x(T) = xf: (structure of the result, iterations, message); stopped at ``deadline``
-    (time.monotonic) with the message saying so. Phase p of the sorted layout is integrated with
-    ``phase_steps[p]`` RK6 steps (a phase of zero length, where two instants cross, is the identity)."""
+    x(T) = xf: (structure of the result, iterations, message). At most ``budget`` iterations over
+    all restarts (None: RESTARTS + 1 runs of SLSQP_MAXITER); ``guard`` (optimal.wall) only raises.
+    Phase p of the sorted layout is integrated with ``phase_steps[p]`` RK6 steps (a phase of zero
+    length, where two instants cross, is the identity)."""
     from scipy.optimize import minimize
 
     par, z0 = SwitchTimes.of(guess)
@@ -335,8 +338,8 @@ def _slsqp(robot, task: MotionTask, guess: Structure, phase_steps, tol: float, d
     memo: dict = {}  # a line-search trial needs the end state only; the Jacobian only at accepted points
 
     def at(z):
-        if time.monotonic() > deadline:
-            raise _OutOfTime
+        if guard is not None:
+            guard.check()
         key = z.tobytes()
         if key not in memo:
             memo.clear()
@@ -362,20 +365,20 @@ def _slsqp(robot, task: MotionTask, guess: Structure, phase_steps, tol: float, d
 
     A = par.ordering()
     unit_T = np.eye(E + 1)[E]
-    z, iters = z0, 0
-    try:
-        for _ in range(RESTARTS + 1):
-            res = minimize(lambda z: float(z[E]), z, jac=lambda z: unit_T, method="SLSQP",
-                           bounds=[(0.0, None)] * (E + 1),
-                           constraints=[{"type": "eq", "fun": g, "jac": jac},
-                                        {"type": "ineq", "fun": lambda z: A @ z, "jac": lambda z: A}],
-                           options={"ftol": max(tol, 1e-15), "maxiter": 200})
-            z, iters = np.maximum(res.x, 0.0), iters + int(res.nit)
-            if res.status != 9:  # 9: iteration limit
-                break
-    except _OutOfTime:
-        return guess, -1, "stopped: out of its wall time (optimal.max_wall_time)"
-    return par.structure(z), iters, str(res.message)
+    z, iters, message = z0, 0, "no iteration left in its budget"
+    for _ in range(RESTARTS + 1):
+        left = SLSQP_MAXITER if budget is None else min(SLSQP_MAXITER, budget - iters)
+        if left <= 0:
+            break
+        res = minimize(lambda z: float(z[E]), z, jac=lambda z: unit_T, method="SLSQP",
+                       bounds=[(0.0, None)] * (E + 1),
+                       constraints=[{"type": "eq", "fun": g, "jac": jac},
+                                    {"type": "ineq", "fun": lambda z: A @ z, "jac": lambda z: A}],
+                       options={"ftol": max(tol, 1e-15), "maxiter": left})
+        z, iters, message = np.maximum(res.x, 0.0), iters + int(res.nit), str(res.message)
+        if res.status != 9:  # 9: iteration limit
+            break
+    return par.structure(z), iters, message
 
 
 def _refine_sqp(robot, task: MotionTask, guess: Structure, settings: RefineSettings, coarse: int = 4,
@@ -395,13 +398,11 @@ def _refine_sqp(robot, task: MotionTask, guess: Structure, settings: RefineSetti
     minimum-norm Gauss-Newton steps on the full step counts make the end conditions hold to
     rounding: they move tau by delta = O(coarse error) across the feasible set, and T is
     stationary there, so T changes by O(delta^2) ~ 1e-15 from the optimum of the fine map
-    (measured on the UR5: 1e-15 from IPOPT's fine-map optimum). Stopped after ``max_wall_time``."""
+    (measured on the UR5: 1e-15 from IPOPT's fine-map optimum). At most ``settings.max_iter``
+    SLSQP iterations in all; past ``max_wall_time`` it raises OutOfWallTime (optimal.wall)."""
     tic = time.perf_counter()
-    T0 = max(float(np.sum(guess.durations)), 1e-300)
-    deadline = time.monotonic() + settings.max_wall_time
-    layout, iters, status = _presolved(robot, task, guess, settings, (coarse * presolve, coarse), deadline)
-    if iters < 0:
-        return Refined(guess, T0, float("inf"), 0, f"SLSQP {status}", time.perf_counter() - tic, False)
+    guard = WallGuard(settings.max_wall_time, "the refinement (SLSQP on the switch instants)")
+    layout, iters, status = _presolved(robot, task, guess, settings, (coarse * presolve, coarse), guard)
     # a collapsed phase has length 0 (an active-set solver puts it there exactly or at ~1e-12):
     # removing it leaves the other phases' optimality conditions as they are
     structure, dropped = _merge(layout.signs, layout.durations, 1e-9)
@@ -416,9 +417,9 @@ def _refine_sqp(robot, task: MotionTask, guess: Structure, settings: RefineSetti
 
 
 def _presolved(robot, task: MotionTask, guess: Structure, settings: RefineSettings, divisors: tuple[int, int],
-               deadline: float) -> tuple[Structure, int, str]:
-    """(layout, SLSQP iterations or -1 when out of time, SLSQP's message) of the solves on
-    1/divisor of the RK6 steps per phase (at least 2), each started from the last."""
+               guard: WallGuard) -> tuple[Structure, int, str]:
+    """(layout, SLSQP iterations, SLSQP's message) of the solves on 1/divisor of the RK6 steps per
+    phase (at least 2), each started from the last, sharing ``settings.max_iter`` iterations."""
     steps, max_step = settings.steps, settings.max_step
     coarse = divisors[-1]
     start, iters, layout, status = guess, 0, guess, ""
@@ -429,10 +430,9 @@ def _presolved(robot, task: MotionTask, guess: Structure, settings: RefineSettin
         by_phase = [max(2, m // div) for m in rk6_steps(start.durations, steps, max_step)]
         if div != coarse and by_phase == [max(2, m // coarse) for m in rk6_steps(start.durations, steps, max_step)]:
             continue  # no fewer steps to presolve on
+        budget = None if settings.max_iter is None else settings.max_iter - iters
         layout, its, status = _slsqp(robot, task, start, _steps_by_position(start, by_phase), settings.tol,
-                                     deadline=deadline)
-        if its < 0:
-            return layout, -1, status
+                                     guard=guard, budget=budget)
         start, iters = layout, iters + its
     return layout, iters, status
 
@@ -473,6 +473,9 @@ def _steps_by_position(guess: Structure, phase_steps: list[int]) -> list[int]:
     return out
 
 
+IPOPT_MAXITER = 300  # the refinement NLP's iteration cap unless its settings give one
+
+
 def _refine_nlp(robot, task: MotionTask, guess: Structure, phase_steps, settings: RefineSettings) -> Refined:
     """min sum(tau) s.t. x_J(tau) = xf, tau >= 0 by IPOPT (any number of phases)."""
     J = len(guess.durations)
@@ -486,10 +489,9 @@ def _refine_nlp(robot, task: MotionTask, guess: Structure, phase_steps, settings
     nlp: dict[str, Any] = {"x": sigma, "f": ca.sum1(sigma), "g": g}
     # quasi-Newton Hessian: exact second derivatives through the folded RK6 cost more than they
     # save on a problem with a handful of unknowns; convergence to tol is still reached.
-    opts: dict[str, Any] = {"print_time": False,
-            "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": 300,
-                      "constr_viol_tol": tol, "acceptable_tol": 1e-10,
-                      "hessian_approximation": "limited-memory", "max_wall_time": settings.max_wall_time}}
+    max_iter = IPOPT_MAXITER if settings.max_iter is None else max(int(settings.max_iter), 0)
+    opts = nlpsol_options({"tol": tol, "max_iter": max_iter, "constr_viol_tol": tol, "acceptable_tol": 1e-10,
+                           "hessian_approximation": "limited-memory", "max_wall_time": settings.max_wall_time})
     solver = ca.nlpsol("refine", "ipopt", nlp, opts)
     tic = time.perf_counter()
     sol = solver(x0=guess.durations / T0, lbx=0, ubx=np.inf, lbg=0, ubg=0)
@@ -498,5 +500,7 @@ def _refine_nlp(robot, task: MotionTask, guess: Structure, phase_steps, settings
     d = np.array(sol["x"]).ravel() * T0
     res = float(np.max(np.abs(np.array(sol["g"]))))  # relative to the state scale
     structure, dropped = _merge(guess.signs, d, 1e-12)  # collapsed phases removed, equal neighbours merged
-    return Refined(structure, float(d.sum()), res, int(st.get("iter_count", -1)), str(st.get("return_status")),
+    status = ipopt_status_checked(str(st.get("return_status")), "the refinement (IPOPT on the phase durations)",
+                                  settings.max_wall_time)
+    return Refined(structure, float(d.sum()), res, int(st.get("iter_count", -1)), status,
                    wall, bool(st.get("success")) and res < 1e-8, dropped=dropped)

@@ -18,6 +18,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from pipeline.optimal.quiet import nlpsol_options
+from pipeline.optimal.wall import ipopt_status_checked
 from pipeline.spec.faults import SolverError
 
 
@@ -42,14 +44,15 @@ class DirectSolution:
 class DirectSettings:
     """The transcription's grid and IPOPT's budget: ``N`` intervals, ``M`` RK4 substeps per
     interval (shooting only), IPOPT's ``tol`` and ``max_iter``, its ``hessian`` ('limited-memory'
-    or 'exact', shooting only; collocation always uses the exact one) and ``max_wall_time`` (s)."""
+    or 'exact', shooting only; collocation always uses the exact one) and ``max_wall_time`` (s): a hang
+    guard only, a solve that runs past it raises optimal.wall.OutOfWallTime (never a coarser answer)."""
 
     N: int
     M: int
     tol: float
     max_iter: int
     hessian: str = "limited-memory"
-    max_wall_time: float = 30.0
+    max_wall_time: float = 600.0
 
 
 # Butcher tableaus of the explicit schemes used here: classical RK4, and Butcher's 7-stage
@@ -130,10 +133,10 @@ class DirectOCP:
         U = Us * ca.repmat(ca.DM(self.limits), 1, N)
         gaps = (F(X[:, :-1], U, ca.repmat(Tref * tau / N, 1, N)) - X[:, 1:]) / ca.repmat(xs, 1, N)
         nlp = {"x": ca.vertcat(tau, ca.vec(Xs), ca.vec(Us)), "f": tau, "g": ca.vec(gaps), "p": p}
-        opts: dict[str, Any] = {"print_time": False, "show_eval_warnings": False,  # no expand: 6x faster to build, as fast to solve
-                "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter,
-                          "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
-                          "hessian_approximation": hessian, "max_wall_time": max_wall_time}}
+        # no expand: 6x faster to build, as fast to solve; max_wall_time only a hang guard (optimal.wall)
+        self.max_wall_time = max_wall_time
+        opts = nlpsol_options({"tol": tol, "max_iter": max_iter, "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
+                               "hessian_approximation": hessian, "max_wall_time": max_wall_time})
         self.solver = ca.nlpsol("direct", "ipopt", nlp, opts)
 
     @staticmethod
@@ -169,8 +172,9 @@ class DirectOCP:
         T = float(wv[0]) * T0
         Xs = wv[1:1 + nx * (N + 1)].reshape(N + 1, nx) * xs[None, :]
         Us = wv[1 + nx * (N + 1):].reshape(N, n) * lim[None, :]
+        status = ipopt_status_checked(str(st.get("return_status")), f"the {N}-interval direct OCP", self.max_wall_time)
         return DirectSolution(T, np.linspace(0, T, N + 1), Xs, Us, int(st.get("iter_count", -1)),
-                              str(st.get("return_status")), wall, bool(st.get("success")))
+                              status, wall, bool(st.get("success")))
 
 
 class CollocationOCP:
@@ -187,7 +191,7 @@ class CollocationOCP:
     refinement makes T and the switches exact). Exact Hessian: 24 IPOPT iterations instead of 60.
     Same interface and result as DirectOCP."""
 
-    def __init__(self, robot, limits, *, N: int, tol: float, max_iter: int, max_wall_time: float = 30.0,
+    def __init__(self, robot, limits, *, N: int, tol: float, max_iter: int, max_wall_time: float = 600.0,
                  state_bounds=None, **_):
         n = robot.nq
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
@@ -214,9 +218,9 @@ class CollocationOCP:
         g = G(Q[:, :-1], V[:, :-1], Q[:, 1:], V[:, 1:], AL, AR, U, ca.repmat(Tref * tau / N, 1, N))
         g = g / ca.repmat(ca.vertcat(ca.DM(self.limits), ca.DM(self.limits), vs, qs), 1, N)
         w = ca.vertcat(tau, ca.vec(Qs), ca.vec(Vs), ca.vec(ALs), ca.vec(ARs), ca.vec(Us))
-        opts: dict[str, Any] = {"print_time": False, "show_eval_warnings": False,
-                "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "max_iter": max_iter, "acceptable_tol": tol * 10,
-                          "mu_strategy": "adaptive", "hessian_approximation": "exact", "max_wall_time": max_wall_time}}
+        self.max_wall_time = max_wall_time
+        opts = nlpsol_options({"tol": tol, "max_iter": max_iter, "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
+                               "hessian_approximation": "exact", "max_wall_time": max_wall_time})
         self.solver = ca.nlpsol("collocation", "ipopt", {"x": w, "f": tau, "g": ca.vec(g), "p": p}, opts)
 
     def solve(self, x0, xf, T0: float, X_guess: np.ndarray, U_guess: np.ndarray) -> DirectSolution:
@@ -256,8 +260,10 @@ class CollocationOCP:
         a_s = 2 * vs / T0  # the NLP's acceleration scale
         AL = wv[iA:iA + n * N].reshape(N, n) * a_s
         AR = wv[iA + n * N:iA + 2 * n * N].reshape(N, n) * a_s
+        status = ipopt_status_checked(str(st.get("return_status")), f"the {N}-interval direct OCP (collocation)",
+                                      self.max_wall_time)
         return DirectSolution(T, np.linspace(0, T, N + 1), Xo, Uo, int(st.get("iter_count", -1)),
-                              str(st.get("return_status")), wall, bool(st.get("success")), np.stack([AL, AR], 1))
+                              status, wall, bool(st.get("success")), np.stack([AL, AR], 1))
 
 
 def direct_ocp(robot, limits, *, transcription: str, state_bounds=None, **settings: Any) -> "DirectOCP | CollocationOCP":

@@ -46,6 +46,7 @@ import casadi as ca
 import numpy as np
 
 from pipeline.optimal.compiled import compiled
+from pipeline.optimal.quiet import integrator_options
 
 # ---- thresholds of PMPCheck.ok (documented in verify_bang_bang) ----------------------------------
 SWITCH_TOL = 1e-6        # max |phi_i(t_s)| / max_t |phi_i(t)|
@@ -499,8 +500,8 @@ def _integrator(fns, backward: bool, m_grid, rtol, atol, with_phi: bool):
     if with_phi:
         dPhi = sgn * h * (-ca.mtimes(fns.A(x, u).T, Phi))
         y, dy = ca.vertcat(x, ca.vec(Phi)), ca.vertcat(dx, ca.vec(dPhi))
-    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
-            "nonlinear_solver_iteration": "functional", "max_num_steps": 100000}
+    opts = integrator_options(abstol=atol, reltol=rtol, linear_multistep_method="adams",
+                              nonlinear_solver_iteration="functional", max_num_steps=100000)
     return ca.integrator("pmp", "cvodes", {"x": y, "p": p, "ode": dy}, 0.0, list(m_grid), opts)
 
 

@@ -48,6 +48,7 @@ from pipeline.optimal.records import (
 from pipeline.optimal.solver_base import SolverBase
 from pipeline.optimal.state_limited import collocation_plan
 from pipeline.optimal.structure import Refined, Structure
+from pipeline.optimal.wall import OutOfWallTime, out_of_time_message
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
@@ -109,8 +110,8 @@ def insert_pulses(structure: Structure, missed, width: float) -> Structure:
     return Structure(np.array(signs), np.maximum(np.diff(times), 0.0), True)
 
 
-PULSE_BUDGET = 5.0      # a pulse round's wall time: at most this many times its refinement's ...
-PULSE_BUDGET_MIN = 2.0  # ... but at least this (s); both capped by optimal.max_wall_time
+PULSE_ITERATIONS = 5        # a pulse round's iterations: at most this many times its refinement's ...
+PULSE_ITERATIONS_MIN = 100  # ... but at least this many (an iteration count: the same on any machine)
 
 
 class TimeOptimal(SolverBase):
@@ -142,11 +143,12 @@ class TimeOptimal(SolverBase):
         self.plan_notes: list[str] = []  # what planning a collocation solution found (plan_for)
 
     # ---- memoised steps -----------------------------------------------------------------------
-    def _refine(self, structure: Structure, max_wall_time: float | None = None) -> Refined:
+    def _refine(self, structure: Structure, max_iter: int | None = None) -> Refined:
+        """The refinement of ``structure``, at most ``max_iter`` optimiser iterations (None: the
+        method's own cap); optimal.max_wall_time only guards against a hang (optimal.wall)."""
         c = self.cfg
-        wall = c.max_wall_time if max_wall_time is None else min(max_wall_time, c.max_wall_time)
         return refine(self.robot, self.x0, self.xf, self.limits, structure, steps=c.refine_steps, tol=c.refine_tol,
-                      max_step=c.refine_max_step, x_scale=self.xs, max_wall_time=wall)
+                      max_step=c.refine_max_step, x_scale=self.xs, max_wall_time=c.max_wall_time, max_iter=max_iter)
 
     def refined_from(self, i: int) -> Refined:
         """The refinement of start i's structure (a pure function of the start), computed once."""
@@ -192,6 +194,10 @@ class TimeOptimal(SolverBase):
         if self.refined_from(i).success:
             self.check_and_plan(i)
 
+    def worker_out_of_time(self) -> OutOfWallTime:
+        """The failure of a forked worker that outlived every solve's guard (fork_map's timeout)."""
+        return OutOfWallTime(out_of_time_message("a multi-start worker", self.cfg.max_wall_time))
+
     def check_and_plan(self, i) -> None:
         """Pontryagin's check and the plan of start i's refinement, memoised; from 4 joints on the
         check runs in a forked child beside the plan's integration (each takes ~0.5-1 s on a UR5;
@@ -234,7 +240,7 @@ class TimeOptimal(SolverBase):
 
         try:
             done = fork_map(start, items, workers, timeout=c.max_wall_time * len(guesses) + 30.0,
-                            idle=lambda d: self._idle(d, len(items)))
+                            idle=lambda d: self._idle(d, len(items)), on_timeout=self.worker_out_of_time)
         finally:
             for th in prefetch:
                 th.join()
@@ -388,15 +394,17 @@ class TimeOptimal(SolverBase):
         for _ in range(self.cfg.pulse_rounds):
             if not pmp.missed_switches:
                 break
-            # a round may not take much longer than the refinement it starts from: pulses that do not
-            # pay can keep SLSQP busy to its iteration limit (measured on a UR5 task: 1000 iterations,
-            # 60 s, for T lower by 1e-7 relative, the check still failing)
-            budget = max(PULSE_BUDGET * refined.wall_time, PULSE_BUDGET_MIN)
+            # a round may not take many more iterations than the refinement it starts from: pulses that
+            # do not pay can keep SLSQP busy to its iteration limit (measured on a UR5 task: 1000
+            # iterations, 60 s, for T lower by 1e-7 relative, the check still failing); a count, not
+            # a time, so that the answer is the same on any machine
+            budget = max(PULSE_ITERATIONS * max(refined.iterations, 0), PULSE_ITERATIONS_MIN)
             trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches, 1e-3 * refined.T),
-                                 max_wall_time=budget)
-            if not (trial.success and trial.T < refined.T - 1e-12):
-                why = (f"stopped at its time budget, {PULSE_BUDGET:g} x the refinement's" if trial.iterations == 0
-                       and "wall time" in trial.status else trial.status)
+                                 max_iter=budget)
+            capped = trial.iterations >= budget  # cut by its budget: not a converged optimum
+            if capped or not (trial.success and trial.T < refined.T - 1e-12):
+                why = (f"stopped at its budget of {budget} iterations, {PULSE_ITERATIONS} x the refinement's"
+                       if capped else trial.status)
                 notes.append(f"inserting {len(pmp.missed_switches)} pulse(s) asked for by the switching functions "
                              f"did not converge to a shorter schedule ({why}); kept T {refined.T:.12g} s")
                 break

@@ -45,6 +45,7 @@ from pipeline.optimal.records import (
     no_convergence,
 )
 from pipeline.optimal.solver_base import SolverBase
+from pipeline.optimal.wall import OutOfWallTime, out_of_time_message
 from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
@@ -395,7 +396,8 @@ class StateLimitedOptimal(SolverBase):
         self.say(f"{len(guesses)} starts on a {c.grid}-interval grid within the state limits")
         workers = 1 if self.n == 1 else available_workers(c.workers)
         starts = fork_map(partial(self.start_row, ocp=ocp), guesses, workers,
-                          timeout=c.max_wall_time * len(guesses) + 30.0)
+                          timeout=c.max_wall_time * len(guesses) + 30.0,
+                          on_timeout=lambda: OutOfWallTime(out_of_time_message("a multi-start worker", c.max_wall_time)))
         good = [r for r in starts if r.converged]
         self.lap("multistart_direct")
         if not good:

@@ -82,13 +82,17 @@ class RefineSettings:
     """How a refinement integrates and when it stops: ``steps`` RK6 steps per phase (doubled by
     :func:`rk6_steps` for long phases, until a step is below ``max_step`` s), the tolerance
     ``tol`` of the end conditions divided by ``x_scale`` (2n,), the typical size of each state
-    (None: ones, so absolute), and the wall-clock budget ``max_wall_time`` (s)."""
+    (None: ones, so absolute), the iteration budget ``max_iter`` of the optimiser (SLSQP iterations
+    summed over its restarts and presolves, or IPOPT's ``max_iter``; None: the method's own cap) and
+    the hang guard ``max_wall_time`` (s): past it the refinement raises optimal.wall.OutOfWallTime,
+    it never returns an answer cut short by the clock."""
 
     steps: int
     tol: float
     max_step: float = 2.5e-3
     x_scale: np.ndarray | None = None
-    max_wall_time: float = 30.0
+    max_wall_time: float = 600.0
+    max_iter: int | None = None
 
 
 def rk6_steps(durations, steps: int, max_step: float) -> list[int]:

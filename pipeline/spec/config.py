@@ -24,7 +24,9 @@ class OptimalConfig(Strict):
     hessian: Literal["limited-memory", "exact"]
     ipopt_tol: PositiveFloat = Field(le=1e-2, description="direct NLP tolerance (it only has to find the structure)")
     max_iter: StrictInt = Field(ge=1, le=10000)
-    max_wall_time: PositiveFloat = Field(le=3600, description="s, per IPOPT solve (direct or refinement)")
+    max_wall_time: PositiveFloat = Field(le=3600, description=(
+        "s per solve (direct or refinement): a hang guard only; every answer is bounded by iteration counts, "
+        "and a solve that runs past this stops the stage with 'out of wall time', never a coarser answer"))
     refine: StrictBool
     refine_margin: float = Field(ge=0, le=1, description="refine structures whose direct T is within this of the best")
     refine_steps: StrictInt = Field(ge=4, le=4096, description="RK6 steps per bang-bang phase in the refinement")

@@ -3,9 +3,12 @@
 A forked child inherits everything already built (CasADi functions, IPOPT solvers), so the
 work can be split without pickling any solver: only the inputs' indices go in and the plain
 results (dataclasses of numpy arrays) come back through a pipe. The parent takes a share of
-the work itself. Where fork is unavailable, with one worker, or when a child fails or times
-out, the affected items are computed in the parent: the answer never depends on the number of
-workers, only the wall time does.
+the work itself. Where fork is unavailable, with one worker, or when a child fails, the
+affected items are computed in the parent: the answer never depends on the number of workers,
+only the wall time does. Two failures end the work instead: a child's exception whose class sets
+``stops_run`` (a solve's wall-time guard, optimal.wall) is raised in the parent, and a child that
+outlives ``timeout`` raises the caller's ``on_timeout()`` if one is given: a time limit may stop
+a run, never let a recomputation or a lost item decide what it answers.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import select
 import signal
 import sys
 import time
-from typing import Callable, Sequence
+from typing import Callable, Sequence, TypeGuard
 
 from pipeline.util import interrupt
 
@@ -49,11 +52,14 @@ def _read_all(fd: int, deadline: float) -> bytes | None:
 
 
 def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0,
-             idle: Callable[[dict], None] | None = None) -> list:
+             idle: Callable[[dict], None] | None = None,
+             on_timeout: Callable[[], BaseException] | None = None) -> list:
     """``[fn(x) for x in items]`` on ``workers`` processes that take the next item when free.
 
-    ``fn`` must not write files; its results must pickle. If a child fails or times out, the
-    items it had taken are recomputed in the parent (an exception then surfaces there).
+    ``fn`` must not write files; its results must pickle. If a child fails, the items it had taken
+    are recomputed in the parent (an exception then surfaces there), unless its exception stops
+    the run (``stops_run``): it is raised here. A child that times out is killed; then
+    ``on_timeout()`` is raised if given, else its items are recomputed in the parent.
     ``idle(done)``, if given, runs in the parent once no item is left to take, while the children
     finish theirs (serially: after the last item); ``done`` maps the index of every item the
     parent computed to its result. It may start work that will probably be needed next."""
@@ -95,11 +101,31 @@ def fork_map(fn: Callable, items: Sequence, workers: int, timeout: float = 600.0
         raise
     finally:  # whatever happens here, no child is left behind
         collected = [child.collect() for child in children]
-    for ok, res in collected:
+    for child, (ok, res) in zip(children, collected):
+        if _stops_run(res):
+            raise res
+        if child.timed_out and on_timeout is not None:
+            raise on_timeout()
         if ok and isinstance(res, dict):  # a child's value is its work(): index -> result
             results.update(res)
     interrupt.check()
     return [results[i] if i in results else fn(items[i]) for i in range(len(items))]
+
+
+def _stops_run(value: object) -> TypeGuard[BaseException]:
+    """Whether a child's failure is an exception that ends the run (its class sets ``stops_run``)."""
+    return isinstance(value, BaseException) and bool(getattr(value, "stops_run", False))
+
+
+def _failure(exc: BaseException) -> bytes:
+    """A child's failure for the parent: the exception itself if it stops the run (and pickles),
+    else its repr (the parent recomputes)."""
+    if _stops_run(exc):
+        try:
+            return pickle.dumps(("stop", exc), protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:  # noqa: BLE001 - an unpicklable exception: the parent recomputes
+            pass
+    return pickle.dumps(("error", repr(exc)))
 
 
 class Forked:
@@ -107,10 +133,12 @@ class Forked:
 
     Without fork (or with ``enabled`` False) ``fn`` runs in the parent when the result is asked
     for; if the child dies, times out or its result does not pickle, likewise. Either way the
-    value is the one ``fn()`` returns."""
+    value is the one ``fn()`` returns. A child's exception whose class sets ``stops_run`` is
+    raised by :meth:`result` instead (computing it again would end the same way, later)."""
 
     def __init__(self, fn: Callable, enabled: bool = True, timeout: float = 600.0):
         self.fn, self.timeout = fn, timeout
+        self.timed_out = False
         self.pid: int | None = None  # the child's process id and the read end of its pipe, while it runs
         self.fd: int | None = None
         if not (enabled and hasattr(os, "fork")):
@@ -131,7 +159,7 @@ class Forked:
                 interrupt.check()  # a signal swallowed by a solver in the child: not a result
                 payload = pickle.dumps(("ok", value), protocol=pickle.HIGHEST_PROTOCOL)
             except BaseException as exc:  # noqa: BLE001 - the parent recomputes (an interrupted child too:
-                payload = pickle.dumps(("error", repr(exc)))  # its partial work is never an answer)
+                payload = _failure(exc)  # its partial work is never an answer), or re-raises (stops_run)
             try:
                 with os.fdopen(w, "wb") as f:
                     f.write(payload)
@@ -159,13 +187,15 @@ class Forked:
         self.pid = self.fd = None
 
     def collect(self) -> tuple[bool, object]:
-        """(True, the child's value), or (False, None) if it failed, timed out or never ran."""
+        """(True, the child's value), or (False, None) if it failed, timed out or never ran, or
+        (False, the exception) if its exception stops the run (``stops_run``)."""
         pid, fd = self.pid, self.fd
         if pid is None or fd is None:
             return False, None
         data = _read_all(fd, time.monotonic() + self.timeout)
         os.close(fd)
         if data is None:  # timed out: stop it
+            self.timed_out = True
             try:
                 os.kill(pid, 9)
             except ProcessLookupError:
@@ -173,11 +203,15 @@ class Forked:
         os.waitpid(pid, 0)
         self.pid = self.fd = None
         status, value = pickle.loads(data) if data else ("error", "no result")
-        return status == "ok", value
+        if status == "stop":
+            return False, value
+        return status == "ok", value if status == "ok" else None
 
     def result(self):
         ok, value = self.collect()
         interrupt.check()
+        if _stops_run(value):
+            raise value
         if ok:
             return value
         value = self.fn()
