@@ -19,6 +19,7 @@ from pipeline.optimal.phase_flow import PinocchioFlow
 from pipeline.optimal.records import OptimalTask
 from pipeline.optimal.state_limited import StateLimitedOptimal
 from pipeline.optimal.structure import MotionTask
+from pipeline.optimal.wall import OutOfWallTime
 from pipeline.robots.pin_equivalents import pinocchio_equivalent
 from pipeline.robots.registry import build_robot
 from tests.conftest import PROBLEMS
@@ -326,17 +327,17 @@ def test_arc_from_the_start_and_to_the_end_by_hand():
     assert par.arcs() == [(0, -1, 0), (1, 1, 2)]
 
 
-def test_out_of_wall_time_returns_the_guess_as_failed(vel2r, closed_form_optimum):
+def test_out_of_wall_time_stops_with_the_failure_never_a_cut_iterate(vel2r, closed_form_optimum):
+    # a zero guard has passed at SLSQP's first evaluation: the refinement raises (optimal.wall), it
+    # does not hand back the guess or a partial iterate as a failed refinement a caller could replace
     pr, twin = vel2r
     st = closed_form_optimum.refined.structure
     c = pr.config.optimal
     xs = DirectOCP.state_scale(pr.x0, pr.xf, time_estimate(pr.robot, pr.x0, pr.xf, pr.limits))
-    rf = refine_arc_times(PinocchioFlow(twin), pr.x0, pr.xf, pr.limits, pr.velocity_limits, None, st,
-                          steps=c.refine_steps, tol=c.refine_tol, max_step=c.refine_max_step, x_scale=xs,
-                          max_wall_time=0.0)
-    assert not rf.success and rf.iterations == -1 and "out of its wall time" in rf.status
-    assert rf.T == pytest.approx(float(np.sum(st.durations)), rel=1e-15) and rf.residual == float("inf")
-    assert rf.structure is st and 0.0 <= rf.wall_time < 60.0
+    with pytest.raises(OutOfWallTime, match=r"junction instants\): out of wall time \(optimal.max_wall_time = 0 s\)"):
+        refine_arc_times(PinocchioFlow(twin), pr.x0, pr.xf, pr.limits, pr.velocity_limits, None, st,
+                         steps=c.refine_steps, tol=c.refine_tol, max_step=c.refine_max_step, x_scale=xs,
+                         max_wall_time=0.0)
 
 
 # A damped spatial 3-joint chain (z, y, y axes, offsets): two given joints and one on an arc

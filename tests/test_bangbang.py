@@ -329,11 +329,23 @@ def test_refine_more_phases_than_states_collapses_the_extra_one(kind):
     assert rf.residual < 1e-8 and 0 <= rf.wall_time <= elapsed
 
 
-def test_refine_sqp_out_of_time_is_a_failure_that_says_so():
-    rf, elapsed = _refine_mass(_mass("chain"), [[1], [-1], [1]], [1.0, 1.2, 0.2], max_wall_time=1e-9)
-    assert not rf.success and rf.status == "SLSQP stopped: out of its wall time (optimal.max_wall_time)"
-    assert 0 <= rf.wall_time <= elapsed and rf.iterations == 0
-    assert rf.residual == float("inf") and rf.T == pytest.approx(2.4, rel=1e-15)
+def test_refine_sqp_out_of_time_stops_the_run_with_a_failure_that_says_so():
+    # the guard only raises (optimal.wall): no failed Refined that a caller could replace by another answer
+    from pipeline.optimal.wall import OutOfWallTime
+
+    with pytest.raises(OutOfWallTime, match=r"switch instants\): out of wall time \(optimal.max_wall_time = 1e-09 s\)"):
+        _refine_mass(_mass("chain"), [[1], [-1], [1]], [1.0, 1.2, 0.2], max_wall_time=1e-9)
+
+
+def test_refine_sqp_iterations_are_bounded_by_max_iter_whatever_the_clock():
+    # [+, -, +] from durations far from the optimum (1.0, 1.2, 0.2 against 2 x T*/2): SLSQP needs
+    # more than 2 iterations, so a budget of 2 is used up; both presolve levels share it (the sum is
+    # at most 2). The same budget twice gives the same iterate bit for bit (no clock in it)
+    a, _ = _refine_mass(_mass("chain"), [[1], [-1], [1]], [1.0, 1.2, 0.2], max_iter=2)
+    b, _ = _refine_mass(_mass("chain"), [[1], [-1], [1]], [1.0, 1.2, 0.2], max_iter=2)
+    full, _ = _refine_mass(_mass("chain"), [[1], [-1], [1]], [1.0, 1.2, 0.2])
+    assert a.iterations == 2 and full.iterations > 2
+    assert a.T == b.T and np.array_equal(a.structure.durations, b.structure.durations)
 
 
 @pytest.mark.parametrize("kind", ["textbook", "chain"])
@@ -449,8 +461,11 @@ def test_refine_sqp_presolves_on_fewer_steps_only_when_there_are_fewer(monkeypat
 
     calls = []
 
-    def fake(robot, task, guess, phase_steps, tol, deadline=np.inf):
+    budgets = []
+
+    def fake(robot, task, guess, phase_steps, tol, guard=None, budget=None):
         calls.append(list(phase_steps))
+        budgets.append(budget)
         return guess, 5, "fake"
 
     monkeypatch.setattr(bangbang, "_slsqp", fake)
@@ -465,6 +480,12 @@ def test_refine_sqp_presolves_on_fewer_steps_only_when_there_are_fewer(monkeypat
     # 10 steps: coarse max(2, 10 // 4) = 2, presolve max(2, 10 // 16) = 2, nothing fewer: no presolve
     rf = bangbang._refine_sqp(_mass("chain"), task, guess, RefineSettings(steps=10, tol=1e-12, max_step=1e300))
     assert calls == [[2, 2]] and rf.iterations == 5
+    # an iteration budget is shared: 12 in all, the presolve's 5 leave 7 for the coarse solve
+    calls.clear()
+    budgets.clear()
+    rf = bangbang._refine_sqp(_mass("chain"), task, guess, RefineSettings(steps=64, tol=1e-12, max_step=1e300,
+                                                                          max_iter=12))
+    assert budgets == [12, 7] and rf.iterations == 10
 
 
 # ---- the direct solution's switch estimates, within one interval of the exact instants ---------------

@@ -34,6 +34,7 @@ from pipeline.optimal.solve import (
     verdict,
 )
 from pipeline.optimal.structure import Structure
+from pipeline.optimal.wall import OutOfWallTime
 from pipeline.sim.verdict import VerdictKind
 from pipeline.spec.faults import SolverError
 from tests.conftest import PROBLEMS
@@ -321,7 +322,7 @@ def test_multistart_rows_in_guess_order_and_the_cubic_beside_them(ex06):
 def test_multistart_puts_the_cubic_second_and_hints_it_with_the_first_guess(ex06, monkeypatch):
     # serial pool and recorded starts: the order of the items and the rows, without solving anything
     monkeypatch.setattr(solver_base, "direct_ocp", lambda *a, **k: "ocp")
-    monkeypatch.setattr(solve_mod, "fork_map", lambda fn, items, workers, timeout, idle: [fn(g) for g in items])
+    monkeypatch.setattr(solve_mod, "fork_map", lambda fn, items, workers, timeout, idle, on_timeout: [fn(g) for g in items])
     s = _solver(ex06, multistart=2)
     items = []
     s._start = lambda g, ocp, q0, qf, hint: items.append(g) or (("cubic", hint) if g == "cubic" else
@@ -336,8 +337,8 @@ def test_multistart_puts_the_cubic_second_and_hints_it_with_the_first_guess(ex06
 def test_multistart_gives_the_pool_at_least_every_solves_wall_time(ex06, monkeypatch):
     seen = {}
 
-    def fake_map(fn, items, workers, timeout, idle):
-        seen["timeout"] = timeout
+    def fake_map(fn, items, workers, timeout, idle, on_timeout):
+        seen["timeout"], seen["on_timeout"] = timeout, on_timeout
         return [fn(items[0])] + ["cubic"] + [fn(g) for g in items[2:]]
 
     monkeypatch.setattr(solve_mod, "fork_map", fake_map)
@@ -345,6 +346,9 @@ def test_multistart_gives_the_pool_at_least_every_solves_wall_time(ex06, monkeyp
     s.multistart(ex06.q0, ex06.qf)
     # a pool that cut the starts before IPOPT's own limit on each of them would lose solves
     assert seen["timeout"] >= 100.0 * 2
+    # and a worker that outlives it stops the run (optimal.wall), its items never recomputed
+    exc = seen["on_timeout"]()
+    assert isinstance(exc, OutOfWallTime) and "out of wall time (optimal.max_wall_time = 100 s)" in str(exc)
 
 
 # ---- the parent's idle time ------------------------------------------------------------------------------
@@ -516,17 +520,17 @@ def test_refine_finer_only_when_the_finer_grid_reveals_a_bang_bang_structure(ex0
 
 # ---- step 5: pulses --------------------------------------------------------------------------------------
 
-def _verify(ex06, trials, missed=((0, 0.5),), rounds=3, wall=1.0, budgets=None):
+def _verify(ex06, trials, missed=((0, 0.5),), rounds=3, iterations=40, budgets=None):
     s = _solver(ex06, pulse_rounds=rounds)
     refined = SimpleNamespace(structure=Structure(np.array([[1], [-1]]), np.array([1.0, 1.0]), True), T=2.0,
-                              wall_time=wall)
+                              iterations=iterations, wall_time=1.0)
     seen = []
     queue = list(trials)
 
-    def fake_refine(st, max_wall_time=None):
+    def fake_refine(st, max_iter=None):
         seen.append(st)
         if budgets is not None:
-            budgets.append(max_wall_time)
+            budgets.append(max_iter)
         return queue.pop(0)
 
     s.checked = lambda src: SimpleNamespace(missed_switches=list(missed))
@@ -538,11 +542,11 @@ def _verify(ex06, trials, missed=((0, 0.5),), rounds=3, wall=1.0, budgets=None):
 
 
 def test_verify_keeps_a_pulse_that_lowers_T(ex06):
-    trial = SimpleNamespace(success=True, T=1.5, structure="S", wall_time=0.1)
+    trial = SimpleNamespace(success=True, T=1.5, structure="S", iterations=30, wall_time=0.1)
     budgets: list = []
     (rf, pmp, cand), refined, seen, notes = _verify(ex06, [trial], budgets=budgets)
     assert rf is trial and cand.rf is trial and pmp.missed_switches == []
-    assert budgets == [5.0]  # PULSE_BUDGET x the 1 s refinement it starts from
+    assert budgets == [200]  # PULSE_ITERATIONS = 5 x the 40 iterations of the refinement it starts from
     # width 1e-3 T = 2 ms around 0.5 s: + on [0, 0.499], - on [0.499, 0.501], + to 1, - to 2
     np.testing.assert_allclose(seen[0].durations, [0.499, 0.002, 0.499, 1.0], rtol=0, atol=1e-15)
     assert notes == ["inserted 1 pulse(s) asked for by the switching functions: T 2 -> 1.5 s"]
@@ -564,20 +568,20 @@ def test_verify_keeps_only_a_shorter_successful_trial(ex06, T_trial, success, ke
                          "schedule (SLSQP (why)); kept T 2 s"]
 
 
-def test_a_pulse_round_has_a_budget_of_five_refinements_and_at_least_two_seconds(ex06):
-    # the refinement it starts from took 0.1 s: 5 x 0.1 = 0.5 s is below the 2 s floor
-    stopped = SimpleNamespace(success=False, T=2.0, structure="S", iterations=0,
-                              status="SLSQP stopped: out of its wall time (optimal.max_wall_time)")
+def test_a_pulse_round_has_a_budget_of_five_refinements_iterations_and_at_least_100(ex06):
+    # the refinement it starts from took 6 iterations (a Newton solve): 5 x 6 = 30 is below the floor
+    # of 100; a trial that used its whole budget is not a converged optimum, even if shorter and "ok"
+    capped = SimpleNamespace(success=True, T=1.5, structure="S", iterations=100, status="SLSQP (Iteration limit)")
     budgets: list = []
-    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [stopped], wall=0.1, budgets=budgets)
-    assert budgets == [2.0] and rf is refined and cand is None
+    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [capped], iterations=6, budgets=budgets)
+    assert budgets == [100] and rf is refined and cand is None
     assert notes == ["inserting 1 pulse(s) asked for by the switching functions did not converge to a shorter "
-                     "schedule (stopped at its time budget, 5 x the refinement's); kept T 2 s"]
-    # a solver that stopped after some iterations says its own status
-    late = SimpleNamespace(**{**vars(stopped), "iterations": 3})
-    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [late], wall=0.5, budgets=budgets)
-    assert budgets[-1] == 2.5 and notes[0].endswith("(SLSQP stopped: out of its wall time (optimal.max_wall_time)); "
-                                                    "kept T 2 s")
+                     "schedule (stopped at its budget of 100 iterations, 5 x the refinement's); kept T 2 s"]
+    # one iteration fewer than the budget (5 x 30 = 150): a converged trial, kept
+    inside = SimpleNamespace(**{**vars(capped), "iterations": 149})
+    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [inside], iterations=30, budgets=budgets)
+    assert budgets[-1] == 150 and rf is inside and notes == [
+        "inserted 1 pulse(s) asked for by the switching functions: T 2 -> 1.5 s"]
 
 
 def test_verify_without_missed_switches_or_rounds(ex06):
@@ -610,14 +614,13 @@ def test_solve_checks_and_plans_the_selected_refinement_and_lists_local_optima(e
     assert log == [] and sol.candidate.key is None and sol.refined is None
 
 
-def test_refine_is_given_the_smaller_of_a_budget_and_max_wall_time(ex06, monkeypatch):
+def test_refine_is_given_an_iteration_budget_and_max_wall_time_only_as_its_guard(ex06, monkeypatch):
     import pipeline.optimal.solve as solve_mod
 
     got = []
-    monkeypatch.setattr(solve_mod, "refine", lambda *a, **k: got.append(k["max_wall_time"]))
+    monkeypatch.setattr(solve_mod, "refine", lambda *a, **k: got.append((k["max_iter"], k["max_wall_time"])))
     s = _solver(ex06, max_wall_time=7.0)
     st = Structure(np.array([[1], [-1]]), np.array([1.0, 1.0]), True)
     s._refine(st)
-    s._refine(st, max_wall_time=3.0)
-    s._refine(st, max_wall_time=9.0)
-    assert got == [7.0, 3.0, 7.0]
+    s._refine(st, max_iter=30)
+    assert got == [(None, 7.0), (30, 7.0)]

@@ -594,8 +594,8 @@ def test_verdict_kind_and_words():
 def test_multistart_picks_the_fastest_converged_start(problem, monkeypatch):
     seen = {}
 
-    def fake_map(fn, items, workers, timeout):
-        seen["timeout"], seen["n"] = timeout, len(items)
+    def fake_map(fn, items, workers, timeout, on_timeout):
+        seen["timeout"], seen["n"], seen["on_timeout"] = timeout, len(items), on_timeout
         return [StartRow("a", "error: x"),
                 StartRow("b", "ok", direct=SimpleNamespace(success=True, T=2.0)),
                 StartRow("c", "ok", direct=SimpleNamespace(success=True, T=1.5)),
@@ -606,7 +606,9 @@ def test_multistart_picks_the_fastest_converged_start(problem, monkeypatch):
     starts, best = s.multistart()
     assert best.T == 1.5 and len(starts) == 4
     assert seen["timeout"] >= 100.0 * seen["n"]  # never cut a start IPOPT itself would let run
-    monkeypatch.setattr(sl, "fork_map", lambda fn, items, workers, timeout: [
+    # a worker that outlives it stops the run with the wall-time failure, never a lost start
+    assert "out of wall time (optimal.max_wall_time = 100 s)" in str(seen["on_timeout"]())
+    monkeypatch.setattr(sl, "fork_map", lambda fn, items, workers, timeout, on_timeout: [
         StartRow("a", "error: x"), StartRow("b", "Infeasible", direct=SimpleNamespace(success=False, T=1.0))])
     with pytest.raises(OptimalFailed, match=r"did not converge from any of 2 guesses \(a: error: x; b: Infeasible\)"):
         s.multistart()
