@@ -217,16 +217,15 @@ def test_detect_arcs_codes_position_arcs_3_and_leaves_unresolved_joints_interior
 
 
 def test_newton_by_hand():
-    import time
-
     import casadi as ca
 
     from pipeline.optimal.arcs import _newton
+    from pipeline.optimal.wall import OutOfWallTime, WallGuard
 
     z = ca.MX.sym("z", 2)
     g = ca.vertcat(z[0] ** 2 - 2, z[1] - 0.5)
     fe = ca.Function("fe", [z], [g, ca.jacobian(g, z)])
-    far = time.monotonic() + 60
+    far = WallGuard(60.0, "newton")
     np.testing.assert_allclose(_newton(fe, [1.0, 1.0], far), [np.sqrt(2), 0.5], rtol=0, atol=1e-15)
     # the only root with positive durations... here there is none: z0 = -sqrt(2) is refused
     g2 = ca.vertcat(z[0] + 1, z[1] - 0.5)
@@ -234,6 +233,9 @@ def test_newton_by_hand():
     # not square (one condition, two durations): no Newton, SLSQP decides
     g3 = z[0] + z[1] - 1
     assert _newton(ca.Function("fe", [z], [g3, ca.jacobian(g3, z)]), [0.4, 0.4], far) is None
+    # a guard that has passed stops the iteration with its failure, never with a half-converged root
+    with pytest.raises(OutOfWallTime, match=r"newton: out of wall time \(optimal.max_wall_time = 0 s\)"):
+        _newton(fe, [1.0, 1.0], WallGuard(0.0, "newton"))
 
 
 def test_refine_collapses_superfluous_phases_and_solves_what_is_left():
@@ -424,8 +426,8 @@ def test_residual_counts_position_rows_from_both_sides():
     assert rf.success and rf.square and rf.residual < 1e-12
 
 
-def test_slsqp_out_of_its_wall_time_keeps_the_guess_and_says_so():
-    rf = _solve(3.0, 1.0, [[1], [2], [-1]], [0.8, 1.5, 1.3], wall=0.0)
-    assert rf.status == "SLSQP stopped: out of its wall time (optimal.max_wall_time)"
-    assert rf.iterations == -1 and not rf.success
-    np.testing.assert_allclose(rf.structure.durations, [0.8, 1.5, 1.3], rtol=1e-15)
+def test_slsqp_out_of_its_wall_time_stops_with_the_failure():
+    from pipeline.optimal.wall import OutOfWallTime
+
+    with pytest.raises(OutOfWallTime, match=r"arc durations\): out of wall time \(optimal.max_wall_time = 0 s\)"):
+        _solve(3.0, 1.0, [[1], [2], [-1]], [0.8, 1.5, 1.3], wall=0.0)
