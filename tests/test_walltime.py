@@ -125,10 +125,10 @@ def test_a_loaded_machine_gives_the_same_answers(tmp_path):
             p.kill()
             p.wait()
     assert loaded.returncode == 0, loaded.stderr
-    # the load was real: the busy processes together took at least a third of a core over the loaded
-    # run (on a machine shared with other jobs they get less than a core each; measured: 3 x 2.2 s
-    # of CPU over a 15 s loaded run against 4.6 s idle, 2 cores)
-    assert sum(spun) > loaded_s / 3, (spun, loaded_s, idle_s)
+    # the load was real: the busy processes ran beside the solve for more than a core-second in all.
+    # (Their share depends on what else the machine runs; measured on 2 shared cores: 3 x 2.2 s of
+    # CPU over a 15 s loaded run against 4.6 s idle, and 3 x 3.9 s over 39 s against 9.8 s at load 9.)
+    assert sum(spun) > 1.0, (spun, loaded_s, idle_s)
     for stem in ("ex08", "chain3r"):
         a, b = _answers(tmp_path / "idle", stem), _answers(tmp_path / "loaded", stem)
         assert a["status"] == "ok" and a["verdict"] == "bang-bang, maximum principle verified"
