@@ -168,18 +168,30 @@ def test_a_childs_guard_is_raised_in_the_parent_not_recomputed():
     assert int(info.value.args[0].split()[1]) != parent  # raised by the child, not computed again here
 
 
+def test_fork_map_raises_a_childs_guard_where_a_plain_failure_is_recomputed():
+    parent = os.getpid()
+
+    def guarded_in_child(x):  # the parent would compute every item without failing
+        if os.getpid() != parent:
+            raise OutOfWallTime(f"child {os.getpid()}")
+        time.sleep(0.2)  # slow in the parent: the child gets items however late it starts
+        return x
+
+    with pytest.raises(OutOfWallTime, match=r"child \d+"):
+        fork_map(guarded_in_child, range(8), 2)
+
+
 def test_a_worker_past_its_timeout_stops_the_run_when_asked():
     parent = os.getpid()
 
     def slow_in_child(x):
-        if os.getpid() != parent:
-            time.sleep(30)
+        time.sleep(30 if os.getpid() != parent else 0.2)  # the child gets items however late it starts
         return x
 
     with pytest.raises(OutOfWallTime, match="worker"):
-        fork_map(slow_in_child, range(4), 2, timeout=0.5, on_timeout=lambda: OutOfWallTime("a worker"))
+        fork_map(slow_in_child, range(8), 2, timeout=0.5, on_timeout=lambda: OutOfWallTime("a worker"))
     # without on_timeout the items are recomputed in the parent (the same values)
-    assert fork_map(slow_in_child, range(4), 2, timeout=0.5) == [0, 1, 2, 3]
+    assert fork_map(slow_in_child, range(8), 2, timeout=0.5) == list(range(8))
 
 
 FLOOD = """
