@@ -11,6 +11,7 @@ not an accident of the task).
 from __future__ import annotations
 
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -240,6 +241,12 @@ def test_solver_output_switch(monkeypatch):
         assert quiet.integrator_options(abstol=1e-9) == {"show_eval_warnings": False, "disable_internal_warnings": True,
                                                          "abstol": 1e-9}
         monkeypatch.setenv(quiet._ENV, "yes")
+        assert quiet.solver_output()
+        monkeypatch.delenv(quiet._ENV)
+        logger = logging.getLogger(quiet.LOGGER)
+        monkeypatch.setattr(logger, "level", logging.INFO)
+        assert not quiet.solver_output()  # INFO: not asked
+        monkeypatch.setattr(logger, "level", logging.DEBUG)
         assert quiet.solver_output()
     finally:
         quiet.set_solver_output(None)

@@ -4,16 +4,20 @@ IPOPT's banner and iteration log, CasADi's timing table and its evaluation warni
 ``refine:nlp_g failed: NaN detected`` flood of a refinement whose line search steps outside
 the model's domain) are written from C++ straight to the process's stdout / stderr, where no
 Python caller can catch them. What matters reaches the stage's message and the report through
-the solver's return status. Set ``PIPELINE_SOLVER_OUTPUT=1`` in the environment (or call
-:func:`set_solver_output`) to see them, e.g. beside ``--verbose``.
+the solver's return status. To see them: set ``PIPELINE_SOLVER_OUTPUT=1`` in the environment,
+call :func:`set_solver_output`, or set the level of the logger ``pipeline.solvers`` to DEBUG
+(its own level: a root logger at DEBUG does not count), e.g. beside ``--verbose``. Read when a
+solver is built.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 from typing import Any
 
 _ENV = "PIPELINE_SOLVER_OUTPUT"
+LOGGER = "pipeline.solvers"
 _asked: bool | None = None  # None: the environment decides
 
 
@@ -27,7 +31,9 @@ def solver_output() -> bool:
     """Whether solver output was asked for."""
     if _asked is not None:
         return _asked
-    return os.environ.get(_ENV, "").strip().lower() in ("1", "true", "yes", "on")
+    level = logging.getLogger(LOGGER).level  # NOTSET (0) unless someone set this logger's level
+    return (logging.NOTSET < level <= logging.DEBUG
+            or os.environ.get(_ENV, "").strip().lower() in ("1", "true", "yes", "on"))
 
 
 def nlpsol_options(ipopt: dict[str, Any], **casadi: Any) -> dict[str, Any]:
