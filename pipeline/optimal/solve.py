@@ -18,7 +18,10 @@ step returns new rows, never changes them), a ``Certificate`` of the maximum pri
 (``certificate_of``), and a ``Verdict`` (``verdict``). Everything a step computes is memoised
 per start index, so the parent's idle-time work while forked workers finish (``_idle``) is
 reused, never repeated. Deterministic: a structure is always refined from the first start, in
-guess order, that found it, whatever the worker count.
+guess order, that found it, whatever the worker count; and every step is bounded by iteration
+counts (IPOPT's max_iter, SLSQP's caps, pulse rounds of at most PULSE_ITERATIONS x their
+refinement's iterations), never by the clock: optimal.max_wall_time only stops a run that hangs,
+with a failure that says so (optimal.wall).
 """
 
 from __future__ import annotations
