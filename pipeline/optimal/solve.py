@@ -33,7 +33,7 @@ import numpy as np
 
 from pipeline.optimal.bangbang import detect, refine
 from pipeline.optimal.cubic import cubic_min_time
-from pipeline.optimal.direct import DirectOCP, DirectSolution, initial_guesses, time_estimate
+from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, resampled, time_estimate
 from pipeline.optimal.phase_flow import flow_for
 from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL, PMPCheck, verify_bang_bang
 from pipeline.optimal.records import (
@@ -371,6 +371,33 @@ class TimeOptimal(SolverBase):
             self._plans[key] = out
         return out
 
+    def retimed_fallback(self, direct: DirectSolution, missed: PlanCandidate, notes: list[str]) -> PlanCandidate:
+        """A feasible plan when no structure refined and the direct torques, integrated open loop,
+        miss the goal (an open-loop unstable arm amplifies the grid's error: 2.8e-4 of the state
+        scale on a full turn of a 2R arm at N = 120): the direct OCP re-solved by collocation on
+        the finer grid, warm-started from ``direct``, and its own motion re-timed by TOPP-RA within
+        the torque limits (:func:`collocation_plan`). The plan holds every limit and reaches the
+        goal by construction; no optimality condition is checked (status warning). ``missed`` is
+        returned unchanged (and fails the goal check) if the collocation solve does not converge."""
+        N = self.finer_grid
+        X, U = resampled(direct, N)
+        c = self.cfg
+        ocp = direct_ocp(self.robot, self.limits, transcription="collocation", N=N, M=c.rk_steps,
+                         tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=self.hessian,
+                         max_wall_time=c.max_wall_time)
+        self.say(f"the direct torques miss the goal ({missed.miss:.2e}); collocation on {N} intervals, re-timed")
+        try:
+            d = ocp.solve(self.x0, self.xf, direct.T, X, U)
+        except SolverError:
+            return missed
+        if not d.success:
+            return missed
+        cand = self.plan_for(None, d)
+        notes.append(f"the direct torques (N = {len(direct.U)}), integrated open loop, miss the goal by "
+                     f"{missed.miss:.2e} of the state scale; the plan is the {N}-interval collocation solution "
+                     f"(T {d.T:.10g} s) re-timed within the torque limits: T {cand.T:.10g} s")
+        return cand
+
     def _accept(self, cand: PlanCandidate, starts: list[StartRow]) -> PlanCandidate:
         if cand.miss > self.cfg.goal_tol:
             raise OptimalFailed(f"the plan misses the goal: |x(T) - xf| / scale = {cand.miss:.2e} > "
@@ -440,7 +467,10 @@ class TimeOptimal(SolverBase):
         # than in line, ~30 instead of ~20 ms, from copy-on-write faults; so it runs here)
         if refined is not None and source is not None:
             self.check_and_plan(source)  # both memoised: computed here unless the idle time did it
-        cand = self._accept(self.plan_for(refined, direct, key=source), starts)
+        cand = self.plan_for(refined, direct, key=source)
+        if refined is None and cand.miss > self.cfg.goal_tol and direct.A is None:
+            cand = self.retimed_fallback(direct, cand, notes)
+        cand = self._accept(cand, starts)
         notes += self.plan_notes
         self.lap("plan_integration")
         pmp = None
