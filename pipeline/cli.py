@@ -10,6 +10,7 @@ written and shows the failure), or with --strict ended with a warning; 1 an inte
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import signal
 import sys
@@ -86,8 +87,6 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # a closed pipe shows here, inside the handlers, not at interpreter exit
         return code
     except BrokenPipeError:  # the reader went away (`pipeline list | head`): not an error of ours
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
         return EXIT_OK
     except KeyboardInterrupt:
@@ -229,6 +228,8 @@ def _check_previous(out: Path, problem_id: str) -> str | None:
 
 
 def _run(args) -> int:
+    if args.verbose:  # --verbose asks for the solvers' own output too (pipeline.optimal.quiet reads it)
+        os.environ["PIPELINE_SOLVER_OUTPUT"] = "1"
     say = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*(clean(x) for x in a), **k, flush=True))
     loaded, faults = _load_all(args)
     bad_out = _check_out(args.out)

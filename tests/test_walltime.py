@@ -250,3 +250,15 @@ def test_solver_output_switch(monkeypatch):
         assert quiet.solver_output()
     finally:
         quiet.set_solver_output(None)
+
+
+def test_verbose_asks_for_the_solvers_output(tmp_path, monkeypatch):
+    # `pipeline run --verbose` sets the switch pipeline.optimal.quiet reads (the environment, so a
+    # forked stage worker sees it too); without it the solvers stay silent
+    from pipeline.cli import main
+    from pipeline.optimal import quiet
+
+    monkeypatch.setenv("PIPELINE_SOLVER_OUTPUT", "0")  # recorded, so the run's "1" is undone after the test
+    assert not quiet.solver_output()
+    assert main(["run", "exercise_06", "--out", str(tmp_path), "-q", "--verbose", "--no-index"]) == 0
+    assert quiet.solver_output()
