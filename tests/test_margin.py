@@ -9,9 +9,8 @@ margin (state-limited or torque-limited) is checked with recording stand-ins for
 
 from __future__ import annotations
 
-import inspect
-
 import dataclasses
+import inspect
 import math
 from types import SimpleNamespace
 
