@@ -20,7 +20,7 @@ perturbation:
   params: {payload: 1.0}
   description: "1 kg payload in the hand"
 config:
-  optimal: {fallback_grid: 48}   # the finer direct grid: 120 intervals of a 7-joint arm exceed max_wall_time
+  optimal: {fallback_grid: 48}   # the finer direct grid: 120 intervals of a 7-joint arm took over 30 s per solve
 stages:
   optimal: {cubic: false, baselines: [toppra, ruckig]}
   replay: {plant: perturbed}

@@ -19,8 +19,8 @@ perturbation:
 stages:
   # margin_tradeoff: re-plan with (1 - m) x limits, track each plan with the saturated law (full limits)
   # state_limits: false plans with the torque limits only. Within the URDF's velocity limits the
-  # 6-7 joint solve does not yet fit its budget (the 120-interval direct OCP with the exact Hessian
-  # runs past optimal.max_wall_time): issue 10, item 4. Replay and track report the time beyond them.
+  # 6-7 joint solve is slow (the 120-interval direct OCP with the exact Hessian took over 30 s per
+  # solve on 2 cores): issue 10, item 4. Replay and track report the time beyond them.
   optimal: {cubic: true, state_limits: false, margin_tradeoff: {margins: [0, 0.1, 0.2], controller: ctc_saturated}}
   replay: {plant: perturbed}
   track:

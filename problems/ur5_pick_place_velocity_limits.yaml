@@ -19,7 +19,7 @@ perturbation:
   params: {payload: 2.0}
   description: "2 kg payload in the gripper"
 config:
-  optimal: {fallback_grid: 48}   # the finer direct grid: 120 intervals of a 6-joint arm exceed max_wall_time
+  optimal: {fallback_grid: 48}   # the finer direct grid: 120 intervals of a 6-joint arm took over 30 s per solve
 stages:
   optimal: {cubic: false, baselines: [toppra, ruckig]}
   replay: {plant: perturbed}
