@@ -228,6 +228,13 @@ def _check_stages(spec: Problem, robot, faults) -> None:
                 faults.append((need, "required by the stages optimal/reference/replay/track"))
     if (st.replay is not None or st.track is not None) and (st.optimal is None) == (st.reference is None):
         faults.append(("stages", "replay/track need exactly one plan: stages.optimal or stages.reference"))
+    for name in ("replay", "track"):
+        if robot is not None and getattr(getattr(st, name), "engine", None) == "mujoco":
+            from pipeline.sim.mujoco_plant import refusal  # imports mujoco: only when asked for
+
+            why = refusal(robot)
+            if why:
+                faults.append((f"stages.{name}.engine", why))
     if st.track is not None and robot is not None:
         for k in ("initial_error", "initial_error_qd"):
             v = getattr(st.track, k)

@@ -134,6 +134,21 @@ def reference_from_setpoints(model, breaks, qs) -> ReferenceModel:
     return ReferenceModel(0, np.zeros(0), ode, des, ff, np.asarray(qs, float), np.asarray(breaks, float))
 
 
+def reference_hold(model, breaks, q, Q) -> ReferenceModel:
+    """Rest at ``q`` (n,) on [breaks[0], breaks[-1]] with the constant feedforward ``Q`` (n,):
+    the settle window after a plan (the open-loop replay holds the plan's final torque there,
+    the controllers' hold has Q = G(q) of the nominal model)."""
+    n = model.nq
+
+    def build(t, z, p):
+        zero = ca.SX.zeros(n)
+        return ca.SX(0, 1), p[:n], zero, zero, p[n:]
+
+    ode, des, ff = _funcs(n, 0, 2 * n, build)
+    params = np.concatenate([np.asarray(q, float), np.asarray(Q, float)])[None, :]
+    return ReferenceModel(0, np.zeros(0), ode, des, ff, params, np.asarray(breaks, float))
+
+
 @dataclass(frozen=True)
 class ClosedLoop:
     """State y = [q; qd (plant); z (reference); xi (integral of e, 'pid' only)];

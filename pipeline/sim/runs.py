@@ -21,7 +21,7 @@ from pipeline.sim.casadi_backend import ClosedLoop, closed_loop, integrate
 from pipeline.sim.digital import SampledController, sample_breaks, simulate_sampled
 from pipeline.sim.plan import Plan
 from pipeline.sim.scipy_backend import Controller, OpenLoop, simulate
-from pipeline.sim.settings import Integration
+from pipeline.sim.settings import Integration, OnMujoco
 from pipeline.sim.trajectory import Trajectory
 from pipeline.util.jsonify import per_joint
 
@@ -45,10 +45,15 @@ def simulate_law(plant, model, plan: Plan, law: Law, x0, sim, *, label: str = ""
     on its fixed-step path (``sim.sampled == 'fixed'``: each held-torque interval by DOP853 steps
     <= 1 ms) or on the scipy path. ``ee=False`` skips the end-effector path on the compiled path
     (the sweep's lean runs; the joint-space answers do not change).
+
+    A ``plant`` wrapped in OnMujoco (pipeline.sim.settings) runs on MuJoCo's model of its robot
+    (pipeline.sim.mujoco_plant.simulate_mujoco: fixed steps landing on every break), under the
+    scipy path's controller (the same callbacks, sampled laws included) on the same output samples.
     """
     ref = plan.reference
     steps = Integration.of(sim)
-    if sim.backend == "casadi" and law.kind != "qp" and law.sampling is None:
+    mujoco = isinstance(plant, OnMujoco)
+    if not mujoco and sim.backend == "casadi" and law.kind != "qp" and law.sampling is None:
         cl = compiled_loop(plan, plant, model, law)
         y0 = np.concatenate([np.asarray(x0, float), ref.z0, np.zeros(cl.n_int)])
         traj, _ = integrate(cl, y0, ref.breaks, ref.params, steps, label=label, robot_for_ee=plant if ee else None,
@@ -59,7 +64,11 @@ def simulate_law(plant, model, plan: Plan, law: Law, x0, sim, *, label: str = ""
     if law.sampling is not None:
         breaks, is_sample = sample_breaks(ref.breaks, law.sampling.rate)
         ctrl = SampledController(ctrl, ref.breaks, breaks, is_sample, law.sampling)
-    if isinstance(ctrl, SampledController) and sim.sampled == "fixed":
+    if mujoco:
+        from pipeline.sim.mujoco_plant import simulate_mujoco  # imports mujoco: only when asked for
+
+        traj = simulate_mujoco(plant.robot, x0, breaks, ctrl, plant.settings, samples=sim.samples, label=label)
+    elif isinstance(ctrl, SampledController) and sim.sampled == "fixed":
         traj = simulate_sampled(plant, x0, breaks, ctrl, samples=sim.samples, label=label)
     else:
         traj = simulate(plant, x0, breaks, ctrl, steps, label=label)

@@ -27,3 +27,18 @@ class Integration:
     def of(cls, sim, rtol: float | None = None) -> Integration:
         """The settings of ``config.simulate`` (pipeline.spec.config.SimulateConfig); ``rtol`` overrides its rtol."""
         return cls(sim.rtol if rtol is None else rtol, sim.atol, sim.samples, sim.max_wall_time, sim.method)
+
+
+@dataclass(frozen=True, eq=False)
+class OnMujoco:
+    """A plant to be simulated on MuJoCo (the stages' ``engine: mujoco``): ``robot`` (a
+    ChainRobot, perturbed or not) compiled by pipeline.sim.mujoco_plant, integrated with
+    ``settings`` (a MujocoSettings). Passed where a plant goes (pipeline.sim.runs.simulate_law),
+    so the controllers and their kernel are the same on either engine."""
+
+    robot: object
+    settings: object
+
+    @property
+    def nq(self) -> int:
+        return int(self.robot.nq)  # type: ignore[attr-defined]

@@ -122,8 +122,38 @@ class ReferenceSpec(Strict):
         return self
 
 
-class ReplaySpec(Strict):
+class MujocoEngineSpec(Strict):
+    """How MuJoCo integrates (pipeline.sim.mujoco_plant.MujocoSettings): steps no longer than
+    ``max_step``, landing on every break of the plan."""
+
+    max_step: Annotated[Time, Field(ge=1e-6, le=1e-2)] = Field(1e-4, description="s, 1e-6..1e-2")
+    integrator: Literal["RK4", "Euler", "implicit", "implicitfast"] = "RK4"
+
+
+MAX_SETTLE = 100.0  # s: the longest settle window
+
+
+class SimulatedStageSpec(Strict):
+    """What replay and track share: the plant, the engine that simulates it, the settle window."""
+
     plant: Literal["perturbed", "nominal"] = "perturbed"
+    engine: Literal["default", "mujoco"] = Field("default", description="default: config.simulate.backend; "
+                                                 "mujoco: MuJoCo's model of the plant (URDF and chain robots)")
+    mujoco: MujocoEngineSpec | None = Field(None, description="engine mujoco's settings (default RK4, 1e-4 s)")
+    settle: Annotated[Time, Field(ge=0, le=MAX_SETTLE)] = Field(
+        0.5, description="s after T the run goes on holding the goal (0: off)")
+    settle_band: Annotated[Finite, Field(gt=0, le=1e3)] = Field(
+        1e-3, description="rad or m: the settling time is when max_i |q_i - q_goal_i| stays below it")
+
+    @model_validator(mode="after")
+    def _engine(self):
+        if self.mujoco is not None and self.engine != "mujoco":
+            raise ValueError("'mujoco' settings need engine: mujoco")
+        return self
+
+
+class ReplaySpec(SimulatedStageSpec):
+    pass
 
 
 class NoiseSpec(Strict):
@@ -172,9 +202,8 @@ class ControllerSpec(Strict):
         return self
 
 
-class TrackSpec(Strict):
+class TrackSpec(SimulatedStageSpec):
     controllers: list[ControllerSpec] = Field(min_length=1)
-    plant: Literal["perturbed", "nominal"] = "perturbed"
     initial_error: list[Joint] | None = None
     initial_error_qd: list[Joint] | None = None
 

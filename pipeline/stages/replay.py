@@ -2,7 +2,10 @@
 
 The torque schedule of the plan is applied from the same initial state; integration restarts at
 every switch. Errors are actual - desired at T*, in joint space and (if the robot has an end
-effector) in Cartesian space.
+effector) in Cartesian space. After T the replay goes on for the settle window holding the
+plan's final torque (pipeline.sim.settle). With ``engine: mujoco`` the plant is MuJoCo's model of
+it (pipeline.sim.mujoco_plant), and the stage also replays at half the step and on the default
+engine, so the report can say how much of the difference the integrator explains.
 """
 
 from __future__ import annotations
@@ -11,14 +14,19 @@ import time
 
 import numpy as np
 
+from pipeline.control.settings import Law
 from pipeline.loading import LoadedProblem
+from pipeline.sim.engines import engine_record, plant_on
 from pipeline.sim.limits import beyond_table, time_beyond
 from pipeline.sim.runs import error_curves, final_errors, run_law
+from pipeline.sim.settle import Window, settle_figures, settle_run
 from pipeline.spec.config import Config
 from pipeline.spec.faults import SolverError
 from pipeline.stages.inputs import StageInputs
 from pipeline.stages.result import SimulationResult, StageResult, failed
 from pipeline.util.jsonify import per_joint
+
+SETTLE_KEYS = ("settled_error_q", "settling_time", "settle_peak_torque")
 
 
 def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
@@ -28,15 +36,19 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
     assert pl is not None and spec is not None  # the runner runs this stage only with both
     plan = pl.trajectory
     plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()
-    sim = config.simulate
+    sim, label = config.simulate, f"open loop on the {spec.plant} plant"
+    window = Window.of(spec, problem.qf)
     try:
-        traj = run_law(plant, problem.robot, pl, law="open_loop", x0=problem.x0, sim=sim,
-                       label=f"open loop on the {spec.plant} plant")
+        traj = run_law(plant_on(plant, spec), problem.robot, pl, law="open_loop", x0=problem.x0, sim=sim, label=label)
+        settle = settle_run(plant_on(plant, spec), problem.robot, pl, Law("open_loop"), np.concatenate(traj.final()),
+                            window, sim, label)
+        check = _engine_check(problem, pl, plant, spec, sim, traj) if spec.engine == "mujoco" else None
     except SolverError as exc:
         return failed("replay", str(exc), time.perf_counter() - tic)
     errs = final_errors(traj, plan, plant, problem.robot)
     e = error_curves(traj, plan)
     answers = {f"open_loop_{k}": v for k, v in errs.items()}
+    engine = engine_record(spec, sim)
     summary = {"plant": plant.describe(), **errs, "max_abs_error_q": per_joint(np.max(np.abs(e), axis=0)),
                **time_beyond(traj, problem.velocity_limits, problem.position_limits),
                # ideal actuators: the applied torque is the commanded one by the model's assumption,
@@ -44,9 +56,50 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
                "actuator_model": "ideal: applied torque = commanded torque",
                "torque_tracking_error_max": float(np.max(np.abs(traj.Q - plan.Q))) if traj.Q.shape == plan.Q.shape
                else None,
-               "integrator": f"{sim.backend} ({'CVODES Adams' if sim.backend == 'casadi' else sim.method}) "
-                             f"rtol={sim.rtol:g} atol={sim.atol:g}, restarted at every break"}
+               "integrator": engine["description"], "engine": engine,
+               "settle": {"window_s": window.S, "band": window.band, "holds": "the plan's final torque Q_c(T-)"}}
+    tables = {"engine": _engine_table(engine, check, window)}
+    if settle is not None:
+        figs = settle_figures(settle, window)
+        summary.update(figs)
+        answers.update({f"open_loop_{k}": figs[k] for k in SETTLE_KEYS})
+    if check is not None:
+        summary["engine_check"] = check
     beyond = beyond_table({"open loop": summary})
-    return SimulationResult("replay", "ok", "", time.perf_counter() - tic, answers, summary,
-                            {"state limits": beyond} if beyond else {},
-                            trajectories={"open_loop": traj}, errors={"open_loop": e})
+    if beyond:
+        tables["state limits"] = beyond
+    return SimulationResult("replay", "ok", "", time.perf_counter() - tic, answers, summary, tables,
+                            trajectories={"open_loop": traj}, errors={"open_loop": e},
+                            settle={} if settle is None else {"open_loop": settle})
+
+
+def _engine_check(problem: LoadedProblem, pl, plant, spec, sim, traj) -> dict:
+    """What the integrator explains of a MuJoCo replay: its final state against the same replay
+    at half the step (the difference estimates the step's error: RK4's error at h is ~16/15 of
+    it) and against the default engine's replay (config.simulate at its tolerances)."""
+    half = run_law(plant_on(plant, spec, half_step=True), problem.robot, pl, law="open_loop", x0=problem.x0,
+                   sim=sim, label="open loop, MuJoCo at half the step")
+    ours = run_law(plant, problem.robot, pl, law="open_loop", x0=problem.x0, sim=sim, label="open loop, default engine")
+    x, goal = np.concatenate(traj.final()), np.concatenate([problem.qf, problem.qdf])
+    step_err = float(np.max(np.abs(x - np.concatenate(half.final()))))
+    return {"goal_error_inf": float(np.max(np.abs(x - goal))), "half_step_difference_inf": step_err,
+            "default_engine_goal_error_inf": float(np.max(np.abs(np.concatenate(ours.final()) - goal))),
+            "engine_difference_inf": float(np.max(np.abs(x - np.concatenate(ours.final())))),
+            "bound_inf": 2 * step_err + 1e3 * sim.atol,
+            "bound": "2 x the half-step difference + 1000 x simulate.atol (the default engine's own error)"}
+
+
+def _engine_table(engine: dict, check: dict | None, window: Window) -> tuple[list[str], list[list]]:
+    """The report's rows: the engine of the replay and, on MuJoCo, what its integrator explains."""
+    rows = [["engine", engine["engine"]], ["integrator", engine["description"]],
+            ["settle window", f"{window.S:g} s after T holding the plan's final torque; settling band "
+                              f"{window.band:g} (rad or m)" if window.S > 0 else "off (settle: 0)"]]
+    if check is not None:
+        agree = check["engine_difference_inf"] <= check["bound_inf"]
+        rows += [["goal error |x(T) - x_goal| (MuJoCo)", f"{check['goal_error_inf']:.3e}"],
+                 ["same replay at half the step differs by (the integrator's error estimate)",
+                  f"{check['half_step_difference_inf']:.3e}"],
+                 ["goal error of the default engine's replay", f"{check['default_engine_goal_error_inf']:.3e}"],
+                 ["MuJoCo - default engine at T", f"{check['engine_difference_inf']:.3e}: "
+                  + ("within" if agree else "beyond") + f" {check['bound_inf']:.3e} ({check['bound']})"]]
+    return ["", "replay"], rows

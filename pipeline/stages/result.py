@@ -74,6 +74,7 @@ class SimulationResult(StageResult):
     """replay or track: one error curve e(t) = q - q_d, shape (N, n), per simulated run."""
 
     errors: dict[str, np.ndarray] = field(default_factory=dict)
+    settle: dict[str, Any] = field(default_factory=dict)  # run -> its settle-window Trajectory on [T, T + S]
 
 
 @dataclass(frozen=True)

@@ -20,9 +20,11 @@ import numpy as np
 from pipeline.analysis.error_dynamics import error_matrix
 from pipeline.loading import LoadedProblem
 from pipeline.optimal.margins import time_at_limit, tradeoff
+from pipeline.sim.engines import engine_record, plant_on
 from pipeline.sim.limits import beyond_table, time_beyond
 from pipeline.sim.runs import error_curves, final_errors
-from pipeline.sim.tracking import ControllerFailure, ControllerRun, Tracking, initial_state, track_all
+from pipeline.sim.settle import Window, settle_figures, settle_run
+from pipeline.sim.tracking import ControllerFailure, ControllerRun, Tracking, clip_bound, initial_state, track_all
 from pipeline.spec.config import Config
 from pipeline.spec.faults import SolverError
 from pipeline.stages.inputs import StageInputs
@@ -50,23 +52,33 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
     plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()
     x0 = initial_state(problem.x0, spec)
     setup = Tracking(config.simulate, problem.limits, problem.velocity_limits)
-    runs = track_all(plant, problem.robot, pl, spec, problem.x0, setup)
+    runs = track_all(plant_on(plant, spec), problem.robot, pl, spec, problem.x0, setup)
     done = {r.name: r for r in runs if isinstance(r, ControllerRun)}
     failures = [f"{r.name}: {r.message}" for r in runs if isinstance(r, ControllerFailure)]
-    summary: dict = {"plant": plant.describe(), "x0": x0}
+    window = Window.of(spec, problem.qf)
+    settle = _settle(done, plant_on(plant, spec), problem, pl, window, config.simulate, failures)
+    summary: dict = {"plant": plant.describe(), "x0": x0, "settle": _settle_record(window, done)}
     answers, rows, timing = {}, [], {}
     for r in runs:
         if isinstance(r, ControllerFailure):
-            rows.append([r.name, r.description, "failed", r.message[:80], "-", "-"])
+            rows.append([r.name, r.description, "failed", r.message[:80]] + ["-"] * 5)
             continue
         entry, times = _entry(r, problem, plant, pl.trajectory)
+        entry["engine"] = engine_record(spec, config.simulate, r.law)
+        if r.name in settle:
+            entry.update(settle_figures(settle[r.name], window, clip_bound(r.law)))
         if times is not None:
             timing[r.name] = times
         summary[r.name] = entry
         answers.update(_answers(r.name, entry))
-        rows.append([r.name, r.description, _fmt(entry["final_error_q"]), _fmt(entry["final_error_qd"]),
-                     _fmt(entry["peak_torque"]), _fmt(entry["time_at_limit_s"]) if problem.limits is not None else "-"])
+        rows.append(_row(r, entry, problem.limits is not None))
     tables = _tables(rows, summary, done)
+    if done:
+        tables["engine"] = (["controller", "engine", "integrator", "timestep [s]"],
+                            [[k, summary[k]["engine"]["engine"], summary[k]["engine"]["description"],
+                              _fmt(summary[k]["engine"]["timestep"]) if isinstance(summary[k]["engine"]["timestep"],
+                                                                                  float) else
+                              summary[k]["engine"]["timestep"]] for k in done])
     opt = problem.spec.stages.optimal
     if opt is not None and opt.margin_tradeoff is not None:
         try:
@@ -82,7 +94,8 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
     status: Literal["ok", "failed"] = "failed" if failures else "ok"
     return TrackResult("track", status, "; ".join(failures), time.perf_counter() - tic,
                        answers, summary, tables, {k: r.trajectory for k, r in done.items()},
-                       errors={k: error_curves(r.trajectory, pl.trajectory) for k, r in done.items()}, controllers=done)
+                       errors={k: error_curves(r.trajectory, pl.trajectory) for k, r in done.items()}, settle=settle,
+                       controllers=done)
 
 
 def _entry(r: ControllerRun, problem: LoadedProblem, plant, plan) -> tuple[dict, dict | None]:
@@ -108,16 +121,57 @@ def _entry(r: ControllerRun, problem: LoadedProblem, plant, plan) -> tuple[dict,
     return entry, times
 
 
+def _settle(done: dict[str, ControllerRun], plant, problem: LoadedProblem, pl, window: Window, sim,
+            failures: list[str]) -> dict:
+    """Each controller's settle window after T (pipeline.sim.settle), from the state it reached
+    at T; a window that fails is a failure of the stage, its controller's answers at T stay."""
+    out = {}
+    for name, r in done.items():
+        try:
+            tr = settle_run(plant, problem.robot, pl, r.law, np.concatenate([r.q_final, r.qd_final]), window, sim,
+                            r.label)
+        except SolverError as exc:
+            failures.append(f"{name} settle window: {exc}")
+            continue
+        if tr is not None:
+            out[name] = tr
+    return out
+
+
+def _settle_record(window: Window, done: dict[str, ControllerRun]) -> dict:
+    """summary.json's account of the settle window: its length, band, what the laws hold."""
+    rec: dict = {"window_s": window.S, "band": window.band,
+                 "holds": "the goal (q_f, 0, 0), feedforward G(q_f) of the nominal model"}
+    if any(r.law.kind == "pid" for r in done.values()):
+        rec["pid_integral"] = "restarts at zero at T"
+    if any(r.law.sampling is not None for r in done.values()):
+        rec["sample_clock"] = "restarts at T"
+    return rec
+
+
+def _row(r: ControllerRun, entry: dict, limits: bool) -> list:
+    """A controller's row of the controllers table."""
+    ts = entry.get("settling_time", "-")
+    return [r.name, r.description, _fmt(entry["final_error_q"]), _fmt(entry["final_error_qd"]),
+            _fmt(entry["peak_torque"]), _fmt(entry["time_at_limit_s"]) if limits else "-",
+            _fmt(entry["settled_error_q"]) if "settled_error_q" in entry else "-",
+            "never" if ts is None else ts if ts == "-" else f"{ts:.4g}",
+            _fmt(entry["settle_peak_torque"]) if "settle_peak_torque" in entry else "-"]
+
+
 def _answers(name: str, entry: dict) -> dict:
     """The answers of one controller: its final errors (joint space, and the planar (2,) or
-    spatial (3,) end-effector error when the robot has one) and its peak torque."""
-    keys = ("final_error_q", "final_error_qd", "peak_torque", "final_error_xy", "final_error_ee")
+    spatial (3,) end-effector error when the robot has one), its peak torque and, with a settle
+    window, its error at the window's end, settling time and peak torque over the window."""
+    keys = ("final_error_q", "final_error_qd", "peak_torque", "final_error_xy", "final_error_ee",
+            "settled_error_q", "settling_time", "settle_peak_torque")
     return {f"{name}_{k}": entry[k] for k in keys if k in entry}
 
 
 def _tables(rows: list, summary: dict, done: dict[str, ControllerRun]) -> dict:
     """The report's tables: the controllers, the state limits (when any), law qp's OSQP figures."""
-    tables = {"controllers": (["controller", "law", "e(T)", "ed(T)", "peak |Q|", "time at or over the limit [s]"],
+    tables = {"controllers": (["controller", "law", "e(T)", "ed(T)", "peak |Q|", "time at or over the limit [s]",
+                               "e(T + settle)", "settling time after T [s]", "peak |Q| in the settle window"],
                               rows)}
     beyond = beyond_table({k: summary[k] for k in done})
     if beyond:
