@@ -64,8 +64,9 @@ def _controller_style(k: int, label: str) -> dict:
     return dict(color=PALETTE[k % len(PALETTE)], lw=1.4, ls=DASHES[(k + 1) % len(DASHES)], label=label)
 
 
-def _runs(results) -> list[tuple[str, Trajectory, dict]]:
-    """(name, trajectory, line style) of the plan, the open-loop replay and every controller."""
+def _runs(results, settle: bool = True) -> list[tuple[str, Trajectory, dict]]:
+    """(name, trajectory, line style) of the plan, the open-loop replay and every controller;
+    ``settle``: each run's settle window after T too, in its run's style, without a legend entry."""
     out = []
     plan = _plan(results)
     if plan is not None:
@@ -75,7 +76,30 @@ def _runs(results) -> list[tuple[str, Trajectory, dict]]:
     if "track" in results and results["track"].ok:
         for k, (name, tr) in enumerate(results["track"].trajectories.items()):
             out.append((name, tr, _controller_style(k, tr.label)))
+    if settle:
+        windows = _settle_windows(results)
+        out += [(name, windows[name], st | {"label": "_settle"}) for name, _, st in list(out) if name in windows]
     return out
+
+
+def _settle_windows(results) -> dict:
+    """name -> settle-window Trajectory [T, T + S] of the replay and of every controller."""
+    out: dict = {}
+    for k in ("replay", "track"):
+        if k in results and results[k].ok:
+            out.update(getattr(results[k], "settle", {}) or {})
+    return out
+
+
+def _mark_T(axes, results) -> None:
+    """A vertical line at T on every panel when the runs go on into a settle window."""
+    plan = _plan(results)
+    if plan is None or not _settle_windows(results):
+        return
+    T = float(plan.trajectories["plan"].breaks[-1])
+    for ax in np.ravel(axes):
+        if ax.get_visible():
+            ax.axvline(T, color="0.35", lw=1.0, ls=(0, (2, 2)), label="T: end of the plan; the settle window after it")
 
 
 def _legend_below(fig, axes, ncol=3):
@@ -128,6 +152,7 @@ def joint_paths(results, robot) -> str:
             sym = robot.joint_names[i] if row == 0 else f"d{robot.joint_names[i]}/dt"
             ax.set_ylabel(f"{sym} [{_unit(robot.JOINTS[i], row)}]")
         panel(i, 1).set_xlabel("t [s]")
+    _mark_T(axes, results)
     _legend_below(fig, axes)
     return _svg(fig)
 
@@ -147,14 +172,17 @@ def torques(results, robot, limits) -> str:
         unit = "N m" if robot.JOINTS[i] == "revolute" else "N"
         ax.set_ylabel(f"Q{i + 1} [{unit}]")
         ax.set_xlabel("t [s]")
+    _mark_T(axes, results)
     _legend_below(fig, axes)
     return _svg(fig)
 
 
-def errors(results, robot) -> str:
-    """|e(t)| = |q - q_d| on a log scale: open loop against each controller."""
+def errors(results, robot, q_goal=None) -> str:
+    """|e(t)| = |q - q_d| on a log scale: open loop against each controller; after T, in a
+    settle window, e = q - q_goal (``q_goal`` (n,), the task's goal)."""
     n = robot.nq
     curves = []
+    windows = _settle_windows(results) if q_goal is not None else {}
     if "replay" in results and results["replay"].ok:
         curves.append((STYLE["open_loop"], results["replay"].trajectories["open_loop"].t,
                        results["replay"].errors["open_loop"]))
@@ -162,6 +190,10 @@ def errors(results, robot) -> str:
         for k, (name, e) in enumerate(results["track"].errors.items()):
             tr = results["track"].trajectories[name]
             curves.append((_controller_style(k, tr.label), tr.t, e))
+    names = (["open_loop"] if "replay" in results and results["replay"].ok else []) + (
+        list(results["track"].errors) if "track" in results and results["track"].ok else [])
+    curves += [(st | {"label": "_settle"}, windows[name].t, windows[name].q - np.asarray(q_goal, float))
+               for name, (st, _, _) in zip(names, list(curves)) if name in windows]
     fig, axes, panel = _joint_panels(n, 1, 3.8)
     for i in range(n):
         ax = panel(i, 0)
@@ -172,6 +204,8 @@ def errors(results, robot) -> str:
         ax.set_ylim(bottom=floor)
         ax.set_ylabel(f"|e{i + 1}| [{_unit(robot.JOINTS[i], 0)}]")
         ax.set_xlabel("t [s]")
+    if windows:
+        _mark_T(axes, results)
     _legend_below(fig, axes)
     return _svg(fig)
 
@@ -202,7 +236,7 @@ def margin_tradeoff(tradeoff: dict, limits) -> str:
 
 def cartesian(results, robot) -> str | None:
     """End-effector path in the plane (multi-joint arms)."""
-    paths = [(tr.ee, st) for _, tr, st in _runs(results) if tr.ee is not None]
+    paths = [(tr.ee, st) for _, tr, st in _runs(results, settle=False) if tr.ee is not None]
     if not paths or robot.nq < 2:
         return None
     if paths[0][0].shape[1] == 3:
@@ -283,14 +317,18 @@ def all_figures(run, ready_only: bool = False, done: dict | None = None) -> dict
     jobs: list[tuple[str, tuple[str, ...], str, Callable[[], str | None]]] = []
     if _plan(res) is not None and p.robot is not None:
         plan_kind = "time-optimal plan" if "optimal" in res else "reference"
+        windows = _settle_windows(res)
+        after = (f"; after T (dashed vertical line) the runs go on for their settle window of "
+                 f"{max(float(w.t[-1] - w.t[0]) for w in windows.values()):g} s holding the goal") if windows else ""
         jobs.append(("paths", (), f"Joint positions (top) and velocities (bottom): the {plan_kind} against the "
-                     "open-loop replay and every controller on the plant", lambda: joint_paths(res, p.robot)))
+                     "open-loop replay and every controller on the plant" + after, lambda: joint_paths(res, p.robot)))
         jobs.append(("torques", (), "Joint torques of the plan and of every controller" +
-                     (", with the torque limits" if p.limits is not None else ""),
+                     (", with the torque limits" if p.limits is not None else "") + after,
                      lambda: torques(res, p.robot, p.limits)))
         if ("replay" in res and res["replay"].ok) or ("track" in res and res["track"].ok):
             jobs.append(("errors", (), "Position error |q - q_d| against time, log scale (open loop against "
-                         "closed loop)", lambda: errors(res, p.robot)))
+                         "closed loop)" + (after + " (there e = q - q_goal)" if after else ""),
+                         lambda: errors(res, p.robot, p.qf)))
         spatial = getattr(p.robot, "planar", True) is False
         jobs.append(("cartesian", (), ("End-effector path: top (x-y), front (x-z) and side (y-z) views"
                                        if spatial else "End-effector path in the plane")
