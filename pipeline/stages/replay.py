@@ -27,6 +27,10 @@ from pipeline.stages.result import SimulationResult, StageResult, failed
 from pipeline.util.jsonify import per_joint
 
 SETTLE_KEYS = ("settled_error_q", "settling_time", "settle_peak_torque")
+# error(h) ~ 4/3 |x(h) - x(h/2)| for a global error O(h^2) (MuJoCo's midpoint hold of a torque that
+# varies within a step; a torque constant on the steps is integrated at RK4's O(h^4): 16/15, covered)
+RICHARDSON = 4 / 3
+ROUND_OFF = 1e-12  # rad, rad/s: round-off of a few thousand steps
 
 
 def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageResult:
@@ -74,19 +78,27 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
 
 
 def _engine_check(problem: LoadedProblem, pl, plant, spec, sim, traj) -> dict:
-    """What the integrator explains of a MuJoCo replay: its final state against the same replay
-    at half the step (the difference estimates the step's error: RK4's error at h is ~16/15 of
-    it) and against the default engine's replay (config.simulate at its tolerances)."""
-    half = run_law(plant_on(plant, spec, half_step=True), problem.robot, pl, law="open_loop", x0=problem.x0,
-                   sim=sim, label="open loop, MuJoCo at half the step")
-    ours = run_law(plant, problem.robot, pl, law="open_loop", x0=problem.x0, sim=sim, label="open loop, default engine")
+    """What the integrators explain of a MuJoCo replay: its final state against the same replay
+    at half the step (the difference estimates MuJoCo's error, :data:`RICHARDSON`), and against
+    the default engine's replay (config.simulate), whose own error is estimated likewise against
+    a run at tolerances ten times tighter (doubled: CVODES' error is not of a known order)."""
+    def final(p, s, label):
+        return np.concatenate(run_law(p, problem.robot, pl, law="open_loop", x0=problem.x0, sim=s, label=label).final())
+
+    half = final(plant_on(plant, spec, half_step=True), sim, "open loop, MuJoCo at half the step")
+    ours = final(plant, sim, "open loop, default engine")
+    tight = final(plant, sim.model_copy(update={"rtol": sim.rtol / 10, "atol": sim.atol / 10}),
+                  "open loop, default engine at tighter tolerances")
     x, goal = np.concatenate(traj.final()), np.concatenate([problem.qf, problem.qdf])
-    step_err = float(np.max(np.abs(x - np.concatenate(half.final()))))
+    step_err, own_err = (float(np.max(np.abs(a - b))) for a, b in ((x, half), (ours, tight)))
     return {"goal_error_inf": float(np.max(np.abs(x - goal))), "half_step_difference_inf": step_err,
-            "default_engine_goal_error_inf": float(np.max(np.abs(np.concatenate(ours.final()) - goal))),
-            "engine_difference_inf": float(np.max(np.abs(x - np.concatenate(ours.final())))),
-            "bound_inf": 2 * step_err + 1e3 * sim.atol,
-            "bound": "2 x the half-step difference + 1000 x simulate.atol (the default engine's own error)"}
+            "default_engine_goal_error_inf": float(np.max(np.abs(ours - goal))),
+            "default_engine_tolerance_difference_inf": own_err,
+            "engine_difference_inf": float(np.max(np.abs(x - ours))),
+            "bound_inf": 2 * RICHARDSON * step_err + 2 * own_err + ROUND_OFF,
+            "bound": "2 x 4/3 x the half-step difference (MuJoCo's error at its step, by Richardson for the "
+                     "midpoint hold's O(h^2)) + 2 x the default engine's change at 10x tighter tolerances "
+                     f"+ {ROUND_OFF:g} (round-off)"}
 
 
 def _engine_table(engine: dict, check: dict | None, window: Window) -> tuple[list[str], list[list]]:
@@ -99,7 +111,8 @@ def _engine_table(engine: dict, check: dict | None, window: Window) -> tuple[lis
         rows += [["goal error |x(T) - x_goal| (MuJoCo)", f"{check['goal_error_inf']:.3e}"],
                  ["same replay at half the step differs by (the integrator's error estimate)",
                   f"{check['half_step_difference_inf']:.3e}"],
-                 ["goal error of the default engine's replay", f"{check['default_engine_goal_error_inf']:.3e}"],
+                 ["goal error of the default engine's replay", f"{check['default_engine_goal_error_inf']:.3e} "
+                  f"(changes by {check['default_engine_tolerance_difference_inf']:.3e} at 10x tighter tolerances)"],
                  ["MuJoCo - default engine at T", f"{check['engine_difference_inf']:.3e}: "
                   + ("within" if agree else "beyond") + f" {check['bound_inf']:.3e} ({check['bound']})"]]
     return ["", "replay"], rows
