@@ -14,6 +14,7 @@ import pytest
 
 import pipeline
 from pipeline.control.laws import TrackingController
+from pipeline.control.settings import Gains, Law, Sampling
 from pipeline.robots.chain import ChainRobot
 from pipeline.robots.textbook import Pendulum
 from pipeline.robots.urdf_source import resolve_urdf
@@ -29,6 +30,7 @@ from pipeline.sim.mujoco_plant import (
 )
 from pipeline.sim.runs import run_law
 from pipeline.sim.scipy_backend import OpenLoop, simulate
+from pipeline.sim.settings import Integration
 from pipeline.sim.trajectory import TorqueSchedule, from_dense, sample_times
 from pipeline.spec.faults import ModelError, SolverError
 
@@ -221,7 +223,7 @@ def test_feedback_law_converges_at_the_order_of_its_hold(hold, order):
     robot = ChainRobot.from_spec(CHAIN)
     ctrl, x0 = _PID(robot, [0.4, 0.1, -0.3, 0.2]), np.zeros(8)
     breaks = np.array([0.0, 0.5])
-    ref = simulate(robot, x0, breaks, ctrl, rtol=1e-12, atol=1e-12, samples=10)
+    ref = simulate(robot, x0, breaks, ctrl, Integration(rtol=1e-12, atol=1e-12, samples=10))
     hs = [1e-3, 5e-4, 2.5e-4]  # the chain's fastest mode needs h < ~2e-3 for RK4 to be stable
     errors = [np.max(np.abs(np.concatenate(simulate_mujoco(robot, x0, breaks, ctrl, MujocoSettings(h, hold=hold),
                                                            samples=10).final()) - np.concatenate(ref.final())))
@@ -240,8 +242,8 @@ def test_computed_torque_with_a_perfect_model_tracks_a_closed_form_motion():
         return amp * np.sin(w * t), amp * w * np.cos(w * t), -amp * w**2 * np.sin(w * t)
 
     breaks = np.array([0.0, 0.25, 0.5])
-    ctrl = TrackingController("ctc", robot, from_dense(robot, breaks, desired, 20, "sine"), None,
-                              np.full(4, 400.0), np.full(4, 40.0), np.zeros(4))
+    ctrl = TrackingController(Law("ctc", Gains(np.full(4, 400.0), np.full(4, 40.0), np.zeros(4))), robot,
+                              from_dense(robot, breaks, desired, 20, "sine"), None)
     tr = simulate_mujoco(robot, np.concatenate(desired(0.0, 0)[:2]), breaks, ctrl, MujocoSettings(4e-4), samples=20)
     np.testing.assert_allclose(tr.q, [desired(t, 0)[0] for t in tr.t], rtol=0, atol=1e-6)
     q, qd, _ = tr.at(0.3109)  # the dense evaluator between samples, the law's torque there
@@ -267,7 +269,7 @@ def test_digital_controller_is_held_exactly_between_its_samples():
     breaks, is_sample = sample_breaks(plan_breaks, 1000.0)
 
     def digital():
-        return SampledController(_PID(robot, [0.4, 0.1, -0.3, 0.2]), plan_breaks, breaks, is_sample, 1000.0)
+        return SampledController(_PID(robot, [0.4, 0.1, -0.3, 0.2]), plan_breaks, breaks, is_sample, Sampling(1000.0))
 
     ref = simulate_sampled(robot, np.zeros(8), breaks, digital(), samples=40)
     tr = simulate_mujoco(robot, np.zeros(8), breaks, digital(), MujocoSettings(5e-4), samples=40)
