@@ -1011,6 +1011,88 @@ def check_planar_2r_velocity_limits(A, run, tmp_path):
            "elbow torque on its velocity arcs is not the inverse dynamics with qdd2 = 0")
 
 
+# --------------------------------------------------------------------------------------------
+# the settle window after T: every run's window re-simulated by scipy DOP853 with the laws
+# written here in numpy (the plant's D, H, G; no CasADi integrator, no pipeline law code)
+# --------------------------------------------------------------------------------------------
+def _window_torque(law, nominal, q_goal, y, n: int) -> np.ndarray:
+    """The torque of ``law`` (a pipeline Law record: kind, gains, limits, saturate) holding the
+    goal at rest: q_d = q_goal, qd_d = qdd_d = 0, feedforward Q_c = G_nominal(q_goal) (15.37);
+    ``y`` = [q, qd, z] (z the PID integral, restarted at T)."""
+    q, v, z = y[:n], y[n:2 * n], y[2 * n:]
+    g = law.gains
+    e, kP, kD = q - q_goal, np.asarray(g.kP, float), np.asarray(g.kD, float)
+    if law.kind in ("ctc", "qp"):                                          # (15.34) with qdd_d = 0
+        Q = nominal.D(q) @ (-kD * v - kP * e) + nominal.H(q, v) + nominal.G(q)
+    elif law.kind == "modified_pd":                                        # (15.97) with qd_d = qdd_d = 0
+        Q = nominal.G(q) - kD * v - kP * e
+    elif law.kind == "pd":                                                 # (15.93)
+        Q = -kD * v - kP * e
+    else:                                                                  # ff_pd (15.4), pid (15.91)
+        Q = nominal.G(q_goal) - kD * v - kP * e - (np.asarray(g.kI, float) * z if law.kind == "pid" else 0.0)
+    if law.kind == "qp" and not np.all(np.abs(Q) <= law.limits):  # BVLS on ||L^-1 (Q - Q_ctc)||, D = L L^T
+        Linv = np.linalg.inv(np.linalg.cholesky(nominal.D(q)))
+        return lsq_linear(Linv, Linv @ Q, bounds=(-law.limits, law.limits), method="bvls", tol=1e-15).x
+    return np.clip(Q, -law.limits, law.limits) if law.saturate else Q
+
+
+def _check_settle(A, run) -> None:
+    """``<run>_settled_error_q``, ``_settling_time`` and ``_settle_peak_torque`` of every run
+    with a settle window, against the window re-simulated from the run's own state at T."""
+    problem = run.problem
+    if problem.robot is None or problem.spec.task is None:
+        return
+    n, q_goal = problem.robot.nq, np.asarray(problem.qf, float)
+
+    def pj(x):  # answers give one joint's value as a number (util.jsonify.per_joint)
+        return x[0] if n == 1 else x
+
+    for stage in ("replay", "track"):
+        spec, res = getattr(problem.spec.stages, stage), run.stages.get(stage)
+        if spec is None or res is None or spec.settle <= 0:
+            continue
+        plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()
+        T, S = run.plan.T, spec.settle
+        for name, traj in res.trajectories.items():
+            law = None if stage == "replay" else res.controllers[name].law
+            if law is None:  # the open-loop replay holds the plan's final torque
+                hold = run.plan.schedule(T, len(run.plan.trajectory.breaks) - 2)
+            nz = n if law is not None and law.kind == "pid" else 0
+
+            def torque(y, law=law, hold=hold if law is None else None):
+                return hold if law is None else _window_torque(law, problem.robot, q_goal, y, n)
+
+            def rhs(t, y, torque=torque, nz=nz):
+                q, v = y[:n], y[n:2 * n]
+                out = [v, plant.forward_dynamics(q, v, torque(y))]
+                return np.concatenate(out + ([q - q_goal] if nz else []))
+
+            y0 = np.concatenate([*traj.final(), np.zeros(nz)])
+            sol = solve_ivp(rhs, (T, T + S), y0, method="DOP853", rtol=1e-11, atol=1e-12, dense_output=True)
+            ts = np.linspace(T, T + S, 4001)
+            Y = sol.sol(ts)
+            src = f"scipy DOP853 of the {name} window, law in numpy"
+            # the closed loop through T is the pipeline's (its answers at T are checked above); the
+            # window's errors 1e-9..1: both integrations ~1e-11 relative; qp: OSQP's tolerance
+            tol = 1e-5 if law is not None and law.kind == "qp" else 1e-6
+            A.close(f"{name}_settled_error_q", pj(sol.y[:n, -1] - q_goal), rtol=tol, atol=1e-9, src=src)
+            peak = np.max(np.abs([torque(Y[:, k]) for k in range(len(ts))]), axis=0)
+            # sampled max at 4001 instants: under-estimates by ~(dt)^2 |Q''| / 8, rtol 1e-4
+            A.close(f"{name}_settle_peak_torque", pj(peak), rtol=1e-4, atol=1e-9, src=src + " (sampled max)")
+            err = np.max(np.abs(Y[:n].T - q_goal), axis=1)
+            band, key = spec.settle_band, f"{name}_settling_time"
+            if err[-1] >= band:
+                A.equal(key, None, src=src + ": outside the band at the window's end")
+                continue
+            above = np.flatnonzero(err >= band)
+            if len(above) == 0:
+                A.close(key, 0.0, rtol=0, atol=0, src=src + ": inside the band throughout")
+                continue
+            k = int(above[-1])
+            t_s = brentq(lambda t: float(np.max(np.abs(sol.sol(t)[:n] - q_goal))) - band, ts[k], ts[k + 1], xtol=1e-13)
+            A.close(key, t_s - T, rtol=0, atol=1e-5, src=src + ": last band crossing")
+
+
 CHECKS = {name[len("check_"):]: fn for name, fn in list(globals().items()) if name.startswith("check_")
           and name[6:].startswith(("exercise_", "example_", "ur5_", "panda_", "planar_"))}
 
@@ -1023,6 +1105,7 @@ def test_problem(problem_id, tmp_path):
     assert not failed, f"stages failed: {failed}"
     A = Answers(problem_id, run.answers)
     CHECKS[problem_id](A, run, tmp_path)
+    _check_settle(A, run)
     A.finish()
 
 
