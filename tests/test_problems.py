@@ -1036,6 +1036,20 @@ def _window_torque(law, nominal, q_goal, y, n: int) -> np.ndarray:
     return np.clip(Q, -law.limits, law.limits) if law.saturate else Q
 
 
+def _window_peak(torque, sol, ts, n: int) -> np.ndarray:
+    """max_t |Q_i(t)| per joint: the largest of the samples ``ts``, refined by a bounded scalar
+    search between its two neighbours (a kink of a clipped or QP torque is found to ~1e-10 s)."""
+    Qs = np.abs(np.array([torque(sol.sol(t)) for t in ts]))
+    peak = Qs.max(axis=0)
+    for i in range(n):
+        k = int(np.argmax(Qs[:, i]))
+        lo, hi = ts[max(k - 1, 0)], ts[min(k + 1, len(ts) - 1)]
+        best = minimize_scalar(lambda t: -abs(torque(sol.sol(t))[i]), bounds=(lo, hi), method="bounded",
+                               options={"xatol": 1e-10})
+        peak[i] = max(peak[i], -best.fun)
+    return peak
+
+
 def _check_settle(A, run) -> None:
     """``<run>_settled_error_q``, ``_settling_time`` and ``_settle_peak_torque`` of every run
     with a settle window, against the window re-simulated from the run's own state at T."""
@@ -1069,16 +1083,18 @@ def _check_settle(A, run) -> None:
 
             y0 = np.concatenate([*traj.final(), np.zeros(nz)])
             sol = solve_ivp(rhs, (T, T + S), y0, method="DOP853", rtol=1e-11, atol=1e-12, dense_output=True)
-            ts = np.linspace(T, T + S, 4001)
+            ts = np.linspace(T, T + S, 2001)
             Y = sol.sol(ts)
             src = f"scipy DOP853 of the {name} window, law in numpy"
             # the closed loop through T is the pipeline's (its answers at T are checked above); the
-            # window's errors 1e-9..1: both integrations ~1e-11 relative; qp: OSQP's tolerance
-            tol = 1e-5 if law is not None and law.kind == "qp" else 1e-6
+            # window's errors 1e-9..1: both integrations ~1e-11 relative: rtol 1e-6; qp: OSQP's
+            # tolerance; the open loop: the held final torque of a bang-bang plan spins the arm
+            # (the Panda's last joint 225 rad in 0.5 s), neighbouring motions diverge and a 1e-11
+            # integration error grows to 4e-6 relative there: 1e-5 for both
+            tol = 1e-5 if law is None or law.kind == "qp" else 1e-6
             A.close(f"{name}_settled_error_q", pj(sol.y[:n, -1] - q_goal), rtol=tol, atol=1e-9, src=src)
-            peak = np.max(np.abs([torque(Y[:, k]) for k in range(len(ts))]), axis=0)
-            # sampled max at 4001 instants: under-estimates by ~(dt)^2 |Q''| / 8, rtol 1e-4
-            A.close(f"{name}_settle_peak_torque", pj(peak), rtol=1e-4, atol=1e-9, src=src + " (sampled max)")
+            A.close(f"{name}_settle_peak_torque", pj(_window_peak(torque, sol, ts, n)), rtol=tol, atol=1e-9,
+                    src=src + " (max refined between samples)")
             err = np.max(np.abs(Y[:n].T - q_goal), axis=1)
             band, key = spec.settle_band, f"{name}_settling_time"
             if err[-1] >= band:
