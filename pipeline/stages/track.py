@@ -73,6 +73,11 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
         answers.update(_answers(r.name, entry))
         rows.append(_row(r, entry, problem.limits is not None))
     tables = _tables(rows, summary, done)
+    if done and window.S > 0:
+        names = {"window_s": "length [s]", "band": "settling band [rad or m]"}
+        tables["settle window"] = (["", "after T"], [[names.get(k, k.replace("_", " ")),
+                                                      f"{v:g}" if isinstance(v, float) else v]
+                                                     for k, v in summary["settle"].items()])
     if done:
         tables["engine"] = (["controller", "engine", "integrator", "timestep [s]"],
                             [[k, summary[k]["engine"]["engine"], summary[k]["engine"]["description"],
@@ -141,7 +146,8 @@ def _settle(done: dict[str, ControllerRun], plant, problem: LoadedProblem, pl, w
 def _settle_record(window: Window, done: dict[str, ControllerRun]) -> dict:
     """summary.json's account of the settle window: its length, band, what the laws hold."""
     rec: dict = {"window_s": window.S, "band": window.band,
-                 "holds": "the goal (q_f, 0, 0), feedforward G(q_f) of the nominal model"}
+                 "holds": "the goal (q_f, 0, 0), feedforward G(q_f) of the nominal model",
+                 "settling_time": f"from T, until max_i |q_i - q_goal_i| stays below {window.band:g} (rad or m)"}
     if any(r.law.kind == "pid" for r in done.values()):
         rec["pid_integral"] = "restarts at zero at T"
     if any(r.law.sampling is not None for r in done.values()):
