@@ -73,6 +73,10 @@ class LoadedProblem:
         return f"<problem {self.id}: {self.spec.title[:60]!r}>"
 
 
+# the track stage's summary.json keeps these beside the controllers' entries (pipeline.stages.track)
+RESERVED_RUN_NAMES = frozenset({"plant", "x0", "settle", "timing", "margin_tradeoff", "open_loop"})
+
+
 def torque_limits(spec: Problem, robot) -> tuple[np.ndarray | None, list[str]]:
     """Torque limits per joint, and where each comes from: the problem file, else the URDF's
     ``<limit effort>`` (a value of 0 there means "not given")."""
@@ -249,6 +253,9 @@ def _check_stages(spec: Problem, robot, faults) -> None:
                 faults.append((f"stages.track.controllers[{i}].name",
                                f"duplicate of controllers[{first[c.name]}] (got {c.name!r})"))
             first.setdefault(c.name, i)
+            if c.name in RESERVED_RUN_NAMES:
+                faults.append((f"stages.track.controllers[{i}].name",
+                               f"{c.name!r} names a figure of the track stage's summary; choose another name"))
             for g in ("omega", "xi", "kP", "kD", "kI"):
                 v = getattr(c, g)
                 if isinstance(v, list) and len(v) != robot.nq:

@@ -219,6 +219,15 @@ def test_duplicate_controller_names_are_input_errors(tmp_path, capsys):
                         r"duplicate of controllers\[0\] \(got 'ctc'\)")
 
 
+
+@pytest.mark.parametrize("name", ["plant", "settle", "timing"])
+def test_a_controller_may_not_take_a_name_the_track_summary_uses(tmp_path, capsys, name):
+    # summary.json's track entry keeps 'plant', 'settle', 'timing' ... beside the controllers' entries
+    text = EX08.replace("name: ctc_saturated,", f"name: {name},")
+    _expect_input_error(tmp_path, capsys, text, r"stages\.track\.controllers\[1\]\.name",
+                        f"'{name}' names a figure of the track stage's summary")
+
+
 CHAIN_TWO_LINKS = """\
 title: two links
 source: test
