@@ -228,7 +228,7 @@ def _check_previous(out: Path, problem_id: str) -> str | None:
 
 
 def _run(args) -> int:
-    if args.verbose:  # --verbose asks for the solvers' own output too (pipeline.optimal.quiet reads it)
+    if args.verbose:  # --verbose asks for the solvers' own output too (pipeline.util.quiet reads it)
         os.environ["PIPELINE_SOLVER_OUTPUT"] = "1"
     say = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*(clean(x) for x in a), **k, flush=True))
     loaded, faults = _load_all(args)

@@ -22,11 +22,11 @@ import pytest
 import yaml
 
 import pipeline
-from pipeline.optimal import quiet
 from pipeline.optimal.direct import DirectOCP, initial_guesses
 from pipeline.optimal.records import OptimalFailed
 from pipeline.optimal.solve import TimeOptimal
 from pipeline.optimal.wall import OutOfWallTime
+from pipeline.util import quiet
 from pipeline.util.parallel import Forked, fork_map
 from tests.conftest import PROBLEMS, ROOT
 
@@ -253,10 +253,10 @@ def test_solver_output_switch(monkeypatch):
 
 
 def test_verbose_asks_for_the_solvers_output(tmp_path, monkeypatch):
-    # `pipeline run --verbose` sets the switch pipeline.optimal.quiet reads (the environment, so a
+    # `pipeline run --verbose` sets the switch pipeline.util.quiet reads (the environment, so a
     # forked stage worker sees it too); without it the solvers stay silent
     from pipeline.cli import main
-    from pipeline.optimal import quiet
+    from pipeline.util import quiet
 
     monkeypatch.setenv("PIPELINE_SOLVER_OUTPUT", "0")  # recorded, so the run's "1" is undone after the test
     assert not quiet.solver_output()

@@ -28,10 +28,10 @@ import numpy as np
 
 from pipeline.optimal.compiled import compiled
 from pipeline.optimal.direct import DirectSolution, rk_step
-from pipeline.optimal.quiet import nlpsol_options
 from pipeline.optimal.structure import MotionTask, Refined, RefineSettings, Structure, merge_phases, rk6_steps
 from pipeline.optimal.switch_times import SwitchTimes
 from pipeline.optimal.wall import WallGuard, ipopt_status_checked
+from pipeline.util.quiet import nlpsol_options
 
 
 def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: int) -> Structure:

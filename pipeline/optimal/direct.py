@@ -18,9 +18,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from pipeline.optimal.quiet import nlpsol_options
 from pipeline.optimal.wall import ipopt_status_checked
 from pipeline.spec.faults import SolverError
+from pipeline.util.quiet import nlpsol_options
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,7 @@ import casadi as ca
 import numpy as np
 
 from pipeline.optimal.compiled import compiled
-from pipeline.optimal.quiet import integrator_options
+from pipeline.util.quiet import integrator_options
 
 # ---- thresholds of PMPCheck.ok (documented in verify_bang_bang) ----------------------------------
 SWITCH_TOL = 1e-6        # max |phi_i(t_s)| / max_t |phi_i(t)|

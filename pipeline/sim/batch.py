@@ -32,6 +32,7 @@ from pipeline.sim.settings import Integration
 from pipeline.sim.trajectory import sample_times
 from pipeline.spec.faults import SolverError
 from pipeline.util import interrupt
+from pipeline.util.quiet import integrator_options
 
 
 @lru_cache(maxsize=64)
@@ -55,7 +56,8 @@ def _batch_integrator(rhs: ca.Function, K: int, m: int, rtol: float, atol: float
     grid = np.linspace(0.0, 1.0, m)
     s = float(np.sqrt(K))  # each sample's share of the WRMS test as in a run of its own
     opts: dict[str, Any] = {"abstol": atol / s, "reltol": rtol / s, "linear_multistep_method": "adams",
-            "nonlinear_solver_iteration": "functional", "max_num_steps": 200000}
+            "nonlinear_solver_iteration": "functional", "max_num_steps": 200000,
+            **integrator_options()}
     integ = ca.integrator("IB", "cvodes", dae, 0.0, grid[1:] if m > 1 else [1.0], opts)
     cb._clear_jit_dir()
     return integ

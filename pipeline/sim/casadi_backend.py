@@ -27,6 +27,7 @@ from pipeline.sim.settings import Integration
 from pipeline.sim.trajectory import Trajectory, sample_times
 from pipeline.spec.faults import SolverError
 from pipeline.util import interrupt
+from pipeline.util.quiet import integrator_options
 
 
 @dataclass(frozen=True)
@@ -282,7 +283,8 @@ def _integrator_of(rhs: ca.Function, m: int, rtol: float, atol: float, jit: bool
         dae = {"x": y, "p": p, "t": tau, "ode": h * rhs(a + h * tau, y, p[2:])}
     grid = np.linspace(0.0, 1.0, m)
     opts: dict[str, Any] = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
-            "nonlinear_solver_iteration": "functional", "max_num_steps": 200000}
+            "nonlinear_solver_iteration": "functional", "max_num_steps": 200000,
+            **integrator_options()}
     integ = ca.integrator("I", "cvodes", dae, 0.0, grid[1:] if m > 1 else [1.0], opts)
     if f is not None:
         _clear_jit_dir()
