@@ -19,7 +19,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from pipeline.util import interrupt
+from pipeline.util import interrupt, quiet
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_STAGE = 0, 1, 2, 3
 _CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
@@ -81,6 +81,8 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     previous = interrupt.install()
+    # --verbose asks for the solvers' own output too, for this call only (forked stage workers inherit it)
+    quiet.set_solver_output(True if getattr(args, "verbose", False) else None)
     try:
         commands = {"list": _list, "sweep": _sweep, "run": _run}
         code = commands[args.command](args)
@@ -105,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERNAL
     finally:
         interrupt.restore(previous)
+        quiet.set_solver_output(None)
 
 
 _Terminated = interrupt.Terminated
@@ -228,8 +231,6 @@ def _check_previous(out: Path, problem_id: str) -> str | None:
 
 
 def _run(args) -> int:
-    if args.verbose:  # --verbose asks for the solvers' own output too (pipeline.util.quiet reads it)
-        os.environ["PIPELINE_SOLVER_OUTPUT"] = "1"
     say = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*(clean(x) for x in a), **k, flush=True))
     loaded, faults = _load_all(args)
     bad_out = _check_out(args.out)

@@ -53,8 +53,9 @@ def test_a_task_without_a_state_scale_divides_by_one():
 
 
 def test_refine_settings_defaults_and_required_fields():
-    # the defaults the refinement documents: steps doubled until below 2.5 ms, 30 s of wall time
+    # the defaults the refinement documents: steps doubled until below 2.5 ms, a 600 s hang guard
+    # (configs/default.yaml's optimal.max_wall_time), no iteration budget of its own
     s = RefineSettings(steps=16, tol=1e-12)
-    assert (s.max_step, s.x_scale, s.max_wall_time) == (2.5e-3, None, 30.0)
+    assert (s.max_step, s.x_scale, s.max_wall_time, s.max_iter) == (2.5e-3, None, 600.0, None)
     with pytest.raises(TypeError):
         RefineSettings(steps=16)  # type: ignore[call-arg]

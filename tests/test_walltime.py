@@ -252,13 +252,16 @@ def test_solver_output_switch(monkeypatch):
         quiet.set_solver_output(None)
 
 
-def test_verbose_asks_for_the_solvers_output(tmp_path, monkeypatch):
-    # `pipeline run --verbose` sets the switch pipeline.util.quiet reads (the environment, so a
-    # forked stage worker sees it too); without it the solvers stay silent
-    from pipeline.cli import main
-    from pipeline.util import quiet
+def test_verbose_asks_for_the_solvers_output_for_that_call_only(tmp_path, monkeypatch):
+    # `pipeline run --verbose` turns the switch pipeline.util.quiet reads on for its own run (a
+    # forked stage worker inherits it) and off again after it, so nothing leaks into later calls
+    from pipeline import cli
 
-    monkeypatch.setenv("PIPELINE_SOLVER_OUTPUT", "0")  # recorded, so the run's "1" is undone after the test
+    monkeypatch.delenv("PIPELINE_SOLVER_OUTPUT", raising=False)
+    seen = []
+    real = cli._run
+    monkeypatch.setattr(cli, "_run", lambda args: seen.append(quiet.solver_output()) or real(args))
+    assert cli.main(["run", "exercise_06", "--out", str(tmp_path), "-q", "--verbose", "--no-index"]) == 0
+    assert cli.main(["run", "exercise_06", "--out", str(tmp_path / "b"), "-q", "--no-index"]) == 0
+    assert seen == [True, False]
     assert not quiet.solver_output()
-    assert main(["run", "exercise_06", "--out", str(tmp_path), "-q", "--verbose", "--no-index"]) == 0
-    assert quiet.solver_output()
