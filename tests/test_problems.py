@@ -772,14 +772,17 @@ def check_example_396(A, run, tmp_path):
     A.close("modified_pd_final_error_q", [0.0, 0.0], rtol=0, atol=1e-6, src="(15.98): e -> 0")
 
 
-def _check_arm_tracking(A, problem, edges, u_of, *, omega: float, xi: float, frame: str, motion=None):
+def _check_arm_tracking(A, problem, edges, u_of, *, omega: float, xi: float, frame: str, motion=None,
+                        laws=("open_loop", "ctc", "ctc_saturated", "qp"), engine_atol: float = 0.0):
     """Replay and computed torque (15.34) of a URDF arm re-simulated on Pinocchio alone: the plant
     (the perturbed model) and the plan (the nominal model under the bang-bang schedule u_of) as
     one scipy DOP853 system restarted at every switch; CTC as M(q) (qdd_d - kD ed - kP e) +
     h(q, qd) = pin.rnea(nominal, q, qd, .), clipped for the saturated law. Peak torques sampled
     at 400 points per piece (under-estimate ~ (dt)^2 |Q''|/8: rtol 1e-4). ``motion(t, k) -> (q,
     qd, qdd)``, if given, is the plan itself on piece k of ``edges`` (a plan given as a motion, not
-    as torques): the feedforward is then pin.rnea along it and only the plant is integrated."""
+    as torques): the feedforward is then pin.rnea along it and only the plant is integrated.
+    ``laws``: the runs to check; ``engine_atol``: added to the tolerances for a run on another engine
+    (MuJoCo's fixed steps: its own error bound, stated by the caller)."""
     import pinocchio as pin
 
     nom, plant = problem.robot.model, problem.plant.model
@@ -813,7 +816,7 @@ def _check_arm_tracking(A, problem, edges, u_of, *, omega: float, xi: float, fra
         return data.oMf[model.getFrameId(frame)].translation.copy()
 
     x0 = problem.x0
-    for law in ("open_loop", "ctc", "ctc_saturated", "qp"):
+    for law in laws:
         y, peak = (x0.copy() if motion is not None else np.concatenate([x0, x0])), np.zeros(n)
         for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
             u = None if motion is not None else u_of(0.5 * (a + b))
@@ -835,11 +838,35 @@ def _check_arm_tracking(A, problem, edges, u_of, *, omega: float, xi: float, fra
         # errors 1e-4..1 rad: both integrations at ~1e-11 relative: rtol 1e-6, atol 1e-9; qp: the
         # law is only Lipschitz where the active set changes and OSQP stops at its tolerance: 1e-5
         tol = 1e-5 if law == "qp" else 1e-6
-        A.close(f"{law}_final_error_q", q - qr, rtol=tol, atol=1e-9, src=src)
-        A.close(f"{law}_final_error_qd", v - vr, rtol=tol, atol=1e-9, src=src)
-        A.close(f"{law}_final_error_ee", ee(plant, dp, q) - ee(nom, dn, qr), rtol=tol, atol=1e-9, src=src)
+        at = 1e-9 + engine_atol
+        A.close(f"{law}_final_error_q", q - qr, rtol=tol, atol=at, src=src)
+        A.close(f"{law}_final_error_qd", v - vr, rtol=tol, atol=at, src=src)
+        A.close(f"{law}_final_error_ee", ee(plant, dp, q) - ee(nom, dn, qr), rtol=tol, atol=at, src=src)
         if law != "open_loop":
             A.close(f"{law}_peak_torque", peak, rtol=1e-4, atol=0, src=src + " (sampled max)")
+
+
+def _replay_switches(problem, T, sw, first):
+    """(edges, u_of): the answered bang-bang schedule replayed on Pinocchio's own forward dynamics
+    (pin.aba, scipy DOP853, no CasADi), which must reach the goal."""
+    import pinocchio as pin
+
+    robot, lim, n = problem.robot, problem.limits, problem.robot.nq
+    edges = np.unique(np.concatenate([[0.0, T]] + [np.asarray(s, float) for s in sw]))
+    data = robot.model.createData()
+
+    def u_of(t):
+        return np.array([first[i] * (-1.0) ** int(np.sum(np.asarray(sw[i]) <= t)) for i in range(n)]) * lim
+
+    x = problem.x0.copy()
+    for a, b in zip(edges[:-1], edges[1:]):
+        u = u_of(0.5 * (a + b))
+        sol = solve_ivp(lambda t, y, u=u: np.concatenate([y[n:], pin.aba(robot.model, data, y[:n], y[n:], u)]),
+                        (a, b), x, method="DOP853", rtol=1e-12, atol=1e-12)
+        x = sol.y[:, -1]
+    # switch times exact to ~1e-12 s; DOP853 at 1e-12 over 15-30 pieces: the goal within 1e-7 rad, rad/s
+    assert np.max(np.abs(x - problem.xf)) < 1e-7, f"independent replay misses the goal by {np.abs(x - problem.xf).max():.2e}"
+    return edges, u_of
 
 
 def _check_urdf_bang_bang(A, run, problem_id: str, expected_limits: list, frame: str):
@@ -860,20 +887,7 @@ def _check_urdf_bang_bang(A, run, problem_id: str, expected_limits: list, frame:
     first = np.array(opt["phases"]["signs"][0])
     np.testing.assert_allclose(lim, expected_limits, rtol=0, atol=0)  # the URDF's <limit effort>, by hand
     np.testing.assert_allclose(opt["plan_peak_torque"], lim, rtol=1e-12, atol=0)  # bang-bang: at the limits
-    edges = np.unique(np.concatenate([[0.0, T]] + [np.asarray(s, float) for s in sw]))
-    data = robot.model.createData()
-
-    def u_of(t):
-        return np.array([first[i] * (-1.0) ** int(np.sum(np.asarray(sw[i]) <= t)) for i in range(n)]) * lim
-
-    x = problem.x0.copy()
-    for a, b in zip(edges[:-1], edges[1:]):
-        u = u_of(0.5 * (a + b))
-        sol = solve_ivp(lambda t, y, u=u: np.concatenate([y[n:], pin.aba(robot.model, data, y[:n], y[n:], u)]),
-                        (a, b), x, method="DOP853", rtol=1e-12, atol=1e-12)
-        x = sol.y[:, -1]
-    # switch times exact to ~1e-12 s; DOP853 at 1e-12 over 15-30 pieces: the goal within 1e-7 rad, rad/s
-    assert np.max(np.abs(x - problem.xf)) < 1e-7, f"independent replay misses the goal by {np.abs(x - problem.xf).max():.2e}"
+    edges, u_of = _replay_switches(problem, T, sw, first)
     # the direct (collocation, N = 24) optimum over-estimates T by its grid error, never under by more
     assert opt["direct"]["T"] > T and opt["direct"]["T"] < T * 1.01, (opt["direct"]["T"], T)
     A.that("T_star", 0 < T < run.answers["cubic_min_time"], "the time-optimal motion is faster than the best cubic")
@@ -900,6 +914,33 @@ def _check_margin_rows(A, run, problem, T, margins):
     A.fact(abs(rows[0]["T"] - T) <= 1e-12 * T, f"margin 0 is the plan of T* ({rows[0]['T']} vs {T})")
     A.fact(all(a["T"] < b["T"] for a, b in zip(rows, rows[1:])), "T grows with the margin")
     A.fact(all(np.all(np.asarray(r["peak_torque"]) <= lim * (1 + 1e-9)) for r in rows), "saturated law within the limits")
+
+
+def check_ur5_mujoco(A, run, tmp_path):
+    """ur5_pick_place's task with replay and track on MuJoCo: the same optimum (its switch times
+    replayed on pin.aba reach the goal); the replay on MuJoCo's nominal model ends at the goal within
+    MuJoCo's RK4 error (torque constant on pieces whose ends are steps: O(h^4), h <= 1e-4 s, 5.4e-11
+    measured: 1e-8 allowed); computed torque on MuJoCo's perturbed model against its re-simulation on
+    Pinocchio alone (its held midpoint torque: O(h^2) ~ 1e-6 rad measured between engines: 2e-5 allowed)."""
+    from pipeline.loading import load_problem
+
+    problem = load_problem(PROBLEMS / "ur5_mujoco.yaml")
+    n, T = problem.robot.nq, run.answers["T_star"]
+    opt = run.stages["optimal"].summary
+    assert opt["certificate"]["verified"], opt["pmp"]["message"]
+    sw = [run.answers[f"switch_times_q{i + 1}"] for i in range(n)]
+    edges, u_of = _replay_switches(problem, T, sw, np.array(opt["phases"]["signs"][0]))
+    for k in ("q", "qd", "ee"):
+        A.close(f"open_loop_final_error_{k}", np.zeros(3 if k == "ee" else n), rtol=0, atol=1e-8,
+                src="the goal itself: the nominal plant under the plan's torques (MuJoCo RK4)")
+    rep = run.stages["replay"].summary
+    A.fact(rep["engine"]["engine"] == "mujoco" and rep["engine"]["integrator"] == "RK4", "the replay ran on MuJoCo RK4")
+    # the report's stated check: MuJoCo's miss of the goal within its Richardson bound (half step)
+    A.fact(rep["engine_check"]["goal_error_inf"] <= rep["engine_check"]["bound_inf"], "the goal error within the bound")
+    _check_arm_tracking(A, problem, edges, u_of, omega=20.0, xi=1.0, frame="tool0", laws=("ctc",), engine_atol=2e-5)
+    for i in range(n):
+        A.that(f"switch_times_q{i + 1}", all(0 < t < T for t in sw[i]), "switches inside (0, T)")
+    A.that("T_star", T > 0, "the switch times above reach the goal at T (independent replay)")
 
 
 def check_panda_pick_place(A, run, tmp_path):
@@ -1092,6 +1133,8 @@ def _check_settle(A, run) -> None:
             # (the Panda's last joint 225 rad in 0.5 s), neighbouring motions diverge and a 1e-11
             # integration error grows to 4e-6 relative there: 1e-5 for both
             tol = 1e-5 if law is None or law.kind == "qp" else 1e-6
+            if spec.engine == "mujoco":  # fixed steps h <= 1e-4 s, the torque held at the midpoint:
+                tol = max(tol, 2e-5)     # O(h^2), 1.7e-6 relative measured on the UR5's ctc window
             A.close(f"{name}_settled_error_q", pj(sol.y[:n, -1] - q_goal), rtol=tol, atol=1e-9, src=src)
             A.close(f"{name}_settle_peak_torque", pj(_window_peak(torque, sol, ts, n)), rtol=tol, atol=1e-9,
                     src=src + " (max refined between samples)")
