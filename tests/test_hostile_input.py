@@ -264,17 +264,17 @@ def test_duplicate_joint_or_link_names_of_a_urdf_are_one_line_naming_the_file(tm
 
 # ---- 2b. a controller that crashes makes the CLI exit non-zero ------------------------------------------
 def test_crashed_controller_fails_the_stage(tmp_path, capsys, monkeypatch):
+    from pipeline.sim import tracking
     from pipeline.spec.faults import SolverError
-    from pipeline.stages import track
 
-    real = track.run_law
+    real = tracking.simulate_law  # the controller kernel's one simulation call
 
     def flaky(*a, **k):
         if k.get("label", "").startswith("ctc_saturated"):
             raise SolverError("integrator diverged")
         return real(*a, **k)
 
-    monkeypatch.setattr(track, "run_law", flaky)
+    monkeypatch.setattr(tracking, "simulate_law", flaky)
     text = EX08.replace("baselines: [toppra, ruckig]", "baselines: []")
     code, err, f, out = _run(tmp_path, text, capsys)
     assert code == 3, err
