@@ -103,7 +103,8 @@ def test_report_counts_reasons_and_score_by_hand(tmp_path):
     assert t.score == pytest.approx(0.5, abs=1e-15)
     assert t.excused_share == pytest.approx(2 / 6, abs=1e-15)
     assert t.seconds == pytest.approx(3.0, abs=1e-12)  # 6 x 0.5 s
-    assert "| pipeline/toy.py | 6 | 1 | 1 | 2 | 1 | 1 | 50.0 % |" in text
+    assert "| pipeline/toy.py | 6 | 1 | 1 | 2 | 1 | 1 | 50.0 % |\n" in text  # no wall-time column
+    assert "3 |" not in text  # the 3.0 s of test time stays out of the committed report
     assert "a 1e-9 relative nudge of the bound" in text and "a == b returns b either way" in text
     assert "(no tests)" in text
     assert "pipeline.gone" in text  # a reason matching no measured mutant is listed as stale

@@ -253,10 +253,11 @@ def render(tallies: list[ModuleTally], unmeasured: list[str], unused: list[dict]
             "had no covering test or was not run counts as survived. *equivalent*: no input can observe it; "
             "*unobservable*: a tolerance or tie rule changed by a small factor (reason stated below).", "",
             f"Machine: {machine}", "",
-            "| module | mutants | killed | timed out | survived | equivalent | unobservable | score | test time (s) |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+            "| module | mutants | killed | timed out | survived | equivalent | unobservable | score |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    # no test times here: committed results carry no wall times (main() prints them instead)
     rows = [f"| {t.path} | {t.mutants} | {t.killed} | {t.timed_out} | {t.survived} | {t.equivalent} | "
-            f"{t.unobservable} | {100 * t.score:.1f} % | {t.seconds:.0f} |" for t in tallies]
+            f"{t.unobservable} | {100 * t.score:.1f} % |" for t in tallies]
     body = ["", f"Not (yet) measured: {', '.join(unmeasured) if unmeasured else 'none'}.", "",
             "## Survivors", ""]
     survivors = [f"- {t.path} `{m.function}` line {m.line} ({_STATUS.get(m.exit_code, 'suspicious')}): "
@@ -308,7 +309,8 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out or a.root / "results/mutation.md"
     out.write_text(text, encoding="utf-8")
     for t in tallies:
-        print(f"{t.path}: {t.mutants} mutants, score {100 * t.score:.1f} %, excused {100 * t.excused_share:.0f} %")
+        print(f"{t.path}: {t.mutants} mutants, score {100 * t.score:.1f} %, excused {100 * t.excused_share:.0f} %, "
+              f"{t.seconds:.0f} s of test time")
     return 0
 
 
