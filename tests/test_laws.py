@@ -40,7 +40,7 @@ def test_velocity_horizon_defaults_to_the_sample_period_else_5_ms():
 
 
 def test_law_qp_needs_torque_limits():
-    with pytest.raises(SolverError, match="law 'qp' needs robot.torque_limits"):
+    with pytest.raises(SolverError, match=r"^law 'qp' needs robot\.torque_limits$"):
         law_of(_spec(law="qp", omega=10, xi=1), 2, None)
     assert law_of(_spec(law="ctc", omega=10, xi=1), 2, None).limits is None  # the other laws do not
 
@@ -57,6 +57,7 @@ def test_sampling_of_a_spec_spells_out_its_defaults():
 def test_gains_from_omega_xi_and_given_directly():
     # (15.40)-(15.41): kP = omega^2, kD = 2 xi omega; omega 3, xi 0.5 -> 9, 3
     kP, kD, kI = gains_for(_spec(law="ctc", omega=3, xi=0.5), 2)
+    assert kP.shape == kD.shape == kI.shape == (2,)  # a scalar setting is one gain per joint
     np.testing.assert_array_equal(kP, [9.0, 9.0])
     np.testing.assert_array_equal(kD, [3.0, 3.0])
     np.testing.assert_array_equal(kI, [0.0, 0.0])
@@ -65,6 +66,17 @@ def test_gains_from_omega_xi_and_given_directly():
     np.testing.assert_array_equal(kP, [4.0, 5.0])
     np.testing.assert_array_equal(kD, [0.0, 0.0])
     np.testing.assert_array_equal(kI, [1.0, 2.0])
+    kP, kD, _ = gains_for(_spec(law="pd", kP=[4, 5], kD=[1, 2]), 2)  # kD given: used as given
+    np.testing.assert_array_equal(kD, [1.0, 2.0])
+
+
+def test_law_of_keeps_saturate_and_stores_float_limits():
+    # Law's limits and velocity rows are float arrays (N m, rad/s) even when given as integers
+    law = law_of(_spec(law="ctc", omega=10, xi=1, saturate=True), 2, [10, 20])
+    assert law.saturate is True and law.limits.dtype == np.float64 and law.limits.tolist() == [10.0, 20.0]
+    assert law_of(_spec(law="ctc", omega=10, xi=1), 2, [10, 20]).saturate is False
+    rows = law_of(_spec(law="qp", omega=10, xi=1), 2, [10, 20], [3, 4]).velocity_limits
+    assert rows.dtype == np.float64 and rows.tolist() == [3.0, 4.0]
 
 
 @pytest.mark.parametrize("bad", [dict(law="qp", omega=10, xi=1, saturate=True),
@@ -113,6 +125,7 @@ KP, KD, KI = np.array([4.0, 9.0]), np.array([1.5, 3.0]), np.array([0.5, 2.0])
 Q, QD = np.array([0.3, -0.7]), np.array([1.1, -0.4])
 DES = (np.array([0.1, -0.2]), np.array([0.6, 0.25]), np.array([-1.3, 2.2]))  # q_d, qd_d, qdd_d
 QC = np.array([10.0, -20.0])  # the plan's feedforward torque
+T, PIECE = 0.25, 3  # the time and plan piece queried
 
 
 def _reference_law(kind):
@@ -140,8 +153,11 @@ def test_law_sx_refuses_an_unknown_law():
 
 
 def _controller(kind, *, kI=KI, limits=None, saturate=False):
-    ref = SimpleNamespace(at=lambda t, piece: DES)
-    return TrackingController(Law(kind, Gains(KP, KD, kI), limits, saturate), _toy_model(), ref, lambda t, piece: QC)
+    def at_the_query(value):  # the plan is read at the controller's own (t, piece), nothing else
+        return lambda t, piece: value if (t, piece) == (T, PIECE) else pytest.fail(f"queried at {(t, piece)}")
+
+    ref = SimpleNamespace(at=at_the_query(DES))
+    return TrackingController(Law(kind, Gains(KP, KD, kI), limits, saturate), _toy_model(), ref, at_the_query(QC))
 
 
 @pytest.mark.parametrize("kind, feedforward, aux", [("ctc", False, 0), ("modified_pd", False, 0), ("pd", False, 0),
@@ -149,7 +165,7 @@ def _controller(kind, *, kI=KI, limits=None, saturate=False):
 def test_tracking_controller_adds_feedforward_and_integral_by_law(kind, feedforward, aux):
     z = np.array([0.4, -0.8])  # the integral of e so far (pid's auxiliary state)
     ctrl = _controller(kind)
-    got, zdot = ctrl(0.0, Q, QD, z, None)
+    got, zdot = ctrl(T, Q, QD, z, PIECE)
     # (15.91): pid = feedback + Q_c - kI int(e); (15.4)/(15.8) ff_pd = feedback + Q_c; the rest no Q_c
     want = _reference_law(kind) + (QC if feedforward else 0.0) - (KI * z if kind == "pid" else 0.0)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
@@ -161,19 +177,19 @@ def test_tracking_controller_adds_feedforward_and_integral_by_law(kind, feedforw
 
 
 def test_tracking_controller_without_ki_has_no_integral_action():
-    got, _ = _controller("pid", kI=None)(0.0, Q, QD, np.array([0.4, -0.8]), None)
+    got, _ = _controller("pid", kI=None)(T, Q, QD, np.array([0.4, -0.8]), PIECE)
     np.testing.assert_allclose(got, _reference_law("pid") + QC, rtol=1e-12, atol=1e-12)
 
 
 def test_tracking_controller_clips_only_when_saturating_with_limits():
     free = _reference_law("ff_pd") + QC  # [8.45, -13.55] by hand from the numbers above
     lim = np.array([5.0, 30.0])          # clips joint 1 only, from both sides' rule |Q| <= lim
-    got, _ = _controller("ff_pd", limits=lim, saturate=True)(0.0, Q, QD, None, None)
+    got, _ = _controller("ff_pd", limits=lim, saturate=True)(T, Q, QD, None, PIECE)
     np.testing.assert_allclose(got, np.clip(free, -lim, lim), rtol=1e-12, atol=1e-12)
     assert got[0] == 5.0 and got[1] == free[1]
-    got, _ = _controller("ff_pd", limits=np.array([5.0, 5.0]), saturate=True)(0.0, Q, QD, None, None)
+    got, _ = _controller("ff_pd", limits=np.array([5.0, 5.0]), saturate=True)(T, Q, QD, None, PIECE)
     np.testing.assert_allclose(got, [5.0, -5.0], rtol=0, atol=0)  # the lower bound is -lim
-    got, _ = _controller("ff_pd", limits=lim, saturate=False)(0.0, Q, QD, None, None)
+    got, _ = _controller("ff_pd", limits=lim, saturate=False)(T, Q, QD, None, PIECE)
     np.testing.assert_allclose(got, free, rtol=1e-12, atol=1e-12)
-    got, _ = _controller("ff_pd", limits=None, saturate=True)(0.0, Q, QD, None, None)
+    got, _ = _controller("ff_pd", limits=None, saturate=True)(T, Q, QD, None, PIECE)
     np.testing.assert_allclose(got, free, rtol=1e-12, atol=1e-12)

@@ -66,7 +66,7 @@ def error_matrix(kP, kD) -> np.ndarray:
     KD = _gain_matrix(kD, "kD")
     if KP.shape != KD.shape:
         raise ValueError(f"kP, kD: shapes differ, {KP.shape} vs {KD.shape}")
-    n = KP.shape[0]
+    n = len(KP)  # KP is square (_gain_matrix)
     return np.block([[np.zeros((n, n)), np.eye(n)], [-KP, -KD]])  # (15.36)
 
 
