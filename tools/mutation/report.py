@@ -258,7 +258,9 @@ def render(tallies: list[ModuleTally], unmeasured: list[str], unused: list[dict]
     # no test times here: committed results carry no wall times (main() prints them instead)
     rows = [f"| {t.path} | {t.mutants} | {t.killed} | {t.timed_out} | {t.survived} | {t.equivalent} | "
             f"{t.unobservable} | {100 * t.score:.1f} % |" for t in tallies]
-    body = ["", f"Not (yet) measured: {', '.join(unmeasured) if unmeasured else 'none'}.", "",
+    body = ["", "Tests: the unit test files named by `python_files` in the `[tool.mutmut]` section of pyproject.toml.",
+            "", "Not yet measured with mutmut (no score is claimed for these modules; the home-grown runner's older "
+            f"numbers are gone with it): {', '.join(unmeasured) if unmeasured else 'none'}.", "",
             "## Survivors", ""]
     survivors = [f"- {t.path} `{m.function}` line {m.line} ({_STATUS.get(m.exit_code, 'suspicious')}): "
                  f"{_short(m.before)} -> {_short(m.after)}" for t in tallies for m in t.survivors]
