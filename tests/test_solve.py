@@ -601,6 +601,7 @@ def _solve_with(ex06, selected, rows):
     s.select = lambda starts, notes: selected
     s.check_and_plan = lambda i: log.append(("check_and_plan", i))
     s.plan_for = lambda rf, d=None, key=None: SimpleNamespace(miss=0.0, T=1.0, method="m", key=key)
+    s.interior_step = lambda direct, notes: (direct, ())  # the fake direct solutions have no torques
     return s.solve(ex06.q0, ex06.qf), log
 
 

@@ -21,7 +21,7 @@ different joints may change their order; the final Gauss-Newton polish is on the
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Sequence
 
 import casadi as ca
 import numpy as np
@@ -29,19 +29,24 @@ import numpy as np
 from pipeline.optimal.compiled import compiled
 from pipeline.optimal.direct import DirectSolution, rk_step
 from pipeline.optimal.quiet import nlpsol_options
-from pipeline.optimal.structure import MotionTask, Refined, RefineSettings, Structure, merge_phases, rk6_steps
+from pipeline.optimal.structure import InteriorArc, MotionTask, Refined, RefineSettings, Structure, merge_phases, rk6_steps
 from pipeline.optimal.switch_times import SwitchTimes
 from pipeline.optimal.wall import WallGuard, ipopt_status_checked
 
 
-def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: int) -> Structure:
-    """Read the switching structure off a direct solution (see module docstring)."""
+def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: int,
+           names: Sequence[str] | None = None) -> Structure:
+    """Read the switching structure off a direct solution (see module docstring); its interior
+    arcs (a joint never at its limit: one arc over [0, T]) as ``arcs``, joints named by ``names``
+    (default q1, q2, ...)."""
     U = direct.U / np.asarray(limits)[None, :]
     N, n = U.shape
     h = direct.T / N
+    names = [f"q{i + 1}" for i in range(n)] if names is None else list(names)
     events: list[tuple[float, int]] = []  # (time, joint)
     first = np.zeros(n)
     problems = []
+    arcs: list[InteriorArc] = []
     for i in range(n):
         s = U[:, i]
         cls = np.where(s > 1 - sat_tol, 1, np.where(s < -1 + sat_tol, -1, 0))
@@ -56,6 +61,7 @@ def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: in
         bangs = [r for r in runs if r[0] != 0]
         if not bangs:
             problems.append(f"joint {i + 1}: never at its limit")
+            arcs.append(InteriorArc(i, names[i], 0.0, float(direct.T), float(direct.T)))
             first[i] = 1.0
             continue
         first[i] = bangs[0][0]
@@ -75,6 +81,7 @@ def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: in
             if L > max_transition and not smeared:
                 problems.append(f"joint {i + 1}: interior arc over {L} intervals "
                                 f"(t = {a * h:.4g} ... {b * h:.4g} s)")
+                arcs.append(InteriorArc(i, names[i], a * h, b * h, float(direct.T)))
                 continue
             mean = float(np.mean(s[a:b]))
             t0, span = a * h, L * h
@@ -105,7 +112,8 @@ def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: in
         nxt[i] = -nxt[i]
         signs.append(nxt)
     durations = np.maximum(np.diff(times), 0.0)
-    return Structure(np.array(signs), durations, not problems, "; ".join(problems))
+    arcs.sort(key=lambda a: (a.t0, a.index))
+    return Structure(np.array(signs), durations, not problems, "; ".join(problems), tuple(arcs))
 
 
 def _phase_map(robot, steps: int) -> ca.Function:

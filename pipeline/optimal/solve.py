@@ -50,7 +50,7 @@ from pipeline.optimal.records import (
 )
 from pipeline.optimal.solver_base import SolverBase
 from pipeline.optimal.state_limited import collocation_plan
-from pipeline.optimal.structure import Refined, Structure
+from pipeline.optimal.structure import InteriorArc, Refined, Structure
 from pipeline.optimal.wall import OutOfWallTime, out_of_time_message
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
@@ -83,6 +83,7 @@ class OptimalSolution:
     notes: list[str] = field(default_factory=list)
     clock: dict[str, float] = field(default_factory=dict)
     certificate: Certificate | None = None
+    interior_arcs: tuple[InteriorArc, ...] = ()  # of the reported direct solution, when no structure refined
 
 
 def pattern(signs: np.ndarray) -> str:
@@ -339,6 +340,20 @@ class TimeOptimal(SolverBase):
                      f"(direct {direct.T:.10g} s)")
         return rf
 
+    def interior_arcs(self, direct: DirectSolution) -> tuple[InteriorArc, ...]:
+        """The interior arcs of a reported direct solution, by the rule that found it not bang-bang
+        (optimal.bangbang.detect: saturation_tol, max_transition)."""
+        c = self.cfg
+        return detect(direct, self.limits, sat_tol=c.saturation_tol, max_transition=c.max_transition,
+                      names=self.robot.joint_names).arcs
+
+    def interior_step(self, direct: DirectSolution, notes: list[str]) -> tuple[DirectSolution, tuple[InteriorArc, ...]]:
+        """(the reported direct solution, its interior arcs): each arc named in ``notes``."""
+        arcs = self.interior_arcs(direct)
+        if arcs:
+            notes.append(f"interior arcs on the {len(direct.U)}-interval grid: " + "; ".join(a.sentence() for a in arcs))
+        return direct, arcs
+
     def finer_direct(self, coarse: DirectSolution) -> DirectSolution:
         """The direct OCP on ``fallback_grid`` intervals (at least the multi-start grid),
         warm-started from a coarse solution; raises SolverError unless IPOPT converges."""
@@ -474,6 +489,9 @@ class TimeOptimal(SolverBase):
         starts, cubic_T = self.multistart(q0, qf)
         starts = self.refine_candidates(starts)
         refined, direct, structure, source = self.select(starts, notes)
+        arcs: tuple[InteriorArc, ...] = ()
+        if refined is None:
+            direct, arcs = self.interior_step(direct, notes)
         # (measured: Pontryagin's check in a forked process beside the plan and the cubic is slower
         # than in line, ~30 instead of ~20 ms, from copy-on-write faults; so it runs here)
         if refined is not None and source is not None:
@@ -491,7 +509,7 @@ class TimeOptimal(SolverBase):
             cand = newer or cand
             self.lap("pmp_check")
         return OptimalSolution(cand, direct, structure, refined, pmp, starts, local_optima(starts), cubic_T, notes,
-                               self.clock, certificate_of(cand, refined, pmp, self.cfg.goal_tol))
+                               self.clock, certificate_of(cand, refined, pmp, self.cfg.goal_tol), arcs)
 
 
 def local_optima(starts: list[StartRow]) -> list[tuple[str, float]]:

@@ -12,17 +12,50 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+SINGULAR_OR_SLACK = "singular or slack"  # an interior arc's kind until a secondary solve tells them apart
+
+
+@dataclass(frozen=True)
+class InteriorArc:
+    """An interval [t0, t1] (s) of a motion of duration ``T`` (s) on which joint ``index`` (0-based,
+    named ``joint``) keeps its torque off both limits for longer than a smeared switch: a singular
+    arc (the switching function vanishes on it) or a slack one (the joint does not decide T, so its
+    motion is not unique); ``kind`` says which, when known."""
+
+    index: int
+    joint: str
+    t0: float
+    t1: float
+    T: float
+    kind: str = SINGULAR_OR_SLACK
+
+    @property
+    def fraction(self) -> float:
+        """The arc's share of the motion's duration (0..1)."""
+        return (self.t1 - self.t0) / self.T if self.T > 0 else 0.0
+
+    def sentence(self) -> str:
+        """'joint q2 interior on [0.12, 0.31] s (20 % of T): singular or slack arc'."""
+        return (f"joint {self.joint} interior on [{self.t0:.4g}, {self.t1:.4g}] s ({100 * self.fraction:.3g} % of T): "
+                f"{self.kind} arc")
+
+    def to_summary(self) -> dict:
+        """summary.json's entry (stages.optimal.interior_arcs)."""
+        return {"joint": self.joint, "index": self.index, "t_start": self.t0, "t_end": self.t1,
+                "fraction_of_T": self.fraction, "kind": self.kind}
+
 
 @dataclass(frozen=True)
 class Structure:
     """Switching structure. ``signs[j]`` (n,) is the torque sign vector on phase j, ``durations``
     (J,) their lengths (s); ``bang_bang`` False if an interior arc was found (``message`` says
-    where)."""
+    where, ``arcs`` lists them)."""
 
     signs: np.ndarray
     durations: np.ndarray
     bang_bang: bool
     message: str = ""
+    arcs: tuple[InteriorArc, ...] = ()
 
     def joint_switch_times(self) -> list[list[float]]:
         """Per joint, the instants where its torque changes sign."""

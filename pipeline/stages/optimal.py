@@ -59,6 +59,7 @@ def _summary(sol: OptimalSolution, cfg, sim) -> dict[str, Any]:
         "switch_times_defined": refined is not None, **_verdict_entries(verdict(sol)),
         "certificate": sol.certificate.to_summary(),
         "structure_message": sol.structure.message,
+        "interior_arcs": [a.to_summary() for a in sol.interior_arcs],
         "pattern": pattern(refined.structure.signs) if refined is not None else None,
         "direct": {"T": direct.T, "grid": len(direct.U), "rk4_substeps": cfg.rk_steps, "iterations": direct.iterations,
                    "status": direct.status, "switch_times_estimate": sol.structure.joint_switch_times()},
@@ -175,7 +176,7 @@ def run_hold(problem, limits, config, tic: float) -> StageResult:
         "method": method, "T_star": 0.0, "bang_bang": False, "switch_times_defined": True,
         **_verdict_entries(verdict_),
         "certificate": {"verified": True, "method": "T* = 0 is the least duration there is (start = goal)"},
-        "structure_message": "no motion", "pattern": None, "direct": None, "multistart": [], "local_optima": [],
+        "structure_message": "no motion", "interior_arcs": [], "pattern": None, "direct": None, "multistart": [], "local_optima": [],
         "phases": None, "refined": None, "hold": {"duration": HOLD, "torque": per_joint(traj.Q[0])},
         "state_limits": has_state_limits(problem),  # at rest at a start checked within them: the hold keeps them
         "verification": {"method": "the plan's own state: q = start = goal, qd = 0",
