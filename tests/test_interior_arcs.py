@@ -70,3 +70,75 @@ def test_bang_bang_optimum_has_no_interior_arc():
     opt = pipeline.run(pipeline.load(PROBLEMS / "exercise_08.yaml"), stages=["optimal"]).stages["optimal"]
     assert opt.summary["bang_bang"] and opt.summary["interior_arcs"] == []
     assert "interior on" not in opt.message
+
+
+# ---- step 2: the hierarchical second solve (optimal.secondary) ---------------------------------
+I_ROLL, D_ROLL = 0.01, 0.1  # ROTORS' roll joint: inertia about its axis (kg m^2) and its move (rad)
+
+
+def test_rotors_the_roll_joint_is_slack_and_its_motion_the_minimum_energy_one(rotors):
+    # the second solve holds T at the primary's (1 + eps) and minimises the roll joint's squared
+    # torque: a free rotor moving d in T from rest to rest. Closed form (calculus of variations):
+    # u(t) = I 12 d / T^3 (T/2 - t), no gravity or coupling torque on this joint
+    sec = rotors.summary["secondary"]
+    assert sec["joints"] == ["q2"] and sec["eps"] == 1e-6 and sec["status"] == "Solve_Succeeded"
+    assert sec["T"] == pytest.approx(sec["T_primary"] * (1 + 1e-6), rel=1e-12)
+    # the probe moved the roll joint's position integral by far more than SLACK_TOL: not unique
+    assert sec["probes"][0]["kind"] == "slack" and sec["probes"][0]["spread"] > 1.0
+    assert [a["kind"] for a in rotors.summary["interior_arcs"]] == ["slack"]
+    assert "slack arc" in rotors.message
+    d = rotors.direct  # the reported grid solution is the second solve's
+    T, N = d.T, len(d.U)
+    assert T == pytest.approx(sec["T"], rel=1e-12)
+    tm = (np.arange(N) + 0.5) * T / N  # interval midpoints
+    u_ref = I_ROLL * 12 * D_ROLL / T**3 * (T / 2 - tm)
+    peak = float(np.max(np.abs(u_ref)))
+    np.testing.assert_allclose(d.U[:, 1], u_ref, rtol=0, atol=1e-4 * peak)
+    # the grid's own optimum, by hand: piecewise-constant u_k = c (T/2 - t_k) with the midpoint
+    # rule's sum of h (T/2 - t_k)^2 = T^3/12 (1 - 1/N^2), so c is 1/(1 - 1/N^2) x the continuous slope
+    np.testing.assert_allclose(d.U[:, 1], u_ref / (1 - 1 / N**2), rtol=0, atol=1e-6 * peak)
+    # its integral of (u / Qmax)^2 dt: closed form 12 I^2 d^2 / (T^3 Qmax^2), the grid's x 1/(1 - 1/N^2)
+    assert sec["value"] == pytest.approx(12 * (I_ROLL * D_ROLL) ** 2 / (T**3 * 100) / (1 - 1 / N**2), rel=1e-6)
+
+
+def test_rotors_plan_follows_the_second_solve_and_keeps_T(rotors):
+    # the plan is the second solve's path re-timed: the minimum-energy rest-to-rest motion of the
+    # roll joint is the cubic q(t) = d (3 s^2 - 2 s^3), s = t / T (the integral of the linear torque
+    # above); T still within 1e-4 above T* = 2 sqrt(d I / Qmax) of the yaw joint (closed form) and
+    # the goal reached
+    T_star = 2 * np.sqrt(1.0 * 2.36 / 10)
+    T = rotors.summary["T_star"]
+    assert T_star * (1 - 1e-9) <= T <= T_star * (1 + 1e-4)
+    plan = rotors.plan.trajectory
+    s = plan.t / T
+    np.testing.assert_allclose(plan.q[:, 1], D_ROLL * (3 * s**2 - 2 * s**3), rtol=0, atol=1e-4 * D_ROLL)
+    np.testing.assert_allclose(rotors.plan.q[-1], [1.0, 0.1], rtol=0, atol=1e-9)
+
+
+def test_shooting_transcription_gets_the_same_second_solve():
+    # ROTORS on the shooting transcription: the second solve needs the minimum T of its own
+    # (collocation) transcription first; the same minimum-energy roll motion as on collocation (the
+    # closed form above, to the grid's 1 / N^2)
+    import copy
+
+    spec = copy.deepcopy(ROTORS)
+    spec["config"]["optimal"]["transcription"] = "shooting"
+    opt = pipeline.run(pipeline.load(spec), stages=["optimal"]).stages["optimal"]
+    d = opt.direct
+    T, N = d.T, len(d.U)
+    assert d.A is not None and opt.summary["secondary"]["probes"][0]["kind"] == "slack"
+    tm = (np.arange(N) + 0.5) * T / N
+    u_ref = I_ROLL * 12 * D_ROLL / T**3 * (T / 2 - tm)
+    np.testing.assert_allclose(d.U[:, 1], u_ref / (1 - 1 / N**2), rtol=0, atol=1e-6 * float(np.max(np.abs(u_ref))))
+
+
+def test_position_integral_and_objectives_by_hand():
+    from pipeline.optimal.direct import FixedTimeObjective
+    from pipeline.optimal.secondary import position_integral
+
+    # q = t on [0, 2] with N = 4: trapezoidal integral exact for a line, 2 (hand)
+    t = np.linspace(0, 2, 5)
+    d = DirectSolution(2.0, t, np.c_[t, np.ones(5)], np.zeros((4, 1)), 1, "ok", 0.0, True)
+    assert position_integral(d, 0) == pytest.approx(2.0, rel=1e-15)
+    with pytest.raises(ValueError, match="unknown objective 'jerk'"):
+        FixedTimeObjective("jerk", (0,)).expression(None, None, 4)

@@ -177,6 +177,27 @@ class DirectOCP:
                               status, wall, bool(st.get("success")))
 
 
+@dataclass(frozen=True)
+class FixedTimeObjective:
+    """What a collocation solve with T fixed minimises instead of T (optimal.secondary's second,
+    hierarchical solve), in the NLP's scaled unknowns: 'torque_squared' the sum over ``joints`` of
+    the integral of (Q_i / Qmax_i)^2 dt / T; 'position_integral' ``sign`` x the integral of
+    q_i dt / (T q_scale_i) of the one joint in ``joints`` (a probe of how free that joint is)."""
+
+    kind: str
+    joints: tuple[int, ...]
+    sign: float = 1.0
+
+    def expression(self, Qs: ca.MX, Us: ca.MX, N: int) -> ca.MX:
+        """The objective of the scaled positions Qs (n, N+1) and torques Us (n, N)."""
+        if self.kind == "torque_squared":
+            return ca.sum1(ca.vertcat(*[ca.sumsqr(Us[i, :]) for i in self.joints])) / N
+        if self.kind == "position_integral":
+            (i,) = self.joints
+            return self.sign * (ca.sum2(Qs[i, :-1]) + ca.sum2(Qs[i, 1:])) / (2 * N)  # trapezoidal
+        raise ValueError(f"unknown objective {self.kind!r}")
+
+
 class CollocationOCP:
     """The same OCP transcribed through the inverse dynamics, for arms of many joints.
 
@@ -189,10 +210,11 @@ class CollocationOCP:
     1.7e5 for an RK4 step of the forward dynamics, and a start solves in ~1 s instead of ~7 s
     (second order in h instead of fourth: the structure is what this solve is for; the
     refinement makes T and the switches exact). Exact Hessian: 24 IPOPT iterations instead of 60.
-    Same interface and result as DirectOCP."""
+    Same interface and result as DirectOCP; with ``objective`` (a FixedTimeObjective) it minimises
+    that instead of T, and ``solve(..., fixed_T=True)`` holds T at the given T0."""
 
     def __init__(self, robot, limits, *, N: int, tol: float, max_iter: int, max_wall_time: float = 600.0,
-                 state_bounds=None, **_):
+                 state_bounds=None, objective: FixedTimeObjective | None = None, **_):
         n = robot.nq
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
         self.limits = np.asarray(limits, float)
@@ -221,11 +243,12 @@ class CollocationOCP:
         self.max_wall_time = max_wall_time
         opts = nlpsol_options({"tol": tol, "max_iter": max_iter, "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
                                "hessian_approximation": "exact", "max_wall_time": max_wall_time})
-        self.solver = ca.nlpsol("collocation", "ipopt", {"x": w, "f": tau, "g": ca.vec(g), "p": p}, opts)
+        f = tau if objective is None else objective.expression(Qs, Us, N)
+        self.solver = ca.nlpsol("collocation", "ipopt", {"x": w, "f": f, "g": ca.vec(g), "p": p}, opts)
 
-    def solve(self, x0, xf, T0: float, X_guess: np.ndarray, U_guess: np.ndarray) -> DirectSolution:
+    def solve(self, x0, xf, T0: float, X_guess: np.ndarray, U_guess: np.ndarray, fixed_T: bool = False) -> DirectSolution:
         """Solve from a guess: ``X_guess`` (N+1, 2n), ``U_guess`` (N, n), ``T0`` s (accelerations
-        guessed by differencing the guessed velocities)."""
+        guessed by differencing the guessed velocities); ``fixed_T``: T = T0, not an unknown."""
         N, n, lim = self.N, self.n, self.limits
         xs = DirectOCP.state_scale(x0, xf, T0)
         qs, vs = xs[:n], xs[n:]
@@ -236,7 +259,7 @@ class CollocationOCP:
                              (A / as_).ravel(), (np.asarray(U_guess) / lim[None, :]).ravel()])
         nw = w0.size
         lbx, ubx = -np.inf * np.ones(nw), np.inf * np.ones(nw)
-        lbx[0], ubx[0] = 1e-3, 100.0
+        lbx[0], ubx[0] = (1.0, 1.0) if fixed_T else (1e-3, 100.0)
         iQ, iV, iU = 1, 1 + n * (N + 1), 1 + 2 * n * (N + 1) + 2 * n * N
         lbx[iU:], ubx[iU:] = -1.0, 1.0
         lo, hi = self.state_lo, self.state_hi

@@ -6,7 +6,9 @@
 2. ``refine_candidates``: multi-phase shooting on the phase durations per distinct structure
    whose direct T is near the best -> exact T and switches;
 3. ``select``: the best refined optimum; a structure that is not bang-bang is never forced:
-   the direct OCP is re-solved on a finer grid and reported as such;
+   the direct OCP is re-solved on a finer grid and reported as such; ``interior_step`` names its
+   interior arcs (joint, interval) and, by a second solve with T fixed (optimal.secondary), picks
+   one motion among those of the same T and tells slack arcs from singular ones;
 4. ``plan_for``: the nominal model integrated under the torque schedule (CVODES by default,
    restarting at every switch) and its final state checked against the goal, independently
    of the Runge-Kutta schemes;
@@ -48,6 +50,7 @@ from pipeline.optimal.records import (
     StartRow,
     no_convergence,
 )
+from pipeline.optimal.secondary import OBJECTIVE, SECONDARY_EPS, Secondary, hierarchical, named
 from pipeline.optimal.solver_base import SolverBase
 from pipeline.optimal.state_limited import collocation_plan
 from pipeline.optimal.structure import InteriorArc, Refined, Structure
@@ -84,6 +87,7 @@ class OptimalSolution:
     clock: dict[str, float] = field(default_factory=dict)
     certificate: Certificate | None = None
     interior_arcs: tuple[InteriorArc, ...] = ()  # of the reported direct solution, when no structure refined
+    secondary: Secondary | None = None  # the hierarchical second solve that chose the reported motion
 
 
 def pattern(signs: np.ndarray) -> str:
@@ -145,6 +149,7 @@ class TimeOptimal(SolverBase):
         self._plans: dict[Any, PlanCandidate] = {}
         self._prefetch: list[threading.Thread] = []
         self.plan_notes: list[str] = []  # what planning a collocation solution found (plan_for)
+        self.secondary: Secondary | None = None  # set by interior_step
 
     # ---- memoised steps -----------------------------------------------------------------------
     def _refine(self, structure: Structure, max_iter: int | None = None) -> Refined:
@@ -348,11 +353,44 @@ class TimeOptimal(SolverBase):
                       names=self.robot.joint_names).arcs
 
     def interior_step(self, direct: DirectSolution, notes: list[str]) -> tuple[DirectSolution, tuple[InteriorArc, ...]]:
-        """(the reported direct solution, its interior arcs): each arc named in ``notes``."""
+        """(the reported direct solution, its interior arcs, each named in ``notes``). With arcs,
+        the hierarchical second solve (optimal.secondary) picks one motion among those of the
+        same T and names each arc slack or singular; its motion is then the one reported (the
+        direct one, with a note, if it does not converge)."""
         arcs = self.interior_arcs(direct)
-        if arcs:
-            notes.append(f"interior arcs on the {len(direct.U)}-interval grid: " + "; ".join(a.sentence() for a in arcs))
-        return direct, arcs
+        if not arcs:
+            return direct, arcs
+        c, N = self.cfg, len(direct.U)
+        self.lap("finer_direct")
+        try:
+            primary = direct if direct.A is not None else self.collocation_primary(direct)
+            self.say(f"secondary solve over the arc joints, T fixed at {primary.T:.10g} s (1 + {SECONDARY_EPS:g})")
+            sec = hierarchical(self.robot, self.limits, self.x0, self.xf, primary, arcs, tol=min(c.ipopt_tol, 1e-8),
+                               max_iter=c.max_iter, max_wall_time=c.max_wall_time, names=self.robot.joint_names)
+        except SolverError as exc:
+            notes.append(f"interior arcs on the {N}-interval grid: " + "; ".join(a.sentence() for a in arcs) +
+                         f"; the secondary solve failed ({exc}): the direct motion kept, not unique where an arc "
+                         "is slack")
+            return direct, arcs
+        self.secondary = sec
+        self.lap("secondary")
+        arcs = named(self.interior_arcs(sec.direct), sec)
+        notes.append(f"interior arcs on the {N}-interval grid: " + "; ".join(a.sentence() for a in arcs) +
+                     f"; the motion is the one of least {OBJECTIVE} among those of duration {sec.T_primary:.10g} "
+                     f"(1 + {sec.eps:g}) s")
+        return sec.direct, arcs
+
+    def collocation_primary(self, direct: DirectSolution) -> DirectSolution:
+        """The minimum-time collocation solution on ``direct``'s grid, warm-started from it: the
+        secondary solve's T must be the optimum of its own transcription. Raises SolverError."""
+        c = self.cfg
+        ocp = direct_ocp(self.robot, self.limits, transcription="collocation", N=len(direct.U), M=c.rk_steps,
+                         tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=self.hessian,
+                         max_wall_time=c.max_wall_time)
+        d = ocp.solve(self.x0, self.xf, direct.T, direct.X, direct.U)
+        if not d.success:
+            raise SolverError(f"minimum-time collocation: IPOPT {d.status}")
+        return d
 
     def finer_direct(self, coarse: DirectSolution) -> DirectSolution:
         """The direct OCP on ``fallback_grid`` intervals (at least the multi-start grid),
@@ -509,7 +547,7 @@ class TimeOptimal(SolverBase):
             cand = newer or cand
             self.lap("pmp_check")
         return OptimalSolution(cand, direct, structure, refined, pmp, starts, local_optima(starts), cubic_T, notes,
-                               self.clock, certificate_of(cand, refined, pmp, self.cfg.goal_tol), arcs)
+                               self.clock, certificate_of(cand, refined, pmp, self.cfg.goal_tol), arcs, self.secondary)
 
 
 def local_optima(starts: list[StartRow]) -> list[tuple[str, float]]:

@@ -51,7 +51,7 @@ def _verdict_entries(v: Verdict) -> dict:
     return {"verdict": str(v), "verdict_kind": v.kind.value}
 
 
-def _summary(sol: OptimalSolution, cfg, sim) -> dict[str, Any]:
+def _summary(sol: OptimalSolution, cfg, sim, names) -> dict[str, Any]:
     c, refined, direct, pmp = sol.candidate, sol.refined, sol.direct, sol.pmp
     assert direct is not None and sol.certificate is not None  # always, from TimeOptimal.solve
     return {
@@ -60,6 +60,7 @@ def _summary(sol: OptimalSolution, cfg, sim) -> dict[str, Any]:
         "certificate": sol.certificate.to_summary(),
         "structure_message": sol.structure.message,
         "interior_arcs": [a.to_summary() for a in sol.interior_arcs],
+        "secondary": None if sol.secondary is None else sol.secondary.to_summary(names),
         "pattern": pattern(refined.structure.signs) if refined is not None else None,
         "direct": {"T": direct.T, "grid": len(direct.U), "rk4_substeps": cfg.rk_steps, "iterations": direct.iterations,
                    "status": direct.status, "switch_times_estimate": sol.structure.joint_switch_times()},
@@ -117,7 +118,7 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
         return OptimalResult("optimal", "failed", str(exc), time.perf_counter() - tic, summary=failed, tables=tables)
     c, notes = sol.candidate, list(sol.notes)
     answers = {"T_star": c.T, **_switch_answers(n, c.switches)}
-    summary = _summary(sol, cfg, sim)
+    summary = _summary(sol, cfg, sim, robot.joint_names)
     trajectories = {"plan": c.trajectory}
     if isinstance(sol.cubic_T, float):
         Tc = sol.cubic_T
@@ -176,7 +177,7 @@ def run_hold(problem, limits, config, tic: float) -> StageResult:
         "method": method, "T_star": 0.0, "bang_bang": False, "switch_times_defined": True,
         **_verdict_entries(verdict_),
         "certificate": {"verified": True, "method": "T* = 0 is the least duration there is (start = goal)"},
-        "structure_message": "no motion", "interior_arcs": [], "pattern": None, "direct": None, "multistart": [], "local_optima": [],
+        "structure_message": "no motion", "interior_arcs": [], "secondary": None, "pattern": None, "direct": None, "multistart": [], "local_optima": [],
         "phases": None, "refined": None, "hold": {"duration": HOLD, "torque": per_joint(traj.Q[0])},
         "state_limits": has_state_limits(problem),  # at rest at a start checked within them: the hold keeps them
         "verification": {"method": "the plan's own state: q = start = goal, qd = 0",

@@ -1,0 +1,124 @@
+"""Hierarchical (lexicographic) minimum time: T* first, then one motion among those of that duration.
+
+Where a joint's torque is interior over an arc, the time-optimal motion may not be unique: a joint
+that does not decide T (slack) can move in many ways at no cost in T, and the direct solution's
+motion of it is whatever the solver stopped at. The second solve fixes the duration at
+T_primary (1 + eps) and minimises a secondary objective, the integral of the arc joints' squared
+torque relative to their limits, which picks one motion (for a free rotor, the linear torque of
+the minimum-energy rest-to-rest motion). One probe per arc joint tells a slack joint from a
+singular one: the same problem, minimising the integral of that joint's position instead; if the
+probe's motion of the joint differs from the secondary's by more than SLACK_TOL (relative), two
+motions of the same duration differ, so the joint is slack. Otherwise it is called singular: the
+probe found no other motion (evidence on the grid, not a proof).
+
+Built on the collocation transcription (optimal.direct.CollocationOCP with a FixedTimeObjective)
+with optional state bounds, so that a state-limited solve can ask the same question.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+
+from pipeline.optimal.direct import CollocationOCP, DirectOCP, DirectSolution, FixedTimeObjective
+from pipeline.optimal.structure import InteriorArc
+from pipeline.spec.faults import SolverError
+
+SECONDARY_EPS = 1e-6  # T = T_primary (1 + eps): the second solve's room above the first one's optimum
+SLACK_TOL = 1e-3      # a probe moving the joint by more than this (relative to its scale) shows it slack
+OBJECTIVE = "integral of (Q_i / Qmax_i)^2 dt over the arc joints"
+
+
+@dataclass(frozen=True)
+class Probe:
+    """One joint's probe: ``spread`` = |int q_i dt (probe) - int q_i dt (secondary)| / (T q_scale_i)
+    (nan if the probe did not converge), and the arc ``kind`` it implies."""
+
+    index: int
+    joint: str
+    spread: float
+    kind: str
+
+    def to_summary(self) -> dict:
+        return {"joint": self.joint, "index": self.index, "spread": self.spread, "kind": self.kind}
+
+
+@dataclass(frozen=True)
+class Secondary:
+    """The second solve's motion ``direct`` (T fixed at ``T_primary`` (1 + ``eps``)), the joints
+    its objective covers, the objective's value ``value`` (s: the integral of the squared torque
+    ratios) and the probes that named each arc slack or singular."""
+
+    direct: DirectSolution
+    T_primary: float
+    eps: float
+    joints: tuple[int, ...]
+    value: float
+    probes: tuple[Probe, ...]
+
+    def kinds(self) -> dict[int, str]:
+        """Arc kind per joint index."""
+        return {p.index: p.kind for p in self.probes}
+
+    def to_summary(self, names: Sequence[str]) -> dict:
+        """summary.json's stages.optimal.secondary."""
+        return {"objective": OBJECTIVE, "joints": [names[i] for i in self.joints], "eps": self.eps,
+                "T_primary": self.T_primary, "T": self.direct.T, "value": self.value, "grid": len(self.direct.U),
+                "iterations": self.direct.iterations, "status": self.direct.status,
+                "probes": [p.to_summary() for p in self.probes]}
+
+
+def fixed_time_solve(robot, limits, x0, xf, guess: DirectSolution, T: float, objective: FixedTimeObjective, *,
+                     tol: float, max_iter: int, max_wall_time: float, state_bounds=None) -> DirectSolution:
+    """The collocation OCP on ``guess``'s grid with the duration held at ``T``, minimising
+    ``objective``, warm-started from ``guess``; raises SolverError unless IPOPT converges."""
+    ocp = CollocationOCP(robot, limits, N=len(guess.U), tol=tol, max_iter=max_iter, max_wall_time=max_wall_time,
+                         state_bounds=state_bounds, objective=objective)
+    d = ocp.solve(x0, xf, T, guess.X, guess.U, fixed_T=True)
+    if not d.success:
+        raise SolverError(f"IPOPT {d.status}")
+    return d
+
+
+def position_integral(d: DirectSolution, i: int) -> float:
+    """int q_i dt of a grid solution (trapezoidal, as the probe's objective)."""
+    q = d.X[:, i]
+    return float(np.sum(q[:-1] + q[1:]) * (d.T / len(d.U)) / 2)
+
+
+def hierarchical(robot, limits, x0, xf, primary: DirectSolution, arcs: Sequence[InteriorArc], *,
+                 tol: float, max_iter: int, max_wall_time: float, eps: float = SECONDARY_EPS,
+                 state_bounds=None, names: Sequence[str] | None = None) -> Secondary:
+    """The second solve over the arc joints of ``arcs`` and one probe per joint (module docstring);
+    raises SolverError if the second solve does not converge (a probe that does not leaves its
+    arc 'singular or slack')."""
+    limits = np.asarray(limits, float)
+    joints = tuple(sorted({a.index for a in arcs}))
+    names = list(names) if names is not None else [f"q{i + 1}" for i in range(robot.nq)]
+    T = primary.T * (1 + eps)
+    kw = {"tol": tol, "max_iter": max_iter, "max_wall_time": max_wall_time, "state_bounds": state_bounds}
+    sec = fixed_time_solve(robot, limits, x0, xf, primary, T, FixedTimeObjective("torque_squared", joints), **kw)
+    value = float(np.sum((sec.U[:, list(joints)] / limits[list(joints)]) ** 2) * T / len(sec.U))
+    q_scale = DirectOCP.state_scale(x0, xf, T)[:robot.nq]
+    probes = []
+    for i in joints:
+        # minimise int q_i below the secondary's if the joint moves up, else maximise it: either way
+        # away from the minimum-energy motion, which a slack joint can leave at no cost in T
+        sign = 1.0 if xf[i] >= x0[i] else -1.0
+        try:
+            pr = fixed_time_solve(robot, limits, x0, xf, sec, T, FixedTimeObjective("position_integral", (i,), sign),
+                                  **kw)
+            spread = float(abs(position_integral(pr, i) - position_integral(sec, i)) / (T * q_scale[i]))
+            kind = "slack" if spread > SLACK_TOL else "singular"
+        except SolverError:
+            spread, kind = float("nan"), arcs[0].kind
+        probes.append(Probe(i, names[i], spread, kind))
+    return Secondary(sec, primary.T, eps, joints, value, tuple(probes))
+
+
+def named(arcs: Sequence[InteriorArc], secondary: Secondary) -> tuple[InteriorArc, ...]:
+    """The arcs with the kind their joint's probe found."""
+    kinds = secondary.kinds()
+    return tuple(replace(a, kind=kinds.get(a.index, a.kind)) for a in arcs)
