@@ -142,3 +142,31 @@ def test_position_integral_and_objectives_by_hand():
     assert position_integral(d, 0) == pytest.approx(2.0, rel=1e-15)
     with pytest.raises(ValueError, match="unknown objective 'jerk'"):
         FixedTimeObjective("jerk", (0,)).expression(None, None, 4)
+
+
+# ---- within velocity limits (optimal.arcs.detect_arcs) -----------------------------------------
+def test_detect_arcs_a_cruise_is_no_interior_arc_but_a_free_end_is():
+    # by hand, N = 11, h = 0.1: intervals 2-5 have both nodes on the velocity limit 1 (a cruise,
+    # torque interior but on a state arc: no interior arc); intervals 8-10 are interior for 3 > 2
+    # intervals after a bang: the arc [0.8, 1.1] s
+    from pipeline.optimal.arcs import detect_arcs
+
+    qd = np.array([0, 0.5, 1, 1, 1, 1, 1, 0.5, 0, 0, 0, 0], float)
+    U = np.array([1, 1, 0, 0, 0, 0, -1, -1, 0.3, 0.3, 0.3], float)[:, None]
+    d = DirectSolution(1.1, np.linspace(0, 1.1, 12), np.c_[np.zeros(12), qd], U, 1, "ok", 0.0, True)
+    st = detect_arcs(d, [1.0], [1.0], None, sat_tol=1e-3, max_transition=2, names=["j"])
+    assert [(a.joint, a.index) for a in st.interior] == [("j", 0)]
+    assert (st.interior[0].t0, st.interior[0].t1) == pytest.approx((0.8, 1.1), rel=0, abs=1e-12)
+
+
+def test_velocity_limited_rotors_name_the_free_roll_joint():
+    # ROTORS with the yaw joint within 1 rad/s (accelerate, cruise on the limit, brake: a state arc,
+    # no interior arc) and the roll joint free (never at a limit: one arc over the whole motion)
+    import copy
+
+    spec = copy.deepcopy(ROTORS)
+    spec["robot"]["velocity_limits"] = [1.0, 100.0]
+    opt = pipeline.run(pipeline.load(spec), stages=["optimal"]).stages["optimal"]
+    arcs = opt.summary["interior_arcs"]
+    assert [a["joint"] for a in arcs] == ["q2"] and arcs[0]["fraction_of_T"] == pytest.approx(1.0, abs=1e-12)
+    assert "joint q2 interior on [0, " in opt.message

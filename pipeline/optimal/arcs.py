@@ -25,14 +25,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import casadi as ca
 import numpy as np
 
 from pipeline.optimal.compiled import compiled
 from pipeline.optimal.direct import DirectSolution, rk_step
-from pipeline.optimal.structure import MotionTask, RefineSettings, merge_phases, rk6_steps
+from pipeline.optimal.structure import InteriorArc, MotionTask, RefineSettings, merge_phases, rk6_steps
 from pipeline.optimal.wall import WallGuard
 
 LABELS = {1: "+max", -1: "-max", 2: "on +v limit", -2: "on -v limit", 3: "on upper q limit",
@@ -48,6 +48,7 @@ class ArcStructure:
     durations: np.ndarray
     refinable: bool
     message: str = ""
+    interior: tuple[InteriorArc, ...] = ()  # the interior (singular or slack) arcs, named
 
     @property
     def breaks(self) -> np.ndarray:
@@ -113,10 +114,31 @@ def _runs(cls: np.ndarray) -> list[tuple[int, int, int]]:
     return out
 
 
+def _is_interior_arc(s, runs, r: int, sat_tol: float, max_transition: int) -> bool:
+    """Run r of ``runs`` (of the scaled torques ``s``) is interior and too long for one junction,
+    and not a switch smeared monotonically from one bang to the opposite one (up to N // 4)."""
+    c, a, b = runs[r]
+    if c != 0:
+        return False
+    before = runs[r - 1][0] if r > 0 else 0
+    after = runs[r + 1][0] if r + 1 < len(runs) else 0
+    smeared = (before in (1, -1) and after in (1, -1) and before != after and b - a <= len(s) // 4
+               and bool(np.all(np.diff(np.r_[before, s[a:b], after]) * (after - before) >= -sat_tol)))
+    return b - a > max_transition and not smeared
+
+
+def interior_intervals(s, cls, h: float, sat_tol: float, max_transition: int) -> list[tuple[float, float]]:
+    """[(t0, t1)] s of one joint's interior arcs, by _joint_events' rule (a joint never at a
+    limit: the whole motion)."""
+    runs = _runs(cls)
+    if all(c == 0 for c, _, _ in runs):
+        return [(0.0, len(cls) * h)]
+    return [(a * h, b * h) for r, (_, a, b) in enumerate(runs) if _is_interior_arc(s, runs, r, sat_tol, max_transition)]
+
+
 def _joint_events(s, cls, h: float, T: float, sat_tol: float, max_transition: int, name: str):
     """(first mode, [(time, new mode)], problems) of one joint from its interval classes ``cls``
     (+-1 bang, +-2 / +-3 state arc, 0 interior) and scaled torques ``s``."""
-    N = len(cls)
     runs = _runs(cls)
     known = [r for r in runs if r[0] != 0]
     if not known:
@@ -134,9 +156,7 @@ def _joint_events(s, cls, h: float, T: float, sat_tol: float, max_transition: in
         before = runs[r - 1][0] if r > 0 else 0
         after = runs[r + 1][0] if r + 1 < len(runs) else 0
         bangs = before in (1, -1) and after in (1, -1)
-        smeared = (bangs and before != after and L <= N // 4
-                   and bool(np.all(np.diff(np.r_[before, s[a:b], after]) * (after - before) >= -sat_tol)))
-        if L > max_transition and not smeared:
+        if _is_interior_arc(s, runs, r, sat_tol, max_transition):
             problems.append(f"{name}: interior arc over {L} intervals (t = {t0:.4g} ... {t0 + span:.4g} s)")
             continue
         mean = float(np.mean(s[a:b]))
@@ -172,10 +192,12 @@ def _joint_events(s, cls, h: float, T: float, sat_tol: float, max_transition: in
 
 
 def detect_arcs(direct: DirectSolution, limits, vel, pos, *, sat_tol: float, max_transition: int,
-                state_tol: float = 1e-4) -> ArcStructure:
+                state_tol: float = 1e-4, names: Sequence[str] | None = None) -> ArcStructure:
     """Read the modes off a state-bounded direct solution: an interval whose two nodes sit on a
     velocity (position) limit is on that limit; the others are classified by their torque as
-    optimal.bangbang.detect does; a short interior run between two classes is one junction."""
+    optimal.bangbang.detect does; a short interior run between two classes is one junction.
+    Interior arcs (neither at a torque limit nor on a state arc) as ``interior``, joints named by
+    ``names`` (default q1, q2, ...)."""
     U = direct.U / np.asarray(limits, float)[None, :]
     N, n = U.shape
     h = direct.T / N
@@ -183,6 +205,8 @@ def detect_arcs(direct: DirectSolution, limits, vel, pos, *, sat_tol: float, max
     events: list[tuple[float, int, int]] = []
     first = np.zeros(n, int)
     problems: list[str] = []
+    names = [f"q{i + 1}" for i in range(n)] if names is None else list(names)
+    arcs: list[InteriorArc] = []
     for i in range(n):
         s = U[:, i]
         cls = np.where(s > 1 - sat_tol, 1, np.where(s < -1 + sat_tol, -1, 0))
@@ -190,6 +214,8 @@ def detect_arcs(direct: DirectSolution, limits, vel, pos, *, sat_tol: float, max
             both = (f[:-1] == f[1:]) & (f[:-1] != 0)
             cls = np.where(both, code * f[:-1], cls)
         first[i], ev, pr = _joint_events(s, cls, h, direct.T, sat_tol, max_transition, f"joint {i + 1}")
+        arcs += [InteriorArc(i, names[i], t0, t1, float(direct.T))
+                 for t0, t1 in interior_intervals(s, cls, h, sat_tol, max_transition)]
         if pr:  # not resolved into arcs: the joint is shown as interior throughout, never guessed
             first[i], ev = 0, []
         events += [(t, i, m) for t, m in ev]
@@ -202,7 +228,9 @@ def detect_arcs(direct: DirectSolution, limits, vel, pos, *, sat_tol: float, max
         times.append(t)
         modes.append(nxt)
     times.append(direct.T)
-    return ArcStructure(np.array(modes), np.maximum(np.diff(times), 0.0), not problems, "; ".join(problems))
+    arcs.sort(key=lambda a: (a.t0, a.index))
+    return ArcStructure(np.array(modes), np.maximum(np.diff(times), 0.0), not problems, "; ".join(problems),
+                        tuple(arcs))
 
 
 # ---- phase dynamics --------------------------------------------------------------------------

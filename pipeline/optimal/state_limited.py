@@ -528,7 +528,7 @@ class StateLimitedOptimal(SolverBase):
         fine = self.finer(coarse)
         c = self.cfg
         structure = detect_arcs(fine, self.limits, self.vel, self.pos, sat_tol=c.saturation_tol,
-                                max_transition=c.max_transition)
+                                max_transition=c.max_transition, names=self.robot.joint_names)
         refined = self.refine(structure, fine)
         self.lap("refine")
         cand = self.plan_for(refined, fine)

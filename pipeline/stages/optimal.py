@@ -177,7 +177,8 @@ def run_hold(problem, limits, config, tic: float) -> StageResult:
         "method": method, "T_star": 0.0, "bang_bang": False, "switch_times_defined": True,
         **_verdict_entries(verdict_),
         "certificate": {"verified": True, "method": "T* = 0 is the least duration there is (start = goal)"},
-        "structure_message": "no motion", "interior_arcs": [], "secondary": None, "pattern": None, "direct": None, "multistart": [], "local_optima": [],
+        "structure_message": "no motion", "interior_arcs": [], "secondary": None, "pattern": None, "direct": None,
+        "multistart": [], "local_optima": [],
         "phases": None, "refined": None, "hold": {"duration": HOLD, "torque": per_joint(traj.Q[0])},
         "state_limits": has_state_limits(problem),  # at rest at a start checked within them: the hold keeps them
         "verification": {"method": "the plan's own state: q = start = goal, qd = 0",
@@ -225,6 +226,7 @@ def _state_summary(sol: StateLimitedSolution, cfg) -> dict[str, Any]:
         **_verdict_entries(sol.verdict), "state_limits": True,
         "certificate": sol.certificate.to_summary(),
         "structure_message": sol.structure.message, "pattern": st.pattern(),
+        "interior_arcs": [a.to_summary() for a in sol.structure.interior],
         "arcs": [[{"arc": lab, "start": a, "end": b} for lab, a, b in seq] for seq in st.arcs()],
         "direct": {"T": sol.fine.T, "grid": len(sol.fine.U), "T_coarse": sol.coarse.T, "grid_coarse": len(sol.coarse.U),
                    "status": sol.fine.status, "iterations": sol.fine.iterations,
@@ -299,6 +301,9 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
         failed = cert.failed()
         notes.append("certificate not verified: " + ", ".join(
             f"{name}_ok" for name in ("kkt", "limits", "goal", "direct_gap") if name in failed))
+    if sol.structure.interior:
+        notes.append(f"interior arcs on the {len(sol.fine.U)}-interval grid: "
+                     + "; ".join(a.sentence() for a in sol.structure.interior))
     if sol.refined is None:
         notes.append(_direct_note(sol.grids))
     summary = _state_summary(sol, config.optimal)
