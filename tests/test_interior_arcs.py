@@ -85,6 +85,9 @@ def test_rotors_the_roll_joint_is_slack_and_its_motion_the_minimum_energy_one(ro
     assert sec["T"] == pytest.approx(sec["T_primary"] * (1 + 1e-6), rel=1e-12)
     # the probe moved the roll joint's position integral by far more than SLACK_TOL: not unique
     assert sec["probes"][0]["kind"] == "slack" and sec["probes"][0]["spread"] > 1.0
+    # ... and as much with 1/100 of the room in T (the probe's optimum is continuous in T, which
+    # changes by 1e-6 relative): a freedom that does not shrink with the room is slack
+    assert sec["probes"][0]["spread_narrow"] == pytest.approx(sec["probes"][0]["spread"], rel=1e-3)
     assert [a["kind"] for a in rotors.summary["interior_arcs"]] == ["slack"]
     assert "slack arc" in rotors.message
     d = rotors.direct  # the reported grid solution is the second solve's
@@ -130,6 +133,16 @@ def test_shooting_transcription_gets_the_same_second_solve():
     tm = (np.arange(N) + 0.5) * T / N
     u_ref = I_ROLL * 12 * D_ROLL / T**3 * (T / 2 - tm)
     np.testing.assert_allclose(d.U[:, 1], u_ref / (1 - 1 / N**2), rtol=0, atol=1e-6 * float(np.max(np.abs(u_ref))))
+
+
+def test_arc_kind_rule_by_hand():
+    from pipeline.optimal.secondary import SLACK_TOL, _kind
+
+    assert _kind(30.0, 29.9) == "slack"                    # large, and does not shrink with the room
+    assert _kind(9e-4, 2e-8) == "singular"                 # shrinks (a UR5 task's shoulder, measured)
+    assert _kind(0.5, 0.2) == "singular"                   # more than halved: unique in the limit
+    assert _kind(SLACK_TOL / 2, SLACK_TOL / 2) == "singular or slack"  # small and not shrinking: undecided
+    assert _kind(float("nan"), 1.0) == "singular or slack"  # a probe failed
 
 
 def test_position_integral_and_objectives_by_hand():

@@ -5,11 +5,12 @@ that does not decide T (slack) can move in many ways at no cost in T, and the di
 motion of it is whatever the solver stopped at. The second solve fixes the duration at
 T_primary (1 + eps) and minimises a secondary objective, the integral of the arc joints' squared
 torque relative to their limits, which picks one motion (for a free rotor, the linear torque of
-the minimum-energy rest-to-rest motion). One probe per arc joint tells a slack joint from a
-singular one: the same problem, minimising the integral of that joint's position instead; if the
-probe's motion of the joint differs from the secondary's by more than SLACK_TOL (relative), two
-motions of the same duration differ, so the joint is slack. Otherwise it is called singular: the
-probe found no other motion (evidence on the grid, not a proof).
+the minimum-energy rest-to-rest motion). Probes tell a slack joint from a singular one: the same
+problem, minimising the integral of that joint's position instead. If the probe's motion of the
+joint differs from the secondary's by more than SLACK_TOL (relative), and still does with
+1 / PROBE_SHRINK of the room eps in T, motions of the same duration differ: the joint is slack. If
+the difference shrinks with the room (near a singular arc it goes as sqrt(eps): 9e-4 at eps = 1e-6
+on a UR5 task), the motion is unique in the limit: singular. Evidence on the grid, not a proof.
 
 Built on the collocation transcription (optimal.direct.CollocationOCP with a FixedTimeObjective)
 with optional state bounds, so that a state-limited solve can ask the same question.
@@ -23,26 +24,30 @@ from typing import Sequence
 import numpy as np
 
 from pipeline.optimal.direct import CollocationOCP, DirectOCP, DirectSolution, FixedTimeObjective
-from pipeline.optimal.structure import InteriorArc
+from pipeline.optimal.structure import SINGULAR_OR_SLACK, InteriorArc
 from pipeline.spec.faults import SolverError
 
 SECONDARY_EPS = 1e-6  # T = T_primary (1 + eps): the second solve's room above the first one's optimum
-SLACK_TOL = 1e-3      # a probe moving the joint by more than this (relative to its scale) shows it slack
+SLACK_TOL = 1e-3      # a probe moving the joint by more than this (relative to its scale) shows it slack ...
+PROBE_SHRINK = 100.0  # ... if it still does with 1 / PROBE_SHRINK of the room in T
 OBJECTIVE = "integral of (Q_i / Qmax_i)^2 dt over the arc joints"
 
 
 @dataclass(frozen=True)
 class Probe:
-    """One joint's probe: ``spread`` = |int q_i dt (probe) - int q_i dt (secondary)| / (T q_scale_i)
-    (nan if the probe did not converge), and the arc ``kind`` it implies."""
+    """One joint's probes: ``spread`` = |int q_i dt (probe) - int q_i dt (secondary)| / (T q_scale_i)
+    with T = T_primary (1 + eps), ``spread_narrow`` the same with T = T_primary (1 + eps /
+    PROBE_SHRINK) (nan where a solve did not converge), and the arc ``kind`` they imply."""
 
     index: int
     joint: str
     spread: float
+    spread_narrow: float
     kind: str
 
     def to_summary(self) -> dict:
-        return {"joint": self.joint, "index": self.index, "spread": self.spread, "kind": self.kind}
+        return {"joint": self.joint, "index": self.index, "spread": self.spread, "spread_narrow": self.spread_narrow,
+                "kind": self.kind}
 
 
 @dataclass(frozen=True)
@@ -99,23 +104,50 @@ def hierarchical(robot, limits, x0, xf, primary: DirectSolution, arcs: Sequence[
     names = list(names) if names is not None else [f"q{i + 1}" for i in range(robot.nq)]
     T = primary.T * (1 + eps)
     kw = {"tol": tol, "max_iter": max_iter, "max_wall_time": max_wall_time, "state_bounds": state_bounds}
-    sec = fixed_time_solve(robot, limits, x0, xf, primary, T, FixedTimeObjective("torque_squared", joints), **kw)
+    energy = FixedTimeObjective("torque_squared", joints)
+    sec = fixed_time_solve(robot, limits, x0, xf, primary, T, energy, **kw)
     value = float(np.sum((sec.U[:, list(joints)] / limits[list(joints)]) ** 2) * T / len(sec.U))
     q_scale = DirectOCP.state_scale(x0, xf, T)[:robot.nq]
-    probes = []
+    wide = _spreads(robot, limits, x0, xf, sec, joints, q_scale, kw)
+    # the same with 1 / PROBE_SHRINK of the room in T: a unique motion's spread shrinks with it
+    # (as sqrt(eps) near a singular arc), a slack joint's freedom does not
+    try:
+        T_narrow = primary.T * (1 + eps / PROBE_SHRINK)
+        narrow = _spreads(robot, limits, x0, xf, fixed_time_solve(robot, limits, x0, xf, sec, T_narrow, energy, **kw),
+                          joints, q_scale, kw)
+    except SolverError:
+        narrow = {i: float("nan") for i in joints}
+    probes = tuple(Probe(i, names[i], wide[i], narrow[i], _kind(wide[i], narrow[i])) for i in joints)
+    return Secondary(sec, primary.T, eps, joints, value, probes)
+
+
+def _spreads(robot, limits, x0, xf, sec: DirectSolution, joints, q_scale, kw) -> dict[int, float]:
+    """Per joint, |int q_i dt (probe) - int q_i dt (sec)| / (T q_scale_i) at sec's T (nan: the
+    probe did not converge)."""
+    out = {}
     for i in joints:
-        # minimise int q_i below the secondary's if the joint moves up, else maximise it: either way
-        # away from the minimum-energy motion, which a slack joint can leave at no cost in T
+        # minimise int q_i if the joint moves up, else maximise it: either way away from the
+        # minimum-energy motion, which a slack joint can leave at no cost in T
         sign = 1.0 if xf[i] >= x0[i] else -1.0
         try:
-            pr = fixed_time_solve(robot, limits, x0, xf, sec, T, FixedTimeObjective("position_integral", (i,), sign),
+            pr = fixed_time_solve(robot, limits, x0, xf, sec, sec.T, FixedTimeObjective("position_integral", (i,), sign),
                                   **kw)
-            spread = float(abs(position_integral(pr, i) - position_integral(sec, i)) / (T * q_scale[i]))
-            kind = "slack" if spread > SLACK_TOL else "singular"
+            out[i] = float(abs(position_integral(pr, i) - position_integral(sec, i)) / (sec.T * q_scale[i]))
         except SolverError:
-            spread, kind = float("nan"), arcs[0].kind
-        probes.append(Probe(i, names[i], spread, kind))
-    return Secondary(sec, primary.T, eps, joints, value, tuple(probes))
+            out[i] = float("nan")
+    return out
+
+
+def _kind(wide: float, narrow: float) -> str:
+    """Slack: the probe's spread exceeds SLACK_TOL and does not shrink (by half) with the room in T;
+    singular: it shrinks; otherwise (a probe failed, or a small spread that does not shrink) undecided."""
+    if not (np.isfinite(wide) and np.isfinite(narrow)):
+        return SINGULAR_OR_SLACK
+    if narrow > SLACK_TOL and narrow > wide / 2:
+        return "slack"
+    if narrow <= wide / 2:
+        return "singular"
+    return SINGULAR_OR_SLACK
 
 
 def named(arcs: Sequence[InteriorArc], secondary: Secondary) -> tuple[InteriorArc, ...]:
