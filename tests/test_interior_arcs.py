@@ -183,3 +183,41 @@ def test_velocity_limited_rotors_name_the_free_roll_joint():
     arcs = opt.summary["interior_arcs"]
     assert [a["joint"] for a in arcs] == ["q2"] and arcs[0]["fraction_of_T"] == pytest.approx(1.0, abs=1e-12)
     assert "joint q2 interior on [0, " in opt.message
+
+
+# ---- TimeOptimal.interior_step's branches, with the solves replaced -----------------------------
+def _step(monkeypatch, before, after, fail=False):
+    import pipeline.optimal.solve as solve_mod
+    from pipeline.optimal.secondary import Probe, Secondary
+    from pipeline.spec.faults import SolverError
+
+    p = pipeline.load(ROTORS)
+    s = solve_mod.TimeOptimal(p.robot, p.limits, p.x0, p.xf, p.config.optimal, p.config.simulate, cubic=False)
+    primary = _direct(np.ones((4, 2)))
+    primary = DirectSolution(1.0, primary.t, primary.X, primary.U, 1, "ok", 0.0, True, np.zeros((4, 2, 2)))
+    second = DirectSolution(1.000001, primary.t, primary.X, primary.U, 1, "ok", 0.0, True, np.zeros((4, 2, 2)))
+    found = iter([before, after])
+    monkeypatch.setattr(s, "interior_arcs", lambda d: next(found))
+
+    def hierarchical(*a, **k):
+        if fail:
+            raise SolverError("IPOPT Infeasible_Problem_Detected")
+        return Secondary(second, 1.0, 1e-6, (1,), 0.5, (Probe(1, "q2", 2.0, 2.0, "slack"),))
+
+    monkeypatch.setattr(solve_mod, "hierarchical", hierarchical)
+    notes: list[str] = []
+    return (*s.interior_step(primary, notes), notes, primary, second)
+
+
+def test_interior_step_reports_the_arcs_of_the_motion_it_reports(monkeypatch):
+    arc = InteriorArc(1, "q2", 0.0, 1.0, 1.0)
+    d, arcs, notes, primary, second = _step(monkeypatch, (arc,), (arc,))
+    assert d is second and arcs == (InteriorArc(1, "q2", 0.0, 1.0, 1.0, "slack"),)
+    assert notes[0].startswith("interior arcs on the 4-interval grid: joint q2 interior on [0, 1] s (100 % of T): "
+                               "slack arc; the plan is the motion of least")
+    # the second solve's motion has no arc left: none is reported, the direct one's are named as gone
+    d, arcs, notes, primary, second = _step(monkeypatch, (arc,), ())
+    assert d is second and arcs == () and "are gone from the motion of least" in notes[0]
+    # the second solve fails: the direct motion and its arcs are kept, and the note says so
+    d, arcs, notes, primary, second = _step(monkeypatch, (arc,), (), fail=True)
+    assert d is primary and arcs == (arc,) and "the secondary solve failed (IPOPT Infeasible" in notes[0]

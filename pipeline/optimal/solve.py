@@ -374,11 +374,15 @@ class TimeOptimal(SolverBase):
             return direct, arcs
         self.secondary = sec
         self.lap("secondary")
-        arcs = named(self.interior_arcs(sec.direct), sec)
-        notes.append(f"interior arcs on the {N}-interval grid: " + "; ".join(a.sentence() for a in arcs) +
-                     f"; the motion is the one of least {OBJECTIVE} among those of duration {sec.T_primary:.10g} "
-                     f"(1 + {sec.eps:g}) s")
-        return sec.direct, arcs
+        chosen = f"the motion of least {OBJECTIVE} among those of duration {sec.T_primary:.10g} (1 + {sec.eps:g}) s"
+        final = named(self.interior_arcs(sec.direct), sec)  # the arcs of the motion reported
+        if final:
+            notes.append(f"interior arcs on the {N}-interval grid: " + "; ".join(a.sentence() for a in final) +
+                         f"; the plan is {chosen}")
+        else:  # the direct solution's arcs were its own (e.g. an unconverged coarse grid): none is left
+            notes.append(f"the {N}-interval direct solution's interior arcs (" + "; ".join(a.sentence() for a in arcs)
+                         + f") are gone from {chosen}, the plan: no interior arc left")
+        return sec.direct, final
 
     def collocation_primary(self, direct: DirectSolution) -> DirectSolution:
         """The minimum-time collocation solution on ``direct``'s grid, warm-started from it: the
