@@ -221,3 +221,31 @@ def test_interior_step_reports_the_arcs_of_the_motion_it_reports(monkeypatch):
     # the second solve fails: the direct motion and its arcs are kept, and the note says so
     d, arcs, notes, primary, second = _step(monkeypatch, (arc,), (), fail=True)
     assert d is primary and arcs == (arc,) and "the secondary solve failed (IPOPT Infeasible" in notes[0]
+
+
+def test_second_solve_within_velocity_limits_for_the_state_limited_stage_to_reuse():
+    # issue 31 asks the same question within velocity limits: hierarchical() with state bounds on
+    # the state-limited stage's own grid solution (ROTORS, yaw within 1 rad/s: T* = d / v + v / a,
+    # a = Qmax / I, closed form). The roll joint's speed (peak 1.5 d / T = 0.12 rad/s) is far below
+    # its 100 rad/s, so its minimum-energy motion is the free rotor's, as without the limits
+    import copy
+
+    from pipeline.optimal.secondary import hierarchical
+
+    spec = copy.deepcopy(ROTORS)
+    spec["robot"]["velocity_limits"] = [1.0, 100.0]
+    p = pipeline.load(spec)
+    primary = pipeline.run(p, stages=["optimal"]).stages["optimal"].direct
+    assert primary.T == pytest.approx(1.0 / 1.0 + 1.0 / (10 / 2.36), rel=1e-3)
+    inf = np.inf
+    sec = hierarchical(p.robot, p.limits, p.x0, p.xf, primary, [InteriorArc(1, "q2", 0.0, primary.T, primary.T)],
+                       tol=1e-8, max_iter=3000, max_wall_time=600.0,
+                       state_bounds=([-inf, -inf, -1.0, -100.0], [inf, inf, 1.0, 100.0]))
+    d = sec.direct
+    assert np.max(np.abs(d.X[:, 2])) <= 1.0 + 1e-8 and sec.probes[0].kind == "slack"
+    T, N = d.T, len(d.U)
+    tm = (np.arange(N) + 0.5) * T / N
+    u_ref = I_ROLL * 12 * D_ROLL / T**3 * (T / 2 - tm)
+    peak = float(np.max(np.abs(u_ref)))
+    np.testing.assert_allclose(d.U[:, 1], u_ref, rtol=0, atol=1e-4 * peak)                 # continuous closed form
+    np.testing.assert_allclose(d.U[:, 1], u_ref / (1 - 1 / N**2), rtol=0, atol=1e-5 * peak)  # the grid's (above)
