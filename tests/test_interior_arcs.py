@@ -63,13 +63,15 @@ def test_rotors_the_free_roll_joint_is_one_arc_over_the_whole_motion(rotors):
     assert arcs[0]["t_end"] == pytest.approx(T_star, rel=1e-4)
     assert arcs[0]["fraction_of_T"] >= 0.95
     assert "joint q2 interior on [0, 0.9716] s (100 % of T)" in rotors.message
+    header, rows = rotors.tables["interior arcs"]
+    assert header[0] == "joint" and [r[0] for r in rows] == ["q2"] and rows[0][3] == "100 %"
 
 
 def test_bang_bang_optimum_has_no_interior_arc():
     # exercise 8's optimum is bang-bang (refined and certified by the maximum principle: test_solve)
     opt = pipeline.run(pipeline.load(PROBLEMS / "exercise_08.yaml"), stages=["optimal"]).stages["optimal"]
     assert opt.summary["bang_bang"] and opt.summary["interior_arcs"] == []
-    assert "interior on" not in opt.message
+    assert "interior on" not in opt.message and "interior arcs" not in opt.tables
 
 
 # ---- step 2: the hierarchical second solve (optimal.secondary) ---------------------------------
@@ -182,7 +184,7 @@ def test_velocity_limited_rotors_name_the_free_roll_joint():
     opt = pipeline.run(pipeline.load(spec), stages=["optimal"]).stages["optimal"]
     arcs = opt.summary["interior_arcs"]
     assert [a["joint"] for a in arcs] == ["q2"] and arcs[0]["fraction_of_T"] == pytest.approx(1.0, abs=1e-12)
-    assert "joint q2 interior on [0, " in opt.message
+    assert "joint q2 interior on [0, " in opt.message and [r[0] for r in opt.tables["interior arcs"][1]] == ["q2"]
 
 
 # ---- TimeOptimal.interior_step's branches, with the solves replaced -----------------------------

@@ -46,6 +46,12 @@ def _multistart_summary(starts: list[StartRow]) -> list[dict]:
     return [r.to_summary() for r in starts]
 
 
+def _arc_table(arcs) -> tuple[list[str], list[list]]:
+    """The report's table of interior arcs (optimal.structure.InteriorArc)."""
+    return (["joint", "start [s]", "end [s]", "share of T", "kind"],
+            [[a.joint, a.t0, a.t1, f"{100 * a.fraction:.3g} %", a.kind] for a in arcs])
+
+
 def _verdict_entries(v: Verdict) -> dict:
     """summary.json's "verdict" (the sentence, as before) and "verdict_kind" (the enum's value)."""
     return {"verdict": str(v), "verdict_kind": v.kind.value}
@@ -139,6 +145,8 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
              ", ".join(f"{t:.6f}" for t in sol.structure.joint_switch_times()[i]) or "none"] for i in range(n)]
     tables = {"switching": (["joint", "switch times (refined) [s]", f"direct estimate, N={cfg.grid} [s]"], rows),
               "multi-start": _multistart_table(sol.starts)}
+    if sol.interior_arcs:
+        tables["interior arcs"] = _arc_table(sol.interior_arcs)
     plan = plan_of(sol)
     if spec.torque_margin:
         summary["torque_margin"] = {"margin": spec.torque_margin, "planning_limits": per_joint(limits)}
@@ -312,6 +320,8 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
     summary["timing"] = {"steps_s": dict(sol.clock)}
     tables = {"arcs": (["joint", "arcs [s]"], _arc_rows(sol, robot.joint_names)),
               "certificate": (["check", "value"], _certificate_rows(sol))}
+    if sol.structure.interior:
+        tables["interior arcs"] = _arc_table(sol.structure.interior)
     return OptimalResult("optimal", status, "; ".join(notes), time.perf_counter() - tic, answers, summary, tables,
                          {"plan": c.trajectory}, plan=sol.plan(), direct=sol.fine, structure=sol.structure,
                          refined=sol.refined)
