@@ -147,9 +147,16 @@ def test_arc_kind_rule_by_hand():
     assert _kind(float("nan"), 1.0) == "singular or slack"  # a probe failed
 
 
-def test_position_integral_and_objectives_by_hand():
+def test_position_integral_objectives_and_state_bounds_by_hand():
     from pipeline.optimal.direct import FixedTimeObjective
-    from pipeline.optimal.secondary import position_integral
+    from pipeline.optimal.secondary import position_integral, state_bounds
+    from pipeline.optimal.structure import MotionTask
+
+    inf = np.inf
+    assert state_bounds(MotionTask.of([0, 0, 0, 0], [1, 1, 0, 0], [1, 1])) is None
+    lo, hi = state_bounds(MotionTask.of([0, 0, 0, 0], [1, 1, 0, 0], [1, 1], vel=[2, 3], pos=[[-1, 4], [-inf, inf]]))
+    np.testing.assert_array_equal(lo, [-1, -inf, -2, -3])
+    np.testing.assert_array_equal(hi, [4, inf, 2, 3])
 
     # q = t on [0, 2] with N = 4: trapezoidal integral exact for a line, 2 (hand)
     t = np.linspace(0, 2, 5)
@@ -232,17 +239,17 @@ def test_second_solve_within_velocity_limits_for_the_state_limited_stage_to_reus
     # its 100 rad/s, so its minimum-energy motion is the free rotor's, as without the limits
     import copy
 
-    from pipeline.optimal.secondary import hierarchical
+    from pipeline.optimal.secondary import FixedTimeSettings, hierarchical
+    from pipeline.optimal.structure import MotionTask
 
     spec = copy.deepcopy(ROTORS)
     spec["robot"]["velocity_limits"] = [1.0, 100.0]
     p = pipeline.load(spec)
     primary = pipeline.run(p, stages=["optimal"]).stages["optimal"].direct
     assert primary.T == pytest.approx(1.0 / 1.0 + 1.0 / (10 / 2.36), rel=1e-3)
-    inf = np.inf
-    sec = hierarchical(p.robot, p.limits, p.x0, p.xf, primary, [InteriorArc(1, "q2", 0.0, primary.T, primary.T)],
-                       tol=1e-8, max_iter=3000, max_wall_time=600.0,
-                       state_bounds=([-inf, -inf, -1.0, -100.0], [inf, inf, 1.0, 100.0]))
+    task = MotionTask.of(p.x0, p.xf, p.limits, vel=[1.0, 100.0])
+    sec = hierarchical(p.robot, task, primary, [InteriorArc(1, "q2", 0.0, primary.T, primary.T)],
+                       FixedTimeSettings(1e-8, 3000))
     d = sec.direct
     assert np.max(np.abs(d.X[:, 2])) <= 1.0 + 1e-8 and sec.probes[0].kind == "slack"
     T, N = d.T, len(d.U)

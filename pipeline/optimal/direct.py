@@ -214,7 +214,7 @@ class CollocationOCP:
     that instead of T, and ``solve(..., fixed_T=True)`` holds T at the given T0."""
 
     def __init__(self, robot, limits, *, N: int, tol: float, max_iter: int, max_wall_time: float = 600.0,
-                 state_bounds=None, objective: FixedTimeObjective | None = None, **_):
+                 state_bounds=None, objective: FixedTimeObjective | None = None):
         n = robot.nq
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
         self.limits = np.asarray(limits, float)

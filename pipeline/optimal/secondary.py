@@ -13,7 +13,8 @@ the difference shrinks with the room (near a singular arc it goes as sqrt(eps): 
 on a UR5 task), the motion is unique in the limit: singular. Evidence on the grid, not a proof.
 
 Built on the collocation transcription (optimal.direct.CollocationOCP with a FixedTimeObjective)
-with optional state bounds, so that a state-limited solve can ask the same question.
+within the task's velocity / position limits too (MotionTask.vel, .pos as node bounds), so that a
+state-limited solve can ask the same question (issue 31).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from typing import Sequence
 import numpy as np
 
 from pipeline.optimal.direct import CollocationOCP, DirectOCP, DirectSolution, FixedTimeObjective
-from pipeline.optimal.structure import SINGULAR_OR_SLACK, InteriorArc
+from pipeline.optimal.structure import SINGULAR_OR_SLACK, InteriorArc, MotionTask
 from pipeline.spec.faults import SolverError
 
 SECONDARY_EPS = 1e-6  # T = T_primary (1 + eps): the second solve's room above the first one's optimum
@@ -75,13 +76,34 @@ class Secondary:
                 "probes": [p.to_summary() for p in self.probes]}
 
 
-def fixed_time_solve(robot, limits, x0, xf, guess: DirectSolution, T: float, objective: FixedTimeObjective, *,
-                     tol: float, max_iter: int, max_wall_time: float, state_bounds=None) -> DirectSolution:
-    """The collocation OCP on ``guess``'s grid with the duration held at ``T``, minimising
-    ``objective``, warm-started from ``guess``; raises SolverError unless IPOPT converges."""
-    ocp = CollocationOCP(robot, limits, N=len(guess.U), tol=tol, max_iter=max_iter, max_wall_time=max_wall_time,
-                         state_bounds=state_bounds, objective=objective)
-    d = ocp.solve(x0, xf, T, guess.X, guess.U, fixed_T=True)
+@dataclass(frozen=True)
+class FixedTimeSettings:
+    """IPOPT's tolerance ``tol`` and iteration cap ``max_iter`` for the second solve and its probes,
+    and the hang guard ``max_wall_time`` (s; optimal.wall: never an answer cut short)."""
+
+    tol: float
+    max_iter: int
+    max_wall_time: float = 600.0
+
+
+def state_bounds(task: MotionTask):
+    """(lower, upper) (2n,) node bounds of the task's velocity / position limits, or None."""
+    if task.vel is None and task.pos is None:
+        return None
+    inf = np.full(task.n, np.inf)
+    v = inf if task.vel is None else np.asarray(task.vel, float)
+    lo, hi = (-inf, inf) if task.pos is None else (np.asarray(task.pos, float)[:, 0], np.asarray(task.pos, float)[:, 1])
+    return np.concatenate([lo, -v]), np.concatenate([hi, v])
+
+
+def fixed_time_solve(robot, task: MotionTask, guess: DirectSolution, T: float, objective: FixedTimeObjective,
+                     settings: FixedTimeSettings) -> DirectSolution:
+    """The collocation OCP of ``task`` (its state limits too) on ``guess``'s grid with the duration
+    held at ``T``, minimising ``objective``, warm-started from ``guess``; raises SolverError unless
+    IPOPT converges."""
+    ocp = CollocationOCP(robot, task.limits, N=len(guess.U), tol=settings.tol, max_iter=settings.max_iter,
+                         max_wall_time=settings.max_wall_time, state_bounds=state_bounds(task), objective=objective)
+    d = ocp.solve(task.x0, task.xf, T, guess.X, guess.U, fixed_T=True)
     if not d.success:
         raise SolverError(f"IPOPT {d.status}")
     return d
@@ -93,45 +115,42 @@ def position_integral(d: DirectSolution, i: int) -> float:
     return float(np.sum(q[:-1] + q[1:]) * (d.T / len(d.U)) / 2)
 
 
-def hierarchical(robot, limits, x0, xf, primary: DirectSolution, arcs: Sequence[InteriorArc], *,
-                 tol: float, max_iter: int, max_wall_time: float, eps: float = SECONDARY_EPS,
-                 state_bounds=None, names: Sequence[str] | None = None) -> Secondary:
-    """The second solve over the arc joints of ``arcs`` and one probe per joint (module docstring);
-    raises SolverError if the second solve does not converge (a probe that does not leaves its
-    arc 'singular or slack')."""
-    limits = np.asarray(limits, float)
+def hierarchical(robot, task: MotionTask, primary: DirectSolution, arcs: Sequence[InteriorArc],
+                 settings: FixedTimeSettings, eps: float = SECONDARY_EPS,
+                 names: Sequence[str] | None = None) -> Secondary:
+    """The second solve of ``task`` over the arc joints of ``arcs`` from the minimum-time grid
+    solution ``primary``, and the probes per joint (module docstring); raises SolverError if the
+    second solve does not converge (a probe that does not leaves its arc 'singular or slack')."""
+    limits = task.limits
     joints = tuple(sorted({a.index for a in arcs}))
     names = list(names) if names is not None else [f"q{i + 1}" for i in range(robot.nq)]
     T = primary.T * (1 + eps)
-    kw = {"tol": tol, "max_iter": max_iter, "max_wall_time": max_wall_time, "state_bounds": state_bounds}
     energy = FixedTimeObjective("torque_squared", joints)
-    sec = fixed_time_solve(robot, limits, x0, xf, primary, T, energy, **kw)
+    sec = fixed_time_solve(robot, task, primary, T, energy, settings)
     value = float(np.sum((sec.U[:, list(joints)] / limits[list(joints)]) ** 2) * T / len(sec.U))
-    q_scale = DirectOCP.state_scale(x0, xf, T)[:robot.nq]
-    wide = _spreads(robot, limits, x0, xf, sec, joints, q_scale, kw)
+    q_scale = DirectOCP.state_scale(task.x0, task.xf, T)[:robot.nq]
+    wide = _spreads(robot, task, sec, joints, q_scale, settings)
     # the same with 1 / PROBE_SHRINK of the room in T: a unique motion's spread shrinks with it
     # (as sqrt(eps) near a singular arc), a slack joint's freedom does not
     try:
-        T_narrow = primary.T * (1 + eps / PROBE_SHRINK)
-        narrow = _spreads(robot, limits, x0, xf, fixed_time_solve(robot, limits, x0, xf, sec, T_narrow, energy, **kw),
-                          joints, q_scale, kw)
+        narrow_sec = fixed_time_solve(robot, task, sec, primary.T * (1 + eps / PROBE_SHRINK), energy, settings)
+        narrow = _spreads(robot, task, narrow_sec, joints, q_scale, settings)
     except SolverError:
         narrow = {i: float("nan") for i in joints}
     probes = tuple(Probe(i, names[i], wide[i], narrow[i], _kind(wide[i], narrow[i])) for i in joints)
     return Secondary(sec, primary.T, eps, joints, value, probes)
 
 
-def _spreads(robot, limits, x0, xf, sec: DirectSolution, joints, q_scale, kw) -> dict[int, float]:
+def _spreads(robot, task: MotionTask, sec: DirectSolution, joints, q_scale, settings) -> dict[int, float]:
     """Per joint, |int q_i dt (probe) - int q_i dt (sec)| / (T q_scale_i) at sec's T (nan: the
     probe did not converge)."""
     out = {}
     for i in joints:
         # minimise int q_i if the joint moves up, else maximise it: either way away from the
         # minimum-energy motion, which a slack joint can leave at no cost in T
-        sign = 1.0 if xf[i] >= x0[i] else -1.0
+        sign = 1.0 if task.xf[i] >= task.x0[i] else -1.0
         try:
-            pr = fixed_time_solve(robot, limits, x0, xf, sec, sec.T, FixedTimeObjective("position_integral", (i,), sign),
-                                  **kw)
+            pr = fixed_time_solve(robot, task, sec, sec.T, FixedTimeObjective("position_integral", (i,), sign), settings)
             out[i] = float(abs(position_integral(pr, i) - position_integral(sec, i)) / (sec.T * q_scale[i]))
         except SolverError:
             out[i] = float("nan")

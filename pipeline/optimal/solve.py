@@ -50,10 +50,10 @@ from pipeline.optimal.records import (
     StartRow,
     no_convergence,
 )
-from pipeline.optimal.secondary import OBJECTIVE, SECONDARY_EPS, Secondary, hierarchical, named
+from pipeline.optimal.secondary import OBJECTIVE, SECONDARY_EPS, FixedTimeSettings, Secondary, hierarchical, named
 from pipeline.optimal.solver_base import SolverBase
 from pipeline.optimal.state_limited import collocation_plan
-from pipeline.optimal.structure import InteriorArc, Refined, Structure
+from pipeline.optimal.structure import InteriorArc, MotionTask, Refined, Structure
 from pipeline.optimal.wall import OutOfWallTime, out_of_time_message
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
@@ -365,8 +365,9 @@ class TimeOptimal(SolverBase):
         try:
             primary = direct if direct.A is not None else self.collocation_primary(direct)
             self.say(f"secondary solve over the arc joints, T fixed at {primary.T:.10g} s (1 + {SECONDARY_EPS:g})")
-            sec = hierarchical(self.robot, self.limits, self.x0, self.xf, primary, arcs, tol=min(c.ipopt_tol, 1e-8),
-                               max_iter=c.max_iter, max_wall_time=c.max_wall_time, names=self.robot.joint_names)
+            sec = hierarchical(self.robot, MotionTask.of(self.x0, self.xf, self.limits), primary, arcs,
+                               FixedTimeSettings(min(c.ipopt_tol, 1e-8), c.max_iter, c.max_wall_time),
+                               names=self.robot.joint_names)
         except SolverError as exc:
             notes.append(f"interior arcs on the {N}-interval grid: " + "; ".join(a.sentence() for a in arcs) +
                          f"; the secondary solve failed ({exc}): the direct motion kept, not unique where an arc "
