@@ -52,6 +52,20 @@ def rotors():
     return pipeline.run(pipeline.load(ROTORS), stages=["optimal"]).stages["optimal"]
 
 
+def _solution(spec):
+    """TimeOptimal.solve of a problem (the library's record: the second solve's motion too)."""
+    from pipeline.optimal.solve import TimeOptimal
+
+    p = pipeline.load(spec)
+    s = TimeOptimal(p.robot, p.limits, p.x0, p.xf, p.config.optimal, p.config.simulate, cubic=False)
+    return s.solve(p.q0, p.qf)
+
+
+@pytest.fixture(scope="module")
+def rotors_solution():
+    return _solution(ROTORS)
+
+
 def test_rotors_the_free_roll_joint_is_one_arc_over_the_whole_motion(rotors):
     # closed form (ROTORS' comment): the yaw joint's bang-bang decides T* = 2 sqrt(d I / Qmax); the
     # roll joint needs at most 12 I d / T^2 = 0.0013 N m of its 10 N m, so it is never at its limit:
@@ -78,7 +92,7 @@ def test_bang_bang_optimum_has_no_interior_arc():
 I_ROLL, D_ROLL = 0.01, 0.1  # ROTORS' roll joint: inertia about its axis (kg m^2) and its move (rad)
 
 
-def test_rotors_the_roll_joint_is_slack_and_its_motion_the_minimum_energy_one(rotors):
+def test_rotors_the_roll_joint_is_slack_and_its_motion_the_minimum_energy_one(rotors, rotors_solution):
     # the second solve holds T at the primary's (1 + eps) and minimises the roll joint's squared
     # torque: a free rotor moving d in T from rest to rest. Closed form (calculus of variations):
     # u(t) = I 12 d / T^3 (T/2 - t), no gravity or coupling torque on this joint
@@ -92,7 +106,8 @@ def test_rotors_the_roll_joint_is_slack_and_its_motion_the_minimum_energy_one(ro
     assert sec["probes"][0]["spread_narrow"] == pytest.approx(sec["probes"][0]["spread"], rel=1e-3)
     assert [a["kind"] for a in rotors.summary["interior_arcs"]] == ["slack"]
     assert "slack arc" in rotors.message
-    d = rotors.direct  # the reported grid solution is the second solve's
+    d = rotors_solution.secondary.direct  # the grid motion the plan follows
+    assert rotors.direct.T == pytest.approx(sec["T_primary"], rel=1e-12)  # the stage's direct: the minimum-T one
     T, N = d.T, len(d.U)
     assert T == pytest.approx(sec["T"], rel=1e-12)
     tm = (np.arange(N) + 0.5) * T / N  # interval midpoints
@@ -128,10 +143,11 @@ def test_shooting_transcription_gets_the_same_second_solve():
 
     spec = copy.deepcopy(ROTORS)
     spec["config"]["optimal"]["transcription"] = "shooting"
-    opt = pipeline.run(pipeline.load(spec), stages=["optimal"]).stages["optimal"]
-    d = opt.direct
+    sol = _solution(spec)
+    assert sol.direct.A is None  # the direct solution is a shooting one ...
+    d = sol.secondary.direct     # ... the second solve's a collocation one, with its own minimum T
     T, N = d.T, len(d.U)
-    assert d.A is not None and opt.summary["secondary"]["probes"][0]["kind"] == "slack"
+    assert d.A is not None and sol.secondary.probes[0].kind == "slack"
     tm = (np.arange(N) + 0.5) * T / N
     u_ref = I_ROLL * 12 * D_ROLL / T**3 * (T / 2 - tm)
     np.testing.assert_allclose(d.U[:, 1], u_ref / (1 - 1 / N**2), rtol=0, atol=1e-6 * float(np.max(np.abs(u_ref))))

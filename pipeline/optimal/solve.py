@@ -86,8 +86,8 @@ class OptimalSolution:
     notes: list[str] = field(default_factory=list)
     clock: dict[str, float] = field(default_factory=dict)
     certificate: Certificate | None = None
-    interior_arcs: tuple[InteriorArc, ...] = ()  # of the reported direct solution, when no structure refined
-    secondary: Secondary | None = None  # the hierarchical second solve that chose the reported motion
+    interior_arcs: tuple[InteriorArc, ...] = ()  # of the plan's grid motion, when no structure refined
+    secondary: Secondary | None = None  # the hierarchical second solve whose motion the plan follows
 
 
 def pattern(signs: np.ndarray) -> str:
@@ -353,10 +353,10 @@ class TimeOptimal(SolverBase):
                       names=self.robot.joint_names).arcs
 
     def interior_step(self, direct: DirectSolution, notes: list[str]) -> tuple[DirectSolution, tuple[InteriorArc, ...]]:
-        """(the reported direct solution, its interior arcs, each named in ``notes``). With arcs,
+        """(the grid motion the plan follows, its interior arcs, each named in ``notes``). With arcs,
         the hierarchical second solve (optimal.secondary) picks one motion among those of the
-        same T and names each arc slack or singular; its motion is then the one reported (the
-        direct one, with a note, if it does not converge)."""
+        same T and names each arc slack or singular; the plan then follows its motion (the direct
+        one, with a note, if it does not converge)."""
         arcs = self.interior_arcs(direct)
         if not arcs:
             return direct, arcs
@@ -533,15 +533,16 @@ class TimeOptimal(SolverBase):
         starts = self.refine_candidates(starts)
         refined, direct, structure, source = self.select(starts, notes)
         arcs: tuple[InteriorArc, ...] = ()
+        motion = direct  # the grid solution the plan follows: the second solve's where there are arcs
         if refined is None:
-            direct, arcs = self.interior_step(direct, notes)
+            motion, arcs = self.interior_step(direct, notes)
         # (measured: Pontryagin's check in a forked process beside the plan and the cubic is slower
         # than in line, ~30 instead of ~20 ms, from copy-on-write faults; so it runs here)
         if refined is not None and source is not None:
             self.check_and_plan(source)  # both memoised: computed here unless the idle time did it
-        cand = self.plan_for(refined, direct, key=source)
-        if refined is None and cand.miss > self.cfg.goal_tol and direct.A is None:
-            cand = self.retimed_fallback(direct, cand, notes)
+        cand = self.plan_for(refined, motion, key=source)
+        if refined is None and cand.miss > self.cfg.goal_tol and motion.A is None:
+            cand = self.retimed_fallback(motion, cand, notes)
         cand = self._accept(cand, starts)
         notes += self.plan_notes
         self.lap("plan_integration")
