@@ -228,7 +228,7 @@ def test_no_solver_output_reaches_the_terminal_unless_asked(capfd):
 
 
 def test_solver_output_switch(monkeypatch):
-    # by hand from optimal.quiet's docstring: silent by default, IPOPT's log level 5 when asked
+    # by hand from util.quiet's docstring: silent by default, IPOPT's log level 5 when asked
     try:
         quiet.set_solver_output(True)
         assert quiet.nlpsol_options({"tol": 1e-6})["ipopt"] == {"print_level": 5, "sb": "yes", "tol": 1e-6}

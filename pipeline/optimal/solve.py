@@ -6,7 +6,9 @@
 2. ``refine_candidates``: multi-phase shooting on the phase durations per distinct structure
    whose direct T is near the best -> exact T and switches;
 3. ``select``: the best refined optimum; a structure that is not bang-bang is never forced:
-   the direct OCP is re-solved on a finer grid and reported as such;
+   the direct OCP is re-solved on a finer grid and reported as such; ``interior_step`` names its
+   interior arcs (joint, interval) and, by a second solve with T fixed (optimal.secondary), picks
+   one motion among those of the same T and tells slack arcs from singular ones;
 4. ``plan_for``: the nominal model integrated under the torque schedule (CVODES by default,
    restarting at every switch) and its final state checked against the goal, independently
    of the Runge-Kutta schemes;
@@ -48,9 +50,10 @@ from pipeline.optimal.records import (
     StartRow,
     no_convergence,
 )
+from pipeline.optimal.secondary import OBJECTIVE, SECONDARY_EPS, FixedTimeSettings, Secondary, hierarchical, named
 from pipeline.optimal.solver_base import SolverBase
 from pipeline.optimal.state_limited import collocation_plan
-from pipeline.optimal.structure import Refined, Structure
+from pipeline.optimal.structure import InteriorArc, MotionTask, Refined, Structure
 from pipeline.optimal.wall import OutOfWallTime, out_of_time_message
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
@@ -83,6 +86,8 @@ class OptimalSolution:
     notes: list[str] = field(default_factory=list)
     clock: dict[str, float] = field(default_factory=dict)
     certificate: Certificate | None = None
+    interior_arcs: tuple[InteriorArc, ...] = ()  # of the plan's grid motion, when no structure refined
+    secondary: Secondary | None = None  # the hierarchical second solve whose motion the plan follows
 
 
 def pattern(signs: np.ndarray) -> str:
@@ -144,6 +149,7 @@ class TimeOptimal(SolverBase):
         self._plans: dict[Any, PlanCandidate] = {}
         self._prefetch: list[threading.Thread] = []
         self.plan_notes: list[str] = []  # what planning a collocation solution found (plan_for)
+        self.secondary: Secondary | None = None  # set by interior_step
 
     # ---- memoised steps -----------------------------------------------------------------------
     def _refine(self, structure: Structure, max_iter: int | None = None) -> Refined:
@@ -339,6 +345,58 @@ class TimeOptimal(SolverBase):
                      f"(direct {direct.T:.10g} s)")
         return rf
 
+    def interior_arcs(self, direct: DirectSolution) -> tuple[InteriorArc, ...]:
+        """The interior arcs of a reported direct solution, by the rule that found it not bang-bang
+        (optimal.bangbang.detect: saturation_tol, max_transition)."""
+        c = self.cfg
+        return detect(direct, self.limits, sat_tol=c.saturation_tol, max_transition=c.max_transition,
+                      names=self.robot.joint_names).arcs
+
+    def interior_step(self, direct: DirectSolution, notes: list[str]) -> tuple[DirectSolution, tuple[InteriorArc, ...]]:
+        """(the grid motion the plan follows, its interior arcs, each named in ``notes``). With arcs,
+        the hierarchical second solve (optimal.secondary) picks one motion among those of the
+        same T and names each arc slack or singular; the plan then follows its motion (the direct
+        one, with a note, if it does not converge)."""
+        arcs = self.interior_arcs(direct)
+        if not arcs:
+            return direct, arcs
+        c, N = self.cfg, len(direct.U)
+        self.lap("finer_direct")
+        try:
+            primary = direct if direct.A is not None else self.collocation_primary(direct)
+            self.say(f"secondary solve over the arc joints, T fixed at {primary.T:.10g} s (1 + {SECONDARY_EPS:g})")
+            sec = hierarchical(self.robot, MotionTask.of(self.x0, self.xf, self.limits), primary, arcs,
+                               FixedTimeSettings(min(c.ipopt_tol, 1e-8), c.max_iter, c.max_wall_time),
+                               names=self.robot.joint_names)
+        except SolverError as exc:
+            notes.append(f"interior arcs on the {N}-interval grid: " + "; ".join(a.sentence() for a in arcs) +
+                         f"; the secondary solve failed ({exc}): the direct motion kept, not unique where an arc "
+                         "is slack")
+            return direct, arcs
+        self.secondary = sec
+        self.lap("secondary")
+        chosen = f"the motion of least {OBJECTIVE} among those of duration {sec.T_primary:.10g} (1 + {sec.eps:g}) s"
+        final = named(self.interior_arcs(sec.direct), sec)  # the arcs of the motion reported
+        if final:
+            notes.append(f"interior arcs on the {N}-interval grid: " + "; ".join(a.sentence() for a in final) +
+                         f"; the plan is {chosen}")
+        else:  # the direct solution's arcs were its own (e.g. an unconverged coarse grid): none is left
+            notes.append(f"the {N}-interval direct solution's interior arcs (" + "; ".join(a.sentence() for a in arcs)
+                         + f") are gone from {chosen}, the plan: no interior arc left")
+        return sec.direct, final
+
+    def collocation_primary(self, direct: DirectSolution) -> DirectSolution:
+        """The minimum-time collocation solution on ``direct``'s grid, warm-started from it: the
+        secondary solve's T must be the optimum of its own transcription. Raises SolverError."""
+        c = self.cfg
+        ocp = direct_ocp(self.robot, self.limits, transcription="collocation", N=len(direct.U), M=c.rk_steps,
+                         tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=self.hessian,
+                         max_wall_time=c.max_wall_time)
+        d = ocp.solve(self.x0, self.xf, direct.T, direct.X, direct.U)
+        if not d.success:
+            raise SolverError(f"minimum-time collocation: IPOPT {d.status}")
+        return d
+
     def finer_direct(self, coarse: DirectSolution) -> DirectSolution:
         """The direct OCP on ``fallback_grid`` intervals (at least the multi-start grid),
         warm-started from a coarse solution; raises SolverError unless IPOPT converges."""
@@ -474,13 +532,17 @@ class TimeOptimal(SolverBase):
         starts, cubic_T = self.multistart(q0, qf)
         starts = self.refine_candidates(starts)
         refined, direct, structure, source = self.select(starts, notes)
+        arcs: tuple[InteriorArc, ...] = ()
+        motion = direct  # the grid solution the plan follows: the second solve's where there are arcs
+        if refined is None:
+            motion, arcs = self.interior_step(direct, notes)
         # (measured: Pontryagin's check in a forked process beside the plan and the cubic is slower
         # than in line, ~30 instead of ~20 ms, from copy-on-write faults; so it runs here)
         if refined is not None and source is not None:
             self.check_and_plan(source)  # both memoised: computed here unless the idle time did it
-        cand = self.plan_for(refined, direct, key=source)
-        if refined is None and cand.miss > self.cfg.goal_tol and direct.A is None:
-            cand = self.retimed_fallback(direct, cand, notes)
+        cand = self.plan_for(refined, motion, key=source)
+        if refined is None and cand.miss > self.cfg.goal_tol and motion.A is None:
+            cand = self.retimed_fallback(motion, cand, notes)
         cand = self._accept(cand, starts)
         notes += self.plan_notes
         self.lap("plan_integration")
@@ -491,7 +553,7 @@ class TimeOptimal(SolverBase):
             cand = newer or cand
             self.lap("pmp_check")
         return OptimalSolution(cand, direct, structure, refined, pmp, starts, local_optima(starts), cubic_T, notes,
-                               self.clock, certificate_of(cand, refined, pmp, self.cfg.goal_tol))
+                               self.clock, certificate_of(cand, refined, pmp, self.cfg.goal_tol), arcs, self.secondary)
 
 
 def local_optima(starts: list[StartRow]) -> list[tuple[str, float]]:

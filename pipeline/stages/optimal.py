@@ -46,12 +46,18 @@ def _multistart_summary(starts: list[StartRow]) -> list[dict]:
     return [r.to_summary() for r in starts]
 
 
+def _arc_table(arcs) -> tuple[list[str], list[list]]:
+    """The report's table of interior arcs (optimal.structure.InteriorArc)."""
+    return (["joint", "start [s]", "end [s]", "share of T", "kind"],
+            [[a.joint, a.t0, a.t1, f"{100 * a.fraction:.3g} %", a.kind] for a in arcs])
+
+
 def _verdict_entries(v: Verdict) -> dict:
     """summary.json's "verdict" (the sentence, as before) and "verdict_kind" (the enum's value)."""
     return {"verdict": str(v), "verdict_kind": v.kind.value}
 
 
-def _summary(sol: OptimalSolution, cfg, sim) -> dict[str, Any]:
+def _summary(sol: OptimalSolution, cfg, sim, names) -> dict[str, Any]:
     c, refined, direct, pmp = sol.candidate, sol.refined, sol.direct, sol.pmp
     assert direct is not None and sol.certificate is not None  # always, from TimeOptimal.solve
     return {
@@ -59,6 +65,8 @@ def _summary(sol: OptimalSolution, cfg, sim) -> dict[str, Any]:
         "switch_times_defined": refined is not None, **_verdict_entries(verdict(sol)),
         "certificate": sol.certificate.to_summary(),
         "structure_message": sol.structure.message,
+        "interior_arcs": [a.to_summary() for a in sol.interior_arcs],
+        "secondary": None if sol.secondary is None else sol.secondary.to_summary(names),
         "pattern": pattern(refined.structure.signs) if refined is not None else None,
         "direct": {"T": direct.T, "grid": len(direct.U), "rk4_substeps": cfg.rk_steps, "iterations": direct.iterations,
                    "status": direct.status, "switch_times_estimate": sol.structure.joint_switch_times()},
@@ -116,7 +124,7 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
         return OptimalResult("optimal", "failed", str(exc), time.perf_counter() - tic, summary=failed, tables=tables)
     c, notes = sol.candidate, list(sol.notes)
     answers = {"T_star": c.T, **_switch_answers(n, c.switches)}
-    summary = _summary(sol, cfg, sim)
+    summary = _summary(sol, cfg, sim, robot.joint_names)
     trajectories = {"plan": c.trajectory}
     if isinstance(sol.cubic_T, float):
         Tc = sol.cubic_T
@@ -137,6 +145,8 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
              ", ".join(f"{t:.6f}" for t in sol.structure.joint_switch_times()[i]) or "none"] for i in range(n)]
     tables = {"switching": (["joint", "switch times (refined) [s]", f"direct estimate, N={cfg.grid} [s]"], rows),
               "multi-start": _multistart_table(sol.starts)}
+    if sol.interior_arcs:
+        tables["interior arcs"] = _arc_table(sol.interior_arcs)
     plan = plan_of(sol)
     if spec.torque_margin:
         summary["torque_margin"] = {"margin": spec.torque_margin, "planning_limits": per_joint(limits)}
@@ -175,7 +185,8 @@ def run_hold(problem, limits, config, tic: float) -> StageResult:
         "method": method, "T_star": 0.0, "bang_bang": False, "switch_times_defined": True,
         **_verdict_entries(verdict_),
         "certificate": {"verified": True, "method": "T* = 0 is the least duration there is (start = goal)"},
-        "structure_message": "no motion", "pattern": None, "direct": None, "multistart": [], "local_optima": [],
+        "structure_message": "no motion", "interior_arcs": [], "secondary": None, "pattern": None, "direct": None,
+        "multistart": [], "local_optima": [],
         "phases": None, "refined": None, "hold": {"duration": HOLD, "torque": per_joint(traj.Q[0])},
         "state_limits": has_state_limits(problem),  # at rest at a start checked within them: the hold keeps them
         "verification": {"method": "the plan's own state: q = start = goal, qd = 0",
@@ -223,6 +234,7 @@ def _state_summary(sol: StateLimitedSolution, cfg) -> dict[str, Any]:
         **_verdict_entries(sol.verdict), "state_limits": True,
         "certificate": sol.certificate.to_summary(),
         "structure_message": sol.structure.message, "pattern": st.pattern(),
+        "interior_arcs": [a.to_summary() for a in sol.structure.interior],
         "arcs": [[{"arc": lab, "start": a, "end": b} for lab, a, b in seq] for seq in st.arcs()],
         "direct": {"T": sol.fine.T, "grid": len(sol.fine.U), "T_coarse": sol.coarse.T, "grid_coarse": len(sol.coarse.U),
                    "status": sol.fine.status, "iterations": sol.fine.iterations,
@@ -297,6 +309,9 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
         failed = cert.failed()
         notes.append("certificate not verified: " + ", ".join(
             f"{name}_ok" for name in ("kkt", "limits", "goal", "direct_gap") if name in failed))
+    if sol.structure.interior:
+        notes.append(f"interior arcs on the {len(sol.fine.U)}-interval grid: "
+                     + "; ".join(a.sentence() for a in sol.structure.interior))
     if sol.refined is None:
         notes.append(_direct_note(sol.grids))
     summary = _state_summary(sol, config.optimal)
@@ -305,6 +320,8 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
     summary["timing"] = {"steps_s": dict(sol.clock)}
     tables = {"arcs": (["joint", "arcs [s]"], _arc_rows(sol, robot.joint_names)),
               "certificate": (["check", "value"], _certificate_rows(sol))}
+    if sol.structure.interior:
+        tables["interior arcs"] = _arc_table(sol.structure.interior)
     return OptimalResult("optimal", status, "; ".join(notes), time.perf_counter() - tic, answers, summary, tables,
                          {"plan": c.trajectory}, plan=sol.plan(), direct=sol.fine, structure=sol.structure,
                          refined=sol.refined)

@@ -1,0 +1,175 @@
+"""Hierarchical (lexicographic) minimum time: T* first, then one motion among those of that duration.
+
+Where a joint's torque is interior over an arc, the time-optimal motion may not be unique: a joint
+that does not decide T (slack) can move in many ways at no cost in T, and the direct solution's
+motion of it is whatever the solver stopped at. The second solve fixes the duration at
+T_primary (1 + eps) and minimises a secondary objective, the integral of the arc joints' squared
+torque relative to their limits, which picks one motion (for a free rotor, the linear torque of
+the minimum-energy rest-to-rest motion). Probes tell a slack joint from a singular one: the same
+problem, minimising the integral of that joint's position instead. If the probe's motion of the
+joint differs from the secondary's by more than SLACK_TOL (relative), and still does with
+1 / PROBE_SHRINK of the room eps in T, motions of the same duration differ: the joint is slack. If
+the difference shrinks with the room (near a singular arc it goes as sqrt(eps): 9e-4 at eps = 1e-6
+on a UR5 task), the motion is unique in the limit: singular. Evidence on the grid, not a proof.
+
+Built on the collocation transcription (optimal.direct.CollocationOCP with a FixedTimeObjective)
+within the task's velocity / position limits too (MotionTask.vel, .pos as node bounds), so that a
+state-limited solve can ask the same question (issue 31).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+
+from pipeline.optimal.direct import CollocationOCP, DirectOCP, DirectSolution, FixedTimeObjective
+from pipeline.optimal.structure import SINGULAR_OR_SLACK, InteriorArc, MotionTask
+from pipeline.spec.faults import SolverError
+
+SECONDARY_EPS = 1e-6  # T = T_primary (1 + eps): the second solve's room above the first one's optimum
+SLACK_TOL = 1e-3      # a probe moving the joint by more than this (relative to its scale) shows it slack ...
+PROBE_SHRINK = 100.0  # ... if it still does with 1 / PROBE_SHRINK of the room in T
+OBJECTIVE = "integral of (Q_i / Qmax_i)^2 dt over the arc joints"
+
+
+@dataclass(frozen=True)
+class Probe:
+    """One joint's probes: ``spread`` = |int q_i dt (probe) - int q_i dt (secondary)| / (T q_scale_i)
+    with T = T_primary (1 + eps), ``spread_narrow`` the same with T = T_primary (1 + eps /
+    PROBE_SHRINK) (nan where a solve did not converge), and the arc ``kind`` they imply."""
+
+    index: int
+    joint: str
+    spread: float
+    spread_narrow: float
+    kind: str
+
+    def to_summary(self) -> dict:
+        return {"joint": self.joint, "index": self.index, "spread": self.spread, "spread_narrow": self.spread_narrow,
+                "kind": self.kind}
+
+
+@dataclass(frozen=True)
+class Secondary:
+    """The second solve's motion ``direct`` (T fixed at ``T_primary`` (1 + ``eps``)), the joints
+    its objective covers, the objective's value ``value`` (s: the integral of the squared torque
+    ratios) and the probes that named each arc slack or singular."""
+
+    direct: DirectSolution
+    T_primary: float
+    eps: float
+    joints: tuple[int, ...]
+    value: float
+    probes: tuple[Probe, ...]
+
+    def kinds(self) -> dict[int, str]:
+        """Arc kind per joint index."""
+        return {p.index: p.kind for p in self.probes}
+
+    def to_summary(self, names: Sequence[str]) -> dict:
+        """summary.json's stages.optimal.secondary."""
+        return {"objective": OBJECTIVE, "joints": [names[i] for i in self.joints], "eps": self.eps,
+                "T_primary": self.T_primary, "T": self.direct.T, "value": self.value, "grid": len(self.direct.U),
+                "iterations": self.direct.iterations, "status": self.direct.status,
+                "probes": [p.to_summary() for p in self.probes]}
+
+
+@dataclass(frozen=True)
+class FixedTimeSettings:
+    """IPOPT's tolerance ``tol`` and iteration cap ``max_iter`` for the second solve and its probes,
+    and the hang guard ``max_wall_time`` (s; optimal.wall: never an answer cut short)."""
+
+    tol: float
+    max_iter: int
+    max_wall_time: float = 600.0
+
+
+def state_bounds(task: MotionTask):
+    """(lower, upper) (2n,) node bounds of the task's velocity / position limits, or None."""
+    if task.vel is None and task.pos is None:
+        return None
+    inf = np.full(task.n, np.inf)
+    v = inf if task.vel is None else np.asarray(task.vel, float)
+    lo, hi = (-inf, inf) if task.pos is None else (np.asarray(task.pos, float)[:, 0], np.asarray(task.pos, float)[:, 1])
+    return np.concatenate([lo, -v]), np.concatenate([hi, v])
+
+
+def fixed_time_solve(robot, task: MotionTask, guess: DirectSolution, T: float, objective: FixedTimeObjective,
+                     settings: FixedTimeSettings) -> DirectSolution:
+    """The collocation OCP of ``task`` (its state limits too) on ``guess``'s grid with the duration
+    held at ``T``, minimising ``objective``, warm-started from ``guess``; raises SolverError unless
+    IPOPT converges."""
+    ocp = CollocationOCP(robot, task.limits, N=len(guess.U), tol=settings.tol, max_iter=settings.max_iter,
+                         max_wall_time=settings.max_wall_time, state_bounds=state_bounds(task), objective=objective)
+    d = ocp.solve(task.x0, task.xf, T, guess.X, guess.U, fixed_T=True)
+    if not d.success:
+        raise SolverError(f"IPOPT {d.status}")
+    return d
+
+
+def position_integral(d: DirectSolution, i: int) -> float:
+    """int q_i dt of a grid solution (trapezoidal, as the probe's objective)."""
+    q = d.X[:, i]
+    return float(np.sum(q[:-1] + q[1:]) * (d.T / len(d.U)) / 2)
+
+
+def hierarchical(robot, task: MotionTask, primary: DirectSolution, arcs: Sequence[InteriorArc],
+                 settings: FixedTimeSettings, eps: float = SECONDARY_EPS,
+                 names: Sequence[str] | None = None) -> Secondary:
+    """The second solve of ``task`` over the arc joints of ``arcs`` from the minimum-time grid
+    solution ``primary``, and the probes per joint (module docstring); raises SolverError if the
+    second solve does not converge (a probe that does not leaves its arc 'singular or slack')."""
+    limits = task.limits
+    joints = tuple(sorted({a.index for a in arcs}))
+    names = list(names) if names is not None else [f"q{i + 1}" for i in range(robot.nq)]
+    T = primary.T * (1 + eps)
+    energy = FixedTimeObjective("torque_squared", joints)
+    sec = fixed_time_solve(robot, task, primary, T, energy, settings)
+    value = float(np.sum((sec.U[:, list(joints)] / limits[list(joints)]) ** 2) * T / len(sec.U))
+    q_scale = DirectOCP.state_scale(task.x0, task.xf, T)[:robot.nq]
+    wide = _spreads(robot, task, sec, joints, q_scale, settings)
+    # the same with 1 / PROBE_SHRINK of the room in T: a unique motion's spread shrinks with it
+    # (as sqrt(eps) near a singular arc), a slack joint's freedom does not
+    try:
+        narrow_sec = fixed_time_solve(robot, task, sec, primary.T * (1 + eps / PROBE_SHRINK), energy, settings)
+        narrow = _spreads(robot, task, narrow_sec, joints, q_scale, settings)
+    except SolverError:
+        narrow = {i: float("nan") for i in joints}
+    probes = tuple(Probe(i, names[i], wide[i], narrow[i], _kind(wide[i], narrow[i])) for i in joints)
+    return Secondary(sec, primary.T, eps, joints, value, probes)
+
+
+def _spreads(robot, task: MotionTask, sec: DirectSolution, joints, q_scale, settings) -> dict[int, float]:
+    """Per joint, |int q_i dt (probe) - int q_i dt (sec)| / (T q_scale_i) at sec's T (nan: the
+    probe did not converge)."""
+    out = {}
+    for i in joints:
+        # minimise int q_i if the joint moves up, else maximise it: either way away from the
+        # minimum-energy motion, which a slack joint can leave at no cost in T
+        sign = 1.0 if task.xf[i] >= task.x0[i] else -1.0
+        try:
+            pr = fixed_time_solve(robot, task, sec, sec.T, FixedTimeObjective("position_integral", (i,), sign), settings)
+            out[i] = float(abs(position_integral(pr, i) - position_integral(sec, i)) / (sec.T * q_scale[i]))
+        except SolverError:
+            out[i] = float("nan")
+    return out
+
+
+def _kind(wide: float, narrow: float) -> str:
+    """Slack: the probe's spread exceeds SLACK_TOL and does not shrink (by half) with the room in T;
+    singular: it shrinks; otherwise (a probe failed, or a small spread that does not shrink) undecided."""
+    if not (np.isfinite(wide) and np.isfinite(narrow)):
+        return SINGULAR_OR_SLACK
+    if narrow > SLACK_TOL and narrow > wide / 2:
+        return "slack"
+    if narrow <= wide / 2:
+        return "singular"
+    return SINGULAR_OR_SLACK
+
+
+def named(arcs: Sequence[InteriorArc], secondary: Secondary) -> tuple[InteriorArc, ...]:
+    """The arcs with the kind their joint's probe found."""
+    kinds = secondary.kinds()
+    return tuple(replace(a, kind=kinds.get(a.index, a.kind)) for a in arcs)
