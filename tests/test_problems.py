@@ -874,7 +874,6 @@ def _check_urdf_bang_bang(A, run, problem_id: str, expected_limits: list, frame:
     Pinocchio's own forward dynamics (pin.aba, scipy DOP853, no CasADi) must reach the goal, the
     certificate must hold, and replay and computed torque are re-simulated on Pinocchio alone
     (_check_arm_tracking). Returns (problem, T, switch times per joint)."""
-    import pinocchio as pin
 
     from pipeline.loading import load_problem
 
