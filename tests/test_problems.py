@@ -878,7 +878,7 @@ def _check_urdf_bang_bang(A, run, problem_id: str, expected_limits: list, frame:
     from pipeline.loading import load_problem
 
     problem = load_problem(PROBLEMS / f"{problem_id}.yaml")
-    robot, lim, n = problem.robot, problem.limits, problem.robot.nq
+    lim, n = problem.limits, problem.robot.nq
     opt = run.stages["optimal"].summary
     assert opt["certificate"]["verified"], opt["pmp"]["message"]
     T = run.answers["T_star"]
