@@ -58,7 +58,14 @@ stages:
     state_limits: true
   replay:
     plant: perturbed
+    engine: default
+    settle: 0.5
+    settle_band: 0.001
   track:
+    plant: perturbed
+    engine: default
+    settle: 0.5
+    settle_band: 0.001
     controllers:
     - name: ctc
       law: ctc
@@ -74,7 +81,6 @@ stages:
       saturate: true
       delay: 0
       velocity_limits: true
-    plant: perturbed
 chapter:
   misprints: []
 config: {}
