@@ -19,9 +19,9 @@ from pipeline.optimal.phase_flow import PinocchioFlow
 from pipeline.optimal.records import OptimalTask
 from pipeline.optimal.state_limited import StateLimitedOptimal
 from pipeline.optimal.structure import MotionTask
-from pipeline.optimal.wall import OutOfWallTime
 from pipeline.robots.pin_equivalents import pinocchio_equivalent
 from pipeline.robots.registry import build_robot
+from pipeline.util.wall import OutOfWallTime
 from tests.conftest import PROBLEMS
 from tests.reference import planar_2r, state_arcs
 
@@ -328,7 +328,7 @@ def test_arc_from_the_start_and_to_the_end_by_hand():
 
 
 def test_out_of_wall_time_stops_with_the_failure_never_a_cut_iterate(vel2r, closed_form_optimum):
-    # a zero guard has passed at SLSQP's first evaluation: the refinement raises (optimal.wall), it
+    # a zero guard has passed at SLSQP's first evaluation: the refinement raises (util.wall), it
     # does not hand back the guess or a partial iterate as a failed refinement a caller could replace
     pr, twin = vel2r
     st = closed_form_optimum.refined.structure

@@ -220,7 +220,7 @@ def test_newton_by_hand():
     import casadi as ca
 
     from pipeline.optimal.arcs import _newton
-    from pipeline.optimal.wall import OutOfWallTime, WallGuard
+    from pipeline.util.wall import OutOfWallTime, WallGuard
 
     z = ca.MX.sym("z", 2)
     g = ca.vertcat(z[0] ** 2 - 2, z[1] - 0.5)
@@ -427,7 +427,7 @@ def test_residual_counts_position_rows_from_both_sides():
 
 
 def test_slsqp_out_of_its_wall_time_stops_with_the_failure():
-    from pipeline.optimal.wall import OutOfWallTime
+    from pipeline.util.wall import OutOfWallTime
 
     with pytest.raises(OutOfWallTime, match=r"arc durations\): out of wall time \(optimal.max_wall_time = 0 s\)"):
         _solve(3.0, 1.0, [[1], [2], [-1]], [0.8, 1.5, 1.3], wall=0.0)

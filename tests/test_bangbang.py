@@ -330,8 +330,8 @@ def test_refine_more_phases_than_states_collapses_the_extra_one(kind):
 
 
 def test_refine_sqp_out_of_time_stops_the_run_with_a_failure_that_says_so():
-    # the guard only raises (optimal.wall): no failed Refined that a caller could replace by another answer
-    from pipeline.optimal.wall import OutOfWallTime
+    # the guard only raises (util.wall): no failed Refined that a caller could replace by another answer
+    from pipeline.util.wall import OutOfWallTime
 
     with pytest.raises(OutOfWallTime, match=r"switch instants\): out of wall time \(optimal.max_wall_time = 1e-09 s\)"):
         _refine_mass(_mass("chain"), [[1], [-1], [1]], [1.0, 1.2, 0.2], max_wall_time=1e-9)

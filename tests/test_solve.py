@@ -34,9 +34,9 @@ from pipeline.optimal.solve import (
     verdict,
 )
 from pipeline.optimal.structure import Structure
-from pipeline.optimal.wall import OutOfWallTime
 from pipeline.sim.verdict import VerdictKind
 from pipeline.spec.faults import SolverError
+from pipeline.util.wall import OutOfWallTime
 from tests.conftest import PROBLEMS
 
 
@@ -346,7 +346,7 @@ def test_multistart_gives_the_pool_at_least_every_solves_wall_time(ex06, monkeyp
     s.multistart(ex06.q0, ex06.qf)
     # a pool that cut the starts before IPOPT's own limit on each of them would lose solves
     assert seen["timeout"] >= 100.0 * 2
-    # and a worker that outlives it stops the run (optimal.wall), its items never recomputed
+    # and a worker that outlives it stops the run (util.wall), its items never recomputed
     exc = seen["on_timeout"]()
     assert isinstance(exc, OutOfWallTime) and "out of wall time (optimal.max_wall_time = 100 s)" in str(exc)
 

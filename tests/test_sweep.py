@@ -381,3 +381,22 @@ def test_ctrl_c_caught_by_casadi_is_raised_again_not_a_failed_sample(monkeypatch
     from pipeline.spec.faults import SolverError
     with pytest.raises(SolverError):
         batch._step(cl, np.zeros((2, 2)), (np.zeros(2), np.ones(2)), np.zeros((2, 1)), 1, Integration(1e-8, 1e-9))
+
+
+def test_a_hang_guard_stops_the_sweep_instead_of_failing_a_sample():
+    # a simulation past simulate.max_wall_time must not become a failed sample (that would make the
+    # success rate depend on the machine's speed): _guarded re-raises it; any other error is a sample's
+    from pipeline.spec.faults import SolverError
+    from pipeline.sweep.execute import _guarded
+    from pipeline.util.wall import OutOfWallTime
+
+    def slow():
+        raise OutOfWallTime("sample 3: out of wall time (simulate.max_wall_time = 1 s)")
+
+    def broken():
+        raise SolverError("integrator diverged")
+
+    with pytest.raises(OutOfWallTime):
+        _guarded(slow, failed=True)
+    status, message, _ = _guarded(broken, failed=True)
+    assert status == "failed" and "integrator diverged" in message

@@ -1,7 +1,7 @@
 """The same answer on any machine, and no solver output unless asked (issue 30, items 5 and 6).
 
 Every solve is bounded by iteration counts; ``optimal.max_wall_time`` only stops a run, with a
-failure that says so (optimal.wall). The references here are a second run of the same file on an
+failure that says so (util.wall). The references here are a second run of the same file on an
 idle machine (the answers must agree to rounding, 1e-12 relative: nothing in them may depend on
 how fast the machine is), the stage's own failure message, and for the output test the same
 solve with the output asked for (which must then show it, so the silent run's empty capture is
@@ -25,9 +25,9 @@ import pipeline
 from pipeline.optimal.direct import DirectOCP, initial_guesses
 from pipeline.optimal.records import OptimalFailed
 from pipeline.optimal.solve import TimeOptimal
-from pipeline.optimal.wall import OutOfWallTime
 from pipeline.util import quiet
 from pipeline.util.parallel import Forked, fork_map
+from pipeline.util.wall import OutOfWallTime
 from tests.conftest import PROBLEMS, ROOT
 
 # a 3R planar chain (benchmarks/robots.py PLANAR_3R as a YAML chain): Pinocchio's SLSQP refinement

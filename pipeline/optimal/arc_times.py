@@ -23,7 +23,7 @@ from pipeline.optimal.arcs import ArcRefined, ArcStructure, kkt_residual, merge_
 from pipeline.optimal.phase_flow import PinocchioFlow
 from pipeline.optimal.structure import MotionTask, RefineSettings, rk6_steps
 from pipeline.optimal.switch_times import SwitchTimes
-from pipeline.optimal.wall import WallGuard
+from pipeline.util.wall import WallGuard
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ import numpy as np
 from pipeline.optimal.compiled import compiled
 from pipeline.optimal.direct import DirectSolution, rk_step
 from pipeline.optimal.structure import InteriorArc, MotionTask, RefineSettings, merge_phases, rk6_steps
-from pipeline.optimal.wall import WallGuard
+from pipeline.util.wall import WallGuard
 
 LABELS = {1: "+max", -1: "-max", 2: "on +v limit", -2: "on -v limit", 3: "on upper q limit",
           -3: "on lower q limit", 0: "interior"}
@@ -327,7 +327,7 @@ def refine_arcs(robot, x0, xf, limits, vel, pos, guess: ArcStructure, **settings
     guess : the mode structure to refine
     **settings : the fields of :class:`~pipeline.optimal.structure.RefineSettings` (``steps``,
         ``tol``, ``max_step`` s, ``x_scale`` (2n,), ``max_wall_time`` s: a hang guard that raises
-        optimal.wall.OutOfWallTime); an unknown name raises TypeError.
+        util.wall.OutOfWallTime); an unknown name raises TypeError.
     """
     cfg = RefineSettings(**settings)
     task = MotionTask.of(x0, xf, limits, cfg.x_scale, vel, pos)

@@ -30,8 +30,8 @@ from pipeline.optimal.compiled import compiled
 from pipeline.optimal.direct import DirectSolution, rk_step
 from pipeline.optimal.structure import InteriorArc, MotionTask, Refined, RefineSettings, Structure, merge_phases, rk6_steps
 from pipeline.optimal.switch_times import SwitchTimes
-from pipeline.optimal.wall import WallGuard, ipopt_status_checked
 from pipeline.util.quiet import nlpsol_options
+from pipeline.util.wall import WallGuard, ipopt_status_checked
 
 
 def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: int,
@@ -335,7 +335,7 @@ def _slsqp(robot, task: MotionTask, guess: Structure, phase_steps, tol: float, g
            budget: int | None = None):
     """One SLSQP solve of min T over each joint's switch instants (optimal.switch_times) s.t.
     x(T) = xf: (structure of the result, iterations, message). At most ``budget`` iterations over
-    all restarts (None: RESTARTS + 1 runs of SLSQP_MAXITER); ``guard`` (optimal.wall) only raises.
+    all restarts (None: RESTARTS + 1 runs of SLSQP_MAXITER); ``guard`` (util.wall) only raises.
     Phase p of the sorted layout is integrated with ``phase_steps[p]`` RK6 steps (a phase of zero
     length, where two instants cross, is the identity)."""
     from scipy.optimize import minimize
@@ -407,7 +407,7 @@ def _refine_sqp(robot, task: MotionTask, guess: Structure, settings: RefineSetti
     rounding: they move tau by delta = O(coarse error) across the feasible set, and T is
     stationary there, so T changes by O(delta^2) ~ 1e-15 from the optimum of the fine map
     (measured on the UR5: 1e-15 from IPOPT's fine-map optimum). At most ``settings.max_iter``
-    SLSQP iterations in all; past ``max_wall_time`` it raises OutOfWallTime (optimal.wall)."""
+    SLSQP iterations in all; past ``max_wall_time`` it raises OutOfWallTime (util.wall)."""
     tic = time.perf_counter()
     guard = WallGuard(settings.max_wall_time, "the refinement (SLSQP on the switch instants)")
     layout, iters, status = _presolved(robot, task, guess, settings, (coarse * presolve, coarse), guard)

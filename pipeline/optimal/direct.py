@@ -18,9 +18,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from pipeline.optimal.wall import ipopt_status_checked
 from pipeline.spec.faults import SolverError
 from pipeline.util.quiet import nlpsol_options
+from pipeline.util.wall import ipopt_status_checked
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class DirectSettings:
     """The transcription's grid and IPOPT's budget: ``N`` intervals, ``M`` RK4 substeps per
     interval (shooting only), IPOPT's ``tol`` and ``max_iter``, its ``hessian`` ('limited-memory'
     or 'exact', shooting only; collocation always uses the exact one) and ``max_wall_time`` (s): a hang
-    guard only, a solve that runs past it raises optimal.wall.OutOfWallTime (never a coarser answer)."""
+    guard only, a solve that runs past it raises util.wall.OutOfWallTime (never a coarser answer)."""
 
     N: int
     M: int
@@ -133,7 +133,7 @@ class DirectOCP:
         U = Us * ca.repmat(ca.DM(self.limits), 1, N)
         gaps = (F(X[:, :-1], U, ca.repmat(Tref * tau / N, 1, N)) - X[:, 1:]) / ca.repmat(xs, 1, N)
         nlp = {"x": ca.vertcat(tau, ca.vec(Xs), ca.vec(Us)), "f": tau, "g": ca.vec(gaps), "p": p}
-        # no expand: 6x faster to build, as fast to solve; max_wall_time only a hang guard (optimal.wall)
+        # no expand: 6x faster to build, as fast to solve; max_wall_time only a hang guard (util.wall)
         self.max_wall_time = max_wall_time
         opts = nlpsol_options({"tol": tol, "max_iter": max_iter, "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
                                "hessian_approximation": hessian, "max_wall_time": max_wall_time})

@@ -79,7 +79,7 @@ class Secondary:
 @dataclass(frozen=True)
 class FixedTimeSettings:
     """IPOPT's tolerance ``tol`` and iteration cap ``max_iter`` for the second solve and its probes,
-    and the hang guard ``max_wall_time`` (s; optimal.wall: never an answer cut short)."""
+    and the hang guard ``max_wall_time`` (s; util.wall: never an answer cut short)."""
 
     tol: float
     max_iter: int

@@ -23,7 +23,7 @@ reused, never repeated. Deterministic: a structure is always refined from the fi
 guess order, that found it, whatever the worker count; and every step is bounded by iteration
 counts (IPOPT's max_iter, SLSQP's caps, pulse rounds of at most PULSE_ITERATIONS x their
 refinement's iterations), never by the clock: optimal.max_wall_time only stops a run that hangs,
-with a failure that says so (optimal.wall).
+with a failure that says so (util.wall).
 """
 
 from __future__ import annotations
@@ -54,7 +54,6 @@ from pipeline.optimal.secondary import OBJECTIVE, SECONDARY_EPS, FixedTimeSettin
 from pipeline.optimal.solver_base import SolverBase
 from pipeline.optimal.state_limited import collocation_plan
 from pipeline.optimal.structure import InteriorArc, MotionTask, Refined, Structure
-from pipeline.optimal.wall import OutOfWallTime, out_of_time_message
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
@@ -62,6 +61,7 @@ from pipeline.sim.trajectory import TorqueSchedule
 from pipeline.sim.verdict import Verdict, VerdictKind
 from pipeline.spec.faults import SolverError
 from pipeline.util.parallel import Forked, available_workers, fork_map
+from pipeline.util.wall import OutOfWallTime, out_of_time_message
 
 __all__ = ["OptimalFailed", "OptimalSolution", "PlanCandidate", "TimeOptimal", "certificate_of", "insert_pulses",
            "local_optima", "pattern", "plan_of", "verdict"]
@@ -154,7 +154,7 @@ class TimeOptimal(SolverBase):
     # ---- memoised steps -----------------------------------------------------------------------
     def _refine(self, structure: Structure, max_iter: int | None = None) -> Refined:
         """The refinement of ``structure``, at most ``max_iter`` optimiser iterations (None: the
-        method's own cap); optimal.max_wall_time only guards against a hang (optimal.wall)."""
+        method's own cap); optimal.max_wall_time only guards against a hang (util.wall)."""
         c = self.cfg
         return refine(self.robot, self.x0, self.xf, self.limits, structure, steps=c.refine_steps, tol=c.refine_tol,
                       max_step=c.refine_max_step, x_scale=self.xs, max_wall_time=c.max_wall_time, max_iter=max_iter)

@@ -45,7 +45,6 @@ from pipeline.optimal.records import (
     no_convergence,
 )
 from pipeline.optimal.solver_base import SolverBase
-from pipeline.optimal.wall import OutOfWallTime, out_of_time_message
 from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
@@ -53,6 +52,7 @@ from pipeline.sim.trajectory import TorqueSchedule, Trajectory, from_dense
 from pipeline.sim.verdict import Verdict, VerdictKind
 from pipeline.spec.faults import SolverError
 from pipeline.util.parallel import available_workers, fork_map
+from pipeline.util.wall import OutOfWallTime, out_of_time_message
 
 LIMIT_TOL = 1e-6  # relative: a plan sample beyond a limit by more than this fails the certificate
 KKT_TOL = 1e-6    # the refinements' own bound: they succeed iff KKT < 1e-6 and residual < 1e-8 (optimal.arcs, arc_times)

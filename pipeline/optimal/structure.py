@@ -117,7 +117,7 @@ class RefineSettings:
     ``tol`` of the end conditions divided by ``x_scale`` (2n,), the typical size of each state
     (None: ones, so absolute), the iteration budget ``max_iter`` of the optimiser (SLSQP iterations
     summed over its restarts and presolves, or IPOPT's ``max_iter``; None: the method's own cap) and
-    the hang guard ``max_wall_time`` (s): past it the refinement raises optimal.wall.OutOfWallTime,
+    the hang guard ``max_wall_time`` (s): past it the refinement raises util.wall.OutOfWallTime,
     it never returns an answer cut short by the clock."""
 
     steps: int

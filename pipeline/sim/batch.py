@@ -19,7 +19,6 @@ same instants, the same zooms), every sample of the batch in lockstep.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -33,6 +32,7 @@ from pipeline.sim.trajectory import sample_times
 from pipeline.spec.faults import SolverError
 from pipeline.util import interrupt
 from pipeline.util.quiet import integrator_options
+from pipeline.util.wall import WallGuard
 
 
 @lru_cache(maxsize=64)
@@ -141,16 +141,14 @@ def integrate_batch(cl, y0: np.ndarray, breaks, params, thetas: np.ndarray, step
     whose final state alone is wanted). ``pad_to``: see ``_step``."""
     K = len(thetas)
     breaks = np.asarray(breaks, float)
-    deadline = time.monotonic() + steps.max_wall_time
+    guard = WallGuard(steps.max_wall_time, f"batch of {K}", "simulate.max_wall_time")  # a hang guard only
     Y = np.tile(np.asarray(y0, float), (K, 1))
     T_, Y_, Q_, P_, pieces, col = [], [], [], [], [], 0
     for k, tt in enumerate(sample_times(breaks, steps.samples)):
         a, b = float(breaks[k]), float(breaks[k + 1])
         if b <= a:
             continue
-        if time.monotonic() > deadline:
-            raise SolverError(f"batch of {K}: stopped at t = {a:.6g} s after simulate.max_wall_time "
-                              f"= {steps.max_wall_time:g} s of computing")
+        guard.check()
         pk = np.asarray(params[k if len(params) > 1 else 0], float)
         Pk = np.hstack([np.tile(pk, (K, 1)), thetas])
         Yk, Qk = _step(cl, Y, (np.full(K, a), np.full(K, b - a)), Pk, len(tt), steps,

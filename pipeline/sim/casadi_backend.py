@@ -13,7 +13,6 @@ is the general path and the independent cross-check used in tests.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -28,6 +27,7 @@ from pipeline.sim.trajectory import Trajectory, sample_times
 from pipeline.spec.faults import SolverError
 from pipeline.util import interrupt
 from pipeline.util.quiet import integrator_options
+from pipeline.util.wall import WallGuard
 
 
 @dataclass(frozen=True)
@@ -327,16 +327,14 @@ def integrate(cl: ClosedLoop, y0, breaks, params, steps: Integration, *, label: 
 def _pieces(cl: ClosedLoop, y: np.ndarray, breaks: np.ndarray, params, steps: Integration, label: str):
     """Every non-empty piece integrated through its sample instants: ([(k, a, y_a, p_k, t (m,),
     Y (ny, m))], y(T)), each piece starting where the previous one ended."""
-    deadline = time.monotonic() + steps.max_wall_time
+    guard = WallGuard(steps.max_wall_time, label or "simulation", "simulate.max_wall_time")  # a hang guard only
     starts = []
     for k, tt in enumerate(sample_times(breaks, steps.samples)):
         a, b = float(breaks[k]), float(breaks[k + 1])
         if b <= a:
             continue
         pk = np.asarray(params[k if len(params) > 1 else 0], float)
-        if time.monotonic() > deadline:  # within a piece CVODES is bounded by its step count
-            raise SolverError(f"{label or 'simulation'}: stopped at t = {a:.6g} s after simulate.max_wall_time "
-                              f"= {steps.max_wall_time:g} s of computing")
+        guard.check()  # within a piece CVODES is bounded by its step count
         I = _integrator(cl.rhs, len(tt), steps.rtol, steps.atol)
         try:
             Yk = np.array(I(x0=y, p=np.concatenate([[a, b - a], pk]))["xf"])

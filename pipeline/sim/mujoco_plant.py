@@ -41,7 +41,6 @@ advance by z += h zdot with the held rate, the same order as the hold.
 from __future__ import annotations
 
 import math
-import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -53,6 +52,7 @@ import pinocchio as pin
 from pipeline.robots.chain import ChainRobot
 from pipeline.sim.trajectory import Trajectory, sample_times
 from pipeline.spec.faults import ModelError, SolverError
+from pipeline.util.wall import WallGuard
 
 INTEGRATORS = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -75,7 +75,7 @@ class MujocoSettings:
         the state half an Euler step ahead: global error O(h^2) for a feedback law, the default)
         or "start" (O(h)); a torque constant on the pieces (open loop, a digital controller) is
         held exactly either way.
-    max_wall_time : s of computing after which a run stops with SolverError (never hangs).
+    max_wall_time : s of computing after which a run stops with OutOfWallTime (never hangs).
     """
 
     max_step: float = 1e-4
@@ -285,7 +285,7 @@ class _Run:
     data: Any
     controller: Any
     z: np.ndarray
-    deadline: float
+    guard: WallGuard  # a hang guard only: it raises OutOfWallTime, never cuts a run short silently
     label: str
     hold: str = "midpoint"
 
@@ -327,8 +327,7 @@ class _Run:
         if bad:  # MuJoCo resets a diverged MjData and goes on: stop instead
             raise SolverError(f"{self.label or 'mujoco simulation'}: MuJoCo reports {bad[0].name} by t = {t:.6g} s "
                               "(the state diverged; a smaller max_step or another integrator may help)")
-        if time.monotonic() > self.deadline:
-            raise SolverError(f"{self.label or 'mujoco simulation'}: stopped at t = {t:.6g} s after max_wall_time")
+        self.guard.check()
 
     def acceleration(self, Q: np.ndarray) -> np.ndarray:
         """qdd (n,) at the current state under Q, without stepping."""
@@ -386,9 +385,9 @@ def simulate_mujoco(robot, x0: np.ndarray, breaks: np.ndarray, controller, setti
     plant = build_mujoco_plant(robot, settings)
     breaks = np.asarray(breaks, float)
     n = plant.nq
+    guard = WallGuard(settings.max_wall_time, label or "mujoco simulation", "the MuJoCo run's max_wall_time")
     run = _Run(plant, mujoco.MjData(plant.model), controller, np.asarray(getattr(controller, "z0", np.zeros(
-        int(getattr(controller, "n_aux", 0)))), float), time.monotonic() + settings.max_wall_time, label,
-               settings.hold)
+        int(getattr(controller, "n_aux", 0)))), float), guard, label, settings.hold)
     x0 = np.asarray(x0, float)
     plant.set_state(run.data, x0[:n], x0[n:2 * n])
     out = _Samples()
@@ -424,7 +423,7 @@ def _dense(plant: MujocoPlant, controller, anchors: dict, settings: MujocoSettin
         i = max(0, int(np.searchsorted(times, t, side="right")) - 1)
         d = mujoco.MjData(plant.model)
         d.qpos[:], d.qvel[:] = states[i]
-        run = _Run(plant, d, controller, zs[i].copy(), math.inf, "dense output", settings.hold)
+        run = _Run(plant, d, controller, zs[i].copy(), WallGuard(math.inf, "dense output"), "dense output", settings.hold)
         if t > times[i]:
             m = steps_per_interval(t - times[i], settings.max_step)
             run.advance(times[i], (t - times[i]) / m, m, piece)

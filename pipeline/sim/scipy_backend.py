@@ -6,7 +6,6 @@ reference so that a jump of the torque is never smeared across a step.
 
 from __future__ import annotations
 
-import time
 from typing import Protocol
 
 import numpy as np
@@ -14,6 +13,7 @@ import numpy as np
 from pipeline.sim.settings import Integration
 from pipeline.sim.trajectory import Trajectory, sample_times
 from pipeline.spec.faults import SolverError
+from pipeline.util.wall import WallGuard
 
 
 class Controller(Protocol):
@@ -50,12 +50,10 @@ def simulate(plant, x0: np.ndarray, breaks: np.ndarray, controller: Controller, 
     fd = plant.fn.fd
 
     rtol, atol, method, samples, max_wall_time = steps.rtol, steps.atol, steps.method, steps.samples, steps.max_wall_time
-    deadline = time.monotonic() + max_wall_time
+    guard = WallGuard(max_wall_time, label or "simulation", "simulate.max_wall_time")  # a hang guard only
 
     def rhs(t, y, piece):
-        if time.monotonic() > deadline:
-            raise SolverError(f"{label or 'simulation'}: stopped at t = {t:.6g} s after simulate.max_wall_time "
-                              f"= {max_wall_time:g} s of computing")
+        guard.check()
         q, qd, z = y[:n], y[n:2 * n], y[2 * n:]
         Q, zdot = controller(t, q, qd, z, piece)
         qdd = np.array(fd(q, qd, Q)).reshape(n)

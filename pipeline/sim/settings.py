@@ -13,7 +13,7 @@ class Integration:
     ----------
     rtol, atol : float        relative and absolute tolerances
     samples : int             output samples per run (spread over the pieces by their length)
-    max_wall_time : float     s of computing after which a run stops with SolverError
+    max_wall_time : float     s of computing after which a run stops with OutOfWallTime
     method : str              scipy's solve_ivp method (the scipy path only)
     """
 

@@ -28,6 +28,7 @@ from pipeline.sim.tracking import ControllerFailure, ControllerRun, Tracking, tr
 from pipeline.spec.faults import ModelError, SolverError
 from pipeline.sweep.metrics import put_controller, put_final_errors
 from pipeline.sweep.sampling import with_gains
+from pipeline.util.wall import OutOfWallTime
 
 Row = dict[str, Any]
 _CACHE: dict[str, tuple[Any, Any]] = {}   # per process: hash of the problem text -> (LoadedProblem, plan result)
@@ -228,8 +229,8 @@ def _guarded(fn: Callable[[], Any], failed: bool = False) -> Any:
 
     try:
         return fn()
-    except (KeyboardInterrupt, SystemExit):
-        raise
+    except (KeyboardInterrupt, SystemExit, OutOfWallTime):  # a hang guard stops the sweep: a slow
+        raise                                                # machine must not turn samples into failures
     except Exception as exc:  # one sample's failure never ends the sweep
         interrupt.check()
         if os.environ.get("PIPELINE_SWEEP_DEBUG"):

@@ -6,7 +6,7 @@ results (dataclasses of numpy arrays) come back through a pipe. The parent takes
 the work itself. Where fork is unavailable, with one worker, or when a child fails, the
 affected items are computed in the parent: the answer never depends on the number of workers,
 only the wall time does. Two failures end the work instead: a child's exception whose class sets
-``stops_run`` (a solve's wall-time guard, optimal.wall) is raised in the parent, and a child that
+``stops_run`` (a solve's wall-time guard, util.wall) is raised in the parent, and a child that
 outlives ``timeout`` raises the caller's ``on_timeout()`` if one is given: a time limit may stop
 a run, never let a recomputation or a lost item decide what it answers.
 """
