@@ -23,6 +23,8 @@ PROBLEM_IDS = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
 
 
 def _close(a, b) -> bool:
+    if a is None or b is None:  # an answer that does not exist for this run (a settling time never reached)
+        return a is None and b is None
     if isinstance(a, (str, bool)) or isinstance(b, (str, bool)):
         return a == b
     if isinstance(a, list) and any(isinstance(x, str) for x in a):
