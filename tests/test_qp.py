@@ -411,3 +411,23 @@ def test_row_qp_retries_cold_when_the_warm_solver_hits_its_iteration_cap(monkeyp
     monkeypatch.setattr(qp_mod.osqp, "OSQP", Capped)
     with pytest.raises(qp_mod.SolverError, match="maximum iterations reached, and no active set"):
         qp2.solve(np.eye(2), np.array([0.5, 0.5]), C, lo, hi)
+
+
+def test_kkt_rows_refuses_a_point_half_a_unit_beyond_a_bound():
+    # the feasibility test allows round-off (1e-10 relative), not a violation of the size of the
+    # bound: r = (-1.5, 0) and r = (1.5, 0) break |x1| <= 1 by 0.5, so no active row is not optimal
+    from pipeline.control.qp import _kkt_rows
+
+    M, A, lo, hi = np.eye(2), np.eye(2), -np.ones(2), np.ones(2)
+    assert _kkt_rows(M, np.array([-1.5, 0.0]), A, lo, hi, np.zeros(2)) is None
+    assert _kkt_rows(M, np.array([1.5, 0.0]), A, lo, hi, np.zeros(2)) is None
+
+
+def test_row_qp_target_on_a_row_is_returned_exactly():
+    # r = [0.3, 0.3] lies on the row x1 + x2 <= 0.6: OSQP's x reaches it, and the active set {row}
+    # has the multiplier (a.r - b) / |a|^2 = 0 (by hand), which is optimal (a zero multiplier has
+    # the right sign): x = r to 1e-13, though OSQP at 1e-6 is not that close
+    lim, C = np.array([1.0, 1.0]), np.array([[1.0, 1.0], [0.0, 1.0]])
+    qp = RowQP(lim, eps_abs=1e-6, eps_rel=1e-6)
+    x = qp.solve(np.eye(2), np.array([0.3, 0.3]), C, np.array([-10.0, -10.0]), np.array([0.6, 10.0]))
+    np.testing.assert_allclose(x, [0.3, 0.3], **EXACT)

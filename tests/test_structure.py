@@ -59,3 +59,12 @@ def test_refine_settings_defaults_and_required_fields():
     assert (s.max_step, s.x_scale, s.max_wall_time, s.max_iter) == (2.5e-3, None, 600.0, None)
     with pytest.raises(TypeError):
         RefineSettings(steps=16)  # type: ignore[call-arg]
+
+
+def test_merge_threshold_is_relative_to_a_total_below_one_second():
+    # total 0.1 s, rel 0.1: the threshold is 0.01 s (the 1e-300 floor only guards a zero total),
+    # so all three phases (0.05, 0.02, 0.03 s) are kept; an absolute 0.1 s would drop them all
+    rows = np.array([[1], [-1], [1]])
+    ms, md, dropped = merge_phases(rows, np.array([0.05, 0.02, 0.03]), 0.1)
+    assert dropped == [] and ms.tolist() == [[1], [-1], [1]]
+    np.testing.assert_allclose(md, [0.05, 0.02, 0.03], rtol=0, atol=0)

@@ -81,3 +81,45 @@ def test_chain_rule_equals_differences_of_the_shooting_map_in_the_instants():
     # by hand: v(T) = sum_p u_p tau_p / m, so moving the +2 -> -2 switch later gives dv/dt_1 =
     # (2 - (-2)) / m = 2, times T0 = 1.4 (z = t / T0) over the speed scale xs_v = 2
     assert par.chain(order, J_tau)[1, 0] == pytest.approx(2.0 * 1.4 / 2.0, rel=1e-12)
+
+
+def test_a_schedule_shorter_than_a_second_is_scaled_by_its_own_length():
+    # T = 0.25 + 0.25 = 0.5 s: T0 is T itself (the 1e-300 floor only guards T = 0), so z0 = [0.5, 1]
+    par, z0 = SwitchTimes.of(Structure(np.array([[1.0], [-1.0]]), np.array([0.25, 0.25]), True))
+    assert par.T0 == 0.5
+    np.testing.assert_allclose(z0, [0.5, 1.0], rtol=0, atol=0)
+
+
+def test_a_joint_switching_back_gets_its_first_sign_again():
+    # joint 1: + -> - at 1 s, - -> + at 3 s; joint 2: + -> - at 2 s. The layout of z0 is the
+    # structure itself, so the last phase has joint 1 back at +1 (a flip, not a set to -1)
+    signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float)
+    st = Structure(signs, np.array([1.0, 1.0, 1.0, 1.0]), True)
+    par, z0 = SwitchTimes.of(st)
+    order, d, got = par.layout(z0)
+    assert order.tolist() == [0, 1, 2] and got.tolist() == signs.tolist()
+    np.testing.assert_allclose(d, [1.0, 1.0, 1.0, 1.0], rtol=1e-15)
+    # starting from -1 (mirror image): every sign negated
+    _, _, neg = SwitchTimes.of(Structure(-signs, st.durations, True))[0].layout(z0)
+    assert neg.tolist() == (-signs).tolist()
+
+
+def test_ties_keep_the_guess_order_beyond_numpys_small_array_sort():
+    # 40 switches of one joint, the first 20 moved to 0.5, the last 20 to 0.25: sorted by instant
+    # with ties in guess order (a stable sort) the layout puts events 20..39 first, then 0..19;
+    # numpy's default sort is not stable beyond 16 elements
+    n_sw = 40
+    signs = np.array([[(-1.0) ** k] for k in range(n_sw + 1)])
+    par, _ = SwitchTimes.of(Structure(signs, np.ones(n_sw + 1), True))
+    z = np.array([0.5] * 20 + [0.25] * 20 + [1.0])
+    order, d, _ = par.layout(z)
+    assert order.tolist() == list(range(20, 40)) + list(range(20))
+    assert d.tolist() == [0.25 * 41] + [0.0] * 19 + [0.25 * 41] + [0.0] * 19 + [0.5 * 41]
+
+
+def test_a_structure_without_switches_gives_an_integer_index_array():
+    # one phase: no switches (E = 0); ``joints`` still indexes arrays (an empty float array would not)
+    par, z0 = SwitchTimes.of(Structure(np.array([[1.0, -1.0]]), np.array([2.0]), True))
+    assert par.E == 0 and np.zeros(2)[par.joints].shape == (0,)
+    np.testing.assert_allclose(z0, [1.0], rtol=0, atol=0)
+    assert par.ordering().shape == (0, 1)
