@@ -409,7 +409,7 @@ def test_row_qp_retries_cold_when_the_warm_solver_hits_its_iteration_cap(monkeyp
 
     qp2 = RowQP(lim)
     monkeypatch.setattr(qp_mod.osqp, "OSQP", Capped)
-    with pytest.raises(qp_mod.SolverError, match="maximum iterations reached, and no active set"):
+    with pytest.raises(qp_mod.SolverError, match="maximum iterations reached, and no active set of its iterate satisfies the KKT conditions$"):
         qp2.solve(np.eye(2), np.array([0.5, 0.5]), C, lo, hi)
 
 

@@ -125,3 +125,18 @@ def test_time_at_the_torque_limit_by_hand():
     tr = Trajectory(t, np.zeros((5, 1)), np.zeros((5, 1)), np.zeros((5, 1)), Q, np.array([0.0, 0.4]))
     np.testing.assert_allclose(time_at_limit(tr, np.array([2.0])), 0.3, rtol=1e-14)
     assert time_at_limit(tr, None) is None
+
+
+def test_dense_lookup_takes_the_piece_asked_for_and_refuses_without_an_evaluator():
+    # the evaluator records the piece it is asked for: at the break t = 1 the lookup gives the
+    # right-hand piece 1 (side="right"), an explicit piece 0 the left side of the break
+    seen = []
+    tr = _traj([0.0, 1.0, 2.0], [0.0, 1.0, 2.0], dense=lambda t, k: seen.append((t, k)) or (t, 0.0, 0.0),
+               breaks=[0.0, 1.0, 2.0])
+    tr.at(1.0)
+    tr.at(1.0, 0)
+    tr.at(0.5, 1)
+    assert seen == [(1.0, 1), (1.0, 0), (0.5, 1)]
+    bare = dataclasses.replace(tr, dense=None, label="plan")
+    with pytest.raises(ValueError, match=r"^trajectory 'plan' has no dense output$"):
+        bare.at(0.5)

@@ -68,3 +68,15 @@ def test_merge_threshold_is_relative_to_a_total_below_one_second():
     ms, md, dropped = merge_phases(rows, np.array([0.05, 0.02, 0.03]), 0.1)
     assert dropped == [] and ms.tolist() == [[1], [-1], [1]]
     np.testing.assert_allclose(md, [0.05, 0.02, 0.03], rtol=0, atol=0)
+
+
+def test_a_task_of_integer_lists_holds_every_array_as_float():
+    # MotionTask.of documents "every array as float": integer inputs, each array checked
+    t = MotionTask.of([0, 1], [2, 3], [4], [5, 6], [7], [[-1, 1]])
+    for name in ("x0", "xf", "limits", "x_scale", "vel", "pos"):
+        assert getattr(t, name).dtype == np.float64, name
+    np.testing.assert_array_equal(t.xf, [2.0, 3.0])
+    np.testing.assert_array_equal(t.limits, [4.0])
+    np.testing.assert_array_equal(t.pos, [[-1.0, 1.0]])
+    # the default scale has one entry per state (2n = len(x0)), not per joint
+    assert MotionTask.of([0, 1, 2, 3], [0, 0, 0, 0], [1, 1]).x_scale.tolist() == [1.0, 1.0, 1.0, 1.0]
