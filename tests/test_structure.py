@@ -80,3 +80,16 @@ def test_a_task_of_integer_lists_holds_every_array_as_float():
     np.testing.assert_array_equal(t.pos, [[-1.0, 1.0]])
     # the default scale has one entry per state (2n = len(x0)), not per joint
     assert MotionTask.of([0, 1, 2, 3], [0, 0, 0, 0], [1, 1]).x_scale.tolist() == [1.0, 1.0, 1.0, 1.0]
+
+
+def test_an_interior_arc_says_where_and_how_much_of_t():
+    # joint q2 interior from 0.12 s to 0.32 s of a 0.8 s motion: 0.2 / 0.8 = 25 % of T (by hand)
+    from pipeline.optimal.structure import SINGULAR_OR_SLACK, InteriorArc
+
+    arc = InteriorArc(1, "q2", 0.12, 0.32, 0.8)
+    assert arc.fraction == pytest.approx(0.25, rel=1e-12)
+    assert arc.sentence() == "joint q2 interior on [0.12, 0.32] s (25 % of T): singular or slack arc"
+    assert arc.to_summary() == {"joint": "q2", "index": 1, "t_start": 0.12, "t_end": 0.32,
+                                "fraction_of_T": pytest.approx(0.25, rel=1e-12), "kind": SINGULAR_OR_SLACK}
+    assert InteriorArc(0, "q1", 0.0, 0.0, 0.0, "slack").fraction == 0.0  # a motion of no duration
+    assert InteriorArc(0, "q1", 0.0, 0.5, 0.5, "slack").sentence().endswith("(100 % of T): slack arc")
