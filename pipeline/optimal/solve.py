@@ -385,14 +385,17 @@ class TimeOptimal(SolverBase):
                          + f") are gone from {chosen}, the plan: no interior arc left")
         return sec.direct, final
 
-    def collocation_primary(self, direct: DirectSolution) -> DirectSolution:
-        """The minimum-time collocation solution on ``direct``'s grid, warm-started from it: the
-        secondary solve's T must be the optimum of its own transcription. Raises SolverError."""
+    def collocation_primary(self, direct: DirectSolution, N: int | None = None) -> DirectSolution:
+        """The minimum-time collocation solution on N intervals (default: ``direct``'s grid),
+        warm-started from ``direct``: the secondary solve's T must be the optimum of its own
+        transcription, and the fallback plan follows its motion. Raises SolverError."""
         c = self.cfg
-        ocp = direct_ocp(self.robot, self.limits, transcription="collocation", N=len(direct.U), M=c.rk_steps,
+        N = len(direct.U) if N is None else N
+        X, U = (direct.X, direct.U) if N == len(direct.U) else resampled(direct, N)
+        ocp = direct_ocp(self.robot, self.limits, transcription="collocation", N=N, M=c.rk_steps,
                          tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=self.hessian,
                          max_wall_time=c.max_wall_time)
-        d = ocp.solve(self.x0, self.xf, direct.T, direct.X, direct.U)
+        d = ocp.solve(self.x0, self.xf, direct.T, X, U)
         if not d.success:
             raise SolverError(f"minimum-time collocation: IPOPT {d.status}")
         return d
@@ -447,17 +450,10 @@ class TimeOptimal(SolverBase):
         goal by construction; no optimality condition is checked (status warning). ``missed`` is
         returned unchanged (and fails the goal check) if the collocation solve does not converge."""
         N = self.finer_grid
-        X, U = resampled(direct, N)
-        c = self.cfg
-        ocp = direct_ocp(self.robot, self.limits, transcription="collocation", N=N, M=c.rk_steps,
-                         tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=self.hessian,
-                         max_wall_time=c.max_wall_time)
         self.say(f"the direct torques miss the goal ({missed.miss:.2e}); collocation on {N} intervals, re-timed")
         try:
-            d = ocp.solve(self.x0, self.xf, direct.T, X, U)
+            d = self.collocation_primary(direct, N)
         except SolverError:
-            return missed
-        if not d.success:
             return missed
         cand = self.plan_for(None, d)
         notes.append(f"the direct torques (N = {len(direct.U)}), integrated open loop, miss the goal by "

@@ -10,6 +10,7 @@ HOLD seconds, so replay and track show whether the plant holds it too.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
@@ -20,8 +21,7 @@ from pipeline.optimal.cubic import cubic_dense
 from pipeline.optimal.records import OptimalTask, StartRow
 from pipeline.optimal.solve import OptimalFailed, OptimalSolution, TimeOptimal, pattern, plan_of, verdict
 from pipeline.optimal.state_limited import DirectGrids, StateLimitedOptimal, StateLimitedSolution
-from pipeline.sim.casadi_backend import reference_from_setpoints
-from pipeline.sim.plan import Plan
+from pipeline.sim.settle import hold_plan
 from pipeline.sim.trajectory import TorqueSchedule, from_dense
 from pipeline.sim.verdict import Verdict, VerdictKind
 from pipeline.spec.config import Config
@@ -171,15 +171,12 @@ def run_hold(problem, limits, config, tic: float) -> StageResult:
     """T* = 0: no motion is shorter than none. The plan holds q0 with G(q0) for HOLD s (the
     loader has checked |G(q0)| against the torque limits)."""
     robot, n = problem.robot, problem.robot.nq
-    q0, zero = np.asarray(problem.q0, float), np.zeros(n)
-    breaks = np.array([0.0, HOLD])
-    traj = from_dense(robot, breaks, lambda t, piece: (q0, zero, zero), config.simulate.samples,
-                      "plan: hold the start (= the goal)")
     method = f"none needed: the goal is the start, at rest (T* = 0); the plan holds it with G(q) for {HOLD:g} s"
     verdict_ = Verdict(VerdictKind.VERIFIED, "T* = 0: the goal is the start, no motion is shorter than none")
-    hold = TorqueSchedule(breaks, traj.Q[:1].copy())  # one piece: G(q0), constant
-    plan = Plan(traj, hold, reference_from_setpoints(robot, breaks, [q0]),
-                tuple(() for _ in range(n)), verdict_, method)
+    # the settle window's hold plan (rest at q0, feedforward G(q0) of the model, one piece)
+    plan = replace(hold_plan(robot, problem.q0, HOLD, config.simulate.samples, label="plan: hold the start (= the goal)"),
+                   switch_times=tuple(() for _ in range(n)), verdict=verdict_, method=method)
+    traj = plan.trajectory
     peak = np.max(np.abs(traj.Q), axis=0)
     summary: dict[str, Any] = {
         "method": method, "T_star": 0.0, "bang_bang": False, "switch_times_defined": True,
