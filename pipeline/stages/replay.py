@@ -43,8 +43,9 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
     sim, label = config.simulate, f"open loop on the {spec.plant} plant"
     window = Window.of(spec, problem.qf)
     try:
-        traj = run_law(plant_on(plant, spec), problem.robot, pl, law="open_loop", x0=problem.x0, sim=sim, label=label)
-        settle = settle_run(plant_on(plant, spec), problem.robot, pl, Law("open_loop"), np.concatenate(traj.final()),
+        engine_plant = plant_on(plant, spec)
+        traj = run_law(engine_plant, problem.robot, pl, law="open_loop", x0=problem.x0, sim=sim, label=label)
+        settle = settle_run(engine_plant, problem.robot, pl, Law("open_loop"), np.concatenate(traj.final()),
                             window, sim, label)
         check = _engine_check(problem, pl, plant, spec, sim, traj) if spec.engine == "mujoco" else None
     except SolverError as exc:

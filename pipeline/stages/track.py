@@ -52,11 +52,12 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
     plant = problem.plant if spec.plant == "perturbed" else problem.robot.with_params()
     x0 = initial_state(problem.x0, spec)
     setup = Tracking(config.simulate, problem.limits, problem.velocity_limits)
-    runs = track_all(plant_on(plant, spec), problem.robot, pl, spec, problem.x0, setup)
+    engine_plant = plant_on(plant, spec)
+    runs = track_all(engine_plant, problem.robot, pl, spec, problem.x0, setup)
     done = {r.name: r for r in runs if isinstance(r, ControllerRun)}
     failures = [f"{r.name}: {r.message}" for r in runs if isinstance(r, ControllerFailure)]
     window = Window.of(spec, problem.qf)
-    settle = _settle(done, plant_on(plant, spec), problem, pl, window, config.simulate, failures)
+    settle = _settle(done, engine_plant, problem, pl, window, config.simulate, failures)
     summary: dict = {"plant": plant.describe(), "x0": x0, "settle": _settle_record(window, done)}
     answers, rows, timing = {}, [], {}
     for r in runs:
