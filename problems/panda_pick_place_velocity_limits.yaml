@@ -2,8 +2,8 @@ title: "Franka Panda: the pick-and-place swing within the URDF's torque, velocit
 source: "example-robot-data panda.urdf (Franka Emika Panda); torque, velocity and position limits from its <limit effort velocity lower upper> (issue 10)"
 notes:
   - "The same swing as panda_pick_place, planned within the URDF's velocity limits (2.175 rad/s joints 1-4, 2.61 rad/s joints 5-7) and joint ranges."
-  - "The slowest joint rides its velocity limit and the others are free meanwhile, so the optimum is not unique and no structure is refined: the answer is the 48-interval direct collocation solution within the limits, slowed by the least time scale that holds them between the nodes too, with its grid-error estimate (status warning)."
-  - "Finer grids of the same collocation reach shorter plans, and none converges within seconds: benchmarks/fine_grid.py (96 and 192 intervals, in results/benchmarks.md) measures how far; the distance from the optimum stated here is a two-grid estimate, not a bound. config.optimal.fallback_grid: 96 trades seconds for a shorter plan."
+  - "The slowest joint rides its velocity limit and the others are free meanwhile, so the optimum is not unique and no structure is refined: the collocation solution is refined on its own mesh (optimal.mesh: intervals added where the defect or a junction says, until T settles or 5 meshes), the free joints picked by the least squared torque at T (1 + 1e-6), re-timed within every limit between the nodes too; the certificate (KKT of the final mesh, mesh gap, limits, goal) is not verified yet (status warning)."
+  - "benchmarks/fine_grid.py measures uniform 96- and 192-interval grids of the same collocation (results/benchmarks.md), the references the mesh answer is compared with in docs/solvers.md."
 assumptions:
   - "Torque, velocity and position limits are the URDF's <limit effort>, <limit velocity> and <limit lower upper>."
   - "The two finger joints are locked at 0.02 m (a reduced Pinocchio model); rigid links and ideal actuators as in the URDF's inertial data; no joint friction; gravity 9.81 m/s^2 along -z of the base."
@@ -20,7 +20,7 @@ perturbation:
   params: {payload: 1.0}
   description: "1 kg payload in the hand"
 config:
-  optimal: {fallback_grid: 48}   # the finer direct grid: 120 intervals of a 7-joint arm took over 30 s per solve
+  optimal: {fallback_grid: 48}   # the equal intervals the arcs are read on (the mesh refines the collocation itself)
 stages:
   optimal: {cubic: false, baselines: [toppra, ruckig]}
   replay: {plant: perturbed}

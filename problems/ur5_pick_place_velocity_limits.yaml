@@ -2,8 +2,8 @@ title: "UR5: the pick-and-place swing within the URDF's torque and velocity limi
 source: "example-robot-data ur5_robot.urdf (Universal Robots UR5); torque and velocity limits from its <limit effort velocity> (issue 10)"
 notes:
   - "The same swing as ur5_pick_place, planned within the URDF's velocity limits (3.15 rad/s shoulder and elbow, 3.2 rad/s wrist): the torque-only optimum turns the shoulder at 26 rad/s."
-  - "The shoulder rides its velocity limit; the other joints are free while it cruises, so the optimum is not unique and no structure is refined: the answer is the 48-interval direct collocation solution within the limits, reported with its grid-error estimate (status warning)."
-  - "Finer grids of the same collocation reach shorter plans, and none converges within seconds: benchmarks/fine_grid.py (96 and 192 intervals, in results/benchmarks.md) measures how far; the distance from the optimum stated here is a two-grid estimate, not a bound. config.optimal.fallback_grid: 96 trades seconds for a shorter plan."
+  - "The shoulder rides its velocity limit; the other joints are free while it cruises, so the optimum is not unique and no structure is refined: the collocation solution is refined on its own mesh (optimal.mesh: intervals added where the defect or a junction says, until T settles or 5 meshes), the free joints picked by the least squared torque at T (1 + 1e-6), re-timed within every limit between the nodes too; the certificate (KKT of the final mesh, mesh gap, limits, goal) is not verified yet (status warning)."
+  - "benchmarks/fine_grid.py measures uniform 96- and 192-interval grids of the same collocation (results/benchmarks.md), the references the mesh answer is compared with in docs/solvers.md."
 assumptions:
   - "Torque and velocity limits are the URDF's <limit effort> and <limit velocity>; position limits its <limit lower upper>."
   - "Rigid links and ideal actuators as in the URDF's inertial data; no joint friction; gravity 9.81 m/s^2 along -z of the base."
@@ -19,7 +19,7 @@ perturbation:
   params: {payload: 2.0}
   description: "2 kg payload in the gripper"
 config:
-  optimal: {fallback_grid: 48}   # the finer direct grid: 120 intervals of a 6-joint arm took over 30 s per solve
+  optimal: {fallback_grid: 48}   # the equal intervals the arcs are read on (the mesh refines the collocation itself)
 stages:
   optimal: {cubic: false, baselines: [toppra, ruckig]}
   replay: {plant: perturbed}

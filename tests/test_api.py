@@ -64,6 +64,14 @@ def test_readme_speed_block_is_the_benchmarks_own():
         "run `python benchmarks/readme.py`"
 
 
+def test_readme_corpus_block_is_the_corpus_own():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import readme
+
+    assert readme.block(README, readme.CORPUS) == readme.corpus_headlines((ROOT / "results" / "corpus.md").read_text()), \
+        "run `python benchmarks/readme.py`"
+
+
 def test_no_import_cycles_and_imports_run_downward():
     """Each layer imports only layers below it (README, Layout)."""
     import ast

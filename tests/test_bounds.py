@@ -35,10 +35,11 @@ def test_configured_work_is_bounded():
 def test_the_optimal_stage_reports_its_steps(tmp_path, capsys):
     assert main(["run", "exercise_07", "--out", str(tmp_path), "--no-index"]) == 0
     out = capsys.readouterr().out
-    # one joint: two initial torque patterns (bang-bang, holding) on the default 24-interval grid,
-    # one refinement of the structure +- they both find, then the check
-    assert "optimal   2 starts on a 24-interval grid" in out
-    assert out.count("optimal   start ") == 2
+    # one joint: two initial torque patterns (bang-bang, holding) and the straight-line start with
+    # the exact Hessian (optimal.solve, up to 3 joints) on the default 24-interval grid, one
+    # refinement of the structure +- they all find, then the check
+    assert "optimal   3 starts on a 24-interval grid" in out
+    assert out.count("optimal   start ") == 3
     assert "optimal   refinement of start 1 (structure +-)" in out
     assert "optimal   maximum-principle check" in out
 

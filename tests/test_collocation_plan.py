@@ -11,6 +11,7 @@ import pytest
 
 import pipeline
 from pipeline.optimal.state_limited import CollocationMotion, time_scale
+from pipeline.optimal.structure import MotionTask
 from pipeline.robots.pin_equivalents import pinocchio_equivalent
 from pipeline.robots.registry import build_robot
 
@@ -53,12 +54,13 @@ def test_free_joint_plan_is_the_retimed_collocation_motion():
     assert np.max(np.abs(plan.trajectory.Q) / 10.0) <= 1.0
 
 
-def test_unrefined_plan_states_its_distance_from_the_optimum():
+def test_mesh_refined_plan_states_its_distance_from_the_optimum():
     # the yaw joint within a velocity limit v = 1 rad/s: accelerate, cruise, brake (closed form,
-    # decoupled rotors: T* = d/v + v/a, a = Qmax / I = 10 / 2.36); the roll joint is free, so the
-    # answer is the re-timed collocation motion, and the summary states how far above T* it may be:
-    # its excess over the direct T plus that T's grid error. The plan is feasible (never below T*)
-    # and on this closed form the estimate covers its true distance
+    # decoupled rotors: T* = d/v + v/a, a = Qmax / I = 10 / 2.36); the roll joint is free, so no
+    # structure is refined: the collocation solution is refined on its mesh (optimal.mesh), the roll
+    # joint's motion picked by the secondary objective, and the re-timed plan certified by the final
+    # mesh's KKT residual, the mesh gap, the limits and the goal. The plan is feasible (never below
+    # T*) and on this closed form the stated distance (mesh gap + re-timing excess) covers its true one
     import copy
 
     d = copy.deepcopy(ROTORS)
@@ -66,16 +68,22 @@ def test_unrefined_plan_states_its_distance_from_the_optimum():
     opt = pipeline.run(pipeline.load(d), stages=["optimal"]).stages["optimal"]
     T_star = 1.0 / 1.0 + 1.0 / (10 / 2.36)
     T = opt.summary["T_star"]
-    g = opt.summary["certificate"]["residuals"]["direct"]
-    assert opt.status == "warning" and "above the optimum by these two grids" in opt.message
-    assert opt.summary["certificate"]["method"].startswith("none: no structure was refined")  # no KKT claimed
+    cert = opt.summary["certificate"]
+    res, g = cert["residuals"], cert["residuals"]["direct"]
+    assert opt.status == "ok" and cert["verified"] and "mesh refinement: T" in opt.message
+    assert cert["method"].startswith("the final mesh's minimum-time collocation problem")
+    assert res["mesh_gap_ok"] and res["kkt_ok"] and res["retiming_ok"] and res["limits_ok"] and res["goal_ok"]
     assert g["plan_minus_direct"] == pytest.approx(T - opt.summary["direct"]["T"], rel=1e-12, abs=1e-15)
-    assert g["plan_minus_optimum_estimate"] == pytest.approx(g["plan_minus_direct"] + g["grid_error_estimate"],
-                                                             rel=1e-12)
     assert T >= T_star * (1 - 1e-9)
-    assert T - T_star <= g["plan_minus_optimum_estimate"]
+    assert T - T_star <= res["mesh_gap"] + g["plan_minus_direct"]
+    mesh = opt.summary["mesh_history"]
+    assert mesh["converged"] and mesh["meshes"][0]["intervals"] == 24 and len(mesh["meshes"]) >= 2
+    assert opt.summary["secondary"]["joints"] == ["q2"]  # the free roll joint, by the least squared torque
+    # no chatter: the yaw torque goes +Qmax -> 0 (cruise) -> -Qmax, total variation 2 Qmax = 20 N m
+    # (closed form); the plan keeps the collocation's own torques (SMOOTH_ROOM), not TOPP-RA's timing
+    np.testing.assert_allclose(opt.summary["plan_torque_variation"][0], 20.0, rtol=1e-2)
     rows = dict((r[0], r[1]) for r in opt.tables["certificate"][1])
-    assert rows["plan T - direct T [s]"] == g["plan_minus_direct"]
+    assert rows["mesh_gap"] == res["mesh_gap"] and opt.tables["mesh history"][1][0][0] == 24
 
 
 def _brute_force(robot, motion, limits, vel, samples=5000, margin=1e-5):
@@ -221,4 +229,4 @@ def test_a_path_that_no_slow_down_can_time_is_refused_with_the_reason():
 
     pr, _, _, direct = _rotors_direct()
     with pytest.raises(OptimalFailed, match="velocity limit too small"):
-        collocation_plan(pr.robot, direct, pr.limits, np.array([1e-300, 10.0]), pr.x0, pr.xf, 100, "test")
+        collocation_plan(pr.robot, direct, MotionTask.of(pr.x0, pr.xf, pr.limits, vel=np.array([1e-300, 10.0])), 100, "test")

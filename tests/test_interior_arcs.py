@@ -268,9 +268,11 @@ def test_second_solve_within_velocity_limits_for_the_state_limited_stage_to_reus
                        FixedTimeSettings(1e-8, 3000))
     d = sec.direct
     assert np.max(np.abs(d.X[:, 2])) <= 1.0 + 1e-8 and sec.probes[0].kind == "slack"
-    T, N = d.T, len(d.U)
-    tm = (np.arange(N) + 0.5) * T / N
+    # the stage's solution is on its refined mesh (optimal.mesh), not uniform: the closed form at each
+    # interval's midpoint, within the grid error the uniform case shows (u_ref / (1 - 1/N^2): 1/N^2
+    # relative) taken at the mesh's longest interval, h_max / T in place of 1 / N, doubled
+    T, h = d.T, np.diff(d.t)
+    tm = d.t[:-1] + h / 2
     u_ref = I_ROLL * 12 * D_ROLL / T**3 * (T / 2 - tm)
     peak = float(np.max(np.abs(u_ref)))
-    np.testing.assert_allclose(d.U[:, 1], u_ref, rtol=0, atol=1e-4 * peak)                 # continuous closed form
-    np.testing.assert_allclose(d.U[:, 1], u_ref / (1 - 1 / N**2), rtol=0, atol=1e-5 * peak)  # the grid's (above)
+    np.testing.assert_allclose(d.U[:, 1], u_ref, rtol=0, atol=2 * (h.max() / T) ** 2 * peak)

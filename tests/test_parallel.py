@@ -160,7 +160,12 @@ def _signal_in_fork_hook():
 
     if _ARMED:
         _ARMED.pop()
-        os.kill(os.getpid(), signal.SIGINT)
+        # directed at the main thread, which holds SIGINT blocked across the fork: os.kill(getpid) lets
+        # the kernel hand it to any other thread an earlier test left running (the whole suite: the
+        # test then failed, alone it passed), whose C handler does not wait for the unblock
+        import threading
+
+        signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
 
 
 os.register_at_fork(after_in_parent=_signal_in_fork_hook)

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.cli import main
 from pipeline.loading import load_problem
 from pipeline.stages import optimal
 from pipeline.stages.inputs import StageInputs
@@ -47,12 +46,17 @@ def test_task_from_a_moving_state_to_rest(tmp_path):
     np.testing.assert_allclose(res.trajectories["plan"].q[-1], [0.0], atol=1e-7)
 
 
-def test_unverifiable_plan_fails_the_stage_with_exit_3(tmp_path, capsys):
+def test_limit_near_holding_on_an_unstable_plant_gets_a_feasible_plan(tmp_path):
     """A limit just above the holding torque (6.937 N m) makes the motion last ~6 s on an
-    unstable plant (growth ~ exp(3.1 t)): the replay cannot reach the goal to 1e-6, and the
-    stage must say so instead of reporting a T."""
-    f = tmp_path / "weak.yaml"
-    f.write_text(GOOD.replace("torque_limits: [120]", "torque_limits: [6.94]"))
-    assert main(["run", str(f), "--out", str(tmp_path / "o"), "-q"]) == 3
-    err = capsys.readouterr().err
-    assert "stages.optimal: failed: the plan misses the goal" in err
+    unstable plant (growth ~ exp(3.1 t)): the refined schedule and the direct torques, integrated
+    open loop, miss the goal. Issue 30 (3a) asks for a feasible plan, not a failure: the
+    collocation solution re-timed within the torque limit, which reaches the goal by construction;
+    status warning (no optimality claimed)."""
+    text = GOOD.replace("torque_limits: [120]", "torque_limits: [6.94]")
+    res = _run_optimal(tmp_path, text)
+    assert res.status == "warning", res.message
+    assert "re-timed within the torque limits" in res.message
+    P = load_problem(tmp_path / "p.yaml")
+    q, qd = res.plan.trajectory.final()
+    np.testing.assert_allclose(np.concatenate([q, qd]), P.xf, atol=1e-6)  # the goal (problem file)
+    assert np.max(np.abs(res.plan.trajectory.Q)) <= 6.94 * (1 + 1e-6)     # within the limit

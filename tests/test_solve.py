@@ -21,7 +21,7 @@ import pipeline
 from pipeline.optimal import solve as solve_mod
 from pipeline.optimal import solver_base
 from pipeline.optimal.cubic import cubic_min_time
-from pipeline.optimal.direct import initial_guesses
+from pipeline.optimal.direct import initial_guesses, pumping_guesses
 from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL
 from pipeline.optimal.records import Certificate, Check, OptimalTask, Reported, StartRow
 from pipeline.optimal.solve import (
@@ -189,8 +189,16 @@ def test_certificate_of_an_unrefined_or_unchecked_solution_has_the_goal_only():
     (object(), SimpleNamespace(ok=False), VerdictKind.NOT_VERIFIED, "bang-bang, maximum principle NOT verified"),
 ])
 def test_verdict_kind_and_words(refined, pmp, kind, words):
-    v = verdict(SimpleNamespace(refined=refined, pmp=pmp))
+    v = verdict(SimpleNamespace(refined=refined, pmp=pmp, local_optima=[("+-", 1.0)]))
     assert v.kind is kind and str(v) == words and v.verified == (kind is VerdictKind.VERIFIED)
+
+
+def test_verdict_with_several_local_optima_claims_only_the_necessary_conditions():
+    # two distinct refined optima both meet Pontryagin's (necessary) conditions: the words say which was kept
+    v = verdict(SimpleNamespace(refined=object(), pmp=SimpleNamespace(ok=True), local_optima=[("+-+", 2.6), ("-+", 2.8)]))
+    assert v.kind is VerdictKind.VERIFIED
+    assert str(v) == ("bang-bang, maximum principle verified for the shortest of 2 local optima found "
+                      "(necessary conditions: a shorter one may exist)")
 
 
 def test_plan_of_carries_switches_verdict_and_method():
@@ -310,18 +318,21 @@ def test_multistart_rows_in_guess_order_and_the_cubic_beside_them(ex06):
         s = _solver(p, workers=workers, multistart=3)
         starts, cubic_T = s.multistart(p.q0, p.qf)
         guesses = initial_guesses(p.robot, p.x0, p.xf, p.limits, s.cfg.grid, 3)
-        assert [r.guess for r in starts] == [g[0] for g in guesses]
+        guesses += pumping_guesses(p.robot, p.x0, p.xf, p.limits, s.cfg.grid, guesses[0])
+        # the sign-pattern guesses, the pumping ones, then the straight-line start (up to 3 joints)
+        assert [r.guess for r in starts] == [g[0] for g in guesses] + [solve_mod.LINE]
         assert cubic_T == pytest.approx(cubic_min_time(p.robot, p.q0, p.qf, p.limits, guesses[0][1]), rel=1e-12)
         assert sorted(s.starts) == list(range(len(starts)))
         assert all(s.starts[i] is starts[i] for i in range(len(starts)))
     s = _solver(p, cubic=False, multistart=2)
     starts, cubic_T = s.multistart(p.q0, p.qf)
-    assert cubic_T is None and len(starts) == 2 and all(isinstance(r, StartRow) for r in starts)
+    assert cubic_T is None and len(starts) == 3 and all(isinstance(r, StartRow) for r in starts)
 
 
 def test_multistart_puts_the_cubic_second_and_hints_it_with_the_first_guess(ex06, monkeypatch):
     # serial pool and recorded starts: the order of the items and the rows, without solving anything
     monkeypatch.setattr(solver_base, "direct_ocp", lambda *a, **k: "ocp")
+    monkeypatch.setattr(solve_mod, "direct_ocp", lambda *a, **k: "ocp")
     monkeypatch.setattr(solve_mod, "fork_map", lambda fn, items, workers, timeout, idle, on_timeout: [fn(g) for g in items])
     s = _solver(ex06, multistart=2)
     items = []
@@ -329,8 +340,11 @@ def test_multistart_puts_the_cubic_second_and_hints_it_with_the_first_guess(ex06
                                                                  StartRow(g[0], "ok"))
     starts, cubic_T = s.multistart(ex06.q0, ex06.qf)
     guesses = initial_guesses(ex06.robot, ex06.x0, ex06.xf, ex06.limits, s.cfg.grid, 2)
-    assert len(guesses) == 2 and [g if g == "cubic" else g[0] for g in items] == [guesses[0][0], "cubic", guesses[1][0]]
-    assert starts == [StartRow(guesses[0][0], "ok"), StartRow(guesses[1][0], "ok")]
+    # no start converged (the recorded rows have no solution): the last-resort collocation starts follow
+    rescue = ["collocation: cubic, G", "collocation: cubic, 0", "collocation: line, 0"]
+    assert len(guesses) == 2 and [g if g == "cubic" else g[0] for g in items] == [guesses[0][0], "cubic", guesses[1][0],
+                                                                                  solve_mod.LINE, *rescue]
+    assert starts == [StartRow(g, "ok") for g in (guesses[0][0], guesses[1][0], solve_mod.LINE, *rescue)]
     assert cubic_T[0] == "cubic" and cubic_T[1] == guesses[0][1]  # the hint: the first guess's T0
 
 
@@ -502,7 +516,8 @@ def test_refine_finer_only_when_the_finer_grid_reveals_a_bang_bang_structure(ex0
     smeared = Structure(np.array([[1], [-1]]), np.array([1.0, 1.0]), False, "interior arc at 1.0 s")
     direct = SimpleNamespace(U=np.zeros((60, 1)), T=2.0)
     cases = [  # (finer structure, coarse structure, refine on, refinement succeeds) -> refined?
-        (bb, smeared, True, True, True), (bb, bb, True, True, False), (smeared, smeared, True, True, False),
+        # a bang-bang coarse structure reaches refine_finer only when it did not refine: the finer one is tried
+        (bb, smeared, True, True, True), (bb, bb, True, True, True), (smeared, smeared, True, True, False),
         (bb, smeared, False, True, False), (bb, smeared, True, False, False)]
     for fine, coarse, refine_on, ok, expect in cases:
         monkeypatch.setattr(solve_mod, "detect", lambda d, lim, sat_tol, max_transition, fine=fine: fine)
@@ -514,7 +529,8 @@ def test_refine_finer_only_when_the_finer_grid_reveals_a_bang_bang_structure(ex0
         assert ("finer" in s._refined) == expect and bool(notes) == expect
         if expect:
             assert s._refined["finer"] is rf
-            assert notes == ["the 24-interval grid did not resolve the structure (interior arc at 1.0 s); the "
+            why = "interior arc at 1.0 s" if not coarse.bang_bang else "its structure did not refine"
+            assert notes == [f"the 24-interval grid did not resolve the structure ({why}); the "
                              "60-interval grid does (+-): refined T 1.99 s (direct 2 s)"]
 
 

@@ -2,7 +2,7 @@
 
 The task: a planar 2R arm (point masses, the chapter's exercise 8 arm) turned one full revolution at
 the shoulder, rest to rest. Its direct solutions are bang-bang with short phases that the refinement
-does not converge on, and the 120-interval direct torques, integrated open loop, miss the goal by
+did not converge on (here it is switched off, so that the fallback is what runs), and the 120-interval direct torques, integrated open loop, miss the goal by
 2.8e-4 of the state scale: before the fallback the stage failed (exit 3) on a feasible task.
 """
 
@@ -19,6 +19,9 @@ TASK = {
               "torque_limits": [100, 100]},
     "task": {"start": {"q": [0, 0], "qd": [0, 0]}, "goal": {"q": ["360 deg", 0], "qd": [0, 0]}},
     "stages": {"optimal": {}},
+    # no refinement: the path this file tests. With it, the 120-interval grid's structure refines and
+    # the task is certified (TimeOptimal.refine_finer after the coarse structure fails)
+    "config": {"optimal": {"refine": False}},
 }
 
 

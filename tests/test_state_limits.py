@@ -159,11 +159,16 @@ def test_interior_arc_is_not_forced():
     assert "interior arc" in s.structure.message
     d = s.grids
     assert d.grid_error_estimate > 0
-    assert s.candidate.T == pytest.approx(s.fine.T, rel=1e-12)
-    # the plan is the fine direct solution's torques (shooting: no re-timing), so its excess over the
-    # direct T is nil and its estimated distance from T* is that T's grid error (definition)
-    assert d.plan_minus_direct == pytest.approx(0.0, abs=1e-12)
-    assert d.plan_minus_optimum_estimate == pytest.approx(d.grid_error_estimate, rel=1e-9)
+    # the fine direct (shooting) torques, integrated open loop, miss the goal by 1.4e-6 of the state
+    # scale (> goal_tol 1e-6): the plan is the collocation solution re-timed within the limits, which
+    # holds every limit on the plan's samples and reaches the goal (the certificate's own checks)
+    checks = {c.name: c for c in s.certificate.items if hasattr(c, "passed")}
+    assert checks["limits"].passed and checks["goal"].passed
+    # the re-timing costs a little time over the direct T (0.03 % measured; 0.5 % is mesh.py's stated room)
+    assert s.fine.T <= s.candidate.T <= s.fine.T * 1.005
+    # its estimated distance from T* is that excess plus the direct T's grid error (definition)
+    assert d.plan_minus_direct == pytest.approx(s.candidate.T - s.fine.T, rel=1e-9)
+    assert d.plan_minus_optimum_estimate == pytest.approx(d.plan_minus_direct + d.grid_error_estimate, rel=1e-9)
 
 
 def test_stage_reports_arcs_and_certificate():
@@ -376,7 +381,7 @@ def test_retimed_grid_keeps_every_node_and_drops_coinciding_cluster_points(monke
     robot, path = _mass_motion(nodes=(0.0, 0.5, 1.0, 1.5, 2.0))
     seen = {}
 
-    def fake_toppra(robot, p, limits, grid, vel):
+    def fake_toppra(robot, p, limits, grid, vel, **_):
         seen["grid"] = grid
         return "failed"
 
@@ -649,6 +654,7 @@ def _solve_with(problem, monkeypatch, refinable, refine_on=True, success=True):
                          kkt_residual=2e-2)
     monkeypatch.setattr(sl, "refine_arcs", lambda *a, **k: log.append("refine") or rf)
     s.plan_for = lambda refined, direct: log.append(("plan", refined)) or "cand"
+    s.feasible_fallback = lambda direct, cand: cand  # exercised by test_interior_arc_is_not_forced
     s.direct_grids = lambda cand, refined, coarse, f: None
     s.certificate = lambda cand, refined, grids: Certificate(refined is not None, "m")
     return s.solve(), rf, log

@@ -482,11 +482,45 @@ def _steps_by_position(guess: Structure, phase_steps: list[int]) -> list[int]:
 
 
 IPOPT_MAXITER = 300  # the refinement NLP's iteration cap unless its settings give one
+WARM_ITER = 80  # of it, the cap of the first (warm-start) attempt
+
+
+def feasible_start(robot, task: MotionTask, guess: Structure, phase_steps, tol: float = 1e-10,
+                   max_iter: int = 30) -> np.ndarray:
+    """The guessed durations moved onto the end conditions x_J(tau) = xf by damped minimum-norm
+    Gauss-Newton steps (tau >= 0; exact RK6 sensitivities), or the guess if that does not lower
+    the residual. The minimum-time NLP then starts feasible: from a direct grid's durations
+    (residual ~1e-2 of the state scale) IPOPT's first steps through the single-shooting map of
+    an unstable arm ran off to T 7x too long (seed-0 corpus task planar_2r-002, N = 120: restoration
+    failed); from this start it converges in 40 iterations to T within rockit's error."""
+    U = guess.signs * task.limits[None, :]
+    residual, jac_pair = _shooting(robot, task, U, phase_steps)
+    tau = np.asarray(guess.durations, float).copy()
+    g = residual(tau)
+    err = float(np.max(np.abs(g)))
+    for _ in range(max_iter):
+        if err <= tol:
+            break
+        d = -np.linalg.lstsq(jac_pair(tau)[1], g, rcond=None)[0]
+        alpha = 1.0
+        while alpha > 1e-4:
+            trial = np.maximum(tau + alpha * d, 0.0)
+            gt = residual(trial)
+            et = float(np.max(np.abs(gt)))
+            if np.isfinite(et) and et < err:
+                break
+            alpha /= 2
+        else:
+            break
+        tau, g, err = trial, gt, et
+    return tau
 
 
 def _refine_nlp(robot, task: MotionTask, guess: Structure, phase_steps, settings: RefineSettings) -> Refined:
-    """min sum(tau) s.t. x_J(tau) = xf, tau >= 0 by IPOPT (any number of phases)."""
+    """min sum(tau) s.t. x_J(tau) = xf, tau >= 0 by IPOPT (any number of phases), from the
+    guess made feasible (:func:`feasible_start`)."""
     J = len(guess.durations)
+    guess = Structure(guess.signs, feasible_start(robot, task, guess, phase_steps), guess.bang_bang)
     T0 = max(float(np.sum(guess.durations)), 1e-300)
     sigma = ca.MX.sym("sigma", J)
     x: Any = ca.DM(task.x0)
@@ -498,17 +532,35 @@ def _refine_nlp(robot, task: MotionTask, guess: Structure, phase_steps, settings
     # quasi-Newton Hessian: exact second derivatives through the folded RK6 cost more than they
     # save on a problem with a handful of unknowns; convergence to tol is still reached.
     max_iter = IPOPT_MAXITER if settings.max_iter is None else max(int(settings.max_iter), 0)
-    opts = nlpsol_options({"tol": tol, "max_iter": max_iter, "constr_viol_tol": tol, "acceptable_tol": 1e-10,
-                           "hessian_approximation": "limited-memory", "max_wall_time": settings.max_wall_time})
-    solver = ca.nlpsol("refine", "ipopt", nlp, opts)
+    # first a warm start: IPOPT's default bound push (1e-2) moves a short phase (sigma ~ 5e-3) off the
+    # feasible start, and from there the quasi-Newton steps ran off to T 15x too long (seed-0 corpus task
+    # planar_2r-007: 300 iterations, 40 s; pushed by 1e-9: 26 iterations); then, if that fails, the
+    # default push (planar_2r-002's 120-interval structure converges only so)
+    # One iteration budget for both attempts: the warm one gets at most WARM_ITER of it (where it
+    # converges it took 20-40 iterations; where it fails it ran to its cap, 300 iterations of ~30 ms
+    # on a 10-phase 2R structure), the default push the rest, so a refinement never costs more
+    # iterations than max_iter.
     tic = time.perf_counter()
-    sol = solver(x0=guess.durations / T0, lbx=0, ubx=np.inf, lbg=0, ubg=0)
+    left = max_iter
+    for push in (1e-9, 1e-2):
+        cap = min(left, WARM_ITER) if push < 1e-3 else left
+        opts = nlpsol_options({"tol": tol, "max_iter": cap, "constr_viol_tol": tol, "acceptable_tol": 1e-10,
+                               "hessian_approximation": "limited-memory", "max_wall_time": settings.max_wall_time,
+                               "bound_push": push, "bound_frac": push})
+        solver = ca.nlpsol("refine", "ipopt", nlp, opts)
+        sol = solver(x0=guess.durations / T0, lbx=0, ubx=np.inf, lbg=0, ubg=0)
+        st = solver.stats()
+        its = int(st.get("iter_count", -1))  # the attempt that counts (pulse rounds scale their budget by it)
+        if bool(st.get("success")) and float(np.max(np.abs(np.array(sol["g"])))) < 1e-8:
+            break
+        left -= max(its, 0)
+        if left <= 0:
+            break
     wall = time.perf_counter() - tic
-    st = solver.stats()
     d = np.array(sol["x"]).ravel() * T0
     res = float(np.max(np.abs(np.array(sol["g"]))))  # relative to the state scale
     structure, dropped = _merge(guess.signs, d, 1e-12)  # collapsed phases removed, equal neighbours merged
     status = ipopt_status_checked(str(st.get("return_status")), "the refinement (IPOPT on the phase durations)",
                                   settings.max_wall_time)
-    return Refined(structure, float(d.sum()), res, int(st.get("iter_count", -1)), status,
-                   wall, bool(st.get("success")) and res < 1e-8, dropped=dropped)
+    return Refined(structure, float(d.sum()), res, its, status, wall, bool(st.get("success")) and res < 1e-8,
+                   dropped=dropped)

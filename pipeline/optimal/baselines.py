@@ -229,11 +229,12 @@ def _import_toppra():
     return algo, constraint
 
 
-def toppra_parametrize(robot, path, limits, grid, velocity_limits=None):
+def toppra_parametrize(robot, path, limits, grid, velocity_limits=None, sd_ends: tuple[float, float] = (0.0, 0.0)):
     """TOPP-RA (seidel, interpolation discretisation) of ``path`` on ``grid`` within the torque
     limits and, if given, |qd_i| <= velocity_limits_i: (sd, u, tk) with sd the path velocity at
     the grid points, u the constant sdd on each interval and tk the instants of the grid points;
-    or a string saying why not."""
+    or a string saying why not. ``sd_ends``: the path velocity at its two ends (0: at rest; a
+    path parametrised by a motion's own time starts and ends at its velocities with sd = 1)."""
     algo, constraint = _import_toppra()
 
     limits = np.asarray(limits, float)
@@ -252,7 +253,7 @@ def toppra_parametrize(robot, path, limits, grid, velocity_limits=None):
         constraints.append(constraint.JointVelocityConstraint(np.column_stack([-v, v])))
     try:
         instance = algo.TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel")
-        _, sd, _ = instance.compute_parameterization(0.0, 0.0)
+        _, sd, _ = instance.compute_parameterization(float(sd_ends[0]), float(sd_ends[1]))
     except Exception as exc:  # toppra raises assorted errors on bad/uncontrollable instances
         return f"toppra raised {type(exc).__name__}: {exc}"
     code = instance.problem_data.return_code

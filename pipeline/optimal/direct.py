@@ -181,21 +181,46 @@ class DirectOCP:
 class FixedTimeObjective:
     """What a collocation solve with T fixed minimises instead of T (optimal.secondary's second,
     hierarchical solve), in the NLP's scaled unknowns: 'torque_squared' the sum over ``joints`` of
-    the integral of (Q_i / Qmax_i)^2 dt / T; 'position_integral' ``sign`` x the integral of
+    the integral of (Q_i / Qmax_i)^2 dt / T; 'acceleration_squared' the same of (qdd_i / a_i)^2 (a_i
+    the NLP's acceleration scale; qdd linear on each interval, so its square integrates exactly to
+    h (aL^2 + aL aR + aR^2) / 3); 'position_integral' ``sign`` x the integral of
     q_i dt / (T q_scale_i) of the one joint in ``joints`` (a probe of how free that joint is)."""
 
     kind: str
     joints: tuple[int, ...]
     sign: float = 1.0
 
-    def expression(self, Qs: ca.MX, Us: ca.MX, N: int) -> ca.MX:
-        """The objective of the scaled positions Qs (n, N+1) and torques Us (n, N)."""
+    def expression(self, Qs: ca.MX, Us: ca.MX, N: int, fractions: np.ndarray | None = None,
+                   accelerations: tuple[ca.MX, ca.MX] | None = None) -> ca.MX:
+        """The objective of the scaled positions Qs (n, N+1) and torques Us (n, N); ``fractions``
+        (N,): each interval's share of T (uniform by default); ``accelerations`` the scaled (AL, AR),
+        each (n, N), for 'acceleration_squared'."""
+        f = ca.DM(np.full(N, 1.0 / N) if fractions is None else fractions).T  # (1, N) quadrature weights
         if self.kind == "torque_squared":
-            return ca.sum1(ca.vertcat(*[ca.sumsqr(Us[i, :]) for i in self.joints])) / N
+            return ca.sum1(ca.vertcat(*[ca.sum2(f * Us[i, :] ** 2) for i in self.joints]))
+        if self.kind == "acceleration_squared":
+            if accelerations is None:
+                raise ValueError("acceleration_squared needs the collocation's accelerations")
+            aL, aR = accelerations
+            return ca.sum1(ca.vertcat(*[ca.sum2(f * (aL[i, :] ** 2 + aL[i, :] * aR[i, :] + aR[i, :] ** 2)) / 3
+                                        for i in self.joints]))
         if self.kind == "position_integral":
             (i,) = self.joints
-            return self.sign * (ca.sum2(Qs[i, :-1]) + ca.sum2(Qs[i, 1:])) / (2 * N)  # trapezoidal
+            return self.sign * ca.sum2(f * (Qs[i, :-1] + Qs[i, 1:])) / 2  # trapezoidal
         raise ValueError(f"unknown objective {self.kind!r}")
+
+
+@dataclass(frozen=True)
+class CollocationOptions:
+    """What a collocation OCP minimises and on which mesh (optimal.mesh, optimal.secondary):
+    ``fractions`` (N,) the intervals' shares of T (None: uniform), ``regularization`` rho of the
+    torques' squares, extra IPOPT options (a warm start's), and ``objective`` (None: minimum time;
+    a FixedTimeObjective for a fixed-T second solve)."""
+
+    fractions: Any = None
+    regularization: float = 0.0
+    ipopt_options: dict | None = None
+    objective: "FixedTimeObjective | None" = None
 
 
 class CollocationOCP:
@@ -211,12 +236,19 @@ class CollocationOCP:
     (second order in h instead of fourth: the structure is what this solve is for; the
     refinement makes T and the switches exact). Exact Hessian: 24 IPOPT iterations instead of 60.
     Same interface and result as DirectOCP; with ``objective`` (a FixedTimeObjective) it minimises
-    that instead of T, and ``solve(..., fixed_T=True)`` holds T at the given T0."""
+    that instead of T, and ``solve(..., fixed_T=True)`` holds T at the given T0. ``fractions`` (N,),
+    positive: interval k lasts fractions_k T (a non-uniform mesh, optimal.mesh); uniform by default.
+    ``regularization`` rho: minimise tau + rho sum_k fractions_k |Q_k / Qmax|^2 (tau = T / T0) instead
+    of tau alone, which makes a degenerate optimum (joints free while another decides T) strict and
+    moves T by at most rho n T0 (0 by default)."""
 
     def __init__(self, robot, limits, *, N: int, tol: float, max_iter: int, max_wall_time: float = 600.0,
-                 state_bounds=None, objective: FixedTimeObjective | None = None):
+                 state_bounds=None, options: "CollocationOptions | None" = None):
+        o = CollocationOptions() if options is None else options
+        fractions, regularization, ipopt_options, objective = o.fractions, o.regularization, o.ipopt_options, o.objective
         n = robot.nq
         self.robot, self.n, self.nx, self.N = robot, n, 2 * n, N
+        self.fractions = mesh_fractions(fractions, N)
         self.limits = np.asarray(limits, float)
         self.state_lo, self.state_hi = _bounds(state_bounds, 2 * n)
         qk, vk, q1, v1, aL, aR, u = (ca.SX.sym(s, n) for s in ("qk", "vk", "q1", "v1", "aL", "aR", "u"))
@@ -237,26 +269,33 @@ class CollocationOCP:
         Q, V = Qs * ca.repmat(qs, 1, N + 1), Vs * ca.repmat(vs, 1, N + 1)
         AL, AR = ALs * ca.repmat(as_, 1, N), ARs * ca.repmat(as_, 1, N)
         U = Us * ca.repmat(ca.DM(self.limits), 1, N)
-        g = G(Q[:, :-1], V[:, :-1], Q[:, 1:], V[:, 1:], AL, AR, U, ca.repmat(Tref * tau / N, 1, N))
+        g = G(Q[:, :-1], V[:, :-1], Q[:, 1:], V[:, 1:], AL, AR, U, Tref * tau * ca.DM(self.fractions).T)
         g = g / ca.repmat(ca.vertcat(ca.DM(self.limits), ca.DM(self.limits), vs, qs), 1, N)
         w = ca.vertcat(tau, ca.vec(Qs), ca.vec(Vs), ca.vec(ALs), ca.vec(ARs), ca.vec(Us))
         self.max_wall_time = max_wall_time
         opts = nlpsol_options({"tol": tol, "max_iter": max_iter, "acceptable_tol": tol * 10, "mu_strategy": "adaptive",
-                               "hessian_approximation": "exact", "max_wall_time": max_wall_time})
-        f = tau if objective is None else objective.expression(Qs, Us, N)
+                               "hessian_approximation": "exact", "max_wall_time": max_wall_time,
+                               **(ipopt_options or {})})
+        f = tau if objective is None else objective.expression(Qs, Us, N, self.fractions, (ALs, ARs))
+        if regularization:
+            f = f + regularization * FixedTimeObjective("torque_squared", tuple(range(n))).expression(
+                Qs, Us, N, self.fractions)
         self.solver = ca.nlpsol("collocation", "ipopt", {"x": w, "f": f, "g": ca.vec(g), "p": p}, opts)
 
-    def solve(self, x0, xf, T0: float, X_guess: np.ndarray, U_guess: np.ndarray, fixed_T: bool = False) -> DirectSolution:
-        """Solve from a guess: ``X_guess`` (N+1, 2n), ``U_guess`` (N, n), ``T0`` s (accelerations
-        guessed by differencing the guessed velocities); ``fixed_T``: T = T0, not an unknown."""
+    def solve(self, x0, xf, T0: float, X_guess: np.ndarray, U_guess: np.ndarray, fixed_T: bool = False,
+              A_guess: np.ndarray | None = None) -> DirectSolution:
+        """Solve from a guess: ``X_guess`` (N+1, 2n), ``U_guess`` (N, n), ``T0`` s, the accelerations
+        ``A_guess`` (N, 2, n) at both ends of each interval (default: by differencing the guessed
+        velocities); ``fixed_T``: T = T0, not an unknown."""
         N, n, lim = self.N, self.n, self.limits
         xs = DirectOCP.state_scale(x0, xf, T0)
         qs, vs = xs[:n], xs[n:]
         as_ = 2 * vs / T0
         X = np.asarray(X_guess, float)
-        A = np.diff(X[:, n:], axis=0) / (T0 / N)                    # (N, n), one per interval
-        w0 = np.concatenate([[1.0], (X[:, :n] / qs).ravel(), (X[:, n:] / vs).ravel(), (A / as_).ravel(),
-                             (A / as_).ravel(), (np.asarray(U_guess) / lim[None, :]).ravel()])
+        A = np.diff(X[:, n:], axis=0) / (T0 * self.fractions[:, None])  # (N, n), one per interval
+        AL, AR = (A, A) if A_guess is None else (np.asarray(A_guess, float)[:, 0], np.asarray(A_guess, float)[:, 1])
+        w0 = np.concatenate([[1.0], (X[:, :n] / qs).ravel(), (X[:, n:] / vs).ravel(), (AL / as_).ravel(),
+                             (AR / as_).ravel(), (np.asarray(U_guess) / lim[None, :]).ravel()])
         nw = w0.size
         lbx, ubx = -np.inf * np.ones(nw), np.inf * np.ones(nw)
         lbx[0], ubx[0] = (1.0, 1.0) if fixed_T else (1e-3, 100.0)
@@ -285,7 +324,9 @@ class CollocationOCP:
         AR = wv[iA + n * N:iA + 2 * n * N].reshape(N, n) * a_s
         status = ipopt_status_checked(str(st.get("return_status")), f"the {N}-interval direct OCP (collocation)",
                                       self.max_wall_time)
-        return DirectSolution(T, np.linspace(0, T, N + 1), Xo, Uo, int(st.get("iter_count", -1)),
+        t = T * np.concatenate([[0.0], np.cumsum(self.fractions)])
+        t[-1] = T
+        return DirectSolution(T, t, Xo, Uo, int(st.get("iter_count", -1)),
                               status, wall, bool(st.get("success")), np.stack([AL, AR], 1))
 
 
@@ -300,6 +341,16 @@ def direct_ocp(robot, limits, *, transcription: str, state_bounds=None, **settin
                               max_wall_time=cfg.max_wall_time, state_bounds=state_bounds)
     return DirectOCP(robot, limits, N=cfg.N, M=cfg.M, tol=cfg.tol, max_iter=cfg.max_iter, hessian=cfg.hessian,
                      max_wall_time=cfg.max_wall_time, state_bounds=state_bounds)
+
+
+def mesh_fractions(fractions, N: int) -> np.ndarray:
+    """(N,) positive shares of T summing to 1: ``fractions`` normalised, or the uniform mesh if None."""
+    if fractions is None:
+        return np.full(N, 1.0 / N)
+    f = np.asarray(fractions, float).reshape(-1)
+    if f.size != N or not np.all(f > 0):
+        raise ValueError(f"mesh fractions: {N} positive values expected, got {f.size}")
+    return f / f.sum()
 
 
 def _bounds(state_bounds, nx: int) -> tuple[np.ndarray, np.ndarray]:
@@ -364,6 +415,40 @@ def initial_guesses(robot, x0, xf, limits, N: int, count: int) -> list[tuple[str
                 U[:, i] = [limits[i] * (1.0 if p[j] == "+" else -1.0) for j in seg]
         out.append(("/".join(combo), T0, X, U))
     return out[:count]
+
+
+PUMP_MARGIN = 2.0  # a joint whose limit is below this x its largest holding torque on the cubic may pump
+PUMP_PATTERNS = ("+-+", "-+-", "+-+-", "-+-+", "+-+-+", "-+-+-")  # 2-4 switches, both first signs
+
+
+def near_holding(robot, x0, xf, limits, N: int) -> list[int]:
+    """The joints whose torque limit is below PUMP_MARGIN x the largest holding torque |G_i| along
+    the cubic: little torque is left to accelerate against gravity, and the fastest motion may
+    swing back and forth to gain energy (a pendulum at 1.03 x its holding torque turned by 370
+    degrees: 3 switches, 9 % faster than one; seed-0 corpus task pendulum-005)."""
+    n = robot.nq
+    X = cubic_state_guess(x0, xf, N, 1.0)
+    G = np.max(np.abs(np.array([robot.G(X[k, :n]) for k in range(N + 1)])), axis=0)
+    return [i for i in range(n) if np.asarray(limits, float)[i] < PUMP_MARGIN * G[i]]
+
+
+def pumping_guesses(robot, x0, xf, limits, N: int, base: tuple[str, float, np.ndarray, np.ndarray]):
+    """Guesses beyond :func:`initial_guesses`: for each joint :func:`near_holding`, every sign
+    pattern of PUMP_PATTERNS for that joint, the other joints as in ``base`` (the first guess),
+    on 1.5 x its time (a pumping motion is slower than the direct guess assumes)."""
+    label, T0, X, U = base
+    lim = np.asarray(limits, float)
+    tm = (np.arange(N) + 0.5) / N
+    out = []
+    for i in near_holding(robot, x0, xf, lim, N):
+        for p in PUMP_PATTERNS:
+            seg = np.minimum((tm * len(p)).astype(int), len(p) - 1)
+            Ui = np.array(U, float)
+            Ui[:, i] = [lim[i] * (1.0 if p[j] == "+" else -1.0) for j in seg]
+            parts = label.split("/")
+            parts[i] = p
+            out.append(("/".join(parts), 1.5 * T0, cubic_state_guess(x0, xf, N, 1.5 * T0), Ui))
+    return out
 
 
 def solve_direct(robot, x0, xf, limits, *, T_guess: float | None = None, U_guess: np.ndarray | None = None,

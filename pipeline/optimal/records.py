@@ -9,6 +9,7 @@ without importing one another:
 - ``Check`` and ``Certificate``: the named conditions a solution was checked against, each with
   its residual, its tolerance and whether it passed, plus the solver's conclusion ``verified``;
 - ``PlanCandidate``: a schedule integrated on the nominal model, with its miss of the goal;
+- ``GapEstimate``: how far an unverified T may be above the optimum, with its method;
 - ``OptimalFailed``: the error of a solve that produced no trusted plan.
 """
 
@@ -214,6 +215,23 @@ class Certificate:
     def to_summary(self) -> dict:
         """summary.json's "certificate": {"verified", "method", "residuals"}."""
         return {"verified": bool(self.verified), "method": self.method, "residuals": self.residuals()}
+
+
+@dataclass(frozen=True)
+class GapEstimate:
+    """How far above the optimum an unverified T may be: an estimate, not a bound.
+
+    Attributes
+    ----------
+    value : float   seconds (>= 0)
+    method : str    how it was computed, in words
+    """
+
+    value: float
+    method: str
+
+    def sentence(self) -> str:
+        return f"T may be up to ~{self.value:.2e} s above the optimum ({self.method}; an estimate, not a bound)"
 
 
 @dataclass

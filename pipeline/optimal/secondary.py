@@ -24,7 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
-from pipeline.optimal.direct import CollocationOCP, DirectOCP, DirectSolution, FixedTimeObjective
+from pipeline.optimal.direct import CollocationOCP, CollocationOptions, DirectOCP, DirectSolution, FixedTimeObjective
 from pipeline.optimal.structure import SINGULAR_OR_SLACK, InteriorArc, MotionTask
 from pipeline.spec.faults import SolverError
 
@@ -32,6 +32,9 @@ SECONDARY_EPS = 1e-6  # T = T_primary (1 + eps): the second solve's room above t
 SLACK_TOL = 1e-3      # a probe moving the joint by more than this (relative to its scale) shows it slack ...
 PROBE_SHRINK = 100.0  # ... if it still does with 1 / PROBE_SHRINK of the room in T
 OBJECTIVE = "integral of (Q_i / Qmax_i)^2 dt over the arc joints"
+OBJECTIVES = {"torque": ("torque_squared", OBJECTIVE),  # stages.optimal.secondary -> (FixedTimeObjective kind, words)
+              "acceleration": ("acceleration_squared", "integral of (qdd_i / a_i)^2 dt over the arc joints "
+                                                       "(a_i the transcription's acceleration scale)")}
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,7 @@ class Secondary:
     joints: tuple[int, ...]
     value: float
     probes: tuple[Probe, ...]
+    objective: str = OBJECTIVE
 
     def kinds(self) -> dict[int, str]:
         """Arc kind per joint index."""
@@ -70,7 +74,7 @@ class Secondary:
 
     def to_summary(self, names: Sequence[str]) -> dict:
         """summary.json's stages.optimal.secondary."""
-        return {"objective": OBJECTIVE, "joints": [names[i] for i in self.joints], "eps": self.eps,
+        return {"objective": self.objective, "joints": [names[i] for i in self.joints], "eps": self.eps,
                 "T_primary": self.T_primary, "T": self.direct.T, "value": self.value, "grid": len(self.direct.U),
                 "iterations": self.direct.iterations, "status": self.direct.status,
                 "probes": [p.to_summary() for p in self.probes]}
@@ -84,6 +88,8 @@ class FixedTimeSettings:
     tol: float
     max_iter: int
     max_wall_time: float = 600.0
+    probe: bool = True           # the per-joint probes (slack or singular) after the second solve
+    objective: str = "torque"    # the secondary objective: "torque" or "acceleration" (squared, integrated)
 
 
 def state_bounds(task: MotionTask):
@@ -102,7 +108,8 @@ def fixed_time_solve(robot, task: MotionTask, guess: DirectSolution, T: float, o
     held at ``T``, minimising ``objective``, warm-started from ``guess``; raises SolverError unless
     IPOPT converges."""
     ocp = CollocationOCP(robot, task.limits, N=len(guess.U), tol=settings.tol, max_iter=settings.max_iter,
-                         max_wall_time=settings.max_wall_time, state_bounds=state_bounds(task), objective=objective)
+                         max_wall_time=settings.max_wall_time, state_bounds=state_bounds(task),
+                         options=CollocationOptions(np.diff(guess.t) / guess.T, objective=objective))  # guess's mesh, uniform or not (optimal.mesh)
     d = ocp.solve(task.x0, task.xf, T, guess.X, guess.U, fixed_T=True)
     if not d.success:
         raise SolverError(f"IPOPT {d.status}")
@@ -112,22 +119,28 @@ def fixed_time_solve(robot, task: MotionTask, guess: DirectSolution, T: float, o
 def position_integral(d: DirectSolution, i: int) -> float:
     """int q_i dt of a grid solution (trapezoidal, as the probe's objective)."""
     q = d.X[:, i]
-    return float(np.sum(q[:-1] + q[1:]) * (d.T / len(d.U)) / 2)
+    return float(np.sum((q[:-1] + q[1:]) * np.diff(d.t)) / 2)
 
 
 def hierarchical(robot, task: MotionTask, primary: DirectSolution, arcs: Sequence[InteriorArc],
                  settings: FixedTimeSettings, eps: float = SECONDARY_EPS,
                  names: Sequence[str] | None = None) -> Secondary:
     """The second solve of ``task`` over the arc joints of ``arcs`` from the minimum-time grid
-    solution ``primary``, and the probes per joint (module docstring); raises SolverError if the
-    second solve does not converge (a probe that does not leaves its arc 'singular or slack')."""
+    solution ``primary``, and the probes per joint (module docstring; ``probe`` False: none, each
+    arc left 'singular or slack', 2 + 2 x joints solves fewer); raises SolverError if the
+    second solve does not converge (a probe that does not leaves its arc 'singular or slack').
+    ``objective``: a key of OBJECTIVES (stages.optimal.secondary)."""
+    probe, objective = settings.probe, settings.objective
     limits = task.limits
     joints = tuple(sorted({a.index for a in arcs}))
     names = list(names) if names is not None else [f"q{i + 1}" for i in range(robot.nq)]
     T = primary.T * (1 + eps)
-    energy = FixedTimeObjective("torque_squared", joints)
+    kind, words = OBJECTIVES[objective]
+    energy = FixedTimeObjective(kind, joints)
     sec = fixed_time_solve(robot, task, primary, T, energy, settings)
-    value = float(np.sum((sec.U[:, list(joints)] / limits[list(joints)]) ** 2) * T / len(sec.U))
+    value = float(np.sum(np.diff(sec.t)[:, None] * (sec.U[:, list(joints)] / limits[list(joints)]) ** 2))
+    if not probe:
+        return Secondary(sec, primary.T, eps, joints, value, (), words)
     q_scale = DirectOCP.state_scale(task.x0, task.xf, T)[:robot.nq]
     wide = _spreads(robot, task, sec, joints, q_scale, settings)
     # the same with 1 / PROBE_SHRINK of the room in T: a unique motion's spread shrinks with it
@@ -138,7 +151,7 @@ def hierarchical(robot, task: MotionTask, primary: DirectSolution, arcs: Sequenc
     except SolverError:
         narrow = {i: float("nan") for i in joints}
     probes = tuple(Probe(i, names[i], wide[i], narrow[i], _kind(wide[i], narrow[i])) for i in joints)
-    return Secondary(sec, primary.T, eps, joints, value, probes)
+    return Secondary(sec, primary.T, eps, joints, value, probes, words)
 
 
 def _spreads(robot, task: MotionTask, sec: DirectSolution, joints, q_scale, settings) -> dict[int, float]:

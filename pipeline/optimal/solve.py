@@ -38,12 +38,23 @@ import numpy as np
 
 from pipeline.optimal.bangbang import detect, refine
 from pipeline.optimal.cubic import cubic_min_time
-from pipeline.optimal.direct import DirectOCP, DirectSolution, direct_ocp, initial_guesses, resampled, time_estimate
+from pipeline.optimal.direct import (
+    CollocationOCP,
+    DirectOCP,
+    DirectSolution,
+    cubic_state_guess,
+    direct_ocp,
+    initial_guesses,
+    pumping_guesses,
+    resampled,
+    time_estimate,
+)
 from pipeline.optimal.phase_flow import flow_for
 from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL, PMPCheck, verify_bang_bang
 from pipeline.optimal.records import (
     Certificate,
     Check,
+    GapEstimate,
     OptimalFailed,
     OptimalTask,
     PlanCandidate,
@@ -63,8 +74,8 @@ from pipeline.spec.faults import SolverError
 from pipeline.util.parallel import Forked, available_workers, fork_map
 from pipeline.util.wall import OutOfWallTime, out_of_time_message
 
-__all__ = ["OptimalFailed", "OptimalSolution", "PlanCandidate", "TimeOptimal", "certificate_of", "insert_pulses",
-           "local_optima", "pattern", "plan_of", "verdict"]
+__all__ = ["OptimalFailed", "OptimalSolution", "PlanCandidate", "TimeOptimal", "certificate_of", "gap_estimate",
+           "insert_pulses", "local_optima", "pattern", "plan_of", "verdict"]
 
 
 @dataclass
@@ -88,6 +99,7 @@ class OptimalSolution:
     certificate: Certificate | None = None
     interior_arcs: tuple[InteriorArc, ...] = ()  # of the plan's grid motion, when no structure refined
     secondary: Secondary | None = None  # the hierarchical second solve whose motion the plan follows
+    gap: GapEstimate | None = None  # how far above the optimum an unverified T may be (gap_estimate)
 
 
 def pattern(signs: np.ndarray) -> str:
@@ -118,6 +130,9 @@ def insert_pulses(structure: Structure, missed, width: float) -> Structure:
     return Structure(np.array(signs), np.maximum(np.diff(times), 0.0), True)
 
 
+WANDER = 0.05  # a refined T this far above its direct T is not the structure's optimum (TimeOptimal.trusted): a
+# coarse grid can under-estimate too (1.8 % on a PR arm with a singular arc, seed-5 corpus task planar_pr-000)
+LINE = "line, 0 (exact Hessian)"  # the label of TimeOptimal.line_start's guess
 PULSE_ITERATIONS = 5        # a pulse round's iterations: at most this many times its refinement's ...
 PULSE_ITERATIONS_MIN = 100  # ... but at least this many (an iteration count: the same on any machine)
 
@@ -150,6 +165,7 @@ class TimeOptimal(SolverBase):
         self._prefetch: list[threading.Thread] = []
         self.plan_notes: list[str] = []  # what planning a collocation solution found (plan_for)
         self.secondary: Secondary | None = None  # set by interior_step
+        self.finer_T: float | None = None  # the finer grid's direct T, once solved (finer_direct)
 
     # ---- memoised steps -----------------------------------------------------------------------
     def _refine(self, structure: Structure, max_iter: int | None = None) -> Refined:
@@ -162,8 +178,18 @@ class TimeOptimal(SolverBase):
     def refined_from(self, i: int) -> Refined:
         """The refinement of start i's structure (a pure function of the start), computed once."""
         if i not in self._refined:
-            self._refined[i] = self._refine(self.starts[i].structure)
+            self._refined[i] = self.trusted(self._refine(self.starts[i].structure), self.starts[i].T_direct)
         return self._refined[i]
+
+    def trusted(self, rf: Refined, T_direct: float | None) -> Refined:
+        """``rf``, marked failed if its T is more than WANDER above the direct T it started from:
+        the direct grid over-estimates a structure's optimum (by ~0.2 % on 24 intervals), so such a
+        T is another solution of the shooting map, not this structure's optimum (measured on a 2R arm,
+        seed-0 corpus task planar_2r-002: a refinement 'converged' to T 10 % above its direct T)."""
+        if rf.success and T_direct is not None and rf.T > T_direct * (1 + WANDER):
+            return replace(rf, success=False, status=f"{rf.status}, but T {rf.T:.6g} s is "
+                           f"{100 * (rf.T / T_direct - 1):.1f} % above the direct {T_direct:.6g} s")
+        return rf
 
     def _check(self, refined: Refined) -> PMPCheck:
         return verify_bang_bang(self.robot, self.x0, refined.structure, self.limits, xf=self.xf,
@@ -176,7 +202,7 @@ class TimeOptimal(SolverBase):
         return self._checks[i]
 
     # ---- step 1: multi-start -----------------------------------------------------------------
-    def _start(self, guess, ocp: DirectOCP, q0, qf, hint_U):
+    def _start(self, guess, ocp: "DirectOCP | CollocationOCP", q0, qf, hint_U):
         """One multi-start solve and its structure (a StartRow), or for the item "cubic" the
         shortest admissible cubic's T (or why not); runs in a forked worker."""
         if guess == "cubic":  # the cubic needs nothing else: it fills a worker's idle time
@@ -229,6 +255,8 @@ class TimeOptimal(SolverBase):
             raise OptimalFailed(f"could not build the direct OCP: {exc}") from None
         self.lap("build_direct_nlp")
         guesses = initial_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, c.multistart)
+        guesses += pumping_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, guesses[0])
+        line_ocp = self.line_start(guesses, c.grid)
         self.say(f"{len(guesses)} starts on a {c.grid}-interval grid")
         workers = available_workers(c.workers)
         if self.n == 1:  # a fork costs ~10 ms (copy-on-write faults), more than the few-ms solves of one joint
@@ -245,7 +273,7 @@ class TimeOptimal(SolverBase):
             if not prefetch and os.getpid() == parent and flow_for(self.robot) is not None:
                 prefetch.append(threading.Thread(target=importlib.import_module, args=("scipy.optimize",), daemon=True))
                 prefetch[0].start()
-            return self._start(g, ocp, q0, qf, guesses[0][1])
+            return self._start(g, line_ocp if g[0] == LINE else ocp, q0, qf, guesses[0][1])
 
         try:
             done = fork_map(start, items, workers, timeout=c.max_wall_time * len(guesses) + 30.0,
@@ -255,11 +283,48 @@ class TimeOptimal(SolverBase):
                 th.join()
         cubic_T = done[1] if self.cubic else None
         starts = [r for k, r in enumerate(done) if not (self.cubic and k == 1)]
+        if not any(r.converged for r in starts):
+            starts += self.last_resort(q0, qf, guesses[0][1])
         self.starts.update(enumerate(starts))
         # with workers, this includes the parent's refinement, PMP check and plan of its own best
         # start, done while the other workers finish (the later laps then find them computed)
         self.lap("multistart_direct")
         return starts, cubic_T
+
+    def line_start(self, guesses: list, N: int):
+        """Up to 3 joints with the shooting transcription: one more start, appended to ``guesses``,
+        from straight-line states and zero torque with IPOPT's exact Hessian (rockit's default
+        guess and Hessian), and its OCP (None if there is none). The sign-pattern starts and the
+        quasi-Newton Hessian can all land in one basin: on a 2R arm (seed-0 corpus task
+        planar_2r-002) they found T 0.24 % above rockit's, this start the lower one."""
+        c = self.cfg
+        if self.n > 3 or c.transcription == "collocation":
+            return None
+        s = np.linspace(0.0, 1.0, N + 1)[:, None]
+        guesses.append((LINE, guesses[0][1], self.x0[None, :] * (1 - s) + self.xf[None, :] * s, np.zeros((N, self.n))))
+        return direct_ocp(self.robot, self.limits, transcription="shooting", N=N, M=c.rk_steps, tol=c.ipopt_tol,
+                          max_iter=c.max_iter, hessian="exact", max_wall_time=c.max_wall_time)
+
+    def last_resort(self, q0, qf, T0: float) -> list[StartRow]:
+        """Starts tried only when no multi-start guess converged: the collocation transcription
+        (exact Hessian, no forward dynamics to integrate across the grid) from the cubic's states
+        with the holding torques and from straight-line states with zero torque, the guess rockit
+        uses (measured on a 2R arm turned twice, seed-0 corpus task planar_2r-006: every shooting
+        start hit 300 iterations, collocation converged in 56-82). Serial: one to a few solves."""
+        c, n, N = self.cfg, self.n, self.cfg.grid
+        s = np.linspace(0.0, 1.0, N + 1)[:, None]
+        X_cubic = cubic_state_guess(self.x0, self.xf, N, T0)
+        G = np.clip(np.array([self.robot.G(X_cubic[k, :n]) for k in range(N)]), -self.limits, self.limits)
+        X_line = self.x0[None, :] * (1 - s) + self.xf[None, :] * s
+        ocp = direct_ocp(self.robot, self.limits, transcription="collocation", N=N, M=c.rk_steps, tol=c.ipopt_tol,
+                         max_iter=c.max_iter, hessian="exact", max_wall_time=c.max_wall_time)
+        self.say(f"no start converged: collocation from scratch on {N} intervals")
+        zero = np.zeros((N, n))
+        rows = [self._start((label, T0, X, U), ocp, q0, qf, None)
+                for label, X, U in (("collocation: cubic, G", X_cubic, G), ("collocation: cubic, 0", X_cubic, zero),
+                                    ("collocation: line, 0", X_line, zero))]
+        self.lap("last_resort")
+        return rows
 
     # ---- step 2: refinement ------------------------------------------------------------------
     def refine_candidates(self, starts: list[StartRow]) -> list[StartRow]:
@@ -315,6 +380,7 @@ class TimeOptimal(SolverBase):
         N = self.finer_grid
         try:
             direct = self.finer_direct(coarse)
+            structure, coarse, direct = self.runner_up_finer(good, best_direct, direct, notes)
             fine = self.refine_finer(direct, structure, notes)
             if fine is not None:
                 return fine, direct, fine.structure, "finer"
@@ -327,20 +393,44 @@ class TimeOptimal(SolverBase):
             notes.append(f"not bang-bang and the finer direct solve failed ({exc}); kept the coarse grid solution")
         return None, direct, structure, None
 
+    def runner_up_finer(self, good: list[StartRow], best: StartRow, direct: DirectSolution, notes: list[str]):
+        """(structure, coarse solution, finer solution): up to 3 joints, the finer grid solved from
+        the best converged start of another pattern too, and the shorter finer solution kept. The
+        coarse grid's ranking need not hold on the finer one: a 2R arm pumping through two
+        turns (seed-11 corpus task planar_2r-003) had the best 24-interval T 1.738 s from one start,
+        whose 120-interval solve rose to 1.883 s, while another start's 1.880 s fell to 1.769 s."""
+        others = [r for r in good if r is not best and r.pattern != best.pattern]
+        if self.n > 3 or not others:
+            return best.structure, best.direct, direct
+        second = min(others, key=lambda r: r.direct.T)
+        try:
+            other = self.finer_direct(second.direct)
+        except SolverError:
+            other = None
+        self.finer_T = direct.T if other is None else min(direct.T, other.T)
+        if other is None or other.T >= direct.T:
+            return best.structure, best.direct, direct
+        notes.append(f"the {len(other.U)}-interval grid from the start {second.guess} (coarse T {second.direct.T:.10g} s) "
+                     f"is shorter than from the best coarse start {best.guess}: T {other.T:.10g} s, not {direct.T:.10g} s")
+        return second.structure, second.direct, other
+
     def refine_finer(self, direct: DirectSolution, coarse_structure: Structure, notes: list[str]) -> Refined | None:
         """The finer grid's structure, refined, when it is bang-bang where the coarse grid's was
         not (short pulses a coarse grid smears into interior values, e.g. a wrist near the end of
         the motion); None otherwise. Memoised under the key 'finer' for the check and the plan."""
         c = self.cfg
         st = detect(direct, self.limits, sat_tol=c.saturation_tol, max_transition=c.max_transition)
-        if not (c.refine and st.bang_bang and not coarse_structure.bang_bang):
+        # reached when the coarse structure is not bang-bang, or is but did not refine (its grid may
+        # have smeared or invented a short phase)
+        if not (c.refine and st.bang_bang):
             return None
         self.say(f"refinement of the {len(direct.U)}-interval structure {pattern(st.signs)}")
-        rf = self._refine(st)
+        rf = self.trusted(self._refine(st), direct.T)
         if not rf.success:
             return None
         self._refined["finer"] = rf
-        notes.append(f"the {c.grid}-interval grid did not resolve the structure ({coarse_structure.message}); "
+        why = coarse_structure.message if not coarse_structure.bang_bang else "its structure did not refine"
+        notes.append(f"the {c.grid}-interval grid did not resolve the structure ({why}); "
                      f"the {len(direct.U)}-interval grid does ({pattern(st.signs)}): refined T {rf.T:.12g} s "
                      f"(direct {direct.T:.10g} s)")
         return rf
@@ -385,25 +475,32 @@ class TimeOptimal(SolverBase):
                          + f") are gone from {chosen}, the plan: no interior arc left")
         return sec.direct, final
 
-    def collocation_primary(self, direct: DirectSolution, N: int | None = None) -> DirectSolution:
-        """The minimum-time collocation solution on N intervals (default: ``direct``'s grid),
-        warm-started from ``direct``: the secondary solve's T must be the optimum of its own
-        transcription, and the fallback plan follows its motion. Raises SolverError."""
-        c = self.cfg
-        N = len(direct.U) if N is None else N
-        X, U = (direct.X, direct.U) if N == len(direct.U) else resampled(direct, N)
-        ocp = direct_ocp(self.robot, self.limits, transcription="collocation", N=N, M=c.rk_steps,
-                         tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=self.hessian,
-                         max_wall_time=c.max_wall_time)
-        d = ocp.solve(self.x0, self.xf, direct.T, X, U)
-        if not d.success:
-            raise SolverError(f"minimum-time collocation: IPOPT {d.status}")
-        return d
-
     def finer_direct(self, coarse: DirectSolution) -> DirectSolution:
         """The direct OCP on ``fallback_grid`` intervals (at least the multi-start grid),
-        warm-started from a coarse solution; raises SolverError unless IPOPT converges."""
-        return self.solve_finer(coarse)
+        warm-started from a coarse solution; raises SolverError unless IPOPT converges. A
+        collocation solution (a last-resort start) is re-solved by collocation: the shooting
+        transcription did not converge from any start, so it is not asked again."""
+        c = self.cfg
+        if coarse.A is not None and self.n < 4 and c.transcription != "collocation":
+            d = self.collocation_primary(coarse, self.finer_grid)
+        else:
+            try:
+                d = self.solve_finer(coarse)
+            except SolverError:
+                if self.n > 3 or c.hessian == "exact" or c.transcription == "collocation":
+                    raise
+                # the quasi-Newton Hessian can stall where the coarse grid's structure is far from the finer
+                # optimum's (a 2R arm, seed-0 corpus task planar_2r-007: the 24-interval T 8 % above rockit's,
+                # 300 iterations on 120 intervals); IPOPT's exact Hessian converges there (182 iterations)
+                self.say(f"the {self.finer_grid}-interval solve did not converge: again with the exact Hessian")
+                X, U = resampled(coarse, self.finer_grid)
+                d = direct_ocp(self.robot, self.limits, transcription="shooting", N=self.finer_grid, M=c.rk_steps,
+                               tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian="exact",
+                               max_wall_time=c.max_wall_time).solve(self.x0, self.xf, coarse.T, X, U)
+                if not d.success:
+                    raise SolverError(f"IPOPT {d.status} (quasi-Newton and exact Hessian)") from None
+        self.finer_T = d.T
+        return d
 
     # ---- step 4: the plan --------------------------------------------------------------------
     def plan_for(self, refined: Refined | None, direct: DirectSolution | None = None, key: Any = None) -> PlanCandidate:
@@ -418,7 +515,7 @@ class TimeOptimal(SolverBase):
             T, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
         elif direct is not None and direct.A is not None:  # a collocation solution: its own motion
             out, _, _, said = collocation_plan(
-                self.robot, direct, self.limits, None, self.x0, self.xf, self.sim.samples,
+                self.robot, direct, MotionTask.of(self.x0, self.xf, self.limits), self.sim.samples,
                 "no bang-bang structure refined")
             self.plan_notes += said
             if key is not None:
@@ -455,6 +552,7 @@ class TimeOptimal(SolverBase):
             d = self.collocation_primary(direct, N)
         except SolverError:
             return missed
+        self.finer_T = d.T if self.finer_T is None else min(self.finer_T, d.T)
         cand = self.plan_for(None, d)
         notes.append(f"the direct torques (N = {len(direct.U)}), integrated open loop, miss the goal by "
                      f"{missed.miss:.2e} of the state scale; the plan is the {N}-interval collocation solution "
@@ -485,7 +583,8 @@ class TimeOptimal(SolverBase):
             budget = max(PULSE_ITERATIONS * max(refined.iterations, 0), PULSE_ITERATIONS_MIN)
             trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches, 1e-3 * refined.T),
                                  max_iter=budget)
-            capped = trial.iterations >= budget  # cut by its budget: not a converged optimum
+            # cut by its budget (shared by the refinement's attempts): not a converged optimum
+            capped = trial.iterations >= budget or "Maximum_Iterations" in str(getattr(trial, "status", ""))
             if capped or not (trial.success and trial.T < refined.T - 1e-12):
                 why = (f"stopped at its budget of {budget} iterations, {PULSE_ITERATIONS} x the refinement's"
                        if capped else trial.status)
@@ -494,8 +593,12 @@ class TimeOptimal(SolverBase):
                 break
             notes.append(f"inserted {len(pmp.missed_switches)} pulse(s) asked for by the switching "
                          f"functions: T {refined.T:.12g} -> {trial.T:.12g} s")
-            refined, pmp = trial, self._check(trial)
-            cand = self._accept(self.plan_for(trial), starts)
+            plan = self.plan_for(trial)
+            if plan.miss > self.cfg.goal_tol:  # the shorter schedule's plan misses the goal: keep the last one
+                notes.append(f"inserted {len(pmp.missed_switches)} pulse(s): T {refined.T:.12g} -> {trial.T:.12g} s, "
+                             f"but its plan misses the goal by {plan.miss:.2e}; kept T {refined.T:.12g} s")
+                break
+            refined, pmp, cand = trial, self._check(trial), plan
         return refined, pmp, cand
 
     # ---- continuation -----------------------------------------------------------------------
@@ -537,6 +640,16 @@ class TimeOptimal(SolverBase):
         if refined is not None and source is not None:
             self.check_and_plan(source)  # both memoised: computed here unless the idle time did it
         cand = self.plan_for(refined, motion, key=source)
+        if refined is not None and cand.miss > self.cfg.goal_tol:  # the refined schedule cannot be trusted
+            notes.append(f"the refined schedule (T {refined.T:.10g} s), integrated, misses the goal by {cand.miss:.2e} "
+                         f"of the state scale; the plan is the direct solution's")
+            refined, source = None, None
+            try:
+                motion = self.finer_direct(direct) if len(direct.U) < self.finer_grid else direct
+            except SolverError:
+                motion = direct
+            direct = motion
+            cand = self.plan_for(None, motion)
         if refined is None and cand.miss > self.cfg.goal_tol and motion.A is None:
             cand = self.retimed_fallback(motion, cand, notes)
         cand = self._accept(cand, starts)
@@ -548,8 +661,29 @@ class TimeOptimal(SolverBase):
             refined, pmp, newer = self.verify(refined, source, starts, notes)
             cand = newer or cand
             self.lap("pmp_check")
+        cert = certificate_of(cand, refined, pmp, self.cfg.goal_tol)
+        gap = None if cert.verified else gap_estimate(cand.T, starts, refined, self.finer_T)
         return OptimalSolution(cand, direct, structure, refined, pmp, starts, local_optima(starts), cubic_T, notes,
-                               self.clock, certificate_of(cand, refined, pmp, self.cfg.goal_tol), arcs, self.secondary)
+                               self.clock, cert, arcs, self.secondary, gap)
+
+
+GAP_METHOD = ("T minus the least T of any solution found (the starts' direct grids, the refined optima, the "
+              "finer grid), plus the spread of the direct T over its grids ({grids})")
+
+
+def gap_estimate(T: float, starts: list[StartRow], refined: Refined | None, finer_T: float | None) -> GapEstimate:
+    """How far above the optimum an unverified T may be: what a shorter solution found elsewhere
+    shows (T - the least T found, >= 0), plus the discretisation's share: the spread of the best
+    coarse direct T against the finer grid's T (or the refined T, when no finer grid was solved),
+    the size of the error any grid T carries. An estimate, not a bound (another basin may hold a
+    shorter optimum no start reached)."""
+    coarse = [r.direct.T for r in starts if r.converged]
+    found = coarse + [r.refined.T for r in starts if r.refined is not None and r.refined.success]
+    found += [v for v in (finer_T, None if refined is None else refined.T) if v is not None]
+    T_coarse = min(coarse, default=T)
+    other, grids = ((finer_T, "coarse vs finer grid") if finer_T is not None else
+                    (refined.T, "coarse grid vs refined") if refined is not None else (T, "coarse grid vs the plan"))
+    return GapEstimate(max(T - min(found, default=T), 0.0) + abs(T_coarse - other), GAP_METHOD.format(grids=grids))
 
 
 def local_optima(starts: list[StartRow]) -> list[tuple[str, float]]:
@@ -597,6 +731,9 @@ def verdict(sol: OptimalSolution) -> Verdict:
         return Verdict(VerdictKind.DIRECT, "direct grid solution: not bang-bang, switch times not defined")
     if sol.pmp is None:
         return Verdict(VerdictKind.NOT_CHECKED, "bang-bang, maximum principle not checked")
+    if sol.pmp.ok and len(sol.local_optima) > 1:  # the conditions are necessary: each local optimum meets them
+        return Verdict(VerdictKind.VERIFIED, f"bang-bang, maximum principle verified for the shortest of "
+                       f"{len(sol.local_optima)} local optima found (necessary conditions: a shorter one may exist)")
     if sol.pmp.ok:
         return Verdict(VerdictKind.VERIFIED, "bang-bang, maximum principle verified")
     return Verdict(VerdictKind.NOT_VERIFIED, "bang-bang, maximum principle NOT verified")

@@ -88,3 +88,18 @@ class SolverBase:
         if not d.success:
             raise SolverError(f"IPOPT {d.status}")
         return d
+
+    def collocation_primary(self, direct: DirectSolution, N: int | None = None) -> DirectSolution:
+        """The minimum-time collocation solution on N intervals (default: ``direct``'s grid),
+        warm-started from ``direct``: the secondary solve's T must be the optimum of its own
+        transcription, and the fallback plan follows its motion. Raises SolverError."""
+        c = self.cfg
+        N = len(direct.U) if N is None else N
+        X, U = (direct.X, direct.U) if N == len(direct.U) else resampled(direct, N)
+        ocp = direct_ocp(self.robot, self.limits, transcription="collocation", N=N, M=c.rk_steps,
+                         tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=self.hessian,
+                         max_wall_time=c.max_wall_time, state_bounds=self.bounds)
+        d = ocp.solve(self.x0, self.xf, direct.T, X, U)
+        if not d.success:
+            raise SolverError(f"minimum-time collocation: IPOPT {d.status}")
+        return d

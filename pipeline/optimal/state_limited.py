@@ -2,18 +2,25 @@
 
 1. ``multistart``: the direct OCP with every grid node bounded by the state limits, from the
    same initial guesses as the torque-limited search (optimal.direct), exact Hessian;
-2. ``finer``: the best start re-solved on ``fallback_grid`` intervals (a state arc's entry and exit
-   take one interval each: a coarse grid blurs them into interior runs);
+2. ``mesh_refined`` (collocation): the best start refined on its own mesh (optimal.mesh: intervals
+   added where the collocation defect or a junction says, re-solved warm, until T settles), its arcs
+   read on ``fallback_grid`` equal intervals; or ``finer`` (shooting): the best start re-solved on
+   ``fallback_grid`` intervals (a state arc's entry and exit take one interval each: a coarse grid
+   blurs them into interior runs);
 3. ``refine``: the arc structure read off the finer grid (optimal.arcs.detect_arcs) and refined on
    its phase durations (optimal.arcs.refine_arcs), or for a Pinocchio chain on each joint's
    junction instants (optimal.arc_times); a structure with interior (singular or
    constraint-free) arcs is never forced: the finer direct solution is the answer, with its grid
-   error estimated from the two grids;
+   error estimated from the two grids (the mesh gap on a refined mesh), its free joints' motion made
+   unique by the hierarchical second solve (``unique_motion``, optimal.secondary: T held at
+   T (1 + 1e-6), least squared torque of the interior joints);
 4. ``plan_for``: the schedule integrated on the nominal model (CVODES, restarted at every junction);
 5. ``certificate``: the multi-phase problem's KKT conditions (checked apart from the solver),
    every limit along the plan (junction instants included), the goal, and the gap to the finer
    direct solution within its grid error (``direct_grids``), each a named Check of one
-   optimal.records.Certificate. ``verified`` only when all hold.
+   optimal.records.Certificate; for a mesh-refined collocation answer (``mesh_certificate``) the
+   final mesh's IPOPT KKT residual, the mesh gap, the limits on dense samples, the goal and the
+   re-timing's excess, no junction time claimed. ``verified`` only when all hold.
 
 What it shares with the torque-limited solver (the stopwatch, the direct OCP, one multi-start
 row, the finer-grid solve) is optimal.solver_base.SolverBase. A collocation solution's own
@@ -23,7 +30,7 @@ structure is refined.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any, Callable
 
@@ -33,6 +40,8 @@ from pipeline.optimal.arc_times import refine_arc_times
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
 from pipeline.optimal.baselines import GeometricPath as _Path
 from pipeline.optimal.direct import DirectOCP, DirectSolution, initial_guesses, time_estimate
+from pipeline.optimal.mesh import MeshHistory, MeshSettings, refine_mesh, uniform_view
+from pipeline.optimal.motion import CollocationMotion  # noqa: F401  (re-exported: tests, mesh)
 from pipeline.optimal.phase_flow import flow_for
 from pipeline.optimal.records import (
     Certificate,
@@ -44,7 +53,9 @@ from pipeline.optimal.records import (
     StartRow,
     no_convergence,
 )
+from pipeline.optimal.secondary import SECONDARY_EPS, FixedTimeSettings, Secondary, hierarchical
 from pipeline.optimal.solver_base import SolverBase
+from pipeline.optimal.structure import MotionTask
 from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
@@ -78,30 +89,6 @@ class ModeSchedule:
             return u.copy()
         q, qd, qdd = self.trajectory.dense(t, k)
         return np.where(s > 0, u, self.robot.inverse_dynamics(q, qd, qdd))
-
-
-class CollocationMotion:
-    """The motion of a collocation solution (optimal.direct.CollocationOCP): on interval k the
-    acceleration is linear from aL_k to aR_k, so q, qd are its exact integrals from the node; the
-    nodes are matched exactly (the transcription's own constraints). ``motion(t, k)`` and
-    ``many(ts, k)``: (q, qd, qdd) on interval k."""
-
-    def __init__(self, robot, direct: DirectSolution):
-        self.robot, self.n = robot, robot.nq
-        self.t = np.asarray(direct.t, float)
-        self.X, self.A = np.asarray(direct.X, float), np.asarray(direct.A, float)
-
-    def many(self, ts, k: int):
-        n, h = self.n, self.t[k + 1] - self.t[k]
-        tau = np.asarray(ts, float)[:, None] - self.t[k]
-        q0, v0, aL, aR = self.X[k, :n], self.X[k, n:], self.A[k, 0], self.A[k, 1]
-        j = (aR - aL) / h
-        return (q0 + v0 * tau + aL * tau**2 / 2 + j * tau**3 / 6, v0 + aL * tau + j * tau**2 / 2, aL + j * tau)
-
-    def __call__(self, t: float, k: int = 0):
-        q, qd, qdd = self.many([t], k)
-        return q[0], qd[0], qdd[0]
-
 
 
 class _CubicPath(_Path):
@@ -174,23 +161,81 @@ class RetimedMotion:
         return self.robot.inverse_dynamics(*self(t, i))
 
 
-def retimed(robot, motion: CollocationMotion, limits, vel, gridpoints: int = 1000) -> RetimedMotion | None:
-    """The motion's path re-timed by TOPP-RA within the torque and velocity limits
-    (pipeline.optimal.baselines.toppra_parametrize), on a grid holding every node of the path and
+RETIME_PER_PIECE = 4     # TOPP-RA gridpoints per path piece to start with (the nodes included)
+RETIME_ROUNDS = 4        # rounds of bisecting the TOPP-RA intervals whose midpoint breaks a limit
+RETIME_EXCESS = 1e-4     # ... by more than this (relative); time_scale's slow-down covers the rest
+
+
+def retime_grid(t: np.ndarray, gridpoints: int, per_piece: int = RETIME_PER_PIECE) -> np.ndarray:
+    """TOPP-RA's grid on a path with nodes ``t``: every node, ``per_piece`` points per piece and
     ``gridpoints`` clustered towards both ends, where the path's speed q'(s) -> 0 (rest) makes the
-    path velocity jump within the first interval (as optimal.baselines.toppra_along); None if
-    TOPP-RA fails."""
+    path velocity jump within the first interval (as optimal.baselines.toppra_along)."""
+    c = t[0] + (t[-1] - t[0]) * 0.5 * (1 - np.cos(np.pi * np.arange(gridpoints) / (gridpoints - 1)))
+    per = np.concatenate([np.linspace(t[k], t[k + 1], per_piece + 1)[:-1] for k in range(len(t) - 1)] + [t[-1:]])
+    near = np.min(np.abs(c[:, None] - per[None, :]), axis=1) <= 1e-9 * (t[-1] - t[0])
+    return np.unique(np.concatenate([per, c[~near]]))  # every path node kept: no interval spans two pieces
+
+
+def retimed(robot, motion: CollocationMotion, limits, vel, gridpoints: int = 1000,
+            grid: np.ndarray | None = None) -> RetimedMotion | None:
+    """The motion's path re-timed by TOPP-RA within the torque and velocity limits
+    (pipeline.optimal.baselines.toppra_parametrize) on ``grid`` (default :func:`retime_grid` with
+    one point per piece); None if TOPP-RA fails."""
     from pipeline.optimal.baselines import toppra_parametrize
 
-    t = motion.t
-    c = t[0] + (t[-1] - t[0]) * 0.5 * (1 - np.cos(np.pi * np.arange(gridpoints) / (gridpoints - 1)))
-    near = np.min(np.abs(c[:, None] - t[None, :]), axis=1) <= 1e-9 * (t[-1] - t[0])
-    grid = np.unique(np.concatenate([t, c[~near]]))  # every path node kept: no interval spans two pieces
-    out = toppra_parametrize(robot, _CubicPath(motion), limits, grid, vel)
+    grid = retime_grid(motion.t, gridpoints, 1) if grid is None else grid
+    # the path is parametrised by the motion's own time: a moving start or goal keeps its
+    # velocity only with sd = 1 there (TOPP-RA's default, sd = 0, would end the plan at rest)
+    n = motion.n
+    moving = [bool(np.any(motion.X[k, n:] != 0.0)) for k in (0, -1)]
+    ends = (1.0 if moving[0] else 0.0, 1.0 if moving[1] else 0.0)
+    out = toppra_parametrize(robot, _CubicPath(motion), limits, grid, vel, sd_ends=ends)
     if isinstance(out, str):
         return None
-    sd, u, tk = out
-    return RetimedMotion(robot, motion, grid, sd, u, tk)
+    return RetimedMotion(robot, motion, grid, *out)
+
+
+def retimed_within(robot, motion: CollocationMotion, limits, vel,
+                   gridpoints: int = 1000) -> tuple[RetimedMotion, float] | None:
+    """(re-timing, its time_scale): the TOPP-RA re-timing that, slowed uniformly to hold every
+    limit on dense samples, is the shortest of up to RETIME_ROUNDS + 1 grids; None if TOPP-RA fails
+    on the first.
+
+    TOPP-RA holds the limits at its gridpoints only: where a path piece bends fast (a junction on
+    a coarse mesh) the torque between two of them overshoots (measured: 2.6 % on a 2R arm's full
+    turn at N = 120, hence a 2.3 % uniform slow-down, issue 30 item 3a). So the grid starts with
+    RETIME_PER_PIECE points per piece (:func:`retime_grid`), and each round bisects the intervals
+    whose midpoint breaks a limit by more than RETIME_EXCESS. Every round's result is slowed to
+    hold the limits (:func:`time_scale`) and the shortest kept: where both path joints ride their
+    limits TOPP-RA's own solution can break them at a gridpoint (seen: 13 % on one 386-interval
+    mesh), and bisecting cannot help there."""
+    lim = np.asarray(limits, float)
+    grid = retime_grid(motion.t, gridpoints)
+    best: tuple[RetimedMotion, float] | None = None
+    for _ in range(RETIME_ROUNDS + 1):
+        rt = retimed(robot, motion, limits, vel, grid=grid)
+        if rt is None:
+            break
+        alpha = time_scale(robot, rt, limits, vel)
+        if best is None or rt.T * alpha < best[0].T * best[1]:
+            best = (rt, alpha)
+        bad = (_midpoint_excess(robot, rt, lim, vel) > RETIME_EXCESS) & (np.diff(grid) > 1e-6 * rt.T)
+        if not bad.any() or alpha == 1.0:
+            break
+        grid = np.unique(np.concatenate([grid, 0.5 * (grid[:-1] + grid[1:])[bad]]))
+    return best
+
+
+def _midpoint_excess(robot, rt: RetimedMotion, lim: np.ndarray, vel) -> np.ndarray:
+    """(intervals,) the largest relative excess over a torque or velocity limit at each TOPP-RA interval's midpoint."""
+    mid = 0.5 * (rt.t[:-1] + rt.t[1:])
+    parts = [rt.many([tm], i) for i, tm in enumerate(mid)]
+    q, qd, qdd = (np.vstack([p[j] for p in parts]) for j in range(3))
+    Q = np.array(robot.mapped("id", q.shape[0])(q.T, qd.T, qdd.T)).T
+    ex = np.max(np.abs(Q) / lim[None, :], axis=1) - 1.0
+    if vel is not None:
+        ex = np.maximum(ex, np.max(np.abs(qd) / np.asarray(vel, float)[None, :], axis=1) - 1.0)
+    return ex
 
 
 def time_scale(robot, motion, limits, vel, samples: int = 5000, margin: float = 1e-5) -> float:
@@ -242,25 +287,40 @@ def time_scale(robot, motion, limits, vel, samples: int = 5000, margin: float = 
     return hi
 
 
-def collocation_plan(robot, direct: DirectSolution, limits, vel, x0, xf, samples: int,
-                     within: str) -> tuple[PlanCandidate, float | None, float, list[str]]:
+def collocation_plan(robot, direct: DirectSolution, task: MotionTask, samples: int,
+                     within: str, smooth_room: float | None = None) -> tuple[PlanCandidate, float | None, float,
+                                                                          list[str]]:
     """(plan, T of the TOPP-RA re-timing or None, time scale, notes) of a collocation solution.
 
     Its own motion is the plan: integrating its piecewise-constant torques on an open-loop
     unstable arm drifts off the goal by the transcription's error (measured on a Panda whose
     wrist has slack: 7.7e-2 of the state scale at N = 120). The path is re-timed by TOPP-RA within
     the same limits (the grid solution breaks them between its nodes), then slowed by the least
-    time scale that holds every limit on dense samples too."""
+    time scale that holds every limit on dense samples too. With ``smooth_room`` (relative), the
+    collocation motion itself, only slowed, is the plan when it is at most that much longer than
+    the TOPP-RA one: TOPP-RA's timing chatters where it starts from rest and on the arcs (the
+    decoupled rotors' yaw torque: total variation 67.5 N m re-timed against 20 N m of the optimum's
+    bang-cruise-bang), the collocation's torques are the optimum's own."""
+    limits, vel, x0, xf = task.limits, task.vel, task.x0, task.xf  # vel None: torque limits only
     notes: list[str] = []
     base = CollocationMotion(robot, direct)
-    rt = retimed(robot, base, limits, vel)
+    found = retimed_within(robot, base, limits, vel)
     retimed_T = None
-    if rt is None:
+    if found is not None and smooth_room is not None:
+        own = RetimedMotion(robot, base, direct.t, np.ones(len(direct.t)), np.zeros(len(direct.U)), direct.t)
+        a_own = time_scale(robot, own, limits, vel)
+        if own.T * a_own <= found[0].T * found[1] * (1 + smooth_room):
+            found = None
+    if found is None and smooth_room is not None:
+        rt = RetimedMotion(robot, base, direct.t, np.ones(len(direct.t)), np.zeros(len(direct.U)), direct.t)
+        alpha = time_scale(robot, rt, limits, vel)
+    elif found is None:
         notes.append("TOPP-RA could not re-time the direct solution's path; slowed uniformly instead")
         rt = RetimedMotion(robot, base, direct.t, np.ones(len(direct.t)), np.zeros(len(direct.U)), direct.t)
+        alpha = time_scale(robot, rt, limits, vel)
     else:
+        rt, alpha = found
         retimed_T = rt.T
-    alpha = time_scale(robot, rt, limits, vel)
     if not np.isfinite(alpha):
         raise OptimalFailed("the direct solution's path cannot be timed within the limits: no slow-down up to "
                             "1e6 x holds them (gravity alone beyond a torque limit, or a velocity limit too small)")
@@ -322,6 +382,14 @@ CERTIFICATE_METHOD = ("KKT conditions of the multi-phase problem min sum(tau) s.
                       "and the gap to the finer direct solution within its grid-error estimate; when the structure "
                       "is square (as many phases as conditions, kkt_square) the KKT conditions hold by construction "
                       "and the evidence of optimality is that gap alone")
+MESH_METHOD = ("the final mesh's minimum-time collocation problem (the meshes regularised: tau + rho sum f_k "
+               "|Q_k/Qmax|^2, the final one re-solved without it where IPOPT converges): IPOPT's KKT residual "
+               "(max of its final primal and dual infeasibility, scaled NLP), what the regularisation cost in T "
+               "(measured by that re-solve, else its bound rho (n - E) T0), the mesh-convergence gap (|T change| between the "
+               "last two meshes, optimal.mesh), every limit on dense samples of the plan (between the nodes too), the goal, "
+               "and the re-timed plan's excess over the mesh T; no junction time is claimed (none refined)")
+SMOOTH_ROOM = 1e-4    # relative: the T a mesh answer's plan may give up to keep the collocation's own torques (no chatter)
+PLAN_DISTANCE = 5e-3  # relative: a re-timed plan of a converged mesh stays within this of the mesh T (measured <= 1.7e-3)
 UNREFINED_METHOD = ("none: no structure was refined (an interior arc, or its refinement failed), so no optimality "
                     "conditions were checked; the plan is checked within every limit along it, and its distance "
                     "from T* is estimated from two direct grids (the direct rows of the certificate), not bounded")
@@ -342,10 +410,20 @@ class StateLimitedSolution:
     starts: list[StartRow]
     notes: list[str] = field(default_factory=list)
     clock: dict[str, float] = field(default_factory=dict)
+    mesh: MeshHistory | None = None       # a collocation solve's mesh refinement (optimal.mesh)
+    secondary: Secondary | None = None    # the hierarchical second solve whose motion the plan follows
 
     @property
     def verdict(self) -> Verdict:
         """How far the plan is known to be optimal: a kind, and the sentence for the report."""
+        if self.refined is None and self.mesh is not None:
+            what = (f"mesh-refined collocation ({len(self.fine.U)} intervals) within the state limits"
+                    + (", free joints by the secondary objective" if self.secondary is not None else ""))
+            if self.certificate.verified:
+                return Verdict(VerdictKind.VERIFIED, f"{what}: KKT, mesh-convergence, limits and goal certificate "
+                                                     "verified; junction times not refined")
+            return Verdict(VerdictKind.DIRECT, f"{what}: certificate NOT verified "
+                                               f"({', '.join(self.certificate.failed())}); junction times not refined")
         if self.refined is None:
             return Verdict(VerdictKind.DIRECT, f"direct grid solution (N={len(self.fine.U)}) within the state limits: "
                                                "structure not refined, junction times not defined")
@@ -366,13 +444,17 @@ class StateLimitedOptimal(SolverBase):
     """One time-optimal problem with state limits: the task's ``vel`` (n,) and ``pos`` (n, 2),
     either None (parameters as optimal.solver_base.SolverBase)."""
 
-    def __init__(self, task: OptimalTask, cfg, sim, progress: Callable[[str], None] | None = None):
+    def __init__(self, task: OptimalTask, cfg, sim, progress: Callable[[str], None] | None = None,
+                 secondary: str = "torque"):
         super().__init__(task, cfg, sim, progress)
         self.vel, self.pos = task.vel, task.pos
+        self.secondary_objective = secondary  # stages.optimal.secondary: a key of optimal.secondary.OBJECTIVES
         self._bounds = task.state_bounds()
         self.notes: list[str] = []
         self.time_scale = 1.0  # of a direct collocation plan (plan_for)
         self.retimed_T: float | None = None  # T of its TOPP-RA re-timing
+        self.mesh: MeshHistory | None = None  # set by mesh_refined
+        self.secondary: Secondary | None = None  # set by unique_motion
 
     @property
     def hessian(self) -> str:
@@ -421,6 +503,43 @@ class StateLimitedOptimal(SolverBase):
         self.lap("finer_direct")
         return d
 
+    def mesh_refined(self, coarse: DirectSolution) -> DirectSolution:
+        """The best start's collocation solution refined on its own mesh (optimal.mesh) instead of
+        a uniform finer grid: intervals added where the defect or a junction says, until T settles."""
+        c = self.cfg
+        settings = MeshSettings(tol=min(c.ipopt_tol, 1e-8), max_iter=min(c.max_iter, MeshSettings.max_iter),
+                                max_wall_time=c.max_wall_time, sat_tol=c.saturation_tol)
+        self.say(f"mesh refinement from the {len(coarse.U)}-interval collocation solution")
+        fine, self.mesh = refine_mesh(self.robot, MotionTask.of(self.x0, self.xf, self.limits, vel=self.vel, pos=self.pos),
+                                      coarse, state_bounds=self.bounds, settings=settings)
+        if not self.mesh.converged:
+            self.notes.append(f"mesh refinement not converged ({self.mesh.reason})")
+        self.lap("mesh")
+        return fine
+
+    def unique_motion(self, structure: ArcStructure, fine: DirectSolution) -> DirectSolution:
+        """Where joints are interior (slack while another rides its limit), the hierarchical second
+        solve (optimal.secondary) on the final mesh: T held at T_fine (1 + SECONDARY_EPS), least
+        squared torque (or acceleration: ``secondary``) of the arc joints, so the free joints' motion is unique. ``fine`` unchanged
+        (noted) if it fails."""
+        if not structure.interior or fine.A is None:
+            return fine
+        c = self.cfg
+        task = MotionTask.of(self.x0, self.xf, self.limits, vel=self.vel, pos=self.pos)
+        self.say(f"secondary solve over the arc joints, T fixed at {fine.T:.10g} s (1 + {SECONDARY_EPS:g})")
+        try:
+            self.secondary = hierarchical(self.robot, task, fine, structure.interior,
+                                          FixedTimeSettings(min(c.ipopt_tol, 1e-8), c.max_iter, c.max_wall_time,
+                                                            probe=False, objective=self.secondary_objective),
+                                          names=self.robot.joint_names)
+        except SolverError as exc:
+            self.notes.append(f"the secondary solve failed ({exc}): the minimum-time motion kept, not unique "
+                              "where a joint is free")
+            return fine
+        finally:
+            self.lap("secondary")
+        return self.secondary.direct
+
     def plan_for(self, refined: ArcRefined | None, direct: DirectSolution) -> PlanCandidate:
         """The plan: the refined mode schedule (or the direct torques) on the nominal model, CVODES."""
         sim = self.sim.model_copy(update={"backend": "casadi"})  # the mode plan's reference is compiled
@@ -431,9 +550,9 @@ class StateLimitedOptimal(SolverBase):
             T, switches, method = refined.T, st.junction_times(), "multi-phase shooting with state arcs (RK6, SLSQP)"
             schedule: Any = TorqueSchedule(st.breaks, P[:, :self.n])
         elif direct.A is not None:
-            cand, self.retimed_T, self.time_scale, said = collocation_plan(self.robot, direct, self.limits, self.vel,
-                                                                           self.x0, self.xf, self.sim.samples,
-                                                                           "within the state limits")
+            cand, self.retimed_T, self.time_scale, said = collocation_plan(
+                self.robot, direct, MotionTask.of(self.x0, self.xf, self.limits, vel=self.vel), self.sim.samples,
+                "within the state limits", smooth_room=SMOOTH_ROOM if self.mesh is not None else None)
             self.notes += said
             return cand
         else:
@@ -451,6 +570,28 @@ class StateLimitedOptimal(SolverBase):
         return PlanCandidate(schedule, T, switches, method, reference, traj, residual,
                              float(np.max(np.abs(residual) / xs)))
 
+    def feasible_fallback(self, direct: DirectSolution, cand: PlanCandidate) -> PlanCandidate:
+        """A plan within every limit that reaches the goal when the direct (shooting) torques,
+        integrated open loop, do not (an open-loop unstable arm drifts off: corpus task chain_3r-004
+        missed its goal by 22 rad and left its position limits): the direct OCP re-solved by
+        collocation within the state bounds on the same grid, warm-started from ``direct``, and its
+        own motion re-timed within the limits (:func:`collocation_plan`). ``cand`` is kept, and
+        fails the certificate's checks, if the collocation solve does not converge."""
+        if cand.miss <= self.cfg.goal_tol and all(v <= LIMIT_TOL for v in self.limits_check(cand.trajectory).values()):
+            return cand
+        self.say(f"the direct torques miss the goal ({cand.miss:.2e}) or a limit; collocation, re-timed")
+        try:
+            d = self.collocation_primary(direct)
+        except SolverError as exc:
+            self.notes.append(f"the direct torques, integrated open loop, miss the goal by {cand.miss:.2e} of the "
+                              f"state scale or break a limit; the collocation re-solve failed ({exc})")
+            return cand
+        out = self.plan_for(None, d)
+        self.notes.append(f"the direct torques (N = {len(direct.U)}), integrated open loop, miss the goal by "
+                          f"{cand.miss:.2e} of the state scale or break a limit; the plan is the collocation "
+                          f"solution (T {d.T:.10g} s) re-timed within the limits: T {out.T:.10g} s")
+        return out
+
     def limits_check(self, traj: Trajectory) -> dict:
         """Largest excess over each limit along the plan, relative to the limit (<= 0: within)."""
         out = {"torque": float(np.max(np.abs(traj.Q) / self.limits[None, :]) - 1.0)}
@@ -465,8 +606,11 @@ class StateLimitedOptimal(SolverBase):
     def direct_grids(self, cand: PlanCandidate, refined: ArcRefined | None, coarse, fine) -> DirectGrids:
         """The two direct grids, their first-order error estimate and (unrefined) the plan's distance."""
         Nc, Nf = len(coarse.U), len(fine.U)
-        # first-order grid convergence (a junction inside an interval costs O(h)): T_Nf - T* ~ (T_Nc - T_Nf) Nc/(Nf - Nc)
+        # first-order grid convergence (a junction inside an interval costs O(h)): T_Nf - T* ~ (T_Nc - T_Nf) Nc/(Nf - Nc);
+        # on a refined mesh: the change of T between its last two meshes (optimal.mesh)
         err = abs(coarse.T - fine.T) * Nc / max(Nf - Nc, 1) if Nf > Nc else float("nan")
+        if self.mesh is not None:
+            err = self.mesh.gap if len(self.mesh.steps) > 1 else float("nan")
         grids = DirectGrids(coarse.T, Nc, fine.T, Nf, err, self.retimed_T, self.time_scale)
         if refined is not None:
             return grids
@@ -485,6 +629,8 @@ class StateLimitedOptimal(SolverBase):
                   passed_key="limits_ok"),
             Check("goal", cand.miss, goal_tol, cand.miss <= goal_tol, key="goal_residual_scaled", passed_key="goal_ok"),
             Reported("direct", grids.to_summary())]
+        if refined is None and self.mesh is not None:
+            return self.mesh_certificate(cand, grids, items)
         if refined is None:
             return Certificate(False, UNREFINED_METHOD, tuple(items))
         err = grids.grid_error_estimate
@@ -500,12 +646,42 @@ class StateLimitedOptimal(SolverBase):
         checks = [i for i in items if isinstance(i, Check)]
         return Certificate(bool(all(c.passed for c in checks)), CERTIFICATE_METHOD, tuple(items))
 
+    def mesh_certificate(self, cand: PlanCandidate, grids: DirectGrids, items: list) -> Certificate:
+        """MESH_METHOD's checks after ``items`` (limits, goal, direct), each with its residual and tolerance."""
+        mesh = self.mesh
+        assert mesh is not None
+        T = grids.T_fine
+        kkt, gap_tol = mesh.kkt, mesh.settings.T_tol * T
+        excess = (cand.T - T) / T
+        polished = mesh.polish is not None and mesh.polish.success
+        bias = abs(mesh.polish.T_regularized - mesh.polish.T) if polished and mesh.polish else mesh.bias_bound
+        tolerance_keys = {"limits": "limits_tol", "goal": "goal_tol"}  # every check with its tolerance
+        items = [replace(i, tolerance_key=tolerance_keys[i.name]) if isinstance(i, Check) else i for i in items] + [
+            Check("kkt", kkt, KKT_TOL, bool(np.isfinite(kkt) and kkt <= KKT_TOL), key="kkt_residual",
+                  tolerance_key="kkt_tol", passed_key="kkt_ok"),
+            Check("mesh_gap", mesh.gap, gap_tol, bool(mesh.converged and mesh.gap <= gap_tol), key="mesh_gap",
+                  tolerance_key="mesh_gap_tol", passed_key="mesh_gap_ok",
+                  context=(("mesh_converged", mesh.converged), ("mesh_reason", mesh.reason))),
+            # the regularisation's cost in T: measured by the polish (T_regularised - T), else its bound
+            Check("regularization", bias, gap_tol, bool(bias <= gap_tol), key="regularization_bias",
+                  tolerance_key="regularization_bias_tol", passed_key="regularization_ok",
+                  context=(("regularization", mesh.settings.regularization), ("polished", polished))),
+            Check("retiming", excess, PLAN_DISTANCE, bool(excess <= PLAN_DISTANCE),
+                  key="plan_excess_over_mesh_T", tolerance_key="plan_excess_tol", passed_key="retiming_ok")]
+        checks = [i for i in items if isinstance(i, Check)]
+        return Certificate(bool(all(c.passed for c in checks)), MESH_METHOD, tuple(items))
+
     def refine(self, structure: ArcStructure, fine: DirectSolution) -> ArcRefined | None:
         """The arc structure refined (on its phase durations, or for a Pinocchio chain on the
         junction instants); None, with a note why, unless it is refinable and converges."""
         c = self.cfg
         if not structure.refinable:
-            self.notes.append(f"not refinable: {structure.message}; reported the {len(fine.U)}-interval direct solution")
+            # the interior arcs are listed once, by the stage (optimal.structure.InteriorArc.sentence)
+            said = structure.message.split("; ")
+            if structure.interior:
+                said = [m for m in said if "interior arc" not in m] + ["interior arcs (listed below)"]
+            why = "; ".join(said)
+            self.notes.append(f"not refinable: {why}; reported the {len(fine.U)}-interval direct solution")
             return None
         if not c.refine:
             return None
@@ -525,16 +701,22 @@ class StateLimitedOptimal(SolverBase):
     def solve(self) -> StateLimitedSolution:
         """Steps 1-5 of the module docstring; raises OptimalFailed when no start converges."""
         starts, coarse = self.multistart()
-        fine = self.finer(coarse)
         c = self.cfg
-        structure = detect_arcs(fine, self.limits, self.vel, self.pos, sat_tol=c.saturation_tol,
+        # a collocation solution is refined on its own mesh; its arcs are read off the final mesh's
+        # motion on a uniform grid (optimal.arcs counts transitions in intervals)
+        fine = self.mesh_refined(coarse) if getattr(coarse, "A", None) is not None else self.finer(coarse)
+        seen = uniform_view(self.robot, fine, self.finer_grid) if self.mesh is not None else fine
+        structure = detect_arcs(seen, self.limits, self.vel, self.pos, sat_tol=c.saturation_tol,
                                 max_transition=c.max_transition, names=self.robot.joint_names)
         refined = self.refine(structure, fine)
         self.lap("refine")
-        cand = self.plan_for(refined, fine)
+        motion = self.unique_motion(structure, fine) if refined is None else fine
+        cand = self.plan_for(refined, motion)
+        if refined is None and getattr(motion, "A", None) is None:  # shooting torques: re-checked
+            cand = self.feasible_fallback(motion, cand)
         self.lap("plan_integration")
         grids = self.direct_grids(cand, refined, coarse, fine)
         cert = self.certificate(cand, refined, grids)
         self.lap("certificate")
         return StateLimitedSolution(cand, coarse, fine, structure, refined, cert, grids, starts, self.notes,
-                                    self.clock)
+                                    self.clock, self.mesh, self.secondary)

@@ -177,6 +177,31 @@ def torques(results, robot, limits) -> str:
     return _svg(fig)
 
 
+ON_LIMIT = 1e-3  # |qd| / v above 1 - this: the joint rides its velocity limit (the shaded arcs)
+
+
+def velocity_arcs(results, robot, vel) -> str | None:
+    """The plan's qd_i / v_i against time, the limits drawn and the velocity arcs shaded (where the
+    joint rides its limit); None without a plan."""
+    plan = _plan(results)
+    tr = None if plan is None else plan.trajectories.get("plan")
+    if tr is None:
+        return None
+    n = robot.nq
+    fig, axes, panel = _joint_panels(n, 1, 3.4)
+    for i in range(n):
+        ax, r = panel(i, 0), tr.qd[:, i] / vel[i]
+        ax.plot(tr.t, r, color=PALETTE[0], lw=1.6, label="plan")
+        ax.fill_between(tr.t, -1, 1, where=np.abs(r) >= 1 - ON_LIMIT, color="tab:orange", alpha=0.25, lw=0,
+                        label="on the velocity limit")
+        for sgn in (1, -1):
+            ax.axhline(sgn, color="r", lw=1.0, ls="-.", label="velocity limit" if sgn == 1 else None)
+        ax.set_ylabel(f"d{robot.joint_names[i]}/dt / v{i + 1}")
+        ax.set_xlabel("t [s]")
+    _legend_below(fig, axes)
+    return _svg(fig)
+
+
 def errors(results, robot, q_goal=None) -> str:
     """|e(t)| = |q - q_d| on a log scale: open loop against each controller; after T, in a
     settle window, e = q - q_goal (``q_goal`` (n,), the task's goal)."""
@@ -329,6 +354,12 @@ def all_figures(run, ready_only: bool = False, done: dict | None = None) -> dict
             jobs.append(("errors", (), "Position error |q - q_d| against time, log scale (open loop against "
                          "closed loop)" + (after + " (there e = q - q_goal)" if after else ""),
                          lambda: errors(res, p.robot, p.qf)))
+        if ("optimal" in res and res["optimal"].ok and (res["optimal"].summary or {}).get("state_limits")
+                and getattr(p, "velocity_limits", None) is not None):
+            vel = np.asarray(p.velocity_limits, float)
+            jobs.append(("velocity_arcs", (), "Velocity arcs: each joint's plan speed over its velocity limit, "
+                         f"shaded where it rides the limit (within {ON_LIMIT:g})",
+                         lambda: velocity_arcs(res, p.robot, vel)))
         spatial = getattr(p.robot, "planar", True) is False
         jobs.append(("cartesian", (), ("End-effector path: top (x-y), front (x-z) and side (y-z) views"
                                        if spatial else "End-effector path in the plane")

@@ -90,6 +90,9 @@ class OptimalSpec(Strict):
     margin_tradeoff: MarginTradeoffSpec | None = None
     state_limits: bool = Field(True, description="plan within robot.velocity_limits / position_limits when the "
                                                  "robot has them (false: torque limits only)")
+    secondary: Literal["torque", "acceleration"] = Field(
+        "torque", description="within state limits, what picks the free joints' motion among the time-optimal "
+                              "ones: the integral of their squared torque (or acceleration), T held at T* (1 + 1e-6)")
 
 
 class SetpointSpec(Strict):

@@ -90,6 +90,9 @@ def _summary(sol: OptimalSolution, cfg, sim, names) -> dict[str, Any]:
             "missed_switches": pmp.missed_switches, "extra_switches": pmp.extra_switches,
             "costate_final": pmp.costate_final, "condition_number": pmp.condition_number},
         "plan_peak_torque": per_joint(np.max(np.abs(c.trajectory.Q), axis=0)),
+        # an unverified T: how far above the optimum it may be (optimal.solve.gap_estimate), None when verified
+        "T_gap_estimate": None if sol.gap is None else sol.gap.value,
+        "T_gap_estimate_method": None if sol.gap is None else sol.gap.method,
     }
 
 
@@ -141,6 +144,8 @@ def run(problem: LoadedProblem, inputs: StageInputs, config: Config) -> StageRes
         status = "warning"
     if sol.refined is None:
         status = "warning"  # a grid solution: no exact switch times
+    if sol.gap is not None:
+        notes.append(sol.gap.sentence())
     rows = [[robot.joint_names[i], ", ".join(f"{t:.10f}" for t in c.switches[i]) or "none",
              ", ".join(f"{t:.6f}" for t in sol.structure.joint_switch_times()[i]) or "none"] for i in range(n)]
     tables = {"switching": (["joint", "switch times (refined) [s]", f"direct estimate, N={cfg.grid} [s]"], rows),
@@ -212,7 +217,8 @@ def has_state_limits(problem) -> bool:
 def solve_state_limited(problem, limits, config, progress=None) -> StateLimitedSolution:
     """The state-limited optimum of ``problem`` within the torque ``limits`` (n,) and its own state limits."""
     task = OptimalTask(problem.robot, limits, problem.x0, problem.xf, problem.velocity_limits, problem.position_limits)
-    return StateLimitedOptimal(task, config.optimal, config.simulate, progress=progress).solve()
+    return StateLimitedOptimal(task, config.optimal, config.simulate, progress=progress,
+                               secondary=problem.spec.stages.optimal.secondary).solve()
 
 
 def _arc_rows(sol: StateLimitedSolution, names) -> list[list]:
@@ -223,7 +229,7 @@ def _arc_rows(sol: StateLimitedSolution, names) -> list[list]:
     return rows
 
 
-def _state_summary(sol: StateLimitedSolution, cfg) -> dict[str, Any]:
+def _state_summary(sol: StateLimitedSolution, cfg, names) -> dict[str, Any]:
     c, rf = sol.candidate, sol.refined
     st = rf.structure if rf is not None else sol.structure
     return {
@@ -251,6 +257,10 @@ def _state_summary(sol: StateLimitedSolution, cfg) -> dict[str, Any]:
                          "final_state_residual_scaled": c.miss},
         "plan_peak_torque": per_joint(np.max(np.abs(c.trajectory.Q), axis=0)),
         "plan_peak_speed": per_joint(np.max(np.abs(c.trajectory.qd), axis=0)),
+        # node-to-node chatter shows here: sum over the plan's samples of |Q(t_k+1) - Q(t_k)| (issue 31 item 5)
+        "plan_torque_variation": per_joint(np.sum(np.abs(np.diff(c.trajectory.Q, axis=0)), axis=0)),
+        "mesh_history": None if sol.mesh is None else sol.mesh.to_summary(),
+        "secondary": None if sol.secondary is None else sol.secondary.to_summary(names),
     }
 
 
@@ -264,6 +274,22 @@ def _direct_note(d: DirectGrids) -> str:
                 f"{'longer' if gap > 0 else 'shorter'}")
         if est is not None and np.isfinite(est):
             out += f": ~{est:.1e} s above the optimum by these two grids (an estimate, not a bound)"
+    return out
+
+
+def _mesh_note(sol: StateLimitedSolution, names) -> str:
+    """The message of a mesh-refined answer: its meshes, the gap, the secondary solve, the plan's excess."""
+    m, d = sol.mesh, sol.grids
+    assert m is not None
+    Ts = " -> ".join(f"{s.T:.8g} s (N={s.intervals})" for s in m.steps)
+    out = f"mesh refinement: T {Ts}; {'converged' if m.converged else 'NOT converged'}: {m.reason}"
+    if sol.secondary is not None:
+        sec = sol.secondary
+        joints = ", ".join(names[i] for i in sec.joints)
+        out += (f"; the interior joints ({joints}) by the secondary objective ({sec.objective}), T held at "
+                f"{sec.direct.T:.10g} s (1 + {sec.eps:g})")
+    if d.plan_minus_direct is not None:
+        out += f"; the plan, timed within the limits between the nodes too, is {d.plan_minus_direct:.1e} s longer"
     return out
 
 
@@ -281,7 +307,9 @@ def _certificate_rows(sol: StateLimitedSolution) -> list[list]:
     res = cert.residuals()
     rows = [[f"largest excess over the {k} limit (relative)", v] for k, v in cert.check("limits").residual.items()]
     rows += [[k, res[k]] for k in ("kkt_residual", "kkt_square", "multiphase_residual", "direct_gap",
-                                   "direct_gap_bound") if k in res]
+                                   "direct_gap_bound", "mesh_gap", "mesh_gap_tol", "regularization_bias",
+                                   "plan_excess_over_mesh_T",
+                                   "plan_excess_tol") if k in res]
     if sol.refined is None:
         rows += _direct_rows(sol.grids)
     return rows + [["verified", cert.verified]]
@@ -306,17 +334,26 @@ def run_state_limited(problem, limits, config, progress, tic: float) -> StageRes
         failed = cert.failed()
         notes.append("certificate not verified: " + ", ".join(
             f"{name}_ok" for name in ("kkt", "limits", "goal", "direct_gap") if name in failed))
+    if sol.refined is None and sol.mesh is not None and not cert.verified:
+        notes.append("certificate not verified: " + ", ".join(f"{name}_ok" for name in cert.failed()))
     if sol.structure.interior:
-        notes.append(f"interior arcs on the {len(sol.fine.U)}-interval grid: "
-                     + "; ".join(a.sentence() for a in sol.structure.interior))
-    if sol.refined is None:
+        where = (f"the {len(sol.fine.U)}-interval grid" if sol.mesh is None else
+                 f"the {len(sol.fine.U)}-interval mesh (read on {config.optimal.fallback_grid} equal intervals)")
+        notes.append(f"interior arcs on {where}: " + "; ".join(a.sentence() for a in sol.structure.interior))
+    if sol.refined is None and sol.mesh is not None:
+        notes.append(_mesh_note(sol, robot.joint_names))
+    elif sol.refined is None:
         notes.append(_direct_note(sol.grids))
-    summary = _state_summary(sol, config.optimal)
+    summary = _state_summary(sol, config.optimal, robot.joint_names)
     if spec.torque_margin:
         summary["torque_margin"] = {"margin": spec.torque_margin, "planning_limits": per_joint(limits)}
     summary["timing"] = {"steps_s": dict(sol.clock)}
     tables = {"arcs": (["joint", "arcs [s]"], _arc_rows(sol, robot.joint_names)),
               "certificate": (["check", "value"], _certificate_rows(sol))}
+    if sol.mesh is not None:
+        tables["mesh history"] = (["intervals", "T [s]", "change [s]", "largest defect", "intervals split"],
+                                  sol.mesh.rows())
+        summary["timing"]["mesh_s"] = list(sol.mesh.wall_times)
     if sol.structure.interior:
         tables["interior arcs"] = _arc_table(sol.structure.interior)
     return OptimalResult("optimal", status, "; ".join(notes), time.perf_counter() - tic, answers, summary, tables,
