@@ -38,6 +38,7 @@ def main(argv=None) -> int:
     from pipeline.optimal.direct import resampled
     from pipeline.optimal.records import OptimalTask
     from pipeline.optimal.state_limited import StateLimitedOptimal, collocation_plan
+    from pipeline.optimal.structure import MotionTask
 
     p = load_problem(a.problem)
     lim, vel = np.asarray(p.limits, float), np.asarray(p.velocity_limits, float)
@@ -59,7 +60,7 @@ def main(argv=None) -> int:
     for d, wall in grids:
         row = {"N": len(d.U), "T_direct": d.T, "status": d.status, "iterations": d.iterations, "solve_wall_s": wall}
         if d.A is not None:  # a collocation solution has a path to re-time (the stage's shooting ones do not)
-            cand, _, alpha, _ = collocation_plan(p.robot, d, lim, vel, p.x0, p.xf, p.config.simulate.samples, "within")
+            cand, _, alpha, _ = collocation_plan(p.robot, d, MotionTask.of(p.x0, p.xf, lim, vel=vel), p.config.simulate.samples, "within")
             row.update(T_plan=cand.T, time_scale=alpha, limits_excess=so.limits_check(cand.trajectory),
                        goal_residual_scaled=cand.miss)
         print(json.dumps(row), flush=True)

@@ -33,13 +33,14 @@ import numpy as np
 
 
 def solve(robot, x0, xf, limits, *, N: int, M: int = 2, T0: float | None = None,
-          ipopt_options: dict | None = None, velocity_limits=None) -> dict:
+          ipopt_options: dict | None = None, velocity_limits=None, position_limits=None) -> dict:
     """Build and solve the rockit OCP. Returns a dict with T, wall times and IPOPT stats.
 
     ``wall_time_s`` covers everything from ``Ocp(...)`` to ``sol.value(ocp.T)``: problem
     construction, transcription and the IPOPT solve (rockit's import is excluded; it is timed
     by the caller once). ``peak_speed_ratio`` (with ``velocity_limits``): the largest |qd_i| / v_i on
-    rockit's integrator grid refined 8 x, where the limit, imposed at the nodes only, may be exceeded.
+    rockit's integrator grid refined 8 x, where the limit, imposed at the nodes only, may be exceeded;
+    ``position_limits`` (n, 2): lower <= q_i <= upper at the nodes.
     """
     from rockit import FreeTime, MultipleShooting, Ocp
 
@@ -58,6 +59,9 @@ def solve(robot, x0, xf, limits, *, N: int, M: int = 2, T0: float | None = None,
     if velocity_limits is not None:  # |qd_i| <= v_i on rockit's grid, as our direct OCP bounds its nodes
         v = np.asarray(velocity_limits, float)
         ocp.subject_to(-v <= (x[n:] <= v))
+    if position_limits is not None:  # lower <= q_i <= upper on rockit's grid, (n, 2)
+        pl = np.asarray(position_limits, float)
+        ocp.subject_to(pl[:, 0] <= (x[:n] <= pl[:, 1]))
     ocp.subject_to(ocp.at_t0(x) == x0)
     ocp.subject_to(ocp.at_tf(x) == xf)
     ocp.add_objective(ocp.T)
@@ -81,7 +85,10 @@ def solve(robot, x0, xf, limits, *, N: int, M: int = 2, T0: float | None = None,
     except RuntimeError as exc:  # IPOPT failure: rockit raises, the partial iterate is still there
         stats, status, ok, U = {}, f"error: {str(exc).splitlines()[-1][:80]}", False, None
         try:
-            T = float(ocp.non_converged_solution.value(ocp.T))
+            nc = ocp.non_converged_solution
+            T = float(nc.value(ocp.T))
+            stats = dict(nc.stats)  # IPOPT's return status and iteration count of the failed solve
+            status = f"error: {stats.get('return_status', status)}"
         except Exception:  # noqa: BLE001
             T = float("nan")
     wall = time.perf_counter() - tic
