@@ -229,8 +229,9 @@ def test_mesh_certificate_checks_by_hand():
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["mesh_gap"]
     s = _mesh_solver(_history([1.01, 1.00005, 1.0], kkt=2e-6))
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["kkt"]
-    # the regularisation's bias bound on T beyond the gap tolerance 1e-4 T = 1e-4 (no polish); a polish
-    # measures it instead: T_regularised - T = 5e-5 within, 2e-4 beyond
+    # not polished: the regularisation's bias bound on T (2e-4) beyond the gap tolerance 1e-4 T = 1e-4.
+    # Polished: no bias left in T (the answer is the unregularised problem's, whatever T_regularised - T),
+    # but the polished solution's largest defect must lie within the mesh's defect_tol (1e-2 by default)
     from dataclasses import replace
 
     from pipeline.optimal.mesh import Polish
@@ -238,10 +239,12 @@ def test_mesh_certificate_checks_by_hand():
     h = _history([1.01, 1.00005, 1.0], bias=2e-4)
     s = _mesh_solver(h)
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]
-    s = _mesh_solver(replace(h, polish=Polish(1.0, 1.0 - 5e-5, 20, 1e-9, True)))
+    s = _mesh_solver(replace(h, polish=Polish(1.0, 1.0 - 2e-3, 20, 1e-9, True, 5e-3)))
     c = s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine))
-    assert c.verified and c.residuals()["regularization_bias"] == pytest.approx(5e-5, rel=1e-9)
-    s = _mesh_solver(replace(h, polish=Polish(1.0, 1.0 - 2e-4, 20, 1e-9, True)))
+    assert c.verified and c.residuals()["polished_defect"] == 5e-3
+    assert c.residuals()["polished_defect_tol"] == MeshSettings().defect_tol
+    assert dict(c.check("regularization").context)["T_regularized_minus_T"] == pytest.approx(2e-3, rel=1e-9)
+    s = _mesh_solver(replace(h, polish=Polish(1.0, 1.0 - 2e-3, 20, 1e-9, True, 2e-2)))
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]
     s = _mesh_solver(replace(h, polish=Polish(1.0, float("nan"), 300, float("nan"), False)))
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]

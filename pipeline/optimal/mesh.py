@@ -43,8 +43,12 @@ WARM_START = {"mu_strategy": "monotone", "mu_init": 1e-6, "bound_push": 1e-9, "b
 # rho: each mesh minimises tau + rho sum_k f_k |Q_k / Qmax|^2 (tau = T / T0), which makes the optimum
 # strict where joints are free (IPOPT otherwise crawls along the flat directions: the Panda's
 # 103-interval mesh took 299 iterations, 51 s; with rho = 1e-4, 158; UR5: 300 without converging).
-# It costs at most rho (n - E) T0 in T (E the solution's sum: MeshStep.bias_bound), stated
-REGULARIZATION = 1e-4
+# rho = 1e-2 (measured on the shipped Panda task, loaded 2-core machine): 20-40 iterations per mesh
+# against 90-300 with 1e-4, the loop converged in 8 meshes (96 intervals) where 1e-4 failed its
+# 4th, and a shorter plan (0.5557 s against 0.5593 s); the UR5's converged in 7 meshes. Its cost
+# in T, up to rho (n - E) T0 (MeshStep.bias_bound), is removed by the polish (Polish), which
+# re-solves the final mesh without it
+REGULARIZATION = 1e-2
 
 
 @dataclass(frozen=True)
@@ -56,7 +60,7 @@ class MeshSettings:
     T_tol: float = 1e-4
     defect_tol: float = 1e-2
     max_split: int = 4
-    max_meshes: int = 5
+    max_meshes: int = 10
     max_intervals: int = 2000
     sat_tol: float = 2e-2
     tol: float = 1e-8
@@ -93,17 +97,20 @@ class MeshStep:
 class Polish:
     """The final mesh re-solved without the regularisation, warm-started from its solution:
     ``T_regularized`` and ``T`` [s], IPOPT's ``iterations``, its KKT residual ``kkt`` and ``success``
-    (on failure the regularised solution is the answer, its bias bound stated)."""
+    (on failure the regularised solution is the answer, its bias bound stated), and the polished
+    solution's largest interval defect ``max_defect`` (the mesh was refined on the regularised
+    motions: this says whether it resolves the unregularised one too)."""
 
     T_regularized: float
     T: float
     iterations: int
     kkt: float
     success: bool
+    max_defect: float = float("nan")
 
     def to_summary(self) -> dict:
         return {"T_regularized": self.T_regularized, "T": self.T, "iterations": self.iterations,
-                "kkt_residual": self.kkt, "success": self.success}
+                "kkt_residual": self.kkt, "success": self.success, "max_defect": self.max_defect}
 
 
 @dataclass(frozen=True)
@@ -258,7 +265,7 @@ def refine_mesh(robot, task: MotionTask, first: DirectSolution, *, state_bounds=
                 settings: MeshSettings = MeshSettings()) -> tuple[DirectSolution, MeshHistory]:
     """The module docstring's loop from the collocation solution ``first`` (its mesh is mesh 0):
     (the last converged mesh's solution, its history). A mesh whose solve fails ends the loop with
-    the previous solution (reason says so). ``task``: limits, ends and state limits (vel, pos)."""
+    the previous solution (reason says so) after one retry with smaller splits (:func:`_next_mesh`). ``task``: limits, ends and state limits (vel, pos)."""
     s = settings
     limits, vel, pos = task.limits, task.vel, task.pos
     d, steps, walls = first, [], [first.wall_time]
@@ -283,12 +290,10 @@ def refine_mesh(robot, task: MotionTask, first: DirectSolution, *, state_bounds=
         if int(counts.sum()) > s.max_intervals:
             reason = f"interval cap: the next mesh would have {int(counts.sum())} > {s.max_intervals} intervals"
             break
-        t_new = split_mesh(d.t, counts)
-        X, U, A = sampled_with_accelerations(robot, d, t_new)
         try:
-            nxt, kkt = solve_on(robot, task, state_bounds, (X, U, A), d.T, np.diff(t_new) / d.T, s)
+            nxt, kkt = _next_mesh(robot, task, state_bounds, d, counts, s)
         except SolverError as exc:
-            reason = f"the {len(t_new) - 1}-interval mesh failed ({exc}); kept the {len(d.U)}-interval solution"
+            reason = f"{exc}; kept the {len(d.U)}-interval solution"
             break
         walls.append(nxt.wall_time)
         bias = bias_bound(nxt, limits, s.regularization, d.T)
@@ -298,12 +303,30 @@ def refine_mesh(robot, task: MotionTask, first: DirectSolution, *, state_bounds=
         pure = replace(s, regularization=0.0)
         try:
             p, p_kkt = solve_on(robot, task, state_bounds, (d.X, d.U, d.A), d.T, np.diff(d.t) / d.T, pure)
-            polish = Polish(d.T, p.T, p.iterations, p_kkt, True)
+            polish = Polish(d.T, p.T, p.iterations, p_kkt, True, float(np.max(interval_defects(robot, p, limits, vel, pos))))
             walls.append(p.wall_time)
             d = p
         except SolverError:
             polish = Polish(d.T, float("nan"), pure.max_iter, float("nan"), False)
     return d, MeshHistory(tuple(steps), converged, reason, s, tuple(walls), polish)
+
+
+def _next_mesh(robot, task: MotionTask, state_bounds, d: DirectSolution, counts: np.ndarray,
+               s: MeshSettings) -> tuple[DirectSolution, float]:
+    """``d``'s mesh split by ``counts`` and solved warm (:func:`solve_on`); if IPOPT fails there, once
+    more with every split at most halving (a smaller step from the same motion: a failed mesh would
+    otherwise end the loop on a coarser mesh than a uniform grid gives, seen on a held-out UR5 task,
+    +1.4 % in T). SolverError naming both meshes if that fails too."""
+    tries = [counts] + ([np.minimum(counts, 2)] if np.any(counts > 2) else [])
+    said = []
+    for c in tries:
+        t_new = split_mesh(d.t, c)
+        X, U, A = sampled_with_accelerations(robot, d, t_new)
+        try:
+            return solve_on(robot, task, state_bounds, (X, U, A), d.T, np.diff(t_new) / d.T, s)
+        except SolverError as exc:
+            said.append(str(exc))
+    raise SolverError("the next mesh failed (" + "; then ".join(said) + ")")
 
 
 def uniform_view(robot, d: DirectSolution, N: int) -> DirectSolution:

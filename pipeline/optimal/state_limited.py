@@ -384,8 +384,9 @@ CERTIFICATE_METHOD = ("KKT conditions of the multi-phase problem min sum(tau) s.
                       "and the evidence of optimality is that gap alone")
 MESH_METHOD = ("the final mesh's minimum-time collocation problem (the meshes regularised: tau + rho sum f_k "
                "|Q_k/Qmax|^2, the final one re-solved without it where IPOPT converges): IPOPT's KKT residual "
-               "(max of its final primal and dual infeasibility, scaled NLP), what the regularisation cost in T "
-               "(measured by that re-solve, else its bound rho (n - E) T0), the mesh-convergence gap (|T change| between the "
+               "(max of its final primal and dual infeasibility, scaled NLP), what the regularisation leaves "
+               "(re-solved: that solution's largest interval defect within the mesh's defect tolerance; else "
+               "the bias bound rho (n - E) T0 on T), the mesh-convergence gap (|T change| between the "
                "last two meshes, optimal.mesh), every limit on dense samples of the plan (between the nodes too), the goal, "
                "and the re-timed plan's excess over the mesh T; no junction time is claimed (none refined)")
 SMOOTH_ROOM = 1e-4    # relative: the T a mesh answer's plan may give up to keep the collocation's own torques (no chatter)
@@ -653,8 +654,7 @@ class StateLimitedOptimal(SolverBase):
         T = grids.T_fine
         kkt, gap_tol = mesh.kkt, mesh.settings.T_tol * T
         excess = (cand.T - T) / T
-        polished = mesh.polish is not None and mesh.polish.success
-        bias = abs(mesh.polish.T_regularized - mesh.polish.T) if polished and mesh.polish else mesh.bias_bound
+        polish = mesh.polish if mesh.polish is not None and mesh.polish.success else None
         tolerance_keys = {"limits": "limits_tol", "goal": "goal_tol"}  # every check with its tolerance
         items = [replace(i, tolerance_key=tolerance_keys[i.name]) if isinstance(i, Check) else i for i in items] + [
             Check("kkt", kkt, KKT_TOL, bool(np.isfinite(kkt) and kkt <= KKT_TOL), key="kkt_residual",
@@ -662,14 +662,27 @@ class StateLimitedOptimal(SolverBase):
             Check("mesh_gap", mesh.gap, gap_tol, bool(mesh.converged and mesh.gap <= gap_tol), key="mesh_gap",
                   tolerance_key="mesh_gap_tol", passed_key="mesh_gap_ok",
                   context=(("mesh_converged", mesh.converged), ("mesh_reason", mesh.reason))),
-            # the regularisation's cost in T: measured by the polish (T_regularised - T), else its bound
-            Check("regularization", bias, gap_tol, bool(bias <= gap_tol), key="regularization_bias",
-                  tolerance_key="regularization_bias_tol", passed_key="regularization_ok",
-                  context=(("regularization", mesh.settings.regularization), ("polished", polished))),
+            self.regularization_check(mesh, polish, gap_tol),
             Check("retiming", excess, PLAN_DISTANCE, bool(excess <= PLAN_DISTANCE),
                   key="plan_excess_over_mesh_T", tolerance_key="plan_excess_tol", passed_key="retiming_ok")]
         checks = [i for i in items if isinstance(i, Check)]
         return Certificate(bool(all(c.passed for c in checks)), MESH_METHOD, tuple(items))
+
+    @staticmethod
+    def regularization_check(mesh: MeshHistory, polish, gap_tol: float) -> Check:
+        """What the meshes' regularisation leaves in the answer. Polished: nothing in T (the answer
+        is the unregularised problem's), but the mesh was refined on the regularised motions, so it
+        must resolve the polished one too: its largest interval defect within the mesh's
+        defect_tol. Not polished: the bias bound rho (n - E) T0 within the gap tolerance."""
+        rho = ("regularization", mesh.settings.regularization)
+        if polish is not None:
+            tol = mesh.settings.defect_tol
+            return Check("regularization", polish.max_defect, tol, bool(polish.max_defect <= tol),
+                         key="polished_defect", tolerance_key="polished_defect_tol", passed_key="regularization_ok",
+                         context=(rho, ("polished", True), ("T_regularized_minus_T", polish.T_regularized - polish.T)))
+        return Check("regularization", mesh.bias_bound, gap_tol, bool(mesh.bias_bound <= gap_tol),
+                     key="regularization_bias", tolerance_key="regularization_bias_tol", passed_key="regularization_ok",
+                     context=(rho, ("polished", False)))
 
     def refine(self, structure: ArcStructure, fine: DirectSolution) -> ArcRefined | None:
         """The arc structure refined (on its phase durations, or for a Pinocchio chain on the
