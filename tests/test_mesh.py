@@ -239,12 +239,16 @@ def test_mesh_certificate_checks_by_hand():
     h = _history([1.01, 1.00005, 1.0], bias=2e-4)
     s = _mesh_solver(h)
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]
-    s = _mesh_solver(replace(h, polish=Polish(1.0, 1.0 - 2e-3, 20, 1e-9, True, 5e-3)))
+    # (the polished motion's own defect, 5e-2 here, is context: the plan follows the secondary motion)
+    s = _mesh_solver(replace(h, polish=Polish(1.0, 1.0 - 2e-3, 20, 1e-9, True, 5e-2)))
+    s.motion_defect = 5e-3
     c = s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine))
-    assert c.verified and c.residuals()["polished_defect"] == 5e-3
-    assert c.residuals()["polished_defect_tol"] == MeshSettings().defect_tol
-    assert dict(c.check("regularization").context)["T_regularized_minus_T"] == pytest.approx(2e-3, rel=1e-9)
-    s = _mesh_solver(replace(h, polish=Polish(1.0, 1.0 - 2e-3, 20, 1e-9, True, 2e-2)))
+    assert c.verified and c.residuals()["plan_motion_defect"] == 5e-3
+    assert c.residuals()["plan_motion_defect_tol"] == MeshSettings().defect_tol
+    ctx = dict(c.check("regularization").context)
+    assert ctx["T_regularized_minus_T"] == pytest.approx(2e-3, rel=1e-9) and ctx["polished_defect"] == 5e-2
+    s = _mesh_solver(replace(h, polish=Polish(1.0, 1.0 - 2e-3, 20, 1e-9, True, 5e-3)))
+    s.motion_defect = 2e-2
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]
     s = _mesh_solver(replace(h, polish=Polish(1.0, float("nan"), 300, float("nan"), False)))
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]

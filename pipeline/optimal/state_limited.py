@@ -40,7 +40,7 @@ from pipeline.optimal.arc_times import refine_arc_times
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
 from pipeline.optimal.baselines import GeometricPath as _Path
 from pipeline.optimal.direct import DirectOCP, DirectSolution, initial_guesses, time_estimate
-from pipeline.optimal.mesh import MeshHistory, MeshSettings, refine_mesh, uniform_view
+from pipeline.optimal.mesh import MeshHistory, MeshSettings, interval_defects, refine_mesh, uniform_view
 from pipeline.optimal.motion import CollocationMotion  # noqa: F401  (re-exported: tests, mesh)
 from pipeline.optimal.phase_flow import flow_for
 from pipeline.optimal.records import (
@@ -456,6 +456,7 @@ class StateLimitedOptimal(SolverBase):
         self.retimed_T: float | None = None  # T of its TOPP-RA re-timing
         self.mesh: MeshHistory | None = None  # set by mesh_refined
         self.secondary: Secondary | None = None  # set by unique_motion
+        self.motion_defect = float("nan")  # the largest interval defect of the motion a mesh answer's plan follows
 
     @property
     def hessian(self) -> str:
@@ -662,24 +663,29 @@ class StateLimitedOptimal(SolverBase):
             Check("mesh_gap", mesh.gap, gap_tol, bool(mesh.converged and mesh.gap <= gap_tol), key="mesh_gap",
                   tolerance_key="mesh_gap_tol", passed_key="mesh_gap_ok",
                   context=(("mesh_converged", mesh.converged), ("mesh_reason", mesh.reason))),
-            self.regularization_check(mesh, polish, gap_tol),
+            self.regularization_check(mesh, polish, gap_tol, self.motion_defect),
             Check("retiming", excess, PLAN_DISTANCE, bool(excess <= PLAN_DISTANCE),
                   key="plan_excess_over_mesh_T", tolerance_key="plan_excess_tol", passed_key="retiming_ok")]
         checks = [i for i in items if isinstance(i, Check)]
         return Certificate(bool(all(c.passed for c in checks)), MESH_METHOD, tuple(items))
 
     @staticmethod
-    def regularization_check(mesh: MeshHistory, polish, gap_tol: float) -> Check:
+    def regularization_check(mesh: MeshHistory, polish, gap_tol: float, motion_defect: float) -> Check:
         """What the meshes' regularisation leaves in the answer. Polished: nothing in T (the answer
         is the unregularised problem's), but the mesh was refined on the regularised motions, so it
-        must resolve the polished one too: its largest interval defect within the mesh's
-        defect_tol. Not polished: the bias bound rho (n - E) T0 within the gap tolerance."""
+        must resolve the motion the plan follows (the secondary solve's, else the polished one):
+        its largest interval defect ``motion_defect`` within the mesh's defect_tol. The polished
+        motion's own defect is context only: its free joints are whatever IPOPT stopped at (3.7 %
+        on the shipped Panda task's). Not polished: the bias bound
+        rho (n - E) T0 within the gap tolerance."""
         rho = ("regularization", mesh.settings.regularization)
         if polish is not None:
             tol = mesh.settings.defect_tol
-            return Check("regularization", polish.max_defect, tol, bool(polish.max_defect <= tol),
-                         key="polished_defect", tolerance_key="polished_defect_tol", passed_key="regularization_ok",
-                         context=(rho, ("polished", True), ("T_regularized_minus_T", polish.T_regularized - polish.T)))
+            return Check("regularization", motion_defect, tol, bool(motion_defect <= tol),
+                         key="plan_motion_defect", tolerance_key="plan_motion_defect_tol",
+                         passed_key="regularization_ok",
+                         context=(rho, ("polished", True), ("T_regularized_minus_T", polish.T_regularized - polish.T),
+                                  ("polished_defect", polish.max_defect)))
         return Check("regularization", mesh.bias_bound, gap_tol, bool(mesh.bias_bound <= gap_tol),
                      key="regularization_bias", tolerance_key="regularization_bias_tol", passed_key="regularization_ok",
                      context=(rho, ("polished", False)))
@@ -724,6 +730,8 @@ class StateLimitedOptimal(SolverBase):
         refined = self.refine(structure, fine)
         self.lap("refine")
         motion = self.unique_motion(structure, fine) if refined is None else fine
+        if self.mesh is not None and refined is None and motion.A is not None:
+            self.motion_defect = float(np.max(interval_defects(self.robot, motion, self.limits, self.vel, self.pos)))
         cand = self.plan_for(refined, motion)
         if refined is None and getattr(motion, "A", None) is None:  # shooting torques: re-checked
             cand = self.feasible_fallback(motion, cand)

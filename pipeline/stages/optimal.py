@@ -308,7 +308,7 @@ def _certificate_rows(sol: StateLimitedSolution) -> list[list]:
     rows = [[f"largest excess over the {k} limit (relative)", v] for k, v in cert.check("limits").residual.items()]
     rows += [[k, res[k]] for k in ("kkt_residual", "kkt_square", "multiphase_residual", "direct_gap",
                                    "direct_gap_bound", "mesh_gap", "mesh_gap_tol", "regularization_bias",
-                                   "polished_defect", "polished_defect_tol",
+                                   "plan_motion_defect", "plan_motion_defect_tol",
                                    "plan_excess_over_mesh_T",
                                    "plan_excess_tol") if k in res]
     if sol.refined is None:
