@@ -674,9 +674,11 @@ class StateLimitedOptimal(SolverBase):
         """What the meshes' regularisation leaves in the answer. Polished: nothing in T (the answer
         is the unregularised problem's), but the mesh was refined on the regularised motions, so it
         must resolve the motion the plan follows (the secondary solve's, else the polished one):
-        its largest interval defect ``motion_defect`` within the mesh's defect_tol. The polished
-        motion's own defect is context only: its free joints are whatever IPOPT stopped at (3.7 %
-        on the shipped Panda task's). Not polished: the bias bound
+        its largest interval defect ``motion_defect`` within the mesh's defect_tol (the polished
+        motion's own is context: its free joints are whatever IPOPT stopped at). On the shipped
+        Panda task both are 3.7 %: the unregularised optimum turns sharper at its junctions than
+        the regularised motions the mesh was refined on, and a further mesh without the
+        regularisation did not converge in 300 iterations (UR5, 168 intervals). Not polished: the bias bound
         rho (n - E) T0 within the gap tolerance."""
         rho = ("regularization", mesh.settings.regularization)
         if polish is not None:
