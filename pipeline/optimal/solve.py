@@ -112,22 +112,56 @@ def pattern(signs: np.ndarray) -> str:
 
 
 def insert_pulses(structure: Structure, missed, width: float) -> Structure:
-    """Add a short opposite-sign pulse of joint i centred at t for each missed (i, t)."""
+    """The structure with the switches the switching functions ask for: each missed (i, t) is a
+    sign change of phi_i at t where joint i's torque keeps its sign.
+
+    Crossings are grouped by the arc of joint i (between its switches, or 0 and T) they fall in:
+    pairs in one arc bound a pulse (a switch at each crossing); an odd one left in the joint's
+    first or last arc is one switch there, the torque flipped from 0 to t or from t to T (the side
+    of the crossing that disagrees with phi: the other side borders a switch that agrees, and
+    measured, these are short end pulses of a 2R or PR arm, rest to rest, where a centred pulse of
+    ``width`` collapses and the round fails); any other crossing gets a pulse of ``width`` centred
+    at t, clipped to [0, T]."""
+    T = float(np.sum(structure.durations))
     t_edges = np.concatenate([[0.0], np.cumsum(structure.durations)])
     events = []  # (time, joint) of every switch, old and new
     for j in range(1, len(structure.durations)):
         for i in np.where(structure.signs[j] != structure.signs[j - 1])[0]:
             events.append((t_edges[j], int(i)))
-    for i, t in missed:
-        events += [(max(t - width / 2, 0.0), int(i)), (min(t + width / 2, t_edges[-1]), int(i))]
+    first = structure.signs[0].copy()
+    own = structure.joint_switch_times()
+    for (i, arc), ts in _by_arc(missed, own).items():
+        odd = len(ts) % 2 == 1
+        if odd and _end_arc(arc, own[i], ts[-1], T) == "first":
+            first[i] = -first[i]
+        elif odd and _end_arc(arc, own[i], ts[-1], T) is None:
+            t = ts.pop()
+            events += [(max(t - width / 2, 0.0), i), (min(t + width / 2, T), i)]
+        events += [(t, i) for t in ts]
     events.sort()
-    times = [0.0] + [e[0] for e in events] + [t_edges[-1]]
-    signs = [structure.signs[0].copy()]
+    times = [0.0] + [e[0] for e in events] + [T]
+    signs = [first]
     for _, i in events:
         s = signs[-1].copy()
         s[i] = -s[i]
         signs.append(s)
     return Structure(np.array(signs), np.maximum(np.diff(times), 0.0), True)
+
+
+def _by_arc(missed, own: list[list[float]]) -> dict[tuple[int, int], list[float]]:
+    """Missed crossings by (joint, index of the joint's arc they fall in), each list sorted."""
+    out: dict[tuple[int, int], list[float]] = {}
+    for i, t in missed:
+        out.setdefault((int(i), int(np.searchsorted(own[int(i)], t))), []).append(float(t))
+    return {k: sorted(v) for k, v in out.items()}
+
+
+def _end_arc(arc: int, own: list[float], t: float, T: float) -> str | None:
+    """'first' or 'last' if arc ``arc`` of a joint switching at ``own`` touches 0 or T (a joint that
+    never switches: the end nearer to t), else None."""
+    if not own:
+        return "last" if t > T / 2 else "first"
+    return "first" if arc == 0 else "last" if arc == len(own) else None
 
 
 WANDER = 0.05  # a refined T this far above its direct T is not the structure's optimum (TimeOptimal.trusted): a
