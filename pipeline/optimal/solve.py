@@ -111,34 +111,30 @@ def pattern(signs: np.ndarray) -> str:
     return "/".join(out)
 
 
-def insert_pulses(structure: Structure, missed, width: float) -> Structure:
-    """The structure with the switches the switching functions ask for: each missed (i, t) is a
-    sign change of phi_i at t where joint i's torque keeps its sign.
+def insert_pulses(structure: Structure, missed, width: float = 0.0) -> Structure:
+    """The structure whose torques follow the switching functions: each missed (i, t) is a sign
+    change of phi_i at t where joint i's torque keeps its sign, so joint i switches at its own
+    switches (phi_i's zeros, by construction) and at each missed t.
 
-    Crossings are grouped by the arc of joint i (between its switches, or 0 and T) they fall in:
-    pairs in one arc bound a pulse (a switch at each crossing); an odd one left in the joint's
-    first or last arc is one switch there, the torque flipped from 0 to t or from t to T (the side
-    of the crossing that disagrees with phi: the other side borders a switch that agrees, and
-    measured, these are short end pulses of a 2R or PR arm, rest to rest, where a centred pulse of
-    ``width`` collapses and the round fails); any other crossing gets a pulse of ``width`` centred
-    at t, clipped to [0, T]."""
+    Which way round: the schedule's torque agrees with -sign(phi_i) on all but a short stretch
+    (the check fails on < 1 % of the grid), so of the two sign sequences switching at these times
+    the one that agrees with the current torque over the longer time is taken. An odd crossing in
+    a joint's last arc is then one switch there and the torque flipped to T (measured on 2R and
+    PR arms, rest to rest: a pulse centred there collapses and the round fails); a pair in one arc
+    bounds a pulse. ``width`` > 0 instead adds a pulse of that width centred at each missed t
+    (clipped to [0, T]), the torque elsewhere unchanged."""
     T = float(np.sum(structure.durations))
-    t_edges = np.concatenate([[0.0], np.cumsum(structure.durations)])
-    events = []  # (time, joint) of every switch, old and new
-    for j in range(1, len(structure.durations)):
-        for i in np.where(structure.signs[j] != structure.signs[j - 1])[0]:
-            events.append((t_edges[j], int(i)))
-    first = structure.signs[0].copy()
     own = structure.joint_switch_times()
-    for (i, arc), ts in _by_arc(missed, own).items():
-        odd = len(ts) % 2 == 1
-        if odd and _end_arc(arc, own[i], ts[-1], T) == "first":
+    first = structure.signs[0].copy()
+    switches: list[list[float]] = [list(ts) for ts in own]
+    for i, t in missed:
+        i = int(i)
+        switches[i] += [max(t - width / 2, 0.0), min(t + width / 2, T)] if width > 0 else [float(t)]
+    for i in range(len(first)):
+        switches[i].sort()
+        if width <= 0 and _agreement(first[i], own[i], -first[i], switches[i], T) > 0:
             first[i] = -first[i]
-        elif odd and _end_arc(arc, own[i], ts[-1], T) is None:
-            t = ts.pop()
-            events += [(max(t - width / 2, 0.0), i), (min(t + width / 2, T), i)]
-        events += [(t, i) for t in ts]
-    events.sort()
+    events = sorted((t, i) for i in range(len(first)) for t in switches[i])
     times = [0.0] + [e[0] for e in events] + [T]
     signs = [first]
     for _, i in events:
@@ -148,20 +144,18 @@ def insert_pulses(structure: Structure, missed, width: float) -> Structure:
     return Structure(np.array(signs), np.maximum(np.diff(times), 0.0), True)
 
 
-def _by_arc(missed, own: list[list[float]]) -> dict[tuple[int, int], list[float]]:
-    """Missed crossings by (joint, index of the joint's arc they fall in), each list sorted."""
-    out: dict[tuple[int, int], list[float]] = {}
-    for i, t in missed:
-        out.setdefault((int(i), int(np.searchsorted(own[int(i)], t))), []).append(float(t))
-    return {k: sorted(v) for k, v in out.items()}
-
-
-def _end_arc(arc: int, own: list[float], t: float, T: float) -> str | None:
-    """'first' or 'last' if arc ``arc`` of a joint switching at ``own`` touches 0 or T (a joint that
-    never switches: the end nearer to t), else None."""
-    if not own:
-        return "last" if t > T / 2 else "first"
-    return "first" if arc == 0 else "last" if arc == len(own) else None
+def _agreement(s_old: float, old: list[float], s_new: float, new: list[float], T: float) -> float:
+    """(time where the sign sequences agree) - (time where they differ): two signals on [0, T],
+    starting with s_old / s_new and flipping at ``old`` / ``new``; > 0 if the flipped start
+    sequence agrees longer than the unflipped one would (their sum is 0 at equal lengths)."""
+    edges = sorted({0.0, T, *old, *new})
+    total = 0.0
+    for a, b in zip(edges[:-1], edges[1:]):
+        m = 0.5 * (a + b)
+        u_old = s_old * (-1) ** int(np.searchsorted(old, m))
+        u_new = s_new * (-1) ** int(np.searchsorted(new, m))
+        total += (b - a) * (1.0 if u_old == u_new else -1.0)
+    return total
 
 
 WANDER = 0.05  # a refined T this far above its direct T is not the structure's optimum (TimeOptimal.trusted): a
@@ -615,7 +609,7 @@ class TimeOptimal(SolverBase):
             # iterations, 60 s, for T lower by 1e-7 relative, the check still failing); a count, not
             # a time, so that the answer is the same on any machine
             budget = max(PULSE_ITERATIONS * max(refined.iterations, 0), PULSE_ITERATIONS_MIN)
-            trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches, 1e-3 * refined.T),
+            trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches),
                                  max_iter=budget)
             # cut by its budget (shared by the refinement's attempts): not a converged optimum
             capped = trial.iterations >= budget or "Maximum_Iterations" in str(getattr(trial, "status", ""))
