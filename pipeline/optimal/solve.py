@@ -36,7 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from pipeline.optimal.bangbang import detect, refine
+from pipeline.optimal.bangbang import WARM_ITER, detect, refine
 from pipeline.optimal.cubic import cubic_min_time
 from pipeline.optimal.direct import (
     CollocationOCP,
@@ -162,7 +162,10 @@ WANDER = 0.05  # a refined T this far above its direct T is not the structure's 
 # coarse grid can under-estimate too (1.8 % on a PR arm with a singular arc, seed-5 corpus task planar_pr-000)
 LINE = "line, 0 (exact Hessian)"  # the label of TimeOptimal.line_start's guess
 PULSE_ITERATIONS = 5        # a pulse round's iterations: at most this many times its refinement's ...
-PULSE_ITERATIONS_MIN = 100  # ... but at least this many (an iteration count: the same on any machine)
+PULSE_ITERATIONS_MIN = WARM_ITER + 100  # ... but at least this many (an iteration count: the same on any
+# machine): the refinement's warm attempt may take WARM_ITER of them, and its default-push attempt then
+# needs its own ~30-100 (measured on PR arms, seed-0 corpus: at 100 in all the second attempt had 20
+# and stopped 3e-8 s short; with 100 of its own it converged in 27-32)
 
 
 class TimeOptimal(SolverBase):
