@@ -21,6 +21,7 @@ different joints may change their order; the final Gauss-Newton polish is on the
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any, Sequence
 
 import casadi as ca
@@ -312,7 +313,16 @@ def refine_task(robot, task: MotionTask, guess: Structure, settings: RefineSetti
                            "Newton (square: phases = states)", time.perf_counter() - tic, res < 1e-8)
     if flow_for(robot) is not None:
         return _refine_sqp(robot, task, guess, settings)
-    return _refine_nlp(robot, task, guess, counts, settings)
+    nlp = _refine_nlp(robot, task, guess, counts, settings)
+    if nlp.success:
+        return nlp
+    # IPOPT on the durations can run off through the single-shooting map (T 5-13x too long on 2R
+    # arms of the seed-0 corpus) or stall where two joints' switches should pass each other; SLSQP on
+    # the switch instants (as for a chain) lets them pass, with its own iteration budget
+    sqp = _refine_sqp(robot, task, guess, replace(settings, max_iter=min(settings.max_iter or SQP_ITER, SQP_ITER)))
+    if not sqp.success:
+        return nlp
+    return replace(sqp, status=f"{sqp.status}, where IPOPT on the durations had failed")
 
 
 def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Structure, list[int]]:
@@ -328,6 +338,7 @@ def _merge(signs: np.ndarray, durations: np.ndarray, rel: float) -> tuple[Struct
 RESTARTS = 4
 
 
+SQP_ITER = 300  # the cap of SLSQP where it stands in for a failed IPOPT refinement (refine_task)
 SLSQP_MAXITER = 200  # iterations per SLSQP run (then a restart, up to RESTARTS)
 
 
