@@ -78,8 +78,8 @@ def test_pattern_is_each_joints_sign_sequence():
 
 
 def test_insert_pulses_by_hand():
-    # phases [+,+], [-,+], [-,-] of 1 s each: joint 1 switches at 1, joint 2 at 2. A missed switch of
-    # joint 2 at 0.5 s, width 0.2: it flips at 0.4 and back at 0.6
+    # phases [+,+], [-,+], [-,-] of 1 s each: joint 1 switches at 1, joint 2 at 2. With a width, a
+    # pulse of that width centred at the missed switch: joint 2 at 0.5 s, width 0.2 flips at 0.4 and back at 0.6
     st = Structure(np.array([[1, 1], [-1, 1], [-1, -1]]), np.array([1.0, 1.0, 1.0]), True)
     out = insert_pulses(st, [(1, 0.5)], 0.2)
     assert out.bang_bang is True
@@ -91,6 +91,29 @@ def test_insert_pulses_by_hand():
     np.testing.assert_allclose(out.durations, [0.0, 0.15, 0.85, 1.0, 0.85, 0.15, 0.0], rtol=0, atol=1e-15)
     # events (time, joint), sorted: (0, 1) (0.15, 1) (1, 1) (2, 2) (2.85, 1) (3, 1), joint 1 flipping at each
     assert out.signs.tolist() == [[1, 1], [-1, 1], [1, 1], [-1, 1], [-1, -1], [1, -1], [-1, -1]]
+
+
+def test_insert_pulses_follows_the_switching_functions():
+    # the same schedule; without a width each missed crossing is one switch, and of the two sign
+    # sequences switching there the one agreeing longer with the schedule is kept. By hand:
+    st = Structure(np.array([[1, 1], [-1, 1], [-1, -1]]), np.array([1.0, 1.0, 1.0]), True)
+    # joint 2 crossing at 0.5 s, in its first arc: switches at 0.5 and 2. Starting +: + - + agrees on
+    # [0, 0.5) only (0.5 s of 3); starting -: - + - agrees on 2.5 s -> joint 2 flipped on [0, 0.5)
+    out = insert_pulses(st, [(1, 0.5)])
+    assert out.signs.tolist() == [[1, -1], [1, 1], [-1, 1], [-1, -1]]
+    np.testing.assert_allclose(out.durations, [0.5, 0.5, 1.0, 1.0], rtol=0, atol=1e-15)
+    # joint 1 crossing at 2.9 s, in its last arc: one switch, the torque flipped from 2.9 s to T (an end pulse)
+    out = insert_pulses(st, [(0, 2.9)])
+    assert out.signs.tolist() == [[1, 1], [-1, 1], [-1, -1], [1, -1]]
+    np.testing.assert_allclose(out.durations, [1.0, 1.0, 0.9, 0.1], rtol=0, atol=1e-15)
+    # two crossings of joint 1 in one arc bound a pulse [1.4, 1.6]
+    out = insert_pulses(st, [(0, 1.6), (0, 1.4)])
+    assert out.signs.tolist() == [[1, 1], [-1, 1], [1, 1], [-1, 1], [-1, -1]]
+    np.testing.assert_allclose(out.durations, [1.0, 0.4, 0.2, 0.4, 1.0], rtol=0, atol=1e-15)
+    # a joint that never switches: the shorter side of its crossing is the one flipped
+    one = Structure(np.array([[1], [1]]), np.array([1.0, 2.0]), True)
+    assert insert_pulses(one, [(0, 2.5)]).signs.tolist() == [[1], [-1]]
+    assert insert_pulses(one, [(0, 0.5)]).signs.tolist() == [[-1], [1]]
 
 
 def test_optimal_failed_keeps_the_rows():
