@@ -160,7 +160,8 @@ def _agreement(s_old: float, old: list[float], s_new: float, new: list[float], T
 
 WANDER = 0.05  # a refined T this far above its direct T is not the structure's optimum (TimeOptimal.trusted): a
 # coarse grid can under-estimate too (1.8 % on a PR arm with a singular arc, seed-5 corpus task planar_pr-000)
-LINE = "line, 0 (exact Hessian)"  # the label of TimeOptimal.line_start's guess
+LINE = "line, 0 (exact Hessian)"
+TURNS = 1.0  # a move of more than this many turns: the line start on the finer grid (TimeOptimal.line_start)  # the label of TimeOptimal.line_start's guess
 PULSE_ITERATIONS = 5        # a pulse round's iterations: at most this many times its refinement's ...
 PULSE_ITERATIONS_MIN = WARM_ITER + 100  # ... but at least this many (an iteration count: the same on any
 # machine): the refinement's warm attempt may take WARM_ITER of them, and its default-push attempt then
@@ -327,10 +328,16 @@ class TimeOptimal(SolverBase):
         from straight-line states and zero torque with IPOPT's exact Hessian (rockit's default
         guess and Hessian), and its OCP (None if there is none). The sign-pattern starts and the
         quasi-Newton Hessian can all land in one basin: on a 2R arm (seed-0 corpus task
-        planar_2r-002) they found T 0.24 % above rockit's, this start the lower one."""
+        planar_2r-002) they found T 0.24 % above rockit's, this start the lower one. A move of more
+        than TURNS turns gets this start on the finer grid: 24 intervals over two turns carry an error
+        of ~15 % in T (a 2R shoulder turned twice, seed-0 corpus task planar_2r-015: G/G 2.18 s on 24
+        intervals, 2.57 s on 120; the line start on 120 found 2.51 s, rockit N = 100 2.51 s, where the
+        24-interval line start had stopped in a basin 42 % above)."""
         c = self.cfg
         if self.n > 3 or c.transcription == "collocation":
             return None
+        if float(np.max(np.abs(self.xf[:self.n] - self.x0[:self.n]))) > TURNS * 2 * np.pi:
+            N = self.finer_grid
         s = np.linspace(0.0, 1.0, N + 1)[:, None]
         guesses.append((LINE, guesses[0][1], self.x0[None, :] * (1 - s) + self.xf[None, :] * s, np.zeros((N, self.n))))
         return direct_ocp(self.robot, self.limits, transcription="shooting", N=N, M=c.rk_steps, tol=c.ipopt_tol,
