@@ -20,11 +20,13 @@ import yaml
 import pipeline
 from pipeline.optimal import solve as solve_mod
 from pipeline.optimal import solver_base
+from pipeline.optimal.bangbang import WARM_ITER
 from pipeline.optimal.cubic import cubic_min_time
 from pipeline.optimal.direct import initial_guesses, pumping_guesses
 from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL
 from pipeline.optimal.records import Certificate, Check, OptimalTask, Reported, StartRow
 from pipeline.optimal.solve import (
+    PULSE_ITERATIONS_MIN,
     OptimalFailed,
     TimeOptimal,
     certificate_of,
@@ -586,8 +588,10 @@ def test_verify_keeps_a_pulse_that_lowers_T(ex06):
     (rf, pmp, cand), refined, seen, notes = _verify(ex06, [trial], budgets=budgets)
     assert rf is trial and cand.rf is trial and pmp.missed_switches == []
     assert budgets == [200]  # PULSE_ITERATIONS = 5 x the 40 iterations of the refinement it starts from
-    # width 1e-3 T = 2 ms around 0.5 s: + on [0, 0.499], - on [0.499, 0.501], + to 1, - to 2
-    np.testing.assert_allclose(seen[0].durations, [0.499, 0.002, 0.499, 1.0], rtol=0, atol=1e-15)
+    # the crossing at 0.5 s in joint 1's first arc (+ to 1, - to 2): one switch there, the torque flipped
+    # on [0, 0.5] (- + - agrees with + - on 1.5 s of 2, + - + on 0.5 s)
+    assert seen[0].signs.tolist() == [[-1], [1], [-1]]
+    np.testing.assert_allclose(seen[0].durations, [0.5, 0.5, 1.0], rtol=0, atol=1e-15)
     assert notes == ["inserted 1 pulse(s) asked for by the switching functions: T 2 -> 1.5 s"]
 
 
@@ -607,19 +611,21 @@ def test_verify_keeps_only_a_shorter_successful_trial(ex06, T_trial, success, ke
                          "schedule (SLSQP (why)); kept T 2 s"]
 
 
-def test_a_pulse_round_has_a_budget_of_five_refinements_iterations_and_at_least_100(ex06):
+def test_a_pulse_round_has_a_budget_of_five_refinements_iterations_and_at_least_180(ex06):
+    # the floor: the refinement's warm attempt may take WARM_ITER = 80, its default-push attempt then gets 100
+    assert WARM_ITER == 80 and PULSE_ITERATIONS_MIN == 180
     # the refinement it starts from took 6 iterations (a Newton solve): 5 x 6 = 30 is below the floor
-    # of 100; a trial that used its whole budget is not a converged optimum, even if shorter and "ok"
-    capped = SimpleNamespace(success=True, T=1.5, structure="S", iterations=100, status="SLSQP (Iteration limit)")
+    # of 180; a trial that used its whole budget is not a converged optimum, even if shorter and "ok"
+    capped = SimpleNamespace(success=True, T=1.5, structure="S", iterations=180, status="SLSQP (Iteration limit)")
     budgets: list = []
     (rf, pmp, cand), refined, seen, notes = _verify(ex06, [capped], iterations=6, budgets=budgets)
-    assert budgets == [100] and rf is refined and cand is None
+    assert budgets == [180] and rf is refined and cand is None
     assert notes == ["inserting 1 pulse(s) asked for by the switching functions did not converge to a shorter "
-                     "schedule (stopped at its budget of 100 iterations, 5 x the refinement's); kept T 2 s"]
-    # one iteration fewer than the budget (5 x 30 = 150): a converged trial, kept
-    inside = SimpleNamespace(**{**vars(capped), "iterations": 149})
-    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [inside], iterations=30, budgets=budgets)
-    assert budgets[-1] == 150 and rf is inside and notes == [
+                     "schedule (stopped at its budget of 180 iterations, 5 x the refinement's); kept T 2 s"]
+    # one iteration fewer than the budget (5 x 40 = 200): a converged trial, kept
+    inside = SimpleNamespace(**{**vars(capped), "iterations": 199})
+    (rf, pmp, cand), refined, seen, notes = _verify(ex06, [inside], iterations=40, budgets=budgets)
+    assert budgets[-1] == 200 and rf is inside and notes == [
         "inserted 1 pulse(s) asked for by the switching functions: T 2 -> 1.5 s"]
 
 
