@@ -18,7 +18,7 @@ import pipeline
 from pipeline.optimal.bangbang import feasible_start
 from pipeline.optimal.direct import PUMP_MARGIN, near_holding
 from pipeline.optimal.records import StartRow
-from pipeline.optimal.solve import WANDER, TimeOptimal, gap_estimate
+from pipeline.optimal.solve import LINE, LINE_FINE, WANDER, TimeOptimal, gap_estimate
 from pipeline.optimal.structure import MotionTask, Refined, Structure, rk6_steps
 
 G0 = 9.81
@@ -77,7 +77,10 @@ def test_last_resort_collocation_gives_a_feasible_plan_for_two_turns():
     assert st.status == "warning"
     _feasible(p, st)
     rows = st.summary["multistart"]
-    assert any(r["guess"].startswith("collocation") and r["status"] == "Solve_Succeeded" for r in rows)
+    # a start converged: the collocation of the last resort, or the straight-line start, which a move
+    # beyond one turn solves on the finer grid (TimeOptimal.line_start) and which converges here
+    assert any((r["guess"].startswith("collocation") or r["guess"] in (LINE, LINE_FINE)) and r["status"] == "Solve_Succeeded"
+               for r in rows)
     # the finer grid's direct T lies within the band of rockit's two local optima
     assert 2.047713705260988 - 1.9253575422449454 <= st.summary["direct"]["T"] <= 3.9730712475059335
     # an unverified T carries its distance estimate, which covers the distance to rockit's N = 200 T

@@ -319,8 +319,12 @@ def refine_task(robot, task: MotionTask, guess: Structure, settings: RefineSetti
     # IPOPT on the durations can run off through the single-shooting map (T 5-13x too long on 2R
     # arms of the seed-0 corpus) or stall where two joints' switches should pass each other; SLSQP on
     # the switch instants (as for a chain) lets them pass, with its own iteration budget
-    sqp = _refine_sqp(robot, task, guess, replace(settings, max_iter=min(settings.max_iter or SQP_ITER, SQP_ITER)))
-    if not sqp.success:
+    cap = min(settings.max_iter or SQP_ITER, SQP_ITER)
+    sqp = _refine_sqp(robot, task, guess, replace(settings, max_iter=cap))
+    # only a converged SLSQP stands in: one cut by its budget ends feasible but short of an optimum
+    # (seed-0 corpus task planar_2r-002: 300 iterations, T 0.22 % above rockit's, where the finer grid's
+    # structure refines to rockit's T)
+    if not sqp.success or sqp.iterations >= cap:
         return nlp
     return replace(sqp, status=f"{sqp.status}, where IPOPT on the durations had failed")
 

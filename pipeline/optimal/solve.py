@@ -161,6 +161,7 @@ def _agreement(s_old: float, old: list[float], s_new: float, new: list[float], T
 WANDER = 0.05  # a refined T this far above its direct T is not the structure's optimum (TimeOptimal.trusted): a
 # coarse grid can under-estimate too (1.8 % on a PR arm with a singular arc, seed-5 corpus task planar_pr-000)
 LINE = "line, 0 (exact Hessian)"
+LINE_FINE = "line, 0 (exact Hessian, finer grid)"
 TURNS = 1.0  # a move of more than this many turns: the line start on the finer grid (TimeOptimal.line_start)  # the label of TimeOptimal.line_start's guess
 PULSE_ITERATIONS = 5        # a pulse round's iterations: at most this many times its refinement's ...
 PULSE_ITERATIONS_MIN = WARM_ITER + 100  # ... but at least this many (an iteration count: the same on any
@@ -288,7 +289,7 @@ class TimeOptimal(SolverBase):
         self.lap("build_direct_nlp")
         guesses = initial_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, c.multistart)
         guesses += pumping_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, guesses[0])
-        line_ocp = self.line_start(guesses, c.grid)
+        line_ocps = self.line_start(guesses, c.grid)
         self.say(f"{len(guesses)} starts on a {c.grid}-interval grid")
         workers = available_workers(c.workers)
         if self.n == 1:  # a fork costs ~10 ms (copy-on-write faults), more than the few-ms solves of one joint
@@ -305,7 +306,7 @@ class TimeOptimal(SolverBase):
             if not prefetch and os.getpid() == parent and flow_for(self.robot) is not None:
                 prefetch.append(threading.Thread(target=importlib.import_module, args=("scipy.optimize",), daemon=True))
                 prefetch[0].start()
-            return self._start(g, line_ocp if g[0] == LINE else ocp, q0, qf, guesses[0][1])
+            return self._start(g, line_ocps.get(g[0], ocp), q0, qf, guesses[0][1])
 
         try:
             done = fork_map(start, items, workers, timeout=c.max_wall_time * len(guesses) + 30.0,
@@ -323,25 +324,31 @@ class TimeOptimal(SolverBase):
         self.lap("multistart_direct")
         return starts, cubic_T
 
-    def line_start(self, guesses: list, N: int):
+    def line_start(self, guesses: list, N: int) -> dict[str, Any]:
         """Up to 3 joints with the shooting transcription: one more start, appended to ``guesses``,
         from straight-line states and zero torque with IPOPT's exact Hessian (rockit's default
-        guess and Hessian), and its OCP (None if there is none). The sign-pattern starts and the
+        guess and Hessian), and the OCPs by label (none: empty). The sign-pattern starts and the
         quasi-Newton Hessian can all land in one basin: on a 2R arm (seed-0 corpus task
         planar_2r-002) they found T 0.24 % above rockit's, this start the lower one. A move of more
-        than TURNS turns gets this start on the finer grid: 24 intervals over two turns carry an error
+        than TURNS turns gets this start on the finer grid too: 24 intervals over two turns carry an error
         of ~15 % in T (a 2R shoulder turned twice, seed-0 corpus task planar_2r-015: G/G 2.18 s on 24
         intervals, 2.57 s on 120; the line start on 120 found 2.51 s, rockit N = 100 2.51 s, where the
         24-interval line start had stopped in a basin 42 % above)."""
         c = self.cfg
         if self.n > 3 or c.transcription == "collocation":
-            return None
+            return {}
+        grids = {LINE: N}
         if float(np.max(np.abs(self.xf[:self.n] - self.x0[:self.n]))) > TURNS * 2 * np.pi:
-            N = self.finer_grid
-        s = np.linspace(0.0, 1.0, N + 1)[:, None]
-        guesses.append((LINE, guesses[0][1], self.x0[None, :] * (1 - s) + self.xf[None, :] * s, np.zeros((N, self.n))))
-        return direct_ocp(self.robot, self.limits, transcription="shooting", N=N, M=c.rk_steps, tol=c.ipopt_tol,
-                          max_iter=c.max_iter, hessian="exact", max_wall_time=c.max_wall_time)
+            # both grids: either can hold the lower basin (planar_2r-002 of the seed-0 corpus, 1.1 turns:
+            # the 24-interval start found rockit's T, the 120-interval one a basin 0.2 % above)
+            grids[LINE_FINE] = self.finer_grid
+        out = {}
+        for label, M in grids.items():
+            s = np.linspace(0.0, 1.0, M + 1)[:, None]
+            guesses.append((label, guesses[0][1], self.x0[None, :] * (1 - s) + self.xf[None, :] * s, np.zeros((M, self.n))))
+            out[label] = direct_ocp(self.robot, self.limits, transcription="shooting", N=M, M=c.rk_steps,
+                                    tol=c.ipopt_tol, max_iter=c.max_iter, hessian="exact", max_wall_time=c.max_wall_time)
+        return out
 
     def last_resort(self, q0, qf, T0: float) -> list[StartRow]:
         """Starts tried only when no multi-start guess converged: the collocation transcription
