@@ -36,7 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from pipeline.optimal.bangbang import detect, refine
+from pipeline.optimal.bangbang import WARM_ITER, detect, refine
 from pipeline.optimal.cubic import cubic_min_time
 from pipeline.optimal.direct import (
     CollocationOCP,
@@ -111,18 +111,32 @@ def pattern(signs: np.ndarray) -> str:
     return "/".join(out)
 
 
-def insert_pulses(structure: Structure, missed, width: float) -> Structure:
-    """Add a short opposite-sign pulse of joint i centred at t for each missed (i, t)."""
-    t_edges = np.concatenate([[0.0], np.cumsum(structure.durations)])
-    events = []  # (time, joint) of every switch, old and new
-    for j in range(1, len(structure.durations)):
-        for i in np.where(structure.signs[j] != structure.signs[j - 1])[0]:
-            events.append((t_edges[j], int(i)))
+def insert_pulses(structure: Structure, missed, width: float = 0.0) -> Structure:
+    """The structure whose torques follow the switching functions: each missed (i, t) is a sign
+    change of phi_i at t where joint i's torque keeps its sign, so joint i switches at its own
+    switches (phi_i's zeros, by construction) and at each missed t.
+
+    Which way round: the schedule's torque agrees with -sign(phi_i) on all but a short stretch
+    (the check fails on < 1 % of the grid), so of the two sign sequences switching at these times
+    the one that agrees with the current torque over the longer time is taken. An odd crossing in
+    a joint's last arc is then one switch there and the torque flipped to T (measured on 2R and
+    PR arms, rest to rest: a pulse centred there collapses and the round fails); a pair in one arc
+    bounds a pulse. ``width`` > 0 instead adds a pulse of that width centred at each missed t
+    (clipped to [0, T]), the torque elsewhere unchanged."""
+    T = float(np.sum(structure.durations))
+    own = structure.joint_switch_times()
+    first = structure.signs[0].copy()
+    switches: list[list[float]] = [list(ts) for ts in own]
     for i, t in missed:
-        events += [(max(t - width / 2, 0.0), int(i)), (min(t + width / 2, t_edges[-1]), int(i))]
-    events.sort()
-    times = [0.0] + [e[0] for e in events] + [t_edges[-1]]
-    signs = [structure.signs[0].copy()]
+        i = int(i)
+        switches[i] += [max(t - width / 2, 0.0), min(t + width / 2, T)] if width > 0 else [float(t)]
+    for i in range(len(first)):
+        switches[i].sort()
+        if width <= 0 and _agreement(first[i], own[i], -first[i], switches[i], T) > 0:
+            first[i] = -first[i]
+    events = sorted((t, i) for i in range(len(first)) for t in switches[i])
+    times = [0.0] + [e[0] for e in events] + [T]
+    signs = [first]
     for _, i in events:
         s = signs[-1].copy()
         s[i] = -s[i]
@@ -130,11 +144,30 @@ def insert_pulses(structure: Structure, missed, width: float) -> Structure:
     return Structure(np.array(signs), np.maximum(np.diff(times), 0.0), True)
 
 
+def _agreement(s_old: float, old: list[float], s_new: float, new: list[float], T: float) -> float:
+    """(time where the sign sequences agree) - (time where they differ): two signals on [0, T],
+    starting with s_old / s_new and flipping at ``old`` / ``new``; > 0 if the flipped start
+    sequence agrees longer than the unflipped one would (their sum is 0 at equal lengths)."""
+    edges = sorted({0.0, T, *old, *new})
+    total = 0.0
+    for a, b in zip(edges[:-1], edges[1:]):
+        m = 0.5 * (a + b)
+        u_old = s_old * (-1) ** int(np.searchsorted(old, m))
+        u_new = s_new * (-1) ** int(np.searchsorted(new, m))
+        total += (b - a) * (1.0 if u_old == u_new else -1.0)
+    return total
+
+
 WANDER = 0.05  # a refined T this far above its direct T is not the structure's optimum (TimeOptimal.trusted): a
 # coarse grid can under-estimate too (1.8 % on a PR arm with a singular arc, seed-5 corpus task planar_pr-000)
-LINE = "line, 0 (exact Hessian)"  # the label of TimeOptimal.line_start's guess
+LINE = "line, 0 (exact Hessian)"
+LINE_FINE = "line, 0 (exact Hessian, finer grid)"
+TURNS = 1.0  # a move of more than this many turns: the line start on the finer grid (TimeOptimal.line_start)  # the label of TimeOptimal.line_start's guess
 PULSE_ITERATIONS = 5        # a pulse round's iterations: at most this many times its refinement's ...
-PULSE_ITERATIONS_MIN = 100  # ... but at least this many (an iteration count: the same on any machine)
+PULSE_ITERATIONS_MIN = WARM_ITER + 100  # ... but at least this many (an iteration count: the same on any
+# machine): the refinement's warm attempt may take WARM_ITER of them, and its default-push attempt then
+# needs its own ~30-100 (measured on PR arms, seed-0 corpus: at 100 in all the second attempt had 20
+# and stopped 3e-8 s short; with 100 of its own it converged in 27-32)
 
 
 class TimeOptimal(SolverBase):
@@ -256,7 +289,7 @@ class TimeOptimal(SolverBase):
         self.lap("build_direct_nlp")
         guesses = initial_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, c.multistart)
         guesses += pumping_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, guesses[0])
-        line_ocp = self.line_start(guesses, c.grid)
+        line_ocps = self.line_start(guesses, c.grid)
         self.say(f"{len(guesses)} starts on a {c.grid}-interval grid")
         workers = available_workers(c.workers)
         if self.n == 1:  # a fork costs ~10 ms (copy-on-write faults), more than the few-ms solves of one joint
@@ -273,7 +306,7 @@ class TimeOptimal(SolverBase):
             if not prefetch and os.getpid() == parent and flow_for(self.robot) is not None:
                 prefetch.append(threading.Thread(target=importlib.import_module, args=("scipy.optimize",), daemon=True))
                 prefetch[0].start()
-            return self._start(g, line_ocp if g[0] == LINE else ocp, q0, qf, guesses[0][1])
+            return self._start(g, line_ocps.get(g[0], ocp), q0, qf, guesses[0][1])
 
         try:
             done = fork_map(start, items, workers, timeout=c.max_wall_time * len(guesses) + 30.0,
@@ -291,19 +324,31 @@ class TimeOptimal(SolverBase):
         self.lap("multistart_direct")
         return starts, cubic_T
 
-    def line_start(self, guesses: list, N: int):
+    def line_start(self, guesses: list, N: int) -> dict[str, Any]:
         """Up to 3 joints with the shooting transcription: one more start, appended to ``guesses``,
         from straight-line states and zero torque with IPOPT's exact Hessian (rockit's default
-        guess and Hessian), and its OCP (None if there is none). The sign-pattern starts and the
+        guess and Hessian), and the OCPs by label (none: empty). The sign-pattern starts and the
         quasi-Newton Hessian can all land in one basin: on a 2R arm (seed-0 corpus task
-        planar_2r-002) they found T 0.24 % above rockit's, this start the lower one."""
+        planar_2r-002) they found T 0.24 % above rockit's, this start the lower one. A move of more
+        than TURNS turns gets this start on the finer grid too: 24 intervals over two turns carry an error
+        of ~15 % in T (a 2R shoulder turned twice, seed-0 corpus task planar_2r-015: G/G 2.18 s on 24
+        intervals, 2.57 s on 120; the line start on 120 found 2.51 s, rockit N = 100 2.51 s, where the
+        24-interval line start had stopped in a basin 42 % above)."""
         c = self.cfg
         if self.n > 3 or c.transcription == "collocation":
-            return None
-        s = np.linspace(0.0, 1.0, N + 1)[:, None]
-        guesses.append((LINE, guesses[0][1], self.x0[None, :] * (1 - s) + self.xf[None, :] * s, np.zeros((N, self.n))))
-        return direct_ocp(self.robot, self.limits, transcription="shooting", N=N, M=c.rk_steps, tol=c.ipopt_tol,
-                          max_iter=c.max_iter, hessian="exact", max_wall_time=c.max_wall_time)
+            return {}
+        grids = {LINE: N}
+        if float(np.max(np.abs(self.xf[:self.n] - self.x0[:self.n]))) > TURNS * 2 * np.pi:
+            # both grids: either can hold the lower basin (planar_2r-002 of the seed-0 corpus, 1.1 turns:
+            # the 24-interval start found rockit's T, the 120-interval one a basin 0.2 % above)
+            grids[LINE_FINE] = self.finer_grid
+        out = {}
+        for label, M in grids.items():
+            s = np.linspace(0.0, 1.0, M + 1)[:, None]
+            guesses.append((label, guesses[0][1], self.x0[None, :] * (1 - s) + self.xf[None, :] * s, np.zeros((M, self.n))))
+            out[label] = direct_ocp(self.robot, self.limits, transcription="shooting", N=M, M=c.rk_steps,
+                                    tol=c.ipopt_tol, max_iter=c.max_iter, hessian="exact", max_wall_time=c.max_wall_time)
+        return out
 
     def last_resort(self, q0, qf, T0: float) -> list[StartRow]:
         """Starts tried only when no multi-start guess converged: the collocation transcription
@@ -581,7 +626,7 @@ class TimeOptimal(SolverBase):
             # iterations, 60 s, for T lower by 1e-7 relative, the check still failing); a count, not
             # a time, so that the answer is the same on any machine
             budget = max(PULSE_ITERATIONS * max(refined.iterations, 0), PULSE_ITERATIONS_MIN)
-            trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches, 1e-3 * refined.T),
+            trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches),
                                  max_iter=budget)
             # cut by its budget (shared by the refinement's attempts): not a converged optimum
             capped = trial.iterations >= budget or "Maximum_Iterations" in str(getattr(trial, "status", ""))
