@@ -542,22 +542,25 @@ class TimeOptimal(SolverBase):
         """A feasible plan when no structure refined and the direct torques, integrated open loop,
         miss the goal (an open-loop unstable arm amplifies the grid's error: 2.8e-4 of the state
         scale on a full turn of a 2R arm at N = 120): the direct OCP re-solved by collocation on
-        the finer grid, warm-started from ``direct``, and its own motion re-timed by TOPP-RA within
-        the torque limits (:func:`collocation_plan`). The plan holds every limit and reaches the
-        goal by construction; no optimality condition is checked (status warning). ``missed`` is
-        returned unchanged (and fails the goal check) if the collocation solve does not converge."""
+        the finer grid, warm-started from ``direct``, its torque limits tightened round by round
+        until its own motion, re-timed by TOPP-RA within the true limits, reaches the goal
+        (optimal.solver_base.SolverBase.feasible_collocation: a moving goal cannot be slowed
+        uniformly). No optimality condition is checked (status warning). ``missed`` is returned
+        unchanged (and fails the goal check) if no collocation solve converges."""
         N = self.finer_grid
         self.say(f"the direct torques miss the goal ({missed.miss:.2e}); collocation on {N} intervals, re-timed")
-        try:
-            d = self.collocation_primary(direct, N)
-        except SolverError:
+        done = direct.A is not None and len(direct.U) == N  # a collocation plan on N intervals: its round is done
+        found = self.feasible_collocation(direct, N, first=1 if done else 0)
+        if found is None:
             return missed
-        self.finer_T = d.T if self.finer_T is None else min(self.finer_T, d.T)
-        cand = self.plan_for(None, d)
-        notes.append(f"the direct torques (N = {len(direct.U)}), integrated open loop, miss the goal by "
-                     f"{missed.miss:.2e} of the state scale; the plan is the {N}-interval collocation solution "
-                     f"(T {d.T:.10g} s) re-timed within the torque limits: T {cand.T:.10g} s")
-        return cand
+        if found.T_untightened is not None:
+            self.finer_T = found.T_untightened if self.finer_T is None else min(self.finer_T, found.T_untightened)
+        tight = f", torque limits tightened by {found.margin:g}" if found.margin else ""
+        what = ("the collocation motion, re-timed, misses" if direct.A is not None
+                else f"the direct torques (N = {len(direct.U)}), integrated open loop, miss")
+        notes.append(f"{what} the goal by {missed.miss:.2e} of the state scale; the plan is the {N}-interval collocation solution "
+                     f"(T {found.direct.T:.10g} s{tight}) re-timed within the torque limits: T {found.cand.T:.10g} s")
+        return found.cand
 
     def _accept(self, cand: PlanCandidate, starts: list[StartRow]) -> PlanCandidate:
         if cand.miss > self.cfg.goal_tol:
@@ -650,7 +653,7 @@ class TimeOptimal(SolverBase):
                 motion = direct
             direct = motion
             cand = self.plan_for(None, motion)
-        if refined is None and cand.miss > self.cfg.goal_tol and motion.A is None:
+        if refined is None and cand.miss > self.cfg.goal_tol:  # shooting torques, or a collocation plan slowed
             cand = self.retimed_fallback(motion, cand, notes)
         cand = self._accept(cand, starts)
         notes += self.plan_notes

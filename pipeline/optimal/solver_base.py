@@ -1,15 +1,46 @@
 """What the two time-optimal solvers share (optimal.solve.TimeOptimal, optimal.state_limited.StateLimitedOptimal):
 the task and settings, the progress line, the stopwatch of the steps, the direct OCP on a grid,
-one multi-start solve as a row, and the re-solve of a coarse solution on the finer grid."""
+one multi-start solve as a row, the re-solve of a coarse solution on the finer grid, and the
+feasible fallback: a collocation solution's own motion re-timed within the limits, its limits
+tightened round by round until the plan holds every limit and reaches the goal (``feasible_collocation``)."""
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Any, Callable
 
+import numpy as np
+
 from pipeline.optimal.direct import DirectSolution, direct_ocp, resampled
-from pipeline.optimal.records import OptimalTask, StartRow
+from pipeline.optimal.records import OptimalTask, PlanCandidate, StartRow
+from pipeline.sim.trajectory import Trajectory
 from pipeline.spec.faults import SolverError
+
+LIMIT_TOL = 1e-6  # relative: a plan sample beyond a limit by more than this fails the certificate
+
+#: the collocation solve's limits tightened by these fractions (torque limits, and the state limits'
+#: half-span), one round each until the re-timed plan holds every limit and reaches the goal. A
+#: minimum-time solution rides its limits at the nodes, so between them it overshoots, and a moving
+#: goal cannot be slowed uniformly (its velocity would change): TOPP-RA with the end path speed
+#: pinned must then speed up somewhere to make up for a slow-down, which a path on its limits up to
+#: the goal cannot (toppra: "not controllable"; seen on 3R chains, issue 30 item 3a). The
+#: tightened solution leaves that room; the re-timing, within the true limits, takes most of it back.
+FEASIBLE_MARGINS = (0.0, 1e-3, 4e-3, 1.6e-2, 6.4e-2)
+
+
+@dataclass(frozen=True)
+class FeasibleRound:
+    """The outcome of :meth:`SolverBase.feasible_collocation`: the last plan tried (``cand``), its
+    collocation solution (``direct``), the margin its limits were tightened by, whether the plan
+    holds every limit and reaches the goal, and ``T_untightened`` (the collocation T within the
+    true limits, None if that round was skipped or failed: only it estimates the grid's optimum)."""
+
+    cand: PlanCandidate
+    direct: DirectSolution
+    margin: float
+    feasible: bool
+    T_untightened: float | None
 
 
 class SolverBase:
@@ -89,17 +120,76 @@ class SolverBase:
             raise SolverError(f"IPOPT {d.status}")
         return d
 
-    def collocation_primary(self, direct: DirectSolution, N: int | None = None) -> DirectSolution:
+    def collocation_primary(self, direct: DirectSolution, N: int | None = None, margin: float = 0.0) -> DirectSolution:
         """The minimum-time collocation solution on N intervals (default: ``direct``'s grid),
-        warm-started from ``direct``: the secondary solve's T must be the optimum of its own
-        transcription, and the fallback plan follows its motion. Raises SolverError."""
+        warm-started from ``direct``, within the limits tightened by ``margin`` (:meth:`tightened`):
+        the secondary solve's T must be the optimum of its own transcription, and the fallback plan
+        follows its motion. Raises SolverError."""
         c = self.cfg
         N = len(direct.U) if N is None else N
         X, U = (direct.X, direct.U) if N == len(direct.U) else resampled(direct, N)
-        ocp = direct_ocp(self.robot, self.limits, transcription="collocation", N=N, M=c.rk_steps,
+        limits, bounds = self.tightened(margin)
+        ocp = direct_ocp(self.robot, limits, transcription="collocation", N=N, M=c.rk_steps,
                          tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=self.hessian,
-                         max_wall_time=c.max_wall_time, state_bounds=self.bounds)
+                         max_wall_time=c.max_wall_time, state_bounds=bounds)
         d = ocp.solve(self.x0, self.xf, direct.T, X, U)
         if not d.success:
             raise SolverError(f"minimum-time collocation: IPOPT {d.status}")
         return d
+
+    def tightened(self, margin: float) -> tuple[np.ndarray, Any]:
+        """(torque limits, state bounds) tightened by ``margin``: the torque limits by that
+        fraction, each finite state bound by that fraction of its half-span, never past the start
+        or the goal (which the solve pins)."""
+        limits = np.asarray(self.limits, float) * (1.0 - margin)
+        if self.bounds is None or margin == 0.0:
+            return limits, self.bounds
+        lo, hi = (np.asarray(b, float) for b in self.bounds)
+        half = np.where(np.isfinite(hi - lo), 0.5 * (hi - lo), 0.0)
+        ends = np.vstack([self.x0, self.xf])
+        return limits, (np.minimum(lo + margin * half, ends.min(axis=0)), np.maximum(hi - margin * half, ends.max(axis=0)))
+
+    # ---- the feasible fallback ----------------------------------------------------------------
+    def limits_check(self, traj: Trajectory) -> dict:
+        """Largest excess over each limit along the plan, relative to the limit (<= 0: within)."""
+        vel, pos = self.task.vel, self.task.pos
+        out = {"torque": float(np.max(np.abs(traj.Q) / self.limits[None, :]) - 1.0)}
+        if vel is not None:
+            out["velocity"] = float(np.max(np.abs(traj.qd) / vel[None, :]) - 1.0)
+        if pos is not None:
+            lo, hi = pos[:, 0], pos[:, 1]
+            span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+            out["position"] = float(np.max(np.maximum(lo - traj.q, traj.q - hi) / span[None, :]))
+        return out
+
+    def feasible(self, cand: PlanCandidate) -> bool:
+        """The plan reaches the goal (``goal_tol`` of the state scale) and holds every limit on its samples."""
+        return bool(cand.miss <= self.cfg.goal_tol
+                    and all(v <= LIMIT_TOL for v in self.limits_check(cand.trajectory).values()))
+
+    def plan_for(self, refined: Any, direct: DirectSolution) -> PlanCandidate:
+        """The plan of a refined schedule or of a direct solution (each solver's own)."""
+        raise NotImplementedError
+
+    def feasible_collocation(self, direct: DirectSolution, N: int | None = None,
+                             first: int = 0) -> FeasibleRound | None:
+        """The first plan that holds every limit and reaches the goal: the collocation solution on
+        N intervals (default ``direct``'s), warm-started, within the limits tightened by
+        FEASIBLE_MARGINS[first], FEASIBLE_MARGINS[first + 1], ... (each round warm-started from
+        the last), its own motion re-timed within the true limits (``plan_for``). The last round
+        tried when none holds them; None if no collocation solve converged. A round whose
+        tightened solve fails ends the search (a wider margin is tighter still)."""
+        out: FeasibleRound | None = None
+        start, T0 = direct, None
+        for margin in FEASIBLE_MARGINS[first:]:
+            try:
+                d = self.collocation_primary(start, N, margin)
+            except SolverError:
+                break
+            T0 = d.T if margin == 0.0 else T0
+            cand = self.plan_for(None, d)
+            out = FeasibleRound(cand, d, margin, self.feasible(cand), T0)
+            if out.feasible:
+                break
+            start, N = d, None
+        return out

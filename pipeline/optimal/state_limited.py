@@ -54,7 +54,7 @@ from pipeline.optimal.records import (
     no_convergence,
 )
 from pipeline.optimal.secondary import SECONDARY_EPS, FixedTimeSettings, Secondary, hierarchical
-from pipeline.optimal.solver_base import SolverBase
+from pipeline.optimal.solver_base import LIMIT_TOL, SolverBase
 from pipeline.optimal.structure import MotionTask
 from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
 from pipeline.sim.plan import Plan
@@ -65,7 +65,6 @@ from pipeline.spec.faults import SolverError
 from pipeline.util.parallel import available_workers, fork_map
 from pipeline.util.wall import OutOfWallTime, out_of_time_message
 
-LIMIT_TOL = 1e-6  # relative: a plan sample beyond a limit by more than this fails the certificate
 KKT_TOL = 1e-6    # the refinements' own bound: they succeed iff KKT < 1e-6 and residual < 1e-8 (optimal.arcs, arc_times)
 
 
@@ -186,13 +185,44 @@ def retimed(robot, motion: CollocationMotion, limits, vel, gridpoints: int = 100
     grid = retime_grid(motion.t, gridpoints, 1) if grid is None else grid
     # the path is parametrised by the motion's own time: a moving start or goal keeps its
     # velocity only with sd = 1 there (TOPP-RA's default, sd = 0, would end the plan at rest)
-    n = motion.n
-    moving = [bool(np.any(motion.X[k, n:] != 0.0)) for k in (0, -1)]
+    moving = moving_ends(motion)
     ends = (1.0 if moving[0] else 0.0, 1.0 if moving[1] else 0.0)
     out = toppra_parametrize(robot, _CubicPath(motion), limits, grid, vel, sd_ends=ends)
     if isinstance(out, str):
         return None
     return RetimedMotion(robot, motion, grid, *out)
+
+
+def moving_ends(motion: CollocationMotion) -> tuple[bool, bool]:
+    """Whether the motion starts and ends moving (a velocity not zero)."""
+    n = motion.n
+    return bool(np.any(motion.X[0, n:] != 0.0)), bool(np.any(motion.X[-1, n:] != 0.0))
+
+
+PIN_ROUNDS = 3  # re-timings within limits shrunk by the last slow-down, for a motion whose ends move
+
+
+def retimed_pinned(robot, motion: CollocationMotion, limits, vel,
+                   found: tuple[RetimedMotion, float]) -> tuple[RetimedMotion, float]:
+    """A re-timing of a motion whose start or goal moves that needs no slow-down, if one is found
+    in PIN_ROUNDS: a uniform slow-down alpha > 1 would change the end velocities (the plan misses
+    a moving goal), so TOPP-RA runs again within the torque limits shrunk by 1 / alpha^2 and the
+    velocity limits by 1 / alpha (what the slow-down would have given), its slow-down measured
+    within the true limits. The one of least slow-down (``found`` included)."""
+    lim = np.asarray(limits, float)
+    v = None if vel is None else np.asarray(vel, float)
+    best, shrink = found, 1.0
+    for _ in range(PIN_ROUNDS):
+        if best[1] == 1.0:
+            break
+        shrink /= best[1]
+        trial = retimed_within(robot, motion, lim * shrink**2, None if v is None else v * shrink)
+        if trial is None:
+            break
+        alpha = time_scale(robot, trial[0], lim, v)
+        if alpha < best[1]:
+            best = (trial[0], alpha)
+    return best
 
 
 def retimed_within(robot, motion: CollocationMotion, limits, vel,
@@ -305,6 +335,8 @@ def collocation_plan(robot, direct: DirectSolution, task: MotionTask, samples: i
     notes: list[str] = []
     base = CollocationMotion(robot, direct)
     found = retimed_within(robot, base, limits, vel)
+    if found is not None and any(moving_ends(base)):
+        found = retimed_pinned(robot, base, limits, vel, found)
     retimed_T = None
     if found is not None and smooth_room is not None:
         own = RetimedMotion(robot, base, direct.t, np.ones(len(direct.t)), np.zeros(len(direct.U)), direct.t)
@@ -573,37 +605,31 @@ class StateLimitedOptimal(SolverBase):
                              float(np.max(np.abs(residual) / xs)))
 
     def feasible_fallback(self, direct: DirectSolution, cand: PlanCandidate) -> PlanCandidate:
-        """A plan within every limit that reaches the goal when the direct (shooting) torques,
-        integrated open loop, do not (an open-loop unstable arm drifts off: corpus task chain_3r-004
-        missed its goal by 22 rad and left its position limits): the direct OCP re-solved by
-        collocation within the state bounds on the same grid, warm-started from ``direct``, and its
-        own motion re-timed within the limits (:func:`collocation_plan`). ``cand`` is kept, and
-        fails the certificate's checks, if the collocation solve does not converge."""
-        if cand.miss <= self.cfg.goal_tol and all(v <= LIMIT_TOL for v in self.limits_check(cand.trajectory).values()):
+        """A plan within every limit that reaches the goal when ``cand`` (the direct torques
+        integrated open loop, or a collocation motion re-timed) does not: an open-loop unstable arm
+        drifts off (corpus task chain_3r-004 missed its goal by 22 rad and left its position
+        limits); a moving goal slowed uniformly misses its velocity; a cubic between two nodes on a
+        position limit leaves it. The collocation solution within the state bounds, warm-started
+        from ``direct``, its limits tightened round by round, re-timed within the true limits
+        (optimal.solver_base.SolverBase.feasible_collocation). ``cand`` is kept, and fails the
+        certificate's checks, if no collocation solve converges."""
+        if self.feasible(cand):
             return cand
-        self.say(f"the direct torques miss the goal ({cand.miss:.2e}) or a limit; collocation, re-timed")
-        try:
-            d = self.collocation_primary(direct)
-        except SolverError as exc:
-            self.notes.append(f"the direct torques, integrated open loop, miss the goal by {cand.miss:.2e} of the "
-                              f"state scale or break a limit; the collocation re-solve failed ({exc})")
+        colloc = direct.A is not None  # its plan is cand: the untightened round is done
+        N = self.finer_grid if colloc and self.mesh is not None else None  # a mesh is not uniform: resampled
+        self.say(f"the plan misses the goal ({cand.miss:.2e}) or a limit; collocation, re-timed")
+        found = self.feasible_collocation(direct, N, first=1 if colloc else 0)
+        what = ("the collocation plan misses" if colloc
+                else f"the direct torques (N = {len(direct.U)}), integrated open loop, miss")
+        if found is None:
+            self.notes.append(f"{what} the goal by {cand.miss:.2e} of the state scale or break a limit; "
+                              "the collocation re-solve failed")
             return cand
-        out = self.plan_for(None, d)
-        self.notes.append(f"the direct torques (N = {len(direct.U)}), integrated open loop, miss the goal by "
-                          f"{cand.miss:.2e} of the state scale or break a limit; the plan is the collocation "
-                          f"solution (T {d.T:.10g} s) re-timed within the limits: T {out.T:.10g} s")
-        return out
-
-    def limits_check(self, traj: Trajectory) -> dict:
-        """Largest excess over each limit along the plan, relative to the limit (<= 0: within)."""
-        out = {"torque": float(np.max(np.abs(traj.Q) / self.limits[None, :]) - 1.0)}
-        if self.vel is not None:
-            out["velocity"] = float(np.max(np.abs(traj.qd) / self.vel[None, :]) - 1.0)
-        if self.pos is not None:
-            lo, hi = self.pos[:, 0], self.pos[:, 1]
-            span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
-            out["position"] = float(np.max(np.maximum(lo - traj.q, traj.q - hi) / span[None, :]))
-        return out
+        d, tight = found.direct, (f", limits tightened by {found.margin:g}" if found.margin else "")
+        self.notes.append(f"{what} the goal by {cand.miss:.2e} of the state scale or break a limit; the plan is "
+                          f"the collocation solution (N = {len(d.U)}{tight}, T {d.T:.10g} s) re-timed within the "
+                          f"limits: T {found.cand.T:.10g} s" + ("" if found.feasible else " (still not within them)"))
+        return found.cand
 
     def direct_grids(self, cand: PlanCandidate, refined: ArcRefined | None, coarse, fine) -> DirectGrids:
         """The two direct grids, their first-order error estimate and (unrefined) the plan's distance."""
@@ -733,7 +759,7 @@ class StateLimitedOptimal(SolverBase):
         if self.mesh is not None and refined is None and motion.A is not None:
             self.motion_defect = float(np.max(interval_defects(self.robot, motion, self.limits, self.vel, self.pos)))
         cand = self.plan_for(refined, motion)
-        if refined is None and getattr(motion, "A", None) is None:  # shooting torques: re-checked
+        if refined is None:  # no structure: the grid's plan re-checked
             cand = self.feasible_fallback(motion, cand)
         self.lap("plan_integration")
         grids = self.direct_grids(cand, refined, coarse, fine)
