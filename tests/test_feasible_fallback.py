@@ -1,0 +1,111 @@
+"""A feasible plan for a task whose goal moves (issue 30 item 3a): the collocation fallback
+(optimal.solver_base.SolverBase.feasible_collocation) and the re-timing that keeps the end
+velocities (optimal.state_limited.retimed_pinned).
+
+The failure it fixes: a minimum-time motion rides its limits at the nodes and overshoots them
+between; the old plan slowed it uniformly, which also slows a moving goal's velocity, so the plan
+missed the goal (3R chains of the corpus with a non-zero goal velocity: exit 3). The tasks here
+are a free mass, whose time-optimal motion to a moving goal is known in closed form.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import pipeline
+from pipeline.optimal import solver_base
+from pipeline.optimal import state_limited as sl
+from pipeline.optimal.records import OptimalTask
+from pipeline.optimal.solve import TimeOptimal
+from pipeline.optimal.state_limited import CollocationMotion, StateLimitedOptimal
+from pipeline.optimal.structure import MotionTask
+from pipeline.robots.textbook import MassSpringDamper
+
+M, QMAX = 2.0, 8.0  # a free mass: acceleration limit a = QMAX / M = 4
+
+
+def _bang_bang_T(d: float, vf: float, a: float) -> float:
+    """Least time of x'' = f, |f| <= a, from rest at 0 to (d, vf), vf^2 < 2 a d: full thrust to the
+    peak speed v1 then full brake to vf, v1^2 = a d + vf^2 / 2 (the two parabolas meet)."""
+    v1 = np.sqrt(a * d + vf**2 / 2)
+    return float(v1 / a + (v1 - vf) / a)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return pipeline.load("exercise_06")
+
+
+def test_retimed_pinned_keeps_a_moving_goal_and_the_limits(problem):
+    # q = 1.8 t^2 on [0, 1] (qdd = 3.6, 90 % of the limit): from rest to q = 1.8 at qd = 3.6. Along
+    # this monotone path the fastest timing is the bang-bang one of the mass, T* = _bang_bang_T
+    robot = MassSpringDamper({"m": M, "c": 0.0, "k": 0.0})
+    t = np.linspace(0.0, 1.0, 5)
+    X = np.column_stack([1.8 * t**2, 3.6 * t])
+    direct = SimpleNamespace(t=t, X=X, A=np.full((4, 2, 1), 3.6), U=np.zeros((4, 1)), T=1.0)
+    cand, retimed_T, alpha, _ = sl.collocation_plan(robot, direct, MotionTask.of([0.0, 0.0], [1.8, 3.6], [QMAX]),
+                                                    400, "test")
+    T_star = _bang_bang_T(1.8, 3.6, QMAX / M)
+    assert retimed_T is not None and alpha == 1.0  # TOPP-RA's timing, no uniform slow-down (it would slow qd(T))
+    # the re-timing is no faster than the optimum and within TOPP-RA's grid error of it (1 %)
+    assert T_star * (1 - 1e-9) <= cand.T <= T_star * 1.01
+    q, qd = cand.trajectory.final()
+    np.testing.assert_allclose([q[0], qd[0]], [1.8, 3.6], rtol=0, atol=1e-8)  # the moving goal itself
+    assert np.max(np.abs(cand.trajectory.Q)) <= QMAX * (1 + 1e-9)
+
+
+def _mass_task(vel):
+    robot = MassSpringDamper({"m": M, "c": 0.0, "k": 0.0})
+    return robot, OptimalTask(robot, [QMAX], [0.0, 0.0], [1.8, 3.6], vel)
+
+
+def _guess(N: int) -> SimpleNamespace:
+    t = np.linspace(0.0, 1.0, N + 1)
+    X = np.column_stack([1.8 * t**2, 3.6 * t])
+    return SimpleNamespace(t=t, X=X, U=np.full((N, 1), 7.2), A=None, T=1.0)
+
+
+@pytest.mark.parametrize("solver", ["state_limited", "torque_only"])
+def test_feasible_collocation_reaches_a_moving_goal_within_the_limits(problem, solver):
+    # the mass to (1.8 m, 3.6 m/s): the minimum-time collocation motion is bang-bang on its limit up
+    # to the goal, so no re-timing of it holds the limit between the nodes and keeps qd(T); the
+    # fallback tightens the limit until one does. Reference: the closed-form optimum T*
+    robot, task = _mass_task([10.0] if solver == "state_limited" else None)
+    c = problem.config.optimal.model_copy(update={"grid": 20, "fallback_grid": 20})
+    s = (StateLimitedOptimal(task, c, problem.config.simulate) if solver == "state_limited"
+         else TimeOptimal(robot, task.limits, task.x0, task.xf, c, problem.config.simulate, cubic=False))
+    found = s.feasible_collocation(_guess(20), 20)
+    assert found is not None and found.feasible
+    cand = found.cand
+    q, qd = cand.trajectory.final()
+    np.testing.assert_allclose([q[0], qd[0]], [1.8, 3.6], rtol=0, atol=1e-6)
+    assert np.max(np.abs(cand.trajectory.Q)) <= QMAX * (1 + solver_base.LIMIT_TOL)
+    T_star = _bang_bang_T(1.8, 3.6, QMAX / M)
+    # no faster than the optimum; slower by at most the margin's share (T ~ 1 / sqrt(1 - margin))
+    # plus the 20-interval grid's error (a switch inside an interval: 1 / N of T*)
+    assert T_star * (1 - 1e-9) <= cand.T <= T_star * (1 + found.margin + 1 / 20)
+    assert found.T_untightened is None or found.T_untightened >= T_star * (1 - 1 / 20)
+
+
+def test_tightened_limits_keep_the_ends(problem):
+    # torque limits x (1 - m); each finite state bound moved in by m x its half-span, never past an end
+    robot = MassSpringDamper({"m": M, "c": 0.0, "k": 0.0})
+    task = OptimalTask(robot, [QMAX], [0.0, 0.0], [1.0, 3.6], [4.0], [[-2.0, 1.0]])
+    s = StateLimitedOptimal(task, problem.config.optimal, problem.config.simulate)
+    lim, (lo, hi) = s.tightened(0.1)
+    np.testing.assert_allclose(lim, [7.2], rtol=1e-15)
+    # position [-2, 1]: half-span 1.5, moved in by 0.15 -> [-1.85, 0.85], but the goal q = 1 stays inside
+    # velocity [-4, 4]: half-span 4, moved in by 0.4 -> [-3.6, 3.6], the goal's 3.6 on the bound
+    np.testing.assert_allclose(lo, [-1.85, -3.6], rtol=1e-15)
+    np.testing.assert_allclose(hi, [1.0, 3.6], rtol=1e-15)
+    assert s.tightened(0.0)[1] is s.bounds
+
+
+def test_moving_ends():
+    robot = MassSpringDamper({"m": M, "c": 0.0, "k": 0.0})
+    X = np.array([[0.0, 0.0], [1.0, 2.0]])
+    m = CollocationMotion(robot, SimpleNamespace(t=np.array([0.0, 1.0]), X=X, A=np.zeros((1, 2, 1))))
+    assert sl.moving_ends(m) == (False, True)
