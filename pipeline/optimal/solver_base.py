@@ -13,7 +13,7 @@ from typing import Any, Callable
 import numpy as np
 
 from pipeline.optimal.direct import DirectSolution, direct_ocp, resampled
-from pipeline.optimal.records import OptimalTask, PlanCandidate, StartRow
+from pipeline.optimal.records import OptimalFailed, OptimalTask, PlanCandidate, StartRow
 from pipeline.sim.trajectory import Trajectory
 from pipeline.spec.faults import SolverError
 
@@ -177,7 +177,7 @@ class SolverBase:
         N intervals (default ``direct``'s), warm-started, within the limits tightened by
         FEASIBLE_MARGINS[first], FEASIBLE_MARGINS[first + 1], ... (each round warm-started from
         the last), its own motion re-timed within the true limits (``plan_for``). The last round
-        tried when none holds them; None if no collocation solve converged. A round whose
+        tried when none holds them; None if no round gave a plan. A round whose
         tightened solve fails ends the search (a wider margin is tighter still)."""
         out: FeasibleRound | None = None
         start, T0 = direct, None
@@ -187,9 +187,12 @@ class SolverBase:
             except SolverError:
                 break
             T0 = d.T if margin == 0.0 else T0
-            cand = self.plan_for(None, d)
+            start, N = d, None
+            try:
+                cand = self.plan_for(None, d)
+            except OptimalFailed:  # its path cannot be timed within the limits: a wider margin may
+                continue
             out = FeasibleRound(cand, d, margin, self.feasible(cand), T0)
             if out.feasible:
                 break
-            start, N = d, None
         return out

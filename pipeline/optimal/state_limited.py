@@ -54,7 +54,7 @@ from pipeline.optimal.records import (
     no_convergence,
 )
 from pipeline.optimal.secondary import SECONDARY_EPS, FixedTimeSettings, Secondary, hierarchical
-from pipeline.optimal.solver_base import LIMIT_TOL, SolverBase
+from pipeline.optimal.solver_base import FEASIBLE_MARGINS, LIMIT_TOL, SolverBase
 from pipeline.optimal.structure import MotionTask
 from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
 from pipeline.sim.plan import Plan
@@ -199,30 +199,54 @@ def moving_ends(motion: CollocationMotion) -> tuple[bool, bool]:
     return bool(np.any(motion.X[0, n:] != 0.0)), bool(np.any(motion.X[-1, n:] != 0.0))
 
 
-PIN_ROUNDS = 3  # re-timings within limits shrunk by the last slow-down, for a motion whose ends move
+PIN_ROUNDS = 3      # re-timings within shrunk limits, in place of a uniform slow-down that cannot serve
+SCALE_MARGIN = 1e-5  # time_scale's margin: what a re-timing must leave below each limit
 
 
 def retimed_pinned(robot, motion: CollocationMotion, limits, vel,
                    found: tuple[RetimedMotion, float]) -> tuple[RetimedMotion, float]:
-    """A re-timing of a motion whose start or goal moves that needs no slow-down, if one is found
-    in PIN_ROUNDS: a uniform slow-down alpha > 1 would change the end velocities (the plan misses
-    a moving goal), so TOPP-RA runs again within the torque limits shrunk by 1 / alpha^2 and the
-    velocity limits by 1 / alpha (what the slow-down would have given), its slow-down measured
-    within the true limits. The one of least slow-down (``found`` included)."""
+    """A re-timing that needs no slow-down, if one is found in PIN_ROUNDS, where a uniform
+    slow-down alpha > 1 cannot serve: it changes the end velocities (the plan misses a moving
+    goal), and none holds a torque limit that gravity alone breaks where the re-timing passes it
+    at speed (alpha = inf; corpus task chain_3r-010). TOPP-RA runs again within each limit
+    shrunk by the excess of the last re-timing over it on dense samples (and SCALE_MARGIN), its
+    slow-down measured within the true limits. The one of least slow-down, then least T (``found``
+    included)."""
     lim = np.asarray(limits, float)
     v = None if vel is None else np.asarray(vel, float)
-    best, shrink = found, 1.0
+    best, trial = found, found[0]
+    shrink_Q, shrink_v = np.ones_like(lim), None if v is None else np.ones_like(v)
     for _ in range(PIN_ROUNDS):
         if best[1] == 1.0:
             break
-        shrink /= best[1]
-        trial = retimed_within(robot, motion, lim * shrink**2, None if v is None else v * shrink)
-        if trial is None:
+        eQ, ev = dense_excess(robot, trial, lim, v)
+        shrink_Q = shrink_Q * (1 - 2 * SCALE_MARGIN) / (1 + np.maximum(eQ, 0.0))
+        if shrink_v is not None and ev is not None:
+            shrink_v = shrink_v * (1 - 2 * SCALE_MARGIN) / (1 + np.maximum(ev, 0.0))
+        out = retimed_within(robot, motion, lim * shrink_Q, None if v is None else v * shrink_v)
+        if out is None:
             break
-        alpha = time_scale(robot, trial[0], lim, v)
-        if alpha < best[1]:
-            best = (trial[0], alpha)
+        trial = out[0]
+        alpha = time_scale(robot, trial, lim, v)
+        if (alpha, trial.T) < (best[1], best[0].T):
+            best = (trial, alpha)
     return best
+
+
+def _dense(motion, samples: int):
+    """(q, qd, qdd), each (n, about ``samples``): the motion on every interval, both ends included."""
+    per = max(8, samples // max(len(motion.t) - 1, 1))
+    parts = [motion.many(np.linspace(motion.t[k], motion.t[k + 1], per), k) for k in range(len(motion.t) - 1)]
+    return tuple(np.vstack([p[j] for p in parts]).T for j in range(3))
+
+
+def dense_excess(robot, motion, lim: np.ndarray, vel, samples: int = 5000) -> tuple[np.ndarray, np.ndarray | None]:
+    """(torque excess (n,), velocity excess (n,) or None): max |Q_i| / Qmax_i - 1 and max |qd_i| / v_i - 1
+    on the samples of :func:`_dense`."""
+    q, qd, qdd = _dense(motion, samples)
+    Q = np.array(robot.mapped("id", q.shape[1])(q, qd, qdd))
+    eQ = np.max(np.abs(Q), axis=1) / lim - 1.0
+    return eQ, None if vel is None else np.max(np.abs(qd), axis=1) / vel - 1.0
 
 
 def retimed_within(robot, motion: CollocationMotion, limits, vel,
@@ -280,9 +304,7 @@ def time_scale(robot, motion, limits, vel, samples: int = 5000, margin: float = 
     dynamics directly). The bisection then needs no dynamics (measured on the Panda's velocity-limited
     plan, 200 TOPP-RA points: 0.4 s instead of 2.1 s). inf if no alpha will do (gravity beyond a limit)."""
     lim = np.asarray(limits, float)[:, None]
-    per = max(8, samples // max(len(motion.t) - 1, 1))
-    parts = [motion.many(np.linspace(motion.t[k], motion.t[k + 1], per), k) for k in range(len(motion.t) - 1)]
-    q, qd, qdd = (np.vstack([p[j] for p in parts]).T for j in range(3))
+    q, qd, qdd = _dense(motion, samples)
     ID = robot.mapped("id", q.shape[1])
     v = None if vel is None else np.asarray(vel, float)[:, None]
     zero = np.zeros_like(qd)
@@ -335,7 +357,7 @@ def collocation_plan(robot, direct: DirectSolution, task: MotionTask, samples: i
     notes: list[str] = []
     base = CollocationMotion(robot, direct)
     found = retimed_within(robot, base, limits, vel)
-    if found is not None and any(moving_ends(base)):
+    if found is not None and found[1] > 1.0 and (any(moving_ends(base)) or not np.isfinite(found[1])):
         found = retimed_pinned(robot, base, limits, vel, found)
     retimed_T = None
     if found is not None and smooth_room is not None:
@@ -604,7 +626,15 @@ class StateLimitedOptimal(SolverBase):
         return PlanCandidate(schedule, T, switches, method, reference, traj, residual,
                              float(np.max(np.abs(residual) / xs)))
 
-    def feasible_fallback(self, direct: DirectSolution, cand: PlanCandidate) -> PlanCandidate:
+    def unrefined_plan(self, direct: DirectSolution) -> PlanCandidate:
+        """The plan of the direct solution, re-checked (:meth:`feasible_fallback`)."""
+        try:
+            first: PlanCandidate | None = self.plan_for(None, direct)
+        except OptimalFailed:  # a collocation path that no slow-down times within the limits
+            first = None
+        return self.feasible_fallback(direct, first)
+
+    def feasible_fallback(self, direct: DirectSolution, cand: PlanCandidate | None) -> PlanCandidate:
         """A plan within every limit that reaches the goal when ``cand`` (the direct torques
         integrated open loop, or a collocation motion re-timed) does not: an open-loop unstable arm
         drifts off (corpus task chain_3r-004 missed its goal by 22 rad and left its position
@@ -612,21 +642,26 @@ class StateLimitedOptimal(SolverBase):
         position limit leaves it. The collocation solution within the state bounds, warm-started
         from ``direct``, its limits tightened round by round, re-timed within the true limits
         (optimal.solver_base.SolverBase.feasible_collocation). ``cand`` is kept, and fails the
-        certificate's checks, if no collocation solve converges."""
-        if self.feasible(cand):
+        certificate's checks, if no collocation solve converges; OptimalFailed if there is none
+        (``cand`` None: the direct path could not be timed within the limits)."""
+        if cand is not None and self.feasible(cand):
             return cand
         colloc = direct.A is not None  # its plan is cand: the untightened round is done
         N = self.finer_grid if colloc and self.mesh is not None else None  # a mesh is not uniform: resampled
-        self.say(f"the plan misses the goal ({cand.miss:.2e}) or a limit; collocation, re-timed")
+        missed = "no timing within the limits" if cand is None else f"a miss of {cand.miss:.2e} of the state scale"
+        self.say(f"the plan has {missed} or breaks a limit; collocation, re-timed")
         found = self.feasible_collocation(direct, N, first=1 if colloc else 0)
-        what = ("the collocation plan misses" if colloc
-                else f"the direct torques (N = {len(direct.U)}), integrated open loop, miss")
+        what = ("the collocation plan has" if colloc
+                else f"the direct torques (N = {len(direct.U)}), integrated open loop, have")
         if found is None:
-            self.notes.append(f"{what} the goal by {cand.miss:.2e} of the state scale or break a limit; "
-                              "the collocation re-solve failed")
+            if cand is None:
+                raise OptimalFailed("the direct solution's path cannot be timed within the limits, nor that of "
+                                    "the collocation solution within limits tightened by up to "
+                                    f"{FEASIBLE_MARGINS[-1]:g}")
+            self.notes.append(f"{what} {missed} or break a limit; the collocation re-solve failed")
             return cand
         d, tight = found.direct, (f", limits tightened by {found.margin:g}" if found.margin else "")
-        self.notes.append(f"{what} the goal by {cand.miss:.2e} of the state scale or break a limit; the plan is "
+        self.notes.append(f"{what} {missed} or break a limit; the plan is "
                           f"the collocation solution (N = {len(d.U)}{tight}, T {d.T:.10g} s) re-timed within the "
                           f"limits: T {found.cand.T:.10g} s" + ("" if found.feasible else " (still not within them)"))
         return found.cand
@@ -758,9 +793,7 @@ class StateLimitedOptimal(SolverBase):
         motion = self.unique_motion(structure, fine) if refined is None else fine
         if self.mesh is not None and refined is None and motion.A is not None:
             self.motion_defect = float(np.max(interval_defects(self.robot, motion, self.limits, self.vel, self.pos)))
-        cand = self.plan_for(refined, motion)
-        if refined is None:  # no structure: the grid's plan re-checked
-            cand = self.feasible_fallback(motion, cand)
+        cand = self.plan_for(refined, motion) if refined is not None else self.unrefined_plan(motion)
         self.lap("plan_integration")
         grids = self.direct_grids(cand, refined, coarse, fine)
         cert = self.certificate(cand, refined, grids)
