@@ -85,10 +85,11 @@ class SolverBase:
         self._mark = now
 
     # ---- the direct OCP -----------------------------------------------------------------------
-    def ocp(self, N: int, tol: float):
-        """The direct OCP (optimal.direct.direct_ocp) on N intervals with IPOPT tolerance ``tol``."""
+    def ocp(self, N: int, tol: float, transcription: str | None = None):
+        """The direct OCP (optimal.direct.direct_ocp) on N intervals with IPOPT tolerance ``tol``
+        (``transcription`` default: the configured one)."""
         c = self.cfg
-        return direct_ocp(self.robot, self.limits, transcription=c.transcription, N=N, M=c.rk_steps, tol=tol,
+        return direct_ocp(self.robot, self.limits, transcription=transcription or c.transcription, N=N, M=c.rk_steps, tol=tol,
                           max_iter=c.max_iter, hessian=self.hessian, max_wall_time=c.max_wall_time,
                           state_bounds=self.bounds)
 

@@ -39,7 +39,7 @@ import numpy as np
 from pipeline.optimal.arc_times import refine_arc_times
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
 from pipeline.optimal.baselines import GeometricPath as _Path
-from pipeline.optimal.direct import DirectOCP, DirectSolution, initial_guesses, time_estimate
+from pipeline.optimal.direct import CollocationOCP, DirectOCP, DirectSolution, cubic_state_guess, initial_guesses, time_estimate
 from pipeline.optimal.mesh import MeshHistory, MeshSettings, interval_defects, refine_mesh, uniform_view
 from pipeline.optimal.motion import CollocationMotion  # noqa: F401  (re-exported: tests, mesh)
 from pipeline.optimal.phase_flow import flow_for
@@ -529,20 +529,47 @@ class StateLimitedOptimal(SolverBase):
         c = self.cfg
         ocp = self.ocp(c.grid, c.ipopt_tol)
         lo, hi = self.bounds
-        guesses = [(label, T0, np.clip(X, lo, hi), U)
+        guesses = [self.within_speed(label, T0, X, U, lo, hi)
                    for label, T0, X, U in initial_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, c.multistart)]
         self.say(f"{len(guesses)} starts on a {c.grid}-interval grid within the state limits")
-        workers = 1 if self.n == 1 else available_workers(c.workers)
-        starts = fork_map(partial(self.start_row, ocp=ocp), guesses, workers,
-                          timeout=c.max_wall_time * len(guesses) + 30.0,
-                          on_timeout=lambda: OutOfWallTime(out_of_time_message("a multi-start worker", c.max_wall_time)))
+        starts = self.solve_starts(guesses, ocp)
         good = [r for r in starts if r.converged]
+        if not good and not isinstance(ocp, CollocationOCP) and c.transcription != "shooting":
+            # shooting from every start ran out of iterations (corpus task chain_3r-012: two turns of a
+            # velocity-bound joint, T* about 8 s); collocation's sparse NLP converges there in 81-145
+            self.say("no shooting start converged: the starts again by collocation")
+            self.notes.append(f"the direct OCP by shooting converged from none of {len(starts)} starts "
+                              f"({no_convergence(starts)}); solved by collocation instead")
+            starts = self.solve_starts(guesses, self.ocp(c.grid, c.ipopt_tol, "collocation"))
+            good = [r for r in starts if r.converged]
         self.lap("multistart_direct")
         if not good:
             raise OptimalFailed(f"direct OCP within the state limits did not converge from any of {len(starts)} "
                                 f"guesses ({no_convergence(starts)}); the task may be infeasible within the limits",
                                 starts)
         return starts, min(good, key=lambda r: r.direct.T).direct
+
+    def solve_starts(self, guesses: list, ocp) -> list[StartRow]:
+        """Every guess solved by ``ocp`` (in forked workers), as rows in guess order."""
+        c = self.cfg
+        workers = 1 if self.n == 1 else available_workers(c.workers)
+        return fork_map(partial(self.start_row, ocp=ocp), guesses, workers,
+                        timeout=c.max_wall_time * len(guesses) + 30.0,
+                        on_timeout=lambda: OutOfWallTime(out_of_time_message("a multi-start worker", c.max_wall_time)))
+
+    def within_speed(self, label: str, T0: float, X: np.ndarray, U: np.ndarray, lo: np.ndarray,
+                     hi: np.ndarray) -> tuple[str, float, np.ndarray, np.ndarray]:
+        """A multi-start guess clipped into the state bounds, its T0 (from the torque limits alone,
+        optimal.direct.time_estimate) raised so that its cubic stays within the velocity limits:
+        T0 >= 1.5 max_i |qf_i - q0_i| / v_i (the cubic's peak speed is 1.5 dq / T). A long move at
+        a low speed limit is velocity-bound (corpus task chain_3r-012: two turns at 1.6 rad/s, T*
+        about 8 s against a torque-only estimate of a few): from the short T0, IPOPT ran out of
+        iterations from every start."""
+        if self.vel is not None:
+            T_speed = 1.5 * float(np.max(np.abs(self.xf[:self.n] - self.x0[:self.n]) / self.vel))
+            if T_speed > T0:
+                X, T0 = cubic_state_guess(self.x0, self.xf, len(U), T_speed), T_speed
+        return label, T0, np.clip(X, lo, hi), U
 
     def finer(self, coarse: DirectSolution) -> DirectSolution:
         """The best start re-solved on the finer grid; the coarse one if that fails (noted)."""
