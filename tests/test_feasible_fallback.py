@@ -109,3 +109,84 @@ def test_moving_ends():
     X = np.array([[0.0, 0.0], [1.0, 2.0]])
     m = CollocationMotion(robot, SimpleNamespace(t=np.array([0.0, 1.0]), X=X, A=np.zeros((1, 2, 1))))
     assert sl.moving_ends(m) == (False, True)
+
+
+# ---- the rounds, with the numerical calls replaced by recorders ---------------------------------
+
+def test_feasible_collocation_tightens_until_a_plan_holds(problem, monkeypatch):
+    # rounds: margin 0 (its plan misses), 1e-3 (its path cannot be timed: OptimalFailed), 4e-3 (holds);
+    # each solve warm-started from the last round's solution, T_untightened from the margin-0 round
+    from pipeline.optimal.records import OptimalFailed
+
+    robot, task = _mass_task([10.0])
+    s = StateLimitedOptimal(task, problem.config.optimal, problem.config.simulate)
+    calls = []
+
+    def solve(direct, N, margin):
+        calls.append((direct.T, N, margin))
+        return SimpleNamespace(T=1.0 + margin, U=np.zeros((4, 1)), A=np.zeros((4, 2, 1)))
+
+    def plan(refined, d):
+        if d.T == 1.0 + 1e-3:
+            raise OptimalFailed("no slow-down holds them")
+        return SimpleNamespace(T=d.T, miss=0.0 if d.T == 1.0 + 4e-3 else 1.0)
+
+    monkeypatch.setattr(s, "collocation_primary", solve)
+    monkeypatch.setattr(s, "plan_for", plan)
+    monkeypatch.setattr(s, "feasible", lambda cand: cand.miss == 0.0)
+    found = s.feasible_collocation(SimpleNamespace(T=0.9), 30)
+    assert found is not None and found.feasible and found.margin == 4e-3
+    assert calls == [(0.9, 30, 0.0), (1.0, None, 1e-3), (1.001, None, 4e-3)]
+    assert found.T_untightened == 1.0 and found.cand.T == 1.004
+    # a tightened solve that fails ends the rounds: the last plan is returned, not feasible
+    from pipeline.spec.faults import SolverError
+
+    def failing(direct, N, margin):
+        if margin > 0:
+            raise SolverError("infeasible")
+        return solve(direct, N, margin)
+
+    monkeypatch.setattr(s, "collocation_primary", failing)
+    found = s.feasible_collocation(SimpleNamespace(T=0.9), 30)
+    assert found is not None and not found.feasible and found.margin == 0.0
+    # starting at the second margin (the caller's plan was the untightened round): no T_untightened
+    monkeypatch.setattr(s, "collocation_primary", solve)
+    calls.clear()
+    found = s.feasible_collocation(SimpleNamespace(T=0.9), None, first=2)
+    assert [c[2] for c in calls] == [4e-3] and found is not None and found.T_untightened is None
+
+
+def test_within_speed_raises_T0_to_keep_the_cubic_within_the_velocity_limit(problem):
+    # the mass from 0 to 6 m at |qd| <= 2: the cubic's peak speed 1.5 dq / T0 is the limit at
+    # T0 = 1.5 * 6 / 2 = 4.5 s; a longer T0 is kept, a shorter raised to it
+    robot = MassSpringDamper({"m": M, "c": 0.0, "k": 0.0})
+    task = OptimalTask(robot, [QMAX], [0.0, 0.0], [6.0, 0.0], [2.0])
+    s = StateLimitedOptimal(task, problem.config.optimal, problem.config.simulate)
+    lo, hi = s.bounds
+    U = np.zeros((10, 1))
+    label, T0, X, _ = s.within_speed("x", 1.0, np.zeros((11, 2)), U, lo, hi)
+    assert label == "x" and T0 == pytest.approx(4.5, rel=1e-15)
+    assert np.max(np.abs(X[:, 1])) == pytest.approx(2.0, rel=1e-12)  # the peak at the midpoint node
+    np.testing.assert_allclose(X[[0, -1], 0], [0.0, 6.0], rtol=0, atol=1e-15)
+    assert s.within_speed("x", 5.0, np.ones((11, 2)), U, lo, hi)[1] == 5.0
+
+
+def test_multistart_by_collocation_when_no_shooting_start_converges(problem, monkeypatch):
+    robot, task = _mass_task([10.0])
+    s = StateLimitedOptimal(task, problem.config.optimal.model_copy(update={"transcription": "auto"}),
+                            problem.config.simulate)
+    from pipeline.optimal.direct import CollocationOCP
+    from pipeline.optimal.records import StartRow
+
+    kinds = []
+
+    def starts(guesses, ocp):
+        kinds.append(isinstance(ocp, CollocationOCP))
+        if not kinds[-1]:
+            return [StartRow("a", "Maximum_Iterations_Exceeded", direct=SimpleNamespace(success=False, T=1.0))]
+        return [StartRow("a", "Solve_Succeeded", direct=SimpleNamespace(success=True, T=1.2))]
+
+    monkeypatch.setattr(s, "solve_starts", starts)
+    rows, best = s.multistart()
+    assert kinds == [False, True] and best.T == 1.2
+    assert "solved by collocation instead" in s.notes[-1]
