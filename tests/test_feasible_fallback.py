@@ -190,3 +190,43 @@ def test_multistart_by_collocation_when_no_shooting_start_converges(problem, mon
     rows, best = s.multistart()
     assert kinds == [False, True] and best.T == 1.2
     assert "solved by collocation instead" in s.notes[-1]
+
+
+def _falling_T() -> float:
+    """Least time along q from 0 (at rest) to 1 rad at qd = 2 rad/s of the inverted pendulum
+    q'' = Q + 9.81 sin q, |Q| <= 5 (m = l = 1): the phase-plane envelope of full thrust from the
+    start, v^2 / 2 = 5 q + 9.81 (1 - cos q), and full brake into the goal,
+    v^2 / 2 = 2 + 5 (1 - q) - 9.81 (cos q - cos 1), T* = int dq / v, switching where they meet."""
+    from scipy.integrate import quad
+    from scipy.optimize import brentq
+
+    def v_f(q):
+        return np.sqrt(2 * (5 * q + 9.81 * (1 - np.cos(q))))
+
+    def v_b(q):
+        return np.sqrt(2 * (2 + 5 * (1 - q) - 9.81 * (np.cos(q) - np.cos(1.0))))
+
+    qs = brentq(lambda q: v_f(q) - v_b(q), 1e-6, 1.0)
+    return quad(lambda q: 1 / v_f(q), 0, qs)[0] + quad(lambda q: 1 / v_b(q), qs, 1.0)[0]
+
+
+def test_a_path_no_slow_down_times_is_retimed_within_the_limits():
+    # q = t^2 on [0, 1] for the inverted pendulum, |Q| <= 5 N m: near q = 1 gravity (9.81 sin q up to
+    # 8.25 N m) is beyond the limit, so no uniform slow-down holds it (time_scale = inf, the plan
+    # failed before: corpus chain_3r-010), but a timing that falls fast enough there does, to the
+    # moving goal (1 rad, 2 rad/s). Reference: the phase-plane optimum along the path (_falling_T)
+    from pipeline.robots.textbook import InvertedPendulum
+
+    pend = InvertedPendulum({"m": 1.0, "l": 1.0})
+    t = np.linspace(0.0, 1.0, 9)
+    direct = SimpleNamespace(t=t, X=np.column_stack([t**2, 2 * t]), A=np.full((8, 2, 1), 2.0),
+                             U=np.zeros((8, 1)), T=1.0)
+    assert sl.time_scale(pend, CollocationMotion(pend, direct), [5.0], None) == float("inf")
+    cand, retimed_T, alpha, _ = sl.collocation_plan(pend, direct, MotionTask.of([0.0, 0.0], [1.0, 2.0], [5.0]),
+                                                    400, "test")
+    assert alpha == 1.0 and retimed_T is not None
+    q, qd = cand.trajectory.final()
+    np.testing.assert_allclose([q[0], qd[0]], [1.0, 2.0], rtol=0, atol=1e-8)
+    assert np.max(np.abs(cand.trajectory.Q)) <= 5.0 * (1 + 1e-9)
+    T_star = _falling_T()
+    assert T_star * (1 - 1e-9) <= cand.T <= T_star * 1.01  # TOPP-RA's grid: within 1 % of the envelope
