@@ -127,6 +127,7 @@ def test_feasible_collocation_tightens_until_a_plan_holds(problem, monkeypatch):
         return SimpleNamespace(T=1.0 + margin, U=np.zeros((4, 1)), A=np.zeros((4, 2, 1)))
 
     def plan(refined, d):
+        s.notes.append(f"round {d.T - 1.0:g}")
         if d.T == 1.0 + 1e-3:
             raise OptimalFailed("no slow-down holds them")
         return SimpleNamespace(T=d.T, miss=0.0 if d.T == 1.0 + 4e-3 else 1.0)
@@ -138,6 +139,7 @@ def test_feasible_collocation_tightens_until_a_plan_holds(problem, monkeypatch):
     assert found is not None and found.feasible and found.margin == 4e-3
     assert calls == [(0.9, 30, 0.0), (1.0, None, 1e-3), (1.001, None, 4e-3)]
     assert found.T_untightened == 1.0 and found.cand.T == 1.004
+    assert s.notes == ["round 0.004"]  # the plan notes of the returned round only
     # a tightened solve that fails ends the rounds: the last plan is returned, not feasible
     from pipeline.spec.faults import SolverError
 

@@ -538,6 +538,9 @@ class TimeOptimal(SolverBase):
             self._plans[key] = out
         return out
 
+    def plan_notes_list(self) -> list[str]:
+        return self.plan_notes
+
     def retimed_fallback(self, direct: DirectSolution, missed: PlanCandidate, notes: list[str]) -> PlanCandidate:
         """A feasible plan when no structure refined and the direct torques, integrated open loop,
         miss the goal (an open-loop unstable arm amplifies the grid's error: 2.8e-4 of the state

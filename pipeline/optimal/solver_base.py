@@ -172,6 +172,10 @@ class SolverBase:
         """The plan of a refined schedule or of a direct solution (each solver's own)."""
         raise NotImplementedError
 
+    def plan_notes_list(self) -> list[str]:
+        """The list ``plan_for`` adds its notes to (what re-timing a collocation plan found)."""
+        raise NotImplementedError
+
     def feasible_collocation(self, direct: DirectSolution, N: int | None = None,
                              first: int = 0) -> FeasibleRound | None:
         """The first plan that holds every limit and reaches the goal: the collocation solution on
@@ -182,6 +186,8 @@ class SolverBase:
         tightened solve fails ends the search (a wider margin is tighter still)."""
         out: FeasibleRound | None = None
         start, T0 = direct, None
+        notes = self.plan_notes_list()
+        kept, said = len(notes), list[str]()  # only the returned round's plan notes are kept
         for margin in FEASIBLE_MARGINS[first:]:
             try:
                 d = self.collocation_primary(start, N, margin)
@@ -193,7 +199,11 @@ class SolverBase:
                 cand = self.plan_for(None, d)
             except OptimalFailed:  # its path cannot be timed within the limits: a wider margin may
                 continue
-            out = FeasibleRound(cand, d, margin, self.feasible(cand), T0)
+            finally:
+                round_said = notes[kept:]
+                del notes[kept:]
+            out, said = FeasibleRound(cand, d, margin, self.feasible(cand), T0), round_said
             if out.feasible:
                 break
+        notes += said
         return out

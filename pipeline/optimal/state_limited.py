@@ -653,6 +653,9 @@ class StateLimitedOptimal(SolverBase):
         return PlanCandidate(schedule, T, switches, method, reference, traj, residual,
                              float(np.max(np.abs(residual) / xs)))
 
+    def plan_notes_list(self) -> list[str]:
+        return self.notes
+
     def unrefined_plan(self, direct: DirectSolution) -> PlanCandidate:
         """The plan of the direct solution, re-checked (:meth:`feasible_fallback`)."""
         try:
