@@ -541,6 +541,25 @@ class TimeOptimal(SolverBase):
     def plan_notes_list(self) -> list[str]:
         return self.plan_notes
 
+    def plan_or_fallback(self, refined: Refined | None, motion: DirectSolution, source: Any,
+                         notes: list[str]) -> PlanCandidate:
+        """``plan_for``; for an unrefined collocation motion that no slow-down times within the
+        limits (OptimalFailed: gravity beyond a limit where the re-timing passes at speed), the
+        fallback's tightened collocation rounds (SolverBase.feasible_collocation) at once."""
+        try:
+            return self.plan_for(refined, motion, key=source)
+        except OptimalFailed:
+            if refined is not None or motion.A is None:
+                raise
+            N = self.finer_grid
+            found = self.feasible_collocation(motion, N, first=1 if len(motion.U) == N else 0)
+            if found is None:
+                raise
+            notes.append(f"the collocation motion cannot be timed within the torque limits; the plan is the {N}-interval "
+                         f"collocation solution (T {found.direct.T:.10g} s, torque limits tightened by {found.margin:g}) "
+                         f"re-timed within them: T {found.cand.T:.10g} s")
+            return found.cand
+
     def retimed_fallback(self, direct: DirectSolution, missed: PlanCandidate, notes: list[str]) -> PlanCandidate:
         """A feasible plan when no structure refined and the direct torques, integrated open loop,
         miss the goal (an open-loop unstable arm amplifies the grid's error: 2.8e-4 of the state
@@ -645,7 +664,7 @@ class TimeOptimal(SolverBase):
         # than in line, ~30 instead of ~20 ms, from copy-on-write faults; so it runs here)
         if refined is not None and source is not None:
             self.check_and_plan(source)  # both memoised: computed here unless the idle time did it
-        cand = self.plan_for(refined, motion, key=source)
+        cand = self.plan_or_fallback(refined, motion, source, notes)
         if refined is not None and cand.miss > self.cfg.goal_tol:  # the refined schedule cannot be trusted
             notes.append(f"the refined schedule (T {refined.T:.10g} s), integrated, misses the goal by {cand.miss:.2e} "
                          f"of the state scale; the plan is the direct solution's")
