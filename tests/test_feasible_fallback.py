@@ -232,3 +232,32 @@ def test_a_path_no_slow_down_times_is_retimed_within_the_limits():
     assert np.max(np.abs(cand.trajectory.Q)) <= 5.0 * (1 + 1e-9)
     T_star = _falling_T()
     assert T_star * (1 - 1e-9) <= cand.T <= T_star * 1.01  # TOPP-RA's grid: within 1 % of the envelope
+
+
+def test_torque_only_plan_that_cannot_be_timed_goes_to_the_rounds(problem, monkeypatch):
+    # TimeOptimal.plan_or_fallback: a collocation motion whose path no slow-down times (OptimalFailed)
+    # is handed to the tightened rounds, starting past the untightened one on its own grid
+    from pipeline.optimal.records import OptimalFailed
+
+    robot, task = _mass_task(None)
+    c = problem.config.optimal.model_copy(update={"grid": 20, "fallback_grid": 20})
+    s = TimeOptimal(robot, task.limits, task.x0, task.xf, c, problem.config.simulate, cubic=False)
+
+    def plan_for(refined, direct=None, key=None):
+        raise OptimalFailed("no slow-down up to 1e6 x holds them")
+
+    asked = {}
+
+    def rounds(direct, N=None, first=0):
+        asked.update(N=N, first=first)
+        return solver_base.FeasibleRound(SimpleNamespace(T=1.1), SimpleNamespace(T=1.05), 1e-3, True, None)
+
+    monkeypatch.setattr(s, "plan_for", plan_for)
+    monkeypatch.setattr(s, "feasible_collocation", rounds)
+    notes: list[str] = []
+    motion = SimpleNamespace(A=np.zeros((20, 2, 1)), U=np.zeros((20, 1)))
+    assert s.plan_or_fallback(None, motion, None, notes).T == 1.1
+    assert asked == {"N": 20, "first": 1} and "tightened by 0.001" in notes[-1]
+    # a shooting motion, or a refined schedule, is not the fallback's: the failure stands
+    with pytest.raises(OptimalFailed):
+        s.plan_or_fallback(None, SimpleNamespace(A=None, U=np.zeros((20, 1))), None, notes)
