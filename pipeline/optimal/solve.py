@@ -583,26 +583,51 @@ class TimeOptimal(SolverBase):
             self._plans[key] = out
         return out
 
+    def plan_notes_list(self) -> list[str]:
+        return self.plan_notes
+
+    def plan_or_fallback(self, refined: Refined | None, motion: DirectSolution, source: Any,
+                         notes: list[str]) -> PlanCandidate:
+        """``plan_for``; for an unrefined collocation motion that no slow-down times within the
+        limits (OptimalFailed: gravity beyond a limit where the re-timing passes at speed), the
+        fallback's tightened collocation rounds (SolverBase.feasible_collocation) at once."""
+        try:
+            return self.plan_for(refined, motion, key=source)
+        except OptimalFailed:
+            if refined is not None or motion.A is None:
+                raise
+            N = self.finer_grid
+            found = self.feasible_collocation(motion, N, first=1 if len(motion.U) == N else 0)
+            if found is None:
+                raise
+            notes.append(f"the collocation motion cannot be timed within the torque limits; the plan is the {N}-interval "
+                         f"collocation solution (T {found.direct.T:.10g} s, torque limits tightened by {found.margin:g}) "
+                         f"re-timed within them: T {found.cand.T:.10g} s")
+            return found.cand
+
     def retimed_fallback(self, direct: DirectSolution, missed: PlanCandidate, notes: list[str]) -> PlanCandidate:
         """A feasible plan when no structure refined and the direct torques, integrated open loop,
         miss the goal (an open-loop unstable arm amplifies the grid's error: 2.8e-4 of the state
         scale on a full turn of a 2R arm at N = 120): the direct OCP re-solved by collocation on
-        the finer grid, warm-started from ``direct``, and its own motion re-timed by TOPP-RA within
-        the torque limits (:func:`collocation_plan`). The plan holds every limit and reaches the
-        goal by construction; no optimality condition is checked (status warning). ``missed`` is
-        returned unchanged (and fails the goal check) if the collocation solve does not converge."""
+        the finer grid, warm-started from ``direct``, its torque limits tightened round by round
+        until its own motion, re-timed by TOPP-RA within the true limits, reaches the goal
+        (optimal.solver_base.SolverBase.feasible_collocation: a moving goal cannot be slowed
+        uniformly). No optimality condition is checked (status warning). ``missed`` is returned
+        unchanged (and fails the goal check) if no collocation solve converges."""
         N = self.finer_grid
         self.say(f"the direct torques miss the goal ({missed.miss:.2e}); collocation on {N} intervals, re-timed")
-        try:
-            d = self.collocation_primary(direct, N)
-        except SolverError:
+        done = direct.A is not None and len(direct.U) == N  # a collocation plan on N intervals: its round is done
+        found = self.feasible_collocation(direct, N, first=1 if done else 0)
+        if found is None:
             return missed
-        self.finer_T = d.T if self.finer_T is None else min(self.finer_T, d.T)
-        cand = self.plan_for(None, d)
-        notes.append(f"the direct torques (N = {len(direct.U)}), integrated open loop, miss the goal by "
-                     f"{missed.miss:.2e} of the state scale; the plan is the {N}-interval collocation solution "
-                     f"(T {d.T:.10g} s) re-timed within the torque limits: T {cand.T:.10g} s")
-        return cand
+        if found.T_untightened is not None:
+            self.finer_T = found.T_untightened if self.finer_T is None else min(self.finer_T, found.T_untightened)
+        tight = f", torque limits tightened by {found.margin:g}" if found.margin else ""
+        what = ("the collocation motion, re-timed, misses" if direct.A is not None
+                else f"the direct torques (N = {len(direct.U)}), integrated open loop, miss")
+        notes.append(f"{what} the goal by {missed.miss:.2e} of the state scale; the plan is the {N}-interval collocation solution "
+                     f"(T {found.direct.T:.10g} s{tight}) re-timed within the torque limits: T {found.cand.T:.10g} s")
+        return found.cand
 
     def _accept(self, cand: PlanCandidate, starts: list[StartRow]) -> PlanCandidate:
         if cand.miss > self.cfg.goal_tol:
@@ -684,7 +709,7 @@ class TimeOptimal(SolverBase):
         # than in line, ~30 instead of ~20 ms, from copy-on-write faults; so it runs here)
         if refined is not None and source is not None:
             self.check_and_plan(source)  # both memoised: computed here unless the idle time did it
-        cand = self.plan_for(refined, motion, key=source)
+        cand = self.plan_or_fallback(refined, motion, source, notes)
         if refined is not None and cand.miss > self.cfg.goal_tol:  # the refined schedule cannot be trusted
             notes.append(f"the refined schedule (T {refined.T:.10g} s), integrated, misses the goal by {cand.miss:.2e} "
                          f"of the state scale; the plan is the direct solution's")
@@ -695,7 +720,7 @@ class TimeOptimal(SolverBase):
                 motion = direct
             direct = motion
             cand = self.plan_for(None, motion)
-        if refined is None and cand.miss > self.cfg.goal_tol and motion.A is None:
+        if refined is None and cand.miss > self.cfg.goal_tol:  # shooting torques, or a collocation plan slowed
             cand = self.retimed_fallback(motion, cand, notes)
         cand = self._accept(cand, starts)
         notes += self.plan_notes

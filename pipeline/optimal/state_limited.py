@@ -39,7 +39,7 @@ import numpy as np
 from pipeline.optimal.arc_times import refine_arc_times
 from pipeline.optimal.arcs import ArcRefined, ArcStructure, detect_arcs, mixed_dynamics, phase_params, refine_arcs
 from pipeline.optimal.baselines import GeometricPath as _Path
-from pipeline.optimal.direct import DirectOCP, DirectSolution, initial_guesses, time_estimate
+from pipeline.optimal.direct import CollocationOCP, DirectOCP, DirectSolution, cubic_state_guess, initial_guesses, time_estimate
 from pipeline.optimal.mesh import MeshHistory, MeshSettings, interval_defects, refine_mesh, uniform_view
 from pipeline.optimal.motion import CollocationMotion  # noqa: F401  (re-exported: tests, mesh)
 from pipeline.optimal.phase_flow import flow_for
@@ -54,7 +54,7 @@ from pipeline.optimal.records import (
     no_convergence,
 )
 from pipeline.optimal.secondary import SECONDARY_EPS, FixedTimeSettings, Secondary, hierarchical
-from pipeline.optimal.solver_base import SolverBase
+from pipeline.optimal.solver_base import FEASIBLE_MARGINS, LIMIT_TOL, SolverBase
 from pipeline.optimal.structure import MotionTask
 from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
 from pipeline.sim.plan import Plan
@@ -65,7 +65,6 @@ from pipeline.spec.faults import SolverError
 from pipeline.util.parallel import available_workers, fork_map
 from pipeline.util.wall import OutOfWallTime, out_of_time_message
 
-LIMIT_TOL = 1e-6  # relative: a plan sample beyond a limit by more than this fails the certificate
 KKT_TOL = 1e-6    # the refinements' own bound: they succeed iff KKT < 1e-6 and residual < 1e-8 (optimal.arcs, arc_times)
 
 
@@ -186,13 +185,68 @@ def retimed(robot, motion: CollocationMotion, limits, vel, gridpoints: int = 100
     grid = retime_grid(motion.t, gridpoints, 1) if grid is None else grid
     # the path is parametrised by the motion's own time: a moving start or goal keeps its
     # velocity only with sd = 1 there (TOPP-RA's default, sd = 0, would end the plan at rest)
-    n = motion.n
-    moving = [bool(np.any(motion.X[k, n:] != 0.0)) for k in (0, -1)]
+    moving = moving_ends(motion)
     ends = (1.0 if moving[0] else 0.0, 1.0 if moving[1] else 0.0)
     out = toppra_parametrize(robot, _CubicPath(motion), limits, grid, vel, sd_ends=ends)
     if isinstance(out, str):
         return None
     return RetimedMotion(robot, motion, grid, *out)
+
+
+def moving_ends(motion: CollocationMotion) -> tuple[bool, bool]:
+    """Whether the motion starts and ends moving (a velocity not zero)."""
+    n = motion.n
+    return bool(np.any(motion.X[0, n:] != 0.0)), bool(np.any(motion.X[-1, n:] != 0.0))
+
+
+PIN_ROUNDS = 3      # re-timings within shrunk limits, in place of a uniform slow-down that cannot serve
+SCALE_MARGIN = 1e-5  # time_scale's margin: what a re-timing must leave below each limit
+
+
+def retimed_pinned(robot, motion: CollocationMotion, limits, vel,
+                   found: tuple[RetimedMotion, float]) -> tuple[RetimedMotion, float]:
+    """A re-timing that needs no slow-down, if one is found in PIN_ROUNDS, where a uniform
+    slow-down alpha > 1 cannot serve: it changes the end velocities (the plan misses a moving
+    goal), and none holds a torque limit that gravity alone breaks where the re-timing passes it
+    at speed (alpha = inf; corpus task chain_3r-010). TOPP-RA runs again within each limit
+    shrunk by the excess of the last re-timing over it on dense samples (and SCALE_MARGIN), its
+    slow-down measured within the true limits. The one of least slow-down, then least T (``found``
+    included)."""
+    lim = np.asarray(limits, float)
+    v = None if vel is None else np.asarray(vel, float)
+    best, trial = found, found[0]
+    shrink_Q, shrink_v = np.ones_like(lim), None if v is None else np.ones_like(v)
+    for _ in range(PIN_ROUNDS):
+        if best[1] == 1.0:
+            break
+        eQ, ev = dense_excess(robot, trial, lim, v)
+        shrink_Q = shrink_Q * (1 - 2 * SCALE_MARGIN) / (1 + np.maximum(eQ, 0.0))
+        if shrink_v is not None and ev is not None:
+            shrink_v = shrink_v * (1 - 2 * SCALE_MARGIN) / (1 + np.maximum(ev, 0.0))
+        out = retimed_within(robot, motion, lim * shrink_Q, None if v is None else v * shrink_v)
+        if out is None:
+            break
+        trial = out[0]
+        alpha = time_scale(robot, trial, lim, v)
+        if (alpha, trial.T) < (best[1], best[0].T):
+            best = (trial, alpha)
+    return best
+
+
+def _dense(motion, samples: int):
+    """(q, qd, qdd), each (n, about ``samples``): the motion on every interval, both ends included."""
+    per = max(8, samples // max(len(motion.t) - 1, 1))
+    parts = [motion.many(np.linspace(motion.t[k], motion.t[k + 1], per), k) for k in range(len(motion.t) - 1)]
+    return tuple(np.vstack([p[j] for p in parts]).T for j in range(3))
+
+
+def dense_excess(robot, motion, lim: np.ndarray, vel, samples: int = 5000) -> tuple[np.ndarray, np.ndarray | None]:
+    """(torque excess (n,), velocity excess (n,) or None): max |Q_i| / Qmax_i - 1 and max |qd_i| / v_i - 1
+    on the samples of :func:`_dense`."""
+    q, qd, qdd = _dense(motion, samples)
+    Q = np.array(robot.mapped("id", q.shape[1])(q, qd, qdd))
+    eQ = np.max(np.abs(Q), axis=1) / lim - 1.0
+    return eQ, None if vel is None else np.max(np.abs(qd), axis=1) / vel - 1.0
 
 
 def retimed_within(robot, motion: CollocationMotion, limits, vel,
@@ -250,9 +304,7 @@ def time_scale(robot, motion, limits, vel, samples: int = 5000, margin: float = 
     dynamics directly). The bisection then needs no dynamics (measured on the Panda's velocity-limited
     plan, 200 TOPP-RA points: 0.4 s instead of 2.1 s). inf if no alpha will do (gravity beyond a limit)."""
     lim = np.asarray(limits, float)[:, None]
-    per = max(8, samples // max(len(motion.t) - 1, 1))
-    parts = [motion.many(np.linspace(motion.t[k], motion.t[k + 1], per), k) for k in range(len(motion.t) - 1)]
-    q, qd, qdd = (np.vstack([p[j] for p in parts]).T for j in range(3))
+    q, qd, qdd = _dense(motion, samples)
     ID = robot.mapped("id", q.shape[1])
     v = None if vel is None else np.asarray(vel, float)[:, None]
     zero = np.zeros_like(qd)
@@ -305,6 +357,8 @@ def collocation_plan(robot, direct: DirectSolution, task: MotionTask, samples: i
     notes: list[str] = []
     base = CollocationMotion(robot, direct)
     found = retimed_within(robot, base, limits, vel)
+    if found is not None and found[1] > 1.0 and (any(moving_ends(base)) or not np.isfinite(found[1])):
+        found = retimed_pinned(robot, base, limits, vel, found)
     retimed_T = None
     if found is not None and smooth_room is not None:
         own = RetimedMotion(robot, base, direct.t, np.ones(len(direct.t)), np.zeros(len(direct.U)), direct.t)
@@ -475,20 +529,47 @@ class StateLimitedOptimal(SolverBase):
         c = self.cfg
         ocp = self.ocp(c.grid, c.ipopt_tol)
         lo, hi = self.bounds
-        guesses = [(label, T0, np.clip(X, lo, hi), U)
+        guesses = [self.within_speed(label, T0, X, U, lo, hi)
                    for label, T0, X, U in initial_guesses(self.robot, self.x0, self.xf, self.limits, c.grid, c.multistart)]
         self.say(f"{len(guesses)} starts on a {c.grid}-interval grid within the state limits")
-        workers = 1 if self.n == 1 else available_workers(c.workers)
-        starts = fork_map(partial(self.start_row, ocp=ocp), guesses, workers,
-                          timeout=c.max_wall_time * len(guesses) + 30.0,
-                          on_timeout=lambda: OutOfWallTime(out_of_time_message("a multi-start worker", c.max_wall_time)))
+        starts = self.solve_starts(guesses, ocp)
         good = [r for r in starts if r.converged]
+        if not good and not isinstance(ocp, CollocationOCP) and c.transcription != "shooting":
+            # shooting from every start ran out of iterations (corpus task chain_3r-012: two turns of a
+            # velocity-bound joint, T* about 8 s); collocation's sparse NLP converges there in 81-145
+            self.say("no shooting start converged: the starts again by collocation")
+            self.notes.append(f"the direct OCP by shooting converged from none of {len(starts)} starts "
+                              f"({no_convergence(starts)}); solved by collocation instead")
+            starts = self.solve_starts(guesses, self.ocp(c.grid, c.ipopt_tol, "collocation"))
+            good = [r for r in starts if r.converged]
         self.lap("multistart_direct")
         if not good:
             raise OptimalFailed(f"direct OCP within the state limits did not converge from any of {len(starts)} "
                                 f"guesses ({no_convergence(starts)}); the task may be infeasible within the limits",
                                 starts)
         return starts, min(good, key=lambda r: r.direct.T).direct
+
+    def solve_starts(self, guesses: list, ocp) -> list[StartRow]:
+        """Every guess solved by ``ocp`` (in forked workers), as rows in guess order."""
+        c = self.cfg
+        workers = 1 if self.n == 1 else available_workers(c.workers)
+        return fork_map(partial(self.start_row, ocp=ocp), guesses, workers,
+                        timeout=c.max_wall_time * len(guesses) + 30.0,
+                        on_timeout=lambda: OutOfWallTime(out_of_time_message("a multi-start worker", c.max_wall_time)))
+
+    def within_speed(self, label: str, T0: float, X: np.ndarray, U: np.ndarray, lo: np.ndarray,
+                     hi: np.ndarray) -> tuple[str, float, np.ndarray, np.ndarray]:
+        """A multi-start guess clipped into the state bounds, its T0 (from the torque limits alone,
+        optimal.direct.time_estimate) raised so that its cubic stays within the velocity limits:
+        T0 >= 1.5 max_i |qf_i - q0_i| / v_i (the cubic's peak speed is 1.5 dq / T). A long move at
+        a low speed limit is velocity-bound (corpus task chain_3r-012: two turns at 1.6 rad/s, T*
+        about 8 s against a torque-only estimate of a few): from the short T0, IPOPT ran out of
+        iterations from every start."""
+        if self.vel is not None:
+            T_speed = 1.5 * float(np.max(np.abs(self.xf[:self.n] - self.x0[:self.n]) / self.vel))
+            if T_speed > T0:
+                X, T0 = cubic_state_guess(self.x0, self.xf, len(U), T_speed), T_speed
+        return label, T0, np.clip(X, lo, hi), U
 
     def finer(self, coarse: DirectSolution) -> DirectSolution:
         """The best start re-solved on the finer grid; the coarse one if that fails (noted)."""
@@ -572,38 +653,48 @@ class StateLimitedOptimal(SolverBase):
         return PlanCandidate(schedule, T, switches, method, reference, traj, residual,
                              float(np.max(np.abs(residual) / xs)))
 
-    def feasible_fallback(self, direct: DirectSolution, cand: PlanCandidate) -> PlanCandidate:
-        """A plan within every limit that reaches the goal when the direct (shooting) torques,
-        integrated open loop, do not (an open-loop unstable arm drifts off: corpus task chain_3r-004
-        missed its goal by 22 rad and left its position limits): the direct OCP re-solved by
-        collocation within the state bounds on the same grid, warm-started from ``direct``, and its
-        own motion re-timed within the limits (:func:`collocation_plan`). ``cand`` is kept, and
-        fails the certificate's checks, if the collocation solve does not converge."""
-        if cand.miss <= self.cfg.goal_tol and all(v <= LIMIT_TOL for v in self.limits_check(cand.trajectory).values()):
-            return cand
-        self.say(f"the direct torques miss the goal ({cand.miss:.2e}) or a limit; collocation, re-timed")
-        try:
-            d = self.collocation_primary(direct)
-        except SolverError as exc:
-            self.notes.append(f"the direct torques, integrated open loop, miss the goal by {cand.miss:.2e} of the "
-                              f"state scale or break a limit; the collocation re-solve failed ({exc})")
-            return cand
-        out = self.plan_for(None, d)
-        self.notes.append(f"the direct torques (N = {len(direct.U)}), integrated open loop, miss the goal by "
-                          f"{cand.miss:.2e} of the state scale or break a limit; the plan is the collocation "
-                          f"solution (T {d.T:.10g} s) re-timed within the limits: T {out.T:.10g} s")
-        return out
+    def plan_notes_list(self) -> list[str]:
+        return self.notes
 
-    def limits_check(self, traj: Trajectory) -> dict:
-        """Largest excess over each limit along the plan, relative to the limit (<= 0: within)."""
-        out = {"torque": float(np.max(np.abs(traj.Q) / self.limits[None, :]) - 1.0)}
-        if self.vel is not None:
-            out["velocity"] = float(np.max(np.abs(traj.qd) / self.vel[None, :]) - 1.0)
-        if self.pos is not None:
-            lo, hi = self.pos[:, 0], self.pos[:, 1]
-            span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
-            out["position"] = float(np.max(np.maximum(lo - traj.q, traj.q - hi) / span[None, :]))
-        return out
+    def unrefined_plan(self, direct: DirectSolution) -> PlanCandidate:
+        """The plan of the direct solution, re-checked (:meth:`feasible_fallback`)."""
+        try:
+            first: PlanCandidate | None = self.plan_for(None, direct)
+        except OptimalFailed:  # a collocation path that no slow-down times within the limits
+            first = None
+        return self.feasible_fallback(direct, first)
+
+    def feasible_fallback(self, direct: DirectSolution, cand: PlanCandidate | None) -> PlanCandidate:
+        """A plan within every limit that reaches the goal when ``cand`` (the direct torques
+        integrated open loop, or a collocation motion re-timed) does not: an open-loop unstable arm
+        drifts off (corpus task chain_3r-004 missed its goal by 22 rad and left its position
+        limits); a moving goal slowed uniformly misses its velocity; a cubic between two nodes on a
+        position limit leaves it. The collocation solution within the state bounds, warm-started
+        from ``direct``, its limits tightened round by round, re-timed within the true limits
+        (optimal.solver_base.SolverBase.feasible_collocation). ``cand`` is kept, and fails the
+        certificate's checks, if no collocation solve converges; OptimalFailed if there is none
+        (``cand`` None: the direct path could not be timed within the limits)."""
+        if cand is not None and self.feasible(cand):
+            return cand
+        colloc = direct.A is not None  # its plan is cand: the untightened round is done
+        N = self.finer_grid if colloc and self.mesh is not None else None  # a mesh is not uniform: resampled
+        missed = "no timing within the limits" if cand is None else f"a miss of {cand.miss:.2e} of the state scale"
+        self.say(f"the plan has {missed} or breaks a limit; collocation, re-timed")
+        found = self.feasible_collocation(direct, N, first=1 if colloc else 0)
+        what = ("the collocation plan has" if colloc
+                else f"the direct torques (N = {len(direct.U)}), integrated open loop, have")
+        if found is None:
+            if cand is None:
+                raise OptimalFailed("the direct solution's path cannot be timed within the limits, nor that of "
+                                    "the collocation solution within limits tightened by up to "
+                                    f"{FEASIBLE_MARGINS[-1]:g}")
+            self.notes.append(f"{what} {missed} or break a limit; the collocation re-solve failed")
+            return cand
+        d, tight = found.direct, (f", limits tightened by {found.margin:g}" if found.margin else "")
+        self.notes.append(f"{what} {missed} or break a limit; the plan is "
+                          f"the collocation solution (N = {len(d.U)}{tight}, T {d.T:.10g} s) re-timed within the "
+                          f"limits: T {found.cand.T:.10g} s" + ("" if found.feasible else " (still not within them)"))
+        return found.cand
 
     def direct_grids(self, cand: PlanCandidate, refined: ArcRefined | None, coarse, fine) -> DirectGrids:
         """The two direct grids, their first-order error estimate and (unrefined) the plan's distance."""
@@ -734,9 +825,7 @@ class StateLimitedOptimal(SolverBase):
         motion = self.unique_motion(structure, fine) if refined is None else fine
         if self.mesh is not None and refined is None and motion.A is not None:
             self.motion_defect = float(np.max(interval_defects(self.robot, motion, self.limits, self.vel, self.pos)))
-        cand = self.plan_for(refined, motion)
-        if refined is None and getattr(motion, "A", None) is None:  # shooting torques: re-checked
-            cand = self.feasible_fallback(motion, cand)
+        cand = self.plan_for(refined, motion) if refined is not None else self.unrefined_plan(motion)
         self.lap("plan_integration")
         grids = self.direct_grids(cand, refined, coarse, fine)
         cert = self.certificate(cand, refined, grids)
