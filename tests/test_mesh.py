@@ -252,6 +252,9 @@ def test_mesh_certificate_checks_by_hand():
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]
     s = _mesh_solver(replace(h, polish=Polish(1.0, float("nan"), 300, float("nan"), False)))
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]
+    # a plan from the feasible fallback follows another motion: no defect of it (nan) never passes
+    s = _mesh_solver(replace(h, polish=Polish(1.0, 1.0 - 2e-3, 20, 1e-9, True, 5e-3)))
+    assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]
     s = _mesh_solver(_history([1.01, 1.00005, 1.0]))
     slow = SimpleNamespace(trajectory=traj, miss=0.0, T=1.006)
     assert s.certificate(slow, None, s.direct_grids(slow, None, coarse, fine)).failed() == ["retiming"]

@@ -511,6 +511,7 @@ class StateLimitedOptimal(SolverBase):
         self.mesh: MeshHistory | None = None  # set by mesh_refined
         self.secondary: Secondary | None = None  # set by unique_motion
         self.motion_defect = float("nan")  # the largest interval defect of the motion a mesh answer's plan follows
+        self.plan_is_fallback = False  # set by feasible_fallback when its plan replaces the direct motion's
 
     @property
     def hessian(self) -> str:
@@ -694,6 +695,7 @@ class StateLimitedOptimal(SolverBase):
         self.notes.append(f"{what} {missed} or break a limit; the plan is "
                           f"the collocation solution (N = {len(d.U)}{tight}, T {d.T:.10g} s) re-timed within the "
                           f"limits: T {found.cand.T:.10g} s" + ("" if found.feasible else " (still not within them)"))
+        self.plan_is_fallback = True
         return found.cand
 
     def direct_grids(self, cand: PlanCandidate, refined: ArcRefined | None, coarse, fine) -> DirectGrids:
@@ -826,6 +828,10 @@ class StateLimitedOptimal(SolverBase):
         if self.mesh is not None and refined is None and motion.A is not None:
             self.motion_defect = float(np.max(interval_defects(self.robot, motion, self.limits, self.vel, self.pos)))
         cand = self.plan_for(refined, motion) if refined is not None else self.unrefined_plan(motion)
+        if self.plan_is_fallback:
+            # the plan follows another motion (a uniform tightened solve): the mesh's resolution
+            # says nothing of it, so that check cannot pass
+            self.motion_defect = float("nan")
         self.lap("plan_integration")
         grids = self.direct_grids(cand, refined, coarse, fine)
         cert = self.certificate(cand, refined, grids)
