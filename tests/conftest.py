@@ -25,3 +25,22 @@ def run_cached(problem_id: str):
 @pytest.fixture(scope="session")
 def ex06():
     return run_cached("exercise_06")
+
+
+# ---- running on several workers (pytest-xdist, `-n auto --dist loadgroup`, as .ci/run does) -------
+#: files whose tests run whole shipped problems through ``run_cached``: a problem's tests share
+#: one worker (``xdist_group``), so its run, cached per process, is done once; and they go first,
+#: so the longest runs (the velocity-limited arms take minutes) do not start last and hold up the end
+END_TO_END = ("test_problems.py", "test_results_fresh.py", "test_corpus_slice.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item) -> int:
+        name = item.path.name
+        return END_TO_END.index(name) if name in END_TO_END else len(END_TO_END)
+
+    for item in items:
+        pid = getattr(getattr(item, "callspec", None), "params", {}).get("problem_id")
+        if pid is not None and item.path.name in END_TO_END:
+            item.add_marker(pytest.mark.xdist_group(f"problem:{pid}"))
+    items.sort(key=rank)  # stable: the order within a file is kept
