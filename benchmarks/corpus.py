@@ -332,7 +332,7 @@ LIMIT_RTOL = 1e-6  # relative excess of a limit on the plan's samples still coun
 
 
 def plan_within_limits(p, traj, limited: bool) -> tuple[bool, float]:
-    """(every limit holds on the plan's samples, the goal miss |x(T) - x_f|_inf): torques always;
+    """(every limit holds on the plan's samples, the end-state miss max(|x(T) - x_f|_inf, |x(0) - x_0|_inf)): torques always;
     velocities and positions where the task plans within them."""
     from pipeline.sim.trajectory import peak_abs_torque
 
@@ -343,7 +343,8 @@ def plan_within_limits(p, traj, limited: bool) -> tuple[bool, float]:
         tol = LIMIT_RTOL * (p.position_limits[:, 1] - p.position_limits[:, 0])
         ok &= bool(np.all((traj.q >= p.position_limits[:, 0] - tol) & (traj.q <= p.position_limits[:, 1] + tol)))
     q, qd = traj.final()
-    return ok, float(np.max(np.abs(np.concatenate([q, qd]) - p.xf)))
+    start = np.concatenate([traj.q[0], traj.qd[0]])  # a re-timed plan could leave another start
+    return ok, float(max(np.max(np.abs(np.concatenate([q, qd]) - p.xf)), np.max(np.abs(start - p.x0))))
 
 
 def measure(task: dict) -> dict:
@@ -554,7 +555,7 @@ def markdown(summary: dict, counts: dict, rows: list[dict], meta: dict) -> str:
              "over the tasks with a reference; 'below ref': tasks whose T is below the reference by more than "
              "the reference's own error (rockit found a worse local optimum, or, within velocity limits, "
              "rockit holds them at its nodes only). Feasible plan: every limit holds on the plan's samples "
-             f"(relative {LIMIT_RTOL:g}) and it reaches the goal within {GOAL_ATOL:g}. The stage's wall times "
+             f"(relative {LIMIT_RTOL:g}) and it leaves the start and reaches the goal within {GOAL_ATOL:g}. The stage's wall times "
              "are in corpus_timing.json beside this file, not committed (committed results change only when "
              "the answers do).", "", "![T excess per class](corpus.svg)", "",
              "| class | tasks | within state limits | feasible plan | status ok | certified | with ref | below ref | "

@@ -57,6 +57,30 @@ def test_retimed_pinned_keeps_a_moving_goal_and_the_limits(problem):
     assert np.max(np.abs(cand.trajectory.Q)) <= QMAX * (1 + 1e-9)
 
 
+def test_a_uniform_slow_down_of_a_moving_start_counts_as_a_miss(problem, monkeypatch):
+    # q = 4.4 t - 2.2 t^2 on [0, 1]: the mass from (0, 4.4) to rest at 2.2, braking at qdd = -4.4,
+    # i.e. 8.8 N > QMAX = 8: some slow-down alpha > 1 is needed. With TOPP-RA failing (replaced
+    # here), the plan is q(t / alpha), which leaves the start at 4.4 / alpha, not 4.4 (the old
+    # plan did that unnoticed: corpus task chain_3r-014 began at qd(0) / 2.2). The goal, at rest,
+    # is kept, so the whole miss is the start's: (4.4 - 4.4 / alpha) / its velocity scale
+    from pipeline.optimal.direct import DirectOCP
+
+    robot = MassSpringDamper({"m": M, "c": 0.0, "k": 0.0})
+    t = np.linspace(0.0, 1.0, 5)
+    X = np.column_stack([4.4 * t - 2.2 * t**2, 4.4 - 4.4 * t])
+    direct = SimpleNamespace(t=t, X=X, A=np.full((4, 2, 1), -4.4), U=np.zeros((4, 1)), T=1.0)
+    monkeypatch.setattr(sl, "retimed_within", lambda *a, **k: None)
+    cand, retimed_T, alpha, notes = sl.collocation_plan(robot, direct, MotionTask.of([0.0, 4.4], [2.2, 0.0], [QMAX]),
+                                                        400, "test")
+    assert retimed_T is None and alpha > 1.0
+    # the least alpha with 8.8 / alpha^2 <= 8 (1 - 1e-5) (time_scale's margin), bisected to 1e-10
+    assert alpha == pytest.approx(np.sqrt(8.8 / (8.0 * (1 - 1e-5))), rel=1e-9)
+    assert cand.trajectory.qd[0, 0] == pytest.approx(4.4 / alpha, rel=1e-9)
+    xs = DirectOCP.state_scale(np.array([0.0, 4.4]), np.array([2.2, 0.0]), 1.0)
+    assert cand.miss == pytest.approx((4.4 - 4.4 / alpha) / xs[1], rel=1e-9)
+    assert any("leaves the moving start" in n for n in notes)
+
+
 def _mass_task(vel):
     robot = MassSpringDamper({"m": M, "c": 0.0, "k": 0.0})
     return robot, OptimalTask(robot, [QMAX], [0.0, 0.0], [1.8, 3.6], vel)

@@ -249,7 +249,7 @@ class PlanCandidate:
     reference: Any
     trajectory: Trajectory
     residual: np.ndarray
-    miss: float  # max |x(T) - xf| / state scale
+    miss: float  # max |x(T) - xf| / state scale (and |x(0) - x0|: a re-timed motion can leave another start)
 
 
 class OptimalFailed(SolverError):

@@ -616,6 +616,8 @@ class TimeOptimal(SolverBase):
         unchanged (and fails the goal check) if no collocation solve converges."""
         N = self.finer_grid
         self.say(f"the direct torques miss the goal ({missed.miss:.2e}); collocation on {N} intervals, re-timed")
+        notes += self.plan_notes  # what ``missed``'s plan said comes before the fallback's note
+        self.plan_notes.clear()
         done = direct.A is not None and len(direct.U) == N  # a collocation plan on N intervals: its round is done
         found = self.feasible_collocation(direct, N, first=1 if done else 0)
         if found is None:

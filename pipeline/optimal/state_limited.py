@@ -383,6 +383,12 @@ def collocation_plan(robot, direct: DirectSolution, task: MotionTask, samples: i
     reference = reference_from_retimed(robot, motion.t, motion.params())
     residual = np.concatenate(traj.final()) - np.asarray(xf, float)
     xs = DirectOCP.state_scale(np.asarray(x0, float), np.asarray(xf, float), max(direct.T, 1e-300))
+    # a slow-down scales the velocities: a moving start would begin slower than it is (corpus task
+    # chain_3r-014: qd(0) / 2.2), so the start counts in the miss as the goal does
+    start_miss = float(np.max(np.abs(np.concatenate([traj.q[0], traj.qd[0]]) - np.asarray(x0, float)) / xs))
+    if start_miss > 1e-12:
+        notes.append(f"slowed by {alpha:.6g}, the plan leaves the moving start at another velocity "
+                     f"(a miss of {start_miss:.2e} of the state scale)")
     how = f"re-timed by TOPP-RA ({len(motion.t) - 1} intervals, T {retimed_T:.10g} s), " if retimed_T is not None else ""
     limits_held = "torque and velocity limits" if vel is not None else "torque limits"
     feedforward: Any = motion.schedule  # (t, piece) -> Q, as a TorqueSchedule is called
@@ -390,7 +396,7 @@ def collocation_plan(robot, direct: DirectSolution, task: MotionTask, samples: i
                          f"direct collocation, N={len(direct.U)}, {within}: its path {how}slowed by {alpha:.8f} to "
                          f"hold the {limits_held} between the samples (the path, hence the positions, unchanged; "
                          "torques by inverse dynamics along it)", reference, traj, residual,
-                         float(np.max(np.abs(residual) / xs)))
+                         max(float(np.max(np.abs(residual) / xs)), start_miss))
     return cand, retimed_T, alpha, notes
 
 
