@@ -49,6 +49,7 @@ from pipeline.optimal.direct import (
     resampled,
     time_estimate,
 )
+from pipeline.optimal.fold import fold_guess
 from pipeline.optimal.phase_flow import flow_for
 from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL, PMPCheck, verify_bang_bang
 from pipeline.optimal.records import (
@@ -333,7 +334,8 @@ class TimeOptimal(SolverBase):
         than TURNS turns gets this start on the finer grid too: 24 intervals over two turns carry an error
         of ~15 % in T (a 2R shoulder turned twice, seed-0 corpus task planar_2r-015: G/G 2.18 s on 24
         intervals, 2.57 s on 120; the line start on 120 found 2.51 s, rockit N = 100 2.51 s, where the
-        24-interval line start had stopped in a basin 42 % above)."""
+        24-interval line start had stopped in a basin 42 % above). A joint turned by more than half a
+        turn gets the folding start of optimal.fold on both grids."""
         c = self.cfg
         if self.n > 3 or c.transcription == "collocation":
             return {}
@@ -342,12 +344,26 @@ class TimeOptimal(SolverBase):
             # both grids: either can hold the lower basin (planar_2r-002 of the seed-0 corpus, 1.1 turns:
             # the 24-interval start found rockit's T, the 120-interval one a basin 0.2 % above)
             grids[LINE_FINE] = self.finer_grid
-        out = {}
+        out: dict[str, Any] = {}
+        ocps: dict[int, Any] = {}  # one exact-Hessian OCP per grid, shared by its starts
+
+        def add(label: str, M: int, T0: float, X: np.ndarray, U: np.ndarray) -> None:
+            if M not in ocps:
+                ocps[M] = direct_ocp(self.robot, self.limits, transcription="shooting", N=M, M=c.rk_steps,
+                                     tol=c.ipopt_tol, max_iter=c.max_iter, hessian="exact",
+                                     max_wall_time=c.max_wall_time)
+            guesses.append((label, T0, X, U))
+            out[label] = ocps[M]
+
         for label, M in grids.items():
             s = np.linspace(0.0, 1.0, M + 1)[:, None]
-            guesses.append((label, guesses[0][1], self.x0[None, :] * (1 - s) + self.xf[None, :] * s, np.zeros((M, self.n))))
-            out[label] = direct_ocp(self.robot, self.limits, transcription="shooting", N=M, M=c.rk_steps,
-                                    tol=c.ipopt_tol, max_iter=c.max_iter, hessian="exact", max_wall_time=c.max_wall_time)
+            add(label, M, guesses[0][1], self.x0[None, :] * (1 - s) + self.xf[None, :] * s, np.zeros((M, self.n)))
+        # a joint turned far: the others fold the arm meanwhile (optimal.fold), on both grids (on
+        # seed-0 corpus 2R tasks turned 1.2-2.2 times each grid found rockit's basin where the other did not)
+        for M, tail in ((N, ""), (self.finer_grid, ", finer grid")):
+            found = fold_guess(self.robot, self.x0, self.xf, self.limits, M)
+            if found is not None:
+                add(found[0].removesuffix(")") + tail + ")", M, *found[1:])
         return out
 
     def last_resort(self, q0, qf, T0: float) -> list[StartRow]:
