@@ -73,3 +73,37 @@ def test_a_2r_shoulder_turned_twice_gets_rockits_basin():
     assert np.max(np.abs(np.concatenate([q, qd]) - p.xf)) < 1e-4
     assert np.max(np.abs(st.plan.trajectory.Q) / p.limits) <= 1 + 1e-6
     assert any(r["guess"].startswith("fold for theta1") for r in st.summary["multistart"])
+
+
+def test_a_collocation_plan_that_loses_time_to_its_path_is_meshed():
+    # exercise 8's 2R arm on 8 uniform collocation intervals (from a straight line): a switch
+    # falls inside an interval, whose cubic needs more torque there than the limit, so the re-timed
+    # plan is longer than its solution by more than PLAN_LOSS. Refined on its own mesh
+    # (TimeOptimal.meshed_plan) the plan is shorter, still within the limits at the goal, and never
+    # below T* (tests/reference/planar_2r.py: scipy shooting on the switching times, the independent
+    # optimum, 0.39984 s); this start's basin lies about 1 % above it (measured: mesh T 0.40383 s)
+    from types import SimpleNamespace
+
+    from pipeline.optimal.solve import PLAN_LOSS, TimeOptimal
+    from pipeline.optimal.state_limited import collocation_plan
+    from pipeline.optimal.structure import MotionTask
+
+    p = pipeline.load("exercise_08")
+    x0, xf, lim = p.x0, p.xf, p.limits
+    s = TimeOptimal(p.robot, lim, x0, xf, p.config.optimal, p.config.simulate, cubic=False)
+    t = np.linspace(0.0, 0.5, 9)
+    line = x0[None, :2] + (t / 0.5)[:, None] * (xf - x0)[None, :2]
+    X = np.hstack([line, np.tile((xf[:2] - x0[:2]) / 0.5, (9, 1))])
+    d = s.collocation_primary(SimpleNamespace(t=t, X=X, U=np.zeros((8, 2)), A=None, T=0.5), 8)
+    plain, *_ = collocation_plan(p.robot, d, MotionTask.of(x0, xf, lim), 400, "test")
+    assert plain.T > d.T * (1 + PLAN_LOSS)  # the premise: the uniform grid's plan loses time
+    cand = s.plan_for(None, d)
+    assert any("refined on its own mesh" in n for n in s.plan_notes), s.plan_notes
+    from tests.reference import planar_2r
+
+    T_star = planar_2r.time_optimal()["T_star"]
+    assert T_star * (1 - 1e-9) <= cand.T < plain.T
+    assert cand.T <= T_star * 1.02
+    q, qd = cand.trajectory.final()
+    np.testing.assert_allclose(np.concatenate([q, qd]), xf, rtol=0, atol=1e-6)
+    assert np.max(np.abs(cand.trajectory.Q) / lim) <= 1 + 1e-6

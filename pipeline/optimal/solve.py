@@ -50,6 +50,7 @@ from pipeline.optimal.direct import (
     time_estimate,
 )
 from pipeline.optimal.fold import fold_guess
+from pipeline.optimal.mesh import MeshSettings, refine_mesh
 from pipeline.optimal.phase_flow import flow_for
 from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL, PMPCheck, verify_bang_bang
 from pipeline.optimal.records import (
@@ -163,6 +164,8 @@ WANDER = 0.05  # a refined T this far above its direct T is not the structure's 
 # coarse grid can under-estimate too (1.8 % on a PR arm with a singular arc, seed-5 corpus task planar_pr-000)
 LINE = "line, 0 (exact Hessian)"
 LINE_FINE = "line, 0 (exact Hessian, finer grid)"
+PLAN_LOSS = 5e-3  # a re-timed collocation plan this much longer than its solution is meshed (TimeOptimal.meshed_plan):
+# issue 30's 0.5 % for an uncertified T
 TURNS = 1.0  # a move of more than this many turns: the line start on the finer grid (TimeOptimal.line_start)  # the label of TimeOptimal.line_start's guess
 PULSE_ITERATIONS = 5        # a pulse round's iterations: at most this many times its refinement's ...
 PULSE_ITERATIONS_MIN = WARM_ITER + 100  # ... but at least this many (an iteration count: the same on any
@@ -575,9 +578,11 @@ class TimeOptimal(SolverBase):
             schedule = TorqueSchedule(breaks, final.signs * self.limits[None, :])
             T, switches, method = refined.T, final.joint_switch_times(), "multi-phase shooting (RK6)"
         elif direct is not None and direct.A is not None:  # a collocation solution: its own motion
-            out, _, _, said = collocation_plan(
-                self.robot, direct, MotionTask.of(self.x0, self.xf, self.limits), self.sim.samples,
-                "no bang-bang structure refined")
+            task = MotionTask.of(self.x0, self.xf, self.limits)
+            out, _, _, said = collocation_plan(self.robot, direct, task, self.sim.samples,
+                                               "no bang-bang structure refined")
+            if out.T > direct.T * (1 + PLAN_LOSS):
+                out, said = self.meshed_plan(direct, task, out, said)
             self.plan_notes += said
             if key is not None:
                 self._plans[key] = out
@@ -601,6 +606,36 @@ class TimeOptimal(SolverBase):
 
     def plan_notes_list(self) -> list[str]:
         return self.plan_notes
+
+    def meshed_plan(self, direct: DirectSolution, task: MotionTask, first: PlanCandidate,
+                    said: list[str]) -> tuple[PlanCandidate, list[str]]:
+        """(plan, notes): where the re-timed collocation plan ``first`` is more than PLAN_LOSS longer
+        than its collocation solution, that solution refined on its own mesh (optimal.mesh, as the
+        state-limited stage does; the minimum-time objective, so a secondary motion's choice is not
+        kept) and its plan taken if it is shorter and misses the goal by no more. The loss is the
+        path's error where an interval holds a torque switch: the cubic through the nodes needs
+        more torque there than the limit, so TOPP-RA slows it; it halves with the interval (seed-0
+        corpus planar_2r-015, two turns: 12 % at 120 uniform intervals, 6.3 % at 240)."""
+        c = self.cfg
+        self.say(f"the re-timed plan is {first.T / direct.T - 1:.1%} longer than its collocation solution: mesh refinement")
+        settings = MeshSettings(sat_tol=c.saturation_tol, tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter,
+                                max_wall_time=c.max_wall_time)
+        try:
+            fine, history = refine_mesh(self.robot, task, direct, settings=settings)
+            cand, _, _, more = collocation_plan(self.robot, fine, task, self.sim.samples,
+                                                f"mesh-refined ({len(fine.U)} intervals), no bang-bang structure refined")
+        except (SolverError, OptimalFailed) as exc:
+            return first, said + [f"the re-timed collocation plan is {first.T / direct.T - 1:.2%} longer than its "
+                                  f"solution; the mesh refinement did not help ({exc})"]
+        if cand.T < first.T and cand.miss <= max(first.miss, self.cfg.goal_tol):
+            self.finer_T = fine.T if self.finer_T is None else min(self.finer_T, fine.T)
+            return cand, more + [f"the {len(direct.U)}-interval collocation plan, re-timed, was {first.T / direct.T - 1:.2%} "
+                                 f"longer than its solution (T {first.T:.10g} s); the plan is that solution refined on "
+                                 f"its own mesh ({len(history.steps)} meshes, {len(fine.U)} intervals, "
+                                 f"{'converged' if history.converged else 'not converged: ' + history.reason}; "
+                                 f"T {fine.T:.10g} s), re-timed: T {cand.T:.10g} s"]
+        return first, said + [f"the re-timed collocation plan is {first.T / direct.T - 1:.2%} longer than its solution; "
+                              f"the mesh-refined one ({len(fine.U)} intervals) was no shorter (T {cand.T:.10g} s)"]
 
     def plan_or_fallback(self, refined: Refined | None, motion: DirectSolution, source: Any,
                          notes: list[str]) -> PlanCandidate:
