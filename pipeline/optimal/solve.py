@@ -634,8 +634,10 @@ class TimeOptimal(SolverBase):
                                  f"its own mesh ({len(history.steps)} meshes, {len(fine.U)} intervals, "
                                  f"{'converged' if history.converged else 'not converged: ' + history.reason}; "
                                  f"T {fine.T:.10g} s), re-timed: T {cand.T:.10g} s"]
+        why = ("was no shorter" if cand.T >= first.T else
+               f"misses the goal or leaves the start by {cand.miss:.2e} of the state scale")
         return first, said + [f"the re-timed collocation plan is {first.T / direct.T - 1:.2%} longer than its solution; "
-                              f"the mesh-refined one ({len(fine.U)} intervals) was no shorter (T {cand.T:.10g} s)"]
+                              f"the mesh-refined one ({len(fine.U)} intervals, T {cand.T:.10g} s) {why}"]
 
     def plan_or_fallback(self, refined: Refined | None, motion: DirectSolution, source: Any,
                          notes: list[str]) -> PlanCandidate:
