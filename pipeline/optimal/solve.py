@@ -162,11 +162,11 @@ def _agreement(s_old: float, old: list[float], s_new: float, new: list[float], T
 
 WANDER = 0.05  # a refined T this far above its direct T is not the structure's optimum (TimeOptimal.trusted): a
 # coarse grid can under-estimate too (1.8 % on a PR arm with a singular arc, seed-5 corpus task planar_pr-000)
-LINE = "line, 0 (exact Hessian)"
+LINE = "line, 0 (exact Hessian)"  # the labels of TimeOptimal.line_start's guesses
 LINE_FINE = "line, 0 (exact Hessian, finer grid)"
 PLAN_LOSS = 5e-3  # a re-timed collocation plan this much longer than its solution is meshed (TimeOptimal.meshed_plan):
 # issue 30's 0.5 % for an uncertified T
-TURNS = 1.0  # a move of more than this many turns: the line start on the finer grid (TimeOptimal.line_start)  # the label of TimeOptimal.line_start's guess
+TURNS = 1.0  # a move of more than this many turns: the line start on the finer grid (TimeOptimal.line_start)
 PULSE_ITERATIONS = 5        # a pulse round's iterations: at most this many times its refinement's ...
 PULSE_ITERATIONS_MIN = WARM_ITER + 100  # ... but at least this many (an iteration count: the same on any
 # machine): the refinement's warm attempt may take WARM_ITER of them, and its default-push attempt then
