@@ -3,7 +3,7 @@
 The plan is a rest-to-rest cubic between two poses over 1 s (feedforward by inverse dynamics of
 the nominal model); the plant carries a 2 kg payload. The controller is the QP law (computed
 torque, omega = 20, xi = 1, projected on the URDF torque box by OSQP) sampled at 1 kHz with a
-zero-order hold (pipeline.sim.digital). Timed: the closed loop itself (pipeline.sim.runs.run_law,
+zero-order hold (pipeline.sim.digital). Timed: the closed loop itself (pipeline.sim.runs.simulate_law,
 integration of the 1000 sample intervals and the output samples), median over repeats, on the
 fast path (``simulate.sampled: fixed``) and the reference path (``adaptive``), with the breakdown
 
@@ -28,6 +28,7 @@ import numpy as np
 import pipeline
 from pipeline.control import qp as qpmod
 from pipeline.control.laws import gains_for
+from pipeline.control.settings import Gains, Law, Sampling
 from pipeline.sim import runs
 
 TARGET_S = 1.0
@@ -89,19 +90,19 @@ def closed_loop(p, plan, rate: float, sampled: str) -> dict:
     plant.fn = _FnProxy(fn0, fd)
     plant._maps[("dop853_step", 1)] = tstep
     sim = p.config.simulate.model_copy(update={"sampled": sampled})
-    info: dict = {}
+    law = Law("qp", Gains(*gains), np.asarray(p.limits, float), sampling=Sampling(rate))
     try:
         tic = time.perf_counter()
-        traj = runs.run_law(plant, p.robot, plan, law="qp", x0=p.x0, sim=sim, label="qp",
-                            gains=gains, limits=p.limits, info=info, digital={"rate": rate})
+        run = runs.simulate_law(plant, p.robot, plan, law, p.x0, sim, label="qp")  # LawRun: trajectory + OSQP stats
         total = time.perf_counter() - tic
     finally:
         plant.fn = fn0
         plant._maps[("dop853_step", 1)] = step0
         qpmod.TorqueQP.solve, qpmod.QPController.__call__ = solve0, call0
+    traj = run.trajectory
     return {"T": plan.T, "total": total, "controller": tc.t, "controller_calls": tc.calls, "qp": tq.t, "dynamics": fd.t,
             "fd_calls": fd.calls, "steps": tstep.t, "step_calls": tstep.calls,
-            "rest": total - tc.t - fd.t - tstep.t, "osqp": info.get("qp", {}), "x_T": np.r_[traj.q[-1], traj.qd[-1]]}
+            "rest": total - tc.t - fd.t - tstep.t, "osqp": run.qp_stats or {}, "x_T": np.r_[traj.q[-1], traj.qd[-1]]}
 
 
 def report(name: str, rs: list[dict]) -> dict:

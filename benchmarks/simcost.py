@@ -43,7 +43,9 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
     from scipy.integrate import solve_ivp
 
     from pipeline.control.laws import TrackingController
+    from pipeline.control.settings import Gains, Law
     from pipeline.sim.scipy_backend import OpenLoop, simulate
+    from pipeline.sim.settings import Integration
 
     robot, plant, x0 = problem.robot, problem.plant, problem.x0
     n = robot.nq
@@ -62,12 +64,13 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
         return out, float(np.median(ts))
 
     # plan for the scipy path: DOP853 dense output of the nominal model under the schedule
-    plan = simulate(robot, x0, breaks, OpenLoop(schedule), rtol=1e-12, atol=1e-14, method="DOP853",
-                    samples=400, label="plan")
+    plan = simulate(robot, x0, breaks, OpenLoop(schedule), Integration(1e-12, 1e-14, samples=400, method="DOP853"),
+                    label="plan")
     xT_plan = np.concatenate(plan.final())
 
     # 1a. bare solve_ivp, Python RHS (the right-hand side of pipeline.sim.scipy_backend)
-    ctrl = TrackingController("ctc", robot, plan, schedule, kP, kD, np.zeros(n))
+    law = Law("ctc", Gains(kP, kD, np.zeros(n)))
+    ctrl = TrackingController(law, robot, plan, schedule)
     fd = plant.fn.fd
 
     def py_bare():
@@ -87,7 +90,7 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
         rows.append(_row("scipy DOP853 + Python RHS (bare integration)", float("nan"), None, None, ref, f"failed: {exc}"))
 
     try:
-        tr, w = med(lambda: simulate(plant, x0, breaks, ctrl, rtol=RTOL, atol=ATOL, method="DOP853", samples=400))
+        tr, w = med(lambda: simulate(plant, x0, breaks, ctrl, Integration(RTOL, ATOL, samples=400, method="DOP853")))
         e = np.concatenate(tr.final()) - xT_plan
         rows.append(_row("pipeline.sim.scipy_backend (scipy DOP853 + Python RHS, + 400 samples)", w, None, e, ref))
     except Exception as exc:  # noqa: BLE001
@@ -98,7 +101,7 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
         from pipeline.sim.casadi_backend import closed_loop, integrate, reference_from_schedule
 
         refm = opt_result.plan.reference or reference_from_schedule(robot, schedule, x0)
-        cl = closed_loop(plant, robot, refm, "ctc", kP, kD, None, None, False)
+        cl = closed_loop(plant, robot, refm, Law("ctc", Gains(kP, kD)))
         y0 = np.concatenate([np.asarray(x0, float), refm.z0])
         params = np.asarray(refm.params, float)
         if cl.n_theta:  # a parametric plant: its parameters follow the reference's in p
@@ -160,10 +163,10 @@ def run(problem, opt_result, reference_errors: np.ndarray | None, repeat: int = 
 
     try:
         t0 = time.perf_counter()
-        tr, yT = integrate(cl, y0, breaks, refm.params, rtol=RTOL, atol=ATOL, samples=400,
-                                            theta=plant.theta() if cl.n_theta else None)
+        tr, yT = integrate(cl, y0, breaks, refm.params, Integration(RTOL, ATOL, samples=400),
+                           theta=plant.theta() if cl.n_theta else None)
         first = time.perf_counter() - t0
-        (tr, yT), w = med(lambda: integrate(cl, y0, breaks, refm.params, rtol=RTOL, atol=ATOL, samples=400,
+        (tr, yT), w = med(lambda: integrate(cl, y0, breaks, refm.params, Integration(RTOL, ATOL, samples=400),
                                             theta=plant.theta() if cl.n_theta else None))
         rows.append(_row("pipeline.sim.casadi_backend.integrate (CVODES, + 400 samples)", w, None, err_of(np.asarray(yT)), ref,
                          f"first call (builds the integrators) {first:.3f} s"))

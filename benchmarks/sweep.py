@@ -3,7 +3,7 @@
 first tasks, which also compute the plan and compile the loops, warm it up), the total time of
 the sweep against the 60 s target of issue 13 (10^4 samples on 2 cores), and the overhead per
 sample against the bare closed-loop simulations: stacked as the sweep integrates them
-(pipeline.sim.batch), and one by one as `pipeline run` does (run_law, 3 runs).
+(pipeline.sim.batch), and one by one as `pipeline run` does (simulate_law, 3 runs).
 
     python benchmarks/sweep.py [--samples N] [--no-jit]
 """
@@ -37,25 +37,27 @@ def doc(samples: int) -> dict:
 
 
 def stacked(problem, values, names, samples: int) -> float:
-    """s per sample of the stacked closed-loop simulations alone (pipeline.sweep.batched._loop_runs:
+    """s per sample of the stacked closed-loop simulations alone (pipeline.sim.tracking.run_stacked:
     the replay's and both controllers' stacked integrations, peaks included) on the first
     ``samples`` samples, in the sweep's stacks, without the sweep's bookkeeping."""
-    from pipeline.control.laws import gains_for
+    from pipeline.control.laws import law_of
+    from pipeline.control.settings import Law
     from pipeline.sim.casadi_backend import set_jit
-    from pipeline.stages.track import clip_bound
-    from pipeline.sweep.batched import _loop_runs, stack_size
+    from pipeline.sim.tracking import run_stacked
+    from pipeline.sweep.batched import stack_size
     from pipeline.sweep.execute import prepared, worker_document
 
     wp, plan = prepared(json.dumps(worker_document(problem), sort_keys=True), problem.id)
     ctrls, n, k = wp.spec.stages.track.controllers, wp.robot.nq, stack_size(wp)
+    pl, sim = plan.plan, wp.config.simulate
+    laws = [law_of(c, n, wp.limits, wp.velocity_limits) for c in ctrls]
     plants = [wp.robot.with_params(**dict(zip(names, map(float, v)))) for v in values[:samples]]
     old = set_jit(os.environ.get("PIPELINE_SWEEP_JIT", "1") != "0")
     try:
         def once(ps):
-            _loop_runs(wp, plan, "open_loop", ps, wp.x0, peaks=False)
-            for c in ctrls:
-                _loop_runs(wp, plan, c.law, ps, wp.x0, gains=gains_for(c, n), saturate=c.saturate,
-                           bound=clip_bound(c, wp.limits))
+            run_stacked(ps, wp.robot, pl, Law(), wp.x0, sim, k, peaks=False)
+            for law in laws:
+                run_stacked(ps, wp.robot, pl, law, wp.x0, sim, k)
 
         once(plants[:k])  # warm: the stacks' integrators
         t0 = time.perf_counter()
@@ -67,30 +69,31 @@ def stacked(problem, values, names, samples: int) -> float:
 
 
 def bare(problem, values, names, reps: int) -> tuple[float, float]:
-    """(s per sample of the 3 run_law calls alone, s per sample of the 2 peak refinements), with
-    the sweep's compiled loops (JIT as in the workers)."""
-    from pipeline.control.laws import gains_for
+    """(s per sample of the 3 simulate_law calls alone, s per sample of the 2 peak refinements),
+    with the sweep's compiled loops (JIT as in the workers)."""
+    from pipeline.control.laws import law_of
+    from pipeline.control.settings import Law
     from pipeline.sim.casadi_backend import set_jit
-    from pipeline.sim.runs import run_law
+    from pipeline.sim.runs import simulate_law
+    from pipeline.sim.tracking import clip_bound
     from pipeline.sim.trajectory import peak_abs_torque
-    from pipeline.stages.track import clip_bound
     from pipeline.sweep.execute import prepared, worker_document
 
     wp, plan = prepared(json.dumps(worker_document(problem), sort_keys=True), problem.id)
     pl, sim, n = plan.plan, wp.config.simulate, wp.robot.nq
-    ctrls = wp.spec.stages.track.controllers
+    laws = [law_of(c, n, wp.limits, wp.velocity_limits) for c in wp.spec.stages.track.controllers]
     old = set_jit(os.environ.get("PIPELINE_SWEEP_JIT", "1") != "0")
     try:
         sims, peaks = [], []
         for vals in values[:reps]:
             plant = wp.robot.with_params(**dict(zip(names, map(float, vals))))
             t0 = time.perf_counter()
-            run_law(plant, wp.robot, pl, law="open_loop", x0=wp.x0, sim=sim, label="", ee=False)
-            trajs = [run_law(plant, wp.robot, pl, law=c.law, x0=wp.x0, sim=sim, label="", gains=gains_for(c, n),
-                             limits=wp.limits, saturate=c.saturate, ee=False) for c in ctrls]
+            simulate_law(plant, wp.robot, pl, Law(), wp.x0, sim, label="", ee=False)
+            trajs = [simulate_law(plant, wp.robot, pl, law, wp.x0, sim, label="", ee=False).trajectory
+                     for law in laws]
             t1 = time.perf_counter()
-            for c, tr in zip(ctrls, trajs):
-                peak_abs_torque(tr, clip_bound(c, wp.limits))
+            for law, tr in zip(laws, trajs):
+                peak_abs_torque(tr, clip_bound(law))
             sims.append(t1 - t0)
             peaks.append(time.perf_counter() - t1)
     finally:
@@ -112,7 +115,7 @@ def main() -> None:
     if args.no_jit:
         os.environ["PIPELINE_SWEEP_JIT"] = "0"
     import pipeline
-    from pipeline.sweep.execute import execute, worker_document
+    from pipeline.sweep.execute import Dispatch, execute, worker_document
     from pipeline.sweep.sampling import draw_samples
 
     N = args.samples
@@ -120,18 +123,18 @@ def main() -> None:
           f"{os.cpu_count()} cpus, {N} samples, JIT {'off' if args.no_jit else 'on'}")
     problem = pipeline.load(doc(N))
     names, values = draw_samples(problem.spec.sweep)
-    execute(problem, names, values[:2], [{}], workers=1, quiet=True)  # warm: plan and compiled functions
+    execute(problem, names, values[:2], [{}], Dispatch(workers=1), quiet=True)  # warm: plan and compiled functions
     sim_s, peak_s = bare(problem, values, names, 41)
     stack_s = stacked(problem, values, names, 640)
     t = time.perf_counter()
-    execute(problem, names, values, [{}], workers=1, quiet=True)
+    execute(problem, names, values, [{}], Dispatch(workers=1), quiet=True)
     t1 = time.perf_counter() - t
     per = t1 / N
     print(f"1 worker (in process): {N / t1:.1f} samples/s, {t1:.1f} s ({per * 1e3:.2f} ms/sample)")
     print(f"  bare closed-loop simulations, stacked as the sweep runs them (sweep.stack "
           f"{problem.spec.sweep.stack}, peaks included): {stack_s * 1e3:.2f} ms/sample; sweep overhead beyond them: "
           f"{(per - stack_s) * 1e3:.2f} ms/sample")
-    print(f"  one by one (3 x run_law, as `pipeline run`): {sim_s * 1e3:.2f} ms/sample + peak-torque refinement "
+    print(f"  one by one (3 x simulate_law, as `pipeline run`): {sim_s * 1e3:.2f} ms/sample + peak-torque refinement "
           f"(2 x peak_abs_torque) {peak_s * 1e3:.2f} ms: stacking is {(sim_s + peak_s) / stack_s:.1f}x faster")
 
     from distributed import Client, LocalCluster
@@ -142,9 +145,9 @@ def main() -> None:
         addr = cluster.scheduler_address
         # warm every worker (plan, compiled loops, the stacks' integrators) outside the clock
         client.run(_warm, json.dumps(worker_document(problem), sort_keys=True), problem.id, names, values[:64])
-        execute(problem, names, values[:4], [{}], scheduler=addr, batch=1, quiet=True)
+        execute(problem, names, values[:4], [{}], Dispatch(scheduler=addr, batch=1), quiet=True)
         t = time.perf_counter()
-        rows = execute(problem, names, values, [{}], scheduler=addr, quiet=True).rows
+        rows = execute(problem, names, values, [{}], Dispatch(scheduler=addr), quiet=True).rows
         t2 = time.perf_counter() - t
     assert len(rows) == N and np.all([r["status"] == "ok" for r in rows])
     print(f"2 workers (dask LocalCluster, warm): {N / t2:.1f} samples/s, {t2:.1f} s ({t1 / t2:.2f}x)")
