@@ -66,7 +66,8 @@ from pipeline.optimal.records import (
 from pipeline.optimal.secondary import OBJECTIVE, SECONDARY_EPS, FixedTimeSettings, Secondary, hierarchical, named
 from pipeline.optimal.solver_base import SolverBase
 from pipeline.optimal.state_limited import collocation_plan
-from pipeline.optimal.structure import InteriorArc, MotionTask, Refined, Structure
+from pipeline.optimal.stationary import stationary
+from pipeline.optimal.structure import InteriorArc, MotionTask, Refined, RefineSettings, Structure
 from pipeline.sim.casadi_backend import reference_from_schedule
 from pipeline.sim.plan import Plan
 from pipeline.sim.runs import run_law
@@ -724,7 +725,36 @@ class TimeOptimal(SolverBase):
                              f"but its plan misses the goal by {plan.miss:.2e}; kept T {refined.T:.12g} s")
                 break
             refined, pmp, cand = trial, self._check(trial), plan
+        if not pmp.ok and self.n <= 3 and not (pmp.missed_switches or pmp.extra_switches) \
+                and pmp.sign_agreement >= SIGN_TOL:
+            refined, pmp, cand = self.stationary_step(refined, pmp, cand, notes)
         return refined, pmp, cand
+
+    def stationary_step(self, refined: Refined, pmp: PMPCheck, cand: PlanCandidate | None, notes: list[str]):
+        """(refined, check, plan or None): where the check fails on its tolerances alone (the signs
+        agree, no switch missed or extra), the refinement's KKT conditions solved by Newton
+        (optimal.stationary: its optimiser stops short of them by ~1e-6 where the structure has
+        free durations) and the result kept if the check then passes and its plan reaches the goal.
+        Up to 3 joints: the exact Hessian through the RK6 maps takes ~3 s to build on a 2R arm."""
+        c = self.cfg
+        settings = RefineSettings(steps=c.refine_steps, tol=c.refine_tol, max_step=c.refine_max_step, x_scale=self.xs,
+                                  max_wall_time=c.max_wall_time)
+        self.say("maximum-principle check short of its tolerances: Newton on the refinement's KKT conditions")
+        polished = stationary(self.robot, MotionTask.of(self.x0, self.xf, self.limits, self.xs), refined, settings)
+        if polished is None:
+            notes.append("Newton on the refinement's KKT conditions did not converge; the check's result stands")
+            return refined, pmp, cand
+        check = self._check(polished)
+        plan = self.plan_for(polished)
+        if not check.ok or plan.miss > c.goal_tol:
+            notes.append(f"Newton on the refinement's KKT conditions converged (T {polished.T:.12g} s), but the "
+                         f"maximum-principle check still fails or its plan misses the goal; the first result stands")
+            return refined, pmp, cand
+        notes.append(f"the refinement stopped short of its optimality conditions (switching function "
+                     f"{pmp.residual_switch:.2e}, max |H| {pmp.hamiltonian_max_dev:.2e}); Newton on its KKT conditions: "
+                     f"T {refined.T:.12g} -> {polished.T:.12g} s, switching function {check.residual_switch:.2e}, "
+                     f"max |H| {check.hamiltonian_max_dev:.2e}")
+        return polished, check, plan
 
     # ---- continuation -----------------------------------------------------------------------
     def continued(self, guess: Structure) -> OptimalSolution | None:
