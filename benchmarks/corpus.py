@@ -365,7 +365,8 @@ def measure(task: dict) -> dict:
     if plan is not None and st.status != "failed":
         within, miss = plan_within_limits(p, plan.trajectory, within_state_limits(task))
         out.update(T=float(plan.T), certified=bool(plan.verdict is not None and plan.verdict.verified),
-                   within_limits=within, goal_miss=miss, feasible_plan=within and miss <= GOAL_ATOL)
+                   within_limits=within, goal_miss=miss, feasible_plan=within and miss <= GOAL_ATOL,
+                   gap_estimate=st.summary.get("T_gap_estimate"))  # s: how far above T* an unverified T may be
     return out
 
 
@@ -486,13 +487,15 @@ def summarize(rows: list[dict], refs: dict[str, dict]) -> tuple[dict, dict, dict
         rs = [r for r in rows if r["class"] == cls]
         if not rs:
             continue
-        ex, below = [], 0
+        ex, below, covers = [], 0, []
         for r in rs:
             ref = refs.get(r["id"], {})
             e = excess(r, ref)
             if e is not None:
                 ex.append(e)
                 below += e < -(ref["T_ref_error"] / ref["T_ref"]) - 1e-9
+                if not r.get("certified") and r.get("gap_estimate") is not None:  # target 3c's second half
+                    covers.append(r["T"] - ref["T_ref"] <= r["gap_estimate"] + ref["T_ref_error"])
         s = np.array([r["stage_s"] for r in rs if "stage_s" in r])
         frac = lambda k: sum(bool(r.get(k)) for r in rs) / len(rs)  # noqa: E731
         classes[cls] = {
@@ -501,8 +504,10 @@ def summarize(rows: list[dict], refs: dict[str, dict]) -> tuple[dict, dict, dict
             "T_excess_median": float(np.median(ex)) if ex else None,
             "T_excess_p95": float(np.percentile(ex, 95)) if ex else None,
             "T_excess_max": float(np.max(ex)) if ex else None,
-            "stage_s_median": None, "stage_s_p95": None}
-        counts[cls] = {"with_reference": len(ex), "T_below_reference": below,
+            "stage_s_median": None, "stage_s_p95": None,
+            # uncertified tasks with a reference and a stated gap estimate: the share where T - T_ref <= estimate + ref error
+            "gap_estimate_covers": float(np.mean(covers)) if covers else None}
+        counts[cls] = {"with_reference": len(ex), "T_below_reference": below, "gap_estimated": len(covers),
                        "within_state_limits": sum(bool(r.get("state_limited")) for r in rs)}
         timing[cls] = {"stage_s_median": float(np.median(s)) if len(s) else None,
                        "stage_s_p95": float(np.percentile(s, 95)) if len(s) else None}
@@ -560,14 +565,17 @@ def markdown(summary: dict, counts: dict, rows: list[dict], meta: dict) -> str:
              "the answers do). Measured at commit " + ", ".join(sorted({str(r.get("commit", "unrecorded")) for r in rows}))
              + " (per task in corpus.json: `run --merge` keeps the other classes' rows of an earlier run).", "",
              "![T excess per class](corpus.svg)", "",
+             "The gap estimate (target 3c): over the uncertified tasks with a reference whose stage stated "
+             "`T_gap_estimate` (torque limits only), the share where T - T_ref <= the estimate + the reference's error.", "",
              "| class | tasks | within state limits | feasible plan | status ok | certified | with ref | below ref | "
-             "T excess median | p95 | max |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "T excess median | p95 | max | gap estimate covers |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for cls, c in summary.items():
         n = counts[cls]
         lines.append(f"| {cls} | {c['tasks']} | {n['within_state_limits']} | {pct(c['feasible_plan'])} | "
                      f"{pct(c['status_ok'])} | {pct(c['certified'])} | {n['with_reference']} | "
                      f"{n['T_below_reference']} | {ex(c['T_excess_median'])} | {ex(c['T_excess_p95'])} | "
-                     f"{ex(c['T_excess_max'])} |")
+                     f"{ex(c['T_excess_max'])} | {pct(c['gap_estimate_covers'])} of {n['gap_estimated']} |")
     lines += ["", "## Every task", "",
               "| task | status | certified | feasible | T [s] | T_ref [s] | ref error [s] | message / no reference |",
               "|---|---|---|---|---:|---:|---:|---|"]

@@ -132,16 +132,26 @@ def test_the_summary_has_the_issue_s_keys_and_fractions_by_hand():
     rows = [{"id": "a", "class": "pendulum", "status": "ok", "certified": True, "feasible_plan": True, "T": 1.01,
              "stage_s": 0.5},
             {"id": "b", "class": "pendulum", "status": "warning", "certified": False, "feasible_plan": True,
-             "T": 2.0, "stage_s": 1.5},
+             "T": 2.0, "stage_s": 1.5, "gap_estimate": 0.0},
+            # uncertified, 0.05 s above the reference against an estimate of 0.01 s (+ 1e-3 error): not covered
+            {"id": "f", "class": "inverted_pendulum", "status": "warning", "certified": False, "feasible_plan": True,
+             "T": 1.5, "gap_estimate": 0.01},
+            {"id": "g", "class": "inverted_pendulum", "status": "warning", "certified": False, "feasible_plan": True,
+             "T": 1.0},  # no estimate stated (a state-limited stage): not counted
             {"id": "c", "class": "pendulum", "status": "failed", "feasible_plan": False, "stage_s": 2.5},
             {"id": "d", "class": "pendulum", "status": "ok", "certified": True, "feasible_plan": True, "T": 3.0,
              "stage_s": 3.5}]
     refs = {"a": {"T_ref": 1.0, "T_ref_error": 1e-3}, "b": {"T_ref": 2.0, "T_ref_error": 1e-3},
-            "d": {"T_ref": 3.3, "T_ref_error": 1e-3}}  # d: T below the reference by more than its error
+            "d": {"T_ref": 3.3, "T_ref_error": 1e-3},  # d: T below the reference by more than its error
+            "f": {"T_ref": 1.45, "T_ref_error": 1e-3}, "g": {"T_ref": 1.0, "T_ref_error": 1e-3}}
     classes, counts, timing = corpus.summarize(rows, refs)
     c = classes["pendulum"]
     assert list(c) == ["tasks", "feasible_plan", "status_ok", "certified", "T_excess_median", "T_excess_p95",
-                       "T_excess_max", "stage_s_median", "stage_s_p95"]
+                       "T_excess_max", "stage_s_median", "stage_s_p95", "gap_estimate_covers"]
+    # b: 2.0 - 2.0 = 0 <= 0.0 + 1e-3, the only uncertified pendulum task with an estimate
+    assert c["gap_estimate_covers"] == 1.0 and counts["pendulum"]["gap_estimated"] == 1
+    assert classes["inverted_pendulum"]["gap_estimate_covers"] == 0.0  # f: 0.05 > 0.01 + 1e-3; g not counted
+    assert counts["inverted_pendulum"]["gap_estimated"] == 1
     assert c["tasks"] == 4 and c["feasible_plan"] == 0.75 and c["status_ok"] == 0.5 and c["certified"] == 0.5
     ex = sorted([0.01, 0.0, (3.0 - 3.3) / 3.3])  # (T - T_ref) / T_ref of a, b, d
     assert c["T_excess_median"] == pytest.approx(ex[1], abs=1e-15)
