@@ -616,10 +616,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{sum('T_ref' in r for r in done.values())} of {len(done)} stored tasks have a reference -> {refs_file}")
         return 0
     refs = load_refs(a.refs or refs_path(a.seed))
+    commit = _commit()  # what measures them (read before: a commit made meanwhile did not)
     rows = on_dask(measure, tasks, a.workers, "optimal stage", a.scheduler)
     for r in rows:
         r["state_limited"] = within_state_limits(next(t for t in tasks if t["id"] == r["id"]))
-        r["commit"] = _commit()  # what measured it: a merged file holds rows of earlier runs too
+        r["commit"] = commit  # a merged file holds rows of earlier runs too
     if a.merge:
         rows = sorted(kept_rows(a.out, a.seed, {t["class"] for t in tasks}) + rows,
                       key=lambda r: (CLASSES.index(r["class"]), r["id"]))
