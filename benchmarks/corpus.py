@@ -617,6 +617,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     refs = load_refs(a.refs or refs_path(a.seed))
     commit = _commit()  # what measures them (read before: a commit made meanwhile did not)
+    if a.merge:  # a file that cannot be merged stops the run before it measures anything
+        kept_rows(a.out, a.seed, set())
     rows = on_dask(measure, tasks, a.workers, "optimal stage", a.scheduler)
     for r in rows:
         r["state_limited"] = within_state_limits(next(t for t in tasks if t["id"] == r["id"]))
@@ -666,14 +668,14 @@ def kept_rows(out: Path, seed: int, measured: set[str]) -> list[dict]:
 
 
 def _commit() -> str:
-    """The checkout's commit, '+changes' if pipeline/ (what computes the answers) differs from it; read only."""
+    """The checkout's commit, '+changes' if pipeline/ or configs/ (what computes the answers) differ from it; read only."""
     import subprocess
 
     def git(*args: str) -> str:
         return subprocess.run(["git", "--no-optional-locks", *args], cwd=ROOT, capture_output=True, text=True).stdout.strip()
 
     head = git("rev-parse", "--short", "HEAD") or "unknown"
-    return head + ("+changes" if git("status", "--porcelain", "--untracked-files=no", "--", "pipeline") else "")
+    return head + ("+changes" if git("status", "--porcelain", "--", "pipeline", "configs") else "")
 
 
 def _cores() -> int:

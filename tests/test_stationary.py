@@ -84,3 +84,14 @@ def test_square_structure_is_left_alone(setup):
                      rf.residual, 0, "four phases", 0.0, True)
     assert stationary(p.robot, task, square, settings) is None  # 4 phases, 4 end conditions: nothing free
 
+
+
+def test_the_stage_certifies_through_the_newton_step():
+    # the whole optimal stage on the same task: its refinement stops short of the optimality
+    # conditions (measured: switching function 1.2e-6 against the check's 1e-6), the Newton step
+    # (TimeOptimal.stationary_step) is what certifies it; T against rockit as above
+    st = pipeline.run(pipeline.load(DOC), stages=["optimal"]).stages["optimal"]
+    assert st is not None and st.status == "ok", st.message
+    assert st.plan.verdict.verified
+    assert "Newton on its KKT conditions" in st.message
+    assert abs(st.plan.T - ROCKIT_T) <= ROCKIT_ERR

@@ -52,7 +52,15 @@ from pipeline.optimal.direct import (
 from pipeline.optimal.fold import fold_guess
 from pipeline.optimal.mesh import MeshSettings, refine_mesh
 from pipeline.optimal.phase_flow import flow_for
-from pipeline.optimal.pmp import COND_LIMIT, HAMILTONIAN_TOL, SIGN_TOL, SWITCH_TOL, PMPCheck, verify_bang_bang
+from pipeline.optimal.pmp import (
+    COND_LIMIT,
+    FINAL_STATE_TOL,
+    HAMILTONIAN_TOL,
+    SIGN_TOL,
+    SWITCH_TOL,
+    PMPCheck,
+    verify_bang_bang,
+)
 from pipeline.optimal.records import (
     Certificate,
     Check,
@@ -725,8 +733,10 @@ class TimeOptimal(SolverBase):
                              f"but its plan misses the goal by {plan.miss:.2e}; kept T {refined.T:.12g} s")
                 break
             refined, pmp, cand = trial, self._check(trial), plan
-        if not pmp.ok and self.n <= 3 and not (pmp.missed_switches or pmp.extra_switches) \
-                and pmp.sign_agreement >= SIGN_TOL:
+        free = len(refined.structure.durations) > 2 * self.n  # durations the end conditions do not fix
+        only_tolerances = (not (pmp.missed_switches or pmp.extra_switches) and pmp.sign_agreement >= SIGN_TOL
+                           and pmp.condition_number <= COND_LIMIT and (pmp.final_state_error or 0.0) <= FINAL_STATE_TOL)
+        if not pmp.ok and self.n <= 3 and free and only_tolerances:
             refined, pmp, cand = self.stationary_step(refined, pmp, cand, notes)
         return refined, pmp, cand
 
@@ -746,9 +756,10 @@ class TimeOptimal(SolverBase):
             return refined, pmp, cand
         check = self._check(polished)
         plan = self.plan_for(polished)
-        if not check.ok or plan.miss > c.goal_tol:
+        if not check.ok or plan.miss > c.goal_tol or polished.T > refined.T * (1 + 1e-10):  # (another stationary point)
             notes.append(f"Newton on the refinement's KKT conditions converged (T {polished.T:.12g} s), but the "
-                         f"maximum-principle check still fails or its plan misses the goal; the first result stands")
+                         f"maximum-principle check still fails, its plan misses the goal or its T is longer; the first "
+                         "result stands")
             return refined, pmp, cand
         notes.append(f"the refinement stopped short of its optimality conditions (switching function "
                      f"{pmp.residual_switch:.2e}, max |H| {pmp.hamiltonian_max_dev:.2e}); Newton on its KKT conditions: "

@@ -33,14 +33,15 @@ import numpy as np
 
 from pipeline.optimal.bangbang import _phase_map
 from pipeline.optimal.structure import MotionTask, Refined, RefineSettings, Structure, rk6_steps
+from pipeline.util.wall import WallGuard
 
 MAX_STEPS = 8          # Newton steps
 STATIONARY_TOL = 1e-9   # max |1 + A^T nu| (dimensionless: d T / d tau_j = 1); Newton reached 1.2e-11 on
 # planar_2r-032 from 6.5e-8, then rounding (condition number 1.5e7)
 
 
-def _kkt_functions(robot, task: MotionTask, structure: Structure, steps: list[int]) -> ca.Function:
-    """(tau, nu) -> (g, A = dg/dtau, d(A^T nu)/dtau) of the RK6 shooting map, exact (CasADi AD)."""
+def _kkt_functions(robot, task: MotionTask, structure: Structure, steps: list[int]) -> tuple[ca.Function, ca.Function]:
+    """(tau -> (g, A = dg/dtau), (tau, nu) -> (g, A, d(A^T nu)/dtau)) of the RK6 shooting map, exact (CasADi AD)."""
     J, m = len(structure.durations), len(task.x0)
     tau, nu = ca.MX.sym("tau", J), ca.MX.sym("nu", m)
     x: Any = ca.DM(task.x0)
@@ -48,49 +49,55 @@ def _kkt_functions(robot, task: MotionTask, structure: Structure, steps: list[in
         x = _phase_map(robot, steps[j])(x, ca.DM(structure.signs[j] * task.limits), tau[j])
     g = (x - ca.DM(task.xf)) / ca.DM(task.x_scale)
     A = ca.jacobian(g, tau)
-    return ca.Function("kkt", [tau, nu], [g, A, ca.jacobian(A.T @ nu, tau)])
+    return ca.Function("ends", [tau], [g, A]), ca.Function("kkt", [tau, nu], [g, A, ca.jacobian(A.T @ nu, tau)])
 
 
 def stationary(robot, task: MotionTask, refined: Refined, settings: RefineSettings) -> Refined | None:
     """``refined`` with durations that meet the KKT conditions to STATIONARY_TOL and the end
     conditions to ``settings.tol``, or None if Newton does not get there (module docstring). Only
-    for more phases than end conditions; a square structure is fixed by its end conditions."""
+    for more phases than end conditions; a square structure is fixed by its end conditions.
+    ``settings.max_wall_time`` only guards against a hang (util.wall: it raises)."""
     st = refined.structure
     J, m = len(st.durations), len(task.x0)
     if J <= m:
         return None
-    fn = _kkt_functions(robot, task, st, rk6_steps(st.durations, settings.steps, settings.max_step))
+    guard = WallGuard(settings.max_wall_time, "Newton on the refinement's KKT conditions")
+    ends, kkt = _kkt_functions(robot, task, st, rk6_steps(st.durations, settings.steps, settings.max_step))
 
     def at(tau, nu):
-        g, A, H = (np.array(v) for v in fn(tau, nu))
+        guard.check()
+        g, A, H = (np.array(v) for v in kkt(tau, nu))
         return g.reshape(-1), A, H
 
+    def merit(g, F) -> float:  # <= 1: both tolerances met (the end conditions' is 1e4 times tighter)
+        return max(float(np.max(np.abs(g))) / settings.tol, float(np.max(np.abs(F[m:]))) / STATIONARY_TOL)
+
     tau = np.asarray(st.durations, float).copy()
-    g, A, _ = at(tau, np.zeros(m))
-    nu = np.linalg.lstsq(A.T, -np.ones(J), rcond=None)[0]
-    g, A, H = at(tau, nu)
-    F = np.concatenate([g, 1.0 + A.T @ nu])
-    for _ in range(MAX_STEPS):
-        if float(np.max(np.abs(g))) <= settings.tol and float(np.max(np.abs(F[m:]))) <= STATIONARY_TOL:
-            break
-        K = np.block([[A, np.zeros((m, m))], [H, A.T]])
-        try:
-            step = np.linalg.solve(K, -F)
-        except np.linalg.LinAlgError:
-            return None
-        alpha, accepted = 1.0, False
-        while alpha >= 1.0 / 16:
-            t_new, nu_new = tau + alpha * step[:J], nu + alpha * step[J:]
-            if np.all(t_new > 0):
-                g_new, A_new, H_new = at(t_new, nu_new)
-                F_new = np.concatenate([g_new, 1.0 + A_new.T @ nu_new])
-                if np.max(np.abs(F_new)) < np.max(np.abs(F)):
-                    tau, nu, g, A, H, F, accepted = t_new, nu_new, g_new, A_new, H_new, F_new, True
-                    break
-            alpha /= 2
-        if not accepted:  # rounding: the scaled KKT matrix's condition number times eps (~1e7 on a 2R arm)
-            break
-    if float(np.max(np.abs(g))) > settings.tol or float(np.max(np.abs(F[m:]))) > STATIONARY_TOL:
+    try:
+        nu = np.linalg.lstsq(np.array(ends(tau)[1]).T, -np.ones(J), rcond=None)[0]
+        g, A, H = at(tau, nu)
+        F = np.concatenate([g, 1.0 + A.T @ nu])
+        for _ in range(MAX_STEPS):
+            if merit(g, F) <= 1.0:
+                break
+            step = np.linalg.solve(np.block([[A, np.zeros((m, m))], [H, A.T]]), -F)
+            alpha, accepted = 1.0, False
+            while alpha >= 1.0 / 16:
+                t_new, nu_new = tau + alpha * step[:J], nu + alpha * step[J:]
+                if np.all(t_new > 0):
+                    g_new, A_new, H_new = at(t_new, nu_new)
+                    F_new = np.concatenate([g_new, 1.0 + A_new.T @ nu_new])
+                    # descent in max |F| (Newton's own measure: a weighted one rejected good steps), or done
+                    if np.all(np.isfinite(F_new)) and (np.max(np.abs(F_new)) < np.max(np.abs(F))
+                                                       or merit(g_new, F_new) <= 1.0):
+                        tau, nu, g, A, H, F, accepted = t_new, nu_new, g_new, A_new, H_new, F_new, True
+                        break
+                alpha /= 2
+            if not accepted:  # rounding: the scaled KKT matrix's condition number times eps (~1e7 on a 2R arm)
+                break
+    except np.linalg.LinAlgError:  # a singular KKT matrix, or NaN from the map
+        return None
+    if merit(g, F) > 1.0:
         return None
     return replace(refined, structure=Structure(st.signs.copy(), tau, True), T=float(tau.sum()),
                    residual=float(np.max(np.abs(g))), status=f"{refined.status}; KKT conditions solved by Newton")
