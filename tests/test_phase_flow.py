@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.optimal.bangbang import _phase_map, _phase_sensitivity, _refine_nlp, _refine_sqp, detect
+from pipeline.optimal.bangbang import _phase_sensitivity, _refine_nlp, _refine_sqp, detect, phase_map
 from pipeline.optimal.direct import CollocationOCP, DirectOCP, initial_guesses, time_estimate
 from pipeline.optimal.phase_flow import flow_for
 from pipeline.optimal.structure import MotionTask, RefineSettings, Structure
@@ -140,7 +140,7 @@ X0, U, TAU, M = np.array([0.3, -0.5, 0.8, -0.4]), np.array([2.0, -1.0]), 0.37, 8
 def test_phase_matches_the_casadi_map_of_the_same_chain():
     flow = flow_for(DAMPED)
     assert flow is not None and flow._damped
-    ref = np.array(_phase_map(DAMPED, M)(X0, U, TAU)).ravel()
+    ref = np.array(phase_map(DAMPED, M)(X0, U, TAU)).ravel()
     np.testing.assert_allclose(flow.phase(X0, U, TAU, M), ref, rtol=1e-12, atol=1e-12)
 
 

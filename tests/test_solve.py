@@ -574,9 +574,9 @@ def _verify(ex06, trials, missed=((0, 0.5),), rounds=3, iterations=40, budgets=N
             budgets.append(max_iter)
         return queue.pop(0)
 
-    s.checked = lambda src: SimpleNamespace(missed_switches=list(missed))
+    s.checked = lambda src: SimpleNamespace(missed_switches=list(missed), ok=not missed)
     s._refine = fake_refine
-    s._check = lambda rf: SimpleNamespace(missed_switches=list(missed) if queue else [])
+    s._check = lambda rf: SimpleNamespace(missed_switches=list(missed) if queue else [], ok=not (missed and queue))
     s.plan_for = lambda rf, *a, **k: SimpleNamespace(miss=0.0, T=rf.T, method="m", rf=rf)
     notes = []
     return s.verify(refined, 0, [], notes), refined, seen, notes

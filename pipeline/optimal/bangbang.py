@@ -117,7 +117,7 @@ def detect(direct: DirectSolution, limits, *, sat_tol: float, max_transition: in
     return Structure(np.array(signs), durations, not problems, "; ".join(problems), tuple(arcs))
 
 
-def _phase_map(robot, steps: int) -> ca.Function:
+def phase_map(robot, steps: int) -> ca.Function:
     """``Phi(x, u, tau)``: the state after tau seconds of constant torque u (RK6, ``steps``);
     built once per model and step count (kept on the robot: optimal.compiled)."""
     cache = compiled(robot).phase_maps
@@ -132,7 +132,7 @@ def _phase_map(robot, steps: int) -> ca.Function:
 
 def _phase_sensitivity(robot, steps: int) -> ca.Function:
     """``S(x, u, tau) -> (x(tau), dx(tau)/dx, dx(tau)/dtau)`` of the same RK6 phase map as
-    :func:`_phase_map`, differentiated step by step (the exact derivative of the discrete map):
+    :func:`phase_map`, differentiated step by step (the exact derivative of the discrete map):
     the augmented state [x, Phi, s] is folded over the steps, Phi <- A Phi, s <- A s + b / steps
     with A = d step / dx and b = d step / dh of one SX step. Cached per model and step count."""
     cache = compiled(robot).phase_sensitivities
@@ -166,7 +166,7 @@ def _phase_fns(robot, phase_steps):
     if flow is not None:
         return (lambda j, x, u, tau: flow.phase(x, u, tau, phase_steps[j]),
                 lambda j, x, u, tau: flow.phase_sensitivity(x, u, tau, phase_steps[j]), flow)
-    maps = [_phase_map(robot, m) for m in phase_steps]
+    maps = [phase_map(robot, m) for m in phase_steps]
     sens = [_phase_sensitivity(robot, m) for m in phase_steps]
 
     def sens_j(j, x, u, tau):
@@ -540,7 +540,7 @@ def _refine_nlp(robot, task: MotionTask, guess: Structure, phase_steps, settings
     sigma = ca.MX.sym("sigma", J)
     x: Any = ca.DM(task.x0)
     for j in range(J):
-        x = _phase_map(robot, phase_steps[j])(x, ca.DM(guess.signs[j] * task.limits), T0 * sigma[j])
+        x = phase_map(robot, phase_steps[j])(x, ca.DM(guess.signs[j] * task.limits), T0 * sigma[j])
     g = (x - ca.DM(task.xf)) / ca.DM(task.x_scale)
     tol = settings.tol
     nlp: dict[str, Any] = {"x": sigma, "f": ca.sum1(sigma), "g": g}

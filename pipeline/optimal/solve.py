@@ -733,11 +733,8 @@ class TimeOptimal(SolverBase):
                              f"but its plan misses the goal by {plan.miss:.2e}; kept T {refined.T:.12g} s")
                 break
             refined, pmp, cand = trial, self._check(trial), plan
-        free = len(refined.structure.durations) > 2 * self.n  # durations the end conditions do not fix
-        only_tolerances = (not (pmp.missed_switches or pmp.extra_switches) and pmp.sign_agreement >= SIGN_TOL
-                           and pmp.condition_number <= COND_LIMIT and (pmp.final_state_error or 0.0) <= FINAL_STATE_TOL)
-        if not pmp.ok and self.n <= 3 and free and only_tolerances:
-            refined, pmp, cand = self.stationary_step(refined, pmp, cand, notes)
+        if not pmp.ok and self.n <= 3 and _tolerances_only(pmp) and len(refined.structure.durations) > 2 * self.n:
+            refined, pmp, cand = self.stationary_step(refined, pmp, cand, notes)  # (more phases: free durations)
         return refined, pmp, cand
 
     def stationary_step(self, refined: Refined, pmp: PMPCheck, cand: PlanCandidate | None, notes: list[str]):
@@ -831,6 +828,13 @@ class TimeOptimal(SolverBase):
         gap = None if cert.verified else gap_estimate(cand.T, starts, refined, self.finer_T)
         return OptimalSolution(cand, direct, structure, refined, pmp, starts, local_optima(starts), cubic_T, notes,
                                self.clock, cert, arcs, self.secondary, gap)
+
+
+def _tolerances_only(pmp: PMPCheck) -> bool:
+    """Did the check fail on its tolerances alone: every sign agrees, no switch missed or extra, a
+    well-conditioned normal multiplier, the goal reached (what Newton on the KKT conditions can mend)?"""
+    return (not (pmp.missed_switches or pmp.extra_switches) and pmp.sign_agreement >= SIGN_TOL
+            and pmp.condition_number <= COND_LIMIT and (pmp.final_state_error or 0.0) <= FINAL_STATE_TOL)
 
 
 GAP_METHOD = ("T minus the least T of any solution found (the starts' direct grids, the refined optima, the "

@@ -31,11 +31,14 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from pipeline.optimal.bangbang import _phase_map
+from pipeline.optimal.bangbang import phase_map
 from pipeline.optimal.structure import MotionTask, Refined, RefineSettings, Structure, rk6_steps
 from pipeline.util.wall import WallGuard
 
 MAX_STEPS = 8          # Newton steps
+END_TOL = 1e-10        # max |g| (the end conditions / state scale): the refinement's own success bound is 1e-8 and
+# the plan's goal check follows; its 1e-13 sat at Newton's rounding floor (planar_2r-032 reached 2.8e-14 in one
+# process and stopped above 1e-13 in a dask worker: the same code, other rounding)
 STATIONARY_TOL = 1e-9   # max |1 + A^T nu| (dimensionless: d T / d tau_j = 1); Newton reached 1.2e-11 on
 # planar_2r-032 from 6.5e-8, then rounding (condition number 1.5e7)
 
@@ -46,7 +49,7 @@ def _kkt_functions(robot, task: MotionTask, structure: Structure, steps: list[in
     tau, nu = ca.MX.sym("tau", J), ca.MX.sym("nu", m)
     x: Any = ca.DM(task.x0)
     for j in range(J):
-        x = _phase_map(robot, steps[j])(x, ca.DM(structure.signs[j] * task.limits), tau[j])
+        x = phase_map(robot, steps[j])(x, ca.DM(structure.signs[j] * task.limits), tau[j])
     g = (x - ca.DM(task.xf)) / ca.DM(task.x_scale)
     A = ca.jacobian(g, tau)
     return ca.Function("ends", [tau], [g, A]), ca.Function("kkt", [tau, nu], [g, A, ca.jacobian(A.T @ nu, tau)])
@@ -54,7 +57,7 @@ def _kkt_functions(robot, task: MotionTask, structure: Structure, steps: list[in
 
 def stationary(robot, task: MotionTask, refined: Refined, settings: RefineSettings) -> Refined | None:
     """``refined`` with durations that meet the KKT conditions to STATIONARY_TOL and the end
-    conditions to ``settings.tol``, or None if Newton does not get there (module docstring). Only
+    conditions to max(``settings.tol``, END_TOL), or None if Newton does not get there (module docstring). Only
     for more phases than end conditions; a square structure is fixed by its end conditions.
     ``settings.max_wall_time`` only guards against a hang (util.wall: it raises)."""
     st = refined.structure
@@ -69,8 +72,10 @@ def stationary(robot, task: MotionTask, refined: Refined, settings: RefineSettin
         g, A, H = (np.array(v) for v in kkt(tau, nu))
         return g.reshape(-1), A, H
 
-    def merit(g, F) -> float:  # <= 1: both tolerances met (the end conditions' is 1e4 times tighter)
-        return max(float(np.max(np.abs(g))) / settings.tol, float(np.max(np.abs(F[m:]))) / STATIONARY_TOL)
+    end_tol = max(settings.tol, END_TOL)
+
+    def merit(g, F) -> float:  # <= 1: both tolerances met
+        return max(float(np.max(np.abs(g))) / end_tol, float(np.max(np.abs(F[m:]))) / STATIONARY_TOL)
 
     tau = np.asarray(st.durations, float).copy()
     try:
