@@ -361,6 +361,8 @@ def measure(task: dict) -> dict:
     assert st is not None  # the optimal stage was asked for
     out = {"id": task["id"], "class": task["class"], "status": st.status, "stage_s": wall,
            "message": st.message[:300], "feasible_plan": False}
+    if getattr(st, "traceback", None):  # an internal error: where (corpus planar_2r-021 failed so in a dask worker only)
+        out["traceback"] = st.traceback.strip().splitlines()[-12:]
     plan = getattr(st, "plan", None)
     if plan is not None and st.status != "failed":
         within, miss = plan_within_limits(p, plan.trajectory, within_state_limits(task))
