@@ -25,6 +25,8 @@ rewrites the file after every finished task (cheapest classes first): stopped, i
 Both steps run on a Dask LocalCluster of ``--workers`` processes (as ``pipeline sweep`` does) or on
 the cluster at ``--scheduler ADDRESS`` (its workers need this checkout at the same path), with a
 progress bar; each task is independent, so the numbers do not depend on the worker count.
+``run`` stores each row as it ends (results/.corpus_partial_seed<seed>.json, git-ignored): stopped,
+the next ``run`` at the same commit measures only the tasks not yet stored.
 The stage's wall-time median and p95 per class (which the issue asks for) go to corpus_timing.json,
 git-ignored like timing.json: committed results change only when the answers do.
 """
@@ -414,11 +416,31 @@ def load_refs(path: Path) -> dict[str, dict]:
 
 
 def write_refs(path: Path, seed: int, refs: dict[str, dict]) -> None:
-    """Atomically (a stopped job leaves the previous complete file)."""
+    _write_atomic(path, {"seed": seed, "references": sorted(refs.values(), key=lambda r: r["id"])})
+
+
+def _write_atomic(path: Path, doc: dict) -> None:
+    """JSON, atomically (a stopped job leaves the previous complete file)."""
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({"seed": seed, "references": sorted(refs.values(), key=lambda r: r["id"])},
-                              indent=1, default=_plain) + "\n")
+    tmp.write_text(json.dumps(doc, indent=1, default=_plain) + "\n")
     os.replace(tmp, path)
+
+
+def partial_path(out: Path, seed: int) -> Path:
+    """Where ``run`` stores each measured row as it ends (git-ignored: results/.*), deleted when
+    the run has written its results."""
+    return out / f".corpus_partial_seed{seed}.json"
+
+
+def resumed_rows(path: Path, seed: int, commit: str, ids: set[str]) -> dict[str, dict]:
+    """The rows of a stopped ``run`` worth keeping: same seed, measured at this same commit (not one
+    with uncommitted changes: the code may differ), of the tasks asked for now."""
+    if not path.exists() or commit.endswith("+changes"):
+        return {}
+    old = json.loads(path.read_text())
+    if old.get("seed") != seed or old.get("commit") != commit:
+        return {}
+    return {r["id"]: r for r in old["rows"] if r["id"] in ids}
 
 
 def run_references(tasks: list[dict], path: Path, seed: int, *, workers: int = 1,
@@ -621,10 +643,7 @@ def main(argv: list[str] | None = None) -> int:
     commit = _commit()  # what measures them (read before: a commit made meanwhile did not)
     if a.merge:  # a file that cannot be merged stops the run before it measures anything
         kept_rows(a.out, a.seed, set())
-    rows = on_dask(measure, tasks, a.workers, "optimal stage", a.scheduler)
-    for r in rows:
-        r["state_limited"] = within_state_limits(next(t for t in tasks if t["id"] == r["id"]))
-        r["commit"] = commit  # a merged file holds rows of earlier runs too
+    rows = measure_all(tasks, a.out, a.seed, commit, a.workers, a.scheduler)
     if a.merge:
         rows = sorted(kept_rows(a.out, a.seed, {t["class"] for t in tasks}) + rows,
                       key=lambda r: (CLASSES.index(r["class"]), r["id"]))
@@ -646,8 +665,32 @@ def main(argv: list[str] | None = None) -> int:
     figure(rows, refs, a.out / "corpus.svg")
     text = markdown(summary, counts, rows, {**meta, "refs": refs})
     (a.out / "corpus.md").write_text(text)
+    partial_path(a.out, a.seed).unlink(missing_ok=True)  # written: nothing left to resume
     print(text)
     return 0
+
+
+def measure_all(tasks: list[dict], out: Path, seed: int, commit: str, workers: int,
+                scheduler: str | None = None) -> list[dict]:
+    """:func:`measure` over the tasks on dask, each row stored as it ends (:func:`partial_path`): a
+    stopped run (the arm classes take hours) resumes from the rows measured at the same commit."""
+    path = partial_path(out, seed)
+    done = resumed_rows(path, seed, commit, {t["id"] for t in tasks})
+    if done:
+        print(f"resuming: {len(done)} of {len(tasks)} tasks measured at {commit} kept from {path}")
+    out.mkdir(parents=True, exist_ok=True)
+    limited = {t["id"]: within_state_limits(t) for t in tasks}
+
+    def store(row: dict) -> None:
+        row["state_limited"] = limited[row["id"]]
+        row["commit"] = commit  # a merged file holds rows of earlier runs too
+        done[row["id"]] = row
+        _write_atomic(path, {"seed": seed, "commit": commit, "rows": list(done.values())})
+
+    todo = [t for t in tasks if t["id"] not in done]
+    if todo:
+        on_dask(measure, todo, workers, "optimal stage", scheduler, on_result=store)
+    return sorted(done.values(), key=lambda r: r["id"])
 
 
 def kept_rows(out: Path, seed: int, measured: set[str]) -> list[dict]:

@@ -198,3 +198,32 @@ def test_the_tasks_run_on_an_existing_dask_cluster_given_by_its_address():
 
 def _square(task: dict) -> dict:
     return {"id": task["id"], "y": task["x"] ** 2}
+
+
+def test_a_stopped_run_resumes_from_the_rows_measured_at_the_same_commit(tmp_path, monkeypatch):
+    tasks = corpus.corpus(seed=0, per_class=2, arm_tasks=0)[:4]
+    measured = []
+
+    def fake(fn, todo, workers, label, scheduler=None, on_result=None, stop_after=None):
+        for k, t in enumerate(todo):
+            if stop_after is not None and k == stop_after:
+                raise KeyboardInterrupt  # the run stopped here (Ctrl-C, a killed job)
+            measured.append(t["id"])
+            on_result({"id": t["id"], "class": t["class"], "status": "ok"})
+        return []
+
+    monkeypatch.setattr(corpus, "on_dask", lambda *a, **k: fake(*a, **k, stop_after=2))
+    with pytest.raises(KeyboardInterrupt):
+        corpus.measure_all(tasks, tmp_path, 0, "abc1234", 1)
+    assert measured == [t["id"] for t in tasks[:2]]
+    monkeypatch.setattr(corpus, "on_dask", fake)
+    rows = corpus.measure_all(tasks, tmp_path, 0, "abc1234", 1)
+    assert measured == [t["id"] for t in tasks]  # the two stored ones were not measured again
+    assert [r["id"] for r in rows] == sorted(t["id"] for t in tasks)
+    assert all(r["commit"] == "abc1234" for r in rows)
+    measured.clear()
+    corpus.measure_all(tasks, tmp_path, 0, "def5678", 1)  # another commit: its rows are not this code's answers
+    assert measured == [t["id"] for t in tasks]
+    measured.clear()
+    corpus.measure_all(tasks, tmp_path, 0, "def5678+changes", 1)  # uncommitted code: never resumed
+    assert measured == [t["id"] for t in tasks]
