@@ -29,6 +29,7 @@ from pipeline.optimal.solve import (
     PULSE_ITERATIONS_MIN,
     OptimalFailed,
     TimeOptimal,
+    _narrowed,
     certificate_of,
     insert_pulses,
     pattern,
@@ -116,6 +117,23 @@ def test_insert_pulses_follows_the_switching_functions():
     one = Structure(np.array([[1], [1]]), np.array([1.0, 2.0]), True)
     assert insert_pulses(one, [(0, 2.5)]).signs.tolist() == [[1], [-1]]
     assert insert_pulses(one, [(0, 0.5)]).signs.tolist() == [[-1], [1]]
+
+
+def test_a_pulse_is_seeded_narrow_about_its_centre():
+    # the schedule above: joint 1 switches at 1 s only, joint 2 at 2 s only
+    st = Structure(np.array([[1, 1], [-1, 1], [-1, -1]]), np.array([1.0, 1.0, 1.0]), True)
+    # joint 1 crossing at 1.4 and 1.6 s (none of its switches between): by hand, centre 1.5 s, width
+    # 0.2 s x 0.01 = 2 ms -> switches at 1.499 and 1.501 s, the signs as for the full pulse
+    out = insert_pulses(st, [(0, 1.6), (0, 1.4)], narrow=0.01)
+    assert out.signs.tolist() == [[1, 1], [-1, 1], [1, 1], [-1, 1], [-1, -1]]
+    np.testing.assert_allclose(out.durations, [1.0, 0.499, 0.002, 0.499, 1.0], rtol=0, atol=1e-12)
+    # a pair with a switch of the joint between them (joint 2 at 2 s) is not a pulse: left as it is,
+    # and a lone crossing (an end pulse) too
+    assert _narrowed([(1, 1.5), (1, 2.5)], st.joint_switch_times(), 0.01) == [(1, 1.5), (1, 2.5)]
+    assert _narrowed([(0, 2.9)], st.joint_switch_times(), 0.01) == [(0, 2.9)]
+    # narrow = 1: the pulse the switching function asks for, unchanged (the default)
+    full = insert_pulses(st, [(0, 1.6), (0, 1.4)])
+    np.testing.assert_allclose(full.durations, [1.0, 0.4, 0.2, 0.4, 1.0], rtol=0, atol=1e-15)
 
 
 def test_optimal_failed_keeps_the_rows():

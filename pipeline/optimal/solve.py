@@ -122,7 +122,7 @@ def pattern(signs: np.ndarray) -> str:
     return "/".join(out)
 
 
-def insert_pulses(structure: Structure, missed, width: float = 0.0) -> Structure:
+def insert_pulses(structure: Structure, missed, width: float = 0.0, narrow: float = 1.0) -> Structure:
     """The structure whose torques follow the switching functions: each missed (i, t) is a sign
     change of phi_i at t where joint i's torque keeps its sign, so joint i switches at its own
     switches (phi_i's zeros, by construction) and at each missed t.
@@ -132,10 +132,13 @@ def insert_pulses(structure: Structure, missed, width: float = 0.0) -> Structure
     the one that agrees with the current torque over the longer time is taken. An odd crossing in
     a joint's last arc is then one switch there and the torque flipped to T (measured on 2R and
     PR arms, rest to rest: a pulse centred there collapses and the round fails); a pair in one arc
-    bounds a pulse. ``width`` > 0 instead adds a pulse of that width centred at each missed t
-    (clipped to [0, T]), the torque elsewhere unchanged."""
+    bounds a pulse; ``narrow`` < 1 shrinks such a pulse to that fraction of its width about its
+    centre (a seed the refinement grows, :func:`_narrowed`). ``width`` > 0 instead adds a pulse of
+    that width centred at each missed t (clipped to [0, T]), the torque elsewhere unchanged."""
     T = float(np.sum(structure.durations))
     own = structure.joint_switch_times()
+    if narrow < 1.0 and width <= 0:
+        missed = _narrowed(missed, own, narrow)
     first = structure.signs[0].copy()
     switches: list[list[float]] = [list(ts) for ts in own]
     for i, t in missed:
@@ -153,6 +156,35 @@ def insert_pulses(structure: Structure, missed, width: float = 0.0) -> Structure
         s[i] = -s[i]
         signs.append(s)
     return Structure(np.array(signs), np.maximum(np.diff(times), 0.0), True)
+
+
+def _narrowed(missed, own: list[list[float]], factor: float) -> list[tuple[int, float]]:
+    """The missed crossings with each pair of one joint that has none of its own switches between
+    them (a pulse) moved to ``factor`` times their distance about their centre.
+
+    Why a seed and not the whole pulse: the refinement starts by projecting its guess onto the end
+    conditions (``bangbang.feasible_start``), and on an arm that is unstable under bang-bang torques
+    a pulse of its full width moves the end state too far for that projection. Measured on the seed-0
+    corpus task planar_2r-029 (a pulse of 22.7 ms asked for in a 1.236 s schedule): projected from
+    a pulse of the full width, 5 % or 10 % of it, the end residual stayed at 0.5-3 of the state scale
+    and IPOPT ran off (T 2-14 s, with the quasi-Newton or the exact Hessian); from 0.1 % (23 us) the
+    projection reached 4e-13 with T lower by 1.2e-6 s (the pulse pays), and the refinement grew it
+    to 4.8 ms: T 1.2361062 -> 1.2358764 s, the maximum-principle check passed."""
+    out: list[tuple[int, float]] = []
+    for i in sorted({int(j) for j, _ in missed}):
+        ts = sorted(float(t) for j, t in missed if int(j) == i)
+        k = 0
+        while k < len(ts):
+            a = ts[k]
+            b = ts[k + 1] if k + 1 < len(ts) else None
+            if b is not None and not any(a < s < b for s in own[i]):
+                c, half = 0.5 * (a + b), 0.5 * factor * (b - a)
+                out += [(i, c - half), (i, c + half)]
+                k += 2
+            else:
+                out.append((i, a))
+                k += 1
+    return out
 
 
 def _agreement(s_old: float, old: list[float], s_new: float, new: list[float], T: float) -> float:
@@ -176,6 +208,7 @@ LINE_FINE = "line, 0 (exact Hessian, finer grid)"
 PLAN_LOSS = 5e-3  # a re-timed collocation plan this much longer than its solution is meshed (TimeOptimal.meshed_plan):
 # issue 30's 0.5 % for an uncertified T
 TURNS = 1.0  # a move of more than this many turns: the line start on the finer grid (TimeOptimal.line_start)
+PULSE_SEED = 1e-3  # a pulse is inserted at this fraction of the width its switching function asks for (_narrowed)
 PULSE_ITERATIONS = 5        # a pulse round's iterations: at most this many times its refinement's ...
 PULSE_ITERATIONS_MIN = WARM_ITER + 100  # ... but at least this many (an iteration count: the same on any
 # machine): the refinement's warm attempt may take WARM_ITER of them, and its default-push attempt then
@@ -715,7 +748,7 @@ class TimeOptimal(SolverBase):
             # iterations, 60 s, for T lower by 1e-7 relative, the check still failing); a count, not
             # a time, so that the answer is the same on any machine
             budget = max(PULSE_ITERATIONS * max(refined.iterations, 0), PULSE_ITERATIONS_MIN)
-            trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches),
+            trial = self._refine(insert_pulses(refined.structure, pmp.missed_switches, narrow=PULSE_SEED),
                                  max_iter=budget)
             # cut by its budget (shared by the refinement's attempts): not a converged optimum
             capped = trial.iterations >= budget or "Maximum_Iterations" in str(getattr(trial, "status", ""))
