@@ -11,6 +11,7 @@ closed forms elsewhere (test_mutation_bangbang, test_pmp, test_ocp).
 from __future__ import annotations
 
 import dataclasses
+import re
 from types import SimpleNamespace
 
 import numpy as np
@@ -31,6 +32,7 @@ from pipeline.optimal.solve import (
     TimeOptimal,
     _narrowed,
     certificate_of,
+    chattering,
     insert_pulses,
     pattern,
     plan_of,
@@ -134,6 +136,23 @@ def test_a_pulse_is_seeded_narrow_about_its_centre():
     # narrow = 1: the pulse the switching function asks for, unchanged (the default)
     full = insert_pulses(st, [(0, 1.6), (0, 1.4)])
     np.testing.assert_allclose(full.durations, [1.0, 0.4, 0.2, 0.4, 1.0], rtol=0, atol=1e-15)
+
+
+def test_chattering_pulse_rounds_name_a_likely_singular_arc():
+    # T after each round 1.0, 0.9, 0.85, 0.825 (steps -0.1, -0.05, -0.025, each half the last); joint 2
+    # asked for pulses on [0.40, 0.60], [0.42, 0.58], [0.45, 0.55], [0.46, 0.54]: common part [0.46, 0.54].
+    # Aitken by hand on the last three: 0.825 - 0.025^2 / (-0.025 + 0.05) = 0.825 - 0.025 = 0.8
+    rounds = [(1.0, [(1, 0.40), (1, 0.60)]), (0.9, [(1, 0.42), (1, 0.58)]), (0.85, [(1, 0.45), (1, 0.55)]),
+              (0.825, [(1, 0.46), (1, 0.54)])]
+    got = chattering(rounds, ["a", "b"])
+    assert got is not None and "joint b:" in got and "[0.46, 0.54]" in got
+    limit = float(re.search(r"extrapolation ~([0-9.eE+-]+) s", got).group(1))
+    assert limit == pytest.approx(0.8, rel=1e-9)  # printed to 10 significant digits
+    assert chattering(rounds[:2], ["a", "b"]) is None  # one round: no trend
+    growing = [(1.0, rounds[0][1]), (0.9, rounds[1][1]), (0.7, rounds[2][1])]  # the second step is larger
+    assert chattering(growing, ["a", "b"]) is None
+    apart = [(1.0, [(1, 0.1), (1, 0.2)]), (0.9, [(1, 0.5), (1, 0.6)]), (0.85, [(1, 0.8), (1, 0.9)])]
+    assert chattering(apart, ["a", "b"]) is None  # pulses asked for in other places each round
 
 
 def test_optimal_failed_keeps_the_rows():

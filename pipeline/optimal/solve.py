@@ -86,7 +86,7 @@ from pipeline.util.parallel import Forked, available_workers, fork_map
 from pipeline.util.wall import OutOfWallTime, out_of_time_message
 
 __all__ = ["OptimalFailed", "OptimalSolution", "PlanCandidate", "TimeOptimal", "certificate_of", "gap_estimate",
-           "insert_pulses", "local_optima", "pattern", "plan_of", "verdict"]
+           "chattering", "insert_pulses", "local_optima", "pattern", "plan_of", "verdict"]
 
 
 @dataclass
@@ -185,6 +185,36 @@ def _narrowed(missed, own: list[list[float]], factor: float) -> list[tuple[int, 
                 out.append((i, a))
                 k += 1
     return out
+
+
+def chattering(rounds: list[tuple[float, list]], names) -> str | None:
+    """A sentence naming a likely singular arc where pulse rounds chatter towards one, else None.
+
+    ``rounds``: (T, missed switches of the check at that T) before and after each pulse round that
+    was kept. A joint whose check asked for pulses again and again on overlapping intervals, each
+    round lowering T by less, is approximating an interior torque by ever more switches (a chattering
+    or singular arc; seed-0 corpus task planar_2r-012: joint 1 on ~[0.459, 0.501] s, T lower by 8.4e-6,
+    1.6e-6, 5.6e-7 s, the switching function there 2.3e-3, 6.6e-4, 3.1e-4 of its scale). The limit of
+    T is estimated by Aitken's extrapolation of the last three (an estimate, not a bound)."""
+    if len(rounds) < 3:
+        return None
+    Ts = [T for T, _ in rounds]
+    steps = np.diff(Ts)
+    if not (np.all(steps < 0) and np.all(np.abs(steps[1:]) < np.abs(steps[:-1]))):
+        return None
+    for i in sorted({int(j) for _, missed in rounds for j, _ in missed}):
+        spans = [[t for j, t in missed if int(j) == i] for _, missed in rounds]
+        if any(len(ts) < 2 for ts in spans):
+            continue
+        a, b = max(min(ts) for ts in spans), min(max(ts) for ts in spans)
+        if a >= b:  # not one interval asked for in every round
+            continue
+        d1, d2 = steps[-2], steps[-1]
+        limit = Ts[-1] - d2 * d2 / (d2 - d1) if d2 != d1 else Ts[-1]
+        return (f"joint {names[i]}: {len(rounds) - 1} pulse rounds asked for pulses on ~[{a:.4g}, {b:.4g}] s again, "
+                f"each lowering T by less ({', '.join(f'{-d:.2g}' for d in steps)} s): a singular (chattering) arc "
+                f"there, likely, not refined; T's limit by Aitken's extrapolation ~{limit:.10g} s (an estimate)")
+    return None
 
 
 def _agreement(s_old: float, old: list[float], s_new: float, new: list[float], T: float) -> float:
@@ -740,6 +770,7 @@ class TimeOptimal(SolverBase):
         optimum, and up to ``pulse_rounds`` rounds of pulse insertion where the switching
         functions ask for it (each kept only if it lowers T)."""
         pmp, cand = self.checked(source), None
+        rounds: list[tuple[float, list]] = [(refined.T, list(pmp.missed_switches))]  # (T, what the check asked for)
         for _ in range(self.cfg.pulse_rounds):
             if not pmp.missed_switches:
                 break
@@ -766,6 +797,9 @@ class TimeOptimal(SolverBase):
                              f"but its plan misses the goal by {plan.miss:.2e}; kept T {refined.T:.12g} s")
                 break
             refined, pmp, cand = trial, self._check(trial), plan
+            rounds.append((refined.T, list(pmp.missed_switches)))
+        if pmp.missed_switches and (arc := chattering(rounds, self.robot.joint_names)):
+            notes.append(arc)
         if not pmp.ok and self.n <= 3 and _tolerances_only(pmp) and len(refined.structure.durations) > 2 * self.n:
             refined, pmp, cand = self.stationary_step(refined, pmp, cand, notes)  # (more phases: free durations)
         return refined, pmp, cand
