@@ -561,3 +561,18 @@ def test_the_estimates_are_the_direct_ones_not_the_refined():
 
         T = T_exact.get(n) or (planar_2r if n == "exercise_08" else planar_pr).time_optimal()["T_star"]
         assert _optimal(n).summary["direct"]["T"] > T * (1 + 1e-4)   # the grid solution is slower
+
+
+def test_a_diverged_slsqp_refinement_is_a_failure_not_an_index_error(monkeypatch):
+    # corpus planar_2r-021 in a dask worker: SLSQP's switch instants came back non-finite and the
+    # phase merge raised IndexError (an internal error for the whole stage). Now a failed refinement:
+    # success False, residual inf, the guess's structure and T (the caller then keeps its other result)
+    from pipeline.optimal import bangbang
+
+    guess = Structure(np.array([[1.0], [-1.0]]), np.array([0.5, 0.5]), True)
+    monkeypatch.setattr(bangbang, "_presolved", lambda *a, **k: (Structure(guess.signs, np.array([np.nan, 0.3]), True),
+                                                                 7, "Iteration limit reached"))
+    task = MotionTask.of(np.zeros(2), np.array([1.0, 0.0]), np.array([1.0]), np.ones(2))
+    out = bangbang._refine_sqp(None, task, guess, RefineSettings(steps=8, tol=1e-10))
+    assert out.success is False and math.isinf(out.residual) and out.T == pytest.approx(1.0, abs=1e-15)
+    assert out.iterations == 7 and "not finite" in out.status

@@ -93,3 +93,12 @@ def test_an_interior_arc_says_where_and_how_much_of_t():
                                 "fraction_of_T": pytest.approx(0.25, rel=1e-12), "kind": SINGULAR_OR_SLACK}
     assert InteriorArc(0, "q1", 0.0, 0.0, 0.0, "slack").fraction == 0.0  # a motion of no duration
     assert InteriorArc(0, "q1", 0.0, 0.5, 0.5, "slack").sentence().endswith("(100 % of T): slack arc")
+
+
+def test_merge_phases_with_nothing_left_returns_no_phase():
+    # every phase below rel x the total, or non-finite durations (a diverged solve): by hand, none kept,
+    # all dropped, no IndexError (corpus planar_2r-021 failed so inside the SLSQP refinement)
+    rows = np.array([[1, 1], [-1, 1]])
+    for d in (np.array([0.0, 0.0]), np.array([np.nan, 1.0])):
+        ms, md, dropped = merge_phases(rows, d, 1e-9)
+        assert ms.shape == (0, 2) and md.shape == (0,) and dropped == [0, 1]

@@ -426,6 +426,9 @@ def _refine_sqp(robot, task: MotionTask, guess: Structure, settings: RefineSetti
     tic = time.perf_counter()
     guard = WallGuard(settings.max_wall_time, "the refinement (SLSQP on the switch instants)")
     layout, iters, status = _presolved(robot, task, guess, settings, (coarse * presolve, coarse), guard)
+    if not np.all(np.isfinite(layout.durations)):  # SLSQP diverged (seed-0 corpus planar_2r-021, in a dask worker)
+        return Refined(guess, float(np.sum(guess.durations)), float("inf"), iters, f"SLSQP diverged: switch instants not finite ({status})",
+                       time.perf_counter() - tic, False)
     # a collapsed phase has length 0 (an active-set solver puts it there exactly or at ~1e-12):
     # removing it leaves the other phases' optimality conditions as they are
     structure, dropped = _merge(layout.signs, layout.durations, 1e-9)

@@ -146,6 +146,8 @@ def merge_phases(rows: np.ndarray, durations: np.ndarray, rel: float) -> tuple[n
     in ``dropped``), equal neighbouring rows (sign or mode vectors) merged."""
     keep = durations > rel * max(float(durations.sum()), 1e-300)
     sg, du = rows[keep], durations[keep]
+    if len(du) == 0:  # every phase collapsed, or the durations are not finite (a diverged solve): none left
+        return rows[:0], durations[:0], list(range(len(durations)))
     ms, md = [sg[0]], [du[0]]
     for s_, d_ in zip(sg[1:], du[1:]):
         if np.array_equal(s_, ms[-1]):
