@@ -81,6 +81,32 @@ def test_a_uniform_slow_down_of_a_moving_start_counts_as_a_miss(problem, monkeyp
     assert any("leaves the moving start" in n for n in notes)
 
 
+def test_a_slowed_own_motion_never_replaces_a_retiming_that_keeps_a_moving_goal(problem):
+    # The mass (a = QMAX / M = 4 m/s^2) along a collocation motion accelerating at 4.4 on [0, 0.25]
+    # (10 % beyond the limit at the nodes too) and at 2.0 after, to the moving goal x(1) (below). Its
+    # own motion holds the limit only slowed by alpha = sqrt(4.4 / (4 (1 - 1e-5))) (time_scale's
+    # margin), which ends at qd(T) = 2.6 / alpha; TOPP-RA's re-timing of the path keeps qd(T) = 2.6
+    # (sd = 1 at a moving end). With a room so wide that the own motion would be preferred for its
+    # smooth torques, the re-timing must still be the plan (corpus ur5-003 missed its goal velocity
+    # by 0.02 rad/s so). Reference: the integrals of the piecewise-constant acceleration, by hand
+    robot = MassSpringDamper({"m": M, "c": 0.0, "k": 0.0})
+    t = np.linspace(0.0, 1.0, 5)
+    acc = np.array([4.4, 2.0, 2.0, 2.0])
+    qd = np.concatenate([[0.0], np.cumsum(acc * 0.25)])
+    q = np.concatenate([[0.0], np.cumsum(qd[:-1] * 0.25 + acc * 0.25**2 / 2)])
+    assert (q[-1], qd[-1]) == pytest.approx((1.525, 2.6), rel=1e-12)  # 0.1375 + 0.825 + 0.5625; 1.1 + 1.5
+    direct = SimpleNamespace(t=t, X=np.column_stack([q, qd]), A=np.repeat(acc[:, None, None], 2, axis=1),
+                             U=np.zeros((4, 1)), T=1.0)
+    task = MotionTask.of([0.0, 0.0], [1.525, 2.6], [QMAX])
+    own = sl.RetimedMotion(robot, CollocationMotion(robot, direct), t, np.ones(5), np.zeros(4), t)
+    assert sl.time_scale(robot, own, [QMAX], None) == pytest.approx(np.sqrt(4.4 / (4 * (1 - 1e-5))), rel=1e-9)
+    cand, retimed_T, alpha, _ = sl.collocation_plan(robot, direct, task, 400, "test", smooth_room=1.0)
+    assert retimed_T is not None and alpha == 1.0
+    qT, qdT = cand.trajectory.final()
+    np.testing.assert_allclose([qT[0], qdT[0]], [1.525, 2.6], rtol=0, atol=1e-8)
+    assert np.max(np.abs(cand.trajectory.Q)) <= QMAX * (1 + 1e-9)
+
+
 def _mass_task(vel):
     robot = MassSpringDamper({"m": M, "c": 0.0, "k": 0.0})
     return robot, OptimalTask(robot, [QMAX], [0.0, 0.0], [1.8, 3.6], vel)
@@ -113,6 +139,34 @@ def test_feasible_collocation_reaches_a_moving_goal_within_the_limits(problem, s
     assert T_star * (1 - 1e-9) <= cand.T <= T_star * (1 + found.margin + 1 / 20)
     assert found.T_untightened is None or found.T_untightened >= T_star * (1 - 1 / 20)
 
+
+
+def test_feasible_collocation_stays_on_a_refined_mesh(problem):
+    # The same moving goal from a collocation solution on an uneven mesh (optimal.mesh.solve_on,
+    # 16 intervals, finer towards the goal): the tightened re-solves keep that mesh (resampled onto
+    # a uniform grid, a mesh optimum is no longer one, and IPOPT crawled on the UR5: corpus ur5-003),
+    # and the plan reaches the goal within the limit. Reference: the closed-form optimum T*
+    from pipeline.optimal.mesh import MeshSettings, solve_on
+
+    robot, task = _mass_task([10.0])
+    h = np.linspace(2.0, 1.0, 16)
+    fractions = h / h.sum()
+    guess = _guess(16)
+    mesh_t = np.concatenate([[0.0], np.cumsum(fractions)])
+    X = np.column_stack([1.8 * mesh_t**2, 3.6 * mesh_t])
+    first, _ = solve_on(robot, MotionTask.of(task.x0, task.xf, task.limits, vel=task.vel), None,
+                        (X, guess.U, None), 1.0, fractions, MeshSettings(regularization=0.0))
+    assert solver_base.on_a_mesh(first.t) and not solver_base.on_a_mesh(guess.t)
+    s = StateLimitedOptimal(task, problem.config.optimal, problem.config.simulate)
+    found = s.feasible_collocation(first, first=1)
+    assert found is not None and found.feasible and found.margin > 0
+    np.testing.assert_allclose(np.diff(found.direct.t) / found.direct.T, fractions, rtol=1e-9)
+    q, qd = found.cand.trajectory.final()
+    np.testing.assert_allclose([q[0], qd[0]], [1.8, 3.6], rtol=0, atol=1e-6)
+    assert np.max(np.abs(found.cand.trajectory.Q)) <= QMAX * (1 + solver_base.LIMIT_TOL)
+    T_star = _bang_bang_T(1.8, 3.6, QMAX / M)
+    # as above: no faster than T*, slower by at most the margin's share and one (largest) interval
+    assert T_star * (1 - 1e-9) <= found.cand.T <= T_star * (1 + found.margin + fractions.max())
 
 def test_tightened_limits_keep_the_ends(problem):
     # torque limits x (1 - m); each finite state bound moved in by m x its half-span, never past an end

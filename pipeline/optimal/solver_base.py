@@ -12,7 +12,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from pipeline.optimal.direct import DirectSolution, direct_ocp, resampled
+from pipeline.optimal.direct import CollocationOCP, CollocationOptions, DirectSolution, direct_ocp, resampled
+from pipeline.optimal.mesh import WARM_START
 from pipeline.optimal.records import OptimalFailed, OptimalTask, PlanCandidate, StartRow
 from pipeline.sim.trajectory import Trajectory
 from pipeline.spec.faults import SolverError
@@ -27,6 +28,12 @@ LIMIT_TOL = 1e-6  # relative: a plan sample beyond a limit by more than this fai
 #: the goal cannot (toppra: "not controllable"; seen on 3R chains, issue 30 item 3a). The
 #: tightened solution leaves that room; the re-timing, within the true limits, takes most of it back.
 FEASIBLE_MARGINS = (0.0, 1e-3, 4e-3, 1.6e-2, 6.4e-2)
+
+
+def on_a_mesh(t: np.ndarray) -> bool:
+    """Are the grid nodes ``t`` unevenly spaced (a refined mesh, optimal.mesh)?"""
+    h = np.diff(np.asarray(t, float))
+    return bool(h.size > 1 and np.ptp(h) > 1e-9 * float(np.sum(h)))
 
 
 @dataclass(frozen=True)
@@ -127,9 +134,20 @@ class SolverBase:
         the secondary solve's T must be the optimum of its own transcription, and the fallback plan
         follows its motion. Raises SolverError."""
         c = self.cfg
+        limits, bounds = self.tightened(margin)
+        if N is None and direct.A is not None and on_a_mesh(direct.t):
+            # its own mesh, warm (optimal.mesh's solve): resampled onto a uniform grid the mesh
+            # solution is no longer a near-optimum, and IPOPT on the degenerate optimum (free
+            # joints) crawled: corpus ur5-003, 120 intervals, 3000 iterations, 41 s, not converged
+            ocp = CollocationOCP(self.robot, limits, N=len(direct.U), tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter,
+                                 max_wall_time=c.max_wall_time, state_bounds=bounds,
+                                 options=CollocationOptions(np.diff(direct.t) / direct.T, 0.0, WARM_START))
+            d = ocp.solve(self.x0, self.xf, direct.T, direct.X, direct.U, A_guess=direct.A)
+            if not d.success:
+                raise SolverError(f"minimum-time collocation on the {len(direct.U)}-interval mesh: IPOPT {d.status}")
+            return d
         N = len(direct.U) if N is None else N
         X, U = (direct.X, direct.U) if N == len(direct.U) else resampled(direct, N)
-        limits, bounds = self.tightened(margin)
         ocp = direct_ocp(self.robot, limits, transcription="collocation", N=N, M=c.rk_steps,
                          tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter, hessian=self.hessian,
                          max_wall_time=c.max_wall_time, state_bounds=bounds)

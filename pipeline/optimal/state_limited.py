@@ -363,7 +363,11 @@ def collocation_plan(robot, direct: DirectSolution, task: MotionTask, samples: i
     if found is not None and smooth_room is not None:
         own = RetimedMotion(robot, base, direct.t, np.ones(len(direct.t)), np.zeros(len(direct.U)), direct.t)
         a_own = time_scale(robot, own, limits, vel)
-        if own.T * a_own <= found[0].T * found[1] * (1 + smooth_room):
+        # slowed, the own motion leaves a moving start or goal at another velocity: it may replace
+        # a re-timing only if it needs no slow-down or the re-timing needs one too (corpus ur5-003:
+        # own motion slowed by 2.3 % missed its goal velocity by 0.02 rad/s; TOPP-RA's kept it)
+        ends_kept = a_own == 1.0 or found[1] > 1.0 or not any(moving_ends(base))
+        if ends_kept and own.T * a_own <= found[0].T * found[1] * (1 + smooth_room):
             found = None
     if found is None and smooth_room is not None:
         rt = RetimedMotion(robot, base, direct.t, np.ones(len(direct.t)), np.zeros(len(direct.U)), direct.t)
@@ -684,10 +688,9 @@ class StateLimitedOptimal(SolverBase):
         if cand is not None and self.feasible(cand):
             return cand
         colloc = direct.A is not None  # its plan is cand: the untightened round is done
-        N = self.finer_grid if colloc and self.mesh is not None else None  # a mesh is not uniform: resampled
         missed = "no timing within the limits" if cand is None else f"a miss of {cand.miss:.2e} of the state scale"
         self.say(f"the plan has {missed} or breaks a limit; collocation, re-timed")
-        found = self.feasible_collocation(direct, N, first=1 if colloc else 0)
+        found = self.feasible_collocation(direct, first=1 if colloc else 0)  # on its own grid or mesh
         what = ("the collocation plan has" if colloc
                 else f"the direct torques (N = {len(direct.U)}), integrated open loop, have")
         if found is None:
