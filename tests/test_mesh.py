@@ -252,6 +252,15 @@ def test_mesh_certificate_checks_by_hand():
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]
     s = _mesh_solver(replace(h, polish=Polish(1.0, float("nan"), 300, float("nan"), False)))
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]
+    # not polished, continued: the least converged rung's bias bound (3e-5, 2e-4) against the tolerance
+    # 1e-4, and the motion the plan follows resolved by the mesh (5e-3, 2e-2 against defect_tol 1e-2)
+    cont = Polish(1.0, float("nan"), 300, 1e-9, False, float("nan"), (0.0, 1e-3, 1e-4, 0.0), 1e-4, 3e-5, 0.99997)
+    for bias, defect, ok in ((3e-5, 5e-3, True), (2e-4, 5e-3, False), (3e-5, 2e-2, False)):
+        s = _mesh_solver(replace(h, polish=replace(cont, continued_bias_bound=bias)))
+        s.motion_defect = defect
+        c = s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine))
+        assert c.failed() == ([] if ok else ["regularization"]) and c.residuals()["regularization_bias"] == bias
+        assert dict(c.check("regularization").context)["continued_to"] == 1e-4
     # a plan from the feasible fallback follows another motion: no defect of it (nan) never passes
     s = _mesh_solver(replace(h, polish=Polish(1.0, 1.0 - 2e-3, 20, 1e-9, True, 5e-3)))
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["regularization"]
@@ -271,6 +280,56 @@ def test_bias_bound_by_hand():
     d = SimpleNamespace(t=np.array([0.0, 0.5, 2.0]), T=2.0, U=np.array([[1.0, 2.0], [2.0, 0.0]]))
     assert bias_bound(d, [2.0, 4.0], 1e-3, 0.5) == pytest.approx(1e-3 * 1.125 * 0.5, rel=1e-12)
 
+
+
+def test_continuation_lowers_rho_where_the_unregularised_solve_fails(monkeypatch):
+    # solve_on replaced by a recorder that fails without the regularisation and below rho = 1e-4
+    # (the shipped UR5's final mesh: IPOPT crawls at rho = 0); each rung warm from the last. The
+    # answer is the least rho that converged, its bias bound rho (n - E) T0 (test_bias_bound_by_hand's
+    # formula): the one-joint torques 1 on a limit of 2, E = 1/4, (1 - 1/4) x 1e-4 x T0 = 1.5
+    from pipeline.optimal import mesh as M
+
+    calls = []
+
+    def fake(robot, task, sb, guess, T0, fractions, s):
+        calls.append((s.regularization, T0))
+        if s.regularization < 1e-4:
+            raise M.SolverError("IPOPT Maximum_Iterations_Exceeded")
+        T = 2.0 + s.regularization  # T falls with rho
+        return SimpleNamespace(t=np.array([0.0, T]), T=T, U=np.array([[1.0]]), X=None, A=None, iterations=7,
+                               wall_time=0.0), 1e-9
+
+    monkeypatch.setattr(M, "solve_on", fake)
+    monkeypatch.setattr(M, "interval_defects", lambda *a, **k: np.zeros(1))
+    d0 = SimpleNamespace(t=np.array([0.0, 2.01]), T=2.01, U=np.array([[1.0]]), X=None, A=None)
+    task = MotionTask.of([0.0, 0.0], [1.0, 0.0], [2.0])
+    d, p = M._polished(None, task, None, d0, MeshSettings(regularization=1e-2), [])
+    # 0 failed, 1e-5 failed (the ladder stops), then 0 once more from the last converged rung
+    assert [r for r, _ in calls] == pytest.approx([0.0, 1e-3, 1e-4, 1e-5, 0.0])
+    assert [T0 for _, T0 in calls] == pytest.approx([2.01, 2.01, 2.001, 2.0001, 2.0001])  # each from the last rung
+    assert not p.success and p.continued and p.rho == pytest.approx(1e-4) and d.T == pytest.approx(2.0001)
+    assert p.continued_bias_bound == pytest.approx(1e-4 * 0.75 * 2.01, rel=1e-12)
+    assert p.continuation == pytest.approx((0.0, 1e-3, 1e-4, 1e-5, 0.0))
+    h = M.MeshHistory((M.MeshStep(1, 2.01, float("nan"), 0.0, 0, 1, 1e-9, 0.3),), True, "test",
+                      MeshSettings(), (), p)
+    assert h.bias_bound == p.continued_bias_bound and h.kkt == 1e-9
+    # the first unregularised solve fails, every rung after it converges: the last one, rho = 0
+    # from rho = 1e-5, is the answer (polished)
+    calls.clear()
+
+    def fake2(robot, task, sb, guess, T0, fractions, s):
+        if not calls:  # the first solve, rho = 0
+            calls.append((s.regularization, T0))
+            raise M.SolverError("IPOPT Maximum_Iterations_Exceeded")
+        calls.append((s.regularization, T0))
+        T = 2.0 + s.regularization
+        return SimpleNamespace(t=np.array([0.0, T]), T=T, U=np.array([[1.0]]), X=None, A=None, iterations=7,
+                               wall_time=0.0), 1e-9
+
+    monkeypatch.setattr(M, "solve_on", fake2)
+    d, p = M._polished(None, task, None, d0, MeshSettings(regularization=1e-2), [])
+    assert [r for r, _ in calls] == pytest.approx([0.0, 1e-3, 1e-4, 1e-5, 0.0])
+    assert p.success and not p.continued and d.T == 2.0 and p.T == 2.0 and p.continuation[-1] == 0.0
 
 def test_acceleration_secondary_of_a_mass_by_lagrange_multipliers():
     # a mass: collocation holds ID = m a = u at both ends, so the acceleration a_k is constant on each

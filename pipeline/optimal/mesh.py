@@ -107,10 +107,23 @@ class Polish:
     kkt: float
     success: bool
     max_defect: float = float("nan")
+    #: where the first unregularised solve failed: every rho tried, in order, that one's 0 first (CONTINUATION)
+    continuation: tuple[float, ...] = ()
+    #: not polished: the least rho that converged (the answer's), its bias bound [s] and T [s] (nan: none did)
+    rho: float = float("nan")
+    continued_bias_bound: float = float("nan")
+    T_continued: float = float("nan")
+
+    @property
+    def continued(self) -> bool:
+        """Not polished, but a rung below the meshes' rho converged: its solution is the answer."""
+        return not self.success and np.isfinite(self.continued_bias_bound)
 
     def to_summary(self) -> dict:
         return {"T_regularized": self.T_regularized, "T": self.T, "iterations": self.iterations,
-                "kkt_residual": self.kkt, "success": self.success, "max_defect": self.max_defect}
+                "kkt_residual": self.kkt, "success": self.success, "max_defect": self.max_defect,
+                "continuation": list(self.continuation), "rho": self.rho,
+                "continued_bias_bound": self.continued_bias_bound, "T_continued": self.T_continued}
 
 
 @dataclass(frozen=True)
@@ -128,14 +141,18 @@ class MeshHistory:
     @property
     def kkt(self) -> float:
         """IPOPT's KKT residual of the answer's problem: the polished (unregularised) final mesh's,
-        else the final mesh's (nan if that mesh was not solved here)."""
-        return self.polish.kkt if self.polish is not None and self.polish.success else self.steps[-1].kkt
+        or the continuation's last converged rung, else the final mesh's (nan if not solved here)."""
+        p = self.polish
+        return p.kkt if p is not None and (p.success or p.continued) else self.steps[-1].kkt
 
     @property
     def bias_bound(self) -> float:
         """How far the answer's T may lie above the final mesh's minimum time from the
-        regularisation [s]: 0 once polished, else MeshStep.bias_bound."""
-        return 0.0 if self.polish is not None and self.polish.success else self.steps[-1].bias_bound
+        regularisation [s]: 0 once polished, the continuation's rung's bound, else MeshStep.bias_bound."""
+        p = self.polish
+        if p is not None and p.success:
+            return 0.0
+        return p.continued_bias_bound if p is not None and p.continued else self.steps[-1].bias_bound
 
     @property
     def gap(self) -> float:
@@ -300,15 +317,55 @@ def refine_mesh(robot, task: MotionTask, first: DirectSolution, *, state_bounds=
         prev_T, d = d.T, nxt
     polish = None
     if s.regularization > 0 and len(steps) > 1:  # the answer is the unregularised problem's, where IPOPT gets there
-        pure = replace(s, regularization=0.0)
-        try:
-            p, p_kkt = solve_on(robot, task, state_bounds, (d.X, d.U, d.A), d.T, np.diff(d.t) / d.T, pure)
-            polish = Polish(d.T, p.T, p.iterations, p_kkt, True, float(np.max(interval_defects(robot, p, limits, vel, pos))))
-            walls.append(p.wall_time)
-            d = p
-        except SolverError:
-            polish = Polish(d.T, float("nan"), pure.max_iter, float("nan"), False)
+        d, polish = _polished(robot, task, state_bounds, d, s, walls)
     return d, MeshHistory(tuple(steps), converged, reason, s, tuple(walls), polish)
+
+
+#: where the final mesh re-solved without the regularisation fails (IPOPT crawls along the free
+#: joints' flat directions: the shipped UR5 task, 300 iterations), rho is lowered by these factors,
+#: each solve warm from the last: the bias bound rho (n - E) T0 falls with rho (MeshStep.bias_bound)
+CONTINUATION = (1e-1, 1e-2, 1e-3)
+
+
+def _polished(robot, task: MotionTask, state_bounds, d: DirectSolution, s: MeshSettings,
+              walls: list) -> tuple[DirectSolution, "Polish"]:
+    """(the answer on the final mesh, its Polish): the solve without the regularisation from ``d``;
+    if that fails, the continuation rho x CONTINUATION, then rho = 0 once more from the last
+    converged rung. The least rho that converged is the answer (its bias bound stated)."""
+    limits, vel, pos = task.limits, task.vel, task.pos
+    frac = np.diff(d.t) / d.T
+
+    def attempt(start: DirectSolution, rho: float):
+        try:
+            out, kkt = solve_on(robot, task, state_bounds, (start.X, start.U, start.A), start.T, frac,
+                                replace(s, regularization=rho))
+        except SolverError:
+            return None
+        walls.append(out.wall_time)
+        return out, kkt
+
+    first = attempt(d, 0.0)
+    if first is not None:
+        p, kkt = first
+        return p, Polish(d.T, p.T, p.iterations, kkt, True, float(np.max(interval_defects(robot, p, limits, vel, pos))))
+    best, rho_best, kkt_best, tried = d, s.regularization, float("nan"), [0.0]
+    for factor in CONTINUATION:
+        rho = s.regularization * factor
+        tried.append(rho)
+        got = attempt(best, rho)
+        if got is None:
+            break
+        (best, kkt_best), rho_best = got, rho
+    if rho_best < s.regularization:
+        tried.append(0.0)
+        last = attempt(best, 0.0)
+        if last is not None:
+            p, kkt = last
+            return p, Polish(d.T, p.T, p.iterations, kkt, True, float(np.max(interval_defects(robot, p, limits, vel, pos))),
+                             tuple(tried))
+    bias = bias_bound(best, limits, rho_best, d.T) if rho_best < s.regularization else float("nan")
+    return best, Polish(d.T, float("nan"), s.max_iter, kkt_best, False, float("nan"), tuple(tried), rho_best, bias,
+                        best.T)
 
 
 def _next_mesh(robot, task: MotionTask, state_bounds, d: DirectSolution, counts: np.ndarray,

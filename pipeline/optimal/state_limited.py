@@ -781,8 +781,19 @@ class StateLimitedOptimal(SolverBase):
         Panda task both are 3.7 %: the unregularised optimum turns sharper at its junctions than
         the regularised motions the mesh was refined on, and a further mesh without the
         regularisation did not converge in 300 iterations (UR5, 168 intervals). Not polished: the bias bound
-        rho (n - E) T0 within the gap tolerance."""
+        rho (n - E) T0 within the gap tolerance; where rho was lowered (optimal.mesh.CONTINUATION:
+        the least rung that converged), the motion's defect within defect_tol too (the plan follows a
+        motion the mesh was not refined on, as when polished)."""
         rho = ("regularization", mesh.settings.regularization)
+        p = mesh.polish
+        if p is not None and p.continued:
+            tol = mesh.settings.defect_tol
+            return Check("regularization", mesh.bias_bound, gap_tol,
+                         bool(mesh.bias_bound <= gap_tol and motion_defect <= tol),
+                         key="regularization_bias", tolerance_key="regularization_bias_tol",
+                         passed_key="regularization_ok",
+                         context=(rho, ("polished", False), ("continued_to", p.rho), ("continuation", list(p.continuation)),
+                                  ("plan_motion_defect", motion_defect), ("plan_motion_defect_tol", tol)))
         if polish is not None:
             tol = mesh.settings.defect_tol
             return Check("regularization", motion_defect, tol, bool(motion_defect <= tol),

@@ -283,6 +283,14 @@ def _mesh_note(sol: StateLimitedSolution, names) -> str:
     assert m is not None
     Ts = " -> ".join(f"{s.T:.8g} s (N={s.intervals})" for s in m.steps)
     out = f"mesh refinement: T {Ts}; {'converged' if m.converged else 'NOT converged'}: {m.reason}"
+    p = m.polish
+    if p is not None and p.success:
+        out += f"; the final mesh without the regularisation: T {p.T:.10g} s"
+    elif p is not None and p.continued:
+        out += (f"; the final mesh without the regularisation failed, with it lowered to {p.rho:g}: T "
+                f"{p.T_continued:.10g} s, at most {p.continued_bias_bound:.1e} s above that mesh's minimum time")
+    elif p is not None:
+        out += "; the final mesh without the regularisation failed (nor with it lowered): the regularised T stands"
     if sol.secondary is not None:
         sec = sol.secondary
         joints = ", ".join(names[i] for i in sec.joints)
