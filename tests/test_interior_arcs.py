@@ -276,3 +276,36 @@ def test_second_solve_within_velocity_limits_for_the_state_limited_stage_to_reus
     u_ref = I_ROLL * 12 * D_ROLL / T**3 * (T / 2 - tm)
     peak = float(np.max(np.abs(u_ref)))
     np.testing.assert_allclose(d.U[:, 1], u_ref, rtol=0, atol=2 * (h.max() / T) ** 2 * peak)
+
+
+def test_second_solve_resolved_on_a_mesh_split_where_its_motion_needs_it():
+    # optimal.secondary.resolved, its mechanism: a second solve on a coarse uniform grid (exercise
+    # 8's 2R arm, 12 intervals: the switches fall inside intervals, defects far above 1e-2; ROTORS
+    # would not do, its constant inertia makes the collocation exact) is split where its own motion's
+    # defect exceeds defect_tol and solved again at the same fixed T. Each mesh is recorded with its
+    # largest defect (recomputed here by interval_defects), the defect falls, T is unchanged, the
+    # limits hold at every node and the motion still starts and ends where the task says
+    from pipeline.optimal.direct import CollocationOCP
+    from pipeline.optimal.mesh import interval_defects
+    from pipeline.optimal.secondary import FixedTimeSettings, hierarchical, resolved
+    from pipeline.optimal.structure import MotionTask
+
+    p = pipeline.load(PROBLEMS / "exercise_08.yaml")
+    task = MotionTask.of(p.x0, p.xf, p.limits)
+    ocp = CollocationOCP(p.robot, p.limits, N=12, tol=1e-10, max_iter=500)
+    s = np.linspace(0, 1, 13)[:, None]
+    X0 = np.hstack([p.x0[:2] + s * (p.xf[:2] - p.x0[:2]), np.zeros((13, 2))])
+    primary = ocp.solve(p.x0, p.xf, 0.5, X0, np.zeros((12, 2)))
+    assert primary.success
+    settings = FixedTimeSettings(1e-8, 3000, probe=False)
+    sec = hierarchical(p.robot, task, primary, [InteriorArc(1, "q2", 0.0, primary.T, primary.T)], settings)
+    first = float(np.max(interval_defects(p.robot, sec.direct, p.limits)))
+    assert first > 1e-2
+    out = resolved(p.robot, task, sec, settings, 1e-2)
+    d = out.direct
+    assert out.meshes[0] == (12, pytest.approx(first, rel=1e-12)) and len(out.meshes) >= 2
+    assert out.meshes[-1][0] == len(d.U) > 12 and out.meshes[-1][1] < first
+    assert out.meshes[-1][1] == pytest.approx(float(np.max(interval_defects(p.robot, d, p.limits))), rel=1e-12)
+    assert d.T == sec.direct.T and np.all(np.abs(d.U) <= np.asarray(p.limits) * (1 + 1e-7))
+    np.testing.assert_allclose(d.X[0], p.x0, atol=1e-9)
+    np.testing.assert_allclose(d.X[-1], p.xf, atol=1e-9)

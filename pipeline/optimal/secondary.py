@@ -67,6 +67,8 @@ class Secondary:
     value: float
     probes: tuple[Probe, ...]
     objective: str = OBJECTIVE
+    #: (intervals, largest defect) of each mesh the motion was solved on (:func:`resolved`), the first the primary's
+    meshes: tuple[tuple[int, float], ...] = ()
 
     def kinds(self) -> dict[int, str]:
         """Arc kind per joint index."""
@@ -77,7 +79,8 @@ class Secondary:
         return {"objective": self.objective, "joints": [names[i] for i in self.joints], "eps": self.eps,
                 "T_primary": self.T_primary, "T": self.direct.T, "value": self.value, "grid": len(self.direct.U),
                 "iterations": self.direct.iterations, "status": self.direct.status,
-                "probes": [p.to_summary() for p in self.probes]}
+                "probes": [p.to_summary() for p in self.probes],
+                "meshes": [{"intervals": n, "max_defect": d} for n, d in self.meshes]}
 
 
 @dataclass(frozen=True)
@@ -186,3 +189,39 @@ def named(arcs: Sequence[InteriorArc], secondary: Secondary) -> tuple[InteriorAr
     """The arcs with the kind their joint's probe found."""
     kinds = secondary.kinds()
     return tuple(replace(a, kind=kinds.get(a.index, a.kind)) for a in arcs)
+
+
+SECONDARY_MESHES = 2  # at most this many splits of the second solve's mesh (:func:`resolved`)
+
+
+def resolved(robot, task: MotionTask, sec: Secondary, settings: FixedTimeSettings, defect_tol: float,
+             max_split: int = 4, rounds: int = SECONDARY_MESHES) -> Secondary:
+    """``sec`` with its motion on a mesh that resolves it: the primary's mesh was refined on the
+    minimum-time motions (optimal.mesh), but the plan follows this one, whose free joints move
+    otherwise (the shipped UR5's: largest interval defect 0.0101 > 0.01). Each round splits the
+    intervals whose defect exceeds ``defect_tol`` (optimal.mesh.split_counts) and solves the same
+    fixed-T problem warm from the motion sampled at the new nodes; a round that fails keeps the
+    last motion (its defect then says so). ``meshes`` records every mesh and its largest defect."""
+    from pipeline.optimal.mesh import interval_defects, sampled_with_accelerations, split_counts, split_mesh
+
+    limits, vel, pos = task.limits, task.vel, task.pos
+    d = sec.direct
+    worst = interval_defects(robot, d, limits, vel, pos)
+    meshes = [(len(d.U), float(np.max(worst)))]
+    kind, _ = OBJECTIVES[settings.objective]
+    energy = FixedTimeObjective(kind, sec.joints)
+    for _ in range(rounds):
+        counts = split_counts(worst, defect_tol, max_split)
+        if not np.any(counts > 1):
+            break
+        t_new = split_mesh(d.t, counts)
+        X, U, A = sampled_with_accelerations(robot, d, t_new)
+        guess = replace(d, t=t_new, X=X, U=U, A=A)
+        try:
+            d = fixed_time_solve(robot, task, guess, d.T, energy, settings)
+        except SolverError:
+            break
+        worst = interval_defects(robot, d, limits, vel, pos)
+        meshes.append((len(d.U), float(np.max(worst))))
+    value = float(np.sum(np.diff(d.t)[:, None] * (d.U[:, list(sec.joints)] / limits[list(sec.joints)]) ** 2))
+    return replace(sec, direct=d, value=value, meshes=tuple(meshes))

@@ -53,7 +53,7 @@ from pipeline.optimal.records import (
     StartRow,
     no_convergence,
 )
-from pipeline.optimal.secondary import SECONDARY_EPS, FixedTimeSettings, Secondary, hierarchical
+from pipeline.optimal.secondary import SECONDARY_EPS, FixedTimeSettings, Secondary, hierarchical, resolved
 from pipeline.optimal.solver_base import FEASIBLE_MARGINS, LIMIT_TOL, SolverBase
 from pipeline.optimal.structure import MotionTask
 from pipeline.sim.casadi_backend import reference_from_modes, reference_from_retimed, reference_from_schedule
@@ -629,9 +629,15 @@ class StateLimitedOptimal(SolverBase):
         except SolverError as exc:
             self.notes.append(f"the secondary solve failed ({exc}): the minimum-time motion kept, not unique "
                               "where a joint is free")
-            return fine
-        finally:
             self.lap("secondary")
+            return fine
+        if self.mesh is not None:  # the mesh was refined on the minimum-time motions: resolve this one too
+            m = self.mesh.settings
+            self.secondary = resolved(self.robot, task, self.secondary,
+                                      FixedTimeSettings(min(c.ipopt_tol, 1e-8), c.max_iter, c.max_wall_time,
+                                                        probe=False, objective=self.secondary_objective),
+                                      m.defect_tol, m.max_split)
+        self.lap("secondary")
         return self.secondary.direct
 
     def plan_for(self, refined: ArcRefined | None, direct: DirectSolution) -> PlanCandidate:

@@ -296,6 +296,9 @@ def _mesh_note(sol: StateLimitedSolution, names) -> str:
         joints = ", ".join(names[i] for i in sec.joints)
         out += (f"; the interior joints ({joints}) by the secondary objective ({sec.objective}), T held at "
                 f"{sec.direct.T:.10g} s (1 + {sec.eps:g})")
+        if len(sec.meshes) > 1:
+            steps = " -> ".join(f"{n} ({w:.2g})" for n, w in sec.meshes)
+            out += f", its mesh split where its own motion's defect exceeded {m.settings.defect_tol:g}: {steps}"
     if d.plan_minus_direct is not None:
         out += f"; the plan, timed within the limits between the nodes too, is {d.plan_minus_direct:.1e} s longer"
     return out
