@@ -119,6 +119,12 @@ def fixed_time_solve(robot, task: MotionTask, guess: DirectSolution, T: float, o
     return d
 
 
+def energy_value(d: DirectSolution, joints, limits) -> float:
+    """sum_k h_k |U_kj / Qmax_j|^2 over ``joints`` [s]: the squared-torque objective's value on ``d``'s mesh."""
+    j = list(joints)
+    return float(np.sum(np.diff(d.t)[:, None] * (d.U[:, j] / np.asarray(limits, float)[j]) ** 2))
+
+
 def position_integral(d: DirectSolution, i: int) -> float:
     """int q_i dt of a grid solution (trapezoidal, as the probe's objective)."""
     q = d.X[:, i]
@@ -141,7 +147,7 @@ def hierarchical(robot, task: MotionTask, primary: DirectSolution, arcs: Sequenc
     kind, words = OBJECTIVES[objective]
     energy = FixedTimeObjective(kind, joints)
     sec = fixed_time_solve(robot, task, primary, T, energy, settings)
-    value = float(np.sum(np.diff(sec.t)[:, None] * (sec.U[:, list(joints)] / limits[list(joints)]) ** 2))
+    value = energy_value(sec, joints, limits)
     if not probe:
         return Secondary(sec, primary.T, eps, joints, value, (), words)
     q_scale = DirectOCP.state_scale(task.x0, task.xf, T)[:robot.nq]
@@ -223,5 +229,5 @@ def resolved(robot, task: MotionTask, sec: Secondary, settings: FixedTimeSetting
             break
         worst = interval_defects(robot, d, limits, vel, pos)
         meshes.append((len(d.U), float(np.max(worst))))
-    value = float(np.sum(np.diff(d.t)[:, None] * (d.U[:, list(sec.joints)] / limits[list(sec.joints)]) ** 2))
+    value = energy_value(d, sec.joints, limits)
     return replace(sec, direct=d, value=value, meshes=tuple(meshes))
