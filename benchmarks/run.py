@@ -3,7 +3,7 @@
     python benchmarks/run.py            # everything; writes results/benchmarks.md
     python benchmarks/run.py --quick    # fewer repeats and grid sizes (a smoke run)
 
-A full run took 3025 s (about 50 min) for the committed results/benchmarks.md (2026-12-24, 2 cores,
+A full run took 4839 s (about 81 min) for the committed results/benchmarks.md (2026-12-25, 2 cores,
 AMD EPYC), most of it the real arms of section 6 (rockit on the UR5 and the Panda, and the finer
 grids of benchmarks/fine_grid.py); ``--sections`` runs a subset.
 
@@ -807,7 +807,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats and grids (smoke run)")
     ap.add_argument("--out", type=Path, default=OUT, help="the markdown to write (default: results/benchmarks.md)")
     ap.add_argument("--sections", default="exercises,process,scaling,simcost,profile,tracking,sweep,realarms",
-                    help="comma-separated subset (realarms is most of the 3025 s the committed full run took)")
+                    help="comma-separated subset (realarms is most of the 4839 s the committed full run took)")
     ap.add_argument("--timeout", type=float, default=300.0, help="per scaling case, seconds (then killed)")
     ap.add_argument("--no-6r", action="store_true", help="skip the 6-joint arm")
     ap.add_argument("--reuse-scripts", type=Path, default=None,
