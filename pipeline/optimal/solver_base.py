@@ -139,10 +139,10 @@ class SolverBase:
             # its own mesh, warm (optimal.mesh's solve): resampled onto a uniform grid the mesh
             # solution is no longer a near-optimum, and IPOPT on the degenerate optimum (free
             # joints) crawled: corpus ur5-003, 120 intervals, 3000 iterations, 41 s, not converged
-            ocp = CollocationOCP(self.robot, limits, N=len(direct.U), tol=min(c.ipopt_tol, 1e-8), max_iter=c.max_iter,
-                                 max_wall_time=c.max_wall_time, state_bounds=bounds,
-                                 options=CollocationOptions(np.diff(direct.t) / direct.T, 0.0, WARM_START))
-            d = ocp.solve(self.x0, self.xf, direct.T, direct.X, direct.U, A_guess=direct.A)
+            mesh_ocp = CollocationOCP(self.robot, limits, N=len(direct.U), tol=min(c.ipopt_tol, 1e-8),
+                                      max_iter=c.max_iter, max_wall_time=c.max_wall_time, state_bounds=bounds,
+                                      options=CollocationOptions(np.diff(direct.t) / direct.T, 0.0, WARM_START))
+            d = mesh_ocp.solve(self.x0, self.xf, direct.T, direct.X, direct.U, A_guess=direct.A)
             if not d.success:
                 raise SolverError(f"minimum-time collocation on the {len(direct.U)}-interval mesh: IPOPT {d.status}")
             return d
