@@ -349,6 +349,9 @@ def plan_within_limits(p, traj, limited: bool) -> tuple[bool, float]:
     return ok, float(max(np.max(np.abs(np.concatenate([q, qd]) - p.xf)), np.max(np.abs(start - p.x0))))
 
 
+MESSAGE_CHARS = 2000  # of the stage's message kept per corpus row (corpus.md shows the first 140)
+
+
 def measure(task: dict) -> dict:
     """The pipeline's optimal stage on one task: status, certified, T, feasible plan, stage time."""
     import pipeline
@@ -362,7 +365,9 @@ def measure(task: dict) -> dict:
     wall = time.perf_counter() - tic
     assert st is not None  # the optimal stage was asked for
     out = {"id": task["id"], "class": task["class"], "status": st.status, "stage_s": wall,
-           "message": st.message[:300], "feasible_plan": False}
+           # 2000 characters: the pulse and fallback notes come before the interior-arc lists (at 300
+           # the fallback's reason was cut off: corpus panda-001)
+           "message": st.message[:MESSAGE_CHARS], "feasible_plan": False}
     if getattr(st, "traceback", None):  # an internal error: where (corpus planar_2r-021 failed so in a dask worker only)
         out["traceback"] = st.traceback.strip().splitlines()[-12:]
     plan = getattr(st, "plan", None)
