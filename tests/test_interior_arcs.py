@@ -5,6 +5,8 @@ whole time) and on exercise 8, whose optimum is bang-bang (no arc)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -309,3 +311,44 @@ def test_second_solve_resolved_on_a_mesh_split_where_its_motion_needs_it():
     assert d.T == sec.direct.T and np.all(np.abs(d.U) <= np.asarray(p.limits) * (1 + 1e-7))
     np.testing.assert_allclose(d.X[0], p.x0, atol=1e-9)
     np.testing.assert_allclose(d.X[-1], p.xf, atol=1e-9)
+
+
+def test_resolved_solves_the_minimum_time_problem_where_the_fixed_T_is_infeasible(monkeypatch):
+    # secondary.resolved's other branch, with the solves replaced by recorders: on the split mesh the
+    # fixed T is infeasible (the shipped Panda: IPOPT Infeasible_Problem_Detected on 112 intervals),
+    # so the minimum-time problem is solved there (unregularised) and the second solve held at its
+    # T (1 + eps); T_mesh_primary records it, and the certificate's mesh gap takes |T_mesh_primary - T|
+    from pipeline.optimal import mesh as M
+    from pipeline.optimal import secondary as S
+    from pipeline.spec.faults import SolverError
+
+    calls = []
+    first = DirectSolution(1.0, np.linspace(0, 1.0, 3), np.zeros((3, 2)), np.zeros((2, 1)), 5, "ok", 0.0, True,
+                           np.zeros((2, 2, 1)))
+
+    def fixed(robot, task, guess, T, objective, settings):
+        calls.append(("fixed", len(guess.U), T))
+        if len(calls) == 1:
+            raise SolverError("IPOPT Infeasible_Problem_Detected")
+        return replace(guess, T=T, t=guess.t / guess.T * T)
+
+    def primary(robot, task, sb, guess, T0, fractions, s):
+        calls.append(("primary", len(fractions), s.regularization))
+        X, U, A = guess
+        return DirectSolution(1.002, np.concatenate([[0.0], np.cumsum(fractions)]) * 1.002, X, U, 9, "ok", 0.0,
+                              True, A), 1e-9
+
+    defects = iter([np.array([0.05, 0.0]), np.array([0.0, 0.0, 0.0])])
+    monkeypatch.setattr(S, "fixed_time_solve", fixed)
+    monkeypatch.setattr(M, "solve_on", primary)
+    monkeypatch.setattr(M, "interval_defects", lambda *a, **k: next(defects))
+    monkeypatch.setattr(M, "sampled_with_accelerations",
+                        lambda robot, d, t: (np.zeros((len(t), 2)), np.zeros((len(t) - 1, 1)), np.zeros((len(t) - 1, 2, 1))))
+    sec = S.Secondary(first, 1.0, 1e-6, (0,), 0.0, ())
+    task = S.MotionTask.of([0.0, 0.0], [1.0, 0.0], [2.0])
+    out = S.resolved(None, task, sec, S.FixedTimeSettings(1e-8, 3000), 1e-2)
+    # the defect 0.05 splits interval 0 in ceil(sqrt(5)) = 3: a 4-interval mesh
+    assert calls == [("fixed", 4, 1.0), ("primary", 4, 0.0), ("fixed", 4, pytest.approx(1.002 * (1 + 1e-6)))]
+    assert out.T_mesh_primary == 1.002 and out.direct.T == pytest.approx(1.002 * (1 + 1e-6))
+    assert out.meshes == ((2, 0.05), (4, 0.0))
+    assert out.to_summary(["q1"])["T_mesh_primary"] == 1.002

@@ -222,6 +222,13 @@ def test_mesh_certificate_checks_by_hand():
     assert res["mesh_gap"] == pytest.approx(5e-5, rel=1e-9) and res["mesh_gap_tol"] == pytest.approx(1e-4, rel=1e-12)
     assert res["plan_excess_over_mesh_T"] == pytest.approx(3e-3, rel=1e-9) and res["plan_excess_tol"] == PLAN_DISTANCE
     assert res["kkt_tol"] == KKT_TOL and res["limits_tol"] == LIMIT_TOL and res["goal_tol"] == 1e-6
+    # the second solve's mesh needed its own minimum-time solve (secondary.resolved): its T 1.0002
+    # (1.00008) is 2e-4 (8e-5) above the final mesh's 1.0, which the gap takes (tolerance 1e-4)
+    for T2, ok in ((1.0002, False), (1.00008, True)):
+        s = _mesh_solver(_history([1.01, 1.00005, 1.0]))
+        s.secondary = SimpleNamespace(T_mesh_primary=T2)
+        c = s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine))
+        assert c.failed() == ([] if ok else ["mesh_gap"]) and c.residuals()["mesh_gap"] == pytest.approx(T2 - 1.0)
     # each failure on its own: the gap, a loop that stopped at a cap, IPOPT's residual, the re-timing
     s = _mesh_solver(_history([1.01, 1.0002, 1.0]))
     assert s.certificate(cand, None, s.direct_grids(cand, None, coarse, fine)).failed() == ["mesh_gap"]

@@ -69,6 +69,9 @@ class Secondary:
     objective: str = OBJECTIVE
     #: (intervals, largest defect) of each mesh the motion was solved on (:func:`resolved`), the first the primary's
     meshes: tuple[tuple[int, float], ...] = ()
+    #: the minimum time on the last mesh where the fixed T was infeasible there and the primary was
+    #: solved again on it (:func:`resolved`) [s]; nan if not
+    T_mesh_primary: float = float("nan")
 
     def kinds(self) -> dict[int, str]:
         """Arc kind per joint index."""
@@ -80,7 +83,8 @@ class Secondary:
                 "T_primary": self.T_primary, "T": self.direct.T, "value": self.value, "grid": len(self.direct.U),
                 "iterations": self.direct.iterations, "status": self.direct.status,
                 "probes": [p.to_summary() for p in self.probes],
-                "meshes": [{"intervals": n, "max_defect": d} for n, d in self.meshes]}
+                "meshes": [{"intervals": n, "max_defect": d} for n, d in self.meshes],
+                "T_mesh_primary": self.T_mesh_primary}
 
 
 @dataclass(frozen=True)
@@ -206,9 +210,20 @@ def resolved(robot, task: MotionTask, sec: Secondary, settings: FixedTimeSetting
     minimum-time motions (optimal.mesh), but the plan follows this one, whose free joints move
     otherwise (the shipped UR5's: largest interval defect 0.0101 > 0.01). Each round splits the
     intervals whose defect exceeds ``defect_tol`` (optimal.mesh.split_counts) and solves the same
-    fixed-T problem warm from the motion sampled at the new nodes; a round that fails keeps the
-    last motion (its defect then says so). ``meshes`` records every mesh and its largest defect."""
-    from pipeline.optimal.mesh import interval_defects, sampled_with_accelerations, split_counts, split_mesh
+    fixed-T problem warm from the motion sampled at the new nodes. Where that T is infeasible on the
+    new mesh (its minimum time lies higher: the shipped Panda's 96 -> 112 intervals, the mesh
+    converged on regularised motions did not resolve the unregularised one), the minimum-time problem
+    is solved there first (unregularised, warm; ``T_mesh_primary``) and the second solve held at that
+    T (1 + eps). A round that fails keeps the last motion (its defect then says so). ``meshes``
+    records every mesh and its largest defect."""
+    from pipeline.optimal.mesh import (
+        MeshSettings,
+        interval_defects,
+        sampled_with_accelerations,
+        solve_on,
+        split_counts,
+        split_mesh,
+    )
 
     limits, vel, pos = task.limits, task.vel, task.pos
     d = sec.direct
@@ -216,6 +231,7 @@ def resolved(robot, task: MotionTask, sec: Secondary, settings: FixedTimeSetting
     meshes = [(len(d.U), float(np.max(worst)))]
     kind, _ = OBJECTIVES[settings.objective]
     energy = FixedTimeObjective(kind, sec.joints)
+    T_primary = float("nan")
     for _ in range(rounds):
         counts = split_counts(worst, defect_tol, max_split)
         if not np.any(counts > 1):
@@ -226,8 +242,15 @@ def resolved(robot, task: MotionTask, sec: Secondary, settings: FixedTimeSetting
         try:
             d = fixed_time_solve(robot, task, guess, d.T, energy, settings)
         except SolverError:
-            break
+            primary = MeshSettings(tol=settings.tol, max_iter=min(settings.max_iter, MeshSettings.max_iter),
+                                   max_wall_time=settings.max_wall_time, regularization=0.0)
+            try:
+                p, _ = solve_on(robot, task, state_bounds(task), (X, U, A), d.T, np.diff(t_new) / d.T, primary)
+                d = fixed_time_solve(robot, task, p, p.T * (1 + sec.eps), energy, settings)
+            except SolverError:
+                break
+            T_primary = p.T
         worst = interval_defects(robot, d, limits, vel, pos)
         meshes.append((len(d.U), float(np.max(worst))))
     value = energy_value(d, sec.joints, limits)
-    return replace(sec, direct=d, value=value, meshes=tuple(meshes))
+    return replace(sec, direct=d, value=value, meshes=tuple(meshes), T_mesh_primary=T_primary)

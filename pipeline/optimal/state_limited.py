@@ -764,13 +764,18 @@ class StateLimitedOptimal(SolverBase):
         kkt, gap_tol = mesh.kkt, mesh.settings.T_tol * T
         excess = (cand.T - T) / T
         polish = mesh.polish if mesh.polish is not None and mesh.polish.success else None
+        # where the second solve's mesh needed its own minimum-time solve (secondary.resolved), the
+        # change of T from the final mesh to it is a mesh gap too (the unregularised problem's)
+        T_second = self.secondary.T_mesh_primary if self.secondary is not None else float("nan")
+        gap = max(mesh.gap, abs(T_second - T)) if np.isfinite(T_second) else mesh.gap
         tolerance_keys = {"limits": "limits_tol", "goal": "goal_tol"}  # every check with its tolerance
         items = [replace(i, tolerance_key=tolerance_keys[i.name]) if isinstance(i, Check) else i for i in items] + [
             Check("kkt", kkt, KKT_TOL, bool(np.isfinite(kkt) and kkt <= KKT_TOL), key="kkt_residual",
                   tolerance_key="kkt_tol", passed_key="kkt_ok"),
-            Check("mesh_gap", mesh.gap, gap_tol, bool(mesh.converged and mesh.gap <= gap_tol), key="mesh_gap",
+            Check("mesh_gap", gap, gap_tol, bool(mesh.converged and gap <= gap_tol), key="mesh_gap",
                   tolerance_key="mesh_gap_tol", passed_key="mesh_gap_ok",
-                  context=(("mesh_converged", mesh.converged), ("mesh_reason", mesh.reason))),
+                  context=(("mesh_converged", mesh.converged), ("mesh_reason", mesh.reason),
+                           ("second_mesh_T_primary", T_second))),
             self.regularization_check(mesh, polish, gap_tol, self.motion_defect),
             Check("retiming", excess, PLAN_DISTANCE, bool(excess <= PLAN_DISTANCE),
                   key="plan_excess_over_mesh_T", tolerance_key="plan_excess_tol", passed_key="retiming_ok")]
